@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# Build/refresh the venv, then run the whole test suite on localhost-only DDS.
+#   bash scripts/test.sh [pytest args...]     e.g. bash scripts/test.sh -k smoke
+# Env: RLGA_TEST_TIMEOUT (seconds per test, default 300).
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+bash scripts/setup_venv.sh
+# shellcheck source=scripts/ros_env.sh
+. scripts/ros_env.sh
+echo "[test] ROS_DOMAIN_ID=$ROS_DOMAIN_ID ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE" >&2
+rc=0
+.venv/bin/python -m pytest -q --timeout="${RLGA_TEST_TIMEOUT:-300}" test "$@" || rc=$?
+if [ "$rc" -eq 5 ]; then
+  echo "[test] FAILED: pytest collected no tests (exit 5). A run with no tests is a failure." >&2
+  exit 1
+fi
+exit "$rc"

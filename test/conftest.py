@@ -1,0 +1,78 @@
+"""Shared pytest setup: localhost-only DDS, per-test ROS domains, rclpy contexts, subprocesses.
+
+The environment is fixed at import time, before any test module can import rclpy:
+``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (forced) and a session ``ROS_DOMAIN_ID`` (the one
+already set, e.g. by scripts/ros_env.sh, else random in 1..101).
+"""
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import ros_helpers  # noqa: E402  (needs the path above)
+
+ros_helpers.force_localhost_env(os.environ)
+SESSION_DOMAIN_ID = ros_helpers.session_domain_id()
+os.environ['ROS_DOMAIN_ID'] = str(SESSION_DOMAIN_ID)
+
+import pytest  # noqa: E402
+
+_domains = ros_helpers.DomainAllocator(SESSION_DOMAIN_ID, os.environ.get('PYTEST_XDIST_WORKER', ''))
+
+
+@pytest.fixture
+def ros_domain_id() -> int:
+    """A ROS domain id of this test's own (shared by ``ros_env`` and ``rclpy_context``)."""
+    return _domains.next()
+
+
+@pytest.fixture
+def ros_env(ros_domain_id: int) -> dict:
+    """Environment dict for ROS subprocesses of this test: localhost-only, own domain id."""
+    return ros_helpers.subprocess_env(ros_domain_id)
+
+
+@pytest.fixture
+def rclpy_context(ros_domain_id: int):
+    """An initialised ``rclpy.context.Context`` on this test's domain, shut down afterwards.
+
+    Create nodes with ``Node(name, context=rclpy_context)`` (pattern of ros2/rclpy
+    test/test_wait_for_message.py); no global rclpy state leaks between tests.
+    """
+    rclpy = pytest.importorskip('rclpy')
+    from rclpy.context import Context
+    from rclpy.signals import SignalHandlerOptions
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=ros_domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        yield ctx
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture
+def run_node(tmp_path, ros_env):
+    """Factory: ``run_node(args, env=None, grace=5.0, cwd=None) -> Popen``.
+
+    ``env`` defaults to this test's ``ros_env``. Output goes to a log file
+    (``proc.read_log()``). Every process started is stopped at teardown (SIGINT, then
+    SIGKILL after ``grace`` s) and its log is printed if the test failed.
+    """
+    started = []
+
+    def start(args, env=None, grace=5.0, cwd=None):
+        log = tmp_path / f'proc{len(started)}.log'
+        proc = ros_helpers.start_process(args, ros_env if env is None else env, log, cwd=cwd)
+        started.append((proc, grace))
+        return proc
+
+    yield start
+    for proc, grace in reversed(started):
+        ros_helpers.stop_process(proc, grace=grace)
+        sys.stdout.write(f'\n--- log of {proc.args!r} (exit {proc.returncode}) ---\n'
+                         f'{proc.read_log()[-4000:]}\n')
