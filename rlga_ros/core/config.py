@@ -1,0 +1,277 @@
+"""Typed parameters with ranges and docs, loaded from YAML and validated in one place.
+
+Every tunable of the core is a field of a frozen dataclass declared with :func:`param`, which records
+its description and valid range. The same metadata validates YAML files here and becomes the ROS 2
+parameter descriptors in the node shells, so a range is written once.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+
+class ConfigError(ValueError):
+    """A parameter file or value is wrong; the message names the file/key and the problem."""
+
+
+def param(default: Any, doc: str, lo: float | None = None, hi: float | None = None,
+          choices: tuple | None = None, lo_open: bool = False) -> Any:
+    """A dataclass field carrying its description and valid range (inclusive unless ``lo_open``)."""
+    return field(default=default, metadata={"doc": doc, "lo": lo, "hi": hi, "choices": choices,
+                                            "lo_open": lo_open})
+
+
+def _type_of(cls: type, f: dataclasses.Field) -> Any:
+    hints = typing.get_type_hints(cls)
+    return hints[f.name]
+
+
+def check_value(cls: type, f: dataclasses.Field, value: Any, where: str) -> Any:
+    """Coerce ``value`` to the field's type and check its range; raise ConfigError naming ``where``."""
+    tp = _type_of(cls, f)
+    name = f"{where}{f.name}"
+    origin = typing.get_origin(tp)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{name}: expected true/false, got {value!r}")
+    elif tp is int:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or (
+                isinstance(value, float) and not value.is_integer()):
+            raise ConfigError(f"{name}: expected an integer, got {value!r}")
+        value = int(value)
+    elif tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{name}: expected a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"{name}: must be finite, got {value!r}")
+    elif tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{name}: expected a string, got {value!r}")
+    elif origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{name}: expected a list, got {value!r}")
+        (elem, *_rest) = typing.get_args(tp)
+        out = []
+        for i, v in enumerate(value):
+            if elem is float:
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                    raise ConfigError(f"{name}[{i}]: expected a finite number, got {v!r}")
+                out.append(float(v))
+            elif elem is int:
+                if isinstance(v, bool) or not isinstance(v, int):
+                    raise ConfigError(f"{name}[{i}]: expected an integer, got {v!r}")
+                out.append(int(v))
+            else:
+                out.append(v)
+        value = tuple(out)
+    md = f.metadata
+    lo, hi, choices = md.get("lo"), md.get("hi"), md.get("choices")
+    items = value if isinstance(value, tuple) else (value,)
+    for v in items:
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            if lo is not None and (v < lo or (md.get("lo_open") and v == lo)):
+                rel = ">" if md.get("lo_open") else ">="
+                raise ConfigError(f"{name}: must be {rel} {lo}, got {v!r}")
+            if hi is not None and v > hi:
+                raise ConfigError(f"{name}: must be <= {hi}, got {v!r}")
+    if choices is not None and value not in choices:
+        raise ConfigError(f"{name}: must be one of {list(choices)}, got {value!r}")
+    return value
+
+
+def validate(obj: Any, where: str = "") -> None:
+    """Check every field of a dataclass instance against its declared type and range."""
+    for f in dataclasses.fields(obj):
+        check_value(type(obj), f, getattr(obj, f.name), where)
+
+
+def from_mapping(cls: type, data: Mapping[str, Any] | None, where: str = "", base: Any = None) -> Any:
+    """Build ``cls`` from a mapping, starting from ``base`` (or defaults); unknown keys are errors."""
+    data = dict(data or {})
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ConfigError(f"{where or cls.__name__}: unknown key(s) {unknown}; known: {sorted(fields)}")
+    values = {}
+    for name, f in fields.items():
+        if name in data:
+            values[name] = check_value(cls, f, data[name], where)
+    obj = dataclasses.replace(base, **values) if base is not None else cls(**values)
+    validate(obj, where)
+    return obj
+
+
+def to_mapping(obj: Any) -> dict[str, Any]:
+    """Plain-YAML/JSON form of a (nested) parameter dataclass."""
+    out = {}
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if dataclasses.is_dataclass(v):
+            v = to_mapping(v)
+        elif isinstance(v, tuple):
+            v = list(v)
+        out[f.name] = v
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------
+# The parameter sets of the learning core.
+
+@dataclass(frozen=True)
+class TTDParams:
+    """TTD(λ,m) (Cichosz): the paper's manual selection is the default."""
+
+    beta: float = param(0.35, "learning rate β", 0.0, 1.0, lo_open=True)
+    lam: float = param(0.8, "TD(λ) mixing λ", 0.0, 1.0)
+    gamma: float = param(0.95, "discount factor γ", 0.0, 1.0)
+    m: int = param(30, "truncation horizon m (steps)", 1, 1000)
+    q_init_low: float = param(-1.0, "Q(s,a) starts uniform in [q_init_low, 0] (random non-positive)",
+                              -100.0, 0.0)
+
+
+@dataclass(frozen=True)
+class RLGAParams:
+    """The three cyclic stages of the RL-GA (section II of the paper)."""
+
+    backtrack_steps: int = param(10, "the exploration start is the pose this many steps before the failure", 0, 500)
+    solve_margin: int = param(20, "a chromosome solves the problem when it moves properly this many steps past the failure point", 1, 1000)
+    replays: int = param(5, "off-line replays of the best chromosome's (s, a, r) sequence", 0, 100)
+    population_initial: int = param(10, "chromosomes in the first population", 3, 20)
+    population_min: int = param(3, "smallest population", 2, 100)
+    population_max: int = param(20, "largest population", 2, 100)
+    max_generations: int = param(10, "generations tried on one local problem before giving up", 1, 1000)
+    learnt_margin: int = param(20, "K: of M proper greedy steps, the states of the first M-K are locked as learnt", 0, 10000)
+    mutation_rule: str = param("paper", "P_mutation: 'paper' = N1/(N-N1) clamped to [0,1]; 'shifted' = (N1-1)/(N-1)",
+                               choices=("paper", "shifted"))
+    tournament_size: int = param(2, "tournament selection size", 1, 20)
+    crossover_rate: float = param(0.5, "probability that a child is a uniform crossover of two parents", 0.0, 1.0)
+    markov_filter: bool = param(True, "restrict GA operators to states with non-null steady probability")
+    markov_threshold: float = param(1e-6, "χ(s) below this counts as zero", 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class BaselineParams:
+    """Plain TTD(λ,m): ε-greedy exploration and a reset when the robot is lost."""
+
+    epsilon: float = param(0.1, "probability of a uniformly random action (ε-greedy)", 0.0, 1.0)
+    reset_after_negatives: int = param(20, "consecutive negative reinforcements after which the robot is "
+                                           "put back at a random start pose (it is lost)", 1, 10000)
+
+
+@dataclass(frozen=True)
+class ConvergenceParams:
+    """The paper's criterion: the greedy policy controls the robot properly for 10 min in the test map."""
+
+    steps: int = param(2000, "proper greedy steps in the test map that mean convergence (2000 × 0.3 s = 10 min)", 1, 10**7)
+    check_every_steps: int = param(200, "robot steps of learning between convergence checks", 1, 10**7)
+    budget_minutes: float = param(180.0, "learning time after which a run counts as not converged", 0.0, 10**6, lo_open=True)
+    test_map: str = param("test", "map the convergence check runs in")
+    test_start: int = param(0, "index of the test map start pose used by the check", 0, 1000)
+
+
+@dataclass(frozen=True)
+class WallFollowingParams:
+    """Right-wall following: the reinforcement is negative outside a distance band or on contact."""
+
+    d_min: float = param(0.25, "too close: any front/right sonar reads below this (m)", 0.0, 6.5)
+    d_max: float = param(0.75, "too far: every right-side sonar reads above this (m)", 0.0, 6.5)
+    close_sonars: tuple[int, ...] = param((11, 12, 13, 14, 15, 0, 1), "sonars checked for 'too close'", 0, 15)
+    side_sonars: tuple[int, ...] = param((11, 12, 13), "right-side sonars checked for 'too far'", 0, 15)
+    negative: float = param(-1.0, "reinforcement when the behaviour is wrong", -1e6, 0.0)
+    failure_negatives: int = param(3, "proper control ends after this many consecutive negative "
+                                      "reinforcements (a local problem)", 1, 1000)
+
+
+@dataclass(frozen=True)
+class DoorTraversalParams:
+    """Door traversal: negative on contact, too far from the door, or not facing it (section III.C)."""
+
+    d_far: float = param(3.5, "too far from the door centre (m)", 0.0, 100.0, lo_open=True)
+    max_bearing_deg: float = param(70.0, "not facing the door: bearing to the door centre beyond this (deg)", 0.0, 180.0)
+    passed_margin: float = param(0.3, "the door is traversed once the robot centre is this far past the door line (m)", 0.0, 10.0)
+    episode_steps: int = param(200, "steps an attempt may take before it counts as failed", 1, 100000)
+    negative: float = param(-1.0, "reinforcement when the behaviour is wrong", -1e6, 0.0)
+    failure_negatives: int = param(3, "proper control ends after this many consecutive negative "
+                                      "reinforcements (a local problem)", 1, 1000)
+
+
+@dataclass(frozen=True)
+class LearningConfig:
+    """Everything one learning run needs; ``config/params/*.yaml`` override parts of it."""
+
+    task: str = param("wall_following", "task to learn", choices=("wall_following", "door_traversal"))
+    algo: str = param("rlga", "learning algorithm", choices=("rlga", "ttd"))
+    train_map: str = param("training", "map the robot learns in")
+    som: str = param("wall_following", "trained state encoder (name in config/som or a path)")
+    ttd: TTDParams = TTDParams()
+    rlga: RLGAParams = RLGAParams()
+    baseline: BaselineParams = BaselineParams()
+    convergence: ConvergenceParams = ConvergenceParams()
+    wall_following: WallFollowingParams = WallFollowingParams()
+    door_traversal: DoorTraversalParams = DoorTraversalParams()
+
+
+_SECTIONS = {f.name: f for f in dataclasses.fields(LearningConfig) if dataclasses.is_dataclass(f.default)}
+
+
+def learning_config_from_mapping(data: Mapping[str, Any], where: str = "", base: LearningConfig | None = None
+                                 ) -> LearningConfig:
+    """Nested mapping (as in the YAML files) → LearningConfig; sections merge onto ``base``."""
+    base = base or LearningConfig()
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{where or 'config'}: expected a mapping at top level, got {type(data).__name__}")
+    flat, nested = {}, {}
+    for k, v in data.items():
+        (nested if k in _SECTIONS else flat)[k] = v
+    obj = from_mapping(LearningConfig, flat, where, base)
+    for k, v in nested.items():
+        if not isinstance(v, Mapping):
+            raise ConfigError(f"{where}{k}: expected a mapping, got {v!r}")
+        sec = from_mapping(type(getattr(base, k)), v, f"{where}{k}.", getattr(obj, k))
+        obj = dataclasses.replace(obj, **{k: sec})
+    return obj
+
+
+def resolve_params(name_or_path: str | Path) -> Path:
+    """A bare name ('manual') means ``config/params/manual.yaml``; anything else is a path."""
+    from .paths import config_dir
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.exists() or len(p.parts) > 1:
+        if not p.exists():
+            raise ConfigError(f"{p}: parameter file not found")
+        return p
+    candidate = config_dir() / "params" / f"{p}.yaml"
+    if not candidate.exists():
+        known = sorted(q.stem for q in (config_dir() / "params").glob("*.yaml"))
+        raise ConfigError(f"parameter set {str(p)!r} not found in {candidate.parent}; known: {known}")
+    return candidate
+
+
+def load_learning_config(paths: list[str | Path] | tuple = (), overrides: Mapping[str, Any] | None = None
+                         ) -> LearningConfig:
+    """Load parameter files in order (later override earlier), then dotted ``overrides`` like {'ttd.beta': 0.3}."""
+    cfg = LearningConfig()
+    for p in paths:
+        path = resolve_params(p)
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as e:
+            raise ConfigError(f"{path}: not valid YAML: {e}") from None
+        cfg = learning_config_from_mapping(data, f"{path}: ", cfg)
+    if overrides:
+        nested: dict[str, Any] = {}
+        for key, v in overrides.items():
+            head, _, tail = key.partition(".")
+            if tail:
+                nested.setdefault(head, {})[tail] = v
+            else:
+                nested[head] = v
+        cfg = learning_config_from_mapping(nested, "override ", cfg)
+    return cfg

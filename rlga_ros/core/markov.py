@@ -1,0 +1,101 @@
+"""The dynamic number of states: a Markov chain estimated from visits, and its steady vector χ.
+
+Paper II.D: the robot's states form a chain with transition matrix P; the steady vector χ = χP tells
+how the robot sees its environment in the long run, and only states with χ(s) ≠ 0 are considered in
+learning. Here that means: the GA's operators only change genes of *active* states (χ(s) above a
+threshold, 1e-6 by default, i.e. numerically non-zero); every other state follows the greedy policy.
+Frequent situations are therefore learnt first and rare ones join as the chain is re-estimated.
+
+Estimation choices (why):
+- P is the row-normalised count of observed consecutive-state transitions. Teleports are not
+  transitions, so a trajectory's last state before a teleport may have no outgoing count; such
+  *dangling* rows restart from the empirical distribution of trajectory starts (the robot is put back
+  where trajectories begin), or uniformly over visited states if none is known.
+- χ is the limit of the empirical visit frequencies pushed through the lazy chain (P + I)/2, which has
+  the same stationary vectors as P but is aperiodic. For a reducible chain this picks the stationary
+  vector the robot's own history converges to; transient states decay to exactly 0.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def steady_vector(p: np.ndarray, start: np.ndarray | None = None, max_squarings: int = 60) -> np.ndarray:
+    """χ with χ = χP for a row-stochastic ``p``: ``start`` times the limit of the lazy chain's powers.
+
+    Repeated squaring reaches (P+I)/2 to the power 2^k in k matrix products, so slowly mixing chains
+    (a robot that rarely changes situation) converge as surely as fast ones.
+    """
+    n = p.shape[0]
+    if p.ndim != 2 or p.shape != (n, n):
+        raise ValueError(f"transition matrix must be square, got {p.shape}")
+    if not np.all(np.isfinite(p)) or np.any(p < 0):
+        raise ValueError("transition matrix has negative or non-finite entries")
+    rows = p.sum(axis=1)
+    if not np.allclose(rows, 1.0, atol=1e-9):
+        bad = int(np.argmax(np.abs(rows - 1.0)))
+        raise ValueError(f"transition matrix row {bad} sums to {rows[bad]}, not 1")
+    x = np.full(n, 1.0 / n) if start is None else np.asarray(start, dtype=np.float64) / np.sum(start)
+    a = 0.5 * (p + np.eye(n))
+    for _ in range(max_squarings):
+        b = a @ a
+        b /= b.sum(axis=1, keepdims=True)
+        if np.abs(b - a).max() < 1e-15:
+            a = b
+            break
+        a = b
+    chi = x @ a
+    chi[chi < 1e-14] = 0.0
+    return chi / chi.sum()
+
+
+class TransitionModel:
+    """Counts of observed transitions between encoder states; yields P and χ on demand."""
+
+    def __init__(self, n_states: int):
+        self.n = n_states
+        self.counts = np.zeros((n_states, n_states), dtype=np.float64)
+        self.visits = np.zeros(n_states, dtype=np.float64)
+        self.starts = np.zeros(n_states, dtype=np.float64)
+
+    def start(self, s: int) -> None:
+        """A trajectory begins in ``s`` (after a reset or teleport)."""
+        self.starts[s] += 1
+        self.visits[s] += 1
+
+    def add(self, s: int, s_next: int) -> None:
+        """The robot went from ``s`` to ``s_next`` in one control step."""
+        self.counts[s, s_next] += 1
+        self.visits[s_next] += 1
+
+    def add_sequence(self, states: np.ndarray) -> None:
+        """A continuous run of states (starts a trajectory at states[0])."""
+        states = np.asarray(states, dtype=np.int64)
+        if len(states) == 0:
+            return
+        self.start(int(states[0]))
+        np.add.at(self.counts, (states[:-1], states[1:]), 1.0)
+        np.add.at(self.visits, states[1:], 1.0)
+
+    def transition_matrix(self) -> np.ndarray:
+        """Row-stochastic P; dangling rows restart from the trajectory-start distribution."""
+        p = self.counts.copy()
+        out = p.sum(axis=1)
+        restart = self.starts if self.starts.sum() > 0 else (self.visits > 0).astype(np.float64)
+        if restart.sum() == 0:
+            restart = np.ones(self.n)
+        restart = restart / restart.sum()
+        dangling = out == 0
+        p[dangling] = restart
+        p[~dangling] /= out[~dangling, None]
+        return p
+
+    def steady_vector(self) -> np.ndarray:
+        start = self.visits if self.visits.sum() > 0 else None
+        return steady_vector(self.transition_matrix(), start=start)
+
+    def active_states(self, threshold: float = 1e-6) -> np.ndarray:
+        """Boolean mask of states with χ(s) > threshold (the states 'considered in learning')."""
+        if self.visits.sum() == 0:
+            return np.zeros(self.n, dtype=bool)
+        return self.steady_vector() > threshold

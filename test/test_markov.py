@@ -1,0 +1,49 @@
+"""Steady vector of known chains and the transition model's estimate."""
+import numpy as np
+import pytest
+
+from rlga_ros.core.markov import TransitionModel, steady_vector
+
+
+def test_two_state_chain_closed_form():
+    a, b = 0.3, 0.1
+    p = np.array([[1 - a, a], [b, 1 - b]])
+    chi = steady_vector(p)
+    np.testing.assert_allclose(chi, [b / (a + b), a / (a + b)], atol=1e-10)
+    np.testing.assert_allclose(chi @ p, chi, atol=1e-12)
+
+
+def test_periodic_chain_converges_to_uniform():
+    p = np.array([[0, 1, 0], [0, 0, 1], [1, 0, 0]], dtype=float)
+    np.testing.assert_allclose(steady_vector(p), [1 / 3] * 3, atol=1e-10)
+
+
+def test_transient_states_get_zero():
+    # 0 → 1 → {2 ⇄ 3}: states 0 and 1 are transient
+    p = np.array([[0, 1, 0, 0], [0, 0.5, 0.5, 0], [0, 0, 0.2, 0.8], [0, 0, 0.6, 0.4]])
+    chi = steady_vector(p)
+    assert chi[0] == 0 and chi[1] == 0
+    np.testing.assert_allclose(chi[2:], [0.6 / 1.4, 0.8 / 1.4], atol=1e-10)
+
+
+def test_rejects_non_stochastic():
+    with pytest.raises(ValueError, match="row 1"):
+        steady_vector(np.array([[1.0, 0.0], [0.5, 0.4]]))
+    with pytest.raises(ValueError):
+        steady_vector(np.array([[np.nan, 1.0], [0.5, 0.5]]))
+
+
+def test_model_estimates_p_and_handles_dangling_and_unvisited():
+    tm = TransitionModel(5)
+    tm.add_sequence(np.array([0, 1, 2, 1, 2, 1, 3]))      # 3 is dangling (trajectory cut after it)
+    p = tm.transition_matrix()
+    np.testing.assert_allclose(p.sum(1), 1.0)
+    np.testing.assert_allclose(p[1], [0, 0, 2 / 3, 1 / 3, 0])
+    np.testing.assert_allclose(p[3], [1, 0, 0, 0, 0])      # restarts where trajectories start
+    active = tm.active_states()
+    assert not active[4]                                    # never visited
+    assert active[:4].all()
+
+
+def test_empty_model_has_no_active_states():
+    assert not TransitionModel(4).active_states().any()
