@@ -1,0 +1,387 @@
+"""Map files (``config/maps/*.yaml``) -> :class:`WorldMap`: thin wall segments, start poses, door.
+
+Maps are data, not code, so that a new environment needs no Python, and they are validated
+strictly because a silently wrong map (a start inside a wall, a door that is not a gap) wastes hours
+of robot learning time. Every :class:`MapError` names ``file:line`` and the problem.
+
+Format ``rlga_map/1`` (coordinates in metres, angles in degrees where the key ends in ``_deg``)::
+
+    format: rlga_map/1
+    name: training
+    description: free text
+    walls:                        # polylines of thin walls; each needs >= 2 points
+      - {points: [[0, 0], [10, 0], [10, 6]], closed: false}   # closed: also join last -> first
+    starts:                       # [x, y, theta_deg]; at least one
+      - [1.0, 0.6, 0]
+    wall_side: right              # optional, default right: the side the followed wall is on
+    door: {center: [x, y], width: 0.9, normal_deg: 90}  # optional; normal = heading that passes through
+    start_region: [[x, y], ...]   # optional polygon (>= 3 points) of random starts, e.g. before the door
+    start_heading_spread_deg: 30  # optional: random start heading = door normal ± spread (default 30)
+
+Required keys: ``format``, ``name``, ``walls``, ``starts``. Unknown keys are errors (typos must not
+be ignored). The door's frame ends (``center ± width/2`` across the normal) must lie on walls and
+the opening between them must be free of walls.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .geometry import point_segment_distance
+from .paths import maps_dir, resolve_map
+
+__all__ = ["FORMAT", "Pose", "Door", "WorldMap", "MapError", "load_map", "parse_map", "available_maps"]
+
+FORMAT = "rlga_map/1"
+#: Nomad200 body radius [m] used to check that starts are not inside walls
+ROBOT_RADIUS = 0.24
+#: extra clearance between a start pose's body and any wall [m]
+START_CLEARANCE = 0.01
+#: how far a door frame end may be from a wall, and how free the opening must be [m]
+DOOR_TOLERANCE = 0.01
+
+_TOP_KEYS = {"format", "name", "description", "walls", "starts", "wall_side", "door", "start_region",
+             "start_heading_spread_deg"}
+_REQUIRED = ("format", "name", "walls", "starts")
+
+
+class MapError(ValueError):
+    """A map file is missing or invalid; the message is ``file:line: problem``."""
+
+
+@dataclass(frozen=True)
+class Pose:
+    """Planar pose: position [m], heading [rad] CCW from the world x axis."""
+
+    x: float
+    y: float
+    theta: float
+
+
+@dataclass(frozen=True)
+class Door:
+    """A door opening: centre [m], clear width between frame ends [m], and the pass-through heading.
+
+    ``normal`` [rad] points from the start side to the far side: a robot with that heading, centred
+    on the door, drives straight through.
+    """
+
+    center: tuple[float, float]
+    width: float
+    normal: float
+
+    def frame_points(self) -> np.ndarray:
+        """``(2, 2)`` the two door-frame ends: ``center ± width/2`` along the door line."""
+        t = np.array([-math.sin(self.normal), math.cos(self.normal)])
+        c = np.asarray(self.center, dtype=np.float64)
+        return np.stack([c - 0.5 * self.width * t, c + 0.5 * self.width * t])
+
+
+@dataclass(frozen=True)
+class WorldMap:
+    """A loaded, validated map. ``segments`` is ``(S, 4)`` float64 ``x1, y1, x2, y2`` [m]."""
+
+    name: str
+    source: str
+    segments: np.ndarray = field(repr=False)
+    starts: tuple[Pose, ...]
+    start_region: np.ndarray | None = field(default=None, repr=False)
+    door: Door | None = None
+    wall_side: str = "right"
+    bounds: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    description: str = ""
+    start_heading_spread_deg: float = 30.0
+    robot_radius: float = ROBOT_RADIUS
+
+    def sample_start(self, rng: np.random.Generator) -> Pose:
+        """A random start: uniform in ``start_region`` (heading = door normal ± spread) if the map has
+        one, else a uniformly chosen pose of ``starts``. Region samples closer than the robot radius
+        (+1 cm) to a wall are redrawn."""
+        if self.start_region is None:
+            return self.starts[int(rng.integers(len(self.starts)))]
+        poly = self.start_region
+        lo, hi = poly.min(axis=0), poly.max(axis=0)
+        spread = math.radians(self.start_heading_spread_deg)
+        for _ in range(1000):
+            x, y = rng.uniform(lo, hi)
+            if not _point_in_polygon(x, y, poly):
+                continue
+            if point_segment_distance([[x, y]], self.segments)[0] < self.robot_radius + START_CLEARANCE:
+                continue
+            centre = self.door.normal if self.door is not None else rng.uniform(-math.pi, math.pi)
+            theta = centre + (rng.uniform(-spread, spread) if self.door is not None else 0.0)
+            return Pose(float(x), float(y), float(math.remainder(theta, 2 * math.pi)))
+        raise RuntimeError(f"{self.source}: no free start found in start_region after 1000 draws")
+
+
+def _point_in_polygon(x: float, y: float, poly: np.ndarray) -> bool:
+    """Even-odd rule (ray casting to +x)."""
+    inside = False
+    n = len(poly)
+    for i in range(n):
+        x1, y1 = poly[i]
+        x2, y2 = poly[(i + 1) % n]
+        if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
+            inside = not inside
+    return inside
+
+
+def _crosses(a: np.ndarray, b: np.ndarray, seg: np.ndarray, eps: float = 1e-9) -> bool:
+    """Does segment ``a-b`` touch or cross any of ``seg`` (collinear overlaps included)?"""
+    p, q = seg[:, 0:2], seg[:, 2:4]
+
+    def orient(u, v, w):
+        return (v[..., 0] - u[..., 0]) * (w[..., 1] - u[..., 1]) - (v[..., 1] - u[..., 1]) * (w[..., 0] - u[..., 0])
+
+    def on_seg(u, v, w):  # w within the bounding box of u-v (used when collinear)
+        return ((np.minimum(u[..., 0], v[..., 0]) - eps <= w[..., 0]) & (w[..., 0] <= np.maximum(u[..., 0], v[..., 0]) + eps)
+                & (np.minimum(u[..., 1], v[..., 1]) - eps <= w[..., 1]) & (w[..., 1] <= np.maximum(u[..., 1], v[..., 1]) + eps))
+
+    A, B = np.broadcast_to(a, p.shape), np.broadcast_to(b, p.shape)
+    o1, o2, o3, o4 = orient(A, B, p), orient(A, B, q), orient(p, q, A), orient(p, q, B)
+    proper = (o1 * o2 < 0) & (o3 * o4 < 0)
+    touch = ((np.abs(o1) <= eps) & on_seg(A, B, p)) | ((np.abs(o2) <= eps) & on_seg(A, B, q)) \
+        | ((np.abs(o3) <= eps) & on_seg(p, q, A)) | ((np.abs(o4) <= eps) & on_seg(p, q, B))
+    return bool(np.any(proper | touch))
+
+
+def available_maps() -> list[str]:
+    """Names of the shipped maps (``config/maps/*.yaml``)."""
+    d = maps_dir()
+    return sorted(p.stem for p in d.glob("*.yaml")) if d.is_dir() else []
+
+
+def load_map(name_or_path: str | Path, robot_radius: float = ROBOT_RADIUS) -> WorldMap:
+    """Load and validate a map by bare name (``"training"``) or path; raises :class:`MapError`."""
+    path = resolve_map(name_or_path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        names = ", ".join(available_maps()) or "(none)"
+        raise MapError(f"{path}: map file not found (from {str(name_or_path)!r}); "
+                       f"available maps in {maps_dir()}: {names}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MapError(f"{path}: cannot read map file: {exc}") from None
+    return parse_map(text, str(path), robot_radius=robot_radius)
+
+
+# -- parsing -------------------------------------------------------------------------------------
+
+class _Doc:
+    """YAML data plus the source line of every key and item (from the composed node tree)."""
+
+    def __init__(self, text: str, source: str) -> None:
+        self.source = source
+        try:
+            loader = yaml.SafeLoader(text)
+            try:
+                node = loader.get_single_node()
+                self.data = loader.construct_document(node) if node is not None else None
+            finally:
+                loader.dispose()
+        except yaml.MarkedYAMLError as exc:
+            mark = exc.problem_mark or exc.context_mark
+            line = mark.line + 1 if mark is not None else 1
+            raise MapError(f"{source}:{line}: YAML syntax error: {exc.problem or exc}") from None
+        except yaml.YAMLError as exc:
+            raise MapError(f"{source}:1: YAML error: {exc}") from None
+        self.lines: dict[tuple, int] = {}
+        self.key_lines: dict[tuple, int] = {}
+        if node is not None:
+            self._index(node, ())
+
+    def _index(self, node: yaml.Node, path: tuple) -> None:
+        self.lines[path] = node.start_mark.line + 1
+        if isinstance(node, yaml.MappingNode):
+            for k, v in node.value:
+                key = k.value if isinstance(k, yaml.ScalarNode) else None
+                self.key_lines[path + (key,)] = k.start_mark.line + 1
+                self._index(v, path + (key,))
+        elif isinstance(node, yaml.SequenceNode):
+            for i, v in enumerate(node.value):
+                self._index(v, path + (i,))
+
+    def line(self, path: tuple, key: bool = False) -> int:
+        """Line of ``path`` (its key if ``key``), else of the nearest enclosing node."""
+        if key and path in self.key_lines:
+            return self.key_lines[path]
+        while path not in self.lines and path:
+            path = path[:-1]
+        return self.lines.get(path, 1)
+
+    def error(self, path: tuple, problem: str, key: bool = False) -> MapError:
+        where = ".".join(str(p) for p in path) or "document"
+        return MapError(f"{self.source}:{self.line(path, key)}: {where}: {problem}")
+
+
+def _number(doc: _Doc, value: Any, path: tuple) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise doc.error(path, f"expected a number, got {value!r}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise doc.error(path, f"expected a finite number, got {value!r}")
+    return x
+
+
+def _point(doc: _Doc, value: Any, path: tuple) -> tuple[float, float]:
+    if not isinstance(value, list) or len(value) != 2:
+        raise doc.error(path, f"expected a point [x, y], got {value!r}")
+    return _number(doc, value[0], path + (0,)), _number(doc, value[1], path + (1,))
+
+
+def _check_keys(doc: _Doc, value: dict, path: tuple, allowed: set[str], required: tuple[str, ...]) -> None:
+    for k in value:
+        if k not in allowed:
+            raise doc.error(path + (k,), f"unknown key {k!r} (allowed: {', '.join(sorted(allowed))})", key=True)
+    for k in required:
+        if k not in value:
+            raise doc.error(path, f"missing required key {k!r}")
+
+
+def parse_map(text: str, source: str = "<string>", robot_radius: float = ROBOT_RADIUS) -> WorldMap:
+    """Parse and validate map YAML ``text``; ``source`` (a path) is used in error messages."""
+    doc = _Doc(text, source)
+    data = doc.data
+    if not isinstance(data, dict):
+        raise MapError(f"{source}:{doc.line(())}: document: expected a mapping with keys "
+                       f"{', '.join(_REQUIRED)}, got {type(data).__name__}")
+    _check_keys(doc, data, (), _TOP_KEYS, ())
+    if "format" not in data:
+        raise doc.error((), f"missing required key 'format' (expected {FORMAT!r})")
+    if data["format"] != FORMAT:
+        raise doc.error(("format",), f"unknown format/version {data['format']!r}, expected {FORMAT!r}")
+    _check_keys(doc, data, (), _TOP_KEYS, _REQUIRED)
+
+    name = data["name"]
+    if not isinstance(name, str) or not name:
+        raise doc.error(("name",), f"expected a non-empty string, got {name!r}")
+    description = data.get("description", "")
+    if description is None:
+        description = ""
+    if not isinstance(description, str):
+        raise doc.error(("description",), f"expected a string, got {description!r}")
+
+    segments, seg_paths = _parse_walls(doc, data["walls"])
+    seg = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+
+    starts = _parse_starts(doc, data["starts"], seg, robot_radius)
+
+    wall_side = data.get("wall_side", "right")
+    if wall_side not in ("right", "left"):
+        raise doc.error(("wall_side",), f"expected 'right' or 'left', got {wall_side!r}")
+
+    door = _parse_door(doc, data["door"], seg) if "door" in data else None
+
+    region = None
+    if "start_region" in data:
+        region = _parse_region(doc, data["start_region"], door)
+    spread = 30.0
+    if "start_heading_spread_deg" in data:
+        spread = _number(doc, data["start_heading_spread_deg"], ("start_heading_spread_deg",))
+        if not 0.0 <= spread <= 180.0:
+            raise doc.error(("start_heading_spread_deg",), f"must be in [0, 180], got {spread}")
+
+    pts = seg.reshape(-1, 2)
+    bounds = (float(pts[:, 0].min()), float(pts[:, 1].min()), float(pts[:, 0].max()), float(pts[:, 1].max()))
+    seg.setflags(write=False)
+    if region is not None:
+        region.setflags(write=False)
+    return WorldMap(name=name, source=source, segments=seg, starts=starts, start_region=region, door=door,
+                    wall_side=wall_side, bounds=bounds, description=description,
+                    start_heading_spread_deg=spread, robot_radius=robot_radius)
+
+
+def _parse_walls(doc: _Doc, walls: Any) -> tuple[list[tuple[float, ...]], list[tuple]]:
+    if not isinstance(walls, list) or not walls:
+        raise doc.error(("walls",), "expected a non-empty list of polylines {points: [[x, y], ...], closed: bool}")
+    segments, paths = [], []
+    for i, wall in enumerate(walls):
+        wp = ("walls", i)
+        if not isinstance(wall, dict):
+            raise doc.error(wp, f"expected a mapping {{points: [...], closed: bool}}, got {wall!r}")
+        _check_keys(doc, wall, wp, {"points", "closed"}, ("points",))
+        closed = wall.get("closed", False)
+        if not isinstance(closed, bool):
+            raise doc.error(wp + ("closed",), f"expected true or false, got {closed!r}")
+        points = wall["points"]
+        if not isinstance(points, list):
+            raise doc.error(wp + ("points",), f"expected a list of points, got {points!r}")
+        if len(points) < 2:
+            raise doc.error(wp + ("points",), f"a polyline needs at least 2 points, got {len(points)}")
+        pts = [_point(doc, p, wp + ("points", j)) for j, p in enumerate(points)]
+        n = len(pts)
+        pairs = [(j, j + 1) for j in range(n - 1)]
+        if closed:
+            if n < 3:
+                raise doc.error(wp + ("points",), f"a closed polyline needs at least 3 points, got {n}")
+            pairs.append((n - 1, 0))
+        for a, b in pairs:
+            (x1, y1), (x2, y2) = pts[a], pts[b]
+            if math.hypot(x2 - x1, y2 - y1) <= 1e-9:
+                raise doc.error(wp + ("points", b), f"zero-length segment: point {b} repeats point {a} {list(pts[a])}")
+            segments.append((x1, y1, x2, y2))
+            paths.append(wp + ("points", b))
+    return segments, paths
+
+
+def _parse_starts(doc: _Doc, starts: Any, seg: np.ndarray, robot_radius: float) -> tuple[Pose, ...]:
+    if not isinstance(starts, list) or not starts:
+        raise doc.error(("starts",), "expected a non-empty list of [x, y, theta_deg]")
+    poses = []
+    for i, s in enumerate(starts):
+        sp = ("starts", i)
+        if not isinstance(s, list) or len(s) != 3:
+            raise doc.error(sp, f"expected [x, y, theta_deg], got {s!r}")
+        x, y, th = (_number(doc, v, sp + (j,)) for j, v in enumerate(s))
+        dist = float(point_segment_distance([[x, y]], seg)[0])
+        if dist < robot_radius + START_CLEARANCE:
+            raise doc.error(sp, f"start pose ({x}, {y}) is inside a wall: its centre is {dist:.3f} m from the "
+                                f"nearest wall, needs >= robot radius {robot_radius} + {START_CLEARANCE} m")
+        poses.append(Pose(x, y, math.remainder(math.radians(th), 2 * math.pi)))
+    return tuple(poses)
+
+
+def _parse_door(doc: _Doc, door: Any, seg: np.ndarray) -> Door:
+    dp = ("door",)
+    if not isinstance(door, dict):
+        raise doc.error(dp, f"expected a mapping {{center: [x, y], width: w, normal_deg: a}}, got {door!r}")
+    _check_keys(doc, door, dp, {"center", "width", "normal_deg"}, ("center", "width", "normal_deg"))
+    center = _point(doc, door["center"], dp + ("center",))
+    width = _number(doc, door["width"], dp + ("width",))
+    if width <= 0.0:
+        raise doc.error(dp + ("width",), f"door width must be > 0, got {width}")
+    normal = math.remainder(math.radians(_number(doc, door["normal_deg"], dp + ("normal_deg",))), 2 * math.pi)
+    d = Door(center=center, width=width, normal=normal)
+    ends = d.frame_points()
+    gap = point_segment_distance(ends, seg)
+    if np.any(gap > DOOR_TOLERANCE):
+        raise doc.error(dp, f"door is not on a wall gap: frame end(s) {np.round(ends[gap > DOOR_TOLERANCE], 3).tolist()} "
+                            f"are {np.round(gap.max(), 3)} m from the nearest wall (center {list(center)}, "
+                            f"width {width}, normal_deg {math.degrees(normal):.1f})")
+    a, b = ends[0], ends[1]
+    shrink = (b - a) / width * DOOR_TOLERANCE
+    if _crosses(a + shrink, b - shrink, seg):
+        raise doc.error(dp, f"door is not on a wall gap: a wall crosses the opening between "
+                            f"{np.round(ends, 3).tolist()}")
+    return d
+
+
+def _parse_region(doc: _Doc, region: Any, door: Door | None) -> np.ndarray:
+    rp = ("start_region",)
+    if not isinstance(region, list) or len(region) < 3:
+        raise doc.error(rp, f"expected a polygon of >= 3 points [[x, y], ...], got {region!r}")
+    poly = np.array([_point(doc, p, rp + (i,)) for i, p in enumerate(region)], dtype=np.float64)
+    x, y = poly[:, 0], poly[:, 1]
+    area = 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+    if abs(area) < 1e-6:
+        raise doc.error(rp, "start_region polygon has zero area")
+    if door is not None:
+        n = np.array([math.cos(door.normal), math.sin(door.normal)])
+        if float((poly.mean(axis=0) - np.asarray(door.center)) @ n) >= 0.0:
+            raise doc.error(rp, "start_region is not on the start side of the door (behind it along normal_deg)")
+    return poly

@@ -1,0 +1,134 @@
+"""Ring of 16 ultrasound transducers (Nomad200 / Polaroid 6500-like), simulated with ray cones.
+
+Why a cone of rays and an incidence limit: a real sonar reports the *nearest* echo anywhere in its
+~25° beam, and a wall hit too obliquely reflects the pulse away (specular reflection) so no echo
+returns. Those two effects - short readings at corners, max-range readings along grazing walls - are
+what the state encoder must cope with; a single centre ray would make the simulation too kind.
+
+Model per transducer ``i`` (pointing ``i * 360/n`` degrees CCW from the robot front, mounted on the
+body circle): ``rays_per_cone`` rays spread evenly over the full field of view start at the
+transducer; a ray *returns* if its nearest wall hit has incidence (angle to the wall normal) at most
+``critical_incidence_deg``; the reading is the shortest returning hit distance [m], measured from
+the transducer, else ``max_range``. Then Gaussian noise with
+``sigma = sqrt(noise_sigma_m² + (noise_sigma_rel · reading)²)`` is added to echoes, with probability
+``p_specular_miss`` a reading jumps to ``max_range``, and everything is clipped to
+``[min_range, max_range]``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .geometry import MISS, RayFan, SegmentSet
+from .maps import Pose
+
+__all__ = ["SonarConfig", "SonarRing"]
+
+
+@dataclass(frozen=True)
+class SonarConfig:
+    """Sonar ring parameters (SI units; angles in degrees as the names say)."""
+
+    n_transducers: int = 16
+    min_range: float = 0.15
+    max_range: float = 6.5
+    field_of_view_deg: float = 25.0
+    rays_per_cone: int = 5
+    mount_radius: float = 0.24
+    noise_sigma_m: float = 0.01
+    noise_sigma_rel: float = 0.01
+    p_specular_miss: float = 0.02
+    critical_incidence_deg: float = 65.0
+
+    def validate(self) -> "SonarConfig":
+        """Raise ``ValueError`` naming the first bad field; returns ``self`` for chaining."""
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"{f.name}: expected a finite number, got {v!r}")
+        for name in ("n_transducers", "rays_per_cone"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name}: expected a positive integer, got {v!r}")
+        if self.min_range < 0.0:
+            raise ValueError(f"min_range: must be >= 0, got {self.min_range}")
+        if self.max_range <= self.min_range:
+            raise ValueError(f"max_range: must be > min_range ({self.min_range}), got {self.max_range}")
+        if not 0.0 <= self.field_of_view_deg < 180.0:
+            raise ValueError(f"field_of_view_deg: must be in [0, 180), got {self.field_of_view_deg}")
+        if self.rays_per_cone > 1 and self.field_of_view_deg == 0.0:
+            raise ValueError("field_of_view_deg: must be > 0 when rays_per_cone > 1")
+        for name in ("mount_radius", "noise_sigma_m", "noise_sigma_rel"):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.p_specular_miss <= 1.0:
+            raise ValueError(f"p_specular_miss: must be in [0, 1], got {self.p_specular_miss}")
+        if not 0.0 < self.critical_incidence_deg <= 90.0:
+            raise ValueError(f"critical_incidence_deg: must be in (0, 90], got {self.critical_incidence_deg}")
+        return self
+
+
+class SonarRing:
+    """The transducer ring over one map's walls; :meth:`measure` gives the ``(n,)`` readings [m].
+
+    All ``n * rays_per_cone`` rays are precomputed in the robot frame and cast in one vectorised
+    call per measurement (float32 arithmetic: sub-millimetre, faster).
+    """
+
+    def __init__(self, segments: ArrayLike | SegmentSet, config: SonarConfig = SonarConfig()) -> None:
+        self.config = config.validate()
+        c = config
+        if isinstance(segments, SegmentSet) and segments.dtype == np.float32:
+            self.segments = segments
+        else:
+            seg = segments.segments if isinstance(segments, SegmentSet) else segments
+            self.segments = SegmentSet(seg, dtype=np.float32)
+        n, k = c.n_transducers, c.rays_per_cone
+        #: ``(n,)`` transducer headings in the robot frame [rad], CCW from the front
+        self.angles: np.ndarray = np.arange(n) * (2.0 * math.pi / n)
+        half = math.radians(c.field_of_view_deg) / 2.0
+        #: ``(k,)`` ray offsets inside a cone [rad]
+        self.ray_offsets: np.ndarray = np.linspace(-half, half, k) if k > 1 else np.zeros(1)
+        # ray j*n + i is ray j of transducer i: the per-transducer minimum is then over axis 0
+        ray_angles = (self.ray_offsets[:, None] + self.angles[None, :]).ravel()
+        mounts = c.mount_radius * np.stack([np.cos(self.angles), np.sin(self.angles)], axis=1)
+        origins = np.tile(mounts, (k, 1))
+        directions = np.stack([np.cos(ray_angles), np.sin(ray_angles)], axis=1)
+        self.fan = RayFan(origins, directions, dtype=np.float32)
+        self._n, self._k = n, k
+        self._cos_crit = math.cos(math.radians(c.critical_incidence_deg)) - 1e-6
+        self._max = float(c.max_range)
+        self._min = float(c.min_range)
+
+    @property
+    def n(self) -> int:
+        return self._n
+
+    def ray_distances(self, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
+        """``(n, k)`` hit distance and ``|cos|`` incidence of every ray (diagnostics, tests)."""
+        hits = self.segments.cast_fan(self.fan, pose.x, pose.y, pose.theta)
+        return hits.dist.reshape(self._k, self._n).T, hits.cos_incidence.reshape(self._k, self._n).T
+
+    def measure(self, pose: Pose, rng: np.random.Generator | None = None) -> np.ndarray:
+        """``(n,)`` float64 readings [m] at ``pose``; ``rng=None`` gives the noiseless readings."""
+        return self.measure_xyt(pose.x, pose.y, pose.theta, rng)
+
+    def measure_xyt(self, x: float, y: float, theta: float, rng: np.random.Generator | None = None) -> np.ndarray:
+        """:meth:`measure` without building a :class:`Pose` (the simulator's hot path)."""
+        c = self.config
+        d, cos = self.segments.cast_fan_raw(self.fan, x, y, theta)
+        # rays whose nearest hit is too oblique return no echo (a miss already has d >= MISS)
+        d = d + (cos < self._cos_crit) * np.float32(MISS)
+        r = d.reshape(self._k, self._n).min(axis=0).astype(np.float64)
+        echo = r <= self._max
+        if rng is not None:
+            sigma = np.sqrt(c.noise_sigma_m ** 2 + (c.noise_sigma_rel * np.minimum(r, self._max)) ** 2)
+            r += sigma * rng.standard_normal(self._n)
+            if c.p_specular_miss > 0.0:
+                echo &= rng.random(self._n) >= c.p_specular_miss
+        r[~echo] = self._max
+        np.maximum(r, self._min, out=r)
+        return np.minimum(r, self._max, out=r)
