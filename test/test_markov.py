@@ -39,7 +39,7 @@ def test_model_estimates_p_and_handles_dangling_and_unvisited():
     p = tm.transition_matrix()
     np.testing.assert_allclose(p.sum(1), 1.0)
     np.testing.assert_allclose(p[1], [0, 0, 2 / 3, 1 / 3, 0])
-    np.testing.assert_allclose(p[3], [1, 0, 0, 0, 0])      # restarts where trajectories start
+    np.testing.assert_allclose(p[3], [1, 0, 0, 0, 0])      # the trajectory ended in 3: restart where it began
     active = tm.active_states()
     assert not active[4]                                    # never visited
     assert active[:4].all()
@@ -47,3 +47,16 @@ def test_model_estimates_p_and_handles_dangling_and_unvisited():
 
 def test_empty_model_has_no_active_states():
     assert not TransitionModel(4).active_states().any()
+
+
+def test_trajectory_ends_keep_unleft_groups_from_absorbing_chi():
+    # two trajectories; the first loops 1 ⇄ 2 and ends there, the second visits 3 → 4 and ends.
+    tm = TransitionModel(6)
+    tm.add_sequence(np.array([0, 1, 2, 1, 2, 1, 2]))
+    tm.add_sequence(np.array([3, 4, 4, 4]))
+    chi = tm.steady_vector()
+    np.testing.assert_allclose(chi @ tm.transition_matrix(), chi, atol=1e-12)
+    assert (chi[:5] > 1e-3).all() and chi[5] == 0      # every visited state keeps a share; 5 never seen
+    # without the end links {1, 2} and {4} would be closed classes and 0, 3 would get nothing
+    tm.ends[:] = 0
+    assert tm.steady_vector()[0] == 0

@@ -147,6 +147,7 @@ class RLGAParams:
     population_min: int = param(3, "smallest population", 2, 100)
     population_max: int = param(20, "largest population", 2, 100)
     max_generations: int = param(10, "generations tried on one local problem before giving up", 1, 1000)
+    stall_generations: int = param(3, "give up earlier when the best fitness has not improved for this many generations", 1, 1000)
     learnt_margin: int = param(20, "K: of M proper greedy steps, the states of the first M-K are locked as learnt", 0, 10000)
     mutation_rule: str = param("paper", "P_mutation: 'paper' = N1/(N-N1) clamped to [0,1]; 'shifted' = (N1-1)/(N-1)",
                                choices=("paper", "shifted"))

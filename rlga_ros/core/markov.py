@@ -7,10 +7,12 @@ threshold, 1e-6 by default, i.e. numerically non-zero); every other state follow
 Frequent situations are therefore learnt first and rare ones join as the chain is re-estimated.
 
 Estimation choices (why):
-- P is the row-normalised count of observed consecutive-state transitions. Teleports are not
-  transitions, so a trajectory's last state before a teleport may have no outgoing count; such
-  *dangling* rows restart from the empirical distribution of trajectory starts (the robot is put back
-  where trajectories begin), or uniformly over visited states if none is known.
+- P is the row-normalised count of observed consecutive-state transitions, plus, for every trajectory
+  that ended (the robot was put somewhere else: a GA restart, a reset), one transition from its last
+  state to the empirical distribution of trajectory starts. Learning is a renewal process — trajectories
+  end and the robot starts again — and without these links any group of states the robot has not
+  yet been seen leaving would absorb all of χ (measured: 2 active states of 200 visited). States
+  never left and never ended in (the current trajectory's last state) restart the same way.
 - χ is the limit of the empirical visit frequencies pushed through the lazy chain (P + I)/2, which has
   the same stationary vectors as P but is aperiodic. For a reducible chain this picks the stationary
   vector the robot's own history converges to; transient states decay to exactly 0.
@@ -57,11 +59,16 @@ class TransitionModel:
         self.counts = np.zeros((n_states, n_states), dtype=np.float64)
         self.visits = np.zeros(n_states, dtype=np.float64)
         self.starts = np.zeros(n_states, dtype=np.float64)
+        self.ends = np.zeros(n_states, dtype=np.float64)
 
     def start(self, s: int) -> None:
         """A trajectory begins in ``s`` (after a reset or teleport)."""
         self.starts[s] += 1
         self.visits[s] += 1
+
+    def end(self, s: int) -> None:
+        """The trajectory that was in ``s`` ends here (the robot is teleported away)."""
+        self.ends[s] += 1
 
     def add(self, s: int, s_next: int) -> None:
         """The robot went from ``s`` to ``s_next`` in one control step."""
@@ -69,30 +76,52 @@ class TransitionModel:
         self.visits[s_next] += 1
 
     def add_sequence(self, states: np.ndarray) -> None:
-        """A continuous run of states (starts a trajectory at states[0])."""
+        """A complete trajectory: starts at states[0], ends at states[-1]."""
         states = np.asarray(states, dtype=np.int64)
         if len(states) == 0:
             return
         self.start(int(states[0]))
         np.add.at(self.counts, (states[:-1], states[1:]), 1.0)
         np.add.at(self.visits, states[1:], 1.0)
+        self.end(int(states[-1]))
 
     def transition_matrix(self) -> np.ndarray:
-        """Row-stochastic P; dangling rows restart from the trajectory-start distribution."""
-        p = self.counts.copy()
-        out = p.sum(axis=1)
+        """Row-stochastic P: observed transitions, trajectory ends linked to the start distribution."""
         restart = self.starts if self.starts.sum() > 0 else (self.visits > 0).astype(np.float64)
         if restart.sum() == 0:
             restart = np.ones(self.n)
         restart = restart / restart.sum()
+        p = self.counts + self.ends[:, None] * restart[None, :]
+        out = p.sum(axis=1)
         dangling = out == 0
         p[dangling] = restart
         p[~dangling] /= out[~dangling, None]
         return p
 
     def steady_vector(self) -> np.ndarray:
-        start = self.visits if self.visits.sum() > 0 else None
-        return steady_vector(self.transition_matrix(), start=start)
+        """χ of the estimated chain. With the end links every visited state communicates with the
+        starts, so χ restricted to the visited states is the unique solution of χ(P − I) = 0, Σχ = 1:
+        one linear solve (≈1 ms for 220 states) instead of repeated squaring (≈100 ms here)."""
+        seen = (self.visits > 0) | (self.starts > 0)
+        if not seen.any():
+            return np.zeros(self.n)
+        p = self.transition_matrix()
+        idx = np.flatnonzero(seen)
+        sub = p[np.ix_(idx, idx)]
+        if np.allclose(sub.sum(axis=1), 1.0, atol=1e-9):
+            a = sub.T - np.eye(len(idx))
+            a[-1, :] = 1.0
+            b = np.zeros(len(idx))
+            b[-1] = 1.0
+            try:
+                x = np.linalg.solve(a, b)
+                if np.all(np.isfinite(x)) and x.min() > -1e-9 and np.allclose(x @ sub, x, atol=1e-9):
+                    chi = np.zeros(self.n)
+                    chi[idx] = np.clip(x, 0.0, None)
+                    return chi / chi.sum()
+            except np.linalg.LinAlgError:
+                pass
+        return steady_vector(p, start=self.visits if self.visits.sum() > 0 else None)
 
     def active_states(self, threshold: float = 1e-6) -> np.ndarray:
         """Boolean mask of states with χ(s) > threshold (the states 'considered in learning')."""

@@ -114,7 +114,7 @@ class EncoderConfig:
     #: shortest reading the sonar reports [m]; readings are clipped up to it
     min_range: float = 0.15
     #: readings above this [m] all encode as the same "far"
-    clip_range: float = 2.5
+    clip_range: float = 1.2
     #: 'linear': x = r / clip_range;  'inverse': x = min_range / r rescaled to [0, 1] (1 = near)
     transform: str = 'linear'
     #: (rows, cols) of each first-layer map (one per group)

@@ -1,0 +1,208 @@
+"""``rlga``: headless learning, evaluation, encoder training and benchmarks on the pure core.
+
+    rlga demo                                   # the README's main job
+    rlga learn --algo rlga --params manual --seed 1 --out runs/rlga-1
+    rlga evaluate runs/rlga-1 --map test --plot runs/rlga-1/test.png
+    rlga train-som --out config/som/wall_following.npz
+    rlga bench
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+from .core.config import ConfigError
+
+
+def _parse_sets(items: list[str]) -> dict:
+    out = {}
+    for it in items or []:
+        key, sep, val = it.partition("=")
+        if not sep:
+            raise ConfigError(f"--set expects key=value, got {it!r}")
+        out[key.strip()] = yaml.safe_load(val)
+    return out
+
+
+def _learn(args, default_out: str | None = None) -> int:
+    from .core.config import load_learning_config
+    from .core.learning import build_run
+    from .progress import ProgressLine, describe
+
+    overrides = _parse_sets(args.set)
+    overrides.setdefault("task", args.task)
+    overrides.setdefault("algo", args.algo)
+    if args.budget_minutes is not None:
+        overrides["convergence.budget_minutes"] = args.budget_minutes
+    cfg = load_learning_config(args.params, overrides)
+    out = Path(args.out or default_out or f"runs/{cfg.task}-{cfg.algo}-seed{args.seed}")
+    run = build_run(cfg, args.seed)
+    bar = ProgressLine(cfg.convergence.budget_minutes, "robot-min", every_s=0.0 if args.verbose else 2.0)
+    print(f"learning {cfg.task} with {cfg.algo} (seed {args.seed}) in map {run.world.name!r}; "
+          f"convergence: {cfg.convergence.steps} proper steps in {run.test_world.name!r}", flush=True)
+
+    def progress(session):
+        bar.update(session.minutes, describe(session))
+
+    try:
+        res = run.run(progress)
+    except KeyboardInterrupt:
+        bar.close("interrupted: saving what was learnt so far")
+        run.save(out)
+        print(f"saved {out}")
+        return 130
+    bar.update(res.learning_minutes, describe(run.session), force=True)
+    verdict = "converged" if res.converged else "did NOT converge"
+    bar.close(f"{verdict} after {res.learning_minutes:.1f} robot-minutes ({res.learning_steps} steps) "
+              f"in {res.wall_seconds:.1f} s wall")
+    run.save(out)
+    (out / "metrics.json").write_text(json.dumps(res.to_dict(), indent=2) + "\n")
+    _write_negatives_csv(run.session, out / "negatives.csv")
+    if not args.no_plot:
+        _plot_eval(out, run, title=f"{cfg.algo} seed {args.seed}: greedy policy in {run.test_world.name}")
+    print(f"artefacts in {out}/ (policy.npz, meta.json, som.npz, metrics.json, negatives.csv"
+          f"{'' if args.no_plot else ', trajectory_test.png'})")
+    return 0 if res.converged else 2
+
+
+def _write_negatives_csv(session, path: Path) -> None:
+    counts = session.negatives_per_window(4.7)
+    lines = ["window_end_min,negatives"] + [f"{(i + 1) * 4.7:.1f},{c}" for i, c in enumerate(counts)]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _plot_eval(out: Path, run, title: str) -> None:
+    from .plotting import plot_trajectory
+    res = run.check(run.learner.greedy(), record=True)
+    plot_trajectory(run.test_world, res.poses, out / "trajectory_test.png", res.ranges,
+                    title=f"{title} ({res.proper_steps} proper steps)",
+                    failed_at=res.proper_steps if res.failed else None)
+
+
+def cmd_evaluate(args) -> int:
+    import numpy as np
+
+    from .core import artifacts
+    from .core.actions import ActionSet
+    from .core.config import learning_config_from_mapping
+    from .core.env import ControlEnv
+    from .core.evaluation import run_policy
+    from .core.maps import load_map
+    from .core.simulator import Simulator
+    from .core.som import StateEncoder
+    from .core.tasks import make_task
+
+    art = artifacts.load(args.artifact)
+    cfg = learning_config_from_mapping(art.meta["config"], f"{args.artifact}/meta.json: ")
+    world = load_map(args.map or cfg.convergence.test_map)
+    enc = StateEncoder.load(art.som_path)
+    acts = ActionSet(tuple(art.meta["actions"]["angular_speeds"]), art.meta["actions"]["linear_speed"])
+    task = make_task(cfg.task, world, cfg)
+    sim = Simulator(world, seed=args.seed)
+    start = world.starts[args.start] if args.start is not None else world.starts[0]
+    res = run_policy(art.policy, ControlEnv(sim, enc, task, acts), task, args.steps, start,
+                     np.random.default_rng(args.seed), record=bool(args.plot), stop_on_failure=not args.full)
+    verdict = "PROPER" if not res.failed else f"FAILED ({res.failure_reason})"
+    print(f"{world.name}: {res.proper_steps}/{args.steps} proper steps, {res.negatives} negative "
+          f"reinforcements, {res.episodes} episodes: {verdict}")
+    if args.plot:
+        from .plotting import plot_trajectory
+        plot_trajectory(world, res.poses, args.plot, res.ranges, title=f"{args.artifact} in {world.name}",
+                        failed_at=res.proper_steps if res.failed else None)
+        print(f"plot: {args.plot}")
+    return 0 if not res.failed else 1
+
+
+def cmd_train_som(args) -> int:
+    from .core.maps import load_map
+    from .core.som import EncoderConfig, train_encoder
+    from .core.sonar_dataset import wander_readings
+    t0 = time.perf_counter()
+    world = load_map(args.map)
+    data = wander_readings(world, args.steps, args.seed)
+    enc = train_encoder(data, EncoderConfig(n_states=args.states, seed=args.seed))
+    enc.save(args.out)
+    md = enc.metadata
+    print(f"trained {enc.n_states}-state encoder on {len(data)} readings from {world.name!r} "
+          f"({md.get('states_used')} states used) in {time.perf_counter() - t0:.1f} s -> {args.out}")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from .bench import main as bench_main
+    return bench_main(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="rlga", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="cmd", required=True)
+
+    def learn_args(sp, default_algo="rlga"):
+        sp.add_argument("--task", default="wall_following", choices=["wall_following", "door_traversal"])
+        sp.add_argument("--algo", default=default_algo, choices=["rlga", "ttd"])
+        sp.add_argument("--params", action="append", default=None,
+                        help="parameter file or name in config/params (repeatable; default: manual)")
+        sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override one parameter, e.g. --set ttd.beta=0.3")
+        sp.add_argument("--seed", type=int, default=1)
+        sp.add_argument("--budget-minutes", type=float, default=None, help="robot-time budget")
+        sp.add_argument("--out", default=None)
+        sp.add_argument("--no-plot", action="store_true")
+        sp.add_argument("--verbose", action="store_true")
+
+    sp = sub.add_parser("learn", help="learn a behaviour headless (lock-step core, no ROS)")
+    learn_args(sp)
+    sp = sub.add_parser("demo", help="the main job: learn wall following, save the policy and a plot")
+    learn_args(sp)
+    sp.add_argument("--headless", action="store_true", help="skip the node graph, run the core in-process")
+
+    sp = sub.add_parser("evaluate", help="run a saved greedy policy in a map")
+    sp.add_argument("artifact")
+    sp.add_argument("--map", default=None)
+    sp.add_argument("--steps", type=int, default=2000)
+    sp.add_argument("--start", type=int, default=None)
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--plot", default=None)
+    sp.add_argument("--full", action="store_true", help="keep going after control fails")
+
+    sp = sub.add_parser("train-som", help="train the two-layer Kohonen state encoder")
+    sp.add_argument("--map", default="training")
+    sp.add_argument("--steps", type=int, default=30000)
+    sp.add_argument("--states", type=int, default=220)
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--out", default="config/som/wall_following.npz")
+
+    sp = sub.add_parser("bench", help="control steps per second, stage by stage")
+    sp.add_argument("--steps", type=int, default=20000)
+    sp.add_argument("--json", default=None)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if getattr(args, "params", "x") is None:
+        args.params = ["manual"]
+    try:
+        if args.cmd == "learn":
+            return _learn(args)
+        if args.cmd == "demo":
+            return _learn(args, default_out="runs/demo")
+        if args.cmd == "evaluate":
+            return cmd_evaluate(args)
+        if args.cmd == "train-som":
+            return cmd_train_som(args)
+        if args.cmd == "bench":
+            return cmd_bench(args)
+    except (ConfigError, ValueError, FileNotFoundError) as e:
+        print(f"rlga {args.cmd}: error: {e}", file=sys.stderr)
+        return 2
+    return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,101 @@
+"""Running a fixed (greedy) policy in a map and judging whether it controls the robot properly.
+
+The convergence rule of the paper: the greedy policy controls the robot properly for 10 minutes of
+robot time (2000 steps of 0.3 s) in the test map, a map it never learnt in. "Properly" is the task's
+own rule (:class:`~rlga_ros.core.tasks.ProperControl`): no run of ``failure_negatives`` consecutive
+negative reinforcements; in an episodic task (door traversal) every attempt must also succeed within
+``episode_steps``, after which the robot starts again at a sampled start pose.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .actions import ActionSet
+from .env import ControlEnv
+from .maps import Pose, WorldMap
+from .protocol import Act, Teleport
+from .simulator import Simulator
+from .tasks import ProperControl, Task
+
+
+@dataclass
+class EvalResult:
+    steps: int                       # steps run
+    proper_steps: int                # steps before control failed (== steps when it never failed)
+    failed: bool
+    negatives: int
+    episodes: int                    # successful episodes (episodic tasks)
+    poses: np.ndarray | None = None  # (steps+1, 3) x, y, theta when recorded
+    ranges: np.ndarray | None = None # (steps+1, 16) when recorded
+    states: np.ndarray | None = None
+    failure_reason: str = ""
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def converged(self) -> bool:
+        return not self.failed
+
+
+def run_policy(policy: np.ndarray, env: ControlEnv, task: Task, steps: int, start: Pose,
+               rng: np.random.Generator, record: bool = False, stop_on_failure: bool = True) -> EvalResult:
+    """Drive ``env`` with ``policy`` (state → action) from ``start`` for up to ``steps`` control steps."""
+    obs = env.apply(Teleport(start))
+    pc = ProperControl(task.failure_negatives)
+    limit = task.episode_steps
+    poses, ranges, states = [], [], []
+
+    def rec(o):
+        if record:
+            p = o.frame.pose
+            poses.append((p.x, p.y, p.theta))
+            ranges.append(o.frame.ranges.copy())
+            states.append(o.state)
+
+    rec(obs)
+    negatives = episodes = ep_steps = 0
+    proper, failed, reason = steps, False, ""
+    for k in range(steps):
+        obs = env.apply(Act(int(policy[obs.state])))
+        rec(obs)
+        ep_steps += 1
+        negatives += obs.reward < 0
+        if pc.update(obs.reward) and not failed:
+            failed, proper, reason = True, k + 1 - pc.limit, "local problem"
+        elif obs.done:
+            episodes += 1
+            obs = env.apply(Teleport(task.sample_start(rng)))
+            pc.reset()
+            ep_steps = 0
+        elif limit is not None and ep_steps >= limit and not failed:
+            failed, proper, reason = True, k + 1, "episode timeout"
+        if failed and stop_on_failure:
+            steps = k + 1
+            break
+    res = EvalResult(steps=steps, proper_steps=proper, failed=failed, negatives=int(negatives),
+                     episodes=episodes, failure_reason=reason)
+    if record:
+        res.poses, res.ranges, res.states = np.array(poses), np.array(ranges), np.array(states, dtype=np.int64)
+    return res
+
+
+class ConvergenceCheck:
+    """Judges the greedy policy in a private simulator of the test map (not robot learning time)."""
+
+    def __init__(self, world: WorldMap, encoder, task: Task, actions: ActionSet, steps: int, start_index: int,
+                 seed: int, sim_kwargs: dict | None = None):
+        if not 0 <= start_index < len(world.starts):
+            raise ValueError(f"convergence.test_start {start_index} outside the {len(world.starts)} starts of "
+                             f"map {world.name!r}")
+        self.world, self.encoder, self.task, self.actions = world, encoder, task, actions
+        self.steps, self.start, self.seed = steps, world.starts[start_index], seed
+        self.sim_kwargs = sim_kwargs or {}
+        self.calls = 0
+
+    def __call__(self, policy: np.ndarray, record: bool = False) -> EvalResult:
+        seed = self.seed * 1_000_003 + self.calls
+        self.calls += 1
+        sim = Simulator(self.world, seed=seed, **self.sim_kwargs)
+        env = ControlEnv(sim, self.encoder, self.task, self.actions)
+        return run_policy(policy, env, self.task, self.steps, self.start, np.random.default_rng(seed), record)

@@ -1,0 +1,95 @@
+"""What every learner shares: the Q-table, the transition model, step bookkeeping, artefact state."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .config import TTDParams
+from .markov import TransitionModel
+from .protocol import Act, LearnerLoop, Observation
+from .tasks import Task
+from .ttd import TTD, greedy_policy, init_q
+
+
+@dataclass
+class LearnerStats:
+    """Counters a user watches while learning (published as progress)."""
+
+    phase: str = "start"
+    robot_steps: int = 0
+    negatives: int = 0
+    teleports: int = 0
+    episodes_done: int = 0
+    local_problems: int = 0
+    unsolved: int = 0
+    generations: int = 0
+    population: int = 0
+    locked_states: int = 0
+    active_states: int = 0
+    replays: int = 0
+    extra: dict = field(default_factory=dict)
+
+
+class Learner:
+    """Base class: a Q-table learnt by TTD(λ,m) from every interaction, driven through a generator."""
+
+    algo = "base"
+
+    def __init__(self, n_states: int, n_actions: int, task: Task, ttd: TTDParams, rng: np.random.Generator):
+        self.n_states, self.n_actions = n_states, n_actions
+        self.task = task
+        self.ttd_params = ttd
+        self.rng = rng
+        self.q = init_q(n_states, n_actions, rng, ttd.q_init_low)
+        self.transitions = TransitionModel(n_states)
+        self.stats = LearnerStats()
+        self._last_state: int | None = None     # where the current trajectory is (for the Markov model)
+
+    def greedy(self) -> np.ndarray:
+        return greedy_policy(self.q)
+
+    def greedy_action(self, s: int) -> int:
+        return int(np.argmax(self.q[s]))
+
+    def new_ttd(self) -> TTD:
+        return TTD(self.q, self.ttd_params)
+
+    def act(self, ttd: TTD, obs: Observation, action: int) -> LearnerLoop:
+        """Execute ``action`` from ``obs``, learn from the transition, return the next observation."""
+        nxt = yield Act(action)
+        ttd.observe(obs.state, action, nxt.reward, nxt.state)
+        self.transitions.add(obs.state, nxt.state)
+        self._last_state = nxt.state
+        self.stats.robot_steps += 1
+        if nxt.reward < 0:
+            self.stats.negatives += 1
+        return nxt
+
+    def teleport(self, pose) -> LearnerLoop:
+        from .protocol import Teleport
+        if self._last_state is not None:
+            self.transitions.end(self._last_state)
+        obs = yield Teleport(pose)
+        self.transitions.start(obs.state)
+        self._last_state = obs.state
+        self.stats.teleports += 1
+        return obs
+
+    def run(self) -> LearnerLoop:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """Arrays saved as artefacts (Q-table, greedy policy, transition counts)."""
+        return {"q": self.q.copy(), "policy": self.greedy(), "transition_counts": self.transitions.counts.copy(),
+                "visits": self.transitions.visits.copy(), "trajectory_starts": self.transitions.starts.copy(),
+                "trajectory_ends": self.transitions.ends.copy()}
+
+    def load_state(self, arrays: dict[str, np.ndarray]) -> None:
+        """Resume from saved arrays (shapes are checked by the artefact loader)."""
+        self.q[...] = arrays["q"]
+        if "transition_counts" in arrays:
+            self.transitions.counts[...] = arrays["transition_counts"]
+            self.transitions.visits[...] = arrays["visits"]
+            self.transitions.starts[...] = arrays["trajectory_starts"]
+            self.transitions.ends[...] = arrays["trajectory_ends"]

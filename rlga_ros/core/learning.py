@@ -1,0 +1,115 @@
+"""Assembling a learning run from a LearningConfig: maps, simulator, encoder, task, learner, checks.
+
+Headless runs, the learner node and the experiments all build their runs here, so a parameter means
+the same thing everywhere. Random streams are split from one seed (numpy SeedSequence): learner,
+training simulator and convergence checks each get their own, so e.g. changing the check interval
+does not change what the learner does.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from . import artifacts
+from .actions import ActionSet
+from .baseline import TTDLearner
+from .config import LearningConfig, to_mapping
+from .env import ControlEnv
+from .evaluation import ConvergenceCheck
+from .learner import Learner
+from .maps import WorldMap, load_map
+from .paths import config_dir
+from .rlga import RLGALearner
+from .session import LearningSession, SessionResult
+from .simulator import Simulator
+from .som import StateEncoder
+from .tasks import Task, make_task
+
+
+def resolve_som(name_or_path: str) -> Path:
+    """A bare name ('wall_following') means ``config/som/<name>.npz``; anything else is a path."""
+    p = Path(name_or_path)
+    if p.suffix == ".npz" or len(p.parts) > 1:
+        return p
+    return config_dir() / "som" / f"{name_or_path}.npz"
+
+
+def seeds(seed: int) -> tuple[int, int, int]:
+    """(learner, training simulator, convergence checks) seeds derived from one run seed."""
+    ss = np.random.SeedSequence(seed).spawn(3)
+    return tuple(int(s.generate_state(1)[0]) for s in ss)
+
+
+def make_learner(cfg: LearningConfig, n_states: int, n_actions: int, task: Task, rng: np.random.Generator) -> Learner:
+    if cfg.algo == "rlga":
+        return RLGALearner(n_states, n_actions, task, cfg.ttd, cfg.rlga, rng)
+    if cfg.algo == "ttd":
+        return TTDLearner(n_states, n_actions, task, cfg.ttd, cfg.baseline, rng)
+    raise ValueError(f"unknown algo {cfg.algo!r}")
+
+
+@dataclass
+class LearningRun:
+    cfg: LearningConfig
+    seed: int
+    world: WorldMap
+    test_world: WorldMap
+    encoder: StateEncoder
+    som_path: Path
+    actions: ActionSet
+    task: Task
+    learner: Learner
+    check: ConvergenceCheck
+    session: LearningSession
+
+    def make_env(self) -> ControlEnv:
+        """The headless training environment (the node graph replaces this with ROS topics)."""
+        sim = Simulator(self.world, seed=seeds(self.seed)[1])
+        return ControlEnv(sim, self.encoder, self.task, self.actions)
+
+    def run(self, progress: Callable[[LearningSession], None] | None = None) -> SessionResult:
+        return self.session.run(self.make_env(), progress)
+
+    def meta(self) -> dict:
+        res = self.session.result()
+        return {"algo": self.cfg.algo, "task": self.cfg.task, "seed": self.seed,
+                "n_states": self.encoder.n_states, "n_actions": self.actions.n,
+                "actions": {"angular_speeds": list(self.actions.angular_speeds),
+                            "linear_speed": self.actions.linear_speed},
+                "config": to_mapping(self.cfg), "som": str(self.som_path),
+                "train_map": self.world.name, "test_map": self.test_world.name,
+                "result": res.to_dict()}
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        d = self.learner.state_dict()
+        d["steady_vector"] = self.learner.transitions.steady_vector() if self.learner.transitions.visits.sum() else \
+            np.zeros(self.encoder.n_states)
+        d["negative_flags"] = np.frombuffer(bytes(self.session.negative_flags), dtype=np.uint8).copy()
+        return d
+
+    def save(self, out_dir: str | Path) -> Path:
+        return artifacts.save(out_dir, self.arrays(), self.meta(), som_file=self.som_path)
+
+
+def build_run(cfg: LearningConfig, seed: int, on_check=None) -> LearningRun:
+    som_path = resolve_som(cfg.som)
+    encoder = StateEncoder.load(som_path)
+    world = load_map(cfg.train_map)
+    test_world = load_map(cfg.convergence.test_map)
+    actions = ActionSet()
+    task = make_task(cfg.task, world, cfg)
+    test_task = make_task(cfg.task, test_world, cfg)
+    s_learn, _s_sim, s_check = seeds(seed)
+    learner = make_learner(cfg, encoder.n_states, actions.n, task, np.random.default_rng(s_learn))
+    check = ConvergenceCheck(test_world, encoder, test_task, actions, cfg.convergence.steps,
+                             cfg.convergence.test_start, s_check)
+    session = LearningSession(learner, check, cfg.convergence, on_check=on_check)
+    return LearningRun(cfg, seed, world, test_world, encoder, som_path, actions, task, learner, check, session)
+
+
+def with_overrides(cfg: LearningConfig, **kw) -> LearningConfig:
+    return dataclasses.replace(cfg, **kw)

@@ -1,0 +1,190 @@
+"""The RL-GA: reinforcement learning, a genetic algorithm and a dynamic number of states (paper II).
+
+Three cyclic stages, written as one sequential generator (see :mod:`.protocol`):
+
+(a) *Looking for a new starting position.* The greedy policy drives the robot (its steps still update Q
+    by TTD). A *local problem* is ``failure_negatives`` consecutive negative reinforcements. If the robot
+    had moved properly for M steps before it, the states of the first M−K steps are labelled learnt
+    (locked) and the states of the last K steps are unlocked (they are implicated). The pose
+    ``backtrack_steps`` before the failure becomes the start of stage (b).
+(b) *Exploration.* Every chromosome π is evaluated from that start; its fitness is the number of steps
+    it controls the robot properly, up to a horizon of (steps from the start to the failure) +
+    ``solve_margin``; reaching the horizon (or succeeding in an episodic task) solves the problem and
+    ends the generation early, saving robot time. The best chromosome's (s, a, r) sequence is replayed
+    off-line ``replays`` times through TTD(λ,m). All evaluation steps also update Q on-line.
+(c) *New population* by :func:`.genetic.next_generation`: the greedy policy always included, Q-biased
+    mutation and uniform crossover on *mutable* genes only = not locked and active in the steady vector
+    χ of the estimated Markov chain (:mod:`.markov`). The size follows how close the best fitness came
+    to the horizon, between ``population_min`` and ``population_max`` (3…20 in the paper).
+
+Then stage (a) resumes. If the problem was solved, the greedy policy takes over where the solving
+chromosome left the robot (Fig. 3c: the robot carries on past the problem). If it was not solved within
+``max_generations``, or the best fitness stopped improving for ``stall_generations``, the robot is put at
+a random start pose: a problem the GA cannot solve from there (measured: a sonar-invisible thin wall
+end) must not trap learning in an endless loop of identical explorations; TTD keeps the negative
+experience and later, better Q-values may solve it on another pass.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .config import RLGAParams, TTDParams
+from .genetic import initial_population, next_generation, population_size
+from .learner import Learner
+from .maps import Pose
+from .protocol import LearnerLoop, Observation
+from .tasks import ProperControl, Task
+from .ttd import replay
+
+
+class RLGALearner(Learner):
+    algo = "rlga"
+
+    def __init__(self, n_states: int, n_actions: int, task: Task, ttd: TTDParams, params: RLGAParams,
+                 rng: np.random.Generator):
+        super().__init__(n_states, n_actions, task, ttd, rng)
+        if params.population_min > params.population_max:
+            raise ValueError(f"rlga.population_min ({params.population_min}) > population_max ({params.population_max})")
+        self.params = params
+        self.locked = np.zeros(n_states, dtype=bool)
+        self.population: np.ndarray | None = None
+
+    # -- helpers -----------------------------------------------------------------------------------
+    def mutable_mask(self) -> np.ndarray:
+        mask = ~self.locked
+        if self.params.markov_filter:
+            active = self.transitions.active_states(self.params.markov_threshold)
+            self.stats.active_states = int(active.sum())
+            mask &= active
+        return mask
+
+    def _restart(self) -> LearnerLoop:
+        obs = yield from self.teleport(self.task.sample_start(self.rng))
+        return obs
+
+    # -- stage (a) ---------------------------------------------------------------------------------
+    def greedy_until_problem(self, obs: Observation) -> LearnerLoop:
+        """Run the greedy policy until a local problem; return (start pose for stage b, steps to failure)."""
+        p, limit = self.params, self.task.episode_steps
+        self.stats.phase = "greedy"
+        ttd, pc = self.new_ttd(), ProperControl(self.task.failure_negatives)
+        poses, states, steps = [obs.frame.pose], [obs.state], 0
+        while True:
+            nxt = yield from self.act(ttd, obs, self.greedy_action(obs.state))
+            steps += 1
+            failed = pc.update(nxt.reward)
+            poses.append(nxt.frame.pose)
+            states.append(nxt.state)
+            obs = nxt
+            if failed:
+                ttd.end(nxt.state)
+                break
+            if nxt.done or (limit is not None and steps >= limit):
+                ttd.end(nxt.state, terminal=nxt.done)
+                self.stats.episodes_done += int(nxt.done)
+                obs = yield from self._restart()
+                ttd, poses, states, steps = self.new_ttd(), [obs.frame.pose], [obs.state], 0
+                pc.reset()
+        # observation k carries the reinforcement of action k-1; the failing run is the last L of them
+        first_bad = len(poses) - self.task.failure_negatives       # index of the first negative observation
+        proper = first_bad - 1                                       # M: steps moved properly before it
+        k = p.learnt_margin
+        if proper > k:
+            early = np.asarray(states[: proper - k], dtype=np.int64)
+            self.locked[early] = True
+        self.locked[np.asarray(states[max(0, proper - k):], dtype=np.int64)] = False
+        self.stats.locked_states = int(self.locked.sum())
+        start = max(0, first_bad - p.backtrack_steps)
+        return poses[start], first_bad - start
+
+    # -- stage (b) ---------------------------------------------------------------------------------
+    def evaluate(self, chrom: np.ndarray, mutable: np.ndarray, start: Pose, horizon: int) -> LearnerLoop:
+        """Fitness of one chromosome from ``start`` and the (s, a, r) sequence it produced."""
+        obs = yield from self.teleport(start)
+        ttd, pc = self.new_ttd(), ProperControl(self.task.failure_negatives)
+        s_seq, a_seq, r_seq = [obs.state], [], []
+        fitness, terminal = horizon, False
+        end = obs
+        for k in range(horizon):
+            s = obs.state
+            a = int(chrom[s]) if mutable[s] else self.greedy_action(s)
+            nxt = yield from self.act(ttd, obs, a)
+            a_seq.append(a)
+            r_seq.append(nxt.reward)
+            s_seq.append(nxt.state)
+            obs = nxt
+            end = nxt
+            if nxt.done:
+                terminal = True
+                self.stats.episodes_done += 1
+                break
+            if pc.update(nxt.reward):
+                fitness = k + 1 - pc.limit
+                break
+        ttd.end(obs.state, terminal=terminal)
+        return fitness, (np.array(s_seq[:-1]), np.array(a_seq), np.array(r_seq), s_seq[-1], terminal), end
+
+    def explore(self, start: Pose, to_failure: int) -> LearnerLoop:
+        """Stages (b) and (c) on one local problem; returns the robot's last observation if solved, else None."""
+        p = self.params
+        self.stats.phase = "explore"
+        self.stats.local_problems += 1
+        horizon = to_failure + p.solve_margin
+        mutable = self.mutable_mask()
+        if self.population is None:
+            self.population = initial_population(self.q, mutable, p.population_initial, self.rng, p.mutation_rule)
+        else:
+            self.population[0] = self.greedy()
+        record, stalled = -np.inf, 0
+        for _ in range(p.max_generations):
+            fitness = np.full(len(self.population), -np.inf)
+            best_seq = None
+            for i, chrom in enumerate(self.population):
+                fit, seq, end = yield from self.evaluate(chrom, mutable, start, horizon)
+                fitness[i] = fit
+                if best_seq is None or fit > fitness[:i].max(initial=-np.inf):
+                    best_seq = seq
+                if fit >= horizon:
+                    break
+            n_eval = int(np.isfinite(fitness).sum())
+            best = float(fitness[:n_eval].max())
+            s, a, r, s_last, terminal = best_seq
+            replay(self.q, self.ttd_params, s, a, r, s_last, terminal, times=p.replays)
+            self.stats.replays += p.replays
+            self.stats.generations += 1
+            size = population_size(max(best, 0.0) / horizon, p.population_min, p.population_max)
+            mutable = self.mutable_mask()
+            self.population = next_generation(self.population[:n_eval], fitness[:n_eval], self.q, mutable, size,
+                                              self.rng, p.mutation_rule, p.tournament_size, p.crossover_rate)
+            self.stats.population = len(self.population)
+            if best >= horizon:
+                return end
+            stalled = stalled + 1 if best <= record else 0
+            record = max(record, best)
+            if stalled >= p.stall_generations:
+                break
+        self.stats.unsolved += 1
+        return None
+
+    # -- the cycle ---------------------------------------------------------------------------------
+    def run(self) -> LearnerLoop:
+        obs = yield from self._restart()
+        while True:
+            start, to_failure = yield from self.greedy_until_problem(obs)
+            obs = yield from self.explore(start, to_failure)
+            if obs is None:
+                obs = yield from self._restart()
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        d = super().state_dict()
+        d["locked"] = self.locked.copy()
+        if self.population is not None:
+            d["population"] = self.population.copy()
+        return d
+
+    def load_state(self, arrays: dict[str, np.ndarray]) -> None:
+        super().load_state(arrays)
+        if "locked" in arrays:
+            self.locked[...] = arrays["locked"]
+        if "population" in arrays:
+            self.population = np.array(arrays["population"], dtype=np.int64)

@@ -1,0 +1,109 @@
+"""A learning run: the learner's command loop plus robot-time accounting, convergence and metrics.
+
+Robot time is what the paper's Table I measures: every executed control step in the training map
+(greedy runs and GA evaluations alike) costs one control period (0.3 s); teleports, off-line replays and
+the convergence checks in the test map cost nothing. Every ``check_every_steps`` steps the greedy policy
+is judged in the test map; the first success ends learning with that learning time. The same class
+drives the headless run (:meth:`run`) and the learner node (:meth:`observe`), so both stop at the same step.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .config import ConvergenceParams
+from .evaluation import EvalResult
+from .learner import Learner
+from .protocol import Act, Command, Observation
+
+
+@dataclass
+class CheckRecord:
+    robot_steps: int
+    minutes: float
+    proper_steps: int
+    converged: bool
+
+
+@dataclass
+class SessionResult:
+    algo: str
+    converged: bool
+    learning_steps: int
+    learning_minutes: float
+    checks: list[CheckRecord] = field(default_factory=list)
+    wall_seconds: float = 0.0
+    stats: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class LearningSession:
+    def __init__(self, learner: Learner, check: Callable[[np.ndarray], EvalResult], params: ConvergenceParams,
+                 control_period: float = 0.3, on_check: Callable[[CheckRecord], None] | None = None):
+        self.learner, self.check, self.p = learner, check, params
+        self.period = control_period
+        self.on_check = on_check
+        self.robot_steps = 0
+        self.negative_flags = bytearray()          # one per robot step: 1 if the reinforcement was negative
+        self.checks: list[CheckRecord] = []
+        self.finished = False
+        self.converged = False
+        self._budget_steps = int(round(params.budget_minutes * 60.0 / control_period))
+        self._loop = learner.run()
+        self.pending: Command = next(self._loop)
+        self._t0 = time.perf_counter()
+
+    @property
+    def minutes(self) -> float:
+        return self.robot_steps * self.period / 60.0
+
+    def observe(self, obs: Observation) -> Command | None:
+        """The result of ``self.pending``; returns the next command, or None when learning has ended."""
+        if self.finished:
+            raise RuntimeError("learning session already finished")
+        was_act = isinstance(self.pending, Act)
+        self.pending = self._loop.send(obs)
+        if was_act:
+            self.robot_steps += 1
+            self.negative_flags.append(1 if obs.reward < 0 else 0)
+            if self.robot_steps % self.p.check_every_steps == 0:
+                res = self.check(self.learner.greedy())
+                rec = CheckRecord(self.robot_steps, self.minutes, res.proper_steps, res.converged)
+                self.checks.append(rec)
+                if self.on_check:
+                    self.on_check(rec)
+                if res.converged:
+                    self.finished = self.converged = True
+                    return None
+            if self.robot_steps >= self._budget_steps:
+                self.finished = True
+                return None
+        return self.pending
+
+    def run(self, env, progress: Callable[["LearningSession"], None] | None = None,
+            progress_every: int = 200) -> SessionResult:
+        """Drive the session headless with ``env.apply`` until convergence or the budget."""
+        cmd = self.pending
+        while cmd is not None:
+            cmd = self.observe(env.apply(cmd))
+            if progress and self.robot_steps % progress_every == 0 and isinstance(cmd, Act):
+                progress(self)
+        return self.result()
+
+    def result(self) -> SessionResult:
+        st = asdict(self.learner.stats)
+        return SessionResult(algo=self.learner.algo, converged=self.converged, learning_steps=self.robot_steps,
+                             learning_minutes=self.minutes, checks=list(self.checks),
+                             wall_seconds=time.perf_counter() - self._t0, stats=st)
+
+    def negatives_per_window(self, window_minutes: float = 4.7) -> np.ndarray:
+        """Negative reinforcements per window of robot time (paper Fig. 7 uses 4.7 min)."""
+        w = max(1, int(round(window_minutes * 60.0 / self.period)))
+        flags = np.frombuffer(bytes(self.negative_flags), dtype=np.uint8)
+        n = (len(flags) + w - 1) // w
+        return np.array([int(flags[i * w:(i + 1) * w].sum()) for i in range(n)], dtype=np.int64)
