@@ -1,0 +1,78 @@
+"""A seeded learning run in the real simulator whose greedy policy then follows the wall in the test map."""
+import json
+
+import numpy as np
+import pytest
+
+from rlga_ros.cli import main as rlga
+from rlga_ros.core import artifacts
+from rlga_ros.core.config import load_learning_config
+from rlga_ros.core.learning import build_run
+
+SEED = 3     # converges in 20 robot-minutes with the shipped encoder (see README, "Learning")
+
+
+@pytest.fixture(scope="module")
+def learnt(tmp_path_factory):
+    cfg = load_learning_config(["manual"], {"algo": "rlga", "convergence.budget_minutes": 60})
+    run = build_run(cfg, SEED)
+    res = run.run()
+    out = tmp_path_factory.mktemp("rlga") / "run"
+    run.save(out)
+    return run, res, out
+
+
+def test_rlga_converges_and_follows_the_wall_in_the_test_map(learnt):
+    run, res, _ = learnt
+    assert res.converged and res.learning_minutes <= 60
+    assert res.checks[-1].converged and res.checks[-1].proper_steps == 2000
+    # replay the successful check (same sensor-noise seed): 2000 proper steps again, and the robot
+    # really travels along the walls of the test map rather than circling in one place
+    run.check.calls -= 1
+    ev = run.check(run.learner.greedy(), record=True)
+    assert ev.proper_steps == 2000 and not ev.failed
+    xy = ev.poses[:, :2]
+    assert np.ptp(xy[:, 0]) > 3.0 and np.ptp(xy[:, 1]) > 3.0
+    right = ev.ranges[:, [11, 12, 13]].min(axis=1)          # the right-side sonars keep the wall in the band
+    assert np.mean((right > 0.25) & (right < 0.75)) > 0.9
+
+
+def test_learning_time_counts_only_training_steps(learnt):
+    run, res, _ = learnt
+    st = run.learner.stats
+    assert res.learning_steps == st.robot_steps
+    assert res.learning_minutes == pytest.approx(st.robot_steps * 0.3 / 60)
+    assert st.local_problems > 0 and st.generations > 0 and 3 <= st.population <= 20
+
+
+def test_artefact_round_trip_and_rlga_evaluate(learnt, capsys):
+    run, _, out = learnt
+    art = artifacts.load(out)
+    np.testing.assert_array_equal(art.q, run.learner.q)
+    np.testing.assert_array_equal(art.policy, run.learner.greedy())
+    assert art.meta["algo"] == "rlga" and art.meta["seed"] == SEED and art.meta["n_states"] == 220
+    assert abs(art.arrays["steady_vector"].sum() - 1) < 1e-9
+    rc = rlga(["evaluate", str(out), "--map", "test", "--steps", "2000", "--seed", "5"])
+    printed = capsys.readouterr().out
+    assert printed.startswith("test: ") and "proper steps" in printed
+    assert rc == (0 if "2000/2000 proper steps" in printed else 1)
+
+
+def test_cli_learn_writes_artefacts_and_plot(tmp_path, capsys):
+    out = tmp_path / "ttd"
+    rc = rlga(["learn", "--algo", "ttd", "--seed", "1", "--budget-minutes", "2", "--out", str(out)])
+    assert rc == 2                                            # 2 robot-minutes is too short to converge
+    for f in ("policy.npz", "meta.json", "som.npz", "metrics.json", "negatives.csv", "trajectory_test.png"):
+        assert (out / f).exists(), f
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["learning_steps"] == 400 and m["converged"] is False
+    assert "did NOT converge" in capsys.readouterr().err
+
+
+def test_cli_rejects_bad_parameters(capsys):
+    assert rlga(["learn", "--set", "ttd.beta=7", "--no-plot"]) == 2
+    assert "ttd.beta: must be <= 1.0, got 7" in capsys.readouterr().err
+    assert rlga(["learn", "--set", "rlga.nonsense=1", "--no-plot"]) == 2
+    assert "unknown key(s) ['nonsense']" in capsys.readouterr().err
+    assert rlga(["learn", "--params", "nope", "--no-plot"]) == 2
+    assert "parameter set 'nope' not found" in capsys.readouterr().err
