@@ -43,7 +43,10 @@ def plot_trajectory(world: WorldMap, poses: np.ndarray, path: str | Path, ranges
     if ranges is not None and len(ranges):
         hits = sonar_hits(poses, ranges, max_range)
         ax.scatter(hits[:, 0], hits[:, 1], s=0.5, color="tab:orange", alpha=0.3, label="sonar echoes")
-    ax.plot(poses[:, 0], poses[:, 1], color="tab:blue", lw=1, label="robot centre")
+    xy = poses[:, :2].astype(float)
+    jumps = np.flatnonzero(np.hypot(*np.diff(xy, axis=0).T) > 0.5) + 1     # teleports between episodes
+    xy = np.insert(xy, jumps, np.nan, axis=0)
+    ax.plot(xy[:, 0], xy[:, 1], color="tab:blue", lw=1, label="robot centre")
     ax.plot(poses[0, 0], poses[0, 1], "go", label="start")
     if failed_at is not None and 0 <= failed_at < len(poses):
         ax.plot(poses[failed_at, 0], poses[failed_at, 1], "rx", ms=10, label="control failed")

@@ -96,7 +96,9 @@ def train_data():
 
 @pytest.fixture(scope='module')
 def encoder(train_data):
-    return train_encoder(train_data, EncoderConfig())
+    # the synthetic rooms spread readings up to 2.5 m: encode that whole range (the shipped encoder
+    # clips at 1.2 m because wall following only needs the near field)
+    return train_encoder(train_data, EncoderConfig(clip_range=2.5))
 
 
 @pytest.fixture(scope='module')
@@ -171,9 +173,9 @@ def test_transform_ranges():
     r = np.full((1, 16), 0.15)
     r[0, 0] = 2.5
     r[0, 1] = 6.5
-    lin_f, _ = transform_groups(r, EncoderConfig(transform='linear'))   # front = 14, 15, 0, 1
+    lin_f, _ = transform_groups(r, EncoderConfig(transform='linear', clip_range=2.5))   # front = 14, 15, 0, 1
     np.testing.assert_allclose(lin_f[0], [0.06, 0.06, 1.0, 1.0])
-    inv_f, _ = transform_groups(r, EncoderConfig(transform='inverse'))
+    inv_f, _ = transform_groups(r, EncoderConfig(transform='inverse', clip_range=2.5))
     np.testing.assert_allclose(inv_f[0], [1.0, 1.0, 0.0, 0.0], atol=1e-12)
 
 

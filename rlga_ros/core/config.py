@@ -175,6 +175,8 @@ class ConvergenceParams:
     budget_minutes: float = param(180.0, "learning time after which a run counts as not converged", 0.0, 10**6, lo_open=True)
     test_map: str = param("test", "map the convergence check runs in")
     test_start: int = param(0, "index of the test map start pose used by the check", 0, 1000)
+    runs: int = param(1, "independent runs (each from the next test start pose, with its own sensor noise) "
+                         "that must all be proper; 1 is the paper's criterion", 1, 100)
 
 
 @dataclass(frozen=True)

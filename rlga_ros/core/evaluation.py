@@ -84,18 +84,27 @@ class ConvergenceCheck:
     """Judges the greedy policy in a private simulator of the test map (not robot learning time)."""
 
     def __init__(self, world: WorldMap, encoder, task: Task, actions: ActionSet, steps: int, start_index: int,
-                 seed: int, sim_kwargs: dict | None = None):
+                 seed: int, runs: int = 1, sim_kwargs: dict | None = None):
         if not 0 <= start_index < len(world.starts):
             raise ValueError(f"convergence.test_start {start_index} outside the {len(world.starts)} starts of "
                              f"map {world.name!r}")
         self.world, self.encoder, self.task, self.actions = world, encoder, task, actions
-        self.steps, self.start, self.seed = steps, world.starts[start_index], seed
+        self.steps, self.seed, self.runs = steps, seed, runs
+        self.starts = [world.starts[(start_index + i) % len(world.starts)] for i in range(runs)]
         self.sim_kwargs = sim_kwargs or {}
         self.calls = 0
 
     def __call__(self, policy: np.ndarray, record: bool = False) -> EvalResult:
-        seed = self.seed * 1_000_003 + self.calls
+        """Judge ``policy``; with several runs the first failing one is returned (the others are skipped)."""
+        call = self.calls
         self.calls += 1
-        sim = Simulator(self.world, seed=seed, **self.sim_kwargs)
-        env = ControlEnv(sim, self.encoder, self.task, self.actions)
-        return run_policy(policy, env, self.task, self.steps, self.start, np.random.default_rng(seed), record)
+        res = None
+        for i, start in enumerate(self.starts):
+            seed = self.seed * 1_000_003 + call if i == 0 else \
+                int(np.random.SeedSequence([self.seed, call, i]).generate_state(1)[0])
+            sim = Simulator(self.world, seed=seed, **self.sim_kwargs)
+            env = ControlEnv(sim, self.encoder, self.task, self.actions)
+            res = run_policy(policy, env, self.task, self.steps, start, np.random.default_rng(seed), record)
+            if res.failed:
+                break
+        return res

@@ -1,6 +1,7 @@
 """Where ``config/`` lives: the source tree when running from a checkout, else the installed share dir."""
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -10,20 +11,22 @@ PACKAGE = "rlga_ros"
 def config_dir() -> Path:
     """The package's ``config/`` directory.
 
-    Source checkout first (``<repo>/config`` next to the ``rlga_ros`` package), then the ament share
-    directory if ``ament_index_python`` knows the package, else ``<sys.prefix>/share/rlga_ros/config``.
+    ``$RLGA_ROS_CONFIG`` if set; else the source checkout (``<repo>/config`` next to the package);
+    else the installed share directory, found by walking up from this file to an ancestor that has
+    ``share/rlga_ros/config`` — that is where both a colcon install (``install/rlga_ros/share``) and a
+    wheel in a venv (``<venv>/share``) put it. No ament import, so the core stays ROS-free.
     """
-    src = Path(__file__).resolve().parents[2] / "config"
+    env = os.environ.get("RLGA_ROS_CONFIG")
+    if env:
+        return Path(env)
+    here = Path(__file__).resolve()
+    src = here.parents[2] / "config"
     if src.is_dir():
         return src
-    try:  # optional: only present in a sourced ROS 2 environment (not a ROS client library)
-        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-        try:
-            return Path(get_package_share_directory(PACKAGE)) / "config"
-        except PackageNotFoundError:
-            pass
-    except ImportError:
-        pass
+    for anc in here.parents:
+        cand = anc / "share" / PACKAGE / "config"
+        if cand.is_dir():
+            return cand
     return Path(sys.prefix) / "share" / PACKAGE / "config"
 
 
