@@ -5,6 +5,7 @@
     rlga evaluate runs/rlga-1 --map test --plot runs/rlga-1/test.png
     rlga train-som --out config/som/wall_following.npz
     rlga bench
+    rlga launch learn --mode lockstep --seed 1 --out runs/ros-1   # the node graph (sim, encoder, learner)
 """
 from __future__ import annotations
 
@@ -34,12 +35,13 @@ def _learn(args, default_out: str | None = None) -> int:
     from .core.learning import build_run
     from .progress import ProgressLine, describe
 
+    from .core.paths import config_dir
     overrides = _parse_sets(args.set)
-    overrides.setdefault("task", args.task)
     overrides.setdefault("algo", args.algo)
     if args.budget_minutes is not None:
         overrides["convergence.budget_minutes"] = args.budget_minutes
-    cfg = load_learning_config(args.params, overrides)
+    preset = config_dir() / "tasks" / f"{args.task}.yaml"      # the task's maps, before the user's files
+    cfg = load_learning_config([preset, *args.params], overrides)
     out = Path(args.out or default_out or f"runs/{cfg.task}-{cfg.algo}-seed{args.seed}")
     run = build_run(cfg, args.seed)
     bar = ProgressLine(cfg.convergence.budget_minutes, "robot-min", every_s=0.0 if args.verbose else 2.0)
@@ -177,6 +179,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--out", default="config/som/wall_following.npz")
 
+    sp = sub.add_parser("launch", help="start a ROS node graph (learn | execute | execute-external)")
+    from .launcher import add_arguments as launch_arguments
+    launch_arguments(sp)
+
     sp = sub.add_parser("bench", help="control steps per second, stage by stage")
     sp.add_argument("--steps", type=int, default=20000)
     sp.add_argument("--json", default=None)
@@ -198,6 +204,9 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_train_som(args)
         if args.cmd == "bench":
             return cmd_bench(args)
+        if args.cmd == "launch":
+            from .launcher import run as launch_run
+            return launch_run(args)
     except (ConfigError, ValueError, FileNotFoundError) as e:
         print(f"rlga {args.cmd}: error: {e}", file=sys.stderr)
         return 2

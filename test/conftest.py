@@ -76,3 +76,30 @@ def run_node(tmp_path, ros_env):
         ros_helpers.stop_process(proc, grace=grace)
         sys.stdout.write(f'\n--- log of {proc.args!r} (exit {proc.returncode}) ---\n'
                          f'{proc.read_log()[-4000:]}\n')
+
+
+@pytest.fixture(scope='session')
+def som_file(tmp_path_factory) -> str:
+    """A state encoder: the shipped config/som/wall_following.npz, else a small one trained here (~1 s)."""
+    from rlga_ros.core.learning import resolve_som
+    shipped = resolve_som('wall_following')
+    if shipped.exists():
+        return str(shipped)
+    from rlga_ros.core.maps import load_map
+    from rlga_ros.core.som import EncoderConfig, train_encoder
+    from rlga_ros.core.sonar_dataset import wander_readings
+    path = tmp_path_factory.mktemp('som') / 'wall_following.npz'
+    train_encoder(wander_readings(load_map('training'), 4000, 0), EncoderConfig(n_states=220, seed=0)).save(path)
+    return str(path)
+
+
+@pytest.fixture(scope='session')
+def policy_dir(tmp_path_factory, som_file) -> str:
+    """An artefact directory from a short headless learning run (for the executor)."""
+    from rlga_ros.core.config import load_learning_config
+    from rlga_ros.core.learning import build_run
+    run = build_run(load_learning_config([], {'som': som_file, 'convergence.budget_minutes': 0.5}), 3)
+    run.run()
+    out = tmp_path_factory.mktemp('policy') / 'run'
+    run.save(out)
+    return str(out)

@@ -126,3 +126,24 @@ def wait_for_log(proc: subprocess.Popen, text: str, timeout: float) -> bool:
             return text in proc.read_log()  # type: ignore[attr-defined]
         time.sleep(0.05)
     return False
+
+
+def node_args(node: str, *ros_args: str) -> list[str]:
+    """argv to run an rlga_ros node module with ``--ros-args ros_args``."""
+    return [sys.executable, '-m', f'rlga_ros.nodes.{node}_node', '--ros-args', *ros_args]
+
+
+def spin_until(node, predicate, timeout: float) -> bool:
+    """Spin ``node`` (its own context) until ``predicate()`` or ``timeout`` s; return predicate()."""
+    from rclpy.executors import SingleThreadedExecutor
+    ex = SingleThreadedExecutor(context=node.context)
+    ex.add_node(node)
+    try:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            ex.spin_once(timeout_sec=0.02)
+        return bool(predicate())
+    finally:
+        ex.remove_node(node)

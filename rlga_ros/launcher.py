@@ -1,0 +1,265 @@
+"""``rlga launch SCENARIO``: start a node graph as separate processes, watch it, stop it cleanly.
+
+Scenarios:
+
+- ``learn`` — ``sim`` + ``encoder`` + ``learner`` (lock-step by default: the graph learns what
+  ``rlga learn`` learns with the same seed; the sim gets ``seed = core.learning.seeds(seed)[1]``);
+- ``execute`` — ``sim`` + ``executor`` running a saved policy (``--policy``);
+- ``execute-external`` — ``executor`` only, for a real robot driver: ``--remap`` and a
+  ``--params-file`` adapt topic names, layout and bumper type.
+
+Every node runs as ``python -m rlga_ros.nodes.<node>_node --ros-args ...`` in its own process group
+with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and one ``ROS_DOMAIN_ID`` (``--domain-id``, else the
+environment's, else derived from the working directory). Output is streamed prefixed ``[sim]``,
+``[encoder]``, ...; the launcher waits for each node's readiness line. On Ctrl-C/SIGTERM or when a node
+dies, the others get SIGINT, then SIGTERM and SIGKILL after a timeout. Exit code: 0 when the learner
+finished (converged or budget) and the others stopped cleanly (``execute*``: when all stopped cleanly
+after Ctrl-C); 130 when a learning run was interrupted (the learner still saves); 1 on any failure.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+READY_PREFIX = "RLGA_READY"   # = rlga_ros.nodes.common.READY_PREFIX (not imported: no rclpy here)
+SCENARIOS = {"learn": ("sim", "encoder", "learner"), "execute": ("sim", "executor"),
+             "execute-external": ("executor",)}
+
+
+def add_arguments(sp: argparse.ArgumentParser) -> None:
+    sp.add_argument("scenario", choices=sorted(SCENARIOS))
+    sp.add_argument("--mode", default="lockstep", choices=["lockstep", "realtime"])
+    sp.add_argument("--params-file", action="append", default=[], metavar="YAML",
+                    help="ROS parameter file (/**: ros__parameters: ...) passed to every node (repeatable)")
+    sp.add_argument("--ns", default="", help="ROS namespace of all nodes and topics")
+    sp.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: env or derived)")
+    sp.add_argument("--out", default=None, help="learner artefact directory (default runs/ros-learn-seed<seed>)")
+    sp.add_argument("--seed", type=int, default=1, help="run seed (as rlga learn --seed)")
+    sp.add_argument("--policy", default=None, metavar="DIR", help="artefact directory for execute*")
+    sp.add_argument("--map", default=None, help="map of the sim (and the learner's train_map)")
+    sp.add_argument("--remap", action="append", default=[], metavar="FROM:=TO",
+                    help="topic remapping for every node (execute-external: the driver's topic names)")
+    sp.add_argument("--record", default=None, metavar="DIR", help="record the graph's topics (not yet available)")
+    sp.add_argument("--ready-timeout", type=float, default=60.0, help="seconds to wait for each node's start")
+    sp.add_argument("--stop-timeout", type=float, default=15.0, help="seconds after SIGINT before SIGTERM/SIGKILL")
+
+
+def derived_domain_id(path: str | None = None) -> int:
+    """1..101 from the working directory (different checkouts do not share a domain)."""
+    return zlib.crc32(os.path.abspath(path or os.getcwd()).encode()) % 101 + 1
+
+
+def launch_env(domain_id: int | None, base: dict | None = None) -> dict[str, str]:
+    env = dict(os.environ if base is None else base)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_STATIC_PEERS"] = ""
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    if domain_id is None:
+        domain_id = int(env["ROS_DOMAIN_ID"]) if env.get("ROS_DOMAIN_ID", "").strip() else derived_domain_id()
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def _param_from_files(files: list[str], key: str):
+    """The value of ``key`` in any ``ros__parameters`` of the parameter files (last one wins)."""
+    value = None
+    for f in files:
+        data = yaml.safe_load(Path(f).read_text()) or {}
+        for node_params in data.values():
+            params = (node_params or {}).get("ros__parameters", {}) if isinstance(node_params, dict) else {}
+            if key in params:
+                value = params[key]
+    return value
+
+
+def node_commands(args) -> dict[str, list[str]]:
+    """argv per node for ``args`` (an argparse namespace from :func:`add_arguments`)."""
+    from .core.learning import seeds
+
+    scenario = args.scenario
+    names = SCENARIOS[scenario]
+    for f in args.params_file:
+        if not Path(f).is_file():
+            raise ValueError(f"--params-file {f}: no such file")
+    common = []
+    if args.ns:
+        common += ["-r", f"__ns:={args.ns if args.ns.startswith('/') else '/' + args.ns}"]
+    for r in args.remap:
+        if ":=" not in r:
+            raise ValueError(f"--remap expects FROM:=TO, got {r!r}")
+        common += ["-r", r]
+    for f in args.params_file:
+        common += ["--params-file", str(Path(f).resolve())]
+    if scenario != "execute-external":
+        common += ["-p", "use_sim_time:=true"]
+    mode = ["-p", f"mode:={args.mode}"]
+    per: dict[str, list[str]] = {}
+    train_map = args.map or _param_from_files(args.params_file, "train_map")
+    if "sim" in names:
+        sim = list(mode)
+        if scenario == "learn":
+            sim += ["-p", f"seed:={seeds(args.seed)[1]}"]
+            if train_map:
+                sim += ["-p", f"map:={train_map}"]
+        elif args.map:
+            sim += ["-p", f"map:={args.map}"]
+        per["sim"] = sim
+    if "encoder" in names:
+        per["encoder"] = list(mode)
+    if "learner" in names:
+        out = args.out or f"runs/ros-learn-seed{args.seed}"
+        per["learner"] = mode + ["-p", f"seed:={args.seed}", "-p", f"out_dir:={Path(out).resolve()}"]
+        if args.map:
+            per["learner"] += ["-p", f"train_map:={args.map}"]
+    if "executor" in names:
+        if not args.policy:
+            raise ValueError(f"{scenario}: --policy DIR is required")
+        per["executor"] = ["-p", f"policy_dir:={Path(args.policy).resolve()}"]
+        if scenario == "execute":
+            per["executor"] += mode
+    return {n: [sys.executable, "-m", f"rlga_ros.nodes.{n}_node", "--ros-args", *common, *per[n]] for n in names}
+
+
+@dataclass
+class Child:
+    name: str
+    proc: subprocess.Popen
+    ready: threading.Event = field(default_factory=threading.Event)
+    reader: threading.Thread | None = None
+
+
+def _pump(child: Child, out, lock: threading.Lock) -> None:
+    for raw in iter(child.proc.stdout.readline, b""):
+        line = raw.decode(errors="replace").rstrip("\n")
+        if line.startswith(READY_PREFIX):
+            child.ready.set()
+        with lock:
+            out.write(f"[{child.name}] {line}\n")
+            out.flush()
+
+
+def _signal(child: Child, sig: int) -> None:
+    try:
+        os.killpg(child.proc.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def stop_all(children: list[Child], timeout: float) -> None:
+    """SIGINT every live child's process group, then SIGTERM, then SIGKILL (no orphans)."""
+    live = [ch for ch in children if ch.proc.poll() is None]
+    for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+        for ch in live:
+            _signal(ch, sig)
+        deadline = time.monotonic() + wait
+        while time.monotonic() < deadline and any(ch.proc.poll() is None for ch in live):
+            time.sleep(0.05)
+        live = [ch for ch in live if ch.proc.poll() is None]
+        if not live:
+            break
+        print(f"[launch] {', '.join(ch.name for ch in live)} still running after {sig.name}", flush=True)
+    for ch in children:  # the leaders are gone; nothing of their groups may survive
+        _signal(ch, signal.SIGKILL)
+        if ch.reader is not None:
+            ch.reader.join(timeout=2.0)
+
+
+def run(args, out=sys.stdout) -> int:
+    cmds = node_commands(args)
+    env = launch_env(args.domain_id)
+    if args.record:
+        print(f"[launch] --record {args.record}: recording is not available yet; running without it", flush=True)
+    main = "learner" if args.scenario == "learn" else None
+    print(f"[launch] {args.scenario} ({args.mode}) on ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}: "
+          f"{', '.join(cmds)}", flush=True)
+    stop = threading.Event()
+    why: list[str] = []
+
+    def on_signal(signum, _frame):
+        why.append(signal.Signals(signum).name)
+        stop.set()
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    children: list[Child] = []
+    lock = threading.Lock()
+    try:
+        for name, argv in cmds.items():
+            proc = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                    stderr=subprocess.STDOUT, start_new_session=True)
+            ch = Child(name, proc)
+            ch.reader = threading.Thread(target=_pump, args=(ch, out, lock), daemon=True)
+            ch.reader.start()
+            children.append(ch)
+        deadline = time.monotonic() + args.ready_timeout
+        for ch in children:
+            while not ch.ready.wait(0.05):
+                if stop.is_set():
+                    break
+                if ch.proc.poll() is not None:
+                    print(f"[launch] {ch.name} exited with {ch.proc.returncode} before it was ready", flush=True)
+                    stop_all(children, args.stop_timeout)
+                    return 1
+                if time.monotonic() > deadline:
+                    print(f"[launch] {ch.name} not ready after {args.ready_timeout} s", flush=True)
+                    stop_all(children, args.stop_timeout)
+                    return 1
+        if not stop.is_set():
+            print("[launch] all nodes ready", flush=True)
+        code = None
+        while code is None:
+            if stop.is_set():
+                print(f"[launch] {why[0] if why else 'stop'}: stopping all nodes", flush=True)
+                stop_all(children, args.stop_timeout)
+                clean = all(ch.proc.returncode == 0 for ch in children)
+                code = (130 if main else 0) if clean else 1
+                break
+            for ch in children:
+                rc = ch.proc.poll()
+                if rc is None:
+                    continue
+                others = [o for o in children if o is not ch]
+                if ch.name == main and rc == 0:
+                    print(f"[launch] {ch.name} finished: stopping the others", flush=True)
+                    stop_all(others, args.stop_timeout)
+                    bad = [f"{o.name} ({o.proc.returncode})" for o in others if o.proc.returncode != 0]
+                    if bad:
+                        print(f"[launch] did not stop cleanly: {', '.join(bad)}", flush=True)
+                    code = 1 if bad else 0
+                else:
+                    print(f"[launch] {ch.name} died (exit {rc}): stopping the others", flush=True)
+                    stop_all(others, args.stop_timeout)
+                    code = 1
+                break
+            time.sleep(0.05)
+        return code
+    finally:
+        stop_all(children, args.stop_timeout)
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="rlga launch", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    args = p.parse_args(argv)
+    try:
+        return run(args)
+    except (ValueError, OSError, yaml.YAMLError) as e:
+        print(f"rlga launch: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,501 @@
+"""What every rlga_ros node shares: parameters from core dataclasses, QoS, messages, cycles, main().
+
+- **Parameters.** A node's parameters are the fields of a frozen core dataclass declared with
+  :func:`rlga_ros.core.config.param`; :func:`declare_config` turns every field (nested sections become
+  dotted names such as ``ttd.beta``) into a ROS parameter with a typed ``ParameterDescriptor`` (doc,
+  ``FloatingPointRange``/``IntegerRange`` from ``lo``/``hi``, choices as ``additional_constraints``).
+  The values are validated by the core (``from_mapping`` / ``learning_config_from_mapping``), at start-up
+  (:class:`ParamError` → message on stderr, exit code 2) and on every runtime change
+  (:func:`install_validator`). A range is written once, in the core.
+- **QoS.** Lock-step mode: RELIABLE, KEEP_LAST, depth ≥ 64 everywhere (16 Range messages per cycle
+  must never be dropped). Real-time mode: sensors best effort (``qos_profile_sensor_data`` with a deeper
+  queue), commands reliable.
+- **Messages.** Conversions between core values and ROS messages, in one place, through
+  :mod:`rlga_ros.core.wire` so that headless runs and the node graph see bit-identical values.
+- **Cycles.** :class:`CycleAssembler` puts the messages of one control cycle back together by
+  ``header.stamp``.
+- **main().** :func:`spin_main`: the Jazzy idiom (``rclpy.init``, spin in ``try``, catch
+  ``KeyboardInterrupt``/``ExternalShutdownException``, ``finally: destroy_node(); try_shutdown()``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import sys
+import typing
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Mapping
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
+                                SetParametersResult)
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterException)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
+from rclpy.time import Time as RclpyTime
+from sensor_msgs.msg import JointState, Range
+
+from ..core.config import ConfigError, from_mapping
+from ..core.maps import Pose
+from ..core.wire import quaternion_to_yaw, yaw_to_quaternion
+
+N_SONARS = 16
+SONAR_FRAME_FORMAT = "sonar_%02d"
+STATE_JOINT = "som_state"
+READY_PREFIX = "RLGA_READY"
+LOCKSTEP_DEPTH = 100
+"""Queue depth in lock-step mode: ≥ 64, far above the 19 messages one cycle carries."""
+
+
+class ParamError(ConfigError):
+    """A node parameter is invalid; the message names the parameter. The node refuses to start."""
+
+
+# --------------------------------------------------------------------------------------------------
+# Parameters from core dataclasses
+
+_SCALAR_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+                 float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
+_ARRAY_TYPES = {bool: ParameterType.PARAMETER_BOOL_ARRAY, int: ParameterType.PARAMETER_INTEGER_ARRAY,
+                float: ParameterType.PARAMETER_DOUBLE_ARRAY, str: ParameterType.PARAMETER_STRING_ARRAY}
+_TYPE_NAMES = {v: k for k, v in vars(ParameterType).items() if k.startswith("PARAMETER_")}
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One ROS parameter generated from a dataclass field."""
+
+    name: str                   # dotted ROS name, e.g. 'ttd.beta'
+    path: tuple[str, ...]       # ('ttd', 'beta')
+    default: Any
+    descriptor: ParameterDescriptor
+
+
+def _ros_type(tp: Any) -> int:
+    if typing.get_origin(tp) is tuple:
+        return _ARRAY_TYPES[typing.get_args(tp)[0]]
+    return _SCALAR_TYPES[tp]
+
+
+def _descriptor(name: str, cls: type, f: dataclasses.Field) -> ParameterDescriptor:
+    tp = typing.get_type_hints(cls)[f.name]
+    md = f.metadata or {}
+    d = ParameterDescriptor(name=name, type=_ros_type(tp), description=md.get("doc") or f.name)
+    lo, hi = md.get("lo"), md.get("hi")
+    notes = []
+    if lo is not None and hi is not None:
+        if tp is float:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+        elif tp is int:
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+        else:  # arrays: ROS ranges only apply to scalars; the core checks every element
+            notes.append(f"each element in [{lo}, {hi}]")
+    if md.get("lo_open") and lo is not None:
+        notes.append(f"> {lo}")
+    if md.get("choices"):
+        notes.append("one of " + ", ".join(map(str, md["choices"])))
+    d.additional_constraints = "; ".join(notes)
+    return d
+
+
+def config_specs(obj: Any, prefix: str = "") -> list[ParamSpec]:
+    """A ParamSpec per leaf field of the (nested) dataclass instance ``obj`` (defaults from ``obj``)."""
+    out = []
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        name = prefix + f.name
+        if dataclasses.is_dataclass(value):
+            out += config_specs(value, name + ".")
+            continue
+        default = list(value) if isinstance(value, tuple) else value
+        out.append(ParamSpec(name, tuple(name.split(".")), default, _descriptor(name, type(obj), f)))
+    return out
+
+
+def _plain(value: Any) -> Any:
+    """A ROS parameter value as plain Python (arrays → list)."""
+    if isinstance(value, (str, bool, int, float)) or value is None:
+        return value
+    return list(value)
+
+
+def nest(flat: Mapping[tuple[str, ...], Any]) -> dict:
+    """{('ttd', 'beta'): 0.3, ('seed',): 1} → {'ttd': {'beta': 0.3}, 'seed': 1}."""
+    out: dict = {}
+    for path, v in flat.items():
+        d = out
+        for p in path[:-1]:
+            d = d.setdefault(p, {})
+        d[path[-1]] = v
+    return out
+
+
+def config_from_nested(cls: type, data: Mapping[str, Any], where: str = "") -> Any:
+    """Nested mapping → dataclass ``cls`` (sections recurse), validated by the core's ``from_mapping``."""
+    sections = {f.name for f in dataclasses.fields(cls) if dataclasses.is_dataclass(f.default)}
+    flat = {k: v for k, v in data.items() if k not in sections}
+    obj = from_mapping(cls, flat, where)
+    for k in sections & set(data):
+        sub = config_from_nested(type(getattr(obj, k)), data[k], f"{where}{k}.")
+        obj = dataclasses.replace(obj, **{k: sub})
+    return obj
+
+
+def declare_config(node: Node, defaults: Any, prefix: str = "") -> list[ParamSpec]:
+    """Declare one ROS parameter per leaf of ``defaults``; type/range errors become :class:`ParamError`."""
+    specs = config_specs(defaults, prefix)
+    for s in specs:
+        try:
+            node.declare_parameter(s.name, s.default, s.descriptor)
+        except InvalidParameterTypeException as e:
+            want = _TYPE_NAMES.get(s.descriptor.type, "?").replace("PARAMETER_", "").lower()
+            raise ParamError(f"parameter {s.name}: expected {want} ({s.descriptor.description}); {e}") from None
+        except (InvalidParameterValueException, ParameterException) as e:
+            raise ParamError(f"parameter {s.name}: {e}") from None
+    return specs
+
+
+def read_config(node: Node, specs: Iterable[ParamSpec], build: Callable[[dict], Any],
+                overrides: Mapping[str, Any] | None = None) -> Any:
+    """Current values of ``specs`` (with ``overrides`` by ROS name) → ``build(nested)``, or ParamError."""
+    overrides = overrides or {}
+    flat = {}
+    for s in specs:
+        v = overrides[s.name] if s.name in overrides else node.get_parameter(s.name).value
+        flat[s.path] = _plain(v)
+    try:
+        return build(nest(flat))
+    except (ConfigError, ValueError) as e:
+        raise ParamError(f"parameter {e}") from None
+
+
+def install_validator(node: Node, specs: list[ParamSpec], build: Callable[[dict], Any],
+                      on_accept: Callable[[Any], None] | None = None) -> None:
+    """Reject runtime parameter changes that the core's validation refuses (reason names the parameter)."""
+    names = {s.name for s in specs}
+
+    def callback(params) -> SetParametersResult:
+        mine = {p.name: p.value for p in params if p.name in names}
+        if not mine:
+            return SetParametersResult(successful=True)
+        try:
+            cfg = read_config(node, specs, build, mine)
+        except ParamError as e:
+            return SetParametersResult(successful=False, reason=str(e))
+        if on_accept is not None:
+            on_accept(cfg)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(callback)
+
+
+# --------------------------------------------------------------------------------------------------
+# QoS
+
+def command_qos(mode: str) -> QoSProfile:
+    """cmd_vel, initialpose, state: always reliable; deep in lock-step mode."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOCKSTEP_DEPTH if mode == "lockstep" else 10,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def sensor_qos(choice: str, mode: str) -> QoSProfile:
+    """Sensor topics. ``auto``: reliable in lock-step, sensor data (best effort) in real time.
+
+    The best-effort profile is ``qos_profile_sensor_data`` with a queue of 64 instead of 5, since one
+    cycle is a burst of 16 Range messages on one topic.
+    """
+    if choice == "auto":
+        choice = "reliable" if mode == "lockstep" else "sensor_data"
+    if choice == "reliable":
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOCKSTEP_DEPTH,
+                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+    if choice == "sensor_data":
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64,
+                          reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+    raise ParamError(f"parameter sensor_qos: must be auto, sensor_data or reliable, got {choice!r}")
+
+
+# --------------------------------------------------------------------------------------------------
+# Time stamps
+
+def stamp_ns(stamp) -> int:
+    """``builtin_interfaces/Time`` → integer nanoseconds (the key cycles are assembled by)."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_stamp(ns: int):
+    """Integer nanoseconds → ``builtin_interfaces/Time``."""
+    return RclpyTime(nanoseconds=int(ns)).to_msg()
+
+
+# --------------------------------------------------------------------------------------------------
+# Messages
+
+def sonar_frame_ids(fmt: str = SONAR_FRAME_FORMAT, explicit: Iterable[str] = ()) -> list[str]:
+    """The 16 frame ids, transducer order: ``explicit`` if given (16 names), else ``fmt % i``."""
+    ids = [str(x) for x in explicit]
+    if ids:
+        if len(ids) != N_SONARS or len(set(ids)) != N_SONARS:
+            raise ParamError(f"parameter sonar_frame_ids: needs {N_SONARS} distinct names, got {ids}")
+        return ids
+    try:
+        return [fmt % i for i in range(N_SONARS)]
+    except (TypeError, ValueError) as e:
+        raise ParamError(f"parameter sonar_frame_format: {fmt!r} is not a %-format for an index ({e})") from None
+
+
+def sonar_topics(layout: str, prefix: str = "sonar") -> list[str]:
+    """Topic per transducer: all ``prefix`` (single_topic) or ``prefix_00`` … ``prefix_15`` (per_topic)."""
+    if layout == "single_topic":
+        return [prefix] * N_SONARS
+    return [f"{prefix}_{i:02d}" for i in range(N_SONARS)]
+
+
+def range_msgs(ns: int, frame_ids: list[str], fov: float, min_range: float, max_range: float,
+               variance: float = 0.0) -> list[Range]:
+    """Reusable Range messages, one per transducer (fill ``.range`` and publish)."""
+    out = []
+    for fid in frame_ids:
+        m = Range()
+        m.header.frame_id = fid
+        m.header.stamp = ns_stamp(ns)
+        m.radiation_type = Range.ULTRASOUND
+        m.field_of_view = float(fov)
+        m.min_range, m.max_range = float(min_range), float(max_range)
+        m.variance = float(variance)
+        out.append(m)
+    return out
+
+
+def reading(msg: Range) -> float:
+    """One sonar reading in metres (float32 → float64), REP 117: +inf → max_range, −inf → min_range.
+
+    NaN (an invalid measurement) stays NaN; the caller drops the cycle.
+    """
+    r = float(msg.range)
+    if math.isinf(r):
+        return float(msg.max_range) if r > 0 else float(msg.min_range)
+    return r
+
+
+def bumper_msg(ns: int, pressed: bool, frame_id: str = "bumper") -> Range:
+    """REP 117 fixed-distance ranger: min_range == max_range == 0, −inf = contact, +inf = free."""
+    m = Range()
+    m.header.frame_id = frame_id
+    m.header.stamp = ns_stamp(ns)
+    m.radiation_type = Range.INFRARED
+    m.field_of_view = float(2 * math.pi)
+    m.min_range = m.max_range = 0.0
+    m.range = -math.inf if pressed else math.inf
+    return m
+
+
+def bumper_pressed(msg: Any) -> bool:
+    """Contact from a ``sensor_msgs/Range`` (REP 117: anything but a reading beyond max_range = contact,
+    NaN included, to fail safe) or a ``std_msgs/Bool``."""
+    if isinstance(msg, Range):
+        return not (float(msg.range) > float(msg.max_range))
+    return bool(msg.data)
+
+
+def odom_msg(ns: int, pose: Pose, v: float = 0.0, w: float = 0.0) -> Odometry:
+    m = Odometry()
+    m.header.stamp = ns_stamp(ns)
+    m.header.frame_id = "odom"
+    m.child_frame_id = "base_link"
+    m.pose.pose.position.x, m.pose.pose.position.y = float(pose.x), float(pose.y)
+    q = m.pose.pose.orientation
+    q.x, q.y, q.z, q.w = yaw_to_quaternion(float(pose.theta))
+    m.twist.twist.linear.x, m.twist.twist.angular.z = float(v), float(w)
+    return m
+
+
+def pose_of(msg_pose) -> Pose:
+    """geometry_msgs/Pose → core Pose (yaw through :func:`rlga_ros.core.wire.quaternion_to_yaw`)."""
+    o = msg_pose.orientation
+    return Pose(float(msg_pose.position.x), float(msg_pose.position.y), quaternion_to_yaw(o.x, o.y, o.z, o.w))
+
+
+def initialpose_msg(pose: Pose, ns: int = 0, frame_id: str = "odom") -> PoseWithCovarianceStamped:
+    m = PoseWithCovarianceStamped()
+    m.header.stamp = ns_stamp(ns)
+    m.header.frame_id = frame_id
+    m.pose.pose.position.x, m.pose.pose.position.y = float(pose.x), float(pose.y)
+    q = m.pose.pose.orientation
+    q.x, q.y, q.z, q.w = yaw_to_quaternion(float(pose.theta))
+    return m
+
+
+def twist_msg(v: float, w: float) -> Twist:
+    m = Twist()
+    m.linear.x, m.angular.z = float(v), float(w)
+    return m
+
+
+def state_msg(ns: int, state: int) -> JointState:
+    """The encoder's state as a stamped scalar: JointState name ['som_state'], position [state]."""
+    m = JointState()
+    m.header.stamp = ns_stamp(ns)
+    m.name = [STATE_JOINT]
+    m.position = [float(state)]
+    return m
+
+
+def state_of(msg: JointState) -> int | None:
+    """The state index in a ``state`` message, or None if it is not a well-formed one."""
+    if len(msg.position) != 1 or (msg.name and msg.name[0] != STATE_JOINT):
+        return None
+    s = float(msg.position[0])
+    if not (math.isfinite(s) and s >= 0 and s.is_integer()):
+        return None
+    return int(s)
+
+
+# --------------------------------------------------------------------------------------------------
+# Cycles
+
+class Cycle:
+    """The messages of one control cycle (one ``header.stamp``) gathered so far."""
+
+    __slots__ = ("ns", "ranges", "have", "extras")
+
+    def __init__(self, ns: int):
+        self.ns = ns
+        self.ranges = np.full(N_SONARS, np.nan)
+        self.have = np.zeros(N_SONARS, dtype=bool)
+        self.extras: dict[str, Any] = {}
+
+
+class CycleAssembler:
+    """Assembles cycles by stamp: a cycle is complete when all 16 ranges and every ``extras`` key arrived.
+
+    When a cycle completes, older incomplete ones are dropped (counted in ``dropped``); messages for a
+    stamp at or before the newest completed one are late (counted in ``late``) and ignored.
+    """
+
+    def __init__(self, extras: Iterable[str] = (), max_pending: int = 16):
+        self.extras = tuple(extras)
+        self.max_pending = max_pending
+        self.pending: dict[int, Cycle] = {}
+        self.last_ns = -1
+        self.complete = self.dropped = self.late = self.duplicates = 0
+
+    def _get(self, ns: int) -> Cycle | None:
+        if ns <= self.last_ns:
+            self.late += 1
+            return None
+        c = self.pending.get(ns)
+        if c is None:
+            if len(self.pending) >= self.max_pending:
+                del self.pending[min(self.pending)]
+                self.dropped += 1
+            c = self.pending[ns] = Cycle(ns)
+        return c
+
+    def add_range(self, ns: int, index: int, value: float) -> Cycle | None:
+        c = self._get(ns)
+        if c is None:
+            return None
+        if c.have[index]:
+            self.duplicates += 1
+        c.have[index] = True
+        c.ranges[index] = value
+        return self._check(c)
+
+    def add(self, ns: int, key: str, value: Any) -> Cycle | None:
+        c = self._get(ns)
+        if c is None:
+            return None
+        if key in c.extras:
+            self.duplicates += 1
+        c.extras[key] = value
+        return self._check(c)
+
+    def _check(self, c: Cycle) -> Cycle | None:
+        if not c.have.all() or len(c.extras) < len(self.extras):
+            return None
+        del self.pending[c.ns]
+        for ns in [k for k in self.pending if k < c.ns]:
+            del self.pending[ns]
+            self.dropped += 1
+        self.last_ns = c.ns
+        self.complete += 1
+        return c
+
+
+# --------------------------------------------------------------------------------------------------
+# The node base class and main()
+
+class ShellNode(Node):
+    """A node with a ``finished`` future (spin until it is done) and a ``close()`` hook for shutdown."""
+
+    def __init__(self, name: str, **kwargs):
+        super().__init__(name, **kwargs)
+        self.finished = Future()
+        self.exit_code = 0
+
+    def finish(self, code: int = 0) -> None:
+        self.exit_code = code
+        if not self.finished.done():
+            self.finished.set_result(code)
+
+    def announce_ready(self, detail: str = "") -> None:
+        """The readiness line the launcher waits for (stdout, flushed)."""
+        print(f"{READY_PREFIX} {self.get_name()} {detail}".rstrip(), flush=True)
+
+    def close(self) -> None:
+        """Called once on the way out (also after SIGINT/SIGTERM, when ROS is already shut down)."""
+
+
+def make_executor():
+    """rclpy's EventsExecutor (much less overhead per message) unless ``RLGA_EXECUTOR=single``."""
+    if os.environ.get("RLGA_EXECUTOR", "events") != "single":
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor()
+        except ImportError:  # pragma: no cover - older rclpy
+            pass
+    return SingleThreadedExecutor()
+
+
+def spin_main(factory: Callable[[], ShellNode], args: list[str] | None = None, prog: str = "node") -> int:
+    """The Jazzy main() idiom around a :class:`ShellNode`; returns the process exit code."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        executor = make_executor()
+        executor.add_node(node)
+        # spin_once in a loop: EventsExecutor.spin_until_future_complete hangs in Jazzy's rclpy 7.1
+        while not node.finished.done() and executor.context.ok():
+            executor.spin_once(timeout_sec=0.1)
+        code = node.exit_code
+    except ParamError as e:
+        sys.stderr.write(f"{prog}: error: {e}\n")
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    except RuntimeError:
+        # EventsExecutor (rclpy 7.1) can raise a pybind conversion error from spin_once when SIGINT
+        # shuts the context down mid-callback: that is a normal shutdown, anything else is not.
+        if rclpy.ok():
+            raise
+        code = 0
+    finally:
+        if node is not None:
+            try:
+                node.close()
+            except Exception as e:  # closing must not hide the exit path
+                sys.stderr.write(f"{prog}: error while closing: {type(e).__name__}: {e}\n")
+                code = code or 1
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

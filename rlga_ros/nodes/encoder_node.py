@@ -1,0 +1,128 @@
+"""``encoder``: 16 sonar readings of one cycle → the SOM state index, published as ``state``.
+
+Readings are gathered by ``header.stamp`` (:class:`~rlga_ros.nodes.common.CycleAssembler`); a cycle
+is complete once all 16 transducers arrived, and older incomplete cycles are then dropped and counted.
+REP 117: ``+inf`` (nothing detected) counts as ``max_range``, ``-inf`` as ``min_range``; a NaN reading
+drops its cycle with a warning. ``state`` is a ``sensor_msgs/JointState`` stamped with the cycle's
+stamp: ``name=['som_state']``, ``position=[float(state)]``. Encoding is the core's
+:meth:`~rlga_ros.core.som.StateEncoder.encode`.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from sensor_msgs.msg import JointState, Range
+
+from ..core.config import param
+from ..core.learning import resolve_som
+from ..core.som import SomFileError, StateEncoder
+from . import common as c
+
+
+@dataclass(frozen=True)
+class EncoderParams:
+    som: str = param("wall_following", "trained state encoder: a name in config/som or a path to a .npz")
+    mode: str = param("realtime", "realtime or lockstep (selects the default QoS)", choices=("realtime", "lockstep"))
+    sonar_layout: str = param("single_topic", "single_topic: all transducers on `sonar_topic`, index from "
+                                              "frame_id; per_topic: `<sonar_topic>_00` .. `_15`",
+                              choices=("single_topic", "per_topic"))
+    sonar_topic: str = param("sonar", "sonar topic (single_topic) or topic prefix (per_topic)")
+    sonar_frame_format: str = param(c.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
+    sonar_frame_ids: tuple[str, ...] = param(("",), "explicit 16 frame_ids in transducer order (overrides "
+                                                     "sonar_frame_format; [''] = unused)")
+    sensor_qos: str = param("auto", "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
+                            choices=("auto", "sensor_data", "reliable"))
+    report_every_s: float = param(10.0, "log cycle counts every this many wall seconds (0 = never)", 0.0, 3600.0)
+
+
+def frame_index(p) -> dict[str, int]:
+    return {fid: i for i, fid in enumerate(c.sonar_frame_ids(p.sonar_frame_format,
+                                                              [x for x in p.sonar_frame_ids if x]))}
+
+
+def subscribe_sonars(node, p, qos, on_reading) -> None:
+    """Subscribe the 16 transducers per ``p`` (layout, topic/prefix, frame ids): ``on_reading(msg, index)``."""
+    if p.sonar_layout == "single_topic":
+        index = frame_index(p)
+        unknown: set[str] = set()
+
+        def cb(msg: Range) -> None:
+            i = index.get(msg.header.frame_id)
+            if i is None:
+                if msg.header.frame_id not in unknown:
+                    unknown.add(msg.header.frame_id)
+                    node.get_logger().warn(f"ignoring Range with unknown frame_id {msg.header.frame_id!r} "
+                                           f"(expected {sorted(index)[:2]}..., see sonar_frame_format)")
+                return
+            on_reading(msg, i)
+
+        node.create_subscription(Range, p.sonar_topic, cb, qos)
+    else:
+        for i, topic in enumerate(c.sonar_topics("per_topic", p.sonar_topic)):
+            node.create_subscription(Range, topic, lambda msg, i=i: on_reading(msg, i), qos)
+
+
+class EncoderNode(c.ShellNode):
+    def __init__(self, **kwargs):
+        super().__init__("encoder", **kwargs)
+        specs = c.declare_config(self, EncoderParams())
+        build = lambda d: c.config_from_nested(EncoderParams, d)  # noqa: E731
+        self.p = c.read_config(self, specs, build)
+        frame_index(self.p)  # validates the frame ids
+        c.install_validator(self, specs, build, lambda _cfg: self.get_logger().warn(
+            "encoder parameters changed: they take effect when the node restarts"))
+        path = resolve_som(self.p.som)
+        try:
+            self.encoder = StateEncoder.load(path)
+        except (SomFileError, OSError, ValueError) as e:
+            raise c.ParamError(f"parameter som: cannot load {path}: {e}") from None
+        self.cycles = c.CycleAssembler()
+        self.invalid = 0
+        self.state_pub = self.create_publisher(JointState, "state", c.command_qos(self.p.mode))
+        subscribe_sonars(self, self.p, c.sensor_qos(self.p.sensor_qos, self.p.mode), self.on_reading)
+        self._reported = (0, 0)
+        if self.p.report_every_s > 0:
+            self.create_timer(self.p.report_every_s, self.report, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f"encoder {path} ({self.encoder.n_states} states), sonar {self.p.sonar_layout} "
+                               f"on {self.p.sonar_topic!r}")
+        self.announce_ready(f"{self.encoder.n_states} states")
+
+    def on_reading(self, msg: Range, index: int) -> None:
+        cyc = self.cycles.add_range(c.stamp_ns(msg.header.stamp), index, c.reading(msg))
+        if cyc is None:
+            return
+        if np.isnan(cyc.ranges).any():
+            self.invalid += 1
+            bad = [i for i in range(c.N_SONARS) if np.isnan(cyc.ranges[i])]
+            self.get_logger().warn(f"dropped cycle at {cyc.ns * 1e-9:.3f} s: NaN reading from sonar(s) {bad}")
+            return
+        self.state_pub.publish(c.state_msg(cyc.ns, self.encoder.encode(cyc.ranges)))
+
+    def counts(self) -> str:
+        a = self.cycles
+        return (f"{a.complete - self.invalid} cycles encoded, {a.dropped} incomplete dropped, "
+                f"{self.invalid} with NaN dropped, {a.late} late messages")
+
+    def report(self) -> None:
+        now = (self.cycles.complete, self.cycles.dropped)
+        if now != self._reported:
+            self._reported = now
+            if self.cycles.dropped:
+                self.get_logger().warn(self.counts())
+            else:
+                self.get_logger().info(self.counts())
+
+    def close(self) -> None:
+        print(f"[encoder] {self.counts()}", flush=True)
+
+
+def main(args=None) -> int:
+    return c.spin_main(lambda: EncoderNode(), args, prog="encoder")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

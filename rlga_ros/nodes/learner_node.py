@@ -1,0 +1,295 @@
+"""``learner``: a core learning run (``core.learning.build_run``, as ``rlga learn``) driven over ROS.
+
+The run's :class:`~rlga_ros.core.session.LearningSession` is stepped exactly like
+``LearningSession.run`` steps it headless, with ROS in place of ``ControlEnv.apply``:
+
+1. wait until ``cmd_vel``/``initialpose`` have subscribers and ``state``/``sonar``/``bumper``/``odom``
+   have publishers (nothing is lost at start-up), then issue ``session.pending``;
+2. ``Act(a)`` → ``cmd_vel`` Twist from ``run.actions.command(a)``; ``Teleport(p)`` → ``initialpose``
+   with the quaternion of ``p.theta`` (``core.wire.yaw_to_quaternion``);
+3. the answer is the first complete cycle (16 ranges + bumper + odom + state, gathered by stamp) whose
+   stamp is newer than every stamp seen when the command was issued (the sim's start-up cycle has
+   stamp 0 and never answers). It becomes a :class:`~rlga_ros.core.simulator.SensorFrame` (pose from
+   odom via ``wire.quaternion_to_yaw``, float32 ranges as float64) and
+   ``core.env.make_observation(frame, state, task)``; ``session.observe(obs)`` gives the next command.
+
+With a lock-step ``sim`` seeded ``core.learning.seeds(seed)[1]`` this is the headless run, value for
+value, so the Q-table is identical (test/test_nodes_determinism.py). Artefacts (``run.save``, atomic)
+are written on convergence/budget end, every ``save_every_s`` wall seconds, on ``~/save`` and on
+shutdown (SIGINT/SIGTERM).
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from sensor_msgs.msg import JointState, Range
+from std_srvs.srv import Trigger
+
+from ..core import artifacts
+from ..core.config import LearningConfig, learning_config_from_mapping, param
+from ..core.env import make_observation
+from ..core.learning import build_run, seeds
+from ..core.protocol import Act, Teleport
+from ..core.simulator import SensorFrame
+from ..progress import ProgressLine, describe
+from . import common as c
+from .encoder_node import frame_index, subscribe_sonars
+
+
+@dataclass(frozen=True)
+class LearnerNodeParams:
+    """The learner node's own parameters (the learning ones are every LearningConfig field, dotted)."""
+
+    seed: int = param(1, "run seed, as `rlga learn --seed` (the sim needs seed core.learning.seeds(seed)[1])",
+                      0, 2**63 - 1)
+    out_dir: str = param("runs/ros-learn", "artefact directory (policy.npz, meta.json, som.npz, metrics.json)")
+    save_every_s: float = param(60.0, "also save every this many wall seconds (0 = only at the end)", 0.0, 1e6)
+    mode: str = param("lockstep", "lockstep (deterministic, one cycle per command) or realtime",
+                      choices=("realtime", "lockstep"))
+    exit_on_done: bool = param(True, "exit (code 0) once learning has ended (converged or budget)")
+    sensor_qos: str = param("auto", "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
+                            choices=("auto", "sensor_data", "reliable"))
+    sonar_layout: str = param("single_topic", "single_topic or per_topic (as the sim's)",
+                              choices=("single_topic", "per_topic"))
+    sonar_topic: str = param("sonar", "sonar topic (single_topic) or prefix (per_topic)")
+    sonar_frame_format: str = param(c.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
+    sonar_frame_ids: tuple[str, ...] = param(("",), "explicit 16 frame_ids ([''] = use sonar_frame_format)")
+    status_every_s: float = param(1.0, "publish learner/status every this many wall seconds", 0.01, 3600.0)
+    settle_s: float = param(0.3, "after all endpoints matched, wait this long before the first command",
+                            0.0, 60.0)
+    answer_timeout_s: float = param(10.0, "warn when a command has no answer after this many wall seconds",
+                                    0.1, 3600.0)
+
+
+class LearnerNode(c.ShellNode):
+    def __init__(self, **kwargs):
+        super().__init__("learner", **kwargs)
+        lspecs = c.declare_config(self, LearningConfig())
+        nspecs = c.declare_config(self, LearnerNodeParams())
+        build_l = lambda d: learning_config_from_mapping(d)  # noqa: E731
+        build_n = lambda d: c.config_from_nested(LearnerNodeParams, d)  # noqa: E731
+        self.cfg = c.read_config(self, lspecs, build_l)
+        self.p = c.read_config(self, nspecs, build_n)
+        frame_index(self.p)
+        warn_restart = lambda _cfg: self.get_logger().warn(  # noqa: E731
+            "learner parameters changed: the running learning run keeps its configuration; "
+            "they take effect when the node restarts")
+        c.install_validator(self, lspecs, build_l, warn_restart)
+        c.install_validator(self, nspecs, build_n, warn_restart)
+        try:
+            self.run = build_run(self.cfg, self.p.seed)
+        except (ValueError, OSError) as e:   # MapError, SomFileError, ConfigError are ValueErrors
+            raise c.ParamError(f"cannot build the learning run: {e}") from None
+        self.session = self.run.session
+        self.out = Path(self.p.out_dir)
+        self.period_ns = int(round(self.session.period * 1e9))
+
+        qs = c.sensor_qos(self.p.sensor_qos, self.p.mode)
+        qc = c.command_qos(self.p.mode)
+        self.cmd_pub = self.create_publisher(Twist, "cmd_vel", qc)
+        self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, "initialpose", qc)
+        self.status_pub = self.create_publisher(DiagnosticArray, "learner/status", 10)
+        self.cycles = c.CycleAssembler(extras=("bumper", "odom", "state"))
+        subscribe_sonars(self, self.p, qs, self.on_reading)
+        self.inputs = [
+            self.create_subscription(Range, "bumper", self.on_bumper, qs),
+            self.create_subscription(Odometry, "odom", self.on_odom, qs),
+            self.create_subscription(JointState, "state", self.on_state, qc),
+        ]
+        self.create_service(Trigger, "~/save", self.on_save)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(self.p.status_every_s, self.publish_status, clock=steady)
+        self._start_timer = self.create_timer(0.05, self.try_start, clock=steady)
+        if self.p.save_every_s > 0:
+            self.create_timer(self.p.save_every_s, lambda: self.save("periodic"), clock=steady)
+        self.create_timer(1.0, self.check_stall, clock=steady)
+
+        self.phase = "waiting for the graph"
+        self.waiting = False        # a command is out and unanswered
+        self.floor = 0              # stamps <= floor never answer (0: the sim's start-up cycle)
+        self.answered = 0
+        self.invalid = 0
+        self.core_s = 0.0           # wall time inside session.observe (learner + convergence checks)
+        self._matched_at = None
+        self._issued_at = time.monotonic()
+        self._stall_warned = False
+        self._t_first = None
+        self.done = False
+        self.bar = ProgressLine(self.cfg.convergence.budget_minutes, "robot-min")
+        self.get_logger().info(
+            f"learning {self.cfg.task} with {self.cfg.algo} (seed {self.p.seed}) in map {self.run.world.name!r}; "
+            f"mode {self.p.mode}; a run identical to `rlga learn` needs sim map:={self.cfg.train_map} "
+            f"seed:={seeds(self.p.seed)[1]} mode:=lockstep; artefacts -> {self.out}")
+        self.announce_ready(self.cfg.algo)
+
+    # -- start-up --------------------------------------------------------------------------------
+    def graph_ready(self) -> list[str]:
+        """What is still missing before the first command can be sent (empty: ready)."""
+        missing = []
+        if self.cmd_pub.get_subscription_count() < 1:
+            missing.append("cmd_vel subscriber")
+        if self.pose_pub.get_subscription_count() < 1:
+            missing.append("initialpose subscriber")
+        for sub in self.inputs:
+            if sub.get_publisher_count() < 1:
+                missing.append(f"{sub.topic_name} publisher")
+        topic = self.resolve_topic_name(self.p.sonar_topic if self.p.sonar_layout == "single_topic"
+                                        else f"{self.p.sonar_topic}_00")
+        if self.count_publishers(topic) < 1:
+            missing.append(f"{topic} publisher")
+        if self.count_subscribers(topic) < 2:     # us and the encoder
+            missing.append(f"{topic} subscriber (encoder)")
+        return missing
+
+    def try_start(self) -> None:
+        if self.graph_ready():
+            self._matched_at = None
+            return
+        now = time.monotonic()
+        if self._matched_at is None:
+            self._matched_at = now
+        if now - self._matched_at < self.p.settle_s:
+            return
+        self._start_timer.cancel()
+        self.phase = "learning"
+        self._t_first = now
+        self.get_logger().info("graph ready: sending the first command")
+        self.issue(self.session.pending)
+
+    # -- the command loop ------------------------------------------------------------------------
+    def issue(self, cmd) -> None:
+        newest = max(self.cycles.pending, default=-1)
+        self.floor = max(self.floor, self.cycles.last_ns, newest)
+        self.waiting = True
+        self._issued_at = time.monotonic()
+        self._stall_warned = False
+        if isinstance(cmd, Act):
+            self.cmd_pub.publish(c.twist_msg(*self.run.actions.command(cmd.action)))
+        elif isinstance(cmd, Teleport):
+            self.pose_pub.publish(c.initialpose_msg(cmd.pose))
+        else:
+            raise TypeError(f"unknown command {cmd!r}")
+
+    def on_reading(self, msg: Range, index: int) -> None:
+        self.consume(self.cycles.add_range(c.stamp_ns(msg.header.stamp), index, c.reading(msg)))
+
+    def on_bumper(self, msg: Range) -> None:
+        self.consume(self.cycles.add(c.stamp_ns(msg.header.stamp), "bumper", c.bumper_pressed(msg)))
+
+    def on_odom(self, msg: Odometry) -> None:
+        tw = msg.twist.twist
+        value = (c.pose_of(msg.pose.pose), (float(tw.linear.x), float(tw.angular.z)))
+        self.consume(self.cycles.add(c.stamp_ns(msg.header.stamp), "odom", value))
+
+    def on_state(self, msg: JointState) -> None:
+        s = c.state_of(msg)
+        if s is None or s >= self.run.encoder.n_states:
+            self.get_logger().warn(f"ignoring malformed state message {list(msg.name)} {list(msg.position)}")
+            return
+        self.consume(self.cycles.add(c.stamp_ns(msg.header.stamp), "state", s))
+
+    def consume(self, cyc) -> None:
+        if cyc is None or not self.waiting or cyc.ns <= self.floor:
+            return
+        if np.isnan(cyc.ranges).any():
+            self.invalid += 1
+            self.get_logger().warn(f"cycle at {cyc.ns * 1e-9:.3f} s has NaN readings: waiting for the next one")
+            return
+        pose, velocity = cyc.extras["odom"]
+        frame = SensorFrame(step=cyc.ns // self.period_ns, time=cyc.ns * 1e-9, pose=pose, ranges=cyc.ranges,
+                            bumper=bool(cyc.extras["bumper"]), velocity=velocity)
+        obs = make_observation(frame, int(cyc.extras["state"]), self.run.task)
+        self.waiting = False
+        self.floor = cyc.ns
+        self.answered += 1
+        t0 = time.perf_counter()
+        cmd = self.session.observe(obs)
+        self.core_s += time.perf_counter() - t0
+        self.bar.update(self.session.minutes, describe(self.session))
+        if cmd is None:
+            self.on_finished()
+        else:
+            self.issue(cmd)
+
+    # -- the end ---------------------------------------------------------------------------------
+    def on_finished(self) -> None:
+        self.done = True
+        res = self.session.result()
+        self.phase = "converged" if res.converged else "budget exhausted"
+        wall = max(1e-9, time.monotonic() - (self._t_first or time.monotonic()))
+        rate, graph_rate = self.answered / wall, self.answered / max(1e-9, wall - self.core_s)
+        self.bar.update(res.learning_minutes, describe(self.session), force=True)
+        self.bar.close(f"{'converged' if res.converged else 'did NOT converge'} after "
+                       f"{res.learning_minutes:.1f} robot-minutes ({res.learning_steps} steps); "
+                       f"{self.answered} cycles at {rate:.0f} cycles/s ({graph_rate:.0f} cycles/s without the "
+                       f"{self.core_s:.1f} s spent in the learner and its convergence checks)")
+        self.save("finished")
+        self.publish_status()
+        if self.p.exit_on_done:
+            self.create_timer(0.3, lambda: self.finish(0), clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def save(self, why: str) -> Path | None:
+        try:
+            self.run.save(self.out)
+            res = self.session.result().to_dict()
+            res["ros"] = {"cycles": self.answered, "dropped_cycles": self.cycles.dropped, "mode": self.p.mode}
+            artifacts.atomic_write_bytes(self.out / "metrics.json", (json.dumps(res, indent=2) + "\n").encode())
+        except (OSError, artifacts.ArtifactError) as e:
+            print(f"[learner] ERROR: could not save artefacts to {self.out} ({why}): {e}", file=sys.stderr,
+                  flush=True)
+            return None
+        print(f"[learner] saved {self.out} ({why}, {self.session.robot_steps} robot steps)", flush=True)
+        return self.out
+
+    def on_save(self, request, response):
+        path = self.save("service")
+        response.success = path is not None
+        response.message = str(path) if path else f"could not save to {self.out}"
+        return response
+
+    def check_stall(self) -> None:
+        if self.waiting and not self._stall_warned and time.monotonic() - self._issued_at > self.p.answer_timeout_s:
+            self._stall_warned = True
+            self.get_logger().warn(
+                f"no answer to {self.session.pending!r} after {self.p.answer_timeout_s} s; missing: "
+                f"{self.graph_ready() or 'nothing'}; cycles: {self.cycles.complete} complete, "
+                f"{self.cycles.dropped} dropped, {len(self.cycles.pending)} pending")
+
+    def publish_status(self) -> None:
+        s, st = self.session, self.session.learner.stats
+        last = s.checks[-1] if s.checks else None
+        values = {
+            "phase": self.phase if self.phase != "learning" else st.phase,
+            "robot_minutes": f"{s.minutes:.2f}", "robot_steps": s.robot_steps, "negatives": st.negatives,
+            "local_problems": st.local_problems, "generations": st.generations, "population": st.population,
+            "locked": st.locked_states, "active": st.active_states,
+            "last_check": f"{last.proper_steps}/{s.p.steps}" if last else "none",
+            "converged": s.converged, "cycles": self.answered, "dropped_cycles": self.cycles.dropped,
+        }
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=f"{self.get_name()}: {self.cfg.algo}",
+                                  hardware_id="rlga_ros", message=describe(s),
+                                  values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        arr = DiagnosticArray(status=[status])
+        arr.header.stamp = self.get_clock().now().to_msg()
+        self.status_pub.publish(arr)
+
+    def close(self) -> None:
+        if not self.done:
+            self.save("shutdown")
+
+
+def main(args=None) -> int:
+    return c.spin_main(lambda: LearnerNode(), args, prog="learner")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,209 @@
+"""``sim``: the core :class:`~rlga_ros.core.simulator.Simulator` behind ROS topics (the time source).
+
+Every published cycle is 16 ``sonar`` Range messages + ``bumper`` + ``odom`` with one common stamp,
+preceded by ``/clock`` at that stamp. Cycle ``k`` (counting from 0 at start-up) has stamp
+``k · control_period``: the start-up cycle has stamp 0, and every step or teleport advances the clock by
+one control period, so every cycle has a unique stamp.
+
+- ``mode: lockstep`` — exactly one control period per received ``cmd_vel``; idle for
+  ``republish_s`` wall seconds, the newest cycle is published again unchanged (same stamp), so a
+  subscriber that joined late gets it and duplicates are recognised by the stamp.
+- ``mode: realtime`` — one step with the last ``cmd_vel`` (zero if none) every control period of wall time.
+
+``initialpose`` teleports (``Simulator.teleport``). Non-finite commands are rejected with a warning and
+do not step. Start-up cycle in lock-step mode: computed on a second simulator with the same seed, and the
+main simulator is reset only if the first command is a ``cmd_vel``; a learner's first teleport then hits a
+fresh simulator exactly as in the headless :class:`~rlga_ros.core.env.ControlEnv` (no extra noise draws).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+from dataclasses import dataclass
+
+from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import Range
+
+from ..core.config import param
+from ..core.maps import MapError, load_map
+from ..core.simulator import RobotConfig, SensorFrame, Simulator
+from ..core.sonar import SonarConfig
+from . import common as c
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Parameters of the ``sim`` node (plus ``robot.*`` and ``sonar.*`` from the core configs)."""
+
+    map: str = param("training", "map to simulate: a name in config/maps or a path to a map file")
+    seed: int = param(0, "seed of the sonar noise; `rlga launch learn` passes core.learning.seeds(run seed)[1] "
+                         "so the graph matches the headless run", 0, 2**63 - 1)
+    mode: str = param("realtime", "realtime: step every control period of wall time with the last cmd_vel; "
+                                  "lockstep: step exactly once per cmd_vel", choices=("realtime", "lockstep"))
+    control_period: float = param(0.3, "simulated time per step [s]", 0.0, 60.0, lo_open=True)
+    start_index: int = param(0, "index of the map start pose used at start-up", 0, 10000)
+    sonar_layout: str = param("single_topic", "single_topic: all 16 transducers on `sonar`; "
+                                              "per_topic: `sonar_00` .. `sonar_15`",
+                              choices=("single_topic", "per_topic"))
+    sensor_qos: str = param("auto", "sensor QoS: auto (reliable in lockstep, sensor_data in realtime), "
+                                    "sensor_data (best effort) or reliable",
+                            choices=("auto", "sensor_data", "reliable"))
+    republish_s: float = param(1.0, "lockstep: publish the newest cycle again after this many idle wall "
+                                    "seconds (0 = never)", 0.0, 3600.0)
+
+
+
+
+@dataclass(frozen=True)
+class _RobotRest:
+    """RobotConfig without control_period (that one is the top-level ``control_period``)."""
+
+    radius: float = RobotConfig.radius
+    linear_speed: float = RobotConfig.linear_speed
+    max_angular_speed: float = RobotConfig.max_angular_speed
+    substeps: int = RobotConfig.substeps
+
+
+def _build(nested: dict):
+    params = c.config_from_nested(SimParams, {k: v for k, v in nested.items() if k not in ("robot", "sonar")})
+    rest = c.config_from_nested(_RobotRest, nested.get("robot", {}), "robot.")
+    sonar = c.config_from_nested(SonarConfig, nested.get("sonar", {}), "sonar.")
+    robot = RobotConfig(control_period=params.control_period, **dataclasses.asdict(rest))
+    for where, obj in (("robot.", robot), ("sonar.", sonar)):
+        try:
+            obj.validate()
+        except ValueError as e:
+            raise c.ParamError(f"{where}{e}") from None
+    if sonar.n_transducers != c.N_SONARS:
+        raise c.ParamError(f"sonar.n_transducers: the topic contract has {c.N_SONARS} transducers, "
+                           f"got {sonar.n_transducers}")
+    return params, robot, sonar
+
+
+class SimNode(c.ShellNode):
+    def __init__(self, **kwargs):
+        super().__init__("sim", **kwargs)
+        specs = (c.declare_config(self, SimParams()) + c.declare_config(self, _RobotRest(), "robot.")
+                 + c.declare_config(self, SonarConfig(), "sonar."))
+        self.p, robot, sonar = c.read_config(self, specs, _build)
+        c.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
+            "sim parameters changed: they take effect when the node restarts"))
+        try:
+            world = load_map(self.p.map)
+        except MapError as e:
+            raise c.ParamError(f"parameter map: {e}") from None
+        if self.p.start_index >= len(world.starts):
+            raise c.ParamError(f"parameter start_index: {self.p.start_index} outside the {len(world.starts)} "
+                               f"start poses of map {world.name!r}")
+        self.world, self.robot_cfg, self.sonar_cfg = world, robot, sonar
+        self.start = world.starts[self.p.start_index]
+        self.sim = Simulator(world, robot, sonar, seed=self.p.seed)
+        self.period_ns = int(round(self.p.control_period * 1e9))
+        self.lockstep = self.p.mode == "lockstep"
+        self.k = 0
+        self.steps = self.teleports = self.rejected = 0
+        self._needs_reset = False
+        self._cmd = (0.0, 0.0)
+        self._last: list = []
+        self._last_pub = time.monotonic()
+
+        sq = c.sensor_qos(self.p.sensor_qos, self.p.mode)
+        cq = c.command_qos(self.p.mode)
+        self.frame_ids = c.sonar_frame_ids()
+        topics = c.sonar_topics(self.p.sonar_layout)
+        pubs = {t: self.create_publisher(Range, t, sq) for t in dict.fromkeys(topics)}
+        self.sonar_pubs = [pubs[t] for t in topics]
+        self.bumper_pub = self.create_publisher(Range, "bumper", sq)
+        self.odom_pub = self.create_publisher(Odometry, "odom", sq)
+        self.clock_pub = self.create_publisher(ClockMsg, "/clock", c.command_qos(self.p.mode))
+        self.create_subscription(Twist, "cmd_vel", self.on_cmd_vel, cq)
+        self.create_subscription(PoseWithCovarianceStamped, "initialpose", self.on_initialpose, cq)
+
+        if self.lockstep:
+            preview = Simulator(world, robot, sonar, seed=self.p.seed)
+            self.publish(preview.reset(self.start))
+            self._needs_reset = True
+            if self.p.republish_s > 0:
+                self.create_timer(min(self.p.republish_s, 0.5), self.on_idle,
+                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
+        else:
+            self.publish(self.sim.reset(self.start))
+            self.create_timer(self.p.control_period, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            f"map {world.name!r} ({world.source}), start {self.start}, mode {self.p.mode}, "
+            f"period {self.p.control_period} s, seed {self.p.seed}, sonar {self.p.sonar_layout}")
+        self.announce_ready(self.p.mode)
+
+    # -- publishing ------------------------------------------------------------------------------
+    def publish(self, frame: SensorFrame) -> None:
+        ns = self.k * self.period_ns
+        self.k += 1
+        s = self.sonar_cfg
+        msgs = c.range_msgs(ns, self.frame_ids, math.radians(s.field_of_view_deg), s.min_range, s.max_range,
+                            s.noise_sigma_m ** 2)
+        for m, r in zip(msgs, frame.ranges):
+            m.range = float(r)
+        clock = ClockMsg()
+        clock.clock = c.ns_stamp(ns)
+        self._last = [(self.clock_pub, clock), *zip(self.sonar_pubs, msgs),
+                      (self.bumper_pub, c.bumper_msg(ns, bool(frame.bumper))),
+                      (self.odom_pub, c.odom_msg(ns, frame.pose, *frame.velocity))]
+        self._send()
+
+    def _send(self) -> None:
+        for pub, msg in self._last:
+            pub.publish(msg)
+        self._last_pub = time.monotonic()
+
+    # -- inputs ----------------------------------------------------------------------------------
+    def on_cmd_vel(self, msg: Twist) -> None:
+        v, w = float(msg.linear.x), float(msg.angular.z)
+        if not (math.isfinite(v) and math.isfinite(w)):
+            self.rejected += 1
+            self.get_logger().warn(f"rejected non-finite cmd_vel (v={v}, w={w}); not stepping")
+            return
+        if not self.lockstep:
+            self._cmd = (v, w)
+            return
+        if self._needs_reset:
+            self.sim.reset(self.start)
+            self._needs_reset = False
+        self.steps += 1
+        self.publish(self.sim.step(v, w))
+
+    def on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
+        pose = c.pose_of(msg.pose.pose)
+        try:
+            frame = self.sim.teleport(pose)
+        except ValueError as e:
+            self.rejected += 1
+            self.get_logger().warn(f"rejected initialpose: {e}")
+            return
+        self._needs_reset = False
+        self.teleports += 1
+        self.publish(frame)
+
+    def on_tick(self) -> None:
+        self.steps += 1
+        self.publish(self.sim.step(*self._cmd))
+
+    def on_idle(self) -> None:
+        if self._last and time.monotonic() - self._last_pub >= self.p.republish_s:
+            self._send()
+
+    def close(self) -> None:
+        print(f"[sim] published {self.k} cycles ({self.steps} steps, {self.teleports} teleports, "
+              f"{self.rejected} rejected commands)", flush=True)
+
+
+def main(args=None) -> int:
+    return c.spin_main(lambda: SimNode(), args, prog="sim")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,48 @@
+"""The key test: the lock-step node graph learns the SAME Q-table as the headless core, bit for bit.
+
+`rlga launch learn` (sim + encoder + learner as three processes over real DDS) against
+``build_run(cfg, seed).run()`` with the same config and seed; also reports the graph's cycles/s.
+"""
+from __future__ import annotations
+
+import re
+import sys
+
+import numpy as np
+import pytest
+
+import ros_helpers
+
+pytest.importorskip('rclpy')
+
+SEED = 4
+BUDGET_MIN = 3.0          # 600 robot steps (plus teleports)
+
+
+def test_lockstep_graph_matches_headless(tmp_path, run_node, som_file):
+    from rlga_ros.core import artifacts
+    from rlga_ros.core.config import load_learning_config
+    from rlga_ros.core.learning import build_run
+
+    params = tmp_path / 'params.yaml'
+    params.write_text('/**:\n  ros__parameters:\n'
+                      f'    som: {som_file}\n'
+                      f'    convergence:\n      budget_minutes: {BUDGET_MIN}\n      check_every_steps: 200\n')
+    out = tmp_path / 'out'
+    proc = run_node([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'learn', '--mode', 'lockstep',
+                     '--seed', str(SEED), '--params-file', str(params), '--out', str(out)], grace=20)
+    assert proc.wait(timeout=120) == 0, proc.read_log()
+    log = proc.read_log()
+    rate = re.search(r'(\d+) cycles at (\d+) cycles/s', log)
+    assert rate, log
+    sys.stdout.write(f'\nlock-step graph: {rate.group(1)} cycles at {rate.group(2)} cycles/s\n')
+
+    cfg = load_learning_config([], {'som': som_file, 'convergence.budget_minutes': BUDGET_MIN,
+                                    'convergence.check_every_steps': 200})
+    run = build_run(cfg, SEED)
+    res = run.run()
+    art = artifacts.load(out)
+    assert art.meta['result']['learning_steps'] == res.learning_steps == 600
+    assert np.array_equal(art.q, run.learner.q), f'max |dQ| = {np.abs(art.q - run.learner.q).max()}'
+    assert np.array_equal(art.arrays['transition_counts'], run.learner.transitions.counts)
+    assert art.arrays['negative_flags'].tolist() == list(run.session.negative_flags)
