@@ -9,7 +9,7 @@ from rlga_ros.core import artifacts
 from rlga_ros.core.config import load_learning_config
 from rlga_ros.core.learning import build_run
 
-SEED = 3     # converges in 20 robot-minutes with the shipped encoder (see README, "Learning")
+SEED = 3     # converges in 20 robot-minutes (about 5 s wall) with the shipped encoder; see docs/LEARNING.md
 
 
 @pytest.fixture(scope="module")

@@ -96,3 +96,25 @@ def test_replay_moves_q_towards_the_replayed_return():
     # 5 replays at β = 0.35 close 1 - 0.65^5 ≈ 88 % of the gap; the pair next to the terminal moves most
     assert (q[[0, 1, 2], 1] > -0.3).all() and (q[:, 0] == -1.0).all()
     assert q[0, 1] < q[1, 1] < q[2, 1] == pytest.approx(-(0.65 ** 5))
+
+
+@pytest.mark.parametrize("terminal", [False, True])
+def test_end_equals_one_by_one_literal_updates_with_repeated_states(terminal):
+    rng = np.random.default_rng(11)
+    p = TTDParams(beta=0.4, lam=0.7, gamma=0.9, m=12)
+    q = rng.uniform(-1, 0, (4, 3))                 # 4 states: the chain revisits them
+    ref = q.copy()
+    s = rng.integers(0, 4, 9); a = rng.integers(0, 3, 8); r = rng.choice([0.0, -1.0], 8)
+    t = TTD(q, p)
+    for k in range(8):
+        t.observe(int(s[k]), int(a[k]), float(r[k]), int(s[k + 1]))
+    t.end(int(s[8]), terminal)
+    for i in range(8):                             # literal: oldest first, each on the updated table
+        chain = list(s[i:9])
+        boot = 0.0 if terminal else ref[chain[-1]].max()
+        z = r[7] + p.gamma * boot
+        for k in range(6, i - 1, -1):
+            mk = 0.0 if (terminal and k + 1 == 8) else ref[s[k + 1]].max()
+            z = r[k] + p.gamma * (p.lam * z + (1 - p.lam) * mk)
+        ref[s[i], a[i]] += p.beta * (z - ref[s[i], a[i]])
+    np.testing.assert_allclose(q, ref, atol=1e-12)

@@ -5,8 +5,6 @@ by :func:`make_observation`, which the learner node calls too, so both see the s
 """
 from __future__ import annotations
 
-import dataclasses
-
 from .actions import ActionSet
 from .maps import Pose
 from .protocol import Act, Command, Observation, Teleport
@@ -22,7 +20,8 @@ def make_observation(frame: SensorFrame, state: int, task: Task) -> Observation:
 
 def as_received(frame: SensorFrame) -> SensorFrame:
     """The frame as a node receives it from the simulator node's messages (see :mod:`.wire`)."""
-    return dataclasses.replace(frame, pose=wire_pose(frame.pose), ranges=wire_ranges(frame.ranges))
+    return SensorFrame(frame.step, frame.time, wire_pose(frame.pose), wire_ranges(frame.ranges), frame.bumper,
+                       frame.velocity)
 
 
 class ControlEnv:

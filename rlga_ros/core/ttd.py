@@ -87,21 +87,37 @@ class TTD:
             self._n -= 1
 
     def end(self, s_last: int, terminal: bool = False) -> None:
-        """The trajectory is cut at ``s_last``: update every remembered pair with its truncated return."""
-        m = self.p.m
-        while self._n:
-            order = self._order[self._head][: self._n]
-            states = self._s[order]
-            nxt = np.empty(self._n, dtype=np.int64)
-            nxt[:-1] = states[1:]
-            nxt[-1] = s_last
-            mx = self.q[nxt].max(axis=1)
-            if terminal:
-                mx[-1] = 0.0
-            z = truncated_return(self._r[order], mx, self.p.gamma, self.p.lam)
-            self._update(int(states[0]), int(self._a[self._head]), z)
-            self._head = (self._head + 1) % m
-            self._n -= 1
+        """The trajectory is cut at ``s_last``: update every remembered pair, oldest first, with its
+        truncated return. Each update sees the Q-values changed by the ones before it (a later pair's
+        bootstrap may be the state just updated), exactly as if the pairs were updated one by one.
+        Plain floats: the chains are short (< m) and this runs at every teleport of the RL-GA."""
+        n = self._n
+        if n == 0:
+            self._head = 0
+            return
+        order = self._order[self._head][:n]
+        states = self._s[order].tolist()
+        actions = self._a[order].tolist()
+        rewards = self._r[order].tolist()
+        nxt = states[1:] + [int(s_last)]
+        mx = self.q[nxt].max(axis=1).tolist()
+        if terminal:
+            mx[-1] = 0.0
+        g, lam, beta = self.p.gamma, self.p.lam, self.p.beta
+        gl, gml = g * lam, g * (1.0 - lam)
+        q = self.q
+        for i in range(n):
+            z = mx[-1]
+            for k in range(n - 1, i - 1, -1):
+                z = rewards[k] + gml * mx[k] + gl * z
+            s, a = states[i], actions[i]
+            q[s, a] += beta * (z - q[s, a])
+            self.updates += 1
+            new_max = float(q[s].max())
+            for k in range(i + 1, n):
+                if nxt[k] == s and not (terminal and k == n - 1):
+                    mx[k] = new_max
+        self._n = 0
         self._head = 0
 
     def _update(self, s: int, a: int, z: float) -> None:
