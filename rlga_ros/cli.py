@@ -1,10 +1,12 @@
 """``rlga``: headless learning, evaluation, encoder training and benchmarks on the pure core.
 
-    rlga demo                                   # the README's main job
+    rlga demo                                   # the README's main job: learn through the node graph
+    rlga demo --headless                        # the same learning in-process on the core
     rlga learn --algo rlga --params manual --seed 1 --out runs/rlga-1
     rlga evaluate runs/rlga-1 --map test --plot runs/rlga-1/test.png
     rlga train-som --out config/som/wall_following.npz
     rlga bench
+    rlga bench-graph --json runs/bench-graph.json                  # the node graph over DDS
     rlga launch learn --mode lockstep --seed 1 --out runs/ros-1   # the node graph (sim, encoder, learner)
 """
 from __future__ import annotations
@@ -13,6 +15,7 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
@@ -30,18 +33,23 @@ def _parse_sets(items: list[str]) -> dict:
     return out
 
 
-def _learn(args, default_out: str | None = None) -> int:
+def _learning_config(args):
+    """The LearningConfig of ``rlga learn``/``rlga demo``: task preset, --params files, --set, --budget-minutes."""
     from .core.config import load_learning_config
-    from .core.learning import build_run
-    from .progress import ProgressLine, describe
-
     from .core.paths import config_dir
     overrides = _parse_sets(args.set)
     overrides.setdefault("algo", args.algo)
     if args.budget_minutes is not None:
         overrides["convergence.budget_minutes"] = args.budget_minutes
     preset = config_dir() / "tasks" / f"{args.task}.yaml"      # the task's maps, before the user's files
-    cfg = load_learning_config([preset, *args.params], overrides)
+    return load_learning_config([preset, *args.params], overrides)
+
+
+def _learn(args, default_out: str | None = None) -> int:
+    from .core.learning import build_run
+    from .progress import ProgressLine, describe
+
+    cfg = _learning_config(args)
     out = Path(args.out or default_out or f"runs/{cfg.task}-{cfg.algo}-seed{args.seed}")
     run = build_run(cfg, args.seed)
     bar = ProgressLine(cfg.convergence.budget_minutes, "robot-min", every_s=0.0 if args.verbose else 2.0)
@@ -64,50 +72,90 @@ def _learn(args, default_out: str | None = None) -> int:
               f"in {res.wall_seconds:.1f} s wall")
     run.save(out)
     (out / "metrics.json").write_text(json.dumps(res.to_dict(), indent=2) + "\n")
-    _write_negatives_csv(run.session, out / "negatives.csv")
+    _write_negatives_csv(run.session.negative_flags, run.session.period, out / "negatives.csv")
     if not args.no_plot:
-        _plot_eval(out, run, title=f"{cfg.algo} seed {args.seed}: greedy policy in {run.test_world.name}")
+        ev = run.check(run.learner.greedy(), record=True)
+        _plot_eval(out, run.test_world, ev, title=f"{cfg.algo} seed {args.seed}: greedy policy in {run.test_world.name}")
     print(f"artefacts in {out}/ (policy.npz, meta.json, som.npz, metrics.json, negatives.csv"
           f"{'' if args.no_plot else ', trajectory_test.png'})")
     return 0 if res.converged else 2
 
 
-def _write_negatives_csv(session, path: Path) -> None:
-    counts = session.negatives_per_window(4.7)
-    lines = ["window_end_min,negatives"] + [f"{(i + 1) * 4.7:.1f},{c}" for i, c in enumerate(counts)]
+NEGATIVES_WINDOW_MIN = 4.7      # paper Fig. 7
+
+
+def _write_negatives_csv(flags, period: float, path: Path, window_minutes: float = NEGATIVES_WINDOW_MIN) -> None:
+    """Negative reinforcements per window of robot time from the per-step flags (a session's
+    ``negative_flags`` or an artefact's ``negative_flags`` array)."""
+    import numpy as np
+    f = np.frombuffer(bytes(flags), dtype=np.uint8) if isinstance(flags, (bytes, bytearray)) else \
+        np.asarray(flags, dtype=np.uint8)
+    w = max(1, int(round(window_minutes * 60.0 / period)))
+    counts = [int(f[i:i + w].sum()) for i in range(0, len(f), w)]
+    lines = ["window_end_min,negatives"] + [f"{(i + 1) * window_minutes:.1f},{c}" for i, c in enumerate(counts)]
     path.write_text("\n".join(lines) + "\n")
 
 
-def _plot_eval(out: Path, run, title: str) -> None:
+def _plot_eval(out: Path, world, res, title: str) -> Path:
+    """``out/trajectory_test.png``: the recorded greedy run ``res`` (an EvalResult) in ``world``."""
     from .plotting import plot_trajectory
-    res = run.check(run.learner.greedy(), record=True)
-    plot_trajectory(run.test_world, res.poses, out / "trajectory_test.png", res.ranges,
-                    title=f"{title} ({res.proper_steps} proper steps)",
-                    failed_at=res.proper_steps if res.failed else None)
+    return plot_trajectory(world, res.poses, out / "trajectory_test.png", res.ranges,
+                           title=f"{title} ({res.proper_steps} proper steps)",
+                           failed_at=res.proper_steps if res.failed else None)
+
+
+@dataclass
+class PolicySetup:
+    """What running a saved policy needs, rebuilt from its artefact directory (meta.json + som.npz)."""
+
+    art: object
+    cfg: object
+    encoder: object
+    actions: object
+
+    @classmethod
+    def load(cls, directory) -> "PolicySetup":
+        from .core import artifacts
+        from .core.actions import ActionSet
+        from .core.config import learning_config_from_mapping
+        from .core.som import StateEncoder
+        art = artifacts.load(directory)
+        cfg = learning_config_from_mapping(art.meta["config"], f"{directory}/meta.json: ")
+        acts = ActionSet(tuple(art.meta["actions"]["angular_speeds"]), art.meta["actions"]["linear_speed"])
+        return cls(art, cfg, StateEncoder.load(art.som_path), acts)
+
+    def task(self, world):
+        from .core.tasks import make_task
+        return make_task(self.cfg.task, world, self.cfg)
+
+    def convergence_check(self, record: bool = True):
+        """(test world, EvalResult): the learner's own convergence check of the saved greedy policy, as
+        the headless run's ``run.check`` judges it after learning (same seeds and call index)."""
+        from .core.evaluation import ConvergenceCheck
+        from .core.learning import seeds
+        from .core.maps import load_map
+        c = self.cfg.convergence
+        world = load_map(c.test_map)
+        check = ConvergenceCheck(world, self.encoder, self.task(world), self.actions, c.steps, c.test_start,
+                                 seeds(int(self.art.meta["seed"]))[2], c.runs)
+        check.calls = len(self.art.meta.get("result", {}).get("checks", []))
+        return world, check(self.art.policy, record=record)
 
 
 def cmd_evaluate(args) -> int:
     import numpy as np
 
-    from .core import artifacts
-    from .core.actions import ActionSet
-    from .core.config import learning_config_from_mapping
     from .core.env import ControlEnv
     from .core.evaluation import run_policy
     from .core.maps import load_map
     from .core.simulator import Simulator
-    from .core.som import StateEncoder
-    from .core.tasks import make_task
 
-    art = artifacts.load(args.artifact)
-    cfg = learning_config_from_mapping(art.meta["config"], f"{args.artifact}/meta.json: ")
-    world = load_map(args.map or cfg.convergence.test_map)
-    enc = StateEncoder.load(art.som_path)
-    acts = ActionSet(tuple(art.meta["actions"]["angular_speeds"]), art.meta["actions"]["linear_speed"])
-    task = make_task(cfg.task, world, cfg)
+    ps = PolicySetup.load(args.artifact)
+    world = load_map(args.map or ps.cfg.convergence.test_map)
+    task = ps.task(world)
     sim = Simulator(world, seed=args.seed)
     start = world.starts[args.start] if args.start is not None else world.starts[0]
-    res = run_policy(art.policy, ControlEnv(sim, enc, task, acts), task, args.steps, start,
+    res = run_policy(ps.art.policy, ControlEnv(sim, ps.encoder, task, ps.actions), task, args.steps, start,
                      np.random.default_rng(args.seed), record=bool(args.plot), stop_on_failure=not args.full)
     verdict = "PROPER" if not res.failed else f"FAILED ({res.failure_reason})"
     print(f"{world.name}: {res.proper_steps}/{args.steps} proper steps, {res.negatives} negative "
@@ -118,6 +166,17 @@ def cmd_evaluate(args) -> int:
                         failed_at=res.proper_steps if res.failed else None)
         print(f"plot: {args.plot}")
     return 0 if not res.failed else 1
+
+
+def cmd_demo(args) -> int:
+    from .demo import execute_hint, run_graph
+    if args.headless:
+        code = _learn(args, default_out="runs/demo")
+        if code in (0, 2):
+            print(f"run the policy with the executor in the test map (Ctrl-C to stop):\n  "
+                  f"{execute_hint(Path(args.out or 'runs/demo'))}")
+        return code
+    return run_graph(args, _learning_config(args), Path(args.out or "runs/demo"))
 
 
 def cmd_train_som(args) -> int:
@@ -159,9 +218,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("learn", help="learn a behaviour headless (lock-step core, no ROS)")
     learn_args(sp)
-    sp = sub.add_parser("demo", help="the main job: learn wall following, save the policy and a plot")
+    sp = sub.add_parser("demo", help="the main job: learn wall following through the node graph (sim, encoder, "
+                                     "learner over DDS), save the policy and a plot")
     learn_args(sp)
     sp.add_argument("--headless", action="store_true", help="skip the node graph, run the core in-process")
+    sp.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID of the graph (default: env or derived)")
 
     sp = sub.add_parser("evaluate", help="run a saved greedy policy in a map")
     sp.add_argument("artifact")
@@ -183,6 +244,21 @@ def build_parser() -> argparse.ArgumentParser:
     from .launcher import add_arguments as launch_arguments
     launch_arguments(sp)
 
+    sp = sub.add_parser("bench-graph", help="the node graph over real DDS: lock-step cycles/s, real-time period "
+                                            "jitter, sonar->cmd_vel latency")
+    from .bench_graph import add_arguments as bench_graph_arguments
+    bench_graph_arguments(sp)
+
+    sp = sub.add_parser("seeds", help="one learning setup over many seeds, in parallel, with a summary table")
+    sp.add_argument("--algo", default="rlga,ttd")
+    sp.add_argument("--seeds", default="1..12", help="'A..B' or a comma list")
+    sp.add_argument("--params", action="append", default=None)
+    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    sp.add_argument("--budget-minutes", type=float, default=120.0)
+    sp.add_argument("--rejudge", type=int, default=6, help="fresh test-map runs per converged policy")
+    sp.add_argument("--jobs", type=int, default=2)
+    sp.add_argument("--out", default="runs/seeds")
+
     sp = sub.add_parser("bench", help="control steps per second, stage by stage")
     sp.add_argument("--steps", type=int, default=20000)
     sp.add_argument("--json", default=None)
@@ -197,13 +273,19 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd == "learn":
             return _learn(args)
         if args.cmd == "demo":
-            return _learn(args, default_out="runs/demo")
+            return cmd_demo(args)
         if args.cmd == "evaluate":
             return cmd_evaluate(args)
         if args.cmd == "train-som":
             return cmd_train_som(args)
         if args.cmd == "bench":
             return cmd_bench(args)
+        if args.cmd == "seeds":
+            from .seeds import main as seeds_main
+            return seeds_main(args)
+        if args.cmd == "bench-graph":
+            from .bench_graph import main as bench_graph_main
+            return bench_graph_main(args, argv)
         if args.cmd == "launch":
             from .launcher import run as launch_run
             return launch_run(args)

@@ -19,6 +19,7 @@ after Ctrl-C); 130 when a learning run was interrupted (the learner still saves)
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import subprocess
@@ -175,6 +176,91 @@ def stop_all(children: list[Child], timeout: float) -> None:
             ch.reader.join(timeout=2.0)
 
 
+class FilteredOutput:
+    """A stream for :func:`run`'s ``out``: writes the ``[node] line`` lines that ``show(node, line)``
+    accepts to ``stream`` and keeps the last ``tail`` hidden lines of every node (see :meth:`dump_hidden`)."""
+
+    def __init__(self, show, stream=None, tail: int = 40):
+        from collections import deque
+        self.show, self.stream, self.tail = show, stream or sys.stdout, tail
+        self.hidden: dict[str, deque] = {}
+        self._deque = deque
+        self.last_shown = time.monotonic()
+
+    def write(self, text: str) -> None:
+        for line in text.splitlines():
+            name, _, rest = line.partition("] ")
+            name = name.lstrip("[")
+            if self.show(name, rest):
+                self.stream.write(line + "\n")
+                self.last_shown = time.monotonic()
+            else:
+                self.hidden.setdefault(name, self._deque(maxlen=self.tail)).append(line)
+
+    def flush(self) -> None:
+        self.stream.flush()
+
+    def dump_hidden(self, header: str = "last hidden output of each node:") -> None:
+        if not any(self.hidden.values()):
+            return
+        self.stream.write(f"{header}\n")
+        for lines in self.hidden.values():
+            for line in lines:
+                self.stream.write(f"  {line}\n")
+        self.stream.flush()
+
+
+def spawn(cmds: dict[str, list[str]], env: dict[str, str], out=sys.stdout) -> list[Child]:
+    """Start every node of ``cmds`` in its own process group, its output pumped prefixed to ``out``."""
+    children: list[Child] = []
+    lock = threading.Lock()
+    try:
+        for name, argv in cmds.items():
+            proc = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                    stderr=subprocess.STDOUT, start_new_session=True)
+            ch = Child(name, proc)
+            ch.reader = threading.Thread(target=_pump, args=(ch, out, lock), daemon=True)
+            ch.reader.start()
+            children.append(ch)
+    except BaseException:
+        stop_all(children, 3.0)
+        raise
+    return children
+
+
+def wait_ready(children: list[Child], timeout: float, stop: threading.Event | None = None) -> str | None:
+    """Wait for every child's readiness line: None when all are ready (or ``stop`` was set), else why not."""
+    deadline = time.monotonic() + timeout
+    for ch in children:
+        while not ch.ready.wait(0.05):
+            if stop is not None and stop.is_set():
+                return None
+            if ch.proc.poll() is not None:
+                return f"{ch.name} exited with {ch.proc.returncode} before it was ready"
+            if time.monotonic() > deadline:
+                return f"{ch.name} not ready after {timeout} s"
+    return None
+
+
+@contextlib.contextmanager
+def graph(args, out=sys.stdout):
+    """``with graph(args) as (children, env):`` the scenario's nodes, ready; all stopped on exit.
+
+    For tools that talk to the graph from their own process (``rlga bench-graph``); :func:`run` is the
+    interactive supervisor. Raises RuntimeError when a node does not become ready.
+    """
+    cmds = node_commands(args)
+    env = launch_env(args.domain_id)
+    children = spawn(cmds, env, out)
+    try:
+        err = wait_ready(children, args.ready_timeout)
+        if err:
+            raise RuntimeError(err)
+        yield children, env
+    finally:
+        stop_all(children, args.stop_timeout)
+
+
 def run(args, out=sys.stdout) -> int:
     cmds = node_commands(args)
     env = launch_env(args.domain_id)
@@ -192,28 +278,13 @@ def run(args, out=sys.stdout) -> int:
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     children: list[Child] = []
-    lock = threading.Lock()
     try:
-        for name, argv in cmds.items():
-            proc = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                    stderr=subprocess.STDOUT, start_new_session=True)
-            ch = Child(name, proc)
-            ch.reader = threading.Thread(target=_pump, args=(ch, out, lock), daemon=True)
-            ch.reader.start()
-            children.append(ch)
-        deadline = time.monotonic() + args.ready_timeout
-        for ch in children:
-            while not ch.ready.wait(0.05):
-                if stop.is_set():
-                    break
-                if ch.proc.poll() is not None:
-                    print(f"[launch] {ch.name} exited with {ch.proc.returncode} before it was ready", flush=True)
-                    stop_all(children, args.stop_timeout)
-                    return 1
-                if time.monotonic() > deadline:
-                    print(f"[launch] {ch.name} not ready after {args.ready_timeout} s", flush=True)
-                    stop_all(children, args.stop_timeout)
-                    return 1
+        children = spawn(cmds, env, out)
+        err = wait_ready(children, args.ready_timeout, stop)
+        if err:
+            print(f"[launch] {err}", flush=True)
+            stop_all(children, args.stop_timeout)
+            return 1
         if not stop.is_set():
             print("[launch] all nodes ready", flush=True)
         code = None

@@ -23,6 +23,12 @@ import pytest  # noqa: E402
 _domains = ros_helpers.DomainAllocator(SESSION_DOMAIN_ID, os.environ.get('PYTEST_XDIST_WORKER', ''))
 
 
+@pytest.fixture(scope='session')
+def domain_allocator() -> ros_helpers.DomainAllocator:
+    """The allocator behind ``ros_domain_id``, for module-scoped fixtures that start ROS processes."""
+    return _domains
+
+
 @pytest.fixture
 def ros_domain_id() -> int:
     """A ROS domain id of this test's own (shared by ``ros_env`` and ``rclpy_context``)."""

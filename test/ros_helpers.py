@@ -147,3 +147,22 @@ def spin_until(node, predicate, timeout: float) -> bool:
         return bool(predicate())
     finally:
         ex.remove_node(node)
+
+
+def processes_on_domain(domain_id: int, needle: str = 'rlga_ros') -> list[tuple[int, str]]:
+    """(pid, command line) of this user's live processes with ``ROS_DOMAIN_ID=domain_id`` in their
+    environment and ``needle`` in their command line: what a launcher may have left behind."""
+    found = []
+    want = f'ROS_DOMAIN_ID={domain_id}'.encode()
+    for d in Path('/proc').iterdir():
+        if not d.name.isdigit() or int(d.name) == os.getpid():
+            continue
+        try:
+            env = (d / 'environ').read_bytes().split(b'\0')
+            cmd = (d / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
+            state = next((ln for ln in (d / 'status').read_text().splitlines() if ln.startswith('State:')), '')
+        except OSError:          # gone meanwhile, or not ours
+            continue
+        if want in env and needle in cmd and 'zombie' not in state:
+            found.append((int(d.name), cmd))
+    return found

@@ -1,0 +1,326 @@
+"""``rlga bench-graph``: what the node graph sustains over real DDS on this machine (not a test).
+
+Three measurements, each on a graph started with the launcher's process management (own process
+groups, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, one ``ROS_DOMAIN_ID``, everything stopped at the
+end), observed by one probe node in this process that time-stamps every message on receipt with
+``time.monotonic_ns()`` (wall clock of this machine, not the message stamps):
+
+1. **lock-step throughput** — ``learn`` graph (sim + encoder + learner, lock-step, 3 processes): control
+   cycles per second, counted as new ``/clock`` stamps, over ``--cycles`` cycles after ``--warmup``
+   cycles (start-up and the first cycles excluded). The learner's own work (RL-GA, convergence checks
+   in the test map) is part of the loop, as during learning.
+2. **real-time period jitter** — ``execute`` graph (sim + executor, real time) for ``--realtime-seconds``:
+   periods between consecutive ``/clock`` arrivals at the probe, and their deviation |period − 0.3 s|
+   (includes the DDS delivery jitter to the probe).
+3. **sonar → cmd_vel latency** — for every sonar cycle, the time from the probe receiving the cycle's
+   last (16th) ``sonar`` Range to the probe receiving the next ``cmd_vel``: (a) in the real-time run of 2
+   (the executor's timer publishes on the node clock, i.e. on ``/clock``), (b) with sim + executor in
+   lock-step (the executor answers each complete cycle at once: the pipeline's own latency — DDS to the
+   executor, encoding, policy look-up, DDS back).
+
+The probe's time stamps are taken when its callbacks run, so a probe that falls behind sees messages
+late and close together (sub-0.1 ms minima); the probe process also shares the CPUs with the graph,
+which on a machine with few cores lowers (1). In (3a) a cycle whose first cmd_vel comes one period
+later was answered by the executor's timer before that cycle's sonar had arrived (the command then
+came from the previous cycle); ``within_half_period`` counts the cycles answered in the same period.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shlex
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+PERIOD = 0.3
+
+
+def add_arguments(sp: argparse.ArgumentParser) -> None:
+    sp.add_argument("--cycles", type=int, default=3000, help="lock-step learn graph: cycles measured")
+    sp.add_argument("--warmup", type=int, default=200, help="lock-step: cycles skipped before measuring")
+    sp.add_argument("--realtime-seconds", type=float, default=30.0, help="real-time run: wall seconds measured")
+    sp.add_argument("--latency-cycles", type=int, default=2000, help="lock-step execute graph: cycles measured")
+    sp.add_argument("--policy", default=None, metavar="DIR",
+                    help="policy for the execute graphs (default: a headless run learns one first, ~5 s)")
+    sp.add_argument("--seed", type=int, default=1)
+    sp.add_argument("--domain-id", type=int, default=None)
+    sp.add_argument("--skip", action="append", default=[], choices=["throughput", "realtime", "lockstep-latency"])
+    sp.add_argument("--json", default=None, metavar="FILE")
+    sp.add_argument("--verbose", action="store_true", help="show every node's output")
+
+
+def _pct(x, qs=(50, 99)) -> dict:
+    x = np.asarray(x, dtype=float)
+    if not len(x):
+        return {f"p{q}": None for q in qs} | {"max": None, "n": 0}
+    return {f"p{q}": float(np.percentile(x, q)) for q in qs} | {"max": float(x.max()), "n": int(len(x))}
+
+
+class Probe:
+    """Receipt times of /clock stamps, completed sonar cycles and cmd_vel messages."""
+
+    count = 0
+
+    def __init__(self, mode: str, sonar: bool = True, cmd_vel: bool = True):
+        from geometry_msgs.msg import Twist
+        from rclpy.node import Node
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import Range
+
+        from .nodes import common as c
+        self.c = c
+        Probe.count += 1
+        self.node = Node(f"bench_probe_{os.getpid()}_{Probe.count}")
+        self.clock: list[tuple[int, int]] = []        # (stamp ns, receipt ns), new stamps only
+        self.cycles: list[tuple[int, int]] = []       # (stamp ns, receipt ns of the 16th Range)
+        self.cmds: list[int] = []                     # receipt ns
+        self._seen: dict[int, set] = {}
+        self._last_clock = -1
+        self.node.create_subscription(Clock, "/clock", self.on_clock, c.command_qos(mode))
+        if sonar:
+            self.node.create_subscription(Range, "sonar", self.on_range, c.sensor_qos("auto", mode))
+        if cmd_vel:
+            self.node.create_subscription(Twist, "cmd_vel", self.on_cmd, c.command_qos(mode))
+        self.executor = c.make_executor()
+        self.executor.add_node(self.node)
+
+    def on_clock(self, msg) -> None:
+        t = time.monotonic_ns()
+        ns = self.c.stamp_ns(msg.clock)
+        if ns > self._last_clock:
+            self._last_clock = ns
+            self.clock.append((ns, t))
+
+    def on_range(self, msg) -> None:
+        t = time.monotonic_ns()
+        ns = self.c.stamp_ns(msg.header.stamp)
+        seen = self._seen.setdefault(ns, set())
+        if len(seen) == self.c.N_SONARS:
+            return                       # a lock-step republish of a complete cycle
+        seen.add(msg.header.frame_id)
+        if len(seen) == self.c.N_SONARS:
+            self.cycles.append((ns, t))
+            for old in [k for k in self._seen if k < ns - 10 * 10**9]:
+                del self._seen[old]
+
+    def on_cmd(self, _msg) -> None:
+        self.cmds.append(time.monotonic_ns())
+
+    def spin_until(self, done, children, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while not done() and time.monotonic() < deadline:
+            dead = [ch for ch in children if ch.proc.poll() is not None]
+            if dead:
+                raise RuntimeError(f"{dead[0].name} exited with {dead[0].proc.returncode} during the measurement")
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self) -> None:
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+
+
+def latencies(cycles: list[tuple[int, int]], cmds: list[int]) -> np.ndarray:
+    """Per completed cycle: seconds from its 16th Range to the first cmd_vel received after it (cycles
+    with no cmd_vel before the next cycle completed are left out and counted by the caller)."""
+    cm = np.asarray(cmds, dtype=np.int64)
+    t = np.asarray([tc for _, tc in cycles], dtype=np.int64)
+    if not len(t) or not len(cm):
+        return np.zeros(0)
+    idx = np.searchsorted(cm, t, side="right")
+    out = []
+    for i, (tc, j) in enumerate(zip(t, idx)):
+        if j >= len(cm):
+            break
+        nxt = t[i + 1] if i + 1 < len(t) else None
+        if nxt is not None and cm[j] > nxt:
+            continue
+        out.append((cm[j] - tc) * 1e-9)
+    return np.asarray(out)
+
+
+def _launch_args(argv: list[str]):
+    from . import launcher
+    p = argparse.ArgumentParser()
+    launcher.add_arguments(p)
+    return p.parse_args(argv)
+
+
+def _policy(args, tmp: Path) -> Path:
+    if args.policy:
+        return Path(args.policy)
+    from .core.config import load_learning_config
+    from .core.learning import build_run
+    from .core.paths import config_dir
+    print("[bench-graph] learning a policy for the execute graphs (headless, as `rlga learn`) ...", flush=True)
+    run = build_run(load_learning_config([config_dir() / "tasks" / "wall_following.yaml", "manual"], {}), args.seed)
+    run.run()
+    return run.save(tmp / "policy")
+
+
+def measure(args, cmdline: str) -> dict:
+    import rclpy
+
+    from . import launcher
+    from .demo import ALERT
+
+    env = launcher.launch_env(args.domain_id)
+    domain = int(env["ROS_DOMAIN_ID"])
+    for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "ROS_DOMAIN_ID"):
+        os.environ[k] = env[k]
+    os.environ.pop("ROS_LOCALHOST_ONLY", None)
+    out = sys.stdout if args.verbose else launcher.FilteredOutput(lambda _n, rest: bool(ALERT.search(rest)))
+    res: dict = {"command": cmdline, "machine": {
+        "cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform(),
+        "rmw": os.environ.get("RMW_IMPLEMENTATION", "default (rmw_fastrtps_cpp)"),
+        "executor": os.environ.get("RLGA_EXECUTOR", "events"), "ros_domain_id": domain}}
+    rclpy.init(domain_id=domain)
+    try:
+        with tempfile.TemporaryDirectory(prefix="rlga-bench-graph-") as tmpd:
+            tmp = Path(tmpd)
+            dom = ["--domain-id", str(domain)]
+            if "throughput" not in args.skip:
+                n_total = args.warmup + args.cycles
+                budget = n_total * PERIOD / 60.0 * 3 + 10.0      # never the end of learning
+                params = tmp / "learn.yaml"
+                params.write_text("/**:\n  ros__parameters:\n    save_every_s: 0.0\n"
+                                  f"    convergence:\n      budget_minutes: {budget}\n")
+                print(f"[bench-graph] 1/3 lock-step learn graph: {args.warmup} + {args.cycles} cycles ...", flush=True)
+                probe = Probe("lockstep", sonar=False, cmd_vel=False)
+                try:
+                    la = _launch_args(["learn", "--mode", "lockstep", "--seed", str(args.seed), "--params-file",
+                                       str(params), "--out", str(tmp / "learn"), *dom])
+                    with launcher.graph(la, out) as (children, _):
+                        probe.spin_until(lambda: len(probe.clock) > n_total, children, 60 + n_total / 20)
+                finally:
+                    probe.close()
+                t = [tc for _, tc in probe.clock]
+                if len(t) > n_total:
+                    dt = (t[n_total] - t[args.warmup]) * 1e-9
+                    per = np.diff(t[args.warmup:n_total + 1]) * 1e-9
+                    res["lockstep_throughput"] = {"cycles": args.cycles, "seconds": dt,
+                                                  "cycles_per_s": args.cycles / dt,
+                                                  "cycle_ms": {k: (v * 1e3 if isinstance(v, float) else v)
+                                                               for k, v in _pct(per).items()}}
+                else:
+                    res["lockstep_throughput"] = {"error": f"only {len(t)} cycles seen"}
+            policy = _policy(args, tmp) if {"realtime", "lockstep-latency"} - set(args.skip) else None
+            if "realtime" not in args.skip:
+                print(f"[bench-graph] 2/3 real-time execute graph for {args.realtime_seconds:g} s ...", flush=True)
+                probe = Probe("realtime")
+                try:
+                    la = _launch_args(["execute", "--mode", "realtime", "--policy", str(policy), "--map", "test",
+                                       *dom])
+                    with launcher.graph(la, out) as (children, _):
+                        probe.spin_until(lambda: len(probe.clock) >= 3, children, 30)  # running
+                        n0, c0, m0 = len(probe.clock), len(probe.cycles), len(probe.cmds)
+                        t_end = time.monotonic() + args.realtime_seconds
+                        probe.spin_until(lambda: time.monotonic() > t_end, children, args.realtime_seconds + 5)
+                finally:
+                    probe.close()
+                t = np.asarray([tc for _, tc in probe.clock[n0:]], dtype=np.int64)
+                per = np.diff(t) * 1e-9
+                stamps = np.asarray([s for s, _ in probe.clock[n0:]], dtype=np.int64)
+                lost = int(np.sum(np.diff(stamps) // int(PERIOD * 1e9) - 1)) if len(stamps) > 1 else 0
+                cyc = probe.cycles[c0:]
+                lat = latencies(cyc, probe.cmds[m0:])
+                res["realtime_period"] = {"seconds": args.realtime_seconds, "clock_messages": int(len(t)),
+                                          "clock_stamps_missed": lost,
+                                          "period_ms": {k: (v * 1e3 if isinstance(v, float) else v)
+                                                        for k, v in _pct(per, (1, 50, 99)).items()},
+                                          "mean_period_ms": float(per.mean() * 1e3) if len(per) else None,
+                                          "abs_dev_ms": {k: (v * 1e3 if isinstance(v, float) else v)
+                                                         for k, v in _pct(np.abs(per - PERIOD)).items()}}
+                res["latency_realtime"] = {"cycles": len(cyc), "cmd_vel": len(probe.cmds) - m0,
+                                           "answered": int(len(lat)),
+                                           "within_half_period": int(np.sum(lat < PERIOD / 2)),
+                                           "ms": {k: (v * 1e3 if isinstance(v, float) else v)
+                                                  for k, v in _pct(lat, (1, 50, 99)).items()}}
+            if "lockstep-latency" not in args.skip:
+                print(f"[bench-graph] 3/3 lock-step execute graph: {args.latency_cycles} cycles ...", flush=True)
+                probe = Probe("lockstep")
+                try:
+                    la = _launch_args(["execute", "--mode", "lockstep", "--policy", str(policy), "--map", "test",
+                                       *dom])
+                    with launcher.graph(la, out) as (children, _):
+                        probe.spin_until(lambda: len(probe.cycles) >= 50, children, 30)
+                        c0, m0 = len(probe.cycles), len(probe.cmds)
+                        probe.spin_until(lambda: len(probe.cycles) >= c0 + args.latency_cycles, children,
+                                         60 + args.latency_cycles / 20)
+                finally:
+                    probe.close()
+                cyc = probe.cycles[c0:c0 + args.latency_cycles]
+                lat = latencies(cyc, probe.cmds[m0:])
+                dt = (cyc[-1][1] - cyc[0][1]) * 1e-9 if len(cyc) > 1 else float("nan")
+                res["latency_lockstep"] = {"cycles": len(cyc), "answered": int(len(lat)),
+                                           "cmd_vel": len(probe.cmds) - m0,
+                                           "cycles_per_s": (len(cyc) - 1) / dt,
+                                           "ms": {k: (v * 1e3 if isinstance(v, float) else v)
+                                                  for k, v in _pct(lat, (1, 50, 99)).items()}}
+    finally:
+        rclpy.try_shutdown()
+        if isinstance(out, launcher.FilteredOutput) and any(out.hidden.values()) and args.verbose:
+            out.dump_hidden()
+    return res
+
+
+def _f(v, fmt="{:.2f}") -> str:
+    return "-" if v is None else fmt.format(v)
+
+
+def report(res: dict) -> str:
+    m = res["machine"]
+    lines = [f"command: {res['command']}",
+             f"machine: {m['cpus']} CPUs, Python {m['python']}, {m['platform']}, RMW {m['rmw']}, "
+             f"rclpy executor {m['executor']}, ROS_DOMAIN_ID {m['ros_domain_id']} (localhost only)", ""]
+    if "lockstep_throughput" in res:
+        r = res["lockstep_throughput"]
+        if "error" in r:
+            lines.append(f"lock-step learn graph (sim+encoder+learner): {r['error']}")
+        else:
+            c = r["cycle_ms"]
+            lines.append(f"lock-step learn graph (sim+encoder+learner, 3 processes): {r['cycles_per_s']:8.0f} cycles/s"
+                         f"   ({r['cycles']} cycles in {r['seconds']:.2f} s; cycle p50 {c['p50']:.2f} ms, "
+                         f"p99 {c['p99']:.2f} ms, max {c['max']:.1f} ms)")
+    if "realtime_period" in res:
+        r = res["realtime_period"]
+        p, d = r["period_ms"], r["abs_dev_ms"]
+        lines.append(f"real-time /clock period ({r['seconds']:g} s, {r['clock_messages']} periods, "
+                     f"{r['clock_stamps_missed']} stamps missed): p50 {_f(p['p50'])} ms, p99 {_f(p['p99'])} ms, "
+                     f"max {_f(p['max'])} ms, min(p1) {_f(p['p1'])} ms, mean {_f(r['mean_period_ms'], '{:.3f}')} ms")
+        lines.append(f"  |period - 300 ms|: p50 {_f(d['p50'])} ms, p99 {_f(d['p99'])} ms, max {_f(d['max'])} ms")
+    if "latency_realtime" in res:
+        r = res["latency_realtime"]
+        x = r["ms"]
+        lines.append(f"sonar->cmd_vel, executor real time (timer on /clock): p50 {_f(x['p50'])} ms, "
+                     f"p99 {_f(x['p99'])} ms, max {_f(x['max'])} ms, p1 {_f(x['p1'])} ms "
+                     f"({r['answered']} of {r['cycles']} cycles answered before the next, "
+                     f"{r['within_half_period']} within 150 ms; {r['cmd_vel']} cmd_vel)")
+    if "latency_lockstep" in res:
+        r = res["latency_lockstep"]
+        x = r["ms"]
+        lines.append(f"sonar->cmd_vel, executor lock-step (answers each cycle): p50 {_f(x['p50'])} ms, "
+                     f"p99 {_f(x['p99'])} ms, max {_f(x['max'])} ms ({r['answered']} of {r['cycles']} cycles; "
+                     f"sim+executor {r['cycles_per_s']:.0f} cycles/s)")
+    return "\n".join(lines)
+
+
+def main(args, argv: list[str] | None = None) -> int:
+    cmdline = "rlga " + shlex.join(argv if argv is not None else sys.argv[1:])
+    print(f"command: {cmdline}", flush=True)
+    try:
+        res = measure(args, cmdline)
+    except RuntimeError as e:
+        print(f"rlga bench-graph: error: {e}", file=sys.stderr)
+        return 1
+    print()
+    print(report(res))
+    if args.json:
+        Path(args.json).write_text(json.dumps(res, indent=2) + "\n")
+        print(f"\njson: {args.json}")
+    return 0

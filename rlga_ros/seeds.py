@@ -1,0 +1,96 @@
+"""``rlga seeds``: the same learning run over a range of seeds, in parallel, with a summary table.
+
+Each run is a headless :func:`~rlga_ros.core.learning.build_run` (identical to ``rlga learn``), judged by
+the paper's convergence rule; its final greedy policy is then re-judged in ``--rejudge`` fresh 2000-step
+runs of the test map (other start poses, other sensor noise), which tells how robust a "converged"
+policy is. Raw per-run JSON goes to ``--out``; the table is printed and saved as ``summary.json``.
+"""
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+
+def parse_range(text: str) -> list[int]:
+    """'1..12' or '1,4,7' → list of seeds."""
+    if ".." in text:
+        a, b = text.split("..", 1)
+        return list(range(int(a), int(b) + 1))
+    return [int(x) for x in text.split(",") if x]
+
+
+def one_run(job: tuple) -> dict:
+    algo, seed, params, sets, rejudge = job
+    from .core.config import load_learning_config
+    from .core.evaluation import ConvergenceCheck
+    from .core.learning import build_run
+    cfg = load_learning_config(params, dict(sets, algo=algo))
+    run = build_run(cfg, seed)
+    res = run.run()
+    judge = ConvergenceCheck(run.test_world, run.encoder, run.check.task, run.actions, cfg.convergence.steps,
+                             0, 99_991 + seed, runs=1)
+    robust = 0
+    for i in range(rejudge):
+        judge.starts = [run.test_world.starts[i % len(run.test_world.starts)]]
+        robust += not judge(run.learner.greedy()).failed
+    st = run.learner.stats
+    return {"algo": algo, "seed": seed, "converged": res.converged, "minutes": res.learning_minutes,
+            "wall_seconds": res.wall_seconds, "best_check": max((c.proper_steps for c in res.checks), default=0),
+            "rejudged_proper": robust, "rejudged": rejudge, "local_problems": st.local_problems,
+            "generations": st.generations, "negatives": st.negatives, "config": sets}
+
+
+def summarise(rows: list[dict]) -> dict:
+    out = {}
+    for algo in sorted({r["algo"] for r in rows}):
+        rs = [r for r in rows if r["algo"] == algo]
+        conv = [r["minutes"] for r in rs if r["converged"]]
+        out[algo] = {"runs": len(rs), "converged": len(conv),
+                     "mean_min": statistics.fmean(conv) if conv else None,
+                     "sd_min": statistics.stdev(conv) if len(conv) > 1 else None,
+                     "median_min": statistics.median(conv) if conv else None,
+                     "rejudged_proper": sum(r["rejudged_proper"] for r in rs if r["converged"]),
+                     "rejudged": sum(r["rejudged"] for r in rs if r["converged"])}
+    return out
+
+
+def main(args) -> int:
+    seeds = parse_range(args.seeds)
+    algos = args.algo.split(",")
+    sets = {}
+    from .cli import _parse_sets
+    sets.update(_parse_sets(args.set))
+    sets["convergence.budget_minutes"] = args.budget_minutes
+    from .core.paths import config_dir
+    params = [str(config_dir() / "tasks" / "wall_following.yaml"), *(args.params or ["manual"])]
+    jobs = [(a, s, params, sets, args.rejudge) for a in algos for s in seeds]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    rows = []
+    print(f"rlga seeds --algo {args.algo} --seeds {args.seeds} --budget-minutes {args.budget_minutes} "
+          f"--jobs {args.jobs}: {len(jobs)} runs", flush=True)
+    with ProcessPoolExecutor(args.jobs) as ex:
+        for k, r in enumerate(ex.map(one_run, jobs), 1):
+            rows.append(r)
+            (out / f"{r['algo']}-seed{r['seed']}.json").write_text(json.dumps(r, indent=2) + "\n")
+            verdict = f"converged in {r['minutes']:.1f} min" if r["converged"] else "not converged"
+            print(f"[{k}/{len(jobs)}] {r['algo']} seed {r['seed']}: {verdict}, best check {r['best_check']}, "
+                  f"re-judged proper {r['rejudged_proper']}/{r['rejudged']} ({r['wall_seconds']:.0f} s)", flush=True)
+    summary = summarise(rows)
+    summary["wall_seconds"] = time.perf_counter() - t0
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print(f"\n| algo | converged within {args.budget_minutes:g} min | mean ± σ (min) | median | converged policies "
+          f"proper in fresh runs |\n|---|---|---|---|---|")
+    for algo, s in summary.items():
+        if algo == "wall_seconds":
+            continue
+        ms = f"{s['mean_min']:.1f} ± {s['sd_min']:.1f}" if s["sd_min"] is not None else (
+            f"{s['mean_min']:.1f}" if s["mean_min"] is not None else "–")
+        med = f"{s['median_min']:.1f}" if s["median_min"] is not None else "–"
+        print(f"| {algo} | {s['converged']}/{s['runs']} | {ms} | {med} | {s['rejudged_proper']}/{s['rejudged']} |")
+    print(f"\nwall time {summary['wall_seconds']:.0f} s; raw runs in {out}/")
+    return 0
