@@ -87,11 +87,8 @@ NEGATIVES_WINDOW_MIN = 4.7      # paper Fig. 7
 def _write_negatives_csv(flags, period: float, path: Path, window_minutes: float = NEGATIVES_WINDOW_MIN) -> None:
     """Negative reinforcements per window of robot time from the per-step flags (a session's
     ``negative_flags`` or an artefact's ``negative_flags`` array)."""
-    import numpy as np
-    f = np.frombuffer(bytes(flags), dtype=np.uint8) if isinstance(flags, (bytes, bytearray)) else \
-        np.asarray(flags, dtype=np.uint8)
-    w = max(1, int(round(window_minutes * 60.0 / period)))
-    counts = [int(f[i:i + w].sum()) for i in range(0, len(f), w)]
+    from .core.session import negatives_per_window
+    counts = negatives_per_window(flags, period, window_minutes)
     lines = ["window_end_min,negatives"] + [f"{(i + 1) * window_minutes:.1f},{c}" for i, c in enumerate(counts)]
     path.write_text("\n".join(lines) + "\n")
 

@@ -76,3 +76,17 @@ def test_cli_rejects_bad_parameters(capsys):
     assert "unknown key(s) ['nonsense']" in capsys.readouterr().err
     assert rlga(["learn", "--params", "nope", "--no-plot"]) == 2
     assert "parameter set 'nope' not found" in capsys.readouterr().err
+
+
+def test_rlga_seeds_runs_in_parallel_and_summarises(tmp_path, capsys):
+    from rlga_ros.seeds import parse_range
+    assert parse_range("3..5") == [3, 4, 5] and parse_range("1,7") == [1, 7]
+    out = tmp_path / "seeds"
+    assert rlga(["seeds", "--algo", "rlga,ttd", "--seeds", "1..2", "--budget-minutes", "1", "--rejudge", "1",
+                 "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["rlga"]["runs"] == 2 and summary["ttd"]["runs"] == 2
+    assert summary["rlga"]["converged"] == 0                 # 1 robot-minute cannot converge
+    row = json.loads((out / "ttd-seed2.json").read_text())
+    assert row["minutes"] == 1.0 and row["converged"] is False
+    assert "| rlga | 0/2 |" in capsys.readouterr().out

@@ -103,7 +103,14 @@ class LearningSession:
 
     def negatives_per_window(self, window_minutes: float = 4.7) -> np.ndarray:
         """Negative reinforcements per window of robot time (paper Fig. 7 uses 4.7 min)."""
-        w = max(1, int(round(window_minutes * 60.0 / self.period)))
-        flags = np.frombuffer(bytes(self.negative_flags), dtype=np.uint8)
-        n = (len(flags) + w - 1) // w
-        return np.array([int(flags[i * w:(i + 1) * w].sum()) for i in range(n)], dtype=np.int64)
+        return negatives_per_window(self.negative_flags, self.period, window_minutes)
+
+
+def negatives_per_window(flags, period: float, window_minutes: float = 4.7) -> np.ndarray:
+    """Counts of negative reinforcements per ``window_minutes`` of robot time from per-step 0/1 flags
+    (a session's ``negative_flags`` or an artefact's ``negative_flags`` array); the last window may be short."""
+    f = np.frombuffer(bytes(flags), dtype=np.uint8) if isinstance(flags, (bytes, bytearray)) else \
+        np.asarray(flags, dtype=np.uint8)
+    w = max(1, int(round(window_minutes * 60.0 / period)))
+    n = (len(f) + w - 1) // w
+    return np.array([int(f[i * w:(i + 1) * w].sum()) for i in range(n)], dtype=np.int64)
