@@ -17,7 +17,6 @@ import hashlib
 import io
 import json
 import os
-import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -145,7 +144,3 @@ def load(directory: str | Path) -> Artifact:
     if "som_sha256" in meta and som.exists() and sha256(som) != meta["som_sha256"]:
         raise ArtifactError(f"{som}: SHA-256 differs from meta.json: the encoder does not belong to this policy")
     return Artifact(arrays=arrays, meta=meta, directory=d)
-
-
-def copy_artifact(src: str | Path, dst: str | Path) -> None:
-    shutil.copytree(src, dst, dirs_exist_ok=True)

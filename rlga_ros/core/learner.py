@@ -7,7 +7,7 @@ import numpy as np
 
 from .config import TTDParams
 from .markov import TransitionModel
-from .protocol import Act, LearnerLoop, Observation
+from .protocol import Act, LearnerLoop, Observation, Teleport
 from .tasks import Task
 from .ttd import TTD, greedy_policy, init_q
 
@@ -67,7 +67,7 @@ class Learner:
         return nxt
 
     def teleport(self, pose) -> LearnerLoop:
-        from .protocol import Teleport
+        """Put the robot at ``pose``: the current trajectory ends, a new one starts (Markov model)."""
         if self._last_state is not None:
             self.transitions.end(self._last_state)
         obs = yield Teleport(pose)

@@ -7,7 +7,6 @@ does not change what the learner does.
 """
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -109,7 +108,3 @@ def build_run(cfg: LearningConfig, seed: int, on_check=None) -> LearningRun:
                              cfg.convergence.test_start, s_check, cfg.convergence.runs)
     session = LearningSession(learner, check, cfg.convergence, on_check=on_check)
     return LearningRun(cfg, seed, world, test_world, encoder, som_path, actions, task, learner, check, session)
-
-
-def with_overrides(cfg: LearningConfig, **kw) -> LearningConfig:
-    return dataclasses.replace(cfg, **kw)
