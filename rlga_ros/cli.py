@@ -74,7 +74,7 @@ def _learn(args, default_out: str | None = None) -> int:
     (out / "metrics.json").write_text(json.dumps(res.to_dict(), indent=2) + "\n")
     _write_negatives_csv(run.session.negative_flags, run.session.period, out / "negatives.csv")
     if not args.no_plot:
-        ev = run.check(run.learner.greedy(), record=True)
+        ev = run.check.replay_last(run.learner.greedy())      # the check that ended learning, recorded
         _plot_eval(out, run.test_world, ev, title=f"{cfg.algo} seed {args.seed}: greedy policy in {run.test_world.name}")
     print(f"artefacts in {out}/ (policy.npz, meta.json, som.npz, metrics.json, negatives.csv"
           f"{'' if args.no_plot else ', trajectory_test.png'})")
@@ -126,8 +126,8 @@ class PolicySetup:
         return make_task(self.cfg.task, world, self.cfg)
 
     def convergence_check(self, record: bool = True):
-        """(test world, EvalResult): the learner's own convergence check of the saved greedy policy, as
-        the headless run's ``run.check`` judges it after learning (same seeds and call index)."""
+        """(test world, EvalResult): the learner's last convergence check of the saved greedy policy,
+        replayed with its seeds (for a converged run: the 2000 proper steps that ended learning)."""
         from .core.evaluation import ConvergenceCheck
         from .core.learning import seeds
         from .core.maps import load_map
@@ -136,7 +136,7 @@ class PolicySetup:
         check = ConvergenceCheck(world, self.encoder, self.task(world), self.actions, c.steps, c.test_start,
                                  seeds(int(self.art.meta["seed"]))[2], c.runs)
         check.calls = len(self.art.meta.get("result", {}).get("checks", []))
-        return world, check(self.art.policy, record=record)
+        return world, check.replay_last(self.art.policy, record=record)
 
 
 def cmd_evaluate(args) -> int:

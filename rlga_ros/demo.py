@@ -112,7 +112,8 @@ def run_graph(args, cfg, out: Path) -> int:
         world, ev = ps.convergence_check(record=True)
         _plot_eval(out, world, ev, title=f"{cfg.algo} seed {args.seed} (node graph): greedy policy in {world.name}")
         files.append("trajectory_test.png")
-        judged = f"; greedy policy in {world.name!r}: {ev.proper_steps}/{cfg.convergence.steps} proper steps"
+        judged = (f"; last convergence check replayed in {world.name!r}: "
+                  f"{ev.proper_steps}/{cfg.convergence.steps} proper steps")
     else:
         judged = ""
     converged = bool(metrics["converged"])

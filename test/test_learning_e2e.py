@@ -28,8 +28,7 @@ def test_rlga_converges_and_follows_the_wall_in_the_test_map(learnt):
     assert res.checks[-1].converged and res.checks[-1].proper_steps == 2000
     # replay the successful check (same sensor-noise seed): 2000 proper steps again, and the robot
     # really travels along the walls of the test map rather than circling in one place
-    run.check.calls -= 1
-    ev = run.check(run.learner.greedy(), record=True)
+    ev = run.check.replay_last(run.learner.greedy())
     assert ev.proper_steps == 2000 and not ev.failed
     xy = ev.poses[:, :2]
     assert np.ptp(xy[:, 0]) > 3.0 and np.ptp(xy[:, 1]) > 3.0

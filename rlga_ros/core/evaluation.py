@@ -94,6 +94,11 @@ class ConvergenceCheck:
         self.sim_kwargs = sim_kwargs or {}
         self.calls = 0
 
+    def replay_last(self, policy: np.ndarray, record: bool = True) -> EvalResult:
+        """Run the most recent check again with the same seeds (e.g. recorded, to plot what was judged)."""
+        self.calls = max(0, self.calls - 1)
+        return self(policy, record)
+
     def __call__(self, policy: np.ndarray, record: bool = False) -> EvalResult:
         """Judge ``policy``; with several runs the first failing one is returned (the others are skipped)."""
         call = self.calls

@@ -68,6 +68,8 @@ class LearnerNodeParams:
                             0.0, 60.0)
     answer_timeout_s: float = param(10.0, "warn when a command has no answer after this many wall seconds",
                                     0.1, 3600.0)
+    wait_for_recorder: bool = param(False, "also wait until a recorder (rlga_ros.recorder) has matched every "
+                                           "topic and our commands (`rlga launch --record` sets it)")
 
 
 class LearnerNode(c.ShellNode):
@@ -91,6 +93,7 @@ class LearnerNode(c.ShellNode):
             raise c.ParamError(f"cannot build the learning run: {e}") from None
         self.session = self.run.session
         self.out = Path(self.p.out_dir)
+        self._saved_steps: int | None = None       # robot steps at the last successful save
         self.period_ns = int(round(self.session.period * 1e9))
 
         qs = c.sensor_qos(self.p.sensor_qos, self.p.mode)
@@ -106,6 +109,13 @@ class LearnerNode(c.ShellNode):
             self.create_subscription(JointState, "state", self.on_state, qc),
         ]
         self.create_service(Trigger, "~/save", self.on_save)
+        self._recorder_matched = False
+        if self.p.wait_for_recorder:     # rlga_ros.recorder: latched True once it has matched every topic
+            from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+            from std_msgs.msg import Bool
+            self.create_subscription(Bool, "recorder/matched", self._on_recorder,
+                                     QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                                durability=DurabilityPolicy.TRANSIENT_LOCAL))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(self.p.status_every_s, self.publish_status, clock=steady)
         self._start_timer = self.create_timer(0.05, self.try_start, clock=steady)
@@ -148,7 +158,13 @@ class LearnerNode(c.ShellNode):
             missing.append(f"{topic} publisher")
         if self.count_subscribers(topic) < 2:     # us and the encoder
             missing.append(f"{topic} subscriber (encoder)")
+        if self.p.wait_for_recorder and not (self._recorder_matched and self.cmd_pub.get_subscription_count() >= 2
+                                             and self.pose_pub.get_subscription_count() >= 2):
+            missing.append("recorder (recorder/matched, cmd_vel and initialpose subscriptions)")
         return missing
+
+    def _on_recorder(self, msg) -> None:
+        self._recorder_matched = bool(msg.data)
 
     def try_start(self) -> None:
         if self.graph_ready():
@@ -237,7 +253,11 @@ class LearnerNode(c.ShellNode):
         if self.p.exit_on_done:
             self.create_timer(0.3, lambda: self.finish(0), clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    def save(self, why: str) -> Path | None:
+    def save(self, why: str, force: bool = False) -> Path | None:
+        """Write the artefacts atomically; periodic and shutdown saves skip when nothing was learnt since
+        the last successful save (the service always writes)."""
+        if not force and self._saved_steps == self.session.robot_steps:
+            return self.out
         try:
             self.run.save(self.out)
             res = self.session.result().to_dict()
@@ -247,11 +267,12 @@ class LearnerNode(c.ShellNode):
             print(f"[learner] ERROR: could not save artefacts to {self.out} ({why}): {e}", file=sys.stderr,
                   flush=True)
             return None
+        self._saved_steps = self.session.robot_steps
         print(f"[learner] saved {self.out} ({why}, {self.session.robot_steps} robot steps)", flush=True)
         return self.out
 
     def on_save(self, request, response):
-        path = self.save("service")
+        path = self.save("service", force=True)
         response.success = path is not None
         response.message = str(path) if path else f"could not save to {self.out}"
         return response
