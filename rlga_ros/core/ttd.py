@@ -17,6 +17,8 @@ from 0 if that state is terminal.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from .config import TTDParams
@@ -42,6 +44,15 @@ def truncated_return(rewards: np.ndarray, next_max: np.ndarray, gamma: float, la
     return float(w @ c + (gamma * lam) ** k * next_max[-1])
 
 
+@functools.lru_cache(maxsize=16)
+def _ring_tables(m: int, gamma: float, lam: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """(ring order per head, (γλ)^i weights, (γλ)^m): shared by every TTD instance with these parameters
+    (the RL-GA starts one per chromosome evaluation)."""
+    order = (np.arange(m)[None, :] + np.arange(m)[:, None]) % m
+    gl = gamma * lam
+    return order, gl ** np.arange(m), gl ** m
+
+
 class TTD:
     """On-line TTD(λ,m) updates of a shared Q-table.
 
@@ -58,10 +69,7 @@ class TTD:
         self._r = np.zeros(m, dtype=np.float64)
         self._n = 0          # triples remembered
         self._head = 0       # ring index of the oldest
-        self._order = (np.arange(m)[None, :] + np.arange(m)[:, None]) % m
-        gl = params.gamma * params.lam
-        self._w = gl ** np.arange(m)
-        self._wm = gl ** m
+        self._order, self._w, self._wm = _ring_tables(m, params.gamma, params.lam)
         self._c = params.gamma * (1.0 - params.lam)
         self.updates = 0
 
