@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import rlga_ros  # noqa: E402,F401  first, so its single-threaded BLAS setting precedes numpy (as in the nodes)
 
 import ros_helpers  # noqa: E402  (needs the path above)
 
