@@ -13,16 +13,17 @@ end), observed by one probe node in this process that time-stamps every message 
    periods between consecutive ``/clock`` arrivals at the probe, and their deviation |period − 0.3 s|
    (includes the DDS delivery jitter to the probe).
 3. **sonar → cmd_vel latency** — for every sonar cycle, the time from the probe receiving the cycle's
-   last (16th) ``sonar`` Range to the probe receiving the next ``cmd_vel``: (a) in the real-time run of 2
-   (the executor's timer publishes on the node clock, i.e. on ``/clock``), (b) with sim + executor in
-   lock-step (the executor answers each complete cycle at once: the pipeline's own latency — DDS to the
-   executor, encoding, policy look-up, DDS back).
+   last (16th) ``sonar`` Range to the probe receiving the next ``cmd_vel``: (a) in the real-time run of 2,
+   (b) with sim + executor in lock-step. In both the executor answers each complete cycle (16 ranges +
+   bumper) at once: the pipeline's own latency — DDS to the executor, encoding, policy look-up, DDS back;
+   in real time its timer on ``/clock`` is only the watchdog.
 
 The probe's time stamps are taken when its callbacks run, so a probe that falls behind sees messages
 late and close together (sub-0.1 ms minima); the probe process also shares the CPUs with the graph,
 which on a machine with few cores lowers (1). In (3a) a cycle whose first cmd_vel comes one period
-later was answered by the executor's timer before that cycle's sonar had arrived (the command then
-came from the previous cycle); ``within_half_period`` counts the cycles answered in the same period.
+later was not answered by the executor (an executor that commands from a timer answers about half the
+cycles one period late, with the previous cycle's state); ``within_half_period`` counts the cycles
+answered in the same period.
 """
 from __future__ import annotations
 
@@ -297,7 +298,7 @@ def report(res: dict) -> str:
     if "latency_realtime" in res:
         r = res["latency_realtime"]
         x = r["ms"]
-        lines.append(f"sonar->cmd_vel, executor real time (timer on /clock): p50 {_f(x['p50'])} ms, "
+        lines.append(f"sonar->cmd_vel, executor real time (event-driven): p50 {_f(x['p50'])} ms, "
                      f"p99 {_f(x['p99'])} ms, max {_f(x['max'])} ms, p1 {_f(x['p1'])} ms "
                      f"({r['answered']} of {r['cycles']} cycles answered before the next, "
                      f"{r['within_half_period']} within 150 ms; {r['cmd_vel']} cmd_vel)")

@@ -60,3 +60,61 @@ def test_executor_with_driver_like_fake(rclpy_context, run_node, policy_dir):
         node.destroy_node()
     log = proc.read_log()
     assert 'bumper pressed' in log and 'sonar data stale' in log, log
+
+
+def test_executor_commands_on_each_complete_cycle(rclpy_context, run_node, policy_dir):
+    """Event-driven: a command as soon as the 16 ranges and the bumper of one stamp are in, long before
+    the (5 s) watchdog period; a pressed bumper in the cycle gives a zero Twist; a status line is logged."""
+    import re
+
+    from geometry_msgs.msg import Twist
+    from rclpy.node import Node
+    from sensor_msgs.msg import Range
+
+    from rlga_ros.nodes import common as c
+
+    proc = run_node(ros_helpers.node_args('executor', '-p', f'policy_dir:={policy_dir}', '-p', 'control_period:=5.0',
+                                          '-p', 'report_every_s:=0.5'))
+    assert ros_helpers.wait_for_log(proc, 'RLGA_READY executor', timeout=30), proc.read_log()
+    node = Node('fake_sim_' + uuid.uuid4().hex[:6], context=rclpy_context)
+    qos = c.sensor_qos('reliable', 'lockstep')
+    sonar = node.create_publisher(Range, 'sonar', qos)
+    bumper = node.create_publisher(Range, 'bumper', qos)
+    cmds = []
+    node.create_subscription(Twist, 'cmd_vel', cmds.append, 10)
+
+    def ranges(ns):
+        for m in c.range_msgs(ns, c.sonar_frame_ids(), 0.4, 0.15, 6.5):
+            m.range = 0.5
+            sonar.publish(m)
+
+    now = lambda: node.get_clock().now().nanoseconds   # noqa: E731
+    try:
+        def cycle_answered():
+            ns = now()
+            ranges(ns)
+            bumper.publish(c.bumper_msg(ns, False))
+            return ros_helpers.spin_until(node, lambda: bool(cmds), 0.2)
+        assert ros_helpers.spin_until(node, cycle_answered, 15), proc.read_log()     # discovery
+        cmds.clear()
+        ns = now()
+        ranges(ns)
+        assert not ros_helpers.spin_until(node, lambda: bool(cmds), 0.5), cmds      # bumper of the cycle missing
+        bumper.publish(c.bumper_msg(ns, False))
+        assert ros_helpers.spin_until(node, lambda: bool(cmds), 1.0), proc.read_log()
+        assert cmds[-1].linear.x > 0.0, cmds[-1]
+        cmds.clear()
+        ns = now()
+        ranges(ns)
+        bumper.publish(c.bumper_msg(ns, True))
+        assert ros_helpers.spin_until(node, lambda: bool(cmds), 1.0), proc.read_log()
+        assert cmds[-1].linear.x == cmds[-1].angular.z == 0.0, cmds[-1]
+        assert ros_helpers.wait_for_log(proc, 'bumper zero), ', timeout=3), proc.read_log()
+        ros_helpers.spin_until(node, lambda: False, 0.7)                             # one more status line
+    finally:
+        node.destroy_node()
+    log = proc.read_log()
+    assert re.search(r'\[executor\]: \d+ commands \(\d+ watchdog \+ [1-9]\d* bumper zero\), \d+ cycles, 0 incomplete; '
+                     r'holding: bumper pressed', log), log
+    assert re.search(r'\[executor\]: \d+ commands \(\d+ watchdog \+ 0 bumper zero\), \d+ cycles, 0 incomplete; '
+                     r'state \d+ -> action \d+', log), log

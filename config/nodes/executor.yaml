@@ -10,6 +10,8 @@
     sonar_frame_format: sonar_%02d
     bumper_topic: bumper
     bumper_type: range
+    bumper_sync: auto       # auto: stamp for range (bumper reading part of the cycle), latest for bool
     sensor_qos: auto
     max_linear_speed: 0.3
     max_angular_speed: 0.8
+    report_every_s: 5.0     # status line (wall seconds; 0 = never)

@@ -15,13 +15,17 @@
 - **Cycles.** :class:`CycleAssembler` puts the messages of one control cycle back together by
   ``header.stamp``.
 - **main().** :func:`spin_main`: the Jazzy idiom (``rclpy.init``, spin in ``try``, catch
-  ``KeyboardInterrupt``/``ExternalShutdownException``, ``finally: destroy_node(); try_shutdown()``).
+  ``KeyboardInterrupt``/``ExternalShutdownException``, ``finally: destroy_node(); try_shutdown()``),
+  with its own SIGINT/SIGTERM handling: a signal only sets a stop flag, the spin loop then ends between
+  callbacks and ROS is shut down after ``close()``. (rclpy's default handler shuts the context down at
+  once, so a callback that is publishing at that moment fails: FATAL "Exception in '...' callback".)
 """
 from __future__ import annotations
 
 import dataclasses
 import math
 import os
+import signal
 import sys
 import typing
 from dataclasses import dataclass
@@ -38,6 +42,7 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.time import Time as RclpyTime
 from sensor_msgs.msg import JointState, Range
@@ -465,9 +470,42 @@ def make_executor():
     return SingleThreadedExecutor()
 
 
+class StopOnSignal:
+    """SIGINT/SIGTERM → ``stop`` set (and nothing else); a second signal raises KeyboardInterrupt."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.stop: str = ""
+        self._old: dict = {}
+
+    def __enter__(self) -> "StopOnSignal":
+        for s in self.SIGNALS:
+            self._old[s] = signal.signal(s, self._handle)
+        return self
+
+    def _handle(self, signum, _frame) -> None:
+        if self.stop:
+            raise KeyboardInterrupt
+        self.stop = signal.Signals(signum).name
+
+    def __exit__(self, *exc) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
 def spin_main(factory: Callable[[], ShellNode], args: list[str] | None = None, prog: str = "node") -> int:
-    """The Jazzy main() idiom around a :class:`ShellNode`; returns the process exit code."""
-    rclpy.init(args=args)
+    """The Jazzy main() idiom around a :class:`ShellNode`; returns the process exit code.
+
+    SIGINT/SIGTERM end the spin loop between callbacks (:class:`StopOnSignal`), then ``close()`` runs
+    and ROS shuts down: no callback ever publishes on a context that is already shut down.
+    """
+    with StopOnSignal() as signals:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        return _spin(factory, prog, signals)
+
+
+def _spin(factory: Callable[[], ShellNode], prog: str, signals: StopOnSignal) -> int:
     node = None
     code = 0
     try:
@@ -475,7 +513,7 @@ def spin_main(factory: Callable[[], ShellNode], args: list[str] | None = None, p
         executor = make_executor()
         executor.add_node(node)
         # spin_once in a loop: EventsExecutor.spin_until_future_complete hangs in Jazzy's rclpy 7.1
-        while not node.finished.done() and executor.context.ok():
+        while not signals.stop and not node.finished.done() and executor.context.ok():
             executor.spin_once(timeout_sec=0.1)
         code = node.exit_code
     except ParamError as e:
@@ -484,8 +522,9 @@ def spin_main(factory: Callable[[], ShellNode], args: list[str] | None = None, p
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     except RuntimeError:
-        # EventsExecutor (rclpy 7.1) can raise a pybind conversion error from spin_once when SIGINT
-        # shuts the context down mid-callback: that is a normal shutdown, anything else is not.
+        # An external shutdown of the context (not by our signals, which only stop the loop) can make
+        # EventsExecutor (rclpy 7.1) raise a pybind conversion error from spin_once: that is a normal
+        # shutdown, anything else is not.
         if rclpy.ok():
             raise
         code = 0

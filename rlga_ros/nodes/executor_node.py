@@ -5,13 +5,23 @@ needs no encoder node and runs against a real Nomad driver with remapping and pa
 per-transducer topics or one topic with frame ids, a ``sensor_msgs/Range`` (REP 117) or
 ``std_msgs/Bool`` bumper, best-effort or reliable sensor QoS.
 
-- ``mode: realtime`` — a timer on the node clock (sim time with ``use_sim_time``) publishes every
-  ``control_period``: the greedy action of the newest complete sonar cycle, clamped to
-  ``max_linear_speed``/``max_angular_speed``. **Watchdog:** if that cycle is older than
+**Event-driven.** A command goes out as soon as a complete cycle has arrived: the 16 sonar readings of
+one stamp plus, with ``bumper_sync: stamp`` (``auto`` for a Range bumper), the bumper reading of that
+stamp; with ``bumper_sync: latest`` (``auto`` for a Bool bumper, which has no stamp) the newest bumper
+state. The command is the greedy action of the cycle's state, clamped to
+``max_linear_speed``/``max_angular_speed``, or a zero Twist while the bumper is pressed.
+
+- ``mode: realtime`` — additionally a **watchdog** timer on the node clock (sim time with
+  ``use_sim_time``) every ``control_period``: if the newest complete cycle is older than
   ``stale_after_s`` (0 = 1.5 control periods: one period plus jitter) or there is none, or the bumper is
-  pressed, it publishes a zero Twist and holds.
-- ``mode: lockstep`` — one command per new complete cycle (the lock-step sim steps once per command);
-  zero while the bumper is pressed.
+  pressed, it publishes a zero Twist and holds; otherwise it publishes nothing (the cycles command).
+  A bumper contact (newest bumper state) also sends a zero Twist at once, and a cycle whose stamp is
+  already stale when it completes is not acted on.
+- ``mode: lockstep`` — exactly one command per new complete cycle (the lock-step sim steps once per
+  command), no timer.
+
+Every ``report_every_s`` wall seconds a status line: cycles, commands, current state/action or hold,
+zero Twists by cause (watchdog, bumper), incomplete cycles.
 """
 from __future__ import annotations
 
@@ -20,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from geometry_msgs.msg import Twist
+from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import Range
 from std_msgs.msg import Bool
 
@@ -48,10 +59,14 @@ class ExecutorParams:
     bumper_topic: str = param("bumper", "bumper topic")
     bumper_type: str = param("range", "range: sensor_msgs/Range (REP 117, -inf = contact); bool: std_msgs/Bool",
                              choices=("range", "bool"))
+    bumper_sync: str = param("auto", "stamp: a cycle is complete with the bumper reading of the sonar stamp; "
+                                     "latest: use the newest bumper state; auto: stamp for range, latest for bool",
+                             choices=("auto", "stamp", "latest"))
     sensor_qos: str = param("auto", "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
                             choices=("auto", "sensor_data", "reliable"))
     max_linear_speed: float = param(0.3, "clamp |linear.x| [m/s]", 0.0, 10.0)
     max_angular_speed: float = param(0.8, "clamp |angular.z| [rad/s]", 0.0, 10.0)
+    report_every_s: float = param(5.0, "log a status line every this many wall seconds (0 = never)", 0.0, 3600.0)
 
 
 class ExecutorNode(c.ShellNode):
@@ -76,11 +91,17 @@ class ExecutorNode(c.ShellNode):
                                f"{self.art.q.shape[0]}")
         self.policy = np.asarray(self.art.policy, dtype=np.int64)
         self.lockstep = self.p.mode == "lockstep"
-        self.cycles = c.CycleAssembler()
-        self.latest: tuple[int, int] | None = None      # (stamp ns, state)
-        self.pressed = False
+        if self.p.bumper_type == "bool" and self.p.bumper_sync == "stamp":
+            raise c.ParamError("parameter bumper_sync: 'stamp' needs bumper_type range (std_msgs/Bool has no stamp)")
+        self.sync_bumper = self.p.bumper_type == "range" and self.p.bumper_sync != "latest"
+        self.cycles = c.CycleAssembler(extras=("bumper",) if self.sync_bumper else ())
+        self.latest: tuple[int, int] | None = None      # (stamp ns, state) of the newest complete cycle
+        self.pressed = False                            # newest bumper state
+        self._bumper_ns = -1
         self.holding = ""
-        self.sent = self.zeros = 0
+        self.action: int | None = None                  # last action commanded
+        self.sent = self.nan_cycles = self.stale_cycles = 0
+        self.zeros = {"watchdog": 0, "bumper": 0}
         qs = c.sensor_qos(self.p.sensor_qos, self.p.mode)
         self.cmd_pub = self.create_publisher(Twist, "cmd_vel", c.command_qos(self.p.mode))
         subscribe_sonars(self, self.p, qs, self.on_reading)
@@ -90,10 +111,13 @@ class ExecutorNode(c.ShellNode):
             self.create_subscription(Range, self.p.bumper_topic, self.on_bumper, qs)
         self._apply(self.p)
         if not self.lockstep:
-            self.create_timer(self.p.control_period, self.on_tick)
+            self.create_timer(self.p.control_period, self.on_watchdog)
+        if self.p.report_every_s > 0:
+            self.create_timer(self.p.report_every_s, self.report, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"policy {self.p.policy_dir} ({self.art.meta.get('algo')}, "
                                f"{len(self.policy)} states), mode {self.p.mode}, sonar {self.p.sonar_layout} "
-                               f"on {self.p.sonar_topic!r}, bumper {self.p.bumper_type} on {self.p.bumper_topic!r}")
+                               f"on {self.p.sonar_topic!r}, bumper {self.p.bumper_type} on {self.p.bumper_topic!r} "
+                               f"({'in the cycle by stamp' if self.sync_bumper else 'newest state'})")
         self.announce_ready(self.p.mode)
 
     def _apply(self, p: ExecutorParams) -> None:
@@ -101,50 +125,101 @@ class ExecutorNode(c.ShellNode):
         self.max_v, self.max_w = p.max_linear_speed, p.max_angular_speed
         self.stale_ns = int(round((p.stale_after_s or 1.5 * p.control_period) * 1e9))
 
+    # -- inputs: a complete cycle commands at once -------------------------------------------------
     def on_reading(self, msg: Range, index: int) -> None:
-        cyc = self.cycles.add_range(c.stamp_ns(msg.header.stamp), index, c.reading(msg))
+        self.on_cycle(self.cycles.add_range(c.stamp_ns(msg.header.stamp), index, c.reading(msg)))
+
+    def on_bumper(self, msg) -> None:
+        pressed = c.bumper_pressed(msg)
+        was = self.pressed
+        cyc = None
+        if isinstance(msg, Range):
+            ns = c.stamp_ns(msg.header.stamp)
+            if ns >= self._bumper_ns:                  # the newest state, not a late message
+                self._bumper_ns, self.pressed = ns, pressed
+            if self.sync_bumper:
+                cyc = self.cycles.add(ns, "bumper", pressed)
+        else:
+            self.pressed = pressed
+        if cyc is not None:
+            self.on_cycle(cyc)
+        elif self.pressed and not was and not self.lockstep:
+            self.command()                             # contact: zero Twist now, not at the next cycle
+
+    def on_cycle(self, cyc) -> None:
         if cyc is None:
             return
         if np.isnan(cyc.ranges).any():
+            self.nan_cycles += 1
             self.get_logger().warn(f"dropped cycle at {cyc.ns * 1e-9:.3f} s: NaN readings")
             return
         self.latest = (cyc.ns, self.encoder.encode(cyc.ranges))
-        if self.lockstep:
-            self.command()
-
-    def on_bumper(self, msg) -> None:
-        self.pressed = c.bumper_pressed(msg)
-
-    def on_tick(self) -> None:
+        if not self.lockstep and self._stale():
+            self.stale_cycles += 1                     # arrived too late to act on: the watchdog holds
+            return
         self.command()
 
-    def command(self) -> None:
-        why = ""
+    def on_watchdog(self) -> None:
+        """Real time: zero Twist when there is no fresh complete cycle or the bumper is pressed."""
+        if self.hold_reason():
+            self.command()
+
+    # -- the command -----------------------------------------------------------------------------
+    def _stale(self) -> bool:
+        return self.get_clock().now().nanoseconds - self.latest[0] > self.stale_ns
+
+    def hold_reason(self) -> tuple[str, str] | None:
+        """(why, kind) when the command must be a zero Twist, kind 'watchdog' or 'bumper'."""
         if self.latest is None:
-            why = "no complete sonar cycle yet"
-        elif self.pressed:
-            why = "bumper pressed"
-        elif not self.lockstep and self.get_clock().now().nanoseconds - self.latest[0] > self.stale_ns:
-            why = "sonar data stale"
-        if why:
+            return "no complete sonar cycle yet", "watchdog"
+        if self.pressed:
+            return "bumper pressed", "bumper"
+        if not self.lockstep and self._stale():
+            return "sonar data stale", "watchdog"
+        return None
+
+    def command(self) -> None:
+        hold = self.hold_reason()
+        self.sent += 1
+        if hold:
+            why, kind = hold
             if why != self.holding:
                 self.get_logger().warn(f"holding (zero Twist): {why}")
             self.holding = why
-            self.zeros += 1
+            self.zeros[kind] += 1
             self.cmd_pub.publish(Twist())
             return
         if self.holding:
             self.get_logger().info("resuming")
             self.holding = ""
-        v, w = self.actions.command(int(self.policy[self.latest[1]]))
+        self.action = int(self.policy[self.latest[1]])
+        v, w = self.actions.command(self.action)
         v = float(np.clip(v, -self.max_v, self.max_v))
         w = float(np.clip(w, -self.max_w, self.max_w))
-        self.sent += 1
         self.cmd_pub.publish(c.twist_msg(v, w))
 
+    # -- reporting -------------------------------------------------------------------------------
+    def counts(self) -> str:
+        z = self.zeros
+        bad = "".join(f", {n} {what}" for n, what in ((self.nan_cycles, "with NaN"),
+                                                      (self.stale_cycles, "stale on arrival")) if n)
+        return (f"{self.sent} commands ({z['watchdog']} watchdog + {z['bumper']} bumper zero), "
+                f"{self.cycles.complete} cycles{bad}, {self.cycles.dropped} incomplete")
+
+    def report(self) -> None:
+        if self.holding:
+            now = f"holding: {self.holding}"
+        elif self.latest is not None and self.action is not None:
+            now = f"state {self.latest[1]} -> action {self.action}"
+        else:
+            now = "no command yet"
+        hint = ""
+        if self.sync_bumper and self.cycles.complete == 0 and self.cycles.dropped:
+            hint = " (no sonar+bumper cycle with one stamp: bumper_sync:=latest for a driver's own bumper stamps?)"
+        self.get_logger().info(f"{self.counts()}; {now}{hint}")
+
     def close(self) -> None:
-        print(f"[executor] {self.sent} commands, {self.zeros} zero (hold); {self.cycles.complete} cycles, "
-              f"{self.cycles.dropped} incomplete dropped", flush=True)
+        print(f"[executor] {self.counts()}", flush=True)
 
 
 def main(args=None) -> int:

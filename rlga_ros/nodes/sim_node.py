@@ -1,9 +1,11 @@
 """``sim``: the core :class:`~rlga_ros.core.simulator.Simulator` behind ROS topics (the time source).
 
 Every published cycle is 16 ``sonar`` Range messages + ``bumper`` + ``odom`` with one common stamp,
-preceded by ``/clock`` at that stamp. Cycle ``k`` (counting from 0 at start-up) has stamp
-``k · control_period``: the start-up cycle has stamp 0, and every step or teleport advances the clock by
-one control period, so every cycle has a unique stamp.
+followed by ``/clock`` at that stamp: when a node's sim-time clock reaches a cycle's stamp, that
+cycle's sensor messages have already been sent (a timer on sim time never fires before its data).
+Cycle ``k`` (counting from 0 at start-up) has stamp ``k · control_period``: the start-up cycle has
+stamp 0, and every step or teleport advances the clock by one control period, so every cycle has a
+unique stamp.
 
 - ``mode: lockstep`` — exactly one control period per received ``cmd_vel``; idle for
   ``republish_s`` wall seconds, the newest cycle is published again unchanged (same stamp), so a
@@ -150,9 +152,10 @@ class SimNode(c.ShellNode):
             m.range = float(r)
         clock = ClockMsg()
         clock.clock = c.ns_stamp(ns)
-        self._last = [(self.clock_pub, clock), *zip(self.sonar_pubs, msgs),
+        # /clock last: the cycle's data is out before sim time reaches its stamp
+        self._last = [*zip(self.sonar_pubs, msgs),
                       (self.bumper_pub, c.bumper_msg(ns, bool(frame.bumper))),
-                      (self.odom_pub, c.odom_msg(ns, frame.pose, *frame.velocity))]
+                      (self.odom_pub, c.odom_msg(ns, frame.pose, *frame.velocity)), (self.clock_pub, clock)]
         self._send()
 
     def _send(self) -> None:
