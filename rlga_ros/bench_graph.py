@@ -63,6 +63,11 @@ def _pct(x, qs=(50, 99)) -> dict:
     return {f"p{q}": float(np.percentile(x, q)) for q in qs} | {"max": float(x.max()), "n": int(len(x))}
 
 
+def _pct_ms(seconds, qs=(50, 99)) -> dict:
+    """:func:`_pct` of durations in seconds, reported in milliseconds (the count stays a count)."""
+    return {k: (v * 1e3 if isinstance(v, float) else v) for k, v in _pct(seconds, qs).items()}
+
+
 class Probe:
     """Receipt times of /clock stamps, completed sonar cycles and cmd_vel messages."""
 
@@ -206,8 +211,7 @@ def measure(args, cmdline: str) -> dict:
                     per = np.diff(t[args.warmup:n_total + 1]) * 1e-9
                     res["lockstep_throughput"] = {"cycles": args.cycles, "seconds": dt,
                                                   "cycles_per_s": args.cycles / dt,
-                                                  "cycle_ms": {k: (v * 1e3 if isinstance(v, float) else v)
-                                                               for k, v in _pct(per).items()}}
+                                                  "cycle_ms": _pct_ms(per)}
                 else:
                     res["lockstep_throughput"] = {"error": f"only {len(t)} cycles seen"}
             policy = _policy(args, tmp) if {"realtime", "lockstep-latency"} - set(args.skip) else None
@@ -232,16 +236,13 @@ def measure(args, cmdline: str) -> dict:
                 lat = latencies(cyc, probe.cmds[m0:])
                 res["realtime_period"] = {"seconds": args.realtime_seconds, "clock_messages": int(len(t)),
                                           "clock_stamps_missed": lost,
-                                          "period_ms": {k: (v * 1e3 if isinstance(v, float) else v)
-                                                        for k, v in _pct(per, (1, 50, 99)).items()},
+                                          "period_ms": _pct_ms(per, (1, 50, 99)),
                                           "mean_period_ms": float(per.mean() * 1e3) if len(per) else None,
-                                          "abs_dev_ms": {k: (v * 1e3 if isinstance(v, float) else v)
-                                                         for k, v in _pct(np.abs(per - PERIOD)).items()}}
+                                          "abs_dev_ms": _pct_ms(np.abs(per - PERIOD))}
                 res["latency_realtime"] = {"cycles": len(cyc), "cmd_vel": len(probe.cmds) - m0,
                                            "answered": int(len(lat)),
                                            "within_half_period": int(np.sum(lat < PERIOD / 2)),
-                                           "ms": {k: (v * 1e3 if isinstance(v, float) else v)
-                                                  for k, v in _pct(lat, (1, 50, 99)).items()}}
+                                           "ms": _pct_ms(lat, (1, 50, 99))}
             if "lockstep-latency" not in args.skip:
                 print(f"[bench-graph] 3/3 lock-step execute graph: {args.latency_cycles} cycles ...", flush=True)
                 probe = Probe("lockstep")
@@ -261,8 +262,7 @@ def measure(args, cmdline: str) -> dict:
                 res["latency_lockstep"] = {"cycles": len(cyc), "answered": int(len(lat)),
                                            "cmd_vel": len(probe.cmds) - m0,
                                            "cycles_per_s": (len(cyc) - 1) / dt,
-                                           "ms": {k: (v * 1e3 if isinstance(v, float) else v)
-                                                  for k, v in _pct(lat, (1, 50, 99)).items()}}
+                                           "ms": _pct_ms(lat, (1, 50, 99))}
     finally:
         rclpy.try_shutdown()
         if isinstance(out, launcher.FilteredOutput) and any(out.hidden.values()) and args.verbose:
