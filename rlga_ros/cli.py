@@ -8,6 +8,9 @@
     rlga bench
     rlga bench-graph --json runs/bench-graph.json                  # the node graph over DDS
     rlga launch learn --mode lockstep --seed 1 --out runs/ros-1   # the node graph (sim, encoder, learner)
+    rlga launch learn --seed 1 --out runs/ros-1 --record bags/ros-1  # ... recorded into a rosbag2 bag
+    rlga bag info bags/ros-1
+    rlga learn-offline --bag bags/ros-1 --out runs/offline-1         # TTD(λ,m) from the bag
 """
 from __future__ import annotations
 
@@ -191,6 +194,15 @@ def cmd_train_som(args) -> int:
     return 0
 
 
+def cmd_bag(args) -> int:
+    from .bags import bag_info, format_info
+    if args.bag_cmd == "info":
+        info = bag_info(args.bag)
+        print(json.dumps(info, indent=2) if args.json else format_info(info))
+        return 0
+    return 1
+
+
 def cmd_bench(args) -> int:
     from .bench import main as bench_main
     return bench_main(args)
@@ -256,6 +268,16 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--jobs", type=int, default=2)
     sp.add_argument("--out", default="runs/seeds")
 
+    sp = sub.add_parser("bag", help="rosbag2 bags of the graph: info (like ros2 bag info), play (into a live graph)")
+    bsub = sp.add_subparsers(dest="bag_cmd", required=True)
+    bp = bsub.add_parser("info", help="topics, types, counts, duration, storage of a bag")
+    bp.add_argument("bag")
+    bp.add_argument("--json", action="store_true", help="print the info as JSON")
+
+    sp = sub.add_parser("learn-offline", help="learn a Q-table by TTD(λ,m) from recorded bags (no robot, no ROS)")
+    from .offline import add_arguments as offline_arguments
+    offline_arguments(sp)
+
     sp = sub.add_parser("bench", help="control steps per second, stage by stage")
     sp.add_argument("--steps", type=int, default=20000)
     sp.add_argument("--json", default=None)
@@ -283,6 +305,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd == "bench-graph":
             from .bench_graph import main as bench_graph_main
             return bench_graph_main(args, argv)
+        if args.cmd == "bag":
+            return cmd_bag(args)
+        if args.cmd == "learn-offline":
+            from .offline import main as offline_main
+            return offline_main(args)
         if args.cmd == "launch":
             from .launcher import run as launch_run
             return launch_run(args)

@@ -15,6 +15,9 @@ environment's, else derived from the working directory). Output is streamed pref
 dies, the others get SIGINT, then SIGTERM and SIGKILL after a timeout. Exit code: 0 when the learner
 finished (converged or budget) and the others stopped cleanly (``execute*``: when all stopped cleanly
 after Ctrl-C); 130 when a learning run was interrupted (the learner still saves); 1 on any failure.
+
+``--record DIR`` adds ``python -m rlga_ros.recorder`` (docs/BAGS.md): started first (the others once it
+is ready), stopped last; in ``learn`` the learner waits for its ``recorder/matched`` handshake.
 """
 from __future__ import annotations
 
@@ -33,6 +36,7 @@ from pathlib import Path
 import yaml
 
 READY_PREFIX = "RLGA_READY"   # = rlga_ros.nodes.common.READY_PREFIX (not imported: no rclpy here)
+RECORDER = "recorder"
 SCENARIOS = {"learn": ("sim", "encoder", "learner"), "execute": ("sim", "executor"),
              "execute-external": ("executor",)}
 
@@ -50,7 +54,10 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--map", default=None, help="map of the sim (and the learner's train_map)")
     sp.add_argument("--remap", action="append", default=[], metavar="FROM:=TO",
                     help="topic remapping for every node (execute-external: the driver's topic names)")
-    sp.add_argument("--record", default=None, metavar="DIR", help="record the graph's topics (not yet available)")
+    sp.add_argument("--record", default=None, metavar="DIR",
+                    help="record the graph's topics into a new rosbag2 bag DIR (rlga_ros.recorder, started first)")
+    sp.add_argument("--record-storage", default="mcap", choices=["mcap", "sqlite3"], help="storage of --record")
+    sp.add_argument("--record-compress", action="store_true", help="--record with zstd-compressed mcap chunks")
     sp.add_argument("--ready-timeout", type=float, default=60.0, help="seconds to wait for each node's start")
     sp.add_argument("--stop-timeout", type=float, default=15.0, help="seconds after SIGINT before SIGTERM/SIGKILL")
 
@@ -129,7 +136,24 @@ def node_commands(args) -> dict[str, list[str]]:
         per["executor"] = ["-p", f"policy_dir:={Path(args.policy).resolve()}"]
         if scenario == "execute":
             per["executor"] += mode
-    return {n: [sys.executable, "-m", f"rlga_ros.nodes.{n}_node", "--ros-args", *common, *per[n]] for n in names}
+    cmds = {n: [sys.executable, "-m", f"rlga_ros.nodes.{n}_node", "--ros-args", *common, *per[n]] for n in names}
+    if getattr(args, "record", None):
+        if Path(args.record).exists():
+            raise ValueError(f"--record {args.record}: exists already (a bag is never overwritten)")
+        rec = ["-p", f"out:={Path(args.record).resolve()}", "-p", f"storage:={getattr(args, 'record_storage', 'mcap')}",
+               "-p", f"mode:={args.mode if scenario != 'execute-external' else 'realtime'}"]
+        if getattr(args, "record_compress", False):
+            rec += ["-p", "compress:=true"]
+        layout = _param_from_files(args.params_file, "sonar_layout")
+        if layout:
+            rec += ["-p", f"sonar_layout:={layout}"]
+        if scenario == "learn":
+            cmds["learner"] += ["-p", "wait_for_recorder:=true"]
+        elif scenario == "execute":
+            rec += ["-p", "wait_topics:=[sonar, bumper, odom, /clock, cmd_vel]"]
+        # first: it is subscribed before any other node publishes, and it is stopped last
+        cmds = {RECORDER: [sys.executable, "-m", "rlga_ros.recorder", "--ros-args", *common, *rec], **cmds}
+    return cmds
 
 
 @dataclass
@@ -158,7 +182,18 @@ def _signal(child: Child, sig: int) -> None:
 
 
 def stop_all(children: list[Child], timeout: float) -> None:
-    """SIGINT every live child's process group, then SIGTERM, then SIGKILL (no orphans)."""
+    """SIGINT every live child's process group, then SIGTERM, then SIGKILL (no orphans).
+
+    A recorder among them is stopped after the others, so that it records until the graph is gone."""
+    rec = [ch for ch in children if ch.name == RECORDER]
+    if rec and len(rec) < len(children):
+        _stop_all([ch for ch in children if ch.name != RECORDER], timeout)
+        _stop_all(rec, timeout)
+        return
+    _stop_all(children, timeout)
+
+
+def _stop_all(children: list[Child], timeout: float) -> None:
     live = [ch for ch in children if ch.proc.poll() is None]
     for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
         for ch in live:
@@ -210,12 +245,19 @@ class FilteredOutput:
         self.stream.flush()
 
 
-def spawn(cmds: dict[str, list[str]], env: dict[str, str], out=sys.stdout) -> list[Child]:
-    """Start every node of ``cmds`` in its own process group, its output pumped prefixed to ``out``."""
+def spawn(cmds: dict[str, list[str]], env: dict[str, str], out=sys.stdout,
+          ready_timeout: float = 60.0) -> list[Child]:
+    """Start every node of ``cmds`` in its own process group, its output pumped prefixed to ``out``.
+
+    A recorder is started first and the others only once it is ready (subscribed), so that it
+    misses nothing; if it fails, only it is returned (the caller sees it exit)."""
     children: list[Child] = []
     lock = threading.Lock()
     try:
         for name, argv in cmds.items():
+            if children and children[0].name == RECORDER and len(children) == 1:
+                if wait_ready(children, ready_timeout):
+                    return children
             proc = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                     stderr=subprocess.STDOUT, start_new_session=True)
             ch = Child(name, proc)
@@ -251,7 +293,7 @@ def graph(args, out=sys.stdout):
     """
     cmds = node_commands(args)
     env = launch_env(args.domain_id)
-    children = spawn(cmds, env, out)
+    children = spawn(cmds, env, out, args.ready_timeout)
     try:
         err = wait_ready(children, args.ready_timeout)
         if err:
@@ -264,8 +306,6 @@ def graph(args, out=sys.stdout):
 def run(args, out=sys.stdout) -> int:
     cmds = node_commands(args)
     env = launch_env(args.domain_id)
-    if args.record:
-        print(f"[launch] --record {args.record}: recording is not available yet; running without it", flush=True)
     main = "learner" if args.scenario == "learn" else None
     print(f"[launch] {args.scenario} ({args.mode}) on ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}: "
           f"{', '.join(cmds)}", flush=True)
@@ -279,7 +319,7 @@ def run(args, out=sys.stdout) -> int:
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     children: list[Child] = []
     try:
-        children = spawn(cmds, env, out)
+        children = spawn(cmds, env, out, args.ready_timeout)
         err = wait_ready(children, args.ready_timeout, stop)
         if err:
             print(f"[launch] {err}", flush=True)

@@ -1,0 +1,4 @@
+/**:
+  ros__parameters:
+    convergence:
+      budget_minutes: 2.0

@@ -1,0 +1,189 @@
+"""rosbag2 bags of the node graph, ROS-free (``rosbags`` only): topic table, writing, inspection, reading.
+
+The recorder node (:mod:`rlga_ros.recorder`) and the player (:mod:`rlga_ros.player`) are the rclpy
+shells; ``rlga bag info`` and ``rlga learn-offline`` (:mod:`rlga_ros.offline`) need no ROS at all.
+See docs/BAGS.md.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+RANGE = "sensor_msgs/msg/Range"
+ODOM = "nav_msgs/msg/Odometry"
+TWIST = "geometry_msgs/msg/Twist"
+POSE = "geometry_msgs/msg/PoseWithCovarianceStamped"
+JOINT = "sensor_msgs/msg/JointState"
+CLOCK = "rosgraph_msgs/msg/Clock"
+DIAG = "diagnostic_msgs/msg/DiagnosticArray"
+LOCKSTEP_DEPTH = 100     # = nodes.common.LOCKSTEP_DEPTH (not imported: no rclpy here)
+
+
+class BagError(ValueError):
+    """A bag is missing, unreadable or not what was expected; the message names the bag and the problem."""
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    name: str        # as the nodes name it (relative, except /clock)
+    msgtype: str
+    kind: str        # 'sensor' | 'command' | 'status'
+
+
+def sonar_topic_names(layout: str = "single_topic", prefix: str = "sonar") -> list[str]:
+    return [prefix] if layout == "single_topic" else [f"{prefix}_{i:02d}" for i in range(16)]
+
+
+def graph_topics(sonar_layout: str = "single_topic", sonar_topic: str = "sonar") -> list[TopicSpec]:
+    """Every topic of docs/TOPICS.md, sonar per ``sonar_layout``."""
+    return ([TopicSpec(t, RANGE, "sensor") for t in sonar_topic_names(sonar_layout, sonar_topic)] +
+            [TopicSpec("bumper", RANGE, "sensor"), TopicSpec("odom", ODOM, "sensor"),
+             TopicSpec("cmd_vel", TWIST, "command"), TopicSpec("initialpose", POSE, "command"),
+             TopicSpec("state", JOINT, "command"), TopicSpec("/clock", CLOCK, "command"),
+             TopicSpec("learner/status", DIAG, "status")])
+
+
+@dataclass(frozen=True)
+class OfferedQos:
+    reliable: bool
+    depth: int
+
+
+def offered_qos(spec: TopicSpec, mode: str, sensor_qos: str = "auto") -> OfferedQos:
+    """The QoS the project's publishers offer on ``spec`` (docs/TOPICS.md, QoS table)."""
+    if spec.kind == "status":
+        return OfferedQos(True, 10)
+    if spec.kind == "command":
+        return OfferedQos(True, LOCKSTEP_DEPTH if mode == "lockstep" else 10)
+    choice = sensor_qos if sensor_qos != "auto" else ("reliable" if mode == "lockstep" else "sensor_data")
+    return OfferedQos(True, LOCKSTEP_DEPTH) if choice == "reliable" else OfferedQos(False, 64)
+
+
+def _rosbags_qos(q: OfferedQos):
+    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
+                                    QosTime)
+    zero = QosTime(0, 0)
+    return Qos(QosHistory.KEEP_LAST, q.depth, QosReliability.RELIABLE if q.reliable else QosReliability.BEST_EFFORT,
+               QosDurability.VOLATILE, zero, zero, QosLiveliness.AUTOMATIC, zero, False)
+
+
+def typestore():
+    from rosbags.typesys import Stores, get_typestore
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def open_writer(path, storage: str = "mcap", compress: bool = False):
+    """An open rosbags ``Writer`` (version 9) for a new bag directory ``path``."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer, WriterError
+    plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}.get(storage)
+    if plugin is None:
+        raise BagError(f"{path}: unknown storage {storage!r} (mcap or sqlite3)")
+    try:
+        w = Writer(Path(path), version=9, storage_plugin=plugin)
+        if compress:
+            if storage != "mcap":
+                raise BagError(f"{path}: compression is only offered for mcap (zstd chunks)")
+            w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        w.open()
+    except WriterError as e:
+        raise BagError(f"{path}: cannot create the bag: {e}") from None
+    return w
+
+
+def add_connection(writer, topic: str, spec: TopicSpec, mode: str, sensor_qos: str = "auto"):
+    return writer.add_connection(topic, spec.msgtype, typestore=typestore(), serialization_format="cdr",
+                                 offered_qos_profiles=[_rosbags_qos(offered_qos(spec, mode, sensor_qos))])
+
+
+# --------------------------------------------------------------------------------------------------
+# Opening and inspecting
+
+def _check_path(path) -> Path:
+    p = Path(path)
+    if not p.exists():
+        raise BagError(f"{p}: no such bag (expected a rosbag2 directory with metadata.yaml)")
+    if p.is_dir() and not (p / "metadata.yaml").exists():
+        raise BagError(f"{p}: not a rosbag2 bag (metadata.yaml missing)")
+    return p
+
+
+def open_reader(path):
+    """An open ``rosbags.highlevel.AnyReader`` on one bag, or BagError naming the bag and the problem."""
+    from rosbags.highlevel import AnyReader
+    p = _check_path(path)
+    try:
+        r = AnyReader([p], default_typestore=typestore())
+        r.open()
+    except Exception as e:  # ReaderError, AnyReaderError, yaml/struct errors of a damaged file
+        raise BagError(f"{p}: unreadable bag ({type(e).__name__}: {e})") from None
+    return r
+
+
+def _size(path: Path) -> int:
+    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file()) if path.is_dir() else path.stat().st_size
+
+
+def _human(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if n < 1024 or unit == "GiB":
+            return f"{n:.1f} {unit}" if unit != "B" else f"{int(n)} B"
+        n /= 1024
+    return str(n)
+
+
+def bag_info(path) -> dict:
+    """What ``rlga bag info`` prints, as a dict (topics with type, count, QoS; storage; duration)."""
+    from rosbags.rosbag2 import Reader
+    p = _check_path(path)
+    try:
+        with Reader(p) as r:
+            topics = []
+            for c in sorted(r.connections, key=lambda c: c.topic):
+                q = c.ext.offered_qos_profiles
+                topics.append({"topic": c.topic, "type": c.msgtype, "count": c.msgcount,
+                               "serialization_format": c.ext.serialization_format,
+                               "qos": [{"reliability": x.reliability.name, "history": x.history.name,
+                                        "depth": x.depth, "durability": x.durability.name} for x in q]})
+            import yaml
+            md = (yaml.safe_load((p / "metadata.yaml").read_text()) or {}).get("rosbag2_bagfile_information", {})
+            n = r.message_count
+            info = {"path": str(p), "files": [f.get("path", "?") for f in md.get("files", [])] or
+                    [str(x) for x in md.get("relative_file_paths", [])], "size": _size(p),
+                    "storage": md.get("storage_identifier", "?"), "version": md.get("version"),
+                    "duration_ns": r.duration if n else 0, "start_ns": r.start_time if n else 0,
+                    "end_ns": r.end_time if n else 0, "messages": n, "topics": topics,
+                    "custom_data": dict(md.get("custom_data") or {})}
+    except BagError:
+        raise
+    except Exception as e:
+        raise BagError(f"{p}: unreadable bag ({type(e).__name__}: {e})") from None
+    rec = info["custom_data"].get("rlga_ros.recorder")
+    if rec:
+        try:
+            info["recorder_counts"] = json.loads(rec)
+        except json.JSONDecodeError:
+            pass
+    return info
+
+
+def format_info(info: dict) -> str:
+    """``ros2 bag info``-like text."""
+    dur = info["duration_ns"] * 1e-9
+    lines = [f"Files:             {', '.join(info['files'])}",
+             f"Bag size:          {_human(info['size'])}",
+             f"Storage id:        {info['storage']} (rosbag2 version {info['version']})",
+             f"Duration:          {dur:.3f}s",
+             f"Start:             {info['start_ns'] * 1e-9:.3f} s",
+             f"End:               {info['end_ns'] * 1e-9:.3f} s",
+             f"Messages:          {info['messages']}"]
+    counts = info.get("recorder_counts") or {}
+    for i, t in enumerate(info["topics"]):
+        q = t["qos"][0] if t["qos"] else None
+        qos = f" | QoS: {q['reliability']}, {q['history']} {q['depth']}, {q['durability']}" if q else ""
+        rec = counts.get(t["topic"])
+        lost = f" | Lost: {rec['received'] - rec['written']}" if rec else ""
+        head = "Topic information: " if i == 0 else "                   "
+        lines.append(f"{head}Topic: {t['topic']} | Type: {t['type']} | Count: {t['count']} | "
+                     f"Serialization Format: {t['serialization_format']}{qos}{lost}")
+    return "\n".join(lines)

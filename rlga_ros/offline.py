@@ -1,0 +1,355 @@
+"""``rlga learn-offline``: a Q-table learnt by TTD(λ,m) from recorded bags, saved as the learner saves.
+
+    rlga learn-offline --bag bags/learn_lockstep --out runs/offline [--train-som] [--passes 3]
+
+1. **Frames.** Messages are read in the bag's order (= receive order, see :mod:`rlga_ros.recorder`).
+   A cycle is one ``header.stamp``: its 16 ``sonar`` ranges (by ``frame_id`` ``sonar_00`` … or by topic
+   ``sonar_00`` … ``sonar_15``), ``bumper`` and ``odom`` (pose, twist); repeated stamps (the lock-step sim's
+   idle republish) are ignored. REP 117 as in the nodes: ±inf → max/min range; NaN → cycle invalid.
+2. **Actions.** The commands received between a cycle's first message and the next cycle's are what
+   led to the next cycle: the last ``cmd_vel`` → ``ActionSet.nearest(angular.z)``; an ``initialpose``
+   means a teleport. (Lock-step: exactly one command per cycle.)
+3. **Trajectories** are cut at teleports, at gaps (a stamp jump > 1.5 control periods, a missing or
+   invalid cycle) and at successful episode ends (terminal).
+4. **Learning** with the core only: reinforcement = ``task.reinforcement(frame)``, states =
+   ``StateEncoder.encode`` (the configured SOM, or ``--train-som``: a new one trained on the recorded
+   sonar), Markov chain = ``core.markov.TransitionModel.add_sequence``, Q = ``core.ttd.replay`` over the
+   trajectories (``--passes`` times, Q initialised as the learner does from ``--seed``), saved with
+   ``core.artifacts.save`` (the learner's format: ``rlga evaluate DIR`` works).
+
+Errors (missing bag, damaged file, missing topic, wrong type, other names → ``--remap OLD:=NEW``) name the
+bag and the problem and happen before anything is written.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .bags import JOINT, ODOM, POSE, RANGE, TWIST, BagError, open_reader
+
+N_SONARS = 16
+
+
+def add_arguments(sp: argparse.ArgumentParser) -> None:
+    sp.add_argument("--bag", action="append", required=True, help="rosbag2 bag directory (repeatable)")
+    sp.add_argument("--out", required=True, help="artefact directory (policy.npz, meta.json, som.npz, metrics.json)")
+    sp.add_argument("--remap", action="append", default=[], metavar="OLD:=NEW",
+                    help="read bag topic OLD as NEW, e.g. /robot1/sonar:=/sonar (repeatable)")
+    sp.add_argument("--task", default="wall_following", choices=["wall_following", "door_traversal"])
+    sp.add_argument("--params", action="append", default=None, help="parameter file or name in config/params")
+    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    sp.add_argument("--seed", type=int, default=1, help="seed of the initial Q-table (and of --train-som)")
+    sp.add_argument("--passes", type=int, default=3, help="replays of the whole data set through TTD")
+    sp.add_argument("--train-som", action="store_true", help="train a new SOM from the recorded sonar first")
+    sp.add_argument("--period", type=float, default=0.3, help="control period of the recording [s]")
+    sp.add_argument("--sonar-frame-format", default="sonar_%02d")
+    sp.add_argument("--check", action="store_true", help="judge the result with the learner's convergence check")
+    sp.set_defaults(algo="ttd", budget_minutes=None)
+
+
+@dataclass
+class CycleRec:
+    ns: int
+    ranges: np.ndarray = field(default_factory=lambda: np.full(N_SONARS, np.nan))
+    have: np.ndarray = field(default_factory=lambda: np.zeros(N_SONARS, dtype=bool))
+    bumper: bool | None = None
+    odom: tuple | None = None
+    commands: list = field(default_factory=list)    # ('act', w) / ('teleport',) received before this cycle
+    state: int | None = None                         # the recorded encoder state, if any
+
+    @property
+    def complete(self) -> bool:
+        return bool(self.have.all()) and self.bumper is not None and self.odom is not None \
+            and not np.isnan(self.ranges).any()
+
+
+def _reading(m) -> float:
+    r = float(m.range)
+    if math.isinf(r):
+        return float(m.max_range) if r > 0 else float(m.min_range)
+    return r
+
+
+def _remaps(items: list[str]) -> dict[str, str]:
+    out = {}
+    for it in items or []:
+        old, sep, new = it.partition(":=")
+        if not sep or not old or not new:
+            raise ValueError(f"--remap expects OLD:=NEW, got {it!r}")
+        out["/" + old.lstrip("/")] = "/" + new.lstrip("/")
+    return out
+
+
+def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = "sonar_%02d") -> tuple[list[CycleRec], dict]:
+    """The cycles of one bag in stamp order, each with the commands that led to it; and counts."""
+    from rosbags.rosbag2 import Reader  # noqa: F401  (import errors early)
+    remap = remap or {}
+    reader = open_reader(bag)
+    try:
+        by_name = {}
+        for c in reader.connections:
+            by_name.setdefault(remap.get(c.topic, c.topic), []).append(c)
+        per_topic = [f"/sonar_{i:02d}" for i in range(N_SONARS)]
+        if "/sonar" in by_name:
+            sonar_topics = {"/sonar": None}
+        elif all(t in by_name for t in per_topic):
+            sonar_topics = {t: i for i, t in enumerate(per_topic)}
+        else:
+            sonar_topics = {}
+        want = {"/bumper": RANGE, "/odom": ODOM, "/cmd_vel": TWIST}
+        missing = [t for t in want if t not in by_name] + ([] if sonar_topics else ["/sonar (or /sonar_00../sonar_15)"])
+        if missing:
+            have = ", ".join(sorted(c.topic for c in reader.connections)) or "none"
+            raise BagError(f"{bag}: topic(s) {', '.join(missing)} missing (the bag has: {have}); "
+                           f"use --remap OLD:=NEW for other names")
+        types = {**{t: RANGE for t in sonar_topics}, **want, "/initialpose": POSE, "/state": JOINT}
+        for t, msgtype in types.items():
+            for c in by_name.get(t, []):
+                if c.msgtype != msgtype:
+                    raise BagError(f"{bag}: topic {c.topic} has type {c.msgtype}, expected {msgtype}")
+        conns = [c for t in types for c in by_name.get(t, [])]
+        topic_of = {c.id: remap.get(c.topic, c.topic) for c in conns}
+        frame_index = {frame_format % i: i for i in range(N_SONARS)}
+        cycles: dict[int, CycleRec] = {}
+        pending: list = []
+        counts = {"messages": 0, "duplicates": 0, "unknown_frames": 0, "states": 0}
+        newest = -1
+
+        def cycle(ns: int) -> CycleRec | None:
+            nonlocal pending, newest
+            cyc = cycles.get(ns)
+            if cyc is None:
+                if ns < newest:       # an old stamp first seen now: not a cycle we can place
+                    counts["duplicates"] += 1
+                    return None
+                cyc = cycles[ns] = CycleRec(ns, commands=pending)
+                pending = []
+                newest = ns
+            return cyc
+
+        try:
+            for c, _t, raw in reader.messages(connections=conns):
+                counts["messages"] += 1
+                topic = topic_of[c.id]
+                m = reader.deserialize(raw, c.msgtype)
+                if topic == "/cmd_vel":
+                    pending.append(("act", float(m.angular.z)))
+                    continue
+                if topic == "/initialpose":
+                    pending.append(("teleport",))
+                    continue
+                ns = int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
+                if topic == "/state":
+                    cyc = cycles.get(ns)
+                    if cyc is not None and len(m.position) == 1:
+                        cyc.state = int(m.position[0])
+                        counts["states"] += 1
+                    continue
+                cyc = cycle(ns)
+                if cyc is None:
+                    continue
+                if topic in sonar_topics:
+                    i = sonar_topics[topic]
+                    if i is None:
+                        i = frame_index.get(m.header.frame_id)
+                        if i is None:
+                            counts["unknown_frames"] += 1
+                            continue
+                    if cyc.have[i]:
+                        counts["duplicates"] += 1
+                        continue
+                    cyc.have[i] = True
+                    cyc.ranges[i] = _reading(m)
+                elif topic == "/bumper":
+                    if cyc.bumper is None:
+                        cyc.bumper = not (float(m.range) > float(m.max_range))
+                elif topic == "/odom":
+                    if cyc.odom is None:
+                        from .core.maps import Pose
+                        from .core.wire import quaternion_to_yaw
+                        p, o, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
+                        cyc.odom = (Pose(float(p.x), float(p.y), quaternion_to_yaw(o.x, o.y, o.z, o.w)),
+                                    (float(tw.linear.x), float(tw.angular.z)))
+        except BagError:
+            raise
+        except Exception as e:  # a damaged chunk / record in the middle of the file
+            raise BagError(f"{bag}: unreadable bag ({type(e).__name__}: {e})") from None
+    finally:
+        reader.close()
+    if unknown := counts["unknown_frames"]:
+        if not any(c.have.any() for c in cycles.values()):
+            raise BagError(f"{bag}: no sonar frame_id matches {frame_format!r} ({unknown} messages); "
+                           f"see --sonar-frame-format")
+    return [cycles[k] for k in sorted(cycles)], counts
+
+
+@dataclass
+class Trajectory:
+    states: list[int]
+    actions: list[int]
+    rewards: list[float]
+    terminal: bool = False
+
+
+def trajectories(cycles: list[CycleRec], encode, task, actions, period: float, stats: dict) -> tuple[list[Trajectory], list]:
+    """Cut ``cycles`` into trajectories (see the module docstring); returns them and the frames used."""
+    from .core.simulator import SensorFrame
+    period_ns = int(round(period * 1e9))
+    out: list[Trajectory] = []
+    frames = []
+    cur: Trajectory | None = None
+    prev_ns = None
+    last_w = None
+    for cyc in cycles:
+        acts = [cmd[1] for cmd in cyc.commands if cmd[0] == "act"]
+        teleported = any(cmd[0] == "teleport" for cmd in cyc.commands)
+        if acts:
+            last_w = acts[-1]
+        if not cyc.complete:
+            stats["incomplete"] += 1
+            cur, prev_ns = None, None
+            continue
+        pose, velocity = cyc.odom
+        frame = SensorFrame(step=cyc.ns // period_ns, time=cyc.ns * 1e-9, pose=pose, ranges=cyc.ranges,
+                            bumper=bool(cyc.bumper), velocity=velocity)
+        s = int(encode(frame.ranges))
+        frames.append((frame, s, cyc.state))
+        gap = prev_ns is not None and cyc.ns - prev_ns > 1.5 * period_ns
+        if gap:
+            stats["gaps"] += 1
+        if cur is None or teleported or gap or last_w is None:
+            if teleported:
+                stats["teleports"] += 1
+            cur = Trajectory([s], [], [])
+            out.append(cur)
+        else:
+            cur.states.append(s)
+            cur.actions.append(actions.nearest(last_w))
+            cur.rewards.append(float(task.reinforcement(frame)))
+            if task.done(frame):
+                cur.terminal = True
+                cur = None
+        prev_ns = cyc.ns
+    return [t for t in out if t.actions], frames
+
+
+def learn(trajs: list[Trajectory], n_states: int, n_actions: int, ttd_params, seed: int, passes: int):
+    """Q by ``core.ttd.replay`` over the trajectories; the Markov chain by ``TransitionModel``."""
+    from .core.learning import seeds
+    from .core.markov import TransitionModel
+    from .core.ttd import init_q, replay
+    q = init_q(n_states, n_actions, np.random.default_rng(seeds(seed)[0]), ttd_params.q_init_low)
+    for _ in range(passes):
+        for t in trajs:
+            replay(q, ttd_params, np.asarray(t.states), np.asarray(t.actions), np.asarray(t.rewards),
+                   t.states[-1], t.terminal)
+    tm = TransitionModel(n_states)
+    for t in trajs:
+        tm.add_sequence(np.asarray(t.states))
+    return q, tm
+
+
+def main(args) -> int:
+    from .cli import _learning_config
+    from .core import artifacts
+    from .core.actions import ActionSet
+    from .core.config import to_mapping
+    from .core.learning import resolve_som
+    from .core.maps import load_map
+    from .core.som import EncoderConfig, StateEncoder, train_encoder
+    from .core.tasks import make_task
+    from .core.ttd import greedy_policy
+
+    t0 = time.perf_counter()
+    if args.params is None:
+        args.params = ["manual"]
+    if args.passes < 1:
+        raise ValueError("--passes must be >= 1")
+    cfg = _learning_config(args)
+    remap = _remaps(args.remap)
+    all_cycles, per_bag = [], []
+    for bag in args.bag:                       # every bag is read and checked before anything is written
+        cycles, counts = read_cycles(bag, remap, args.sonar_frame_format)
+        if not any(c.complete for c in cycles):
+            raise BagError(f"{bag}: no complete cycle (16 sonar ranges + bumper + odom with one stamp)")
+        all_cycles.append(cycles)
+        per_bag.append({"bag": str(bag), "cycles": len(cycles), **counts})
+    world = load_map(cfg.train_map)
+    task = make_task(cfg.task, world, cfg)
+    actions = ActionSet()
+    with tempfile.TemporaryDirectory() as tmp:
+        if args.train_som:
+            readings = np.array([c.ranges for cs in all_cycles for c in cs if c.complete])
+            try:
+                encoder = train_encoder(readings, EncoderConfig(seed=args.seed))
+            except ValueError as e:
+                raise BagError(f"{', '.join(args.bag)}: cannot train a SOM from the recorded sonar: {e}") from None
+            som_path = encoder.save(Path(tmp) / "som.npz")
+        else:
+            som_path = resolve_som(cfg.som)
+            encoder = StateEncoder.load(som_path)
+        trajs, stats, state_match = [], [], [0, 0]
+        for cycles, info in zip(all_cycles, per_bag):
+            st = {"incomplete": 0, "gaps": 0, "teleports": 0}
+            tr, frames = trajectories(cycles, encoder.encode, task, actions, args.period, st)
+            info.update(st, trajectories=len(tr), transitions=sum(len(t.actions) for t in tr))
+            for _f, s, recorded in frames:
+                if recorded is not None:
+                    state_match[0] += 1
+                    state_match[1] += int(recorded == s)
+            trajs += tr
+        steps = sum(len(t.actions) for t in trajs)
+        if steps == 0:
+            raise BagError(f"{', '.join(args.bag)}: no transitions (no cmd_vel between complete cycles)")
+        q, tm = learn(trajs, encoder.n_states, actions.n, cfg.ttd, args.seed, args.passes)
+        rewards = np.concatenate([np.asarray(t.rewards) for t in trajs])
+        arrays = {"q": q, "policy": greedy_policy(q), "transition_counts": tm.counts, "visits": tm.visits,
+                  "trajectory_starts": tm.starts, "trajectory_ends": tm.ends,
+                  "steady_vector": tm.steady_vector(),
+                  "negative_flags": (rewards < 0).astype(np.uint8)}
+        result = {"algo": "ttd-offline", "converged": False, "learning_steps": steps,
+                  "learning_minutes": steps * args.period / 60.0, "checks": [],
+                  "wall_seconds": time.perf_counter() - t0,
+                  "stats": {"negatives": int((rewards < 0).sum()), "trajectories": len(trajs), "passes": args.passes}}
+        if args.check:
+            from .core.evaluation import ConvergenceCheck
+            from .core.learning import seeds
+            tw = load_map(cfg.convergence.test_map)
+            chk = ConvergenceCheck(tw, encoder, make_task(cfg.task, tw, cfg), actions, cfg.convergence.steps,
+                                   cfg.convergence.test_start, seeds(args.seed)[2], cfg.convergence.runs)
+            ev = chk(greedy_policy(q))
+            result["checks"] = [{"robot_steps": steps, "minutes": result["learning_minutes"],
+                                 "proper_steps": ev.proper_steps, "converged": ev.converged}]
+            result["converged"] = bool(ev.converged)
+        meta = {"algo": "ttd-offline", "task": cfg.task, "seed": args.seed, "n_states": encoder.n_states,
+                "n_actions": actions.n, "actions": {"angular_speeds": list(actions.angular_speeds),
+                                                    "linear_speed": actions.linear_speed},
+                "config": to_mapping(cfg), "som": "som.npz (trained from the bags)" if args.train_som else str(som_path),
+                "train_map": world.name, "test_map": cfg.convergence.test_map, "result": result,
+                "offline": {"bags": per_bag, "passes": args.passes, "period": args.period,
+                            "recorded_states_checked": state_match[0], "recorded_states_equal": state_match[1]}}
+        out = Path(args.out)
+        artifacts.save(out, arrays, meta, som_file=som_path)
+    artifacts.atomic_write_bytes(out / "metrics.json", (json.dumps(result, indent=2) + "\n").encode())
+    for b in per_bag:
+        print(f"{b['bag']}: {b['cycles']} cycles, {b['transitions']} transitions in {b['trajectories']} "
+              f"trajectories ({b['teleports']} teleports, {b['gaps']} gaps, {b['incomplete']} incomplete cycles)")
+    if state_match[0]:
+        print(f"encoder states equal to the recorded /state: {state_match[1]}/{state_match[0]}")
+    chk = f"; check: {result['checks'][0]['proper_steps']} proper steps" if result["checks"] else ""
+    print(f"learnt Q by TTD(λ,m) from {steps} transitions ({result['learning_minutes']:.1f} robot-minutes), "
+          f"{args.passes} passes{chk} -> {out}/ (rlga evaluate {out})")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    from .cli import main as cli_main
+    sys.exit(cli_main(["learn-offline", *sys.argv[1:]]))

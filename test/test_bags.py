@@ -1,0 +1,282 @@
+"""Bags: the recorder node (signals, lost messages), `rlga bag info`, `rlga learn-offline` (round trip and
+every error path), interop of the recorded CDR with rclpy. The sample bags in bags/ are used as data."""
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import signal
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ros_helpers
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLE_LEARN = ROOT / 'bags' / 'learn_lockstep'
+SAMPLE_EXEC = ROOT / 'bags' / 'execute_realtime'
+
+
+def _cli(*args) -> int:
+    from rlga_ros.cli import main
+    return main([str(a) for a in args])
+
+
+def _stamp(m) -> int:
+    return int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
+
+
+def _copy_bag(src: Path, dst: Path, rename=None, drop=(), storage='mcap') -> Path:
+    """Rewrite ``src`` into ``dst`` with raw CDR (topics renamed by ``rename``, ``drop`` left out)."""
+    from rosbags.rosbag2 import Reader
+
+    from rlga_ros import bags
+    rename = rename or {}
+    w = bags.open_writer(dst, storage)
+    ts = bags.typestore()
+    with Reader(src) as r:
+        conns = {}
+        for c in r.connections:
+            if c.topic in drop:
+                continue
+            conns[c.id] = w.add_connection(rename.get(c.topic, c.topic), c.msgtype, typestore=ts,
+                                           offered_qos_profiles=c.ext.offered_qos_profiles)
+        for c, t, raw in r.messages():
+            if c.id in conns:
+                w.write(conns[c.id], t, raw)
+    w.close()
+    return dst
+
+
+# --------------------------------------------------------------------------------------------------
+# Recorder node
+
+@pytest.mark.parametrize('sig, storage', [(signal.SIGINT, 'mcap'), (signal.SIGTERM, 'sqlite3')])
+def test_recorder_closes_a_readable_bag_on_signal(tmp_path, run_node, rclpy_context, sig, storage):
+    import os
+
+    from geometry_msgs.msg import Twist
+    from rclpy.node import Node
+    from rosbags.highlevel import AnyReader
+    from sensor_msgs.msg import Range
+
+    from rlga_ros.nodes import common as c
+
+    bag = tmp_path / 'bag'
+    proc = run_node([sys.executable, '-m', 'rlga_ros.recorder', '--ros-args', '-p', f'out:={bag}',
+                     '-p', f'storage:={storage}'])
+    assert ros_helpers.wait_for_log(proc, 'RLGA_READY recorder', 30), proc.read_log()
+    node = Node('probe', context=rclpy_context)
+    try:
+        sonar = node.create_publisher(Range, 'sonar', c.sensor_qos('auto', 'lockstep'))
+        cmd = node.create_publisher(Twist, 'cmd_vel', c.command_qos('lockstep'))
+        assert ros_helpers.spin_until(node, lambda: sonar.get_subscription_count() and cmd.get_subscription_count(), 20)
+        time.sleep(0.3)
+        for k in range(1, 11):
+            for m in c.range_msgs(k * 300_000_000, c.sonar_frame_ids(), 0.4, 0.15, 6.5):
+                m.range = 1.0 + 0.01 * k
+                sonar.publish(m)
+            cmd.publish(c.twist_msg(0.1524, 0.3))
+        time.sleep(1.0)
+    finally:
+        node.destroy_node()
+    os.killpg(proc.pid, sig)
+    assert proc.wait(timeout=20) == 0, proc.read_log()
+    with AnyReader([bag]) as r:
+        counts = Counter(c.topic for c, _t, _raw in r.messages())
+        ranges = [r.deserialize(raw, c.msgtype).range for c, _t, raw in r.messages() if c.topic == '/sonar']
+    assert counts['/sonar'] == 160 and counts['/cmd_vel'] == 10, counts
+    assert ranges[-1] == pytest.approx(1.10, abs=1e-6)
+    assert '170 of 170 received messages written (0 lost)' in proc.read_log(), proc.read_log()
+
+
+def test_recorder_refuses_an_existing_bag(tmp_path, run_node):
+    (tmp_path / 'bag').mkdir()
+    proc = run_node([sys.executable, '-m', 'rlga_ros.recorder', '--ros-args', '-p', f'out:={tmp_path / "bag"}'])
+    assert proc.wait(timeout=30) == 2
+    assert 'exists already' in proc.read_log()
+
+
+@pytest.fixture(scope='module')
+def recorded_run(tmp_path_factory, domain_allocator, som_file):
+    """`rlga launch learn --record` of a 2 robot-minute lock-step run: (bag, artefact dir, launcher log)."""
+    import subprocess
+    tmp = tmp_path_factory.mktemp('recorded')
+    params = tmp / 'params.yaml'
+    params.write_text(f'/**:\n  ros__parameters:\n    som: {som_file}\n'
+                      '    convergence:\n      budget_minutes: 2.0\n')
+    env = ros_helpers.subprocess_env(domain_allocator.next())
+    log = tmp / 'launch.log'
+    proc = ros_helpers.start_process([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'learn', '--seed', '3',
+                                      '--params-file', str(params), '--out', str(tmp / 'out'),
+                                      '--record', str(tmp / 'bag')], env, log)
+    try:
+        code = proc.wait(timeout=120)
+    except subprocess.TimeoutExpired:
+        ros_helpers.stop_process(proc, grace=20)
+        raise
+    assert code == 0, proc.read_log()
+    return tmp / 'bag', tmp / 'out', proc.read_log()
+
+
+def test_recorded_learn_run_has_every_message(recorded_run):
+    """Nothing lost: every cycle the learner answered is in the bag with 16 ranges, bumper, odom, state,
+    /clock, and every command it sent (cmd_vel + initialpose)."""
+    from rosbags.highlevel import AnyReader
+    bag, out, log = recorded_run
+    metrics = json.loads((out / 'metrics.json').read_text())
+    cycles, steps = metrics['ros']['cycles'], metrics['learning_steps']
+    assert steps == 400 and cycles > steps
+    per: dict[str, set] = {}
+    counts = Counter()
+    with AnyReader([bag]) as r:
+        for c, _t, raw in r.messages():
+            counts[c.topic] += 1
+            m = r.deserialize(raw, c.msgtype)
+            if c.topic == '/clock':
+                ns = int(m.clock.sec) * 1_000_000_000 + int(m.clock.nanosec)
+                per.setdefault(c.topic, set()).add(ns)
+            elif hasattr(m, 'header') and c.topic not in ('/initialpose', '/learner/status'):
+                key = (_stamp(m), m.header.frame_id) if c.topic == '/sonar' else _stamp(m)
+                per.setdefault(c.topic, set()).add(key)
+    new = {t: {k for k in v if (k[0] if isinstance(k, tuple) else k) > 0} for t, v in per.items()}
+    assert len(new['/sonar']) == 16 * cycles
+    for t in ('/bumper', '/odom', '/state', '/clock'):
+        assert len(new[t]) == cycles, t
+    assert counts['/cmd_vel'] == steps
+    assert counts['/initialpose'] == cycles - steps
+    assert '(0 lost)' in log
+    sys.stdout.write(f'\nrecorded {sum(counts.values())} messages of {cycles} cycles, 0 lost: {dict(counts)}\n')
+
+
+def test_learn_offline_round_trip(recorded_run, tmp_path, capsys):
+    """record → learn-offline → rlga evaluate; the rebuilt frames give the online run's reinforcements and
+    the encoder gives the recorded states."""
+    from rlga_ros.core import artifacts
+    bag, online, _log = recorded_run
+    out = tmp_path / 'offline'
+    assert _cli('learn-offline', '--bag', bag, '--out', out) == 0
+    art, ref = artifacts.load(out), artifacts.load(online)
+    assert art.arrays['negative_flags'].tolist() == ref.arrays['negative_flags'].tolist()
+    off = art.meta['offline']
+    assert off['recorded_states_equal'] == off['recorded_states_checked'] > 400
+    assert art.meta['result']['learning_steps'] == 400
+    assert _cli('evaluate', out, '--steps', 50) in (0, 1)
+    assert 'proper steps' in capsys.readouterr().out
+
+
+# --------------------------------------------------------------------------------------------------
+# Sample bags: info, offline learning, errors
+
+def test_bag_info_sample(capsys):
+    assert _cli('bag', 'info', SAMPLE_LEARN) == 0
+    text = capsys.readouterr().out
+    assert 'Storage id:        mcap' in text
+    assert 'Topic: /sonar | Type: sensor_msgs/msg/Range | Count: 6640' in text
+    assert 'Topic: /cmd_vel | Type: geometry_msgs/msg/Twist | Count: 400' in text
+    assert 'QoS: RELIABLE, KEEP_LAST 100' in text and 'Lost: 0' in text
+    assert _cli('bag', 'info', SAMPLE_EXEC, '--json') == 0
+    info = json.loads(capsys.readouterr().out)
+    sonar = next(t for t in info['topics'] if t['topic'] == '/sonar')
+    assert sonar['qos'][0]['reliability'] == 'BEST_EFFORT' and sonar['count'] % 16 == 0
+
+
+def test_sample_bag_sizes():
+    for b in (SAMPLE_LEARN, SAMPLE_EXEC):
+        assert sum(f.stat().st_size for f in b.iterdir()) < 1_000_000, b
+
+
+def test_learn_offline_train_som_and_two_bags(tmp_path, capsys):
+    from rlga_ros.core import artifacts
+    out = tmp_path / 'som-run'
+    assert _cli('learn-offline', '--bag', SAMPLE_LEARN, '--bag', SAMPLE_EXEC, '--train-som', '--out', out) == 0
+    art = artifacts.load(out)
+    assert art.meta['offline']['bags'][1]['transitions'] > 0
+    assert art.q.shape == (220, 5)
+    assert _cli('evaluate', out, '--steps', 30) in (0, 1)
+
+
+def _err(capsys, *args) -> str:
+    assert _cli('learn-offline', *args) == 2
+    return capsys.readouterr().err
+
+
+def test_learn_offline_errors_name_the_bag_and_problem(tmp_path, capsys):
+    out = tmp_path / 'out'
+    msg = _err(capsys, '--bag', tmp_path / 'nope', '--out', out)
+    assert 'nope: no such bag' in msg
+
+    trunc = tmp_path / 'trunc'
+    shutil.copytree(SAMPLE_LEARN, trunc)
+    f = next(trunc.glob('*.mcap'))
+    f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
+    msg = _err(capsys, '--bag', trunc, '--out', out)
+    assert 'trunc: unreadable bag' in msg
+
+    garbage = tmp_path / 'garbage'
+    shutil.copytree(SAMPLE_LEARN, garbage)
+    (garbage / 'metadata.yaml').write_text('rosbag2_bagfile_information: [1, 2\n')
+    assert 'garbage: unreadable bag' in _err(capsys, '--bag', garbage, '--out', out)
+
+    nocmd = _copy_bag(SAMPLE_LEARN, tmp_path / 'nocmd', drop=('/cmd_vel',))
+    msg = _err(capsys, '--bag', nocmd, '--out', out)
+    assert 'nocmd: topic(s) /cmd_vel missing' in msg and '--remap' in msg
+
+    ns = _copy_bag(SAMPLE_LEARN, tmp_path / 'ns', rename={t: '/robot1' + t for t in
+                                                         ('/sonar', '/bumper', '/odom', '/cmd_vel', '/initialpose')})
+    assert 'ns: topic(s) /bumper, /odom, /cmd_vel, /sonar' in _err(capsys, '--bag', ns, '--out', out)
+    remaps = [a for t in ('sonar', 'bumper', 'odom', 'cmd_vel', 'initialpose') for a in ('--remap', f'/robot1/{t}:=/{t}')]
+    assert _cli('learn-offline', '--bag', ns, '--out', out, *remaps) == 0
+    capsys.readouterr()
+
+    wrong = _copy_bag(SAMPLE_LEARN, tmp_path / 'wrong', rename={'/odom': '/odom_real', '/cmd_vel': '/odom'})
+    msg = _err(capsys, '--bag', wrong, '--out', out, '--remap', '/state:=/cmd_vel')
+    assert 'wrong: topic /odom has type geometry_msgs/msg/Twist, expected nav_msgs/msg/Odometry' in msg
+
+    # a good artefact is never replaced by the result of a bad bag
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert 'unreadable' in _err(capsys, '--bag', SAMPLE_LEARN, '--bag', trunc, '--out', out)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+# --------------------------------------------------------------------------------------------------
+# Interop: what the project records deserialises identically with rosbags and rclpy
+
+def _same(a, b, path='') -> None:
+    """Field-by-field comparison of an rclpy message ``a`` and a rosbags message ``b``."""
+    if hasattr(a, 'get_fields_and_field_types'):
+        for name in a.get_fields_and_field_types():
+            _same(getattr(a, name), getattr(b, name), f'{path}.{name}')
+    elif isinstance(a, (list, tuple)) or (hasattr(a, '__len__') and not isinstance(a, (str, bytes))):
+        a, b = list(a), list(b)
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            _same(x, y, f'{path}[{i}]')
+    elif isinstance(a, bytes) and len(a) == 1:       # rclpy 'byte' fields are bytes, rosbags' are int
+        assert a[0] == int(b), (path, a, b)
+    elif isinstance(a, float):
+        assert (math.isnan(a) and math.isnan(b)) or a == float(b), (path, a, b)
+    else:
+        assert a == b, (path, a, b)
+
+
+def test_recorded_cdr_deserialises_with_rosbags_and_rclpy(recorded_run):
+    pytest.importorskip('rclpy')
+    import importlib
+
+    from rclpy.serialization import deserialize_message
+    from rosbags.highlevel import AnyReader
+    bag, _out, _log = recorded_run
+    seen = Counter()
+    for b in (bag, SAMPLE_LEARN, SAMPLE_EXEC):
+        with AnyReader([b]) as r:
+            for c, _t, raw in r.messages():
+                pkg, _, name = c.msgtype.split('/')
+                cls = getattr(importlib.import_module(f'{pkg}.msg'), name)
+                _same(deserialize_message(bytes(raw), cls), r.deserialize(raw, c.msgtype), c.topic)
+                seen[c.msgtype] += 1
+    assert len(seen) == 7, seen      # every message type of the graph
