@@ -78,3 +78,20 @@ def test_param_files_merge_and_validate(tmp_path):
         load_learning_config([], {"ttd.beta": float("nan")})
     with pytest.raises(ConfigError, match="expected an integer"):
         load_learning_config([], {"ttd.m": 2.5})
+
+
+def test_robot_and_sonar_are_part_of_the_learning_config(tmp_path):
+    from rlga_ros.core.learning import build_run
+    cfg = load_learning_config([], {"sonar.p_specular_miss": 0.0, "robot.substeps": 8})
+    assert cfg.sonar.p_specular_miss == 0.0 and cfg.robot.substeps == 8
+    run = build_run(cfg, 1)
+    env = run.make_env()
+    assert env.sim.sonar_config.p_specular_miss == 0.0 and env.sim.robot.substeps == 8
+    with pytest.raises(ConfigError, match="sonar.min_range: must be >= 0"):
+        load_learning_config([], {"sonar.min_range": -1.0})
+    with pytest.raises(ConfigError, match="robot.substeps: must be > 0"):
+        load_learning_config([], {"robot.substeps": 0})
+    with pytest.raises(ConfigError, match="robot.substeps: 2 is too few"):
+        load_learning_config([], {"robot.linear_speed": 0.5, "robot.substeps": 2})   # 7.5 cm per sub-step
+    with pytest.raises(ConfigError, match="expected a number"):
+        load_learning_config([], {"robot.radius": "big"})

@@ -15,6 +15,9 @@ from typing import Any, Mapping
 
 import yaml
 
+from .simulator import RobotConfig
+from .sonar import SonarConfig
+
 
 class ConfigError(ValueError):
     """A parameter file or value is wrong; the message names the file/key and the problem."""
@@ -219,6 +222,8 @@ class LearningConfig:
     convergence: ConvergenceParams = ConvergenceParams()
     wall_following: WallFollowingParams = WallFollowingParams()
     door_traversal: DoorTraversalParams = DoorTraversalParams()
+    robot: RobotConfig = RobotConfig()
+    sonar: SonarConfig = SonarConfig()
 
 
 _SECTIONS = {f.name: f for f in dataclasses.fields(LearningConfig) if dataclasses.is_dataclass(f.default)}
@@ -238,6 +243,11 @@ def learning_config_from_mapping(data: Mapping[str, Any], where: str = "", base:
         if not isinstance(v, Mapping):
             raise ConfigError(f"{where}{k}: expected a mapping, got {v!r}")
         sec = from_mapping(type(getattr(base, k)), v, f"{where}{k}.", getattr(obj, k))
+        if hasattr(sec, "validate"):                     # the simulator's own cross-field checks
+            try:
+                sec.validate()
+            except ValueError as e:
+                raise ConfigError(f"{where}{k}.{e}") from None
         obj = dataclasses.replace(obj, **{k: sec})
     return obj
 

@@ -67,7 +67,7 @@ class LearningRun:
 
     def make_env(self) -> ControlEnv:
         """The headless training environment (the node graph replaces this with ROS topics)."""
-        sim = Simulator(self.world, seed=seeds(self.seed)[1])
+        sim = Simulator(self.world, self.cfg.robot, self.cfg.sonar, seed=seeds(self.seed)[1])
         return ControlEnv(sim, self.encoder, self.task, self.actions)
 
     def run(self, progress: Callable[[LearningSession], None] | None = None) -> SessionResult:
@@ -99,12 +99,14 @@ def build_run(cfg: LearningConfig, seed: int, on_check=None) -> LearningRun:
     encoder = StateEncoder.load(som_path)
     world = load_map(cfg.train_map)
     test_world = load_map(cfg.convergence.test_map)
-    actions = ActionSet()
+    actions = ActionSet(linear_speed=cfg.robot.linear_speed)
     task = make_task(cfg.task, world, cfg)
     test_task = make_task(cfg.task, test_world, cfg)
     s_learn, _s_sim, s_check = seeds(seed)
     learner = make_learner(cfg, encoder.n_states, actions.n, task, np.random.default_rng(s_learn))
     check = ConvergenceCheck(test_world, encoder, test_task, actions, cfg.convergence.steps,
-                             cfg.convergence.test_start, s_check, cfg.convergence.runs)
-    session = LearningSession(learner, check, cfg.convergence, on_check=on_check)
+                             cfg.convergence.test_start, s_check, cfg.convergence.runs,
+                             sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar})
+    session = LearningSession(learner, check, cfg.convergence, control_period=cfg.robot.control_period,
+                              on_check=on_check)
     return LearningRun(cfg, seed, world, test_world, encoder, som_path, actions, task, learner, check, session)
