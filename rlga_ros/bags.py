@@ -187,3 +187,41 @@ def format_info(info: dict) -> str:
         lines.append(f"{head}Topic: {t['topic']} | Type: {t['type']} | Count: {t['count']} | "
                      f"Serialization Format: {t['serialization_format']}{qos}{lost}")
     return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------------
+# Completeness of a recorded lock-step run
+
+def recorded_keys(path) -> tuple[dict[str, set], dict[str, int]]:
+    """(unique keys per topic, message count per topic) of a bag: ``(stamp, frame_id)`` for ``/sonar``,
+    ``header.stamp`` for the other stamped topics, the time for ``/clock`` (ns). ``/initialpose`` and
+    ``/learner/status`` are only counted. Compare with the cycles a run published (:func:`lost_in_run`)."""
+    per: dict[str, set] = {}
+    counts: dict[str, int] = {}
+    r = open_reader(path)
+    try:
+        for c, _t, raw in r.messages():
+            counts[c.topic] = counts.get(c.topic, 0) + 1
+            m = r.deserialize(raw, c.msgtype)
+            if c.topic == "/clock":
+                per.setdefault(c.topic, set()).add(int(m.clock.sec) * 1_000_000_000 + int(m.clock.nanosec))
+            elif hasattr(m, "header") and c.topic not in ("/initialpose", "/learner/status"):
+                ns = int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
+                per.setdefault(c.topic, set()).add((ns, m.header.frame_id) if c.topic == "/sonar" else ns)
+    finally:
+        r.close()
+    return per, counts
+
+
+def lost_in_run(path, cycles: int, steps: int) -> dict[str, dict[str, int]]:
+    """Per topic ``{"published": n, "recorded": m}`` for a lock-step learning run of ``cycles`` cycles
+    (stamps > 0; the start-up cycle 0 is published before the recorder's handshake) and ``steps``
+    learning steps (one ``cmd_vel`` each; every other cycle is a teleport, one ``initialpose``)."""
+    per, counts = recorded_keys(path)
+    new = {t: {k for k in v if (k[0] if isinstance(k, tuple) else k) > 0} for t, v in per.items()}
+    out = {"/sonar": {"published": 16 * cycles, "recorded": len(new.get("/sonar", ()))}}
+    for t in ("/bumper", "/odom", "/state", "/clock"):
+        out[t] = {"published": cycles, "recorded": len(new.get(t, ()))}
+    out["/cmd_vel"] = {"published": steps, "recorded": counts.get("/cmd_vel", 0)}
+    out["/initialpose"] = {"published": cycles - steps, "recorded": counts.get("/initialpose", 0)}
+    return out

@@ -9,7 +9,9 @@
     rlga bench-graph --json runs/bench-graph.json                  # the node graph over DDS
     rlga launch learn --mode lockstep --seed 1 --out runs/ros-1   # the node graph (sim, encoder, learner)
     rlga launch learn --seed 1 --out runs/ros-1 --record bags/ros-1  # ... recorded into a rosbag2 bag
+    rlga bench-record                                                # a 12,900-cycle recording: lost messages
     rlga bag info bags/ros-1
+    rlga bag play bags/ros-1 --rate 0                                # replay into a live graph
     rlga learn-offline --bag bags/ros-1 --out runs/offline-1         # TTD(λ,m) from the bag
 """
 from __future__ import annotations
@@ -137,7 +139,8 @@ class PolicySetup:
         c = self.cfg.convergence
         world = load_map(c.test_map)
         check = ConvergenceCheck(world, self.encoder, self.task(world), self.actions, c.steps, c.test_start,
-                                 seeds(int(self.art.meta["seed"]))[2], c.runs)
+                                 seeds(int(self.art.meta["seed"]))[2], c.runs,
+                                 sim_kwargs={"robot": self.cfg.robot, "sonar": self.cfg.sonar})
         check.calls = len(self.art.meta.get("result", {}).get("checks", []))
         return world, check.replay_last(self.art.policy, record=record)
 
@@ -153,7 +156,7 @@ def cmd_evaluate(args) -> int:
     ps = PolicySetup.load(args.artifact)
     world = load_map(args.map or ps.cfg.convergence.test_map)
     task = ps.task(world)
-    sim = Simulator(world, seed=args.seed)
+    sim = Simulator(world, ps.cfg.robot, ps.cfg.sonar, seed=args.seed)
     start = world.starts[args.start] if args.start is not None else world.starts[0]
     res = run_policy(ps.art.policy, ControlEnv(sim, ps.encoder, task, ps.actions), task, args.steps, start,
                      np.random.default_rng(args.seed), record=bool(args.plot), stop_on_failure=not args.full)
@@ -200,6 +203,9 @@ def cmd_bag(args) -> int:
         info = bag_info(args.bag)
         print(json.dumps(info, indent=2) if args.json else format_info(info))
         return 0
+    if args.bag_cmd == "play":
+        from .player import play
+        return play(args)
     return 1
 
 
@@ -258,6 +264,11 @@ def build_parser() -> argparse.ArgumentParser:
     from .bench_graph import add_arguments as bench_graph_arguments
     bench_graph_arguments(sp)
 
+    sp = sub.add_parser("bench-record", help="a 60 robot-minute recorded lock-step run: messages published vs "
+                                             "recorded (lost)")
+    from .bench_record import add_arguments as bench_record_arguments
+    bench_record_arguments(sp)
+
     sp = sub.add_parser("seeds", help="one learning setup over many seeds, in parallel, with a summary table")
     sp.add_argument("--algo", default="rlga,ttd")
     sp.add_argument("--seeds", default="1..12", help="'A..B' or a comma list")
@@ -273,6 +284,9 @@ def build_parser() -> argparse.ArgumentParser:
     bp = bsub.add_parser("info", help="topics, types, counts, duration, storage of a bag")
     bp.add_argument("bag")
     bp.add_argument("--json", action="store_true", help="print the info as JSON")
+    bp = bsub.add_parser("play", help="publish a bag's messages (recorded types and QoS) and /clock into a live graph")
+    from .player import add_arguments as play_arguments
+    play_arguments(bp)
 
     sp = sub.add_parser("learn-offline", help="learn a Q-table by TTD(λ,m) from recorded bags (no robot, no ROS)")
     from .offline import add_arguments as offline_arguments
@@ -305,6 +319,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd == "bench-graph":
             from .bench_graph import main as bench_graph_main
             return bench_graph_main(args, argv)
+        if args.cmd == "bench-record":
+            from .bench_record import main as bench_record_main
+            return bench_record_main(args)
         if args.cmd == "bag":
             return cmd_bag(args)
         if args.cmd == "learn-offline":

@@ -17,6 +17,11 @@ Topics (names resolved in the node's namespace, written under their full names, 
   ``use_sim_time`` (``rlga launch`` sets it), made strictly increasing by 1 ns steps so that the bag's
   time order is exactly the receive order (many messages arrive at one sim time). ``header.stamp``
   inside the messages is untouched; the offline tools assemble cycles by it.
+- **Writer thread.** The subscription callbacks only stamp the message and append ``(topic, t, bytes)``
+  to a queue; a writer thread drains it into the rosbags ``Writer``. A slow write (an mcap chunk being
+  compressed and flushed) therefore never stalls the executor, and the DDS readers keep acknowledging
+  the publishers' samples (whose lock-step history is only 100 deep). On SIGINT/SIGTERM the queue is
+  drained, then the bag is closed.
 - **Counts.** Received and written messages are counted per topic; on SIGINT/SIGTERM the writer is
   closed (bag readable), the counts are printed and stored in the bag's ``custom_data``
   (``rlga_ros.recorder``). ``out`` must not exist (rosbags never overwrites).
@@ -24,7 +29,9 @@ Topics (names resolved in the node's namespace, written under their full names, 
 from __future__ import annotations
 
 import json
+import queue
 import sys
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -72,26 +79,31 @@ class RecorderNode(c.ShellNode):
         if not self.p.out:
             raise c.ParamError("parameter out: the bag directory to create is required")
         self.topics = bags.graph_topics(self.p.sonar_layout, self.p.sonar_topic)
-        try:
-            self.writer = bags.open_writer(self.p.out, self.p.storage, self.p.compress)
-        except bags.BagError as e:
-            raise c.ParamError(str(e)) from None
         self.names = [self.resolve_topic_name(t.name) for t in self.topics]
         self.received = [0] * len(self.topics)
         self.written = [0] * len(self.topics)
         self.errors = 0
         self.last_t = -1
         self.closed = False
-        self.conns = [bags.add_connection(self.writer, name, t, self.p.mode, self.p.sensor_qos)
-                      for name, t in zip(self.names, self.topics)]
-        self.subs = [self.create_subscription(_rclpy_type(t.msgtype), t.name, self._callback(i),
-                                              reader_qos(t, self.p), raw=True)
-                     for i, t in enumerate(self.topics)]
         wait = [x for x in self.p.wait_topics if x]
         unknown = set(wait) - {t.name for t in self.topics}
         if unknown:
             raise c.ParamError(f"parameter wait_topics: unknown topics {sorted(unknown)} "
                                f"(recorded: {[t.name for t in self.topics]})")
+        self.queue: queue.SimpleQueue = queue.SimpleQueue()     # (topic index, log time, bytes) | None
+        self.max_backlog = 0
+        # the writer lives in its own thread from open to close (sqlite3 objects are bound to their thread)
+        self._opened = threading.Event()
+        self._open_error: Exception | None = None
+        self._close_error: Exception | None = None
+        self.thread = threading.Thread(target=self._writer_main, name="bag-writer", daemon=True)
+        self.thread.start()
+        self._opened.wait()
+        if self._open_error is not None:
+            raise c.ParamError(str(self._open_error))
+        self.subs = [self.create_subscription(_rclpy_type(t.msgtype), t.name, self._callback(i),
+                                              reader_qos(t, self.p), raw=True)
+                     for i, t in enumerate(self.topics)]
         self.wait = [s for s, t in zip(self.subs, self.topics) if not wait or t.name in wait]
         # latched True once every awaited topic has a matched publisher: `rlga launch --record` makes the
         # learner wait for it (learner parameter wait_for_recorder), so no command goes unrecorded
@@ -114,7 +126,7 @@ class RecorderNode(c.ShellNode):
             self.get_logger().info(f"matched the publishers of {len(self.wait)} topics")
 
     def _callback(self, i: int):
-        conn = self.conns[i]
+        put = self.queue.put
 
         def cb(data: bytes) -> None:
             self.received[i] += 1
@@ -122,15 +134,43 @@ class RecorderNode(c.ShellNode):
             if t <= self.last_t:
                 t = self.last_t + 1
             self.last_t = t
+            put((i, t, data))
+        return cb
+
+    def _writer_main(self) -> None:
+        """The writer thread: open the bag, queue → bag until the ``None`` that :meth:`close` puts, close."""
+        try:
+            self.writer = bags.open_writer(self.p.out, self.p.storage, self.p.compress)
+            self.conns = [bags.add_connection(self.writer, name, t, self.p.mode, self.p.sensor_qos)
+                          for name, t in zip(self.names, self.topics)]
+        except Exception as e:  # BagError: exists already, unknown storage, ...
+            self._open_error = e
+            self._opened.set()
+            return
+        self._opened.set()
+        get, write, conns = self.queue.get, self.writer.write, self.conns
+        while True:
+            item = get()
+            if item is None:
+                break
+            i, t, data = item
             try:
-                self.writer.write(conn, t, data)
+                write(conns[i], t, data)
             except Exception as e:  # disk full, ...: count it, say it once
                 self.errors += 1
                 if self.errors == 1:
-                    self.get_logger().error(f"could not write to {self.p.out}: {type(e).__name__}: {e}")
-                return
+                    print(f"[recorder] ERROR: could not write to {self.p.out}: {type(e).__name__}: {e}",
+                          file=sys.stderr, flush=True)
+                continue
             self.written[i] += 1
-        return cb
+            backlog = self.queue.qsize()
+            if backlog > self.max_backlog:
+                self.max_backlog = backlog
+        try:
+            self.writer.set_custom_data("rlga_ros.recorder", json.dumps(self.counts(), sort_keys=True))
+            self.writer.close()
+        except Exception as e:
+            self._close_error = e
 
     def counts(self) -> dict:
         return {name: {"received": r, "written": w} for name, r, w in zip(self.names, self.received, self.written)}
@@ -139,18 +179,18 @@ class RecorderNode(c.ShellNode):
         if self.closed:
             return
         self.closed = True
+        self.queue.put(None)            # after everything received: drain, then close
+        self.thread.join()
         counts = self.counts()
-        try:
-            self.writer.set_custom_data("rlga_ros.recorder", json.dumps(counts, sort_keys=True))
-            self.writer.close()
-        except Exception as e:
+        if self._close_error is not None:
+            e = self._close_error
             print(f"[recorder] ERROR: closing {self.p.out} failed: {type(e).__name__}: {e}", file=sys.stderr,
                   flush=True)
-            raise
+            raise e
         total_r, total_w = sum(self.received), sum(self.written)
         lines = [f"  {n}: {v['written']}/{v['received']}" for n, v in counts.items()]
         print(f"[recorder] closed {Path(self.p.out)}: {total_w} of {total_r} received messages written "
-              f"({total_r - total_w} lost)\n" + "\n".join(lines), flush=True)
+              f"({total_r - total_w} lost), writer backlog max {self.max_backlog}\n" + "\n".join(lines), flush=True)
 
 
 def main(args=None) -> int:

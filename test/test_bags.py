@@ -280,3 +280,79 @@ def test_recorded_cdr_deserialises_with_rosbags_and_rclpy(recorded_run):
                 _same(deserialize_message(bytes(raw), cls), r.deserialize(raw, c.msgtype), c.topic)
                 seen[c.msgtype] += 1
     assert len(seen) == 7, seen      # every message type of the graph
+
+
+# --------------------------------------------------------------------------------------------------
+# Replay: rlga bag play
+
+def test_bag_play_into_an_encoder_gives_the_recorded_states(run_node, rclpy_context, som_file, tmp_path):
+    """The sample bag replayed (raw, at 20× bag time = ~6 s, recorded /state remapped away) into a fresh
+    encoder with use_sim_time: its states equal the recorded ones stamp for stamp, and /clock follows
+    bag time."""
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosbags.highlevel import AnyReader
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    from rlga_ros.nodes import common as c
+    recorded = {}
+    with AnyReader([SAMPLE_LEARN]) as r:
+        for conn, _t, raw in r.messages():
+            if conn.topic == '/state':
+                m = r.deserialize(raw, conn.msgtype)
+                recorded[_stamp(m)] = int(m.position[0])
+    enc = run_node(ros_helpers.node_args('encoder', '-p', 'use_sim_time:=true', '-p', 'mode:=lockstep',
+                                         '-p', f'som:={som_file}'))
+    assert ros_helpers.wait_for_log(enc, 'RLGA_READY encoder', 30), enc.read_log()
+    node = Node('probe', context=rclpy_context)
+    got, clocks = {}, []
+    try:
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        sub = node.create_subscription(JointState, 'state', lambda m: got.__setitem__(c.stamp_ns(m.header.stamp),
+                                                                                     c.state_of(m)), qos)
+        node.create_subscription(Clock, '/clock', lambda m: clocks.append(c.stamp_ns(m.clock)), qos)
+        assert ros_helpers.spin_until(node, lambda: sub.get_publisher_count() >= 1, 20)
+        player = run_node([sys.executable, '-m', 'rlga_ros.cli', 'bag', 'play', str(SAMPLE_LEARN), '--rate', '20',
+                           '--remap', '/state:=/state_recorded', '--wait-for', '/sonar'])
+        assert ros_helpers.spin_until(node, lambda: player.poll() is not None, 60), player.read_log()
+        assert player.returncode == 0, player.read_log()
+        ros_helpers.spin_until(node, lambda: len(got) >= len(recorded) - 1, 5)
+    finally:
+        node.destroy_node()
+    log = player.read_log()
+    assert '/sonar 6640' in log and '/state_recorded 416' in log, log
+    common = [s for s in recorded if s in got]
+    assert len(common) >= 0.95 * len(recorded), (len(common), len(recorded), len(got))
+    # the only recorded state without its sonar in the bag: the start-up cycle (stamp 0, before the handshake)
+    assert set(recorded) - set(got) <= {0}, sorted(set(recorded) - set(got))[:10]
+    assert all(got[s] == recorded[s] for s in common)
+    assert set(got) <= set(recorded)
+    with AnyReader([SAMPLE_LEARN]) as r:
+        end = r.end_time
+    assert clocks == sorted(clocks) and abs(clocks[-1] - end) < 1_000_000_000, (clocks[-3:], end)
+    sys.stdout.write(f'\nreplayed: {len(common)}/{len(recorded)} recorded states reproduced, '
+                     f'{len(clocks)} /clock messages\n')
+
+
+def test_bag_play_bad_bags_give_the_info_errors(tmp_path, capsys):
+    trunc = tmp_path / 'trunc'
+    shutil.copytree(SAMPLE_LEARN, trunc)
+    f = next(trunc.glob('*.mcap'))
+    f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
+    garbage = tmp_path / 'garbage'
+    shutil.copytree(SAMPLE_LEARN, garbage)
+    (garbage / 'metadata.yaml').write_text('rosbag2_bagfile_information: [1, 2\n')
+    empty = tmp_path / 'empty'
+    empty.mkdir()
+    for bad, expect in ((tmp_path / 'nope', 'nope: no such bag'), (empty, 'empty: not a rosbag2 bag'),
+                        (trunc, 'trunc: unreadable bag'), (garbage, 'garbage: unreadable bag')):
+        assert _cli('bag', 'info', bad) == 2
+        info_err = capsys.readouterr().err
+        assert _cli('bag', 'play', bad, '--rate', '0') == 2
+        play_err = capsys.readouterr().err
+        assert expect in play_err and play_err == info_err, (play_err, info_err)
+    assert _cli('bag', 'play', SAMPLE_LEARN, '--topics', '/nope') == 2
+    assert 'topic(s) /nope not in the bag' in capsys.readouterr().err
+    assert _cli('bag', 'play', SAMPLE_LEARN, '--remap', 'sonar') == 2
+    assert 'FROM:=TO' in capsys.readouterr().err
