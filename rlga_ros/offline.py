@@ -258,7 +258,22 @@ def learn(trajs: list[Trajectory], n_states: int, n_actions: int, ttd_params, se
 
 
 def main(args) -> int:
+    """``rlga learn-offline``: the parameters from the command line, then :func:`learn_offline`."""
     from .cli import _learning_config
+    if args.params is None:
+        args.params = ["manual"]
+    cfg = _learning_config(args)
+    learn_offline(cfg, args.bag, Path(args.out), remap=args.remap, seed=args.seed, passes=args.passes,
+                  train_som=args.train_som, period=args.period, frame_format=args.sonar_frame_format,
+                  check=args.check)
+    return 0
+
+
+def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: int = 1, passes: int = 3,
+                  train_som: bool = False, period: float = 0.3, frame_format: str = "sonar_%02d",
+                  check: bool = False) -> dict:
+    """Learn from ``bags`` with the LearningConfig ``cfg`` and save the artefacts in ``out``; returns the
+    learning result (also written to ``out/metrics.json``). Used by the CLI and the learner node."""
     from .core import artifacts
     from .core.actions import ActionSet
     from .core.config import to_mapping
@@ -269,29 +284,26 @@ def main(args) -> int:
     from .core.ttd import greedy_policy
 
     t0 = time.perf_counter()
-    if args.params is None:
-        args.params = ["manual"]
-    if args.passes < 1:
+    if passes < 1:
         raise ValueError("--passes must be >= 1")
-    cfg = _learning_config(args)
-    remap = _remaps(args.remap)
+    remap = _remaps(list(remap))
     all_cycles, per_bag = [], []
-    for bag in args.bag:                       # every bag is read and checked before anything is written
-        cycles, counts = read_cycles(bag, remap, args.sonar_frame_format)
+    for bag in bags:                       # every bag is read and checked before anything is written
+        cycles, counts = read_cycles(bag, remap, frame_format)
         if not any(c.complete for c in cycles):
             raise BagError(f"{bag}: no complete cycle (16 sonar ranges + bumper + odom with one stamp)")
         all_cycles.append(cycles)
         per_bag.append({"bag": str(bag), "cycles": len(cycles), **counts})
     world = load_map(cfg.train_map)
     task = make_task(cfg.task, world, cfg)
-    actions = ActionSet()
+    actions = ActionSet(linear_speed=cfg.robot.linear_speed)
     with tempfile.TemporaryDirectory() as tmp:
-        if args.train_som:
+        if train_som:
             readings = np.array([c.ranges for cs in all_cycles for c in cs if c.complete])
             try:
-                encoder = train_encoder(readings, EncoderConfig(seed=args.seed))
+                encoder = train_encoder(readings, EncoderConfig(seed=seed))
             except ValueError as e:
-                raise BagError(f"{', '.join(args.bag)}: cannot train a SOM from the recorded sonar: {e}") from None
+                raise BagError(f"{', '.join(map(str, bags))}: cannot train a SOM from the recorded sonar: {e}") from None
             som_path = encoder.save(Path(tmp) / "som.npz")
         else:
             som_path = resolve_som(cfg.som)
@@ -299,7 +311,7 @@ def main(args) -> int:
         trajs, stats, state_match = [], [], [0, 0]
         for cycles, info in zip(all_cycles, per_bag):
             st = {"incomplete": 0, "gaps": 0, "teleports": 0}
-            tr, frames = trajectories(cycles, encoder.encode, task, actions, args.period, st)
+            tr, frames = trajectories(cycles, encoder.encode, task, actions, period, st)
             info.update(st, trajectories=len(tr), transitions=sum(len(t.actions) for t in tr))
             for _f, s, recorded in frames:
                 if recorded is not None:
@@ -308,35 +320,36 @@ def main(args) -> int:
             trajs += tr
         steps = sum(len(t.actions) for t in trajs)
         if steps == 0:
-            raise BagError(f"{', '.join(args.bag)}: no transitions (no cmd_vel between complete cycles)")
-        q, tm = learn(trajs, encoder.n_states, actions.n, cfg.ttd, args.seed, args.passes)
+            raise BagError(f"{', '.join(map(str, bags))}: no transitions (no cmd_vel between complete cycles)")
+        q, tm = learn(trajs, encoder.n_states, actions.n, cfg.ttd, seed, passes)
         rewards = np.concatenate([np.asarray(t.rewards) for t in trajs])
         arrays = {"q": q, "policy": greedy_policy(q), "transition_counts": tm.counts, "visits": tm.visits,
                   "trajectory_starts": tm.starts, "trajectory_ends": tm.ends,
                   "steady_vector": tm.steady_vector(),
                   "negative_flags": (rewards < 0).astype(np.uint8)}
         result = {"algo": "ttd-offline", "converged": False, "learning_steps": steps,
-                  "learning_minutes": steps * args.period / 60.0, "checks": [],
+                  "learning_minutes": steps * period / 60.0, "checks": [],
                   "wall_seconds": time.perf_counter() - t0,
-                  "stats": {"negatives": int((rewards < 0).sum()), "trajectories": len(trajs), "passes": args.passes}}
-        if args.check:
+                  "stats": {"negatives": int((rewards < 0).sum()), "trajectories": len(trajs), "passes": passes}}
+        if check:
             from .core.evaluation import ConvergenceCheck
             from .core.learning import seeds
             tw = load_map(cfg.convergence.test_map)
             chk = ConvergenceCheck(tw, encoder, make_task(cfg.task, tw, cfg), actions, cfg.convergence.steps,
-                                   cfg.convergence.test_start, seeds(args.seed)[2], cfg.convergence.runs)
+                                   cfg.convergence.test_start, seeds(seed)[2], cfg.convergence.runs,
+                                   sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar})
             ev = chk(greedy_policy(q))
             result["checks"] = [{"robot_steps": steps, "minutes": result["learning_minutes"],
                                  "proper_steps": ev.proper_steps, "converged": ev.converged}]
             result["converged"] = bool(ev.converged)
-        meta = {"algo": "ttd-offline", "task": cfg.task, "seed": args.seed, "n_states": encoder.n_states,
+        meta = {"algo": "ttd-offline", "task": cfg.task, "seed": seed, "n_states": encoder.n_states,
                 "n_actions": actions.n, "actions": {"angular_speeds": list(actions.angular_speeds),
                                                     "linear_speed": actions.linear_speed},
-                "config": to_mapping(cfg), "som": "som.npz (trained from the bags)" if args.train_som else str(som_path),
+                "config": to_mapping(cfg), "som": "som.npz (trained from the bags)" if train_som else str(som_path),
                 "train_map": world.name, "test_map": cfg.convergence.test_map, "result": result,
-                "offline": {"bags": per_bag, "passes": args.passes, "period": args.period,
+                "offline": {"bags": per_bag, "passes": passes, "period": period,
                             "recorded_states_checked": state_match[0], "recorded_states_equal": state_match[1]}}
-        out = Path(args.out)
+        out = Path(out)
         artifacts.save(out, arrays, meta, som_file=som_path)
     artifacts.atomic_write_bytes(out / "metrics.json", (json.dumps(result, indent=2) + "\n").encode())
     for b in per_bag:
@@ -346,8 +359,8 @@ def main(args) -> int:
         print(f"encoder states equal to the recorded /state: {state_match[1]}/{state_match[0]}")
     chk = f"; check: {result['checks'][0]['proper_steps']} proper steps" if result["checks"] else ""
     print(f"learnt Q by TTD(λ,m) from {steps} transitions ({result['learning_minutes']:.1f} robot-minutes), "
-          f"{args.passes} passes{chk} -> {out}/ (rlga evaluate {out})")
-    return 0
+          f"{passes} passes{chk} -> {out}/ (rlga evaluate {out})")
+    return result
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -356,3 +356,20 @@ def test_bag_play_bad_bags_give_the_info_errors(tmp_path, capsys):
     assert 'topic(s) /nope not in the bag' in capsys.readouterr().err
     assert _cli('bag', 'play', SAMPLE_LEARN, '--remap', 'sonar') == 2
     assert 'FROM:=TO' in capsys.readouterr().err
+
+
+def test_learner_node_offline_mode(tmp_path, run_node):
+    """`ros2 run rlga_ros learner --ros-args -p bag:=[...]`: the CLI's offline learning, no graph needed."""
+    from rlga_ros.core import artifacts
+    out = tmp_path / 'offline'
+    proc = run_node([sys.executable, '-m', 'rlga_ros.nodes.learner_node', '--ros-args',
+                     '-p', f"bag:=['{SAMPLE_LEARN}']", '-p', f'out_dir:={out}', '-p', 'offline_passes:=2'])
+    assert proc.wait(timeout=60) == 0, proc.read_log()
+    art = artifacts.load(out)
+    assert art.meta['algo'] == 'ttd-offline' and art.meta['offline']['passes'] == 2
+    assert art.meta['offline']['recorded_states_equal'] == art.meta['offline']['recorded_states_checked'] > 400
+    bad = run_node([sys.executable, '-m', 'rlga_ros.nodes.learner_node', '--ros-args',
+                    '-p', f"bag:=['{tmp_path / 'nope'}']", '-p', f'out_dir:={tmp_path / "o2"}'])
+    assert bad.wait(timeout=60) == 2
+    assert 'offline learning failed' in bad.read_log() and 'no such bag' in bad.read_log()
+    assert not (tmp_path / 'o2').exists()

@@ -70,6 +70,10 @@ class LearnerNodeParams:
                                     0.1, 3600.0)
     wait_for_recorder: bool = param(False, "also wait until a recorder (rlga_ros.recorder) has matched every "
                                            "topic and our commands (`rlga launch --record` sets it)")
+    bag: tuple[str, ...] = param(("",), "offline mode: learn by TTD(λ,m) from these recorded bags "
+                                        "(as `rlga learn-offline`), save to out_dir and exit; no graph needed")
+    offline_passes: int = param(3, "offline mode: replays of the recorded data through TTD", 1, 1000)
+    offline_train_som: bool = param(False, "offline mode: train a new SOM from the recorded sonar first")
 
 
 class LearnerNode(c.ShellNode):
@@ -87,6 +91,10 @@ class LearnerNode(c.ShellNode):
             "they take effect when the node restarts")
         c.install_validator(self, lspecs, build_l, warn_restart)
         c.install_validator(self, nspecs, build_n, warn_restart)
+        self.done = False
+        if self.p.bag != ("",):
+            self.learn_offline()
+            return
         try:
             self.run = build_run(self.cfg, self.p.seed)
         except (ValueError, OSError) as e:   # MapError, SomFileError, ConfigError are ValueErrors
@@ -140,6 +148,21 @@ class LearnerNode(c.ShellNode):
             f"mode {self.p.mode}; a run identical to `rlga learn` needs sim map:={self.cfg.train_map} "
             f"seed:={seeds(self.p.seed)[1]} mode:=lockstep; artefacts -> {self.out}")
         self.announce_ready(self.cfg.algo)
+
+    def learn_offline(self) -> None:
+        """``-p bag:=[...]``: the core's offline learning from recorded bags instead of a live graph."""
+        from ..bags import BagError
+        from ..offline import learn_offline
+        self.done = True
+        bags = [b for b in self.p.bag if b]
+        try:
+            res = learn_offline(self.cfg, bags, Path(self.p.out_dir), seed=self.p.seed, passes=self.p.offline_passes,
+                                train_som=self.p.offline_train_som, period=self.cfg.robot.control_period,
+                                frame_format=self.p.sonar_frame_format)
+        except (BagError, ValueError, OSError) as e:
+            raise c.ParamError(f"bag: offline learning failed: {e}") from None
+        self.get_logger().info(f"offline: learnt from {res['learning_steps']} recorded transitions -> {self.p.out_dir}")
+        self.finish(0)
 
     # -- start-up --------------------------------------------------------------------------------
     def graph_ready(self) -> list[str]:
