@@ -23,6 +23,12 @@ def parse_range(text: str) -> list[int]:
 
 
 def one_run(job: tuple) -> dict:
+    return execute(job)[0]
+
+
+def execute(job: tuple) -> tuple[dict, object]:
+    """One run of ``job`` = (algo, seed, params, sets, rejudge): (its row, the finished LearningRun)
+    (``rlga experiment`` computes more from the run than the row holds)."""
     algo, seed, params, sets, rejudge = job
     from .core.config import load_learning_config
     from .core.evaluation import ConvergenceCheck
@@ -40,7 +46,7 @@ def one_run(job: tuple) -> dict:
     return {"algo": algo, "seed": seed, "converged": res.converged, "minutes": res.learning_minutes,
             "wall_seconds": res.wall_seconds, "best_check": max((c.proper_steps for c in res.checks), default=0),
             "rejudged_proper": robust, "rejudged": rejudge, "local_problems": st.local_problems,
-            "generations": st.generations, "negatives": st.negatives, "config": sets}
+            "generations": st.generations, "negatives": st.negatives, "config": sets}, run
 
 
 def summarise(rows: list[dict]) -> dict:
