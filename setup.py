@@ -58,7 +58,9 @@ setup(
             'ros-jazzy-rmw-fastrtps-cpp>=8.4,<9',
         ],
         'plots': ['matplotlib>=3.6'],
-        'test': ['pytest>=7', 'pytest-timeout>=2.1'],
+        # gymnasium is pure Python + numpy (cloudpickle, typing_extensions, farama-notifications): light
+        # enough for CI, so the Gymnasium env test runs there; SB3/torch/optuna/ray tests skip without them.
+        'test': ['pytest>=7', 'pytest-timeout>=2.1', 'gymnasium>=1.0'],
         'experiments': [
             'matplotlib>=3.6',
             'scipy>=1.10',

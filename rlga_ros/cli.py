@@ -279,6 +279,21 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--jobs", type=int, default=2)
     sp.add_argument("--out", default="runs/seeds")
 
+    sp = sub.add_parser("experiment", help="the paper's experiments over seeds: table1, fig7, stability, "
+                                           "trajectories, door (raw JSON, tables, PNGs)")
+    from .experiments import add_arguments as experiment_arguments
+    experiment_arguments(sp)
+
+    sp = sub.add_parser("baseline-dqn", help="Stable-Baselines3 DQN baseline judged by the same convergence rule "
+                                             "(needs the experiments extra)")
+    from .sb3_baseline import add_arguments as dqn_arguments
+    dqn_arguments(sp)
+
+    sp = sub.add_parser("search", help="Optuna (TPE) search over beta, lambda, gamma, m; local pool or Ray "
+                                       "(needs the experiments extra)")
+    from .search import add_arguments as search_arguments
+    search_arguments(sp)
+
     sp = sub.add_parser("bag", help="rosbag2 bags of the graph: info (like ros2 bag info), play (into a live graph)")
     bsub = sp.add_subparsers(dest="bag_cmd", required=True)
     bp = bsub.add_parser("info", help="topics, types, counts, duration, storage of a bag")
@@ -316,6 +331,15 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd == "seeds":
             from .seeds import main as seeds_main
             return seeds_main(args)
+        if args.cmd == "experiment":
+            from .experiments import main as experiment_main
+            return experiment_main(args)
+        if args.cmd == "baseline-dqn":
+            from .sb3_baseline import main as dqn_main
+            return dqn_main(args)
+        if args.cmd == "search":
+            from .search import main as search_main
+            return search_main(args)
         if args.cmd == "bench-graph":
             from .bench_graph import main as bench_graph_main
             return bench_graph_main(args, argv)

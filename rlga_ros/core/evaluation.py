@@ -9,13 +9,14 @@ negative reinforcements; in an episodic task (door traversal) every attempt must
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
 from .actions import ActionSet
 from .env import ControlEnv
 from .maps import Pose, WorldMap
-from .protocol import Act, Teleport
+from .protocol import Act, Observation, Teleport
 from .simulator import Simulator
 from .tasks import ProperControl, Task
 
@@ -38,9 +39,14 @@ class EvalResult:
         return not self.failed
 
 
-def run_policy(policy: np.ndarray, env: ControlEnv, task: Task, steps: int, start: Pose,
+def run_policy(policy: np.ndarray | Callable[[Observation], int], env: ControlEnv, task: Task, steps: int, start: Pose,
                rng: np.random.Generator, record: bool = False, stop_on_failure: bool = True) -> EvalResult:
-    """Drive ``env`` with ``policy`` (state → action) from ``start`` for up to ``steps`` control steps."""
+    """Drive ``env`` with ``policy`` from ``start`` for up to ``steps`` control steps.
+
+    ``policy`` is a state → action table (indexed by the SOM state), or a callable that takes the
+    :class:`~rlga_ros.core.protocol.Observation` and returns an action (e.g. a network on the raw readings).
+    """
+    act = policy if callable(policy) else (lambda o: policy[o.state])
     obs = env.apply(Teleport(start))
     pc = ProperControl(task.failure_negatives)
     limit = task.episode_steps
@@ -57,7 +63,7 @@ def run_policy(policy: np.ndarray, env: ControlEnv, task: Task, steps: int, star
     negatives = episodes = ep_steps = 0
     proper, failed, reason = steps, False, ""
     for k in range(steps):
-        obs = env.apply(Act(int(policy[obs.state])))
+        obs = env.apply(Act(int(act(obs))))
         rec(obs)
         ep_steps += 1
         negatives += obs.reward < 0

@@ -1,0 +1,191 @@
+"""``rlga baseline-dqn``: a Stable-Baselines3 DQN baseline judged by the paper's convergence rule.
+
+DQN (``MlpPolicy``) learns wall following in the training map through :class:`~rlga_ros.gym_env.
+RlgaWallFollowingEnv`, either on the SOM state (``--obs state``: SB3 one-hot encodes the ``Discrete(220)``
+observation) or on the 16 raw sonar readings (``--obs sonar``). Every ``convergence.check_every_steps``
+(200) environment steps the greedy network is judged by the *same* :class:`~rlga_ros.core.evaluation.
+ConvergenceCheck` as RL-GA and TTD (test map, its first start pose, 2000 proper steps, the same check
+seeds): for ``--obs state`` the network is turned into a state → action table, for ``--obs sonar`` it
+drives the check step by step from the readings. Learning time = environment steps × 0.3 s (resets, like
+the learners' teleports, are free); a run that has not converged within the budget counts as not
+converged. The summary has the columns of ``rlga seeds`` so the numbers sit beside TTD and RL-GA.
+"""
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+#: DQN settings for a 24,000-step budget (SB3's defaults are Atari-sized: 10,000-step target updates,
+#: a 1M buffer); override any of them with ``--dqn key=value``.
+DQN_DEFAULTS = {
+    "learning_rate": 1e-3,
+    "buffer_size": 50_000,
+    "learning_starts": 500,
+    "batch_size": 64,
+    "gamma": 0.95,
+    "train_freq": 1,
+    "gradient_steps": 1,
+    "target_update_interval": 500,
+    "exploration_fraction": 0.2,
+    "exploration_initial_eps": 1.0,
+    "exploration_final_eps": 0.05,
+}
+NET_ARCH = [64, 64]
+
+
+def greedy_table(model, n_states: int) -> np.ndarray:
+    """The greedy action of every SOM state (one batched forward pass of the Q-network)."""
+    actions, _ = model.predict(np.arange(n_states), deterministic=True)
+    return np.asarray(actions, dtype=np.int64)
+
+
+def sonar_policy(model):
+    """A callable policy for :func:`~rlga_ros.core.evaluation.run_policy`: the greedy action on the readings."""
+    def act(obs) -> int:
+        a, _ = model.predict(np.asarray(obs.frame.ranges, dtype=np.float32), deterministic=True)
+        return int(a)
+    return act
+
+
+def one_run(job: tuple) -> dict:
+    """Train and judge one seed: job = (seed, obs, params, sets, dqn_overrides, rejudge)."""
+    seed, obs, params, sets, dqn_over, rejudge = job
+    import torch
+    from stable_baselines3 import DQN
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from .core.config import load_learning_config
+    from .core.evaluation import ConvergenceCheck
+    from .core.learning import build_run, seeds
+    from .gym_env import RlgaWallFollowingEnv
+
+    torch.set_num_threads(1)
+    cfg = load_learning_config(params, sets)
+    run = build_run(cfg, seed)                 # maps, encoder, the convergence check with its seeds
+    s_learn, s_sim, _ = seeds(seed)
+    env = RlgaWallFollowingEnv(obs=obs, config=cfg, encoder=run.encoder)
+    env.reset(seed=s_sim)
+    conv = cfg.convergence
+    budget_steps = int(round(conv.budget_minutes * 60.0 / cfg.robot.control_period))
+    n_states = run.encoder.n_states
+
+    def greedy():
+        return greedy_table(model, n_states) if obs == "state" else sonar_policy(model)
+
+    class Judge(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.checks: list[tuple[int, int]] = []
+            self.converged_at: int | None = None
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps % conv.check_every_steps:
+                return True
+            res = run.check(greedy())
+            self.checks.append((self.num_timesteps, res.proper_steps))
+            if res.converged:
+                self.converged_at = self.num_timesteps
+                return False
+            return True
+
+    kw = dict(DQN_DEFAULTS, **dqn_over)
+    kw.setdefault("policy_kwargs", {"net_arch": NET_ARCH})
+    model = DQN("MlpPolicy", env, seed=int(s_learn % 2 ** 31), device="cpu", verbose=0, **kw)
+    judge = Judge()
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=budget_steps, callback=judge, progress_bar=False)
+    wall = time.perf_counter() - t0
+    steps = judge.converged_at if judge.converged_at is not None else model.num_timesteps
+    robust = 0
+    if judge.converged_at is not None and rejudge:
+        fresh = ConvergenceCheck(run.test_world, run.encoder, run.check.task, run.actions, conv.steps, 0,
+                                 99_991 + seed, runs=1, sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar})
+        policy = greedy()
+        for i in range(rejudge):
+            fresh.starts = [run.test_world.starts[i % len(run.test_world.starts)]]
+            robust += not fresh(policy).failed
+    return {"algo": f"dqn-{obs}", "seed": seed, "converged": judge.converged_at is not None,
+            "minutes": steps * cfg.robot.control_period / 60.0, "learning_steps": int(steps),
+            "wall_seconds": wall, "best_check": max((p for _, p in judge.checks), default=0),
+            "checks": len(judge.checks), "rejudged_proper": robust,
+            "rejudged": rejudge if judge.converged_at is not None else 0,
+            "dqn": {k: v for k, v in kw.items() if k != "policy_kwargs"}, "config": sets}
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Per algo: runs, converged, mean ± σ and median learning time of the converged runs (as ``rlga seeds``)."""
+    out = {}
+    for algo in sorted({r["algo"] for r in rows}):
+        rs = [r for r in rows if r["algo"] == algo]
+        conv = [r["minutes"] for r in rs if r["converged"]]
+        out[algo] = {"runs": len(rs), "converged": len(conv),
+                     "mean_min": statistics.fmean(conv) if conv else None,
+                     "sd_min": statistics.stdev(conv) if len(conv) > 1 else None,
+                     "median_min": statistics.median(conv) if conv else None,
+                     "rejudged_proper": sum(r["rejudged_proper"] for r in rs if r["converged"]),
+                     "rejudged": sum(r["rejudged"] for r in rs if r["converged"])}
+    return out
+
+
+def format_table(summary: dict, budget_minutes: float) -> str:
+    lines = [f"| algo | converged within {budget_minutes:g} min | mean ± σ (min) | median | converged policies "
+             f"proper in fresh runs |", "|---|---|---|---|---|"]
+    for algo, s in summary.items():
+        if not isinstance(s, dict):
+            continue
+        ms = f"{s['mean_min']:.1f} ± {s['sd_min']:.1f}" if s["sd_min"] is not None else (
+            f"{s['mean_min']:.1f}" if s["mean_min"] is not None else "–")
+        med = f"{s['median_min']:.1f}" if s["median_min"] is not None else "–"
+        lines.append(f"| {algo} | {s['converged']}/{s['runs']} | {ms} | {med} | "
+                     f"{s['rejudged_proper']}/{s['rejudged']} |")
+    return "\n".join(lines)
+
+
+def add_arguments(sp) -> None:
+    sp.add_argument("--seeds", default="1..4", help="'A..B' or a comma list")
+    sp.add_argument("--obs", default="state", help="state (one-hot SOM state), sonar (16 readings), or both: state,sonar")
+    sp.add_argument("--params", action="append", default=None, help="parameter files (default: manual; only "
+                                                                        "maps, robot, sonar and convergence matter)")
+    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    sp.add_argument("--dqn", action="append", default=[], metavar="KEY=VALUE",
+                    help=f"override a DQN argument, e.g. --dqn learning_rate=5e-4 (defaults: {DQN_DEFAULTS})")
+    sp.add_argument("--budget-minutes", type=float, default=120.0)
+    sp.add_argument("--rejudge", type=int, default=6, help="fresh test-map runs per converged policy")
+    sp.add_argument("--jobs", type=int, default=2)
+    sp.add_argument("--out", default="runs/baseline-dqn")
+
+
+def main(args) -> int:
+    from .cli import _parse_sets
+    from .core.paths import config_dir
+    from .seeds import parse_range
+    seeds = parse_range(args.seeds)
+    sets = dict(_parse_sets(args.set), **{"convergence.budget_minutes": args.budget_minutes})
+    dqn_over = _parse_sets(args.dqn)
+    params = [str(config_dir() / "tasks" / "wall_following.yaml"), *(args.params or ["manual"])]
+    obs_types = args.obs.split(",")
+    jobs = [(s, o, params, sets, dqn_over, args.rejudge) for o in obs_types for s in seeds]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"rlga baseline-dqn --obs {args.obs} --seeds {args.seeds} --budget-minutes {args.budget_minutes:g} "
+          f"--jobs {args.jobs}: {len(jobs)} runs", flush=True)
+    t0 = time.perf_counter()
+    rows = []
+    with ProcessPoolExecutor(args.jobs) as ex:
+        for k, r in enumerate(ex.map(one_run, jobs), 1):
+            rows.append(r)
+            (out / f"{r['algo']}-seed{r['seed']}.json").write_text(json.dumps(r, indent=2) + "\n")
+            verdict = f"converged in {r['minutes']:.1f} min" if r["converged"] else "not converged"
+            print(f"[{k}/{len(jobs)}] {r['algo']} seed {r['seed']}: {verdict}, best check {r['best_check']}, "
+                  f"re-judged proper {r['rejudged_proper']}/{r['rejudged']} ({r['wall_seconds']:.0f} s)", flush=True)
+    summary = summarise(rows)
+    summary["wall_seconds"] = time.perf_counter() - t0
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print("\n" + format_table(summary, args.budget_minutes))
+    print(f"\nwall time {summary['wall_seconds']:.0f} s; raw runs in {out}/")
+    return 0
