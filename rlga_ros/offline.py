@@ -6,9 +6,10 @@
    A cycle is one ``header.stamp``: its 16 ``sonar`` ranges (by ``frame_id`` ``sonar_00`` … or by topic
    ``sonar_00`` … ``sonar_15``), ``bumper`` and ``odom`` (pose, twist); repeated stamps (the lock-step sim's
    idle republish) are ignored. REP 117 as in the nodes: ±inf → max/min range; NaN → cycle invalid.
-2. **Actions.** The commands received between a cycle's first message and the next cycle's are what
-   led to the next cycle: the last ``cmd_vel`` → ``ActionSet.nearest(angular.z)``; an ``initialpose``
-   means a teleport. (Lock-step: exactly one command per cycle.)
+2. **Actions.** The command a period was driven with is in the odometry twist of the cycle that ends it
+   (the sim publishes it there): ``ActionSet.nearest(angular.z)``. A cycle with zero linear velocity was
+   not driven (a teleport, or a held robot) and starts a new trajectory. (Pairing by the receive order of
+   ``cmd_vel`` and sensor messages was tried first: under load the recorder can get them swapped.)
 3. **Trajectories** are cut at teleports, at gaps (a stamp jump > 1.5 control periods, a missing or
    invalid cycle) and at successful episode ends (terminal).
 4. **Learning** with the core only: reinforcement = ``task.reinforcement(frame)``, states =
@@ -90,7 +91,6 @@ def _remaps(items: list[str]) -> dict[str, str]:
 
 def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = "sonar_%02d") -> tuple[list[CycleRec], dict]:
     """The cycles of one bag in stamp order, each with the commands that led to it; and counts."""
-    from rosbags.rosbag2 import Reader  # noqa: F401  (import errors early)
     remap = remap or {}
     reader = open_reader(bag)
     try:
@@ -207,12 +207,7 @@ def trajectories(cycles: list[CycleRec], encode, task, actions, period: float, s
     frames = []
     cur: Trajectory | None = None
     prev_ns = None
-    last_w = None
     for cyc in cycles:
-        acts = [cmd[1] for cmd in cyc.commands if cmd[0] == "act"]
-        teleported = any(cmd[0] == "teleport" for cmd in cyc.commands)
-        if acts:
-            last_w = acts[-1]
         if not cyc.complete:
             stats["incomplete"] += 1
             cur, prev_ns = None, None
@@ -225,14 +220,20 @@ def trajectories(cycles: list[CycleRec], encode, task, actions, period: float, s
         gap = prev_ns is not None and cyc.ns - prev_ns > 1.5 * period_ns
         if gap:
             stats["gaps"] += 1
-        if cur is None or teleported or gap or last_w is None:
-            if teleported:
-                stats["teleports"] += 1
+        # the action that led to this cycle is the command its period was driven with, which the sim
+        # stamps into this cycle's odometry twist: no reliance on the order in which the recorder got the
+        # cmd_vel and the sensor messages from different publishers (under load they can swap).
+        # A cycle that was not driven (v = 0: a teleport, or the robot held) starts a new trajectory.
+        v, w = velocity
+        driven = abs(v) > 1e-9
+        if not driven:
+            stats["teleports"] += 1
+        if cur is None or gap or not driven:
             cur = Trajectory([s], [], [])
             out.append(cur)
         else:
             cur.states.append(s)
-            cur.actions.append(actions.nearest(last_w))
+            cur.actions.append(actions.nearest(w))
             cur.rewards.append(float(task.reinforcement(frame)))
             if task.done(frame):
                 cur.terminal = True
@@ -308,7 +309,7 @@ def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: in
         else:
             som_path = resolve_som(cfg.som)
             encoder = StateEncoder.load(som_path)
-        trajs, stats, state_match = [], [], [0, 0]
+        trajs, state_match = [], [0, 0]
         for cycles, info in zip(all_cycles, per_bag):
             st = {"incomplete": 0, "gaps": 0, "teleports": 0}
             tr, frames = trajectories(cycles, encoder.encode, task, actions, period, st)

@@ -13,7 +13,6 @@ converged. The summary has the columns of ``rlga seeds`` so the numbers sit besi
 from __future__ import annotations
 
 import json
-import statistics
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -60,9 +59,9 @@ def one_run(job: tuple) -> dict:
     from stable_baselines3.common.callbacks import BaseCallback
 
     from .core.config import load_learning_config
-    from .core.evaluation import ConvergenceCheck
     from .core.learning import build_run, seeds
     from .gym_env import RlgaWallFollowingEnv
+    from .seeds import rejudge_policy
 
     torch.set_num_threads(1)
     cfg = load_learning_config(params, sets)
@@ -103,47 +102,13 @@ def one_run(job: tuple) -> dict:
     steps = judge.converged_at if judge.converged_at is not None else model.num_timesteps
     robust = 0
     if judge.converged_at is not None and rejudge:
-        fresh = ConvergenceCheck(run.test_world, run.encoder, run.check.task, run.actions, conv.steps, 0,
-                                 99_991 + seed, runs=1, sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar})
-        policy = greedy()
-        for i in range(rejudge):
-            fresh.starts = [run.test_world.starts[i % len(run.test_world.starts)]]
-            robust += not fresh(policy).failed
+        robust = rejudge_policy(run, greedy(), rejudge, seed)
     return {"algo": f"dqn-{obs}", "seed": seed, "converged": judge.converged_at is not None,
             "minutes": steps * cfg.robot.control_period / 60.0, "learning_steps": int(steps),
             "wall_seconds": wall, "best_check": max((p for _, p in judge.checks), default=0),
             "checks": len(judge.checks), "rejudged_proper": robust,
             "rejudged": rejudge if judge.converged_at is not None else 0,
             "dqn": {k: v for k, v in kw.items() if k != "policy_kwargs"}, "config": sets}
-
-
-def summarise(rows: list[dict]) -> dict:
-    """Per algo: runs, converged, mean ± σ and median learning time of the converged runs (as ``rlga seeds``)."""
-    out = {}
-    for algo in sorted({r["algo"] for r in rows}):
-        rs = [r for r in rows if r["algo"] == algo]
-        conv = [r["minutes"] for r in rs if r["converged"]]
-        out[algo] = {"runs": len(rs), "converged": len(conv),
-                     "mean_min": statistics.fmean(conv) if conv else None,
-                     "sd_min": statistics.stdev(conv) if len(conv) > 1 else None,
-                     "median_min": statistics.median(conv) if conv else None,
-                     "rejudged_proper": sum(r["rejudged_proper"] for r in rs if r["converged"]),
-                     "rejudged": sum(r["rejudged"] for r in rs if r["converged"])}
-    return out
-
-
-def format_table(summary: dict, budget_minutes: float) -> str:
-    lines = [f"| algo | converged within {budget_minutes:g} min | mean ± σ (min) | median | converged policies "
-             f"proper in fresh runs |", "|---|---|---|---|---|"]
-    for algo, s in summary.items():
-        if not isinstance(s, dict):
-            continue
-        ms = f"{s['mean_min']:.1f} ± {s['sd_min']:.1f}" if s["sd_min"] is not None else (
-            f"{s['mean_min']:.1f}" if s["mean_min"] is not None else "–")
-        med = f"{s['median_min']:.1f}" if s["median_min"] is not None else "–"
-        lines.append(f"| {algo} | {s['converged']}/{s['runs']} | {ms} | {med} | "
-                     f"{s['rejudged_proper']}/{s['rejudged']} |")
-    return "\n".join(lines)
 
 
 def add_arguments(sp) -> None:
@@ -163,7 +128,7 @@ def add_arguments(sp) -> None:
 def main(args) -> int:
     from .cli import _parse_sets
     from .core.paths import config_dir
-    from .seeds import parse_range
+    from .seeds import format_table, parse_range, summarise
     seeds = parse_range(args.seeds)
     sets = dict(_parse_sets(args.set), **{"convergence.budget_minutes": args.budget_minutes})
     dqn_over = _parse_sets(args.dqn)

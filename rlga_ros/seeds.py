@@ -22,6 +22,20 @@ def parse_range(text: str) -> list[int]:
     return [int(x) for x in text.split(",") if x]
 
 
+def rejudge_policy(run, policy, n: int, seed: int) -> int:
+    """How many of ``n`` fresh test-map runs (start pose i mod the map's starts, sensor noise from
+    ``99_991 + seed``) ``policy`` controls properly for the whole convergence length."""
+    from .core.evaluation import ConvergenceCheck
+    cfg = run.cfg
+    judge = ConvergenceCheck(run.test_world, run.encoder, run.check.task, run.actions, cfg.convergence.steps,
+                             0, 99_991 + seed, runs=1, sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar})
+    proper = 0
+    for i in range(n):
+        judge.starts = [run.test_world.starts[i % len(run.test_world.starts)]]
+        proper += not judge(policy).failed
+    return proper
+
+
 def one_run(job: tuple) -> dict:
     return execute(job)[0]
 
@@ -31,17 +45,11 @@ def execute(job: tuple) -> tuple[dict, object]:
     (``rlga experiment`` computes more from the run than the row holds)."""
     algo, seed, params, sets, rejudge = job
     from .core.config import load_learning_config
-    from .core.evaluation import ConvergenceCheck
     from .core.learning import build_run
     cfg = load_learning_config(params, dict(sets, algo=algo))
     run = build_run(cfg, seed)
     res = run.run()
-    judge = ConvergenceCheck(run.test_world, run.encoder, run.check.task, run.actions, cfg.convergence.steps,
-                             0, 99_991 + seed, runs=1)
-    robust = 0
-    for i in range(rejudge):
-        judge.starts = [run.test_world.starts[i % len(run.test_world.starts)]]
-        robust += not judge(run.learner.greedy()).failed
+    robust = rejudge_policy(run, run.learner.greedy(), rejudge, seed)
     st = run.learner.stats
     return {"algo": algo, "seed": seed, "converged": res.converged, "minutes": res.learning_minutes,
             "wall_seconds": res.wall_seconds, "best_check": max((c.proper_steps for c in res.checks), default=0),
@@ -50,6 +58,7 @@ def execute(job: tuple) -> tuple[dict, object]:
 
 
 def summarise(rows: list[dict]) -> dict:
+    """Per algo: runs, converged, mean ± σ and median learning time of the converged runs, re-judging."""
     out = {}
     for algo in sorted({r["algo"] for r in rows}):
         rs = [r for r in rows if r["algo"] == algo]
@@ -61,6 +70,21 @@ def summarise(rows: list[dict]) -> dict:
                      "rejudged_proper": sum(r["rejudged_proper"] for r in rs if r["converged"]),
                      "rejudged": sum(r["rejudged"] for r in rs if r["converged"])}
     return out
+
+
+def format_table(summary: dict, budget_minutes: float) -> str:
+    """The markdown table of :func:`summarise` (non-dict entries such as the wall time are skipped)."""
+    lines = [f"| algo | converged within {budget_minutes:g} min | mean ± σ (min) | median | converged policies "
+             f"proper in fresh runs |", "|---|---|---|---|---|"]
+    for algo, s in summary.items():
+        if not isinstance(s, dict):
+            continue
+        ms = f"{s['mean_min']:.1f} ± {s['sd_min']:.1f}" if s["sd_min"] is not None else (
+            f"{s['mean_min']:.1f}" if s["mean_min"] is not None else "–")
+        med = f"{s['median_min']:.1f}" if s["median_min"] is not None else "–"
+        lines.append(f"| {algo} | {s['converged']}/{s['runs']} | {ms} | {med} | "
+                     f"{s['rejudged_proper']}/{s['rejudged']} |")
+    return "\n".join(lines)
 
 
 def main(args) -> int:
@@ -89,14 +113,6 @@ def main(args) -> int:
     summary = summarise(rows)
     summary["wall_seconds"] = time.perf_counter() - t0
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"\n| algo | converged within {args.budget_minutes:g} min | mean ± σ (min) | median | converged policies "
-          f"proper in fresh runs |\n|---|---|---|---|---|")
-    for algo, s in summary.items():
-        if algo == "wall_seconds":
-            continue
-        ms = f"{s['mean_min']:.1f} ± {s['sd_min']:.1f}" if s["sd_min"] is not None else (
-            f"{s['mean_min']:.1f}" if s["mean_min"] is not None else "–")
-        med = f"{s['median_min']:.1f}" if s["median_min"] is not None else "–"
-        print(f"| {algo} | {s['converged']}/{s['runs']} | {ms} | {med} | {s['rejudged_proper']}/{s['rejudged']} |")
+    print("\n" + format_table(summary, args.budget_minutes))
     print(f"\nwall time {summary['wall_seconds']:.0f} s; raw runs in {out}/")
     return 0

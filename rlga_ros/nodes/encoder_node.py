@@ -10,7 +10,6 @@ stamp: ``name=['som_state']``, ``position=[float(state)]``. Encoding is the core
 from __future__ import annotations
 
 import sys
-import time
 from dataclasses import dataclass
 
 import numpy as np
