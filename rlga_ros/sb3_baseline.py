@@ -12,9 +12,7 @@ converged. The summary has the columns of ``rlga seeds`` so the numbers sit besi
 """
 from __future__ import annotations
 
-import json
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -128,29 +126,14 @@ def add_arguments(sp) -> None:
 def main(args) -> int:
     from .cli import _parse_sets
     from .core.paths import config_dir
-    from .seeds import format_table, parse_range, summarise
+    from .seeds import parse_range, run_jobs
     seeds = parse_range(args.seeds)
     sets = dict(_parse_sets(args.set), **{"convergence.budget_minutes": args.budget_minutes})
     dqn_over = _parse_sets(args.dqn)
     params = [str(config_dir() / "tasks" / "wall_following.yaml"), *(args.params or ["manual"])]
     obs_types = args.obs.split(",")
     jobs = [(s, o, params, sets, dqn_over, args.rejudge) for o in obs_types for s in seeds]
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     print(f"rlga baseline-dqn --obs {args.obs} --seeds {args.seeds} --budget-minutes {args.budget_minutes:g} "
           f"--jobs {args.jobs}: {len(jobs)} runs", flush=True)
-    t0 = time.perf_counter()
-    rows = []
-    with ProcessPoolExecutor(args.jobs) as ex:
-        for k, r in enumerate(ex.map(one_run, jobs), 1):
-            rows.append(r)
-            (out / f"{r['algo']}-seed{r['seed']}.json").write_text(json.dumps(r, indent=2) + "\n")
-            verdict = f"converged in {r['minutes']:.1f} min" if r["converged"] else "not converged"
-            print(f"[{k}/{len(jobs)}] {r['algo']} seed {r['seed']}: {verdict}, best check {r['best_check']}, "
-                  f"re-judged proper {r['rejudged_proper']}/{r['rejudged']} ({r['wall_seconds']:.0f} s)", flush=True)
-    summary = summarise(rows)
-    summary["wall_seconds"] = time.perf_counter() - t0
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print("\n" + format_table(summary, args.budget_minutes))
-    print(f"\nwall time {summary['wall_seconds']:.0f} s; raw runs in {out}/")
+    run_jobs(one_run, jobs, args.jobs, Path(args.out), args.budget_minutes)
     return 0

@@ -97,14 +97,20 @@ def main(args) -> int:
     from .core.paths import config_dir
     params = [str(config_dir() / "tasks" / "wall_following.yaml"), *(args.params or ["manual"])]
     jobs = [(a, s, params, sets, args.rejudge) for a in algos for s in seeds]
-    out = Path(args.out)
+    print(f"rlga seeds --algo {args.algo} --seeds {args.seeds} --budget-minutes {args.budget_minutes} "
+          f"--jobs {args.jobs}: {len(jobs)} runs", flush=True)
+    run_jobs(one_run, jobs, args.jobs, Path(args.out), args.budget_minutes)
+    return 0
+
+
+def run_jobs(fn, jobs: list, n_jobs: int, out: Path, budget_minutes: float) -> dict:
+    """Run ``fn`` over ``jobs`` in a process pool; one JSON per row in ``out``, a progress line per run,
+    then ``summary.json`` and the table. Shared by ``rlga seeds`` and ``rlga baseline-dqn``."""
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     rows = []
-    print(f"rlga seeds --algo {args.algo} --seeds {args.seeds} --budget-minutes {args.budget_minutes} "
-          f"--jobs {args.jobs}: {len(jobs)} runs", flush=True)
-    with ProcessPoolExecutor(args.jobs) as ex:
-        for k, r in enumerate(ex.map(one_run, jobs), 1):
+    with ProcessPoolExecutor(n_jobs) as ex:
+        for k, r in enumerate(ex.map(fn, jobs), 1):
             rows.append(r)
             (out / f"{r['algo']}-seed{r['seed']}.json").write_text(json.dumps(r, indent=2) + "\n")
             verdict = f"converged in {r['minutes']:.1f} min" if r["converged"] else "not converged"
@@ -113,6 +119,6 @@ def main(args) -> int:
     summary = summarise(rows)
     summary["wall_seconds"] = time.perf_counter() - t0
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print("\n" + format_table(summary, args.budget_minutes))
+    print("\n" + format_table(summary, budget_minutes))
     print(f"\nwall time {summary['wall_seconds']:.0f} s; raw runs in {out}/")
-    return 0
+    return summary
