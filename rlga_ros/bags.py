@@ -17,7 +17,7 @@ POSE = "geometry_msgs/msg/PoseWithCovarianceStamped"
 JOINT = "sensor_msgs/msg/JointState"
 CLOCK = "rosgraph_msgs/msg/Clock"
 DIAG = "diagnostic_msgs/msg/DiagnosticArray"
-LOCKSTEP_DEPTH = 100     # = nodes.common.LOCKSTEP_DEPTH (not imported: no rclpy here)
+LOCKSTEP_DEPTH = 1000    # = nodes.common.LOCKSTEP_DEPTH (not imported: no rclpy here)
 
 
 class BagError(ValueError):

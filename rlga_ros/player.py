@@ -140,7 +140,9 @@ def _play(node, args, info, conns, clock, signals, out) -> int:
     from .nodes import common as c
     pubs, reliable = {}, {}
     for conn, name, cls, qos in conns:
-        if args.rate == 0:      # a burst: a deeper writer history, so no sample is replaced before it is sent
+        # Playback runs faster than the recording and a consumer may stall (GC, a loaded machine): a
+        # KEEP_LAST writer replaces samples not yet acknowledged, so reliable writers get a deep history.
+        if qos.reliability == ReliabilityPolicy.RELIABLE or args.rate == 0:
             qos.depth = max(qos.depth, PLAY_DEPTH)
         pubs[conn.id] = node.create_publisher(cls, name, qos)
         reliable[conn.id] = qos.reliability == ReliabilityPolicy.RELIABLE

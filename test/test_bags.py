@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import signal
 import sys
@@ -315,6 +316,12 @@ def test_bag_play_into_an_encoder_gives_the_recorded_states(run_node, rclpy_cont
         assert ros_helpers.spin_until(node, lambda: sub.get_publisher_count() >= 1, 20)
         player = run_node([sys.executable, '-m', 'rlga_ros.cli', 'bag', 'play', str(SAMPLE_LEARN), '--rate', '20',
                            '--remap', '/state:=/state_recorded', '--wait-for', '/sonar'])
+        # a stalled consumer (GC, a loaded CI machine): the encoder frozen for 0.5 s mid-playback,
+        # ~33 cycles (~530 Range messages) at 20x, must lose nothing on reliable QoS
+        ros_helpers.spin_until(node, lambda: len(got) >= 100, 30)
+        os.kill(enc.pid, signal.SIGSTOP)
+        time.sleep(0.5)
+        os.kill(enc.pid, signal.SIGCONT)
         assert ros_helpers.spin_until(node, lambda: player.poll() is not None, 60), player.read_log()
         assert player.returncode == 0, player.read_log()
         ros_helpers.spin_until(node, lambda: len(got) >= len(recorded) - 1, 5)

@@ -7,7 +7,7 @@
   The values are validated by the core (``from_mapping`` / ``learning_config_from_mapping``), at start-up
   (:class:`ParamError` → message on stderr, exit code 2) and on every runtime change
   (:func:`install_validator`). A range is written once, in the core.
-- **QoS.** Lock-step mode: RELIABLE, KEEP_LAST, depth ≥ 64 everywhere (16 Range messages per cycle
+- **QoS.** Lock-step mode: RELIABLE, KEEP_LAST, depth 1000 everywhere (16 Range messages per cycle
   must never be dropped). Real-time mode: sensors best effort (``qos_profile_sensor_data`` with a deeper
   queue), commands reliable.
 - **Messages.** Conversions between core values and ROS messages, in one place, through
@@ -55,8 +55,10 @@ N_SONARS = 16
 SONAR_FRAME_FORMAT = "sonar_%02d"
 STATE_JOINT = "som_state"
 READY_PREFIX = "RLGA_READY"
-LOCKSTEP_DEPTH = 100
-"""Queue depth in lock-step mode: ≥ 64, far above the 19 messages one cycle carries."""
+LOCKSTEP_DEPTH = 1000
+"""Queue depth of reliable topics in lock-step mode. One cycle is 19 messages, but a bag played faster than
+recorded into a consumer that stalls (GC, a loaded machine) delivers a burst when it resumes: a KEEP_LAST
+reader replaces what it has not taken yet, so the queue holds ~50 cycles (a 0.75 s stall at 20x)."""
 
 
 class ParamError(ConfigError):
