@@ -157,3 +157,36 @@ def test_shipped_starts_sense_right_wall(name):
         r = sim.teleport(p).ranges
         assert 0.25 <= r[12] <= 0.75 or 0.25 <= min(r[11], r[13]) <= 0.75, (p, r[10:15])
         assert not sim.sense().bumper
+
+
+def test_fast_physics_path_is_bit_identical_to_pymunk_public_api(monkeypatch):
+    """The hot loop calls chipmunk directly; pymunk's public API must give the very same frames
+    (2,000 random commands in the training map, wall contacts and teleports included)."""
+    world = load_map('training')
+    rng = np.random.default_rng(5)
+    cmds = rng.choice([-0.6, -0.3, 0.0, 0.3, 0.6], 2000)
+
+    def run(fast):
+        monkeypatch.setattr(Simulator, 'fast_physics', fast)
+        sim = Simulator(world, seed=3)
+        frames = []
+        for i, w in enumerate(cmds):
+            f = sim.step(0.1524, float(w))
+            frames.append((f.pose, f.ranges.copy(), f.bumper))
+            if f.bumper and i % 5 == 0:
+                sim.teleport(world.starts[i % len(world.starts)])
+        return frames
+
+    fast, public = run(True), run(False)
+    assert sum(f[2] for f in fast) > 20          # the run does push into walls
+    for a, b in zip(fast, public):
+        assert a[0] == b[0] and a[2] == b[2] and np.array_equal(a[1], b[1])
+
+
+def test_segment_clearance_matches_point_segment_distance():
+    world = load_map('training')
+    sim = Simulator(world)
+    pts = np.random.default_rng(0).uniform(-1.0, 13.0, (500, 2))
+    ref = point_segment_distance(pts, world.segments)
+    got = np.array([sim.segments.distance_to(float(x), float(y)) for x, y in pts])
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)

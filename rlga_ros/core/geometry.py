@@ -102,6 +102,15 @@ class SegmentSet:
     def __len__(self) -> int:
         return self._nseg
 
+    def distance_to(self, x: float, y: float) -> float:
+        """Distance [m] from the point ``(x, y)`` to the nearest segment: :func:`point_segment_distance`
+        for one point with the per-segment terms precomputed (every RL-GA restart checks clearance)."""
+        qx, qy = x - self.p1[:, 0], y - self.p1[:, 1]
+        t = np.clip((qx * self.unit[:, 0] + qy * self.unit[:, 1]) / self.length, 0.0, 1.0)
+        t *= self.length
+        ex, ey = qx - t * self.unit[:, 0], qy - t * self.unit[:, 1]
+        return math.sqrt(float(np.min(ex * ex + ey * ey)))
+
     def _feature_matrix(self) -> np.ndarray:
         """``W (6, 3S)`` so that ``features @ W = [den | num_s | num_t']`` for every segment.
 

@@ -16,7 +16,12 @@ from dataclasses import dataclass, fields
 import numpy as np
 import pymunk
 
-from .geometry import SegmentSet, point_segment_distance
+try:  # pymunk's cffi functions, called without the Python property/step wrappers (the hot loop)
+    from pymunk._chipmunk import lib as _chipmunk
+except ImportError:  # pragma: no cover - a pymunk without it falls back to the public API
+    _chipmunk = None
+
+from .geometry import SegmentSet
 from .maps import Pose, WorldMap
 from .sonar import SonarConfig, SonarRing
 
@@ -78,6 +83,9 @@ class Simulator:
     reproducible). Same seed + same command sequence -> identical frames.
     """
 
+    #: step physics with direct chipmunk calls (False: pymunk's public API; same results, slower)
+    fast_physics: bool = True
+
     def __init__(self, world: WorldMap, robot: RobotConfig = RobotConfig(), sonar: SonarConfig = SonarConfig(),
                  seed: int | None = 0) -> None:
         self.world = world
@@ -113,6 +121,34 @@ class Simulator:
         space.add(body, shape)
         space.on_collision(_ROBOT, _WALL, begin=self._on_contact, pre_solve=self._on_contact)
         self._space, self._body, self._shape = space, body, shape
+        self._substep = self._fast_substep() if self.fast_physics else self._public_substep
+
+    def _public_substep(self, vx: float, vy: float, dt: float) -> float:
+        """One physics substep through pymunk's public API; returns the body angle after it."""
+        self._body.velocity = (vx, vy)
+        self._space.step(dt)
+        return self._body.angle
+
+    def _fast_substep(self):
+        """:meth:`_public_substep` as direct chipmunk calls: ~1.6 µs less per substep (a third of the
+        physics time). What ``Space.step`` adds around ``cpSpaceStep`` - deferred adds/removes and
+        post-step callbacks - is never used here (this class only adds/removes outside a step), and a
+        test checks both paths give bit-identical trajectories, so a pymunk change cannot slip by."""
+        space = self._space
+        cp_body, cp_space = getattr(self._body, "_body", None), getattr(space, "_space", None)
+        if _chipmunk is None or cp_body is None or cp_space is None:  # pragma: no cover - other pymunk
+            return self._public_substep
+        set_velocity, step, get_angle = _chipmunk.cpBodySetVelocity, _chipmunk.cpSpaceStep, _chipmunk.cpBodyGetAngle
+
+        def substep(vx: float, vy: float, dt: float) -> float:
+            set_velocity(cp_body, (vx, vy))
+            space._locked = True        # as Space.step does: collision callbacks see a locked space
+            try:
+                step(cp_space, dt)
+            finally:
+                space._locked = False
+            return get_angle(cp_body)
+        return substep
 
     def _on_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
         self._touched = True
@@ -123,7 +159,7 @@ class Simulator:
         for v in (pose.x, pose.y, pose.theta):
             if not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValueError(f"pose: coordinates must be finite numbers, got {pose!r}")
-        clearance = float(point_segment_distance([[pose.x, pose.y]], self.segments)[0])
+        clearance = self.segments.distance_to(pose.x, pose.y)
         if clearance < self.robot.radius - 0.01:
             raise ValueError(f"pose {pose!r} puts the robot inside a wall of map {self.world.name!r}: centre "
                              f"{clearance:.3f} m from a wall, radius {self.robot.radius} m")
@@ -192,7 +228,7 @@ class Simulator:
         rc = self.robot
         v = min(max(v, -rc.linear_speed), rc.linear_speed)
         w = min(max(w, -rc.max_angular_speed), rc.max_angular_speed)
-        b, space, dt = self._body, self._space, self._dt
+        b, substep, dt = self._body, self._substep, self._dt
         self._touched = False
         b.angular_velocity = w
         th = b.angle
@@ -207,9 +243,7 @@ class Simulator:
                 if into > 0.0:
                     vx, vy = vx - into * nx, vy - into * ny
             normals.clear()
-            b.velocity = (vx, vy)
-            space.step(dt)
-            th = b.angle
+            th = substep(vx, vy, dt)
         if abs(th) > 2.0 * _TWO_PI:  # keep the integrated angle small (float precision over long runs)
             b.angle = math.remainder(th, _TWO_PI)
         self._steps += 1

@@ -121,7 +121,7 @@ class TTD:
             s, a = states[i], actions[i]
             q[s, a] += beta * (z - q[s, a])
             self.updates += 1
-            new_max = float(q[s].max())
+            new_max = max(q[s].tolist())     # a 5-element row: the builtin is 4x faster than ndarray.max
             for k in range(i + 1, n):
                 if nxt[k] == s and not (terminal and k == n - 1):
                     mx[k] = new_max
