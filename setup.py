@@ -60,7 +60,9 @@ setup(
         'plots': ['matplotlib>=3.6'],
         # gymnasium is pure Python + numpy (cloudpickle, typing_extensions, farama-notifications): light
         # enough for CI, so the Gymnasium env test runs there; SB3/torch/optuna/ray tests skip without them.
-        'test': ['pytest>=7', 'pytest-timeout>=2.1', 'gymnasium>=1.0'],
+        # colcon (core, ros, bash): test_colcon_build builds the package as `colcon build` does on ROS 2.
+        'test': ['pytest>=7', 'pytest-timeout>=2.1', 'gymnasium>=1.0',
+                 'colcon-core>=0.15', 'colcon-ros>=0.4', 'colcon-bash>=0.5'],
         'experiments': [
             'matplotlib>=3.6',
             'scipy>=1.10',
