@@ -183,17 +183,20 @@ def cmd_demo(args) -> int:
 
 
 def cmd_train_som(args) -> int:
+    import dataclasses
+
     from .core.maps import load_map
-    from .core.som import EncoderConfig, train_encoder
-    from .core.sonar_dataset import wander_readings
+    from .core.som import train_encoder
+    from .core.sonar_dataset import ENCODER_PRESETS, TRAINING_MAPS, task_readings
     t0 = time.perf_counter()
-    world = load_map(args.map)
-    data = wander_readings(world, args.steps, args.seed)
-    enc = train_encoder(data, EncoderConfig(n_states=args.states, seed=args.seed))
-    enc.save(args.out)
+    world = load_map(args.map or TRAINING_MAPS[args.task])
+    out = args.out or f"config/som/{args.task}.npz"
+    data = task_readings(args.task, world, args.steps, args.seed)
+    enc = train_encoder(data, dataclasses.replace(ENCODER_PRESETS[args.task], n_states=args.states, seed=args.seed))
+    enc.save(out)
     md = enc.metadata
-    print(f"trained {enc.n_states}-state encoder on {len(data)} readings from {world.name!r} "
-          f"({md.get('states_used')} states used) in {time.perf_counter() - t0:.1f} s -> {args.out}")
+    print(f"trained {enc.n_states}-state {args.task} encoder on {len(data)} readings from {world.name!r} "
+          f"({md.get('states_used')} states used) in {time.perf_counter() - t0:.1f} s -> {out}")
     return 0
 
 
@@ -248,12 +251,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--plot", default=None)
     sp.add_argument("--full", action="store_true", help="keep going after control fails")
 
-    sp = sub.add_parser("train-som", help="train the two-layer Kohonen state encoder")
-    sp.add_argument("--map", default="training")
+    sp = sub.add_parser("train-som", help="train the two-layer Kohonen state encoder of a task")
+    sp.add_argument("--task", default="wall_following", choices=("wall_following", "door_traversal"),
+                    help="whose wanderer collects the readings and whose sonar layout the encoder uses")
+    sp.add_argument("--map", default=None, help="default: the task's training map (training, door_100)")
     sp.add_argument("--steps", type=int, default=30000)
     sp.add_argument("--states", type=int, default=220)
     sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--out", default="config/som/wall_following.npz")
+    sp.add_argument("--out", default=None, help="default: config/som/<task>.npz")
 
     sp = sub.add_parser("launch", help="start a ROS node graph (learn | execute | execute-external)")
     from .launcher import add_arguments as launch_arguments

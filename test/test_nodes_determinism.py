@@ -46,3 +46,31 @@ def test_lockstep_graph_matches_headless(tmp_path, run_node, som_file):
     assert np.array_equal(art.q, run.learner.q), f'max |dQ| = {np.abs(art.q - run.learner.q).max()}'
     assert np.array_equal(art.arrays['transition_counts'], run.learner.transitions.counts)
     assert art.arrays['negative_flags'].tolist() == list(run.session.negative_flags)
+
+
+def test_door_task_through_the_graph_matches_headless(tmp_path, run_node):
+    """The shipped config/nodes/door_traversal.yaml drives the door task through the graph: the sim in
+    door_100, encoder and learner on the door encoder, and the same Q-table as the headless door run."""
+    from rlga_ros.core import artifacts
+    from rlga_ros.core.config import load_learning_config
+    from rlga_ros.core.learning import build_run
+    from rlga_ros.core.paths import config_dir
+
+    budget = tmp_path / 'budget.yaml'
+    budget.write_text(f'/**:\n  ros__parameters:\n    convergence:\n      budget_minutes: {BUDGET_MIN}\n')
+    out = tmp_path / 'out'
+    proc = run_node([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'learn', '--mode', 'lockstep', '--seed', str(SEED),
+                     '--params-file', str(config_dir() / 'nodes' / 'door_traversal.yaml'), '--params-file', str(budget),
+                     '--out', str(out)], grace=20)
+    assert proc.wait(timeout=120) == 0, proc.read_log()
+    log = proc.read_log()
+    assert 'door_traversal.npz' in log and 'door_100' in log, log
+
+    cfg = load_learning_config([str(config_dir() / 'tasks' / 'door_traversal.yaml')],
+                               {'convergence.budget_minutes': BUDGET_MIN, 'convergence.test_map': 'door_90'})
+    run = build_run(cfg, SEED)
+    res = run.run()
+    art = artifacts.load(out)
+    assert art.meta['config']['task'] == 'door_traversal' and art.meta['config']['som'] == 'door_traversal'
+    assert art.meta['result']['learning_steps'] == res.learning_steps == 600
+    assert np.array_equal(art.q, run.learner.q), f'max |dQ| = {np.abs(art.q - run.learner.q).max()}'

@@ -1,6 +1,11 @@
 # Defaults for learning door traversal (paper III.C): train through the 100 cm door, judge in a
-# different room with a 90 cm door. Same state encoder as wall following, as in the paper.
+# different room with a 90 cm door. The paper reuses the wall-following states; here they are blind to
+# the door from the starts (nothing beyond 1.2 m, nothing on the left: 0/21 runs converged), so the
+# door task has its own encoder: front + both sides, clipped at 4 m, trained by
+#   rlga train-som --task door_traversal          (-> config/som/door_traversal.npz, byte-identical)
+# The paper's setting: --set som=wall_following.
 task: door_traversal
 train_map: door_100
+som: door_traversal
 convergence:
   test_map: door_90

@@ -1,17 +1,36 @@
-"""Sonar readings for training the state encoder, collected by wandering in the training map.
+"""Sonar readings for training a task's state encoder, collected by a scripted wanderer, and the
+encoder layout each task uses.
 
 The SOM must know every situation a learner will meet, the bad ones included (wall too close, wall
-lost, corner ahead), so the wanderer mixes a crude hand-written right-wall follower with runs of random
-actions and restarts from random start poses when it is stuck or lost. Seeded: the same seed gives the
-same readings.
+lost, corner ahead, door post ahead), so each wanderer mixes a crude hand-written controller for the
+task with runs of random actions and restarts from random start poses when it is stuck, lost or done.
+Seeded: the same seed gives the same readings.
+
+Why door traversal has its own encoder: the paper reuses the wall-following states (front and right
+sonars), but in this simulator that encoder sees nothing beyond 1.2 m and nothing on the left, so the
+robot starts 1.5-3 m from the door blind to it and cannot tell the left post from open space: 0 of 21
+runs converged in 480 robot-minutes. Front and both sides, clipped at 4 m, see the door from every start
+(docs/RESULTS.md, section 5, has both results).
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from .actions import ActionSet
 from .maps import WorldMap
 from .simulator import Simulator
+from .som import EncoderConfig
+
+#: encoder layout per task (the second group is the right side for wall following, both sides for doors)
+ENCODER_PRESETS: dict[str, EncoderConfig] = {
+    "wall_following": EncoderConfig(),
+    "door_traversal": EncoderConfig(front_sonars=(13, 14, 15, 0, 1, 2, 3), right_sonars=(4, 5, 11, 12),
+                                    clip_range=4.0),
+}
+#: map each task's encoder is trained in (its training map)
+TRAINING_MAPS: dict[str, str] = {"wall_following": "training", "door_traversal": "door_100"}
 
 
 def wander_readings(world: WorldMap, steps: int, seed: int, actions: ActionSet = ActionSet(),
@@ -50,3 +69,50 @@ def wander_readings(world: WorldMap, steps: int, seed: int, actions: ActionSet =
             frame = sim.teleport(world.sample_start(rng))
             stuck = lost = 0
     return out
+
+
+def door_readings(world: WorldMap, steps: int, seed: int, actions: ActionSet = ActionSet(),
+                  random_prob: float = 0.4, max_attempt: int = 150) -> np.ndarray:
+    """(steps, 16) sonar readings from a noisy door seeker in a door map: it steers towards a point
+    just past the door centre, with runs of random actions; a new start after passing the door, after
+    ``max_attempt`` steps, or (sometimes) on contact, so contacts with the posts are in the data too."""
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+    if world.door is None:
+        raise ValueError(f"map {world.name!r} ({world.source}) has no door: door readings need a door map")
+    rng = np.random.default_rng(seed)
+    sim = Simulator(world, seed=seed)
+    ws = np.array(actions.angular_speeds)
+    d = world.door
+    nx, ny = math.cos(d.normal), math.sin(d.normal)
+    gx, gy = d.center[0] + 0.5 * nx, d.center[1] + 0.5 * ny      # aim just past the door line
+    frame = sim.reset(world.sample_start(rng))
+    out = np.empty((steps, 16), dtype=np.float64)
+    hold, held, n = 0, 2, 0
+    for k in range(steps):
+        p = frame.pose
+        if hold > 0:
+            a, hold = held, hold - 1
+        elif rng.random() < random_prob:
+            held, hold = int(rng.integers(actions.n)), int(rng.integers(1, 6))
+            a = held
+        else:
+            bearing = math.remainder(math.atan2(gy - p.y, gx - p.x) - p.theta, 2.0 * math.pi)
+            a = int(np.argmin(np.abs(ws - np.clip(1.5 * bearing, ws.min(), ws.max()))))
+        frame = sim.step(*actions.command(a))
+        out[k] = frame.ranges
+        n += 1
+        passed = (frame.pose.x - d.center[0]) * nx + (frame.pose.y - d.center[1]) * ny > 0.3
+        if passed or n > max_attempt or (frame.bumper and rng.random() < 0.3):
+            frame = sim.teleport(world.sample_start(rng))
+            n = 0
+    return out
+
+
+def task_readings(task: str, world: WorldMap, steps: int, seed: int) -> np.ndarray:
+    """Training readings for ``task``'s encoder (the wall-following or the door wanderer)."""
+    if task == "wall_following":
+        return wander_readings(world, steps, seed)
+    if task == "door_traversal":
+        return door_readings(world, steps, seed)
+    raise ValueError(f"task: no sonar wanderer for {task!r} (wall_following, door_traversal)")

@@ -1,0 +1,12 @@
+# The door-traversal task through the node graph (with the other files or alone):
+#   rlga launch learn --params-file config/nodes/door_traversal.yaml [--seed 4]
+# /** reaches every node: the sim takes train_map as its map (the launcher reads it), the encoder and
+# the learner both load the door encoder, the learner judges convergence in door_90.
+/**:
+  ros__parameters:
+    task: door_traversal
+    train_map: door_100
+    som: door_traversal
+    convergence:
+      test_map: door_90
+      budget_minutes: 480.0
