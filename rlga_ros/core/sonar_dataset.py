@@ -33,6 +33,25 @@ ENCODER_PRESETS: dict[str, EncoderConfig] = {
 TRAINING_MAPS: dict[str, str] = {"wall_following": "training", "door_traversal": "door_100"}
 
 
+class _RandomRuns:
+    """A scripted controller interrupted, with probability ``prob`` per step, by runs of one random
+    action held for 1 to ``max_hold`` − 1 steps: the wanderers' way into the situations the script avoids."""
+
+    def __init__(self, rng: np.random.Generator, n_actions: int, prob: float, max_hold: int):
+        self.rng, self.n, self.prob, self.max_hold = rng, n_actions, prob, max_hold
+        self.hold, self.held = 0, 2
+
+    def choose(self, controller) -> int:
+        """The action of this step; ``controller()`` is called only when the script drives."""
+        if self.hold > 0:
+            self.hold -= 1
+            return self.held
+        if self.rng.random() < self.prob:
+            self.held, self.hold = int(self.rng.integers(self.n)), int(self.rng.integers(1, self.max_hold))
+            return self.held
+        return controller()
+
+
 def wander_readings(world: WorldMap, steps: int, seed: int, actions: ActionSet = ActionSet(),
                     random_prob: float = 0.35, sim_kwargs: dict | None = None) -> np.ndarray:
     """(steps, 16) sonar readings from a noisy wall-following wanderer in ``world``."""
@@ -42,24 +61,23 @@ def wander_readings(world: WorldMap, steps: int, seed: int, actions: ActionSet =
     sim = Simulator(world, seed=seed, **(sim_kwargs or {}))
     frame = sim.reset(world.sample_start(rng))
     out = np.empty((steps, 16), dtype=np.float64)
-    hold, held, stuck, lost = 0, 2, 0, 0
+    stuck, lost = 0, 0
     ws = np.array(actions.angular_speeds)
-    for k in range(steps):
+    runs = _RandomRuns(rng, actions.n, random_prob, max_hold=8)
+
+    def follow_right_wall() -> int:
         r = frame.ranges
-        if hold > 0:
-            a, hold = held, hold - 1
-        elif rng.random() < random_prob:
-            held, hold = int(rng.integers(actions.n)), int(rng.integers(1, 8))
-            a = held
+        right, front = min(r[11], r[12], r[13]), min(r[15], r[0], r[1])
+        if front < 0.6:
+            w = ws.max()                      # wall ahead: turn left hard
+        elif right > 1.2:
+            w = ws.min() / 2                  # no wall: drift right to find one
         else:
-            right, front = min(r[11], r[12], r[13]), min(r[15], r[0], r[1])
-            if front < 0.6:
-                w = ws.max()                      # wall ahead: turn left hard
-            elif right > 1.2:
-                w = ws.min() / 2                  # no wall: drift right to find one
-            else:
-                w = float(np.clip(-1.2 * (right - 0.5), ws.min(), ws.max()))
-            a = int(np.argmin(np.abs(ws - w)))
+            w = float(np.clip(-1.2 * (right - 0.5), ws.min(), ws.max()))
+        return int(np.argmin(np.abs(ws - w)))
+
+    for k in range(steps):
+        a = runs.choose(follow_right_wall)
         v, w = actions.command(a)
         frame = sim.step(v, w)
         out[k] = frame.ranges
@@ -88,18 +106,16 @@ def door_readings(world: WorldMap, steps: int, seed: int, actions: ActionSet = A
     gx, gy = d.center[0] + 0.5 * nx, d.center[1] + 0.5 * ny      # aim just past the door line
     frame = sim.reset(world.sample_start(rng))
     out = np.empty((steps, 16), dtype=np.float64)
-    hold, held, n = 0, 2, 0
-    for k in range(steps):
+    n = 0
+    runs = _RandomRuns(rng, actions.n, random_prob, max_hold=6)
+
+    def seek_door() -> int:
         p = frame.pose
-        if hold > 0:
-            a, hold = held, hold - 1
-        elif rng.random() < random_prob:
-            held, hold = int(rng.integers(actions.n)), int(rng.integers(1, 6))
-            a = held
-        else:
-            bearing = math.remainder(math.atan2(gy - p.y, gx - p.x) - p.theta, 2.0 * math.pi)
-            a = int(np.argmin(np.abs(ws - np.clip(1.5 * bearing, ws.min(), ws.max()))))
-        frame = sim.step(*actions.command(a))
+        bearing = math.remainder(math.atan2(gy - p.y, gx - p.x) - p.theta, 2.0 * math.pi)
+        return int(np.argmin(np.abs(ws - np.clip(1.5 * bearing, ws.min(), ws.max()))))
+
+    for k in range(steps):
+        frame = sim.step(*actions.command(runs.choose(seek_door)))
         out[k] = frame.ranges
         n += 1
         passed = (frame.pose.x - d.center[0]) * nx + (frame.pose.y - d.center[1]) * ny > 0.3
