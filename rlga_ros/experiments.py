@@ -77,17 +77,19 @@ def run_job(spec: dict) -> dict:
     return row
 
 
-def config_fingerprint(task: str, sets: dict | None = None) -> str:
-    """Digest of what a run reads besides its spec: the task preset and the encoder it names (or that
-    ``sets`` names), so cached runs are not reused after the preset or the shipped SOM changed."""
+def config_fingerprint(task: str, params: str, sets: dict | None = None) -> str:
+    """Digest of what a run reads besides its spec: the task preset, the parameter file and the encoder
+    the preset (or ``sets``) names, so cached runs are not reused after any of them changed."""
     import hashlib
 
     import yaml
 
+    from .core.config import resolve_params
     from .core.learning import resolve_som
     from .core.paths import config_dir
     preset = config_dir() / "tasks" / f"{task}.yaml"
     h = hashlib.sha256(preset.read_bytes())
+    h.update(resolve_params(params).read_bytes())
     som = (sets or {}).get("som") or (yaml.safe_load(preset.read_text()) or {}).get("som", "wall_following")
     som_path = resolve_som(str(som))
     if som_path.is_file():
@@ -98,9 +100,9 @@ def config_fingerprint(task: str, sets: dict | None = None) -> str:
 def make_specs(labels: list[str], seeds: list[int], budget: float, rejudge: int, chi_steps: int,
                sets: dict | None = None, task: str = "wall_following") -> list[dict]:
     out = []
-    fingerprint = config_fingerprint(task, sets)
     for label in labels:
         algo, params = STRATEGIES[label.removeprefix("door-")]
+        fingerprint = config_fingerprint(task, params, sets)
         for s in seeds:
             out.append({"label": label, "algo": algo, "params": [params], "task": task, "seed": s,
                         "budget": float(budget), "rejudge": rejudge, "chi_steps": chi_steps,

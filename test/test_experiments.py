@@ -107,3 +107,15 @@ def test_fig7_and_stability_reuse_the_cached_runs(tiny_runs):
     csv = (a / "fig7_negatives.csv").read_text().splitlines()
     assert csv[0] == "window_end_min,ttd-manual seed 1,rlga-manual seed 1"
     assert (a / "fig7_negatives.png").stat().st_size > 0
+
+
+def test_cached_runs_are_keyed_on_the_preset_params_and_encoder():
+    """A cached run is reused only when the task preset, the parameter file and the encoder are the same."""
+    from rlga_ros.experiments import config_fingerprint, make_specs
+    door = config_fingerprint('door_traversal', 'manual')
+    assert door == config_fingerprint('door_traversal', 'manual')
+    assert door != config_fingerprint('door_traversal', 'manual', {'som': 'wall_following'})
+    assert door != config_fingerprint('door_traversal', 'optimised')
+    assert door != config_fingerprint('wall_following', 'manual')
+    a, b = make_specs(['ttd-manual', 'ttd-optimised'], [1], 60, 0, 0)
+    assert a['config'] != b['config']
