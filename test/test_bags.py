@@ -154,6 +154,36 @@ def test_recorded_learn_run_has_every_message(recorded_run):
     sys.stdout.write(f'\nrecorded {sum(counts.values())} messages of {cycles} cycles, 0 lost: {dict(counts)}\n')
 
 
+def test_recorded_realtime_execute_run_starts_at_the_start_up_cycle(tmp_path, run_node, ros_domain_id, policy_dir):
+    """`rlga launch execute --mode realtime --record`: the sim waits for the recorder, so the bag holds
+    every cycle from the start-up one (stamp 0) on, each complete, with no gap (without the wait the
+    first cycles are lost)."""
+    from rosbags.highlevel import AnyReader
+    bag = tmp_path / 'bag'
+    proc = run_node([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'execute', '--mode', 'realtime', '--policy',
+                     policy_dir, '--map', 'test', '--domain-id', str(ros_domain_id), '--record', str(bag)], grace=20)
+    assert ros_helpers.wait_for_log(proc, 'all nodes ready', 60), proc.read_log()
+    time.sleep(3.0)                                   # ~10 real-time cycles
+    os.killpg(proc.pid, signal.SIGINT)
+    assert proc.wait(timeout=40) == 0, proc.read_log()
+    stamps: dict[str, list[int]] = {}
+    with AnyReader([bag]) as r:
+        for c, _t, raw in r.messages():
+            m = r.deserialize(raw, c.msgtype)
+            if c.topic == '/clock':
+                stamps.setdefault(c.topic, []).append(int(m.clock.sec) * 1_000_000_000 + int(m.clock.nanosec))
+            elif c.topic in ('/sonar', '/bumper', '/odom'):
+                stamps.setdefault(c.topic, []).append(_stamp(m))
+    period = 300_000_000
+    clock = sorted(stamps['/clock'])
+    assert len(clock) >= 5 and clock[0] == 0, clock[:3]
+    assert clock == [k * period for k in range(len(clock))]          # no cycle missing
+    for t in ('/bumper', '/odom'):
+        assert sorted(stamps[t])[:len(clock) - 1] == clock[:-1], t
+    sonar = Counter(stamps['/sonar'])
+    assert all(sonar[s] == 16 for s in clock[:-1])
+
+
 def test_learn_offline_round_trip(recorded_run, tmp_path, capsys):
     """record → learn-offline → rlga evaluate; the rebuilt frames give the online run's reinforcements and
     the encoder gives the recorded states."""

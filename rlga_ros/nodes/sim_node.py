@@ -57,6 +57,10 @@ class SimParams:
                             choices=("auto", "sensor_data", "reliable"))
     republish_s: float = param(1.0, "lockstep: publish the newest cycle again after this many idle wall "
                                     "seconds (0 = never)", 0.0, 3600.0)
+    wait_for_recorder: bool = param(False, "publish the start-up cycle (and, in real time, start ticking) only once a "
+                                           "recorder (rlga_ros.recorder) has matched every topic and this node's "
+                                           "publishers see it: `rlga launch execute --record` sets it, so the bag "
+                                           "starts at cycle 0")
 
 
 
@@ -126,8 +130,26 @@ class SimNode(c.ShellNode):
         self.create_subscription(Twist, "cmd_vel", self.on_cmd_vel, cq)
         self.create_subscription(PoseWithCovarianceStamped, "initialpose", self.on_initialpose, cq)
 
+        self._recorder_matched = False
+        if self.p.wait_for_recorder:     # rlga_ros.recorder: latched True once it has matched every topic
+            from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+            from std_msgs.msg import Bool
+            self.create_subscription(Bool, "recorder/matched", self._on_recorder,
+                                     QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                                durability=DurabilityPolicy.TRANSIENT_LOCAL))
+            self._start_timer = self.create_timer(0.05, self._try_start, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        else:
+            self._start()
+        self.get_logger().info(
+            f"map {world.name!r} ({world.source}), start {self.start}, mode {self.p.mode}, "
+            f"period {self.p.control_period} s, seed {self.p.seed}, sonar {self.p.sonar_layout}"
+            f"{', waiting for the recorder' if self.p.wait_for_recorder else ''}")
+        self.announce_ready(self.p.mode)
+
+    def _start(self) -> None:
+        """Publish the start-up cycle and, in real time, start the control-period timer."""
         if self.lockstep:
-            preview = Simulator(world, robot, sonar, seed=self.p.seed)
+            preview = Simulator(self.world, self.robot_cfg, self.sonar_cfg, seed=self.p.seed)
             self.publish(preview.reset(self.start))
             self._needs_reset = True
             if self.p.republish_s > 0:
@@ -136,10 +158,16 @@ class SimNode(c.ShellNode):
         else:
             self.publish(self.sim.reset(self.start))
             self.create_timer(self.p.control_period, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(
-            f"map {world.name!r} ({world.source}), start {self.start}, mode {self.p.mode}, "
-            f"period {self.p.control_period} s, seed {self.p.seed}, sonar {self.p.sonar_layout}")
-        self.announce_ready(self.p.mode)
+
+    def _on_recorder(self, msg) -> None:
+        self._recorder_matched = bool(msg.data)
+
+    def _try_start(self) -> None:
+        pubs = {*self.sonar_pubs, self.bumper_pub, self.odom_pub, self.clock_pub}
+        if self._recorder_matched and all(p.get_subscription_count() >= 1 for p in pubs):
+            self._start_timer.cancel()
+            self.get_logger().info("the recorder matched every topic: starting")
+            self._start()
 
     # -- publishing ------------------------------------------------------------------------------
     def publish(self, frame: SensorFrame) -> None:
