@@ -162,7 +162,7 @@ def test_recorded_realtime_execute_run_starts_at_the_start_up_cycle(tmp_path, ru
     bag = tmp_path / 'bag'
     proc = run_node([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'execute', '--mode', 'realtime', '--policy',
                      policy_dir, '--map', 'test', '--domain-id', str(ros_domain_id), '--record', str(bag)], grace=20)
-    assert ros_helpers.wait_for_log(proc, 'all nodes ready', 60), proc.read_log()
+    assert ros_helpers.wait_for_log(proc, 'the recorder matched every topic: starting', 60), proc.read_log()
     time.sleep(3.0)                                   # ~10 real-time cycles
     os.killpg(proc.pid, signal.SIGINT)
     assert proc.wait(timeout=40) == 0, proc.read_log()
