@@ -38,6 +38,7 @@ STRATEGIES = {                    # label: (algo, parameter file in config/param
 }
 DEFAULT_SEEDS = {"table1": "1..20", "fig7": "1..3", "stability": "1..20", "trajectories": "1..20", "door": "1..6"}
 DEFAULT_BUDGET = {"door": 240.0}
+ROW_FORMAT = 2          # bump when run_job's row gains fields: cached rows of older formats are learnt again
 
 
 # ---------------------------------------------------------------- one run (in a worker process)
@@ -69,6 +70,9 @@ def run_job(spec: dict) -> dict:
     row.update(label=spec["label"], task=spec["task"], spec=spec, policy=[int(a) for a in policy],
                negatives_per_window=[int(c) for c in negatives_per_window(run.session.negative_flags,
                                                                           run.session.period, WINDOW_MIN)])
+    # χ of the chain the learner estimated while learning (training map), the other reading of "the
+    # steady vector of a solution"; stability reports a radius for both
+    row["chi_learning"] = [float(x) for x in run.learner.transitions.steady_vector()]
     if spec["chi_steps"]:
         chi, res = greedy_chain_chi(policy, run.test_world, run.encoder, run.check.task, run.actions, run.cfg,
                                     spec["chi_steps"])
@@ -106,7 +110,7 @@ def make_specs(labels: list[str], seeds: list[int], budget: float, rejudge: int,
         for s in seeds:
             out.append({"label": label, "algo": algo, "params": [params], "task": task, "seed": s,
                         "budget": float(budget), "rejudge": rejudge, "chi_steps": chi_steps,
-                        "sets": dict(sets or {}), "config": fingerprint})
+                        "sets": dict(sets or {}), "config": fingerprint, "row_format": ROW_FORMAT})
     return out
 
 
@@ -368,7 +372,9 @@ def exp_stability(args, out: Path, log) -> dict:
     specs = make_specs(list(STRATEGIES), parse_range(args.seeds), args.budget, args.rejudge, args.chi_steps, args.sets)
     rows, timing = run_specs(specs, out, args.jobs, log)
     res = {"definition": "radius = max_i ||chi_i - mean(chi)||_2 over the converged runs' greedy policies; chi_i = "
-                         f"steady vector of P estimated from one {args.chi_steps}-step greedy run in the test map",
+                         f"steady vector of P estimated from one {args.chi_steps}-step greedy run in the test map "
+                         "(radius_learning_chain: chi_i = steady vector of the chain the learner estimated while "
+                         "learning in the training map)",
            "chi_steps": args.chi_steps, "strategies": {}}
     radii = {}
     groups = {k: k for k in STRATEGIES}
@@ -380,20 +386,22 @@ def exp_stability(args, out: Path, log) -> dict:
         allr = [r for r in rows if r["label"] in members]
         rad, _ = sphere_radius([r["chi"] for r in conv]) if conv else (None, None)
         rad_all, _ = sphere_radius([r["chi"] for r in allr]) if allr else (None, None)
+        rad_learn, _ = sphere_radius([r["chi_learning"] for r in conv]) if conv else (None, None)
         mean_d = (float(np.mean(np.linalg.norm(np.array([r["chi"] for r in conv]) -
                                                np.mean([r["chi"] for r in conv], axis=0), axis=1)))
                   if conv else None)
         res["strategies"][name] = {"converged": len(conv), "radius": rad, "mean_distance": mean_d,
-                                   "runs": len(allr), "radius_all_runs": rad_all,
+                                   "runs": len(allr), "radius_all_runs": rad_all, "radius_learning_chain": rad_learn,
                                    "proper_in_chi_run": sum(r["chi_run_proper_steps"] >= args.chi_steps for r in conv)}
         if name in STRATEGIES:
             radii[name] = rad
     lines = ["| strategy | converged runs | radius (converged) | mean distance to χ̄ | radius (all runs) | "
-             f"proper through the {args.chi_steps}-step χ run |", "|---|---|---|---|---|---|"]
+             f"proper through the {args.chi_steps}-step χ run | radius, learning chains (converged) |",
+             "|---|---|---|---|---|---|---|"]
     for k, s in res["strategies"].items():
         lines.append(f"| {k} | {s['converged']}/{s['runs']} | {_f(s['radius'], '{:.3f}')} | "
                      f"{_f(s['mean_distance'], '{:.3f}')} | {_f(s['radius_all_runs'], '{:.3f}')} | "
-                     f"{s['proper_in_chi_run']}/{s['converged']} |")
+                     f"{s['proper_in_chi_run']}/{s['converged']} | {_f(s['radius_learning_chain'], '{:.3f}')} |")
     md = "\n".join(lines) + "\n"
     (out / "stability.json").write_text(json.dumps(res, indent=2) + "\n")
     (out / "stability.md").write_text(md)

@@ -102,6 +102,12 @@ def test_fig7_and_stability_reuse_the_cached_runs(tiny_runs):
     assert json.loads((a / "stability_timing.json").read_text())["learnt"] == 0
     st = json.loads((a / "stability.json").read_text())
     assert set(ex.STRATEGIES) <= set(st["strategies"])
+    for name, v in st["strategies"].items():     # both readings of "steady vector of a solution"
+        assert "radius" in v and "radius_learning_chain" in v, name
+        if v["converged"]:
+            assert 0.0 <= v["radius_learning_chain"] <= 2 ** 0.5, (name, v)
+    row = json.loads(next((a / "runs").glob("*.json")).read_text())
+    assert abs(sum(row["chi_learning"]) - 1.0) < 1e-9 and min(row["chi_learning"]) >= 0.0
     assert (a / "stability_chi.png").stat().st_size > 0
     assert rlga(["experiment", "fig7", *TINY, "--out", str(a)]) == 0
     csv = (a / "fig7_negatives.csv").read_text().splitlines()
