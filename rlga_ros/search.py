@@ -147,6 +147,22 @@ def run_search(algo: str, trials: int, seeds: list[int], budget_minutes: float, 
             "wall_seconds": time.perf_counter() - t_start}
 
 
+def validate(algo: str, best_params: dict, seeds: list[int], budget_minutes: float, backend, params: list[str],
+             sets: dict | None = None) -> dict:
+    """The best parameters and the base ones (``params`` alone, e.g. the paper's manual set) on held-out
+    ``seeds``, same rule as the search: a 4-seed optimum that does not hold here was seed luck."""
+    base_sets = dict(sets or {}, algo=algo, **{"convergence.budget_minutes": budget_minutes})
+    variants = {"best": dict(base_sets, **{f"ttd.{k}": v for k, v in best_params.items()}), "base": base_sets}
+    futs = {(name, s): backend.submit((algo, s, params, v, 0)) for name, v in variants.items() for s in seeds}
+    out = {"seeds": seeds}
+    for name in variants:
+        rows = sorted((futs[(name, s)].result() for s in seeds), key=lambda r: r["seed"])
+        out[name] = {"objective": objective(rows, budget_minutes), "converged": sum(r["converged"] for r in rows),
+                     "runs": len(rows), "rows": [{k: r[k] for k in ("seed", "converged", "minutes")} for r in rows]}
+    out["best_holds"] = out["best"]["objective"] < out["base"]["objective"]
+    return out
+
+
 def best_yaml(result: dict) -> str:
     p = result["best"]["params"]
     head = (f"# rlga search --algo {result['algo']}: best of {len(result['trials'])} trials, mean learning time "
@@ -172,6 +188,8 @@ def add_arguments(sp) -> None:
     sp.add_argument("--storage", default=None, help="Optuna storage URL (e.g. sqlite:///runs/search.db) to resume")
     sp.add_argument("--params", action="append", default=None, help="base parameter files (default: manual)")
     sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    sp.add_argument("--validate-seeds", default=None, metavar="A..B",
+                    help="held-out seeds: afterwards run the best and the base parameters on them and report both")
     sp.add_argument("--out", default="runs/search")
 
 
@@ -189,10 +207,17 @@ def main(args) -> int:
     print(f"rlga search --algo {args.algo} --trials {args.trials} --seeds {args.seeds} --budget-minutes "
           f"{args.budget_minutes:g} --backend {args.backend}: {backend.workers} workers", flush=True)
     study = make_study(args.sampler_seed, args.startup, args.storage, f"rlga-{args.algo}" if args.storage else None)
+    held_out = parse_range(args.validate_seeds) if args.validate_seeds else []
+    if set(held_out) & set(seeds):
+        raise ValueError(f"--validate-seeds {args.validate_seeds}: overlaps --seeds {args.seeds} (held-out means unseen)")
     try:
         res = run_search(args.algo, args.trials, seeds, args.budget_minutes, backend, params, _parse_sets(args.set),
                          args.parallel, args.sampler_seed, args.startup, study,
                          log=lambda s: print(s, flush=True))
+        if held_out:
+            print(f"validating the best and the base parameters on held-out seeds {args.validate_seeds} ...", flush=True)
+            res["validation"] = validate(args.algo, res["best"]["params"], held_out, args.budget_minutes, backend,
+                                         params, _parse_sets(args.set))
     finally:
         backend.close()
     res["backend"] = args.backend
@@ -200,9 +225,16 @@ def main(args) -> int:
     (out / "best.yaml").write_text(best_yaml(res))
     b = res["best"]
     (out / "summary.json").write_text(json.dumps({k: res[k] for k in ("algo", "seeds", "budget_minutes", "best",
-                                                                       "wall_seconds", "backend")}, indent=2) + "\n")
+                                                                       "wall_seconds", "backend", "validation")
+                                                  if k in res}, indent=2) + "\n")
     ps = ", ".join(f"{k} = {v:.4g}" for k, v in b["params"].items())
     print(f"\nbest (trial {b['number'] + 1}): {ps}: mean learning time {b['value']:.1f} robot-min "
           f"(non-converged = {args.budget_minutes:g})\nwall time {res['wall_seconds']:.0f} s; {out}/best.yaml, "
           f"{out}/trials.json")
+    v = res.get("validation")
+    if v:
+        print(f"held-out seeds {args.validate_seeds}: best {v['best']['objective']:.1f} min "
+              f"(converged {v['best']['converged']}/{v['best']['runs']}), base {v['base']['objective']:.1f} min "
+              f"(converged {v['base']['converged']}/{v['base']['runs']}): the optimum "
+              f"{'holds' if v['best_holds'] else 'does NOT hold'} on unseen seeds")
     return 0

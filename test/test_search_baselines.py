@@ -87,6 +87,14 @@ def test_cli_search_and_baseline_write_their_files(tmp_path):
     from rlga_ros.core.config import load_learning_config
     cfg = load_learning_config([out / "best.yaml"])             # best.yaml is a valid parameter file
     assert cfg.ttd.m == res["best"]["params"]["m"]
+    # held-out validation: best and base parameters on unseen seeds, the same objective
+    out2 = tmp_path / "search-validated"
+    assert main(["search", "--algo", "rlga", "--trials", "1", "--seeds", "3", "--budget-minutes", "1",
+                 "--jobs", "1", "--validate-seeds", "4..5", "--out", str(out2)]) == 0
+    v = json.loads((out2 / "summary.json").read_text())["validation"]
+    assert v["seeds"] == [4, 5] and v["best"]["runs"] == v["base"]["runs"] == 2
+    assert v["best_holds"] == (v["best"]["objective"] < v["base"]["objective"])
+    assert main(["search", "--trials", "1", "--seeds", "3..4", "--validate-seeds", "4..5", "--out", str(out2)]) == 2
     out = tmp_path / "dqn"
     assert main(["baseline-dqn", "--seeds", "3", "--budget-minutes", "1", "--jobs", "1", "--rejudge", "0",
                  "--dqn", "learning_starts=50", "--out", str(out)]) == 0
