@@ -108,9 +108,7 @@ class RecorderNode(c.ShellNode):
         # latched True once every awaited topic has a matched publisher: `rlga launch --record` makes the
         # learner wait for it (learner parameter wait_for_recorder), so no command goes unrecorded
         from std_msgs.msg import Bool
-        self.matched_pub = self.create_publisher(
-            Bool, "recorder/matched", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                                 durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.matched_pub = self.create_publisher(Bool, c.RECORDER_MATCHED, c.recorder_matched_qos())
         self.matched_pub.publish(Bool(data=False))
         from rclpy.clock import Clock, ClockType
         self._match_timer = self.create_timer(0.05, self._check_matched, clock=Clock(clock_type=ClockType.STEADY_TIME))

@@ -206,6 +206,21 @@ def install_validator(node: Node, specs: list[ParamSpec], build: Callable[[dict]
 # --------------------------------------------------------------------------------------------------
 # QoS
 
+RECORDER_MATCHED = "recorder/matched"
+"""Latched ``std_msgs/Bool`` of ``rlga_ros.recorder``: True once it has matched every awaited topic."""
+
+
+def recorder_matched_qos() -> QoSProfile:
+    """Reliable, transient local, depth 1: a node that subscribes late still gets the recorder's verdict."""
+    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def subscribe_recorder_matched(node, on_matched) -> None:
+    """``on_matched(bool)`` on every ``recorder/matched`` value (sim and learner wait for True)."""
+    from std_msgs.msg import Bool
+    node.create_subscription(Bool, RECORDER_MATCHED, lambda msg: on_matched(bool(msg.data)), recorder_matched_qos())
+
+
 def command_qos(mode: str) -> QoSProfile:
     """cmd_vel, initialpose, state: always reliable; deep in lock-step mode."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOCKSTEP_DEPTH if mode == "lockstep" else 10,

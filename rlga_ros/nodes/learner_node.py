@@ -119,11 +119,7 @@ class LearnerNode(c.ShellNode):
         self.create_service(Trigger, "~/save", self.on_save)
         self._recorder_matched = False
         if self.p.wait_for_recorder:     # rlga_ros.recorder: latched True once it has matched every topic
-            from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-            from std_msgs.msg import Bool
-            self.create_subscription(Bool, "recorder/matched", self._on_recorder,
-                                     QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                                durability=DurabilityPolicy.TRANSIENT_LOCAL))
+            c.subscribe_recorder_matched(self, self._on_recorder)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(self.p.status_every_s, self.publish_status, clock=steady)
         self._start_timer = self.create_timer(0.05, self.try_start, clock=steady)
@@ -186,8 +182,8 @@ class LearnerNode(c.ShellNode):
             missing.append("recorder (recorder/matched, cmd_vel and initialpose subscriptions)")
         return missing
 
-    def _on_recorder(self, msg) -> None:
-        self._recorder_matched = bool(msg.data)
+    def _on_recorder(self, matched: bool) -> None:
+        self._recorder_matched = matched
 
     def try_start(self) -> None:
         if self.graph_ready():

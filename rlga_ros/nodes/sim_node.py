@@ -132,11 +132,7 @@ class SimNode(c.ShellNode):
 
         self._recorder_matched = False
         if self.p.wait_for_recorder:     # rlga_ros.recorder: latched True once it has matched every topic
-            from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-            from std_msgs.msg import Bool
-            self.create_subscription(Bool, "recorder/matched", self._on_recorder,
-                                     QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                                durability=DurabilityPolicy.TRANSIENT_LOCAL))
+            c.subscribe_recorder_matched(self, self._on_recorder)
             self._start_timer = self.create_timer(0.05, self._try_start, clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
             self._start()
@@ -159,8 +155,8 @@ class SimNode(c.ShellNode):
             self.publish(self.sim.reset(self.start))
             self.create_timer(self.p.control_period, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    def _on_recorder(self, msg) -> None:
-        self._recorder_matched = bool(msg.data)
+    def _on_recorder(self, matched: bool) -> None:
+        self._recorder_matched = matched
 
     def _try_start(self) -> None:
         pubs = {*self.sonar_pubs, self.bumper_pub, self.odom_pub, self.clock_pub}
