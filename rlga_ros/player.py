@@ -14,6 +14,10 @@
   and publishes no clock of its own).
 - **Start.** ``--wait-for TOPIC`` (repeatable, names after remapping) waits until those topics have a
   subscriber, then ``--delay`` seconds (for the other subscribers' discovery) before the first message.
+- **Lock-step replay.** ``--pace-on TOPIC`` (with ``--rate 0``: as fast as the consumer) sends the next
+  cycle (messages of ``--pace-source``, default ``/sonar``, with one header stamp) only once the consumer
+  has published ``TOPIC`` with the stamp of the cycle just sent (``--pace-timeout`` s at most, counted):
+  e.g. ``--pace-on /state`` against the encoder. No queue can overflow, whatever the consumer's speed.
 - Bad bags give the errors of ``rlga bag info`` (:class:`rlga_ros.bags.BagError`, exit 2), before
   anything is published.
 """
@@ -45,6 +49,13 @@ def add_arguments(bp: argparse.ArgumentParser) -> None:
     bp.add_argument("--wait-timeout", type=float, default=30.0)
     bp.add_argument("--delay", type=float, default=0.5, help="wall seconds between discovery and the first message")
     bp.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's)")
+    bp.add_argument("--pace-on", default=None, metavar="TOPIC",
+                    help="lock-step replay: send the next cycle only once the consumer published TOPIC (a stamped "
+                         "message, e.g. the encoder's /state) with the stamp of the cycle just sent")
+    bp.add_argument("--pace-source", default="/sonar", metavar="TOPIC",
+                    help="bag topic whose header stamps define the cycles for --pace-on (default /sonar)")
+    bp.add_argument("--pace-timeout", type=float, default=2.0,
+                    help="wall seconds to wait for the consumer's answer to a cycle before going on (counted)")
 
 
 def _full(name: str) -> str:
@@ -108,12 +119,75 @@ def plan(path, remaps: dict[str, str], topics: list[str] | None, clock: bool):
     return info, out
 
 
+class _Pacer:
+    """``--pace-on``: lock-step replay against a consumer. A cycle = the messages of ``--pace-source``
+    with one header stamp; before the first message of the next cycle goes out, wait (spinning the
+    player's node) until the consumer has published ``--pace-on`` with the stamp of the cycle just sent,
+    or ``--pace-timeout``. So a consumer of any speed gets every cycle: no queue can overflow."""
+
+    def __init__(self, node, args, conns, signals):
+        from rclpy.executors import SingleThreadedExecutor
+        self.node, self.args, self.signals = node, args, signals
+        self.source = next(conn for conn, *_ in conns if conn.topic == _full(args.pace_source))
+        self.typestore = bags.typestore()
+        self.executor = SingleThreadedExecutor(context=node.context)
+        self.executor.add_node(node)
+        self.answers: set[int] = set()
+        self.current: int | None = None
+        self.cycles = self.answered = self.timeouts = 0
+        self.sub = None
+
+    def wait_for_publisher(self, deadline: float) -> bool:
+        """Subscribe to ``--pace-on`` with the type its publisher announces (it must exist by ``deadline``)."""
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        topic = _full(self.args.pace_on)
+        while time.monotonic() < deadline and not self.signals.stop:
+            types = dict(self.node.get_topic_names_and_types()).get(topic)
+            if types:
+                cls = _msg_class(types[0], self.args.bag, topic)
+                if "header" not in getattr(cls, "_fields_and_field_types", {}):
+                    raise bags.BagError(f"--pace-on {self.args.pace_on}: type {types[0]} has no header stamp")
+                self.sub = self.node.create_subscription(
+                    cls, topic, lambda m: self.answers.add(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec),
+                    QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+                return True
+            time.sleep(0.05)
+        return False
+
+    def _wait_answer(self) -> None:
+        if self.current is None:
+            return
+        self.cycles += 1
+        end = time.monotonic() + self.args.pace_timeout
+        while self.current not in self.answers and time.monotonic() < end and not self.signals.stop:
+            self.executor.spin_once(timeout_sec=0.001)
+        if self.current in self.answers:
+            self.answered += 1
+        else:
+            self.timeouts += 1
+
+    def before(self, conn, raw) -> None:
+        if conn.id != self.source.id:
+            return
+        h = self.typestore.deserialize_cdr(bytes(raw), conn.msgtype).header.stamp
+        stamp = int(h.sec) * 1_000_000_000 + int(h.nanosec)
+        if stamp != self.current:
+            self._wait_answer()
+            self.current = stamp
+
+    def finish(self) -> None:
+        self._wait_answer()
+        self.current = None
+
+
 def play(args, out=sys.stdout) -> int:
     remaps = parse_remaps(args.remap)
     if args.rate < 0:
         raise bags.BagError(f"--rate must be >= 0, got {args.rate}")
     clock = not args.no_clock
     info, conns = plan(args.bag, remaps, args.topics, clock)
+    if args.pace_on and not any(conn.topic == _full(args.pace_source) for conn, *_ in conns):
+        raise bags.BagError(f"--pace-source {args.pace_source}: not a topic this replay publishes")
     import os
 
     import rclpy
@@ -160,6 +234,11 @@ def _play(node, args, info, conns, clock, signals, out) -> int:
                 print(f"[player] no subscriber on {t} after {args.wait_timeout:.0f} s", file=sys.stderr, flush=True)
                 return 1
             time.sleep(0.02)
+    pacer = _Pacer(node, args, conns, signals) if args.pace_on else None
+    if pacer is not None and not pacer.wait_for_publisher(deadline):
+        print(f"[player] --pace-on {args.pace_on}: no publisher after {args.wait_timeout:.0f} s", file=sys.stderr,
+              flush=True)
+        return 1
     time.sleep(args.delay)
     sent = {k: 0 for k in pubs}
     n = clocks = 0
@@ -183,10 +262,14 @@ def _play(node, args, info, conns, clock, signals, out) -> int:
                 clock_pub.publish(ClockMsg(clock=c.ns_stamp(t)))
                 last_clock = t
                 clocks += 1
+            if pacer is not None:
+                pacer.before(conn, raw)
             pub = pubs[conn.id]
             pub.publish(bytes(raw))
             n += 1
             sent[conn.id] += 1
+    if pacer is not None:
+        pacer.finish()
     # reliable subscribers get everything before the player's writers go away
     from rclpy.duration import Duration
     for k, pub in list(pubs.items()) + ([(None, clock_pub)] if clock_pub is not None else []):
@@ -197,4 +280,7 @@ def _play(node, args, info, conns, clock, signals, out) -> int:
     per = ", ".join(f"{names[k]} {v}" for k, v in sent.items())
     print(f"[player] published {n} messages ({per}){f' and {clocks} /clock' if clock else ''} in {wall:.2f} s"
           f"{' (interrupted)' if signals.stop else ''}", file=out, flush=True)
+    if pacer is not None:
+        print(f"[player] paced on {args.pace_on}: {pacer.answered} of {pacer.cycles} cycles answered, "
+              f"{pacer.timeouts} timed out after {args.pace_timeout:g} s", file=out, flush=True)
     return 130 if signals.stop else 0

@@ -316,10 +316,12 @@ def test_recorded_cdr_deserialises_with_rosbags_and_rclpy(recorded_run):
 # --------------------------------------------------------------------------------------------------
 # Replay: rlga bag play
 
-def test_bag_play_into_an_encoder_gives_the_recorded_states(run_node, rclpy_context, som_file, tmp_path):
-    """The sample bag replayed (raw, at 20× bag time = ~6 s, recorded /state remapped away) into a fresh
-    encoder with use_sim_time: its states equal the recorded ones stamp for stamp, and /clock follows
-    bag time."""
+@pytest.mark.parametrize('pacing', [['--rate', '20'], ['--rate', '0', '--pace-on', '/state']],
+                         ids=['rate20', 'lockstep-paced'])
+def test_bag_play_into_an_encoder_gives_the_recorded_states(run_node, rclpy_context, som_file, tmp_path, pacing):
+    """The sample bag replayed (raw, recorded /state remapped away) into a fresh encoder with use_sim_time,
+    at 20× bag time (~6 s) or as fast as the encoder answers (`--rate 0 --pace-on /state`): its states
+    equal the recorded ones stamp for stamp, and /clock follows bag time."""
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosbags.highlevel import AnyReader
@@ -344,10 +346,10 @@ def test_bag_play_into_an_encoder_gives_the_recorded_states(run_node, rclpy_cont
                                                                                      c.state_of(m)), qos)
         node.create_subscription(Clock, '/clock', lambda m: clocks.append(c.stamp_ns(m.clock)), qos)
         assert ros_helpers.spin_until(node, lambda: sub.get_publisher_count() >= 1, 20)
-        player = run_node([sys.executable, '-m', 'rlga_ros.cli', 'bag', 'play', str(SAMPLE_LEARN), '--rate', '20',
+        player = run_node([sys.executable, '-m', 'rlga_ros.cli', 'bag', 'play', str(SAMPLE_LEARN), *pacing,
                            '--remap', '/state:=/state_recorded', '--wait-for', '/sonar'])
         # a stalled consumer (GC, a loaded CI machine): the encoder frozen for 0.5 s mid-playback,
-        # ~33 cycles (~530 Range messages) at 20x, must lose nothing on reliable QoS
+        # ~33 cycles (~530 Range messages) at 20x, must lose nothing on reliable QoS (paced: the player waits)
         ros_helpers.spin_until(node, lambda: len(got) >= 100, 30)
         os.kill(enc.pid, signal.SIGSTOP)
         time.sleep(0.5)
@@ -359,6 +361,8 @@ def test_bag_play_into_an_encoder_gives_the_recorded_states(run_node, rclpy_cont
         node.destroy_node()
     log = player.read_log()
     assert '/sonar 6640' in log and '/state_recorded 416' in log, log
+    if '--pace-on' in pacing:
+        assert 'paced on /state: 415 of 415 cycles answered, 0 timed out' in log, log
     common = [s for s in recorded if s in got]
     assert len(common) >= 0.95 * len(recorded), (len(common), len(recorded), len(got))
     # the only recorded state without its sonar in the bag: the start-up cycle (stamp 0, before the handshake)
@@ -393,6 +397,8 @@ def test_bag_play_bad_bags_give_the_info_errors(tmp_path, capsys):
     assert 'topic(s) /nope not in the bag' in capsys.readouterr().err
     assert _cli('bag', 'play', SAMPLE_LEARN, '--remap', 'sonar') == 2
     assert 'FROM:=TO' in capsys.readouterr().err
+    assert _cli('bag', 'play', SAMPLE_LEARN, '--rate', '0', '--pace-on', '/state', '--pace-source', '/nope') == 2
+    assert '--pace-source /nope: not a topic this replay publishes' in capsys.readouterr().err
 
 
 def test_learner_node_offline_mode(tmp_path, run_node):
