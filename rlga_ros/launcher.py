@@ -151,6 +151,7 @@ def node_commands(args) -> dict[str, list[str]]:
             cmds["learner"] += ["-p", "wait_for_recorder:=true"]
         elif scenario == "execute":
             rec += ["-p", "wait_topics:=[sonar, bumper, odom, /clock, cmd_vel]"]
+        if "sim" in cmds:
             cmds["sim"] += ["-p", "wait_for_recorder:=true"]     # the bag starts at the start-up cycle
         # first: it is subscribed before any other node publishes, and it is stopped last
         cmds = {RECORDER: [sys.executable, "-m", "rlga_ros.recorder", "--ros-args", *common, *rec], **cmds}
