@@ -258,12 +258,12 @@ def _play(node, args, info, conns, clock, signals, out) -> int:
                 wait = wall0 + (t - t0) * 1e-9 / args.rate - time.monotonic()
                 if wait > 0:
                     time.sleep(wait)
+            if pacer is not None:      # before /clock moves on: sim time never runs ahead of the answer
+                pacer.before(conn, raw)
             if clock_pub is not None and (last_clock is None or t - last_clock >= step_ns):
                 clock_pub.publish(ClockMsg(clock=c.ns_stamp(t)))
                 last_clock = t
                 clocks += 1
-            if pacer is not None:
-                pacer.before(conn, raw)
             pub = pubs[conn.id]
             pub.publish(bytes(raw))
             n += 1
