@@ -148,9 +148,11 @@ def test_recorded_learn_run_has_every_message(recorded_run):
     assert len(new['/sonar']) == 16 * cycles
     for t in ('/bumper', '/odom', '/state', '/clock'):
         assert len(new[t]) == cycles, t
-    # the sim waited for the recorder: the start-up cycle (stamp 0) is in the bag too, complete
+    # the sim waited for the recorder (its own writers matched it): the start-up cycle's sensor messages
+    # (stamp 0) are in the bag too. Not necessarily the encoder's state for it: the recorder may see the
+    # encoder's publisher before the encoder's writer has matched the recorder (discovery is not symmetric).
     assert {(0, f'sonar_{i:02d}') for i in range(16)} <= per['/sonar']
-    assert 0 in per['/bumper'] and 0 in per['/odom'] and 0 in per['/state']
+    assert 0 in per['/bumper'] and 0 in per['/odom']
     assert counts['/cmd_vel'] == steps
     assert counts['/initialpose'] == cycles - steps
     assert '(0 lost)' in log
