@@ -73,7 +73,7 @@ def reader_qos(spec: bags.TopicSpec, p: RecorderParams) -> QoSProfile:
 
 class RecorderNode(c.ShellNode):
     def __init__(self, **kwargs):
-        super().__init__("recorder", **kwargs)
+        super().__init__(c.RECORDER_NODE, **kwargs)
         specs = c.declare_config(self, RecorderParams())
         self.p = c.read_config(self, specs, lambda d: c.config_from_nested(RecorderParams, d))
         if not self.p.out:

@@ -206,6 +206,8 @@ def install_validator(node: Node, specs: list[ParamSpec], build: Callable[[dict]
 # --------------------------------------------------------------------------------------------------
 # QoS
 
+RECORDER_NODE = "recorder"
+"""Node name of ``rlga_ros.recorder`` (the sim looks for its readers before the start-up cycle)."""
 RECORDER_MATCHED = "recorder/matched"
 """Latched ``std_msgs/Bool`` of ``rlga_ros.recorder``: True once it has matched every awaited topic."""
 

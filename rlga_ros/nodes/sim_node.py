@@ -158,9 +158,16 @@ class SimNode(c.ShellNode):
     def _on_recorder(self, matched: bool) -> None:
         self._recorder_matched = matched
 
+    def _recorder_reads(self, pub) -> bool:
+        """The recorder's reader of ``pub``'s topic is discovered, and every discovered reader is matched
+        by ``pub`` (the recorder seeing this publisher does not mean this writer has matched it yet)."""
+        infos = self.get_subscriptions_info_by_topic(pub.topic_name)
+        return (any(i.node_name == c.RECORDER_NODE for i in infos)
+                and pub.get_subscription_count() >= len(infos))
+
     def _try_start(self) -> None:
         pubs = {*self.sonar_pubs, self.bumper_pub, self.odom_pub, self.clock_pub}
-        if self._recorder_matched and all(p.get_subscription_count() >= 1 for p in pubs):
+        if self._recorder_matched and all(self._recorder_reads(p) for p in pubs):
             self._start_timer.cancel()
             self.get_logger().info("the recorder matched every topic: starting")
             self._start()
