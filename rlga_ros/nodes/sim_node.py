@@ -59,8 +59,8 @@ class SimParams:
                                     "seconds (0 = never)", 0.0, 3600.0)
     wait_for_recorder: bool = param(False, "publish the start-up cycle (and, in real time, start ticking) only once a "
                                            "recorder (rlga_ros.recorder) has matched every topic and this node's "
-                                           "publishers see it: `rlga launch execute --record` sets it, so the bag "
-                                           "starts at cycle 0")
+                                           "writers have matched the recorder's readers: `rlga launch ... --record` "
+                                           "sets it, so the bag starts at cycle 0")
 
 
 
