@@ -15,6 +15,7 @@ from typing import Any, Mapping
 
 import yaml
 
+from .checks import is_finite_number
 from .simulator import RobotConfig
 from .sonar import SonarConfig
 
@@ -64,7 +65,7 @@ def check_value(cls: type, f: dataclasses.Field, value: Any, where: str) -> Any:
         out = []
         for i, v in enumerate(value):
             if elem is float:
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                if not is_finite_number(v):
                     raise ConfigError(f"{name}[{i}]: expected a finite number, got {v!r}")
                 out.append(float(v))
             elif elem is int:

@@ -21,6 +21,7 @@ try:  # pymunk's cffi functions, called without the Python property/step wrapper
 except ImportError:  # pragma: no cover - a pymunk without it falls back to the public API
     _chipmunk = None
 
+from .checks import require_finite_fields
 from .geometry import SegmentSet
 from .maps import Pose, WorldMap
 from .sonar import SonarConfig, SonarRing
@@ -49,10 +50,9 @@ class RobotConfig:
 
     def validate(self) -> "RobotConfig":
         """Raise ``ValueError`` naming the first bad field; returns ``self`` for chaining."""
+        require_finite_fields(self)
         for f in fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"{f.name}: expected a finite number, got {v!r}")
             if v <= 0:
                 raise ValueError(f"{f.name}: must be > 0, got {v!r}")
         if not isinstance(self.substeps, int):

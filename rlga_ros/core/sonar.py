@@ -17,11 +17,12 @@ the transducer, else ``max_range``. Then Gaussian noise with
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .checks import require_finite_fields
 from .geometry import MISS, RayFan, SegmentSet
 from .maps import Pose
 
@@ -45,10 +46,7 @@ class SonarConfig:
 
     def validate(self) -> "SonarConfig":
         """Raise ``ValueError`` naming the first bad field; returns ``self`` for chaining."""
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"{f.name}: expected a finite number, got {v!r}")
+        require_finite_fields(self)
         for name in ("n_transducers", "rays_per_cone"):
             v = getattr(self, name)
             if not isinstance(v, int) or v < 1:
