@@ -136,11 +136,9 @@ class PolicySetup:
         from .core.evaluation import ConvergenceCheck
         from .core.learning import seeds
         from .core.maps import load_map
-        c = self.cfg.convergence
-        world = load_map(c.test_map)
-        check = ConvergenceCheck(world, self.encoder, self.task(world), self.actions, c.steps, c.test_start,
-                                 seeds(int(self.art.meta["seed"]))[2], c.runs,
-                                 sim_kwargs={"robot": self.cfg.robot, "sonar": self.cfg.sonar})
+        world = load_map(self.cfg.convergence.test_map)
+        check = ConvergenceCheck.from_config(world, self.encoder, self.task(world), self.actions, self.cfg,
+                                             seeds(int(self.art.meta["seed"]))[2])
         check.calls = len(self.art.meta.get("result", {}).get("checks", []))
         return world, check.replay_last(self.art.policy, record=record)
 
@@ -312,6 +310,10 @@ def build_parser() -> argparse.ArgumentParser:
     from .offline import add_arguments as offline_arguments
     offline_arguments(sp)
 
+    sp = sub.add_parser("compare", help="learning variants over the same seeds: convergence, learning time, "
+                                        "fresh re-test, significance tests")
+    from .compare import add_arguments as compare_arguments
+    compare_arguments(sp)
     sp = sub.add_parser("bench", help="control steps per second, stage by stage")
     sp.add_argument("--steps", type=int, default=20000)
     sp.add_argument("--json", default=None)
@@ -336,6 +338,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd == "seeds":
             from .seeds import main as seeds_main
             return seeds_main(args)
+        if args.cmd == "compare":
+            from .compare import main as compare_main
+            return compare_main(args)
         if args.cmd == "experiment":
             from .experiments import main as experiment_main
             return experiment_main(args)

@@ -336,9 +336,8 @@ def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: in
             from .core.evaluation import ConvergenceCheck
             from .core.learning import seeds
             tw = load_map(cfg.convergence.test_map)
-            chk = ConvergenceCheck(tw, encoder, make_task(cfg.task, tw, cfg), actions, cfg.convergence.steps,
-                                   cfg.convergence.test_start, seeds(seed)[2], cfg.convergence.runs,
-                                   sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar})
+            chk = ConvergenceCheck.from_config(tw, encoder, make_task(cfg.task, tw, cfg), actions, cfg,
+                                               seeds(seed)[2])
             ev = chk(greedy_policy(q))
             result["checks"] = [{"robot_steps": steps, "minutes": result["learning_minutes"],
                                  "proper_steps": ev.proper_steps, "converged": ev.converged}]

@@ -94,3 +94,42 @@ def test_initial_population_shifted_rule_still_explores():
     q = rng.uniform(-1, 0, (50, 5))
     pop = g.initial_population(q, np.ones(50, bool), 10, rng, "shifted")
     assert (pop[1:] != pop[0]).any(axis=1).all()
+
+
+def test_q_biased_crossover_prefers_the_parent_action_q_rates_higher():
+    from rlga_ros.core.genetic import crossover, q_crossover
+    # state 0: action 1 is much better than action 0; state 1: parents agree; state 2 not mutable
+    q = np.array([[-5.0, -0.1, -3.0], [-1.0, -1.0, -1.0], [-5.0, -0.1, -3.0]])
+    a, b = np.array([0, 2, 0]), np.array([1, 2, 1])
+    mutable = np.array([True, True, False])
+    rng = np.random.default_rng(0)
+    kids = np.array([q_crossover(a, b, q, mutable, rng) for _ in range(4000)])
+    assert (kids[:, 1] == 2).all() and (kids[:, 2] == 0).all()        # equal genes / fixed genes untouched
+    wa, wb = np.exp(-0.1 / -5.0), np.exp(-0.1 / -0.1)
+    assert np.mean(kids[:, 0] == 1) == pytest.approx(wb / (wa + wb), abs=0.03)
+    # the uniform operator ignores Q: about one half
+    uni = np.array([crossover(a, b, mutable, rng) for _ in range(4000)])
+    assert np.mean(uni[:, 0] == 1) == pytest.approx(0.5, abs=0.03)
+
+
+def test_q_biased_selection_breaks_fitness_ties_by_q():
+    from rlga_ros.core.genetic import q_score, tournament
+    q = np.array([[-1.0, -0.1], [-1.0, -0.1]])
+    pop = np.array([[0, 0], [1, 1], [0, 1]])
+    mutable = np.ones(2, dtype=bool)
+    score = q_score(pop, q, mutable)
+    np.testing.assert_allclose(score, [-2.0, -0.2, -1.1])
+    fitness = np.array([5.0, 5.0, 5.0])                       # all tied: Q decides
+    rng = np.random.default_rng(1)
+    picks = [tournament(fitness, 3, rng, score) for _ in range(300)]
+    plain = [tournament(fitness, 3, np.random.default_rng(k)) for k in range(300)]
+    # with a tie-break the Q-best chromosome among the drawn ones wins: index 1 whenever it is drawn
+    assert np.mean(np.array(picks) == 1) > 0.6
+    assert np.mean(np.array(plain) == 1) < 0.5
+    # fitness still comes first
+    assert tournament(np.array([9.0, 1.0, 1.0]), 3, np.random.default_rng(2), score) in (0, 1, 2)
+    f = np.array([9.0, 1.0, 1.0])
+    for k in range(50):
+        i = tournament(f, 3, np.random.default_rng(k), score)
+        drawn = np.random.default_rng(k).integers(0, 3, size=3)
+        assert i == (0 if 0 in drawn else int(drawn[np.argmax(score[drawn])]))

@@ -123,3 +123,71 @@ def test_budget_stops_unconverged_run():
     res = s.run(env)
     assert not res.converged and res.learning_steps == 300 and res.learning_minutes == pytest.approx(1.5)
     assert len(res.checks) == 3 and s.negatives_per_window(0.5).sum() == learner.stats.negatives
+
+
+def test_last_k_scope_lets_the_ga_change_only_the_states_of_the_last_k_steps():
+    """Paper II.C: of M proper greedy steps before a local problem, only the states of the last K may be
+    changed by the GA; those of the first M−K are locked as learnt."""
+    env = Lane(gusts=0.0)
+    k = 2
+    for scope in ("last_k", "unlocked"):
+        learner = RLGALearner(20, 4, env, TTDParams(m=5), RLGAParams(learnt_margin=k, mutable_scope=scope,
+                                                                      markov_filter=False),
+                              np.random.default_rng(0))
+        # a greedy policy that drifts right: states 6, 7, ... until out of the band (3 negatives)
+        learner.q[:] = -1.0
+        learner.q[:, 2] = 0.0                             # action 2 = stay (+1 drift per step)
+        env.p = 6
+        loop = learner.greedy_until_problem(env.obs())
+        cmd = next(loop)
+        visited = [env.p]
+        try:
+            while True:
+                o = env.apply(cmd)
+                visited.append(o.state)
+                cmd = loop.send(o)
+        except StopIteration:
+            pass
+        mask = learner.mutable_mask()
+        proper = len(visited) - 3 - 1                     # steps before the first negative
+        recent = set(visited[proper - k:])
+        if scope == "last_k":
+            assert set(np.flatnonzero(mask)) == recent
+        else:
+            assert set(np.flatnonzero(mask)) == set(range(20)) - set(visited[:proper - k])
+        assert learner.locked[visited[:proper - k]].all()
+
+
+def test_certified_judge_refuses_a_policy_that_fails_one_run_in_three():
+    """Toy world: a 'policy' that is proper on two of every three runs (deterministically by noise seed)
+    passes the paper's single-run rule now and then, never the certificate of every start × 2 rounds."""
+    from rlga_ros.core.evaluation import ConvergenceCheck
+    from rlga_ros.core.maps import load_map
+
+    world = load_map("test")
+    calls = {"n": 0}
+
+    class Flaky(ConvergenceCheck):
+        def __call__(self, policy, record=False):       # same plan/bookkeeping, toy runs instead of the sim
+            call = self.calls
+            self.calls += 1
+            passed = 0
+            for start, seed in self.plan(call):
+                calls["n"] += 1
+                if seed % 3 == 0:                         # one run in three fails
+                    return EvalResult(2000, 100, True, 3, 0, extra={"passed": passed})
+                passed += 1
+            return EvalResult(2000, 2000, False, 0, 0, extra={"passed": passed})
+
+    paper = Flaky(world, None, None, None, 2000, 0, seed=11, rule="paper")
+    cert = Flaky(world, None, None, None, 2000, 0, seed=11, rule="certified", rounds=2)
+    assert cert.certificate_runs == 12
+    paper_pass = sum(paper(None).converged for _ in range(300))
+    cert_pass = sum(cert(None).converged for _ in range(300))
+    assert 150 < paper_pass < 250                         # ≈ 2/3 of single runs pass
+    assert cert_pass <= 6                                  # (2/3)^12 ≈ 0.8 %: ~2 of 300
+    # every start pose is screened in turn, and every certificate covers all starts twice
+    plan = cert.plan(4)
+    assert plan[0][0] == world.starts[4 % len(world.starts)]
+    assert sorted(world.starts.index(p) for p, _ in plan) == sorted(list(range(6)) * 2)
+    assert len({s for _, s in plan}) == 12                 # fresh noise seed for every run

@@ -60,3 +60,29 @@ def test_trajectory_ends_keep_unleft_groups_from_absorbing_chi():
     # without the end links {1, 2} and {4} would be closed classes and 0, 3 would get nothing
     tm.ends[:] = 0
     assert tm.steady_vector()[0] == 0
+
+
+def test_a_self_looping_failure_state_does_not_absorb_chi_once_the_trajectory_is_closed():
+    """The RL-GA computes χ at a local problem; the robot is stuck there, looping on a new state. While
+    that trajectory is open the state is never left, forms a closed class and takes all of χ."""
+    m = TransitionModel(6)
+    for _ in range(5):                                # earlier trajectories over states 0..3
+        m.add_sequence(np.array([0, 1, 2, 3, 0, 1]))
+    m.start(0)
+    for s, t in [(0, 1), (1, 2), (2, 5), (5, 5), (5, 5), (5, 5)]:   # the failing run: stuck in new state 5
+        m.add(s, t)
+    open_chi = m.steady_vector()
+    assert open_chi[5] > 0.99                          # the defect: one state holds χ
+    m.end(5)                                          # what the learner now does before computing χ
+    chi = m.steady_vector()
+    assert chi[5] < 0.5 and (chi[:4] > 0.05).all()
+    assert m.active_states().sum() == 5
+
+
+def test_relative_threshold_keeps_frequent_states_first():
+    m = TransitionModel(4)
+    for _ in range(50):
+        m.add_sequence(np.array([0, 1, 0, 1, 0]))
+    m.add_sequence(np.array([0, 2]))                   # state 2 seen once
+    assert m.active_states().tolist() == [True, True, True, False]
+    assert m.active_states(relative=0.5).tolist() == [True, True, False, False]

@@ -148,3 +148,22 @@ def test_seeded_noise_reproducible():
 def test_config_validate_names_field(field, value):
     with pytest.raises(ValueError, match=field):
         SonarConfig(**{field: value}).validate()
+
+
+@pytest.mark.parametrize("incidence,expected", [(45.0, 1.0), (60.0, 0.75), (65.0, 0.5), (70.0, 0.25), (80.0, 0.0)])
+def test_specular_misses_depend_on_incidence(incidence, expected):
+    """Soft specular band (Kuc & Siegel 1987; Leonard & Durrant-Whyte 1992): a smooth wall returns the
+    pulse when hit near its normal and reflects it away when grazed; between crit ± soft the probability
+    of an echo falls linearly with the incidence angle. No incidence-independent misses by default."""
+    cfg = SonarConfig(noise_sigma_m=0.0, noise_sigma_rel=0.0, rays_per_cone=1, field_of_view_deg=0.0)
+    assert cfg.p_specular_miss == 0.0 and cfg.critical_incidence_deg == 65.0 and cfg.incidence_soft_deg == 10.0
+    # transducer 0 looks along +x; a long wall through (2, 0) whose normal is `incidence` away from -x
+    a = math.radians(incidence)
+    tx, ty = math.sin(a), math.cos(a)                       # wall direction
+    wall = np.array([[2.0 - 50 * tx, -50 * ty, 2.0 + 50 * tx, 50 * ty]])
+    ring = SonarRing(wall, cfg)
+    rng = np.random.default_rng(3)
+    echo = np.mean([ring.measure(Pose(0.0, 0.0, 0.0), rng)[0] < cfg.max_range for _ in range(2000)])
+    assert echo == pytest.approx(expected, abs=0.04)
+    # noiseless readings keep the hard cut-off at the critical angle
+    assert (ring.measure(Pose(0.0, 0.0, 0.0), None)[0] < cfg.max_range) == (incidence <= 65.0)

@@ -159,6 +159,21 @@ class RLGAParams:
     crossover_rate: float = param(0.5, "probability that a child is a uniform crossover of two parents", 0.0, 1.0)
     markov_filter: bool = param(True, "restrict GA operators to states with non-null steady probability")
     markov_threshold: float = param(1e-6, "χ(s) below this counts as zero", 0.0, 1.0)
+    markov_relative: float = param(0.0, "also count χ(s) below this fraction of the uniform share 1/|visited| as "
+                                        "zero (0 = off): frequent states first, rare ones later", 0.0, 1.0)
+    markov_close_trajectory: bool = param(False, "end the failing trajectory in the Markov model before χ is "
+                                                "computed (else a state the stuck robot loops on absorbs χ)")
+    mutable_scope: str = param("unlocked", "genes the GA may change: 'last_k' = states of the last K greedy steps "
+                                         "before the failure (the paper), 'unlocked' = every state not locked",
+                               choices=("last_k", "unlocked"))
+    selection: str = param("tournament", "parent selection: 'tournament' on fitness; 'q_biased' = tournament on "
+                                       "fitness, ties broken by the Q-value of the genes", choices=("tournament", "q_biased"))
+    crossover: str = param("uniform", "'uniform' = each differing gene from either parent with 1/2; 'q_biased' = "
+                                       "with odds by Eq. 7 weights of the two parents' actions", choices=("uniform", "q_biased"))
+    imprint_replays: int = param(0, "after a solved problem, extra off-line replays of the solving sequence (at "
+                                    "most this many) until the greedy policy takes its actions", 0, 1000)
+    confirm_solution: bool = param(False, "a chromosome that reaches the horizon must do so twice (fresh noise) "
+                                          "to solve the problem; else its fitness is the lower of the two")
 
 
 @dataclass(frozen=True)
@@ -179,8 +194,12 @@ class ConvergenceParams:
     budget_minutes: float = param(180.0, "learning time after which a run counts as not converged", 0.0, 10**6, lo_open=True)
     test_map: str = param("test", "map the convergence check runs in")
     test_start: int = param(0, "index of the test map start pose used by the check", 0, 1000)
-    runs: int = param(1, "independent runs (each from the next test start pose, with its own sensor noise) "
-                         "that must all be proper; 1 is the paper's criterion", 1, 100)
+    runs: int = param(1, "rule 'paper': independent runs (each from the next test start pose, with its own "
+                         "sensor noise) that must all be proper; 1 is the paper's criterion", 1, 100)
+    rule: str = param("certified", "'certified': a screening run from the next start pose in turn, then, if it is "
+                      "proper, a certificate of rounds x every start pose with fresh noise, all proper; 'paper': "
+                      "the paper's single run (or `runs` runs) from test_start", choices=("certified", "paper"))
+    rounds: int = param(2, "rule 'certified': fresh-noise runs per start pose in the certificate", 1, 100)
 
 
 @dataclass(frozen=True)

@@ -87,18 +87,64 @@ def run_policy(policy: np.ndarray | Callable[[Observation], int], env: ControlEn
 
 
 class ConvergenceCheck:
-    """Judges the greedy policy in a private simulator of the test map (not robot learning time)."""
+    """Judges the greedy policy in a private simulator of the test map (not robot learning time).
+
+    Two rules (``convergence.rule``):
+
+    - ``'paper'``: ``runs`` run(s) of ``steps`` from ``test_start`` (and the next starts), all proper. One
+      noisy 10-minute run retried every 200 learning steps is mostly a lucky draw: converged RL-GA
+      policies passed the very same test again in 5 of 120 fresh repeats (docs/LEARNING.md).
+    - ``'certified'`` (default): a *screen* of one run from the next start pose in turn (call k uses start
+      k mod n, so every part of the map is screened), then, only if it is proper, a *certificate* of
+      ``rounds`` fresh-noise runs from *every* start pose (the screen counts as one of them), in a fixed
+      order, stopping at the first failure. Every run has its own noise seed, never reused by another call.
+      Most checks fail during the screen, so the certificate costs CPU only when it has a chance; robot
+      learning time is never charged for checks under either rule.
+    """
 
     def __init__(self, world: WorldMap, encoder, task: Task, actions: ActionSet, steps: int, start_index: int,
-                 seed: int, runs: int = 1, sim_kwargs: dict | None = None):
+                 seed: int, runs: int = 1, sim_kwargs: dict | None = None, rule: str = "paper", rounds: int = 2):
         if not 0 <= start_index < len(world.starts):
             raise ValueError(f"convergence.test_start {start_index} outside the {len(world.starts)} starts of "
                              f"map {world.name!r}")
+        if rule not in ("paper", "certified"):
+            raise ValueError(f"convergence.rule must be 'paper' or 'certified', got {rule!r}")
         self.world, self.encoder, self.task, self.actions = world, encoder, task, actions
-        self.steps, self.seed, self.runs = steps, seed, runs
+        self.steps, self.seed, self.runs, self.rule, self.rounds = steps, seed, runs, rule, rounds
+        self.start_index = start_index
         self.starts = [world.starts[(start_index + i) % len(world.starts)] for i in range(runs)]
         self.sim_kwargs = sim_kwargs or {}
         self.calls = 0
+        self.last_runs = 0          # runs executed by the last call
+        self.last_passed = 0        # of which proper
+
+    @classmethod
+    def from_config(cls, world: WorldMap, encoder, task: Task, actions: ActionSet, cfg, seed: int
+                    ) -> "ConvergenceCheck":
+        """The judge a LearningConfig describes (``cfg.convergence``, robot and sonar models)."""
+        c = cfg.convergence
+        return cls(world, encoder, task, actions, c.steps, c.test_start, seed, c.runs,
+                   sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar}, rule=c.rule, rounds=c.rounds)
+
+    @property
+    def certificate_runs(self) -> int:
+        """Runs a policy must pass in one call to converge."""
+        return self.rounds * len(self.world.starts) if self.rule == "certified" else len(self.starts)
+
+    def plan(self, call: int) -> list[tuple[Pose, int]]:
+        """(start pose, noise seed) of every run of call number ``call``, in the order they are run."""
+        if self.rule == "paper":
+            out = []
+            for i, start in enumerate(self.starts):
+                seed = self.seed * 1_000_003 + call if i == 0 else \
+                    int(np.random.SeedSequence([self.seed, call, i]).generate_state(1)[0])
+                out.append((start, seed))
+            return out
+        n = len(self.world.starts)
+        first = (self.start_index + call) % n
+        order = [(first, 0)] + [(i, r) for r in range(self.rounds) for i in range(n) if (i, r) != (first, 0)]
+        return [(self.world.starts[i], int(np.random.SeedSequence([self.seed, 7, call, j]).generate_state(1)[0]))
+                for j, (i, r) in enumerate(order)]
 
     def replay_last(self, policy: np.ndarray, record: bool = True) -> EvalResult:
         """Run the most recent check again with the same seeds (e.g. recorded, to plot what was judged)."""
@@ -106,16 +152,20 @@ class ConvergenceCheck:
         return self(policy, record)
 
     def __call__(self, policy: np.ndarray, record: bool = False) -> EvalResult:
-        """Judge ``policy``; with several runs the first failing one is returned (the others are skipped)."""
+        """Judge ``policy``: the first failing run is returned (the others are skipped), else the last run.
+        ``extra['runs']`` / ``extra['passed']`` say how far the call got."""
         call = self.calls
         self.calls += 1
         res = None
-        for i, start in enumerate(self.starts):
-            seed = self.seed * 1_000_003 + call if i == 0 else \
-                int(np.random.SeedSequence([self.seed, call, i]).generate_state(1)[0])
+        plan = self.plan(call)
+        passed = 0
+        for start, seed in plan:
             sim = Simulator(self.world, seed=seed, **self.sim_kwargs)
             env = ControlEnv(sim, self.encoder, self.task, self.actions)
             res = run_policy(policy, env, self.task, self.steps, start, np.random.default_rng(seed), record)
             if res.failed:
                 break
+            passed += 1
+        self.last_runs, self.last_passed = passed + int(res.failed), passed
+        res.extra.update(runs=self.last_runs, passed=passed, required=len(plan))
         return res

@@ -78,10 +78,37 @@ def crossover(a: np.ndarray, b: np.ndarray, mutable: np.ndarray, rng: np.random.
     return np.where(take_b, b, a)
 
 
-def tournament(fitness: np.ndarray, size: int, rng: np.random.Generator) -> int:
-    """Index of the fittest of ``size`` chromosomes drawn uniformly (ties: the earlier one)."""
+def q_crossover(a: np.ndarray, b: np.ndarray, q: np.ndarray, mutable: np.ndarray,
+                rng: np.random.Generator) -> np.ndarray:
+    """Q-biased crossover (paper II.C: 'the way ... crossover work[s] depend[s] on the Q-values'): a mutable
+    gene where the parents differ comes from ``b`` with probability w_b / (w_a + w_b), w(a) = exp(Q*/Q(s,a))
+    (the Eq. 7 kernel against the state's best value Q*), so the parent whose action RL rates higher is
+    likelier to pass it on; equal genes and non-mutable genes come from ``a``."""
+    idx = np.arange(len(a))
+    qq = np.minimum(q, Q_CEILING)
+    best = qq.max(axis=1)
+    wa = np.exp(best / qq[idx, a])
+    wb = np.exp(best / qq[idx, b])
+    take_b = mutable & (a != b) & (rng.random(len(a)) * (wa + wb) < wb)
+    return np.where(take_b, b, a)
+
+
+def q_score(population: np.ndarray, q: np.ndarray, mutable: np.ndarray) -> np.ndarray:
+    """Σ over mutable states of Q(s, π(s)) per chromosome: how much RL agrees with its genes."""
+    vals = np.take_along_axis(q[None, :, :].repeat(len(population), 0), population[:, :, None], 2)[:, :, 0]
+    return (vals * mutable[None, :]).sum(axis=1)
+
+
+def tournament(fitness: np.ndarray, size: int, rng: np.random.Generator,
+               tiebreak: np.ndarray | None = None) -> int:
+    """Index of the fittest of ``size`` chromosomes drawn uniformly. Ties: the higher ``tiebreak`` (Q-biased
+    selection; fitness is a step count, so ties are common), else the earlier draw."""
     picks = rng.integers(0, len(fitness), size=size)
-    return int(picks[np.argmax(fitness[picks])])
+    if tiebreak is None:
+        return int(picks[np.argmax(fitness[picks])])
+    f = fitness[picks]
+    top = picks[f == f.max()]
+    return int(top[np.argmax(tiebreak[top])])
 
 
 def population_size(closeness: float, lo: int, hi: int) -> int:
@@ -92,23 +119,29 @@ def population_size(closeness: float, lo: int, hi: int) -> int:
 
 def next_generation(population: np.ndarray, fitness: np.ndarray, q: np.ndarray, mutable: np.ndarray,
                     size: int, rng: np.random.Generator, rule: str = "paper", tournament_size: int = 2,
-                    crossover_rate: float = 0.5) -> np.ndarray:
+                    crossover_rate: float = 0.5, selection: str = "tournament",
+                    crossover_kind: str = "uniform") -> np.ndarray:
     """New population: the greedy policy first, the best evaluated chromosome second (elitism), then
-    children by tournament selection, uniform crossover and Q-biased mutation. Genes of states that are
-    not mutable (locked as learnt, or filtered out by the steady vector) take the greedy action."""
+    children by tournament selection, crossover and Q-biased mutation. Genes of states that are not
+    mutable (locked as learnt, or filtered out by the steady vector) take the greedy action.
+    ``selection='q_biased'`` breaks fitness ties by :func:`q_score`; ``crossover_kind='q_biased'`` uses
+    :func:`q_crossover`."""
     greedy = np.argmax(q, axis=1)
     fixed = ~mutable
     children = [greedy]
-    best = population[int(np.argmax(fitness))]
+    tiebreak = q_score(population, q, mutable) if selection == "q_biased" else None
+    top = np.flatnonzero(fitness == fitness.max())
+    best = population[int(top[np.argmax(tiebreak[top])]) if tiebreak is not None else int(np.argmax(fitness))]
     best = np.where(fixed, greedy, best)
     if size > 1 and not np.array_equal(best, greedy):
         children.append(best)
     while len(children) < size:
-        i = tournament(fitness, tournament_size, rng)
+        i = tournament(fitness, tournament_size, rng, tiebreak)
         child = population[i]
         if rng.random() < crossover_rate and len(population) > 1:
-            j = tournament(fitness, tournament_size, rng)
-            child = crossover(child, population[j], mutable, rng)
+            j = tournament(fitness, tournament_size, rng, tiebreak)
+            child = (q_crossover(child, population[j], q, mutable, rng) if crossover_kind == "q_biased" else
+                     crossover(child, population[j], mutable, rng))
         child = np.where(fixed, greedy, child)
         children.append(mutate(child, q, mutable, rng, rule))
     return np.stack(children[:size]).astype(np.int64)

@@ -104,9 +104,7 @@ def build_run(cfg: LearningConfig, seed: int, on_check=None) -> LearningRun:
     test_task = make_task(cfg.task, test_world, cfg)
     s_learn, _s_sim, s_check = seeds(seed)
     learner = make_learner(cfg, encoder.n_states, actions.n, task, np.random.default_rng(s_learn))
-    check = ConvergenceCheck(test_world, encoder, test_task, actions, cfg.convergence.steps,
-                             cfg.convergence.test_start, s_check, cfg.convergence.runs,
-                             sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar})
+    check = ConvergenceCheck.from_config(test_world, encoder, test_task, actions, cfg, s_check)
     session = LearningSession(learner, check, cfg.convergence, control_period=cfg.robot.control_period,
                               on_check=on_check)
     return LearningRun(cfg, seed, world, test_world, encoder, som_path, actions, task, learner, check, session)

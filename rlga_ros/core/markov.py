@@ -123,8 +123,15 @@ class TransitionModel:
                 pass
         return steady_vector(p, start=self.visits if self.visits.sum() > 0 else None)
 
-    def active_states(self, threshold: float = 1e-6) -> np.ndarray:
-        """Boolean mask of states with χ(s) > threshold (the states 'considered in learning')."""
+    def active_states(self, threshold: float = 1e-6, relative: float = 0.0) -> np.ndarray:
+        """Boolean mask of states with χ(s) > threshold (the states 'considered in learning'); with
+        ``relative`` > 0 also χ(s) ≥ relative / |visited states|, so that rare states join only once the
+        robot meets them often enough (the paper's 'frequent situations first')."""
         if self.visits.sum() == 0:
             return np.zeros(self.n, dtype=bool)
-        return self.steady_vector() > threshold
+        chi = self.steady_vector()
+        mask = chi > threshold
+        if relative > 0.0:
+            seen = int(((self.visits > 0) | (self.starts > 0)).sum())
+            mask &= chi >= relative / max(seen, 1)
+        return mask

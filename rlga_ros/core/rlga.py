@@ -47,15 +47,23 @@ class RLGALearner(Learner):
             raise ValueError(f"rlga.population_min ({params.population_min}) > population_max ({params.population_max})")
         self.params = params
         self.locked = np.zeros(n_states, dtype=bool)
+        self.focus = np.ones(n_states, dtype=bool)    # states of the last K greedy steps (mutable_scope last_k)
         self.population: np.ndarray | None = None
 
     # -- helpers -----------------------------------------------------------------------------------
     def mutable_mask(self) -> np.ndarray:
+        """Genes the GA may change: not locked, in the focus (last K states) when the scope says so, and
+        active in χ. An empty result (every focus state filtered out) falls back to the wider set, so the
+        GA always has something to work on."""
+        p = self.params
         mask = ~self.locked
-        if self.params.markov_filter:
-            active = self.transitions.active_states(self.params.markov_threshold)
+        if p.mutable_scope == "last_k" and (mask & self.focus).any():
+            mask = mask & self.focus
+        if p.markov_filter:
+            active = self.transitions.active_states(p.markov_threshold, p.markov_relative)
             self.stats.active_states = int(active.sum())
-            mask &= active
+            if (mask & active).any() or p.mutable_scope != "last_k":
+                mask = mask & active
         return mask
 
     def _restart(self) -> LearnerLoop:
@@ -92,7 +100,10 @@ class RLGALearner(Learner):
         if proper > k:
             early = np.asarray(states[: proper - k], dtype=np.int64)
             self.locked[early] = True
-        self.locked[np.asarray(states[max(0, proper - k):], dtype=np.int64)] = False
+        recent = np.asarray(states[max(0, proper - k):], dtype=np.int64)
+        self.locked[recent] = False
+        self.focus[...] = False
+        self.focus[recent] = True
         self.stats.locked_states = int(self.locked.sum())
         start = max(0, first_bad - p.backtrack_steps)
         return poses[start], first_bad - start
@@ -130,6 +141,11 @@ class RLGALearner(Learner):
         self.stats.phase = "explore"
         self.stats.local_problems += 1
         horizon = to_failure + p.solve_margin
+        if p.markov_close_trajectory and self._last_state is not None:
+            # the failing greedy trajectory ends here (the robot is about to be teleported): counting it as
+            # still open let a state the stuck robot loops on form a closed class that absorbed all of χ
+            self.transitions.end(self._last_state)
+            self._last_state = None
         mutable = self.mutable_mask()
         if self.population is None:
             self.population = initial_population(self.q, mutable, p.population_initial, self.rng, p.mutation_rule)
@@ -141,6 +157,13 @@ class RLGALearner(Learner):
             best_seq = None
             for i, chrom in enumerate(self.population):
                 fit, seq, end = yield from self.evaluate(chrom, mutable, start, horizon)
+                if fit >= horizon and p.confirm_solution:
+                    # one noisy success is a weak sign (the same lucky draw the paper's judge rewards)
+                    fit2, seq2, end2 = yield from self.evaluate(chrom, mutable, start, horizon)
+                    if fit2 < horizon:
+                        fit, seq = fit2, seq2
+                    else:
+                        end = end2
                 fitness[i] = fit
                 if best_seq is None or fit > fitness[:i].max(initial=-np.inf):
                     best_seq = seq
@@ -155,9 +178,12 @@ class RLGALearner(Learner):
             size = population_size(max(best, 0.0) / horizon, p.population_min, p.population_max)
             mutable = self.mutable_mask()
             self.population = next_generation(self.population[:n_eval], fitness[:n_eval], self.q, mutable, size,
-                                              self.rng, p.mutation_rule, p.tournament_size, p.crossover_rate)
+                                              self.rng, p.mutation_rule, p.tournament_size, p.crossover_rate,
+                                              p.selection, p.crossover)
             self.stats.population = len(self.population)
             if best >= horizon:
+                if p.imprint_replays:
+                    self.imprint(s, a, r, s_last, terminal, mutable)
                 return end
             stalled = stalled + 1 if best <= record else 0
             record = max(record, best)
@@ -165,6 +191,25 @@ class RLGALearner(Learner):
                 break
         self.stats.unsolved += 1
         return None
+
+    def imprint(self, s, a, r, s_last, terminal, mutable) -> None:
+        """Make a solution stick: replay the solving sequence off-line (at most ``imprint_replays`` more times)
+        until the greedy policy takes its action in every mutable state it visited. Without it the greedy
+        policy often kept its old action there and failed at the same place again (measured: most failures
+        recur where the GA 'solved' them)."""
+        want = {}
+        for si, ai in zip(s.tolist(), a.tolist()):
+            if mutable[si]:
+                want[si] = ai          # the last action the solver took in each state
+        if not want:
+            return
+        st = np.fromiter(want.keys(), dtype=np.int64)
+        ac = np.fromiter(want.values(), dtype=np.int64)
+        for _ in range(self.params.imprint_replays):
+            if np.array_equal(np.argmax(self.q[st], axis=1), ac):
+                break
+            replay(self.q, self.ttd_params, s, a, r, s_last, terminal, times=1)
+            self.stats.replays += 1
 
     # -- the cycle ---------------------------------------------------------------------------------
     def run(self) -> LearnerLoop:

@@ -26,6 +26,7 @@ class CheckRecord:
     minutes: float
     proper_steps: int
     converged: bool
+    runs_passed: int = 0            # runs of the check that were proper (rule 'certified': screen + certificate)
 
 
 @dataclass
@@ -73,7 +74,8 @@ class LearningSession:
             self.negative_flags.append(1 if obs.reward < 0 else 0)
             if self.robot_steps % self.p.check_every_steps == 0:
                 res = self.check(self.learner.greedy())
-                rec = CheckRecord(self.robot_steps, self.minutes, res.proper_steps, res.converged)
+                rec = CheckRecord(self.robot_steps, self.minutes, res.proper_steps, res.converged,
+                                  int(res.extra.get("passed", int(res.converged))))
                 self.checks.append(rec)
                 if self.on_check:
                     self.on_check(rec)

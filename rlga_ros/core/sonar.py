@@ -41,8 +41,9 @@ class SonarConfig:
     mount_radius: float = 0.24
     noise_sigma_m: float = 0.01
     noise_sigma_rel: float = 0.01
-    p_specular_miss: float = 0.02
+    p_specular_miss: float = 0.0
     critical_incidence_deg: float = 65.0
+    incidence_soft_deg: float = 10.0
 
     def validate(self) -> "SonarConfig":
         """Raise ``ValueError`` naming the first bad field; returns ``self`` for chaining."""
@@ -66,6 +67,8 @@ class SonarConfig:
             raise ValueError(f"p_specular_miss: must be in [0, 1], got {self.p_specular_miss}")
         if not 0.0 < self.critical_incidence_deg <= 90.0:
             raise ValueError(f"critical_incidence_deg: must be in (0, 90], got {self.critical_incidence_deg}")
+        if not 0.0 <= self.incidence_soft_deg <= 45.0:
+            raise ValueError(f"incidence_soft_deg: must be in [0, 45], got {self.incidence_soft_deg}")
         return self
 
 
@@ -98,6 +101,11 @@ class SonarRing:
         self.fan = RayFan(origins, directions, dtype=np.float32)
         self._n, self._k = n, k
         self._cos_crit = math.cos(math.radians(c.critical_incidence_deg)) - 1e-6
+        # soft specular band: a ray returns with probability 1 below crit - soft, 0 above crit + soft,
+        # linear in the incidence angle between (noiseless readings keep the hard threshold at crit)
+        self._soft = c.incidence_soft_deg > 0.0
+        self._inc_lo = math.radians(max(0.0, c.critical_incidence_deg - c.incidence_soft_deg))
+        self._inc_width = math.radians(2.0 * c.incidence_soft_deg) if self._soft else 1.0
         self._max = float(c.max_range)
         self._min = float(c.min_range)
 
@@ -119,7 +127,12 @@ class SonarRing:
         c = self.config
         d, cos = self.segments.cast_fan_raw(self.fan, x, y, theta)
         # rays whose nearest hit is too oblique return no echo (a miss already has d >= MISS)
-        d = d + (cos < self._cos_crit) * np.float32(MISS)
+        if rng is not None and self._soft:
+            inc = np.arccos(np.clip(cos, 0.0, 1.0))
+            p_return = np.clip(1.0 - (inc - self._inc_lo) / self._inc_width, 0.0, 1.0)
+            d = d + (rng.random(d.shape[0]) >= p_return) * np.float32(MISS)
+        else:
+            d = d + (cos < self._cos_crit) * np.float32(MISS)
         r = d.reshape(self._k, self._n).min(axis=0).astype(np.float64)
         echo = r <= self._max
         if rng is not None:

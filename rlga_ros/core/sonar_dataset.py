@@ -21,6 +21,7 @@ import numpy as np
 from .actions import ActionSet
 from .maps import WorldMap
 from .simulator import Simulator
+from .sonar import SonarConfig
 from .som import EncoderConfig
 
 #: encoder layout per task (the second group is the right side for wall following, both sides for doors)
@@ -31,6 +32,12 @@ ENCODER_PRESETS: dict[str, EncoderConfig] = {
 }
 #: map each task's encoder is trained in (its training map)
 TRAINING_MAPS: dict[str, str] = {"wall_following": "training", "door_traversal": "door_100"}
+
+
+#: The sonar model the shipped encoders were trained with (hard 65° specular cut-off, 2 % random misses),
+#: kept when the simulator's default became the soft incidence band without random misses, so that
+#: ``rlga train-som`` still reproduces config/som/*.npz byte for byte.
+ENCODER_TRAINING_SONAR = SonarConfig(p_specular_miss=0.02, incidence_soft_deg=0.0)
 
 
 class _RandomRuns:
@@ -58,7 +65,7 @@ def wander_readings(world: WorldMap, steps: int, seed: int, actions: ActionSet =
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
     rng = np.random.default_rng(seed)
-    sim = Simulator(world, seed=seed, **(sim_kwargs or {}))
+    sim = Simulator(world, seed=seed, **{"sonar": ENCODER_TRAINING_SONAR, **(sim_kwargs or {})})
     frame = sim.reset(world.sample_start(rng))
     out = np.empty((steps, 16), dtype=np.float64)
     stuck, lost = 0, 0
@@ -99,7 +106,7 @@ def door_readings(world: WorldMap, steps: int, seed: int, actions: ActionSet = A
     if world.door is None:
         raise ValueError(f"map {world.name!r} ({world.source}) has no door: door readings need a door map")
     rng = np.random.default_rng(seed)
-    sim = Simulator(world, seed=seed)
+    sim = Simulator(world, seed=seed, sonar=ENCODER_TRAINING_SONAR)
     ws = np.array(actions.angular_speeds)
     d = world.door
     nx, ny = math.cos(d.normal), math.sin(d.normal)

@@ -1,0 +1,207 @@
+"""``rlga compare``: two (or more) learning variants over the same seeds, with significance tests.
+
+A change to the learner counts only when it helps on many seeds *and* its policies hold in a fresh
+re-test. Each run learns headless (as ``rlga learn``) under its variant's overrides; its final greedy
+policy is then driven in ``--fresh-rounds`` fresh-noise 10-minute runs from *every* start pose of the
+test map (seeds disjoint from the learner's checks), converged or not. Per variant: converged within the
+budget, learning time of the converged runs, and the fresh proper fraction of the converged policies
+(95 % Wilson interval). Against the first variant: Fisher's exact test on the converged counts, the
+log-rank test on the learning times (non-converged runs censored at the budget), and Mann–Whitney on the
+per-seed fresh proper fractions. Raw rows go to ``--out``; ``summary.json`` holds the table.
+"""
+from __future__ import annotations
+
+import json
+import math
+import statistics
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+FRESH_SEED_TAG = 0xF5E5  # keeps fresh re-test noise apart from every learner and check stream
+
+
+def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95 % Wilson score interval of a proportion k/n ((0, 1) when n = 0)."""
+    if n <= 0:
+        return 0.0, 1.0
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return max(0.0, c - h), min(1.0, c + h)
+
+
+def fisher_exact(a: int, b: int, c: int, d: int) -> float:
+    """Two-sided Fisher exact p for the 2×2 table [[a, b], [c, d]] (sum of tables as or less likely)."""
+    r1, c1, n = a + b, a + c, a + b + c + d
+
+    def prob(x):
+        return math.comb(c1, x) * math.comb(n - c1, r1 - x) / math.comb(n, r1)
+    p0 = prob(a)
+    lo, hi = max(0, r1 + c1 - n), min(r1, c1)
+    return min(1.0, sum(prob(x) for x in range(lo, hi + 1) if prob(x) <= p0 * (1 + 1e-9)))
+
+
+def fresh_retest(policy, world, encoder, task, actions, cfg, rounds: int, seed: int) -> list[list[bool]]:
+    """proper[start][round]: ``rounds`` fresh-noise runs of ``cfg.convergence.steps`` from every start."""
+    from .core.env import ControlEnv
+    from .core.evaluation import run_policy
+    from .core.simulator import Simulator
+    out = []
+    for i, start in enumerate(world.starts):
+        row = []
+        for r in range(rounds):
+            s = int(np.random.SeedSequence([FRESH_SEED_TAG, seed, i, r]).generate_state(1)[0])
+            env = ControlEnv(Simulator(world, cfg.robot, cfg.sonar, seed=s), encoder, task, actions)
+            res = run_policy(policy, env, task, cfg.convergence.steps, start, np.random.default_rng(s))
+            row.append(not res.failed)
+        out.append(row)
+    return out
+
+
+def one_job(job: tuple) -> dict:
+    """(label, algo, seed, params, sets, rounds, maps) → one row."""
+    label, algo, seed, params, sets, rounds, maps = job
+    from .core.config import load_learning_config
+    from .core.learning import build_run
+    from .core.maps import load_map
+    from .core.tasks import make_task
+    cfg = load_learning_config(params, dict(sets, algo=algo))
+    run = build_run(cfg, seed)
+    t0, c0 = time.perf_counter(), time.process_time()
+    res = run.run()
+    learn_cpu = time.process_time() - c0
+    policy = run.learner.greedy()
+    fresh = {}
+    for m in maps:
+        world = run.test_world if m == cfg.convergence.test_map else load_map(m)
+        fresh[m] = fresh_retest(policy, world, run.encoder, make_task(cfg.task, world, cfg), run.actions, cfg,
+                                rounds, seed)
+    st = run.learner.stats
+    return {"label": label, "algo": algo, "seed": seed, "converged": res.converged,
+            "minutes": res.learning_minutes, "checks": len(res.checks),
+            "wall_seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0,
+            "learn_cpu_seconds": learn_cpu, "fresh": fresh, "local_problems": st.local_problems,
+            "unsolved": st.unsolved, "generations": st.generations, "sets": sets}
+
+
+def _fresh_fraction(row: dict, m: str) -> float:
+    runs = [x for start in row["fresh"][m] for x in start]
+    return sum(runs) / len(runs) if runs else 0.0
+
+
+def summarise(rows: list[dict], labels: list[str], budget: float, maps: list[str]) -> dict:
+    from .experiments import log_rank, mann_whitney
+    out = {}
+    ref = [r for r in rows if r["label"] == labels[0]]
+    for lab in labels:
+        rs = sorted((r for r in rows if r["label"] == lab), key=lambda r: r["seed"])
+        conv = [r for r in rs if r["converged"]]
+        t = [r["minutes"] for r in conv]
+        s = {"runs": len(rs), "converged": len(conv),
+             "mean_min": statistics.fmean(t) if t else None,
+             "sd_min": statistics.stdev(t) if len(t) > 1 else None,
+             "median_min": statistics.median(t) if t else None,
+             "cpu_seconds": sum(r["cpu_seconds"] for r in rs), "fresh": {}}
+        for m in maps:
+            k = sum(x for r in conv for st in r["fresh"][m] for x in st)
+            n = sum(len(st) for r in conv for st in r["fresh"][m])
+            per_start = [[sum(r["fresh"][m][i]) for r in conv] for i in range(len(rs[0]["fresh"][m]))] if rs else []
+            s["fresh"][m] = {"proper": k, "runs": n, "fraction": k / n if n else None, "wilson": wilson(k, n),
+                             "per_start": [sum(v) for v in per_start],
+                             "per_start_runs": (len(conv) * len(rs[0]["fresh"][m][0])) if rs else 0}
+        if lab != labels[0]:
+            s["vs"] = labels[0]
+            s["fisher_p"] = fisher_exact(len(conv), len(rs) - len(conv), sum(r["converged"] for r in ref),
+                                         sum(not r["converged"] for r in ref))
+            ev = lambda xs: [(r["minutes"] if r["converged"] else budget, bool(r["converged"])) for r in xs]
+            s["logrank_p"] = log_rank(ev(rs), ev(ref))["p"]
+            s["fresh_mwu_p"] = {m: mann_whitney([_fresh_fraction(r, m) for r in rs],
+                                                [_fresh_fraction(r, m) for r in ref])["p"] for m in maps}
+        out[lab] = s
+    return out
+
+
+def format_table(summary: dict, budget: float, maps: list[str]) -> str:
+    head = f"| variant | converged ≤ {budget:g} min | time mean ± σ | median | " + " | ".join(
+        f"fresh proper, {m} (95 % CI)" for m in maps) + " | p (Fisher / log-rank / fresh MWU) |"
+    lines = [head, "|" + "---|" * (5 + len(maps))]
+    for lab, s in summary.items():
+        ms = (f"{s['mean_min']:.1f} ± {s['sd_min']:.1f}" if s["sd_min"] is not None else
+              (f"{s['mean_min']:.1f}" if s["mean_min"] is not None else "–"))
+        med = f"{s['median_min']:.1f}" if s["median_min"] is not None else "–"
+        fr = []
+        for m in maps:
+            f = s["fresh"][m]
+            fr.append(f"{f['proper']}/{f['runs']} ({f['wilson'][0]:.2f}–{f['wilson'][1]:.2f})" if f["runs"] else "–")
+        p = "–"
+        if "fisher_p" in s:
+            p = f"{s['fisher_p']:.3g} / {s['logrank_p']:.3g} / " + ", ".join(
+                f"{s['fresh_mwu_p'][m]:.3g}" if s["fresh_mwu_p"][m] is not None else "–" for m in maps)
+        lines.append(f"| {lab} | {s['converged']}/{s['runs']} | {ms} | {med} | " + " | ".join(fr) + f" | {p} |")
+    return "\n".join(lines)
+
+
+def parse_variant(text: str) -> tuple[str, dict]:
+    """'name:key=v,key=v' (or 'name' alone = no overrides) → (name, overrides)."""
+    from .cli import _parse_sets
+    name, _, rest = text.partition(":")
+    return name, _parse_sets([x for x in rest.split(",") if x]) if rest else {}
+
+
+def main(args) -> int:
+    from .core.paths import config_dir
+    from .seeds import parse_range
+    seeds = parse_range(args.seeds)
+    variants = [parse_variant(v) for v in args.variant]
+    labels = [v[0] for v in variants]
+    if len(set(labels)) != len(labels):
+        raise SystemExit("rlga compare: variant names must differ")
+    maps = args.maps.split(",")
+    params = [str(config_dir() / "tasks" / f"{args.task}.yaml"), *(args.params or ["manual"])]
+    jobs = []
+    for lab, sets in variants:
+        sets = dict(sets)
+        sets.setdefault("convergence.budget_minutes", args.budget_minutes)
+        jobs += [(lab, args.algo, s, params, sets, args.fresh_rounds, maps) for s in seeds]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"rlga compare: {len(variants)} variants × {len(seeds)} seeds = {len(jobs)} runs, {args.jobs} jobs",
+          flush=True)
+    t0, rows = time.perf_counter(), []
+    with ProcessPoolExecutor(args.jobs) as ex:
+        for k, r in enumerate(ex.map(one_job, jobs), 1):
+            rows.append(r)
+            (out / f"{r['label']}-seed{r['seed']}.json").write_text(json.dumps(r) + "\n")
+            fr = " ".join(f"{m} {_fresh_fraction(r, m):.2f}" for m in maps)
+            verdict = f"converged {r['minutes']:.1f} min" if r["converged"] else "not converged"
+            print(f"[{k}/{len(jobs)}] {r['label']} seed {r['seed']}: {verdict}; fresh proper {fr} "
+                  f"({r['cpu_seconds']:.0f} s CPU)", flush=True)
+    budget = float(variants[0][1].get("convergence.budget_minutes", args.budget_minutes))
+    summary = summarise(rows, labels, budget, maps)
+    wall = time.perf_counter() - t0
+    summary["_timing"] = {"wall_seconds": wall, "cpu_seconds": sum(r["cpu_seconds"] for r in rows)}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    print("\n" + format_table({k: v for k, v in summary.items() if not k.startswith("_")}, budget, maps))
+    print(f"\nwall {wall:.0f} s, CPU {summary['_timing']['cpu_seconds']:.0f} s; raw rows in {out}/")
+    return 0
+
+
+def add_arguments(sp) -> None:
+    sp.add_argument("--variant", action="append", required=True, metavar="NAME[:key=v,...]",
+                    help="a variant: a name and its config overrides (repeat; the first is the reference)")
+    sp.add_argument("--seeds", default="1..30", help="seeds, 'A..B' or 'a,b,c' (default: %(default)s)")
+    sp.add_argument("--algo", default="rlga", choices=("rlga", "ttd"), help="learner (default: %(default)s)")
+    sp.add_argument("--task", default="wall_following", help="task preset (default: %(default)s)")
+    sp.add_argument("--params", action="append", help="parameter file or preset (default: manual)")
+    sp.add_argument("--budget-minutes", type=float, default=120.0,
+                    help="robot-minutes before a run counts as not converged (default: %(default)s)")
+    sp.add_argument("--fresh-rounds", type=int, default=3,
+                    help="fresh 10-minute runs per start pose in the re-test (default: %(default)s)")
+    sp.add_argument("--maps", default="test", help="maps of the fresh re-test, comma separated (default: %(default)s)")
+    sp.add_argument("--jobs", type=int, default=2, help="parallel processes (default: %(default)s)")
+    sp.add_argument("--out", default="runs/compare", help="directory for raw rows and summary.json "
+                                                          "(default: %(default)s)")
