@@ -4,6 +4,8 @@
     rlga demo --headless                        # the same learning in-process on the core
     rlga learn --algo rlga --params manual --seed 1 --out runs/rlga-1
     rlga evaluate runs/rlga-1 --map test --plot runs/rlga-1/test.png
+    rlga evaluate runs/rlga-1 --maps test,eval --starts all --seeds 10 --json runs/rlga-1/assess.json
+    rlga baseline-reactive --maps training,test,eval --seeds 10   # the hand-coded wall follower, same judge
     rlga train-som --out config/som/wall_following.npz
     rlga bench
     rlga bench-graph --json runs/bench-graph.json                  # the node graph over DDS
@@ -145,6 +147,58 @@ class PolicySetup:
         return world, check.replay_last(self.art.policy, record=record)
 
 
+def _assessment_args(sp, maps_default: str | None, seeds_default: int | None = 10) -> None:
+    """The options of a many-run assessment (``rlga evaluate --maps``, ``rlga baseline-reactive``)."""
+    sp.add_argument("--maps", default=maps_default,
+                    help="comma list of maps; 'eval' = every evaluation-only map (config/maps/eval_*.yaml)"
+                         + (f" (default: {maps_default})" if maps_default else "; switches to the assessment"))
+    sp.add_argument("--starts", default="all", help="'all' or a comma list of start indices (default: all)")
+    sp.add_argument("--seeds", type=int, default=seeds_default, help="fresh noise seeds per start (default: 10)")
+    sp.add_argument("--salt", type=int, default=0, help="another independent set of fresh seeds")
+    sp.add_argument("--json", default=None, help="save every run and the per-map/per-start figures here")
+
+
+def _report_assessment(args, run) -> int:
+    """Run an assessment with a progress line, print its table, save --json; exit 0."""
+    from .core.artifacts import atomic_write_bytes
+    from .core.assessment import expand_maps, parse_starts
+
+    maps, starts = expand_maps(args.maps), parse_starts(args.starts)
+    seeds = 10 if args.seeds is None else args.seeds
+
+    tty = sys.stderr.isatty()
+
+    def progress(done, total, rec):
+        if tty and (done == total or done % 10 == 0):
+            print(f"\r  {done}/{total} runs ({rec.map} start {rec.start})", end="", file=sys.stderr, flush=True)
+
+    res = run(maps, starts=starts, seeds=seeds, steps=args.steps, salt=args.salt, progress=progress)
+    if tty:
+        print(file=sys.stderr)
+    print(res.table())
+    if args.json:
+        atomic_write_bytes(Path(args.json), (json.dumps(res.to_dict(), indent=1) + "\n").encode())
+        print(f"json: {args.json}")
+    return 0
+
+
+def cmd_baseline_reactive(args) -> int:
+    import dataclasses
+
+    from .core.assessment import assess_reactive
+    from .core.reactive import ReactiveParams
+    fields = {f.name for f in dataclasses.fields(ReactiveParams)}
+    over = _parse_sets(args.set)
+    for k, v in over.items():
+        if k not in fields:
+            raise ConfigError(f"--set {k}: not a reactive controller parameter (known: {', '.join(sorted(fields))})")
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ConfigError(f"--set {k}: expected a number, got {v!r}")
+    params = dataclasses.replace(ReactiveParams(), **{k: float(v) for k, v in over.items()})
+    label = "reactive wall follower" + (f" ({', '.join(f'{k}={v}' for k, v in over.items())})" if over else "")
+    return _report_assessment(args, lambda maps, **kw: assess_reactive(maps, params, label=label, **kw))
+
+
 def cmd_evaluate(args) -> int:
     import numpy as np
 
@@ -153,6 +207,11 @@ def cmd_evaluate(args) -> int:
     from .core.maps import load_map
     from .core.simulator import Simulator
 
+    if args.maps is not None or args.seeds is not None or args.json:
+        from .core.assessment import assess_artifact
+        if args.maps is None:      # --seeds/--json alone: the assessment in --map (default: the test map)
+            args.maps = args.map or PolicySetup.load(args.artifact).cfg.convergence.test_map
+        return _report_assessment(args, lambda maps, **kw: assess_artifact(args.artifact, maps, **kw))
     ps = PolicySetup.load(args.artifact)
     world = load_map(args.map or ps.cfg.convergence.test_map)
     task = ps.task(world)
@@ -250,6 +309,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--plot", default=None)
     sp.add_argument("--full", action="store_true", help="keep going after control fails")
+    _assessment_args(sp, None, seeds_default=None)
+
+    sp = sub.add_parser("baseline-reactive", help="judge the hand-coded reactive wall follower (same sonars, "
+                                                  "actions and judge as a learnt policy) over maps x starts x seeds")
+    _assessment_args(sp, "training,test,eval")
+    sp.add_argument("--steps", type=int, default=2000, help="control steps per run (2000 = 10 robot-minutes)")
+    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a controller parameter (core/reactive.py ReactiveParams), e.g. --set side=-1")
 
     sp = sub.add_parser("train-som", help="train the two-layer Kohonen state encoder of a task")
     sp.add_argument("--task", default="wall_following", choices=("wall_following", "door_traversal"),
@@ -329,6 +396,8 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_demo(args)
         if args.cmd == "evaluate":
             return cmd_evaluate(args)
+        if args.cmd == "baseline-reactive":
+            return cmd_baseline_reactive(args)
         if args.cmd == "train-som":
             return cmd_train_som(args)
         if args.cmd == "bench":

@@ -18,6 +18,7 @@ from .actions import ActionSet
 from .baseline import TTDLearner
 from .config import LearningConfig, to_mapping
 from .env import ControlEnv
+from .eval_maps import refuse_for_learning
 from .evaluation import ConvergenceCheck
 from .learner import Learner
 from .maps import WorldMap, load_map
@@ -97,8 +98,8 @@ class LearningRun:
 def build_run(cfg: LearningConfig, seed: int, on_check=None) -> LearningRun:
     som_path = resolve_som(cfg.som)
     encoder = StateEncoder.load(som_path)
-    world = load_map(cfg.train_map)
-    test_world = load_map(cfg.convergence.test_map)
+    world = refuse_for_learning(load_map(cfg.train_map), "train_map")
+    test_world = refuse_for_learning(load_map(cfg.convergence.test_map), "convergence.test_map")
     actions = ActionSet(linear_speed=cfg.robot.linear_speed)
     task = make_task(cfg.task, world, cfg)
     test_task = make_task(cfg.task, test_world, cfg)
