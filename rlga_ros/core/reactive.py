@@ -49,7 +49,7 @@ class ReactiveParams:
     target: float = 0.45            # body-to-wall distance aimed at [m], the middle of the 0.25–0.75 m band
     k_dist: float = 2.0             # desired approach angle per metre of distance error [rad/m]
     max_approach: float = 0.6       # steepest approach/departure angle to the wall [rad]
-    k_heading: float = 1.5          # angular speed per radian of heading error [1/s]
+    k_heading: float = 1.0          # angular speed per radian of heading error [1/s]
     front_turn: float = 0.65        # sonars 15 and 0 closer than this: turn left hard [m]
     front_left_turn: float = 0.35   # sonar 1 (+22.5°) closer than this: turn left hard [m] (lower: a wall end
                                     # passed on the left, e.g. a 1.2 m opening, is not a wall ahead)
