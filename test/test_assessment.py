@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 import pytest
@@ -150,7 +149,7 @@ def test_cli_evaluate_maps_starts_seeds_prints_the_table(tmp_path, capsys):
     assert len(d["maps"]["eval_corridors"]["starts"]) == 7 and len(d["runs"]) == 26
     k, n = d["total"]["proper"], d["total"]["runs"]
     assert d["total"]["wilson95"] == pytest.approx(list(wilson(k, n)))
-    assert f"all maps" in text and f"{k}/{n}" in text.replace(" ", "")
+    assert "all maps" in text and f"{k}/{n}" in text.replace(" ", "")
 
 
 def test_cli_baseline_reactive_rejects_bad_input(capsys):

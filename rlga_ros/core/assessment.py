@@ -30,7 +30,6 @@ from .actions import ActionSet
 from .env import ControlEnv
 from .evaluation import run_policy
 from .maps import WorldMap, load_map
-from .protocol import Observation
 from .simulator import Simulator
 from .tasks import make_task
 
@@ -38,9 +37,6 @@ from .tasks import make_task
 SEED_TAG = 0x65766D70
 #: two-sided 95 % normal quantile
 Z95 = 1.959963984540054
-
-Policy = "np.ndarray | Callable[[Observation], int]"
-
 
 def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     """Wilson score interval (no continuity correction) of ``k`` successes in ``n`` trials."""
