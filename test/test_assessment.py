@@ -157,3 +157,21 @@ def test_cli_baseline_reactive_rejects_bad_input(capsys):
     assert "not a reactive controller parameter" in capsys.readouterr().err
     assert cli.main(["baseline-reactive", "--maps", "test", "--starts", "7", "--seeds", "1"]) == 2
     assert "outside the 6 starts" in capsys.readouterr().err
+
+
+def test_office_columns_are_followable():
+    """The reactive controller's weak spot (eval_office's 0.5 m columns) is the controller's, not the
+    map's: a constant turn of radius 1.0 m round the column is proper for 10 minutes; 0.9 m is not."""
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "scripts" / "eval_columns_circle.py"
+    spec = importlib.util.spec_from_file_location("eval_columns_circle", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    cfg = reactive_config()
+    from rlga_ros.core.learning import resolve_som
+    from rlga_ros.core.som import StateEncoder
+    enc = StateEncoder.load(resolve_som(cfg.som))
+    ok = assess(mod.ConstantTurn(-0.1524 / 1.0), ["eval_office"], encoder=enc, cfg=cfg, starts=[5], seeds=1)
+    tight = assess(mod.ConstantTurn(-0.1524 / 0.9), ["eval_office"], encoder=enc, cfg=cfg, starts=[5], seeds=1)
+    assert ok.total().k == 1 and tight.total().k == 0
