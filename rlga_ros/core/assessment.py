@@ -124,6 +124,16 @@ class Assessment:
     def total(self) -> Proportion:
         return self._prop(lambda r: True)
 
+    def failure_places(self, map_name: str, cell: float = 1.0) -> list[tuple[tuple[float, float], int]]:
+        """Where the failed runs of ``map_name`` stopped, counted per ``cell``-metre square (its centre),
+        most frequent first."""
+        counts: dict[tuple[float, float], int] = {}
+        for r in self.runs:
+            if r.map == map_name and not r.proper:
+                key = tuple(round((math.floor(v / cell) + 0.5) * cell, 3) for v in r.end)
+                counts[key] = counts.get(key, 0) + 1
+        return sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))
+
     def table(self, per_start: bool = True) -> str:
         """The printed report: one row per map (and per start), proper/runs, fraction, Wilson 95 %."""
         lines = [f"{self.label}: {self.steps}-step runs ({self.steps * 0.3 / 60:g} robot-min at 0.3 s), "
@@ -134,6 +144,10 @@ class Assessment:
             if per_start:
                 for i, sp in self.per_start(m).items():
                     lines.append(f"{'  start ' + str(i):<22} {sp}")
+            places = self.failure_places(m)
+            if places:
+                lines.append("  failed near (1 m cells): " + ", ".join(
+                    f"({x:g}, {y:g}) x{c}" for (x, y), c in places[:4]) + (", ..." if len(places) > 4 else ""))
         if len(self.maps) > 1:
             lines.append(f"{'all maps':<22} {self.total()}")
         lines.append(f"{len(self.runs)} runs in {self.wall_seconds:.1f} s wall, {self.cpu_seconds:.1f} s CPU")
@@ -142,7 +156,8 @@ class Assessment:
     def to_dict(self) -> dict:
         maps = {}
         for m, prop in self.per_map().items():
-            maps[m] = dict(prop.to_dict(), starts={str(i): sp.to_dict() for i, sp in self.per_start(m).items()})
+            maps[m] = dict(prop.to_dict(), starts={str(i): sp.to_dict() for i, sp in self.per_start(m).items()},
+                           failed_near=[{"cell_centre": list(xy), "failures": c} for xy, c in self.failure_places(m)])
         return {"label": self.label, "steps": self.steps, "seeds_per_start": self.seeds, "salt": self.salt,
                 "seed_rule": "SeedSequence([0x65766D70, salt, crc32(map), start, k]).generate_state(2) | 2**63",
                 "total": self.total().to_dict(), "maps": maps, "wall_seconds": self.wall_seconds,
