@@ -6,26 +6,27 @@ this controller also fails at a place, the place (sensor model, action set, band
 
 How it steers (every control period, from the raw readings only, as the real robot would):
 
-1. Readings are clipped at ``clip`` m (farther = no wall); the robot-frame point each right-side sonar
-   (11 = -112.5°, 12 = -90°, 13 = -67.5°, 14 = -45°) hit is ``(mount + reading) · (cos a, sin a)``.
-2. **Front obstacle** (a concave corner, a pillar ahead): if sonar 15 or 0 reads below ``front_turn``,
-   sonar 1 below ``front_left_turn`` or sonar 14 below ``front_right_turn``, turn left as sharply as the action set
-   allows.
-3. **Wall on the right**: a line through the hit points of 11 and 13 (if both echo, from points at least
-   ``min_wall_span`` apart) gives the
-   wall's direction ``phi`` relative to the heading and the body's distance ``d`` to it. The desired
-   heading relative to the wall approaches the band centre ``target`` at a bounded angle
-   ``-clip(k_dist · (d - target), ±max_approach)``; the angular speed is ``k_heading`` times the
-   heading error.
-4. **At most one echo on the right** (a convex corner just passed, a wall end): circle the nearest
-   point that sonars 9–13 see, at bearing -90° and body distance ``target`` (the turn rate that holds
-   a point's bearing, ``v · sin(bearing) / distance``, plus ``k_heading`` times the bearing error);
-   nothing at all within ``clip``: turn right on an arc of radius ``corner_radius``.
+1. Readings are clipped at ``clip`` m (farther = no wall); the robot-frame point a sonar at angle ``a``
+   hit is ``(mount + reading) · (cos a, sin a)`` (11 = -112.5°, 12 = -90°, 13 = -67.5°, 14 = -45°).
+2. **Front obstacle** (a concave corner, a pillar ahead): sonar 15 or 0 below ``front_turn``, sonar 1
+   below ``front_left_turn`` or sonar 14 below ``front_right_turn``: turn left as sharply as the action
+   set allows.
+3. **Corner latch**: a wall end and a straight wall look alike to three 25° cones at one instant, so
+   the controller remembers one bit. It is set when 13 loses the wall while 12 still sees it (the wall
+   ends ahead-right) and cleared when 13 and 14 both see a wall again (the corner is rounded).
+4. **Wall on the right** (latch clear, 11 and 13 both echo from points ≥ ``min_wall_span`` apart): the
+   line through their hit points gives the wall's direction ``phi`` relative to the heading and the
+   body's distance ``d`` to it; the desired heading relative to the wall is
+   ``-clip(k_dist · (d - target), ±max_approach)``, the angular speed ``k_heading`` times the error.
+5. **Otherwise** (latch set, or no wall line): circle the nearest point sonars 9–13 see at bearing
+   -90° and body distance ``corner_target`` (``v · sin(bearing) / distance`` holds a point's bearing,
+   plus ``k_heading`` times the bearing error); nothing within ``clip``: turn right on an arc of radius
+   ``corner_radius``.
 
 The wanted angular speed is then mapped to the action set by error diffusion (the part of it the
 chosen action could not give is carried to the next period), so e.g. a wanted -0.2 rad/s becomes the
-mean of -0.3 and 0.0 instead of always -0.3. That carry is the controller's only state; :meth:`reset`
-clears it, and the assessment calls it before every run.
+mean of -0.3 and 0.0 instead of always -0.3. The carry and the latch are the controller's only state;
+:meth:`reset` clears them, and the assessment calls it before every run.
 
 The task's band (``wall_following``: any front/right sonar < 0.25 m is too close, all of 11–13 > 0.75 m
 too far) fixed ``target`` = 0.45 m; the gains were chosen on the training and test maps only
@@ -87,7 +88,8 @@ class ReactiveWallFollower:
         return d * self._cos[i], d * self._sin[i]
 
     def angular_speed(self, ranges: np.ndarray) -> float:
-        """The wanted angular speed [rad/s, CCW positive] for one set of 16 readings [m]."""
+        """The wanted angular speed [rad/s, CCW positive] for the next set of 16 readings [m] (updates
+        the corner latch, so call it once per control period)."""
         p, v = self.p, self.actions.linear_speed
         r = np.minimum(np.asarray(ranges, dtype=np.float64), p.clip)
         if p.side < 0:                           # mirrored: sonar i reads what sonar -i would
@@ -107,9 +109,7 @@ class ReactiveWallFollower:
                 d = abs(x1 * y2 - x2 * y1) / span - p.mount_radius
                 want = -max(-p.max_approach, min(p.max_approach, p.k_dist * (d - p.target)))
                 return p.k_heading * (want + phi)
-        # no wall line on the right (11 or 13 sees nothing, or both see one point: a wall end, a convex
-        # corner):
-        # circle the nearest point that sonars 9-13 see
+        # rounding a corner, or no wall line on the right: circle the nearest point sonars 9-13 see
         i = min((9, 10, 11, 12, 13), key=lambda k: r[k])
         if r[i] >= p.clip:
             return -v / p.corner_radius
