@@ -209,6 +209,10 @@ def cmd_evaluate(args) -> int:
 
     if args.maps is not None or args.seeds is not None or args.json:
         from .core.assessment import assess_artifact
+        single = [o for o, v in (("--start", args.start is not None), ("--plot", args.plot), ("--full", args.full)) if v]
+        if single:
+            raise ConfigError(f"{', '.join(single)}: for a single run; the assessment (--maps/--seeds/--json) "
+                              f"takes --starts all|0,2,…")
         if args.maps is None:      # --seeds/--json alone: the assessment in --map (default: the test map)
             args.maps = args.map or PolicySetup.load(args.artifact).cfg.convergence.test_map
         return _report_assessment(args, lambda maps, **kw: assess_artifact(args.artifact, maps, **kw))

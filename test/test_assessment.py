@@ -175,3 +175,11 @@ def test_office_columns_are_followable():
     ok = assess(mod.ConstantTurn(-0.1524 / 1.0), ["eval_office"], encoder=enc, cfg=cfg, starts=[5], seeds=1)
     tight = assess(mod.ConstantTurn(-0.1524 / 0.9), ["eval_office"], encoder=enc, cfg=cfg, starts=[5], seeds=1)
     assert ok.total().k == 1 and tight.total().k == 0
+
+
+def test_cli_evaluate_assessment_refuses_single_run_options(tmp_path, capsys):
+    cfg = load_learning_config([config_dir() / "tasks" / "wall_following.yaml", "manual"], {})
+    art = build_run(cfg, 3).save(tmp_path / "art")
+    assert cli.main(["evaluate", str(art), "--maps", "test", "--start", "1"]) == 2
+    assert "--start: for a single run" in capsys.readouterr().err
+    assert cli.main(["evaluate", str(art), "--map", "test", "--start", "1", "--steps", "5"]) in (0, 1)   # single run
