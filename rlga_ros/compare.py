@@ -62,6 +62,13 @@ def fresh_retest(policy, world, encoder, task, actions, cfg, rounds: int, seed: 
     return out
 
 
+def _job_key(job: tuple) -> list:
+    """What a cached row must have been learnt from (a code change is not detected: use a new --out)."""
+    label, algo, seed, params, sets, rounds, maps = job
+    return json.loads(json.dumps([label, algo, seed, [str(p) for p in params], sorted(sets.items()), rounds,
+                                  list(maps)]))
+
+
 def one_job(job: tuple) -> dict:
     """(label, algo, seed, params, sets, rounds, maps) → one row."""
     label, algo, seed, params, sets, rounds, maps = job
@@ -81,7 +88,7 @@ def one_job(job: tuple) -> dict:
         fresh[m] = fresh_retest(policy, world, run.encoder, make_task(cfg.task, world, cfg), run.actions, cfg,
                                 rounds, seed)
     st = run.learner.stats
-    return {"label": label, "algo": algo, "seed": seed, "converged": res.converged,
+    return {"job": _job_key(job), "label": label, "algo": algo, "seed": seed, "converged": res.converged,
             "minutes": res.learning_minutes, "checks": len(res.checks),
             "wall_seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0,
             "learn_cpu_seconds": learn_cpu, "fresh": fresh, "local_problems": st.local_problems,
@@ -163,22 +170,31 @@ def main(args) -> int:
     maps = args.maps.split(",")
     params = [str(config_dir() / "tasks" / f"{args.task}.yaml"), *(args.params or ["manual"])]
     jobs = []
-    for lab, sets in variants:
-        sets = dict(sets)
-        sets.setdefault("convergence.budget_minutes", args.budget_minutes)
-        jobs += [(lab, args.algo, s, params, sets, args.fresh_rounds, maps) for s in seeds]
+    for s in seeds:                      # seed-major: every variant advances together (partial results compare)
+        for lab, sets in variants:
+            sets = dict(sets)
+            sets.setdefault("convergence.budget_minutes", args.budget_minutes)
+            jobs.append((lab, args.algo, s, params, sets, args.fresh_rounds, maps))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"rlga compare: {len(variants)} variants × {len(seeds)} seeds = {len(jobs)} runs, {args.jobs} jobs",
-          flush=True)
-    t0, rows = time.perf_counter(), []
+    t0, rows, todo = time.perf_counter(), [], []
+    for job in jobs:                     # a row learnt before with the very same job is reused
+        f = out / f"{job[0]}-seed{job[2]}.json"
+        if f.exists():
+            r = json.loads(f.read_text())
+            if r.get("job") == _job_key(job):
+                rows.append(r)
+                continue
+        todo.append(job)
+    print(f"rlga compare: {len(variants)} variants × {len(seeds)} seeds = {len(jobs)} runs "
+          f"({len(jobs) - len(todo)} cached in {out}/), {args.jobs} jobs", flush=True)
     with ProcessPoolExecutor(args.jobs) as ex:
-        for k, r in enumerate(ex.map(one_job, jobs), 1):
+        for k, r in enumerate(ex.map(one_job, todo), 1):
             rows.append(r)
             (out / f"{r['label']}-seed{r['seed']}.json").write_text(json.dumps(r) + "\n")
             fr = " ".join(f"{m} {_fresh_fraction(r, m):.2f}" for m in maps)
             verdict = f"converged {r['minutes']:.1f} min" if r["converged"] else "not converged"
-            print(f"[{k}/{len(jobs)}] {r['label']} seed {r['seed']}: {verdict}; fresh proper {fr} "
+            print(f"[{k}/{len(todo)}] {r['label']} seed {r['seed']}: {verdict}; fresh proper {fr} "
                   f"({r['cpu_seconds']:.0f} s CPU)", flush=True)
     budget = float(variants[0][1].get("convergence.budget_minutes", args.budget_minutes))
     summary = summarise(rows, labels, budget, maps)
