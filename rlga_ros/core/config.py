@@ -172,6 +172,8 @@ class RLGAParams:
                                        "with odds by Eq. 7 weights of the two parents' actions", choices=("uniform", "q_biased"))
     imprint_replays: int = param(0, "after a solved problem, extra off-line replays of the solving sequence (at "
                                     "most this many) until the greedy policy takes its actions", 0, 1000)
+    problem_negatives: int = param(0, "consecutive negatives that make a local problem and end a chromosome's "
+                                      "fitness (0 = the task's failure_negatives; fewer = a safety margin)", 0, 1000)
     confirm_solution: bool = param(False, "a chromosome that reaches the horizon must do so twice (fresh noise) "
                                           "to solve the problem; else its fitness is the lower of the two")
 

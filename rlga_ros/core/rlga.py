@@ -51,6 +51,14 @@ class RLGALearner(Learner):
         self.population: np.ndarray | None = None
 
     # -- helpers -----------------------------------------------------------------------------------
+    @property
+    def problem_negatives(self) -> int:
+        """Consecutive negatives that make a local problem and end a chromosome's fitness: the task's own
+        rule (3), or fewer (``rlga.problem_negatives``) so that the GA also repairs near-misses and
+        prefers solutions with a margin — a chromosome that scrapes through on a lucky noise draw then
+        does not count as a solution."""
+        return self.params.problem_negatives or self.task.failure_negatives
+
     def mutable_mask(self) -> np.ndarray:
         """Genes the GA may change: not locked, in the focus (last K states) when the scope says so, and
         active in χ. An empty result (every focus state filtered out) falls back to the wider set, so the
@@ -75,7 +83,8 @@ class RLGALearner(Learner):
         """Run the greedy policy until a local problem; return (start pose for stage b, steps to failure)."""
         p, limit = self.params, self.task.episode_steps
         self.stats.phase = "greedy"
-        ttd, pc = self.new_ttd(), ProperControl(self.task.failure_negatives)
+        limit_neg = self.problem_negatives
+        ttd, pc = self.new_ttd(), ProperControl(limit_neg)
         poses, states, steps = [obs.frame.pose], [obs.state], 0
         while True:
             nxt = yield from self.act(ttd, obs, self.greedy_action(obs.state))
@@ -94,7 +103,7 @@ class RLGALearner(Learner):
                 ttd, poses, states, steps = self.new_ttd(), [obs.frame.pose], [obs.state], 0
                 pc.reset()
         # observation k carries the reinforcement of action k-1; the failing run is the last L of them
-        first_bad = len(poses) - self.task.failure_negatives       # index of the first negative observation
+        first_bad = len(poses) - limit_neg                           # index of the first negative observation
         proper = first_bad - 1                                       # M: steps moved properly before it
         k = p.learnt_margin
         if proper > k:
@@ -112,7 +121,7 @@ class RLGALearner(Learner):
     def evaluate(self, chrom: np.ndarray, mutable: np.ndarray, start: Pose, horizon: int) -> LearnerLoop:
         """Fitness of one chromosome from ``start`` and the (s, a, r) sequence it produced."""
         obs = yield from self.teleport(start)
-        ttd, pc = self.new_ttd(), ProperControl(self.task.failure_negatives)
+        ttd, pc = self.new_ttd(), ProperControl(self.problem_negatives)
         s_seq, a_seq, r_seq = [obs.state], [], []
         fitness, terminal = horizon, False
         end = obs
