@@ -17,6 +17,8 @@ POSE = "geometry_msgs/msg/PoseWithCovarianceStamped"
 JOINT = "sensor_msgs/msg/JointState"
 CLOCK = "rosgraph_msgs/msg/Clock"
 DIAG = "diagnostic_msgs/msg/DiagnosticArray"
+MARKERS = "visualization_msgs/msg/MarkerArray"
+TF = "tf2_msgs/msg/TFMessage"
 LOCKSTEP_DEPTH = 1000    # = nodes.common.LOCKSTEP_DEPTH (not imported: no rclpy here)
 
 
@@ -28,7 +30,8 @@ class BagError(ValueError):
 class TopicSpec:
     name: str        # as the nodes name it (relative, except /clock)
     msgtype: str
-    kind: str        # 'sensor' | 'command' | 'status'
+    kind: str        # 'sensor' | 'command' | 'status' | 'latched' (transient local, depth 1) | 'tf'
+    required: bool = True   # the recorder's "all topics" handshake waits for a publisher (not for optional ones)
 
 
 def sonar_topic_names(layout: str = "single_topic", prefix: str = "sonar") -> list[str]:
@@ -41,19 +44,31 @@ def graph_topics(sonar_layout: str = "single_topic", sonar_topic: str = "sonar")
             [TopicSpec("bumper", RANGE, "sensor"), TopicSpec("odom", ODOM, "sensor"),
              TopicSpec("cmd_vel", TWIST, "command"), TopicSpec("initialpose", POSE, "command"),
              TopicSpec("state", JOINT, "command"), TopicSpec("/clock", CLOCK, "command"),
-             TopicSpec("learner/status", DIAG, "status")])
+             TopicSpec("learner/status", DIAG, "status"),
+             TopicSpec("/diagnostics", DIAG, "status", required=False),
+             TopicSpec("markers", MARKERS, "sensor", required=False),
+             TopicSpec("map_markers", MARKERS, "latched", required=False)])
+
+
+TF_TOPICS = (TopicSpec("/tf_static", TF, "latched", required=False), TopicSpec("/tf", TF, "tf", required=False))
+"""Written by the recorder itself from the odometry and the sonar geometry (no tf2_msgs for rclpy here)."""
 
 
 @dataclass(frozen=True)
 class OfferedQos:
     reliable: bool
     depth: int
+    transient_local: bool = False
 
 
 def offered_qos(spec: TopicSpec, mode: str, sensor_qos: str = "auto") -> OfferedQos:
     """The QoS the project's publishers offer on ``spec`` (docs/TOPICS.md, QoS table)."""
     if spec.kind == "status":
         return OfferedQos(True, 10)
+    if spec.kind == "latched":
+        return OfferedQos(True, 1, transient_local=True)
+    if spec.kind == "tf":
+        return OfferedQos(True, 100)        # tf2_ros' TransformBroadcaster
     if spec.kind == "command":
         return OfferedQos(True, LOCKSTEP_DEPTH if mode == "lockstep" else 10)
     choice = sensor_qos if sensor_qos != "auto" else ("reliable" if mode == "lockstep" else "sensor_data")
@@ -65,7 +80,7 @@ def _rosbags_qos(q: OfferedQos):
                                     QosTime)
     zero = QosTime(0, 0)
     return Qos(QosHistory.KEEP_LAST, q.depth, QosReliability.RELIABLE if q.reliable else QosReliability.BEST_EFFORT,
-               QosDurability.VOLATILE, zero, zero, QosLiveliness.AUTOMATIC, zero, False)
+               QosDurability.TRANSIENT_LOCAL if q.transient_local else QosDurability.VOLATILE, zero, zero, QosLiveliness.AUTOMATIC, zero, False)
 
 
 def typestore():

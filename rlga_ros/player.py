@@ -112,8 +112,14 @@ def plan(path, remaps: dict[str, str], topics: list[str] | None, clock: bool):
             if clock and c.topic == "/clock":
                 continue
             q = c.ext.offered_qos_profiles
-            out.append((c, remaps.get(c.topic, c.topic), _msg_class(c.msgtype, path, c.topic),
-                        _rclpy_qos(q[0] if q else None)))
+            try:
+                cls = _msg_class(c.msgtype, path, c.topic)
+            except bags.BagError as e:
+                if topics:          # asked for by name: an error; else skipped (e.g. /tf without tf2_msgs)
+                    raise
+                print(f"rlga bag play: skipping {c.topic}: {str(e).split(': ', 1)[1]}", file=sys.stderr)
+                continue
+            out.append((c, remaps.get(c.topic, c.topic), cls, _rclpy_qos(q[0] if q else None)))
     if not out:
         raise bags.BagError(f"{path}: nothing to play")
     return info, out

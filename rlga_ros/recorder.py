@@ -5,7 +5,9 @@
 
 Topics (names resolved in the node's namespace, written under their full names, e.g. ``/sonar``):
 ``sonar`` (or ``sonar_00`` … ``sonar_15`` with ``sonar_layout:=per_topic``), ``bumper``, ``odom``,
-``cmd_vel``, ``initialpose``, ``state``, ``/clock``, ``learner/status`` (docs/TOPICS.md).
+``cmd_vel``, ``initialpose``, ``state``, ``/clock``, ``learner/status``, ``/diagnostics``, ``markers``,
+``map_markers`` (docs/TOPICS.md), and, written by the recorder itself (``tf``, :mod:`rlga_ros.tf_bag`),
+``/tf_static`` and ``/tf`` (one ``odom → base_link`` per ``odom`` message, at its stamp).
 
 - **Raw CDR.** Subscriptions are ``raw=True``: rclpy hands over the serialized bytes, which go into
   the bag unchanged (no deserialise/serialise round trip).
@@ -37,8 +39,10 @@ from pathlib import Path
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from . import bags
+from . import bags, tf_bag
+from .core import frames
 from .core.config import param
+from .core.sonar import SonarConfig
 from .nodes import common as c
 
 
@@ -55,7 +59,13 @@ class RecorderParams:
     sonar_topic: str = param("sonar", "sonar topic (single_topic) or prefix (per_topic)")
     depth: int = param(1000, "reader queue depth per topic", 1, 1_000_000)
     wait_topics: tuple[str, ...] = param(("",), "topics (as named above) whose publishers must be matched "
-                                               "before recorder/matched is published ([''] = all)")
+                                               "before recorder/matched is published ([''] = all but the "
+                                               "optional markers, map_markers, /diagnostics)")
+    tf: bool = param(True, "write /tf_static (base_link -> sonar frames, bumper; from sonar.*) at the start and "
+                           "/tf (odom -> base_link) for every odom message (no tf2_msgs for rclpy here)")
+    sonar_frame_format: str = param("sonar_%02d", "frame id of transducer i in /tf_static (as the sim's)")
+    base_frame: str = param("base_link", "robot frame of /tf_static")
+    bumper_frame: str = param("bumper", "bumper frame of /tf_static")
 
 
 def _rclpy_type(msgtype: str):
@@ -68,7 +78,7 @@ def reader_qos(spec: bags.TopicSpec, p: RecorderParams) -> QoSProfile:
     offered = bags.offered_qos(spec, p.mode, p.sensor_qos)
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=p.depth,
                       reliability=ReliabilityPolicy.RELIABLE if offered.reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.VOLATILE)
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if offered.transient_local else DurabilityPolicy.VOLATILE)
 
 
 class RecorderNode(c.ShellNode):
@@ -76,6 +86,10 @@ class RecorderNode(c.ShellNode):
         super().__init__(c.RECORDER_NODE, **kwargs)
         specs = c.declare_config(self, RecorderParams())
         self.p = c.read_config(self, specs, lambda d: c.config_from_nested(RecorderParams, d))
+        sonar_specs = c.declare_config(self, SonarConfig(), "sonar.")    # the mounts, from the sim's parameters
+        self.sonar = c.read_config(self, sonar_specs, lambda d: c.config_from_nested(SonarConfig, d["sonar"], "sonar."))
+        self.static_tf = frames.static_mounts(self.sonar, c.sonar_frame_ids(self.p.sonar_frame_format),
+                                              self.p.base_frame, self.p.bumper_frame)
         if not self.p.out:
             raise c.ParamError("parameter out: the bag directory to create is required")
         self.topics = bags.graph_topics(self.p.sonar_layout, self.p.sonar_topic)
@@ -104,7 +118,7 @@ class RecorderNode(c.ShellNode):
         self.subs = [self.create_subscription(_rclpy_type(t.msgtype), t.name, self._callback(i),
                                               reader_qos(t, self.p), raw=True)
                      for i, t in enumerate(self.topics)]
-        self.wait = [s for s, t in zip(self.subs, self.topics) if not wait or t.name in wait]
+        self.wait = [s for s, t in zip(self.subs, self.topics) if (t.name in wait if wait else t.required)]
         # latched True once every awaited topic has a matched publisher: `rlga launch --record` makes the
         # learner wait for it (learner parameter wait_for_recorder), so no command goes unrecorded
         from std_msgs.msg import Bool
@@ -141,6 +155,8 @@ class RecorderNode(c.ShellNode):
             self.writer = bags.open_writer(self.p.out, self.p.storage, self.p.compress)
             self.conns = [bags.add_connection(self.writer, name, t, self.p.mode, self.p.sensor_qos)
                           for name, t in zip(self.names, self.topics)]
+            tf = tf_bag.TfWriter(self.writer, self.static_tf, self.p.mode) if self.p.tf else None
+            odom = self.names.index(self.resolve_topic_name("odom"))
         except Exception as e:  # BagError: exists already, unknown storage, ...
             self._open_error = e
             self._opened.set()
@@ -153,6 +169,8 @@ class RecorderNode(c.ShellNode):
                 break
             i, t, data = item
             try:
+                if tf is not None:
+                    tf.before(t, data if i == odom else None)
                 write(conns[i], t, data)
             except Exception as e:  # disk full, ...: count it, say it once
                 self.errors += 1

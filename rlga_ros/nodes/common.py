@@ -217,6 +217,11 @@ def recorder_matched_qos() -> QoSProfile:
     return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
+def latched_qos() -> QoSProfile:
+    """Reliable, transient local, depth 1 (``map_markers``, ``/tf_static``): late joiners get the last one."""
+    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
 def subscribe_recorder_matched(node, on_matched) -> None:
     """``on_matched(bool)`` on every ``recorder/matched`` value (sim and learner wait for True)."""
     from std_msgs.msg import Bool

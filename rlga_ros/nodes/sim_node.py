@@ -31,11 +31,19 @@ from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Range
 
+from ..core import frames
 from ..core.config import param
 from ..core.maps import MapError, load_map
 from ..core.simulator import RobotConfig, SensorFrame, Simulator
 from ..core.sonar import SonarConfig
 from . import common as c
+from . import markers as mk
+
+try:  # a real ROS install has tf2_msgs; the venv's wheels do not (the recorder writes TF into bags instead)
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
+except ImportError:  # pragma: no cover - depends on the installation
+    TFMessage = None
 
 
 @dataclass(frozen=True)
@@ -61,6 +69,10 @@ class SimParams:
                                            "recorder (rlga_ros.recorder) has matched every topic and this node's "
                                            "writers have matched the recorder's readers: `rlga launch ... --record` "
                                            "sets it, so the bag starts at cycle 0")
+    markers: bool = param(True, "publish `markers` (footprint, 16 sonar cones, action; every cycle) and the "
+                                "latched `map_markers` (walls) for RViz / Foxglove")
+    publish_tf: bool = param(True, "publish /tf (odom -> base_link per cycle) and /tf_static (base_link -> "
+                                   "sonar_XX, bumper) when tf2_msgs is importable (a ROS install; not in the venv)")
 
 
 
@@ -128,6 +140,19 @@ class SimNode(c.ShellNode):
         self.odom_pub = self.create_publisher(Odometry, "odom", sq)
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", c.command_qos(self.p.mode))
         self.create_subscription(Twist, "cmd_vel", self.on_cmd_vel, cq)
+        self.markers = None
+        if self.p.markers:
+            self.markers = mk.RobotMarkers(robot.radius, self.frame_ids, math.radians(sonar.field_of_view_deg),
+                                           sonar.max_range, self.p.control_period)
+            self.markers_pub = self.create_publisher(mk.MarkerArray, "markers", sq)
+            self.map_markers_pub = self.create_publisher(mk.MarkerArray, "map_markers", c.latched_qos())
+            self.map_markers_pub.publish(mk.map_markers(world))
+        self.tf_pub = None
+        if self.p.publish_tf and TFMessage is not None:
+            self.tf_pub = self.create_publisher(TFMessage, "/tf", sq)
+            static = self.create_publisher(TFMessage, "/tf_static", c.latched_qos())
+            static.publish(TFMessage(transforms=[_transform(m, 0) for m in
+                                                 frames.static_mounts(sonar, self.frame_ids)]))
         self.create_subscription(PoseWithCovarianceStamped, "initialpose", self.on_initialpose, cq)
 
         self._recorder_matched = False
@@ -167,6 +192,8 @@ class SimNode(c.ShellNode):
 
     def _try_start(self) -> None:
         pubs = {*self.sonar_pubs, self.bumper_pub, self.odom_pub, self.clock_pub}
+        if self.markers is not None:
+            pubs.add(self.markers_pub)
         if self._recorder_matched and all(self._recorder_reads(p) for p in pubs):
             self._start_timer.cancel()
             self.get_logger().info("the recorder matched every topic: starting")
@@ -186,7 +213,14 @@ class SimNode(c.ShellNode):
         # /clock last: the cycle's data is out before sim time reaches its stamp
         self._last = [*zip(self.sonar_pubs, msgs),
                       (self.bumper_pub, c.bumper_msg(ns, bool(frame.bumper))),
-                      (self.odom_pub, c.odom_msg(ns, frame.pose, *frame.velocity)), (self.clock_pub, clock)]
+                      (self.odom_pub, c.odom_msg(ns, frame.pose, *frame.velocity))]
+        if self.tf_pub is not None:
+            p = frame.pose
+            self._last.append((self.tf_pub, TFMessage(transforms=[_transform(
+                frames.Mount(frames.ODOM, frames.BASE, p.x, p.y, p.theta), ns)])))
+        if self.markers is not None:
+            self._last.append((self.markers_pub, self.markers.update(c.ns_stamp(ns), frame.ranges, *frame.velocity)))
+        self._last.append((self.clock_pub, clock))
         self._send()
 
     def _send(self) -> None:
@@ -233,6 +267,16 @@ class SimNode(c.ShellNode):
     def close(self) -> None:
         print(f"[sim] published {self.k} cycles ({self.steps} steps, {self.teleports} teleports, "
               f"{self.rejected} rejected commands)", flush=True)
+
+
+def _transform(m: frames.Mount, ns: int):
+    t = TransformStamped()
+    t.header.stamp = c.ns_stamp(ns)
+    t.header.frame_id, t.child_frame_id = m.parent, m.child
+    t.transform.translation.x, t.transform.translation.y = float(m.x), float(m.y)
+    q = t.transform.rotation
+    q.x, q.y, q.z, q.w = frames.yaw_quaternion(m.yaw)
+    return t
 
 
 def main(args=None) -> int:
