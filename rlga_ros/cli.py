@@ -209,6 +209,10 @@ def cmd_bag(args) -> int:
     if args.bag_cmd == "play":
         from .player import play
         return play(args)
+    if args.bag_cmd == "render":
+        from .bagview import render
+        render(args.bag, args.out, map_name=args.map, fps=args.fps, every=args.every, dpi=args.dpi)
+        return 0
     return 1
 
 
@@ -299,7 +303,8 @@ def build_parser() -> argparse.ArgumentParser:
     from .search import add_arguments as search_arguments
     search_arguments(sp)
 
-    sp = sub.add_parser("bag", help="rosbag2 bags of the graph: info (like ros2 bag info), play (into a live graph)")
+    sp = sub.add_parser("bag", help="rosbag2 bags of the graph: info (like ros2 bag info), play (into a live graph), "
+                                    "render (an animation)")
     bsub = sp.add_subparsers(dest="bag_cmd", required=True)
     bp = bsub.add_parser("info", help="topics, types, counts, duration, storage of a bag")
     bp.add_argument("bag")
@@ -307,6 +312,14 @@ def build_parser() -> argparse.ArgumentParser:
     bp = bsub.add_parser("play", help="publish a bag's messages (recorded types and QoS) and /clock into a live graph")
     from .player import add_arguments as play_arguments
     play_arguments(bp)
+    bp = bsub.add_parser("render", help="animate a bag (walls, robot, 16 sonar cones, trajectory) into a GIF or MP4",
+                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    bp.add_argument("bag", help="rosbag2 bag directory")
+    bp.add_argument("--out", required=True, help="output file: .gif (Pillow) or .mp4 (needs ffmpeg on PATH)")
+    bp.add_argument("--map", default=None, help="map name or file, for bags without /map_markers")
+    bp.add_argument("--fps", type=float, default=10.0, help="frames per second of the animation [1/s]")
+    bp.add_argument("--every", type=int, default=1, help="draw every N-th odometry cycle [cycles]")
+    bp.add_argument("--dpi", type=int, default=80, help="resolution [dots per inch] (6.4 x 5.2 in figure)")
 
     sp = sub.add_parser("learn-offline", help="learn a Q-table by TTD(λ,m) from recorded bags (no robot, no ROS)")
     from .offline import add_arguments as offline_arguments
