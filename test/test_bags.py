@@ -212,7 +212,7 @@ def test_bag_info_sample(capsys):
     assert _cli('bag', 'info', SAMPLE_LEARN) == 0
     text = capsys.readouterr().out
     assert 'Storage id:        mcap' in text
-    assert 'Topic: /sonar | Type: sensor_msgs/msg/Range | Count: 6640' in text
+    assert 'Topic: /sonar | Type: sensor_msgs/msg/Range | Count: 6656' in text
     assert 'Topic: /cmd_vel | Type: geometry_msgs/msg/Twist | Count: 400' in text
     assert 'QoS: RELIABLE, KEEP_LAST 100' in text and 'Lost: 0' in text
     assert _cli('bag', 'info', SAMPLE_EXEC, '--json') == 0
@@ -312,10 +312,14 @@ def test_recorded_cdr_deserialises_with_rosbags_and_rclpy(recorded_run):
         with AnyReader([b]) as r:
             for c, _t, raw in r.messages():
                 pkg, _, name = c.msgtype.split('/')
-                cls = getattr(importlib.import_module(f'{pkg}.msg'), name)
+                try:
+                    cls = getattr(importlib.import_module(f'{pkg}.msg'), name)
+                except ImportError:     # tf2_msgs: written by the recorder with rosbags, no rclpy wheel here
+                    assert c.msgtype == 'tf2_msgs/msg/TFMessage', c.msgtype
+                    continue
                 _same(deserialize_message(bytes(raw), cls), r.deserialize(raw, c.msgtype), c.topic)
                 seen[c.msgtype] += 1
-    assert len(seen) == 7, seen      # every message type of the graph
+    assert len(seen) == 8, seen      # every message type of the graph (markers included), but TF
 
 
 # --------------------------------------------------------------------------------------------------
@@ -365,9 +369,9 @@ def test_bag_play_into_an_encoder_gives_the_recorded_states(run_node, rclpy_cont
     finally:
         node.destroy_node()
     log = player.read_log()
-    assert '/sonar 6640' in log and '/state_recorded 416' in log, log
+    assert '/sonar 6656' in log and '/state_recorded 416' in log, log
     if '--pace-on' in pacing:
-        assert 'paced on /state: 415 of 415 cycles answered, 0 timed out' in log, log
+        assert 'paced on /state: 416 of 416 cycles answered, 0 timed out' in log, log
     common = [s for s in recorded if s in got]
     assert len(common) >= 0.95 * len(recorded), (len(common), len(recorded), len(got))
     # the only recorded state without its sonar in the bag: the start-up cycle (stamp 0, before the handshake)

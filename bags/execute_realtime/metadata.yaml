@@ -2,21 +2,23 @@ rosbag2_bagfile_information:
   compression_format: ''
   compression_mode: ''
   custom_data:
-    rlga_ros.recorder: '{"/bumper": {"received": 32, "written": 32}, "/clock": {"received":
-      32, "written": 32}, "/cmd_vel": {"received": 32, "written": 32}, "/initialpose":
-      {"received": 0, "written": 0}, "/learner/status": {"received": 0, "written":
-      0}, "/odom": {"received": 32, "written": 32}, "/sonar": {"received": 512, "written":
-      512}, "/state": {"received": 0, "written": 0}}'
+    rlga_ros.recorder: '{"/bumper": {"received": 30, "written": 30}, "/clock": {"received":
+      30, "written": 30}, "/cmd_vel": {"received": 30, "written": 30}, "/diagnostics":
+      {"received": 0, "written": 0}, "/initialpose": {"received": 0, "written": 0},
+      "/learner/status": {"received": 0, "written": 0}, "/map_markers": {"received":
+      1, "written": 1}, "/markers": {"received": 30, "written": 30}, "/odom": {"received":
+      30, "written": 30}, "/sonar": {"received": 480, "written": 480}, "/state": {"received":
+      0, "written": 0}}'
   duration:
-    nanoseconds: 12000000000
+    nanoseconds: 8700000000
   files:
   - duration:
-      nanoseconds: 12000000000
-    message_count: 640
+      nanoseconds: 8700000000
+    message_count: 662
     path: execute_realtime.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 640
+  message_count: 662
   relative_file_paths:
   - execute_realtime.mcap
   ros_distro: rosbags
@@ -24,7 +26,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 512
+  - message_count: 480
     topic_metadata:
       name: /sonar
       offered_qos_profiles:
@@ -47,7 +49,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Range
       type_description_hash: 
         RIHS01_b42b62562e93cbfe9d42b82fe5994dfa3d63d7d5c90a317981703f7388adff3a
-  - message_count: 32
+  - message_count: 30
     topic_metadata:
       name: /bumper
       offered_qos_profiles:
@@ -70,7 +72,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Range
       type_description_hash: 
         RIHS01_b42b62562e93cbfe9d42b82fe5994dfa3d63d7d5c90a317981703f7388adff3a
-  - message_count: 32
+  - message_count: 30
     topic_metadata:
       name: /odom
       offered_qos_profiles:
@@ -93,7 +95,7 @@ rosbag2_bagfile_information:
       type: nav_msgs/msg/Odometry
       type_description_hash: 
         RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 32
+  - message_count: 30
     topic_metadata:
       name: /cmd_vel
       offered_qos_profiles:
@@ -162,7 +164,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 32
+  - message_count: 30
     topic_metadata:
       name: /clock
       offered_qos_profiles:
@@ -208,4 +210,119 @@ rosbag2_bagfile_information:
       type: diagnostic_msgs/msg/DiagnosticArray
       type_description_hash: 
         RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
+  - message_count: 0
+    topic_metadata:
+      name: /diagnostics
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 10
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: diagnostic_msgs/msg/DiagnosticArray
+      type_description_hash: 
+        RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
+  - message_count: 30
+    topic_metadata:
+      name: /markers
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 64
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: best_effort
+      serialization_format: cdr
+      type: visualization_msgs/msg/MarkerArray
+      type_description_hash: 
+        RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf
+  - message_count: 1
+    topic_metadata:
+      name: /map_markers
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 1
+        durability: transient_local
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: visualization_msgs/msg/MarkerArray
+      type_description_hash: 
+        RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf
+  - message_count: 1
+    topic_metadata:
+      name: /tf_static
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 1
+        durability: transient_local
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: tf2_msgs/msg/TFMessage
+      type_description_hash: 
+        RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
+  - message_count: 30
+    topic_metadata:
+      name: /tf
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 100
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: tf2_msgs/msg/TFMessage
+      type_description_hash: 
+        RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
   version: 9

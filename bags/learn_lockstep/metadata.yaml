@@ -2,21 +2,23 @@ rosbag2_bagfile_information:
   compression_format: ''
   compression_mode: ''
   custom_data:
-    rlga_ros.recorder: '{"/bumper": {"received": 415, "written": 415}, "/clock": {"received":
-      415, "written": 415}, "/cmd_vel": {"received": 400, "written": 400}, "/initialpose":
-      {"received": 15, "written": 15}, "/learner/status": {"received": 5, "written":
-      5}, "/odom": {"received": 415, "written": 415}, "/sonar": {"received": 6640,
-      "written": 6640}, "/state": {"received": 416, "written": 416}}'
+    rlga_ros.recorder: '{"/bumper": {"received": 416, "written": 416}, "/clock": {"received":
+      416, "written": 416}, "/cmd_vel": {"received": 400, "written": 400}, "/diagnostics":
+      {"received": 0, "written": 0}, "/initialpose": {"received": 15, "written": 15},
+      "/learner/status": {"received": 4, "written": 4}, "/map_markers": {"received":
+      1, "written": 1}, "/markers": {"received": 416, "written": 416}, "/odom": {"received":
+      416, "written": 416}, "/sonar": {"received": 6656, "written": 6656}, "/state":
+      {"received": 416, "written": 416}}'
   duration:
-    nanoseconds: 124500000000
+    nanoseconds: 124500000002
   files:
   - duration:
-      nanoseconds: 124500000000
-    message_count: 8721
+      nanoseconds: 124500000002
+    message_count: 9573
     path: learn_lockstep.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 8721
+  message_count: 9573
   relative_file_paths:
   - learn_lockstep.mcap
   ros_distro: rosbags
@@ -24,7 +26,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 6640
+  - message_count: 6656
     topic_metadata:
       name: /sonar
       offered_qos_profiles:
@@ -32,7 +34,7 @@ rosbag2_bagfile_information:
         deadline:
           nsec: 0
           sec: 0
-        depth: 100
+        depth: 1000
         durability: volatile
         history: keep_last
         lifespan:
@@ -47,7 +49,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Range
       type_description_hash: 
         RIHS01_b42b62562e93cbfe9d42b82fe5994dfa3d63d7d5c90a317981703f7388adff3a
-  - message_count: 415
+  - message_count: 416
     topic_metadata:
       name: /bumper
       offered_qos_profiles:
@@ -55,7 +57,7 @@ rosbag2_bagfile_information:
         deadline:
           nsec: 0
           sec: 0
-        depth: 100
+        depth: 1000
         durability: volatile
         history: keep_last
         lifespan:
@@ -70,7 +72,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Range
       type_description_hash: 
         RIHS01_b42b62562e93cbfe9d42b82fe5994dfa3d63d7d5c90a317981703f7388adff3a
-  - message_count: 415
+  - message_count: 416
     topic_metadata:
       name: /odom
       offered_qos_profiles:
@@ -78,7 +80,7 @@ rosbag2_bagfile_information:
         deadline:
           nsec: 0
           sec: 0
-        depth: 100
+        depth: 1000
         durability: volatile
         history: keep_last
         lifespan:
@@ -101,7 +103,7 @@ rosbag2_bagfile_information:
         deadline:
           nsec: 0
           sec: 0
-        depth: 100
+        depth: 1000
         durability: volatile
         history: keep_last
         lifespan:
@@ -124,7 +126,7 @@ rosbag2_bagfile_information:
         deadline:
           nsec: 0
           sec: 0
-        depth: 100
+        depth: 1000
         durability: volatile
         history: keep_last
         lifespan:
@@ -147,7 +149,7 @@ rosbag2_bagfile_information:
         deadline:
           nsec: 0
           sec: 0
-        depth: 100
+        depth: 1000
         durability: volatile
         history: keep_last
         lifespan:
@@ -162,7 +164,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 415
+  - message_count: 416
     topic_metadata:
       name: /clock
       offered_qos_profiles:
@@ -170,7 +172,7 @@ rosbag2_bagfile_information:
         deadline:
           nsec: 0
           sec: 0
-        depth: 100
+        depth: 1000
         durability: volatile
         history: keep_last
         lifespan:
@@ -185,7 +187,7 @@ rosbag2_bagfile_information:
       type: rosgraph_msgs/msg/Clock
       type_description_hash: 
         RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-  - message_count: 5
+  - message_count: 4
     topic_metadata:
       name: /learner/status
       offered_qos_profiles:
@@ -208,4 +210,119 @@ rosbag2_bagfile_information:
       type: diagnostic_msgs/msg/DiagnosticArray
       type_description_hash: 
         RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
+  - message_count: 0
+    topic_metadata:
+      name: /diagnostics
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 10
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: diagnostic_msgs/msg/DiagnosticArray
+      type_description_hash: 
+        RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
+  - message_count: 416
+    topic_metadata:
+      name: /markers
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 1000
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: visualization_msgs/msg/MarkerArray
+      type_description_hash: 
+        RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf
+  - message_count: 1
+    topic_metadata:
+      name: /map_markers
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 1
+        durability: transient_local
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: visualization_msgs/msg/MarkerArray
+      type_description_hash: 
+        RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf
+  - message_count: 1
+    topic_metadata:
+      name: /tf_static
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 1
+        durability: transient_local
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: tf2_msgs/msg/TFMessage
+      type_description_hash: 
+        RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
+  - message_count: 416
+    topic_metadata:
+      name: /tf
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 100
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: tf2_msgs/msg/TFMessage
+      type_description_hash: 
+        RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
   version: 9
