@@ -57,7 +57,7 @@ setup(
             'ros-jazzy-common-interfaces>=5.3,<6',
             'ros-jazzy-rmw-fastrtps-cpp>=8.4,<9',
         ],
-        'plots': ['matplotlib>=3.6'],
+        'plots': ['matplotlib>=3.6', 'pillow>=9'],
         # gymnasium is pure Python + numpy (cloudpickle, typing_extensions, farama-notifications): light
         # enough for CI, so the Gymnasium env test runs there; SB3/torch/optuna/ray tests skip without them.
         # colcon (core, ros, bash): test_colcon_build builds the package as `colcon build` does on ROS 2.

@@ -25,7 +25,8 @@ REQUIRED_EXEC_DEPENDS = {
     'std_srvs', 'diagnostic_msgs', 'python3-numpy', 'python3-yaml', 'python3-matplotlib',
 }
 # Import name -> rosdep key for Python libraries that rosdep knows (must be exec_depends).
-ROSDEP_PY = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml', 'matplotlib': 'python3-matplotlib'}
+ROSDEP_PY = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml', 'matplotlib': 'python3-matplotlib',
+             'PIL': 'python3-pil'}
 # Import name -> PyPI distribution for libraries rosdep does not cover (setup.py must list them).
 PIP_ONLY = {'pymunk': 'pymunk', 'minisom': 'minisom', 'rosbags': 'rosbags', 'scipy': 'scipy',
             'optuna': 'optuna', 'ray': 'ray', 'gymnasium': 'gymnasium',

@@ -122,3 +122,18 @@ def test_sim_publishes_latched_map_markers_and_cycle_markers(run_node, rclpy_con
     assert ros_helpers.spin_until(node, lambda: {key(c.markers[0]) for c in cycles} & {key(s) for s in sonar}, 10)
     assert all(len({key(x) for x in c.markers}) == 1 for c in cycles)       # one stamp per array
     assert all(len(x.points) % 3 == 0 and x.points for x in m[1:17])
+
+
+def test_foxglove_layout_names_topics_of_the_sample_bags():
+    """config/foxglove/rlga_layout.json is valid JSON and every topic it shows is in a recorded bag."""
+    import re
+
+    from rlga_ros import bags
+    layout = json.loads((ROOT / 'config' / 'foxglove' / 'rlga_layout.json').read_text())
+    text = json.dumps(layout['configById'])
+    shown = set(re.findall(r'"(/[a-z_/]+?)(?:\.|")', text)) - {'/initialpose'}
+    recorded = {t['topic'] for b in SAMPLES for t in bags.bag_info(b)['topics']}
+    assert shown and shown <= recorded, shown - recorded
+    panels = set(layout['configById'])
+    leaves = set(re.findall(r'"([A-Za-z0-9]+![a-z]+)"', json.dumps(layout['layout'])))
+    assert leaves == panels
