@@ -20,6 +20,7 @@ from ..core.config import param
 from ..core.learning import resolve_som
 from ..core.som import SomFileError, StateEncoder
 from . import common as c
+from . import diagnostics as diag
 
 
 @dataclass(frozen=True)
@@ -86,6 +87,8 @@ class EncoderNode(c.ShellNode):
         self._reported = (0, 0)
         if self.p.report_every_s > 0:
             self.create_timer(self.p.report_every_s, self.report, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._window = diag.Window()
+        self.diagnostics = diag.attach(self, self.diagnose)
         self.get_logger().info(f"encoder {path} ({self.encoder.n_states} states), sonar {self.p.sonar_layout} "
                                f"on {self.p.sonar_topic!r}")
         self.announce_ready(f"{self.encoder.n_states} states")
@@ -114,6 +117,24 @@ class EncoderNode(c.ShellNode):
                 self.get_logger().warn(self.counts())
             else:
                 self.get_logger().info(self.counts())
+
+    def diagnose(self) -> diag.Report:
+        """WARN on incomplete, NaN or (real time) late cycles in the window and on a stall; ERROR when no
+        sonar cycle came for 10 s. Lock-step duplicates (the sim's idle republish) are not late."""
+        a, w = self.cycles, self._window
+        r = diag.Report(values={"cycles_encoded": a.complete - self.invalid, "incomplete_dropped": a.dropped,
+                                "nan_dropped": self.invalid, "late_messages": a.late, "states": self.encoder.n_states})
+        new = {k: int(w.delta(k, v)) for k, v in (("cycles", a.complete), ("dropped", a.dropped),
+                                                    ("nan", self.invalid), ("late", a.late))}
+        r.values["cycles_in_window"] = new["cycles"]
+        if new["dropped"]:
+            r.worse(diag.WARN, f"{new['dropped']} incomplete sonar cycles dropped")
+        if new["nan"]:
+            r.worse(diag.WARN, f"{new['nan']} cycles with NaN readings dropped")
+        if new["late"] and self.p.mode == "realtime":
+            r.worse(diag.WARN, f"{new['late']} late sonar messages")
+        diag.stall(r, w.idle_s("cycles", a.complete), "complete sonar cycle", a.complete > 0)
+        return r
 
     def close(self) -> None:
         print(f"[encoder] {self.counts()}", flush=True)

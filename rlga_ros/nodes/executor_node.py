@@ -39,6 +39,7 @@ from ..core.actions import ActionSet
 from ..core.config import param
 from ..core.som import SomFileError, StateEncoder
 from . import common as c
+from . import diagnostics as diag
 from .encoder_node import frame_index, subscribe_sonars
 
 
@@ -114,6 +115,8 @@ class ExecutorNode(c.ShellNode):
             self.create_timer(self.p.control_period, self.on_watchdog)
         if self.p.report_every_s > 0:
             self.create_timer(self.p.report_every_s, self.report, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._window = diag.Window()
+        self.diagnostics = diag.attach(self, self.diagnose)
         self.get_logger().info(f"policy {self.p.policy_dir} ({self.art.meta.get('algo')}, "
                                f"{len(self.policy)} states), mode {self.p.mode}, sonar {self.p.sonar_layout} "
                                f"on {self.p.sonar_topic!r}, bumper {self.p.bumper_type} on {self.p.bumper_topic!r} "
@@ -217,6 +220,30 @@ class ExecutorNode(c.ShellNode):
         if self.sync_bumper and self.cycles.complete == 0 and self.cycles.dropped:
             hint = " (no sonar+bumper cycle with one stamp: bumper_sync:=latest for a driver's own bumper stamps?)"
         self.get_logger().info(f"{self.counts()}; {now}{hint}")
+
+    def diagnose(self) -> diag.Report:
+        """WARN while holding (zero Twist) and on incomplete/NaN/stale cycles in the window; ERROR when no
+        complete sonar cycle came for 10 s (the robot is held, the sensor path is broken)."""
+        a, w, z = self.cycles, self._window, self.zeros
+        r = diag.Report(values={"commands": self.sent, "zero_watchdog": z["watchdog"], "zero_bumper": z["bumper"],
+                                "cycles": a.complete, "incomplete": a.dropped, "nan_cycles": self.nan_cycles,
+                                "stale_cycles": self.stale_cycles, "holding": bool(self.holding),
+                                "bumper_pressed": self.pressed})
+        if self.latest is not None:
+            r.values["state"] = self.latest[1]
+        if self.action is not None and not self.holding:
+            r.values["action"] = self.action
+        if self.holding:
+            r.values["reason"] = self.holding
+            r.worse(diag.WARN, f"holding: {self.holding}")
+        for key, n, what in (("incomplete", a.dropped, "incomplete sonar cycles"),
+                             ("nan", self.nan_cycles, "cycles with NaN readings"),
+                             ("stale", self.stale_cycles, "cycles stale on arrival")):
+            d = int(w.delta(key, n))
+            if d:
+                r.worse(diag.WARN, f"{d} {what}")
+        diag.stall(r, w.idle_s("cycles", a.complete), "complete sonar cycle", a.complete > 0)
+        return r
 
     def close(self) -> None:
         print(f"[executor] {self.counts()}", flush=True)

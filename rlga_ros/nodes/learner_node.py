@@ -42,6 +42,7 @@ from ..core.protocol import Act, Teleport
 from ..core.simulator import SensorFrame
 from ..progress import ProgressLine, describe
 from . import common as c
+from . import diagnostics as diag
 from .encoder_node import frame_index, subscribe_sonars
 
 
@@ -139,6 +140,11 @@ class LearnerNode(c.ShellNode):
         self._t_first = None
         self.done = False
         self.bar = ProgressLine(self.cfg.convergence.budget_minutes, "robot-min")
+        self._save_error = ""
+        self._level = diag.OK          # of the last /diagnostics status; learner/status carries it too
+        self._window = diag.Window()
+        self._started_at = time.monotonic()
+        self.diagnostics = diag.attach(self, self.diagnose)
         self.get_logger().info(
             f"learning {self.cfg.task} with {self.cfg.algo} (seed {self.p.seed}) in map {self.run.world.name!r}; "
             f"mode {self.p.mode}; a run identical to `rlga learn` needs sim map:={self.cfg.train_map} "
@@ -268,6 +274,7 @@ class LearnerNode(c.ShellNode):
                        f"{self.answered} cycles at {rate:.0f} cycles/s ({graph_rate:.0f} cycles/s without the "
                        f"{self.core_s:.1f} s spent in the learner and its convergence checks)")
         self.save("finished")
+        self.diagnostics.publish()
         self.publish_status()
         if self.p.exit_on_done:
             self.create_timer(0.3, lambda: self.finish(0), clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -285,7 +292,9 @@ class LearnerNode(c.ShellNode):
         except (OSError, artifacts.ArtifactError) as e:
             print(f"[learner] ERROR: could not save artefacts to {self.out} ({why}): {e}", file=sys.stderr,
                   flush=True)
+            self._save_error = f"could not save to {self.out}: {e}"
             return None
+        self._save_error = ""
         self._saved_steps = self.session.robot_steps
         print(f"[learner] saved {self.out} ({why}, {self.session.robot_steps} robot steps)", flush=True)
         return self.out
@@ -315,12 +324,41 @@ class LearnerNode(c.ShellNode):
             "last_check": f"{last.proper_steps}/{s.p.steps}" if last else "none",
             "converged": s.converged, "cycles": self.answered, "dropped_cycles": self.cycles.dropped,
         }
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=f"{self.get_name()}: {self.cfg.algo}",
+        status = DiagnosticStatus(level=self._level, name=f"{self.get_name()}: {self.cfg.algo}",
                                   hardware_id="rlga_ros", message=describe(s),
                                   values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
         arr = DiagnosticArray(status=[status])
         arr.header.stamp = self.get_clock().now().to_msg()
         self.status_pub.publish(arr)
+
+    def diagnose(self) -> diag.Report:
+        """WARN while the graph is not ready or a command goes unanswered for answer_timeout_s, on dropped
+        cycles in the window, and when learning ended without convergence; ERROR when saving failed."""
+        s, st = self.session, self.session.learner.stats
+        last = s.checks[-1] if s.checks else None
+        r = diag.Report(message=describe(s), values={
+            "phase": self.phase if self.phase != "learning" else st.phase,
+            "robot_minutes": round(s.minutes, 3), "robot_steps": s.robot_steps, "negatives": st.negatives,
+            "local_problems": st.local_problems, "generations": st.generations, "population": st.population,
+            "locked": st.locked_states, "active": st.active_states, "checks": len(s.checks),
+            "converged": bool(s.converged), "cycles": self.answered, "dropped_cycles": self.cycles.dropped,
+            "budget_minutes": self.cfg.convergence.budget_minutes})
+        if last is not None:
+            r.values.update(last_check_proper_steps=last.proper_steps, last_check_steps=s.p.steps)
+        now = time.monotonic()
+        if self.phase == "waiting for the graph" and now - self._started_at > self.p.answer_timeout_s:
+            r.worse(diag.WARN, f"waiting for the graph: missing {', '.join(self.graph_ready()) or 'nothing'}")
+        if self.waiting and now - self._issued_at > self.p.answer_timeout_s:
+            r.worse(diag.WARN, f"stalled: no answer to the last command for {now - self._issued_at:.0f} s")
+        d = int(self._window.delta("dropped", self.cycles.dropped))
+        if d:
+            r.worse(diag.WARN, f"{d} incomplete cycles dropped")
+        if self.done and not s.converged:
+            r.worse(diag.WARN, "budget exhausted without convergence")
+        if self._save_error:
+            r.worse(diag.ERROR, self._save_error)
+        self._level = r.level
+        return r
 
     def close(self) -> None:
         if not self.done:

@@ -37,6 +37,7 @@ from ..core.maps import MapError, load_map
 from ..core.simulator import RobotConfig, SensorFrame, Simulator
 from ..core.sonar import SonarConfig
 from . import common as c
+from . import diagnostics as diag
 from . import markers as mk
 
 try:  # a real ROS install has tf2_msgs; the venv's wheels do not (the recorder writes TF into bags instead)
@@ -155,6 +156,11 @@ class SimNode(c.ShellNode):
                                                  frames.static_mounts(sonar, self.frame_ids)]))
         self.create_subscription(PoseWithCovarianceStamped, "initialpose", self.on_initialpose, cq)
 
+        self._window = diag.Window()
+        self._tick_t = None
+        self._tick_max = 0.0          # longest wall interval between real-time ticks since the last diagnostics
+        self._frame = None
+        self.diagnostics = diag.attach(self, self.diagnose, hardware_id=f"rlga_ros sim map {world.name}")
         self._recorder_matched = False
         if self.p.wait_for_recorder:     # rlga_ros.recorder: latched True once it has matched every topic
             c.subscribe_recorder_matched(self, self._on_recorder)
@@ -201,6 +207,7 @@ class SimNode(c.ShellNode):
 
     # -- publishing ------------------------------------------------------------------------------
     def publish(self, frame: SensorFrame) -> None:
+        self._frame = frame
         ns = self.k * self.period_ns
         self.k += 1
         s = self.sonar_cfg
@@ -257,12 +264,36 @@ class SimNode(c.ShellNode):
         self.publish(frame)
 
     def on_tick(self) -> None:
+        t = time.monotonic()
+        if self._tick_t is not None:
+            self._tick_max = max(self._tick_max, t - self._tick_t)
+        self._tick_t = t
         self.steps += 1
         self.publish(self.sim.step(*self._cmd))
 
     def on_idle(self) -> None:
         if self._last and time.monotonic() - self._last_pub >= self.p.republish_s:
             self._send()
+
+    def diagnose(self) -> diag.Report:
+        """WARN on rejected commands and (real time) on a control period overrun by > 50 % in the window."""
+        r = diag.Report(values={"cycles": self.k, "steps": self.steps, "teleports": self.teleports,
+                                "rejected_commands": self.rejected, "control_period_s": self.p.control_period})
+        if self._frame is not None:
+            p = self._frame.pose
+            r.values.update(x=round(p.x, 4), y=round(p.y, 4), theta=round(p.theta, 4), bumper=bool(self._frame.bumper))
+        if self.k == 0:
+            r.message = "waiting for the recorder" if self.p.wait_for_recorder else "starting"
+        d = int(self._window.delta("rejected", self.rejected))
+        if d:
+            r.worse(diag.WARN, f"{d} commands rejected (non-finite cmd_vel or bad initialpose)")
+        if not self.lockstep and self._tick_max:
+            r.values["max_tick_interval_s"] = round(self._tick_max, 4)
+            if self._tick_max > 1.5 * self.p.control_period:
+                r.worse(diag.WARN, f"control period overrun: {self._tick_max * 1e3:.0f} ms between ticks "
+                                   f"(period {self.p.control_period * 1e3:.0f} ms)")
+            self._tick_max = 0.0
+        return r
 
     def close(self) -> None:
         print(f"[sim] published {self.k} cycles ({self.steps} steps, {self.teleports} teleports, "
