@@ -81,8 +81,11 @@ def _learn(args, default_out: str | None = None) -> int:
     if not args.no_plot:
         ev = run.check.replay_last(run.learner.greedy())      # the check that ended learning, recorded
         _plot_eval(out, run.test_world, ev, title=f"{cfg.algo} seed {args.seed}: greedy policy in {run.test_world.name}")
+        from .plotting import plot_run_curve
+        plot_run_curve(out, res.to_dict(), run.session.negative_flags, run.session.period, cfg.convergence.steps,
+                   f"{cfg.task}, {cfg.algo} seed {args.seed}")
     print(f"artefacts in {out}/ (policy.npz, meta.json, som.npz, metrics.json, negatives.csv"
-          f"{'' if args.no_plot else ', trajectory_test.png'})")
+          f"{'' if args.no_plot else ', trajectory_test.png, learning_curve.png'})")
     return 0 if res.converged else 2
 
 

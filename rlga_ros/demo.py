@@ -76,6 +76,7 @@ def execute_hint(out: Path) -> str:
 def run_graph(args, cfg, out: Path) -> int:
     from . import launcher
     from .cli import PolicySetup, _plot_eval, _write_negatives_csv
+    from .plotting import plot_run_curve
     from .core.simulator import RobotConfig   # the learning session's control period (build_run's default)
 
     t0 = time.monotonic()
@@ -111,7 +112,9 @@ def run_graph(args, cfg, out: Path) -> int:
     if not args.no_plot:
         world, ev = ps.convergence_check(record=True)
         _plot_eval(out, world, ev, title=f"{cfg.algo} seed {args.seed} (node graph): greedy policy in {world.name}")
-        files.append("trajectory_test.png")
+        plot_run_curve(out, metrics, ps.art.arrays["negative_flags"], RobotConfig.control_period, cfg.convergence.steps,
+                   f"{cfg.task}, {cfg.algo} seed {args.seed} (node graph)")
+        files += ["trajectory_test.png", "learning_curve.png"]
         judged = (f"; last convergence check replayed in {world.name!r}: "
                   f"{ev.proper_steps}/{cfg.convergence.steps} proper steps")
     else:

@@ -79,3 +79,93 @@ def plot_negatives(series: dict[str, np.ndarray], path: str | Path, window_minut
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
     return path
+
+
+def plot_learning_curve(runs: list[dict], path: str | Path, period: float = 0.3, window_minutes: float = 4.7,
+                        title: str = "") -> Path:
+    """The learning curve of one or more runs against robot minutes, three panels sharing the x axis:
+
+    1. negative reinforcements per ``window_minutes`` of robot time (the paper's Fig. 7 measure);
+    2. the convergence checks: proper steps of the greedy policy in the test map (a filled marker = the
+       check that converged; the dashed line = the steps a check needs);
+    3. RL-GA's local problems and GA generations so far (``timeline``; TTD has neither).
+
+    Each run is a dict with ``label``, ``negatives`` (counts per window), ``checks`` (``minutes``,
+    ``proper_steps``, ``converged`` each), ``timeline`` (``[robot_steps, local_problems, generations]``),
+    ``check_steps`` (steps a check needs) and ``converged``/``minutes``.
+    """
+    plt = _plt()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, run in enumerate(runs):
+        col = colors[k % len(colors)]
+        label = run.get("label", "")
+        neg = np.asarray(run.get("negatives", []), dtype=float)
+        if len(neg):
+            end = run.get("minutes") or len(neg) * window_minutes
+            t = np.minimum((np.arange(len(neg)) + 1) * window_minutes, end)
+            full = len(neg) if end >= len(neg) * window_minutes - 1e-9 else len(neg) - 1
+            axes[0].plot(t[:full], neg[:full], marker="o", ms=3, lw=1, color=col, label=label)
+            if full < len(neg):       # the last window is shorter than the others: an open marker
+                axes[0].plot(t[full - 1:] if full else t[full:], neg[full - 1:] if full else neg[full:], ":",
+                             color=col, lw=1)
+                axes[0].plot(t[-1:], neg[-1:], "o", ms=5, mfc="none", color=col,
+                             label="last, partial window" if k == 0 else None)
+        checks = run.get("checks", [])
+        if checks:
+            m = [c["minutes"] for c in checks]
+            axes[1].plot(m, [c["proper_steps"] for c in checks], marker=".", lw=0.8, color=col, label=label)
+            conv = [c for c in checks if c["converged"]]
+            if conv:
+                axes[1].plot([c["minutes"] for c in conv], [c["proper_steps"] for c in conv], "o", ms=8, color=col)
+        tl = np.asarray(run.get("timeline", []), dtype=float).reshape(-1, 3)
+        if len(tl):
+            end = run.get("minutes", tl[-1, 0] * period / 60.0)
+            mins = np.r_[0.0, tl[:, 0] * period / 60.0, end]
+            axes[2].step(mins, np.r_[0, tl[:, 1], tl[-1, 1]], where="post", color=col, lw=1,
+                         label=f"{label} local problems".strip())
+            axes[2].step(mins, np.r_[0, tl[:, 2], tl[-1, 2]], where="post", color=col, lw=1, ls="--",
+                         label=f"{label} GA generations".strip())
+    need = max((r.get("check_steps", 0) for r in runs), default=0)
+    if need:
+        axes[1].axhline(need, color="0.5", ls="--", lw=0.8)
+    axes[0].set_ylabel(f"negatives / {window_minutes:g} min")
+    axes[1].set_ylabel("proper steps\n(convergence checks)")
+    axes[2].set_ylabel("count so far")
+    axes[2].set_xlabel("learning time [robot minutes]")
+    if not any(len(r.get("timeline", [])) for r in runs):
+        axes[2].text(0.5, 0.5, "no local problems / GA generations (TTD)", transform=axes[2].transAxes,
+                     ha="center", va="center", color="0.4")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    for i, ax in enumerate(axes):
+        handles, labels = ax.get_legend_handles_labels()
+        if not handles or (len(runs) > 8 and i > 0):     # many seeds: the first panel's legend names them
+            continue
+        ax.legend(fontsize=6 if len(runs) > 8 else 7, loc="best", ncol=4 if len(runs) > 8 else (2 if len(runs) > 3 else 1))
+    fig.suptitle(title)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def curve_of(metrics: dict, flags, period: float = 0.3, check_steps: int = 0, label: str = "",
+             window_minutes: float = 4.7) -> dict:
+    """A :func:`plot_learning_curve` run from a ``metrics.json`` dict and the per-step negative flags."""
+    from .core.session import negatives_per_window
+    return {"label": label, "negatives": negatives_per_window(flags, period, window_minutes).tolist(),
+            "checks": metrics.get("checks", []), "timeline": metrics.get("timeline", []),
+            "minutes": metrics.get("learning_minutes"), "converged": metrics.get("converged"),
+            "check_steps": check_steps}
+
+
+def plot_run_curve(out: str | Path, metrics: dict, flags, period: float, check_steps: int, title: str,
+                   window_minutes: float = 4.7) -> Path:
+    """``out/learning_curve.png`` of one learning run (``metrics.json`` dict + per-step negative flags):
+    what ``rlga learn``, ``rlga demo`` and the learner node leave beside the artefacts."""
+    verdict = (f"converged after {metrics['learning_minutes']:.1f} robot-min" if metrics.get("converged")
+               else f"not converged in {metrics.get('learning_minutes', 0):.1f} robot-min")
+    return plot_learning_curve([curve_of(metrics, flags, period, check_steps, window_minutes=window_minutes)],
+                               Path(out) / "learning_curve.png", period, window_minutes, title=f"{title}: {verdict}")

@@ -37,7 +37,13 @@ def rejudge_policy(run, policy, n: int, seed: int) -> int:
 
 
 def one_run(job: tuple) -> dict:
-    return execute(job)[0]
+    """A row of ``rlga seeds``: :func:`execute`'s plus its learning curve (for ``learning_curves.png``)."""
+    from .plotting import curve_of
+    row, run = execute(job)
+    res = run.session.result().to_dict()
+    row["curve"] = curve_of(res, run.session.negative_flags, run.session.period, run.cfg.convergence.steps,
+                            label=f"{row['algo']} {row['seed']}")
+    return row
 
 
 def execute(job: tuple) -> tuple[dict, object]:
@@ -99,11 +105,26 @@ def main(args) -> int:
     jobs = [(a, s, params, sets, args.rejudge) for a in algos for s in seeds]
     print(f"rlga seeds --algo {args.algo} --seeds {args.seeds} --budget-minutes {args.budget_minutes} "
           f"--jobs {args.jobs}: {len(jobs)} runs", flush=True)
-    run_jobs(one_run, jobs, args.jobs, Path(args.out), args.budget_minutes)
+    run_jobs(one_run, jobs, args.jobs, Path(args.out), args.budget_minutes, figure=plot_seeds)
     return 0
 
 
-def run_jobs(fn, jobs: list, n_jobs: int, out: Path, budget_minutes: float) -> dict:
+def plot_seeds(rows: list[dict], out: Path) -> Path | None:
+    """``out/learning_curves.png``: every run's learning curve in one figure (one colour per run)."""
+    try:
+        from .plotting import plot_learning_curve
+        runs = [r["curve"] for r in sorted(rows, key=lambda r: (r["algo"], r["seed"])) if "curve" in r]
+        algos = sorted({r["algo"] for r in rows})
+        path = plot_learning_curve(runs, out / "learning_curves.png",
+                                   title=f"{', '.join(algos)}: {len(runs)} runs (filled circle = converged)")
+    except RuntimeError as e:      # no matplotlib: the table and the JSON are the result
+        print(f"no learning-curve figure: {e}")
+        return None
+    print(f"learning curves of all runs: {path}")
+    return path
+
+
+def run_jobs(fn, jobs: list, n_jobs: int, out: Path, budget_minutes: float, figure=None) -> dict:
     """Run ``fn`` over ``jobs`` in a process pool; one JSON per row in ``out``, a progress line per run,
     then ``summary.json`` and the table. Shared by ``rlga seeds`` and ``rlga baseline-dqn``."""
     out.mkdir(parents=True, exist_ok=True)
@@ -121,4 +142,6 @@ def run_jobs(fn, jobs: list, n_jobs: int, out: Path, budget_minutes: float) -> d
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print("\n" + format_table(summary, budget_minutes))
     print(f"\nwall time {summary['wall_seconds']:.0f} s; raw runs in {out}/")
+    if figure is not None:
+        figure(rows, out)
     return summary

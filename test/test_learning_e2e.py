@@ -61,11 +61,26 @@ def test_cli_learn_writes_artefacts_and_plot(tmp_path, capsys):
     out = tmp_path / "ttd"
     rc = rlga(["learn", "--algo", "ttd", "--seed", "1", "--budget-minutes", "2", "--out", str(out)])
     assert rc == 2                                            # 2 robot-minutes is too short to converge
-    for f in ("policy.npz", "meta.json", "som.npz", "metrics.json", "negatives.csv", "trajectory_test.png"):
+    for f in ("policy.npz", "meta.json", "som.npz", "metrics.json", "negatives.csv", "trajectory_test.png",
+              "learning_curve.png"):
         assert (out / f).exists(), f
     m = json.loads((out / "metrics.json").read_text())
     assert m["learning_steps"] == 400 and m["converged"] is False
+    assert m["timeline"] == []                                # TTD: no local problems, no GA generations
     assert "did NOT converge" in capsys.readouterr().err
+
+
+def test_session_timeline_follows_the_rlga_counters(tmp_path):
+    """metrics.json's timeline (the learning curve's third panel) ends at the learner's final counters and
+    only grows; the figure is written."""
+    out = tmp_path / "rlga"
+    assert rlga(["learn", "--seed", "1", "--budget-minutes", "3", "--out", str(out)]) == 2
+    m = json.loads((out / "metrics.json").read_text())
+    tl = m["timeline"]
+    assert tl and tl[-1][1:] == [m["stats"]["local_problems"], m["stats"]["generations"]]
+    assert all(a[0] <= b[0] and a[1] <= b[1] and a[2] <= b[2] for a, b in zip(tl, tl[1:]))
+    assert all(0 < s <= m["learning_steps"] for s, _, _ in tl)
+    assert (out / "learning_curve.png").stat().st_size > 10_000
 
 
 def test_cli_rejects_bad_parameters(capsys):
@@ -89,3 +104,5 @@ def test_rlga_seeds_runs_in_parallel_and_summarises(tmp_path, capsys):
     row = json.loads((out / "ttd-seed2.json").read_text())
     assert row["minutes"] == 1.0 and row["converged"] is False
     assert "| rlga | 0/2 |" in capsys.readouterr().out
+    assert (out / "learning_curves.png").stat().st_size > 10_000         # all four runs in one figure
+    assert row["curve"]["label"] == "ttd 2" and len(row["curve"]["negatives"]) == 1

@@ -37,6 +37,9 @@ class SessionResult:
     checks: list[CheckRecord] = field(default_factory=list)
     wall_seconds: float = 0.0
     stats: dict = field(default_factory=dict)
+    timeline: list = field(default_factory=list)
+    """``[robot_steps, local_problems, generations]`` whenever one of the two counters changed (RL-GA;
+    empty for TTD): the learning-curve figure's third panel."""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -51,6 +54,8 @@ class LearningSession:
         self.robot_steps = 0
         self.negative_flags = bytearray()          # one per robot step: 1 if the reinforcement was negative
         self.checks: list[CheckRecord] = []
+        self.timeline: list[list[int]] = []
+        self._counters = (0, 0)
         self.finished = False
         self.converged = False
         self._budget_steps = int(round(params.budget_minutes * 60.0 / control_period))
@@ -71,6 +76,10 @@ class LearningSession:
         if was_act:
             self.robot_steps += 1
             self.negative_flags.append(1 if obs.reward < 0 else 0)
+            st = self.learner.stats
+            if (st.local_problems, st.generations) != self._counters:
+                self._counters = (st.local_problems, st.generations)
+                self.timeline.append([self.robot_steps, *self._counters])
             if self.robot_steps % self.p.check_every_steps == 0:
                 res = self.check(self.learner.greedy())
                 rec = CheckRecord(self.robot_steps, self.minutes, res.proper_steps, res.converged)
@@ -99,7 +108,8 @@ class LearningSession:
         st = asdict(self.learner.stats)
         return SessionResult(algo=self.learner.algo, converged=self.converged, learning_steps=self.robot_steps,
                              learning_minutes=self.minutes, checks=list(self.checks),
-                             wall_seconds=time.perf_counter() - self._t0, stats=st)
+                             wall_seconds=time.perf_counter() - self._t0, stats=st,
+                             timeline=[list(x) for x in self.timeline])
 
     def negatives_per_window(self, window_minutes: float = 4.7) -> np.ndarray:
         """Negative reinforcements per window of robot time (paper Fig. 7 uses 4.7 min)."""

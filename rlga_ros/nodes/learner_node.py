@@ -273,7 +273,8 @@ class LearnerNode(c.ShellNode):
                        f"{res.learning_minutes:.1f} robot-minutes ({res.learning_steps} steps); "
                        f"{self.answered} cycles at {rate:.0f} cycles/s ({graph_rate:.0f} cycles/s without the "
                        f"{self.core_s:.1f} s spent in the learner and its convergence checks)")
-        self.save("finished")
+        if self.save("finished") is not None:
+            self.plot_curve()
         self.diagnostics.publish()
         self.publish_status()
         if self.p.exit_on_done:
@@ -298,6 +299,18 @@ class LearnerNode(c.ShellNode):
         self._saved_steps = self.session.robot_steps
         print(f"[learner] saved {self.out} ({why}, {self.session.robot_steps} robot steps)", flush=True)
         return self.out
+
+    def plot_curve(self) -> None:
+        """``learning_curve.png`` beside the artefacts (skipped with a note without matplotlib)."""
+        try:
+            from ..plotting import plot_run_curve
+            res = self.session.result().to_dict()
+            path = plot_run_curve(self.out, res, self.session.negative_flags, self.session.period,
+                              self.cfg.convergence.steps, f"{self.cfg.task}, {self.cfg.algo} seed {self.p.seed}")
+        except (ImportError, RuntimeError, OSError) as e:     # matplotlib missing, disk full: the artefacts are saved
+            print(f"[learner] no learning curve: {e}", flush=True)
+            return
+        print(f"[learner] wrote {path}", flush=True)
 
     def on_save(self, request, response):
         path = self.save("service", force=True)
