@@ -9,6 +9,11 @@ seeds): for ``--obs state`` the network is turned into a state → action table,
 drives the check step by step from the readings. Learning time = environment steps × 0.3 s (resets, like
 the learners' teleports, are free); a run that has not converged within the budget counts as not
 converged. The summary has the columns of ``rlga seeds`` so the numbers sit beside TTD and RL-GA.
+
+Each run's final model is saved as ``OUT/models/dqn-<obs>-seed<N>.zip`` (``DQN.load`` reads it; the
+greedy table of a ``state`` model is what the judge ran). ``--tensorboard DIR`` logs SB3's training
+scalars and the judge's ``judge/proper_steps`` per check to TensorBoard (needs the ``tensorboard``
+package, which is not among the pinned extras: without it the option is refused before any run starts).
 """
 from __future__ import annotations
 
@@ -50,8 +55,9 @@ def sonar_policy(model):
 
 
 def one_run(job: tuple) -> dict:
-    """Train and judge one seed: job = (seed, obs, params, sets, dqn_overrides, rejudge)."""
-    seed, obs, params, sets, dqn_over, rejudge = job
+    """Train and judge one seed: job = (seed, obs, params, sets, dqn_overrides, rejudge[, model_dir, tb_dir])."""
+    seed, obs, params, sets, dqn_over, rejudge, *rest = job
+    model_dir, tb_dir = (list(rest) + [None, None])[:2]
     import torch
     from stable_baselines3 import DQN
     from stable_baselines3.common.callbacks import BaseCallback
@@ -85,6 +91,8 @@ def one_run(job: tuple) -> dict:
                 return True
             res = run.check(greedy())
             self.checks.append((self.num_timesteps, res.proper_steps))
+            self.logger.record("judge/proper_steps", res.proper_steps)
+            self.logger.record("judge/robot_minutes", self.num_timesteps * cfg.robot.control_period / 60.0)
             if res.converged:
                 self.converged_at = self.num_timesteps
                 return False
@@ -92,11 +100,19 @@ def one_run(job: tuple) -> dict:
 
     kw = dict(DQN_DEFAULTS, **dqn_over)
     kw.setdefault("policy_kwargs", {"net_arch": NET_ARCH})
-    model = DQN("MlpPolicy", env, seed=int(s_learn % 2 ** 31), device="cpu", verbose=0, **kw)
+    model = DQN("MlpPolicy", env, seed=int(s_learn % 2 ** 31), device="cpu", verbose=0,
+                tensorboard_log=str(tb_dir) if tb_dir else None, **kw)
     judge = Judge()
+    name = f"dqn-{obs}-seed{seed}"
     t0 = time.perf_counter()
-    model.learn(total_timesteps=budget_steps, callback=judge, progress_bar=False)
+    model.learn(total_timesteps=budget_steps, callback=judge, progress_bar=False, tb_log_name=name)
     wall = time.perf_counter() - t0
+    saved = None
+    if model_dir:
+        Path(model_dir).mkdir(parents=True, exist_ok=True)
+        tmp = Path(model_dir) / f"{name}.part.zip"
+        model.save(tmp)
+        saved = tmp.replace(Path(model_dir) / f"{name}.zip")
     steps = judge.converged_at if judge.converged_at is not None else model.num_timesteps
     robust = 0
     if judge.converged_at is not None and rejudge:
@@ -106,7 +122,8 @@ def one_run(job: tuple) -> dict:
             "wall_seconds": wall, "best_check": max((p for _, p in judge.checks), default=0),
             "checks": len(judge.checks), "rejudged_proper": robust,
             "rejudged": rejudge if judge.converged_at is not None else 0,
-            "dqn": {k: v for k, v in kw.items() if k != "policy_kwargs"}, "config": sets}
+            "dqn": {k: v for k, v in kw.items() if k != "policy_kwargs"}, "config": sets,
+            "model": str(saved) if saved else None}
 
 
 def add_arguments(sp) -> None:
@@ -114,13 +131,19 @@ def add_arguments(sp) -> None:
     sp.add_argument("--obs", default="state", help="state (one-hot SOM state), sonar (16 readings), or both: state,sonar")
     sp.add_argument("--params", action="append", default=None, help="parameter files (default: manual; only "
                                                                         "maps, robot, sonar and convergence matter)")
-    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override one learning parameter, e.g. --set convergence.steps=1000")
     sp.add_argument("--dqn", action="append", default=[], metavar="KEY=VALUE",
                     help=f"override a DQN argument, e.g. --dqn learning_rate=5e-4 (defaults: {DQN_DEFAULTS})")
-    sp.add_argument("--budget-minutes", type=float, default=120.0)
+    sp.add_argument("--budget-minutes", type=float, default=120.0, help="learning budget per run [robot minutes]")
     sp.add_argument("--rejudge", type=int, default=6, help="fresh test-map runs per converged policy")
-    sp.add_argument("--jobs", type=int, default=2)
-    sp.add_argument("--out", default="runs/baseline-dqn")
+    sp.add_argument("--jobs", type=int, default=2, help="parallel runs [processes]")
+    sp.add_argument("--out", default="runs/baseline-dqn", help="directory for the per-run JSON, summary.json and "
+                                                               "models/ (each run's final model, SB3 .zip)")
+    sp.add_argument("--no-save-model", action="store_true", help="do not save the models")
+    sp.add_argument("--tensorboard", default=None, metavar="DIR",
+                    help="log training scalars and the judge's checks to TensorBoard in DIR (needs the "
+                         "tensorboard package)")
 
 
 def main(args) -> int:
@@ -132,7 +155,14 @@ def main(args) -> int:
     dqn_over = _parse_sets(args.dqn)
     params = [str(config_dir() / "tasks" / "wall_following.yaml"), *(args.params or ["manual"])]
     obs_types = args.obs.split(",")
-    jobs = [(s, o, params, sets, dqn_over, args.rejudge) for o in obs_types for s in seeds]
+    if args.tensorboard:
+        try:
+            import tensorboard  # noqa: F401
+        except ImportError:
+            raise ValueError("--tensorboard: the tensorboard package is not installed (pip install tensorboard); "
+                             "nothing was run") from None
+    model_dir = None if args.no_save_model else str(Path(args.out) / "models")
+    jobs = [(s, o, params, sets, dqn_over, args.rejudge, model_dir, args.tensorboard) for o in obs_types for s in seeds]
     print(f"rlga baseline-dqn --obs {args.obs} --seeds {args.seeds} --budget-minutes {args.budget_minutes:g} "
           f"--jobs {args.jobs}: {len(jobs)} runs", flush=True)
     run_jobs(one_run, jobs, args.jobs, Path(args.out), args.budget_minutes)

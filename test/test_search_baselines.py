@@ -100,3 +100,34 @@ def test_cli_search_and_baseline_write_their_files(tmp_path):
                  "--dqn", "learning_starts=50", "--out", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["dqn-state"]["runs"] == 1
+
+
+def test_dqn_baseline_saves_a_loadable_model(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    import numpy as np
+    from stable_baselines3 import DQN
+
+    from rlga_ros.sb3_baseline import greedy_table, one_run
+    sets = {"convergence.budget_minutes": 1.0}
+    r = one_run((3, "state", PARAMS, sets, {"learning_starts": 50}, 0, str(tmp_path / "models"), None))
+    path = tmp_path / "models" / "dqn-state-seed3.zip"
+    assert r["model"] == str(path) and path.is_file()
+    model = DQN.load(path, device="cpu")
+    assert greedy_table(model, 220).shape == (220,) and np.isfinite(model.exploration_rate)
+
+
+def test_dqn_baseline_tensorboard_is_optional(tmp_path, capsys):
+    """--tensorboard without the package is refused before any run; with it, event files are written."""
+    pytest.importorskip("stable_baselines3")
+    from rlga_ros.cli import main
+    argv = ["baseline-dqn", "--seeds", "3", "--budget-minutes", "1", "--jobs", "1", "--rejudge", "0",
+            "--dqn", "learning_starts=50", "--out", str(tmp_path / "dqn"), "--tensorboard", str(tmp_path / "tb")]
+    try:
+        import tensorboard  # noqa: F401
+    except ImportError:
+        assert main(argv) == 2
+        assert "tensorboard package is not installed" in capsys.readouterr().err
+        assert not (tmp_path / "dqn").exists()
+        return
+    assert main(argv) == 0
+    assert list((tmp_path / "tb").rglob("events.out.tfevents.*"))
