@@ -106,9 +106,27 @@ def open_writer(path, storage: str = "mcap", compress: bool = False):
     return w
 
 
-def add_connection(writer, topic: str, spec: TopicSpec, mode: str, sensor_qos: str = "auto"):
+def add_connection(writer, topic: str, spec: TopicSpec, mode: str, sensor_qos: str = "auto",
+                   offered: OfferedQos | None = None):
+    """A connection with the QoS the project's publishers offer on ``spec`` (or ``offered``: discovered)."""
+    q = offered if offered is not None else offered_qos(spec, mode, sensor_qos)
     return writer.add_connection(topic, spec.msgtype, typestore=typestore(), serialization_format="cdr",
-                                 offered_qos_profiles=[_rosbags_qos(offered_qos(spec, mode, sensor_qos))])
+                                 offered_qos_profiles=[_rosbags_qos(q)])
+
+
+ROS_DISTRO = "jazzy"
+
+
+def set_ros_distro(path, distro: str = ROS_DISTRO) -> None:
+    """rosbags writes ``ros_distro: rosbags`` into metadata.yaml; a bag of this graph is a Jazzy bag.
+    Rewritten atomically after the writer closed (the copy inside the mcap file keeps rosbags')."""
+    md = Path(path) / "metadata.yaml"
+    text = md.read_text()
+    new = text.replace("ros_distro: rosbags", f"ros_distro: {distro}")
+    if new != text:
+        tmp = md.with_name(".metadata.yaml.tmp")
+        tmp.write_text(new)
+        tmp.replace(md)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -168,7 +186,7 @@ def bag_info(path) -> dict:
                     "storage": md.get("storage_identifier", "?"), "version": md.get("version"),
                     "duration_ns": r.duration if n else 0, "start_ns": r.start_time if n else 0,
                     "end_ns": r.end_time if n else 0, "messages": n, "topics": topics,
-                    "custom_data": dict(md.get("custom_data") or {})}
+                    "custom_data": dict(md.get("custom_data") or {}), "ros_distro": md.get("ros_distro")}
     except BagError:
         raise
     except Exception as e:
@@ -182,6 +200,15 @@ def bag_info(path) -> dict:
     return info
 
 
+def _when(ns: int) -> str:
+    """Seconds, and the UTC date when the time is a wall-clock one (sim-time bags start at 0)."""
+    if ns > 10**18:     # after 2001: system time
+        import datetime
+        d = datetime.datetime.fromtimestamp(ns * 1e-9, datetime.timezone.utc)
+        return f"{ns * 1e-9:.3f} s ({d.isoformat(timespec='milliseconds')})"
+    return f"{ns * 1e-9:.3f} s"
+
+
 def format_info(info: dict) -> str:
     """``ros2 bag info``-like text."""
     dur = info["duration_ns"] * 1e-9
@@ -189,9 +216,16 @@ def format_info(info: dict) -> str:
              f"Bag size:          {_human(info['size'])}",
              f"Storage id:        {info['storage']} (rosbag2 version {info['version']})",
              f"Duration:          {dur:.3f}s",
-             f"Start:             {info['start_ns'] * 1e-9:.3f} s",
-             f"End:               {info['end_ns'] * 1e-9:.3f} s",
+             f"Start:             {_when(info['start_ns'])}",
+             f"End:               {_when(info['end_ns'])}",
              f"Messages:          {info['messages']}"]
+    cd = info.get("custom_data") or {}
+    if info.get("ros_distro"):
+        lines.insert(3, f"ROS distro:        {info['ros_distro']}")
+    if cd.get("rlga_ros.recorded_at"):
+        src = cd.get("rlga_ros.time_source", "?")
+        lines.append(f"Recorded at:       {cd['rlga_ros.recorded_at']} (wall clock; message times: "
+                     f"{'sim time from 0' if src == 'sim' else 'system time'})")
     counts = info.get("recorder_counts") or {}
     for i, t in enumerate(info["topics"]):
         q = t["qos"][0] if t["qos"] else None

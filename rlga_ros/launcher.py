@@ -58,6 +58,11 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
                     help="record the graph's topics into a new rosbag2 bag DIR (rlga_ros.recorder, started first)")
     sp.add_argument("--record-storage", default="mcap", choices=["mcap", "sqlite3"], help="storage of --record")
     sp.add_argument("--record-compress", action="store_true", help="--record with zstd-compressed mcap chunks")
+    sp.add_argument("--record-topics", nargs="+", default=None, metavar="TOPIC",
+                    help="--record these topics (e.g. a driver's) instead of the graph's, each with the type and "
+                         "QoS its publishers offer")
+    sp.add_argument("--record-all", action="store_true",
+                    help="--record also every other topic discovered in the graph, with its own type and QoS")
     sp.add_argument("--ready-timeout", type=float, default=60.0, help="seconds to wait for each node's start")
     sp.add_argument("--stop-timeout", type=float, default=15.0, help="seconds after SIGINT before SIGTERM/SIGKILL")
 
@@ -144,6 +149,10 @@ def node_commands(args) -> dict[str, list[str]]:
                "-p", f"mode:={args.mode if scenario != 'execute-external' else 'realtime'}"]
         if getattr(args, "record_compress", False):
             rec += ["-p", "compress:=true"]
+        if getattr(args, "record_topics", None):
+            rec += ["-p", f"topics:=[{', '.join(args.record_topics)}]"]
+        if getattr(args, "record_all", False):
+            rec += ["-p", "all_topics:=true"]
         layout = _param_from_files(args.params_file, "sonar_layout")
         if layout:
             rec += ["-p", f"sonar_layout:={layout}"]

@@ -61,6 +61,11 @@ class RecorderParams:
     wait_topics: tuple[str, ...] = param(("",), "topics (as named above) whose publishers must be matched "
                                                "before recorder/matched is published ([''] = all but the "
                                                "optional markers, map_markers, /diagnostics)")
+    topics: tuple[str, ...] = param(("",), "record these topics instead of the graph's table ([''] = the "
+                                          "table); each with the type and QoS its publishers offer, subscribed "
+                                          "once discovered (recorder/matched waits for all of them)")
+    all_topics: bool = param(False, "also record every other topic discovered in the graph (checked every "
+                                    "0.5 s), each with its own type and QoS")
     tf: bool = param(True, "write /tf_static (base_link -> sonar frames, bumper; from sonar.*) at the start and "
                            "/tf (odom -> base_link) for every odom message (no tf2_msgs for rclpy here)")
     sonar_frame_format: str = param("sonar_%02d", "frame id of transducer i in /tf_static (as the sim's)")
@@ -92,14 +97,17 @@ class RecorderNode(c.ShellNode):
                                               self.p.base_frame, self.p.bumper_frame)
         if not self.p.out:
             raise c.ParamError("parameter out: the bag directory to create is required")
-        self.topics = bags.graph_topics(self.p.sonar_layout, self.p.sonar_topic)
+        explicit = [t for t in self.p.topics if t]
+        self.topics = [] if explicit else bags.graph_topics(self.p.sonar_layout, self.p.sonar_topic)
         self.names = [self.resolve_topic_name(t.name) for t in self.topics]
+        self._wanted = [self.resolve_topic_name(t) for t in explicit]     # discovered by _discover
+        self._skipped: set[str] = set()
         self.received = [0] * len(self.topics)
         self.written = [0] * len(self.topics)
         self.errors = 0
         self.last_t = -1
         self.closed = False
-        wait = [x for x in self.p.wait_topics if x]
+        wait = [x for x in self.p.wait_topics if x] if not explicit else []
         unknown = set(wait) - {t.name for t in self.topics}
         if unknown:
             raise c.ParamError(f"parameter wait_topics: unknown topics {sorted(unknown)} "
@@ -126,11 +134,61 @@ class RecorderNode(c.ShellNode):
         self.matched_pub.publish(Bool(data=False))
         from rclpy.clock import Clock, ClockType
         self._match_timer = self.create_timer(0.05, self._check_matched, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if self._wanted or self.p.all_topics:
+            self._discover()
+            self.create_timer(0.5, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"recording {len(self.topics)} topics to {self.p.out} ({self.p.storage}, "
                                f"{self.p.mode} QoS, use_sim_time={self.get_parameter('use_sim_time').value})")
         self.announce_ready(self.p.out)
 
+    def _discover(self) -> None:
+        """Subscribe the wanted (or, with all_topics, every) topic once a publisher of it is discovered:
+        its type, and the QoS its publishers offer (reliable / transient local only if all of them are)."""
+        types = dict(self.get_topic_names_and_types())
+        own = {self.resolve_topic_name(c.RECORDER_MATCHED), "/rosout", "/parameter_events"}
+        todo = list(self._wanted)
+        if self.p.all_topics:
+            todo += sorted(types)
+        for name in dict.fromkeys(todo):
+            if name in own or name in self.names or name in self._skipped or name not in types:
+                continue
+            pubs = self.get_publishers_info_by_topic(name)
+            if not pubs:
+                continue
+            msgtype = types[name][0]
+            try:
+                cls = _rclpy_type(msgtype)
+                if msgtype not in bags.typestore().types:
+                    raise KeyError(msgtype)
+            except (ImportError, AttributeError, KeyError, ValueError):
+                self._skipped.add(name)
+                self.get_logger().warn(f"not recording {name}: type {msgtype} unknown to rclpy or rosbags here")
+                continue
+            q = [p.qos_profile for p in pubs]
+            offered = bags.OfferedQos(reliable=all(x.reliability == ReliabilityPolicy.RELIABLE for x in q),
+                                      depth=max(1, max(int(x.depth) for x in q)),
+                                      transient_local=all(x.durability == DurabilityPolicy.TRANSIENT_LOCAL for x in q))
+            spec = bags.TopicSpec(name, msgtype, "discovered")
+            i = len(self.topics)
+            self.topics.append(spec)
+            self.names.append(name)
+            self.received.append(0)
+            self.written.append(0)
+            self.queue.put(("add", i, name, spec, offered))      # the writer thread adds the connection
+            rq = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.p.depth,
+                            reliability=ReliabilityPolicy.RELIABLE if offered.reliable else ReliabilityPolicy.BEST_EFFORT,
+                            durability=(DurabilityPolicy.TRANSIENT_LOCAL if offered.transient_local
+                                        else DurabilityPolicy.VOLATILE))
+            sub = self.create_subscription(cls, name, self._callback(i), rq, raw=True)
+            self.subs.append(sub)
+            if name in self._wanted:
+                self.wait.append(sub)
+            self.get_logger().info(f"recording {name} ({msgtype}, {'reliable' if offered.reliable else 'best effort'}"
+                                   f"{', transient local' if offered.transient_local else ''})")
+
     def _check_matched(self) -> None:
+        if any(n not in self.names for n in self._wanted):
+            return
         if all(s.get_publisher_count() >= 1 for s in self.wait):
             self._match_timer.cancel()
             from std_msgs.msg import Bool
@@ -156,7 +214,11 @@ class RecorderNode(c.ShellNode):
             self.conns = [bags.add_connection(self.writer, name, t, self.p.mode, self.p.sensor_qos)
                           for name, t in zip(self.names, self.topics)]
             tf = tf_bag.TfWriter(self.writer, self.static_tf, self.p.mode) if self.p.tf else None
-            odom = self.names.index(self.resolve_topic_name("odom"))
+            import datetime
+            self.writer.set_custom_data("rlga_ros.recorded_at", datetime.datetime.now(datetime.timezone.utc)
+                                        .isoformat(timespec="milliseconds"))
+            self.writer.set_custom_data("rlga_ros.time_source",
+                                        "sim" if self.get_parameter("use_sim_time").value else "system")
         except Exception as e:  # BagError: exists already, unknown storage, ...
             self._open_error = e
             self._opened.set()
@@ -167,10 +229,19 @@ class RecorderNode(c.ShellNode):
             item = get()
             if item is None:
                 break
+            if item[0] == "add":            # a discovered topic: its connection, before its first message
+                _, i, name, spec, offered = item
+                try:
+                    conns.append(bags.add_connection(self.writer, name, spec, self.p.mode, offered=offered))
+                except Exception as e:
+                    conns.append(None)
+                    print(f"[recorder] ERROR: cannot add {name} to the bag: {type(e).__name__}: {e}",
+                          file=sys.stderr, flush=True)
+                continue
             i, t, data = item
             try:
                 if tf is not None:
-                    tf.before(t, data if i == odom else None)
+                    tf.before(t, data if self.topics[i].msgtype == bags.ODOM else None)
                 write(conns[i], t, data)
             except Exception as e:  # disk full, ...: count it, say it once
                 self.errors += 1
@@ -185,6 +256,7 @@ class RecorderNode(c.ShellNode):
         try:
             self.writer.set_custom_data("rlga_ros.recorder", json.dumps(self.counts(), sort_keys=True))
             self.writer.close()
+            bags.set_ros_distro(self.p.out)
         except Exception as e:
             self._close_error = e
 

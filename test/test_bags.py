@@ -425,3 +425,57 @@ def test_learner_node_offline_mode(tmp_path, run_node):
     assert bad.wait(timeout=60) == 2
     assert 'offline learning failed' in bad.read_log() and 'no such bag' in bad.read_log()
     assert not (tmp_path / 'o2').exists()
+
+
+def test_recorder_records_a_drivers_topics_with_their_types_qos_and_wall_time(tmp_path, run_node, rclpy_context):
+    """`topics:=[...]` (a real driver's per-transducer Range and Bool bumper) and `all_topics`: each topic
+    with its publishers' type and QoS; system time (no use_sim_time) gives the real start time; the
+    metadata says ros_distro jazzy, and `rlga bag info` shows both."""
+    import datetime
+
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Range
+    from std_msgs.msg import Bool, String
+
+    from rlga_ros import bags
+    from rlga_ros.nodes import common as c
+    bag = tmp_path / 'bag'
+    proc = run_node([sys.executable, '-m', 'rlga_ros.recorder', '--ros-args', '-p', f'out:={bag}',
+                     '-p', 'topics:=[/nomad/sonar_00, /nomad/bumper]', '-p', 'all_topics:=true', '-p', 'tf:=false'])
+    assert ros_helpers.wait_for_log(proc, 'RLGA_READY recorder', 30), proc.read_log()
+    node = Node('driver', context=rclpy_context)
+    t_before = time.time_ns()
+    try:
+        sonar = node.create_publisher(Range, '/nomad/sonar_00', c.sensor_qos('sensor_data', 'realtime'))
+        bumper = node.create_publisher(Bool, '/nomad/bumper', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        other = node.create_publisher(String, '/driver/log', 10)
+        assert ros_helpers.wait_for_log(proc, 'matched the publishers of 2 topics', 20), proc.read_log()
+        assert ros_helpers.spin_until(node, lambda: other.get_subscription_count() >= 1, 10), proc.read_log()
+        for k in range(5):
+            m = Range()
+            m.header.stamp = node.get_clock().now().to_msg()
+            m.header.frame_id, m.range, m.max_range = 'sonar_00', 1.5, 6.5
+            sonar.publish(m)
+            bumper.publish(Bool(data=k == 3))
+            other.publish(String(data=f'line {k}'))
+            ros_helpers.spin_until(node, lambda: False, 0.05)
+        time.sleep(0.5)
+    finally:
+        node.destroy_node()
+    os.killpg(proc.pid, signal.SIGINT)
+    assert proc.wait(timeout=20) == 0, proc.read_log()
+    info = bags.bag_info(bag)
+    topics = {t['topic']: t for t in info['topics']}
+    assert topics['/nomad/sonar_00']['type'] == 'sensor_msgs/msg/Range' and topics['/nomad/sonar_00']['count'] == 5
+    assert topics['/nomad/sonar_00']['qos'][0]['reliability'] == 'BEST_EFFORT'
+    assert topics['/nomad/bumper']['type'] == 'std_msgs/msg/Bool' and topics['/nomad/bumper']['count'] == 5
+    assert topics['/nomad/bumper']['qos'][0]['reliability'] == 'RELIABLE'
+    assert topics['/driver/log']['type'] == 'std_msgs/msg/String' and topics['/driver/log']['count'] == 5
+    assert '/sonar' not in topics and '/tf' not in topics
+    assert info['ros_distro'] == 'jazzy' and t_before - 60e9 < info['start_ns'] < time.time_ns()
+    assert info['custom_data']['rlga_ros.time_source'] == 'system'
+    assert datetime.datetime.fromisoformat(info['custom_data']['rlga_ros.recorded_at']).year >= 2024
+    text = bags.format_info(info)
+    assert 'ROS distro:        jazzy' in text and 'system time' in text
+    assert f"({datetime.datetime.fromtimestamp(info['start_ns'] * 1e-9, datetime.timezone.utc).year}-" in text

@@ -225,7 +225,7 @@ class SimNode(c.ShellNode):
             p = frame.pose
             self._last.append((self.tf_pub, TFMessage(transforms=[_transform(
                 frames.Mount(frames.ODOM, frames.BASE, p.x, p.y, p.theta), ns)])))
-        if self.markers is not None:
+        if self.markers is not None and self.markers_pub.get_subscription_count():   # no viewer, no cost
             self._last.append((self.markers_pub, self.markers.update(c.ns_stamp(ns), frame.ranges, *frame.velocity)))
         self._last.append((self.clock_pub, clock))
         self._send()
