@@ -40,6 +40,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         *tree_data_files('config', 'share/' + package_name),
+        *tree_data_files('launch', 'share/' + package_name),   # ros2 launch rlga_ros learn.launch.py
     ],
     python_requires='>=3.10',
     install_requires=[

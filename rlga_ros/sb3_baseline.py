@@ -156,9 +156,8 @@ def main(args) -> int:
     params = [str(config_dir() / "tasks" / "wall_following.yaml"), *(args.params or ["manual"])]
     obs_types = args.obs.split(",")
     if args.tensorboard:
-        try:
-            import tensorboard  # noqa: F401
-        except ImportError:
+        import importlib.util
+        if importlib.util.find_spec("tensorboard") is None:     # optional: not among the pinned extras
             raise ValueError("--tensorboard: the tensorboard package is not installed (pip install tensorboard); "
                              "nothing was run") from None
     model_dir = None if args.no_save_model else str(Path(args.out) / "models")

@@ -20,7 +20,7 @@ import pytest
 import ros_helpers
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'rlga_ros', 'config')
+PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'rlga_ros', 'config', 'launch')
 EXECUTABLES = ('sim', 'encoder', 'learner', 'executor', 'rlga')
 
 
@@ -81,6 +81,8 @@ def test_colcon_install_tree_has_the_ros2_layout(workspace):
                      if p.is_file() and not p.name.startswith('.'))
     installed = sorted(str(p.relative_to(share)) for p in (share / 'config').rglob('*') if p.is_file())
     assert installed == shipped
+    # ros2 launch rlga_ros learn.launch.py finds them here
+    assert sorted(p.name for p in (share / 'launch').iterdir()) == ['execute.launch.py', 'learn.launch.py']
 
 
 def test_installed_code_imports_from_the_install_and_finds_share(installed_env):
