@@ -89,9 +89,9 @@ def reader_qos(spec: bags.TopicSpec, p: RecorderParams) -> QoSProfile:
 class RecorderNode(c.ShellNode):
     def __init__(self, **kwargs):
         super().__init__(c.RECORDER_NODE, **kwargs)
-        specs = c.declare_config(self, RecorderParams())
+        specs = c.declare_config(self, RecorderParams(), runtime=())
         self.p = c.read_config(self, specs, lambda d: c.config_from_nested(RecorderParams, d))
-        sonar_specs = c.declare_config(self, SonarConfig(), "sonar.")    # the mounts, from the sim's parameters
+        sonar_specs = c.declare_config(self, SonarConfig(), "sonar.", runtime=())    # the mounts, from the sim's parameters
         self.sonar = c.read_config(self, sonar_specs, lambda d: c.config_from_nested(SonarConfig, d["sonar"], "sonar."))
         self.static_tf = frames.static_mounts(self.sonar, c.sonar_frame_ids(self.p.sonar_frame_format),
                                               self.p.base_frame, self.p.bumper_frame)

@@ -47,13 +47,10 @@ def test_learner_parameters_from_learning_config(rclpy_context, som_file):
         assert 'learning rate' in d.description
         assert node.describe_parameter('rlga.replays').integer_range[0].to_value == 100
         assert 'rlga' in node.describe_parameter('algo').additional_constraints
-        # runtime changes: the core's validation decides
-        bad = node.set_parameters([Parameter('ttd.beta', value=0.0)])[0]
-        assert not bad.successful and 'ttd.beta' in bad.reason
-        bad = node.set_parameters([Parameter('wall_following.d_min', value=7.0)])[0]
-        assert not bad.successful and 'd_min' in bad.reason
-        ok = node.set_parameters([Parameter('ttd.beta', value=0.5)])[0]
-        assert ok.successful
+        # a running learning run keeps its configuration: every learner parameter is read-only at runtime
+        assert node.describe_parameter('ttd.beta').read_only and node.describe_parameter('mode').read_only
+        bad = node.set_parameters([Parameter('ttd.beta', value=0.5)])[0]
+        assert not bad.successful and 'ttd.beta' in bad.reason and 'read-only' in bad.reason
     finally:
         node.destroy_node()
 
@@ -72,6 +69,11 @@ def test_executor_and_encoder_start(rclpy_context, som_file, policy_dir):
         assert ex.set_parameters([Parameter('max_linear_speed', value=0.1)])[0].successful
         assert ex.max_v == 0.1
         assert not ex.set_parameters([Parameter('max_linear_speed', value=-1.0)])[0].successful
+        # restart-only parameters are refused at runtime instead of silently ignored
+        bad = ex.set_parameters([Parameter('mode', value='lockstep')])[0]
+        assert not bad.successful and 'read-only' in bad.reason and ex.lockstep is False
+        assert not ex.describe_parameter('max_angular_speed').read_only and ex.describe_parameter('policy_dir').read_only
+        assert enc.describe_parameter('som').read_only
     finally:
         enc.destroy_node()
         ex.destroy_node()

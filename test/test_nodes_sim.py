@@ -67,7 +67,7 @@ def test_lockstep_cycle_per_command(rclpy_context, run_node):
                 assert m.radiation_type == m.ULTRASOUND
                 assert m.min_range == pytest.approx(0.15) and m.max_range == pytest.approx(6.5)
                 assert m.field_of_view == pytest.approx(math.radians(25.0))
-                assert m.min_range <= m.range <= m.max_range
+                assert m.min_range <= m.range < m.max_range or m.range == math.inf     # REP 117: +inf = no echo
             b = got['bumper'][0]
             assert b.header.frame_id == 'bumper' and b.min_range == b.max_range == 0.0 and math.isinf(b.range)
             o = got['odom'][0]
@@ -82,5 +82,25 @@ def test_lockstep_cycle_per_command(rclpy_context, run_node):
         ros_helpers.spin_until(node, lambda: False, 1.2)
         assert all(_stamp(m) == 3 * PERIOD_NS for m in got['odom']), [_stamp(m) for m in got['odom']]
         assert ros_helpers.wait_for_log(proc, 'rejected non-finite cmd_vel', timeout=5)
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.parametrize('no_echo', ['rep117', 'max_range'])
+def test_no_echo_is_inf_by_rep117_or_max_range_on_request(rclpy_context, run_node, no_echo):
+    """With a 1 m sonar most transducers get no echo: published as +inf (REP 117) or, with
+    no_echo:=max_range, as max_range (what such drivers send); the consumers read both as max_range."""
+    from rlga_ros.nodes import common as c
+    proc = run_node(ros_helpers.node_args('sim', '-p', 'mode:=lockstep', '-p', 'republish_s:=0.3',
+                                          '-p', 'sonar.max_range:=1.0', '-p', f'no_echo:={no_echo}'))
+    assert ros_helpers.wait_for_log(proc, 'RLGA_READY sim', timeout=30), proc.read_log()
+    node, got, _pub = _graph(rclpy_context)
+    try:
+        assert ros_helpers.spin_until(node, lambda: len(got['sonar']) >= 16, 10), proc.read_log()
+        ranges = [m.range for m in got['sonar'][:16]]
+        far = [r for r in ranges if not r < 1.0]
+        assert len(far) >= 4, ranges
+        assert all(r == (math.inf if no_echo == 'rep117' else 1.0) for r in far), ranges
+        assert all(c.reading(m) == (1.0 if not m.range < 1.0 else m.range) for m in got['sonar'][:16])
     finally:
         node.destroy_node()

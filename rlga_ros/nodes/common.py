@@ -155,9 +155,18 @@ def config_from_nested(cls: type, data: Mapping[str, Any], where: str = "") -> A
     return obj
 
 
-def declare_config(node: Node, defaults: Any, prefix: str = "") -> list[ParamSpec]:
-    """Declare one ROS parameter per leaf of ``defaults``; type/range errors become :class:`ParamError`."""
+def declare_config(node: Node, defaults: Any, prefix: str = "", runtime: Iterable[str] | None = None) -> list[ParamSpec]:
+    """Declare one ROS parameter per leaf of ``defaults``; type/range errors become :class:`ParamError`.
+
+    ``runtime``: the names that take effect while the node runs; every other one is declared
+    ``read_only`` (set it at start-up: a runtime change is refused instead of silently ignored).
+    ``None`` (the default) leaves every parameter writable."""
     specs = config_specs(defaults, prefix)
+    if runtime is not None:
+        keep = set(runtime)
+        for s in specs:
+            if s.name not in keep:
+                s.descriptor.read_only = True
     for s in specs:
         try:
             node.declare_parameter(s.name, s.default, s.descriptor)

@@ -69,7 +69,7 @@ def subscribe_sonars(node, p, qos, on_reading) -> None:
 class EncoderNode(c.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("encoder", **kwargs)
-        specs = c.declare_config(self, EncoderParams())
+        specs = c.declare_config(self, EncoderParams(), runtime=())
         build = lambda d: c.config_from_nested(EncoderParams, d)  # noqa: E731
         self.p = c.read_config(self, specs, build)
         frame_index(self.p)  # validates the frame ids

@@ -70,10 +70,14 @@ class ExecutorParams:
     report_every_s: float = param(5.0, "log a status line every this many wall seconds (0 = never)", 0.0, 3600.0)
 
 
+RUNTIME = ("max_linear_speed", "max_angular_speed", "stale_after_s")
+"""The parameters that take effect while the executor runs (:meth:`ExecutorNode._apply`); the rest are read-only."""
+
+
 class ExecutorNode(c.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("executor", **kwargs)
-        specs = c.declare_config(self, ExecutorParams())
+        specs = c.declare_config(self, ExecutorParams(), runtime=RUNTIME)
         build = lambda d: c.config_from_nested(ExecutorParams, d)  # noqa: E731
         self.p = c.read_config(self, specs, build)
         frame_index(self.p)

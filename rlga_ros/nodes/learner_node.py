@@ -80,8 +80,8 @@ class LearnerNodeParams:
 class LearnerNode(c.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("learner", **kwargs)
-        lspecs = c.declare_config(self, LearningConfig())
-        nspecs = c.declare_config(self, LearnerNodeParams())
+        lspecs = c.declare_config(self, LearningConfig(), runtime=())
+        nspecs = c.declare_config(self, LearnerNodeParams(), runtime=())
         build_l = lambda d: learning_config_from_mapping(d)  # noqa: E731
         build_n = lambda d: c.config_from_nested(LearnerNodeParams, d)  # noqa: E731
         self.cfg = c.read_config(self, lspecs, build_l)

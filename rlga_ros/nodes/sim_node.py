@@ -70,6 +70,9 @@ class SimParams:
                                            "recorder (rlga_ros.recorder) has matched every topic and this node's "
                                            "writers have matched the recorder's readers: `rlga launch ... --record` "
                                            "sets it, so the bag starts at cycle 0")
+    no_echo: str = param("rep117", "range published when a transducer got no echo: rep117 (+inf, as REP 117 "
+                                   "says) or max_range (what drivers that report max_range send; the old behaviour)",
+                         choices=("rep117", "max_range"))
     markers: bool = param(True, "publish `markers` (footprint, 16 sonar cones, action; every cycle) and the "
                                 "latched `map_markers` (walls) for RViz / Foxglove")
     publish_tf: bool = param(True, "publish /tf (odom -> base_link per cycle) and /tf_static (base_link -> "
@@ -107,8 +110,8 @@ def _build(nested: dict):
 class SimNode(c.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("sim", **kwargs)
-        specs = (c.declare_config(self, SimParams()) + c.declare_config(self, _RobotRest(), "robot.")
-                 + c.declare_config(self, SonarConfig(), "sonar."))
+        specs = (c.declare_config(self, SimParams(), runtime=()) + c.declare_config(self, _RobotRest(), "robot.", runtime=())
+                 + c.declare_config(self, SonarConfig(), "sonar.", runtime=()))
         self.p, robot, sonar = c.read_config(self, specs, _build)
         c.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
             "sim parameters changed: they take effect when the node restarts"))
@@ -213,8 +216,10 @@ class SimNode(c.ShellNode):
         s = self.sonar_cfg
         msgs = c.range_msgs(ns, self.frame_ids, math.radians(s.field_of_view_deg), s.min_range, s.max_range,
                             s.noise_sigma_m ** 2)
+        no_echo = math.inf if self.p.no_echo == "rep117" else None
         for m, r in zip(msgs, frame.ranges):
-            m.range = float(r)
+            # the core clips to [min_range, max_range]; max_range = no echo (consumers map +inf back to it)
+            m.range = no_echo if no_echo is not None and r >= s.max_range else float(r)
         clock = ClockMsg()
         clock.clock = c.ns_stamp(ns)
         # /clock last: the cycle's data is out before sim time reaches its stamp
