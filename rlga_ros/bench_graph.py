@@ -49,10 +49,11 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--latency-cycles", type=int, default=2000, help="lock-step execute graph: cycles measured")
     sp.add_argument("--policy", default=None, metavar="DIR",
                     help="policy for the execute graphs (default: a headless run learns one first, ~5 s)")
-    sp.add_argument("--seed", type=int, default=1)
-    sp.add_argument("--domain-id", type=int, default=None)
-    sp.add_argument("--skip", action="append", default=[], choices=["throughput", "realtime", "lockstep-latency"])
-    sp.add_argument("--json", default=None, metavar="FILE")
+    sp.add_argument("--seed", type=int, default=1, help="run seed of the learn graph (and of the policy)")
+    sp.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: env or derived)")
+    sp.add_argument("--skip", action="append", default=[], choices=["throughput", "realtime", "lockstep-latency"],
+                    help="leave out a measurement (repeatable)")
+    sp.add_argument("--json", default=None, metavar="FILE", help="also write the figures to this JSON file")
     sp.add_argument("--verbose", action="store_true", help="show every node's output")
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 
 def add_arguments(sp: argparse.ArgumentParser) -> None:
-    sp.add_argument("--seed", type=int, default=5)
+    sp.add_argument("--seed", type=int, default=5, help="run seed of the recorded learning run")
     sp.add_argument("--budget-minutes", type=float, default=60.0, help="robot-minutes (60 ≈ 12,900 cycles)")
     sp.add_argument("--work", default="/tmp/rlga-bench-record", help="directory for params, artefacts, bag "
                                                                      "(replaced)")

@@ -224,22 +224,45 @@ def cmd_bench(args) -> int:
     return bench_main(args)
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """Descriptions as written, and every option's default after its help (unless the help names it
+    already, or there is none: None, an empty list, a False flag)."""
+
+    def _get_help_string(self, action):
+        h = action.help or ""
+        if "default" in h or action.default in (None, "", [], False, argparse.SUPPRESS):
+            return h
+        return super()._get_help_string(action)
+
+
+def _show_defaults(p: argparse.ArgumentParser) -> None:
+    """Every subcommand's help shows defaults (the subparsers are built in several modules)."""
+    for a in p._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            for sp in a.choices.values():
+                sp.formatter_class = HelpFormatter
+                _show_defaults(sp)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rlga", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
 
     def learn_args(sp, default_algo="rlga"):
-        sp.add_argument("--task", default="wall_following", choices=["wall_following", "door_traversal"])
-        sp.add_argument("--algo", default=default_algo, choices=["rlga", "ttd"])
+        sp.add_argument("--task", default="wall_following", choices=["wall_following", "door_traversal"],
+                        help="behaviour to learn (task preset in config/tasks)")
+        sp.add_argument("--algo", default=default_algo, choices=["rlga", "ttd"],
+                        help="rlga: TTD(λ,m) + GA + dynamic states; ttd: TTD(λ,m) with ε-greedy exploration")
         sp.add_argument("--params", action="append", default=None,
                         help="parameter file or name in config/params (repeatable; default: manual)")
         sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override one parameter, e.g. --set ttd.beta=0.3")
-        sp.add_argument("--seed", type=int, default=1)
-        sp.add_argument("--budget-minutes", type=float, default=None, help="robot-time budget")
-        sp.add_argument("--out", default=None)
-        sp.add_argument("--no-plot", action="store_true")
-        sp.add_argument("--verbose", action="store_true")
+        sp.add_argument("--seed", type=int, default=1, help="run seed (learner, sonar noise and checks derive from it)")
+        sp.add_argument("--budget-minutes", type=float, default=None,
+                        help="learning budget [robot minutes] (default: the parameter set's, 120)")
+        sp.add_argument("--out", default=None, help="artefact directory (default runs/<task>-<algo>-seed<seed>)")
+        sp.add_argument("--no-plot", action="store_true", help="write no trajectory_test.png / learning_curve.png")
+        sp.add_argument("--verbose", action="store_true", help="a progress line per 200 steps (not every 2 s)")
 
     sp = sub.add_parser("learn", help="learn a behaviour headless (lock-step core, no ROS)")
     learn_args(sp)
@@ -250,21 +273,21 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID of the graph (default: env or derived)")
 
     sp = sub.add_parser("evaluate", help="run a saved greedy policy in a map")
-    sp.add_argument("artifact")
-    sp.add_argument("--map", default=None)
-    sp.add_argument("--steps", type=int, default=2000)
-    sp.add_argument("--start", type=int, default=None)
-    sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--plot", default=None)
+    sp.add_argument("artifact", help="artefact directory written by a learner (policy.npz, meta.json, som.npz)")
+    sp.add_argument("--map", default=None, help="map name or file (default: the run's test map)")
+    sp.add_argument("--steps", type=int, default=2000, help="length of the greedy run [steps] (0.3 s each)")
+    sp.add_argument("--start", type=int, default=None, help="index of the map's start pose (default: the first)")
+    sp.add_argument("--seed", type=int, default=0, help="seed of the sonar noise")
+    sp.add_argument("--plot", default=None, help="write the trajectory figure to this PNG")
     sp.add_argument("--full", action="store_true", help="keep going after control fails")
 
     sp = sub.add_parser("train-som", help="train the two-layer Kohonen state encoder of a task")
     sp.add_argument("--task", default="wall_following", choices=("wall_following", "door_traversal"),
                     help="whose wanderer collects the readings and whose sonar layout the encoder uses")
     sp.add_argument("--map", default=None, help="default: the task's training map (training, door_100)")
-    sp.add_argument("--steps", type=int, default=30000)
-    sp.add_argument("--states", type=int, default=220)
-    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--steps", type=int, default=30000, help="wanderer steps that collect readings [steps]")
+    sp.add_argument("--states", type=int, default=220, help="number of states of the encoder")
+    sp.add_argument("--seed", type=int, default=0, help="seed of the wanderer and the SOM training")
     sp.add_argument("--out", default=None, help="default: config/som/<task>.npz")
 
     sp = sub.add_parser("launch", help="start a ROS node graph (learn | execute | execute-external)")
@@ -282,14 +305,15 @@ def build_parser() -> argparse.ArgumentParser:
     bench_record_arguments(sp)
 
     sp = sub.add_parser("seeds", help="one learning setup over many seeds, in parallel, with a summary table")
-    sp.add_argument("--algo", default="rlga,ttd")
+    sp.add_argument("--algo", default="rlga,ttd", help="comma list of rlga, ttd")
     sp.add_argument("--seeds", default="1..12", help="'A..B' or a comma list")
-    sp.add_argument("--params", action="append", default=None)
-    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    sp.add_argument("--budget-minutes", type=float, default=120.0)
+    sp.add_argument("--params", action="append", default=None,
+                    help="parameter file or name in config/params (repeatable; default: manual)")
+    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")
+    sp.add_argument("--budget-minutes", type=float, default=120.0, help="learning budget per run [robot minutes]")
     sp.add_argument("--rejudge", type=int, default=6, help="fresh test-map runs per converged policy")
-    sp.add_argument("--jobs", type=int, default=2)
-    sp.add_argument("--out", default="runs/seeds")
+    sp.add_argument("--jobs", type=int, default=2, help="parallel runs [processes]")
+    sp.add_argument("--out", default="runs/seeds", help="per-run JSON, summary.json, learning_curves.png")
 
     sp = sub.add_parser("experiment", help="the paper's experiments over seeds: table1, fig7, stability, "
                                            "trajectories, door (raw JSON, tables, PNGs)")
@@ -310,7 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "render (an animation)")
     bsub = sp.add_subparsers(dest="bag_cmd", required=True)
     bp = bsub.add_parser("info", help="topics, types, counts, duration, storage of a bag")
-    bp.add_argument("bag")
+    bp.add_argument("bag", help="rosbag2 bag directory")
     bp.add_argument("--json", action="store_true", help="print the info as JSON")
     bp = bsub.add_parser("play", help="publish a bag's messages (recorded types and QoS) and /clock into a live graph")
     from .player import add_arguments as play_arguments
@@ -329,8 +353,9 @@ def build_parser() -> argparse.ArgumentParser:
     offline_arguments(sp)
 
     sp = sub.add_parser("bench", help="control steps per second, stage by stage")
-    sp.add_argument("--steps", type=int, default=20000)
-    sp.add_argument("--json", default=None)
+    sp.add_argument("--steps", type=int, default=20000, help="control steps per stage [steps]")
+    sp.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    _show_defaults(p)
     return p
 
 

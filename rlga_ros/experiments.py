@@ -528,17 +528,17 @@ EXPERIMENTS = {"table1": exp_table1, "fig7": exp_fig7, "stability": exp_stabilit
 
 
 def add_arguments(sp) -> None:
-    sp.add_argument("name", choices=list(EXPERIMENTS))
+    sp.add_argument("name", choices=list(EXPERIMENTS), help="which experiment of the paper (docs/RESULTS.md)")
     sp.add_argument("--seeds", default=None, help="'A..B' or a comma list (default per experiment: "
                     + ", ".join(f"{k} {v}" for k, v in DEFAULT_SEEDS.items()) + ")")
-    sp.add_argument("--out", default="runs/experiments")
-    sp.add_argument("--jobs", type=int, default=2)
+    sp.add_argument("--out", default="runs/experiments", help="directory of the raw JSON, tables and PNGs")
+    sp.add_argument("--jobs", type=int, default=2, help="parallel runs [processes]")
     sp.add_argument("--budget-minutes", type=float, default=None, help="robot-time budget (default 120; door 240)")
     sp.add_argument("--rejudge", type=int, default=6, help="fresh test-map runs per converged policy")
     sp.add_argument("--chi-steps", type=int, default=2000, help="greedy steps that estimate a policy's χ")
     sp.add_argument("--traj-steps", type=int, default=400, help="steps per direction (trajectories)")
     sp.add_argument("--strategy", default=None, help="trajectories/door: which strategy (default rlga-manual)")
-    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")
 
 
 def main(args) -> int:

@@ -42,8 +42,10 @@ SCENARIOS = {"learn": ("sim", "encoder", "learner"), "execute": ("sim", "executo
 
 
 def add_arguments(sp: argparse.ArgumentParser) -> None:
-    sp.add_argument("scenario", choices=sorted(SCENARIOS))
-    sp.add_argument("--mode", default="lockstep", choices=["lockstep", "realtime"])
+    sp.add_argument("scenario", choices=sorted(SCENARIOS),
+                    help="learn: sim + encoder + learner; execute: sim + executor; execute-external: executor only")
+    sp.add_argument("--mode", default="lockstep", choices=["lockstep", "realtime"],
+                    help="lockstep: one control period per command, use_sim_time; realtime: 0.3 s of wall time per step")
     sp.add_argument("--params-file", action="append", default=[], metavar="YAML",
                     help="ROS parameter file (/**: ros__parameters: ...) passed to every node (repeatable)")
     sp.add_argument("--ns", default="", help="ROS namespace of all nodes and topics")
@@ -63,8 +65,8 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
                          "QoS its publishers offer")
     sp.add_argument("--record-all", action="store_true",
                     help="--record also every other topic discovered in the graph, with its own type and QoS")
-    sp.add_argument("--ready-timeout", type=float, default=60.0, help="seconds to wait for each node's start")
-    sp.add_argument("--stop-timeout", type=float, default=15.0, help="seconds after SIGINT before SIGTERM/SIGKILL")
+    sp.add_argument("--ready-timeout", type=float, default=60.0, help="wait for each node's readiness line [s]")
+    sp.add_argument("--stop-timeout", type=float, default=15.0, help="after SIGINT, wait this long before SIGTERM/SIGKILL [s]")
 
 
 def derived_domain_id(path: str | None = None) -> int:

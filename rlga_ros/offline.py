@@ -44,14 +44,15 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--out", required=True, help="artefact directory (policy.npz, meta.json, som.npz, metrics.json)")
     sp.add_argument("--remap", action="append", default=[], metavar="OLD:=NEW",
                     help="read bag topic OLD as NEW, e.g. /robot1/sonar:=/sonar (repeatable)")
-    sp.add_argument("--task", default="wall_following", choices=["wall_following", "door_traversal"])
+    sp.add_argument("--task", default="wall_following", choices=["wall_following", "door_traversal"],
+                    help="task whose reinforcement and encoder are used")
     sp.add_argument("--params", action="append", default=None, help="parameter file or name in config/params")
-    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")
     sp.add_argument("--seed", type=int, default=1, help="seed of the initial Q-table (and of --train-som)")
     sp.add_argument("--passes", type=int, default=3, help="replays of the whole data set through TTD")
     sp.add_argument("--train-som", action="store_true", help="train a new SOM from the recorded sonar first")
     sp.add_argument("--period", type=float, default=0.3, help="control period of the recording [s]")
-    sp.add_argument("--sonar-frame-format", default="sonar_%02d")
+    sp.add_argument("--sonar-frame-format", default="sonar_%02d", help="frame_id of transducer i (a %%-format of i)")
     sp.add_argument("--check", action="store_true", help="judge the result with the learner's convergence check")
     sp.set_defaults(algo="ttd", budget_minutes=None)
 

@@ -36,18 +36,18 @@ PLAY_DEPTH = 1000
 
 
 def add_arguments(bp: argparse.ArgumentParser) -> None:
-    bp.add_argument("bag")
+    bp.add_argument("bag", help="rosbag2 bag directory")
     bp.add_argument("--rate", type=float, default=1.0, help="pacing: bag time / wall time (0 = as fast as possible)")
     bp.add_argument("--remap", action="append", default=[], metavar="FROM:=TO",
                     help="publish the bag's topic FROM as TO (repeatable), e.g. /sonar:=/robot1/sonar")
     bp.add_argument("--topics", nargs="+", default=None, help="replay only these (bag) topics")
     bp.add_argument("--no-clock", action="store_true",
                     help="publish no /clock of the player's; replay the bag's recorded /clock instead")
-    bp.add_argument("--clock-step", type=float, default=0.001, help="/clock granularity in bag seconds")
+    bp.add_argument("--clock-step", type=float, default=0.001, help="/clock granularity [s of bag time]")
     bp.add_argument("--wait-for", action="append", default=[], metavar="TOPIC",
                     help="wait until TOPIC (a published name) has a subscriber before playing (repeatable)")
-    bp.add_argument("--wait-timeout", type=float, default=30.0)
-    bp.add_argument("--delay", type=float, default=0.5, help="wall seconds between discovery and the first message")
+    bp.add_argument("--wait-timeout", type=float, default=30.0, help="give up waiting for --wait-for after this [s]")
+    bp.add_argument("--delay", type=float, default=0.5, help="between discovery and the first message [s of wall time]")
     bp.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's)")
     bp.add_argument("--pace-on", default=None, metavar="TOPIC",
                     help="lock-step replay: send the next cycle only once the consumer published TOPIC (a stamped "

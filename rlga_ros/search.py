@@ -173,24 +173,24 @@ def best_yaml(result: dict) -> str:
 
 
 def add_arguments(sp) -> None:
-    sp.add_argument("--algo", default="ttd", choices=("ttd", "rlga"))
-    sp.add_argument("--trials", type=int, default=20)
+    sp.add_argument("--algo", default="ttd", choices=("ttd", "rlga"), help="learner whose parameters are searched")
+    sp.add_argument("--trials", type=int, default=20, help="Optuna trials")
     sp.add_argument("--seeds", default="1..4", help="'A..B' or a comma list; objective = mean over them")
     sp.add_argument("--budget-minutes", type=float, default=120.0, help="robot-time budget per run (and the "
                                                                         "value of a run that does not converge)")
-    sp.add_argument("--backend", default="local", choices=("local", "ray"))
+    sp.add_argument("--backend", default="local", choices=("local", "ray"), help="local process pool or Ray")
     sp.add_argument("--address", default=None, help="Ray cluster address (ray.init(address=...)); default: a "
                                                      "private local Ray instance with --jobs CPUs")
     sp.add_argument("--jobs", type=int, default=2, help="local processes / CPUs of the local Ray instance")
     sp.add_argument("--parallel", type=int, default=None, help="trials in flight at once (default: ceil(workers / seeds))")
     sp.add_argument("--startup", type=int, default=10, help="random trials before TPE takes over")
-    sp.add_argument("--sampler-seed", type=int, default=0)
+    sp.add_argument("--sampler-seed", type=int, default=0, help="seed of the TPE sampler")
     sp.add_argument("--storage", default=None, help="Optuna storage URL (e.g. sqlite:///runs/search.db) to resume")
     sp.add_argument("--params", action="append", default=None, help="base parameter files (default: manual)")
-    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")
     sp.add_argument("--validate-seeds", default=None, metavar="A..B",
                     help="held-out seeds: afterwards run the best and the base parameters on them and report both")
-    sp.add_argument("--out", default="runs/search")
+    sp.add_argument("--out", default="runs/search", help="trials, summary.json")
 
 
 def main(args) -> int:
