@@ -161,6 +161,8 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = "s
                     i = sonar_topics[topic]
                     if i is None:
                         i = frame_index.get(m.header.frame_id)
+                        if i is None:   # a namespaced frame (robot1/sonar_03) is the same transducer
+                            i = frame_index.get(m.header.frame_id.rsplit("/", 1)[-1])
                         if i is None:
                             counts["unknown_frames"] += 1
                             continue

@@ -69,6 +69,8 @@ class RecorderParams:
     tf: bool = param(True, "write /tf_static (base_link -> sonar frames, bumper; from sonar.*) at the start and "
                            "/tf (odom -> base_link) for every odom message (no tf2_msgs for rclpy here)")
     sonar_frame_format: str = param("sonar_%02d", "frame id of transducer i in /tf_static (as the sim's)")
+    frame_prefix: str = param("auto", "prefix of the /tf_static frame ids: auto = the node's namespace "
+                                      "(as the sim's), '' = none, or a name")
     base_frame: str = param("base_link", "robot frame of /tf_static")
     bumper_frame: str = param("bumper", "bumper frame of /tf_static")
 
@@ -93,8 +95,11 @@ class RecorderNode(c.ShellNode):
         self.p = c.read_config(self, specs, lambda d: c.config_from_nested(RecorderParams, d))
         sonar_specs = c.declare_config(self, SonarConfig(), "sonar.", runtime=())    # the mounts, from the sim's parameters
         self.sonar = c.read_config(self, sonar_specs, lambda d: c.config_from_nested(SonarConfig, d["sonar"], "sonar."))
-        self.static_tf = frames.static_mounts(self.sonar, c.sonar_frame_ids(self.p.sonar_frame_format),
-                                              self.p.base_frame, self.p.bumper_frame)
+        pre = c.frame_prefix(self, self.p.frame_prefix)
+        self.static_tf = frames.static_mounts(self.sonar, [frames.prefixed(f, pre) for f in
+                                                           c.sonar_frame_ids(self.p.sonar_frame_format)],
+                                              frames.prefixed(self.p.base_frame, pre),
+                                              frames.prefixed(self.p.bumper_frame, pre))
         if not self.p.out:
             raise c.ParamError("parameter out: the bag directory to create is required")
         explicit = [t for t in self.p.topics if t]

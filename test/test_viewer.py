@@ -137,3 +137,26 @@ def test_foxglove_layout_names_topics_of_the_sample_bags():
     panels = set(layout['configById'])
     leaves = set(re.findall(r'"([A-Za-z0-9]+![a-z]+)"', json.dumps(layout['layout'])))
     assert leaves == panels
+
+
+def test_namespaced_graph_prefixes_every_frame_and_still_learns(tmp_path, ros_domain_id, som_file):
+    """`rlga launch learn --ns robot1 --record`: frames robot1/base_link, robot1/sonar_00 ... (REP 105 with
+    several robots), the consumers still find their transducers (400 steps learnt), and the bag's
+    /tf_static and /tf place every reading in robot1/odom."""
+    from rlga_ros import bagview
+    params = tmp_path / 'p.yaml'
+    params.write_text(f'/**:\n  ros__parameters:\n    som: {som_file}\n    convergence:\n      budget_minutes: 1.0\n')
+    env = ros_helpers.subprocess_env(ros_domain_id)
+    proc = ros_helpers.start_process([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'learn', '--seed', '3',
+                                      '--ns', 'robot1', '--params-file', str(params), '--out', str(tmp_path / 'out'),
+                                      '--record', str(tmp_path / 'bag')], env, tmp_path / 'launch.log')
+    try:
+        assert proc.wait(timeout=120) == 0, proc.read_log()
+    finally:
+        ros_helpers.stop_process(proc, grace=20)
+    metrics = json.loads((tmp_path / 'out' / 'metrics.json').read_text())
+    assert metrics['learning_steps'] == 200 and metrics['ros']['dropped_cycles'] == 0
+    rep = bagview.tf_report(tmp_path / 'bag', root='robot1/odom')
+    assert rep['unplaced'] == 0 and rep['ranges'] > 16 * 200, rep
+    assert {'robot1/odom', 'robot1/base_link', 'robot1/bumper', 'robot1/sonar_00', 'robot1/sonar_15'} <= set(rep['frames'])
+    assert not any(f in rep['frames'] for f in ('base_link', 'sonar_00'))

@@ -289,6 +289,19 @@ def sonar_frame_ids(fmt: str = SONAR_FRAME_FORMAT, explicit: Iterable[str] = ())
         raise ParamError(f"parameter sonar_frame_format: {fmt!r} is not a %-format for an index ({e})") from None
 
 
+def frame_prefix(node: Node, choice: str = "auto") -> str:
+    """The frame-id prefix of a node: ``auto`` = its namespace (``/robot1`` → ``robot1``; REP 105 with
+    several robots: ``robot1/base_link``), ``''``/``/`` = none, anything else as given."""
+    if choice == "auto":
+        return node.get_namespace().strip("/")
+    return choice.strip("/")
+
+
+def unprefixed(frame_id: str) -> str:
+    """``robot1/sonar_03`` → ``sonar_03``: consumers match transducers by their own frame name."""
+    return frame_id.rsplit("/", 1)[-1]
+
+
 def sonar_topics(layout: str, prefix: str = "sonar") -> list[str]:
     """Topic per transducer: all ``prefix`` (single_topic) or ``prefix_00`` … ``prefix_15`` (per_topic)."""
     if layout == "single_topic":
@@ -343,11 +356,12 @@ def bumper_pressed(msg: Any) -> bool:
     return bool(msg.data)
 
 
-def odom_msg(ns: int, pose: Pose, v: float = 0.0, w: float = 0.0) -> Odometry:
+def odom_msg(ns: int, pose: Pose, v: float = 0.0, w: float = 0.0, frame_id: str = "odom",
+             child_frame_id: str = "base_link") -> Odometry:
     m = Odometry()
     m.header.stamp = ns_stamp(ns)
-    m.header.frame_id = "odom"
-    m.child_frame_id = "base_link"
+    m.header.frame_id = frame_id
+    m.child_frame_id = child_frame_id
     m.pose.pose.position.x, m.pose.pose.position.y = float(pose.x), float(pose.y)
     q = m.pose.pose.orientation
     q.x, q.y, q.z, q.w = yaw_to_quaternion(float(pose.theta))

@@ -52,6 +52,8 @@ def subscribe_sonars(node, p, qos, on_reading) -> None:
 
         def cb(msg: Range) -> None:
             i = index.get(msg.header.frame_id)
+            if i is None:       # a namespaced frame (robot1/sonar_03) is the same transducer
+                i = index.get(c.unprefixed(msg.header.frame_id))
             if i is None:
                 if msg.header.frame_id not in unknown:
                     unknown.add(msg.header.frame_id)

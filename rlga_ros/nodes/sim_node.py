@@ -73,6 +73,8 @@ class SimParams:
     no_echo: str = param("rep117", "range published when a transducer got no echo: rep117 (+inf, as REP 117 "
                                    "says) or max_range (what drivers that report max_range send; the old behaviour)",
                          choices=("rep117", "max_range"))
+    frame_prefix: str = param("auto", "prefix of every frame id: auto = the node's namespace (--ns robot1: "
+                                      "robot1/base_link, robot1/sonar_00, ...), '' = none, or a name")
     markers: bool = param(True, "publish `markers` (footprint, 16 sonar cones, action; every cycle) and the "
                                 "latched `map_markers` (walls) for RViz / Foxglove")
     publish_tf: bool = param(True, "publish /tf (odom -> base_link per cycle) and /tf_static (base_link -> "
@@ -136,7 +138,9 @@ class SimNode(c.ShellNode):
 
         sq = c.sensor_qos(self.p.sensor_qos, self.p.mode)
         cq = c.command_qos(self.p.mode)
-        self.frame_ids = c.sonar_frame_ids()
+        pre = c.frame_prefix(self, self.p.frame_prefix)
+        self.frames = {f: frames.prefixed(f, pre) for f in (frames.ODOM, frames.BASE, frames.BUMPER)}
+        self.frame_ids = [frames.prefixed(f, pre) for f in c.sonar_frame_ids()]
         topics = c.sonar_topics(self.p.sonar_layout)
         pubs = {t: self.create_publisher(Range, t, sq) for t in dict.fromkeys(topics)}
         self.sonar_pubs = [pubs[t] for t in topics]
@@ -147,16 +151,16 @@ class SimNode(c.ShellNode):
         self.markers = None
         if self.p.markers:
             self.markers = mk.RobotMarkers(robot.radius, self.frame_ids, math.radians(sonar.field_of_view_deg),
-                                           sonar.max_range, self.p.control_period)
+                                           sonar.max_range, self.p.control_period, base=self.frames[frames.BASE])
             self.markers_pub = self.create_publisher(mk.MarkerArray, "markers", sq)
             self.map_markers_pub = self.create_publisher(mk.MarkerArray, "map_markers", c.latched_qos())
-            self.map_markers_pub.publish(mk.map_markers(world))
+            self.map_markers_pub.publish(mk.map_markers(world, odom=self.frames[frames.ODOM]))
         self.tf_pub = None
         if self.p.publish_tf and TFMessage is not None:
             self.tf_pub = self.create_publisher(TFMessage, "/tf", sq)
             static = self.create_publisher(TFMessage, "/tf_static", c.latched_qos())
-            static.publish(TFMessage(transforms=[_transform(m, 0) for m in
-                                                 frames.static_mounts(sonar, self.frame_ids)]))
+            static.publish(TFMessage(transforms=[_transform(m, 0) for m in frames.static_mounts(
+                sonar, self.frame_ids, self.frames[frames.BASE], self.frames[frames.BUMPER])]))
         self.create_subscription(PoseWithCovarianceStamped, "initialpose", self.on_initialpose, cq)
 
         self._window = diag.Window()
@@ -224,12 +228,13 @@ class SimNode(c.ShellNode):
         clock.clock = c.ns_stamp(ns)
         # /clock last: the cycle's data is out before sim time reaches its stamp
         self._last = [*zip(self.sonar_pubs, msgs),
-                      (self.bumper_pub, c.bumper_msg(ns, bool(frame.bumper))),
-                      (self.odom_pub, c.odom_msg(ns, frame.pose, *frame.velocity))]
+                      (self.bumper_pub, c.bumper_msg(ns, bool(frame.bumper), self.frames[frames.BUMPER])),
+                      (self.odom_pub, c.odom_msg(ns, frame.pose, *frame.velocity, self.frames[frames.ODOM],
+                                                 self.frames[frames.BASE]))]
         if self.tf_pub is not None:
             p = frame.pose
             self._last.append((self.tf_pub, TFMessage(transforms=[_transform(
-                frames.Mount(frames.ODOM, frames.BASE, p.x, p.y, p.theta), ns)])))
+                frames.Mount(self.frames[frames.ODOM], self.frames[frames.BASE], p.x, p.y, p.theta), ns)])))
         if self.markers is not None and self.markers_pub.get_subscription_count():   # no viewer, no cost
             self._last.append((self.markers_pub, self.markers.update(c.ns_stamp(ns), frame.ranges, *frame.velocity)))
         self._last.append((self.clock_pub, clock))
