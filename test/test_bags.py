@@ -212,7 +212,9 @@ def test_bag_info_sample(capsys):
     assert _cli('bag', 'info', SAMPLE_LEARN) == 0
     text = capsys.readouterr().out
     assert 'Storage id:        mcap' in text
-    assert 'Topic: /sonar | Type: sensor_msgs/msg/Range | Count: 6656' in text
+    # 416 cycles of 16 (plus the sim's idle republishes of a cycle, same stamp, when it waited > 1 s)
+    n = int(text.split('Topic: /sonar | Type: sensor_msgs/msg/Range | Count: ')[1].split()[0])
+    assert n % 16 == 0 and n >= 16 * 416, n
     assert 'Topic: /cmd_vel | Type: geometry_msgs/msg/Twist | Count: 400' in text
     assert 'QoS: RELIABLE, KEEP_LAST 100' in text and 'Lost: 0' in text
     assert _cli('bag', 'info', SAMPLE_EXEC, '--json') == 0
@@ -369,7 +371,9 @@ def test_bag_play_into_an_encoder_gives_the_recorded_states(run_node, rclpy_cont
     finally:
         node.destroy_node()
     log = player.read_log()
-    assert '/sonar 6656' in log and '/state_recorded 416' in log, log
+    from rlga_ros import bags
+    n_sonar = next(t['count'] for t in bags.bag_info(SAMPLE_LEARN)['topics'] if t['topic'] == '/sonar')
+    assert f'/sonar {n_sonar}' in log and '/state_recorded 416' in log, log
     if '--pace-on' in pacing:
         assert 'paced on /state: 416 of 416 cycles answered, 0 timed out' in log, log
     common = [s for s in recorded if s in got]

@@ -2,31 +2,33 @@ rosbag2_bagfile_information:
   compression_format: ''
   compression_mode: ''
   custom_data:
-    rlga_ros.recorder: '{"/bumper": {"received": 30, "written": 30}, "/clock": {"received":
-      30, "written": 30}, "/cmd_vel": {"received": 30, "written": 30}, "/diagnostics":
-      {"received": 0, "written": 0}, "/initialpose": {"received": 0, "written": 0},
-      "/learner/status": {"received": 0, "written": 0}, "/map_markers": {"received":
-      1, "written": 1}, "/markers": {"received": 30, "written": 30}, "/odom": {"received":
-      30, "written": 30}, "/sonar": {"received": 480, "written": 480}, "/state": {"received":
+    rlga_ros.recorded_at: '2026-12-16T15:32:02.152+00:00'
+    rlga_ros.recorder: '{"/bumper": {"received": 29, "written": 29}, "/clock": {"received":
+      29, "written": 29}, "/cmd_vel": {"received": 29, "written": 29}, "/diagnostics":
+      {"received": 18, "written": 18}, "/initialpose": {"received": 0, "written":
+      0}, "/learner/status": {"received": 0, "written": 0}, "/map_markers": {"received":
+      1, "written": 1}, "/markers": {"received": 29, "written": 29}, "/odom": {"received":
+      29, "written": 29}, "/sonar": {"received": 464, "written": 464}, "/state": {"received":
       0, "written": 0}}'
+    rlga_ros.time_source: sim
   duration:
-    nanoseconds: 8700000000
+    nanoseconds: 8100000021
   files:
   - duration:
-      nanoseconds: 8700000000
-    message_count: 662
+      nanoseconds: 8100000021
+    message_count: 658
     path: execute_realtime.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 662
+  message_count: 658
   relative_file_paths:
   - execute_realtime.mcap
-  ros_distro: rosbags
+  ros_distro: jazzy
   starting_time:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 480
+  - message_count: 464
     topic_metadata:
       name: /sonar
       offered_qos_profiles:
@@ -49,7 +51,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Range
       type_description_hash: 
         RIHS01_b42b62562e93cbfe9d42b82fe5994dfa3d63d7d5c90a317981703f7388adff3a
-  - message_count: 30
+  - message_count: 29
     topic_metadata:
       name: /bumper
       offered_qos_profiles:
@@ -72,7 +74,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Range
       type_description_hash: 
         RIHS01_b42b62562e93cbfe9d42b82fe5994dfa3d63d7d5c90a317981703f7388adff3a
-  - message_count: 30
+  - message_count: 29
     topic_metadata:
       name: /odom
       offered_qos_profiles:
@@ -95,7 +97,7 @@ rosbag2_bagfile_information:
       type: nav_msgs/msg/Odometry
       type_description_hash: 
         RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 30
+  - message_count: 29
     topic_metadata:
       name: /cmd_vel
       offered_qos_profiles:
@@ -164,7 +166,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 30
+  - message_count: 29
     topic_metadata:
       name: /clock
       offered_qos_profiles:
@@ -210,7 +212,7 @@ rosbag2_bagfile_information:
       type: diagnostic_msgs/msg/DiagnosticArray
       type_description_hash: 
         RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-  - message_count: 0
+  - message_count: 18
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles:
@@ -233,7 +235,7 @@ rosbag2_bagfile_information:
       type: diagnostic_msgs/msg/DiagnosticArray
       type_description_hash: 
         RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-  - message_count: 30
+  - message_count: 29
     topic_metadata:
       name: /markers
       offered_qos_profiles:
@@ -302,7 +304,7 @@ rosbag2_bagfile_information:
       type: tf2_msgs/msg/TFMessage
       type_description_hash: 
         RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
-  - message_count: 30
+  - message_count: 29
     topic_metadata:
       name: /tf
       offered_qos_profiles:

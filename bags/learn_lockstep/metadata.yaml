@@ -2,31 +2,33 @@ rosbag2_bagfile_information:
   compression_format: ''
   compression_mode: ''
   custom_data:
-    rlga_ros.recorder: '{"/bumper": {"received": 416, "written": 416}, "/clock": {"received":
-      416, "written": 416}, "/cmd_vel": {"received": 400, "written": 400}, "/diagnostics":
-      {"received": 0, "written": 0}, "/initialpose": {"received": 15, "written": 15},
-      "/learner/status": {"received": 4, "written": 4}, "/map_markers": {"received":
-      1, "written": 1}, "/markers": {"received": 416, "written": 416}, "/odom": {"received":
-      416, "written": 416}, "/sonar": {"received": 6656, "written": 6656}, "/state":
+    rlga_ros.recorded_at: '2026-12-16T15:31:46.629+00:00'
+    rlga_ros.recorder: '{"/bumper": {"received": 418, "written": 418}, "/clock": {"received":
+      418, "written": 418}, "/cmd_vel": {"received": 400, "written": 400}, "/diagnostics":
+      {"received": 25, "written": 25}, "/initialpose": {"received": 15, "written":
+      15}, "/learner/status": {"received": 7, "written": 7}, "/map_markers": {"received":
+      1, "written": 1}, "/markers": {"received": 418, "written": 418}, "/odom": {"received":
+      418, "written": 418}, "/sonar": {"received": 6688, "written": 6688}, "/state":
       {"received": 416, "written": 416}}'
+    rlga_ros.time_source: sim
   duration:
-    nanoseconds: 124500000002
+    nanoseconds: 124500000049
   files:
   - duration:
-      nanoseconds: 124500000002
-    message_count: 9573
+      nanoseconds: 124500000049
+    message_count: 9643
     path: learn_lockstep.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 9573
+  message_count: 9643
   relative_file_paths:
   - learn_lockstep.mcap
-  ros_distro: rosbags
+  ros_distro: jazzy
   starting_time:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 6656
+  - message_count: 6688
     topic_metadata:
       name: /sonar
       offered_qos_profiles:
@@ -49,7 +51,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Range
       type_description_hash: 
         RIHS01_b42b62562e93cbfe9d42b82fe5994dfa3d63d7d5c90a317981703f7388adff3a
-  - message_count: 416
+  - message_count: 418
     topic_metadata:
       name: /bumper
       offered_qos_profiles:
@@ -72,7 +74,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Range
       type_description_hash: 
         RIHS01_b42b62562e93cbfe9d42b82fe5994dfa3d63d7d5c90a317981703f7388adff3a
-  - message_count: 416
+  - message_count: 418
     topic_metadata:
       name: /odom
       offered_qos_profiles:
@@ -164,7 +166,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 416
+  - message_count: 418
     topic_metadata:
       name: /clock
       offered_qos_profiles:
@@ -187,7 +189,7 @@ rosbag2_bagfile_information:
       type: rosgraph_msgs/msg/Clock
       type_description_hash: 
         RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-  - message_count: 4
+  - message_count: 7
     topic_metadata:
       name: /learner/status
       offered_qos_profiles:
@@ -210,7 +212,7 @@ rosbag2_bagfile_information:
       type: diagnostic_msgs/msg/DiagnosticArray
       type_description_hash: 
         RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-  - message_count: 0
+  - message_count: 25
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles:
@@ -233,7 +235,7 @@ rosbag2_bagfile_information:
       type: diagnostic_msgs/msg/DiagnosticArray
       type_description_hash: 
         RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-  - message_count: 416
+  - message_count: 418
     topic_metadata:
       name: /markers
       offered_qos_profiles:
@@ -302,7 +304,7 @@ rosbag2_bagfile_information:
       type: tf2_msgs/msg/TFMessage
       type_description_hash: 
         RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
-  - message_count: 416
+  - message_count: 418
     topic_metadata:
       name: /tf
       offered_qos_profiles:
