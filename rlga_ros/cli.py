@@ -83,8 +83,11 @@ def _learn(args, default_out: str | None = None) -> int:
     if not args.no_plot:
         ev = run.check.replay_last(run.learner.greedy())      # the check that ended learning, recorded
         _plot_eval(out, run.test_world, ev, title=f"{cfg.algo} seed {args.seed}: greedy policy in {run.test_world.name}")
+        from .plotting import plot_run_curve
+        plot_run_curve(out, res.to_dict(), run.session.negative_flags, run.session.period, cfg.convergence.steps,
+                   f"{cfg.task}, {cfg.algo} seed {args.seed}")
     print(f"artefacts in {out}/ (policy.npz, meta.json, som.npz, metrics.json, negatives.csv"
-          f"{'' if args.no_plot else ', trajectory_test.png'})")
+          f"{'' if args.no_plot else ', trajectory_test.png, learning_curve.png'})")
     return 0 if res.converged else 2
 
 
@@ -270,6 +273,10 @@ def cmd_bag(args) -> int:
     if args.bag_cmd == "play":
         from .player import play
         return play(args)
+    if args.bag_cmd == "render":
+        from .bagview import render
+        render(args.bag, args.out, map_name=args.map, fps=args.fps, every=args.every, dpi=args.dpi)
+        return 0
     return 1
 
 
@@ -278,22 +285,45 @@ def cmd_bench(args) -> int:
     return bench_main(args)
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """Descriptions as written, and every option's default after its help (unless the help names it
+    already, or there is none: None, an empty list, a False flag)."""
+
+    def _get_help_string(self, action):
+        h = action.help or ""
+        if "default" in h or action.default in (None, "", [], False, argparse.SUPPRESS):
+            return h
+        return super()._get_help_string(action)
+
+
+def _show_defaults(p: argparse.ArgumentParser) -> None:
+    """Every subcommand's help shows defaults (the subparsers are built in several modules)."""
+    for a in p._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            for sp in a.choices.values():
+                sp.formatter_class = HelpFormatter
+                _show_defaults(sp)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rlga", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
 
     def learn_args(sp, default_algo="rlga"):
-        sp.add_argument("--task", default="wall_following", choices=["wall_following", "door_traversal"])
-        sp.add_argument("--algo", default=default_algo, choices=["rlga", "ttd"])
+        sp.add_argument("--task", default="wall_following", choices=["wall_following", "door_traversal"],
+                        help="behaviour to learn (task preset in config/tasks)")
+        sp.add_argument("--algo", default=default_algo, choices=["rlga", "ttd"],
+                        help="rlga: TTD(λ,m) + GA + dynamic states; ttd: TTD(λ,m) with ε-greedy exploration")
         sp.add_argument("--params", action="append", default=None,
                         help="parameter file or name in config/params (repeatable; default: manual)")
         sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override one parameter, e.g. --set ttd.beta=0.3")
-        sp.add_argument("--seed", type=int, default=1)
-        sp.add_argument("--budget-minutes", type=float, default=None, help="robot-time budget")
-        sp.add_argument("--out", default=None)
-        sp.add_argument("--no-plot", action="store_true")
-        sp.add_argument("--verbose", action="store_true")
+        sp.add_argument("--seed", type=int, default=1, help="run seed (learner, sonar noise and checks derive from it)")
+        sp.add_argument("--budget-minutes", type=float, default=None,
+                        help="learning budget [robot minutes] (default: the parameter set's, 120)")
+        sp.add_argument("--out", default=None, help="artefact directory (default runs/<task>-<algo>-seed<seed>)")
+        sp.add_argument("--no-plot", action="store_true", help="write no trajectory_test.png / learning_curve.png")
+        sp.add_argument("--verbose", action="store_true", help="a progress line per 200 steps (not every 2 s)")
 
     sp = sub.add_parser("learn", help="learn a behaviour headless (lock-step core, no ROS)")
     learn_args(sp)
@@ -304,12 +334,12 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID of the graph (default: env or derived)")
 
     sp = sub.add_parser("evaluate", help="run a saved greedy policy in a map")
-    sp.add_argument("artifact")
-    sp.add_argument("--map", default=None)
-    sp.add_argument("--steps", type=int, default=2000)
-    sp.add_argument("--start", type=int, default=None)
-    sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--plot", default=None)
+    sp.add_argument("artifact", help="artefact directory written by a learner (policy.npz, meta.json, som.npz)")
+    sp.add_argument("--map", default=None, help="map name or file (default: the run's test map)")
+    sp.add_argument("--steps", type=int, default=2000, help="length of the greedy run [steps] (0.3 s each)")
+    sp.add_argument("--start", type=int, default=None, help="index of the map's start pose (default: the first)")
+    sp.add_argument("--seed", type=int, default=0, help="seed of the sonar noise")
+    sp.add_argument("--plot", default=None, help="write the trajectory figure to this PNG")
     sp.add_argument("--full", action="store_true", help="keep going after control fails")
     _assessment_args(sp, None, seeds_default=None)
 
@@ -324,9 +354,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--task", default="wall_following", choices=("wall_following", "door_traversal"),
                     help="whose wanderer collects the readings and whose sonar layout the encoder uses")
     sp.add_argument("--map", default=None, help="default: the task's training map (training, door_100)")
-    sp.add_argument("--steps", type=int, default=30000)
-    sp.add_argument("--states", type=int, default=220)
-    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--steps", type=int, default=30000, help="wanderer steps that collect readings [steps]")
+    sp.add_argument("--states", type=int, default=220, help="number of states of the encoder")
+    sp.add_argument("--seed", type=int, default=0, help="seed of the wanderer and the SOM training")
     sp.add_argument("--out", default=None, help="default: config/som/<task>.npz")
 
     sp = sub.add_parser("launch", help="start a ROS node graph (learn | execute | execute-external)")
@@ -344,14 +374,15 @@ def build_parser() -> argparse.ArgumentParser:
     bench_record_arguments(sp)
 
     sp = sub.add_parser("seeds", help="one learning setup over many seeds, in parallel, with a summary table")
-    sp.add_argument("--algo", default="rlga,ttd")
+    sp.add_argument("--algo", default="rlga,ttd", help="comma list of rlga, ttd")
     sp.add_argument("--seeds", default="1..12", help="'A..B' or a comma list")
-    sp.add_argument("--params", action="append", default=None)
-    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    sp.add_argument("--budget-minutes", type=float, default=120.0)
+    sp.add_argument("--params", action="append", default=None,
+                    help="parameter file or name in config/params (repeatable; default: manual)")
+    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")
+    sp.add_argument("--budget-minutes", type=float, default=120.0, help="learning budget per run [robot minutes]")
     sp.add_argument("--rejudge", type=int, default=6, help="fresh test-map runs per converged policy")
-    sp.add_argument("--jobs", type=int, default=2)
-    sp.add_argument("--out", default="runs/seeds")
+    sp.add_argument("--jobs", type=int, default=2, help="parallel runs [processes]")
+    sp.add_argument("--out", default="runs/seeds", help="per-run JSON, summary.json, learning_curves.png")
 
     sp = sub.add_parser("experiment", help="the paper's experiments over seeds: table1, fig7, stability, "
                                            "trajectories, door (raw JSON, tables, PNGs)")
@@ -368,14 +399,23 @@ def build_parser() -> argparse.ArgumentParser:
     from .search import add_arguments as search_arguments
     search_arguments(sp)
 
-    sp = sub.add_parser("bag", help="rosbag2 bags of the graph: info (like ros2 bag info), play (into a live graph)")
+    sp = sub.add_parser("bag", help="rosbag2 bags of the graph: info (like ros2 bag info), play (into a live graph), "
+                                    "render (an animation)")
     bsub = sp.add_subparsers(dest="bag_cmd", required=True)
     bp = bsub.add_parser("info", help="topics, types, counts, duration, storage of a bag")
-    bp.add_argument("bag")
+    bp.add_argument("bag", help="rosbag2 bag directory")
     bp.add_argument("--json", action="store_true", help="print the info as JSON")
     bp = bsub.add_parser("play", help="publish a bag's messages (recorded types and QoS) and /clock into a live graph")
     from .player import add_arguments as play_arguments
     play_arguments(bp)
+    bp = bsub.add_parser("render", help="animate a bag (walls, robot, 16 sonar cones, trajectory) into a GIF or MP4",
+                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    bp.add_argument("bag", help="rosbag2 bag directory")
+    bp.add_argument("--out", required=True, help="output file: .gif (Pillow) or .mp4 (needs ffmpeg on PATH)")
+    bp.add_argument("--map", default=None, help="map name or file, for bags without /map_markers")
+    bp.add_argument("--fps", type=float, default=10.0, help="frames per second of the animation [1/s]")
+    bp.add_argument("--every", type=int, default=1, help="draw every N-th odometry cycle [cycles]")
+    bp.add_argument("--dpi", type=int, default=80, help="resolution [dots per inch] (6.4 x 5.2 in figure)")
 
     sp = sub.add_parser("learn-offline", help="learn a Q-table by TTD(λ,m) from recorded bags (no robot, no ROS)")
     from .offline import add_arguments as offline_arguments
@@ -386,8 +426,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .compare import add_arguments as compare_arguments
     compare_arguments(sp)
     sp = sub.add_parser("bench", help="control steps per second, stage by stage")
-    sp.add_argument("--steps", type=int, default=20000)
-    sp.add_argument("--json", default=None)
+    sp.add_argument("--steps", type=int, default=20000, help="control steps per stage [steps]")
+    sp.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    _show_defaults(p)
     return p
 
 
