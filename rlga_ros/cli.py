@@ -380,7 +380,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="parameter file or name in config/params (repeatable; default: manual)")
     sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")
     sp.add_argument("--budget-minutes", type=float, default=120.0, help="learning budget per run [robot minutes]")
-    sp.add_argument("--rejudge", type=int, default=6, help="fresh test-map runs per converged policy")
+    sp.add_argument("--rejudge", type=int, default=2, help="fresh 10-minute runs per start pose of the test map that "
+                    "re-judge every final policy (0: none; default: %(default)s)")
     sp.add_argument("--jobs", type=int, default=2, help="parallel runs [processes]")
     sp.add_argument("--out", default="runs/seeds", help="per-run JSON, summary.json, learning_curves.png")
 

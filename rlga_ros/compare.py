@@ -22,16 +22,7 @@ import numpy as np
 
 FRESH_SEED_TAG = 0xF5E5  # keeps fresh re-test noise apart from every learner and check stream
 
-
-def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """95 % Wilson score interval of a proportion k/n ((0, 1) when n = 0)."""
-    if n <= 0:
-        return 0.0, 1.0
-    p = k / n
-    d = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / d
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return max(0.0, c - h), min(1.0, c + h)
+from .core.assessment import wilson  # noqa: E402  (the one 95 % Wilson interval of the package)
 
 
 def fisher_exact(a: int, b: int, c: int, d: int) -> float:
@@ -46,7 +37,9 @@ def fisher_exact(a: int, b: int, c: int, d: int) -> float:
 
 
 def fresh_retest(policy, world, encoder, task, actions, cfg, rounds: int, seed: int) -> list[list[bool]]:
-    """proper[start][round]: ``rounds`` fresh-noise runs of ``cfg.convergence.steps`` from every start."""
+    """proper[start][round]: ``rounds`` fresh-noise runs of ``cfg.convergence.steps`` from every start.
+    (The same runs as :func:`~rlga_ros.core.assessment.assess`, with this command's own seed rule, so that
+    ``rlga compare`` rows stay reproducible and the two commands' fresh runs never share noise.)"""
     from .core.env import ControlEnv
     from .core.evaluation import run_policy
     from .core.simulator import Simulator

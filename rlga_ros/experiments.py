@@ -38,7 +38,7 @@ STRATEGIES = {                    # label: (algo, parameter file in config/param
 }
 DEFAULT_SEEDS = {"table1": "1..20", "fig7": "1..3", "stability": "1..20", "trajectories": "1..20", "door": "1..6"}
 DEFAULT_BUDGET = {"door": 240.0}
-ROW_FORMAT = 2          # bump when run_job's row gains fields: cached rows of older formats are learnt again
+ROW_FORMAT = 3          # bump when run_job's row gains fields: cached rows of older formats are learnt again
 
 
 # ---------------------------------------------------------------- one run (in a worker process)
@@ -266,6 +266,10 @@ def table1_markdown(agg: dict) -> str:
         med_all = _f(s["median_censored_min"]) if s["median_censored_min"] is not None else f"> {b:g}"
         lines.append(f"| {k} | {s['n']} | {s['converged']}/{s['n']} | {ms} | {_f(s['median_min'])} | {med_all} | "
                      f"{s['not_converged']} | {s['rejudged_proper']}/{s['rejudged']} |")
+    if "reactive" in agg:
+        r = agg["reactive"]
+        lines.append(f"| reactive wall follower (hand-coded, nothing learnt) | {r['n']} | passes the check in "
+                     f"{r['certified']}/{r['n']} | – | – | – | – | {r['fresh_proper']}/{r['fresh_runs']} |")
     lines += ["", "| a | b | Mann–Whitney U | z | p (two-sided) | log-rank χ² | p |", "|---|---|---|---|---|---|---|"]
     for t in agg["tests"]:
         mw, lr = t["mann_whitney"], t["log_rank"]
@@ -331,10 +335,46 @@ def plot_chi(rows: list[dict], radii: dict, path: Path) -> Path:
 
 # ---------------------------------------------------------------- experiments
 
+def reactive_row(seeds: list[int], sets: dict, rejudge: int) -> tuple[dict, dict]:
+    """The hand-coded reactive wall follower (core/reactive.py) judged like a learnt policy: for every seed,
+    one call of that seed's convergence check (the same judge, the same noise a learner of that seed
+    meets at its first check), and ``rejudge`` fresh runs per test start. Nothing is learnt, so it has no
+    learning time; it says what this simulator allows on the same sonars and actions."""
+    from .core.assessment import assess
+    from .core.config import load_learning_config
+    from .core.evaluation import ConvergenceCheck
+    from .core.learning import seeds as run_seeds
+    from .core.maps import load_map
+    from .core.paths import config_dir
+    from .core.reactive import ReactiveParams, ReactiveWallFollower
+    from .core.som import StateEncoder
+    from .core.actions import ActionSet
+    from .core.learning import resolve_som
+    from .core.tasks import make_task
+    cfg = load_learning_config([config_dir() / "tasks" / "wall_following.yaml", "manual"], sets)
+    world = load_map(cfg.convergence.test_map)
+    actions = ActionSet(linear_speed=cfg.robot.linear_speed)
+    encoder = StateEncoder.load(resolve_som(cfg.som))
+    policy = ReactiveWallFollower(actions, ReactiveParams())
+    t0, c0 = time.perf_counter(), time.process_time()
+    passed = 0
+    for s in seeds:
+        check = ConvergenceCheck.from_config(world, encoder, make_task(cfg.task, world, cfg), actions, cfg,
+                                             run_seeds(s)[2])
+        passed += check(policy).converged
+    fresh = assess(policy, [world], encoder=encoder, cfg=cfg, actions=actions, seeds=max(rejudge, 1),
+                   steps=cfg.convergence.steps).total() if rejudge else None
+    return {"n": len(seeds), "certified": passed, "rule": cfg.convergence.rule,
+            "fresh_proper": fresh.k if fresh else 0, "fresh_runs": fresh.n if fresh else 0}, \
+        {"reactive_wall_seconds": time.perf_counter() - t0, "reactive_cpu_seconds": time.process_time() - c0}
+
+
 def exp_table1(args, out: Path, log) -> dict:
     specs = make_specs(list(STRATEGIES), parse_range(args.seeds), args.budget, args.rejudge, args.chi_steps, args.sets)
     rows, timing = run_specs(specs, out, args.jobs, log)
     agg = aggregate_table1(rows, args.budget)
+    agg["reactive"], reactive_timing = reactive_row(parse_range(args.seeds), args.sets, args.rejudge)
+    timing.update(reactive_timing)
     md = table1_markdown(agg)
     (out / "table1.json").write_text(json.dumps(agg, indent=2) + "\n")
     (out / "table1.md").write_text(md)
@@ -534,7 +574,8 @@ def add_arguments(sp) -> None:
     sp.add_argument("--out", default="runs/experiments", help="directory of the raw JSON, tables and PNGs")
     sp.add_argument("--jobs", type=int, default=2, help="parallel runs [processes]")
     sp.add_argument("--budget-minutes", type=float, default=None, help="robot-time budget (default 120; door 240)")
-    sp.add_argument("--rejudge", type=int, default=6, help="fresh test-map runs per converged policy")
+    sp.add_argument("--rejudge", type=int, default=2, help="fresh 10-minute runs per start pose of the test map that "
+                    "re-judge every final policy (0: none; default: %(default)s)")
     sp.add_argument("--chi-steps", type=int, default=2000, help="greedy steps that estimate a policy's χ")
     sp.add_argument("--traj-steps", type=int, default=400, help="steps per direction (trajectories)")
     sp.add_argument("--strategy", default=None, help="trajectories/door: which strategy (default rlga-manual)")

@@ -114,14 +114,14 @@ def one_run(job: tuple) -> dict:
         model.save(tmp)
         saved = tmp.replace(Path(model_dir) / f"{name}.zip")
     steps = judge.converged_at if judge.converged_at is not None else model.num_timesteps
-    robust = 0
+    robust = judged = 0
     if judge.converged_at is not None and rejudge:
-        robust = rejudge_policy(run, greedy(), rejudge, seed)
+        robust, judged = rejudge_policy(run, greedy(), rejudge, seed)
     return {"algo": f"dqn-{obs}", "seed": seed, "converged": judge.converged_at is not None,
             "minutes": steps * cfg.robot.control_period / 60.0, "learning_steps": int(steps),
             "wall_seconds": wall, "best_check": max((p for _, p in judge.checks), default=0),
             "checks": len(judge.checks), "rejudged_proper": robust,
-            "rejudged": rejudge if judge.converged_at is not None else 0,
+            "rejudged": judged,
             "dqn": {k: v for k, v in kw.items() if k != "policy_kwargs"}, "config": sets,
             "model": str(saved) if saved else None}
 
@@ -136,7 +136,8 @@ def add_arguments(sp) -> None:
     sp.add_argument("--dqn", action="append", default=[], metavar="KEY=VALUE",
                     help=f"override a DQN argument, e.g. --dqn learning_rate=5e-4 (defaults: {DQN_DEFAULTS})")
     sp.add_argument("--budget-minutes", type=float, default=120.0, help="learning budget per run [robot minutes]")
-    sp.add_argument("--rejudge", type=int, default=6, help="fresh test-map runs per converged policy")
+    sp.add_argument("--rejudge", type=int, default=2, help="fresh 10-minute runs per start pose of the test map that "
+                    "re-judge every converged policy (0: none; default: %(default)s)")
     sp.add_argument("--jobs", type=int, default=2, help="parallel runs [processes]")
     sp.add_argument("--out", default="runs/baseline-dqn", help="directory for the per-run JSON, summary.json and "
                                                                "models/ (each run's final model, SB3 .zip)")

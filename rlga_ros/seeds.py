@@ -22,18 +22,16 @@ def parse_range(text: str) -> list[int]:
     return [int(x) for x in text.split(",") if x]
 
 
-def rejudge_policy(run, policy, n: int, seed: int) -> int:
-    """How many of ``n`` fresh test-map runs (start pose i mod the map's starts, sensor noise from
-    ``99_991 + seed``) ``policy`` controls properly for the whole convergence length."""
-    from .core.evaluation import ConvergenceCheck
-    cfg = run.cfg
-    judge = ConvergenceCheck(run.test_world, run.encoder, run.check.task, run.actions, cfg.convergence.steps,
-                             0, 99_991 + seed, runs=1, sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar})
-    proper = 0
-    for i in range(n):
-        judge.starts = [run.test_world.starts[i % len(run.test_world.starts)]]
-        proper += not judge(policy).failed
-    return proper
+def rejudge_policy(run, policy, n: int, seed: int) -> tuple[int, int]:
+    """(proper, runs) of ``n`` fresh 2000-step runs from *every* start pose of the test map (fresh noise from
+    :func:`~rlga_ros.core.assessment.assess` with ``salt = seed``, never a stream learning or its checks use)."""
+    if n <= 0:
+        return 0, 0
+    from .core.assessment import assess
+    res = assess(policy, [run.test_world], encoder=run.encoder, cfg=run.cfg, actions=run.actions, seeds=n,
+                 steps=run.cfg.convergence.steps, salt=seed)
+    tot = res.total()
+    return tot.k, tot.n
 
 
 def one_run(job: tuple) -> dict:
@@ -55,11 +53,11 @@ def execute(job: tuple) -> tuple[dict, object]:
     cfg = load_learning_config(params, dict(sets, algo=algo))
     run = build_run(cfg, seed)
     res = run.run()
-    robust = rejudge_policy(run, run.learner.greedy(), rejudge, seed)
+    robust, judged = rejudge_policy(run, run.learner.greedy(), rejudge, seed)
     st = run.learner.stats
     return {"algo": algo, "seed": seed, "converged": res.converged, "minutes": res.learning_minutes,
             "wall_seconds": res.wall_seconds, "best_check": max((c.proper_steps for c in res.checks), default=0),
-            "rejudged_proper": robust, "rejudged": rejudge, "local_problems": st.local_problems,
+            "rejudged_proper": robust, "rejudged": judged, "local_problems": st.local_problems,
             "generations": st.generations, "negatives": st.negatives, "config": sets}, run
 
 
