@@ -89,7 +89,7 @@ def test_robot_and_sonar_are_part_of_the_learning_config(tmp_path):
     assert env.sim.sonar_config.p_specular_miss == 0.0 and env.sim.robot.substeps == 8
     with pytest.raises(ConfigError, match="sonar.min_range: must be >= 0"):
         load_learning_config([], {"sonar.min_range": -1.0})
-    with pytest.raises(ConfigError, match="robot.substeps: must be > 0"):
+    with pytest.raises(ConfigError, match="robot.substeps: must be >= 1"):
         load_learning_config([], {"robot.substeps": 0})
     with pytest.raises(ConfigError, match="robot.substeps: 2 is too few"):
         load_learning_config([], {"robot.linear_speed": 0.5, "robot.substeps": 2})   # 7.5 cm per sub-step

@@ -24,11 +24,14 @@ from typing import Any
 
 import numpy as np
 
+from .errors import RlgaError
+from .safe_load import MAX_JSON_BYTES, load_json_file, load_npz
+
 FORMAT = "rlga_policy"
 VERSION = 1
 
 
-class ArtifactError(ValueError):
+class ArtifactError(RlgaError, ValueError):
     """A saved artefact is missing, from another version, or inconsistent."""
 
 
@@ -105,42 +108,106 @@ def _json_default(o: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
+#: caps on what ``load`` reads (a policy of 10^5 states is 4 MB; negative_flags of 10^8 steps 100 MB)
+MAX_POLICY_FILE_BYTES = 256 << 20
+MAX_STATES = 100_000
+MAX_ACTIONS = 1_000
+
+
 def load(directory: str | Path) -> Artifact:
-    """Load and validate an artefact directory; ArtifactError names the directory and the problem."""
+    """Load and validate an artefact directory; ArtifactError names the directory and the problem.
+
+    Every file is read through :mod:`safe_load` (byte caps; ``.npz`` headers checked before any array is
+    read, no pickles; ``meta.json`` must be a JSON object) and every meta field the loaders use is
+    checked here, so a hostile or damaged artefact is a one-line error, never a traceback later.
+    """
     d = Path(directory)
     if not d.is_dir():
         raise ArtifactError(f"{d}: no such artefact directory")
     mp = d / "meta.json"
     if not mp.exists():
         raise ArtifactError(f"{d}: meta.json missing (not a saved policy, or the save was interrupted)")
-    try:
-        meta = json.loads(mp.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise ArtifactError(f"{mp}: corrupt JSON: {e}") from None
+    meta = load_json_file(mp, what="meta.json", expect=dict, max_bytes=MAX_JSON_BYTES, error=ArtifactError)
     if meta.get("format") != FORMAT:
-        raise ArtifactError(f"{mp}: format {meta.get('format')!r}, expected {FORMAT!r}")
+        raise ArtifactError(f"{mp}: format {_short(meta.get('format'))}, expected {FORMAT!r}")
     if meta.get("version") != VERSION:
-        raise ArtifactError(f"{mp}: version {meta.get('version')!r}, this rlga_ros reads version {VERSION}")
+        raise ArtifactError(f"{mp}: version {_short(meta.get('version'))}, this rlga_ros reads version {VERSION}")
+    _check_meta(meta, mp)
     pp = d / "policy.npz"
-    try:
-        with np.load(pp, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except FileNotFoundError:
-        raise ArtifactError(f"{pp}: missing") from None
-    except Exception as e:  # zipfile.BadZipFile, ValueError, EOFError …
-        raise ArtifactError(f"{pp}: unreadable ({type(e).__name__}: {e})") from None
+    if not pp.exists():
+        raise ArtifactError(f"{pp}: missing")
+    arrays = load_npz(pp, max_file_bytes=MAX_POLICY_FILE_BYTES, what="policy file", error=ArtifactError)
     for key in ("q", "policy"):
         if key not in arrays:
             raise ArtifactError(f"{pp}: array {key!r} missing")
     q, pol = arrays["q"], arrays["policy"]
-    ns, na = meta.get("n_states"), meta.get("n_actions")
+    ns, na = meta["n_states"], meta["n_actions"]
     if q.shape != (ns, na):
         raise ArtifactError(f"{pp}: Q-table shape {q.shape} does not match meta n_states×n_actions = {ns}×{na}")
+    if q.dtype.kind != "f":
+        raise ArtifactError(f"{pp}: Q-table has dtype {q.dtype}, expected floating point")
+    if pol.dtype.kind not in "iu":
+        raise ArtifactError(f"{pp}: policy has dtype {pol.dtype}, expected integers")
     if pol.shape != (ns,) or pol.min() < 0 or pol.max() >= na:
         raise ArtifactError(f"{pp}: policy must hold {ns} actions in 0..{na - 1}")
     if not np.isfinite(q).all():
         raise ArtifactError(f"{pp}: Q-table has NaN/inf values")
     som = d / "som.npz"
-    if "som_sha256" in meta and som.exists() and sha256(som) != meta["som_sha256"]:
-        raise ArtifactError(f"{som}: SHA-256 differs from meta.json: the encoder does not belong to this policy")
+    if "som_sha256" in meta and som.exists():
+        from .som import MAX_FILE_BYTES as som_cap
+        if som.stat().st_size > som_cap:
+            raise ArtifactError(f"{som}: larger than {som_cap >> 20} MiB (refused)")
+        if sha256(som) != meta["som_sha256"]:
+            raise ArtifactError(f"{som}: SHA-256 differs from meta.json: the encoder does not belong to this policy")
     return Artifact(arrays=arrays, meta=meta, directory=d)
+
+
+def require_meta(art: Artifact, *keys: str) -> None:
+    """ArtifactError unless meta.json has every key (checked by ``load`` when present)."""
+    missing = [k for k in keys if k not in art.meta]
+    if missing:
+        raise ArtifactError(f"{art.directory / 'meta.json'}: missing {', '.join(missing)} (not a policy a robot can run)")
+
+
+def _short(v: Any, n: int = 60) -> str:
+    r = repr(v)
+    return r if len(r) <= n else r[:n] + "..."
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+
+
+def _check_meta(meta: dict, mp: Path) -> None:
+    """The meta fields that loaders and the executor read: present, of the right type, in range."""
+    ns, na = meta.get("n_states"), meta.get("n_actions")
+    if not _is_int(ns) or not 1 <= ns <= MAX_STATES:
+        raise ArtifactError(f"{mp}: n_states must be an integer in [1, {MAX_STATES}], got {_short(ns)}")
+    if not _is_int(na) or not 2 <= na <= MAX_ACTIONS:
+        raise ArtifactError(f"{mp}: n_actions must be an integer in [2, {MAX_ACTIONS}], got {_short(na)}")
+    if "actions" in meta:
+        acts = meta["actions"]
+        if not isinstance(acts, dict):
+            raise ArtifactError(f"{mp}: actions must be an object {{angular_speeds: [...], linear_speed: v}}, "
+                                f"got {_short(acts)}")
+        w = acts.get("angular_speeds")
+        if not isinstance(w, list) or len(w) != na or not all(_is_num(x) for x in w):
+            raise ArtifactError(f"{mp}: actions.angular_speeds must be {na} finite numbers (n_actions), "
+                                f"got {_short(w)}")
+        if not _is_num(acts.get("linear_speed")) or not acts["linear_speed"] > 0:
+            raise ArtifactError(f"{mp}: actions.linear_speed must be a finite number > 0, got "
+                                f"{_short(acts.get('linear_speed'))}")
+    if "config" in meta and not isinstance(meta["config"], dict):
+        raise ArtifactError(f"{mp}: config must be an object (the learning parameters), got {_short(meta['config'])}")
+    seed = meta.get("seed")
+    if seed is not None and (not _is_int(seed) or not 0 <= seed < 2**63):
+        raise ArtifactError(f"{mp}: seed must be a non-negative 64-bit integer, got {_short(seed)}")
+    if "som_sha256" in meta and not isinstance(meta["som_sha256"], str):
+        raise ArtifactError(f"{mp}: som_sha256 must be a string, got {_short(meta['som_sha256'])}")
+    res = meta.get("result", {})
+    if not isinstance(res, dict) or not isinstance(res.get("checks", []), list):
+        raise ArtifactError(f"{mp}: result must be an object with a list of checks, got {_short(res)}")

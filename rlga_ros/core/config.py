@@ -11,17 +11,62 @@ import math
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
-import yaml
-
-from .checks import is_finite_number
+from .errors import RlgaError
+from .safe_load import load_yaml_file
 from .simulator import RobotConfig
 from .sonar import SonarConfig
 
 
-class ConfigError(ValueError):
+class ConfigError(RlgaError, ValueError):
     """A parameter file or value is wrong; the message names the file/key and the problem."""
+
+
+#: Ranges of the fields of dataclasses defined outside this module (their modules cannot import
+#: :func:`param` without an import cycle). Same keys as :func:`param`'s metadata. Why these bounds:
+#: config/maps/README.md and docs/BAD_INPUT.md ("Parameter ranges").
+EXTERNAL_RANGES: dict[type, dict[str, dict[str, Any]]] = {
+    RobotConfig: {
+        "radius": {"lo": 0.05, "hi": 2.0, "doc": "robot body radius [m]"},
+        "linear_speed": {"lo": 0.01, "hi": 2.0, "doc": "forward speed [m/s]"},
+        "max_angular_speed": {"lo": 0.01, "hi": 10.0, "doc": "largest |angular velocity| [rad/s]"},
+        "control_period": {"lo": 0.01, "hi": 10.0, "doc": "robot time per control step [s]"},
+        "substeps": {"lo": 1, "hi": 100, "doc": "physics sub-steps per control period"},
+    },
+    SonarConfig: {
+        "n_transducers": {"lo": 1, "hi": 64, "doc": "transducers in the ring"},
+        "min_range": {"lo": 0.0, "hi": 10.0, "doc": "shortest reading [m]"},
+        "max_range": {"lo": 0.01, "hi": 50.0, "doc": "longest reading [m]"},
+        "field_of_view_deg": {"lo": 0.0, "hi": 179.0, "doc": "cone width [deg]"},
+        "rays_per_cone": {"lo": 1, "hi": 100, "doc": "rays cast per transducer"},
+        "mount_radius": {"lo": 0.0, "hi": 2.0, "doc": "transducer distance from the centre [m]"},
+        "noise_sigma_m": {"lo": 0.0, "hi": 1.0, "doc": "absolute noise [m]"},
+        "noise_sigma_rel": {"lo": 0.0, "hi": 1.0, "doc": "relative noise"},
+        "p_specular_miss": {"lo": 0.0, "hi": 1.0, "doc": "probability of a missed echo"},
+        "critical_incidence_deg": {"lo": 0.0, "hi": 90.0, "lo_open": True, "doc": "no echo beyond this incidence [deg]"},
+    },
+}
+
+#: Bounds for a numeric field that declares none (a new key keeps working, but never unbounded).
+DEFAULT_ABS_LIMIT = 1e9
+#: Longest string and array values accepted (paths, names, sonar lists).
+MAX_STR_LEN = 4096
+MAX_ARRAY_LEN = 1000
+INT64_MAX = 2**63 - 1
+
+
+def field_meta(cls: type, f: dataclasses.Field) -> dict[str, Any]:
+    """The field's ``param()`` metadata, else its entry in :data:`EXTERNAL_RANGES` (also through a
+    class attribute ``RANGES_OF`` naming the dataclass whose ranges ``cls`` shares)."""
+    md = dict(f.metadata or {})
+    if md.get("lo") is None and md.get("hi") is None:
+        for c in (cls, getattr(cls, "RANGES_OF", None)):
+            ext = EXTERNAL_RANGES.get(c, {}).get(f.name) if c is not None else None
+            if ext:
+                md = {**ext, **{k: v for k, v in md.items() if v is not None}}
+                break
+    return md
 
 
 def param(default: Any, doc: str, lo: float | None = None, hi: float | None = None,
@@ -36,6 +81,33 @@ def _type_of(cls: type, f: dataclasses.Field) -> Any:
     return hints[f.name]
 
 
+def _number(name: str, v: Any, integer: bool) -> int | float:
+    """An int (``integer``) or finite float from ``v``; ints beyond 64 bits and non-finite floats refused."""
+    if integer:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or (isinstance(v, float) and not v.is_integer()):
+            raise ConfigError(f"{name}: expected an integer, got {_short(v)}")
+        if abs(v) > INT64_MAX:
+            raise ConfigError(f"{name}: integer out of range (more than 64 bits), got {_short(v)}")
+        return int(v)
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(f"{name}: expected a number, got {_short(v)}")
+    try:
+        x = float(v)
+    except OverflowError:
+        raise ConfigError(f"{name}: number too large, got {_short(v)}") from None
+    if not math.isfinite(x):
+        raise ConfigError(f"{name}: must be finite, got {_short(v)}")
+    return x
+
+
+def _short(v: Any, n: int = 60) -> str:
+    """``repr`` cut to ``n`` characters: a 400-digit integer or a huge string stays one readable line."""
+    if isinstance(v, int) and not isinstance(v, bool) and abs(v) >= 10**n:
+        return f"an integer of {len(str(abs(v))) if abs(v) < 10**4000 else 'more than 4000'} digits"
+    r = repr(v)
+    return r if len(r) <= n else r[:n] + f"... ({len(r)} characters)"
+
+
 def check_value(cls: type, f: dataclasses.Field, value: Any, where: str) -> Any:
     """Coerce ``value`` to the field's type and check its range; raise ConfigError naming ``where``."""
     tp = _type_of(cls, f)
@@ -43,50 +115,52 @@ def check_value(cls: type, f: dataclasses.Field, value: Any, where: str) -> Any:
     origin = typing.get_origin(tp)
     if tp is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"{name}: expected true/false, got {value!r}")
-    elif tp is int:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or (
-                isinstance(value, float) and not value.is_integer()):
-            raise ConfigError(f"{name}: expected an integer, got {value!r}")
-        value = int(value)
-    elif tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{name}: expected a number, got {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise ConfigError(f"{name}: must be finite, got {value!r}")
+            raise ConfigError(f"{name}: expected true/false, got {_short(value)}")
+    elif tp in (int, float):
+        value = _number(name, value, tp is int)
     elif tp is str:
         if not isinstance(value, str):
-            raise ConfigError(f"{name}: expected a string, got {value!r}")
+            raise ConfigError(f"{name}: expected a string, got {_short(value)}")
+        if len(value) > MAX_STR_LEN or "\0" in value:
+            raise ConfigError(f"{name}: string longer than {MAX_STR_LEN} characters or with a NUL byte, "
+                              f"got {_short(value)}")
     elif origin is tuple:
         if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{name}: expected a list, got {value!r}")
+            raise ConfigError(f"{name}: expected a list, got {_short(value)}")
+        if not value:
+            raise ConfigError(f"{name}: expected a non-empty list, got []")
+        if len(value) > MAX_ARRAY_LEN:
+            raise ConfigError(f"{name}: more than {MAX_ARRAY_LEN} elements ({len(value)})")
         (elem, *_rest) = typing.get_args(tp)
         out = []
         for i, v in enumerate(value):
             if elem is float:
-                if not is_finite_number(v):
-                    raise ConfigError(f"{name}[{i}]: expected a finite number, got {v!r}")
-                out.append(float(v))
+                out.append(_number(f"{name}[{i}]", v, False))
             elif elem is int:
                 if isinstance(v, bool) or not isinstance(v, int):
-                    raise ConfigError(f"{name}[{i}]: expected an integer, got {v!r}")
-                out.append(int(v))
+                    raise ConfigError(f"{name}[{i}]: expected an integer, got {_short(v)}")
+                out.append(_number(f"{name}[{i}]", v, True))
+            elif elem is str:
+                if not isinstance(v, str) or len(v) > MAX_STR_LEN:
+                    raise ConfigError(f"{name}[{i}]: expected a string (<= {MAX_STR_LEN} characters), got {_short(v)}")
+                out.append(v)
             else:
                 out.append(v)
         value = tuple(out)
-    md = f.metadata
+    md = field_meta(cls, f)
     lo, hi, choices = md.get("lo"), md.get("hi"), md.get("choices")
+    if lo is None and hi is None and choices is None:
+        lo, hi = -DEFAULT_ABS_LIMIT, DEFAULT_ABS_LIMIT
     items = value if isinstance(value, tuple) else (value,)
     for v in items:
         if isinstance(v, (int, float)) and not isinstance(v, bool):
             if lo is not None and (v < lo or (md.get("lo_open") and v == lo)):
                 rel = ">" if md.get("lo_open") else ">="
-                raise ConfigError(f"{name}: must be {rel} {lo}, got {v!r}")
+                raise ConfigError(f"{name}: must be {rel} {lo}, got {_short(v)}")
             if hi is not None and v > hi:
-                raise ConfigError(f"{name}: must be <= {hi}, got {v!r}")
+                raise ConfigError(f"{name}: must be <= {hi}, got {_short(v)}")
     if choices is not None and value not in choices:
-        raise ConfigError(f"{name}: must be one of {list(choices)}, got {value!r}")
+        raise ConfigError(f"{name}: must be one of {list(choices)}, got {_short(value)}")
     return value
 
 
@@ -100,9 +174,11 @@ def from_mapping(cls: type, data: Mapping[str, Any] | None, where: str = "", bas
     """Build ``cls`` from a mapping, starting from ``base`` (or defaults); unknown keys are errors."""
     data = dict(data or {})
     fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - set(fields))
+    unknown = sorted(set(data) - set(fields), key=str)
     if unknown:
-        raise ConfigError(f"{where or cls.__name__}: unknown key(s) {unknown}; known: {sorted(fields)}")
+        shown = [_short(k, 40) if not isinstance(k, str) or len(k) > 40 else k for k in unknown[:10]]
+        raise ConfigError(f"{where or cls.__name__}: unknown key(s) {shown}{' ...' if len(unknown) > 10 else ''}; "
+                          f"known: {sorted(fields)}")
     values = {}
     for name, f in fields.items():
         if name in data:
@@ -242,7 +318,7 @@ def learning_config_from_mapping(data: Mapping[str, Any], where: str = "", base:
     obj = from_mapping(LearningConfig, flat, where, base)
     for k, v in nested.items():
         if not isinstance(v, Mapping):
-            raise ConfigError(f"{where}{k}: expected a mapping, got {v!r}")
+            raise ConfigError(f"{where}{k}: expected a mapping, got {_short(v)}")
         sec = from_mapping(type(getattr(base, k)), v, f"{where}{k}.", getattr(obj, k))
         if hasattr(sec, "validate"):                     # the simulator's own cross-field checks
             try:
@@ -250,7 +326,24 @@ def learning_config_from_mapping(data: Mapping[str, Any], where: str = "", base:
             except ValueError as e:
                 raise ConfigError(f"{where}{k}.{e}") from None
         obj = dataclasses.replace(obj, **{k: sec})
+    check_relations(obj, where)
     return obj
+
+
+#: Checks between fields of one section: (section, test, message). The learners check them too, but
+#: only when a run is built; here a bad file is refused when it is read, naming the keys.
+RELATIONS: list[tuple[str, Callable[[Any], bool], str]] = [
+    ("wall_following", lambda p: p.d_min < p.d_max, "d_min ({p.d_min}) must be < d_max ({p.d_max})"),
+    ("rlga", lambda p: p.population_min <= p.population_max,
+     "population_min ({p.population_min}) must be <= population_max ({p.population_max})"),
+]
+
+
+def check_relations(cfg: "LearningConfig", where: str = "") -> None:
+    for section, ok, message in RELATIONS:
+        p = getattr(cfg, section, None)
+        if p is not None and not ok(p):
+            raise ConfigError(f"{where}{section}.{message.format(p=p)}")
 
 
 def resolve_params(name_or_path: str | Path) -> Path:
@@ -274,17 +367,21 @@ def load_learning_config(paths: list[str | Path] | tuple = (), overrides: Mappin
     cfg = LearningConfig()
     for p in paths:
         path = resolve_params(p)
-        try:
-            data = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as e:
-            raise ConfigError(f"{path}: not valid YAML: {e}") from None
+        data = load_yaml_file(path, what="parameter file", expect=dict, error=ConfigError)
         cfg = learning_config_from_mapping(data, f"{path}: ", cfg)
     if overrides:
         nested: dict[str, Any] = {}
         for key, v in overrides.items():
+            if not isinstance(key, str) or not key:
+                raise ConfigError(f"override {key!r}: expected a dotted parameter name such as ttd.beta")
             head, _, tail = key.partition(".")
             if tail:
-                nested.setdefault(head, {})[tail] = v
+                sec = nested.setdefault(head, {})
+                if not isinstance(sec, dict):
+                    raise ConfigError(f"override {head}: is a section, cannot also be set to {_short(sec)}")
+                sec[tail] = v
+            elif head in nested and isinstance(nested[head], dict):
+                raise ConfigError(f"override {head}: is a section, cannot also be set to {_short(v)}")
             else:
                 nested[head] = v
         cfg = learning_config_from_mapping(nested, "override ", cfg)

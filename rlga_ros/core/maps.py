@@ -21,6 +21,12 @@ Format ``rlga_map/1`` (coordinates in metres, angles in degrees where the key en
 Required keys: ``format``, ``name``, ``walls``, ``starts``. Unknown keys are errors (typos must not
 be ignored). The door's frame ends (``center ± width/2`` across the normal) must lie on walls and
 the opening between them must be free of walls.
+
+The first wall is the outer boundary: a closed polyline that does not cross itself, with every other
+wall, start pose, the start region and the door inside it (a robot outside the walls, or inside a
+boundary that crosses itself, would learn nothing useful and sonar rays would escape to infinity).
+Size caps (``MAX_*`` below) keep a hostile map from taking the machine: why these numbers is in
+``config/maps/README.md``.
 """
 from __future__ import annotations
 
@@ -32,8 +38,10 @@ from typing import Any
 import numpy as np
 import yaml
 
+from .errors import RlgaError
 from .geometry import point_segment_distance
 from .paths import maps_dir, resolve_map
+from .safe_load import compose_yaml, construct_yaml, decode_utf8, read_capped
 
 __all__ = ["FORMAT", "Pose", "Door", "WorldMap", "MapError", "load_map", "parse_map", "available_maps"]
 
@@ -45,12 +53,23 @@ START_CLEARANCE = 0.01
 #: how far a door frame end may be from a wall, and how free the opening must be [m]
 DOOR_TOLERANCE = 0.01
 
+#: caps (config/maps/README.md says why): file size, segments over all walls, points of one polyline,
+#: start poses, start-region vertices, |coordinate| [m]
+MAX_MAP_BYTES = 1 << 20
+MAX_SEGMENTS = 10_000
+MAX_POINTS = 10_000
+MAX_STARTS = 1_000
+MAX_REGION_POINTS = 1_000
+MAX_COORD = 1_000.0
+#: a point this close to the outer boundary counts as on it (inner walls may end on the boundary) [m]
+ON_BOUNDARY = 1e-6
+
 _TOP_KEYS = {"format", "name", "description", "walls", "starts", "wall_side", "door", "start_region",
              "start_heading_spread_deg"}
 _REQUIRED = ("format", "name", "walls", "starts")
 
 
-class MapError(ValueError):
+class MapError(RlgaError, ValueError):
     """A map file is missing or invalid; the message is ``file:line: problem``."""
 
 
@@ -133,6 +152,11 @@ def _point_in_polygon(x: float, y: float, poly: np.ndarray) -> bool:
 
 def _crosses(a: np.ndarray, b: np.ndarray, seg: np.ndarray, eps: float = 1e-9) -> bool:
     """Does segment ``a-b`` touch or cross any of ``seg`` (collinear overlaps included)?"""
+    return bool(np.any(_crossing_mask(a, b, seg, eps)))
+
+
+def _crossing_mask(a: np.ndarray, b: np.ndarray, seg: np.ndarray, eps: float = 1e-9) -> np.ndarray:
+    """Per segment of ``seg``: does ``a-b`` touch or cross it (collinear overlaps included)?"""
     p, q = seg[:, 0:2], seg[:, 2:4]
 
     def orient(u, v, w):
@@ -147,7 +171,7 @@ def _crosses(a: np.ndarray, b: np.ndarray, seg: np.ndarray, eps: float = 1e-9) -
     proper = (o1 * o2 < 0) & (o3 * o4 < 0)
     touch = ((np.abs(o1) <= eps) & on_seg(A, B, p)) | ((np.abs(o2) <= eps) & on_seg(A, B, q)) \
         | ((np.abs(o3) <= eps) & on_seg(p, q, A)) | ((np.abs(o4) <= eps) & on_seg(p, q, B))
-    return bool(np.any(proper | touch))
+    return proper | touch
 
 
 def available_maps() -> list[str]:
@@ -159,15 +183,12 @@ def available_maps() -> list[str]:
 def load_map(name_or_path: str | Path, robot_radius: float = ROBOT_RADIUS) -> WorldMap:
     """Load and validate a map by bare name (``"training"``) or path; raises :class:`MapError`."""
     path = resolve_map(name_or_path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
+    if not path.exists():
         names = ", ".join(available_maps()) or "(none)"
         raise MapError(f"{path}: map file not found (from {str(name_or_path)!r}); "
-                       f"available maps in {maps_dir()}: {names}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MapError(f"{path}: cannot read map file: {exc}") from None
-    return parse_map(text, str(path), robot_radius=robot_radius)
+                       f"available maps in {maps_dir()}: {names}")
+    data = read_capped(path, MAX_MAP_BYTES, "map file", MapError)
+    return parse_map(decode_utf8(data, str(path), MapError), str(path), robot_radius=robot_radius)
 
 
 # -- parsing -------------------------------------------------------------------------------------
@@ -177,19 +198,9 @@ class _Doc:
 
     def __init__(self, text: str, source: str) -> None:
         self.source = source
-        try:
-            loader = yaml.SafeLoader(text)
-            try:
-                node = loader.get_single_node()
-                self.data = loader.construct_document(node) if node is not None else None
-            finally:
-                loader.dispose()
-        except yaml.MarkedYAMLError as exc:
-            mark = exc.problem_mark or exc.context_mark
-            line = mark.line + 1 if mark is not None else 1
-            raise MapError(f"{source}:{line}: YAML syntax error: {exc.problem or exc}") from None
-        except yaml.YAMLError as exc:
-            raise MapError(f"{source}:1: YAML error: {exc}") from None
+        # aliases, depth, expanded size and bytes checked before anything is built (safe_load)
+        node = compose_yaml(text, source, max_bytes=MAX_MAP_BYTES, error=MapError)
+        self.data = construct_yaml(node, source, error=MapError)
         self.lines: dict[tuple, int] = {}
         self.key_lines: dict[tuple, int] = {}
         if node is not None:
@@ -216,22 +227,35 @@ class _Doc:
 
     def error(self, path: tuple, problem: str, key: bool = False) -> MapError:
         where = ".".join(str(p) for p in path) or "document"
+        if len(problem) > 400:              # a huge value quoted in the message stays one readable line
+            problem = problem[:400] + f"... ({len(problem)} characters)"
         return MapError(f"{self.source}:{self.line(path, key)}: {where}: {problem}")
 
 
 def _number(doc: _Doc, value: Any, path: tuple) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise doc.error(path, f"expected a number, got {value!r}")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:
+        raise doc.error(path, f"number too large (an integer of {len(str(abs(value)))} digits)") from None
     if not math.isfinite(x):
         raise doc.error(path, f"expected a finite number, got {value!r}")
+    return x
+
+
+def _coord(doc: _Doc, value: Any, path: tuple) -> float:
+    x = _number(doc, value, path)
+    if abs(x) > MAX_COORD:
+        raise doc.error(path, f"coordinate {x:g} m is beyond the ±{MAX_COORD:g} m limit (sonar and physics "
+                              f"lose precision far from the origin)")
     return x
 
 
 def _point(doc: _Doc, value: Any, path: tuple) -> tuple[float, float]:
     if not isinstance(value, list) or len(value) != 2:
         raise doc.error(path, f"expected a point [x, y], got {value!r}")
-    return _number(doc, value[0], path + (0,)), _number(doc, value[1], path + (1,))
+    return _coord(doc, value[0], path + (0,)), _coord(doc, value[1], path + (1,))
 
 
 def _check_keys(doc: _Doc, value: dict, path: tuple, allowed: set[str], required: tuple[str, ...]) -> None:
@@ -266,20 +290,28 @@ def parse_map(text: str, source: str = "<string>", robot_radius: float = ROBOT_R
     if not isinstance(description, str):
         raise doc.error(("description",), f"expected a string, got {description!r}")
 
-    segments, seg_paths = _parse_walls(doc, data["walls"])
+    segments, seg_paths, outer = _parse_walls(doc, data["walls"])
     seg = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+    _check_outer(doc, outer, seg, seg_paths)
 
-    starts = _parse_starts(doc, data["starts"], seg, robot_radius)
+    starts = _parse_starts(doc, data["starts"], seg, robot_radius, outer)
 
     wall_side = data.get("wall_side", "right")
     if wall_side not in ("right", "left"):
         raise doc.error(("wall_side",), f"expected 'right' or 'left', got {wall_side!r}")
 
     door = _parse_door(doc, data["door"], seg) if "door" in data else None
+    if door is not None and not _inside(np.asarray([door.center]), outer)[0]:
+        raise doc.error(("door",), f"door centre {list(door.center)} is outside the outer wall (walls.0)")
 
     region = None
     if "start_region" in data:
         region = _parse_region(doc, data["start_region"], door)
+        out = ~_inside(region, outer)
+        if out.any():
+            i = int(np.flatnonzero(out)[0])
+            raise doc.error(("start_region", i), f"start_region point {region[i].tolist()} is outside the "
+                                                 f"outer wall (walls.0)")
     spread = 30.0
     if "start_heading_spread_deg" in data:
         spread = _number(doc, data["start_heading_spread_deg"], ("start_heading_spread_deg",))
@@ -299,7 +331,12 @@ def parse_map(text: str, source: str = "<string>", robot_radius: float = ROBOT_R
 def _parse_walls(doc: _Doc, walls: Any) -> tuple[list[tuple[float, ...]], list[tuple]]:
     if not isinstance(walls, list) or not walls:
         raise doc.error(("walls",), "expected a non-empty list of polylines {points: [[x, y], ...], closed: bool}")
+    n_points = sum(len(w["points"]) for w in walls if isinstance(w, dict) and isinstance(w.get("points"), list))
+    if n_points > MAX_SEGMENTS + len(walls) or len(walls) > MAX_SEGMENTS:
+        raise doc.error(("walls",), f"{len(walls)} walls with {n_points} points: more than the {MAX_SEGMENTS} "
+                                    f"segments a map may have")
     segments, paths = [], []
+    outer = None
     for i, wall in enumerate(walls):
         wp = ("walls", i)
         if not isinstance(wall, dict):
@@ -313,31 +350,117 @@ def _parse_walls(doc: _Doc, walls: Any) -> tuple[list[tuple[float, ...]], list[t
             raise doc.error(wp + ("points",), f"expected a list of points, got {points!r}")
         if len(points) < 2:
             raise doc.error(wp + ("points",), f"a polyline needs at least 2 points, got {len(points)}")
+        if len(points) > MAX_POINTS:
+            raise doc.error(wp + ("points",), f"{len(points)} points, more than {MAX_POINTS}")
         pts = [_point(doc, p, wp + ("points", j)) for j, p in enumerate(points)]
         n = len(pts)
         pairs = [(j, j + 1) for j in range(n - 1)]
+        if i == 0 and not closed:
+            raise doc.error(wp, "the first wall is the outer boundary and must be closed (closed: true); "
+                                "an open boundary lets the robot and the sonar out of the map")
         if closed:
             if n < 3:
                 raise doc.error(wp + ("points",), f"a closed polyline needs at least 3 points, got {n}")
             pairs.append((n - 1, 0))
+        if i == 0:
+            outer = np.asarray(pts, dtype=np.float64)
         for a, b in pairs:
             (x1, y1), (x2, y2) = pts[a], pts[b]
             if math.hypot(x2 - x1, y2 - y1) <= 1e-9:
                 raise doc.error(wp + ("points", b), f"zero-length segment: point {b} repeats point {a} {list(pts[a])}")
             segments.append((x1, y1, x2, y2))
             paths.append(wp + ("points", b))
-    return segments, paths
+    if len(segments) > MAX_SEGMENTS:
+        raise doc.error(("walls",), f"{len(segments)} wall segments, more than {MAX_SEGMENTS}")
+    return segments, paths, outer
 
 
-def _parse_starts(doc: _Doc, starts: Any, seg: np.ndarray, robot_radius: float) -> tuple[Pose, ...]:
+def _check_outer(doc: _Doc, outer: np.ndarray, seg: np.ndarray, seg_paths: list[tuple]) -> None:
+    """The outer boundary (walls.0) is a simple polygon with non-zero area and holds every other wall."""
+    crossing = _self_crossing(outer)
+    if crossing is not None:
+        i, j = crossing
+        n = len(outer)
+        raise doc.error(("walls", 0), f"the outer wall crosses itself: segment {i}-{(i + 1) % n} "
+                                      f"{outer[i].tolist()}->{outer[(i + 1) % n].tolist()} meets segment "
+                                      f"{j}-{(j + 1) % n} {outer[j].tolist()}->{outer[(j + 1) % n].tolist()}")
+    x, y = outer[:, 0], outer[:, 1]
+    if abs(0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))) < 1e-6:
+        raise doc.error(("walls", 0), "the outer wall encloses no area")
+    inner = seg[len(outer):].reshape(-1, 2)
+    if len(inner):
+        out = ~_inside(inner, outer)
+        if out.any():
+            k = int(np.flatnonzero(out)[0])
+            wall = seg_paths[len(outer) + k // 2][:2]
+            raise doc.error(wall, f"wall point {inner[k].tolist()} is outside the outer wall (walls.0)")
+
+
+def _inside(points: np.ndarray, poly: np.ndarray, chunk: int = 256) -> np.ndarray:
+    """Even-odd rule for many points at once; points on the boundary (within ON_BOUNDARY) count as inside."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    a, b = poly, np.roll(poly, -1, axis=0)
+    out = np.zeros(len(points), dtype=bool)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for s in range(0, len(points), chunk):
+            px, py = points[s:s + chunk, 0:1], points[s:s + chunk, 1:2]
+            straddle = (a[:, 1] > py) != (b[:, 1] > py)
+            xcross = a[:, 0] + (py - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+            out[s:s + chunk] = (np.count_nonzero(straddle & (px < xcross), axis=1) % 2) == 1
+    rest = np.flatnonzero(~out)
+    if len(rest):
+        edges = np.concatenate([a, b], axis=1)
+        out[rest] = point_segment_distance(points[rest], edges) <= ON_BOUNDARY
+    return out
+
+
+def _self_crossing(poly: np.ndarray, eps: float = 1e-9) -> tuple[int, int] | None:
+    """First pair (i, j) of edges of the closed polygon ``poly`` that cross or touch, apart from the
+    shared corner of neighbours (neighbours folding back over each other count). Bounding boxes sorted
+    by x prune the pairs: about 0.1 s for 10,000 edges."""
+    n = len(poly)
+    a, b = poly, np.roll(poly, -1, axis=0)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    d = b - a
+    order = np.argsort(lo[:, 0], kind="stable")
+    lo_x_sorted = lo[order, 0]
+    for i in range(n):
+        k = int(np.searchsorted(lo_x_sorted, hi[i, 0] + eps, side="right"))
+        cand = order[:k]
+        cand = cand[(cand > i) & (hi[cand, 0] >= lo[i, 0] - eps) & (hi[cand, 1] >= lo[i, 1] - eps)
+                    & (lo[cand, 1] <= hi[i, 1] + eps)]
+        if not len(cand):
+            continue
+        nb = (cand == i + 1) | ((i == 0) & (cand == n - 1))
+        for j in cand[nb]:              # neighbours: only a fold-back (collinear, opposite) is a crossing
+            cross = d[i, 0] * d[j, 1] - d[i, 1] * d[j, 0]
+            if abs(cross) <= eps * max(1.0, float(np.hypot(*d[i]) * np.hypot(*d[j]))) and float(d[i] @ d[j]) < 0:
+                return i, int(j)
+        others = cand[~nb]
+        if len(others):
+            hits = _crossing_mask(a[i], b[i], np.concatenate([a[others], b[others]], axis=1), eps)
+            if hits.any():
+                return i, int(others[np.flatnonzero(hits)[0]])
+    return None
+
+
+def _parse_starts(doc: _Doc, starts: Any, seg: np.ndarray, robot_radius: float, outer: np.ndarray
+                  ) -> tuple[Pose, ...]:
     if not isinstance(starts, list) or not starts:
         raise doc.error(("starts",), "expected a non-empty list of [x, y, theta_deg]")
+    if len(starts) > MAX_STARTS:
+        raise doc.error(("starts",), f"{len(starts)} start poses, more than {MAX_STARTS}")
     poses = []
     for i, s in enumerate(starts):
         sp = ("starts", i)
         if not isinstance(s, list) or len(s) != 3:
             raise doc.error(sp, f"expected [x, y, theta_deg], got {s!r}")
-        x, y, th = (_number(doc, v, sp + (j,)) for j, v in enumerate(s))
+        x, y = _coord(doc, s[0], sp + (0,)), _coord(doc, s[1], sp + (1,))
+        th = _number(doc, s[2], sp + (2,))
+        if abs(th) > 3600:
+            raise doc.error(sp + (2,), f"heading {th:g} deg: expected a value in [-3600, 3600]")
+        if not _inside(np.asarray([[x, y]]), outer)[0]:
+            raise doc.error(sp, f"start pose ({x}, {y}) is outside the outer wall (walls.0)")
         dist = float(point_segment_distance([[x, y]], seg)[0])
         if dist < robot_radius + START_CLEARANCE:
             raise doc.error(sp, f"start pose ({x}, {y}) is inside a wall: its centre is {dist:.3f} m from the "
@@ -355,6 +478,8 @@ def _parse_door(doc: _Doc, door: Any, seg: np.ndarray) -> Door:
     width = _number(doc, door["width"], dp + ("width",))
     if width <= 0.0:
         raise doc.error(dp + ("width",), f"door width must be > 0, got {width}")
+    if width > 2 * MAX_COORD:
+        raise doc.error(dp + ("width",), f"door width {width:g} m is beyond the {2 * MAX_COORD:g} m limit")
     normal = math.remainder(math.radians(_number(doc, door["normal_deg"], dp + ("normal_deg",))), 2 * math.pi)
     d = Door(center=center, width=width, normal=normal)
     ends = d.frame_points()
@@ -375,6 +500,8 @@ def _parse_region(doc: _Doc, region: Any, door: Door | None) -> np.ndarray:
     rp = ("start_region",)
     if not isinstance(region, list) or len(region) < 3:
         raise doc.error(rp, f"expected a polygon of >= 3 points [[x, y], ...], got {region!r}")
+    if len(region) > MAX_REGION_POINTS:
+        raise doc.error(rp, f"{len(region)} points, more than {MAX_REGION_POINTS}")
     poly = np.array([_point(doc, p, rp + (i,)) for i, p in enumerate(region)], dtype=np.float64)
     x, y = poly[:, 0], poly[:, 1]
     area = 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))

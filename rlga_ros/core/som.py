@@ -46,12 +46,14 @@ import json
 import math
 import os
 import tempfile
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .errors import RlgaError
+from .safe_load import load_json_text, load_npz
 
 __all__ = [
     'EncoderConfig',
@@ -72,9 +74,15 @@ GROUPS = ('front', 'right')
 _TRANSFORMS = ('linear', 'inverse')
 _INITS = ('pca', 'random')
 _BATCH_CHUNK = 65536
+#: largest encoder file and array read (the shipped ones are ~30 KB; a 1000 x 1000 map of 16-D
+#: weights would be 128 MB)
+MAX_FILE_BYTES = 64 << 20
+#: largest first-layer map and state count read from a file (the layer-2 lookup has nodes² entries)
+MAX_FIRST_NODES = 1024
+MAX_STATES = 100_000
 
 
-class SomFileError(ValueError):
+class SomFileError(RlgaError, ValueError):
     """An encoder file is missing, unreadable or inconsistent; the message names the file."""
 
 
@@ -460,18 +468,16 @@ class StateEncoder:
 
         if not path.is_file():
             raise fail('no such encoder file')
-        try:
-            with np.load(path, allow_pickle=False) as npz:
-                contents = {k: npz[k] for k in npz.files}
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as e:
-            raise fail(f'not a readable .npz encoder file ({type(e).__name__}: {e})') from e
+        # headers (shape, dtype, size) checked before any array is read; no pickles (safe_load)
+        contents = load_npz(path, max_file_bytes=MAX_FILE_BYTES, max_array_bytes=MAX_FILE_BYTES,
+                            max_total_bytes=MAX_FILE_BYTES, what='encoder file', error=SomFileError)
         if 'meta' not in contents:
             raise fail("no 'meta' field: not an rlga_som encoder file")
-        try:
-            meta = json.loads(str(contents.pop('meta')[()]))
-        except (ValueError, TypeError, IndexError) as e:
-            raise fail(f"'meta' is not valid JSON ({e})") from e
-        if not isinstance(meta, dict) or meta.get('format') != FORMAT_NAME:
+        raw = contents.pop('meta')
+        if raw.dtype.kind != 'U' or raw.shape != ():
+            raise fail(f"'meta' must be one JSON string, got a {raw.dtype} array of shape {raw.shape}")
+        meta = load_json_text(str(raw[()]), f"{path}: 'meta'", expect=dict, error=SomFileError)
+        if meta.get('format') != FORMAT_NAME:
             raise fail(f"format is {meta.get('format') if isinstance(meta, dict) else None!r}, "
                        f'expected {FORMAT_NAME!r}')
         if meta.get('version') != FORMAT_VERSION:
@@ -481,6 +487,9 @@ class StateEncoder:
             config = EncoderConfig.from_dict(dict(meta.get('config') or {})).validate()
         except (TypeError, ValueError) as e:
             raise fail(f'invalid config: {e}') from e
+        if config.first_nodes > MAX_FIRST_NODES or config.n_states > MAX_STATES:
+            raise fail(f'invalid config: {config.first_nodes} first-layer nodes / {config.n_states} states, at most '
+                       f'{MAX_FIRST_NODES} / {MAX_STATES} are read (the lookup table grows with their square)')
         weights = {}
         for key, w in contents.items():
             if not key.startswith('w_'):
