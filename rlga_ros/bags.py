@@ -10,6 +10,8 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from .core.errors import RlgaError
+
 RANGE = "sensor_msgs/msg/Range"
 ODOM = "nav_msgs/msg/Odometry"
 TWIST = "geometry_msgs/msg/Twist"
@@ -20,7 +22,7 @@ DIAG = "diagnostic_msgs/msg/DiagnosticArray"
 LOCKSTEP_DEPTH = 1000    # = nodes.common.LOCKSTEP_DEPTH (not imported: no rclpy here)
 
 
-class BagError(ValueError):
+class BagError(RlgaError, ValueError):
     """A bag is missing, unreadable or not what was expected; the message names the bag and the problem."""
 
 
@@ -145,8 +147,11 @@ def bag_info(path) -> dict:
                                "serialization_format": c.ext.serialization_format,
                                "qos": [{"reliability": x.reliability.name, "history": x.history.name,
                                         "depth": x.depth, "durability": x.durability.name} for x in q]})
-            import yaml
-            md = (yaml.safe_load((p / "metadata.yaml").read_text()) or {}).get("rosbag2_bagfile_information", {})
+            from .core.safe_load import load_yaml_file
+            md = load_yaml_file(p / "metadata.yaml", what="bag metadata", expect=dict,
+                                error=BagError).get("rosbag2_bagfile_information", {})
+            if not isinstance(md, dict):
+                raise BagError(f"{p / 'metadata.yaml'}: rosbag2_bagfile_information must be a mapping")
             n = r.message_count
             info = {"path": str(p), "files": [f.get("path", "?") for f in md.get("files", [])] or
                     [str(x) for x in md.get("relative_file_paths", [])], "size": _size(p),

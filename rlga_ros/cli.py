@@ -23,9 +23,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
-
 from .core.config import ConfigError
+from .core.errors import EXIT_BAD_INPUT, RlgaError, UsageError
 
 
 def _parse_sets(items: list[str]) -> dict:
@@ -34,7 +33,14 @@ def _parse_sets(items: list[str]) -> dict:
         key, sep, val = it.partition("=")
         if not sep:
             raise ConfigError(f"--set expects key=value, got {it!r}")
-        out[key.strip()] = yaml.safe_load(val)
+        from .core.safe_load import load_yaml_text
+        value = load_yaml_text(val, f"--set {key.strip()}", error=ConfigError, max_bytes=1 << 16)
+        if isinstance(value, str):           # 1e-3: a number on the command line, text in YAML 1.1
+            try:
+                value = float(value) if value.strip().lower() not in ("nan", "inf", "-inf", "+inf") else value
+            except ValueError:
+                pass
+        out[key.strip()] = value
     return out
 
 
@@ -56,7 +62,7 @@ def _learn(args, default_out: str | None = None) -> int:
 
     cfg = _learning_config(args)
     out = Path(args.out or default_out or f"runs/{cfg.task}-{cfg.algo}-seed{args.seed}")
-    run = build_run(cfg, args.seed)
+    run = _build_run(build_run, cfg, args.seed)
     bar = ProgressLine(cfg.convergence.budget_minutes, "robot-min", every_s=0.0 if args.verbose else 2.0)
     print(f"learning {cfg.task} with {cfg.algo} (seed {args.seed}) in map {run.world.name!r}; "
           f"convergence: {cfg.convergence.steps} proper steps in {run.test_world.name!r}", flush=True)
@@ -84,6 +90,17 @@ def _learn(args, default_out: str | None = None) -> int:
     print(f"artefacts in {out}/ (policy.npz, meta.json, som.npz, metrics.json, negatives.csv"
           f"{'' if args.no_plot else ', trajectory_test.png'})")
     return 0 if res.converged else 2
+
+
+def _build_run(build_run, cfg, seed):
+    """``build_run`` with its input errors (a map without a door for door traversal, a test start beyond
+    the map's starts, ...) as ConfigError: they come from the parameters, not from a bug."""
+    try:
+        return build_run(cfg, seed)
+    except RlgaError:
+        raise
+    except ValueError as e:
+        raise ConfigError(f"cannot build the learning run: {e}") from None
 
 
 NEGATIVES_WINDOW_MIN = 4.7      # paper Fig. 7
@@ -122,6 +139,7 @@ class PolicySetup:
         from .core.config import learning_config_from_mapping
         from .core.som import StateEncoder
         art = artifacts.load(directory)
+        artifacts.require_meta(art, "config", "actions", "seed")
         cfg = learning_config_from_mapping(art.meta["config"], f"{directory}/meta.json: ")
         acts = ActionSet(tuple(art.meta["actions"]["angular_speeds"]), art.meta["actions"]["linear_speed"])
         return cls(art, cfg, StateEncoder.load(art.som_path), acts)
@@ -155,8 +173,16 @@ def cmd_evaluate(args) -> int:
 
     ps = PolicySetup.load(args.artifact)
     world = load_map(args.map or ps.cfg.convergence.test_map)
-    task = ps.task(world)
+    try:
+        task = ps.task(world)
+    except RlgaError:
+        raise
+    except ValueError as e:          # e.g. door traversal in a map without a door
+        raise UsageError(f"--map {world.source}: {e}") from None
     sim = Simulator(world, ps.cfg.robot, ps.cfg.sonar, seed=args.seed)
+    if args.start is not None and args.start >= len(world.starts):
+        raise UsageError(f"--start {args.start}: map {world.name!r} has {len(world.starts)} start poses "
+                         f"(0..{len(world.starts) - 1})")
     start = world.starts[args.start] if args.start is not None else world.starts[0]
     res = run_policy(ps.art.policy, ControlEnv(sim, ps.encoder, task, ps.actions), task, args.steps, start,
                      np.random.default_rng(args.seed), record=bool(args.plot), stop_on_failure=not args.full)
@@ -323,6 +349,8 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "params", "x") is None:
         args.params = ["manual"]
     try:
+        from .arg_ranges import check as check_ranges
+        check_ranges(args)
         if args.cmd == "learn":
             return _learn(args)
         if args.cmd == "demo":
@@ -359,9 +387,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd == "launch":
             from .launcher import run as launch_run
             return launch_run(args)
-    except (ConfigError, ValueError, FileNotFoundError) as e:
-        print(f"rlga {args.cmd}: error: {e}", file=sys.stderr)
-        return 2
+    except (RlgaError, FileNotFoundError) as e:
+        # bad input: one line; any other exception (a plain ValueError from a bug too) keeps its traceback
+        text = " ".join(str(e).split())
+        print(f"rlga {args.cmd}: error: {text if len(text) <= 500 else text[:500] + ' ...'}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     return 1
 
 

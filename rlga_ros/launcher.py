@@ -35,6 +35,9 @@ from pathlib import Path
 
 import yaml
 
+from .core.errors import UsageError
+from .core.safe_load import load_yaml_file
+
 READY_PREFIX = "RLGA_READY"   # = rlga_ros.nodes.common.READY_PREFIX (not imported: no rclpy here)
 RECORDER = "recorder"
 SCENARIOS = {"learn": ("sim", "encoder", "learner"), "execute": ("sim", "executor"),
@@ -83,7 +86,7 @@ def _param_from_files(files: list[str], key: str):
     """The value of ``key`` in any ``ros__parameters`` of the parameter files (last one wins)."""
     value = None
     for f in files:
-        data = yaml.safe_load(Path(f).read_text()) or {}
+        data = load_yaml_file(f, what="--params-file", expect=dict, error=UsageError)
         for node_params in data.values():
             params = (node_params or {}).get("ros__parameters", {}) if isinstance(node_params, dict) else {}
             if key in params:
@@ -99,13 +102,13 @@ def node_commands(args) -> dict[str, list[str]]:
     names = SCENARIOS[scenario]
     for f in args.params_file:
         if not Path(f).is_file():
-            raise ValueError(f"--params-file {f}: no such file")
+            raise UsageError(f"--params-file {f}: no such file")
     common = []
     if args.ns:
         common += ["-r", f"__ns:={args.ns if args.ns.startswith('/') else '/' + args.ns}"]
     for r in args.remap:
         if ":=" not in r:
-            raise ValueError(f"--remap expects FROM:=TO, got {r!r}")
+            raise UsageError(f"--remap expects FROM:=TO, got {r!r}")
         common += ["-r", r]
     for f in args.params_file:
         common += ["--params-file", str(Path(f).resolve())]
@@ -132,14 +135,14 @@ def node_commands(args) -> dict[str, list[str]]:
             per["learner"] += ["-p", f"train_map:={args.map}"]
     if "executor" in names:
         if not args.policy:
-            raise ValueError(f"{scenario}: --policy DIR is required")
+            raise UsageError(f"{scenario}: --policy DIR is required")
         per["executor"] = ["-p", f"policy_dir:={Path(args.policy).resolve()}"]
         if scenario == "execute":
             per["executor"] += mode
     cmds = {n: [sys.executable, "-m", f"rlga_ros.nodes.{n}_node", "--ros-args", *common, *per[n]] for n in names}
     if getattr(args, "record", None):
         if Path(args.record).exists():
-            raise ValueError(f"--record {args.record}: exists already (a bag is never overwritten)")
+            raise UsageError(f"--record {args.record}: exists already (a bag is never overwritten)")
         rec = ["-p", f"out:={Path(args.record).resolve()}", "-p", f"storage:={getattr(args, 'record_storage', 'mcap')}",
                "-p", f"mode:={args.mode if scenario != 'execute-external' else 'realtime'}"]
         if getattr(args, "record_compress", False):

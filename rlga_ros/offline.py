@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from .bags import JOINT, ODOM, POSE, RANGE, TWIST, BagError, open_reader
+from .core.errors import UsageError
 
 N_SONARS = 16
 
@@ -84,7 +85,7 @@ def _remaps(items: list[str]) -> dict[str, str]:
     for it in items or []:
         old, sep, new = it.partition(":=")
         if not sep or not old or not new:
-            raise ValueError(f"--remap expects OLD:=NEW, got {it!r}")
+            raise UsageError(f"--remap expects OLD:=NEW, got {it!r}")
         out["/" + old.lstrip("/")] = "/" + new.lstrip("/")
     return out
 
@@ -286,7 +287,7 @@ def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: in
 
     t0 = time.perf_counter()
     if passes < 1:
-        raise ValueError("--passes must be >= 1")
+        raise UsageError("--passes must be >= 1")
     remap = _remaps(list(remap))
     all_cycles, per_bag = [], []
     for bag in bags:                       # every bag is read and checked before anything is written

@@ -25,6 +25,8 @@ from typing import Callable
 
 import yaml
 
+from .core.errors import UsageError
+
 #: name → (low, high, integer?) — the ranges of the paper's grid
 SPACE = {
     "beta": (0.1, 0.9, False),
@@ -199,7 +201,7 @@ def main(args) -> int:
     from .seeds import parse_range
     seeds = parse_range(args.seeds)
     if args.trials < 1 or not seeds:
-        raise ValueError("need --trials >= 1 and at least one seed")
+        raise UsageError("need --trials >= 1 and at least one seed")
     params = [str(config_dir() / "tasks" / "wall_following.yaml"), *(args.params or ["manual"])]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -209,7 +211,7 @@ def main(args) -> int:
     study = make_study(args.sampler_seed, args.startup, args.storage, f"rlga-{args.algo}" if args.storage else None)
     held_out = parse_range(args.validate_seeds) if args.validate_seeds else []
     if set(held_out) & set(seeds):
-        raise ValueError(f"--validate-seeds {args.validate_seeds}: overlaps --seeds {args.seeds} (held-out means unseen)")
+        raise UsageError(f"--validate-seeds {args.validate_seeds}: overlaps --seeds {args.seeds} (held-out means unseen)")
     try:
         res = run_search(args.algo, args.trials, seeds, args.budget_minutes, backend, params, _parse_sets(args.set),
                          args.parallel, args.sampler_seed, args.startup, study,

@@ -15,11 +15,22 @@ from pathlib import Path
 
 
 def parse_range(text: str) -> list[int]:
-    """'1..12' or '1,4,7' → list of seeds."""
-    if ".." in text:
-        a, b = text.split("..", 1)
-        return list(range(int(a), int(b) + 1))
-    return [int(x) for x in text.split(",") if x]
+    """'1..12' or '1,4,7' → list of seeds (UsageError for anything else, or more than 100,000 seeds)."""
+    from .core.errors import UsageError
+    try:
+        if ".." in text:
+            a, b = text.split("..", 1)
+            a, b = int(a), int(b)
+            if not 0 <= a <= b < 2**63 or b - a >= 100_000:
+                raise ValueError
+            return list(range(a, b + 1))
+        out = [int(x) for x in text.split(",") if x]
+        if not out or len(out) > 100_000 or not all(0 <= x < 2**63 for x in out):
+            raise ValueError
+        return out
+    except ValueError:
+        raise UsageError(f"seeds {text[:80]!r}: expected 'A..B' or a comma list of seeds in [0, 2^63), "
+                         f"at most 100,000") from None
 
 
 def rejudge_policy(run, policy, n: int, seed: int) -> int:

@@ -90,7 +90,14 @@ def _number(name: str, v: Any, integer: bool) -> int | float:
             raise ConfigError(f"{name}: integer out of range (more than 64 bits), got {_short(v)}")
         return int(v)
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(f"{name}: expected a number, got {_short(v)}")
+        hint = ""
+        if isinstance(v, str):
+            try:
+                float(v)
+                hint = " (YAML reads a number without a dot as text: write e.g. 1.0e-3, not 1e-3)"
+            except ValueError:
+                pass
+        raise ConfigError(f"{name}: expected a number, got {_short(v)}{hint}")
     try:
         x = float(v)
     except OverflowError:

@@ -116,6 +116,16 @@ class WorldMap:
     description: str = ""
     start_heading_spread_deg: float = 30.0
     robot_radius: float = ROBOT_RADIUS
+    outer: np.ndarray | None = field(default=None, repr=False)
+
+    def contains(self, x: float, y: float) -> bool:
+        """Is ``(x, y)`` inside the outer wall (walls.0), boundary included? (A teleport target must be.)"""
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return False
+        if self.outer is None:
+            xmin, ymin, xmax, ymax = self.bounds
+            return xmin <= x <= xmax and ymin <= y <= ymax
+        return bool(_inside(np.asarray([[x, y]]), self.outer)[0])
 
     def sample_start(self, rng: np.random.Generator) -> Pose:
         """A random start: uniform in ``start_region`` (heading = door normal ± spread) if the map has
@@ -321,11 +331,12 @@ def parse_map(text: str, source: str = "<string>", robot_radius: float = ROBOT_R
     pts = seg.reshape(-1, 2)
     bounds = (float(pts[:, 0].min()), float(pts[:, 1].min()), float(pts[:, 0].max()), float(pts[:, 1].max()))
     seg.setflags(write=False)
+    outer.setflags(write=False)
     if region is not None:
         region.setflags(write=False)
     return WorldMap(name=name, source=source, segments=seg, starts=starts, start_region=region, door=door,
                     wall_side=wall_side, bounds=bounds, description=description,
-                    start_heading_spread_deg=spread, robot_radius=robot_radius)
+                    start_heading_spread_deg=spread, robot_radius=robot_radius, outer=outer)
 
 
 def _parse_walls(doc: _Doc, walls: Any) -> tuple[list[tuple[float, ...]], list[tuple]]:

@@ -38,7 +38,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterException)
+                              ParameterException, ParameterUninitializedException)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -47,7 +47,9 @@ from rclpy.task import Future
 from rclpy.time import Time as RclpyTime
 from sensor_msgs.msg import JointState, Range
 
-from ..core.config import ConfigError, from_mapping
+from ..core.config import ConfigError, field_meta, from_mapping
+from ..core.errors import EXIT_BAD_INPUT
+from ..core.safe_load import load_yaml_file
 from ..core.maps import Pose
 from ..core.wire import quaternion_to_yaw, yaw_to_quaternion
 
@@ -93,7 +95,7 @@ def _ros_type(tp: Any) -> int:
 
 def _descriptor(name: str, cls: type, f: dataclasses.Field) -> ParameterDescriptor:
     tp = typing.get_type_hints(cls)[f.name]
-    md = f.metadata or {}
+    md = field_meta(cls, f)
     d = ParameterDescriptor(name=name, type=_ros_type(tp), description=md.get("doc") or f.name)
     lo, hi = md.get("lo"), md.get("hi")
     notes = []
@@ -175,12 +177,68 @@ def read_config(node: Node, specs: Iterable[ParamSpec], build: Callable[[dict], 
     overrides = overrides or {}
     flat = {}
     for s in specs:
-        v = overrides[s.name] if s.name in overrides else node.get_parameter(s.name).value
+        if s.name in overrides:
+            v = overrides[s.name]
+        else:
+            try:
+                v = node.get_parameter(s.name).value
+            except ParameterUninitializedException:
+                raise ParamError(f"parameter {s.name}: no value (an empty array [] has no type in ROS 2; "
+                                 f"give at least one element)") from None
+        if v is None:
+            raise ParamError(f"parameter {s.name}: no value (an empty array [] has no type in ROS 2; "
+                             f"give at least one element)")
         flat[s.path] = _plain(v)
     try:
         return build(nest(flat))
+    except ParamError as e:
+        msg = str(e)
+        raise ParamError(msg if msg.startswith("parameter") else f"parameter {msg}") from None
     except (ConfigError, ValueError) as e:
         raise ParamError(f"parameter {e}") from None
+
+
+_FILE_CACHE: dict[tuple, Any] = {}
+
+
+def load_cached(path, loader: Callable[[], Any]) -> Any:
+    """``loader()`` once per (path, mtime, size): a file parameter is loaded at start-up and checked again on
+    every runtime parameter change without rereading an unchanged file (failures are never cached)."""
+    import pathlib
+    try:
+        st = pathlib.Path(path).stat()
+    except OSError:
+        return loader()                 # raises the loader's own "not found" error
+    key = (str(path), st.st_mtime_ns, st.st_size, loader.__qualname__)
+    if key not in _FILE_CACHE:
+        value = loader()
+        if len(_FILE_CACHE) >= 16:
+            _FILE_CACHE.clear()
+        _FILE_CACHE[key] = value
+    return _FILE_CACHE[key]
+
+
+def load_map_param(name: str, parameter: str = "map"):
+    """The map of a map parameter (``training`` or a path), or ParamError naming ``parameter``."""
+    from ..core.maps import MapError, load_map
+    from ..core.paths import resolve_map
+
+    def load():
+        try:
+            return load_map(name)
+        except MapError as e:
+            raise ParamError(f"parameter {parameter}: {e}") from None
+    return load_cached(resolve_map(name), load)
+
+
+def check_topic(name: str, parameter: str) -> None:
+    """ParamError unless ``name`` is a valid ROS 2 topic name (else create_subscription would raise)."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_topic_name import validate_topic_name
+    try:
+        validate_topic_name(name)
+    except InvalidTopicNameException as e:
+        raise ParamError(f"parameter {parameter}: {name!r} is not a valid topic name ({one_line(e, 200)})") from None
 
 
 def install_validator(node: Node, specs: list[ParamSpec], build: Callable[[dict], Any],
@@ -192,6 +250,10 @@ def install_validator(node: Node, specs: list[ParamSpec], build: Callable[[dict]
         mine = {p.name: p.value for p in params if p.name in names}
         if not mine:
             return SetParametersResult(successful=True)
+        empty = [n for n, v in mine.items() if v is None]
+        if empty:
+            return SetParametersResult(successful=False, reason=f"parameter {empty[0]}: no value (an empty array "
+                                                                f"[] has no type in ROS 2)")
         try:
             cfg = read_config(node, specs, build, mine)
         except ParamError as e:
@@ -520,8 +582,35 @@ def spin_main(factory: Callable[[], ShellNode], args: list[str] | None = None, p
     and ROS shuts down: no callback ever publishes on a context that is already shut down.
     """
     with StopOnSignal() as signals:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            check_params_files(sys.argv if args is None else args)
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        except ParamError as e:
+            sys.stderr.write(f"{prog}: error: {one_line(e)}\n")
+            return EXIT_BAD_INPUT
+        except RuntimeError as e:     # rclpy's RCLError: an unparsable -p rule or --params-file
+            if not any(w in str(e) for w in ("arguments", "params file", "parameter override", "parse")):
+                raise
+            sys.stderr.write(f"{prog}: error: bad ROS arguments: {one_line(e)}\n")
+            return EXIT_BAD_INPUT
         return _spin(factory, prog, signals)
+
+
+def one_line(e: BaseException | str, limit: int = 500) -> str:
+    """An error message as one line of at most ``limit`` characters (rclpy quotes whole values)."""
+    text = " ".join(str(e).split())
+    return text if len(text) <= limit else text[:limit] + f"... ({len(text)} characters)"
+
+
+def check_params_files(argv: list[str]) -> None:
+    """Every ``--params-file F`` after ``--ros-args`` read with the core's caps (size, aliases, depth)
+    and required to be a mapping, before rcl parses it: rcl's own parser has no such limits."""
+    if "--ros-args" not in argv:
+        return
+    rest = argv[argv.index("--ros-args") + 1:]
+    for i, a in enumerate(rest):
+        if a == "--params-file" and i + 1 < len(rest):
+            load_yaml_file(rest[i + 1], what="--params-file", expect=dict, error=ParamError)
 
 
 def _spin(factory: Callable[[], ShellNode], prog: str, signals: StopOnSignal) -> int:
@@ -536,8 +625,8 @@ def _spin(factory: Callable[[], ShellNode], prog: str, signals: StopOnSignal) ->
             executor.spin_once(timeout_sec=0.1)
         code = node.exit_code
     except ParamError as e:
-        sys.stderr.write(f"{prog}: error: {e}\n")
-        code = 2
+        sys.stderr.write(f"{prog}: error: {one_line(e)}\n")
+        code = EXIT_BAD_INPUT
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     except RuntimeError:

@@ -38,6 +38,31 @@ class EncoderParams:
     report_every_s: float = param(10.0, "log cycle counts every this many wall seconds (0 = never)", 0.0, 3600.0)
 
 
+def check_sonar_params(p) -> None:
+    """The sonar parameters the subscriptions need (frame ids, topic names): start-up and runtime alike."""
+    frame_index(p)
+    c.check_topic(p.sonar_topic if p.sonar_layout == "single_topic" else f"{p.sonar_topic}_00", "sonar_topic")
+
+
+def _build(nested: dict) -> EncoderParams:
+    p = c.config_from_nested(EncoderParams, nested)
+    check_sonar_params(p)
+    load_encoder(p.som)
+    return p
+
+
+def load_encoder(som: str) -> StateEncoder:
+    """The encoder file of parameter ``som`` (start-up and runtime checks alike; cached while unchanged)."""
+    path = resolve_som(som)
+
+    def load() -> StateEncoder:
+        try:
+            return StateEncoder.load(path)
+        except (SomFileError, OSError) as e:
+            raise c.ParamError(f"parameter som: cannot load {path}: {e}") from None
+    return c.load_cached(path, load)
+
+
 def frame_index(p) -> dict[str, int]:
     return {fid: i for i, fid in enumerate(c.sonar_frame_ids(p.sonar_frame_format,
                                                               [x for x in p.sonar_frame_ids if x]))}
@@ -69,16 +94,11 @@ class EncoderNode(c.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("encoder", **kwargs)
         specs = c.declare_config(self, EncoderParams())
-        build = lambda d: c.config_from_nested(EncoderParams, d)  # noqa: E731
-        self.p = c.read_config(self, specs, build)
-        frame_index(self.p)  # validates the frame ids
-        c.install_validator(self, specs, build, lambda _cfg: self.get_logger().warn(
+        self.p = c.read_config(self, specs, _build)       # validates frame ids, topics, the SOM file
+        c.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
             "encoder parameters changed: they take effect when the node restarts"))
         path = resolve_som(self.p.som)
-        try:
-            self.encoder = StateEncoder.load(path)
-        except (SomFileError, OSError, ValueError) as e:
-            raise c.ParamError(f"parameter som: cannot load {path}: {e}") from None
+        self.encoder = load_encoder(self.p.som)
         self.cycles = c.CycleAssembler()
         self.invalid = 0
         self.state_pub = self.create_publisher(JointState, "state", c.command_qos(self.p.mode))

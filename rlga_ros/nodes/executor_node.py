@@ -39,7 +39,7 @@ from ..core.actions import ActionSet
 from ..core.config import param
 from ..core.som import SomFileError, StateEncoder
 from . import common as c
-from .encoder_node import frame_index, subscribe_sonars
+from .encoder_node import check_sonar_params, subscribe_sonars
 
 
 @dataclass(frozen=True)
@@ -47,7 +47,7 @@ class ExecutorParams:
     policy_dir: str = param("", "artefact directory written by a learner (policy.npz, meta.json, som.npz)")
     mode: str = param("realtime", "realtime: publish on a timer with a watchdog; lockstep: one command per cycle",
                       choices=("realtime", "lockstep"))
-    control_period: float = param(0.3, "command period [s] (node clock)", 0.0, 60.0, lo_open=True)
+    control_period: float = param(0.3, "command period [s] (node clock)", 0.01, 10.0)
     stale_after_s: float = param(0.0, "hold (zero Twist) when the newest complete sonar cycle is older than "
                                       "this [s]; 0 = 1.5 control periods", 0.0, 3600.0)
     sonar_layout: str = param("single_topic", "single_topic: all transducers on `sonar_topic`, index from "
@@ -69,30 +69,47 @@ class ExecutorParams:
     report_every_s: float = param(5.0, "log a status line every this many wall seconds (0 = never)", 0.0, 3600.0)
 
 
+def _build(nested: dict) -> ExecutorParams:
+    """Every check start-up makes, so a runtime change is refused exactly when a start would be."""
+    p = c.config_from_nested(ExecutorParams, nested)
+    check_sonar_params(p)
+    c.check_topic(p.bumper_topic, "bumper_topic")
+    if p.bumper_type == "bool" and p.bumper_sync == "stamp":
+        raise c.ParamError("parameter bumper_sync: 'stamp' needs bumper_type range (std_msgs/Bool has no stamp)")
+    load_policy(p.policy_dir)
+    return p
+
+
+def load_policy(policy_dir: str):
+    """(artefact, encoder, actions) of ``policy_dir``, consistent with each other, or ParamError."""
+    if not policy_dir:
+        raise c.ParamError("parameter policy_dir: required (an artefact directory from a learner)")
+
+    def load():
+        try:
+            art = artifacts.load(policy_dir)
+            artifacts.require_meta(art, "actions")
+            encoder = StateEncoder.load(art.som_path)
+            acts = art.meta["actions"]
+            actions = ActionSet(tuple(acts["angular_speeds"]), acts["linear_speed"])
+        except (artifacts.ArtifactError, SomFileError, OSError, KeyError, ValueError) as e:
+            raise c.ParamError(f"parameter policy_dir: {e}") from None
+        if encoder.n_states != art.q.shape[0]:
+            raise c.ParamError(f"parameter policy_dir: som.npz has {encoder.n_states} states, the policy "
+                               f"{art.q.shape[0]}")
+        return art, encoder, actions
+    return c.load_cached(f"{policy_dir}/meta.json", load)
+
+
 class ExecutorNode(c.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("executor", **kwargs)
         specs = c.declare_config(self, ExecutorParams())
-        build = lambda d: c.config_from_nested(ExecutorParams, d)  # noqa: E731
-        self.p = c.read_config(self, specs, build)
-        frame_index(self.p)
-        c.install_validator(self, specs, build, self._apply)
-        if not self.p.policy_dir:
-            raise c.ParamError("parameter policy_dir: required (an artefact directory from a learner)")
-        try:
-            self.art = artifacts.load(self.p.policy_dir)
-            self.encoder = StateEncoder.load(self.art.som_path)
-            acts = self.art.meta["actions"]
-            self.actions = ActionSet(tuple(acts["angular_speeds"]), acts["linear_speed"])
-        except (artifacts.ArtifactError, SomFileError, OSError, KeyError, ValueError) as e:
-            raise c.ParamError(f"parameter policy_dir: {e}") from None
-        if self.encoder.n_states != self.art.q.shape[0]:
-            raise c.ParamError(f"parameter policy_dir: som.npz has {self.encoder.n_states} states, the policy "
-                               f"{self.art.q.shape[0]}")
+        self.p = c.read_config(self, specs, _build)       # every check, also the policy files
+        c.install_validator(self, specs, _build, self._apply)
+        self.art, self.encoder, self.actions = load_policy(self.p.policy_dir)
         self.policy = np.asarray(self.art.policy, dtype=np.int64)
         self.lockstep = self.p.mode == "lockstep"
-        if self.p.bumper_type == "bool" and self.p.bumper_sync == "stamp":
-            raise c.ParamError("parameter bumper_sync: 'stamp' needs bumper_type range (std_msgs/Bool has no stamp)")
         self.sync_bumper = self.p.bumper_type == "range" and self.p.bumper_sync != "latest"
         self.cycles = c.CycleAssembler(extras=("bumper",) if self.sync_bumper else ())
         self.latest: tuple[int, int] | None = None      # (stamp ns, state) of the newest complete cycle

@@ -42,7 +42,7 @@ from ..core.protocol import Act, Teleport
 from ..core.simulator import SensorFrame
 from ..progress import ProgressLine, describe
 from . import common as c
-from .encoder_node import frame_index, subscribe_sonars
+from .encoder_node import check_sonar_params, load_encoder, subscribe_sonars
 
 
 @dataclass(frozen=True)
@@ -76,16 +76,44 @@ class LearnerNodeParams:
     offline_train_som: bool = param(False, "offline mode: train a new SOM from the recorded sonar first")
 
 
+def _build_learning(nested: dict) -> LearningConfig:
+    """The learning parameters plus the files they name: start-up and runtime refuse the same values."""
+    cfg = learning_config_from_mapping(nested)
+    enc = load_encoder(cfg.som)
+    world = c.load_map_param(cfg.train_map, "train_map")
+    test = c.load_map_param(cfg.convergence.test_map, "convergence.test_map")
+    if cfg.convergence.test_start >= len(test.starts):
+        raise c.ParamError(f"parameter convergence.test_start: {cfg.convergence.test_start} outside the "
+                           f"{len(test.starts)} start poses of map {test.name!r}")
+    if cfg.task == "door_traversal":
+        for key, w in (("train_map", world), ("convergence.test_map", test)):
+            if w.door is None:
+                raise c.ParamError(f"parameter {key}: map {w.name!r} has no door (task door_traversal)")
+    for key in ("close_sonars", "side_sonars"):
+        bad = [i for i in getattr(cfg.wall_following, key) if i >= cfg.sonar.n_transducers]
+        if bad:
+            raise c.ParamError(f"parameter wall_following.{key}: sonar {bad[0]} beyond the "
+                               f"{cfg.sonar.n_transducers} transducers")
+    del enc
+    return cfg
+
+
+def _build_node(nested: dict) -> "LearnerNodeParams":
+    p = c.config_from_nested(LearnerNodeParams, nested)
+    check_sonar_params(p)
+    return p
+
+
 class LearnerNode(c.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("learner", **kwargs)
         lspecs = c.declare_config(self, LearningConfig())
         nspecs = c.declare_config(self, LearnerNodeParams())
-        build_l = lambda d: learning_config_from_mapping(d)  # noqa: E731
-        build_n = lambda d: c.config_from_nested(LearnerNodeParams, d)  # noqa: E731
-        self.cfg = c.read_config(self, lspecs, build_l)
+        build_l, build_n = _build_learning, _build_node
         self.p = c.read_config(self, nspecs, build_n)
-        frame_index(self.p)
+        if self.p.bag != ("",):        # offline: the maps and SOM of the config are not all needed
+            build_l = lambda d: learning_config_from_mapping(d)  # noqa: E731
+        self.cfg = c.read_config(self, lspecs, build_l)
         warn_restart = lambda _cfg: self.get_logger().warn(  # noqa: E731
             "learner parameters changed: the running learning run keeps its configuration; "
             "they take effect when the node restarts")

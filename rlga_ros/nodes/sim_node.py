@@ -32,7 +32,6 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Range
 
 from ..core.config import param
-from ..core.maps import MapError, load_map
 from ..core.simulator import RobotConfig, SensorFrame, Simulator
 from ..core.sonar import SonarConfig
 from . import common as c
@@ -47,7 +46,7 @@ class SimParams:
                          "so the graph matches the headless run", 0, 2**63 - 1)
     mode: str = param("realtime", "realtime: step every control period of wall time with the last cmd_vel; "
                                   "lockstep: step exactly once per cmd_vel", choices=("realtime", "lockstep"))
-    control_period: float = param(0.3, "simulated time per step [s]", 0.0, 60.0, lo_open=True)
+    control_period: float = param(0.3, "simulated time per step [s]", 0.01, 10.0)
     start_index: int = param(0, "index of the map start pose used at start-up", 0, 10000)
     sonar_layout: str = param("single_topic", "single_topic: all 16 transducers on `sonar`; "
                                               "per_topic: `sonar_00` .. `sonar_15`",
@@ -69,6 +68,8 @@ class SimParams:
 class _RobotRest:
     """RobotConfig without control_period (that one is the top-level ``control_period``)."""
 
+    RANGES_OF = RobotConfig          # same ranges as the core's RobotConfig (core.config.EXTERNAL_RANGES)
+
     radius: float = RobotConfig.radius
     linear_speed: float = RobotConfig.linear_speed
     max_angular_speed: float = RobotConfig.max_angular_speed
@@ -88,7 +89,16 @@ def _build(nested: dict):
     if sonar.n_transducers != c.N_SONARS:
         raise c.ParamError(f"sonar.n_transducers: the topic contract has {c.N_SONARS} transducers, "
                            f"got {sonar.n_transducers}")
-    return params, robot, sonar
+    world = _world(params.map)
+    if params.start_index >= len(world.starts):
+        raise c.ParamError(f"parameter start_index: {params.start_index} outside the {len(world.starts)} "
+                           f"start poses of map {world.name!r}")
+    return params, robot, sonar, world
+
+
+def _world(name: str):
+    """The map: the same check at start-up and on every runtime change (cached while the file is unchanged)."""
+    return c.load_map_param(name, "map")
 
 
 class SimNode(c.ShellNode):
@@ -96,16 +106,9 @@ class SimNode(c.ShellNode):
         super().__init__("sim", **kwargs)
         specs = (c.declare_config(self, SimParams()) + c.declare_config(self, _RobotRest(), "robot.")
                  + c.declare_config(self, SonarConfig(), "sonar."))
-        self.p, robot, sonar = c.read_config(self, specs, _build)
+        self.p, robot, sonar, world = c.read_config(self, specs, _build)
         c.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
             "sim parameters changed: they take effect when the node restarts"))
-        try:
-            world = load_map(self.p.map)
-        except MapError as e:
-            raise c.ParamError(f"parameter map: {e}") from None
-        if self.p.start_index >= len(world.starts):
-            raise c.ParamError(f"parameter start_index: {self.p.start_index} outside the {len(world.starts)} "
-                               f"start poses of map {world.name!r}")
         self.world, self.robot_cfg, self.sonar_cfg = world, robot, sonar
         self.start = world.starts[self.p.start_index]
         self.sim = Simulator(world, robot, sonar, seed=self.p.seed)
@@ -212,6 +215,11 @@ class SimNode(c.ShellNode):
 
     def on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
         pose = c.pose_of(msg.pose.pose)
+        if not self.world.contains(pose.x, pose.y) or not math.isfinite(pose.theta):
+            self.rejected += 1
+            self.get_logger().warn(f"rejected initialpose ({pose.x:.6g}, {pose.y:.6g}, {pose.theta:.6g}): outside "
+                                   f"the outer wall of map {self.world.name!r} or not finite; not teleporting")
+            return
         try:
             frame = self.sim.teleport(pose)
         except ValueError as e:
