@@ -45,5 +45,6 @@ def check(args: Any) -> None:
         if isinstance(v, float) and not math.isfinite(v):
             raise UsageError(f"{option}: must be a finite number, got {v}")
         if (lo is not None and v < lo) or (hi is not None and v > hi):
-            shown = v if abs(v) < 1e30 else f"{v:.3g}"
+            shown = v if abs(v) < 10**30 else (f"an integer of {len(str(abs(v)))} digits" if isinstance(v, int)
+                                               else f"{v:.3g}")
             raise UsageError(f"{option}: must be in [{lo}, {hi}], got {shown}")

@@ -107,6 +107,12 @@ def _check_path(path) -> Path:
         raise BagError(f"{p}: no such bag (expected a rosbag2 directory with metadata.yaml)")
     if p.is_dir() and not (p / "metadata.yaml").exists():
         raise BagError(f"{p}: not a rosbag2 bag (metadata.yaml missing)")
+    if p.is_dir():       # checked with the core's caps (size, aliases, depth) before rosbags parses it
+        from .core.safe_load import load_yaml_file
+        md = load_yaml_file(p / "metadata.yaml", what="bag metadata", expect=dict, error=BagError)
+        if not isinstance(md.get("rosbag2_bagfile_information"), dict):
+            raise BagError(f"{p / 'metadata.yaml'}: rosbag2_bagfile_information missing or not a mapping "
+                           f"(not a rosbag2 bag)")
     return p
 
 
@@ -118,7 +124,7 @@ def open_reader(path):
         r = AnyReader([p], default_typestore=typestore())
         r.open()
     except Exception as e:  # ReaderError, AnyReaderError, yaml/struct errors of a damaged file
-        raise BagError(f"{p}: unreadable bag ({type(e).__name__}: {e})") from None
+        raise BagError(f"{p}: unreadable bag ({type(e).__name__}: {' '.join(str(e).split())[:300]})") from None
     return r
 
 

@@ -143,7 +143,7 @@ def load(directory: str | Path) -> Artifact:
     q, pol = arrays["q"], arrays["policy"]
     ns, na = meta["n_states"], meta["n_actions"]
     if q.shape != (ns, na):
-        raise ArtifactError(f"{pp}: Q-table shape {q.shape} does not match meta n_states×n_actions = {ns}×{na}")
+        raise ArtifactError(f"{pp}: Q-table shape {q.shape} does not match meta.json n_states×n_actions = {ns}×{na}")
     if q.dtype.kind != "f":
         raise ArtifactError(f"{pp}: Q-table has dtype {q.dtype}, expected floating point")
     if pol.dtype.kind not in "iu":

@@ -184,7 +184,8 @@ def from_mapping(cls: type, data: Mapping[str, Any] | None, where: str = "", bas
     unknown = sorted(set(data) - set(fields), key=str)
     if unknown:
         shown = [_short(k, 40) if not isinstance(k, str) or len(k) > 40 else k for k in unknown[:10]]
-        raise ConfigError(f"{where or cls.__name__}: unknown key(s) {shown}{' ...' if len(unknown) > 10 else ''}; "
+        raise ConfigError(f"{(where[:-1] if where.endswith('.') else where.rstrip(': ')) or cls.__name__}: "
+                          f"unknown key(s) {shown}{' ...' if len(unknown) > 10 else ''}; "
                           f"known: {sorted(fields)}")
     values = {}
     for name, f in fields.items():

@@ -209,7 +209,7 @@ class _Doc:
     def __init__(self, text: str, source: str) -> None:
         self.source = source
         # aliases, depth, expanded size and bytes checked before anything is built (safe_load)
-        node = compose_yaml(text, source, max_bytes=MAX_MAP_BYTES, error=MapError)
+        node = compose_yaml(text, source, max_bytes=MAX_MAP_BYTES, error=MapError, precheck=_check_counts)
         self.data = construct_yaml(node, source, error=MapError)
         self.lines: dict[tuple, int] = {}
         self.key_lines: dict[tuple, int] = {}
@@ -240,6 +240,27 @@ class _Doc:
         if len(problem) > 400:              # a huge value quoted in the message stays one readable line
             problem = problem[:400] + f"... ({len(problem)} characters)"
         return MapError(f"{self.source}:{self.line(path, key)}: {where}: {problem}")
+
+
+def _check_counts(node: yaml.Node | None, source: str) -> None:
+    """Wall, point and start counts checked on the node graph, before any Python object is built."""
+    if not isinstance(node, yaml.MappingNode):
+        return
+    top = {k.value: v for k, v in node.value if isinstance(k, yaml.ScalarNode)}
+    walls, starts = top.get("walls"), top.get("starts")
+    if isinstance(walls, yaml.SequenceNode):
+        points = 0
+        for w in walls.value:
+            if isinstance(w, yaml.MappingNode):
+                for k, v in w.value:
+                    if isinstance(k, yaml.ScalarNode) and k.value == "points" and isinstance(v, yaml.SequenceNode):
+                        points += len(v.value)
+        if len(walls.value) > MAX_SEGMENTS or points > MAX_SEGMENTS + len(walls.value):
+            raise MapError(f"{source}:{walls.start_mark.line + 1}: walls: {len(walls.value)} walls with {points} "
+                           f"points: more than the {MAX_SEGMENTS} segments a map may have")
+    if isinstance(starts, yaml.SequenceNode) and len(starts.value) > MAX_STARTS:
+        raise MapError(f"{source}:{starts.start_mark.line + 1}: starts: {len(starts.value)} start poses, "
+                       f"more than {MAX_STARTS}")
 
 
 def _number(doc: _Doc, value: Any, path: tuple) -> float:
@@ -412,7 +433,7 @@ def _inside(points: np.ndarray, poly: np.ndarray, chunk: int = 256) -> np.ndarra
     points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     a, b = poly, np.roll(poly, -1, axis=0)
     out = np.zeros(len(points), dtype=bool)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         for s in range(0, len(points), chunk):
             px, py = points[s:s + chunk, 0:1], points[s:s + chunk, 1:2]
             straddle = (a[:, 1] > py) != (b[:, 1] > py)

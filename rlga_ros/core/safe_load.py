@@ -7,8 +7,8 @@ of the caps below:
 
 - YAML: a byte cap; the document is *composed* (libyaml, linear in the file's size, nesting limited to
   1000 by libyaml) and its node graph checked — at most ``max_aliases`` aliases, ``max_depth`` levels,
-  ``max_nodes`` nodes *counted with every alias expanded*, no recursive anchors — before any Python
-  object is built;
+  ``max_nodes`` nodes *counted with every alias expanded*, no recursive anchors, no duplicate keys —
+  before any Python object is built;
 - JSON: a byte cap, UTF-8, nesting depth, and the expected top-level type (``meta.json`` holding a
   list is an error, not an ``AttributeError`` later);
 - ``.npz``: at most ``max_members`` members; each member's ``.npy`` header (shape, dtype, byte order) is
@@ -82,10 +82,12 @@ def decode_utf8(data: bytes, source: str, error: ErrorType = InputError) -> str:
 
 def compose_yaml(text: str, source: str, *, max_bytes: int = MAX_YAML_BYTES, max_nodes: int = MAX_YAML_NODES,
                  max_aliases: int = MAX_YAML_ALIASES, max_depth: int = MAX_YAML_DEPTH,
-                 error: ErrorType = InputError) -> yaml.Node | None:
+                 error: ErrorType = InputError,
+                 precheck: Callable[[yaml.Node, str], None] | None = None) -> yaml.Node | None:
     """The checked node graph of one YAML document (``None`` for an empty one).
 
-    Syntax errors become ``error("source:line: YAML syntax error: ...")``.
+    Syntax errors become ``error("source:line: YAML syntax error: ...")``. ``precheck(node, source)``
+    runs first on the composed graph (cheap caller checks such as list lengths, which never expand aliases).
     """
     if len(text) > max_bytes:
         raise error(f"{source}: YAML document is larger than {_size(max_bytes)} (refused)")
@@ -104,6 +106,8 @@ def compose_yaml(text: str, source: str, *, max_bytes: int = MAX_YAML_BYTES, max
     except RecursionError:
         raise error(f"{source}: YAML nested too deeply (refused)") from None
     if node is not None:
+        if precheck is not None:
+            precheck(node, source)
         check_node_graph(node, source, max_nodes=max_nodes, max_aliases=max_aliases, max_depth=max_depth,
                          error=error)
     return node
@@ -122,6 +126,7 @@ def check_node_graph(root: yaml.Node, source: str, *, max_nodes: int, max_aliase
     on_path: set[int] = set()
     seen: set[int] = set()
     aliases = 0
+    seen.add(id(root))
     # iterative DFS: (node, depth, children iterator or None)
     stack: list[tuple[yaml.Node, int, list | None]] = [(root, 1, None)]
     while stack:
@@ -137,21 +142,28 @@ def check_node_graph(root: yaml.Node, source: str, *, max_nodes: int, max_aliase
                 line = node.start_mark.line + 1
                 raise error(f"{source}:{line}: YAML nested deeper than {max_depth} levels (refused)")
             on_path.add(nid)
-            seen.add(nid)
             if isinstance(node, yaml.SequenceNode):
                 children = list(node.value)
             elif isinstance(node, yaml.MappingNode):
                 children = [x for kv in node.value for x in kv]
+                keys = [k.value for k, _v in node.value if isinstance(k, yaml.ScalarNode) and k.value != "<<"]
+                if len(set(keys)) != len(keys):
+                    dup = next(k for i, k in enumerate(keys) if k in keys[:i])
+                    line = next(k.start_mark.line + 1 for k, _v in reversed(node.value)
+                                if isinstance(k, yaml.ScalarNode) and k.value == dup)
+                    raise error(f"{source}:{line}: duplicate key {dup[:80]!r} (the first value would be "
+                                f"silently replaced)")
             else:
                 children = []
             stack.append((node, depth, children))
             for ch in children:
-                if id(ch) in seen:
+                if id(ch) in seen:              # reached before: an alias (or a recursion, caught on pop)
                     aliases += 1
                     if aliases > max_aliases:
                         line = ch.start_mark.line + 1
                         raise error(f"{source}:{line}: more than {max_aliases} YAML aliases (refused: "
                                     f"alias expansion can blow up memory)")
+                seen.add(id(ch))
                 stack.append((ch, depth + 1, None))
             continue
         total = 1 + sum(expanded[id(ch)] for ch in kids)

@@ -488,8 +488,9 @@ class StateEncoder:
         except (TypeError, ValueError) as e:
             raise fail(f'invalid config: {e}') from e
         if config.first_nodes > MAX_FIRST_NODES or config.n_states > MAX_STATES:
-            raise fail(f'invalid config: {config.first_nodes} first-layer nodes / {config.n_states} states, at most '
-                       f'{MAX_FIRST_NODES} / {MAX_STATES} are read (the lookup table grows with their square)')
+            raise fail(f'invalid config: first_shape {tuple(config.first_shape)} ({config.first_nodes} nodes) / '
+                       f'n_states {config.n_states}: at most {MAX_FIRST_NODES} / {MAX_STATES} are read (the '
+                       f'lookup table grows with the square of the nodes)')
         weights = {}
         for key, w in contents.items():
             if not key.startswith('w_'):
