@@ -109,10 +109,12 @@ def _check_path(path) -> Path:
         raise BagError(f"{p}: not a rosbag2 bag (metadata.yaml missing)")
     if p.is_dir():       # checked with the core's caps (size, aliases, depth) before rosbags parses it
         from .core.safe_load import load_yaml_file
-        md = load_yaml_file(p / "metadata.yaml", what="bag metadata", expect=dict, error=BagError)
-        if not isinstance(md.get("rosbag2_bagfile_information"), dict):
-            raise BagError(f"{p / 'metadata.yaml'}: rosbag2_bagfile_information missing or not a mapping "
-                           f"(not a rosbag2 bag)")
+        try:
+            md = load_yaml_file(p / "metadata.yaml", what="bag metadata", expect=dict, error=BagError)
+            if not isinstance(md.get("rosbag2_bagfile_information"), dict):
+                raise BagError(f"{p / 'metadata.yaml'}: rosbag2_bagfile_information missing or not a mapping")
+        except BagError as e:
+            raise BagError(f"{p}: unreadable bag ({e})") from None
     return p
 
 

@@ -510,6 +510,15 @@ def cli_cases(work: Path, good_policy: Path) -> list[Case]:
             ("seeds-jobs-0", ["seeds", "--jobs", "0", "--out", out], "--jobs"),
             ("bag-info-missing", ["bag", "info", str(work / "nobag")], "nobag"),
             ("learn-offline-missing", ["learn-offline", "--bag", str(work / "nobag"), "--out", out], "nobag")]
+    bad_yaml = str(_write(work / "cli" / "launch-bad.yaml", "/**:\n  ros__parameters:\n    seed: [1, 2\n"))
+    bomb = str(_write(work / "cli" / "launch-bomb.yaml", BILLION_LAUGHS))
+    listed = str(_write(work / "cli" / "launch-list.yaml", "- 1\n"))
+    opts += [("launch-params-invalid-yaml", ["launch", "learn", "--params-file", bad_yaml, "--out", out], "launch-bad.yaml"),
+             ("launch-params-alias-bomb", ["launch", "learn", "--params-file", bomb, "--out", out], "expands"),
+             ("launch-params-list", ["launch", "learn", "--params-file", listed, "--out", out], "mapping"),
+             ("launch-params-missing", ["launch", "learn", "--params-file", str(work / "nope.yaml")], "nope.yaml"),
+             ("launch-remap-bad", ["launch", "learn", "--remap", "cmd_vel", "--out", out], "--remap"),
+             ("launch-execute-no-policy", ["launch", "execute"], "--policy")]
     for name, argv, needle in opts:
         cli("cli_option", name, argv, needle)
     return cases

@@ -105,6 +105,37 @@ def test_corpus_size_and_memory(corpus):
     assert len(set(names)) == len(names), "case names must be unique"
 
 
+def test_every_numeric_parameter_has_a_declared_range():
+    """Sane ranges for every parameter: each numeric field of the learning config and of the node
+    parameter sets declares lo and hi (param() or core.config.EXTERNAL_RANGES). A new key without
+    one still gets the DEFAULT_ABS_LIMIT fallback, but this test asks for a real range."""
+    import dataclasses
+    import typing
+
+    from rlga_ros.core.config import LearningConfig, field_meta
+    from rlga_ros.nodes.encoder_node import EncoderParams
+    from rlga_ros.nodes.executor_node import ExecutorParams
+    from rlga_ros.nodes.learner_node import LearnerNodeParams
+    from rlga_ros.nodes.sim_node import SimParams, _RobotRest
+
+    def walk(obj, prefix=""):
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            if dataclasses.is_dataclass(v):
+                yield from walk(v, prefix + f.name + ".")
+                continue
+            tp = typing.get_type_hints(type(obj))[f.name]
+            elem = typing.get_args(tp)[0] if typing.get_origin(tp) is tuple else tp
+            if elem in (int, float):
+                md = field_meta(type(obj), f)
+                if md.get("lo") is None or md.get("hi") is None:
+                    yield prefix + f.name
+
+    missing = [n for obj in (LearningConfig(), SimParams(), _RobotRest(), EncoderParams(), ExecutorParams(),
+                             LearnerNodeParams()) for n in walk(obj)]
+    assert not missing, f"declare lo/hi (param(...) or core.config.EXTERNAL_RANGES) for: {missing}"
+
+
 # --- the real entry points, as processes: exit code 2, one line on stderr, no traceback --------------
 
 def _params_file(tmp_path: Path, name: str, text: str) -> str:

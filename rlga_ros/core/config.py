@@ -25,7 +25,7 @@ class ConfigError(RlgaError, ValueError):
 
 #: Ranges of the fields of dataclasses defined outside this module (their modules cannot import
 #: :func:`param` without an import cycle). Same keys as :func:`param`'s metadata. Why these bounds:
-#: config/maps/README.md and docs/BAD_INPUT.md ("Parameter ranges").
+#: docs/BAD_INPUT.md ("Parameters").
 EXTERNAL_RANGES: dict[type, dict[str, dict[str, Any]]] = {
     RobotConfig: {
         "radius": {"lo": 0.05, "hi": 2.0, "doc": "robot body radius [m]"},

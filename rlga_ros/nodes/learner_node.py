@@ -79,7 +79,7 @@ class LearnerNodeParams:
 def _build_learning(nested: dict) -> LearningConfig:
     """The learning parameters plus the files they name: start-up and runtime refuse the same values."""
     cfg = learning_config_from_mapping(nested)
-    enc = load_encoder(cfg.som)
+    load_encoder(cfg.som)                      # the SOM file must load (ParamError "parameter som: ...")
     world = c.load_map_param(cfg.train_map, "train_map")
     test = c.load_map_param(cfg.convergence.test_map, "convergence.test_map")
     if cfg.convergence.test_start >= len(test.starts):
@@ -94,7 +94,6 @@ def _build_learning(nested: dict) -> LearningConfig:
         if bad:
             raise c.ParamError(f"parameter wall_following.{key}: sonar {bad[0]} beyond the "
                                f"{cfg.sonar.n_transducers} transducers")
-    del enc
     return cfg
 
 
