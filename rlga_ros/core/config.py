@@ -45,6 +45,7 @@ EXTERNAL_RANGES: dict[type, dict[str, dict[str, Any]]] = {
         "noise_sigma_rel": {"lo": 0.0, "hi": 1.0, "doc": "relative noise"},
         "p_specular_miss": {"lo": 0.0, "hi": 1.0, "doc": "probability of a missed echo"},
         "critical_incidence_deg": {"lo": 0.0, "hi": 90.0, "lo_open": True, "doc": "no echo beyond this incidence [deg]"},
+        "incidence_soft_deg": {"lo": 0.0, "hi": 45.0, "doc": "half-width of the soft specular band [deg]"},
     },
 }
 
