@@ -333,10 +333,13 @@ def bad_values(cls: type, f: dataclasses.Field, tp: Any) -> list[tuple[str, Any]
     """Bad values for one field: wrong types, out of its declared range, non-finite, huge."""
     import typing
 
-    from rlga_ros.core.config import DEFAULT_ABS_LIMIT, field_meta
+    try:
+        from rlga_ros.core.config import DEFAULT_ABS_LIMIT, field_meta
+    except ImportError:          # an older rlga_ros (the corpus run against main, for the "before" counts)
+        DEFAULT_ABS_LIMIT, field_meta = None, lambda _cls, f: dict(f.metadata or {})  # noqa: N806
     md = field_meta(cls, f)
     lo, hi, choices = md.get("lo"), md.get("hi"), md.get("choices")
-    if lo is None and hi is None and choices is None:
+    if lo is None and hi is None and choices is None and DEFAULT_ABS_LIMIT is not None:
         lo, hi = -DEFAULT_ABS_LIMIT, DEFAULT_ABS_LIMIT
     origin = typing.get_origin(tp)
     out: list[tuple[str, Any]] = []
