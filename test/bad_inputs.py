@@ -35,7 +35,7 @@ import sys
 import time
 import tracemalloc
 import zipfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
