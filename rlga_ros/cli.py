@@ -4,6 +4,8 @@
     rlga demo --headless                        # the same learning in-process on the core
     rlga learn --algo rlga --params manual --seed 1 --out runs/rlga-1
     rlga evaluate runs/rlga-1 --map test --plot runs/rlga-1/test.png
+    rlga evaluate runs/rlga-1 --maps test,eval --starts all --seeds 10 --json runs/rlga-1/assess.json
+    rlga baseline-reactive --maps training,test,eval --seeds 10   # the hand-coded wall follower, same judge
     rlga train-som --out config/som/wall_following.npz
     rlga bench
     rlga bench-graph --json runs/bench-graph.json                  # the node graph over DDS
@@ -87,8 +89,11 @@ def _learn(args, default_out: str | None = None) -> int:
     if not args.no_plot:
         ev = run.check.replay_last(run.learner.greedy())      # the check that ended learning, recorded
         _plot_eval(out, run.test_world, ev, title=f"{cfg.algo} seed {args.seed}: greedy policy in {run.test_world.name}")
+        from .plotting import plot_run_curve
+        plot_run_curve(out, res.to_dict(), run.session.negative_flags, run.session.period, cfg.convergence.steps,
+                   f"{cfg.task}, {cfg.algo} seed {args.seed}")
     print(f"artefacts in {out}/ (policy.npz, meta.json, som.npz, metrics.json, negatives.csv"
-          f"{'' if args.no_plot else ', trajectory_test.png'})")
+          f"{'' if args.no_plot else ', trajectory_test.png, learning_curve.png'})")
     return 0 if res.converged else 2
 
 
@@ -163,6 +168,58 @@ class PolicySetup:
         return world, check.replay_last(self.art.policy, record=record)
 
 
+def _assessment_args(sp, maps_default: str | None, seeds_default: int | None = 10) -> None:
+    """The options of a many-run assessment (``rlga evaluate --maps``, ``rlga baseline-reactive``)."""
+    sp.add_argument("--maps", default=maps_default,
+                    help="comma list of maps; 'eval' = every evaluation-only map (config/maps/eval_*.yaml)"
+                         + (f" (default: {maps_default})" if maps_default else "; switches to the assessment"))
+    sp.add_argument("--starts", default="all", help="'all' or a comma list of start indices (default: all)")
+    sp.add_argument("--seeds", type=int, default=seeds_default, help="fresh noise seeds per start (default: 10)")
+    sp.add_argument("--salt", type=int, default=0, help="another independent set of fresh seeds")
+    sp.add_argument("--json", default=None, help="save every run and the per-map/per-start figures here")
+
+
+def _report_assessment(args, run) -> int:
+    """Run an assessment with a progress line, print its table, save --json; exit 0."""
+    from .core.artifacts import atomic_write_bytes
+    from .core.assessment import expand_maps, parse_starts
+
+    maps, starts = expand_maps(args.maps), parse_starts(args.starts)
+    seeds = 10 if args.seeds is None else args.seeds
+
+    tty = sys.stderr.isatty()
+
+    def progress(done, total, rec):
+        if tty and (done == total or done % 10 == 0):
+            print(f"\r  {done}/{total} runs ({rec.map} start {rec.start})", end="", file=sys.stderr, flush=True)
+
+    res = run(maps, starts=starts, seeds=seeds, steps=args.steps, salt=args.salt, progress=progress)
+    if tty:
+        print(file=sys.stderr)
+    print(res.table())
+    if args.json:
+        atomic_write_bytes(Path(args.json), (json.dumps(res.to_dict(), indent=1) + "\n").encode())
+        print(f"json: {args.json}")
+    return 0
+
+
+def cmd_baseline_reactive(args) -> int:
+    import dataclasses
+
+    from .core.assessment import assess_reactive
+    from .core.reactive import ReactiveParams
+    fields = {f.name for f in dataclasses.fields(ReactiveParams)}
+    over = _parse_sets(args.set)
+    for k, v in over.items():
+        if k not in fields:
+            raise ConfigError(f"--set {k}: not a reactive controller parameter (known: {', '.join(sorted(fields))})")
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ConfigError(f"--set {k}: expected a number, got {v!r}")
+    params = dataclasses.replace(ReactiveParams(), **{k: float(v) for k, v in over.items()})
+    label = "reactive wall follower" + (f" ({', '.join(f'{k}={v}' for k, v in over.items())})" if over else "")
+    return _report_assessment(args, lambda maps, **kw: assess_reactive(maps, params, label=label, **kw))
+
+
 def cmd_evaluate(args) -> int:
     import numpy as np
 
@@ -171,6 +228,15 @@ def cmd_evaluate(args) -> int:
     from .core.maps import load_map
     from .core.simulator import Simulator
 
+    if args.maps is not None or args.seeds is not None or args.json:
+        from .core.assessment import assess_artifact
+        single = [o for o, v in (("--start", args.start is not None), ("--plot", args.plot), ("--full", args.full)) if v]
+        if single:
+            raise ConfigError(f"{', '.join(single)}: for a single run; the assessment (--maps/--seeds/--json) "
+                              f"takes --starts all|0,2,…")
+        if args.maps is None:      # --seeds/--json alone: the assessment in --map (default: the test map)
+            args.maps = args.map or PolicySetup.load(args.artifact).cfg.convergence.test_map
+        return _report_assessment(args, lambda maps, **kw: assess_artifact(args.artifact, maps, **kw))
     ps = PolicySetup.load(args.artifact)
     world = load_map(args.map or ps.cfg.convergence.test_map)
     try:
@@ -235,6 +301,10 @@ def cmd_bag(args) -> int:
     if args.bag_cmd == "play":
         from .player import play
         return play(args)
+    if args.bag_cmd == "render":
+        from .bagview import render
+        render(args.bag, args.out, map_name=args.map, fps=args.fps, every=args.every, dpi=args.dpi)
+        return 0
     return 1
 
 
@@ -243,22 +313,45 @@ def cmd_bench(args) -> int:
     return bench_main(args)
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """Descriptions as written, and every option's default after its help (unless the help names it
+    already, or there is none: None, an empty list, a False flag)."""
+
+    def _get_help_string(self, action):
+        h = action.help or ""
+        if "default" in h or action.default in (None, "", [], False, argparse.SUPPRESS):
+            return h
+        return super()._get_help_string(action)
+
+
+def _show_defaults(p: argparse.ArgumentParser) -> None:
+    """Every subcommand's help shows defaults (the subparsers are built in several modules)."""
+    for a in p._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            for sp in a.choices.values():
+                sp.formatter_class = HelpFormatter
+                _show_defaults(sp)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rlga", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
 
     def learn_args(sp, default_algo="rlga"):
-        sp.add_argument("--task", default="wall_following", choices=["wall_following", "door_traversal"])
-        sp.add_argument("--algo", default=default_algo, choices=["rlga", "ttd"])
+        sp.add_argument("--task", default="wall_following", choices=["wall_following", "door_traversal"],
+                        help="behaviour to learn (task preset in config/tasks)")
+        sp.add_argument("--algo", default=default_algo, choices=["rlga", "ttd"],
+                        help="rlga: TTD(λ,m) + GA + dynamic states; ttd: TTD(λ,m) with ε-greedy exploration")
         sp.add_argument("--params", action="append", default=None,
                         help="parameter file or name in config/params (repeatable; default: manual)")
         sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override one parameter, e.g. --set ttd.beta=0.3")
-        sp.add_argument("--seed", type=int, default=1)
-        sp.add_argument("--budget-minutes", type=float, default=None, help="robot-time budget")
-        sp.add_argument("--out", default=None)
-        sp.add_argument("--no-plot", action="store_true")
-        sp.add_argument("--verbose", action="store_true")
+        sp.add_argument("--seed", type=int, default=1, help="run seed (learner, sonar noise and checks derive from it)")
+        sp.add_argument("--budget-minutes", type=float, default=None,
+                        help="learning budget [robot minutes] (default: the parameter set's, 120)")
+        sp.add_argument("--out", default=None, help="artefact directory (default runs/<task>-<algo>-seed<seed>)")
+        sp.add_argument("--no-plot", action="store_true", help="write no trajectory_test.png / learning_curve.png")
+        sp.add_argument("--verbose", action="store_true", help="a progress line per 200 steps (not every 2 s)")
 
     sp = sub.add_parser("learn", help="learn a behaviour headless (lock-step core, no ROS)")
     learn_args(sp)
@@ -269,21 +362,29 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID of the graph (default: env or derived)")
 
     sp = sub.add_parser("evaluate", help="run a saved greedy policy in a map")
-    sp.add_argument("artifact")
-    sp.add_argument("--map", default=None)
-    sp.add_argument("--steps", type=int, default=2000)
-    sp.add_argument("--start", type=int, default=None)
-    sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--plot", default=None)
+    sp.add_argument("artifact", help="artefact directory written by a learner (policy.npz, meta.json, som.npz)")
+    sp.add_argument("--map", default=None, help="map name or file (default: the run's test map)")
+    sp.add_argument("--steps", type=int, default=2000, help="length of the greedy run [steps] (0.3 s each)")
+    sp.add_argument("--start", type=int, default=None, help="index of the map's start pose (default: the first)")
+    sp.add_argument("--seed", type=int, default=0, help="seed of the sonar noise")
+    sp.add_argument("--plot", default=None, help="write the trajectory figure to this PNG")
     sp.add_argument("--full", action="store_true", help="keep going after control fails")
+    _assessment_args(sp, None, seeds_default=None)
+
+    sp = sub.add_parser("baseline-reactive", help="judge the hand-coded reactive wall follower (same sonars, "
+                                                  "actions and judge as a learnt policy) over maps x starts x seeds")
+    _assessment_args(sp, "training,test,eval")
+    sp.add_argument("--steps", type=int, default=2000, help="control steps per run (2000 = 10 robot-minutes)")
+    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a controller parameter (core/reactive.py ReactiveParams), e.g. --set side=-1")
 
     sp = sub.add_parser("train-som", help="train the two-layer Kohonen state encoder of a task")
     sp.add_argument("--task", default="wall_following", choices=("wall_following", "door_traversal"),
                     help="whose wanderer collects the readings and whose sonar layout the encoder uses")
     sp.add_argument("--map", default=None, help="default: the task's training map (training, door_100)")
-    sp.add_argument("--steps", type=int, default=30000)
-    sp.add_argument("--states", type=int, default=220)
-    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--steps", type=int, default=30000, help="wanderer steps that collect readings [steps]")
+    sp.add_argument("--states", type=int, default=220, help="number of states of the encoder")
+    sp.add_argument("--seed", type=int, default=0, help="seed of the wanderer and the SOM training")
     sp.add_argument("--out", default=None, help="default: config/som/<task>.npz")
 
     sp = sub.add_parser("launch", help="start a ROS node graph (learn | execute | execute-external)")
@@ -301,14 +402,15 @@ def build_parser() -> argparse.ArgumentParser:
     bench_record_arguments(sp)
 
     sp = sub.add_parser("seeds", help="one learning setup over many seeds, in parallel, with a summary table")
-    sp.add_argument("--algo", default="rlga,ttd")
+    sp.add_argument("--algo", default="rlga,ttd", help="comma list of rlga, ttd")
     sp.add_argument("--seeds", default="1..12", help="'A..B' or a comma list")
-    sp.add_argument("--params", action="append", default=None)
-    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-    sp.add_argument("--budget-minutes", type=float, default=120.0)
+    sp.add_argument("--params", action="append", default=None,
+                    help="parameter file or name in config/params (repeatable; default: manual)")
+    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")
+    sp.add_argument("--budget-minutes", type=float, default=120.0, help="learning budget per run [robot minutes]")
     sp.add_argument("--rejudge", type=int, default=6, help="fresh test-map runs per converged policy")
-    sp.add_argument("--jobs", type=int, default=2)
-    sp.add_argument("--out", default="runs/seeds")
+    sp.add_argument("--jobs", type=int, default=2, help="parallel runs [processes]")
+    sp.add_argument("--out", default="runs/seeds", help="per-run JSON, summary.json, learning_curves.png")
 
     sp = sub.add_parser("experiment", help="the paper's experiments over seeds: table1, fig7, stability, "
                                            "trajectories, door (raw JSON, tables, PNGs)")
@@ -325,22 +427,32 @@ def build_parser() -> argparse.ArgumentParser:
     from .search import add_arguments as search_arguments
     search_arguments(sp)
 
-    sp = sub.add_parser("bag", help="rosbag2 bags of the graph: info (like ros2 bag info), play (into a live graph)")
+    sp = sub.add_parser("bag", help="rosbag2 bags of the graph: info (like ros2 bag info), play (into a live graph), "
+                                    "render (an animation)")
     bsub = sp.add_subparsers(dest="bag_cmd", required=True)
     bp = bsub.add_parser("info", help="topics, types, counts, duration, storage of a bag")
-    bp.add_argument("bag")
+    bp.add_argument("bag", help="rosbag2 bag directory")
     bp.add_argument("--json", action="store_true", help="print the info as JSON")
     bp = bsub.add_parser("play", help="publish a bag's messages (recorded types and QoS) and /clock into a live graph")
     from .player import add_arguments as play_arguments
     play_arguments(bp)
+    bp = bsub.add_parser("render", help="animate a bag (walls, robot, 16 sonar cones, trajectory) into a GIF or MP4",
+                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    bp.add_argument("bag", help="rosbag2 bag directory")
+    bp.add_argument("--out", required=True, help="output file: .gif (Pillow) or .mp4 (needs ffmpeg on PATH)")
+    bp.add_argument("--map", default=None, help="map name or file, for bags without /map_markers")
+    bp.add_argument("--fps", type=float, default=10.0, help="frames per second of the animation [1/s]")
+    bp.add_argument("--every", type=int, default=1, help="draw every N-th odometry cycle [cycles]")
+    bp.add_argument("--dpi", type=int, default=80, help="resolution [dots per inch] (6.4 x 5.2 in figure)")
 
     sp = sub.add_parser("learn-offline", help="learn a Q-table by TTD(λ,m) from recorded bags (no robot, no ROS)")
     from .offline import add_arguments as offline_arguments
     offline_arguments(sp)
 
     sp = sub.add_parser("bench", help="control steps per second, stage by stage")
-    sp.add_argument("--steps", type=int, default=20000)
-    sp.add_argument("--json", default=None)
+    sp.add_argument("--steps", type=int, default=20000, help="control steps per stage [steps]")
+    sp.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    _show_defaults(p)
     return p
 
 
@@ -357,6 +469,8 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_demo(args)
         if args.cmd == "evaluate":
             return cmd_evaluate(args)
+        if args.cmd == "baseline-reactive":
+            return cmd_baseline_reactive(args)
         if args.cmd == "train-som":
             return cmd_train_som(args)
         if args.cmd == "bench":

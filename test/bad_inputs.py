@@ -52,7 +52,7 @@ class Case:
     name: str
     fn: Callable[[], Any]
     expect: tuple[type, ...]
-    needles: tuple[str, ...] = ()
+    needles: tuple = ()          # each must be in the message; a tuple element: one of its strings must
 
 
 @dataclass
@@ -105,7 +105,7 @@ def run_cases(cases: list[Case]) -> list[Outcome]:
             result, detail = "accepted", str(e)
         except c.expect as e:
             msg = str(e)
-            missing = [n for n in c.needles if n not in msg]
+            missing = [n for n in c.needles if not (any(x in msg for x in n) if isinstance(n, tuple) else n in msg)]
             if "\n" in msg.strip() or len(msg) > MAX_MESSAGE or not msg.strip():
                 result, detail = "message", f"not one line of <= {MAX_MESSAGE} characters: {msg[:300]!r}"
             elif missing:
@@ -937,10 +937,12 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
             cases.append(Case("ros_start", f"{node}:{name}", lambda node=node, ov=ov: start(node, ov),
                               (c.ParamError,), (needle,)))
             # a value of the wrong ROS type is refused by rclpy itself, whose reason does not name the
-            # parameter (the caller of set_parameters knows it): that reason is what must appear then
-            typed = name in WRONG_TYPE_CASES
+            # parameter (the caller of set_parameters knows it): that reason is what must appear then;
+            # a parameter that only takes effect at start-up is read-only (rclpy names it)
+            first = "Wrong parameter type" if name in WRONG_TYPE_CASES else needle
+            alternatives = (first,) + tuple(f"read-only parameter: {k}" for k in ov)
             cases.append(Case("ros_runtime", f"{node}:{name}", lambda node=node, ov=ov: runtime(node, ov),
-                              (Rejected,), ("Wrong parameter type",) if typed else (needle,)))
+                              (Rejected,), (alternatives,)))
 
     # malformed messages, fed to the callbacks of live nodes (what a bad publisher can send)
     def sim() -> Any:

@@ -20,6 +20,7 @@ from ..core.config import param
 from ..core.learning import resolve_som
 from ..core.som import SomFileError, StateEncoder
 from . import common as c
+from . import diagnostics as diag
 
 
 @dataclass(frozen=True)
@@ -76,6 +77,8 @@ def subscribe_sonars(node, p, qos, on_reading) -> None:
 
         def cb(msg: Range) -> None:
             i = index.get(msg.header.frame_id)
+            if i is None:       # a namespaced frame (robot1/sonar_03) is the same transducer
+                i = index.get(c.unprefixed(msg.header.frame_id))
             if i is None:
                 if msg.header.frame_id not in unknown:
                     unknown.add(msg.header.frame_id)
@@ -93,7 +96,7 @@ def subscribe_sonars(node, p, qos, on_reading) -> None:
 class EncoderNode(c.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("encoder", **kwargs)
-        specs = c.declare_config(self, EncoderParams())
+        specs = c.declare_config(self, EncoderParams(), runtime=())
         self.p = c.read_config(self, specs, _build)       # validates frame ids, topics, the SOM file
         c.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
             "encoder parameters changed: they take effect when the node restarts"))
@@ -106,6 +109,8 @@ class EncoderNode(c.ShellNode):
         self._reported = (0, 0)
         if self.p.report_every_s > 0:
             self.create_timer(self.p.report_every_s, self.report, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._window = diag.Window()
+        self.diagnostics = diag.attach(self, self.diagnose)
         self.get_logger().info(f"encoder {path} ({self.encoder.n_states} states), sonar {self.p.sonar_layout} "
                                f"on {self.p.sonar_topic!r}")
         self.announce_ready(f"{self.encoder.n_states} states")
@@ -134,6 +139,24 @@ class EncoderNode(c.ShellNode):
                 self.get_logger().warn(self.counts())
             else:
                 self.get_logger().info(self.counts())
+
+    def diagnose(self) -> diag.Report:
+        """WARN on incomplete, NaN or (real time) late cycles in the window and on a stall; ERROR when no
+        sonar cycle came for 10 s. Lock-step duplicates (the sim's idle republish) are not late."""
+        a, w = self.cycles, self._window
+        r = diag.Report(values={"cycles_encoded": a.complete - self.invalid, "incomplete_dropped": a.dropped,
+                                "nan_dropped": self.invalid, "late_messages": a.late, "states": self.encoder.n_states})
+        new = {k: int(w.delta(k, v)) for k, v in (("cycles", a.complete), ("dropped", a.dropped),
+                                                    ("nan", self.invalid), ("late", a.late))}
+        r.values["cycles_in_window"] = new["cycles"]
+        if new["dropped"]:
+            r.worse(diag.WARN, f"{new['dropped']} incomplete sonar cycles dropped")
+        if new["nan"]:
+            r.worse(diag.WARN, f"{new['nan']} cycles with NaN readings dropped")
+        if new["late"] and self.p.mode == "realtime":
+            r.worse(diag.WARN, f"{new['late']} late sonar messages")
+        diag.stall(r, w.idle_s("cycles", a.complete), "complete sonar cycle", a.complete > 0)
+        return r
 
     def close(self) -> None:
         print(f"[encoder] {self.counts()}", flush=True)
