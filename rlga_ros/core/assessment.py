@@ -28,6 +28,7 @@ import numpy as np
 
 from .actions import ActionSet
 from .env import ControlEnv
+from .errors import UsageError
 from .evaluation import run_policy
 from .maps import WorldMap, load_map
 from .simulator import Simulator
@@ -167,12 +168,12 @@ class Assessment:
 def _start_indices(world: WorldMap, starts: str | Sequence[int]) -> list[int]:
     if isinstance(starts, str):
         if starts != "all":
-            raise ValueError(f"starts: expected 'all' or a list of start indices, got {starts!r}")
+            raise UsageError(f"starts: expected 'all' or a list of start indices, got {starts!r}")
         return list(range(len(world.starts)))
     out = [int(i) for i in starts]
     bad = [i for i in out if not 0 <= i < len(world.starts)]
     if bad:
-        raise ValueError(f"starts: {bad} outside the {len(world.starts)} starts (0..{len(world.starts) - 1}) of "
+        raise UsageError(f"starts: {bad} outside the {len(world.starts)} starts (0..{len(world.starts) - 1}) of "
                          f"map {world.name!r}")
     return out
 
@@ -190,13 +191,13 @@ def assess(policy, maps: Iterable[str | WorldMap], *, encoder, cfg, actions: Act
     record)`` is called after every run.
     """
     if seeds < 1:
-        raise ValueError(f"seeds: need at least 1 run per start, got {seeds}")
+        raise UsageError(f"seeds: need at least 1 run per start, got {seeds}")
     if steps < 1:
-        raise ValueError(f"steps: need at least 1 step per run, got {steps}")
+        raise UsageError(f"steps: need at least 1 step per run, got {steps}")
     actions = actions or ActionSet(linear_speed=cfg.robot.linear_speed)
     worlds = [m if isinstance(m, WorldMap) else load_map(m) for m in maps]
     if not worlds:
-        raise ValueError("maps: no map to assess on")
+        raise UsageError("maps: no map to assess on")
     plan = [(w, i) for w in worlds for i in _start_indices(w, starts)]
     total = len(plan) * seeds
     out = Assessment(label=label, steps=steps, seeds=seeds, salt=salt, maps=[w.name for w in worlds])
@@ -232,7 +233,7 @@ def expand_maps(spec: str) -> list[str]:
         names = evaluation_maps() if item == "eval" else [item]
         out += [n for n in names if n not in out]
     if not out:
-        raise ValueError(f"--maps: no map named in {spec!r}")
+        raise UsageError(f"--maps: no map named in {spec!r}")
     return out
 
 
@@ -243,7 +244,7 @@ def parse_starts(spec: str) -> str | list[int]:
     try:
         return [int(s) for s in spec.split(",") if s.strip()]
     except ValueError:
-        raise ValueError(f"--starts: expected 'all' or a comma list of start indices, got {spec!r}") from None
+        raise UsageError(f"--starts: expected 'all' or a comma list of start indices, got {spec!r}") from None
 
 
 @dataclass
