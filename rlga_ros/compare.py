@@ -85,7 +85,8 @@ def one_job(job: tuple) -> dict:
             "minutes": res.learning_minutes, "checks": len(res.checks),
             "wall_seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0,
             "learn_cpu_seconds": learn_cpu, "fresh": fresh, "local_problems": st.local_problems,
-            "unsolved": st.unsolved, "generations": st.generations, "sets": sets}
+            "unsolved": st.unsolved, "generations": st.generations, "sets": sets,
+            "policy": [int(a) for a in policy]}
 
 
 def _fresh_fraction(row: dict, m: str) -> float:
