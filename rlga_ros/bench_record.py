@@ -18,6 +18,8 @@ import sys
 import time
 from pathlib import Path
 
+from .core import exit_codes as ec
+
 
 def add_arguments(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--seed", type=int, default=5)
@@ -47,7 +49,7 @@ def main(args) -> int:
         code = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT).returncode
     wall = time.perf_counter() - t0
     text = (work / "launch.log").read_text(errors="replace")
-    if code != 0:
+    if code not in (ec.OK, ec.NOT_CONVERGED):       # the learner's verdict either way; anything else failed
         print(text[-3000:] + f"\nrlga bench-record: the launch failed (exit {code}), log {work / 'launch.log'}",
               file=sys.stderr)
         return 1

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import yaml
 
+from .core import exit_codes as ec
 from .core.config import ConfigError
 
 
@@ -68,22 +69,39 @@ def _learn(args, default_out: str | None = None) -> int:
         res = run.run(progress)
     except KeyboardInterrupt:
         bar.close("interrupted: saving what was learnt so far")
-        run.save(out)
+        if not _save(run, out):
+            return ec.FAILURE
         print(f"saved {out}")
-        return 130
+        return ec.INTERRUPTED
     bar.update(res.learning_minutes, describe(run.session), force=True)
     verdict = "converged" if res.converged else "did NOT converge"
     bar.close(f"{verdict} after {res.learning_minutes:.1f} robot-minutes ({res.learning_steps} steps) "
               f"in {res.wall_seconds:.1f} s wall")
-    run.save(out)
-    (out / "metrics.json").write_text(json.dumps(res.to_dict(), indent=2) + "\n")
-    _write_negatives_csv(run.session.negative_flags, run.session.period, out / "negatives.csv")
+    if not _save(run, out):
+        return ec.FAILURE
+    try:
+        (out / "metrics.json").write_text(json.dumps(res.to_dict(), indent=2) + "\n")
+        _write_negatives_csv(run.session.negative_flags, run.session.period, out / "negatives.csv")
+    except OSError as e:
+        print(f"rlga: error: could not write the learning result to {out}: {e}", file=sys.stderr)
+        return ec.FAILURE
     if not args.no_plot:
         ev = run.check.replay_last(run.learner.greedy())      # the check that ended learning, recorded
         _plot_eval(out, run.test_world, ev, title=f"{cfg.algo} seed {args.seed}: greedy policy in {run.test_world.name}")
     print(f"artefacts in {out}/ (policy.npz, meta.json, som.npz, metrics.json, negatives.csv"
           f"{'' if args.no_plot else ', trajectory_test.png'})")
-    return 0 if res.converged else 2
+    return ec.learning(res.converged)
+
+
+def _save(run, out: Path) -> bool:
+    """Save the artefacts; a failure (unwritable ``--out``, disk full) is reported, never silent."""
+    from .core.artifacts import ArtifactError
+    try:
+        run.save(out)
+        return True
+    except (OSError, ArtifactError) as e:
+        print(f"rlga: error: could not save the artefacts to {out}: {e}", file=sys.stderr)
+        return False
 
 
 NEGATIVES_WINDOW_MIN = 4.7      # paper Fig. 7
@@ -175,7 +193,7 @@ def cmd_demo(args) -> int:
     from .demo import execute_hint, run_graph
     if args.headless:
         code = _learn(args, default_out="runs/demo")
-        if code in (0, 2):
+        if code in (ec.OK, ec.NOT_CONVERGED):
             print(f"run the policy with the executor in the test map (Ctrl-C to stop):\n  "
                   f"{execute_hint(Path(args.out or 'runs/demo'))}")
         return code
@@ -361,8 +379,8 @@ def main(argv: list[str] | None = None) -> int:
             return launch_run(args)
     except (ConfigError, ValueError, FileNotFoundError) as e:
         print(f"rlga {args.cmd}: error: {e}", file=sys.stderr)
-        return 2
-    return 1
+        return ec.USAGE
+    return ec.FAILURE
 
 
 if __name__ == "__main__":

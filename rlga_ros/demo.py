@@ -11,8 +11,8 @@ node are printed. Afterwards the learner's artefacts (``policy.npz``, ``meta.jso
 the test map as the learner's convergence check judges it).
 
 ``rlga demo --headless`` runs the same learning in-process on the core instead (``rlga learn``).
-Exit codes as ``rlga learn``: 0 converged, 2 not converged within the budget, 130 interrupted,
-1 when a node failed.
+Exit codes as ``rlga learn`` (:mod:`rlga_ros.core.exit_codes`): 0 converged, 3 not converged within
+the budget, 130 interrupted, 2 bad input (a node refused its parameters), 1 when a node failed.
 """
 from __future__ import annotations
 
@@ -27,6 +27,8 @@ import typing
 from pathlib import Path
 
 import yaml
+
+from .core import exit_codes as ec
 
 ALERT = re.compile(r"\[(WARN|ERROR|FATAL)\]|Traceback|\berror:|\bERROR\b|\bWARNING\b")
 _ROS_LOG = re.compile(r"^\[(DEBUG|INFO)\] ")
@@ -95,14 +97,14 @@ def run_graph(args, cfg, out: Path) -> int:
     stream = sys.stdout if args.verbose else launcher.FilteredOutput(show_line, sys.stdout)
     code = launcher.run(largs, out=stream)
     wall = time.monotonic() - t0
-    if code == 130:
+    if code == ec.INTERRUPTED:
         print(f"interrupted after {wall:.1f} s wall; the learner saved what it had learnt in {out}/")
-        return 130
-    if code != 0:
+        return ec.INTERRUPTED
+    if code not in (ec.OK, ec.NOT_CONVERGED):
         if isinstance(stream, launcher.FilteredOutput):
             stream.dump_hidden("a node failed; the last hidden output of each node:")
         print(f"rlga demo: the node graph failed (launcher exit {code}); see the lines above", file=sys.stderr)
-        return 1
+        return ec.USAGE if code == ec.USAGE else ec.FAILURE
 
     metrics = json.loads((out / "metrics.json").read_text())
     ps = PolicySetup.load(out)
@@ -124,4 +126,4 @@ def run_graph(args, cfg, out: Path) -> int:
           f"({metrics['wall_seconds']:.1f} s in the learner){judged}")
     print(f"artefacts in {out}/: {', '.join(files)}")
     print(f"run the policy with the executor in the test map (Ctrl-C to stop):\n  {execute_hint(out)}")
-    return 0 if converged else 2
+    return ec.learning(converged)

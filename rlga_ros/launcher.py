@@ -9,12 +9,17 @@ Scenarios:
   ``--params-file`` adapt topic names, layout and bumper type.
 
 Every node runs as ``python -m rlga_ros.nodes.<node>_node --ros-args ...`` in its own process group
-with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and one ``ROS_DOMAIN_ID`` (``--domain-id``, else the
-environment's, else derived from the working directory). Output is streamed prefixed ``[sim]``,
-``[encoder]``, ...; the launcher waits for each node's readiness line. On Ctrl-C/SIGTERM or when a node
-dies, the others get SIGINT, then SIGTERM and SIGKILL after a timeout. Exit code: 0 when the learner
-finished (converged or budget) and the others stopped cleanly (``execute*``: when all stopped cleanly
-after Ctrl-C); 130 when a learning run was interrupted (the learner still saves); 1 on any failure.
+with DDS on loopback only (:mod:`rlga_ros.dds_env`: the Fast DDS profile ``config/dds/
+fastdds_localhost.xml``) and one ``ROS_DOMAIN_ID`` (``--domain-id``, else the environment's, else
+derived from the working directory). A node cannot outlive the launcher, even after SIGKILL
+(:mod:`rlga_ros.procs`: PDEATHSIG plus a parent watch in every node). Output is streamed prefixed
+``[sim]``, ``[encoder]``, ...; the launcher waits for each node's readiness line. On Ctrl-C/SIGTERM or
+when a node dies, the launcher says which node ended and how, and the others get SIGINT, then SIGTERM
+and SIGKILL after a timeout. Exit codes (:mod:`rlga_ros.core.exit_codes`, README "Exit codes"):
+``learn``: the learner's verdict, 0 converged, 3 not converged within the budget, 130 interrupted
+(Ctrl-C/SIGTERM of the launcher or of the learner; the learner still saves); ``execute*``: 0 after
+Ctrl-C/SIGTERM; both: 2 when a node refused its parameters or input, 1 on any other failure (a node
+died, did not stop cleanly, or a final save failed).
 
 ``--record DIR`` adds ``python -m rlga_ros.recorder`` (docs/BAGS.md): started first (the others once it
 is ready), stopped last; in ``learn`` the learner waits for its ``recorder/matched`` handshake.
@@ -34,6 +39,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
+
+from . import dds_env, procs
+from .core import exit_codes as ec
 
 READY_PREFIX = "RLGA_READY"   # = rlga_ros.nodes.common.READY_PREFIX (not imported: no rclpy here)
 RECORDER = "recorder"
@@ -68,10 +76,7 @@ def derived_domain_id(path: str | None = None) -> int:
 
 
 def launch_env(domain_id: int | None, base: dict | None = None) -> dict[str, str]:
-    env = dict(os.environ if base is None else base)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_STATIC_PEERS"] = ""
-    env.pop("ROS_LOCALHOST_ONLY", None)
+    env = dds_env.localhost_env(dict(os.environ if base is None else base))
     if domain_id is None:
         domain_id = int(env["ROS_DOMAIN_ID"]) if env.get("ROS_DOMAIN_ID", "").strip() else derived_domain_id()
     env["ROS_DOMAIN_ID"] = str(domain_id)
@@ -260,8 +265,9 @@ def spawn(cmds: dict[str, list[str]], env: dict[str, str], out=sys.stdout,
             if children and children[0].name == RECORDER and len(children) == 1:
                 if wait_ready(children, ready_timeout):
                     return children
-            proc = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                    stderr=subprocess.STDOUT, start_new_session=True)
+            # own session (the whole group is signalled), dies with us (PDEATHSIG + RLGA_PARENT_PID)
+            proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                    stderr=subprocess.STDOUT, **procs.popen_kwargs(env))
             ch = Child(name, proc)
             ch.reader = threading.Thread(target=_pump, args=(ch, out, lock), daemon=True)
             ch.reader.start()
@@ -305,6 +311,18 @@ def graph(args, out=sys.stdout):
         stop_all(children, args.stop_timeout)
 
 
+# the exit code a node gives when the launcher stops it with SIGINT: the learner's verdict or 130, the others 0
+_STOPPED_OK = {"learner": (ec.OK, ec.NOT_CONVERGED, ec.INTERRUPTED)}
+
+
+def _stopped_cleanly(ch: Child) -> bool:
+    return ch.proc.returncode in _STOPPED_OK.get(ch.name, (ec.OK,))
+
+
+def _unclean(children: list[Child]) -> list[str]:
+    return [f"{ch.name} ({ec.describe(ch.proc.returncode)})" for ch in children if not _stopped_cleanly(ch)]
+
+
 def run(args, out=sys.stdout) -> int:
     cmds = node_commands(args)
     env = launch_env(args.domain_id)
@@ -318,44 +336,49 @@ def run(args, out=sys.stdout) -> int:
         why.append(signal.Signals(signum).name)
         stop.set()
 
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     children: list[Child] = []
+
+    def verdict(code: int, stopped: list[Child]) -> int:
+        bad = _unclean(stopped)
+        if bad:
+            print(f"[launch] did not stop cleanly: {', '.join(bad)}", flush=True)
+            return ec.FAILURE
+        return code
+
     try:
         children = spawn(cmds, env, out, args.ready_timeout)
         err = wait_ready(children, args.ready_timeout, stop)
         if err:
             print(f"[launch] {err}", flush=True)
             stop_all(children, args.stop_timeout)
-            return 1
+            refused = any(ch.proc.returncode == ec.USAGE for ch in children)
+            return ec.USAGE if refused else ec.FAILURE
         if not stop.is_set():
             print("[launch] all nodes ready", flush=True)
-        code = None
-        while code is None:
+        while True:
             if stop.is_set():
                 print(f"[launch] {why[0] if why else 'stop'}: stopping all nodes", flush=True)
                 stop_all(children, args.stop_timeout)
-                clean = all(ch.proc.returncode == 0 for ch in children)
-                code = (130 if main else 0) if clean else 1
-                break
+                if main is None:
+                    return verdict(ec.OK, children)
+                rc = next(ch.proc.returncode for ch in children if ch.name == main)
+                return verdict(rc if rc in (ec.OK, ec.NOT_CONVERGED) else ec.INTERRUPTED, children)
             for ch in children:
                 rc = ch.proc.poll()
                 if rc is None:
                     continue
                 others = [o for o in children if o is not ch]
-                if ch.name == main and rc == 0:
-                    print(f"[launch] {ch.name} finished: stopping the others", flush=True)
+                if ch.name == main and rc in (ec.OK, ec.NOT_CONVERGED, ec.INTERRUPTED):
+                    what = {ec.OK: "finished (converged)", ec.NOT_CONVERGED: "finished (not converged within "
+                            "the budget)", ec.INTERRUPTED: "was interrupted"}[rc]
+                    print(f"[launch] {ch.name} {what}, exit {ec.describe(rc)}: stopping the others", flush=True)
                     stop_all(others, args.stop_timeout)
-                    bad = [f"{o.name} ({o.proc.returncode})" for o in others if o.proc.returncode != 0]
-                    if bad:
-                        print(f"[launch] did not stop cleanly: {', '.join(bad)}", flush=True)
-                    code = 1 if bad else 0
-                else:
-                    print(f"[launch] {ch.name} died (exit {rc}): stopping the others", flush=True)
-                    stop_all(others, args.stop_timeout)
-                    code = 1
-                break
+                    return verdict(rc, others)
+                print(f"[launch] {ch.name} died (exit {ec.describe(rc)}): stopping the others", flush=True)
+                stop_all(others, args.stop_timeout)
+                return ec.USAGE if rc == ec.USAGE else ec.FAILURE
             time.sleep(0.05)
-        return code
     finally:
         stop_all(children, args.stop_timeout)
         for s, h in old.items():
@@ -371,7 +394,7 @@ def main(argv: list[str] | None = None) -> int:
         return run(args)
     except (ValueError, OSError, yaml.YAMLError) as e:
         print(f"rlga launch: error: {e}", file=sys.stderr)
-        return 2
+        return ec.USAGE
 
 
 if __name__ == "__main__":

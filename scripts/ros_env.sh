@@ -1,15 +1,33 @@
 # shellcheck shell=bash
 # Source me: keeps ROS 2 DDS traffic on this machine and picks a ROS_DOMAIN_ID.
 #   . scripts/ros_env.sh
+# DDS on loopback only (shell twin of rlga_ros/dds_env.py): the Fast DDS profile
+# config/dds/fastdds_localhost.xml (shared memory + UDPv4 bound to 127.0.0.1, no multicast) with
+# ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT, so that the profile decides (LOCALHOST would make
+# rmw_fastrtps add listening sockets on 0.0.0.0 and the LAN address). Without the profile, or with
+# another RMW: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (discovery still on this machine).
 # An existing ROS_DOMAIN_ID is respected; otherwise one in 1..101 is derived from the repo path,
-# so two checkouts on one machine do not share a domain. (rlga_ros's Python side sets these too.)
-export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+# so two checkouts on one machine do not share a domain. The tests use ROS_DOMAIN_ID and the 3 ids
+# after it, or RLGA_TEST_DOMAINS=A..B (docs/TOPICS.md).
+_rlga_root="$(cd "$(dirname "${BASH_SOURCE[0]:-$0}")/.." && pwd)"
+_rlga_profile="$_rlga_root/config/dds/fastdds_localhost.xml"
 export ROS_STATIC_PEERS=""          # static peers would reach beyond localhost
-unset ROS_LOCALHOST_ONLY            # deprecated in Jazzy; the range above replaces it
+unset ROS_LOCALHOST_ONLY            # deprecated in Jazzy; the range replaces it
+case "${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}" in
+  rmw_fastrtps_cpp|rmw_fastrtps_dynamic_cpp) _rlga_fastdds=1 ;;
+  *) _rlga_fastdds=0 ;;
+esac
+if [ "$_rlga_fastdds" = 1 ] && [ -f "$_rlga_profile" ] && grep -q '<useBuiltinTransports>false' "$_rlga_profile"; then
+  export FASTRTPS_DEFAULT_PROFILES_FILE="$_rlga_profile" FASTDDS_DEFAULT_PROFILES_FILE="$_rlga_profile"
+  export ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT
+else
+  unset FASTRTPS_DEFAULT_PROFILES_FILE FASTDDS_DEFAULT_PROFILES_FILE
+  export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+fi
 if [ -z "${ROS_DOMAIN_ID:-}" ]; then
-  _rlga_root="$(cd "$(dirname "${BASH_SOURCE[0]:-$0}")/.." && pwd)"
   _rlga_sum="$(printf '%s' "$_rlga_root" | cksum | cut -d' ' -f1)"
   ROS_DOMAIN_ID=$(( _rlga_sum % 101 + 1 ))
   export ROS_DOMAIN_ID
-  unset _rlga_root _rlga_sum
+  unset _rlga_sum
 fi
+unset _rlga_root _rlga_profile _rlga_fastdds

@@ -8,7 +8,7 @@ cd "$ROOT"
 bash scripts/setup_venv.sh
 # shellcheck source=scripts/ros_env.sh
 . scripts/ros_env.sh
-echo "[test] ROS_DOMAIN_ID=$ROS_DOMAIN_ID ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE" >&2
+echo "[test] ROS_DOMAIN_ID=$ROS_DOMAIN_ID RLGA_TEST_DOMAINS=${RLGA_TEST_DOMAINS:-$ROS_DOMAIN_ID+0..3} ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE FASTRTPS_DEFAULT_PROFILES_FILE=${FASTRTPS_DEFAULT_PROFILES_FILE:-}" >&2
 rc=0
 .venv/bin/python -m pytest -q --timeout="${RLGA_TEST_TIMEOUT:-300}" test "$@" || rc=$?
 if [ "$rc" -eq 5 ]; then

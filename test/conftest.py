@@ -1,8 +1,9 @@
 """Shared pytest setup: localhost-only DDS, per-test ROS domains, rclpy contexts, subprocesses.
 
-The environment is fixed at import time, before any test module can import rclpy:
-``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (forced) and a session ``ROS_DOMAIN_ID`` (the one
-already set, e.g. by scripts/ros_env.sh, else random in 1..101).
+The environment is fixed at import time, before any test module can import rclpy: DDS on loopback
+only (``rlga_ros.dds_env``: the Fast DDS profile config/dds/fastdds_localhost.xml, forced) and a
+session ``ROS_DOMAIN_ID``, the first id of the suite's one range (``RLGA_TEST_DOMAINS=A..B``, default
+``ROS_DOMAIN_ID`` .. ``ROS_DOMAIN_ID + 3``; docs/TOPICS.md). Tests use no other domain ids.
 """
 from __future__ import annotations
 
@@ -16,12 +17,13 @@ import rlga_ros  # noqa: E402,F401  first, so its single-threaded BLAS setting p
 import ros_helpers  # noqa: E402  (needs the path above)
 
 ros_helpers.force_localhost_env(os.environ)
-SESSION_DOMAIN_ID = ros_helpers.session_domain_id()
+TEST_DOMAINS = ros_helpers.suite_domains()
+_domains = ros_helpers.DomainAllocator(TEST_DOMAINS, os.environ.get('PYTEST_XDIST_WORKER', ''),
+                                       int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1') or 1))
+SESSION_DOMAIN_ID = _domains.domains[0]
 os.environ['ROS_DOMAIN_ID'] = str(SESSION_DOMAIN_ID)
 
 import pytest  # noqa: E402
-
-_domains = ros_helpers.DomainAllocator(SESSION_DOMAIN_ID, os.environ.get('PYTEST_XDIST_WORKER', ''))
 
 
 @pytest.fixture(scope='session')

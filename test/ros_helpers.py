@@ -1,9 +1,11 @@
 """Helpers for tests that use real rclpy / DDS (no pytest imports here).
 
-Everything stays on this machine: subprocess environments force
-``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, clear ``ROS_STATIC_PEERS`` and carry their own
-``ROS_DOMAIN_ID``. Started processes run in their own process group and are stopped with SIGINT,
-then SIGKILL after a grace period.
+Everything stays on this machine: subprocess environments get the loopback-only DDS setup of
+:func:`rlga_ros.dds_env.localhost_env` (Fast DDS profile ``config/dds/fastdds_localhost.xml``), clear
+``ROS_STATIC_PEERS`` and carry their own ``ROS_DOMAIN_ID`` from the suite's one range of domain ids
+(:func:`suite_domains`: ``RLGA_TEST_DOMAINS``, default ``ROS_DOMAIN_ID`` and the 3 ids after it).
+Started processes run in their own process group, die with the test process even if it is killed
+(:func:`rlga_ros.procs.popen_kwargs`) and are stopped with SIGINT, then SIGKILL after a grace period.
 """
 from __future__ import annotations
 
@@ -17,16 +19,35 @@ import time
 from pathlib import Path
 from typing import Mapping, Optional, Sequence
 
+from rlga_ros import dds_env, procs
+
 # Domain ids 1..101: on Linux higher ids can collide with the ephemeral port range.
 DOMAIN_MIN, DOMAIN_MAX = 1, 101
 _SPAN = DOMAIN_MAX - DOMAIN_MIN + 1
+TEST_DOMAINS_ENV = 'RLGA_TEST_DOMAINS'
+DEFAULT_SPAN = 4
 
 
 def force_localhost_env(env: 'os._Environ[str] | dict[str, str]') -> None:
-    """Keep DDS discovery on localhost, in place (works on ``os.environ`` too)."""
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['ROS_STATIC_PEERS'] = ''
-    env.pop('ROS_LOCALHOST_ONLY', None)  # deprecated in Jazzy; the range replaces it
+    """Keep DDS on loopback (profile + discovery range), in place (works on ``os.environ`` too)."""
+    dds_env.localhost_env(env)
+
+
+def suite_domains(environ: Mapping[str, str] = os.environ) -> range:
+    """The one range of domain ids the suite uses: ``RLGA_TEST_DOMAINS=A..B`` (or ``A``), else the
+    session id (``ROS_DOMAIN_ID``, else random) and the 3 after it, inside 1..101."""
+    spec = environ.get(TEST_DOMAINS_ENV, '').strip()
+    if spec:
+        lo, _, hi = spec.partition('..')
+        try:
+            lo_i, hi_i = int(lo), int(hi or lo)
+        except ValueError:
+            raise ValueError(f'{TEST_DOMAINS_ENV}={spec!r}: expected A..B or A (ids in {DOMAIN_MIN}..{DOMAIN_MAX})') from None
+        if not DOMAIN_MIN <= lo_i <= hi_i <= DOMAIN_MAX:
+            raise ValueError(f'{TEST_DOMAINS_ENV}={spec!r}: expected {DOMAIN_MIN} <= A <= B <= {DOMAIN_MAX}')
+        return range(lo_i, hi_i + 1)
+    base = min(session_domain_id(environ), DOMAIN_MAX - DEFAULT_SPAN + 1)
+    return range(base, base + DEFAULT_SPAN)
 
 
 def session_domain_id(environ: Mapping[str, str] = os.environ) -> int:
@@ -38,23 +59,27 @@ def session_domain_id(environ: Mapping[str, str] = os.environ) -> int:
 
 
 class DomainAllocator:
-    """Fresh domain ids for tests: a counter walking away from the session's id.
+    """Domain ids for tests, round robin over the suite's range (:func:`suite_domains`) and nothing else.
 
-    Under pytest-xdist each worker (gw0, gw1, ...) starts at a different offset so that
-    parallel tests do not share a domain.
+    Each test stops every process it started (and they die with it), so an id is free again when the
+    test ends; rotating still keeps consecutive tests apart. Under pytest-xdist worker k of n takes
+    every n-th id of the range (the range needs at least n ids).
     """
 
-    def __init__(self, base: int, worker: str = '') -> None:
-        self.base = base
-        offset = int(worker[2:]) * 16 if worker.startswith('gw') and worker[2:].isdigit() else 0
-        self._counter = itertools.count(1 + offset)
+    def __init__(self, domains: range, worker: str = '', workers: int = 1) -> None:
+        k = int(worker[2:]) if worker.startswith('gw') and worker[2:].isdigit() else 0
+        mine = list(domains)[k::max(1, workers)]
+        if not mine:
+            raise ValueError(f'{TEST_DOMAINS_ENV}: {len(domains)} domain ids for {workers} xdist workers')
+        self.domains = mine
+        self._cycle = itertools.cycle(mine)
 
     def next(self) -> int:
-        while True:
-            step = next(self._counter)
-            domain = DOMAIN_MIN + (self.base - DOMAIN_MIN + step) % _SPAN
-            if domain != self.base:
-                return domain
+        return next(self._cycle)
+
+    def other(self, domain: int) -> int | None:
+        """A domain id of the range other than ``domain`` (None if the range has one id)."""
+        return next((d for d in self.domains if d != domain), None)
 
 
 def subprocess_env(domain_id: int, base: Optional[Mapping[str, str]] = None,
@@ -95,15 +120,16 @@ def _signal_group(proc: subprocess.Popen, sig: int) -> None:
 
 def start_process(args: Sequence[str], env: Mapping[str, str], log_path: Path,
                   cwd: Optional[str] = None) -> subprocess.Popen:
-    """Popen ``args`` in its own session, stdout+stderr to ``log_path`` (no pipe to fill up).
+    """Popen ``args`` in its own session, stdout+stderr to ``log_path`` (no pipe to fill up); the
+    process gets SIGTERM when the test process dies (:func:`rlga_ros.procs.popen_kwargs`).
 
     The returned Popen has ``log_path`` set and a ``read_log()`` method.
     """
     log_file = open(log_path, 'wb')
     try:
-        proc = subprocess.Popen(list(args), env=dict(env), cwd=cwd, stdin=subprocess.DEVNULL,
+        proc = subprocess.Popen(list(args), cwd=cwd, stdin=subprocess.DEVNULL,
                                 stdout=log_file, stderr=subprocess.STDOUT,
-                                start_new_session=True)
+                                **procs.popen_kwargs(dict(env)))
     finally:
         log_file.close()
     proc.log_path = log_path  # type: ignore[attr-defined]
@@ -166,3 +192,64 @@ def processes_on_domain(domain_id: int, needle: str = 'rlga_ros') -> list[tuple[
         if want in env and needle in cmd and 'zombie' not in state:
             found.append((int(d.name), cmd))
     return found
+
+
+def descendants(pid: int) -> list[int]:
+    """Live (non-zombie) descendants of ``pid`` as far as /proc shows them now."""
+    children: dict[int, list[int]] = {}
+    for d in Path('/proc').iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / 'stat').read_text().rsplit(')', 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if stat[0] != 'Z':
+            children.setdefault(int(stat[1]), []).append(int(d.name))
+    out, todo = [], [pid]
+    while todo:
+        for c in children.get(todo.pop(), []):
+            out.append(c)
+            todo.append(c)
+    return out
+
+
+def wait_until(predicate, timeout: float, every: float = 0.1) -> bool:
+    """Poll ``predicate()`` until true or ``timeout`` s (a generous bound: a hang, not a speed check)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(every)
+    return bool(predicate())
+
+
+def inet_sockets(pid: int) -> list[tuple[str, str, int]]:
+    """(protocol, local address, port) of every IPv4/IPv6 socket process ``pid`` holds (from
+    /proc/PID/fd and /proc/net/{udp,udp6,tcp,tcp6,raw,raw6})."""
+    import ipaddress
+    inodes = set()
+    fd_dir = Path(f'/proc/{pid}/fd')
+    for fd in list(fd_dir.iterdir()):
+        try:
+            link = os.readlink(fd)
+        except OSError:
+            continue
+        if link.startswith('socket:['):
+            inodes.add(link[8:-1])
+    out = []
+    for proto in ('udp', 'udp6', 'tcp', 'tcp6', 'raw', 'raw6'):
+        try:
+            lines = Path(f'/proc/{pid}/net/{proto}').read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            f = line.split()
+            if f[9] not in inodes:
+                continue
+            hexaddr, hexport = f[1].split(':')
+            raw = bytes.fromhex(hexaddr)
+            # /proc/net stores the address as host-order 32-bit words
+            raw = b''.join(raw[i:i + 4][::-1] for i in range(0, len(raw), 4))
+            out.append((proto, str(ipaddress.ip_address(raw)), int(hexport, 16)))
+    return out

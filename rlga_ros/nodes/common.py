@@ -47,6 +47,8 @@ from rclpy.task import Future
 from rclpy.time import Time as RclpyTime
 from sensor_msgs.msg import JointState, Range
 
+from .. import procs
+from ..core import exit_codes as ec
 from ..core.config import ConfigError, from_mapping
 from ..core.maps import Pose
 from ..core.wire import quaternion_to_yaw, yaw_to_quaternion
@@ -465,6 +467,11 @@ class ShellNode(Node):
         self.finished = Future()
         self.exit_code = 0
 
+    def interrupt_code(self) -> int:
+        """Exit code when SIGINT/SIGTERM (or the loss of the launcher) stops the node before it finished:
+        OK for a node without a goal of its own; the learner says INTERRUPTED while it is learning."""
+        return ec.OK
+
     def finish(self, code: int = 0) -> None:
         self.exit_code = code
         if not self.finished.done():
@@ -474,8 +481,9 @@ class ShellNode(Node):
         """The readiness line the launcher waits for (stdout, flushed)."""
         print(f"{READY_PREFIX} {self.get_name()} {detail}".rstrip(), flush=True)
 
-    def close(self) -> None:
-        """Called once on the way out (also after SIGINT/SIGTERM, when ROS is already shut down)."""
+    def close(self) -> bool | None:
+        """Called once on the way out (also after SIGINT/SIGTERM, when ROS is already shut down);
+        returning False (e.g. a final save failed) makes the exit code FAILURE."""
 
 
 def make_executor():
@@ -508,6 +516,12 @@ class StopOnSignal:
             raise KeyboardInterrupt
         self.stop = signal.Signals(signum).name
 
+    def request(self, why: str) -> None:
+        """Stop as on a signal (the parent watch of :mod:`rlga_ros.procs`: the launcher is gone)."""
+        if not self.stop:
+            sys.stderr.write(f"[{os.path.basename(sys.argv[0])}] {why}: stopping\n")
+            self.stop = why
+
     def __exit__(self, *exc) -> None:
         for s, h in self._old.items():
             signal.signal(s, h)
@@ -520,6 +534,7 @@ def spin_main(factory: Callable[[], ShellNode], args: list[str] | None = None, p
     and ROS shuts down: no callback ever publishes on a context that is already shut down.
     """
     with StopOnSignal() as signals:
+        procs.watch_parent(signals.request)     # started by rlga launch: never outlive it
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         return _spin(factory, prog, signals)
 
@@ -534,26 +549,27 @@ def _spin(factory: Callable[[], ShellNode], prog: str, signals: StopOnSignal) ->
         # spin_once in a loop: EventsExecutor.spin_until_future_complete hangs in Jazzy's rclpy 7.1
         while not signals.stop and not node.finished.done() and executor.context.ok():
             executor.spin_once(timeout_sec=0.1)
-        code = node.exit_code
+        code = node.exit_code if node.finished.done() else node.interrupt_code()
     except ParamError as e:
         sys.stderr.write(f"{prog}: error: {e}\n")
-        code = 2
+        code = ec.USAGE
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = 0
+        code = node.interrupt_code() if node is not None else ec.INTERRUPTED
     except RuntimeError:
         # An external shutdown of the context (not by our signals, which only stop the loop) can make
         # EventsExecutor (rclpy 7.1) raise a pybind conversion error from spin_once: that is a normal
         # shutdown, anything else is not.
         if rclpy.ok():
             raise
-        code = 0
+        code = node.interrupt_code() if node is not None else ec.OK
     finally:
         if node is not None:
             try:
-                node.close()
+                if node.close() is False:
+                    code = ec.FAILURE
             except Exception as e:  # closing must not hide the exit path
                 sys.stderr.write(f"{prog}: error while closing: {type(e).__name__}: {e}\n")
-                code = code or 1
+                code = code or ec.FAILURE
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -35,6 +35,7 @@ from sensor_msgs.msg import JointState, Range
 from std_srvs.srv import Trigger
 
 from ..core import artifacts
+from ..core import exit_codes as ec
 from ..core.config import LearningConfig, learning_config_from_mapping, param
 from ..core.env import make_observation
 from ..core.learning import build_run, seeds
@@ -267,10 +268,11 @@ class LearnerNode(c.ShellNode):
                        f"{res.learning_minutes:.1f} robot-minutes ({res.learning_steps} steps); "
                        f"{self.answered} cycles at {rate:.0f} cycles/s ({graph_rate:.0f} cycles/s without the "
                        f"{self.core_s:.1f} s spent in the learner and its convergence checks)")
-        self.save("finished")
+        saved = self.save("finished")
+        self.result_code = ec.FAILURE if saved is None else ec.learning(res.converged)   # a lost result is a failure
         self.publish_status()
         if self.p.exit_on_done:
-            self.create_timer(0.3, lambda: self.finish(0), clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.create_timer(0.3, lambda: self.finish(self.result_code), clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def save(self, why: str, force: bool = False) -> Path | None:
         """Write the artefacts atomically; periodic and shutdown saves skip when nothing was learnt since
@@ -322,9 +324,14 @@ class LearnerNode(c.ShellNode):
         arr.header.stamp = self.get_clock().now().to_msg()
         self.status_pub.publish(arr)
 
-    def close(self) -> None:
+    def interrupt_code(self) -> int:
+        """Stopped while learning: INTERRUPTED; after the end: the run's verdict."""
+        return getattr(self, "result_code", ec.OK) if self.done else ec.INTERRUPTED
+
+    def close(self) -> bool:
         if not self.done:
-            self.save("shutdown")
+            return self.save("shutdown") is not None
+        return True
 
 
 def main(args=None) -> int:
