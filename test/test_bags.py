@@ -120,7 +120,7 @@ def recorded_run(tmp_path_factory, domain_allocator, som_file):
     except subprocess.TimeoutExpired:
         ros_helpers.stop_process(proc, grace=20)
         raise
-    assert code == 0, proc.read_log()
+    assert code == 3, proc.read_log()                 # 2 robot-minutes: the budget ends it, not converged
     return tmp / 'bag', tmp / 'out', proc.read_log()
 
 

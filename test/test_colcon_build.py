@@ -112,12 +112,12 @@ def test_ros2_run_sim_with_the_installed_params_file(installed_env, run_node):
 
 def test_installed_rlga_demo_learns_through_the_installed_graph(installed_env, run_node, ros_domain_id):
     """The README's main job from the colcon install, briefly: launcher, sim, encoder and learner all
-    from install/ (1 robot-minute: ends by budget, exit 2, artefacts written)."""
+    from install/ (1 robot-minute: ends by budget, exit 3, artefacts written)."""
     ws, env = installed_env
     out = ws / 'demo_out'
     proc = run_node(_ros2_run_argv(env, 'rlga', 'demo', '--budget-minutes', '1', '--out', str(out),
                                    '--domain-id', str(ros_domain_id)), env=env, cwd=str(ws), grace=20)
-    assert proc.wait(timeout=180) == 2, proc.read_log()
+    assert proc.wait(timeout=180) == 3, proc.read_log()
     assert '[launch] all nodes ready' in proc.read_log(), proc.read_log()
     meta = json.loads((out / 'metrics.json').read_text())
     assert meta['learning_steps'] == 200 and meta['ros']['mode'] == 'lockstep', meta

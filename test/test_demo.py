@@ -39,7 +39,7 @@ def demo(tmp_path_factory, domain_allocator, som_file):
 
 def test_demo_learns_through_the_graph(demo):
     rc, log, out, domain = demo
-    assert rc == 2, log                               # mirrors `rlga learn`: 2 = budget ended, not converged
+    assert rc == 3, log                               # mirrors `rlga learn`: 3 = budget ended, not converged
     for f in ('policy.npz', 'meta.json', 'som.npz', 'metrics.json', 'negatives.csv', 'trajectory_test.png'):
         assert (out / f).is_file() and (out / f).stat().st_size > 0, (f, log)
     assert 'rlga launch learn --mode lockstep' in log, log

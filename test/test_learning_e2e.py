@@ -60,7 +60,7 @@ def test_artefact_round_trip_and_rlga_evaluate(learnt, capsys):
 def test_cli_learn_writes_artefacts_and_plot(tmp_path, capsys):
     out = tmp_path / "ttd"
     rc = rlga(["learn", "--algo", "ttd", "--seed", "1", "--budget-minutes", "2", "--out", str(out)])
-    assert rc == 2                                            # 2 robot-minutes is too short to converge
+    assert rc == 3                                            # 2 robot-minutes is too short to converge: 3
     for f in ("policy.npz", "meta.json", "som.npz", "metrics.json", "negatives.csv", "trajectory_test.png"):
         assert (out / f).exists(), f
     m = json.loads((out / "metrics.json").read_text())

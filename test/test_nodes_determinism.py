@@ -31,7 +31,7 @@ def test_lockstep_graph_matches_headless(tmp_path, run_node, som_file):
     out = tmp_path / 'out'
     proc = run_node([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'learn', '--mode', 'lockstep',
                      '--seed', str(SEED), '--params-file', str(params), '--out', str(out)], grace=20)
-    assert proc.wait(timeout=120) == 0, proc.read_log()
+    assert proc.wait(timeout=120) == 3, proc.read_log()     # the budget ends it: not converged
     log = proc.read_log()
     rate = re.search(r'(\d+) cycles at (\d+) cycles/s', log)
     assert rate, log
@@ -62,7 +62,7 @@ def test_door_task_through_the_graph_matches_headless(tmp_path, run_node):
     proc = run_node([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'learn', '--mode', 'lockstep', '--seed', str(SEED),
                      '--params-file', str(config_dir() / 'nodes' / 'door_traversal.yaml'), '--params-file', str(budget),
                      '--out', str(out)], grace=20)
-    assert proc.wait(timeout=120) == 0, proc.read_log()
+    assert proc.wait(timeout=120) == 3, proc.read_log()     # the budget ends it: not converged
     log = proc.read_log()
     assert 'door_traversal.npz' in log and 'door_100' in log, log
 

@@ -75,5 +75,5 @@ def test_launch_execute_stops_cleanly_on_sigint(run_node, ros_domain_id, policy_
 def test_launch_fails_when_a_node_dies(run_node, ros_domain_id, tmp_path):
     proc = run_node(_launch('execute-external', '--policy', str(tmp_path / 'missing'),
                             '--domain-id', str(ros_domain_id)))
-    assert proc.wait(timeout=40) == 1, proc.read_log()
+    assert proc.wait(timeout=40) == 2, proc.read_log()              # bad input: the node refused its parameters
     assert 'executor exited with 2 before it was ready' in proc.read_log()
