@@ -104,6 +104,9 @@ def _check_path(path) -> Path:
     if not p.exists():
         raise BagError(f"{p}: no such bag (expected a rosbag2 directory with metadata.yaml)")
     if p.is_dir() and not (p / "metadata.yaml").exists():
+        if _storage_file(p) is not None:
+            raise BagError(f"{p}: unfinished bag (metadata.yaml missing: the recorder was killed?); "
+                           f"`rlga bag repair {p}` rebuilds it from what was written")
         raise BagError(f"{p}: not a rosbag2 bag (metadata.yaml missing)")
     return p
 
@@ -225,3 +228,172 @@ def lost_in_run(path, cycles: int, steps: int) -> dict[str, dict[str, int]]:
     out["/cmd_vel"] = {"published": steps, "recorded": counts.get("/cmd_vel", 0)}
     out["/initialpose"] = {"published": cycles - steps, "recorded": counts.get("/initialpose", 0)}
     return out
+
+
+# --------------------------------------------------------------------------------------------------
+# Crash tolerance: periodic flushes while recording, repair after a crash
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def flush(writer) -> bool:
+    """Make what ``writer`` (an open rosbags ``Writer``) holds durable against a kill of this process:
+    mcap: close the pending chunk (if it has messages) and flush the file; sqlite3: commit.
+
+    Uses the storage objects of rosbags 0.11 (pinned in requirements/constraints.txt): rosbags itself
+    only writes a chunk per MiB and commits once, at close. True if anything was written."""
+    storage = getattr(writer, "storage", None)
+    if storage is None:
+        return False
+    if hasattr(storage, "close_chunk"):                 # McapWriter
+        if not storage.chunk.msgs:
+            return False
+        storage.close_chunk()
+        storage.bio.flush()
+        return True
+    conn = getattr(storage, "conn", None)               # Sqlite3Writer
+    if conn is not None and conn.in_transaction:
+        conn.commit()
+        return True
+    return False
+
+
+def _storage_file(p: Path) -> Path | None:
+    files = sorted(p.glob("*.mcap")) + sorted(p.glob("*.db3"))
+    return files[0] if len(files) == 1 else None
+
+
+def mcap_complete_prefix(path: Path) -> tuple[int, bool]:
+    """(end of the last complete data record, file has a footer) of an mcap file written by rosbags,
+    scanning the top-level records (opcode u8, length u64, body) from the start."""
+    size = path.stat().st_size
+    with open(path, "rb") as f:
+        if f.read(8) != MCAP_MAGIC:
+            raise BagError(f"{path}: not an mcap file (bad magic)")
+        pos = 8
+        while pos + 9 <= size:
+            head = f.read(9)
+            op, length = head[0], int.from_bytes(head[1:], "little")
+            if op in (0x0F, 0x02):          # data end / footer: everything before it is complete
+                return pos, op == 0x02 or size >= pos + 9 + length
+            if pos + 9 + length > size:     # cut off by the kill
+                break
+            f.seek(length, 1)
+            pos += 9 + length
+        return pos, False
+
+
+def needs_repair(path) -> bool:
+    """True if the bag directory has a storage file but no metadata.yaml, or an mcap without footer."""
+    p = Path(path)
+    store = _storage_file(p) if p.is_dir() else None
+    if store is None:
+        return False
+    if not (p / "metadata.yaml").exists():
+        return True
+    if store.suffix == ".mcap":
+        with open(store, "rb") as f:
+            f.seek(max(0, store.stat().st_size - 8))
+            return f.read(8) != MCAP_MAGIC
+    return False
+
+
+def _salvage_mcap(store: Path, work: Path):
+    """(connections, message iterator) of the complete part of a damaged mcap, via a copy of that part
+    with a footer (rosbags' McapReader then scans it without an index)."""
+    from rosbags.rosbag2.storage_mcap import McapReader
+    end, _ = mcap_complete_prefix(store)
+    copy = work / "salvage.mcap"
+    with open(store, "rb") as src, open(copy, "wb") as dst:
+        remaining = end
+        while remaining:
+            buf = src.read(min(remaining, 1 << 20))
+            if not buf:
+                break
+            dst.write(buf)
+            remaining -= len(buf)
+        dst.write(b"\x02" + (20).to_bytes(8, "little") + bytes(20) + MCAP_MAGIC)
+    r = McapReader(copy)
+    r.open()
+    conns = [(c.topic, c.msgtype, c.ext.serialization_format, list(c.ext.offered_qos_profiles), c.id)
+             for c in r.connections]
+    return conns, ((c.id, t, d) for c, t, d in r.messages(r.connections)), r.close, store.stat().st_size - end
+
+
+def _salvage_sqlite(store: Path, work: Path):
+    """(connections, message iterator) of the committed rows of a db3 (a copy, with its journal)."""
+    import shutil
+    import sqlite3
+
+    from rosbags.rosbag2.metadata import parse_qos
+    for f in store.parent.glob(store.name + "*"):              # .db3 and a -journal / -wal beside it
+        shutil.copy2(f, work / f.name)
+    conn = sqlite3.connect(work / store.name)
+    try:
+        rows = conn.execute("SELECT id, name, type, serialization_format, offered_qos_profiles FROM topics "
+                            "ORDER BY id").fetchall()
+    except sqlite3.DatabaseError as e:
+        conn.close()
+        raise BagError(f"{store}: unreadable sqlite3 storage ({e})") from None
+    conns = [(name, typ, fmt, parse_qos(qos), cid) for cid, name, typ, fmt, qos in rows]
+    msgs = conn.execute("SELECT topic_id, timestamp, data FROM messages ORDER BY id")
+    return conns, ((cid, t, bytes(d)) for cid, t, d in msgs), conn.close, 0
+
+
+def repair(path) -> dict:
+    """Rebuild a bag that its recorder did not close (SIGKILL, power loss): what was written (mcap:
+    every complete chunk; sqlite3: every committed row) becomes a new, complete bag at ``path``
+    (index, summary, metadata.yaml, readable by ``rlga bag info`` and rosbags); the damaged original
+    is kept beside it as ``<path>.damaged``. A bag that needs no repair is left alone."""
+    import shutil
+
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    p = Path(path)
+    if not p.is_dir():
+        raise BagError(f"{p}: no such bag directory")
+    store = _storage_file(p)
+    if store is None:
+        raise BagError(f"{p}: no single .mcap or .db3 storage file to repair")
+    if not needs_repair(p):
+        return {"path": str(p), "repaired": False, "reason": "complete (metadata.yaml and index present)"}
+    damaged = p.with_name(p.name + ".damaged")
+    if damaged.exists():
+        raise BagError(f"{damaged}: exists already (an earlier repair); move it away first")
+    work = p.with_name(f".{p.name}.repair-tmp")
+    shutil.rmtree(work, ignore_errors=True)
+    work.mkdir()
+    try:
+        mcap = store.suffix == ".mcap"
+        conns, msgs, close, dropped = (_salvage_mcap if mcap else _salvage_sqlite)(store, work)
+        out = work / p.name
+        w = Writer(out, version=9, storage_plugin=StoragePlugin.MCAP if mcap else StoragePlugin.SQLITE3)
+        w.open()
+        ts = typestore()
+        new = {}
+        try:
+            for topic, msgtype, fmt, qos, cid in conns:
+                new[cid] = w.add_connection(topic, msgtype, typestore=ts, serialization_format=fmt,
+                                            offered_qos_profiles=qos)
+            n = 0
+            first = last = None
+            for cid, t, data in msgs:
+                if cid in new:
+                    w.write(new[cid], t, data)
+                    n += 1
+                    first = t if first is None else first
+                    last = t
+        finally:
+            close()
+        summary = {"source": store.name, "storage": "mcap" if mcap else "sqlite3", "messages": n,
+                   "unreadable_tail_bytes": dropped, "first_ns": first, "last_ns": last}
+        w.set_custom_data("rlga_ros.repair", json.dumps(summary, sort_keys=True))
+        w.close()
+        p.rename(damaged)
+        out.rename(p)
+    except BagError:
+        raise
+    except Exception as e:
+        raise BagError(f"{p}: repair failed ({type(e).__name__}: {e}); the bag is unchanged") from None
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return {"path": str(p), "repaired": True, "damaged": str(damaged), **summary}

@@ -227,7 +227,16 @@ def cmd_bag(args) -> int:
     if args.bag_cmd == "play":
         from .player import play
         return play(args)
-    return 1
+    if args.bag_cmd == "repair":
+        from .bags import repair
+        res = repair(args.bag)
+        if not res["repaired"]:
+            print(f"{res['path']}: nothing to repair ({res['reason']})")
+        else:
+            print(f"{res['path']}: rebuilt from {res['source']} ({res['storage']}): {res['messages']} messages kept, "
+                  f"{res['unreadable_tail_bytes']} bytes of an unfinished tail dropped; original kept as {res['damaged']}")
+        return ec.OK
+    return ec.FAILURE
 
 
 def cmd_bench(args) -> int:
@@ -322,6 +331,9 @@ def build_parser() -> argparse.ArgumentParser:
     bp = bsub.add_parser("info", help="topics, types, counts, duration, storage of a bag")
     bp.add_argument("bag")
     bp.add_argument("--json", action="store_true", help="print the info as JSON")
+    bp = bsub.add_parser("repair", help="rebuild a bag whose recorder was killed (index, summary, metadata.yaml) "
+                                        "from what it wrote; the original is kept as BAG.damaged")
+    bp.add_argument("bag")
     bp = bsub.add_parser("play", help="publish a bag's messages (recorded types and QoS) and /clock into a live graph")
     from .player import add_arguments as play_arguments
     play_arguments(bp)

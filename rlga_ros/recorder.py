@@ -22,6 +22,10 @@ Topics (names resolved in the node's namespace, written under their full names, 
   compressed and flushed) therefore never stalls the executor, and the DDS readers keep acknowledging
   the publishers' samples (whose lock-step history is only 100 deep). On SIGINT/SIGTERM the queue is
   drained, then the bag is closed.
+- **Crash tolerance.** Every ``flush_every_s`` (0.5 s of wall time) the writer thread closes the pending
+  mcap chunk and flushes the file, or commits the sqlite3 transaction (:func:`rlga_ros.bags.flush`);
+  a recorder killed with SIGKILL therefore loses at most the last ``flush_every_s`` (plus the queue),
+  and ``rlga bag repair BAG`` turns what was written into a complete bag (docs/BAGS.md).
 - **Counts.** Received and written messages are counted per topic; on SIGINT/SIGTERM the writer is
   closed (bag readable), the counts are printed and stored in the bag's ``custom_data``
   (``rlga_ros.recorder``). ``out`` must not exist (rosbags never overwrites).
@@ -32,6 +36,7 @@ import json
 import queue
 import sys
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -54,6 +59,8 @@ class RecorderParams:
                               choices=("single_topic", "per_topic"))
     sonar_topic: str = param("sonar", "sonar topic (single_topic) or prefix (per_topic)")
     depth: int = param(1000, "reader queue depth per topic", 1, 1_000_000)
+    flush_every_s: float = param(0.5, "seconds between flushes of the bag (chunk closed / sqlite3 commit): "
+                                      "what a SIGKILL can lose", 0.01, 10.0)
     wait_topics: tuple[str, ...] = param(("",), "topics (as named above) whose publishers must be matched "
                                                "before recorder/matched is published ([''] = all)")
 
@@ -147,10 +154,20 @@ class RecorderNode(c.ShellNode):
             return
         self._opened.set()
         get, write, conns = self.queue.get, self.writer.write, self.conns
+        every = self.p.flush_every_s
+        next_flush = time.monotonic() + every
         while True:
-            item = get()
+            try:
+                item = get(timeout=every)
+            except queue.Empty:
+                item = ()
+            if time.monotonic() >= next_flush:      # at most `every` of data only in memory
+                self._flush()
+                next_flush = time.monotonic() + every
             if item is None:
                 break
+            if not item:
+                continue
             i, t, data = item
             try:
                 write(conns[i], t, data)
@@ -169,6 +186,14 @@ class RecorderNode(c.ShellNode):
             self.writer.close()
         except Exception as e:
             self._close_error = e
+
+    def _flush(self) -> None:
+        try:
+            bags.flush(self.writer)
+        except Exception as e:  # disk full, ...: the next flush or close tries again
+            self.errors += 1
+            print(f"[recorder] ERROR: could not flush {self.p.out}: {type(e).__name__}: {e}", file=sys.stderr,
+                  flush=True)
 
     def counts(self) -> dict:
         return {name: {"received": r, "written": w} for name, r, w in zip(self.names, self.received, self.written)}
