@@ -159,7 +159,8 @@ def test_recorded_learn_run_has_every_message(recorded_run):
     sys.stdout.write(f'\nrecorded {sum(counts.values())} messages of {cycles} cycles, 0 lost: {dict(counts)}\n')
 
 
-def test_recorded_realtime_execute_run_starts_at_the_start_up_cycle(tmp_path, run_node, ros_domain_id, policy_dir):
+def test_recorded_realtime_execute_run_starts_at_the_start_up_cycle(tmp_path, run_node, ros_domain_id, policy_dir,
+                                                                     rclpy_context):
     """`rlga launch execute --mode realtime --record`: the sim waits for the recorder, so the bag holds
     every cycle from the start-up one (stamp 0) on, each complete, with no gap (without the wait the
     first cycles are lost)."""
@@ -168,7 +169,8 @@ def test_recorded_realtime_execute_run_starts_at_the_start_up_cycle(tmp_path, ru
     proc = run_node([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'execute', '--mode', 'realtime', '--policy',
                      policy_dir, '--map', 'test', '--domain-id', str(ros_domain_id), '--record', str(bag)], grace=20)
     assert ros_helpers.wait_for_log(proc, 'the recorder matched every topic: starting', 60), proc.read_log()
-    time.sleep(3.0)                                   # ~10 real-time cycles
+    from test_nodes_launch import _clock_ticks
+    assert _clock_ticks(rclpy_context, 10), proc.read_log()     # ~10 real-time cycles (no speed bound)
     os.killpg(proc.pid, signal.SIGINT)
     assert proc.wait(timeout=40) == 0, proc.read_log()
     stamps: dict[str, list[int]] = {}

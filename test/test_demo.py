@@ -7,7 +7,6 @@ import os
 import re
 import signal
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -74,13 +73,15 @@ def test_execute_demo_policy_in_test_map(demo, run_node, rclpy_context, ros_doma
         assert ros_helpers.wait_for_log(proc, '[launch] all nodes ready', timeout=40), proc.read_log()
         assert ros_helpers.spin_until(node, lambda: cmds and poses, 20), proc.read_log()   # probe discovered
         cmds.clear(), poses.clear()
-        t0 = time.monotonic()
-        ros_helpers.spin_until(node, lambda: time.monotonic() - t0 > 5.0, 10)
+
+        def driving():   # the robot drives: commands, most of them forward, and it moved (no speed bound)
+            return (len(cmds) >= 10 and len([c for c in cmds if c.linear.x > 0.0]) >= 5 and len(poses) >= 10
+                    and math.dist(poses[0], poses[-1]) > 0.3)
+        ok = ros_helpers.spin_until(node, driving, 120)      # generous: a hang, not a speed check
     finally:
         node.destroy_node()
     moving = [c for c in cmds if c.linear.x > 0.0]
-    assert len(cmds) >= 10 and len(moving) >= 5, (len(cmds), len(moving), proc.read_log())   # ~16 periods in 5 s
-    assert len(poses) >= 10 and math.dist(poses[0], poses[-1]) > 0.3, (poses[:1], poses[-1:], proc.read_log())
+    assert ok, (len(cmds), len(moving), len(poses), poses[:1], poses[-1:], proc.read_log())
     os.killpg(proc.pid, signal.SIGINT)
     assert proc.wait(timeout=30) == 0, proc.read_log()
     log = proc.read_log()

@@ -5,7 +5,6 @@ import os
 import re
 import signal
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -56,14 +55,31 @@ def test_params_files_match_declared_parameters(rclpy_context, som_file, policy_
         node.destroy_node()
 
 
+def _clock_ticks(context, n: int, timeout: float = 120.0) -> bool:
+    """Wait (generously) until ``n`` /clock messages of the graph arrived: the sim is cycling."""
+    import uuid
+
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+
+    from rlga_ros.nodes.common import command_qos
+    seen = []
+    node = Node('clock_probe_' + uuid.uuid4().hex[:8], context=context)
+    node.create_subscription(Clock, '/clock', seen.append, command_qos('lockstep'))
+    try:
+        return ros_helpers.spin_until(node, lambda: len(seen) >= n, timeout)
+    finally:
+        node.destroy_node()
+
+
 def _launch(*args):
     return [sys.executable, '-m', 'rlga_ros.cli', 'launch', *args]
 
 
-def test_launch_execute_stops_cleanly_on_sigint(run_node, ros_domain_id, policy_dir):
+def test_launch_execute_stops_cleanly_on_sigint(run_node, ros_domain_id, policy_dir, rclpy_context):
     proc = run_node(_launch('execute', '--policy', policy_dir, '--domain-id', str(ros_domain_id)), grace=20)
     assert ros_helpers.wait_for_log(proc, '[launch] all nodes ready', timeout=40), proc.read_log()
-    time.sleep(2.5)
+    assert _clock_ticks(rclpy_context, 20), proc.read_log()     # > 10 cycles before Ctrl-C (no speed bound)
     os.killpg(proc.pid, signal.SIGINT)
     assert proc.wait(timeout=30) == 0, proc.read_log()
     log = proc.read_log()

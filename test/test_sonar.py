@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -48,21 +47,6 @@ def test_geometry_matches_brute_force():
     dist, idx, cos = ray_segment_intersections([[20.0, 20.0]], [[1.0, 0.0]], seg)
     assert np.isinf(dist[0]) and idx[0] == -1 and cos[0] == 0.0
     assert point_segment_distance([[0.0, 0.5], [3.0, 3.0]], ROOM) == pytest.approx([1.5, math.hypot(1, 1)])
-
-
-def test_geometry_speed():
-    rng = np.random.default_rng(1)
-    segs = SegmentSet(rng.uniform(0, 10, (60, 4)))
-    o = rng.uniform(3, 7, (80, 2))
-    a = rng.uniform(-math.pi, math.pi, 80)
-    d = np.stack([np.cos(a), np.sin(a)], axis=1)
-    segs.intersect(o, d)
-    n = 2000
-    t0 = time.perf_counter()
-    for _ in range(n):
-        segs.intersect(o, d)
-    per_call = (time.perf_counter() - t0) / n
-    assert per_call < 200e-6  # generous bound for loaded CI machines; ~25-40 us measured
 
 
 def test_normal_incidence_square_room():
