@@ -22,7 +22,7 @@ Topics (names resolved in the node's namespace, written under their full names, 
   compressed and flushed) therefore never stalls the executor, and the DDS readers keep acknowledging
   the publishers' samples (whose lock-step history is only 100 deep). On SIGINT/SIGTERM the queue is
   drained, then the bag is closed.
-- **Crash tolerance.** Every ``flush_every_s`` (0.5 s of wall time) the writer thread closes the pending
+- **Crash tolerance.** Every ``flush_every_s`` (0.25 s of wall time) the writer thread closes the pending
   mcap chunk and flushes the file, or commits the sqlite3 transaction (:func:`rlga_ros.bags.flush`);
   a recorder killed with SIGKILL therefore loses at most the last ``flush_every_s`` (plus the queue),
   and ``rlga bag repair BAG`` turns what was written into a complete bag (docs/BAGS.md).
@@ -59,7 +59,7 @@ class RecorderParams:
                               choices=("single_topic", "per_topic"))
     sonar_topic: str = param("sonar", "sonar topic (single_topic) or prefix (per_topic)")
     depth: int = param(1000, "reader queue depth per topic", 1, 1_000_000)
-    flush_every_s: float = param(0.5, "seconds between flushes of the bag (chunk closed / sqlite3 commit): "
+    flush_every_s: float = param(0.25, "seconds between flushes of the bag (chunk closed / sqlite3 commit): "
                                       "what a SIGKILL can lose", 0.01, 10.0)
     wait_topics: tuple[str, ...] = param(("",), "topics (as named above) whose publishers must be matched "
                                                "before recorder/matched is published ([''] = all)")

@@ -3,7 +3,7 @@ it a complete bag that `rlga bag info` and rosbags read, and nothing older than 
 
 The graph is stalled first (SIGSTOP of the lock-step sim and of the learner, whose status timer would
 go on publishing) so that "everything published so far" is known exactly (the last /clock this test
-saw); the recorder is killed once its files have not changed for 2 s (its flush period is 0.5 s).
+saw); the recorder is killed once its files have not changed for 2 s (its flush period is 0.25 s).
 """
 from __future__ import annotations
 
