@@ -1,7 +1,7 @@
 """``rlga bench-graph``: what the node graph sustains over real DDS on this machine (not a test).
 
 Three measurements, each on a graph started with the launcher's process management (own process
-groups, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, one ``ROS_DOMAIN_ID``, everything stopped at the
+groups, DDS on loopback only (``rlga_ros.dds_env``), one ``ROS_DOMAIN_ID``, everything stopped at the
 end), observed by one probe node in this process that time-stamps every message on receipt with
 ``time.monotonic_ns()`` (wall clock of this machine, not the message stamps):
 
@@ -177,9 +177,9 @@ def measure(args, cmdline: str) -> dict:
 
     env = launcher.launch_env(args.domain_id)
     domain = int(env["ROS_DOMAIN_ID"])
-    for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS", "ROS_DOMAIN_ID"):
-        os.environ[k] = env[k]
-    os.environ.pop("ROS_LOCALHOST_ONLY", None)
+    from . import dds_env
+    dds_env.localhost_env(os.environ)          # this process's own participant: loopback only, as the graph's
+    os.environ["ROS_DOMAIN_ID"] = env["ROS_DOMAIN_ID"]
     out = sys.stdout if args.verbose else launcher.FilteredOutput(lambda _n, rest: bool(ALERT.search(rest)))
     res: dict = {"command": cmdline, "machine": {
         "cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform(),

@@ -196,7 +196,8 @@ def play(args, out=sys.stdout) -> int:
     from .nodes import common as c
     if args.domain_id is not None:
         os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from . import dds_env
+    dds_env.localhost_env(os.environ)          # DDS on loopback only, as every rlga_ros process
     with c.StopOnSignal() as signals:
         rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)   # not sys.argv: --remap is ours
         try:
