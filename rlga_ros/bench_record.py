@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+from . import procs
 from .core import exit_codes as ec
 
 
@@ -46,7 +47,8 @@ def main(args) -> int:
     print("running: " + " ".join(cmd[2:]), flush=True)
     t0 = time.perf_counter()
     with open(work / "launch.log", "wb") as log:
-        code = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT).returncode
+        # the launcher dies with us (and its nodes with it), but stays in our process group for Ctrl-C
+        code = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, preexec_fn=procs.die_with_parent()).returncode
     wall = time.perf_counter() - t0
     text = (work / "launch.log").read_text(errors="replace")
     if code not in (ec.OK, ec.NOT_CONVERGED):       # the learner's verdict either way; anything else failed
