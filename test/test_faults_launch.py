@@ -94,6 +94,17 @@ def test_sigkill_of_the_launcher_leaves_no_node(run_node, ros_domain_id, tmp_pat
     _no_orphans(ros_domain_id, proc.read_log())
 
 
+def test_sigkill_of_rlga_demo_leaves_no_node(run_node, ros_domain_id, tmp_path, som_file):
+    """`rlga demo` runs the launcher in its own process: the same promise."""
+    proc = run_node([sys.executable, '-m', 'rlga_ros.cli', 'demo', '--budget-minutes', '60', '--out', str(tmp_path / 'out'),
+                     '--domain-id', str(ros_domain_id), '--set', f'som={som_file}'], grace=30)
+    assert ros_helpers.wait_for_log(proc, '[launch] all nodes ready', WAIT), proc.read_log()
+    assert ros_helpers.wait_until(lambda: len(ros_helpers.processes_on_domain(ros_domain_id)) >= 3, WAIT)
+    proc.kill()
+    proc.wait(timeout=WAIT)
+    _no_orphans(ros_domain_id, proc.read_log())
+
+
 def test_sigkill_of_a_stopped_launcher_leaves_no_node(run_node, ros_domain_id, tmp_path, som_file):
     proc, _ = _launch_learn(run_node, ros_domain_id, tmp_path, som_file)
     _learning(proc)

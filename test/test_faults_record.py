@@ -3,7 +3,7 @@ it a complete bag that `rlga bag info` and rosbags read, and nothing older than 
 
 The graph is stalled first (SIGSTOP of the lock-step sim and of the learner, whose status timer would
 go on publishing) so that "everything published so far" is known exactly (the last /clock this test
-saw); the recorder is killed once its files have not changed for 2 s (its flush period is 0.25 s).
+saw); the recorder is killed once its files have not changed for 3 s (its flush period is 0.25 s).
 """
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ def _cli(*argv) -> int:
     return main(list(argv))
 
 
-def _stable_size(path, quiet_s: float = 2.0) -> None:
+def _stable_size(path, quiet_s: float = 3.0) -> None:
     """Wait (generously) until the bag's files have not changed for ``quiet_s`` seconds."""
     def size():
         return sum(f.stat().st_size for f in path.iterdir() if f.is_file())
