@@ -2,10 +2,14 @@
 
 Two independent mechanisms (ROS-free; used by ``rlga launch``, ``rlga demo`` and the test helpers):
 
-- **In the child, before exec** (:func:`popen_kwargs`): ``prctl(PR_SET_PDEATHSIG, SIGTERM)``, so the
-  kernel sends SIGTERM to the child when the thread that started it ends (SIGKILL of the launcher
-  included). The nodes stop on SIGTERM as on Ctrl-C (the recorder closes its bag, the learner saves).
-  If the parent died between fork and prctl, the child signals itself.
+- **In the child, before exec** (:func:`popen_kwargs`): ``prctl(PR_SET_PDEATHSIG, SIGHUP)``, so the
+  kernel sends SIGHUP to the child when the thread that started it ends (SIGKILL of the launcher
+  included). The nodes stop on it as on Ctrl-C (the recorder closes its bag, the learner saves). It is
+  SIGHUP and not SIGTERM because the kernel sends it once per exiting thread of the parent (the child
+  is re-parented to the next thread of the dying launcher, and signalled again), while a second
+  SIGINT/SIGTERM means "stop now" to a node; repeated SIGHUPs only repeat "stop". (Before Python has
+  installed its handler, SIGHUP terminates, as it should.) If the parent died between fork and prctl,
+  the child signals itself.
 - **In every node** (:func:`watch_parent`, started by ``nodes.common.spin_main``): ``RLGA_PARENT_PID``
   names the process that must stay alive; a thread checks it every 0.25 s and when it is gone (or
   the node was re-parented) asks the node to stop, and ends the process after ``grace`` s if the stop
@@ -20,6 +24,7 @@ import threading
 from typing import Callable
 
 PARENT_ENV = "RLGA_PARENT_PID"
+PARENT_DEATH_SIGNAL = signal.SIGHUP
 PR_SET_PDEATHSIG = 1
 _libc = None
 
@@ -36,13 +41,13 @@ def _load_libc():
     return _libc
 
 
-def set_pdeathsig(sig: int = signal.SIGTERM) -> bool:
+def set_pdeathsig(sig: int = PARENT_DEATH_SIGNAL) -> bool:
     """``prctl(PR_SET_PDEATHSIG, sig)`` for the calling process (Linux); False where unavailable."""
     libc = _load_libc()
     return bool(libc) and libc.prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0) == 0
 
 
-def die_with_parent(sig: int = signal.SIGTERM) -> Callable[[], None]:
+def die_with_parent(sig: int = PARENT_DEATH_SIGNAL) -> Callable[[], None]:
     """A ``preexec_fn``: the child gets ``sig`` when its parent dies (and at once if it already has)."""
     parent = os.getpid()
     _load_libc()                # load libc and resolve prctl now, not in the forked child
@@ -54,7 +59,7 @@ def die_with_parent(sig: int = signal.SIGTERM) -> Callable[[], None]:
     return preexec
 
 
-def popen_kwargs(env: dict | None = None, sig: int = signal.SIGTERM) -> dict:
+def popen_kwargs(env: dict | None = None, sig: int = PARENT_DEATH_SIGNAL) -> dict:
     """Keyword arguments for ``subprocess.Popen`` of a node: own session (the caller signals the whole
     group), PDEATHSIG, and ``RLGA_PARENT_PID`` in ``env`` (a copy of it, or of ``os.environ``)."""
     env = dict(os.environ if env is None else env)
@@ -86,7 +91,7 @@ def watch_parent(on_lost: Callable[[str], None], grace: float = 15.0, every: flo
     if not value.isdigit():
         return None
     parent, ppid = int(value), os.getppid()
-    set_pdeathsig(signal.SIGTERM)           # also when started without popen_kwargs (e.g. by a wrapper)
+    set_pdeathsig(PARENT_DEATH_SIGNAL)      # also when started without popen_kwargs (e.g. by a wrapper)
 
     def run() -> None:
         stop = threading.Event()

@@ -121,7 +121,7 @@ def _signal_group(proc: subprocess.Popen, sig: int) -> None:
 def start_process(args: Sequence[str], env: Mapping[str, str], log_path: Path,
                   cwd: Optional[str] = None) -> subprocess.Popen:
     """Popen ``args`` in its own session, stdout+stderr to ``log_path`` (no pipe to fill up); the
-    process gets SIGTERM when the test process dies (:func:`rlga_ros.procs.popen_kwargs`).
+    process gets SIGHUP when the test process dies (:func:`rlga_ros.procs.popen_kwargs`).
 
     The returned Popen has ``log_path`` set and a ``read_log()`` method.
     """

@@ -119,7 +119,8 @@ def test_sigkill_of_a_stopped_launcher_leaves_no_node(run_node, ros_domain_id, t
 
 
 def test_recorded_graph_dies_with_the_launcher(run_node, ros_domain_id, tmp_path, som_file):
-    """With --record the recorder too; and it closes its bag on the way (PDEATHSIG is SIGTERM)."""
+    """With --record the recorder too; and it closes its bag on the way (the parent-death signal is SIGHUP:
+    a graceful stop, however often it comes; it comes once per dying launcher thread)."""
     from rlga_ros.bags import bag_info
     bag = tmp_path / 'bag'
     proc, _ = _launch_learn(run_node, ros_domain_id, tmp_path, som_file, '--record', str(bag))

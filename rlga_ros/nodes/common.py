@@ -498,9 +498,12 @@ def make_executor():
 
 
 class StopOnSignal:
-    """SIGINT/SIGTERM → ``stop`` set (and nothing else); a second signal raises KeyboardInterrupt."""
+    """SIGINT/SIGTERM → ``stop`` set (and nothing else); a second one raises KeyboardInterrupt.
 
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+    SIGHUP (the parent-death signal of :mod:`rlga_ros.procs`, which the kernel may send several times)
+    only ever sets ``stop``."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
     def __init__(self):
         self.stop: str = ""
@@ -512,9 +515,9 @@ class StopOnSignal:
         return self
 
     def _handle(self, signum, _frame) -> None:
-        if self.stop:
+        if self.stop and signum != signal.SIGHUP:
             raise KeyboardInterrupt
-        self.stop = signal.Signals(signum).name
+        self.stop = self.stop or signal.Signals(signum).name
 
     def request(self, why: str) -> None:
         """Stop as on a signal (the parent watch of :mod:`rlga_ros.procs`: the launcher is gone)."""
