@@ -101,9 +101,14 @@ def test_sigkill_of_the_recorder_loses_nothing_flushed(run_node, ros_domain_id, 
     stamps = {k for k in clock if k > 0}
     period = min(b - a for a, b in zip(clock, clock[1:]))
     assert stamps == set(range(clock[-1] - period * (len(stamps) - 1), clock[-1] + 1, period)), 'holes'
+    # sensor messages come before their cycle's /clock: the stall may have caught part of one more cycle
+    last, after = clock[-1], {clock[-1] + period}
     for topic in ('/bumper', '/odom', '/state'):
-        assert {k for k in per[topic] if k > 0} == stamps, topic
-    assert len({k for k in per['/sonar'] if k[0] > 0}) == 16 * len(stamps)
+        got = {k for k in per[topic] if k > 0}
+        assert {k for k in got if k <= last} == stamps and got - stamps <= after, (topic, sorted(stamps ^ got))
+    sonar = {k for k in per['/sonar'] if 0 < k[0] <= last}
+    assert {k[0] for k in sonar} == stamps and len(sonar) == 16 * len(stamps), sorted({k[0] for k in sonar} ^ stamps)
+    assert {k[0] for k in per['/sonar'] if k[0] > last} <= after
     assert counts['/cmd_vel'] > 0
 
 
