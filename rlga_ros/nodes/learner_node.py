@@ -43,6 +43,7 @@ from ..core.protocol import Act, Teleport
 from ..core.simulator import SensorFrame
 from ..progress import ProgressLine, describe
 from . import common as c
+from . import diagnostics as diag
 from .encoder_node import frame_index, subscribe_sonars
 
 
@@ -80,8 +81,8 @@ class LearnerNodeParams:
 class LearnerNode(c.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("learner", **kwargs)
-        lspecs = c.declare_config(self, LearningConfig())
-        nspecs = c.declare_config(self, LearnerNodeParams())
+        lspecs = c.declare_config(self, LearningConfig(), runtime=())
+        nspecs = c.declare_config(self, LearnerNodeParams(), runtime=())
         build_l = lambda d: learning_config_from_mapping(d)  # noqa: E731
         build_n = lambda d: c.config_from_nested(LearnerNodeParams, d)  # noqa: E731
         self.cfg = c.read_config(self, lspecs, build_l)
@@ -140,6 +141,11 @@ class LearnerNode(c.ShellNode):
         self._t_first = None
         self.done = False
         self.bar = ProgressLine(self.cfg.convergence.budget_minutes, "robot-min")
+        self._save_error = ""
+        self._level = diag.OK          # of the last /diagnostics status; learner/status carries it too
+        self._window = diag.Window()
+        self._started_at = time.monotonic()
+        self.diagnostics = diag.attach(self, self.diagnose)
         self.get_logger().info(
             f"learning {self.cfg.task} with {self.cfg.algo} (seed {self.p.seed}) in map {self.run.world.name!r}; "
             f"mode {self.p.mode}; a run identical to `rlga learn` needs sim map:={self.cfg.train_map} "
@@ -270,6 +276,9 @@ class LearnerNode(c.ShellNode):
                        f"{self.core_s:.1f} s spent in the learner and its convergence checks)")
         saved = self.save("finished")
         self.result_code = ec.FAILURE if saved is None else ec.learning(res.converged)   # a lost result is a failure
+        if saved is not None:
+            self.plot_curve()
+        self.diagnostics.publish()
         self.publish_status()
         if self.p.exit_on_done:
             self.create_timer(0.3, lambda: self.finish(self.result_code), clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -287,10 +296,24 @@ class LearnerNode(c.ShellNode):
         except (OSError, artifacts.ArtifactError) as e:
             print(f"[learner] ERROR: could not save artefacts to {self.out} ({why}): {e}", file=sys.stderr,
                   flush=True)
+            self._save_error = f"could not save to {self.out}: {e}"
             return None
+        self._save_error = ""
         self._saved_steps = self.session.robot_steps
         print(f"[learner] saved {self.out} ({why}, {self.session.robot_steps} robot steps)", flush=True)
         return self.out
+
+    def plot_curve(self) -> None:
+        """``learning_curve.png`` beside the artefacts (skipped with a note without matplotlib)."""
+        try:
+            from ..plotting import plot_run_curve
+            res = self.session.result().to_dict()
+            path = plot_run_curve(self.out, res, self.session.negative_flags, self.session.period,
+                              self.cfg.convergence.steps, f"{self.cfg.task}, {self.cfg.algo} seed {self.p.seed}")
+        except (ImportError, RuntimeError, OSError) as e:     # matplotlib missing, disk full: the artefacts are saved
+            print(f"[learner] no learning curve: {e}", flush=True)
+            return
+        print(f"[learner] wrote {path}", flush=True)
 
     def on_save(self, request, response):
         path = self.save("service", force=True)
@@ -317,18 +340,18 @@ class LearnerNode(c.ShellNode):
             "last_check": f"{last.proper_steps}/{s.p.steps}" if last else "none",
             "converged": s.converged, "cycles": self.answered, "dropped_cycles": self.cycles.dropped,
         }
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=f"{self.get_name()}: {self.cfg.algo}",
+        status = DiagnosticStatus(level=self._level, name=f"{self.get_name()}: {self.cfg.algo}",
                                   hardware_id="rlga_ros", message=describe(s),
                                   values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
         arr = DiagnosticArray(status=[status])
         arr.header.stamp = self.get_clock().now().to_msg()
         self.status_pub.publish(arr)
 
-    def interrupt_code(self) -> int:
-        """Stopped while learning: INTERRUPTED; after the end: the run's verdict."""
-        return getattr(self, "result_code", ec.OK) if self.done else ec.INTERRUPTED
-
-    def close(self) -> bool:
+        saved = self.save("finished")
+        self.result_code = ec.FAILURE if saved is None else ec.learning(res.converged)   # a lost result is a failure
+        if saved is not None:
+            self.plot_curve()
+        self.diagnostics.publish()
         if not self.done:
             return self.save("shutdown") is not None
         return True
