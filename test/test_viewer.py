@@ -151,7 +151,7 @@ def test_namespaced_graph_prefixes_every_frame_and_still_learns(tmp_path, ros_do
                                       '--ns', 'robot1', '--params-file', str(params), '--out', str(tmp_path / 'out'),
                                       '--record', str(tmp_path / 'bag')], env, tmp_path / 'launch.log')
     try:
-        assert proc.wait(timeout=120) == 0, proc.read_log()
+        assert proc.wait(timeout=120) == 3, proc.read_log()     # 1 robot-minute: the budget ends it
     finally:
         ros_helpers.stop_process(proc, grace=20)
     metrics = json.loads((tmp_path / 'out' / 'metrics.json').read_text())
