@@ -347,11 +347,40 @@ class LearnerNode(c.ShellNode):
         arr.header.stamp = self.get_clock().now().to_msg()
         self.status_pub.publish(arr)
 
-        saved = self.save("finished")
-        self.result_code = ec.FAILURE if saved is None else ec.learning(res.converged)   # a lost result is a failure
-        if saved is not None:
-            self.plot_curve()
-        self.diagnostics.publish()
+    def diagnose(self) -> diag.Report:
+        """WARN while the graph is not ready or a command goes unanswered for answer_timeout_s, on dropped
+        cycles in the window, and when learning ended without convergence; ERROR when saving failed."""
+        s, st = self.session, self.session.learner.stats
+        last = s.checks[-1] if s.checks else None
+        r = diag.Report(message=describe(s), values={
+            "phase": self.phase if self.phase != "learning" else st.phase,
+            "robot_minutes": round(s.minutes, 3), "robot_steps": s.robot_steps, "negatives": st.negatives,
+            "local_problems": st.local_problems, "generations": st.generations, "population": st.population,
+            "locked": st.locked_states, "active": st.active_states, "checks": len(s.checks),
+            "converged": bool(s.converged), "cycles": self.answered, "dropped_cycles": self.cycles.dropped,
+            "budget_minutes": self.cfg.convergence.budget_minutes})
+        if last is not None:
+            r.values.update(last_check_proper_steps=last.proper_steps, last_check_steps=s.p.steps)
+        now = time.monotonic()
+        if self.phase == "waiting for the graph" and now - self._started_at > self.p.answer_timeout_s:
+            r.worse(diag.WARN, f"waiting for the graph: missing {', '.join(self.graph_ready()) or 'nothing'}")
+        if self.waiting and now - self._issued_at > self.p.answer_timeout_s:
+            r.worse(diag.WARN, f"stalled: no answer to the last command for {now - self._issued_at:.0f} s")
+        d = int(self._window.delta("dropped", self.cycles.dropped))
+        if d:
+            r.worse(diag.WARN, f"{d} incomplete cycles dropped")
+        if self.done and not s.converged:
+            r.worse(diag.WARN, "budget exhausted without convergence")
+        if self._save_error:
+            r.worse(diag.ERROR, self._save_error)
+        self._level = r.level
+        return r
+
+    def interrupt_code(self) -> int:
+        """Stopped while learning: INTERRUPTED; after the end: the run's verdict."""
+        return getattr(self, "result_code", ec.OK) if self.done else ec.INTERRUPTED
+
+    def close(self) -> bool:
         if not self.done:
             return self.save("shutdown") is not None
         return True
