@@ -1,8 +1,8 @@
 """A recorder killed with SIGKILL during a recorded run: what it flushed survives, `rlga bag repair` makes
 it a complete bag that `rlga bag info` and rosbags read, and nothing older than its flush period is lost.
 
-The graph is stalled first (SIGSTOP of the lock-step sim and of the learner, whose status timer would
-go on publishing) so that "everything published so far" is known exactly (the last /clock this test
+The graph is stalled first (SIGSTOP of the lock-step sim, the encoder and the learner, whose status
+and diagnostics timers would go on publishing) so that "everything published so far" is known exactly (the last /clock this test
 saw); the recorder is killed once its files have not changed for 3 s (its flush period is 0.25 s).
 """
 from __future__ import annotations
@@ -64,9 +64,9 @@ def test_sigkill_of_the_recorder_loses_nothing_flushed(run_node, ros_domain_id, 
     node.create_subscription(Clock, '/clock', on_clock, command_qos('lockstep'))
     try:
         assert ros_helpers.spin_until(node, lambda: seen['max'] > 20_000_000_000, WAIT), proc.read_log()
-        stalled = [_node_pid(proc, 'sim'), _node_pid(proc, 'learner')]
+        stalled = [_node_pid(proc, n) for n in ('sim', 'encoder', 'learner')]
         for pid in stalled:                            # the graph stalls: nothing new is published
-            os.kill(pid, signal.SIGSTOP)               # (the learner's status timer included)
+            os.kill(pid, signal.SIGSTOP)               # (status and diagnostics timers included)
         while True:                                    # until no /clock arrives for 2 s
             n = seen['n']
             ros_helpers.spin_until(node, lambda: seen['n'] != n, 2.0)

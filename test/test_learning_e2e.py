@@ -74,7 +74,7 @@ def test_session_timeline_follows_the_rlga_counters(tmp_path):
     """metrics.json's timeline (the learning curve's third panel) ends at the learner's final counters and
     only grows; the figure is written."""
     out = tmp_path / "rlga"
-    assert rlga(["learn", "--seed", "1", "--budget-minutes", "3", "--out", str(out)]) == 2
+    assert rlga(["learn", "--seed", "1", "--budget-minutes", "3", "--out", str(out)]) == 3      # not converged
     m = json.loads((out / "metrics.json").read_text())
     tl = m["timeline"]
     assert tl and tl[-1][1:] == [m["stats"]["local_problems"], m["stats"]["generations"]]
