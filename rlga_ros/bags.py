@@ -10,6 +10,8 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from .core.errors import RlgaError
+
 RANGE = "sensor_msgs/msg/Range"
 ODOM = "nav_msgs/msg/Odometry"
 TWIST = "geometry_msgs/msg/Twist"
@@ -22,7 +24,7 @@ TF = "tf2_msgs/msg/TFMessage"
 LOCKSTEP_DEPTH = 1000    # = nodes.common.LOCKSTEP_DEPTH (not imported: no rclpy here)
 
 
-class BagError(ValueError):
+class BagError(RlgaError, ValueError):
     """A bag is missing, unreadable or not what was expected; the message names the bag and the problem."""
 
 
@@ -141,6 +143,14 @@ def _check_path(path) -> Path:
             raise BagError(f"{p}: unfinished bag (metadata.yaml missing: the recorder was killed?); "
                            f"`rlga bag repair {p}` rebuilds it from what was written")
         raise BagError(f"{p}: not a rosbag2 bag (metadata.yaml missing)")
+    if p.is_dir():       # checked with the core's caps (size, aliases, depth) before rosbags parses it
+        from .core.safe_load import load_yaml_file
+        try:
+            md = load_yaml_file(p / "metadata.yaml", what="bag metadata", expect=dict, error=BagError)
+            if not isinstance(md.get("rosbag2_bagfile_information"), dict):
+                raise BagError(f"{p / 'metadata.yaml'}: rosbag2_bagfile_information missing or not a mapping")
+        except BagError as e:
+            raise BagError(f"{p}: unreadable bag ({e})") from None
     return p
 
 
@@ -152,7 +162,7 @@ def open_reader(path):
         r = AnyReader([p], default_typestore=typestore())
         r.open()
     except Exception as e:  # ReaderError, AnyReaderError, yaml/struct errors of a damaged file
-        raise BagError(f"{p}: unreadable bag ({type(e).__name__}: {e})") from None
+        raise BagError(f"{p}: unreadable bag ({type(e).__name__}: {' '.join(str(e).split())[:300]})") from None
     return r
 
 
@@ -181,8 +191,11 @@ def bag_info(path) -> dict:
                                "serialization_format": c.ext.serialization_format,
                                "qos": [{"reliability": x.reliability.name, "history": x.history.name,
                                         "depth": x.depth, "durability": x.durability.name} for x in q]})
-            import yaml
-            md = (yaml.safe_load((p / "metadata.yaml").read_text()) or {}).get("rosbag2_bagfile_information", {})
+            from .core.safe_load import load_yaml_file
+            md = load_yaml_file(p / "metadata.yaml", what="bag metadata", expect=dict,
+                                error=BagError).get("rosbag2_bagfile_information", {})
+            if not isinstance(md, dict):
+                raise BagError(f"{p / 'metadata.yaml'}: rosbag2_bagfile_information must be a mapping")
             n = r.message_count
             info = {"path": str(p), "files": [f.get("path", "?") for f in md.get("files", [])] or
                     [str(x) for x in md.get("relative_file_paths", [])], "size": _size(p),
