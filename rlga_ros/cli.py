@@ -25,6 +25,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from .core import exit_codes as ec
 from .core.config import ConfigError
 from .core.errors import EXIT_BAD_INPUT, RlgaError, UsageError
 
@@ -76,16 +77,22 @@ def _learn(args, default_out: str | None = None) -> int:
         res = run.run(progress)
     except KeyboardInterrupt:
         bar.close("interrupted: saving what was learnt so far")
-        run.save(out)
+        if not _save(run, out):
+            return ec.FAILURE
         print(f"saved {out}")
-        return 130
+        return ec.INTERRUPTED
     bar.update(res.learning_minutes, describe(run.session), force=True)
     verdict = "converged" if res.converged else "did NOT converge"
     bar.close(f"{verdict} after {res.learning_minutes:.1f} robot-minutes ({res.learning_steps} steps) "
               f"in {res.wall_seconds:.1f} s wall")
-    run.save(out)
-    (out / "metrics.json").write_text(json.dumps(res.to_dict(), indent=2) + "\n")
-    _write_negatives_csv(run.session.negative_flags, run.session.period, out / "negatives.csv")
+    if not _save(run, out):
+        return ec.FAILURE
+    try:
+        (out / "metrics.json").write_text(json.dumps(res.to_dict(), indent=2) + "\n")
+        _write_negatives_csv(run.session.negative_flags, run.session.period, out / "negatives.csv")
+    except OSError as e:
+        print(f"rlga: error: could not write the learning result to {out}: {e}", file=sys.stderr)
+        return ec.FAILURE
     if not args.no_plot:
         ev = run.check.replay_last(run.learner.greedy())      # the check that ended learning, recorded
         _plot_eval(out, run.test_world, ev, title=f"{cfg.algo} seed {args.seed}: greedy policy in {run.test_world.name}")
@@ -94,7 +101,18 @@ def _learn(args, default_out: str | None = None) -> int:
                    f"{cfg.task}, {cfg.algo} seed {args.seed}")
     print(f"artefacts in {out}/ (policy.npz, meta.json, som.npz, metrics.json, negatives.csv"
           f"{'' if args.no_plot else ', trajectory_test.png, learning_curve.png'})")
-    return 0 if res.converged else 2
+    return ec.learning(res.converged)
+
+
+def _save(run, out: Path) -> bool:
+    """Save the artefacts; a failure (unwritable ``--out``, disk full) is reported, never silent."""
+    from .core.artifacts import ArtifactError
+    try:
+        run.save(out)
+        return True
+    except (OSError, ArtifactError) as e:
+        print(f"rlga: error: could not save the artefacts to {out}: {e}", file=sys.stderr)
+        return False
 
 
 def _build_run(build_run, cfg, seed):
@@ -265,7 +283,7 @@ def cmd_demo(args) -> int:
     from .demo import execute_hint, run_graph
     if args.headless:
         code = _learn(args, default_out="runs/demo")
-        if code in (0, 2):
+        if code in (ec.OK, ec.NOT_CONVERGED):
             print(f"run the policy with the executor in the test map (Ctrl-C to stop):\n  "
                   f"{execute_hint(Path(args.out or 'runs/demo'))}")
         return code
@@ -299,11 +317,20 @@ def cmd_bag(args) -> int:
     if args.bag_cmd == "play":
         from .player import play
         return play(args)
+    if args.bag_cmd == "repair":
+        from .bags import repair
+        res = repair(args.bag)
+        if not res["repaired"]:
+            print(f"{res['path']}: nothing to repair ({res['reason']})")
+        else:
+            print(f"{res['path']}: rebuilt from {res['source']} ({res['storage']}): {res['messages']} messages kept, "
+                  f"{res['unreadable_tail_bytes']} bytes of an unfinished tail dropped; original kept as {res['damaged']}")
+        return ec.OK
     if args.bag_cmd == "render":
         from .bagview import render
         render(args.bag, args.out, map_name=args.map, fps=args.fps, every=args.every, dpi=args.dpi)
-        return 0
-    return 1
+        return ec.OK
+    return ec.FAILURE
 
 
 def cmd_bench(args) -> int:
@@ -427,11 +454,14 @@ def build_parser() -> argparse.ArgumentParser:
     search_arguments(sp)
 
     sp = sub.add_parser("bag", help="rosbag2 bags of the graph: info (like ros2 bag info), play (into a live graph), "
-                                    "render (an animation)")
+                                    "render (an animation), repair (after a crash)")
     bsub = sp.add_subparsers(dest="bag_cmd", required=True)
     bp = bsub.add_parser("info", help="topics, types, counts, duration, storage of a bag")
     bp.add_argument("bag", help="rosbag2 bag directory")
     bp.add_argument("--json", action="store_true", help="print the info as JSON")
+    bp = bsub.add_parser("repair", help="rebuild a bag whose recorder was killed (index, summary, metadata.yaml) "
+                                        "from what it wrote; the original is kept as BAG.damaged")
+    bp.add_argument("bag", help="rosbag2 bag directory (mcap or sqlite3) left behind by a killed recorder")
     bp = bsub.add_parser("play", help="publish a bag's messages (recorded types and QoS) and /clock into a live graph")
     from .player import add_arguments as play_arguments
     play_arguments(bp)
@@ -512,7 +542,7 @@ def main(argv: list[str] | None = None) -> int:
         text = " ".join(str(e).split())
         print(f"rlga {args.cmd}: error: {text if len(text) <= 500 else text[:500] + ' ...'}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    return 1
+    return ec.FAILURE
 
 
 if __name__ == "__main__":

@@ -60,7 +60,7 @@ def test_artefact_round_trip_and_rlga_evaluate(learnt, capsys):
 def test_cli_learn_writes_artefacts_and_plot(tmp_path, capsys):
     out = tmp_path / "ttd"
     rc = rlga(["learn", "--algo", "ttd", "--seed", "1", "--budget-minutes", "2", "--out", str(out)])
-    assert rc == 2                                            # 2 robot-minutes is too short to converge
+    assert rc == 3                                            # 2 robot-minutes is too short to converge: 3
     for f in ("policy.npz", "meta.json", "som.npz", "metrics.json", "negatives.csv", "trajectory_test.png",
               "learning_curve.png"):
         assert (out / f).exists(), f
@@ -74,7 +74,7 @@ def test_session_timeline_follows_the_rlga_counters(tmp_path):
     """metrics.json's timeline (the learning curve's third panel) ends at the learner's final counters and
     only grows; the figure is written."""
     out = tmp_path / "rlga"
-    assert rlga(["learn", "--seed", "1", "--budget-minutes", "3", "--out", str(out)]) == 2
+    assert rlga(["learn", "--seed", "1", "--budget-minutes", "3", "--out", str(out)]) == 3      # not converged
     m = json.loads((out / "metrics.json").read_text())
     tl = m["timeline"]
     assert tl and tl[-1][1:] == [m["stats"]["local_problems"], m["stats"]["generations"]]
