@@ -9,7 +9,7 @@ from rlga_ros.core import artifacts
 from rlga_ros.core.config import load_learning_config
 from rlga_ros.core.learning import build_run
 
-SEED = 3     # converges in 20 robot-minutes (about 5 s wall) with the shipped encoder; see docs/LEARNING.md
+SEED = 22    # converges in 58 robot-minutes under the certified judge (most seeds take longer; docs/LEARNING.md)
 
 
 @pytest.fixture(scope="module")

@@ -246,7 +246,7 @@ class RLGAParams:
     markov_threshold: float = param(1e-6, "χ(s) below this counts as zero", 0.0, 1.0)
     markov_relative: float = param(0.0, "also count χ(s) below this fraction of the uniform share 1/|visited| as "
                                         "zero (0 = off): frequent states first, rare ones later", 0.0, 1.0)
-    markov_close_trajectory: bool = param(False, "end the failing trajectory in the Markov model before χ is "
+    markov_close_trajectory: bool = param(True, "end the failing trajectory in the Markov model before χ is "
                                                 "computed (else a state the stuck robot loops on absorbs χ)")
     mutable_scope: str = param("unlocked", "genes the GA may change: 'last_k' = states of the last K greedy steps "
                                          "before the failure (the paper), 'unlocked' = every state not locked",
