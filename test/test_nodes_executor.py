@@ -59,7 +59,7 @@ def test_executor_with_driver_like_fake(rclpy_context, run_node, policy_dir):
     finally:
         node.destroy_node()
     log = proc.read_log()
-    assert 'bumper pressed' in log and 'sonar data stale' in log, log
+    assert 'bumper pressed' in log and 'sonar data stale: no complete cycle for' in log, log
 
 
 def test_executor_commands_on_each_complete_cycle(rclpy_context, run_node, policy_dir):

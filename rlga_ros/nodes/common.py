@@ -12,8 +12,8 @@
   queue), commands reliable.
 - **Messages.** Conversions between core values and ROS messages, in one place, through
   :mod:`rlga_ros.core.wire` so that headless runs and the node graph see bit-identical values.
-- **Cycles.** :class:`CycleAssembler` puts the messages of one control cycle back together by
-  ``header.stamp``.
+- **Cycles.** :mod:`rlga_ros.core.cycles` puts the messages of one ring cycle back together (by
+  ``header.stamp``, or per-transducer stamps within a window); ``CycleAssembler`` is its stamp rule.
 - **main().** :func:`spin_main`: the Jazzy idiom (``rclpy.init``, spin in ``try``, catch
   ``KeyboardInterrupt``/``ExternalShutdownException``, ``finally: destroy_node(); try_shutdown()``),
   with its own SIGINT/SIGTERM handling: a signal only sets a stop flag, the spin loop then ends between
@@ -31,7 +31,6 @@ import typing
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping
 
-import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import Odometry
@@ -48,6 +47,7 @@ from rclpy.time import Time as RclpyTime
 from sensor_msgs.msg import JointState, Range
 
 from ..core.config import ConfigError, from_mapping
+from ..core.cycles import Cycle, CycleConfig, StampAssembler, make_assembler  # noqa: F401  (re-exported)
 from ..core.maps import Pose
 from ..core.wire import quaternion_to_yaw, yaw_to_quaternion
 
@@ -385,73 +385,9 @@ def state_of(msg: JointState) -> int | None:
 # --------------------------------------------------------------------------------------------------
 # Cycles
 
-class Cycle:
-    """The messages of one control cycle (one ``header.stamp``) gathered so far."""
-
-    __slots__ = ("ns", "ranges", "have", "extras")
-
-    def __init__(self, ns: int):
-        self.ns = ns
-        self.ranges = np.full(N_SONARS, np.nan)
-        self.have = np.zeros(N_SONARS, dtype=bool)
-        self.extras: dict[str, Any] = {}
-
-
-class CycleAssembler:
-    """Assembles cycles by stamp: a cycle is complete when all 16 ranges and every ``extras`` key arrived.
-
-    When a cycle completes, older incomplete ones are dropped (counted in ``dropped``); messages for a
-    stamp at or before the newest completed one are late (counted in ``late``) and ignored.
-    """
-
-    def __init__(self, extras: Iterable[str] = (), max_pending: int = 16):
-        self.extras = tuple(extras)
-        self.max_pending = max_pending
-        self.pending: dict[int, Cycle] = {}
-        self.last_ns = -1
-        self.complete = self.dropped = self.late = self.duplicates = 0
-
-    def _get(self, ns: int) -> Cycle | None:
-        if ns <= self.last_ns:
-            self.late += 1
-            return None
-        c = self.pending.get(ns)
-        if c is None:
-            if len(self.pending) >= self.max_pending:
-                del self.pending[min(self.pending)]
-                self.dropped += 1
-            c = self.pending[ns] = Cycle(ns)
-        return c
-
-    def add_range(self, ns: int, index: int, value: float) -> Cycle | None:
-        c = self._get(ns)
-        if c is None:
-            return None
-        if c.have[index]:
-            self.duplicates += 1
-        c.have[index] = True
-        c.ranges[index] = value
-        return self._check(c)
-
-    def add(self, ns: int, key: str, value: Any) -> Cycle | None:
-        c = self._get(ns)
-        if c is None:
-            return None
-        if key in c.extras:
-            self.duplicates += 1
-        c.extras[key] = value
-        return self._check(c)
-
-    def _check(self, c: Cycle) -> Cycle | None:
-        if not c.have.all() or len(c.extras) < len(self.extras):
-            return None
-        del self.pending[c.ns]
-        for ns in [k for k in self.pending if k < c.ns]:
-            del self.pending[ns]
-            self.dropped += 1
-        self.last_ns = c.ns
-        self.complete += 1
-        return c
+# Cycle and CycleAssembler live in the core (rlga_ros.core.cycles, no rclpy): the stamp rule is the
+# graph's (sim: one stamp per ring), the window rule the real drivers' (one stamp per transducer).
+CycleAssembler = StampAssembler
 
 
 # --------------------------------------------------------------------------------------------------

@@ -1,7 +1,11 @@
 """``encoder``: 16 sonar readings of one cycle → the SOM state index, published as ``state``.
 
-Readings are gathered by ``header.stamp`` (:class:`~rlga_ros.nodes.common.CycleAssembler`); a cycle
-is complete once all 16 transducers arrived, and older incomplete cycles are then dropped and counted.
+Readings are assembled into ring cycles by :mod:`rlga_ros.core.cycles` (parameters ``cycle.*``):
+by ``header.stamp`` (default, the sim: a cycle is complete once all 16 transducers of one stamp
+arrived; older incomplete cycles are then dropped and counted) or, for a real driver that stamps each
+transducer, the newest reading of each transducer within a window (``cycle.assembly: window``). A
+clock jump (driver restart, a future-stamped cycle) is warned about and resynchronised: the encoder
+keeps producing states.
 REP 117: ``+inf`` (nothing detected) counts as ``max_range``, ``-inf`` as ``min_range``; a NaN reading
 drops its cycle with a warning. ``state`` is a ``sensor_msgs/JointState`` stamped with the cycle's
 stamp: ``name=['som_state']``, ``position=[float(state)]``. Encoding is the core's
@@ -17,6 +21,7 @@ from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState, Range
 
 from ..core.config import param
+from ..core.cycles import CycleConfig, make_assembler
 from ..core.learning import resolve_som
 from ..core.som import SomFileError, StateEncoder
 from . import common as c
@@ -35,6 +40,8 @@ class EncoderParams:
                                                      "sonar_frame_format; [''] = unused)")
     sensor_qos: str = param("auto", "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
                             choices=("auto", "sensor_data", "reliable"))
+    control_period: float = param(0.3, "control period [s]: the default cycle window", 0.0, 60.0, lo_open=True)
+    cycle: CycleConfig = CycleConfig()
     report_every_s: float = param(10.0, "log cycle counts every this many wall seconds (0 = never)", 0.0, 3600.0)
 
 
@@ -79,7 +86,7 @@ class EncoderNode(c.ShellNode):
             self.encoder = StateEncoder.load(path)
         except (SomFileError, OSError, ValueError) as e:
             raise c.ParamError(f"parameter som: cannot load {path}: {e}") from None
-        self.cycles = c.CycleAssembler()
+        self.cycles = make_assembler(self.p.cycle, self.p.control_period, warn=self.get_logger().warn)
         self.invalid = 0
         self.state_pub = self.create_publisher(JointState, "state", c.command_qos(self.p.mode))
         subscribe_sonars(self, self.p, c.sensor_qos(self.p.sensor_qos, self.p.mode), self.on_reading)
@@ -87,7 +94,7 @@ class EncoderNode(c.ShellNode):
         if self.p.report_every_s > 0:
             self.create_timer(self.p.report_every_s, self.report, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"encoder {path} ({self.encoder.n_states} states), sonar {self.p.sonar_layout} "
-                               f"on {self.p.sonar_topic!r}")
+                               f"on {self.p.sonar_topic!r}, cycles by {self.p.cycle.assembly}")
         self.announce_ready(f"{self.encoder.n_states} states")
 
     def on_reading(self, msg: Range, index: int) -> None:
@@ -103,8 +110,10 @@ class EncoderNode(c.ShellNode):
 
     def counts(self) -> str:
         a = self.cycles
+        extra = "".join(f", {n} {what}" for n, what in ((a.filled, "readings filled with their last value"),
+                                                        (a.resyncs, "clock resyncs")) if n)
         return (f"{a.complete - self.invalid} cycles encoded, {a.dropped} incomplete dropped, "
-                f"{self.invalid} with NaN dropped, {a.late} late messages")
+                f"{self.invalid} with NaN dropped, {a.late} late messages{extra}")
 
     def report(self) -> None:
         now = (self.cycles.complete, self.cycles.dropped)

@@ -5,20 +5,30 @@ needs no encoder node and runs against a real Nomad driver with remapping and pa
 per-transducer topics or one topic with frame ids, a ``sensor_msgs/Range`` (REP 117) or
 ``std_msgs/Bool`` bumper, best-effort or reliable sensor QoS.
 
-**Event-driven.** A command goes out as soon as a complete cycle has arrived: the 16 sonar readings of
-one stamp plus, with ``bumper_sync: stamp`` (``auto`` for a Range bumper), the bumper reading of that
-stamp; with ``bumper_sync: latest`` (``auto`` for a Bool bumper, which has no stamp) the newest bumper
-state. The command is the greedy action of the cycle's state, clamped to
-``max_linear_speed``/``max_angular_speed``, or a zero Twist while the bumper is pressed.
+**Cycles** come from :mod:`rlga_ros.core.cycles` (``cycle.*``): one stamp per ring (the sim, default)
+or, for a driver that stamps each transducer when it fires, the newest reading of each transducer
+within a window (``cycle.assembly: window``; a missing transducer drops the cycle or, with
+``cycle.missing: last``, is filled with its last reading up to ``cycle.max_age_s``).
 
-- ``mode: realtime`` — additionally a **watchdog** timer on the node clock (sim time with
-  ``use_sim_time``) every ``control_period``: if the newest complete cycle is older than
-  ``stale_after_s`` (0 = 1.5 control periods: one period plus jitter) or there is none, or the bumper is
-  pressed, it publishes a zero Twist and holds; otherwise it publishes nothing (the cycles command).
-  A bumper contact (newest bumper state) also sends a zero Twist at once, and a cycle whose stamp is
-  already stale when it completes is not acted on.
+**Event-driven.** A command goes out as soon as a complete cycle has arrived: the 16 sonar readings plus,
+with ``bumper_sync: stamp`` (``auto`` for a Range bumper and the stamp rule), the bumper reading of that
+stamp; otherwise the newest bumper state. The command is the greedy action of the cycle's state,
+clamped to ``max_linear_speed``/``max_angular_speed``, or a zero Twist while the bumper is pressed.
+
+**Fail-safe on wall time** (``mode: realtime``). A steady-clock watchdog, independent of sim time, of
+the stamps and of the data path, ticks every ``control_period``/40: when no complete cycle arrived for
+``watchdog_s`` (0 = 1.05 control periods) it publishes a zero Twist (repeated every control period
+while it holds), so a zero Twist goes out within one control period + 10 % of the last cycle, also
+while the sim or driver is stopped. A bumper contact sends a zero Twist at once. A cycle whose stamp
+is older than ``stale_after_s`` by the node clock is not acted on; stamps from the future or more than
+``cycle.resync_s`` behind the node clock (a driver restart, an unsynchronised clock) are warned about
+and acted on by their arrival (the watchdog keeps the robot safe), and the assemblers resynchronise
+on stamps that jump back: never a silent stop. An exception in any callback publishes a zero Twist and
+ends the node with exit code 1. The artefact (policy vs Q-table vs action table vs SOM) is checked
+before the first command (exit code 2 with the mismatch).
+
 - ``mode: lockstep`` — exactly one command per new complete cycle (the lock-step sim steps once per
-  command), no timer.
+  command), no watchdog.
 
 Every ``report_every_s`` wall seconds a status line: cycles, commands, current state/action or hold,
 zero Twists by cause (watchdog, bumper), incomplete cycles.
@@ -26,6 +36,8 @@ zero Twists by cause (watchdog, bumper), incomplete cycles.
 from __future__ import annotations
 
 import sys
+import time
+import traceback
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +49,8 @@ from std_msgs.msg import Bool
 from ..core import artifacts
 from ..core.actions import ActionSet
 from ..core.config import param
+from ..core.cycles import CycleConfig, make_assembler
+from ..core.execution import Watchdog, check_policy
 from ..core.som import SomFileError, StateEncoder
 from . import common as c
 from .encoder_node import frame_index, subscribe_sonars
@@ -48,8 +62,11 @@ class ExecutorParams:
     mode: str = param("realtime", "realtime: publish on a timer with a watchdog; lockstep: one command per cycle",
                       choices=("realtime", "lockstep"))
     control_period: float = param(0.3, "command period [s] (node clock)", 0.0, 60.0, lo_open=True)
-    stale_after_s: float = param(0.0, "hold (zero Twist) when the newest complete sonar cycle is older than "
-                                      "this [s]; 0 = 1.5 control periods", 0.0, 3600.0)
+    stale_after_s: float = param(0.0, "do not act on a cycle whose stamp is older than this by the node clock "
+                                      "[s]; 0 = 1.5 control periods", 0.0, 3600.0)
+    watchdog_s: float = param(0.0, "realtime: zero Twist when no complete cycle arrived for this long (steady "
+                                   "wall clock) [s]; 0 = 1.05 control periods", 0.0, 3600.0)
+    cycle: CycleConfig = CycleConfig()
     sonar_layout: str = param("single_topic", "single_topic: all transducers on `sonar_topic`, index from "
                                               "frame_id; per_topic: `<sonar_topic>_00` .. `_15`",
                               choices=("single_topic", "per_topic"))
@@ -60,7 +77,8 @@ class ExecutorParams:
     bumper_type: str = param("range", "range: sensor_msgs/Range (REP 117, -inf = contact); bool: std_msgs/Bool",
                              choices=("range", "bool"))
     bumper_sync: str = param("auto", "stamp: a cycle is complete with the bumper reading of the sonar stamp; "
-                                     "latest: use the newest bumper state; auto: stamp for range, latest for bool",
+                                     "latest: use the newest bumper state; auto: stamp for range with "
+                                     "cycle.assembly stamp, else latest",
                              choices=("auto", "stamp", "latest"))
     sensor_qos: str = param("auto", "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
                             choices=("auto", "sensor_data", "reliable"))
@@ -86,15 +104,25 @@ class ExecutorNode(c.ShellNode):
             self.actions = ActionSet(tuple(acts["angular_speeds"]), acts["linear_speed"])
         except (artifacts.ArtifactError, SomFileError, OSError, KeyError, ValueError) as e:
             raise c.ParamError(f"parameter policy_dir: {e}") from None
-        if self.encoder.n_states != self.art.q.shape[0]:
-            raise c.ParamError(f"parameter policy_dir: som.npz has {self.encoder.n_states} states, the policy "
-                               f"{self.art.q.shape[0]}")
+        try:
+            check_policy(self.art.policy, self.art.q, self.encoder.n_states, self.actions.n,
+                         f"{self.p.policy_dir}")
+        except ValueError as e:
+            raise c.ParamError(f"parameter policy_dir: inconsistent artefact: {e}") from None
         self.policy = np.asarray(self.art.policy, dtype=np.int64)
         self.lockstep = self.p.mode == "lockstep"
         if self.p.bumper_type == "bool" and self.p.bumper_sync == "stamp":
             raise c.ParamError("parameter bumper_sync: 'stamp' needs bumper_type range (std_msgs/Bool has no stamp)")
-        self.sync_bumper = self.p.bumper_type == "range" and self.p.bumper_sync != "latest"
-        self.cycles = c.CycleAssembler(extras=("bumper",) if self.sync_bumper else ())
+        window = self.p.cycle.assembly == "window"
+        if window and self.p.bumper_sync == "stamp":
+            raise c.ParamError("parameter bumper_sync: 'stamp' needs cycle.assembly stamp (a driver's bumper has "
+                               "its own stamps): use latest")
+        self.sync_bumper = self.p.bumper_type == "range" and self.p.bumper_sync != "latest" and not window
+        self.cycles = make_assembler(self.p.cycle, self.p.control_period,
+                                     extras=("bumper",) if self.sync_bumper else (), warn=self.get_logger().warn)
+        self.resync_ns = int(round(self.p.cycle.resync_s * 1e9))
+        self.clock_warnings = 0
+        self._clock_state = ""                          # '', 'future', 'behind': current stamp/clock mismatch
         self.latest: tuple[int, int] | None = None      # (stamp ns, state) of the newest complete cycle
         self.pressed = False                            # newest bumper state
         self._bumper_ns = -1
@@ -102,18 +130,21 @@ class ExecutorNode(c.ShellNode):
         self.action: int | None = None                  # last action commanded
         self.sent = self.nan_cycles = self.stale_cycles = 0
         self.zeros = {"watchdog": 0, "bumper": 0}
+        self.trips: list[float] = []                    # wall s from the last cycle to the watchdog's zero
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._bumper_zero = 0.0                         # monotonic time of the last bumper zero Twist
         qs = c.sensor_qos(self.p.sensor_qos, self.p.mode)
         self.cmd_pub = self.create_publisher(Twist, "cmd_vel", c.command_qos(self.p.mode))
-        subscribe_sonars(self, self.p, qs, self.on_reading)
+        subscribe_sonars(self, self.p, qs, self._guard(self.on_reading))
         if self.p.bumper_type == "bool":
-            self.create_subscription(Bool, self.p.bumper_topic, self.on_bumper, qs)
+            self.create_subscription(Bool, self.p.bumper_topic, self._guard(self.on_bumper), qs)
         else:
-            self.create_subscription(Range, self.p.bumper_topic, self.on_bumper, qs)
+            self.create_subscription(Range, self.p.bumper_topic, self._guard(self.on_bumper), qs)
         self._apply(self.p)
         if not self.lockstep:
-            self.create_timer(self.p.control_period, self.on_watchdog)
+            self.create_timer(self.p.control_period / 40, self._guard(self.on_watchdog), clock=self.steady)
         if self.p.report_every_s > 0:
-            self.create_timer(self.p.report_every_s, self.report, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.create_timer(self.p.report_every_s, self._guard(self.report), clock=self.steady)
         self.get_logger().info(f"policy {self.p.policy_dir} ({self.art.meta.get('algo')}, "
                                f"{len(self.policy)} states), mode {self.p.mode}, sonar {self.p.sonar_layout} "
                                f"on {self.p.sonar_topic!r}, bumper {self.p.bumper_type} on {self.p.bumper_topic!r} "
@@ -121,9 +152,32 @@ class ExecutorNode(c.ShellNode):
         self.announce_ready(self.p.mode)
 
     def _apply(self, p: ExecutorParams) -> None:
-        """Runtime-changeable: speed limits and the stale time (the rest needs a restart)."""
+        """Runtime-changeable: speed limits, the stale time and the watchdog (the rest needs a restart)."""
         self.max_v, self.max_w = p.max_linear_speed, p.max_angular_speed
         self.stale_ns = int(round((p.stale_after_s or 1.5 * p.control_period) * 1e9))
+        deadline = p.watchdog_s or 1.05 * p.control_period
+        if getattr(self, "watchdog", None) is None:
+            self.watchdog = Watchdog(deadline, p.control_period)
+        else:
+            self.watchdog.deadline_s = deadline
+
+    def _guard(self, fn):
+        """Any exception in a callback: zero Twist, the traceback on stderr, exit code 1 (never a robot
+        left driving on its last command by a dead executor)."""
+        def run(*args):
+            if self.finished.done():
+                return
+            try:
+                fn(*args)
+            except Exception as e:
+                self.get_logger().error(f"{type(e).__name__} in {fn.__name__}: {e}; zero Twist, exiting\n"
+                                        f"{traceback.format_exc()}")
+                try:
+                    self.cmd_pub.publish(Twist())
+                finally:
+                    self.finish(1)
+        run.__name__ = fn.__name__
+        return run
 
     # -- inputs: a complete cycle commands at once -------------------------------------------------
     def on_reading(self, msg: Range, index: int) -> None:
@@ -154,32 +208,57 @@ class ExecutorNode(c.ShellNode):
             self.get_logger().warn(f"dropped cycle at {cyc.ns * 1e-9:.3f} s: NaN readings")
             return
         self.latest = (cyc.ns, self.encoder.encode(cyc.ranges))
-        if not self.lockstep and self._stale():
+        if not self.lockstep and not self._check_stamp(cyc.ns):
             self.stale_cycles += 1                     # arrived too late to act on: the watchdog holds
             return
+        if not self.lockstep:
+            self.watchdog.cycle(time.monotonic())
         self.command()
 
+    def _check_stamp(self, ns: int) -> bool:
+        """False if the cycle is too old to act on. Stamps that do not fit the node clock at all (from the
+        future, or more than cycle.resync_s behind it) are warned about once per episode and acted on by
+        their arrival time: the wall watchdog, not the stamps, keeps the robot safe."""
+        lag = self.get_clock().now().nanoseconds - ns
+        state = "future" if lag < -self.resync_ns else "behind" if lag > self.resync_ns else ""
+        if state != self._clock_state:
+            if state:
+                self.clock_warnings += 1
+                self.get_logger().warn(
+                    f"sonar stamps are {abs(lag) * 1e-9:.3f} s {'ahead of' if state == 'future' else 'behind'} the "
+                    f"node clock (driver restart or unsynchronised clock?): resynchronising, acting on arrival time")
+            else:
+                self.get_logger().info("sonar stamps agree with the node clock again")
+            self._clock_state = state
+        return bool(state) or lag <= self.stale_ns
+
     def on_watchdog(self) -> None:
-        """Real time: zero Twist when there is no fresh complete cycle or the bumper is pressed."""
-        if self.hold_reason():
-            self.command()
+        """Real time, steady clock: zero Twist when no complete cycle came for watchdog_s, or the bumper is
+        pressed (repeated every control period while holding)."""
+        now = time.monotonic()
+        why = self.watchdog.check(now)
+        if why is None and self.pressed and now - self._bumper_zero >= self.p.control_period:
+            why = "bumper pressed"                     # repeat the bumper's zero every control period
+        if why is None:
+            return
+        if self.watchdog.tripped_after is not None:
+            self.trips.append(self.watchdog.tripped_after)
+            self.get_logger().warn(f"watchdog: zero Twist {1e3 * self.watchdog.tripped_after:.0f} ms (wall) after "
+                                   f"the last complete cycle")
+            self.watchdog.tripped_after = None
+        self.command(why if not self.pressed else None)
 
     # -- the command -----------------------------------------------------------------------------
-    def _stale(self) -> bool:
-        return self.get_clock().now().nanoseconds - self.latest[0] > self.stale_ns
-
     def hold_reason(self) -> tuple[str, str] | None:
         """(why, kind) when the command must be a zero Twist, kind 'watchdog' or 'bumper'."""
         if self.latest is None:
             return "no complete sonar cycle yet", "watchdog"
         if self.pressed:
             return "bumper pressed", "bumper"
-        if not self.lockstep and self._stale():
-            return "sonar data stale", "watchdog"
         return None
 
-    def command(self) -> None:
-        hold = self.hold_reason()
+    def command(self, watchdog: str | None = None) -> None:
+        hold = (watchdog, "watchdog") if watchdog else self.hold_reason()
         self.sent += 1
         if hold:
             why, kind = hold
@@ -187,6 +266,8 @@ class ExecutorNode(c.ShellNode):
                 self.get_logger().warn(f"holding (zero Twist): {why}")
             self.holding = why
             self.zeros[kind] += 1
+            if kind == "bumper":
+                self._bumper_zero = time.monotonic()
             self.cmd_pub.publish(Twist())
             return
         if self.holding:
@@ -201,8 +282,12 @@ class ExecutorNode(c.ShellNode):
     # -- reporting -------------------------------------------------------------------------------
     def counts(self) -> str:
         z = self.zeros
+        a = self.cycles
         bad = "".join(f", {n} {what}" for n, what in ((self.nan_cycles, "with NaN"),
-                                                      (self.stale_cycles, "stale on arrival")) if n)
+                                                      (self.stale_cycles, "stale on arrival"),
+                                                      (a.filled, "readings filled"), (a.late, "late readings"),
+                                                      (a.resyncs, "resyncs"),
+                                                      (self.clock_warnings, "clock warnings")) if n)
         return (f"{self.sent} commands ({z['watchdog']} watchdog + {z['bumper']} bumper zero), "
                 f"{self.cycles.complete} cycles{bad}, {self.cycles.dropped} incomplete")
 
@@ -219,6 +304,10 @@ class ExecutorNode(c.ShellNode):
         self.get_logger().info(f"{self.counts()}; {now}{hint}")
 
     def close(self) -> None:
+        if self.trips:
+            t = np.asarray(self.trips) * 1e3
+            print(f"[executor] watchdog: {len(t)} zero Twists after sensor loss, {np.median(t):.0f} ms median, "
+                  f"{t.max():.0f} ms max (wall, from the last complete cycle)", flush=True)
         print(f"[executor] {self.counts()}", flush=True)
 
 

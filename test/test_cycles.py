@@ -1,0 +1,102 @@
+"""Cycle assembly (core, no ROS): one stamp per ring (the sim) and per-transducer stamps (real drivers)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rlga_ros.core.cycles import CycleConfig, StampAssembler, WindowAssembler, make_assembler
+
+MS = 1_000_000
+P = 300 * MS
+
+
+def ring(t0, drop=(), jitter=None, order=None, rng=None):
+    """(stamp, index, value) of one driver ring: transducer i fires at t0 + 4 ms * i (± jitter)."""
+    out = []
+    for i in (order if order is not None else range(16)):
+        if i in drop:
+            continue
+        j = int(rng.integers(-jitter, jitter + 1)) if jitter else 0
+        out.append((t0 + 4 * MS * i + j, i, 1.0 + i + t0 * 1e-9))
+    return out
+
+
+def feed(asm, msgs):
+    return [c for m in msgs if (c := asm.add_range(*m)) is not None]
+
+
+def test_stamp_rule_as_before():
+    a = StampAssembler(extras=('bumper',))
+    for k in range(3):
+        for i in range(16):
+            assert a.add_range(k * P, i, 1.0) is None
+        c = a.add(k * P, 'bumper', False)
+        assert c is not None and c.ns == k * P
+    assert a.add_range(2 * P, 0, 1.0) is None and a.late == 1          # the lock-step republish
+    assert (a.complete, a.dropped, a.resyncs) == (3, 0, 0)
+
+
+def test_stamp_rule_resyncs_after_restart_and_future_stamp():
+    warned = []
+    a = StampAssembler(warn=warned.append)
+    done = [a.add_range(ns, i, 1.0) for ns in (100 * P, 5000 * P, 101 * P) for i in range(16)]
+    assert [c.ns for c in done if c] == [100 * P, 5000 * P, 101 * P]   # future cycle, then back: resync
+    done = [a.add_range(ns, i, 1.0) for ns in (0, P) for i in range(16)]   # driver restart
+    assert [c.ns for c in done if c] == [0, P]
+    assert a.resyncs == 2 and 'jumped back' in warned[0]
+
+
+def test_window_rule_per_transducer_stamps_with_jitter_and_shuffle():
+    rng = np.random.default_rng(0)
+    a = WindowAssembler(P)
+    cycles = []
+    for k in range(50):
+        order = rng.permutation(16)
+        cycles += feed(a, ring(k * P, jitter=2 * MS, order=order, rng=rng))
+    assert len(cycles) == 50 and a.dropped == 0
+    c = cycles[7]
+    assert np.allclose(c.ranges, 1.0 + np.arange(16) + 7 * P * 1e-9)
+    assert c.ns - c.oldest_ns <= 64 * MS
+
+
+def test_window_rule_missing_hold_and_last():
+    hold, last = WindowAssembler(P, 'hold'), WindowAssembler(P, 'last')
+    out = {}
+    for a in (hold, last):
+        msgs = ring(0) + ring(P, drop=(5,)) + ring(2 * P) + ring(3 * P)
+        out[a.missing] = feed(a, msgs)
+    assert [c.ns for c in out['hold']] == [60 * MS, 2 * P + 60 * MS, 3 * P + 60 * MS] and hold.dropped == 1
+    got = out['last']
+    assert len(got) == 4 and last.filled == 1 and got[1].filled == 1
+    assert got[1].ranges[5] == pytest.approx(6.0)                      # ring 0's reading of transducer 5
+    # too old to fill: a transducer silent for longer than max_age drops the cycle
+    a = WindowAssembler(P, 'last', max_age_ns=P // 2)
+    assert len(feed(a, ring(0) + ring(P, drop=(5,)) + ring(2 * P))) == 2 and a.dropped == 1
+
+
+def test_window_rule_late_duplicate_and_driver_restart():
+    warned = []
+    a = WindowAssembler(P, warn=warned.append)
+    assert len(feed(a, ring(10 * P))) == 1
+    assert a.add_range(10 * P, 3, 9.0) is None and a.late == 1          # late (at/before the last cycle)
+    a.add_range(11 * P, 0, 1.0)
+    assert a.add_range(11 * P, 0, 1.0) is None and a.duplicates == 1
+    assert len(feed(a, ring(0) + ring(P))) == 2 and a.resyncs == 1      # restart: stamps from 0 again
+    assert 'resynchronising' in warned[0]
+    # one future-stamped ring, then the normal stream resumes
+    assert [c.ns for c in feed(a, ring(1000 * P) + ring(2 * P) + ring(3 * P))] == \
+        [1000 * P + 60 * MS, 2 * P + 60 * MS, 3 * P + 60 * MS]
+
+
+def test_window_rule_single_stamp_rings_as_the_sim():
+    a = WindowAssembler(P)
+    got = feed(a, [(k * P, i, 1.0) for k in range(5) for i in range(16)] + [(4 * P, 2, 1.0)])
+    assert [c.ns for c in got] == [k * P for k in range(5)] and a.late == 1
+
+
+def test_make_assembler():
+    assert isinstance(make_assembler(CycleConfig(), 0.3, ('bumper',)), StampAssembler)
+    w = make_assembler(CycleConfig(assembly='window', missing='last'), 0.3)
+    assert w.window_ns == P and w.max_age_ns == int(1.5 * P)
+    with pytest.raises(ValueError, match='window assembles sonar only'):
+        make_assembler(CycleConfig(assembly='window'), 0.3, ('bumper',))
