@@ -36,6 +36,8 @@ import numpy as np
 
 from .bags import JOINT, ODOM, POSE, RANGE, TWIST, BagError, open_reader
 
+BOOL = "std_msgs/msg/Bool"
+
 N_SONARS = 16
 
 
@@ -52,6 +54,15 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--train-som", action="store_true", help="train a new SOM from the recorded sonar first")
     sp.add_argument("--period", type=float, default=0.3, help="control period of the recording [s]")
     sp.add_argument("--sonar-frame-format", default="sonar_%02d")
+    sp.add_argument("--topic-prefix", default="", metavar="NS",
+                    help="read NS/sonar (or NS/sonar_00..15), NS/bumper, NS/odom, NS/cmd_vel, e.g. /nomad")
+    sp.add_argument("--cycle-assembly", default="stamp", choices=["stamp", "window"],
+                    help="stamp: a ring is one header.stamp (the sim); window: the newest reading of each "
+                         "transducer within one period (real drivers stamp each transducer)")
+    sp.add_argument("--missing", default="hold", choices=["hold", "last"],
+                    help="window: a dropped reading drops the ring (hold) or uses the transducer's last one (last)")
+    sp.add_argument("--max-age", type=float, default=0.0,
+                    help="--missing last: oldest reading that may fill a gap [s] (0 = 1.5 periods)")
     sp.add_argument("--check", action="store_true", help="judge the result with the learner's convergence check")
     sp.set_defaults(algo="ttd", budget_minutes=None)
 
@@ -89,72 +100,100 @@ def _remaps(items: list[str]) -> dict[str, str]:
     return out
 
 
-def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = "sonar_%02d") -> tuple[list[CycleRec], dict]:
-    """The cycles of one bag in stamp order, each with the commands that led to it; and counts."""
+def _odom(m) -> tuple:
+    from .core.maps import Pose
+    from .core.wire import quaternion_to_yaw
+    p, o, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
+    return (Pose(float(p.x), float(p.y), quaternion_to_yaw(o.x, o.y, o.z, o.w)),
+            (float(tw.linear.x), float(tw.angular.z)))
+
+
+def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = "sonar_%02d",
+                cycle_cfg=None, period: float = 0.3, prefix: str = "") -> tuple[list[CycleRec], dict]:
+    """The cycles of one bag in stamp order, and counts.
+
+    Cycles are assembled by :mod:`rlga_ros.core.cycles` exactly as the nodes do (``cycle_cfg``, a
+    :class:`~rlga_ros.core.cycles.CycleConfig`; default: one stamp per ring). With the stamp rule and a
+    ``sensor_msgs/Range`` bumper, bumper and odometry belong to the cycle by stamp; otherwise (window rule,
+    ``std_msgs/Bool`` bumper of a real driver) a cycle takes the newest bumper state and odometry read
+    before it completed (bag order = receive order). ``prefix`` (e.g. ``/nomad``) is prepended to every
+    topic name looked for.
+    """
+    from .core.cycles import CycleConfig, make_assembler
+    cycle_cfg = cycle_cfg or CycleConfig()
     remap = remap or {}
+    pre = "/" + prefix.strip("/") if prefix.strip("/") else ""
     reader = open_reader(bag)
     try:
         by_name = {}
         for c in reader.connections:
             by_name.setdefault(remap.get(c.topic, c.topic), []).append(c)
-        per_topic = [f"/sonar_{i:02d}" for i in range(N_SONARS)]
-        if "/sonar" in by_name:
-            sonar_topics = {"/sonar": None}
+        per_topic = [f"{pre}/sonar_{i:02d}" for i in range(N_SONARS)]
+        if f"{pre}/sonar" in by_name:
+            sonar_topics = {f"{pre}/sonar": None}
         elif all(t in by_name for t in per_topic):
             sonar_topics = {t: i for i, t in enumerate(per_topic)}
         else:
             sonar_topics = {}
-        want = {"/bumper": RANGE, "/odom": ODOM, "/cmd_vel": TWIST}
-        missing = [t for t in want if t not in by_name] + ([] if sonar_topics else ["/sonar (or /sonar_00../sonar_15)"])
+        T = {k: f"{pre}/{k}" for k in ("bumper", "odom", "cmd_vel", "initialpose", "state")}
+        want = {T["bumper"]: RANGE, T["odom"]: ODOM, T["cmd_vel"]: TWIST}
+        missing = [t for t in want if t not in by_name] + \
+            ([] if sonar_topics else [f"{pre}/sonar (or {pre}/sonar_00..{pre}/sonar_15)"])
         if missing:
             have = ", ".join(sorted(c.topic for c in reader.connections)) or "none"
             raise BagError(f"{bag}: topic(s) {', '.join(missing)} missing (the bag has: {have}); "
-                           f"use --remap OLD:=NEW for other names")
-        types = {**{t: RANGE for t in sonar_topics}, **want, "/initialpose": POSE, "/state": JOINT}
+                           f"use --remap OLD:=NEW or --topic-prefix for other names")
+        bool_bumper = all(c.msgtype == BOOL for c in by_name[T["bumper"]])
+        if bool_bumper:
+            want[T["bumper"]] = BOOL
+        types = {**{t: RANGE for t in sonar_topics}, **want, T["initialpose"]: POSE, T["state"]: JOINT}
         for t, msgtype in types.items():
             for c in by_name.get(t, []):
                 if c.msgtype != msgtype:
-                    raise BagError(f"{bag}: topic {c.topic} has type {c.msgtype}, expected {msgtype}")
+                    exp = f"{RANGE} or {BOOL}" if t == T["bumper"] else msgtype
+                    raise BagError(f"{bag}: topic {c.topic} has type {c.msgtype}, expected {exp}")
         conns = [c for t in types for c in by_name.get(t, [])]
         topic_of = {c.id: remap.get(c.topic, c.topic) for c in conns}
         frame_index = {frame_format % i: i for i in range(N_SONARS)}
+        by_stamp = cycle_cfg.assembly == "stamp" and not bool_bumper
+        try:
+            asm = make_assembler(cycle_cfg, period, extras=("bumper", "odom") if by_stamp else (), bag=True)
+        except ValueError as e:
+            raise BagError(f"{bag}: {e}") from None
         cycles: dict[int, CycleRec] = {}
         pending: list = []
-        counts = {"messages": 0, "duplicates": 0, "unknown_frames": 0, "states": 0}
-        newest = -1
+        counts = {"messages": 0, "duplicates": 0, "unknown_frames": 0, "states": 0, "late": 0,
+                  "incomplete_dropped": 0, "filled": 0, "resyncs": 0}
+        newest = {"bumper": None, "odom": None}
+        states: dict[int, int] = {}
 
-        def cycle(ns: int) -> CycleRec | None:
-            nonlocal pending, newest
-            cyc = cycles.get(ns)
+        def emit(cyc) -> None:
+            nonlocal pending
             if cyc is None:
-                if ns < newest:       # an old stamp first seen now: not a cycle we can place
-                    counts["duplicates"] += 1
-                    return None
-                cyc = cycles[ns] = CycleRec(ns, commands=pending)
-                pending = []
-                newest = ns
-            return cyc
+                return
+            extras = cyc.extras if by_stamp else newest
+            rec = CycleRec(cyc.ns, cyc.ranges.copy(), cyc.have.copy(), extras["bumper"], extras["odom"], pending)
+            pending = []
+            cycles[cyc.ns] = rec
 
         try:
-            for c, _t, raw in reader.messages(connections=conns):
+            for c, t_log, raw in reader.messages(connections=conns):
                 counts["messages"] += 1
                 topic = topic_of[c.id]
                 m = reader.deserialize(raw, c.msgtype)
-                if topic == "/cmd_vel":
+                if topic == T["cmd_vel"]:
                     pending.append(("act", float(m.angular.z)))
                     continue
-                if topic == "/initialpose":
+                if topic == T["initialpose"]:
                     pending.append(("teleport",))
                     continue
-                ns = int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
-                if topic == "/state":
-                    cyc = cycles.get(ns)
-                    if cyc is not None and len(m.position) == 1:
-                        cyc.state = int(m.position[0])
-                        counts["states"] += 1
+                if topic == T["bumper"] and bool_bumper:
+                    newest["bumper"] = bool(m.data)
                     continue
-                cyc = cycle(ns)
-                if cyc is None:
+                ns = int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
+                if topic == T["state"]:
+                    if len(m.position) == 1:        # the encoder's answer may precede the cycle's odom
+                        states.setdefault(ns, int(m.position[0]))
                     continue
                 if topic in sonar_topics:
                     i = sonar_topics[topic]
@@ -163,29 +202,31 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = "s
                         if i is None:
                             counts["unknown_frames"] += 1
                             continue
-                    if cyc.have[i]:
-                        counts["duplicates"] += 1
-                        continue
-                    cyc.have[i] = True
-                    cyc.ranges[i] = _reading(m)
-                elif topic == "/bumper":
-                    if cyc.bumper is None:
-                        cyc.bumper = not (float(m.range) > float(m.max_range))
-                elif topic == "/odom":
-                    if cyc.odom is None:
-                        from .core.maps import Pose
-                        from .core.wire import quaternion_to_yaw
-                        p, o, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
-                        cyc.odom = (Pose(float(p.x), float(p.y), quaternion_to_yaw(o.x, o.y, o.z, o.w)),
-                                    (float(tw.linear.x), float(tw.angular.z)))
+                    emit(asm.poll(t_log * 1e-9))
+                    emit(asm.add_range(ns, i, _reading(m), t_log * 1e-9))
+                elif topic == T["bumper"]:
+                    pressed = not (float(m.range) > float(m.max_range))
+                    newest["bumper"] = pressed
+                    if by_stamp:
+                        emit(asm.add(ns, "bumper", pressed))
+                elif topic == T["odom"]:
+                    newest["odom"] = _odom(m)
+                    if by_stamp:
+                        emit(asm.add(ns, "odom", newest["odom"]))
         except BagError:
             raise
         except Exception as e:  # a damaged chunk / record in the middle of the file
             raise BagError(f"{bag}: unreadable bag ({type(e).__name__}: {e})") from None
     finally:
         reader.close()
+    for ns, st in states.items():
+        if ns in cycles:
+            cycles[ns].state = st
+            counts["states"] += 1
+    counts.update(duplicates=asm.duplicates, late=asm.late, incomplete_dropped=asm.dropped, filled=asm.filled,
+                  resyncs=asm.resyncs)
     if unknown := counts["unknown_frames"]:
-        if not any(c.have.any() for c in cycles.values()):
+        if not cycles:
             raise BagError(f"{bag}: no sonar frame_id matches {frame_format!r} ({unknown} messages); "
                            f"see --sonar-frame-format")
     return [cycles[k] for k in sorted(cycles)], counts
@@ -258,6 +299,14 @@ def learn(trajs: list[Trajectory], n_states: int, n_actions: int, ttd_params, se
     return q, tm
 
 
+def cycle_config(args):
+    """The ``--cycle-assembly``/``--missing``/``--max-age`` options as a core CycleConfig (validated)."""
+    from .core.config import from_mapping
+    from .core.cycles import CycleConfig
+    return from_mapping(CycleConfig, {"assembly": args.cycle_assembly, "missing": args.missing,
+                                      "max_age_s": args.max_age}, "--")
+
+
 def main(args) -> int:
     """``rlga learn-offline``: the parameters from the command line, then :func:`learn_offline`."""
     from .cli import _learning_config
@@ -266,13 +315,13 @@ def main(args) -> int:
     cfg = _learning_config(args)
     learn_offline(cfg, args.bag, Path(args.out), remap=args.remap, seed=args.seed, passes=args.passes,
                   train_som=args.train_som, period=args.period, frame_format=args.sonar_frame_format,
-                  check=args.check)
+                  check=args.check, prefix=args.topic_prefix, cycle=cycle_config(args))
     return 0
 
 
 def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: int = 1, passes: int = 3,
                   train_som: bool = False, period: float = 0.3, frame_format: str = "sonar_%02d",
-                  check: bool = False) -> dict:
+                  check: bool = False, prefix: str = "", cycle=None) -> dict:
     """Learn from ``bags`` with the LearningConfig ``cfg`` and save the artefacts in ``out``; returns the
     learning result (also written to ``out/metrics.json``). Used by the CLI and the learner node."""
     from .core import artifacts
@@ -290,9 +339,10 @@ def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: in
     remap = _remaps(list(remap))
     all_cycles, per_bag = [], []
     for bag in bags:                       # every bag is read and checked before anything is written
-        cycles, counts = read_cycles(bag, remap, frame_format)
+        cycles, counts = read_cycles(bag, remap, frame_format, cycle, period, prefix)
         if not any(c.complete for c in cycles):
-            raise BagError(f"{bag}: no complete cycle (16 sonar ranges + bumper + odom with one stamp)")
+            raise BagError(f"{bag}: no complete cycle (16 sonar ranges + bumper + odom"
+                           f"{' with one stamp; --cycle-assembly window for per-transducer stamps' if not cycle or cycle.assembly == 'stamp' else ''})")
         all_cycles.append(cycles)
         per_bag.append({"bag": str(bag), "cycles": len(cycles), **counts})
     world = load_map(cfg.train_map)

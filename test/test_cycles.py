@@ -100,3 +100,25 @@ def test_make_assembler():
     assert w.window_ns == P and w.max_age_ns == int(1.5 * P)
     with pytest.raises(ValueError, match='window assembles sonar only'):
         make_assembler(CycleConfig(assembly='window'), 0.3, ('bumper',))
+
+
+def test_window_rule_poll_closes_a_ring_whose_last_reading_was_dropped():
+    a = WindowAssembler(P, 'last', settle_s=0.15)
+    assert len(feed(a, ring(0))) == 1
+    got = [a.add_range(ns, i, v, now=1.0 + (ns - P) * 1e-9) for ns, i, v in ring(P, drop=(15,))]
+    assert not any(got) and a.poll(1.1) is None             # 0.1 s after the first reading: still open
+    c = a.poll(1.2)
+    assert c is not None and c.filled == 1 and c.ranges[15] == pytest.approx(16.0)
+    assert len(feed(a, ring(2 * P))) == 1 and a.dropped == 0
+
+
+def test_stamp_rule_for_bags_keeps_older_incomplete_cycles():
+    """A recorder may receive a cycle's odometry after the next cycle: reading a bag, both complete."""
+    a = StampAssembler(extras=('odom',), max_pending=64, drop_older=False)
+    done = [a.add_range(ns, i, 1.0) for ns in (0, P) for i in range(16)]
+    done += [a.add(P, 'odom', 1), a.add(0, 'odom', 0)]
+    assert [c.ns for c in done if c] == [P, 0] and a.dropped == 0
+    live = StampAssembler(extras=('odom',))
+    done = [live.add_range(ns, i, 1.0) for ns in (0, P) for i in range(16)]
+    done += [live.add(P, 'odom', 1), live.add(0, 'odom', 0)]
+    assert [c.ns for c in done if c] == [P] and live.dropped == 1 and live.late == 1

@@ -17,7 +17,10 @@ Window rule, per reading ``(stamp, transducer i, value)`` in arrival order:
 - it is *closed* early when a transducer that is already open fires again (the next ring began) or a
   reading would stretch it beyond the window. A closed cycle is dropped (``missing: hold``) or, with
   ``missing: last``, its missing transducers are filled with their last reading if that is at most
-  ``max_age`` older than the cycle (counted in ``filled``); otherwise dropped.
+  ``max_age`` older than the cycle (counted in ``filled``); otherwise dropped;
+- it is also closed by :meth:`WindowAssembler.poll` once its first reading arrived more than ``settle``
+  ago by the caller's clock (wall time in the nodes; default half a window): a ring whose last
+  transducer was dropped is then used at once, not only when the next ring begins.
 
 Jitter and out-of-order delivery within a ring do not matter (a set, not a sequence); a dropped message
 costs one cycle (``hold``) or nothing (``last``).
@@ -56,6 +59,8 @@ class CycleConfig:
                          choices=("hold", "last"))
     max_age_s: float = param(0.0, "missing: last: oldest reading that may fill a gap [s]; 0 = 1.5 windows",
                              0.0, 3600.0)
+    settle_s: float = param(0.0, "window: close an incomplete cycle this long (wall) after its first reading "
+                                 "arrived [s]; 0 = half a window", 0.0, 3600.0)
     resync_s: float = param(1.0, "a stamp this far behind the newest cycle is a clock jump (driver restart): "
                                  "warn and start over [s]", 0.0, 3600.0, lo_open=True)
 
@@ -87,12 +92,15 @@ class StampAssembler(_Counts):
 
     When a cycle completes, older incomplete ones are dropped (counted in ``dropped``); messages for a
     stamp at or before the newest completed one are late (``late``) and ignored, unless they are more
-    than ``resync_ns`` behind it (a clock jump: state forgotten, ``resyncs``).
+    than ``resync_ns`` behind it (a clock jump: state forgotten, ``resyncs``). ``drop_older=False``
+    (reading a bag, whose topics a recorder may have received a cycle apart) keeps older incomplete
+    cycles pending until they complete or ``max_pending`` pushes them out.
     """
 
     def __init__(self, extras: Iterable[str] = (), max_pending: int = 16, resync_ns: int = 1_000_000_000,
-                 warn: Callable[[str], None] | None = None):
+                 warn: Callable[[str], None] | None = None, drop_older: bool = True):
         self.extras = tuple(extras)
+        self.drop_older = drop_older
         self.max_pending = max_pending
         self.resync_ns = int(resync_ns)
         self.warn = warn
@@ -108,20 +116,25 @@ class StampAssembler(_Counts):
         self.last_ns = -1
 
     def _get(self, ns: int) -> Cycle | None:
+        c = self.pending.get(ns)
+        if c is not None:
+            return c
         if ns <= self.last_ns:
             if self.last_ns - ns <= self.resync_ns:
                 self.late += 1
                 return None
             self._resync(ns)
-        c = self.pending.get(ns)
-        if c is None:
-            if len(self.pending) >= self.max_pending:
-                del self.pending[min(self.pending)]
-                self.dropped += 1
-            c = self.pending[ns] = Cycle(ns)
+        if len(self.pending) >= self.max_pending:
+            del self.pending[min(self.pending)]
+            self.dropped += 1
+        c = self.pending[ns] = Cycle(ns)
         return c
 
-    def add_range(self, ns: int, index: int, value: float) -> Cycle | None:
+    def poll(self, now: float) -> Cycle | None:
+        """Nothing to do: a stamp's cycle is complete or not (the window rule's time-out)."""
+        return None
+
+    def add_range(self, ns: int, index: int, value: float, now: float | None = None) -> Cycle | None:
         c = self._get(ns)
         if c is None:
             return None
@@ -144,10 +157,10 @@ class StampAssembler(_Counts):
         if not c.have.all() or len(c.extras) < len(self.extras):
             return None
         del self.pending[c.ns]
-        for ns in [k for k in self.pending if k < c.ns or k - c.ns > self.resync_ns]:
+        for ns in [k for k in self.pending if (k < c.ns and self.drop_older) or k - c.ns > self.resync_ns]:
             del self.pending[ns]          # older incomplete ones, and far-future garbage
             self.dropped += 1
-        self.last_ns = c.ns
+        self.last_ns = max(self.last_ns, c.ns)
         self.complete += 1
         return c
 
@@ -158,7 +171,8 @@ class WindowAssembler(_Counts):
     extras: tuple = ()
 
     def __init__(self, window_ns: int, missing: str = "hold", max_age_ns: int | None = None,
-                 resync_ns: int = 1_000_000_000, warn: Callable[[str], None] | None = None):
+                 resync_ns: int = 1_000_000_000, warn: Callable[[str], None] | None = None,
+                 settle_s: float | None = None):
         if missing not in ("hold", "last"):
             raise ValueError(f"missing: must be hold or last, got {missing!r}")
         self.window_ns = int(window_ns)
@@ -166,6 +180,8 @@ class WindowAssembler(_Counts):
         self.max_age_ns = int(1.5 * window_ns if max_age_ns is None else max_age_ns)
         self.resync_ns = int(resync_ns)
         self.warn = warn
+        self.settle_s = 0.5 * window_ns * 1e-9 if settle_s is None else float(settle_s)
+        self.opened_at: float | None = None       # caller's clock when the open cycle got its first reading
         self._reset()
 
     def _reset(self) -> None:
@@ -193,7 +209,14 @@ class WindowAssembler(_Counts):
         if ns > self.last_ns_of[index]:
             self.last_ns_of[index], self.last_val[index] = ns, value
 
-    def add_range(self, ns: int, index: int, value: float) -> Cycle | None:
+    def poll(self, now: float) -> Cycle | None:
+        """Close the open cycle (fill or drop) if its first reading arrived more than ``settle_s`` before
+        ``now`` (the clock passed as ``now`` to :meth:`add_range`)."""
+        if self.opened_at is None or not self.open.any() or now - self.opened_at <= self.settle_s:
+            return None
+        return self._close()
+
+    def add_range(self, ns: int, index: int, value: float, now: float | None = None) -> Cycle | None:
         ns = int(ns)
         newest = max(self.last_ns, int(self.open_ns[self.open].max()) if self.open.any() else -1)
         if newest - ns > self.resync_ns:
@@ -218,6 +241,8 @@ class WindowAssembler(_Counts):
                     self.late += 1
                     self._remember(ns, index, value)
                     return out
+        if not self.open.any():
+            self.opened_at = now
         self.open[index] = True
         self.open_ns[index], self.open_val[index] = ns, value
         self._remember(ns, index, value)
@@ -255,10 +280,13 @@ class WindowAssembler(_Counts):
 
 
 def make_assembler(cfg: CycleConfig, control_period: float, extras: Iterable[str] = (),
-                   warn: Callable[[str], None] | None = None):
-    """The assembler ``cfg`` asks for; ``extras`` (keys completed by stamp) only with ``assembly: stamp``."""
+                   warn: Callable[[str], None] | None = None, bag: bool = False):
+    """The assembler ``cfg`` asks for; ``extras`` (keys completed by stamp) only with ``assembly: stamp``;
+    ``bag``: reading a recording (older incomplete cycles stay pending, see :class:`StampAssembler`)."""
     resync = int(round(cfg.resync_s * 1e9))
     if cfg.assembly == "stamp":
+        if bag:
+            return StampAssembler(extras, max_pending=64, resync_ns=resync, warn=warn, drop_older=False)
         return StampAssembler(extras, resync_ns=resync, warn=warn)
     extras = tuple(extras)
     if extras:
@@ -266,4 +294,5 @@ def make_assembler(cfg: CycleConfig, control_period: float, extras: Iterable[str
                          f"the cycle by stamp (use their newest value)")
     window = cfg.window_s or control_period
     max_age = cfg.max_age_s or 1.5 * window
-    return WindowAssembler(int(round(window * 1e9)), cfg.missing, int(round(max_age * 1e9)), resync, warn)
+    return WindowAssembler(int(round(window * 1e9)), cfg.missing, int(round(max_age * 1e9)), resync, warn,
+                           cfg.settle_s or 0.5 * window)

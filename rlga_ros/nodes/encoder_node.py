@@ -14,6 +14,7 @@ stamp: ``name=['som_state']``, ``position=[float(state)]``. Encoding is the core
 from __future__ import annotations
 
 import sys
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,6 +92,8 @@ class EncoderNode(c.ShellNode):
         self.state_pub = self.create_publisher(JointState, "state", c.command_qos(self.p.mode))
         subscribe_sonars(self, self.p, c.sensor_qos(self.p.sensor_qos, self.p.mode), self.on_reading)
         self._reported = (0, 0)
+        if self.p.cycle.assembly == "window":         # close rings whose last readings were dropped
+            self.create_timer(self.cycles.settle_s / 4, self.on_poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
         if self.p.report_every_s > 0:
             self.create_timer(self.p.report_every_s, self.report, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"encoder {path} ({self.encoder.n_states} states), sonar {self.p.sonar_layout} "
@@ -98,7 +101,12 @@ class EncoderNode(c.ShellNode):
         self.announce_ready(f"{self.encoder.n_states} states")
 
     def on_reading(self, msg: Range, index: int) -> None:
-        cyc = self.cycles.add_range(c.stamp_ns(msg.header.stamp), index, c.reading(msg))
+        self.on_cycle(self.cycles.add_range(c.stamp_ns(msg.header.stamp), index, c.reading(msg), time.monotonic()))
+
+    def on_poll(self) -> None:
+        self.on_cycle(self.cycles.poll(time.monotonic()))
+
+    def on_cycle(self, cyc) -> None:
         if cyc is None:
             return
         if np.isnan(cyc.ranges).any():

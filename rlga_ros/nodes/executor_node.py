@@ -181,7 +181,7 @@ class ExecutorNode(c.ShellNode):
 
     # -- inputs: a complete cycle commands at once -------------------------------------------------
     def on_reading(self, msg: Range, index: int) -> None:
-        self.on_cycle(self.cycles.add_range(c.stamp_ns(msg.header.stamp), index, c.reading(msg)))
+        self.on_cycle(self.cycles.add_range(c.stamp_ns(msg.header.stamp), index, c.reading(msg), time.monotonic()))
 
     def on_bumper(self, msg) -> None:
         pressed = c.bumper_pressed(msg)
@@ -236,6 +236,7 @@ class ExecutorNode(c.ShellNode):
         """Real time, steady clock: zero Twist when no complete cycle came for watchdog_s, or the bumper is
         pressed (repeated every control period while holding)."""
         now = time.monotonic()
+        self.on_cycle(self.cycles.poll(now))           # window rule: a ring whose last reading was dropped
         why = self.watchdog.check(now)
         if why is None and self.pressed and now - self._bumper_zero >= self.p.control_period:
             why = "bumper pressed"                     # repeat the bumper's zero every control period
