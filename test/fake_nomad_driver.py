@@ -17,8 +17,8 @@ driver does, driven by the core simulator so that the robot really moves under t
   bumper go on), ``future S`` (the next ring stamped S s ahead), ``restart`` (stamps start again from
   0, as a restarted driver with its own clock), ``bumper S`` (bumper pressed for S s).
 - stdout: ``FAKE_NOMAD_READY`` once publishing; ``FAKE_NOMAD_FAULT <name> <monotonic s>`` when a fault
-  begins; ``FAKE_NOMAD_STATS {json}`` every 2 s and at exit (rings, readings dropped, commands received,
-  non-zero commands, distance driven).
+  begins; ``FAKE_NOMAD_STATS {json}`` every 2 s and at exit (rings, rings driven = rings followed by a
+  non-zero command before the next ring, readings dropped, commands received, distance driven).
 """
 from __future__ import annotations
 
@@ -70,7 +70,8 @@ class FakeNomad(Node):
         self.offset_ns = 0                  # added to the system clock: 'restart' makes stamps start again
         self.future_ns = 0                  # added to the next ring only
         self.dropout_until = self.bumper_until = -math.inf
-        self.stats = {"rings": 0, "rings_complete": 0, "rings_muted": 0, "readings_dropped": 0, "commands": 0,
+        self.driven = False                 # a non-zero command arrived since the last ring
+        self.stats = {"rings": 0, "rings_driven": 0, "rings_complete": 0, "rings_muted": 0, "readings_dropped": 0, "commands": 0,
                       "nonzero_commands": 0, "distance_m": 0.0, "bumps": 0}
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(a.period, self.tick, clock=steady)
@@ -94,6 +95,7 @@ class FakeNomad(Node):
         self.stats["commands"] += 1
         if self.cmd != (0.0, 0.0):
             self.stats["nonzero_commands"] += 1
+            self.driven = True
 
     def on_fault(self, msg: String) -> None:
         name, _, arg = msg.data.partition(" ")
@@ -115,6 +117,8 @@ class FakeNomad(Node):
         a = self.a
         now = time.monotonic()
         v, w = self.cmd if now - self.cmd_t < 2 * a.period else (0.0, 0.0)
+        self.stats["rings_driven"] += int(self.driven)      # the previous ring got a non-zero command
+        self.driven = False
         before = self.sim.pose
         self.frame = self.sim.step(v, w)
         p = self.sim.pose

@@ -17,6 +17,7 @@
     cycle:
       assembly: window                 # a ring = the newest reading of each transducer within the window
       window_s: 0.0                    # 0 = one control period
+      settle_s: 0.1                    # an incomplete ring is closed 0.1 s (wall) after its first reading
       missing: last                    # a dropped reading: use the transducer's last one ...
       max_age_s: 0.0                   # ... if not older than this (0 = 1.5 windows), else drop the cycle
       resync_s: 1.0                    # stamps jumping back more than this: driver restart, resynchronise

@@ -24,7 +24,7 @@ is older than ``stale_after_s`` by the node clock is not acted on; stamps from t
 ``cycle.resync_s`` behind the node clock (a driver restart, an unsynchronised clock) are warned about
 and acted on by their arrival (the watchdog keeps the robot safe), and the assemblers resynchronise
 on stamps that jump back: never a silent stop. An exception in any callback publishes a zero Twist and
-ends the node with exit code 1. The artefact (policy vs Q-table vs action table vs SOM) is checked
+ends the node with exit code 1; leaving (SIGINT/SIGTERM) also sends a zero Twist. The artefact (policy vs Q-table vs action table vs SOM) is checked
 before the first command (exit code 2 with the mismatch).
 
 - ``mode: lockstep`` — exactly one command per new complete cycle (the lock-step sim steps once per
@@ -173,7 +173,7 @@ class ExecutorNode(c.ShellNode):
                 self.get_logger().error(f"{type(e).__name__} in {fn.__name__}: {e}; zero Twist, exiting\n"
                                         f"{traceback.format_exc()}")
                 try:
-                    self.cmd_pub.publish(Twist())
+                    self.stop_robot()
                 finally:
                     self.finish(1)
         run.__name__ = fn.__name__
@@ -304,7 +304,18 @@ class ExecutorNode(c.ShellNode):
             hint = " (no sonar+bumper cycle with one stamp: bumper_sync:=latest for a driver's own bumper stamps?)"
         self.get_logger().info(f"{self.counts()}; {now}{hint}")
 
+    def stop_robot(self) -> None:
+        """A zero Twist that reaches the subscribers before this process ends (reliable: wait for the acks)."""
+        from rclpy.duration import Duration
+        self.cmd_pub.publish(Twist())
+        self.cmd_pub.wait_for_all_acked(Duration(seconds=1.0))
+
     def close(self) -> None:
+        if not self.lockstep and self.sent:
+            try:
+                self.stop_robot()                      # leaving: the robot must not keep the last command
+            except Exception as e:                     # ROS already shut down (second signal)
+                sys.stderr.write(f"executor: final zero Twist not sent: {e}\n")
         if self.trips:
             t = np.asarray(self.trips) * 1e3
             print(f"[executor] watchdog: {len(t)} zero Twists after sensor loss, {np.median(t):.0f} ms median, "
