@@ -18,6 +18,13 @@ end), observed by one probe node in this process that time-stamps every message 
    bumper) at once: the pipeline's own latency — DDS to the executor, encoding, policy look-up, DDS back;
    in real time its timer on ``/clock`` is only the watchdog.
 
+4. **realistic driver** (``nomad``) — the executor with ``config/nodes/executor_nomad.yaml`` against
+   :mod:`rlga_ros.fake_nomad` (per-transducer stamps 4 ms apart, ± jitter, swaps, 0.5 % dropped
+   readings, ``std_msgs/Bool`` bumper): for ``--nomad-seconds`` the fraction of the driver's rings
+   followed by a non-zero command before the next ring; then ``--nomad-losses`` sensor losses,
+   alternately a 1 s sonar dropout and a 1 s SIGSTOP of the driver: the wall time from the probe's
+   last sonar reading to its first zero Twist. CPU seconds of executor, driver and probe beside wall.
+
 The probe's time stamps are taken when its callbacks run, so a probe that falls behind sees messages
 late and close together (sub-0.1 ms minima); the probe process also shares the CPUs with the graph,
 which on a machine with few cores lowers (1). In (3a) a cycle whose first cmd_vel comes one period
@@ -51,7 +58,14 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
                     help="policy for the execute graphs (default: a headless run learns one first, ~5 s)")
     sp.add_argument("--seed", type=int, default=1)
     sp.add_argument("--domain-id", type=int, default=None)
-    sp.add_argument("--skip", action="append", default=[], choices=["throughput", "realtime", "lockstep-latency"])
+    sp.add_argument("--nomad-seconds", type=float, default=60.0,
+                    help="realistic driver: wall seconds over which the rings driven are counted")
+    sp.add_argument("--nomad-losses", type=int, default=20,
+                    help="realistic driver: sensor losses (alternately 1 s dropout, 1 s SIGSTOP) timed")
+    sp.add_argument("--skip", action="append", default=[],
+                    choices=["throughput", "realtime", "lockstep-latency", "nomad"])
+    sp.add_argument("--only", choices=["throughput", "realtime", "lockstep-latency", "nomad"], default=None,
+                    help="run only this measurement")
     sp.add_argument("--json", default=None, metavar="FILE")
     sp.add_argument("--verbose", action="store_true", help="show every node's output")
 
@@ -169,6 +183,122 @@ def _policy(args, tmp: Path) -> Path:
     return run.save(tmp / "policy")
 
 
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a live process (``/proc/PID/stat``), NaN if it is gone."""
+    try:
+        f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return float("nan")
+
+
+def _driver_stats(log: Path) -> dict:
+    lines = [ln for ln in log.read_text(errors="replace").splitlines() if ln.startswith("FAKE_NOMAD_STATS ")]
+    return json.loads(lines[-1].split(" ", 1)[1]) if lines else {}
+
+
+def measure_nomad(args, policy: Path, tmp: Path, dom: list[str], out, env: dict) -> dict:
+    """Measurement 4 (module docstring): rings driven and zero-Twist latency after sensor loss."""
+    import signal
+    import subprocess
+
+    from geometry_msgs.msg import Twist
+    from rclpy.node import Node
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Range
+    from std_msgs.msg import String
+
+    from . import launcher
+    from .core.paths import config_dir
+    node = Node(f"bench_nomad_probe_{os.getpid()}")
+    cmds: list[tuple[float, bool]] = []          # (monotonic, non-zero)
+    sonar: list[float] = []
+    node.create_subscription(Twist, "/nomad/cmd_vel",
+                             lambda m: cmds.append((time.monotonic(), m.linear.x != 0.0 or m.angular.z != 0.0)), 50)
+    for i in range(16):
+        node.create_subscription(Range, f"/nomad/sonar_{i:02d}", lambda _m: sonar.append(time.monotonic()),
+                                 qos_profile_sensor_data)
+    faults = node.create_publisher(String, "/fake_nomad/fault", 10)
+    from .nodes import common as c
+    ex = c.make_executor()
+    ex.add_node(node)
+    log = tmp / "fake_nomad.log"
+    with open(log, "wb") as f:
+        drv = subprocess.Popen([sys.executable, "-m", "rlga_ros.fake_nomad", "--seed", str(args.seed)], env=env,
+                               stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+    res: dict = {}
+    try:
+        la = _launch_args(["execute-external", "--policy", str(policy), "--params-file",
+                           str(config_dir() / "nodes" / "executor_nomad.yaml"), "--remap", "cmd_vel:=/nomad/cmd_vel",
+                           *dom])
+        with launcher.graph(la, out) as (children, _):
+            exe = children[0].proc.pid
+
+            def spin(done, timeout):
+                end = time.monotonic() + timeout
+                while not done() and time.monotonic() < end:
+                    if drv.poll() is not None or children[0].proc.poll() is not None:
+                        raise RuntimeError("the fake driver or the executor exited during the measurement")
+                    ex.spin_once(timeout_sec=0.02)
+
+            spin(lambda: sum(n for _, n in cmds) >= 5 and "FAKE_NOMAD_STATS" in log.read_text(errors="replace"), 60)
+            spin(lambda: False, 2.2)                                  # a stats line after the start
+            s0, w0, p0 = _driver_stats(log), time.perf_counter(), time.process_time()
+            cpu0 = (_cpu_s(exe), _cpu_s(drv.pid))
+            spin(lambda: False, args.nomad_seconds)
+            s1, w1, p1 = _driver_stats(log), time.perf_counter(), time.process_time()
+            cpu1 = (_cpu_s(exe), _cpu_s(drv.pid))
+            rings = s1["rings"] - s0["rings"]
+            driven = s1["rings_driven"] - s0["rings_driven"]
+            res["nomad_driving"] = {"wall_s": w1 - w0, "rings": rings, "rings_driven": driven,
+                                    "fraction": driven / rings if rings else None,
+                                    "readings_dropped": s1["readings_dropped"] - s0["readings_dropped"],
+                                    "rings_incomplete": rings - (s1["rings_complete"] - s0["rings_complete"]),
+                                    "distance_m": s1["distance_m"] - s0["distance_m"],
+                                    "cpu_s": {"executor": cpu1[0] - cpu0[0], "driver": cpu1[1] - cpu0[1],
+                                              "probe": p1 - p0}}
+            lat = {"dropout": [], "sigstop": []}
+            cpu0, w0, p0 = (_cpu_s(exe), _cpu_s(drv.pid)), time.perf_counter(), time.process_time()
+            for k in range(args.nomad_losses):
+                kind = "dropout" if k % 2 == 0 else "sigstop"
+                t0 = time.monotonic()
+                spin(lambda: sum(1 for t, n in cmds if t > t0 and n) >= 3, 30)      # driving
+                t0 = time.monotonic()
+                if kind == "dropout":
+                    faults.publish(String(data="dropout 1.0"))
+                else:
+                    os.kill(drv.pid, signal.SIGSTOP)
+                try:
+                    spin(lambda: any(t > t0 and not n for t, n in cmds), 10)
+                    if kind == "sigstop":
+                        spin(lambda: False, max(0.0, t0 + 1.0 - time.monotonic()))
+                finally:
+                    if kind == "sigstop":
+                        os.kill(drv.pid, signal.SIGCONT)
+                tz = next((t for t, n in cmds if t > t0 and not n), None)
+                before = [t for t in sonar if t < (tz or 0)]
+                if tz is not None and before:
+                    lat[kind].append(tz - before[-1])
+            cpu1, w1, p1 = (_cpu_s(exe), _cpu_s(drv.pid)), time.perf_counter(), time.process_time()
+            both = lat["dropout"] + lat["sigstop"]
+            res["nomad_loss"] = {"losses": args.nomad_losses, "zero_twists": len(both),
+                                 "ms": _pct_ms(both, (50, 99)), "dropout_ms": _pct_ms(lat["dropout"], (50, 99)),
+                                 "sigstop_ms": _pct_ms(lat["sigstop"], (50, 99)), "wall_s": w1 - w0,
+                                 "cpu_s": {"executor": cpu1[0] - cpu0[0], "driver": cpu1[1] - cpu0[1],
+                                           "probe": p1 - p0}}
+    finally:
+        if drv.poll() is None:
+            os.killpg(drv.pid, signal.SIGINT)
+            try:
+                drv.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                os.killpg(drv.pid, signal.SIGKILL)
+                drv.wait()
+        ex.remove_node(node)
+        node.destroy_node()
+    return res
+
+
 def measure(args, cmdline: str) -> dict:
     import rclpy
 
@@ -185,6 +315,8 @@ def measure(args, cmdline: str) -> dict:
         "cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform(),
         "rmw": os.environ.get("RMW_IMPLEMENTATION", "default (rmw_fastrtps_cpp)"),
         "executor": os.environ.get("RLGA_EXECUTOR", "events"), "ros_domain_id": domain}}
+    if args.only:
+        args.skip = [k for k in ("throughput", "realtime", "lockstep-latency", "nomad") if k != args.only]
     rclpy.init(domain_id=domain)
     try:
         with tempfile.TemporaryDirectory(prefix="rlga-bench-graph-") as tmpd:
@@ -214,7 +346,7 @@ def measure(args, cmdline: str) -> dict:
                                                   "cycle_ms": _pct_ms(per)}
                 else:
                     res["lockstep_throughput"] = {"error": f"only {len(t)} cycles seen"}
-            policy = _policy(args, tmp) if {"realtime", "lockstep-latency"} - set(args.skip) else None
+            policy = _policy(args, tmp) if {"realtime", "lockstep-latency", "nomad"} - set(args.skip) else None
             if "realtime" not in args.skip:
                 print(f"[bench-graph] 2/3 real-time execute graph for {args.realtime_seconds:g} s ...", flush=True)
                 probe = Probe("realtime")
@@ -263,6 +395,10 @@ def measure(args, cmdline: str) -> dict:
                                            "cmd_vel": len(probe.cmds) - m0,
                                            "cycles_per_s": (len(cyc) - 1) / dt,
                                            "ms": _pct_ms(lat, (1, 50, 99))}
+            if "nomad" not in args.skip:
+                print(f"[bench-graph] 4/4 executor + fake realistic driver: {args.nomad_seconds:g} s driving, "
+                      f"{args.nomad_losses} sensor losses ...", flush=True)
+                res.update(measure_nomad(args, policy, tmp, dom, out, env))
     finally:
         rclpy.try_shutdown()
         if isinstance(out, launcher.FilteredOutput) and any(out.hidden.values()) and args.verbose:
@@ -308,6 +444,21 @@ def report(res: dict) -> str:
         lines.append(f"sonar->cmd_vel, executor lock-step (answers each cycle): p50 {_f(x['p50'])} ms, "
                      f"p99 {_f(x['p99'])} ms, max {_f(x['max'])} ms ({r['answered']} of {r['cycles']} cycles; "
                      f"sim+executor {r['cycles_per_s']:.0f} cycles/s)")
+    if "nomad_driving" in res:
+        r = res["nomad_driving"]
+        cpu = r["cpu_s"]
+        lines.append(f"fake realistic driver (executor_nomad.yaml): {r['rings_driven']} of {r['rings']} rings driven "
+                     f"({100 * (r['fraction'] or 0):.1f} %; {r['readings_dropped']} readings dropped, "
+                     f"{r['rings_incomplete']} rings incomplete, {r['distance_m']:.1f} m) in {r['wall_s']:.1f} s wall; "
+                     f"CPU {cpu['executor']:.1f} s executor, {cpu['driver']:.1f} s driver, {cpu['probe']:.1f} s probe")
+    if "nomad_loss" in res:
+        r = res["nomad_loss"]
+        x, d, g, cpu = r["ms"], r["dropout_ms"], r["sigstop_ms"], r["cpu_s"]
+        lines.append(f"  zero Twist after sensor loss (probe's last sonar reading -> its first zero Twist, wall): "
+                     f"p50 {_f(x['p50'], '{:.0f}')} ms, p99 {_f(x['p99'], '{:.0f}')} ms, max {_f(x['max'], '{:.0f}')} ms "
+                     f"({r['zero_twists']} of {r['losses']} losses; dropout p99 {_f(d['p99'], '{:.0f}')} ms, "
+                     f"SIGSTOP p99 {_f(g['p99'], '{:.0f}')} ms) in {r['wall_s']:.1f} s wall; CPU "
+                     f"{cpu['executor']:.1f} s executor, {cpu['driver']:.1f} s driver, {cpu['probe']:.1f} s probe")
     return "\n".join(lines)
 
 

@@ -109,6 +109,7 @@ def test_window_rule_poll_closes_a_ring_whose_last_reading_was_dropped():
     assert not any(got) and a.poll(1.1) is None             # 0.1 s after the first reading: still open
     c = a.poll(1.2)
     assert c is not None and c.filled == 1 and c.ranges[15] == pytest.approx(16.0)
+    assert c.arrived == pytest.approx(1.0 + 56e-3)                      # its newest reading, not the poll
     assert len(feed(a, ring(2 * P))) == 1 and a.dropped == 0
 
 

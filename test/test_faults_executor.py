@@ -1,4 +1,4 @@
-"""The executor against a realistic driver (test/fake_nomad_driver.py, a real process): it drives on ≥ 95 % of
+"""The executor against a realistic driver (rlga_ros/fake_nomad.py, a real process): it drives on ≥ 95 % of
 the ring cycles and fails safe on wall time — sensor dropout, the driver stopped (SIGSTOP), a future-stamped
 ring, a driver restart (stamps back), the bumper, an exception in a callback, an inconsistent artefact.
 
@@ -24,7 +24,6 @@ import ros_helpers
 pytest.importorskip('rclpy')
 
 ROOT = Path(__file__).resolve().parent.parent
-DRIVER = str(Path(__file__).resolve().parent / 'fake_nomad_driver.py')
 NOMAD_YAML = str(ROOT / 'config' / 'nodes' / 'executor_nomad.yaml')
 
 
@@ -77,7 +76,7 @@ class Probe:
 @pytest.fixture
 def nomad(rclpy_context, run_node, policy_dir):
     """(driver process, executor process, probe) with the shipped executor_nomad.yaml, robot driving."""
-    driver = run_node([sys.executable, DRIVER, '--seed', '3'])
+    driver = run_node([sys.executable, '-m', 'rlga_ros.fake_nomad', '--seed', '3'])
     assert ros_helpers.wait_for_log(driver, 'FAKE_NOMAD_READY', timeout=30), driver.read_log()
     execu = run_node(executor_args(policy_dir))
     assert ros_helpers.wait_for_log(execu, 'RLGA_READY executor', timeout=30), execu.read_log()
@@ -188,7 +187,7 @@ def test_driver_stopped_sigstop_zero_twist_on_wall_time(nomad):
 def test_exception_in_callback_zero_twist_and_exit_1(rclpy_context, run_node, policy_dir):
     """An exception inside a callback (here: the 20th command) publishes a zero Twist and ends the
     executor with exit code 1 (not a robot left driving by a dead node)."""
-    driver = run_node([sys.executable, DRIVER, '--drop', '0'])
+    driver = run_node([sys.executable, '-m', 'rlga_ros.fake_nomad', '--drop', '0'])
     assert ros_helpers.wait_for_log(driver, 'FAKE_NOMAD_READY', timeout=30), driver.read_log()
     code = ('import sys; from rlga_ros.nodes import executor_node as e\n'
             'orig = e.ExecutorNode.command\n'

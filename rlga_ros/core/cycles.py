@@ -68,7 +68,7 @@ class CycleConfig:
 class Cycle:
     """One assembled ring cycle: 16 ranges (NaN where a reading was NaN), its stamp, extras by key."""
 
-    __slots__ = ("ns", "ranges", "have", "extras", "filled", "oldest_ns")
+    __slots__ = ("ns", "ranges", "have", "extras", "filled", "oldest_ns", "arrived")
 
     def __init__(self, ns: int):
         self.ns = ns
@@ -77,6 +77,7 @@ class Cycle:
         self.extras: dict[str, Any] = {}
         self.filled = 0             # transducers filled with their last reading (missing: last)
         self.oldest_ns = ns         # oldest reading used
+        self.arrived: float | None = None   # caller's clock when its newest reading arrived (window rule)
 
 
 class _Counts:
@@ -188,6 +189,7 @@ class WindowAssembler(_Counts):
         self.open = np.zeros(N_SONARS, dtype=bool)
         self.open_ns = np.zeros(N_SONARS, dtype=np.int64)
         self.open_val = np.full(N_SONARS, np.nan)
+        self.open_at = np.full(N_SONARS, np.nan)                     # arrival (caller's clock) of open readings
         self.last_ns_of = np.full(N_SONARS, -1, dtype=np.int64)     # newest reading per transducer
         self.last_val = np.full(N_SONARS, np.nan)
         self.last_ns = -1                                           # stamp of the last emitted cycle
@@ -245,6 +247,7 @@ class WindowAssembler(_Counts):
             self.opened_at = now
         self.open[index] = True
         self.open_ns[index], self.open_val[index] = ns, value
+        self.open_at[index] = np.nan if now is None else now
         self._remember(ns, index, value)
         if self.open.all():
             return self._emit(0)
@@ -270,6 +273,8 @@ class WindowAssembler(_Counts):
         cyc.have[:] = True
         cyc.filled = filled
         cyc.oldest_ns = int(self.open_ns.min())
+        at = self.open_at[self.open]
+        cyc.arrived = None if np.isnan(at).all() else float(np.nanmax(at))
         self.last_ns = cyc.ns
         self.open[:] = False
         self.complete += 1

@@ -211,8 +211,8 @@ class ExecutorNode(c.ShellNode):
         if not self.lockstep and not self._check_stamp(cyc.ns):
             self.stale_cycles += 1                     # arrived too late to act on: the watchdog holds
             return
-        if not self.lockstep:
-            self.watchdog.cycle(time.monotonic())
+        if not self.lockstep:      # the cycle's time: when its newest reading arrived (window rule), else now
+            self.watchdog.cycle(cyc.arrived if cyc.arrived is not None else time.monotonic())
         self.command()
 
     def _check_stamp(self, ns: int) -> bool:

@@ -1,6 +1,7 @@
-"""A fake Nomad200 driver for the tests (a real process over real DDS): realistic sonar timing, core simulator.
+"""A fake Nomad200 driver for tests and ``rlga bench-graph`` (a real process over real DDS): realistic sonar
+timing, driven by the core simulator.
 
-    python test/fake_nomad_driver.py [--map test] [--period 0.3] [--jitter-ms 1.5] [--drop 0.005] [--seed 1]
+    python -m rlga_ros.fake_nomad [--map test] [--period 0.3] [--jitter-ms 1.5] [--drop 0.005] [--seed 1]
 
 Why: a real driver stamps each transducer when it fires (sensor_msgs/Range: "the time the ranger returned
 the distance reading"), so the 16 readings of a ring never share a stamp. This fake does what such a
@@ -27,24 +28,20 @@ import json
 import math
 import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-import rlga_ros  # noqa: E402,F401  (its BLAS setting precedes numpy)
+import numpy as np
+import rclpy
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import Range
+from std_msgs.msg import Bool, String
 
-import numpy as np  # noqa: E402
-import rclpy  # noqa: E402
-from geometry_msgs.msg import Twist  # noqa: E402
-from nav_msgs.msg import Odometry  # noqa: E402
-from rclpy.clock import Clock, ClockType  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from rclpy.qos import qos_profile_sensor_data  # noqa: E402
-from sensor_msgs.msg import Range  # noqa: E402
-from std_msgs.msg import Bool, String  # noqa: E402
-
-from rlga_ros.core.maps import load_map  # noqa: E402
-from rlga_ros.core.simulator import Simulator  # noqa: E402
-from rlga_ros.core.wire import yaw_to_quaternion  # noqa: E402
+from .core.maps import load_map
+from .core.simulator import Simulator
+from .core.wire import yaw_to_quaternion
 
 
 def _stamp(msg, ns: int) -> None:
