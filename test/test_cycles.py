@@ -123,3 +123,28 @@ def test_stamp_rule_for_bags_keeps_older_incomplete_cycles():
     done = [live.add_range(ns, i, 1.0) for ns in (0, P) for i in range(16)]
     done += [live.add(P, 'odom', 1), live.add(0, 'odom', 0)]
     assert [c.ns for c in done if c] == [P] and live.dropped == 1 and live.late == 1
+
+
+def test_watchdog_on_wall_time():
+    from rlga_ros.core.execution import Watchdog
+    w = Watchdog(0.315, 0.3)
+    assert w.check(0.0) == 'no complete sonar cycle yet' and w.check(0.1) is None and w.check(0.31)
+    w.cycle(1.0)
+    assert w.check(1.3) is None
+    why = w.check(1.32)
+    assert why.startswith('sonar data stale') and w.tripped_after == pytest.approx(0.32)
+    assert w.check(1.4) is None and w.check(1.63) == why                # repeated every 0.3 s while holding
+    w.cycle(2.0)
+    assert w.check(2.1) is None and w.tripped_after is None
+
+
+def test_check_policy():
+    from rlga_ros.core.execution import check_policy
+    q = np.zeros((4, 5))
+    check_policy(np.array([0, 1, 4, 2]), q, 4, 5)
+    with pytest.raises(ValueError, match=r'Q-table has shape \(4, 5\), expected \(4 states, 3 actions'):
+        check_policy(np.array([0, 1, 2, 2]), q, 4, 3)
+    with pytest.raises(ValueError, match='the policy has 3 states, the state encoder'):
+        check_policy(np.array([0, 1, 2]), q, 4, 5)
+    with pytest.raises(ValueError, match='policy uses action 5'):
+        check_policy(np.array([0, 1, 5, 2]), q, 4, 5)
