@@ -1,6 +1,7 @@
 """The executor against a realistic driver (rlga_ros/fake_nomad.py, a real process): it drives on ≥ 95 % of
 the ring cycles and fails safe on wall time — sensor dropout, the driver stopped (SIGSTOP), a future-stamped
-ring, a driver restart (stamps back), the bumper, an exception in a callback, an inconsistent artefact.
+ring, a driver restart (stamps back), the bumper, an exception in a callback, an inconsistent artefact; the
+encoder keeps producing states through clock jumps; offline learning from a bag of the driver.
 
 Timings are recorded in the log, not asserted (the suite must pass on a loaded machine): the tests assert
 what arrives and in which order.
@@ -289,3 +290,35 @@ def test_learn_offline_from_a_bag_of_the_realistic_driver(nomad, tmp_path, capsy
     info = art.meta['offline']['bags'][0]
     assert info['cycles'] >= 40 and art.meta['result']['learning_steps'] >= 30, info
     assert cli(['evaluate', str(out), '--steps', '30']) in (0, 1)
+
+
+def test_encoder_keeps_producing_states_through_future_stamps_and_restart(rclpy_context, run_node):
+    """The encoder on the realistic driver (window rule): one state per ring, also after a future-stamped
+    ring and after a driver restart (stamps back), with the resync warned about."""
+    from sensor_msgs.msg import JointState
+
+    from rlga_ros.nodes import common as c
+    driver = run_node([sys.executable, '-m', 'rlga_ros.fake_nomad', '--seed', '5'])
+    enc = run_node(ros_helpers.node_args(
+        'encoder', '-p', 'sonar_layout:=per_topic', '-p', 'sonar_topic:=/nomad/sonar', '-p', 'sensor_qos:=sensor_data',
+        '-p', 'cycle.assembly:=window', '-p', 'cycle.missing:=last', '-p', 'report_every_s:=1.0'))
+    assert ros_helpers.wait_for_log(driver, 'FAKE_NOMAD_READY', timeout=30), driver.read_log()
+    assert ros_helpers.wait_for_log(enc, 'RLGA_READY encoder', timeout=30), enc.read_log()
+    probe = Probe(rclpy_context)
+    states = []
+    probe.node.create_subscription(JointState, 'state', lambda m: states.append((time.monotonic(), c.state_of(m))),
+                                   c.command_qos('realtime'))
+    since = lambda t0, n: probe.spin(lambda: sum(1 for t, _s in states if t > t0) >= n, 20)   # noqa: E731
+    try:
+        assert since(0.0, 5), enc.read_log()
+        for fault, text in (('future 1000', 'FAKE_NOMAD_FAULT future'), ('restart', 'FAKE_NOMAD_FAULT restart')):
+            probe.fault(fault)
+            assert ros_helpers.wait_for_log(driver, text, timeout=10)
+            t0 = time.monotonic()
+            assert since(t0, 5), (fault, enc.read_log()[-2000:])
+        assert all(s is not None for _t, s in states)
+    finally:
+        probe.close()
+    log = enc.read_log()
+    assert log.count('jumped back') >= 2, log                 # after the future ring, and at the restart
+    assert re.search(r'\d+ cycles encoded', log), log
