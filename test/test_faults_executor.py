@@ -322,3 +322,39 @@ def test_encoder_keeps_producing_states_through_future_stamps_and_restart(rclpy_
     log = enc.read_log()
     assert log.count('jumped back') >= 2, log                 # after the future ring, and at the restart
     assert re.search(r'\d+ cycles encoded', log), log
+
+
+def test_sim_stopped_sigstop_zero_twist(rclpy_context, run_node, policy_dir):
+    """The issue's case: the real-time sim graph on sim time (`rlga launch execute`); SIGSTOP of the sim for
+    2 s. /clock stops, yet the executor's steady-clock watchdog sends a zero Twist; it drives on after SIGCONT."""
+    from geometry_msgs.msg import Twist
+    from rclpy.node import Node
+    sim = run_node(ros_helpers.node_args('sim', '-p', 'mode:=realtime', '-p', 'map:=test', '-p', 'use_sim_time:=true'))
+    execu = run_node(ros_helpers.node_args('executor', '-p', f'policy_dir:={policy_dir}', '-p', 'mode:=realtime',
+                                           '-p', 'use_sim_time:=true'))
+    for p, name in ((sim, 'sim'), (execu, 'executor')):
+        assert ros_helpers.wait_for_log(p, f'RLGA_READY {name}', timeout=30), p.read_log()
+    node = Node('probe_' + uuid.uuid4().hex[:6], context=rclpy_context)
+    cmds = []
+    node.create_subscription(Twist, 'cmd_vel', lambda m: cmds.append((time.monotonic(), m.linear.x, m.angular.z)), 50)
+    moving = lambda t0: sum(1 for t, v, _w in cmds if t > t0 and v > 0) >= 3   # noqa: E731
+    try:
+        assert ros_helpers.spin_until(node, lambda: moving(0.0), 30), execu.read_log()
+        t_stop = time.monotonic()
+        os.kill(sim.pid, signal.SIGSTOP)
+        try:
+            assert ros_helpers.spin_until(node, lambda: any(t > t_stop and v == w == 0.0 for t, v, w in cmds), 10), \
+                execu.read_log()[-3000:]
+            ros_helpers.spin_until(node, lambda: False, max(0.0, t_stop + 2.0 - time.monotonic()))
+        finally:
+            os.kill(sim.pid, signal.SIGCONT)
+        stopped = [c for c in cmds if t_stop < c[0] <= t_stop + 2.0]
+        first_zero = next(i for i, c in enumerate(stopped) if c[1] == c[2] == 0.0)
+        assert all(c[1] == c[2] == 0.0 for c in stopped[first_zero:]), stopped
+        assert ros_helpers.spin_until(node, lambda: moving(t_stop + 2.0), 20), execu.read_log()[-3000:]
+    finally:
+        node.destroy_node()
+    trip = re.findall(r'watchdog: zero Twist (\d+) ms \(wall\)', execu.read_log())
+    sys.stdout.write(f'\nsim SIGSTOP: executor zero Twist {trip[-1] if trip else "?"} ms (wall) after its last cycle; '
+                     f'{len(stopped) - first_zero} zero Twists while stopped\n')
+    assert trip
