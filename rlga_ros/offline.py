@@ -61,6 +61,8 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
                          "transducer within one period (real drivers stamp each transducer)")
     sp.add_argument("--missing", default="hold", choices=["hold", "last"],
                     help="window: a dropped reading drops the ring (hold) or uses the transducer's last one (last)")
+    sp.add_argument("--window", type=float, default=0.0,
+                    help="window: the longest span of one ring's stamps [s] (0 = --period)")
     sp.add_argument("--max-age", type=float, default=0.0,
                     help="--missing last: oldest reading that may fill a gap [s] (0 = 1.5 periods)")
     sp.add_argument("--check", action="store_true", help="judge the result with the learner's convergence check")
@@ -304,7 +306,7 @@ def cycle_config(args):
     from .core.config import from_mapping
     from .core.cycles import CycleConfig
     return from_mapping(CycleConfig, {"assembly": args.cycle_assembly, "missing": args.missing,
-                                      "max_age_s": args.max_age}, "--")
+                                      "window_s": args.window, "max_age_s": args.max_age}, "--")
 
 
 def main(args) -> int:

@@ -148,3 +148,20 @@ def test_check_policy():
         check_policy(np.array([0, 1, 2]), q, 4, 5)
     with pytest.raises(ValueError, match='policy uses action 5'):
         check_policy(np.array([0, 1, 5, 2]), q, 4, 5)
+
+
+def test_window_rule_reading_delayed_past_settle():
+    """Transducer 15 of ring 1 arrives after the settle time closed its ring: with a window of ring span +
+    margin (executor_nomad.yaml: 0.15 s) the next ring gets its own reading again (self-healing)."""
+    a = WindowAssembler(150 * MS, 'last', max_age_ns=450 * MS, settle_s=0.1)
+    out = feed(a, ring(0))
+    msgs = ring(P)
+    out += [c for ns, i, v in msgs[:15] if (c := a.add_range(ns, i, v, now=(ns - P) * 1e-9)) is not None]
+    out += [a.poll(0.2)]                                    # ring 1 closed, 15 filled from ring 0
+    out += [a.add_range(*msgs[15], now=0.25)]               # the delayed reading
+    out += feed(a, ring(2 * P) + ring(3 * P))
+    got = [c for c in out if c is not None]
+    assert got[1].filled == 1
+    assert got[-1].ns == 3 * P + 60 * MS and got[-1].filled == 0
+    assert got[-1].ranges[15] == pytest.approx(16.0 + 3 * P * 1e-9)   # its own reading, not a ring old
+    assert got[-2].ranges[15] == pytest.approx(16.0 + 2 * P * 1e-9)

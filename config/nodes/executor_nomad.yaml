@@ -16,10 +16,11 @@
     sensor_qos: sensor_data
     cycle:
       assembly: window                 # a ring = the newest reading of each transducer within the window
-      window_s: 0.0                    # 0 = one control period
+      window_s: 0.15                   # the ring's span (16 x 4 ms) + margin (0 = one control period); a
+                                       # reading delayed into the next ring then cannot stay a ring behind
       settle_s: 0.1                    # an incomplete ring is closed 0.1 s (wall) after its first reading
       missing: last                    # a dropped reading: use the transducer's last one ...
-      max_age_s: 0.0                   # ... if not older than this (0 = 1.5 windows), else drop the cycle
+      max_age_s: 0.45                  # ... if not older than this (1.5 ring periods), else drop the cycle
       resync_s: 1.0                    # stamps jumping back more than this: driver restart, resynchronise
     max_linear_speed: 0.1524
     max_angular_speed: 0.6
