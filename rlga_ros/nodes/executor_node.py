@@ -24,8 +24,8 @@ is older than ``stale_after_s`` by the node clock is not acted on; stamps from t
 ``cycle.resync_s`` behind the node clock (a driver restart, an unsynchronised clock) are warned about
 and acted on by their arrival (the watchdog keeps the robot safe), and the assemblers resynchronise
 on stamps that jump back: never a silent stop. An exception in any callback publishes a zero Twist and
-ends the node with exit code 1; leaving (SIGINT/SIGTERM) also sends a zero Twist. The artefact (policy vs Q-table vs action table vs SOM) is checked
-before the first command (exit code 2 with the mismatch).
+ends the node with exit code 1; leaving (SIGINT/SIGTERM) also sends a zero Twist. The artefact (policy
+vs Q-table vs action table vs SOM) is checked before the first command (exit code 2 with the mismatch).
 
 - ``mode: lockstep`` — exactly one command per new complete cycle (the lock-step sim steps once per
   command), no watchdog.
@@ -219,7 +219,10 @@ class ExecutorNode(c.ShellNode):
         """False if the cycle is too old to act on. Stamps that do not fit the node clock at all (from the
         future, or more than cycle.resync_s behind it) are warned about once per episode and acted on by
         their arrival time: the wall watchdog, not the stamps, keeps the robot safe."""
-        lag = self.get_clock().now().nanoseconds - ns
+        now = self.get_clock().now().nanoseconds
+        if now == 0:                                   # use_sim_time before the first /clock: nothing to compare
+            return True
+        lag = now - ns
         state = "future" if lag < -self.resync_ns else "behind" if lag > self.resync_ns else ""
         if state != self._clock_state:
             if state:
