@@ -94,7 +94,8 @@ def test_executor_commands_on_each_complete_cycle(rclpy_context, run_node, polic
             ns = now()
             ranges(ns)
             bumper.publish(c.bumper_msg(ns, False))
-            return ros_helpers.spin_until(node, lambda: bool(cmds), 0.2)
+            # a drive command: the watchdog's "no cycle yet" zero Twists come before any sonar arrived
+            return ros_helpers.spin_until(node, lambda: any(m.linear.x > 0 for m in cmds), 0.2)
         assert ros_helpers.spin_until(node, cycle_answered, 15), proc.read_log()     # discovery
         cmds.clear()
         ns = now()
