@@ -165,3 +165,21 @@ def test_window_rule_reading_delayed_past_settle():
     assert got[-1].ns == 3 * P + 60 * MS and got[-1].filled == 0
     assert got[-1].ranges[15] == pytest.approx(16.0 + 3 * P * 1e-9)   # its own reading, not a ring old
     assert got[-2].ranges[15] == pytest.approx(16.0 + 2 * P * 1e-9)
+
+
+def test_small_jump_back_is_recognised_by_a_run_of_late_readings():
+    warned = []
+    for a in (StampAssembler(extras=('bumper',), warn=warned.append), WindowAssembler(P, warn=warned.append)):
+        def cycle(ns):
+            out = [a.add_range(ns + (4 * MS * i if isinstance(a, WindowAssembler) else 0), i, 1.0) for i in range(16)]
+            if a.extras:
+                out.append(a.add(ns, 'bumper', False))
+            return [c for c in out if c]
+        assert all(len(cycle(k * P)) == 1 for k in range(4))          # stamps up to 0.9 s
+        got = [cycle(k * P + P // 2) for k in range(3)]             # restart: 0.15 s, 0.45 s, ... (< resync)
+        assert a.resyncs == 1 and sum(map(len, got)) >= 1, (a.resyncs, got)
+        if a.extras:                                                # a republished cycle is no jump
+            for _ in range(4):
+                cycle(5 * P)
+            assert a.resyncs == 1 and a.complete == 4 + sum(map(len, got)) + 1
+    assert len(warned) == 2 and 'jumped back' in warned[0]

@@ -358,3 +358,38 @@ def test_sim_stopped_sigstop_zero_twist(rclpy_context, run_node, policy_dir):
     sys.stdout.write(f'\nsim SIGSTOP: executor zero Twist {trip[-1] if trip else "?"} ms (wall) after its last cycle; '
                      f'{len(stopped) - first_zero} zero Twists while stopped\n')
     assert trip
+
+
+def test_sim_restart_stamps_back_executor_drives_on(rclpy_context, run_node, policy_dir):
+    """The issue's case: the real-time sim restarted (its stamps and /clock start again from 0): the
+    executor warns, resynchronises and drives on; a zero Twist covers the gap."""
+    from geometry_msgs.msg import Twist
+    from rclpy.node import Node
+    sim_args = ros_helpers.node_args('sim', '-p', 'mode:=realtime', '-p', 'map:=test', '-p', 'use_sim_time:=true')
+    sim = run_node(sim_args)
+    execu = run_node(ros_helpers.node_args('executor', '-p', f'policy_dir:={policy_dir}', '-p', 'mode:=realtime',
+                                           '-p', 'use_sim_time:=true'))
+    for p, name in ((sim, 'sim'), (execu, 'executor')):
+        assert ros_helpers.wait_for_log(p, f'RLGA_READY {name}', timeout=30), p.read_log()
+    node = Node('probe_' + uuid.uuid4().hex[:6], context=rclpy_context)
+    cmds = []
+    node.create_subscription(Twist, 'cmd_vel', lambda m: cmds.append((time.monotonic(), m.linear.x, m.angular.z)), 50)
+    moving = lambda t0: sum(1 for t, v, _w in cmds if t > t0 and v > 0) >= 3   # noqa: E731
+    try:
+        assert ros_helpers.spin_until(node, lambda: moving(0.0), 30), execu.read_log()
+        # stamps well past what the new sim reaches before the executor discovers it (a jump back of
+        # less than two cycles looks like late messages and needs no resync)
+        ros_helpers.spin_until(node, lambda: False, 6.0)
+        t0 = time.monotonic()
+        assert ros_helpers.stop_process(sim) is not None
+        sim2 = run_node(sim_args)
+        assert ros_helpers.wait_for_log(sim2, 'RLGA_READY sim', timeout=30), sim2.read_log()
+        assert ros_helpers.spin_until(node, lambda: moving(time.monotonic() - 0.01) or moving(t0 + 0.5), 30), \
+            execu.read_log()[-3000:]
+        t1 = time.monotonic()
+        assert ros_helpers.spin_until(node, lambda: moving(t1), 20), execu.read_log()[-3000:]
+        assert any(t > t0 and v == w == 0.0 for t, v, w in cmds)     # the gap was covered by a zero Twist
+    finally:
+        node.destroy_node()
+    log = execu.read_log()
+    assert 'jumped back' in log and 'resynchronising' in log, log

@@ -28,8 +28,10 @@ costs one cycle (``hold``) or nothing (``last``).
 Clock jumps (both rules). A stamp more than ``resync`` behind the newest completed cycle is not a late
 message but a clock that went back (driver or sim restart): the assembler warns, forgets its state and
 starts over from that reading (``resyncs``). A future-stamped cycle is therefore followed by a resync at
-the next normal reading, never by a silent stop. ``resync`` is large against the usual lateness (1 s
-vs. a few ms), so runs without jumps behave exactly as without the rule.
+the next normal reading, never by a silent stop. A smaller jump back is recognised by two cycles' worth
+of readings in a row that are all older than the newest cycle (a republished cycle, with the newest
+stamp itself, does not count). Both are large against the usual lateness (1 s vs. a few ms, and two
+whole cycles vs. a stray reading), so runs without jumps behave exactly as without the rule.
 """
 from __future__ import annotations
 
@@ -82,10 +84,18 @@ class Cycle:
 
 class _Counts:
     complete = dropped = late = duplicates = resyncs = filled = 0
+    _late_run = 0                   # readings in a row older than the newest cycle
+    _late_limit = 2 * N_SONARS
 
     def _warn(self, text: str) -> None:
         if self.warn is not None:
             self.warn(text)
+
+    def _late_jump(self, ns: int, newest: int) -> bool:
+        """Count one reading older than ``newest``; True when there were two cycles' worth in a row."""
+        if ns < newest:
+            self._late_run += 1
+        return self._late_run >= self._late_limit
 
 
 class StampAssembler(_Counts):
@@ -101,6 +111,7 @@ class StampAssembler(_Counts):
     def __init__(self, extras: Iterable[str] = (), max_pending: int = 16, resync_ns: int = 1_000_000_000,
                  warn: Callable[[str], None] | None = None, drop_older: bool = True):
         self.extras = tuple(extras)
+        self._late_limit = 2 * (N_SONARS + len(self.extras))
         self.drop_older = drop_older
         self.max_pending = max_pending
         self.resync_ns = int(resync_ns)
@@ -110,6 +121,7 @@ class StampAssembler(_Counts):
 
     def _resync(self, ns: int) -> None:
         self.resyncs += 1
+        self._late_run = 0
         self._warn(f"sonar stamps jumped back {(self.last_ns - ns) * 1e-9:.3f} s (from {self.last_ns * 1e-9:.3f} "
                    f"to {ns * 1e-9:.3f} s: driver restart or clock jump): resynchronising")
         self.dropped += len(self.pending)
@@ -121,10 +133,11 @@ class StampAssembler(_Counts):
         if c is not None:
             return c
         if ns <= self.last_ns:
-            if self.last_ns - ns <= self.resync_ns:
+            if self.last_ns - ns <= self.resync_ns and not self._late_jump(ns, self.last_ns):
                 self.late += 1
                 return None
             self._resync(ns)
+        self._late_run = 0
         if len(self.pending) >= self.max_pending:
             del self.pending[min(self.pending)]
             self.dropped += 1
@@ -201,6 +214,7 @@ class WindowAssembler(_Counts):
 
     def _resync(self, ns: int, ref: int) -> None:
         self.resyncs += 1
+        self._late_run = 0
         self._warn(f"sonar stamps jumped back {(ref - ns) * 1e-9:.3f} s (from {ref * 1e-9:.3f} to {ns * 1e-9:.3f} s: "
                    f"driver restart or clock jump): resynchronising")
         if self.open.any():
@@ -221,12 +235,13 @@ class WindowAssembler(_Counts):
     def add_range(self, ns: int, index: int, value: float, now: float | None = None) -> Cycle | None:
         ns = int(ns)
         newest = max(self.last_ns, int(self.open_ns[self.open].max()) if self.open.any() else -1)
-        if newest - ns > self.resync_ns:
-            self._resync(ns, newest)
+        if newest - ns > self.resync_ns or (ns <= self.last_ns and self._late_jump(ns, self.last_ns)):
+            self._resync(ns, max(newest, self.last_ns))
         if ns <= self.last_ns:
             self.late += 1
             self._remember(ns, index, value)
             return None
+        self._late_run = 0
         out = None
         if self.open.any():
             lo, hi = int(self.open_ns[self.open].min()), int(self.open_ns[self.open].max())
