@@ -131,6 +131,7 @@ class StampAssembler(_Counts):
     def _get(self, ns: int) -> Cycle | None:
         c = self.pending.get(ns)
         if c is not None:
+            self._late_run = 0
             return c
         if ns <= self.last_ns:
             if self.last_ns - ns <= self.resync_ns and not self._late_jump(ns, self.last_ns):
