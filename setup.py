@@ -40,6 +40,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         *tree_data_files('config', 'share/' + package_name),
+        *tree_data_files('launch', 'share/' + package_name),   # ros2 launch rlga_ros learn.launch.py
     ],
     python_requires='>=3.10',
     install_requires=[
@@ -57,7 +58,7 @@ setup(
             'ros-jazzy-common-interfaces>=5.3,<6',
             'ros-jazzy-rmw-fastrtps-cpp>=8.4,<9',
         ],
-        'plots': ['matplotlib>=3.6'],
+        'plots': ['matplotlib>=3.6', 'pillow>=9'],
         # gymnasium is pure Python + numpy (cloudpickle, typing_extensions, farama-notifications): light
         # enough for CI, so the Gymnasium env test runs there; SB3/torch/optuna/ray tests skip without them.
         # colcon (core, ros, bash): test_colcon_build builds the package as `colcon build` does on ROS 2.
