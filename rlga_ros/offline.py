@@ -145,8 +145,8 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = "s
             ([] if sonar_topics else [f"{pre}/sonar (or {pre}/sonar_00..{pre}/sonar_15)"])
         if missing:
             have = ", ".join(sorted(c.topic for c in reader.connections)) or "none"
-            raise BagError(f"{bag}: topic(s) {', '.join(missing)} missing (the bag has: {have}); "
-                           f"use --remap OLD:=NEW or --topic-prefix for other names")
+            raise BagError(f"{bag}: topic(s) {', '.join(missing)} missing; use --remap OLD:=NEW or "
+                           f"--topic-prefix for other names (the bag has: {have})")
         bool_bumper = all(c.msgtype == BOOL for c in by_name[T["bumper"]])
         if bool_bumper:
             want[T["bumper"]] = BOOL

@@ -227,8 +227,9 @@ def _rewrite(src: Path, dst: Path, **changes):
 
 @pytest.mark.parametrize('change, message', [
     # the issue's case: an action table shorter than the policy's actions (passed start-up, then died)
+    # (the executor's own check, or the artefact loader's since the hostile-input work)
     ({'angular_speeds': [-0.3, 0.0, 0.3]}, r'inconsistent artefact: .*the Q-table has shape \(220, 5\), expected '
-                                           r'\(220 states, 3 actions'),
+                                           r'\(220 states, 3 actions|meta\.json: actions\.angular_speeds must be 5'),
     # the loader itself refuses these (policy vs Q-table); still a clean error before any command
     ({'policy': lambda p: p[:-10]}, r'policy\.npz: policy must hold 220 actions|the policy has 210 states'),
     ({'policy': lambda p: p * 0 + 7}, r'policy\.npz: policy must hold 220 actions in 0\.\.4|policy uses action 7'),
