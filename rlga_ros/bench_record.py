@@ -18,6 +18,9 @@ import sys
 import time
 from pathlib import Path
 
+from . import procs
+from .core import exit_codes as ec
+
 
 def add_arguments(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--seed", type=int, default=5, help="run seed of the recorded learning run")
@@ -44,10 +47,11 @@ def main(args) -> int:
     print("running: " + " ".join(cmd[2:]), flush=True)
     t0 = time.perf_counter()
     with open(work / "launch.log", "wb") as log:
-        code = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT).returncode
+        # the launcher dies with us (and its nodes with it), but stays in our process group for Ctrl-C
+        code = subprocess.run(cmd, stdout=log, stderr=subprocess.STDOUT, preexec_fn=procs.die_with_parent()).returncode
     wall = time.perf_counter() - t0
     text = (work / "launch.log").read_text(errors="replace")
-    if code != 0:
+    if code not in (ec.OK, ec.NOT_CONVERGED):       # the learner's verdict either way; anything else failed
         print(text[-3000:] + f"\nrlga bench-record: the launch failed (exit {code}), log {work / 'launch.log'}",
               file=sys.stderr)
         return 1
