@@ -51,12 +51,40 @@ def _learning_config(args):
 
 
 def _learn(args, default_out: str | None = None) -> int:
+    from .core import artifacts, checkpoint
     from .core.learning import build_run
     from .progress import ProgressLine, describe
 
-    cfg = _learning_config(args)
-    out = Path(args.out or default_out or f"runs/{cfg.task}-{cfg.algo}-seed{args.seed}")
-    run = build_run(cfg, args.seed)
+    every = getattr(args, "checkpoint_every", 0) or 0
+    overwrite = bool(getattr(args, "overwrite", False))
+    if getattr(args, "resume", None):
+        out = Path(args.resume)
+        doc = checkpoint.read(out)
+        if doc.get("finished"):
+            print(f"{out}: this run already finished ({'converged' if doc.get('converged') else 'did NOT converge'} "
+                  f"after {doc.get('robot_minutes', 0):.1f} robot-minutes); nothing to resume")
+            return 0 if doc.get("converged") else 2
+        print(f"resuming {out}: re-executing {doc['commands']} commands ({doc.get('robot_steps')} robot steps) "
+              f"headless and checking them against the checkpoint ...", flush=True)
+        r = checkpoint.resume(out)
+        run, env, cfg = r.run, r.env, r.run.cfg
+        args.seed = run.seed
+        rate = doc["commands"] / max(r.replay_seconds, 1e-9)
+        print(f"resumed at {run.session.minutes:.1f} robot-minutes: identical to the checkpoint bit for bit "
+              f"(re-executed in {r.replay_seconds:.1f} s wall, {r.replay_cpu_seconds:.1f} s CPU, "
+              f"{rate:.0f} commands/s)", flush=True)
+        ckpt = checkpoint.Checkpointer(run, out, every, sim=env.sim, commands=doc["commands"])
+        ckpt.last_obs = r.last_obs
+    else:
+        cfg = _learning_config(args)
+        out = Path(args.out or default_out or f"runs/{cfg.task}-{cfg.algo}-seed{args.seed}")
+        run = build_run(cfg, args.seed)
+        artifacts.check_replace(out, run.meta(), overwrite)   # refuse now, not after learning
+        env = run.make_env()
+        ckpt = checkpoint.Checkpointer(run, out, every, sim=env.sim)
+        if every:
+            out.mkdir(parents=True, exist_ok=True)
+            ckpt.write()
     bar = ProgressLine(cfg.convergence.budget_minutes, "robot-min", every_s=0.0 if args.verbose else 2.0)
     print(f"learning {cfg.task} with {cfg.algo} (seed {args.seed}) in map {run.world.name!r}; "
           f"convergence: {cfg.convergence.steps} proper steps in {run.test_world.name!r}", flush=True)
@@ -65,22 +93,25 @@ def _learn(args, default_out: str | None = None) -> int:
         bar.update(session.minutes, describe(session))
 
     try:
-        res = run.run(progress)
+        res = run.session.run(env, progress, on_observe=ckpt.observed if every else None)
     except KeyboardInterrupt:
         bar.close("interrupted: saving what was learnt so far")
-        run.save(out)
-        print(f"saved {out}")
+        run.save(out, overwrite=overwrite)
+        print(f"saved {out}" + (f"; `rlga learn --resume {out}` continues from command {ckpt.commands // every * every}"
+                                if every else ""))
         return 130
     bar.update(res.learning_minutes, describe(run.session), force=True)
     verdict = "converged" if res.converged else "did NOT converge"
     bar.close(f"{verdict} after {res.learning_minutes:.1f} robot-minutes ({res.learning_steps} steps) "
               f"in {res.wall_seconds:.1f} s wall")
-    run.save(out)
-    (out / "metrics.json").write_text(json.dumps(res.to_dict(), indent=2) + "\n")
-    _write_negatives_csv(run.session.negative_flags, run.session.period, out / "negatives.csv")
+    extra = {"metrics.json": (json.dumps(res.to_dict(), indent=2) + "\n").encode(),
+             "negatives.csv": _negatives_csv(run.session.negative_flags, run.session.period).encode()}
+    run.save(out, extra_files=extra, overwrite=overwrite)
     if not args.no_plot:
         ev = run.check.replay_last(run.learner.greedy())      # the check that ended learning, recorded
         _plot_eval(out, run.test_world, ev, title=f"{cfg.algo} seed {args.seed}: greedy policy in {run.test_world.name}")
+    if every:
+        ckpt.write(finished=True)
     print(f"artefacts in {out}/ (policy.npz, meta.json, som.npz, metrics.json, negatives.csv"
           f"{'' if args.no_plot else ', trajectory_test.png'})")
     return 0 if res.converged else 2
@@ -92,18 +123,31 @@ NEGATIVES_WINDOW_MIN = 4.7      # paper Fig. 7
 def _write_negatives_csv(flags, period: float, path: Path, window_minutes: float = NEGATIVES_WINDOW_MIN) -> None:
     """Negative reinforcements per window of robot time from the per-step flags (a session's
     ``negative_flags`` or an artefact's ``negative_flags`` array)."""
+    from .core.artifacts import atomic_write_bytes
+    atomic_write_bytes(path, _negatives_csv(flags, period, window_minutes).encode())
+
+
+def _negatives_csv(flags, period: float, window_minutes: float = NEGATIVES_WINDOW_MIN) -> str:
     from .core.session import negatives_per_window
     counts = negatives_per_window(flags, period, window_minutes)
     lines = ["window_end_min,negatives"] + [f"{(i + 1) * window_minutes:.1f},{c}" for i, c in enumerate(counts)]
-    path.write_text("\n".join(lines) + "\n")
+    return "\n".join(lines) + "\n"
 
 
 def _plot_eval(out: Path, world, res, title: str) -> Path:
     """``out/trajectory_test.png``: the recorded greedy run ``res`` (an EvalResult) in ``world``."""
+    import os
+    import secrets
+
     from .plotting import plot_trajectory
-    return plot_trajectory(world, res.poses, out / "trajectory_test.png", res.ranges,
-                           title=f"{title} ({res.proper_steps} proper steps)",
-                           failed_at=res.proper_steps if res.failed else None)
+    tmp = out / f".trajectory_test.png.{secrets.token_hex(4)}.tmp.png"    # atomic: temporary + rename
+    try:
+        plot_trajectory(world, res.poses, tmp, res.ranges, title=f"{title} ({res.proper_steps} proper steps)",
+                        failed_at=res.proper_steps if res.failed else None)
+        os.replace(tmp, out / "trajectory_test.png")
+    finally:
+        tmp.unlink(missing_ok=True)
+    return out / "trajectory_test.png"
 
 
 @dataclass
@@ -236,6 +280,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("learn", help="learn a behaviour headless (lock-step core, no ROS)")
     learn_args(sp)
+    sp.add_argument("--resume", default=None, metavar="DIR",
+                    help="continue the run whose checkpoint is in DIR (configuration and seed from it)")
+    sp.add_argument("--checkpoint-every", type=int, default=1000, metavar="N",
+                    help="write DIR/checkpoint.json every N answered commands (0 = never; default 1000)")
+    sp.add_argument("--overwrite", action="store_true",
+                    help="replace a converged or better policy in --out (refused otherwise)")
     sp = sub.add_parser("demo", help="the main job: learn wall following through the node graph (sim, encoder, "
                                      "learner over DDS), save the policy and a plot")
     learn_args(sp)
@@ -320,6 +370,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if getattr(args, "resume", None):
+        given = [o for o, v in (("--params", args.params), ("--set", args.set), ("--out", args.out),
+                                ("--budget-minutes", args.budget_minutes)) if v]
+        given += [o for o, v, d in (("--seed", args.seed, 1), ("--algo", args.algo, "rlga"),
+                                    ("--task", args.task, "wall_following")) if v != d]
+        if given:
+            print(f"rlga learn: error: --resume takes the configuration, seed and directory from the checkpoint; "
+                  f"drop {', '.join(given)}", file=sys.stderr)
+            return 2
     if getattr(args, "params", "x") is None:
         args.params = ["manual"]
     try:

@@ -8,16 +8,28 @@ An artefact directory holds:
   learning time and convergence, the state encoder's file name and SHA-256;
 - ``som.npz`` — a copy of the state encoder, so the directory alone can drive a robot.
 
-Every file is written to a temporary name in the same directory and moved into place with
-``os.replace`` (atomic on POSIX), meta last, so a crash leaves either the old complete set or the new.
+A save is one atomic unit (``metrics.json``, ``negatives.csv`` and other extra files included), by a
+manifest with roll-forward: (1) every new file is written to a temporary ``.NAME.XXXXXXXX.tmp`` and
+fsynced; (2) ``manifest.json`` is replaced atomically, naming every file with its SHA-256 and the
+temporary it comes from — the commit point; (3) the temporaries are renamed into place. A kill before
+(2) leaves the old set (its manifest still matches the old files); a kill during (3) leaves files of
+both saves, and the loader then reads the committed temporaries named by the manifest, so a mix is
+never loaded; the next save (or :func:`recover`) finishes the renames and deletes stale temporaries.
+Saves take an exclusive ``flock`` on the directory, loads a shared one. Files are created with mode
+0666 minus the umask, as ``open`` does. :func:`check_replace` keeps a save from replacing a converged or
+better policy with a worse one unless asked (``overwrite``). Artefacts without a manifest (older
+versions) still load, unverified.
 """
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import io
 import json
 import os
-import tempfile
+import re
+import secrets
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,28 +40,187 @@ FORMAT = "rlga_policy"
 VERSION = 1
 
 
+MANIFEST = "manifest.json"
+MANIFEST_FORMAT = "rlga_manifest"
+#: a temporary of this module (or of the mkstemp-based saves before it): ``.NAME.XXXXXXXX.tmp``
+_TEMP = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.tmp(\.png)?$")
+
+
 class ArtifactError(ValueError):
     """A saved artefact is missing, from another version, or inconsistent."""
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+class ArtifactRefused(ArtifactError):
+    """A save would replace a converged or better policy with a worse one (pass ``overwrite``)."""
+
+
+def _write_temp(directory: Path, name: str, data: bytes) -> Path:
+    """``data`` in a new fsynced temporary next to ``name``; mode 0666 minus the umask (as ``open``)."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
+    while True:
+        tmp = directory / f".{name}.{secrets.token_hex(4)}.tmp"
+        try:
+            fd = os.open(tmp, flags, 0o666)
+            break
+        except FileExistsError:  # pragma: no cover - 32 random bits
+            continue
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return tmp
+
+
+def _fsync_dir(directory: Path) -> None:
+    fd = os.open(directory, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Replace one file atomically (temporary + fsync + rename); mode 0666 minus the umask."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _write_temp(path.parent, path.name, data)
+    try:
         os.replace(tmp, path)
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        tmp.unlink(missing_ok=True)
         raise
+    _fsync_dir(path.parent)
 
 
 def sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+@contextlib.contextmanager
+def _locked(directory: Path, shared: bool):
+    """flock on the directory itself: one saver at a time, no load while a save renames files."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:        # not a directory / not readable: the caller reports it
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH if shared else fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
+
+
+def _read_manifest(d: Path) -> dict | None:
+    mp = d / MANIFEST
+    try:
+        m = json.loads(mp.read_text())
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError) as e:
+        raise ArtifactError(f"{mp}: unreadable ({type(e).__name__}: {e})") from None
+    if not isinstance(m, dict) or m.get("format") != MANIFEST_FORMAT or not isinstance(m.get("files"), dict):
+        raise ArtifactError(f"{mp}: not an rlga_ros manifest")
+    return m
+
+
+def _resolve(d: Path, m: dict) -> dict[str, Path]:
+    """name → the path holding the committed content of ``name`` (the file, or its committed temporary)."""
+    out, pending = {}, m.get("pending") or {}
+    for name, digest in m["files"].items():
+        cands = [d / name] + ([d / pending[name]] if isinstance(pending.get(name), str) else [])
+        for p in cands:
+            if p.is_file() and sha256(p) == digest:
+                out[name] = p
+                break
+        else:
+            raise ArtifactError(f"{d / name}: does not match {MANIFEST} (SHA-256): the directory mixes two "
+                                f"saves, or the file was changed after it was saved")
+    return out
+
+
+def committed_files(directory: str | Path) -> dict[str, Path] | None:
+    """The files of the last committed save, verified against the manifest (None: no manifest)."""
+    d = Path(directory)
+    m = _read_manifest(d)
+    return None if m is None else _resolve(d, m)
+
+
+def _recover_locked(d: Path) -> None:
+    try:
+        m = _read_manifest(d)
+    except ArtifactError:
+        m = None
+    if m is not None:
+        for name, tmp in (m.get("pending") or {}).items():
+            src = d / str(tmp)
+            if src.is_file() and name in m["files"] and sha256(src) == m["files"][name]:
+                os.replace(src, d / name)
+    for p in d.iterdir():
+        if _TEMP.match(p.name) and p.is_file():
+            p.unlink(missing_ok=True)
+
+
+def recover(directory: str | Path) -> None:
+    """Finish an interrupted save (renames the committed temporaries) and delete stale temporaries."""
+    d = Path(directory)
+    if d.is_dir():
+        with _locked(d, shared=False):
+            _recover_locked(d)
+
+
+def _score(meta: dict) -> tuple[bool, int]:
+    """How good a saved policy is: converged first, then the proper steps of its last check."""
+    res = meta.get("result") if isinstance(meta.get("result"), dict) else {}
+    checks = res.get("checks") if isinstance(res.get("checks"), list) else []
+    last = checks[-1] if checks and isinstance(checks[-1], dict) else {}
+    proper = last.get("proper_steps", 0)
+    return bool(res.get("converged", False)), int(proper) if isinstance(proper, (int, float)) else 0
+
+
+def _steps(meta: dict) -> int:
+    res = meta.get("result") if isinstance(meta.get("result"), dict) else {}
+    n = res.get("learning_steps", 0)
+    return int(n) if isinstance(n, (int, float)) else 0
+
+
+def _describe(meta: dict) -> str:
+    conv, proper = _score(meta)
+    what = "a converged policy" if conv else f"a policy whose last check had {proper} proper steps"
+    return f"{what} ({meta.get('algo', '?')}, seed {meta.get('seed', '?')}, {_steps(meta)} robot steps)"
+
+
+def _saved_meta(d: Path) -> dict | None:
+    try:
+        files = committed_files(d)
+        mp = files.get("meta.json") if files is not None else d / "meta.json"
+        meta = json.loads(mp.read_text()) if mp is not None else None
+    except (OSError, ValueError):
+        return None      # nothing loadable there: nothing to protect
+    return meta if isinstance(meta, dict) and meta.get("format") == FORMAT else None
+
+
+def check_replace(directory: str | Path, meta: dict, overwrite: bool = False) -> None:
+    """Raise :class:`ArtifactRefused` if saving ``meta``'s policy in ``directory`` would replace a better one.
+
+    Allowed: nothing loadable there; ``overwrite``; a new policy at least as good (converged beats not
+    converged, then more proper steps in the last check); or a later state of the same run (same
+    ``run_id``, at least as many robot steps) — a run's own periodic saves and resumes.
+    """
+    d = Path(directory)
+    old = _saved_meta(d) if d.is_dir() else None
+    if old is None or overwrite:
+        return
+    same_run = old.get("run_id") is not None and old.get("run_id") == meta.get("run_id")
+    if _score(meta) >= _score(old) or (same_run and _steps(meta) >= _steps(old)):
+        return
+    raise ArtifactRefused(f"{d}: holds {_describe(old)}{' of this same run' if same_run else ''}; refusing to "
+                          f"replace it with {_describe(meta)} (use --resume to continue that run, "
+                          f"--overwrite / overwrite:=true to replace it, or another output directory)")
 
 
 @dataclass
@@ -57,6 +228,7 @@ class Artifact:
     arrays: dict[str, np.ndarray]
     meta: dict[str, Any]
     directory: Path
+    files: dict[str, Path] | None = None     # committed paths from the manifest (None: no manifest)
 
     @property
     def policy(self) -> np.ndarray:
@@ -68,12 +240,15 @@ class Artifact:
 
     @property
     def som_path(self) -> Path:
-        return self.directory / "som.npz"
+        return (self.files or {}).get("som.npz", self.directory / "som.npz")
 
 
 def save(directory: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, Any],
-         som_file: str | Path | None = None) -> Path:
-    """Write an artefact directory atomically (file by file, meta last)."""
+         som_file: str | Path | None = None, extra_files: dict[str, bytes] | None = None,
+         overwrite: bool = False) -> Path:
+    """Write an artefact directory as one atomic unit (see the module docstring); ``extra_files``
+    (e.g. ``metrics.json``) are part of it. Raises :class:`ArtifactRefused` (nothing written) if it
+    would replace a better policy, unless ``overwrite``."""
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     for k, v in arrays.items():
@@ -81,15 +256,39 @@ def save(directory: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, A
         if a.dtype.kind == "f" and not np.isfinite(a).all():
             raise ArtifactError(f"refusing to save {d}: array {k!r} has NaN/inf values")
     meta = dict(meta, format=FORMAT, version=VERSION)
-    if som_file is not None:
-        som_file = Path(som_file)
-        if som_file.resolve() != (d / "som.npz").resolve():
-            atomic_write_bytes(d / "som.npz", som_file.read_bytes())
-        meta["som_sha256"] = sha256(d / "som.npz")
-    buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
-    atomic_write_bytes(d / "policy.npz", buf.getvalue())
-    atomic_write_bytes(d / "meta.json", (json.dumps(meta, indent=2, sort_keys=True, default=_json_default) + "\n").encode())
+    files: dict[str, bytes] = {}
+    with _locked(d, shared=False):
+        _recover_locked(d)
+        check_replace(d, meta, overwrite)
+        if som_file is not None:
+            som_file = Path(som_file)
+            files["som.npz"] = som_file.read_bytes()
+            meta["som_sha256"] = hashlib.sha256(files["som.npz"]).hexdigest()
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **arrays)
+        files["policy.npz"] = buf.getvalue()
+        files["meta.json"] = (json.dumps(meta, indent=2, sort_keys=True, default=_json_default) + "\n").encode()
+        for name, data in (extra_files or {}).items():
+            if name in files or name == MANIFEST or "/" in name or name.startswith("."):
+                raise ArtifactError(f"refusing to save {d}: bad extra file name {name!r}")
+            files[name] = data
+        temps = {}
+        try:
+            for name, data in files.items():
+                temps[name] = _write_temp(d, name, data)
+            digests = {name: hashlib.sha256(data).hexdigest() for name, data in files.items()}
+            manifest = {"format": MANIFEST_FORMAT, "version": 1, "files": digests,
+                        "pending": {name: t.name for name, t in temps.items()}}
+            atomic_write_bytes(d / MANIFEST, (json.dumps(manifest, indent=2) + "\n").encode())   # commit
+        except BaseException:
+            for t in temps.values():
+                t.unlink(missing_ok=True)
+            raise
+        for name, t in temps.items():
+            os.replace(t, d / name)
+        _fsync_dir(d)
+        del manifest["pending"]
+        atomic_write_bytes(d / MANIFEST, (json.dumps(manifest, indent=2) + "\n").encode())
     return d
 
 
@@ -110,7 +309,14 @@ def load(directory: str | Path) -> Artifact:
     d = Path(directory)
     if not d.is_dir():
         raise ArtifactError(f"{d}: no such artefact directory")
-    mp = d / "meta.json"
+    with _locked(d, shared=True):
+        return _load(d)
+
+
+def _load(d: Path) -> Artifact:
+    files = committed_files(d)               # None: an artefact from before manifests, read unverified
+    path = lambda name: (files or {}).get(name, d / name)  # noqa: E731
+    mp = path("meta.json")
     if not mp.exists():
         raise ArtifactError(f"{d}: meta.json missing (not a saved policy, or the save was interrupted)")
     try:
@@ -121,7 +327,7 @@ def load(directory: str | Path) -> Artifact:
         raise ArtifactError(f"{mp}: format {meta.get('format')!r}, expected {FORMAT!r}")
     if meta.get("version") != VERSION:
         raise ArtifactError(f"{mp}: version {meta.get('version')!r}, this rlga_ros reads version {VERSION}")
-    pp = d / "policy.npz"
+    pp = path("policy.npz")
     try:
         with np.load(pp, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
@@ -140,7 +346,7 @@ def load(directory: str | Path) -> Artifact:
         raise ArtifactError(f"{pp}: policy must hold {ns} actions in 0..{na - 1}")
     if not np.isfinite(q).all():
         raise ArtifactError(f"{pp}: Q-table has NaN/inf values")
-    som = d / "som.npz"
+    som = path("som.npz")
     if "som_sha256" in meta and som.exists() and sha256(som) != meta["som_sha256"]:
         raise ArtifactError(f"{som}: SHA-256 differs from meta.json: the encoder does not belong to this policy")
-    return Artifact(arrays=arrays, meta=meta, directory=d)
+    return Artifact(arrays=arrays, meta=meta, directory=d, files=files)

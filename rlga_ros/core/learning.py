@@ -7,6 +7,8 @@ does not change what the learner does.
 """
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -73,9 +75,18 @@ class LearningRun:
     def run(self, progress: Callable[[LearningSession], None] | None = None) -> SessionResult:
         return self.session.run(self.make_env(), progress)
 
+    @property
+    def run_id(self) -> str:
+        """Names this deterministic run (configuration, seed, encoder): saves of one run share it."""
+        if not hasattr(self, "_run_id"):
+            doc = json.dumps({"config": to_mapping(self.cfg), "seed": self.seed,
+                              "som_sha256": artifacts.sha256(self.som_path)}, sort_keys=True, default=str)
+            self._run_id = hashlib.sha256(doc.encode()).hexdigest()[:16]
+        return self._run_id
+
     def meta(self) -> dict:
         res = self.session.result()
-        return {"algo": self.cfg.algo, "task": self.cfg.task, "seed": self.seed,
+        return {"algo": self.cfg.algo, "task": self.cfg.task, "seed": self.seed, "run_id": self.run_id,
                 "n_states": self.encoder.n_states, "n_actions": self.actions.n,
                 "actions": {"angular_speeds": list(self.actions.angular_speeds),
                             "linear_speed": self.actions.linear_speed},
@@ -90,8 +101,12 @@ class LearningRun:
         d["negative_flags"] = np.frombuffer(bytes(self.session.negative_flags), dtype=np.uint8).copy()
         return d
 
-    def save(self, out_dir: str | Path) -> Path:
-        return artifacts.save(out_dir, self.arrays(), self.meta(), som_file=self.som_path)
+    def save(self, out_dir: str | Path, extra_files: dict[str, bytes] | None = None,
+             overwrite: bool = False) -> Path:
+        """One atomic artefact unit (``extra_files`` e.g. metrics.json included); refuses to replace a
+        better policy unless ``overwrite`` (:func:`.artifacts.check_replace`)."""
+        return artifacts.save(out_dir, self.arrays(), self.meta(), som_file=self.som_path, extra_files=extra_files,
+                              overwrite=overwrite)
 
 
 def build_run(cfg: LearningConfig, seed: int, on_check=None) -> LearningRun:

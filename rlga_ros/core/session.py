@@ -86,11 +86,15 @@ class LearningSession:
         return self.pending
 
     def run(self, env, progress: Callable[["LearningSession"], None] | None = None,
-            progress_every: int = 200) -> SessionResult:
-        """Drive the session headless with ``env.apply`` until convergence or the budget."""
+            progress_every: int = 200, on_observe: Callable[[Observation], None] | None = None) -> SessionResult:
+        """Drive the session headless with ``env.apply`` until convergence or the budget (from wherever it
+        is: a resumed session continues); ``on_observe(obs)`` after every observation (checkpoints)."""
         cmd = self.pending
         while cmd is not None:
-            cmd = self.observe(env.apply(cmd))
+            obs = env.apply(cmd)
+            cmd = self.observe(obs)
+            if on_observe:
+                on_observe(obs)
             if progress and self.robot_steps % progress_every == 0 and isinstance(cmd, Act):
                 progress(self)
         return self.result()

@@ -189,6 +189,11 @@ class Simulator:
     def step_count(self) -> int:
         return self._steps
 
+    @property
+    def noise_rng(self) -> np.random.Generator:
+        """The sonar-noise generator (checkpoints digest its state)."""
+        return self._rng
+
     def reset(self, pose: Pose | None = None, seed: int | None = None) -> SensorFrame:
         """Fresh physics at ``pose`` (default ``world.starts[0]``), time and step back to 0.
 
