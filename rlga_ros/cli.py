@@ -370,7 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if getattr(args, "resume", None):
+    if args.cmd == "learn" and args.resume:
         given = [o for o, v in (("--params", args.params), ("--set", args.set), ("--out", args.out),
                                 ("--budget-minutes", args.budget_minutes)) if v]
         given += [o for o, v, d in (("--seed", args.seed, 1), ("--algo", args.algo, "rlga"),

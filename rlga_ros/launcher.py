@@ -58,6 +58,10 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
                     help="record the graph's topics into a new rosbag2 bag DIR (rlga_ros.recorder, started first)")
     sp.add_argument("--record-storage", default="mcap", choices=["mcap", "sqlite3"], help="storage of --record")
     sp.add_argument("--record-compress", action="store_true", help="--record with zstd-compressed mcap chunks")
+    sp.add_argument("--resume", default=None, metavar="DIR",
+                    help="learn: continue the run checkpointed in DIR (seed and --out from it; pass the same "
+                         "--params-file as that run); lock-step resumes bit for bit")
+    sp.add_argument("--overwrite", action="store_true", help="learn: let the learner replace a better policy in --out")
     sp.add_argument("--ready-timeout", type=float, default=60.0, help="seconds to wait for each node's start")
     sp.add_argument("--stop-timeout", type=float, default=15.0, help="seconds after SIGINT before SIGTERM/SIGKILL")
 
@@ -114,6 +118,14 @@ def node_commands(args) -> dict[str, list[str]]:
     mode = ["-p", f"mode:={args.mode}"]
     per: dict[str, list[str]] = {}
     train_map = args.map or _param_from_files(args.params_file, "train_map")
+    resume = getattr(args, "resume", None) if scenario == "learn" else None
+    if resume:
+        from .core import checkpoint
+        doc = checkpoint.read(resume)
+        if args.seed not in (1, doc["seed"]) or (args.out and Path(args.out).resolve() != Path(resume).resolve()):
+            raise ValueError(f"--resume {resume}: the seed ({doc['seed']}) and directory come from the checkpoint; "
+                             f"drop --seed/--out")
+        args.seed, args.out = doc["seed"], resume
     if "sim" in names:
         sim = list(mode)
         if scenario == "learn":
@@ -128,6 +140,12 @@ def node_commands(args) -> dict[str, list[str]]:
     if "learner" in names:
         out = args.out or f"runs/ros-learn-seed{args.seed}"
         per["learner"] = mode + ["-p", f"seed:={args.seed}", "-p", f"out_dir:={Path(out).resolve()}"]
+        if resume:
+            per["learner"] += ["-p", "resume:=true"]
+            if args.mode == "lockstep":
+                per["sim"] += ["-p", f"resume:={Path(resume).resolve()}"]
+        if getattr(args, "overwrite", False):
+            per["learner"] += ["-p", "overwrite:=true"]
         if args.map:
             per["learner"] += ["-p", f"train_map:={args.map}"]
     if "executor" in names:

@@ -201,3 +201,22 @@ def resume(directory: str | Path) -> Resumed:
     last = replay(run, env, doc["commands"], where)
     verify(doc, state_digest(run, last, env.sim), where)
     return Resumed(run, env, doc, last, time.perf_counter() - t0, time.process_time() - c0)
+
+
+def _flat(d, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def differences(doc: dict, cfg, seed: int) -> list[str]:
+    """Parameters (dotted) and ``seed`` in which ``cfg``/``seed`` differ from the checkpoint's run."""
+    from .config import to_mapping
+    mine = _flat(json.loads(json.dumps(to_mapping(cfg), default=str)))
+    theirs = _flat(doc["config"])
+    diff = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
+    return (["seed"] if seed != doc["seed"] else []) + diff

@@ -29,8 +29,10 @@ class ControlEnv:
 
     def __init__(self, sim: Simulator, encoder, task: Task, actions: ActionSet):
         self.sim, self.encoder, self.task, self.actions = sim, encoder, task, actions
+        self.last_frame: SensorFrame | None = None     # the simulator's last frame, before the wire
 
     def observe(self, frame: SensorFrame) -> Observation:
+        self.last_frame = frame
         frame = as_received(frame)
         return make_observation(frame, self.encoder.encode(frame.ranges), self.task)
 

@@ -34,7 +34,7 @@ from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState, Range
 from std_srvs.srv import Trigger
 
-from ..core import artifacts
+from ..core import artifacts, checkpoint
 from ..core.config import LearningConfig, learning_config_from_mapping, param
 from ..core.env import make_observation
 from ..core.learning import build_run, seeds
@@ -74,6 +74,11 @@ class LearnerNodeParams:
                                         "(as `rlga learn-offline`), save to out_dir and exit; no graph needed")
     offline_passes: int = param(3, "offline mode: replays of the recorded data through TTD", 1, 1000)
     offline_train_som: bool = param(False, "offline mode: train a new SOM from the recorded sonar first")
+    resume: bool = param(False, "continue the run checkpointed in out_dir (re-executed headless, verified bit for "
+                                "bit; the sim needs resume:=out_dir for a bit-identical continuation)")
+    checkpoint_every: int = param(1000, "write out_dir/checkpoint.json every this many answered commands "
+                                        "(0 = only with each save)", 0, 10**9)
+    overwrite: bool = param(False, "let saves replace a converged or better policy in out_dir")
 
 
 class LearnerNode(c.ShellNode):
@@ -95,12 +100,27 @@ class LearnerNode(c.ShellNode):
         if self.p.bag != ("",):
             self.learn_offline()
             return
-        try:
-            self.run = build_run(self.cfg, self.p.seed)
-        except (ValueError, OSError) as e:   # MapError, SomFileError, ConfigError are ValueErrors
-            raise c.ParamError(f"cannot build the learning run: {e}") from None
-        self.session = self.run.session
         self.out = Path(self.p.out_dir)
+        self.resumed = self._resume() if self.p.resume else None
+        if self.resumed is None:
+            try:
+                self.run = build_run(self.cfg, self.p.seed)
+                artifacts.check_replace(self.out, self.run.meta(), self.p.overwrite)
+            except artifacts.ArtifactRefused as e:
+                raise c.ParamError(f"out_dir: {e}") from None
+            except (ValueError, OSError) as e:   # MapError, SomFileError, ConfigError are ValueErrors
+                raise c.ParamError(f"cannot build the learning run: {e}") from None
+        self.session = self.run.session
+        n0 = self.resumed.doc["commands"] if self.resumed else 0
+        self.ckpt = checkpoint.Checkpointer(self.run, self.out, self.p.checkpoint_every, commands=n0,
+                                            written_by="learner node")
+        if self.resumed:
+            self.ckpt.last_obs = self.resumed.last_obs
+        elif self.p.checkpoint_every:
+            try:
+                self.ckpt.write()
+            except OSError as e:
+                raise c.ParamError(f"out_dir: cannot write {self.out / checkpoint.NAME}: {e}") from None
         self._saved_steps: int | None = None       # robot steps at the last successful save
         self.period_ns = int(round(self.session.period * 1e9))
 
@@ -130,13 +150,14 @@ class LearnerNode(c.ShellNode):
         self.phase = "waiting for the graph"
         self.waiting = False        # a command is out and unanswered
         self.floor = 0              # stamps <= floor never answer (0: the sim's start-up cycle)
-        self.answered = 0
+        self.answered = n0         # commands answered (a resumed run counts from its checkpoint)
         self.invalid = 0
         self.core_s = 0.0           # wall time inside session.observe (learner + convergence checks)
         self._matched_at = None
         self._issued_at = time.monotonic()
         self._stall_warned = False
         self._t_first = None
+        self._first = self._first_obs = None     # resume: the sim's current cycle before the first command
         self.done = False
         self.bar = ProgressLine(self.cfg.convergence.budget_minutes, "robot-min")
         self.get_logger().info(
@@ -144,6 +165,28 @@ class LearnerNode(c.ShellNode):
             f"mode {self.p.mode}; a run identical to `rlga learn` needs sim map:={self.cfg.train_map} "
             f"seed:={seeds(self.p.seed)[1]} mode:=lockstep; artefacts -> {self.out}")
         self.announce_ready(self.cfg.algo)
+
+    def _resume(self):
+        """``resume:=true``: rebuild the run of out_dir's checkpoint, re-execute it headless, verify it."""
+        try:
+            doc = checkpoint.read(self.out)
+            diff = checkpoint.differences(doc, self.cfg, self.p.seed)
+            if diff:
+                raise checkpoint.CheckpointError(f"{self.out / checkpoint.NAME} was written by a run with other "
+                                                 f"parameters ({', '.join(diff[:8])}): start the learner with the "
+                                                 f"same parameters (and --params-file) as that run")
+            if doc.get("finished"):
+                raise checkpoint.CheckpointError(f"{self.out / checkpoint.NAME}: that run already finished; "
+                                                 f"nothing to resume")
+            r = checkpoint.resume(self.out)
+        except checkpoint.CheckpointError as e:
+            raise c.ParamError(f"resume: {e}") from None
+        self.run = r.run
+        self.get_logger().info(
+            f"resumed from {self.out / checkpoint.NAME}: re-executed {doc['commands']} commands headless in "
+            f"{r.replay_seconds:.1f} s wall ({r.replay_cpu_seconds:.1f} s CPU), identical to the checkpoint; "
+            f"continuing at {r.run.session.minutes:.1f} robot-minutes")
+        return r
 
     def learn_offline(self) -> None:
         """``-p bag:=[...]``: the core's offline learning from recorded bags instead of a live graph."""
@@ -186,7 +229,7 @@ class LearnerNode(c.ShellNode):
         self._recorder_matched = matched
 
     def try_start(self) -> None:
-        if self.graph_ready():
+        if self.graph_ready() or (self.resumed and self.resumed.last_obs is not None and self._first is None):
             self._matched_at = None
             return
         now = time.monotonic()
@@ -198,6 +241,21 @@ class LearnerNode(c.ShellNode):
         self.phase = "learning"
         self._t_first = now
         self.get_logger().info("graph ready: sending the first command")
+        if self.resumed and self.resumed.last_obs is not None and self._first is not None:
+            self.floor = max(self.floor, self._first.ns)      # the sim's current cycle never answers
+            same = checkpoint.observation_digest(self._first_obs) == \
+                checkpoint.observation_digest(self.resumed.last_obs)
+            if same:
+                self.get_logger().info("the sim is at the checkpoint (same cycle as the re-executed run): "
+                                       "continuing bit for bit")
+            else:
+                self.get_logger().warn(
+                    f"the sim's current cycle (stamp {self._first.ns * 1e-9:.1f} s) is not the checkpoint's: "
+                    f"learning continues from the restored learner, but not bit for bit as the checkpointed run "
+                    f"(a lock-step sim needs resume:={self.out})")
+        if self.session.pending is None:
+            self.on_finished()
+            return
         self.issue(self.session.pending)
 
     # -- the command loop ------------------------------------------------------------------------
@@ -233,27 +291,35 @@ class LearnerNode(c.ShellNode):
         self.consume(self.cycles.add(c.stamp_ns(msg.header.stamp), "state", s))
 
     def consume(self, cyc) -> None:
+        if cyc is not None and not self.waiting and self.resumed and self.phase == "waiting for the graph":
+            self._first = cyc                  # resume: the sim's current cycle, checked at the start
+            self._first_obs = self._observation(cyc)
+            return
         if cyc is None or not self.waiting or cyc.ns <= self.floor:
             return
         if np.isnan(cyc.ranges).any():
             self.invalid += 1
             self.get_logger().warn(f"cycle at {cyc.ns * 1e-9:.3f} s has NaN readings: waiting for the next one")
             return
-        pose, velocity = cyc.extras["odom"]
-        frame = SensorFrame(step=cyc.ns // self.period_ns, time=cyc.ns * 1e-9, pose=pose, ranges=cyc.ranges,
-                            bumper=bool(cyc.extras["bumper"]), velocity=velocity)
-        obs = make_observation(frame, int(cyc.extras["state"]), self.run.task)
+        obs = self._observation(cyc)
         self.waiting = False
         self.floor = cyc.ns
         self.answered += 1
         t0 = time.perf_counter()
         cmd = self.session.observe(obs)
+        self.ckpt.observed(obs)
         self.core_s += time.perf_counter() - t0
         self.bar.update(self.session.minutes, describe(self.session))
         if cmd is None:
             self.on_finished()
         else:
             self.issue(cmd)
+
+    def _observation(self, cyc):
+        pose, velocity = cyc.extras["odom"]
+        frame = SensorFrame(step=cyc.ns // self.period_ns, time=cyc.ns * 1e-9, pose=pose, ranges=cyc.ranges,
+                            bumper=bool(cyc.extras["bumper"]), velocity=velocity)
+        return make_observation(frame, int(cyc.extras["state"]), self.run.task)
 
     # -- the end ---------------------------------------------------------------------------------
     def on_finished(self) -> None:
@@ -278,10 +344,11 @@ class LearnerNode(c.ShellNode):
         if not force and self._saved_steps == self.session.robot_steps:
             return self.out
         try:
-            self.run.save(self.out)
             res = self.session.result().to_dict()
             res["ros"] = {"cycles": self.answered, "dropped_cycles": self.cycles.dropped, "mode": self.p.mode}
-            artifacts.atomic_write_bytes(self.out / "metrics.json", (json.dumps(res, indent=2) + "\n").encode())
+            self.run.save(self.out, extra_files={"metrics.json": (json.dumps(res, indent=2) + "\n").encode()},
+                          overwrite=self.p.overwrite)
+            self.ckpt.write(finished=self.done)
         except (OSError, artifacts.ArtifactError) as e:
             print(f"[learner] ERROR: could not save artefacts to {self.out} ({why}): {e}", file=sys.stderr,
                   flush=True)

@@ -61,6 +61,9 @@ class SimParams:
                                            "recorder (rlga_ros.recorder) has matched every topic and this node's "
                                            "writers have matched the recorder's readers: `rlga launch ... --record` "
                                            "sets it, so the bag starts at cycle 0")
+    resume: str = param("", "lockstep: a learner's checkpoint directory: re-execute that run headless (verified "
+                            "against the checkpoint) and continue from its simulator - pose, physics, noise RNG, "
+                            "cycle count - so a resumed learner continues bit for bit ('' = a fresh start)")
 
 
 
@@ -112,6 +115,7 @@ class SimNode(c.ShellNode):
         self.period_ns = int(round(self.p.control_period * 1e9))
         self.lockstep = self.p.mode == "lockstep"
         self.k = 0
+        self._resumed_frame = self._resume() if self.p.resume else None
         self.steps = self.teleports = self.rejected = 0
         self._needs_reset = False
         self._cmd = (0.0, 0.0)
@@ -142,8 +146,37 @@ class SimNode(c.ShellNode):
             f"{', waiting for the recorder' if self.p.wait_for_recorder else ''}")
         self.announce_ready(self.p.mode)
 
+    def _resume(self):
+        """``resume:=DIR``: the simulator of the checkpointed run, re-executed headless to the checkpoint."""
+        from ..core import checkpoint
+        from ..core.learning import seeds
+        try:
+            r = checkpoint.resume(self.p.resume)
+        except checkpoint.CheckpointError as e:
+            raise c.ParamError(f"resume: {e}") from None
+        cfg, commands = r.run.cfg, r.doc["commands"]
+        wrong = [name for name, mine, theirs in (
+            ("map", self.world.name, r.run.world.name), ("seed", self.p.seed, seeds(r.run.seed)[1]),
+            ("mode", self.p.mode, "lockstep"), ("robot.*/control_period", self.robot_cfg, cfg.robot),
+            ("sonar.*", self.sonar_cfg, cfg.sonar)) if mine != theirs]
+        if wrong:
+            raise c.ParamError(f"resume: parameters {', '.join(wrong)} differ from the run checkpointed in "
+                               f"{self.p.resume} (it needs map:={r.run.world.name} seed:={seeds(r.run.seed)[1]} "
+                               f"mode:=lockstep and its robot/sonar parameters)")
+        self.sim = r.env.sim
+        self.k = commands           # the checkpointed graph had published cycles 0..commands
+        self.get_logger().info(f"resumed the simulator of {self.p.resume} at command {commands} "
+                               f"(re-executed in {r.replay_seconds:.1f} s wall, {r.replay_cpu_seconds:.1f} s CPU)")
+        return r.env.last_frame
+
     def _start(self) -> None:
         """Publish the start-up cycle and, in real time, start the control-period timer."""
+        if self._resumed_frame is not None:        # lock-step resume: the current cycle again
+            self.publish(self._resumed_frame)
+            if self.p.republish_s > 0:
+                self.create_timer(min(self.p.republish_s, 0.5), self.on_idle,
+                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
+            return
         if self.lockstep:
             preview = Simulator(self.world, self.robot_cfg, self.sonar_cfg, seed=self.p.seed)
             self.publish(preview.reset(self.start))
