@@ -260,6 +260,10 @@ def save(directory: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, A
     with _locked(d, shared=False):
         _recover_locked(d)
         check_replace(d, meta, overwrite)
+        try:
+            previous = set((_read_manifest(d) or {}).get("files", {}))
+        except ArtifactError:
+            previous = set()
         if som_file is not None:
             som_file = Path(som_file)
             files["som.npz"] = som_file.read_bytes()
@@ -286,6 +290,9 @@ def save(directory: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, A
             raise
         for name, t in temps.items():
             os.replace(t, d / name)
+        for name in previous - set(files):         # files of the replaced unit that this one does not have
+            if "/" not in name and name != MANIFEST:
+                (d / name).unlink(missing_ok=True)
         _fsync_dir(d)
         del manifest["pending"]
         atomic_write_bytes(d / MANIFEST, (json.dumps(manifest, indent=2) + "\n").encode())
