@@ -42,6 +42,7 @@ N_SONARS = 16
 def add_arguments(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--bag", action="append", required=True, help="rosbag2 bag directory (repeatable)")
     sp.add_argument("--out", required=True, help="artefact directory (policy.npz, meta.json, som.npz, metrics.json)")
+    sp.add_argument("--overwrite", action="store_true", help="replace a converged or better policy in --out")
     sp.add_argument("--remap", action="append", default=[], metavar="OLD:=NEW",
                     help="read bag topic OLD as NEW, e.g. /robot1/sonar:=/sonar (repeatable)")
     sp.add_argument("--task", default="wall_following", choices=["wall_following", "door_traversal"])
@@ -266,13 +267,13 @@ def main(args) -> int:
     cfg = _learning_config(args)
     learn_offline(cfg, args.bag, Path(args.out), remap=args.remap, seed=args.seed, passes=args.passes,
                   train_som=args.train_som, period=args.period, frame_format=args.sonar_frame_format,
-                  check=args.check)
+                  check=args.check, overwrite=args.overwrite)
     return 0
 
 
 def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: int = 1, passes: int = 3,
                   train_som: bool = False, period: float = 0.3, frame_format: str = "sonar_%02d",
-                  check: bool = False) -> dict:
+                  check: bool = False, overwrite: bool = False) -> dict:
     """Learn from ``bags`` with the LearningConfig ``cfg`` and save the artefacts in ``out``; returns the
     learning result (also written to ``out/metrics.json``). Used by the CLI and the learner node."""
     from .core import artifacts
@@ -351,8 +352,8 @@ def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: in
                 "offline": {"bags": per_bag, "passes": passes, "period": period,
                             "recorded_states_checked": state_match[0], "recorded_states_equal": state_match[1]}}
         out = Path(out)
-        artifacts.save(out, arrays, meta, som_file=som_path)
-    artifacts.atomic_write_bytes(out / "metrics.json", (json.dumps(result, indent=2) + "\n").encode())
+        artifacts.save(out, arrays, meta, som_file=som_path, overwrite=overwrite,
+                       extra_files={"metrics.json": (json.dumps(result, indent=2) + "\n").encode()})
     for b in per_bag:
         print(f"{b['bag']}: {b['cycles']} cycles, {b['transitions']} transitions in {b['trajectories']} "
               f"trajectories ({b['teleports']} teleports, {b['gaps']} gaps, {b['incomplete']} incomplete cycles)")

@@ -128,26 +128,34 @@ def _read_manifest(d: Path) -> dict | None:
     return m
 
 
-def _resolve(d: Path, m: dict) -> dict[str, Path]:
-    """name → the path holding the committed content of ``name`` (the file, or its committed temporary)."""
-    out, pending = {}, m.get("pending") or {}
+def _resolve(d: Path, m: dict) -> tuple[dict[str, Path], list[str]]:
+    """name → the path holding the committed content of ``name`` (the file, or its committed temporary),
+    and the names whose content matches neither (those map to the file itself)."""
+    out, bad, pending = {}, [], m.get("pending") or {}
     for name, digest in m["files"].items():
         cands = [d / name] + ([d / pending[name]] if isinstance(pending.get(name), str) else [])
-        for p in cands:
-            if p.is_file() and sha256(p) == digest:
-                out[name] = p
-                break
-        else:
-            raise ArtifactError(f"{d / name}: does not match {MANIFEST} (SHA-256): the directory mixes two "
-                                f"saves, or the file was changed after it was saved")
-    return out
+        out[name] = next((p for p in cands if p.is_file() and sha256(p) == digest), None)
+        if out[name] is None:
+            out[name] = d / name
+            bad.append(name)
+    return out, bad
+
+
+def _mismatch(d: Path, bad: list[str]) -> ArtifactError:
+    return ArtifactError(f"{d / bad[0]}: does not match {MANIFEST} (SHA-256): the directory mixes two saves, or "
+                         f"the file was changed after it was saved")
 
 
 def committed_files(directory: str | Path) -> dict[str, Path] | None:
     """The files of the last committed save, verified against the manifest (None: no manifest)."""
     d = Path(directory)
     m = _read_manifest(d)
-    return None if m is None else _resolve(d, m)
+    if m is None:
+        return None
+    files, bad = _resolve(d, m)
+    if bad:
+        raise _mismatch(d, bad)
+    return files
 
 
 def _recover_locked(d: Path) -> None:
@@ -321,7 +329,8 @@ def load(directory: str | Path) -> Artifact:
 
 
 def _load(d: Path) -> Artifact:
-    files = committed_files(d)               # None: an artefact from before manifests, read unverified
+    m = _read_manifest(d)                    # None: an artefact from before manifests, read unverified
+    files, bad = _resolve(d, m) if m is not None else (None, [])
     path = lambda name: (files or {}).get(name, d / name)  # noqa: E731
     mp = path("meta.json")
     if not mp.exists():
@@ -356,4 +365,6 @@ def _load(d: Path) -> Artifact:
     som = path("som.npz")
     if "som_sha256" in meta and som.exists() and sha256(som) != meta["som_sha256"]:
         raise ArtifactError(f"{som}: SHA-256 differs from meta.json: the encoder does not belong to this policy")
+    if bad:                                  # readable, but not what was saved together
+        raise _mismatch(d, bad)
     return Artifact(arrays=arrays, meta=meta, directory=d, files=files)

@@ -197,7 +197,7 @@ class LearnerNode(c.ShellNode):
         try:
             res = learn_offline(self.cfg, bags, Path(self.p.out_dir), seed=self.p.seed, passes=self.p.offline_passes,
                                 train_som=self.p.offline_train_som, period=self.cfg.robot.control_period,
-                                frame_format=self.p.sonar_frame_format)
+                                frame_format=self.p.sonar_frame_format, overwrite=self.p.overwrite)
         except (BagError, ValueError, OSError) as e:
             raise c.ParamError(f"bag: offline learning failed: {e}") from None
         self.get_logger().info(f"offline: learnt from {res['learning_steps']} recorded transitions -> {self.p.out_dir}")

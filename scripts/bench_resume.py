@@ -1,0 +1,104 @@
+#!/usr/bin/env python3
+"""Benchmark (not a test) of crash-safe learning: N SIGKILLs at random moments of `rlga learn`, each resumed.
+
+    .venv/bin/python scripts/bench_resume.py --kills 100 --seed 3 [--json runs/bench-resume.json]
+
+A reference run is learnt once, never killed. Then, trial after trial, a fresh `rlga learn` is SIGKILLed
+at a moment drawn uniformly from [0, wall time of the reference process] (interpreter start-up included),
+every second trial its resume is SIGKILLed too, and `rlga learn --resume DIR` finishes the run (when the
+kill came before the first checkpoint there is nothing to resume and the run starts again). Counted: kills
+that hit a live process, final Q-tables bit-identical to the reference's, artefacts that load, stale
+temporaries left. One process at a time.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import random
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rlga_ros.core import artifacts, checkpoint
+
+
+def learn(args, out: Path, resume: bool) -> list[str]:
+    if resume and (out / checkpoint.NAME).exists():
+        return [sys.executable, "-m", "rlga_ros.cli", "learn", "--resume", str(out), "--checkpoint-every",
+                str(args.checkpoint_every), "--no-plot"]
+    return [sys.executable, "-m", "rlga_ros.cli", "learn", "--seed", str(args.seed), "--budget-minutes",
+            str(args.budget_minutes), "--checkpoint-every", str(args.checkpoint_every), "--no-plot", "--out", str(out)]
+
+
+def run_and_kill(cmd: list[str], delay: float) -> bool:
+    """Start ``cmd``, SIGKILL it after ``delay`` wall seconds; True if it was still running (a real kill)."""
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        p.wait(timeout=delay)
+        return False
+    except subprocess.TimeoutExpired:
+        p.kill()
+        p.wait()
+        return True
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--kills", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=3, help="run seed (3 converges after 20 robot-minutes)")
+    ap.add_argument("--budget-minutes", type=float, default=60.0)
+    ap.add_argument("--checkpoint-every", type=int, default=500)
+    ap.add_argument("--rng", type=int, default=0, help="seed of the kill moments")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+    rng = random.Random(args.rng)
+    t0, c0 = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
+    with tempfile.TemporaryDirectory(prefix="bench-resume-") as tmp:
+        work = Path(tmp)
+        ref = work / "ref"
+        t = time.perf_counter()
+        subprocess.run(learn(args, ref, False), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        t_ref = time.perf_counter() - t
+        q_ref = artifacts.load(ref).q
+        kills = trials = identical = loadable = stale = before_checkpoint = resumed_kills = 0
+        while kills < args.kills:
+            d = work / f"t{trials}"
+            kills += run_and_kill(learn(args, d, False), rng.uniform(0.0, t_ref))
+            if trials % 2 == 1 and kills < args.kills:
+                k = run_and_kill(learn(args, d, True), rng.uniform(0.0, t_ref))
+                kills += k
+                resumed_kills += k
+            before_checkpoint += not (d / checkpoint.NAME).exists()
+            subprocess.run(learn(args, d, True), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            trials += 1
+            try:
+                art = artifacts.load(d)
+                loadable += 1
+                identical += bool(np.array_equal(art.q, q_ref))
+            except artifacts.ArtifactError as e:
+                print(f"trial {trials}: {e}", file=sys.stderr)
+            stale += sum(1 for f in d.iterdir() if f.name.endswith(".tmp"))
+            print(f"\rtrial {trials}: {kills} kills, {identical}/{trials} bit-identical", end="", flush=True)
+    c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    res = {"kills": kills, "kills_of_resumed_runs": resumed_kills, "trials": trials, "identical_q": identical,
+           "loadable": loadable, "stale_temporaries": stale, "trials_killed_before_first_checkpoint": before_checkpoint,
+           "reference_wall_s": round(t_ref, 2), "wall_s": round(time.perf_counter() - t0, 1),
+           "cpu_s": round(c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime, 1),
+           "command": " ".join(["scripts/bench_resume.py", *(argv if argv is not None else sys.argv[1:])])}
+    print(f"\n{kills} SIGKILLs ({resumed_kills} of resumed runs) over {trials} runs, each resumed: "
+          f"{identical}/{trials} final Q-tables bit-identical to the never-killed run, {loadable}/{trials} loadable, "
+          f"{stale} stale temporaries; {before_checkpoint} runs killed before their first checkpoint (started again); "
+          f"{res['wall_s']} s wall, {res['cpu_s']} s CPU (reference run {t_ref:.1f} s wall)")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(res, indent=2) + "\n")
+    return 0 if identical == trials == loadable and stale == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
