@@ -79,7 +79,7 @@ def _learn(args, default_out: str | None = None) -> int:
         cfg = _learning_config(args)
         out = Path(args.out or default_out or f"runs/{cfg.task}-{cfg.algo}-seed{args.seed}")
         run = build_run(cfg, args.seed)
-        artifacts.check_replace(out, run.meta(), overwrite)   # refuse now, not after learning
+        artifacts.check_replace(out, run.meta(), overwrite, starting=True)   # refuse now, not after learning
         env = run.make_env()
         ckpt = checkpoint.Checkpointer(run, out, every, sim=env.sim)
         if every:
@@ -96,7 +96,11 @@ def _learn(args, default_out: str | None = None) -> int:
         res = run.session.run(env, progress, on_observe=ckpt.observed if every else None)
     except KeyboardInterrupt:
         bar.close("interrupted: saving what was learnt so far")
-        run.save(out, overwrite=overwrite)
+        try:
+            run.save(out, overwrite=overwrite)
+        except artifacts.ArtifactRefused as e:
+            print(f"not saved: {e}", file=sys.stderr)
+            return 130
         print(f"saved {out}" + (f"; `rlga learn --resume {out}` continues from command {ckpt.commands // every * every}"
                                 if every else ""))
         return 130

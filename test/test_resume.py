@@ -256,3 +256,28 @@ def test_graph_killed_and_resumed_matches_headless(tmp_path, request, ros_env, s
     assert art.meta['result']['learning_steps'] == run.session.robot_steps == 800
     assert np.array_equal(art.q, run.learner.q), f'max |dQ| = {np.abs(art.q - run.learner.q).max()}'
     assert art.arrays['negative_flags'].tolist() == list(run.session.negative_flags)
+
+
+def test_a_stopped_fresh_learner_node_keeps_the_converged_policy(tmp_path, run_node, som_file):
+    """The issue's case: a fresh learner in a directory holding a converged policy, stopped: the policy stays.
+    The same run may start (its saves are refused until it catches up); another run is refused at start."""
+    pytest.importorskip('rclpy')
+    import ros_helpers
+    from rlga_ros.core.config import load_learning_config
+    from rlga_ros.core.learning import build_run
+    out = tmp_path / 'out'
+    run = build_run(load_learning_config([], {'som': som_file}), 3)
+    assert run.run().converged
+    run.save(out)
+    before = (out / 'policy.npz').read_bytes()
+    same = run_node(ros_helpers.node_args('learner', '-p', f'som:={som_file}', '-p', 'seed:=3',
+                                          '-p', f'out_dir:={out}', '-p', 'save_every_s:=0.0'), grace=20)
+    assert ros_helpers.wait_for_log(same, 'RLGA_READY', timeout=30), same.read_log()
+    ros_helpers.stop_process(same, grace=20)
+    assert 'holds a converged policy' in same.read_log() and 'of this same run; refusing' in same.read_log(), same.read_log()
+    assert (out / 'policy.npz').read_bytes() == before and artifacts.load(out).meta['result']['converged']
+    other = run_node(ros_helpers.node_args('learner', '-p', f'som:={som_file}', '-p', 'seed:=5',
+                                           '-p', f'out_dir:={out}'))
+    assert other.wait(timeout=60) == 2
+    assert 'out_dir:' in other.read_log() and 'holds a converged policy' in other.read_log(), other.read_log()
+    assert (out / 'policy.npz').read_bytes() == before

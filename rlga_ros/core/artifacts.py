@@ -212,19 +212,21 @@ def _saved_meta(d: Path) -> dict | None:
     return meta if isinstance(meta, dict) and meta.get("format") == FORMAT else None
 
 
-def check_replace(directory: str | Path, meta: dict, overwrite: bool = False) -> None:
+def check_replace(directory: str | Path, meta: dict, overwrite: bool = False, starting: bool = False) -> None:
     """Raise :class:`ArtifactRefused` if saving ``meta``'s policy in ``directory`` would replace a better one.
 
     Allowed: nothing loadable there; ``overwrite``; a new policy at least as good (converged beats not
     converged, then more proper steps in the last check); or a later state of the same run (same
-    ``run_id``, at least as many robot steps) — a run's own periodic saves and resumes.
+    ``run_id``, at least as many robot steps) — a run's own periodic saves and resumes. ``starting``:
+    the check before learning, where the same run may start again (it is deterministic: its saves are
+    refused until it has caught up with the saved one, then it saves the same policy).
     """
     d = Path(directory)
     old = _saved_meta(d) if d.is_dir() else None
     if old is None or overwrite:
         return
     same_run = old.get("run_id") is not None and old.get("run_id") == meta.get("run_id")
-    if _score(meta) >= _score(old) or (same_run and _steps(meta) >= _steps(old)):
+    if _score(meta) >= _score(old) or (same_run and (starting or _steps(meta) >= _steps(old))):
         return
     raise ArtifactRefused(f"{d}: holds {_describe(old)}{' of this same run' if same_run else ''}; refusing to "
                           f"replace it with {_describe(meta)} (use --resume to continue that run, "

@@ -105,7 +105,7 @@ class LearnerNode(c.ShellNode):
         if self.resumed is None:
             try:
                 self.run = build_run(self.cfg, self.p.seed)
-                artifacts.check_replace(self.out, self.run.meta(), self.p.overwrite)
+                artifacts.check_replace(self.out, self.run.meta(), self.p.overwrite, starting=True)
             except artifacts.ArtifactRefused as e:
                 raise c.ParamError(f"out_dir: {e}") from None
             except (ValueError, OSError) as e:   # MapError, SomFileError, ConfigError are ValueErrors
