@@ -9,6 +9,10 @@ every second trial its resume is SIGKILLed too, and `rlga learn --resume DIR` fi
 kill came before the first checkpoint there is nothing to resume and the run starts again). Counted: kills
 that hit a live process, final Q-tables bit-identical to the reference's, artefacts that load, stale
 temporaries left. One process at a time.
+
+    .venv/bin/python scripts/bench_resume.py --replay-cost 9000 --seed 1
+
+measures what a resume costs instead: learn to command 9000, checkpoint, then rebuild + re-execute + verify.
 """
 from __future__ import annotations
 
@@ -47,6 +51,31 @@ def run_and_kill(cmd: list[str], delay: float) -> bool:
         return True
 
 
+def replay_cost(args) -> int:
+    from rlga_ros.core.config import load_learning_config
+    from rlga_ros.core.learning import build_run
+    from rlga_ros.core.paths import config_dir
+    cfg = load_learning_config([config_dir() / "tasks" / "wall_following.yaml", "manual"],
+                               {"algo": "rlga", "convergence.budget_minutes": args.budget_minutes})
+    with tempfile.TemporaryDirectory(prefix="bench-resume-") as tmp:
+        run = build_run(cfg, args.seed)
+        env = run.make_env()
+        t, c = time.perf_counter(), time.process_time()
+        checkpoint.replay(run, env, args.replay_cost)
+        learn_wall, learn_cpu = time.perf_counter() - t, time.process_time() - c
+        ck = checkpoint.Checkpointer(run, tmp, 0, sim=env.sim, commands=args.replay_cost)
+        t, c = time.perf_counter(), time.process_time()
+        ck.write()
+        w_wall, w_cpu = time.perf_counter() - t, time.process_time() - c
+        r = checkpoint.resume(tmp)
+        print(f"seed {args.seed}: learning to command {args.replay_cost} ({run.session.robot_steps} robot steps, "
+              f"{run.session.minutes:.1f} robot-min): {learn_wall:.2f} s wall, {learn_cpu:.2f} s CPU; checkpoint write "
+              f"{w_wall * 1e3:.1f} ms wall, {w_cpu * 1e3:.1f} ms CPU; resume (rebuild + re-execute + verify): "
+              f"{r.replay_seconds:.2f} s wall, {r.replay_cpu_seconds:.2f} s CPU = "
+              f"{args.replay_cost / max(r.replay_cpu_seconds, 1e-9):.0f} commands per CPU-second")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--kills", type=int, default=100)
@@ -55,7 +84,11 @@ def main(argv=None) -> int:
     ap.add_argument("--checkpoint-every", type=int, default=500)
     ap.add_argument("--rng", type=int, default=0, help="seed of the kill moments")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--replay-cost", type=int, default=None, metavar="COMMANDS",
+                    help="measure the cost of resuming at this command instead of killing")
     args = ap.parse_args(argv)
+    if args.replay_cost is not None:
+        return replay_cost(args)
     rng = random.Random(args.rng)
     t0, c0 = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
     with tempfile.TemporaryDirectory(prefix="bench-resume-") as tmp:

@@ -281,3 +281,19 @@ def test_a_stopped_fresh_learner_node_keeps_the_converged_policy(tmp_path, run_n
     assert other.wait(timeout=60) == 2
     assert 'out_dir:' in other.read_log() and 'holds a converged policy' in other.read_log(), other.read_log()
     assert (out / 'policy.npz').read_bytes() == before
+
+
+def test_a_manifest_cannot_point_outside_its_directory(tmp_path, policy_dir):
+    import shutil
+    d = tmp_path / 'a'
+    shutil.copytree(policy_dir, d)
+    m = json.loads((d / 'manifest.json').read_text())
+    outside = tmp_path / 'outside.npz'
+    shutil.copy(d / 'policy.npz', outside)
+    (d / 'policy.npz').write_bytes(b'x')
+    m['pending'] = {'policy.npz': '../outside.npz'}
+    (d / 'manifest.json').write_text(json.dumps(m))
+    with pytest.raises(artifacts.ArtifactError, match='plain names'):
+        artifacts.load(d)
+    artifacts.recover(d)                                   # a save's recovery moves nothing in from outside
+    assert outside.exists() and (d / 'policy.npz').read_bytes() == b'x'

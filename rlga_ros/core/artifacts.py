@@ -27,6 +27,7 @@ import fcntl
 import hashlib
 import io
 import json
+import math
 import os
 import re
 import secrets
@@ -44,6 +45,7 @@ MANIFEST = "manifest.json"
 MANIFEST_FORMAT = "rlga_manifest"
 #: a temporary of this module (or of the mkstemp-based saves before it): ``.NAME.XXXXXXXX.tmp``
 _TEMP = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.tmp(\.png)?$")
+_NAME = re.compile(r"^(?!\.\.?$)[^/\\\x00]{1,255}$")
 
 
 class ArtifactError(ValueError):
@@ -125,6 +127,11 @@ def _read_manifest(d: Path) -> dict | None:
         raise ArtifactError(f"{mp}: unreadable ({type(e).__name__}: {e})") from None
     if not isinstance(m, dict) or m.get("format") != MANIFEST_FORMAT or not isinstance(m.get("files"), dict):
         raise ArtifactError(f"{mp}: not an rlga_ros manifest")
+    pending = m.get("pending") or {}
+    plain = lambda n: isinstance(n, str) and _NAME.match(n) is not None  # noqa: E731
+    if (not all(plain(n) and isinstance(h, str) for n, h in m["files"].items()) or not isinstance(pending, dict)
+            or not all(plain(n) and plain(t) and _TEMP.match(t) for n, t in pending.items())):
+        raise ArtifactError(f"{mp}: file names must be plain names in the directory, with SHA-256 strings")
     return m
 
 
@@ -187,13 +194,14 @@ def _score(meta: dict) -> tuple[bool, int]:
     checks = res.get("checks") if isinstance(res.get("checks"), list) else []
     last = checks[-1] if checks and isinstance(checks[-1], dict) else {}
     proper = last.get("proper_steps", 0)
-    return bool(res.get("converged", False)), int(proper) if isinstance(proper, (int, float)) else 0
+    ok = isinstance(proper, (int, float)) and math.isfinite(proper)
+    return bool(res.get("converged", False)), int(proper) if ok else 0
 
 
 def _steps(meta: dict) -> int:
     res = meta.get("result") if isinstance(meta.get("result"), dict) else {}
     n = res.get("learning_steps", 0)
-    return int(n) if isinstance(n, (int, float)) else 0
+    return int(n) if isinstance(n, (int, float)) and math.isfinite(n) else 0
 
 
 def _describe(meta: dict) -> str:
