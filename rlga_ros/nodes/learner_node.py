@@ -16,7 +16,10 @@ The run's :class:`~rlga_ros.core.session.LearningSession` is stepped exactly lik
 With a lock-step ``sim`` seeded ``core.learning.seeds(seed)[1]`` this is the headless run, value for
 value, so the Q-table is identical (test/test_nodes_determinism.py). Artefacts (``run.save``, atomic)
 are written on convergence/budget end, every ``save_every_s`` wall seconds, on ``~/save`` and on
-shutdown (SIGINT/SIGTERM).
+shutdown (SIGINT/SIGTERM), never over a better policy unless ``overwrite``. ``out_dir/checkpoint.json``
+is written every ``checkpoint_every`` answered commands and with each save; ``resume:=true`` rebuilds
+that run, re-executes it headless to the checkpoint, verifies it (``core.checkpoint``) and continues
+from the sim's current cycle (a sim started with ``resume:=out_dir`` continues bit for bit).
 """
 from __future__ import annotations
 
