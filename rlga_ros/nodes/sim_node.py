@@ -17,7 +17,7 @@ do not step. Start-up cycle in lock-step mode: computed on a second simulator wi
 main simulator is reset only if the first command is a ``cmd_vel``; a learner's first teleport then hits a
 fresh simulator exactly as in the headless :class:`~rlga_ros.core.env.ControlEnv` (no extra noise draws).
 With ``resume:=DIR`` (lock-step) the simulator is instead the one of the learner's checkpointed run,
-re-executed headless to the checkpoint, and its current cycle is published with the next stamp of that run.
+re-executed headless to the checkpoint, and its current cycle is published again with the stamp it had there.
 """
 from __future__ import annotations
 
