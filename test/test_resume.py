@@ -37,6 +37,9 @@ def _commands(out: Path) -> int:
         return -1
 
 
+HANG_GUARD_S = 600       # not a speed bound: only ends a test that would otherwise hang
+
+
 def _kill_while_learning(cmd, out: Path, rng: random.Random, env=None, max_delay=0.4, kill=None) -> bool:
     """Start ``cmd``; once it has written a new checkpoint, SIGKILL it after a random delay. True if it was
     killed (it had not finished)."""
@@ -44,7 +47,9 @@ def _kill_while_learning(cmd, out: Path, rng: random.Random, env=None, max_delay
     log = out.parent / f'{out.name}.log'
     with open(log, 'ab') as f:
         p = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
+    t0 = time.monotonic()
     while p.poll() is None and _commands(out) <= before:
+        assert time.monotonic() - t0 < HANG_GUARD_S, f'no checkpoint written: {log.read_text()[-3000:]}'
         time.sleep(0.005)
     time.sleep(rng.uniform(0.0, max_delay))
     alive = p.poll() is None
@@ -67,7 +72,7 @@ def test_sigkill_at_random_moments_then_resume_is_bit_identical(tmp_path, reques
         if _commands(out) >= 0:
             cmd = LEARN + ['--resume', str(out)]
     assert kills >= 1
-    done = subprocess.run(LEARN + ['--resume', str(out)], capture_output=True, text=True)
+    done = subprocess.run(LEARN + ['--resume', str(out)], capture_output=True, text=True, timeout=HANG_GUARD_S)
     assert done.returncode in (0, 2), done.stderr
     art = artifacts.load(out)
     assert np.array_equal(art.q, q_ref), f'max |dQ| = {np.abs(art.q - q_ref).max()}'
@@ -213,10 +218,14 @@ def _children(pid: int) -> list[int]:
     return kids
 
 
-def test_graph_killed_and_resumed_matches_headless(tmp_path, request, ros_env, som_file):
+def test_graph_killed_and_resumed_matches_headless(tmp_path, request, domain_allocator, som_file):
     """SIGKILL of the whole lock-step graph (launcher, sim, encoder, learner) at a random moment, twice; `rlga
-    launch learn --resume` continues (learner and sim re-executed headless and verified): the headless Q-table."""
+    launch learn --resume` continues (learner and sim re-executed headless and verified): the headless Q-table.
+
+    Each graph gets its own ROS domain: DDS keeps a SIGKILLed participant's endpoints until its lease runs
+    out, and a lock-step command sent to the dead sim's reader is lost (docs/LEARNING.md)."""
     pytest.importorskip('rclpy')
+    import ros_helpers
     from rlga_ros.core.config import load_learning_config
     from rlga_ros.core.learning import build_run
     rng = _rng(request)
@@ -240,10 +249,12 @@ def test_graph_killed_and_resumed_matches_headless(tmp_path, request, ros_env, s
     cmd = launch + ['--seed', '4', '--out', str(out)]
     kills = 0
     for _ in range(2):
-        kills += _kill_while_learning(cmd, out, rng, env=ros_env, max_delay=1.0, kill=kill_all)
+        env = ros_helpers.subprocess_env(domain_allocator.next())
+        kills += _kill_while_learning(cmd, out, rng, env=env, max_delay=1.0, kill=kill_all)
         cmd = launch + ['--resume', str(out)]
     assert kills >= 1
-    done = subprocess.run(cmd, env=ros_env, capture_output=True, text=True)
+    done = subprocess.run(cmd, env=ros_helpers.subprocess_env(domain_allocator.next()), capture_output=True,
+                          text=True, timeout=HANG_GUARD_S)
     assert done.returncode == 0, done.stdout[-4000:] + done.stderr[-2000:]
     if kills and 'resumed from' in done.stdout:
         assert 'continuing bit for bit' in done.stdout, done.stdout[-4000:]
