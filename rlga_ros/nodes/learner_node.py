@@ -160,7 +160,7 @@ class LearnerNode(c.ShellNode):
         self._issued_at = time.monotonic()
         self._stall_warned = False
         self._t_first = None
-        self._first = self._first_obs = None     # resume: the sim's current cycle before the first command
+        self._first = None          # resume: (stamp, pose) of the sim's current cycle before the first command
         self.done = False
         self.bar = ProgressLine(self.cfg.convergence.budget_minutes, "robot-min")
         self.get_logger().info(
@@ -245,15 +245,14 @@ class LearnerNode(c.ShellNode):
         self._t_first = now
         self.get_logger().info("graph ready: sending the first command")
         if self.resumed and self.resumed.last_obs is not None and self._first is not None:
-            self.floor = max(self.floor, self._first.ns)      # the sim's current cycle never answers
-            same = checkpoint.observation_digest(self._first_obs) == \
-                checkpoint.observation_digest(self.resumed.last_obs)
-            if same:
+            ns, pose = self._first
+            self.floor = max(self.floor, ns)      # the sim's current cycle never answers
+            if pose == self.resumed.last_obs.frame.pose and ns == self.answered * self.period_ns:
                 self.get_logger().info("the sim is at the checkpoint (same cycle as the re-executed run): "
                                        "continuing bit for bit")
             else:
                 self.get_logger().warn(
-                    f"the sim's current cycle (stamp {self._first.ns * 1e-9:.1f} s) is not the checkpoint's: "
+                    f"the sim's current cycle (stamp {ns * 1e-9:.1f} s) is not the checkpoint's: "
                     f"learning continues from the restored learner, but not bit for bit as the checkpointed run "
                     f"(a lock-step sim needs resume:={self.out})")
         if self.session.pending is None:
@@ -284,6 +283,8 @@ class LearnerNode(c.ShellNode):
     def on_odom(self, msg: Odometry) -> None:
         tw = msg.twist.twist
         value = (c.pose_of(msg.pose.pose), (float(tw.linear.x), float(tw.angular.z)))
+        if self.resumed and self.phase == "waiting for the graph":    # resume: the sim's current cycle
+            self._first = (c.stamp_ns(msg.header.stamp), value[0])
         self.consume(self.cycles.add(c.stamp_ns(msg.header.stamp), "odom", value))
 
     def on_state(self, msg: JointState) -> None:
@@ -294,10 +295,6 @@ class LearnerNode(c.ShellNode):
         self.consume(self.cycles.add(c.stamp_ns(msg.header.stamp), "state", s))
 
     def consume(self, cyc) -> None:
-        if cyc is not None and not self.waiting and self.resumed and self.phase == "waiting for the graph":
-            self._first = cyc                  # resume: the sim's current cycle, checked at the start
-            self._first_obs = self._observation(cyc)
-            return
         if cyc is None or not self.waiting or cyc.ns <= self.floor:
             return
         if np.isnan(cyc.ranges).any():
