@@ -256,6 +256,8 @@ def test_graph_killed_and_resumed_matches_headless(tmp_path, request, domain_all
     done = subprocess.run(cmd, env=ros_helpers.subprocess_env(domain_allocator.next()), capture_output=True,
                           text=True, timeout=HANG_GUARD_S)
     assert done.returncode == 0, done.stdout[-4000:] + done.stderr[-2000:]
+    sys.stdout.write('\n'.join(ln[:220] for ln in done.stdout.splitlines()
+                                if 'resumed' in ln or 'bit for bit' in ln or 'saved' in ln) + '\n')
     if kills and 'resumed from' in done.stdout:
         assert 'continuing bit for bit' in done.stdout, done.stdout[-4000:]
 
