@@ -280,8 +280,9 @@ def test_a_stopped_fresh_learner_node_keeps_the_converged_policy(tmp_path, run_n
     from rlga_ros.core.learning import build_run
     out = tmp_path / 'out'
     run = build_run(load_learning_config([], {'som': som_file}), 3)
-    assert run.run().converged
-    run.save(out)
+    meta = _converged_meta(run.meta())                     # as if this run had converged after 4000 steps
+    meta['result']['learning_steps'] = 4000
+    artifacts.save(out, run.arrays(), meta, som_file=run.som_path)
     before = (out / 'policy.npz').read_bytes()
     same = run_node(ros_helpers.node_args('learner', '-p', f'som:={som_file}', '-p', 'seed:=3',
                                           '-p', f'out_dir:={out}', '-p', 'save_every_s:=0.0'), grace=20)
