@@ -9,12 +9,17 @@ Scenarios:
   ``--params-file`` adapt topic names, layout and bumper type.
 
 Every node runs as ``python -m rlga_ros.nodes.<node>_node --ros-args ...`` in its own process group
-with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and one ``ROS_DOMAIN_ID`` (``--domain-id``, else the
-environment's, else derived from the working directory). Output is streamed prefixed ``[sim]``,
-``[encoder]``, ...; the launcher waits for each node's readiness line. On Ctrl-C/SIGTERM or when a node
-dies, the others get SIGINT, then SIGTERM and SIGKILL after a timeout. Exit code: 0 when the learner
-finished (converged or budget) and the others stopped cleanly (``execute*``: when all stopped cleanly
-after Ctrl-C); 130 when a learning run was interrupted (the learner still saves); 1 on any failure.
+with DDS on loopback only (:mod:`rlga_ros.dds_env`: the Fast DDS profile ``config/dds/
+fastdds_localhost.xml``) and one ``ROS_DOMAIN_ID`` (``--domain-id``, else the environment's, else
+derived from the working directory). A node cannot outlive the launcher, even after SIGKILL
+(:mod:`rlga_ros.procs`: PDEATHSIG plus a parent watch in every node). Output is streamed prefixed
+``[sim]``, ``[encoder]``, ...; the launcher waits for each node's readiness line. On Ctrl-C/SIGTERM or
+when a node dies, the launcher says which node ended and how, and the others get SIGINT, then SIGTERM
+and SIGKILL after a timeout. Exit codes (:mod:`rlga_ros.core.exit_codes`, README "Exit codes"):
+``learn``: the learner's verdict, 0 converged, 3 not converged within the budget, 130 interrupted
+(Ctrl-C/SIGTERM of the launcher or of the learner; the learner still saves); ``execute*``: 0 after
+Ctrl-C/SIGTERM; both: 2 when a node refused its parameters or input, 1 on any other failure (a node
+died, did not stop cleanly, or a final save failed).
 
 ``--record DIR`` adds ``python -m rlga_ros.recorder`` (docs/BAGS.md): started first (the others once it
 is ready), stopped last; in ``learn`` the learner waits for its ``recorder/matched`` handshake.
@@ -35,6 +40,11 @@ from pathlib import Path
 
 import yaml
 
+from . import dds_env, procs
+from .core import exit_codes as ec
+from .core.errors import UsageError
+from .core.safe_load import load_yaml_file
+
 READY_PREFIX = "RLGA_READY"   # = rlga_ros.nodes.common.READY_PREFIX (not imported: no rclpy here)
 RECORDER = "recorder"
 SCENARIOS = {"learn": ("sim", "encoder", "learner"), "execute": ("sim", "executor"),
@@ -42,8 +52,10 @@ SCENARIOS = {"learn": ("sim", "encoder", "learner"), "execute": ("sim", "executo
 
 
 def add_arguments(sp: argparse.ArgumentParser) -> None:
-    sp.add_argument("scenario", choices=sorted(SCENARIOS))
-    sp.add_argument("--mode", default="lockstep", choices=["lockstep", "realtime"])
+    sp.add_argument("scenario", choices=sorted(SCENARIOS),
+                    help="learn: sim + encoder + learner; execute: sim + executor; execute-external: executor only")
+    sp.add_argument("--mode", default="lockstep", choices=["lockstep", "realtime"],
+                    help="lockstep: one control period per command, use_sim_time; realtime: 0.3 s of wall time per step")
     sp.add_argument("--params-file", action="append", default=[], metavar="YAML",
                     help="ROS parameter file (/**: ros__parameters: ...) passed to every node (repeatable)")
     sp.add_argument("--ns", default="", help="ROS namespace of all nodes and topics")
@@ -62,8 +74,13 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
                     help="learn: continue the run checkpointed in DIR (seed and --out from it; pass the same "
                          "--params-file as that run); lock-step resumes bit for bit")
     sp.add_argument("--overwrite", action="store_true", help="learn: let the learner replace a better policy in --out")
-    sp.add_argument("--ready-timeout", type=float, default=60.0, help="seconds to wait for each node's start")
-    sp.add_argument("--stop-timeout", type=float, default=15.0, help="seconds after SIGINT before SIGTERM/SIGKILL")
+    sp.add_argument("--record-topics", nargs="+", default=None, metavar="TOPIC",
+                    help="--record these topics (e.g. a driver's) instead of the graph's, each with the type and "
+                         "QoS its publishers offer")
+    sp.add_argument("--record-all", action="store_true",
+                    help="--record also every other topic discovered in the graph, with its own type and QoS")
+    sp.add_argument("--ready-timeout", type=float, default=60.0, help="wait for each node's readiness line [s]")
+    sp.add_argument("--stop-timeout", type=float, default=15.0, help="after SIGINT, wait this long before SIGTERM/SIGKILL [s]")
 
 
 def derived_domain_id(path: str | None = None) -> int:
@@ -72,10 +89,7 @@ def derived_domain_id(path: str | None = None) -> int:
 
 
 def launch_env(domain_id: int | None, base: dict | None = None) -> dict[str, str]:
-    env = dict(os.environ if base is None else base)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["ROS_STATIC_PEERS"] = ""
-    env.pop("ROS_LOCALHOST_ONLY", None)
+    env = dds_env.localhost_env(dict(os.environ if base is None else base))
     if domain_id is None:
         domain_id = int(env["ROS_DOMAIN_ID"]) if env.get("ROS_DOMAIN_ID", "").strip() else derived_domain_id()
     env["ROS_DOMAIN_ID"] = str(domain_id)
@@ -87,7 +101,7 @@ def _param_from_files(files: list[str], key: str):
     """The value of ``key`` in any ``ros__parameters`` of the parameter files (last one wins)."""
     value = None
     for f in files:
-        data = yaml.safe_load(Path(f).read_text()) or {}
+        data = load_yaml_file(f, what="--params-file", expect=dict, error=UsageError)
         for node_params in data.values():
             params = (node_params or {}).get("ros__parameters", {}) if isinstance(node_params, dict) else {}
             if key in params:
@@ -103,13 +117,13 @@ def node_commands(args) -> dict[str, list[str]]:
     names = SCENARIOS[scenario]
     for f in args.params_file:
         if not Path(f).is_file():
-            raise ValueError(f"--params-file {f}: no such file")
+            raise UsageError(f"--params-file {f}: no such file")
     common = []
     if args.ns:
         common += ["-r", f"__ns:={args.ns if args.ns.startswith('/') else '/' + args.ns}"]
     for r in args.remap:
         if ":=" not in r:
-            raise ValueError(f"--remap expects FROM:=TO, got {r!r}")
+            raise UsageError(f"--remap expects FROM:=TO, got {r!r}")
         common += ["-r", r]
     for f in args.params_file:
         common += ["--params-file", str(Path(f).resolve())]
@@ -150,18 +164,22 @@ def node_commands(args) -> dict[str, list[str]]:
             per["learner"] += ["-p", f"train_map:={args.map}"]
     if "executor" in names:
         if not args.policy:
-            raise ValueError(f"{scenario}: --policy DIR is required")
+            raise UsageError(f"{scenario}: --policy DIR is required")
         per["executor"] = ["-p", f"policy_dir:={Path(args.policy).resolve()}"]
         if scenario == "execute":
             per["executor"] += mode
     cmds = {n: [sys.executable, "-m", f"rlga_ros.nodes.{n}_node", "--ros-args", *common, *per[n]] for n in names}
     if getattr(args, "record", None):
         if Path(args.record).exists():
-            raise ValueError(f"--record {args.record}: exists already (a bag is never overwritten)")
+            raise UsageError(f"--record {args.record}: exists already (a bag is never overwritten)")
         rec = ["-p", f"out:={Path(args.record).resolve()}", "-p", f"storage:={getattr(args, 'record_storage', 'mcap')}",
                "-p", f"mode:={args.mode if scenario != 'execute-external' else 'realtime'}"]
         if getattr(args, "record_compress", False):
             rec += ["-p", "compress:=true"]
+        if getattr(args, "record_topics", None):
+            rec += ["-p", f"topics:=[{', '.join(args.record_topics)}]"]
+        if getattr(args, "record_all", False):
+            rec += ["-p", "all_topics:=true"]
         layout = _param_from_files(args.params_file, "sonar_layout")
         if layout:
             rec += ["-p", f"sonar_layout:={layout}"]
@@ -278,8 +296,9 @@ def spawn(cmds: dict[str, list[str]], env: dict[str, str], out=sys.stdout,
             if children and children[0].name == RECORDER and len(children) == 1:
                 if wait_ready(children, ready_timeout):
                     return children
-            proc = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                    stderr=subprocess.STDOUT, start_new_session=True)
+            # own session (the whole group is signalled), dies with us (PDEATHSIG + RLGA_PARENT_PID)
+            proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                    stderr=subprocess.STDOUT, **procs.popen_kwargs(env))
             ch = Child(name, proc)
             ch.reader = threading.Thread(target=_pump, args=(ch, out, lock), daemon=True)
             ch.reader.start()
@@ -323,6 +342,18 @@ def graph(args, out=sys.stdout):
         stop_all(children, args.stop_timeout)
 
 
+# the exit code a node gives when the launcher stops it with SIGINT: the learner's verdict or 130, the others 0
+_STOPPED_OK = {"learner": (ec.OK, ec.NOT_CONVERGED, ec.INTERRUPTED)}
+
+
+def _stopped_cleanly(ch: Child) -> bool:
+    return ch.proc.returncode in _STOPPED_OK.get(ch.name, (ec.OK,))
+
+
+def _unclean(children: list[Child]) -> list[str]:
+    return [f"{ch.name} ({ec.describe(ch.proc.returncode)})" for ch in children if not _stopped_cleanly(ch)]
+
+
 def run(args, out=sys.stdout) -> int:
     cmds = node_commands(args)
     env = launch_env(args.domain_id)
@@ -336,44 +367,49 @@ def run(args, out=sys.stdout) -> int:
         why.append(signal.Signals(signum).name)
         stop.set()
 
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     children: list[Child] = []
+
+    def verdict(code: int, stopped: list[Child]) -> int:
+        bad = _unclean(stopped)
+        if bad:
+            print(f"[launch] did not stop cleanly: {', '.join(bad)}", flush=True)
+            return ec.FAILURE
+        return code
+
     try:
         children = spawn(cmds, env, out, args.ready_timeout)
         err = wait_ready(children, args.ready_timeout, stop)
         if err:
             print(f"[launch] {err}", flush=True)
             stop_all(children, args.stop_timeout)
-            return 1
+            refused = any(ch.proc.returncode == ec.USAGE for ch in children)
+            return ec.USAGE if refused else ec.FAILURE
         if not stop.is_set():
             print("[launch] all nodes ready", flush=True)
-        code = None
-        while code is None:
+        while True:
             if stop.is_set():
                 print(f"[launch] {why[0] if why else 'stop'}: stopping all nodes", flush=True)
                 stop_all(children, args.stop_timeout)
-                clean = all(ch.proc.returncode == 0 for ch in children)
-                code = (130 if main else 0) if clean else 1
-                break
+                if main is None:
+                    return verdict(ec.OK, children)
+                rc = next(ch.proc.returncode for ch in children if ch.name == main)
+                return verdict(rc if rc in (ec.OK, ec.NOT_CONVERGED) else ec.INTERRUPTED, children)
             for ch in children:
                 rc = ch.proc.poll()
                 if rc is None:
                     continue
                 others = [o for o in children if o is not ch]
-                if ch.name == main and rc == 0:
-                    print(f"[launch] {ch.name} finished: stopping the others", flush=True)
+                if ch.name == main and rc in (ec.OK, ec.NOT_CONVERGED, ec.INTERRUPTED):
+                    what = {ec.OK: "finished (converged)", ec.NOT_CONVERGED: "finished (not converged within "
+                            "the budget)", ec.INTERRUPTED: "was interrupted"}[rc]
+                    print(f"[launch] {ch.name} {what}, exit {ec.describe(rc)}: stopping the others", flush=True)
                     stop_all(others, args.stop_timeout)
-                    bad = [f"{o.name} ({o.proc.returncode})" for o in others if o.proc.returncode != 0]
-                    if bad:
-                        print(f"[launch] did not stop cleanly: {', '.join(bad)}", flush=True)
-                    code = 1 if bad else 0
-                else:
-                    print(f"[launch] {ch.name} died (exit {rc}): stopping the others", flush=True)
-                    stop_all(others, args.stop_timeout)
-                    code = 1
-                break
+                    return verdict(rc, others)
+                print(f"[launch] {ch.name} died (exit {ec.describe(rc)}): stopping the others", flush=True)
+                stop_all(others, args.stop_timeout)
+                return ec.USAGE if rc == ec.USAGE else ec.FAILURE
             time.sleep(0.05)
-        return code
     finally:
         stop_all(children, args.stop_timeout)
         for s, h in old.items():
@@ -389,7 +425,7 @@ def main(argv: list[str] | None = None) -> int:
         return run(args)
     except (ValueError, OSError, yaml.YAMLError) as e:
         print(f"rlga launch: error: {e}", file=sys.stderr)
-        return 2
+        return ec.USAGE
 
 
 if __name__ == "__main__":

@@ -25,6 +25,8 @@ from typing import Callable
 
 import yaml
 
+from .core.errors import UsageError
+
 #: name → (low, high, integer?) — the ranges of the paper's grid
 SPACE = {
     "beta": (0.1, 0.9, False),
@@ -173,24 +175,24 @@ def best_yaml(result: dict) -> str:
 
 
 def add_arguments(sp) -> None:
-    sp.add_argument("--algo", default="ttd", choices=("ttd", "rlga"))
-    sp.add_argument("--trials", type=int, default=20)
+    sp.add_argument("--algo", default="ttd", choices=("ttd", "rlga"), help="learner whose parameters are searched")
+    sp.add_argument("--trials", type=int, default=20, help="Optuna trials")
     sp.add_argument("--seeds", default="1..4", help="'A..B' or a comma list; objective = mean over them")
     sp.add_argument("--budget-minutes", type=float, default=120.0, help="robot-time budget per run (and the "
                                                                         "value of a run that does not converge)")
-    sp.add_argument("--backend", default="local", choices=("local", "ray"))
+    sp.add_argument("--backend", default="local", choices=("local", "ray"), help="local process pool or Ray")
     sp.add_argument("--address", default=None, help="Ray cluster address (ray.init(address=...)); default: a "
                                                      "private local Ray instance with --jobs CPUs")
     sp.add_argument("--jobs", type=int, default=2, help="local processes / CPUs of the local Ray instance")
     sp.add_argument("--parallel", type=int, default=None, help="trials in flight at once (default: ceil(workers / seeds))")
     sp.add_argument("--startup", type=int, default=10, help="random trials before TPE takes over")
-    sp.add_argument("--sampler-seed", type=int, default=0)
+    sp.add_argument("--sampler-seed", type=int, default=0, help="seed of the TPE sampler")
     sp.add_argument("--storage", default=None, help="Optuna storage URL (e.g. sqlite:///runs/search.db) to resume")
     sp.add_argument("--params", action="append", default=None, help="base parameter files (default: manual)")
-    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")
     sp.add_argument("--validate-seeds", default=None, metavar="A..B",
                     help="held-out seeds: afterwards run the best and the base parameters on them and report both")
-    sp.add_argument("--out", default="runs/search")
+    sp.add_argument("--out", default="runs/search", help="trials, summary.json")
 
 
 def main(args) -> int:
@@ -199,7 +201,7 @@ def main(args) -> int:
     from .seeds import parse_range
     seeds = parse_range(args.seeds)
     if args.trials < 1 or not seeds:
-        raise ValueError("need --trials >= 1 and at least one seed")
+        raise UsageError("need --trials >= 1 and at least one seed")
     params = [str(config_dir() / "tasks" / "wall_following.yaml"), *(args.params or ["manual"])]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -209,7 +211,7 @@ def main(args) -> int:
     study = make_study(args.sampler_seed, args.startup, args.storage, f"rlga-{args.algo}" if args.storage else None)
     held_out = parse_range(args.validate_seeds) if args.validate_seeds else []
     if set(held_out) & set(seeds):
-        raise ValueError(f"--validate-seeds {args.validate_seeds}: overlaps --seeds {args.seeds} (held-out means unseen)")
+        raise UsageError(f"--validate-seeds {args.validate_seeds}: overlaps --seeds {args.seeds} (held-out means unseen)")
     try:
         res = run_search(args.algo, args.trials, seeds, args.budget_minutes, backend, params, _parse_sets(args.set),
                          args.parallel, args.sampler_seed, args.startup, study,

@@ -120,7 +120,7 @@ def recorded_run(tmp_path_factory, domain_allocator, som_file):
     except subprocess.TimeoutExpired:
         ros_helpers.stop_process(proc, grace=20)
         raise
-    assert code == 0, proc.read_log()
+    assert code == 3, proc.read_log()                 # 2 robot-minutes: the budget ends it, not converged
     return tmp / 'bag', tmp / 'out', proc.read_log()
 
 
@@ -159,7 +159,8 @@ def test_recorded_learn_run_has_every_message(recorded_run):
     sys.stdout.write(f'\nrecorded {sum(counts.values())} messages of {cycles} cycles, 0 lost: {dict(counts)}\n')
 
 
-def test_recorded_realtime_execute_run_starts_at_the_start_up_cycle(tmp_path, run_node, ros_domain_id, policy_dir):
+def test_recorded_realtime_execute_run_starts_at_the_start_up_cycle(tmp_path, run_node, ros_domain_id, policy_dir,
+                                                                     rclpy_context):
     """`rlga launch execute --mode realtime --record`: the sim waits for the recorder, so the bag holds
     every cycle from the start-up one (stamp 0) on, each complete, with no gap (without the wait the
     first cycles are lost)."""
@@ -168,7 +169,8 @@ def test_recorded_realtime_execute_run_starts_at_the_start_up_cycle(tmp_path, ru
     proc = run_node([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'execute', '--mode', 'realtime', '--policy',
                      policy_dir, '--map', 'test', '--domain-id', str(ros_domain_id), '--record', str(bag)], grace=20)
     assert ros_helpers.wait_for_log(proc, 'the recorder matched every topic: starting', 60), proc.read_log()
-    time.sleep(3.0)                                   # ~10 real-time cycles
+    from test_nodes_launch import _clock_ticks
+    assert _clock_ticks(rclpy_context, 10), proc.read_log()     # ~10 real-time cycles (no speed bound)
     os.killpg(proc.pid, signal.SIGINT)
     assert proc.wait(timeout=40) == 0, proc.read_log()
     stamps: dict[str, list[int]] = {}
@@ -212,7 +214,9 @@ def test_bag_info_sample(capsys):
     assert _cli('bag', 'info', SAMPLE_LEARN) == 0
     text = capsys.readouterr().out
     assert 'Storage id:        mcap' in text
-    assert 'Topic: /sonar | Type: sensor_msgs/msg/Range | Count: 6640' in text
+    # 416 cycles of 16 (plus the sim's idle republishes of a cycle, same stamp, when it waited > 1 s)
+    n = int(text.split('Topic: /sonar | Type: sensor_msgs/msg/Range | Count: ')[1].split()[0])
+    assert n % 16 == 0 and n >= 16 * 416, n
     assert 'Topic: /cmd_vel | Type: geometry_msgs/msg/Twist | Count: 400' in text
     assert 'QoS: RELIABLE, KEEP_LAST 100' in text and 'Lost: 0' in text
     assert _cli('bag', 'info', SAMPLE_EXEC, '--json') == 0
@@ -312,10 +316,14 @@ def test_recorded_cdr_deserialises_with_rosbags_and_rclpy(recorded_run):
         with AnyReader([b]) as r:
             for c, _t, raw in r.messages():
                 pkg, _, name = c.msgtype.split('/')
-                cls = getattr(importlib.import_module(f'{pkg}.msg'), name)
+                try:
+                    cls = getattr(importlib.import_module(f'{pkg}.msg'), name)
+                except ImportError:     # tf2_msgs: written by the recorder with rosbags, no rclpy wheel here
+                    assert c.msgtype == 'tf2_msgs/msg/TFMessage', c.msgtype
+                    continue
                 _same(deserialize_message(bytes(raw), cls), r.deserialize(raw, c.msgtype), c.topic)
                 seen[c.msgtype] += 1
-    assert len(seen) == 7, seen      # every message type of the graph
+    assert len(seen) == 8, seen      # every message type of the graph (markers included), but TF
 
 
 # --------------------------------------------------------------------------------------------------
@@ -365,9 +373,11 @@ def test_bag_play_into_an_encoder_gives_the_recorded_states(run_node, rclpy_cont
     finally:
         node.destroy_node()
     log = player.read_log()
-    assert '/sonar 6640' in log and '/state_recorded 416' in log, log
+    from rlga_ros import bags
+    n_sonar = next(t['count'] for t in bags.bag_info(SAMPLE_LEARN)['topics'] if t['topic'] == '/sonar')
+    assert f'/sonar {n_sonar}' in log and '/state_recorded 416' in log, log
     if '--pace-on' in pacing:
-        assert 'paced on /state: 415 of 415 cycles answered, 0 timed out' in log, log
+        assert 'paced on /state: 416 of 416 cycles answered, 0 timed out' in log, log
     common = [s for s in recorded if s in got]
     assert len(common) >= 0.95 * len(recorded), (len(common), len(recorded), len(got))
     # the only recorded state without its sonar in the bag: the start-up cycle (stamp 0, before the handshake)
@@ -421,3 +431,57 @@ def test_learner_node_offline_mode(tmp_path, run_node):
     assert bad.wait(timeout=60) == 2
     assert 'offline learning failed' in bad.read_log() and 'no such bag' in bad.read_log()
     assert not (tmp_path / 'o2').exists()
+
+
+def test_recorder_records_a_drivers_topics_with_their_types_qos_and_wall_time(tmp_path, run_node, rclpy_context):
+    """`topics:=[...]` (a real driver's per-transducer Range and Bool bumper) and `all_topics`: each topic
+    with its publishers' type and QoS; system time (no use_sim_time) gives the real start time; the
+    metadata says ros_distro jazzy, and `rlga bag info` shows both."""
+    import datetime
+
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import Range
+    from std_msgs.msg import Bool, String
+
+    from rlga_ros import bags
+    from rlga_ros.nodes import common as c
+    bag = tmp_path / 'bag'
+    proc = run_node([sys.executable, '-m', 'rlga_ros.recorder', '--ros-args', '-p', f'out:={bag}',
+                     '-p', 'topics:=[/nomad/sonar_00, /nomad/bumper]', '-p', 'all_topics:=true', '-p', 'tf:=false'])
+    assert ros_helpers.wait_for_log(proc, 'RLGA_READY recorder', 30), proc.read_log()
+    node = Node('driver', context=rclpy_context)
+    t_before = time.time_ns()
+    try:
+        sonar = node.create_publisher(Range, '/nomad/sonar_00', c.sensor_qos('sensor_data', 'realtime'))
+        bumper = node.create_publisher(Bool, '/nomad/bumper', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        other = node.create_publisher(String, '/driver/log', 10)
+        assert ros_helpers.wait_for_log(proc, 'matched the publishers of 2 topics', 20), proc.read_log()
+        assert ros_helpers.spin_until(node, lambda: other.get_subscription_count() >= 1, 10), proc.read_log()
+        for k in range(5):
+            m = Range()
+            m.header.stamp = node.get_clock().now().to_msg()
+            m.header.frame_id, m.range, m.max_range = 'sonar_00', 1.5, 6.5
+            sonar.publish(m)
+            bumper.publish(Bool(data=k == 3))
+            other.publish(String(data=f'line {k}'))
+            ros_helpers.spin_until(node, lambda: False, 0.05)
+        time.sleep(0.5)
+    finally:
+        node.destroy_node()
+    os.killpg(proc.pid, signal.SIGINT)
+    assert proc.wait(timeout=20) == 0, proc.read_log()
+    info = bags.bag_info(bag)
+    topics = {t['topic']: t for t in info['topics']}
+    assert topics['/nomad/sonar_00']['type'] == 'sensor_msgs/msg/Range' and topics['/nomad/sonar_00']['count'] == 5
+    assert topics['/nomad/sonar_00']['qos'][0]['reliability'] == 'BEST_EFFORT'
+    assert topics['/nomad/bumper']['type'] == 'std_msgs/msg/Bool' and topics['/nomad/bumper']['count'] == 5
+    assert topics['/nomad/bumper']['qos'][0]['reliability'] == 'RELIABLE'
+    assert topics['/driver/log']['type'] == 'std_msgs/msg/String' and topics['/driver/log']['count'] == 5
+    assert '/sonar' not in topics and '/tf' not in topics
+    assert info['ros_distro'] == 'jazzy' and t_before - 60e9 < info['start_ns'] < time.time_ns()
+    assert info['custom_data']['rlga_ros.time_source'] == 'system'
+    assert datetime.datetime.fromisoformat(info['custom_data']['rlga_ros.recorded_at']).year >= 2024
+    text = bags.format_info(info)
+    assert 'ROS distro:        jazzy' in text and 'system time' in text
+    assert f"({datetime.datetime.fromtimestamp(info['start_ns'] * 1e-9, datetime.timezone.utc).year}-" in text

@@ -20,7 +20,7 @@ import pytest
 import ros_helpers
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'rlga_ros', 'config')
+PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'rlga_ros', 'config', 'launch')
 EXECUTABLES = ('sim', 'encoder', 'learner', 'executor', 'rlga')
 
 
@@ -81,6 +81,8 @@ def test_colcon_install_tree_has_the_ros2_layout(workspace):
                      if p.is_file() and not p.name.startswith('.'))
     installed = sorted(str(p.relative_to(share)) for p in (share / 'config').rglob('*') if p.is_file())
     assert installed == shipped
+    # ros2 launch rlga_ros learn.launch.py finds them here
+    assert sorted(p.name for p in (share / 'launch').iterdir()) == ['execute.launch.py', 'learn.launch.py']
 
 
 def test_installed_code_imports_from_the_install_and_finds_share(installed_env):
@@ -112,12 +114,12 @@ def test_ros2_run_sim_with_the_installed_params_file(installed_env, run_node):
 
 def test_installed_rlga_demo_learns_through_the_installed_graph(installed_env, run_node, ros_domain_id):
     """The README's main job from the colcon install, briefly: launcher, sim, encoder and learner all
-    from install/ (1 robot-minute: ends by budget, exit 2, artefacts written)."""
+    from install/ (1 robot-minute: ends by budget, exit 3, artefacts written)."""
     ws, env = installed_env
     out = ws / 'demo_out'
     proc = run_node(_ros2_run_argv(env, 'rlga', 'demo', '--budget-minutes', '1', '--out', str(out),
                                    '--domain-id', str(ros_domain_id)), env=env, cwd=str(ws), grace=20)
-    assert proc.wait(timeout=180) == 2, proc.read_log()
+    assert proc.wait(timeout=180) == 3, proc.read_log()
     assert '[launch] all nodes ready' in proc.read_log(), proc.read_log()
     meta = json.loads((out / 'metrics.json').read_text())
     assert meta['learning_steps'] == 200 and meta['ros']['mode'] == 'lockstep', meta

@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -103,7 +104,12 @@ class Checkpointer:
         self.commands += 1
         self.last_obs = obs
         if self.every and self.commands % self.every == 0:
-            self.write()
+            try:
+                self.write()
+            except OSError as e:          # a checkpoint that cannot be written must not stop learning
+                self.every = 0
+                print(f"error: could not write {self.dir / NAME} ({e}): no more checkpoints in this run",
+                      file=sys.stderr, flush=True)
 
     def document(self, finished: bool = False) -> dict:
         from .config import to_mapping

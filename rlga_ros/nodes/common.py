@@ -12,8 +12,8 @@
   queue), commands reliable.
 - **Messages.** Conversions between core values and ROS messages, in one place, through
   :mod:`rlga_ros.core.wire` so that headless runs and the node graph see bit-identical values.
-- **Cycles.** :class:`CycleAssembler` puts the messages of one control cycle back together by
-  ``header.stamp``.
+- **Cycles.** :mod:`rlga_ros.core.cycles` puts the messages of one ring cycle back together (by
+  ``header.stamp``, or per-transducer stamps within a window); ``CycleAssembler`` is its stamp rule.
 - **main().** :func:`spin_main`: the Jazzy idiom (``rclpy.init``, spin in ``try``, catch
   ``KeyboardInterrupt``/``ExternalShutdownException``, ``finally: destroy_node(); try_shutdown()``),
   with its own SIGINT/SIGTERM handling: a signal only sets a stop flag, the spin loop then ends between
@@ -31,14 +31,13 @@ import typing
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping
 
-import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterException)
+                              ParameterException, ParameterUninitializedException)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -47,7 +46,12 @@ from rclpy.task import Future
 from rclpy.time import Time as RclpyTime
 from sensor_msgs.msg import JointState, Range
 
-from ..core.config import ConfigError, from_mapping
+from .. import procs
+from ..core import exit_codes as ec
+from ..core.config import ConfigError, field_meta, from_mapping
+from ..core.errors import EXIT_BAD_INPUT
+from ..core.safe_load import load_yaml_file
+from ..core.cycles import Cycle, CycleConfig, StampAssembler, make_assembler  # noqa: F401  (re-exported)
 from ..core.maps import Pose
 from ..core.wire import quaternion_to_yaw, yaw_to_quaternion
 
@@ -93,7 +97,7 @@ def _ros_type(tp: Any) -> int:
 
 def _descriptor(name: str, cls: type, f: dataclasses.Field) -> ParameterDescriptor:
     tp = typing.get_type_hints(cls)[f.name]
-    md = f.metadata or {}
+    md = field_meta(cls, f)
     d = ParameterDescriptor(name=name, type=_ros_type(tp), description=md.get("doc") or f.name)
     lo, hi = md.get("lo"), md.get("hi")
     notes = []
@@ -155,9 +159,18 @@ def config_from_nested(cls: type, data: Mapping[str, Any], where: str = "") -> A
     return obj
 
 
-def declare_config(node: Node, defaults: Any, prefix: str = "") -> list[ParamSpec]:
-    """Declare one ROS parameter per leaf of ``defaults``; type/range errors become :class:`ParamError`."""
+def declare_config(node: Node, defaults: Any, prefix: str = "", runtime: Iterable[str] | None = None) -> list[ParamSpec]:
+    """Declare one ROS parameter per leaf of ``defaults``; type/range errors become :class:`ParamError`.
+
+    ``runtime``: the names that take effect while the node runs; every other one is declared
+    ``read_only`` (set it at start-up: a runtime change is refused instead of silently ignored).
+    ``None`` (the default) leaves every parameter writable."""
     specs = config_specs(defaults, prefix)
+    if runtime is not None:
+        keep = set(runtime)
+        for s in specs:
+            if s.name not in keep:
+                s.descriptor.read_only = True
     for s in specs:
         try:
             node.declare_parameter(s.name, s.default, s.descriptor)
@@ -175,12 +188,68 @@ def read_config(node: Node, specs: Iterable[ParamSpec], build: Callable[[dict], 
     overrides = overrides or {}
     flat = {}
     for s in specs:
-        v = overrides[s.name] if s.name in overrides else node.get_parameter(s.name).value
+        if s.name in overrides:
+            v = overrides[s.name]
+        else:
+            try:
+                v = node.get_parameter(s.name).value
+            except ParameterUninitializedException:
+                raise ParamError(f"parameter {s.name}: no value (an empty array [] has no type in ROS 2; "
+                                 f"give at least one element)") from None
+        if v is None:
+            raise ParamError(f"parameter {s.name}: no value (an empty array [] has no type in ROS 2; "
+                             f"give at least one element)")
         flat[s.path] = _plain(v)
     try:
         return build(nest(flat))
+    except ParamError as e:
+        msg = str(e)
+        raise ParamError(msg if msg.startswith("parameter") else f"parameter {msg}") from None
     except (ConfigError, ValueError) as e:
         raise ParamError(f"parameter {e}") from None
+
+
+_FILE_CACHE: dict[tuple, Any] = {}
+
+
+def load_cached(path, loader: Callable[[], Any]) -> Any:
+    """``loader()`` once per (path, mtime, size): a file parameter is loaded at start-up and checked again on
+    every runtime parameter change without rereading an unchanged file (failures are never cached)."""
+    import pathlib
+    try:
+        st = pathlib.Path(path).stat()
+    except OSError:
+        return loader()                 # raises the loader's own "not found" error
+    key = (str(path), st.st_mtime_ns, st.st_size, loader.__qualname__)
+    if key not in _FILE_CACHE:
+        value = loader()
+        if len(_FILE_CACHE) >= 16:
+            _FILE_CACHE.clear()
+        _FILE_CACHE[key] = value
+    return _FILE_CACHE[key]
+
+
+def load_map_param(name: str, parameter: str = "map"):
+    """The map of a map parameter (``training`` or a path), or ParamError naming ``parameter``."""
+    from ..core.maps import MapError, load_map
+    from ..core.paths import resolve_map
+
+    def load():
+        try:
+            return load_map(name)
+        except MapError as e:
+            raise ParamError(f"parameter {parameter}: {e}") from None
+    return load_cached(resolve_map(name), load)
+
+
+def check_topic(name: str, parameter: str) -> None:
+    """ParamError unless ``name`` is a valid ROS 2 topic name (else create_subscription would raise)."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_topic_name import validate_topic_name
+    try:
+        validate_topic_name(name)
+    except InvalidTopicNameException as e:
+        raise ParamError(f"parameter {parameter}: {name!r} is not a valid topic name ({one_line(e, 200)})") from None
 
 
 def install_validator(node: Node, specs: list[ParamSpec], build: Callable[[dict], Any],
@@ -192,6 +261,10 @@ def install_validator(node: Node, specs: list[ParamSpec], build: Callable[[dict]
         mine = {p.name: p.value for p in params if p.name in names}
         if not mine:
             return SetParametersResult(successful=True)
+        empty = [n for n, v in mine.items() if v is None]
+        if empty:
+            return SetParametersResult(successful=False, reason=f"parameter {empty[0]}: no value (an empty array "
+                                                                f"[] has no type in ROS 2)")
         try:
             cfg = read_config(node, specs, build, mine)
         except ParamError as e:
@@ -214,6 +287,11 @@ RECORDER_MATCHED = "recorder/matched"
 
 def recorder_matched_qos() -> QoSProfile:
     """Reliable, transient local, depth 1: a node that subscribes late still gets the recorder's verdict."""
+    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def latched_qos() -> QoSProfile:
+    """Reliable, transient local, depth 1 (``map_markers``, ``/tf_static``): late joiners get the last one."""
     return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
@@ -275,6 +353,19 @@ def sonar_frame_ids(fmt: str = SONAR_FRAME_FORMAT, explicit: Iterable[str] = ())
         raise ParamError(f"parameter sonar_frame_format: {fmt!r} is not a %-format for an index ({e})") from None
 
 
+def frame_prefix(node: Node, choice: str = "auto") -> str:
+    """The frame-id prefix of a node: ``auto`` = its namespace (``/robot1`` → ``robot1``; REP 105 with
+    several robots: ``robot1/base_link``), ``''``/``/`` = none, anything else as given."""
+    if choice == "auto":
+        return node.get_namespace().strip("/")
+    return choice.strip("/")
+
+
+def unprefixed(frame_id: str) -> str:
+    """``robot1/sonar_03`` → ``sonar_03``: consumers match transducers by their own frame name."""
+    return frame_id.rsplit("/", 1)[-1]
+
+
 def sonar_topics(layout: str, prefix: str = "sonar") -> list[str]:
     """Topic per transducer: all ``prefix`` (single_topic) or ``prefix_00`` … ``prefix_15`` (per_topic)."""
     if layout == "single_topic":
@@ -329,11 +420,12 @@ def bumper_pressed(msg: Any) -> bool:
     return bool(msg.data)
 
 
-def odom_msg(ns: int, pose: Pose, v: float = 0.0, w: float = 0.0) -> Odometry:
+def odom_msg(ns: int, pose: Pose, v: float = 0.0, w: float = 0.0, frame_id: str = "odom",
+             child_frame_id: str = "base_link") -> Odometry:
     m = Odometry()
     m.header.stamp = ns_stamp(ns)
-    m.header.frame_id = "odom"
-    m.child_frame_id = "base_link"
+    m.header.frame_id = frame_id
+    m.child_frame_id = child_frame_id
     m.pose.pose.position.x, m.pose.pose.position.y = float(pose.x), float(pose.y)
     q = m.pose.pose.orientation
     q.x, q.y, q.z, q.w = yaw_to_quaternion(float(pose.theta))
@@ -385,73 +477,9 @@ def state_of(msg: JointState) -> int | None:
 # --------------------------------------------------------------------------------------------------
 # Cycles
 
-class Cycle:
-    """The messages of one control cycle (one ``header.stamp``) gathered so far."""
-
-    __slots__ = ("ns", "ranges", "have", "extras")
-
-    def __init__(self, ns: int):
-        self.ns = ns
-        self.ranges = np.full(N_SONARS, np.nan)
-        self.have = np.zeros(N_SONARS, dtype=bool)
-        self.extras: dict[str, Any] = {}
-
-
-class CycleAssembler:
-    """Assembles cycles by stamp: a cycle is complete when all 16 ranges and every ``extras`` key arrived.
-
-    When a cycle completes, older incomplete ones are dropped (counted in ``dropped``); messages for a
-    stamp at or before the newest completed one are late (counted in ``late``) and ignored.
-    """
-
-    def __init__(self, extras: Iterable[str] = (), max_pending: int = 16):
-        self.extras = tuple(extras)
-        self.max_pending = max_pending
-        self.pending: dict[int, Cycle] = {}
-        self.last_ns = -1
-        self.complete = self.dropped = self.late = self.duplicates = 0
-
-    def _get(self, ns: int) -> Cycle | None:
-        if ns <= self.last_ns:
-            self.late += 1
-            return None
-        c = self.pending.get(ns)
-        if c is None:
-            if len(self.pending) >= self.max_pending:
-                del self.pending[min(self.pending)]
-                self.dropped += 1
-            c = self.pending[ns] = Cycle(ns)
-        return c
-
-    def add_range(self, ns: int, index: int, value: float) -> Cycle | None:
-        c = self._get(ns)
-        if c is None:
-            return None
-        if c.have[index]:
-            self.duplicates += 1
-        c.have[index] = True
-        c.ranges[index] = value
-        return self._check(c)
-
-    def add(self, ns: int, key: str, value: Any) -> Cycle | None:
-        c = self._get(ns)
-        if c is None:
-            return None
-        if key in c.extras:
-            self.duplicates += 1
-        c.extras[key] = value
-        return self._check(c)
-
-    def _check(self, c: Cycle) -> Cycle | None:
-        if not c.have.all() or len(c.extras) < len(self.extras):
-            return None
-        del self.pending[c.ns]
-        for ns in [k for k in self.pending if k < c.ns]:
-            del self.pending[ns]
-            self.dropped += 1
-        self.last_ns = c.ns
-        self.complete += 1
-        return c
+# Cycle and CycleAssembler live in the core (rlga_ros.core.cycles, no rclpy): the stamp rule is the
+# graph's (sim: one stamp per ring), the window rule the real drivers' (one stamp per transducer).
+CycleAssembler = StampAssembler
 
 
 # --------------------------------------------------------------------------------------------------
@@ -465,6 +493,11 @@ class ShellNode(Node):
         self.finished = Future()
         self.exit_code = 0
 
+    def interrupt_code(self) -> int:
+        """Exit code when SIGINT/SIGTERM (or the loss of the launcher) stops the node before it finished:
+        OK for a node without a goal of its own; the learner says INTERRUPTED while it is learning."""
+        return ec.OK
+
     def finish(self, code: int = 0) -> None:
         self.exit_code = code
         if not self.finished.done():
@@ -474,8 +507,9 @@ class ShellNode(Node):
         """The readiness line the launcher waits for (stdout, flushed)."""
         print(f"{READY_PREFIX} {self.get_name()} {detail}".rstrip(), flush=True)
 
-    def close(self) -> None:
-        """Called once on the way out (also after SIGINT/SIGTERM, when ROS is already shut down)."""
+    def close(self) -> bool | None:
+        """Called once on the way out (also after SIGINT/SIGTERM, when ROS is already shut down);
+        returning False (e.g. a final save failed) makes the exit code FAILURE."""
 
 
 def make_executor():
@@ -490,9 +524,12 @@ def make_executor():
 
 
 class StopOnSignal:
-    """SIGINT/SIGTERM → ``stop`` set (and nothing else); a second signal raises KeyboardInterrupt."""
+    """SIGINT/SIGTERM → ``stop`` set (and nothing else); a second one raises KeyboardInterrupt.
 
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+    SIGHUP (the parent-death signal of :mod:`rlga_ros.procs`, which the kernel may send several times)
+    only ever sets ``stop``."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
     def __init__(self):
         self.stop: str = ""
@@ -504,9 +541,15 @@ class StopOnSignal:
         return self
 
     def _handle(self, signum, _frame) -> None:
-        if self.stop:
+        if self.stop and signum != signal.SIGHUP:
             raise KeyboardInterrupt
-        self.stop = signal.Signals(signum).name
+        self.stop = self.stop or signal.Signals(signum).name
+
+    def request(self, why: str) -> None:
+        """Stop as on a signal (the parent watch of :mod:`rlga_ros.procs`: the launcher is gone)."""
+        if not self.stop:
+            sys.stderr.write(f"[{os.path.basename(sys.argv[0])}] {why}: stopping\n")
+            self.stop = why
 
     def __exit__(self, *exc) -> None:
         for s, h in self._old.items():
@@ -520,8 +563,36 @@ def spin_main(factory: Callable[[], ShellNode], args: list[str] | None = None, p
     and ROS shuts down: no callback ever publishes on a context that is already shut down.
     """
     with StopOnSignal() as signals:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        procs.watch_parent(signals.request)     # started by rlga launch: never outlive it
+        try:
+            check_params_files(sys.argv if args is None else args)
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        except ParamError as e:
+            sys.stderr.write(f"{prog}: error: {one_line(e)}\n")
+            return EXIT_BAD_INPUT
+        except RuntimeError as e:     # rclpy's RCLError: an unparsable -p rule or --params-file
+            if not any(w in str(e) for w in ("arguments", "params file", "parameter override", "parse")):
+                raise
+            sys.stderr.write(f"{prog}: error: bad ROS arguments: {one_line(e)}\n")
+            return EXIT_BAD_INPUT
         return _spin(factory, prog, signals)
+
+
+def one_line(e: BaseException | str, limit: int = 500) -> str:
+    """An error message as one line of at most ``limit`` characters (rclpy quotes whole values)."""
+    text = " ".join(str(e).split())
+    return text if len(text) <= limit else text[:limit] + f"... ({len(text)} characters)"
+
+
+def check_params_files(argv: list[str]) -> None:
+    """Every ``--params-file F`` after ``--ros-args`` read with the core's caps (size, aliases, depth)
+    and required to be a mapping, before rcl parses it: rcl's own parser has no such limits."""
+    if "--ros-args" not in argv:
+        return
+    rest = argv[argv.index("--ros-args") + 1:]
+    for i, a in enumerate(rest):
+        if a == "--params-file" and i + 1 < len(rest):
+            load_yaml_file(rest[i + 1], what="--params-file", expect=dict, error=ParamError)
 
 
 def _spin(factory: Callable[[], ShellNode], prog: str, signals: StopOnSignal) -> int:
@@ -534,26 +605,27 @@ def _spin(factory: Callable[[], ShellNode], prog: str, signals: StopOnSignal) ->
         # spin_once in a loop: EventsExecutor.spin_until_future_complete hangs in Jazzy's rclpy 7.1
         while not signals.stop and not node.finished.done() and executor.context.ok():
             executor.spin_once(timeout_sec=0.1)
-        code = node.exit_code
+        code = node.exit_code if node.finished.done() else node.interrupt_code()
     except ParamError as e:
-        sys.stderr.write(f"{prog}: error: {e}\n")
-        code = 2
+        sys.stderr.write(f"{prog}: error: {one_line(e)}\n")
+        code = EXIT_BAD_INPUT
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = 0
+        code = node.interrupt_code() if node is not None else ec.INTERRUPTED
     except RuntimeError:
         # An external shutdown of the context (not by our signals, which only stop the loop) can make
         # EventsExecutor (rclpy 7.1) raise a pybind conversion error from spin_once: that is a normal
         # shutdown, anything else is not.
         if rclpy.ok():
             raise
-        code = 0
+        code = node.interrupt_code() if node is not None else ec.OK
     finally:
         if node is not None:
             try:
-                node.close()
+                if node.close() is False:
+                    code = ec.FAILURE
             except Exception as e:  # closing must not hide the exit path
                 sys.stderr.write(f"{prog}: error while closing: {type(e).__name__}: {e}\n")
-                code = code or 1
+                code = code or ec.FAILURE
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -1,7 +1,11 @@
 """``encoder``: 16 sonar readings of one cycle → the SOM state index, published as ``state``.
 
-Readings are gathered by ``header.stamp`` (:class:`~rlga_ros.nodes.common.CycleAssembler`); a cycle
-is complete once all 16 transducers arrived, and older incomplete cycles are then dropped and counted.
+Readings are assembled into ring cycles by :mod:`rlga_ros.core.cycles` (parameters ``cycle.*``):
+by ``header.stamp`` (default, the sim: a cycle is complete once all 16 transducers of one stamp
+arrived; older incomplete cycles are then dropped and counted) or, for a real driver that stamps each
+transducer, the newest reading of each transducer within a window (``cycle.assembly: window``). A
+clock jump (driver restart, a future-stamped cycle) is warned about and resynchronised: the encoder
+keeps producing states.
 REP 117: ``+inf`` (nothing detected) counts as ``max_range``, ``-inf`` as ``min_range``; a NaN reading
 drops its cycle with a warning. ``state`` is a ``sensor_msgs/JointState`` stamped with the cycle's
 stamp: ``name=['som_state']``, ``position=[float(state)]``. Encoding is the core's
@@ -10,6 +14,7 @@ stamp: ``name=['som_state']``, ``position=[float(state)]``. Encoding is the core
 from __future__ import annotations
 
 import sys
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,9 +22,11 @@ from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState, Range
 
 from ..core.config import param
+from ..core.cycles import CycleConfig, make_assembler
 from ..core.learning import resolve_som
 from ..core.som import SomFileError, StateEncoder
 from . import common as c
+from . import diagnostics as diag
 
 
 @dataclass(frozen=True)
@@ -35,7 +42,34 @@ class EncoderParams:
                                                      "sonar_frame_format; [''] = unused)")
     sensor_qos: str = param("auto", "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
                             choices=("auto", "sensor_data", "reliable"))
+    control_period: float = param(0.3, "control period [s]: the default cycle window", 0.01, 10.0)
+    cycle: CycleConfig = CycleConfig()
     report_every_s: float = param(10.0, "log cycle counts every this many wall seconds (0 = never)", 0.0, 3600.0)
+
+
+def check_sonar_params(p) -> None:
+    """The sonar parameters the subscriptions need (frame ids, topic names): start-up and runtime alike."""
+    frame_index(p)
+    c.check_topic(p.sonar_topic if p.sonar_layout == "single_topic" else f"{p.sonar_topic}_00", "sonar_topic")
+
+
+def _build(nested: dict) -> EncoderParams:
+    p = c.config_from_nested(EncoderParams, nested)
+    check_sonar_params(p)
+    load_encoder(p.som)
+    return p
+
+
+def load_encoder(som: str) -> StateEncoder:
+    """The encoder file of parameter ``som`` (start-up and runtime checks alike; cached while unchanged)."""
+    path = resolve_som(som)
+
+    def load() -> StateEncoder:
+        try:
+            return StateEncoder.load(path)
+        except (SomFileError, OSError) as e:
+            raise c.ParamError(f"parameter som: cannot load {path}: {e}") from None
+    return c.load_cached(path, load)
 
 
 def frame_index(p) -> dict[str, int]:
@@ -51,6 +85,8 @@ def subscribe_sonars(node, p, qos, on_reading) -> None:
 
         def cb(msg: Range) -> None:
             i = index.get(msg.header.frame_id)
+            if i is None:       # a namespaced frame (robot1/sonar_03) is the same transducer
+                i = index.get(c.unprefixed(msg.header.frame_id))
             if i is None:
                 if msg.header.frame_id not in unknown:
                     unknown.add(msg.header.frame_id)
@@ -68,30 +104,34 @@ def subscribe_sonars(node, p, qos, on_reading) -> None:
 class EncoderNode(c.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("encoder", **kwargs)
-        specs = c.declare_config(self, EncoderParams())
-        build = lambda d: c.config_from_nested(EncoderParams, d)  # noqa: E731
-        self.p = c.read_config(self, specs, build)
-        frame_index(self.p)  # validates the frame ids
-        c.install_validator(self, specs, build, lambda _cfg: self.get_logger().warn(
+        specs = c.declare_config(self, EncoderParams(), runtime=())
+        self.p = c.read_config(self, specs, _build)       # validates frame ids, topics, the SOM file
+        c.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
             "encoder parameters changed: they take effect when the node restarts"))
         path = resolve_som(self.p.som)
-        try:
-            self.encoder = StateEncoder.load(path)
-        except (SomFileError, OSError, ValueError) as e:
-            raise c.ParamError(f"parameter som: cannot load {path}: {e}") from None
-        self.cycles = c.CycleAssembler()
+        self.encoder = load_encoder(self.p.som)
+        self.cycles = make_assembler(self.p.cycle, self.p.control_period, warn=self.get_logger().warn)
         self.invalid = 0
         self.state_pub = self.create_publisher(JointState, "state", c.command_qos(self.p.mode))
         subscribe_sonars(self, self.p, c.sensor_qos(self.p.sensor_qos, self.p.mode), self.on_reading)
         self._reported = (0, 0)
+        if self.p.cycle.assembly == "window":         # close rings whose last readings were dropped
+            self.create_timer(self.cycles.settle_s / 4, self.on_poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
         if self.p.report_every_s > 0:
             self.create_timer(self.p.report_every_s, self.report, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._window = diag.Window()
+        self.diagnostics = diag.attach(self, self.diagnose)
         self.get_logger().info(f"encoder {path} ({self.encoder.n_states} states), sonar {self.p.sonar_layout} "
-                               f"on {self.p.sonar_topic!r}")
+                               f"on {self.p.sonar_topic!r}, cycles by {self.p.cycle.assembly}")
         self.announce_ready(f"{self.encoder.n_states} states")
 
     def on_reading(self, msg: Range, index: int) -> None:
-        cyc = self.cycles.add_range(c.stamp_ns(msg.header.stamp), index, c.reading(msg))
+        self.on_cycle(self.cycles.add_range(c.stamp_ns(msg.header.stamp), index, c.reading(msg), time.monotonic()))
+
+    def on_poll(self) -> None:
+        self.on_cycle(self.cycles.poll(time.monotonic()))
+
+    def on_cycle(self, cyc) -> None:
         if cyc is None:
             return
         if np.isnan(cyc.ranges).any():
@@ -103,8 +143,10 @@ class EncoderNode(c.ShellNode):
 
     def counts(self) -> str:
         a = self.cycles
+        extra = "".join(f", {n} {what}" for n, what in ((a.filled, "readings filled with their last value"),
+                                                        (a.resyncs, "clock resyncs")) if n)
         return (f"{a.complete - self.invalid} cycles encoded, {a.dropped} incomplete dropped, "
-                f"{self.invalid} with NaN dropped, {a.late} late messages")
+                f"{self.invalid} with NaN dropped, {a.late} late messages{extra}")
 
     def report(self) -> None:
         now = (self.cycles.complete, self.cycles.dropped)
@@ -114,6 +156,24 @@ class EncoderNode(c.ShellNode):
                 self.get_logger().warn(self.counts())
             else:
                 self.get_logger().info(self.counts())
+
+    def diagnose(self) -> diag.Report:
+        """WARN on incomplete, NaN or (real time) late cycles in the window and on a stall; ERROR when no
+        sonar cycle came for 10 s. Lock-step duplicates (the sim's idle republish) are not late."""
+        a, w = self.cycles, self._window
+        r = diag.Report(values={"cycles_encoded": a.complete - self.invalid, "incomplete_dropped": a.dropped,
+                                "nan_dropped": self.invalid, "late_messages": a.late, "states": self.encoder.n_states})
+        new = {k: int(w.delta(k, v)) for k, v in (("cycles", a.complete), ("dropped", a.dropped),
+                                                    ("nan", self.invalid), ("late", a.late))}
+        r.values["cycles_in_window"] = new["cycles"]
+        if new["dropped"]:
+            r.worse(diag.WARN, f"{new['dropped']} incomplete sonar cycles dropped")
+        if new["nan"]:
+            r.worse(diag.WARN, f"{new['nan']} cycles with NaN readings dropped")
+        if new["late"] and self.p.mode == "realtime":
+            r.worse(diag.WARN, f"{new['late']} late sonar messages")
+        diag.stall(r, w.idle_s("cycles", a.complete), "complete sonar cycle", a.complete > 0)
+        return r
 
     def close(self) -> None:
         print(f"[encoder] {self.counts()}", flush=True)

@@ -38,6 +38,7 @@ from sensor_msgs.msg import JointState, Range
 from std_srvs.srv import Trigger
 
 from ..core import artifacts, checkpoint
+from ..core import exit_codes as ec
 from ..core.config import LearningConfig, learning_config_from_mapping, param
 from ..core.env import make_observation
 from ..core.learning import build_run, seeds
@@ -45,7 +46,8 @@ from ..core.protocol import Act, Teleport
 from ..core.simulator import SensorFrame
 from ..progress import ProgressLine, describe
 from . import common as c
-from .encoder_node import frame_index, subscribe_sonars
+from . import diagnostics as diag
+from .encoder_node import check_sonar_params, load_encoder, subscribe_sonars
 
 
 @dataclass(frozen=True)
@@ -84,16 +86,43 @@ class LearnerNodeParams:
     overwrite: bool = param(False, "let saves replace a converged or better policy in out_dir")
 
 
+def _build_learning(nested: dict) -> LearningConfig:
+    """The learning parameters plus the files they name: start-up and runtime refuse the same values."""
+    cfg = learning_config_from_mapping(nested)
+    load_encoder(cfg.som)                      # the SOM file must load (ParamError "parameter som: ...")
+    world = c.load_map_param(cfg.train_map, "train_map")
+    test = c.load_map_param(cfg.convergence.test_map, "convergence.test_map")
+    if cfg.convergence.test_start >= len(test.starts):
+        raise c.ParamError(f"parameter convergence.test_start: {cfg.convergence.test_start} outside the "
+                           f"{len(test.starts)} start poses of map {test.name!r}")
+    if cfg.task == "door_traversal":
+        for key, w in (("train_map", world), ("convergence.test_map", test)):
+            if w.door is None:
+                raise c.ParamError(f"parameter {key}: map {w.name!r} has no door (task door_traversal)")
+    for key in ("close_sonars", "side_sonars"):
+        bad = [i for i in getattr(cfg.wall_following, key) if i >= cfg.sonar.n_transducers]
+        if bad:
+            raise c.ParamError(f"parameter wall_following.{key}: sonar {bad[0]} beyond the "
+                               f"{cfg.sonar.n_transducers} transducers")
+    return cfg
+
+
+def _build_node(nested: dict) -> "LearnerNodeParams":
+    p = c.config_from_nested(LearnerNodeParams, nested)
+    check_sonar_params(p)
+    return p
+
+
 class LearnerNode(c.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("learner", **kwargs)
-        lspecs = c.declare_config(self, LearningConfig())
-        nspecs = c.declare_config(self, LearnerNodeParams())
-        build_l = lambda d: learning_config_from_mapping(d)  # noqa: E731
-        build_n = lambda d: c.config_from_nested(LearnerNodeParams, d)  # noqa: E731
-        self.cfg = c.read_config(self, lspecs, build_l)
+        lspecs = c.declare_config(self, LearningConfig(), runtime=())
+        nspecs = c.declare_config(self, LearnerNodeParams(), runtime=())
+        build_l, build_n = _build_learning, _build_node
         self.p = c.read_config(self, nspecs, build_n)
-        frame_index(self.p)
+        if self.p.bag != ("",):        # offline: the maps and SOM of the config are not all needed
+            build_l = lambda d: learning_config_from_mapping(d)  # noqa: E731
+        self.cfg = c.read_config(self, lspecs, build_l)
         warn_restart = lambda _cfg: self.get_logger().warn(  # noqa: E731
             "learner parameters changed: the running learning run keeps its configuration; "
             "they take effect when the node restarts")
@@ -122,8 +151,10 @@ class LearnerNode(c.ShellNode):
         elif self.p.checkpoint_every:
             try:
                 self.ckpt.write()
-            except OSError as e:
-                raise c.ParamError(f"out_dir: cannot write {self.out / checkpoint.NAME}: {e}") from None
+            except OSError as e:            # reported like a failed save; learning goes on (and its saves fail)
+                print(f"[learner] ERROR: could not save artefacts to {self.out} (checkpoint): {e}", file=sys.stderr,
+                      flush=True)
+                self.ckpt.every = 0
         self._saved_steps: int | None = None       # robot steps at the last successful save
         self.period_ns = int(round(self.session.period * 1e9))
 
@@ -163,6 +194,11 @@ class LearnerNode(c.ShellNode):
         self._first = None          # resume: (stamp, pose) of the sim's current cycle before the first command
         self.done = False
         self.bar = ProgressLine(self.cfg.convergence.budget_minutes, "robot-min")
+        self._save_error = ""
+        self._level = diag.OK          # of the last /diagnostics status; learner/status carries it too
+        self._window = diag.Window()
+        self._started_at = time.monotonic()
+        self.diagnostics = diag.attach(self, self.diagnose)
         self.get_logger().info(
             f"learning {self.cfg.task} with {self.cfg.algo} (seed {self.p.seed}) in map {self.run.world.name!r}; "
             f"mode {self.p.mode}; a run identical to `rlga learn` needs sim map:={self.cfg.train_map} "
@@ -333,10 +369,14 @@ class LearnerNode(c.ShellNode):
                        f"{res.learning_minutes:.1f} robot-minutes ({res.learning_steps} steps); "
                        f"{self.answered} cycles at {rate:.0f} cycles/s ({graph_rate:.0f} cycles/s without the "
                        f"{self.core_s:.1f} s spent in the learner and its convergence checks)")
-        self.save("finished")
+        saved = self.save("finished")
+        self.result_code = ec.FAILURE if saved is None else ec.learning(res.converged)   # a lost result is a failure
+        if saved is not None:
+            self.plot_curve()
+        self.diagnostics.publish()
         self.publish_status()
         if self.p.exit_on_done:
-            self.create_timer(0.3, lambda: self.finish(0), clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.create_timer(0.3, lambda: self.finish(self.result_code), clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def save(self, why: str, force: bool = False) -> Path | None:
         """Write the artefacts atomically; periodic and shutdown saves skip when nothing was learnt since
@@ -352,10 +392,24 @@ class LearnerNode(c.ShellNode):
         except (OSError, artifacts.ArtifactError) as e:
             print(f"[learner] ERROR: could not save artefacts to {self.out} ({why}): {e}", file=sys.stderr,
                   flush=True)
+            self._save_error = f"could not save to {self.out}: {e}"
             return None
+        self._save_error = ""
         self._saved_steps = self.session.robot_steps
         print(f"[learner] saved {self.out} ({why}, {self.session.robot_steps} robot steps)", flush=True)
         return self.out
+
+    def plot_curve(self) -> None:
+        """``learning_curve.png`` beside the artefacts (skipped with a note without matplotlib)."""
+        try:
+            from ..plotting import plot_run_curve
+            res = self.session.result().to_dict()
+            path = plot_run_curve(self.out, res, self.session.negative_flags, self.session.period,
+                              self.cfg.convergence.steps, f"{self.cfg.task}, {self.cfg.algo} seed {self.p.seed}")
+        except (ImportError, RuntimeError, OSError) as e:     # matplotlib missing, disk full: the artefacts are saved
+            print(f"[learner] no learning curve: {e}", flush=True)
+            return
+        print(f"[learner] wrote {path}", flush=True)
 
     def on_save(self, request, response):
         path = self.save("service", force=True)
@@ -382,16 +436,50 @@ class LearnerNode(c.ShellNode):
             "last_check": f"{last.proper_steps}/{s.p.steps}" if last else "none",
             "converged": s.converged, "cycles": self.answered, "dropped_cycles": self.cycles.dropped,
         }
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=f"{self.get_name()}: {self.cfg.algo}",
+        status = DiagnosticStatus(level=self._level, name=f"{self.get_name()}: {self.cfg.algo}",
                                   hardware_id="rlga_ros", message=describe(s),
                                   values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
         arr = DiagnosticArray(status=[status])
         arr.header.stamp = self.get_clock().now().to_msg()
         self.status_pub.publish(arr)
 
-    def close(self) -> None:
+    def diagnose(self) -> diag.Report:
+        """WARN while the graph is not ready or a command goes unanswered for answer_timeout_s, on dropped
+        cycles in the window, and when learning ended without convergence; ERROR when saving failed."""
+        s, st = self.session, self.session.learner.stats
+        last = s.checks[-1] if s.checks else None
+        r = diag.Report(message=describe(s), values={
+            "phase": self.phase if self.phase != "learning" else st.phase,
+            "robot_minutes": round(s.minutes, 3), "robot_steps": s.robot_steps, "negatives": st.negatives,
+            "local_problems": st.local_problems, "generations": st.generations, "population": st.population,
+            "locked": st.locked_states, "active": st.active_states, "checks": len(s.checks),
+            "converged": bool(s.converged), "cycles": self.answered, "dropped_cycles": self.cycles.dropped,
+            "budget_minutes": self.cfg.convergence.budget_minutes})
+        if last is not None:
+            r.values.update(last_check_proper_steps=last.proper_steps, last_check_steps=s.p.steps)
+        now = time.monotonic()
+        if self.phase == "waiting for the graph" and now - self._started_at > self.p.answer_timeout_s:
+            r.worse(diag.WARN, f"waiting for the graph: missing {', '.join(self.graph_ready()) or 'nothing'}")
+        if self.waiting and now - self._issued_at > self.p.answer_timeout_s:
+            r.worse(diag.WARN, f"stalled: no answer to the last command for {now - self._issued_at:.0f} s")
+        d = int(self._window.delta("dropped", self.cycles.dropped))
+        if d:
+            r.worse(diag.WARN, f"{d} incomplete cycles dropped")
+        if self.done and not s.converged:
+            r.worse(diag.WARN, "budget exhausted without convergence")
+        if self._save_error:
+            r.worse(diag.ERROR, self._save_error)
+        self._level = r.level
+        return r
+
+    def interrupt_code(self) -> int:
+        """Stopped while learning: INTERRUPTED; after the end: the run's verdict."""
+        return getattr(self, "result_code", ec.OK) if self.done else ec.INTERRUPTED
+
+    def close(self) -> bool:
         if not self.done:
-            self.save("shutdown")
+            return self.save("shutdown") is not None
+        return True
 
 
 def main(args=None) -> int:

@@ -33,11 +33,19 @@ from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Range
 
+from ..core import frames
 from ..core.config import param
-from ..core.maps import MapError, load_map
 from ..core.simulator import RobotConfig, SensorFrame, Simulator
 from ..core.sonar import SonarConfig
 from . import common as c
+from . import diagnostics as diag
+from . import markers as mk
+
+try:  # a real ROS install has tf2_msgs; the venv's wheels do not (the recorder writes TF into bags instead)
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
+except ImportError:  # pragma: no cover - depends on the installation
+    TFMessage = None
 
 
 @dataclass(frozen=True)
@@ -49,7 +57,7 @@ class SimParams:
                          "so the graph matches the headless run", 0, 2**63 - 1)
     mode: str = param("realtime", "realtime: step every control period of wall time with the last cmd_vel; "
                                   "lockstep: step exactly once per cmd_vel", choices=("realtime", "lockstep"))
-    control_period: float = param(0.3, "simulated time per step [s]", 0.0, 60.0, lo_open=True)
+    control_period: float = param(0.3, "simulated time per step [s]", 0.01, 10.0)
     start_index: int = param(0, "index of the map start pose used at start-up", 0, 10000)
     sonar_layout: str = param("single_topic", "single_topic: all 16 transducers on `sonar`; "
                                               "per_topic: `sonar_00` .. `sonar_15`",
@@ -63,6 +71,15 @@ class SimParams:
                                            "recorder (rlga_ros.recorder) has matched every topic and this node's "
                                            "writers have matched the recorder's readers: `rlga launch ... --record` "
                                            "sets it, so the bag starts at cycle 0")
+    no_echo: str = param("rep117", "range published when a transducer got no echo: rep117 (+inf, as REP 117 "
+                                   "says) or max_range (what drivers that report max_range send; the old behaviour)",
+                         choices=("rep117", "max_range"))
+    frame_prefix: str = param("auto", "prefix of every frame id: auto = the node's namespace (--ns robot1: "
+                                      "robot1/base_link, robot1/sonar_00, ...), '' = none, or a name")
+    markers: bool = param(True, "publish `markers` (footprint, 16 sonar cones, action; every cycle) and the "
+                                "latched `map_markers` (walls) for RViz / Foxglove")
+    publish_tf: bool = param(True, "publish /tf (odom -> base_link per cycle) and /tf_static (base_link -> "
+                                   "sonar_XX, bumper) when tf2_msgs is importable (a ROS install; not in the venv)")
     resume: str = param("", "lockstep: a learner's checkpoint directory: re-execute that run headless (verified "
                             "against the checkpoint) and continue from its simulator - pose, physics, noise RNG, "
                             "cycle count - so a resumed learner continues bit for bit ('' = a fresh start)")
@@ -73,6 +90,8 @@ class SimParams:
 @dataclass(frozen=True)
 class _RobotRest:
     """RobotConfig without control_period (that one is the top-level ``control_period``)."""
+
+    RANGES_OF = RobotConfig          # same ranges as the core's RobotConfig (core.config.EXTERNAL_RANGES)
 
     radius: float = RobotConfig.radius
     linear_speed: float = RobotConfig.linear_speed
@@ -93,24 +112,26 @@ def _build(nested: dict):
     if sonar.n_transducers != c.N_SONARS:
         raise c.ParamError(f"sonar.n_transducers: the topic contract has {c.N_SONARS} transducers, "
                            f"got {sonar.n_transducers}")
-    return params, robot, sonar
+    world = _world(params.map)
+    if params.start_index >= len(world.starts):
+        raise c.ParamError(f"parameter start_index: {params.start_index} outside the {len(world.starts)} "
+                           f"start poses of map {world.name!r}")
+    return params, robot, sonar, world
+
+
+def _world(name: str):
+    """The map: the same check at start-up and on every runtime change (cached while the file is unchanged)."""
+    return c.load_map_param(name, "map")
 
 
 class SimNode(c.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("sim", **kwargs)
-        specs = (c.declare_config(self, SimParams()) + c.declare_config(self, _RobotRest(), "robot.")
-                 + c.declare_config(self, SonarConfig(), "sonar."))
-        self.p, robot, sonar = c.read_config(self, specs, _build)
+        specs = (c.declare_config(self, SimParams(), runtime=()) + c.declare_config(self, _RobotRest(), "robot.", runtime=())
+                 + c.declare_config(self, SonarConfig(), "sonar.", runtime=()))
+        self.p, robot, sonar, world = c.read_config(self, specs, _build)
         c.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
             "sim parameters changed: they take effect when the node restarts"))
-        try:
-            world = load_map(self.p.map)
-        except MapError as e:
-            raise c.ParamError(f"parameter map: {e}") from None
-        if self.p.start_index >= len(world.starts):
-            raise c.ParamError(f"parameter start_index: {self.p.start_index} outside the {len(world.starts)} "
-                               f"start poses of map {world.name!r}")
         self.world, self.robot_cfg, self.sonar_cfg = world, robot, sonar
         self.start = world.starts[self.p.start_index]
         self.sim = Simulator(world, robot, sonar, seed=self.p.seed)
@@ -126,7 +147,9 @@ class SimNode(c.ShellNode):
 
         sq = c.sensor_qos(self.p.sensor_qos, self.p.mode)
         cq = c.command_qos(self.p.mode)
-        self.frame_ids = c.sonar_frame_ids()
+        pre = c.frame_prefix(self, self.p.frame_prefix)
+        self.frames = {f: frames.prefixed(f, pre) for f in (frames.ODOM, frames.BASE, frames.BUMPER)}
+        self.frame_ids = [frames.prefixed(f, pre) for f in c.sonar_frame_ids()]
         topics = c.sonar_topics(self.p.sonar_layout)
         pubs = {t: self.create_publisher(Range, t, sq) for t in dict.fromkeys(topics)}
         self.sonar_pubs = [pubs[t] for t in topics]
@@ -134,8 +157,26 @@ class SimNode(c.ShellNode):
         self.odom_pub = self.create_publisher(Odometry, "odom", sq)
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", c.command_qos(self.p.mode))
         self.create_subscription(Twist, "cmd_vel", self.on_cmd_vel, cq)
+        self.markers = None
+        if self.p.markers:
+            self.markers = mk.RobotMarkers(robot.radius, self.frame_ids, math.radians(sonar.field_of_view_deg),
+                                           sonar.max_range, self.p.control_period, base=self.frames[frames.BASE])
+            self.markers_pub = self.create_publisher(mk.MarkerArray, "markers", sq)
+            self.map_markers_pub = self.create_publisher(mk.MarkerArray, "map_markers", c.latched_qos())
+            self.map_markers_pub.publish(mk.map_markers(world, odom=self.frames[frames.ODOM]))
+        self.tf_pub = None
+        if self.p.publish_tf and TFMessage is not None:
+            self.tf_pub = self.create_publisher(TFMessage, "/tf", sq)
+            static = self.create_publisher(TFMessage, "/tf_static", c.latched_qos())
+            static.publish(TFMessage(transforms=[_transform(m, 0) for m in frames.static_mounts(
+                sonar, self.frame_ids, self.frames[frames.BASE], self.frames[frames.BUMPER])]))
         self.create_subscription(PoseWithCovarianceStamped, "initialpose", self.on_initialpose, cq)
 
+        self._window = diag.Window()
+        self._tick_t = None
+        self._tick_max = 0.0          # longest wall interval between real-time ticks since the last diagnostics
+        self._frame = None
+        self.diagnostics = diag.attach(self, self.diagnose, hardware_id=f"rlga_ros sim map {world.name}")
         self._recorder_matched = False
         if self.p.wait_for_recorder:     # rlga_ros.recorder: latched True once it has matched every topic
             c.subscribe_recorder_matched(self, self._on_recorder)
@@ -202,6 +243,8 @@ class SimNode(c.ShellNode):
 
     def _try_start(self) -> None:
         pubs = {*self.sonar_pubs, self.bumper_pub, self.odom_pub, self.clock_pub}
+        if self.markers is not None:
+            pubs.add(self.markers_pub)
         if self._recorder_matched and all(self._recorder_reads(p) for p in pubs):
             self._start_timer.cancel()
             self.get_logger().info("the recorder matched every topic: starting")
@@ -209,19 +252,30 @@ class SimNode(c.ShellNode):
 
     # -- publishing ------------------------------------------------------------------------------
     def publish(self, frame: SensorFrame) -> None:
+        self._frame = frame
         ns = self.k * self.period_ns
         self.k += 1
         s = self.sonar_cfg
         msgs = c.range_msgs(ns, self.frame_ids, math.radians(s.field_of_view_deg), s.min_range, s.max_range,
                             s.noise_sigma_m ** 2)
+        no_echo = math.inf if self.p.no_echo == "rep117" else None
         for m, r in zip(msgs, frame.ranges):
-            m.range = float(r)
+            # the core clips to [min_range, max_range]; max_range = no echo (consumers map +inf back to it)
+            m.range = no_echo if no_echo is not None and r >= s.max_range else float(r)
         clock = ClockMsg()
         clock.clock = c.ns_stamp(ns)
         # /clock last: the cycle's data is out before sim time reaches its stamp
         self._last = [*zip(self.sonar_pubs, msgs),
-                      (self.bumper_pub, c.bumper_msg(ns, bool(frame.bumper))),
-                      (self.odom_pub, c.odom_msg(ns, frame.pose, *frame.velocity)), (self.clock_pub, clock)]
+                      (self.bumper_pub, c.bumper_msg(ns, bool(frame.bumper), self.frames[frames.BUMPER])),
+                      (self.odom_pub, c.odom_msg(ns, frame.pose, *frame.velocity, self.frames[frames.ODOM],
+                                                 self.frames[frames.BASE]))]
+        if self.tf_pub is not None:
+            p = frame.pose
+            self._last.append((self.tf_pub, TFMessage(transforms=[_transform(
+                frames.Mount(self.frames[frames.ODOM], self.frames[frames.BASE], p.x, p.y, p.theta), ns)])))
+        if self.markers is not None and self.markers_pub.get_subscription_count():   # no viewer, no cost
+            self._last.append((self.markers_pub, self.markers.update(c.ns_stamp(ns), frame.ranges, *frame.velocity)))
+        self._last.append((self.clock_pub, clock))
         self._send()
 
     def _send(self) -> None:
@@ -247,6 +301,11 @@ class SimNode(c.ShellNode):
 
     def on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
         pose = c.pose_of(msg.pose.pose)
+        if not self.world.contains(pose.x, pose.y) or not math.isfinite(pose.theta):
+            self.rejected += 1
+            self.get_logger().warn(f"rejected initialpose ({pose.x:.6g}, {pose.y:.6g}, {pose.theta:.6g}): outside "
+                                   f"the outer wall of map {self.world.name!r} or not finite; not teleporting")
+            return
         try:
             frame = self.sim.teleport(pose)
         except ValueError as e:
@@ -258,6 +317,10 @@ class SimNode(c.ShellNode):
         self.publish(frame)
 
     def on_tick(self) -> None:
+        t = time.monotonic()
+        if self._tick_t is not None:
+            self._tick_max = max(self._tick_max, t - self._tick_t)
+        self._tick_t = t
         self.steps += 1
         self.publish(self.sim.step(*self._cmd))
 
@@ -265,9 +328,39 @@ class SimNode(c.ShellNode):
         if self._last and time.monotonic() - self._last_pub >= self.p.republish_s:
             self._send()
 
+    def diagnose(self) -> diag.Report:
+        """WARN on rejected commands and (real time) on a control period overrun by > 50 % in the window."""
+        r = diag.Report(values={"cycles": self.k, "steps": self.steps, "teleports": self.teleports,
+                                "rejected_commands": self.rejected, "control_period_s": self.p.control_period})
+        if self._frame is not None:
+            p = self._frame.pose
+            r.values.update(x=round(p.x, 4), y=round(p.y, 4), theta=round(p.theta, 4), bumper=bool(self._frame.bumper))
+        if self.k == 0:
+            r.message = "waiting for the recorder" if self.p.wait_for_recorder else "starting"
+        d = int(self._window.delta("rejected", self.rejected))
+        if d:
+            r.worse(diag.WARN, f"{d} commands rejected (non-finite cmd_vel or bad initialpose)")
+        if not self.lockstep and self._tick_max:
+            r.values["max_tick_interval_s"] = round(self._tick_max, 4)
+            if self._tick_max > 1.5 * self.p.control_period:
+                r.worse(diag.WARN, f"control period overrun: {self._tick_max * 1e3:.0f} ms between ticks "
+                                   f"(period {self.p.control_period * 1e3:.0f} ms)")
+            self._tick_max = 0.0
+        return r
+
     def close(self) -> None:
         print(f"[sim] published {self.k} cycles ({self.steps} steps, {self.teleports} teleports, "
               f"{self.rejected} rejected commands)", flush=True)
+
+
+def _transform(m: frames.Mount, ns: int):
+    t = TransformStamped()
+    t.header.stamp = c.ns_stamp(ns)
+    t.header.frame_id, t.child_frame_id = m.parent, m.child
+    t.transform.translation.x, t.transform.translation.y = float(m.x), float(m.y)
+    q = t.transform.rotation
+    q.x, q.y, q.z, q.w = frames.yaw_quaternion(m.yaw)
+    return t
 
 
 def main(args=None) -> int:
