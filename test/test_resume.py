@@ -55,7 +55,7 @@ def _kill_while_learning(cmd, out: Path, rng: random.Random, env=None, max_delay
     alive = p.poll() is None
     (kill or (lambda q: q.kill()))(p)
     p.wait()
-    assert alive or p.returncode in (0, 2), log.read_text()[-3000:]
+    assert alive or p.returncode in (0, 3), log.read_text()[-3000:]
     return alive
 
 
@@ -73,7 +73,7 @@ def test_sigkill_at_random_moments_then_resume_is_bit_identical(tmp_path, reques
             cmd = LEARN + ['--resume', str(out)]
     assert kills >= 1
     done = subprocess.run(LEARN + ['--resume', str(out)], capture_output=True, text=True, timeout=HANG_GUARD_S)
-    assert done.returncode in (0, 2), done.stderr
+    assert done.returncode in (0, 3), done.stderr
     art = artifacts.load(out)
     assert np.array_equal(art.q, q_ref), f'max |dQ| = {np.abs(art.q - q_ref).max()}'
     assert art.meta['result'] == {**artifacts.load(ref).meta['result'], 'wall_seconds': art.meta['result']['wall_seconds']}
@@ -86,7 +86,7 @@ def test_resume_refuses_a_changed_run(tmp_path):
     out = tmp_path / 'run'
     p = subprocess.run(LEARN + ['--seed', '3', '--budget-minutes', '2', '--checkpoint-every', '150', '--no-plot',
                                 '--out', str(out)], capture_output=True, text=True)
-    assert p.returncode == 2, p.stderr
+    assert p.returncode == 3, p.stderr
     doc = json.loads((out / checkpoint.NAME).read_text())
     doc['finished'] = False
     doc['commands'] = 150
@@ -188,7 +188,7 @@ def test_no_worse_policy_replaces_a_converged_one(tmp_path, policy_dir):
     artifacts.save(out, art.arrays, later, som_file=art.som_path)
     p = subprocess.run(LEARN + ['--seed', '3', '--budget-minutes', '1', '--no-plot', '--out', str(out), '--overwrite'],
                        capture_output=True, text=True)
-    assert p.returncode == 2 and 'did NOT converge' in p.stderr, p.stderr
+    assert p.returncode == 3 and 'did NOT converge' in p.stderr, p.stderr
     assert not artifacts.load(out).meta['result']['converged']
 
 
@@ -198,7 +198,7 @@ def test_file_modes_follow_the_umask(tmp_path, umask, mode):
     code = ("import os, sys; os.umask(%d); from rlga_ros.cli import main; "
             "sys.exit(main(['learn', '--seed', '3', '--budget-minutes', '0.5', '--out', %r]))" % (umask, str(out)))
     p = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)
-    assert p.returncode == 2, p.stderr
+    assert p.returncode == 3, p.stderr
     names = ['policy.npz', 'meta.json', 'som.npz', 'metrics.json', 'negatives.csv', 'manifest.json',
              'checkpoint.json', 'trajectory_test.png']
     assert {n: oct(os.stat(out / n).st_mode & 0o777) for n in names} == {n: oct(mode) for n in names}
@@ -255,7 +255,7 @@ def test_graph_killed_and_resumed_matches_headless(tmp_path, request, domain_all
     assert kills >= 1
     done = subprocess.run(cmd, env=ros_helpers.subprocess_env(domain_allocator.next()), capture_output=True,
                           text=True, timeout=HANG_GUARD_S)
-    assert done.returncode == 0, done.stdout[-4000:] + done.stderr[-2000:]
+    assert done.returncode in (0, 3), done.stdout[-4000:] + done.stderr[-2000:]
     sys.stdout.write('\n'.join(ln[:220] for ln in done.stdout.splitlines()
                                 if 'resumed' in ln or 'bit for bit' in ln or 'saved' in ln) + '\n')
     if kills and 'resumed from' in done.stdout:

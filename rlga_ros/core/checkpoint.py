@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from . import artifacts
+from .errors import RlgaError
 from .env import ControlEnv
 from .protocol import Observation
 
@@ -37,7 +38,7 @@ VERSION = 1
 NAME = "checkpoint.json"
 
 
-class CheckpointError(ValueError):
+class CheckpointError(RlgaError, ValueError):
     """No usable checkpoint, or the rebuilt run differs from the checkpointed one."""
 
 
