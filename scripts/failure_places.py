@@ -41,7 +41,9 @@ def main() -> None:
     reasons = {m: collections.Counter() for m in maps}
     totals = {m: [0, 0] for m in maps}
     for r in rows:
-        cfg = load_learning_config([config_dir() / "tasks" / "wall_following.yaml", "manual"], r["sets"])
+        sets = r.get("sets", r.get("config", {}))
+        params = (r.get("spec") or {}).get("params", ["manual"])
+        cfg = load_learning_config([config_dir() / "tasks" / "wall_following.yaml", *params], dict(sets, algo=r["algo"]))
         enc = StateEncoder.load(resolve_som(cfg.som))
         a = assess(np.array(r["policy"]), maps, encoder=enc, cfg=cfg, seeds=args.seeds, salt=r["seed"])
         for m in maps:
