@@ -22,8 +22,9 @@ Topics (names resolved in the node's namespace, written under their full names, 
 - **Writer thread.** The subscription callbacks only stamp the message and append ``(topic, t, bytes)``
   to a queue; a writer thread drains it into the rosbags ``Writer``. A slow write (an mcap chunk being
   compressed and flushed) therefore never stalls the executor, and the DDS readers keep acknowledging
-  the publishers' samples (whose lock-step history is only 100 deep). On SIGINT/SIGTERM the queue is
-  drained, then the bag is closed.
+  the publishers' samples (whose lock-step history is only 100 deep). On SIGINT/SIGTERM the samples the
+  readers hold but the executor has not dispatched yet are taken, the queue is drained, then the bag is
+  closed.
 - **Crash tolerance.** Every ``flush_every_s`` (0.25 s of wall time) the writer thread closes the pending
   mcap chunk and flushes the file, or commits the sqlite3 transaction (:func:`rlga_ros.bags.flush`);
   a recorder killed with SIGKILL therefore loses at most the last ``flush_every_s`` (plus the queue),
@@ -293,10 +294,23 @@ class RecorderNode(c.ShellNode):
     def counts(self) -> dict:
         return {name: {"received": r, "written": w} for name, r, w in zip(self.names, self.received, self.written)}
 
+    def _take_pending(self) -> None:
+        """Take what the DDS readers hold but the executor has not dispatched yet (the spin loop stops
+        between callbacks on SIGINT/SIGTERM): a reliable reader has acknowledged those samples, so the
+        publishers will not resend them; without this they would be missing from the bag."""
+        for sub in self.subs:
+            try:
+                with sub.handle:
+                    while (got := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+                        sub.callback(got[0])
+            except Exception:  # ROS already shut down (external shutdown): nothing left to take
+                continue
+
     def close(self) -> None:
         if self.closed:
             return
         self.closed = True
+        self._take_pending()
         self.queue.put(None)            # after everything received: drain, then close
         self.thread.join()
         counts = self.counts()

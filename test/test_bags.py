@@ -76,13 +76,16 @@ def test_recorder_closes_a_readable_bag_on_signal(tmp_path, run_node, rclpy_cont
         sonar = node.create_publisher(Range, 'sonar', c.sensor_qos('auto', 'lockstep'))
         cmd = node.create_publisher(Twist, 'cmd_vel', c.command_qos('lockstep'))
         assert ros_helpers.spin_until(node, lambda: sonar.get_subscription_count() and cmd.get_subscription_count(), 20)
-        time.sleep(0.3)
         for k in range(1, 11):
             for m in c.range_msgs(k * 300_000_000, c.sonar_frame_ids(), 0.4, 0.15, 6.5):
                 m.range = 1.0 + 0.01 * k
                 sonar.publish(m)
             cmd.publish(c.twist_msg(0.1524, 0.3))
-        time.sleep(1.0)
+        # handshake, not a sleep: the recorder's reliable readers have acknowledged every sample (what
+        # they acknowledged and the recorder has not yet dispatched when the signal comes, it takes on close)
+        from rclpy.duration import Duration
+        for pub in (sonar, cmd):
+            assert pub.wait_for_all_acked(Duration(seconds=120)), proc.read_log()
     finally:
         node.destroy_node()
     os.killpg(proc.pid, sig)
@@ -92,7 +95,8 @@ def test_recorder_closes_a_readable_bag_on_signal(tmp_path, run_node, rclpy_cont
         ranges = [r.deserialize(raw, c.msgtype).range for c, _t, raw in r.messages() if c.topic == '/sonar']
     assert counts['/sonar'] == 160 and counts['/cmd_vel'] == 10, counts
     assert ranges[-1] == pytest.approx(1.10, abs=1e-6)
-    assert '170 of 170 received messages written (0 lost)' in proc.read_log(), proc.read_log()
+    log = proc.read_log()          # per topic (a foreign /diagnostics on the domain would change the total)
+    assert '  /sonar: 160/160\n' in log and '  /cmd_vel: 10/10\n' in log and ' received messages written (0 lost)' in log, log
 
 
 def test_recorder_refuses_an_existing_bag(tmp_path, run_node):
@@ -116,7 +120,7 @@ def recorded_run(tmp_path_factory, domain_allocator, som_file):
                                       '--params-file', str(params), '--out', str(tmp / 'out'),
                                       '--record', str(tmp / 'bag')], env, log)
     try:
-        code = proc.wait(timeout=120)
+        code = proc.wait(timeout=280)              # no speed bound: only under pytest's 300 s per test
     except subprocess.TimeoutExpired:
         ros_helpers.stop_process(proc, grace=20)
         raise
@@ -359,7 +363,8 @@ def test_bag_play_into_an_encoder_gives_the_recorded_states(run_node, rclpy_cont
                                                                                      c.state_of(m)), qos)
         node.create_subscription(Clock, '/clock', lambda m: clocks.append(c.stamp_ns(m.clock)), qos)
         assert ros_helpers.spin_until(node, lambda: sub.get_publisher_count() >= 1, 20)
-        player = run_node([sys.executable, '-m', 'rlga_ros.cli', 'bag', 'play', str(SAMPLE_LEARN), *pacing,
+        pace = ['--pace-timeout', '120'] if '--pace-on' in pacing else []      # no speed bound on the encoder
+        player = run_node([sys.executable, '-m', 'rlga_ros.cli', 'bag', 'play', str(SAMPLE_LEARN), *pacing, *pace,
                            '--remap', '/state:=/state_recorded', '--wait-for', '/sonar'])
         # a stalled consumer (GC, a loaded CI machine): the encoder frozen for 0.5 s mid-playback,
         # ~33 cycles (~530 Range messages) at 20x, must lose nothing on reliable QoS (paced: the player waits)
@@ -367,9 +372,9 @@ def test_bag_play_into_an_encoder_gives_the_recorded_states(run_node, rclpy_cont
         os.kill(enc.pid, signal.SIGSTOP)
         time.sleep(0.5)
         os.kill(enc.pid, signal.SIGCONT)
-        assert ros_helpers.spin_until(node, lambda: player.poll() is not None, 60), player.read_log()
+        assert ros_helpers.spin_until(node, lambda: player.poll() is not None, 240), player.read_log()
         assert player.returncode == 0, player.read_log()
-        ros_helpers.spin_until(node, lambda: len(got) >= len(recorded) - 1, 5)
+        ros_helpers.spin_until(node, lambda: set(recorded) - set(got) <= {0}, 60)     # the last states in flight
     finally:
         node.destroy_node()
     log = player.read_log()
@@ -377,7 +382,7 @@ def test_bag_play_into_an_encoder_gives_the_recorded_states(run_node, rclpy_cont
     n_sonar = next(t['count'] for t in bags.bag_info(SAMPLE_LEARN)['topics'] if t['topic'] == '/sonar')
     assert f'/sonar {n_sonar}' in log and '/state_recorded 416' in log, log
     if '--pace-on' in pacing:
-        assert 'paced on /state: 416 of 416 cycles answered, 0 timed out' in log, log
+        assert 'paced on /state: 416 of 416 cycles answered, 0 timed out after 120 s' in log, log
     common = [s for s in recorded if s in got]
     assert len(common) >= 0.95 * len(recorded), (len(common), len(recorded), len(got))
     # the only recorded state without its sonar in the bag: the start-up cycle (stamp 0, before the handshake)

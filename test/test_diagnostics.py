@@ -59,7 +59,7 @@ def test_encoder_diagnostics_warn_on_incomplete_cycles_and_recover(run_node, rcl
             k[0] += 1
             ros_helpers.spin_until(node, lambda: False, 0.05)
 
-    def next_status(pred, start, timeout=10):
+    def next_status(pred, start, timeout=60):
         ok = ros_helpers.spin_until(node, lambda: any(pred(s) for s in got[start:]), timeout)
         return ok, got[start:]
 
@@ -70,11 +70,18 @@ def test_encoder_diagnostics_warn_on_incomplete_cycles_and_recover(run_node, rcl
     assert not any(s.level != DiagnosticStatus.OK for s in seen), [(s.level, s.message) for s in seen]
     start = len(got)
     cycles(3, incomplete=True)
-    ok, seen = next_status(lambda s: s.level == DiagnosticStatus.WARN and 'incomplete sonar cycles dropped' in s.message,
-                           start)
-    assert ok, [(s.level, s.message) for s in seen]
-    warn = next(s for s in seen if s.level == DiagnosticStatus.WARN)
-    assert int(_kv(warn)['incomplete_dropped']) == 3 and warn.name == '/encoder'
+    # the 3 drops may straddle windows (period 0.2 s): wait for the report that counts all 3; every report
+    # whose window saw drops warns with their number, and the total is exactly 3
+    ok, seen = next_status(lambda s: int(_kv(s)['incomplete_dropped']) == 3, start)
+    assert ok, [(s.level, s.message, _kv(s)['incomplete_dropped']) for s in seen]
+    prev = 0
+    for s in seen:
+        n = int(_kv(s)['incomplete_dropped'])
+        assert s.name == '/encoder' and n >= prev, (s.name, n, prev)
+        if n > prev:
+            assert s.level == DiagnosticStatus.WARN and f'{n - prev} incomplete sonar cycles dropped' in s.message, \
+                (s.level, s.message, n, prev)
+        prev = n
     start = len(got)
     cycles(10)
     ok, seen = next_status(lambda s: s.level == DiagnosticStatus.OK, start)     # recovered: the window moved on

@@ -1,8 +1,8 @@
 """A recorder killed with SIGKILL during a recorded run: what it flushed survives, `rlga bag repair` makes
 it a complete bag that `rlga bag info` and rosbags read, and nothing older than its flush period is lost.
 
-The graph is stalled first (SIGSTOP of the lock-step sim, the encoder and the learner, whose status
-and diagnostics timers would go on publishing) so that "everything published so far" is known exactly (the last /clock this test
+The graph is stalled first (SIGSTOP of the lock-step sim; once the encoder has published /state for the
+last /clock, of the encoder and the learner, whose status and diagnostics timers would go on publishing) so that "everything published so far" is known exactly (the last /clock this test
 saw); the recorder is killed once its files have not changed for 3 s (its flush period is 0.25 s).
 """
 from __future__ import annotations
@@ -46,6 +46,7 @@ def test_sigkill_of_the_recorder_loses_nothing_flushed(run_node, ros_domain_id, 
                                                        rclpy_context, storage, capsys):
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
 
     from rlga_ros import bags
     from rlga_ros.nodes.common import command_qos
@@ -61,17 +62,23 @@ def test_sigkill_of_the_recorder_loses_nothing_flushed(run_node, ros_domain_id, 
         seen['n'] += 1
 
     node = Node('clock_probe_' + uuid.uuid4().hex[:8], context=rclpy_context)
+    states: set[int] = set()                           # header stamps of the /state messages seen
     node.create_subscription(Clock, '/clock', on_clock, command_qos('lockstep'))
+    node.create_subscription(JointState, '/state', lambda m: states.add(
+        m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec), command_qos('lockstep'))
     try:
         assert ros_helpers.spin_until(node, lambda: seen['max'] > 20_000_000_000, WAIT), proc.read_log()
         stalled = [_node_pid(proc, n) for n in ('sim', 'encoder', 'learner')]
-        for pid in stalled:                            # the graph stalls: nothing new is published
-            os.kill(pid, signal.SIGSTOP)               # (status and diagnostics timers included)
+        os.kill(stalled[0], signal.SIGSTOP)            # the sim stalls: no new cycle is published
         while True:                                    # until no /clock arrives for 2 s
             n = seen['n']
             ros_helpers.spin_until(node, lambda: seen['n'] != n, 2.0)
             if seen['n'] == n:
                 break
+        # handshake, not a race: the encoder has published /state for the last cycle before it stalls
+        assert ros_helpers.spin_until(node, lambda: seen['max'] in states, WAIT), (seen['max'], proc.read_log())
+        for pid in stalled[1:]:                        # then nothing new is published at all
+            os.kill(pid, signal.SIGSTOP)               # (status and diagnostics timers included)
         _stable_size(bag)                              # the recorder has flushed what it received
         os.kill(_node_pid(proc, 'recorder'), signal.SIGKILL)
         for pid in stalled:
