@@ -471,7 +471,9 @@ def test_recorder_records_a_drivers_topics_with_their_types_qos_and_wall_time(tm
             bumper.publish(Bool(data=k == 3))
             other.publish(String(data=f'line {k}'))
             ros_helpers.spin_until(node, lambda: False, 0.05)
-        time.sleep(0.5)
+        from rclpy.duration import Duration          # handshake: the reliable samples acknowledged
+        for pub in (bumper, other):
+            assert pub.wait_for_all_acked(Duration(seconds=120)), proc.read_log()
     finally:
         node.destroy_node()
     os.killpg(proc.pid, signal.SIGINT)
