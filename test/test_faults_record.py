@@ -67,7 +67,10 @@ def test_sigkill_of_the_recorder_loses_nothing_flushed(run_node, ros_domain_id, 
     node.create_subscription(JointState, '/state', lambda m: states.add(
         m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec), command_qos('lockstep'))
     try:
-        assert ros_helpers.spin_until(node, lambda: seen['max'] > 20_000_000_000, WAIT), proc.read_log()
+        # the probe's /state reader has matched the encoder (discovery under load can take a while; volatile
+        # QoS: what came before is not resent): every /state after the first one seen reaches it
+        assert ros_helpers.spin_until(node, lambda: states and seen['max'] > max(20_000_000_000, min(states)),
+                                      WAIT), proc.read_log()
         stalled = [_node_pid(proc, n) for n in ('sim', 'encoder', 'learner')]
         os.kill(stalled[0], signal.SIGSTOP)            # the sim stalls: no new cycle is published
         while True:                                    # until no /clock arrives for 2 s
