@@ -39,7 +39,8 @@ def test_learner_saves_on_sigint(tmp_path, run_node, rclpy_context, som_file):
     keys = {kv.key for kv in status[-1].status[0].values}
     assert {'phase', 'robot_minutes', 'negatives', 'local_problems', 'generations', 'population', 'locked',
             'active', 'last_check'} <= keys
-    assert ros_helpers.stop_process(learner, grace=20) == 0, learner.read_log()
+    from rlga_ros.core import exit_codes as ec     # interrupted while learning: saves, exits 130 (docs/ARCHITECTURE.md)
+    assert ros_helpers.stop_process(learner, grace=20) == ec.INTERRUPTED == 130, learner.read_log()
     assert 'saved' in learner.read_log() and 'shutdown' in learner.read_log(), learner.read_log()
     art = artifacts.load(out)
     initial = build_run(load_learning_config([], {'som': som_file}), seed).learner.q
