@@ -17,7 +17,20 @@ case "${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}" in
   rmw_fastrtps_cpp|rmw_fastrtps_dynamic_cpp) _rlga_fastdds=1 ;;
   *) _rlga_fastdds=0 ;;
 esac
-if [ "$_rlga_fastdds" = 1 ] && [ -f "$_rlga_profile" ] && grep -q '<useBuiltinTransports>false' "$_rlga_profile"; then
+# the profile is checked as rlga_ros/dds_env.py checks it (builtin transports off, every UDP transport
+# whitelisted to 127.0.0.1), by that very function; without python3 the fail-safe LOCALHOST applies
+_rlga_loopback() {
+  command -v python3 >/dev/null 2>&1 || return 1
+  python3 - "$_rlga_root/rlga_ros/dds_env.py" "$_rlga_profile" <<'PY'
+import importlib.util, sys
+from pathlib import Path
+spec = importlib.util.spec_from_file_location("_rlga_dds_env", sys.argv[1])
+mod = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(mod)
+sys.exit(0 if mod.profile_is_loopback(Path(sys.argv[2])) else 1)
+PY
+}
+if [ "$_rlga_fastdds" = 1 ] && [ -f "$_rlga_profile" ] && _rlga_loopback; then
   export FASTRTPS_DEFAULT_PROFILES_FILE="$_rlga_profile" FASTDDS_DEFAULT_PROFILES_FILE="$_rlga_profile"
   export ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT
 else
@@ -31,3 +44,4 @@ if [ -z "${ROS_DOMAIN_ID:-}" ]; then
   unset _rlga_sum
 fi
 unset _rlga_root _rlga_profile _rlga_fastdds
+unset -f _rlga_loopback

@@ -44,6 +44,36 @@ def test_profile_check_refuses_an_open_profile(tmp_path):
     assert not dds_env.profile_is_loopback(tmp_path / 'missing.xml')
 
 
+def test_ros_env_sh_uses_the_same_profile_check(tmp_path):
+    """scripts/ros_env.sh (sourced by .ci/run after it exports LOCALHOST) switches to SYSTEM_DEFAULT only
+    with a profile dds_env accepts: an extra whitelisted LAN address keeps LOCALHOST and no profile."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    text = dds_env.profile_path().read_text()
+
+    def source(profile_text):
+        (tmp_path / 'scripts').mkdir(exist_ok=True)
+        (tmp_path / 'rlga_ros').mkdir(exist_ok=True)
+        (tmp_path / 'config' / 'dds').mkdir(parents=True, exist_ok=True)
+        shutil.copy(root / 'scripts' / 'ros_env.sh', tmp_path / 'scripts')
+        shutil.copy(root / 'rlga_ros' / 'dds_env.py', tmp_path / 'rlga_ros')
+        (tmp_path / 'config' / 'dds' / 'fastdds_localhost.xml').write_text(profile_text)
+        env = {k: v for k, v in os.environ.items() if k != 'RMW_IMPLEMENTATION'}
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        out = subprocess.run(['bash', '-c', f'. {tmp_path}/scripts/ros_env.sh; echo "$ROS_AUTOMATIC_DISCOVERY_RANGE '
+                              '${FASTRTPS_DEFAULT_PROFILES_FILE:-none}"'], env=env, capture_output=True, text=True)
+        assert out.returncode == 0, out.stderr
+        return out.stdout.split()
+
+    assert source(text) == ['SYSTEM_DEFAULT', str(tmp_path / 'config' / 'dds' / 'fastdds_localhost.xml')]
+    opened = text.replace('<address>127.0.0.1</address>\n        </interfaceWhiteList>',
+                          '<address>127.0.0.1</address><address>192.168.1.2</address>\n        </interfaceWhiteList>')
+    assert opened != text
+    assert source(opened) == ['LOCALHOST', 'none']
+
+
 def test_running_node_binds_loopback_only(run_node, ros_env, rclpy_context):
     """A sim node in real time (publishing, discovered by this process) and this process's own participant."""
     from rclpy.node import Node
