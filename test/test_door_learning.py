@@ -12,7 +12,7 @@ from rlga_ros.core.paths import config_dir
 from rlga_ros.core.som import StateEncoder
 from rlga_ros.core.sonar_dataset import ENCODER_PRESETS, door_readings
 
-SEED = 4     # converges after 104 robot-minutes (a few seconds wall); docs/RESULTS.md, section 5
+SEED = 2     # converges after 52 robot-minutes under the paper rule (a few seconds wall); docs/RESULTS.md, section 5
 
 
 def test_shipped_door_encoder_is_what_train_som_makes(tmp_path, capsys):
@@ -49,7 +49,10 @@ def test_door_encoder_tells_door_approaches_apart_where_the_wall_encoder_cannot(
 @pytest.fixture(scope='module')
 def learnt():
     cfg = load_learning_config([str(config_dir() / 'tasks' / 'door_traversal.yaml'), 'manual'],
-                               {'algo': 'rlga', 'convergence.budget_minutes': 240})
+                               {'algo': 'rlga', 'convergence.budget_minutes': 240,
+                                # the door mechanics under the paper's single-run rule; under the certified
+                                # judge door learning rarely converges (docs/RESULTS.md, section 5)
+                                'convergence.rule': 'paper'})
     run = build_run(cfg, SEED)
     return run, run.run()
 

@@ -26,6 +26,7 @@ class CheckRecord:
     minutes: float
     proper_steps: int
     converged: bool
+    runs_passed: int = 0            # runs of the check that were proper (rule 'certified': screen + certificate)
 
 
 @dataclass
@@ -82,7 +83,8 @@ class LearningSession:
                 self.timeline.append([self.robot_steps, *self._counters])
             if self.robot_steps % self.p.check_every_steps == 0:
                 res = self.check(self.learner.greedy())
-                rec = CheckRecord(self.robot_steps, self.minutes, res.proper_steps, res.converged)
+                rec = CheckRecord(self.robot_steps, self.minutes, res.proper_steps, res.converged,
+                                  int(res.extra.get("passed", int(res.converged))))
                 self.checks.append(rec)
                 if self.on_check:
                     self.on_check(rec)
@@ -95,11 +97,15 @@ class LearningSession:
         return self.pending
 
     def run(self, env, progress: Callable[["LearningSession"], None] | None = None,
-            progress_every: int = 200) -> SessionResult:
-        """Drive the session headless with ``env.apply`` until convergence or the budget."""
+            progress_every: int = 200, on_observe: Callable[[Observation], None] | None = None) -> SessionResult:
+        """Drive the session headless with ``env.apply`` until convergence or the budget (from wherever it
+        is: a resumed session continues); ``on_observe(obs)`` after every observation (checkpoints)."""
         cmd = self.pending
         while cmd is not None:
-            cmd = self.observe(env.apply(cmd))
+            obs = env.apply(cmd)
+            cmd = self.observe(obs)
+            if on_observe:
+                on_observe(obs)
             if progress and self.robot_steps % progress_every == 0 and isinstance(cmd, Act):
                 progress(self)
         return self.result()
