@@ -203,9 +203,10 @@ class RLGALearner(Learner):
 
     def imprint(self, s, a, r, s_last, terminal, mutable) -> None:
         """Make a solution stick: replay the solving sequence off-line (at most ``imprint_replays`` more times)
-        until the greedy policy takes its action in every mutable state it visited. Without it the greedy
-        policy often kept its old action there and failed at the same place again (measured: most failures
-        recur where the GA 'solved' them)."""
+        until the greedy policy takes its action in every mutable state it visited. Why: an audit found
+        failures recurring where the GA had 'solved' them, the greedy policy keeping its old action there.
+        Measured on 30 seeds as part of the ``ga`` variant: no significant effect, so off by default
+        (docs/LEARNING.md, "What changed in learning")."""
         want = {}
         for si, ai in zip(s.tolist(), a.tolist()):
             if mutable[si]:
