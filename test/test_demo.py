@@ -16,7 +16,7 @@ import ros_helpers
 pytest.importorskip('rclpy')
 
 PROGRESS = re.compile(r'^\[learner\] \[[# ]{24}\]\s+[\d.]+/2 robot-min \| phase \w+, negatives \d+, .*'
-                      r'(last check \d+/\d+ proper|no check yet) \|', re.M)
+                      r'(last check \d+/\d+ proper(, \d+/\d+ runs \(best \d+\))?|no check yet) \|', re.M)
 
 
 @pytest.fixture(scope='module')
