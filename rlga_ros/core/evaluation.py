@@ -115,8 +115,6 @@ class ConvergenceCheck:
         self.starts = [world.starts[(start_index + i) % len(world.starts)] for i in range(runs)]
         self.sim_kwargs = sim_kwargs or {}
         self.calls = 0
-        self.last_runs = 0          # runs executed by the last call
-        self.last_passed = 0        # of which proper
 
     @classmethod
     def from_config(cls, world: WorldMap, encoder, task: Task, actions: ActionSet, cfg, seed: int
@@ -166,6 +164,5 @@ class ConvergenceCheck:
             if res.failed:
                 break
             passed += 1
-        self.last_runs, self.last_passed = passed + int(res.failed), passed
-        res.extra.update(runs=self.last_runs, passed=passed, required=len(plan))
+        res.extra.update(runs=passed + int(res.failed), passed=passed, required=len(plan))
         return res

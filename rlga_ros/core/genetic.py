@@ -95,7 +95,7 @@ def q_crossover(a: np.ndarray, b: np.ndarray, q: np.ndarray, mutable: np.ndarray
 
 def q_score(population: np.ndarray, q: np.ndarray, mutable: np.ndarray) -> np.ndarray:
     """Σ over mutable states of Q(s, π(s)) per chromosome: how much RL agrees with its genes."""
-    vals = np.take_along_axis(q[None, :, :].repeat(len(population), 0), population[:, :, None], 2)[:, :, 0]
+    vals = q[np.arange(q.shape[0])[None, :], population]          # (chromosomes, states): Q(s, π(s))
     return (vals * mutable[None, :]).sum(axis=1)
 
 
