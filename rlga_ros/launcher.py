@@ -137,7 +137,7 @@ def node_commands(args) -> dict[str, list[str]]:
         from .core import checkpoint
         doc = checkpoint.read(resume)
         if args.seed not in (1, doc["seed"]) or (args.out and Path(args.out).resolve() != Path(resume).resolve()):
-            raise ValueError(f"--resume {resume}: the seed ({doc['seed']}) and directory come from the checkpoint; "
+            raise UsageError(f"--resume {resume}: the seed ({doc['seed']}) and directory come from the checkpoint; "
                              f"drop --seed/--out")
         args.seed, args.out = doc["seed"], resume
     if "sim" in names:

@@ -159,7 +159,8 @@ def main(args) -> int:
     if args.tensorboard:
         import importlib.util
         if importlib.util.find_spec("tensorboard") is None:     # optional: not among the pinned extras
-            raise ValueError("--tensorboard: the tensorboard package is not installed (pip install tensorboard); "
+            from .core.errors import UsageError
+            raise UsageError("--tensorboard: the tensorboard package is not installed (pip install tensorboard); "
                              "nothing was run") from None
     model_dir = None if args.no_save_model else str(Path(args.out) / "models")
     jobs = [(s, o, params, sets, dqn_over, args.rejudge, model_dir, args.tensorboard) for o in obs_types for s in seeds]
