@@ -36,20 +36,26 @@ def fisher_exact(a: int, b: int, c: int, d: int) -> float:
     return min(1.0, sum(prob(x) for x in range(lo, hi + 1) if prob(x) <= p0 * (1 + 1e-9)))
 
 
-def fresh_retest(policy, world, encoder, task, actions, cfg, rounds: int, seed: int) -> list[list[bool]]:
-    """proper[start][round]: ``rounds`` fresh-noise runs of ``cfg.convergence.steps`` from every start.
+def fresh_retest(policy, world, encoder, task, actions, cfg, rounds: int, seed: int, unit: str = "run"
+                 ) -> list[list[bool]]:
+    """proper[start][round]: ``rounds`` fresh-noise runs of ``cfg.convergence.steps`` from every start
+    (``unit='attempt'``: single attempts of an episodic task from every start, success = the episode ends
+    within ``episode_steps`` without a local problem).
     (The same runs as :func:`~rlga_ros.core.assessment.assess`, with this command's own seed rule, so that
     ``rlga compare`` rows stay reproducible and the two commands' fresh runs never share noise.)"""
     from .core.env import ControlEnv
-    from .core.evaluation import run_policy
+    from .core.evaluation import run_attempt, run_policy
     from .core.simulator import Simulator
+    if unit == "attempt" and task.episode_steps is None:
+        raise SystemExit("rlga compare: --fresh-unit attempt needs an episodic task (e.g. --task door_traversal)")
     out = []
     for i, start in enumerate(world.starts):
         row = []
         for r in range(rounds):
             s = int(np.random.SeedSequence([FRESH_SEED_TAG, seed, i, r]).generate_state(1)[0])
             env = ControlEnv(Simulator(world, cfg.robot, cfg.sonar, seed=s), encoder, task, actions)
-            res = run_policy(policy, env, task, cfg.convergence.steps, start, np.random.default_rng(s))
+            res = run_attempt(policy, env, task, start) if unit == "attempt" else \
+                run_policy(policy, env, task, cfg.convergence.steps, start, np.random.default_rng(s))
             row.append(not res.failed)
         out.append(row)
     return out
@@ -57,14 +63,17 @@ def fresh_retest(policy, world, encoder, task, actions, cfg, rounds: int, seed: 
 
 def _job_key(job: tuple) -> list:
     """What a cached row must have been learnt from (a code change is not detected: use a new --out)."""
-    label, algo, seed, params, sets, rounds, maps = job
-    return json.loads(json.dumps([label, algo, seed, [str(p) for p in params], sorted(sets.items()), rounds,
-                                  list(maps)]))
+    label, algo, seed, params, sets, rounds, maps, *unit = job
+    key = [label, algo, seed, [str(p) for p in params], sorted(sets.items()), rounds, list(maps)]
+    if unit and unit[0] != "run":      # rows re-tested in 10-minute runs keep their earlier keys
+        key.append(unit[0])
+    return json.loads(json.dumps(key))
 
 
 def one_job(job: tuple) -> dict:
-    """(label, algo, seed, params, sets, rounds, maps) → one row."""
-    label, algo, seed, params, sets, rounds, maps = job
+    """(label, algo, seed, params, sets, rounds, maps[, unit]) → one row."""
+    label, algo, seed, params, sets, rounds, maps, *unit = job
+    unit = unit[0] if unit else "run"
     from .core.config import load_learning_config
     from .core.learning import build_run
     from .core.maps import load_map
@@ -79,7 +88,7 @@ def one_job(job: tuple) -> dict:
     for m in maps:
         world = run.test_world if m == cfg.convergence.test_map else load_map(m)
         fresh[m] = fresh_retest(policy, world, run.encoder, make_task(cfg.task, world, cfg), run.actions, cfg,
-                                rounds, seed)
+                                rounds, seed, unit)
     st = run.learner.stats
     return {"job": _job_key(job), "label": label, "algo": algo, "seed": seed, "converged": res.converged,
             "minutes": res.learning_minutes, "checks": len(res.checks),
@@ -168,7 +177,7 @@ def main(args) -> int:
         for lab, sets in variants:
             sets = dict(sets)
             sets.setdefault("convergence.budget_minutes", args.budget_minutes)
-            jobs.append((lab, args.algo, s, params, sets, args.fresh_rounds, maps))
+            jobs.append((lab, args.algo, s, params, sets, args.fresh_rounds, maps, args.fresh_unit))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0, rows, todo = time.perf_counter(), [], []
@@ -211,6 +220,9 @@ def add_arguments(sp) -> None:
                     help="robot-minutes before a run counts as not converged (default: %(default)s)")
     sp.add_argument("--fresh-rounds", type=int, default=3,
                     help="fresh 10-minute runs per start pose in the re-test (default: %(default)s)")
+    sp.add_argument("--fresh-unit", default="run", choices=("run", "attempt"),
+                    help="what the re-test counts: 10-minute runs, or single attempts of an episodic task "
+                         "(door traversal), --fresh-rounds per start (default: %(default)s)")
     sp.add_argument("--maps", default="test", help="maps of the fresh re-test, comma separated (default: %(default)s)")
     sp.add_argument("--jobs", type=int, default=2, help="parallel processes (default: %(default)s)")
     sp.add_argument("--out", default="runs/compare", help="directory for raw rows and summary.json "

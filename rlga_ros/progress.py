@@ -42,6 +42,9 @@ def describe(session) -> str:
     last = session.checks[-1] if session.checks else None
     check = f"last check {last.proper_steps}/{session.p.steps} proper" if last else "no check yet"
     need = getattr(session.check, "certificate_runs", None)
+    if last and need and session.p.rule == "attempts":      # successful attempts before the check stopped
+        check = (f"last check {last.runs_passed}/{session.p.attempts} attempts succeeded, {need} needed "
+                 f"(best {max(c.runs_passed for c in session.checks)})")
     if last and need and session.p.rule == "certified":     # how far the certificate got (a screen = run 1)
         check += f", {last.runs_passed}/{need} runs (best {max(c.runs_passed for c in session.checks)})"
     parts = [f"phase {st.phase}", f"negatives {st.negatives}"]

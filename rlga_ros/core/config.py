@@ -261,6 +261,10 @@ class RLGAParams:
                                       "fitness (0 = the task's failure_negatives; fewer = a safety margin)", 0, 1000)
     confirm_solution: bool = param(False, "a chromosome that reaches the horizon must do so twice (fresh noise) "
                                           "to solve the problem; else its fitness is the lower of the two")
+    revisit_steps: int = param(0, "after a solved local problem, the greedy policy resumes from a pose drawn "
+                                  "uniformly among this many greedy steps before the exploration start (the "
+                                  "place is met again, with fresh noise and the updated Q); 0 = where the "
+                                  "solving chromosome left the robot (the paper)", 0, 10000)
 
 
 @dataclass(frozen=True)
@@ -285,8 +289,14 @@ class ConvergenceParams:
                          "sensor noise) that must all be proper; 1 is the paper's criterion", 1, 100)
     rule: str = param("certified", "'certified': a screening run from the next start pose in turn, then, if it is "
                       "proper, a certificate of rounds x every start pose with fresh noise, all proper; 'paper': "
-                      "the paper's single run (or `runs` runs) from test_start", choices=("certified", "paper"))
+                      "the paper's single run (or `runs` runs) from test_start; 'attempts' (episodic tasks): "
+                      "at most attempt_failures failed of `attempts` fresh single attempts",
+                      choices=("certified", "paper", "attempts"))
     rounds: int = param(2, "rule 'certified': fresh-noise runs per start pose in the certificate", 1, 100)
+    also_maps: str = param("", "rule 'certified': comma-separated further maps (e.g. 'training') whose every start "
+                               "pose is certified too, rounds runs each, after the test map; '' = the test map only")
+    attempts: int = param(60, "rule 'attempts': fresh single attempts (episodes) in one check", 1, 100000)
+    attempt_failures: int = param(2, "rule 'attempts': failed attempts allowed (the check stops at one more)", 0, 100000)
 
 
 @dataclass(frozen=True)

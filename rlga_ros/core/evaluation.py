@@ -86,6 +86,36 @@ def run_policy(policy: np.ndarray | Callable[[Observation], int], env: ControlEn
     return res
 
 
+def run_attempt(policy: np.ndarray | Callable[[Observation], int], env: ControlEnv, task: Task, start: Pose,
+                record: bool = False) -> EvalResult:
+    """One attempt of an episodic task from ``start``: success (``failed`` False) when the episode ends
+    (``task.done``) within ``task.episode_steps`` without a local problem; nothing after the episode is run."""
+    act = policy if callable(policy) else (lambda o: policy[o.state])
+    obs = env.apply(Teleport(start))
+    pc = ProperControl(task.failure_negatives)
+    negatives, trace = 0, [obs]
+    res = None
+    for k in range(task.episode_steps):
+        obs = env.apply(Act(int(act(obs))))
+        if record:
+            trace.append(obs)
+        negatives += obs.reward < 0
+        if pc.update(obs.reward):
+            res = EvalResult(k + 1, k + 1 - pc.limit, True, int(negatives), 0, failure_reason="local problem")
+            break
+        if obs.done:
+            res = EvalResult(k + 1, k + 1, False, int(negatives), 1)
+            break
+    if res is None:
+        res = EvalResult(task.episode_steps, task.episode_steps, True, int(negatives), 0,
+                         failure_reason="episode timeout")
+    if record:
+        res.poses = np.array([(o.frame.pose.x, o.frame.pose.y, o.frame.pose.theta) for o in trace])
+        res.ranges = np.array([o.frame.ranges for o in trace])
+        res.states = np.array([o.state for o in trace], dtype=np.int64)
+    return res
+
+
 class ConvergenceCheck:
     """Judges the greedy policy in a private simulator of the test map (not robot learning time).
 
@@ -99,35 +129,64 @@ class ConvergenceCheck:
       ``rounds`` fresh-noise runs from *every* start pose (the screen counts as one of them), in a fixed
       order, stopping at the first failure. Every run has its own noise seed, never reused by another call.
       Most checks fail during the screen, so the certificate costs CPU only when it has a chance; robot
-      learning time is never charged for checks under either rule.
+      learning time is never charged for checks under either rule. ``also`` = (world, task) of further maps
+      (``convergence.also_maps``, e.g. the training map) whose starts are certified after the test map's,
+      ``rounds`` runs each, noise seeds of their own: a certificate judged on more than one map.
+    - ``'attempts'`` (episodic tasks): ``attempts`` fresh single attempts (each from a start the task samples,
+      with its own noise), the check stopping as soon as more than ``attempt_failures`` have failed. Ten
+      minutes without a failure fits a continuing task, not one of repeated episodes: at ~93 % per traversal
+      a door policy passes 480 traversals in a row with probability 1e-15. A policy succeeding in a fraction
+      p of attempts passes one check with P(Binomial(attempts, 1 − p) ≤ attempt_failures): 58 of 60 is
+      passed with 0.73 at p = 0.97, 0.20 at p = 0.93, 0.05 at p = 0.90, 0.004 at p = 0.85 (docs/LEARNING.md).
     """
 
     def __init__(self, world: WorldMap, encoder, task: Task, actions: ActionSet, steps: int, start_index: int,
-                 seed: int, runs: int = 1, sim_kwargs: dict | None = None, rule: str = "paper", rounds: int = 2):
+                 seed: int, runs: int = 1, sim_kwargs: dict | None = None, rule: str = "paper", rounds: int = 2,
+                 also: list | None = None, attempts: int = 60, attempt_failures: int = 2):
         if not 0 <= start_index < len(world.starts):
             raise ValueError(f"convergence.test_start {start_index} outside the {len(world.starts)} starts of "
                              f"map {world.name!r}")
-        if rule not in ("paper", "certified"):
-            raise ValueError(f"convergence.rule must be 'paper' or 'certified', got {rule!r}")
+        if rule not in ("paper", "certified", "attempts"):
+            raise ValueError(f"convergence.rule must be 'paper', 'certified' or 'attempts', got {rule!r}")
+        if also and rule != "certified":
+            raise ValueError(f"convergence.also_maps needs convergence.rule 'certified', not {rule!r}")
+        if rule == "attempts" and task is not None and task.episode_steps is None:
+            raise ValueError("convergence.rule 'attempts' needs an episodic task (e.g. door_traversal): "
+                             "this task has no episodes")
         self.world, self.encoder, self.task, self.actions = world, encoder, task, actions
         self.steps, self.seed, self.runs, self.rule, self.rounds = steps, seed, runs, rule, rounds
         self.start_index = start_index
         self.starts = [world.starts[(start_index + i) % len(world.starts)] for i in range(runs)]
         self.sim_kwargs = sim_kwargs or {}
+        self.also = list(also or [])
+        self.attempts, self.attempt_failures = attempts, attempt_failures
         self.calls = 0
 
     @classmethod
     def from_config(cls, world: WorldMap, encoder, task: Task, actions: ActionSet, cfg, seed: int
                     ) -> "ConvergenceCheck":
         """The judge a LearningConfig describes (``cfg.convergence``, robot and sonar models)."""
+        from .eval_maps import refuse_for_learning
+        from .maps import load_map
+        from .tasks import make_task
         c = cfg.convergence
+        also = []
+        for name in (m.strip() for m in c.also_maps.split(",")):
+            if name:
+                w = refuse_for_learning(load_map(name), "convergence.also_maps")
+                also.append((w, make_task(cfg.task, w, cfg)))
         return cls(world, encoder, task, actions, c.steps, c.test_start, seed, c.runs,
-                   sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar}, rule=c.rule, rounds=c.rounds)
+                   sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar}, rule=c.rule, rounds=c.rounds, also=also,
+                   attempts=c.attempts, attempt_failures=c.attempt_failures)
 
     @property
     def certificate_runs(self) -> int:
         """Runs a policy must pass in one call to converge."""
-        return self.rounds * len(self.world.starts) if self.rule == "certified" else len(self.starts)
+        if self.rule == "attempts":
+            return self.attempts - self.attempt_failures
+        if self.rule == "certified":
+            return self.rounds * (len(self.world.starts) + sum(len(w.starts) for w, _ in self.also))
+        return len(self.starts)
 
     def plan(self, call: int) -> list[tuple[Pose, int]]:
         """(start pose, noise seed) of every run of call number ``call``, in the order they are run."""
@@ -144,6 +203,44 @@ class ConvergenceCheck:
         return [(self.world.starts[i], int(np.random.SeedSequence([self.seed, 7, call, j]).generate_state(1)[0]))
                 for j, (i, r) in enumerate(order)]
 
+    def also_plan(self, call: int) -> list[tuple[int, int, int]]:
+        """(map index in ``also``, start index, noise seed) of the further maps' runs of call ``call``."""
+        return [(k, i, int(np.random.SeedSequence([self.seed, 8, call, k, i, r]).generate_state(1)[0]))
+                for k, (w, _) in enumerate(self.also) for r in range(self.rounds) for i in range(len(w.starts))]
+
+    def attempt_seeds(self, call: int) -> list[int]:
+        """Noise (and start-sampling) seed of every attempt of call ``call`` (rule 'attempts')."""
+        return [int(s) for s in np.random.SeedSequence([self.seed, 9, call]).generate_state(self.attempts)]
+
+    def attempt(self, policy, seed: int, record: bool = False) -> EvalResult:
+        """One fresh attempt: start sampled by the task and sensor noise, both from ``seed``."""
+        env = ControlEnv(Simulator(self.world, seed=seed, **self.sim_kwargs), self.encoder, self.task, self.actions)
+        return run_attempt(policy, env, self.task, self.task.sample_start(np.random.default_rng(seed)), record)
+
+    def _attempts(self, policy, call: int, record: bool = False) -> EvalResult:
+        failures = episodes = steps = 0
+        res, traces = None, []
+        for seed in self.attempt_seeds(call):
+            res = self.attempt(policy, seed, record) if record else self.attempt(policy, seed)
+            if record:
+                traces.append(res)
+            steps += res.steps
+            failures += res.failed
+            episodes += res.episodes
+            if failures > self.attempt_failures:
+                break
+        ok = failures <= self.attempt_failures
+        out = EvalResult(steps=steps, proper_steps=steps if ok else steps - res.steps + res.proper_steps,
+                         failed=not ok, negatives=0, episodes=episodes,
+                         failure_reason="" if ok else f"{failures} failed attempts")
+        out.extra.update(runs=episodes + failures, passed=episodes, required=self.certificate_runs,
+                         failures=failures)
+        if record:                       # the attempts one after another, as the paper-rule run shows them
+            out.poses = np.concatenate([t.poses for t in traces])
+            out.ranges = np.concatenate([t.ranges for t in traces])
+            out.states = np.concatenate([t.states for t in traces])
+        return out
+
     def replay_last(self, policy: np.ndarray, record: bool = True) -> EvalResult:
         """Run the most recent check again with the same seeds (e.g. recorded, to plot what was judged)."""
         self.calls = max(0, self.calls - 1)
@@ -154,6 +251,8 @@ class ConvergenceCheck:
         ``extra['runs']`` / ``extra['passed']`` say how far the call got."""
         call = self.calls
         self.calls += 1
+        if self.rule == "attempts":
+            return self._attempts(policy, call, record)
         res = None
         plan = self.plan(call)
         passed = 0
@@ -164,5 +263,13 @@ class ConvergenceCheck:
             if res.failed:
                 break
             passed += 1
-        res.extra.update(runs=passed + int(res.failed), passed=passed, required=len(plan))
+        if not res.failed:
+            for k, i, seed in self.also_plan(call) if self.rule == "certified" else ():
+                world, task = self.also[k]
+                env = ControlEnv(Simulator(world, seed=seed, **self.sim_kwargs), self.encoder, task, self.actions)
+                res = run_policy(policy, env, task, self.steps, world.starts[i], np.random.default_rng(seed), record)
+                if res.failed:
+                    break
+                passed += 1
+        res.extra.update(runs=passed + int(res.failed), passed=passed, required=self.certificate_runs)
         return res

@@ -18,7 +18,8 @@ Three cyclic stages, written as one sequential generator (see :mod:`.protocol`):
     to the horizon, between ``population_min`` and ``population_max`` (3…20 in the paper).
 
 Then stage (a) resumes. If the problem was solved, the greedy policy takes over where the solving
-chromosome left the robot (Fig. 3c: the robot carries on past the problem). If it was not solved within
+chromosome left the robot (Fig. 3c: the robot carries on past the problem), or, with
+``revisit_steps``, from a pose drawn among the greedy steps that led to the problem (docs/LEARNING.md). If it was not solved within
 ``max_generations``, or the best fitness stopped improving for ``stall_generations``, the robot is put at
 a random start pose: a problem the GA cannot solve from there (measured: a sonar-invisible thin wall
 end) must not trap learning in an endless loop of identical explorations; TTD keeps the negative
@@ -49,6 +50,7 @@ class RLGALearner(Learner):
         self.locked = np.zeros(n_states, dtype=bool)
         self.focus = np.ones(n_states, dtype=bool)    # states of the last K greedy steps (mutable_scope last_k)
         self.population: np.ndarray | None = None
+        self._approach: list[Pose] = []               # greedy poses before the last exploration start
 
     # -- helpers -----------------------------------------------------------------------------------
     @property
@@ -115,6 +117,7 @@ class RLGALearner(Learner):
         self.focus[recent] = True
         self.stats.locked_states = int(self.locked.sum())
         start = max(0, first_bad - p.backtrack_steps)
+        self._approach = poses[max(0, start - p.revisit_steps):start + 1] if p.revisit_steps else []
         return poses[start], first_bad - start
 
     # -- stage (b) ---------------------------------------------------------------------------------
@@ -229,6 +232,10 @@ class RLGALearner(Learner):
             obs = yield from self.explore(start, to_failure)
             if obs is None:
                 obs = yield from self._restart()
+            elif self._approach:
+                # revisit: drive up to the solved place again, from a varied pose of the approach; a fix that
+                # did not stick in the greedy policy fails here at once and becomes the next local problem
+                obs = yield from self.teleport(self._approach[int(self.rng.integers(len(self._approach)))])
 
     def state_dict(self) -> dict[str, np.ndarray]:
         d = super().state_dict()

@@ -1,0 +1,218 @@
+#!/usr/bin/env python3
+"""Which certificate rule makes a certified wall-following policy hold in fresh runs? (issue 8)
+
+One learning run per seed answers it for several rules at once. The convergence checks never change
+what the learner does (a private simulator, seeds of their own), and the certified rules are nested: a
+``rounds=3`` certificate is the ``rounds=2`` one (same runs, same noise seeds) plus one more run per
+start, and ``also_maps=training`` adds the training map's starts with seeds of their own. So the run
+learns under the default rule but does not stop at its certificate: at every check it runs the longest
+still-needed prefix of the rounds-3 plan, and the training map's runs when the rounds-2 prefix passed,
+and notes the first check each rule passes — the learning time that rule would report — with the greedy
+policy of that moment. Learning ends when every rule has passed or at the budget. Each rule's certified
+policy is then re-tested in fresh 10-minute runs from every start of the test map (``rlga compare``'s
+fresh seeds) and of the training map. Rows are cached in ``--out`` per seed.
+
+    .venv/bin/python scripts/calibrate_certificates.py --seeds 1..30 --budget-minutes 480 --out runs/calibrate
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # before numpy (as rlga_ros does): one 220×220 solve
+import numpy as np  # noqa: E402                      # per GA call, threads only contend on 2 shared cores
+
+from rlga_ros.compare import fresh_retest  # noqa: E402
+from rlga_ros.core.assessment import wilson  # noqa: E402
+from rlga_ros.core.config import load_learning_config  # noqa: E402
+from rlga_ros.core.env import ControlEnv  # noqa: E402
+from rlga_ros.core.evaluation import ConvergenceCheck, EvalResult, run_policy  # noqa: E402
+from rlga_ros.core.learning import build_run  # noqa: E402
+from rlga_ros.core.maps import load_map  # noqa: E402
+from rlga_ros.core.paths import config_dir  # noqa: E402
+from rlga_ros.core.simulator import Simulator  # noqa: E402
+from rlga_ros.core.tasks import make_task  # noqa: E402
+from rlga_ros.seeds import parse_range  # noqa: E402
+
+# rule name -> (test-map runs needed in the rounds-3 plan, training map certified too); overrides = the
+# configuration that rule is: convergence.rounds=N[, convergence.also_maps=training]
+RULES = {"rounds2": (12, False), "rounds3": (18, False), "rounds2+training": (12, True)}
+
+
+class Tracker:
+    """A check that records when each rule of RULES would have certified; 'converged' once all have."""
+
+    def __init__(self, run, cfg):
+        self.run = run
+        train = load_map(cfg.train_map)
+        self.full = ConvergenceCheck(run.test_world, run.encoder, run.check.task, run.actions, cfg.convergence.steps,
+                                     cfg.convergence.test_start, run.check.seed, sim_kwargs=run.check.sim_kwargs,
+                                     rule="certified", rounds=3, also=[(train, make_task(cfg.task, train, cfg))])
+        self.first: dict[str, dict] = {}
+        self.calls = 0
+        self.steps120 = int(round(120 * 60 / cfg.robot.control_period))
+        self.at120: dict | None = None
+
+    def _run(self, world, task, start, seed) -> bool:
+        env = ControlEnv(Simulator(world, seed=seed, **self.full.sim_kwargs), self.run.encoder, task, self.run.actions)
+        return not run_policy(self.policy, env, task, self.full.steps, start, np.random.default_rng(seed)).failed
+
+    def __call__(self, policy, record=False) -> EvalResult:
+        call, self.calls = self.calls, self.calls + 1
+        self.policy = policy
+        todo = [r for r in RULES if r not in self.first]
+        need = max(RULES[r][0] for r in todo)
+        world, task = self.full.also[0]              # rounds 0 and 1 of the rounds-3 plan = a rounds-2 certificate
+        train = lambda: all(self._run(world, task, world.starts[i], seed)  # noqa: E731
+                            for _k, i, seed in self.full.also_plan(call)[:2 * len(world.starts)])
+        only_train = all(RULES[r][1] for r in todo)
+        train_ok = train() if only_train else False  # verdicts do not depend on the order; this is cheaper
+        passed = 0
+        if train_ok or not only_train:
+            for start, seed in self.full.plan(call)[:need]:
+                if not self._run(self.run.test_world, self.full.task, start, seed):
+                    break
+                passed += 1
+        if passed >= 12 and not only_train and any(RULES[r][1] for r in todo):
+            train_ok = train()
+        minutes, st = self.run.session.minutes, self.run.learner.stats
+        stats = {"local_problems": st.local_problems, "unsolved": st.unsolved, "generations": st.generations}
+        if self.run.session.robot_steps == self.steps120:   # what a 120-minute default run would end with
+            self.at120 = {"policy": [int(a) for a in policy], "call": call, **stats}
+        for r in todo:
+            n, with_train = RULES[r]
+            if passed >= n and (train_ok or not with_train):
+                self.first[r] = {"call": call, "minutes": minutes, "policy": [int(a) for a in policy], **stats}
+        done = len(self.first) == len(RULES)
+        return EvalResult(2000, 2000 if done else 0, not done, 0, 0, extra={"passed": passed})
+
+
+def one_seed(seed: int, budget: float, fresh_rounds: int, train_rounds: int, sets: dict) -> dict:
+    cfg = load_learning_config([config_dir() / "tasks" / "wall_following.yaml", "manual"],
+                               dict(sets, **{"convergence.budget_minutes": budget}))
+    run = build_run(cfg, seed)
+    tracker = Tracker(run, cfg)
+    run.session.check = tracker
+    t0, c0 = time.perf_counter(), time.process_time()
+    res = run.run()
+    learn_cpu = time.process_time() - c0
+    train = load_map(cfg.train_map)
+    fresh_cache: dict[bytes, dict] = {}
+    out = {"seed": seed, "budget": budget, "sets": sets, "learning_minutes": res.learning_minutes, "rules": {}}
+    for r, f in tracker.first.items():
+        pol = np.array(f["policy"], dtype=np.int64)
+        key = pol.tobytes()
+        if key not in fresh_cache:
+            fresh_cache[key] = {
+                "test": fresh_retest(pol, run.test_world, run.encoder, run.check.task, run.actions, cfg, fresh_rounds,
+                                     seed),
+                "training": fresh_retest(pol, train, run.encoder, make_task(cfg.task, train, cfg), run.actions, cfg,
+                                         train_rounds, seed)}
+        out["rules"][r] = {"minutes": f["minutes"], "call": f["call"], "fresh": fresh_cache[key],
+                           **{k: f[k] for k in ("local_problems", "unsolved", "generations")}}
+    if tracker.at120 is not None or "rounds2" in tracker.first:
+        out["at120"] = dict(tracker.at120 or {})
+        if "rounds2" not in tracker.first or tracker.first["rounds2"]["minutes"] > 120:
+            pol = np.array(tracker.at120["policy"], dtype=np.int64)
+            out["at120"]["fresh_test"] = fresh_retest(pol, run.test_world, run.encoder, run.check.task, run.actions,
+                                                      cfg, fresh_rounds, seed)
+    out["wall_seconds"] = time.perf_counter() - t0
+    out["cpu_seconds"] = time.process_time() - c0
+    out["learn_cpu_seconds"] = learn_cpu
+    return out
+
+
+def compare_row(row: dict, label: str) -> dict:
+    """The row ``rlga compare --variant LABEL --budget-minutes 120 --fresh-rounds R --maps test`` would learn
+    for this seed: the same deterministic run, stopped at the default rule's certificate or at 120 min."""
+    from rlga_ros.compare import _job_key
+    params = [str(config_dir() / "tasks" / "wall_following.yaml"), "manual"]
+    sets = dict(row["sets"], **{"convergence.budget_minutes": 120.0})
+    r2 = row["rules"].get("rounds2")
+    conv = r2 is not None and r2["minutes"] <= 120
+    src = r2 if conv else row["at120"]
+    fresh = r2["fresh"]["test"] if conv else row["at120"]["fresh_test"]
+    return {"job": _job_key((label, "rlga", row["seed"], params, sets, len(fresh[0]), ["test"])), "label": label,
+            "algo": "rlga", "seed": row["seed"], "converged": conv, "minutes": r2["minutes"] if conv else 120.0,
+            "checks": src["call"] + 1, "wall_seconds": None, "cpu_seconds": 0.0, "learn_cpu_seconds": None,
+            "fresh": {"test": fresh}, "local_problems": src["local_problems"], "unsolved": src["unsolved"],
+            "generations": src["generations"], "sets": sets, "policy": src["policy"],
+            "derived_from": "scripts/calibrate_certificates.py (its CPU is counted there)"}
+
+
+def summarise(rows: list[dict], budget: float) -> str:
+    lines = [f"| rule | certified ≤ 120 min | certified ≤ {budget:g} min | time mean ± σ (min) | median | "
+             "fresh proper, test map (95 % CI) | per test start | fresh proper, training map |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in RULES:
+        got = [row["rules"][r] for row in rows if r in row["rules"]]
+        t = [g["minutes"] for g in got]
+        c120 = sum(x <= 120 for x in t)
+        ms = f"{statistics.fmean(t):.1f} ± {statistics.stdev(t):.1f}" if len(t) > 1 else (f"{t[0]:.1f}" if t else "–")
+        med = f"{statistics.median(t):.1f}" if t else "–"
+        cells = []
+        for m in ("test", "training"):
+            k = sum(x for g in got for st in g["fresh"][m] for x in st)
+            n = sum(len(st) for g in got for st in g["fresh"][m])
+            lo, hi = wilson(k, n) if n else (0, 0)
+            cells.append(f"{k}/{n} = {k / n:.2f} ({lo:.2f}–{hi:.2f})" if n else "–")
+        ps = []
+        if got:
+            for i in range(len(got[0]["fresh"]["test"])):
+                k = sum(sum(g["fresh"]["test"][i]) for g in got)
+                n = sum(len(g["fresh"]["test"][i]) for g in got)
+                lo, hi = wilson(k, n)
+                ps.append(f"{k}/{n} ({lo:.2f}–{hi:.2f})")
+        lines.append(f"| {r} | {c120}/{len(rows)} | {len(t)}/{len(rows)} | {ms} | {med} | {cells[0]} | "
+                     f"{'; '.join(ps) or '–'} | {cells[1]} |")
+    return "\n".join(lines)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", default="1..30")
+    ap.add_argument("--budget-minutes", type=float, default=480.0)
+    ap.add_argument("--fresh-rounds", type=int, default=5, help="fresh runs per test-map start (default 5)")
+    ap.add_argument("--train-rounds", type=int, default=2, help="fresh runs per training-map start (default 2)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--out", default="runs/calibrate")
+    ap.add_argument("--compare-out", help="also write each seed's 120-minute default-rule row for `rlga compare "
+                                          "--variant LABEL --out DIR` here (LABEL via --compare-label)")
+    ap.add_argument("--compare-label", default="base")
+    a = ap.parse_args()
+    from rlga_ros.cli import _parse_sets
+    sets = _parse_sets(a.set) if a.set else {}
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows, t0 = [], time.perf_counter()
+    for s in parse_range(a.seeds):
+        f = out / f"seed{s}.json"
+        key = {"budget": a.budget_minutes, "sets": sets}
+        if f.exists():
+            r = json.loads(f.read_text())
+            if {"budget": r["budget"], "sets": r["sets"]} == key and all(
+                    len(g["fresh"]["test"][0]) == a.fresh_rounds for g in r["rules"].values()):
+                rows.append(r)
+                continue
+        r = one_seed(s, a.budget_minutes, a.fresh_rounds, a.train_rounds, sets)
+        f.write_text(json.dumps(r) + "\n")
+        rows.append(r)
+        if a.compare_out:
+            Path(a.compare_out).mkdir(parents=True, exist_ok=True)
+            c = compare_row(r, a.compare_label)
+            (Path(a.compare_out) / f"{a.compare_label}-seed{s}.json").write_text(json.dumps(c) + "\n")
+        got = ", ".join(f"{k} {v['minutes']:.0f}" for k, v in r["rules"].items()) or "none"
+        print(f"seed {s}: certified (min) {got}; {r['wall_seconds']:.0f} s wall, {r['cpu_seconds']:.0f} s CPU",
+              flush=True)
+    print(summarise(rows, a.budget_minutes))
+    print(f"\n{len(rows)} seeds; wall {time.perf_counter() - t0:.0f} s this call; CPU of all rows "
+          f"{sum(r['cpu_seconds'] for r in rows):.0f} s, wall of all rows {sum(r['wall_seconds'] for r in rows):.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

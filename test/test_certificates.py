@@ -1,0 +1,134 @@
+"""The convergence certificate's options: more than one map (``also_maps``), and counted attempts for
+episodic tasks (rule ``attempts``)."""
+import numpy as np
+import pytest
+
+from rlga_ros.core.config import ConfigError, load_learning_config
+from rlga_ros.core.evaluation import ConvergenceCheck, EvalResult, run_attempt
+from rlga_ros.core.maps import load_map
+from rlga_ros.core.paths import config_dir
+from rlga_ros.core.tasks import make_task
+
+
+def test_training_map_starts_join_the_certificate_with_seeds_of_their_own():
+    world, train = load_map("test"), load_map("training")
+    chk = ConvergenceCheck(world, None, None, None, 2000, 0, seed=5, rule="certified", rounds=2,
+                           also=[(train, None)])
+    assert chk.certificate_runs == 2 * len(world.starts) + 2 * len(train.starts)
+    extra = chk.also_plan(3)
+    assert sorted(i for _, i, _ in extra) == sorted(list(range(len(train.starts))) * 2)
+    seeds = {s for _, s in chk.plan(3)} | {s for _, _, s in extra}
+    assert len(seeds) == 2 * len(world.starts) + 2 * len(train.starts)      # no noise stream used twice
+    assert not seeds & {s for _, _, s in chk.also_plan(4)}                   # nor by the next call
+    # a rounds-3 certificate is the rounds-2 one plus more runs (the calibration script relies on it)
+    chk3 = ConvergenceCheck(world, None, None, None, 2000, 0, seed=5, rule="certified", rounds=3)
+    assert chk3.plan(3)[:12] == chk.plan(3)
+
+
+def test_also_maps_is_refused_with_the_paper_rule_and_for_evaluation_maps():
+    with pytest.raises(ValueError, match="also_maps needs convergence.rule 'certified'"):
+        ConvergenceCheck(load_map("test"), None, None, None, 2000, 0, seed=1, rule="paper",
+                         also=[(load_map("training"), None)])
+    from rlga_ros.core.learning import build_run
+    cfg = load_learning_config([], {"convergence.also_maps": "training,eval_office"})
+    with pytest.raises(ConfigError, match="convergence.also_maps: map 'eval_office'"):
+        build_run(cfg, 1)
+    run = build_run(load_learning_config([], {"convergence.also_maps": "training"}), 1)
+    assert [w.name for w, _ in run.check.also] == ["training"] and run.check.certificate_runs == 24
+
+
+class Toy(ConvergenceCheck):
+    """Attempts succeed or fail by their noise seed: one in ``every`` fails."""
+    every = 10
+
+    def attempt(self, policy, seed):
+        self.ran += 1
+        if seed % self.every == 0:
+            return EvalResult(50, 47, True, 3, 0)
+        return EvalResult(50, 50, False, 0, 1)
+
+
+def _toy(every, **kw):
+    c = Toy(load_map("door_90"), None, None, None, 2000, 0, seed=3, rule="attempts", **kw)
+    c.every, c.ran = every, 0
+    return c
+
+
+def test_attempts_rule_passes_a_reliable_policy_and_refuses_a_90_percent_one():
+    # 58 of 60: p = 0.9 passes P(Bin(60, 0.1) <= 2) = 5 % of checks, p = 0.99 passes 98 %
+    weak, strong = _toy(10), _toy(100)
+    assert weak.certificate_runs == 58
+    weak_pass = sum(weak(None).converged for _ in range(200))
+    strong_pass = sum(strong(None).converged for _ in range(200))
+    assert weak_pass <= 25 and strong_pass >= 180, (weak_pass, strong_pass)
+    # a failing check stops at the third failure (cheap rejection), a passing one runs all 60
+    w = _toy(2)
+    r = w(None)
+    assert r.failed and r.extra["failures"] == 3 and w.ran < 60
+    s = _toy(10**9)
+    r = s(None)
+    assert r.converged and s.ran == 60 and r.extra["passed"] == 60
+
+
+def test_attempts_rule_needs_an_episodic_task():
+    world = load_map("test")
+    cfg = load_learning_config([])
+    with pytest.raises(ValueError, match="needs an episodic task"):
+        ConvergenceCheck(world, None, make_task("wall_following", world, cfg), None, 2000, 0, seed=1,
+                         rule="attempts")
+
+
+def test_run_attempt_is_one_episode_in_the_real_door_map():
+    from rlga_ros.core.learning import build_run
+    cfg = load_learning_config([config_dir() / "tasks" / "door_traversal.yaml"],
+                               {"convergence.rule": "attempts", "convergence.attempts": 8})
+    run = build_run(cfg, 2)
+    check = run.check
+    assert check.rule == "attempts" and check.task.episode_steps
+    # spinning on the spot never reaches the door: every attempt times out or fails, none succeeds
+    spin = np.zeros(run.encoder.n_states, dtype=np.int64)
+    r = check.attempt(spin, 123)
+    assert r.failed and r.episodes == 0 and r.steps <= check.task.episode_steps
+    res = check(spin)
+    assert res.failed and res.extra["failures"] == 3
+
+
+def test_revisit_resumes_greedy_on_the_approach_to_a_solved_problem():
+    """rlga.revisit_steps: after a solved local problem the robot is put back on a pose of the greedy run
+    that led to it (not left where the solver stopped); 0 keeps the paper's behaviour."""
+    from rlga_ros.core.learning import build_run
+    from rlga_ros.core.protocol import Act, Teleport
+
+    def after_solved(sets, n_cmds=8000):
+        run = build_run(load_learning_config([], sets), 3)
+        env, lrn = run.make_env(), run.learner
+        orig, flag, out = lrn.explore, [], []
+
+        def explore(start, to_failure):
+            res = yield from orig(start, to_failure)
+            if res is not None:
+                flag.append(list(lrn._approach))
+            return res
+        lrn.explore = explore
+        loop = lrn.run()
+        cmd = next(loop)
+        for _ in range(n_cmds):
+            if flag:
+                out.append((cmd, flag.pop()))
+            cmd = loop.send(env.apply(cmd))
+        return out
+    off = after_solved({})
+    on = after_solved({"rlga.revisit_steps": 30})
+    assert off and on, "no solved local problem in 8000 commands"
+    assert all(isinstance(c, Act) for c, _ in off)              # the greedy policy carries on
+    assert all(isinstance(c, Teleport) and c.pose in a and 1 <= len(a) <= 31 for c, a in on)
+    assert len({c.pose for c, a in on if len(a) > 1}) > len(on) // 2        # varied poses
+
+
+def test_a_recorded_attempts_check_holds_every_attempt_for_the_plot():
+    from rlga_ros.core.learning import build_run
+    cfg = load_learning_config([config_dir() / "tasks" / "door_traversal.yaml"], {"convergence.rule": "attempts"})
+    run = build_run(cfg, 2)
+    spin = np.zeros(run.encoder.n_states, dtype=np.int64)
+    res = run.check(spin, record=True)
+    assert res.poses.shape == (res.steps + res.extra["runs"], 3) and len(res.states) == len(res.poses)
