@@ -41,6 +41,8 @@ from rlga_ros.seeds import parse_range  # noqa: E402
 # rule name -> (test-map runs needed in the rounds-3 plan, training map certified too); overrides = the
 # configuration that rule is: convergence.rounds=N[, convergence.also_maps=training]
 RULES = {"rounds2": (12, False), "rounds3": (18, False), "rounds2+training": (12, True)}
+#: rules learning waits for (``--track``); the others are only tried at the moments these certify
+TRACK = list(RULES)
 
 
 class Tracker:
@@ -65,11 +67,13 @@ class Tracker:
         call, self.calls = self.calls, self.calls + 1
         self.policy = policy
         todo = [r for r in RULES if r not in self.first]
-        need = max(RULES[r][0] for r in todo)
+        if not any(r in TRACK for r in todo):
+            todo = []
+        need = max((RULES[r][0] for r in todo), default=0)
         world, task = self.full.also[0]              # rounds 0 and 1 of the rounds-3 plan = a rounds-2 certificate
         train = lambda: all(self._run(world, task, world.starts[i], seed)  # noqa: E731
                             for _k, i, seed in self.full.also_plan(call)[:2 * len(world.starts)])
-        only_train = all(RULES[r][1] for r in todo)
+        only_train = bool(todo) and all(RULES[r][1] for r in todo)
         train_ok = train() if only_train else False  # verdicts do not depend on the order; this is cheaper
         passed = 0
         if train_ok or not only_train:
@@ -77,7 +81,9 @@ class Tracker:
                 if not self._run(self.run.test_world, self.full.task, start, seed):
                     break
                 passed += 1
-        if passed >= 12 and not only_train and any(RULES[r][1] for r in todo):
+        certifies = any(passed >= RULES[r][0] and not RULES[r][1] for r in todo if r in TRACK)
+        if passed >= 12 and not only_train and any(RULES[r][1] for r in todo) and (
+                any(RULES[r][1] for r in todo if r in TRACK) or certifies):
             train_ok = train()
         minutes, st = self.run.session.minutes, self.run.learner.stats
         stats = {"local_problems": st.local_problems, "unsolved": st.unsolved, "generations": st.generations}
@@ -87,7 +93,7 @@ class Tracker:
             n, with_train = RULES[r]
             if passed >= n and (train_ok or not with_train):
                 self.first[r] = {"call": call, "minutes": minutes, "policy": [int(a) for a in policy], **stats}
-        done = len(self.first) == len(RULES)
+        done = all(r in self.first for r in TRACK)
         return EvalResult(2000, 2000 if done else 0, not done, 0, 0, extra={"passed": passed})
 
 
@@ -102,7 +108,8 @@ def one_seed(seed: int, budget: float, fresh_rounds: int, train_rounds: int, set
     learn_cpu = time.process_time() - c0
     train = load_map(cfg.train_map)
     fresh_cache: dict[bytes, dict] = {}
-    out = {"seed": seed, "budget": budget, "sets": sets, "learning_minutes": res.learning_minutes, "rules": {}}
+    out = {"seed": seed, "budget": budget, "sets": sets, "track": list(TRACK), "learning_minutes": res.learning_minutes,
+           "rules": {}}
     for r, f in tracker.first.items():
         pol = np.array(f["policy"], dtype=np.int64)
         key = pol.tobytes()
@@ -113,7 +120,7 @@ def one_seed(seed: int, budget: float, fresh_rounds: int, train_rounds: int, set
                 "training": fresh_retest(pol, train, run.encoder, make_task(cfg.task, train, cfg), run.actions, cfg,
                                          train_rounds, seed)}
         out["rules"][r] = {"minutes": f["minutes"], "call": f["call"], "fresh": fresh_cache[key],
-                           **{k: f[k] for k in ("local_problems", "unsolved", "generations")}}
+                           **{k: f[k] for k in ("local_problems", "unsolved", "generations", "policy")}}
     if tracker.at120 is not None or "rounds2" in tracker.first:
         out["at120"] = dict(tracker.at120 or {})
         if "rounds2" not in tracker.first or tracker.first["rounds2"]["minutes"] > 120:
@@ -179,6 +186,9 @@ def main() -> int:
     ap.add_argument("--fresh-rounds", type=int, default=5, help="fresh runs per test-map start (default 5)")
     ap.add_argument("--train-rounds", type=int, default=2, help="fresh runs per training-map start (default 2)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--track", default=",".join(RULES),
+                    help="rules learning continues for (default: all); the others are tried only when one of "
+                         "these certifies, e.g. --track rounds2,rounds3")
     ap.add_argument("--out", default="runs/calibrate")
     ap.add_argument("--compare-out", help="also write each seed's 120-minute default-rule row for `rlga compare "
                                           "--variant LABEL --out DIR` here (LABEL via --compare-label)")
@@ -186,15 +196,18 @@ def main() -> int:
     a = ap.parse_args()
     from rlga_ros.cli import _parse_sets
     sets = _parse_sets(a.set) if a.set else {}
+    TRACK[:] = [r for r in a.track.split(",") if r]
+    if not set(TRACK) <= set(RULES) or not TRACK:
+        ap.error(f"--track: rules are {list(RULES)}")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     rows, t0 = [], time.perf_counter()
     for s in parse_range(a.seeds):
         f = out / f"seed{s}.json"
-        key = {"budget": a.budget_minutes, "sets": sets}
+        key = {"budget": a.budget_minutes, "sets": sets, "track": TRACK}
         if f.exists():
             r = json.loads(f.read_text())
-            if {"budget": r["budget"], "sets": r["sets"]} == key and all(
+            if {"budget": r["budget"], "sets": r["sets"], "track": r.get("track", list(RULES))} == key and all(
                     len(g["fresh"]["test"][0]) == a.fresh_rounds for g in r["rules"].values()):
                 rows.append(r)
                 continue
