@@ -148,9 +148,9 @@ def format_table(summary: dict, budget: float, maps: list[str]) -> str:
 
 def parse_variant(text: str) -> tuple[str, dict]:
     """'name:key=v,key=v' (or 'name' alone = no overrides) → (name, overrides)."""
-    from .cli import _parse_sets
+    from .core.config import parse_overrides
     name, _, rest = text.partition(":")
-    return name, _parse_sets([x for x in rest.split(",") if x]) if rest else {}
+    return name, parse_overrides([x for x in rest.split(",") if x]) if rest else {}
 
 
 def main(args) -> int:

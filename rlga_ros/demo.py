@@ -75,10 +75,23 @@ def execute_hint(out: Path) -> str:
     return f"rlga launch execute --policy {shlex.quote(str(out))} --map test --mode realtime"
 
 
+def main(args) -> int:
+    """``rlga demo``: learning through the node graph, or ``--headless`` in-process (``rlga learn``)."""
+    from .commands.learn import learning_config, main as learn
+    if args.headless:
+        code = learn(args, default_out="runs/demo")
+        if code in (ec.OK, ec.NOT_CONVERGED):
+            print(f"run the policy with the executor in the test map (Ctrl-C to stop):\n  "
+                  f"{execute_hint(Path(args.out or 'runs/demo'))}")
+        return code
+    return run_graph(args, learning_config(args), Path(args.out or "runs/demo"))
+
+
 def run_graph(args, cfg, out: Path) -> int:
     from . import launcher
-    from .cli import PolicySetup, _plot_eval, _write_negatives_csv
-    from .plotting import plot_run_curve
+    from .core.policy import SavedPolicy
+    from .core.session import write_negatives_csv
+    from .plotting import plot_eval_run, plot_run_curve
     from .core.simulator import RobotConfig   # the learning session's control period (build_run's default)
 
     t0 = time.monotonic()
@@ -108,12 +121,12 @@ def run_graph(args, cfg, out: Path) -> int:
         return ec.USAGE if code == ec.USAGE else ec.FAILURE
 
     metrics = json.loads((out / "metrics.json").read_text())
-    ps = PolicySetup.load(out)
-    _write_negatives_csv(ps.art.arrays["negative_flags"], RobotConfig.control_period, out / "negatives.csv")
+    ps = SavedPolicy.load(out)
+    write_negatives_csv(ps.art.arrays["negative_flags"], RobotConfig.control_period, out / "negatives.csv")
     files = ["policy.npz", "meta.json", "som.npz", "metrics.json", "negatives.csv", "ros_params.yaml"]
     if not args.no_plot:
         world, ev = ps.convergence_check(record=True)
-        _plot_eval(out, world, ev, title=f"{cfg.algo} seed {args.seed} (node graph): greedy policy in {world.name}")
+        plot_eval_run(out, world, ev, title=f"{cfg.algo} seed {args.seed} (node graph): greedy policy in {world.name}")
         plot_run_curve(out, metrics, ps.art.arrays["negative_flags"], RobotConfig.control_period, cfg.convergence.steps,
                    f"{cfg.task}, {cfg.algo} seed {args.seed} (node graph)")
         files += ["trajectory_test.png", "learning_curve.png"]

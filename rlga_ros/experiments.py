@@ -583,10 +583,10 @@ def add_arguments(sp) -> None:
 
 
 def main(args) -> int:
-    from .cli import _parse_sets
+    from .core.config import parse_overrides
     args.seeds = args.seeds or DEFAULT_SEEDS[args.name]
     args.budget = args.budget_minutes if args.budget_minutes is not None else DEFAULT_BUDGET.get(args.name, 120.0)
-    args.sets = _parse_sets(args.set)
+    args.sets = parse_overrides(args.set)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

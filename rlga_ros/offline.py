@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -316,10 +315,10 @@ def cycle_config(args):
 
 def main(args) -> int:
     """``rlga learn-offline``: the parameters from the command line, then :func:`learn_offline`."""
-    from .cli import _learning_config
+    from .core.config import config_from_options
     if args.params is None:
         args.params = ["manual"]
-    cfg = _learning_config(args)
+    cfg = config_from_options(args.task, args.params, args.set, args.algo, args.budget_minutes)
     learn_offline(cfg, args.bag, Path(args.out), remap=args.remap, seed=args.seed, passes=args.passes,
                   train_som=args.train_som, period=args.period, frame_format=args.sonar_frame_format,
                   check=args.check, prefix=args.topic_prefix, cycle=cycle_config(args), overwrite=args.overwrite)
@@ -419,7 +418,3 @@ def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: in
           f"{passes} passes{chk} -> {out}/ (rlga evaluate {out})")
     return result
 
-
-if __name__ == "__main__":  # pragma: no cover
-    from .cli import main as cli_main
-    sys.exit(cli_main(["learn-offline", *sys.argv[1:]]))

@@ -169,3 +169,19 @@ def plot_run_curve(out: str | Path, metrics: dict, flags, period: float, check_s
                else f"not converged in {metrics.get('learning_minutes', 0):.1f} robot-min")
     return plot_learning_curve([curve_of(metrics, flags, period, check_steps, window_minutes=window_minutes)],
                                Path(out) / "learning_curve.png", period, window_minutes, title=f"{title}: {verdict}")
+
+
+def plot_eval_run(out: str | Path, world: WorldMap, res, title: str) -> Path:
+    """``out/trajectory_test.png``: a recorded greedy run ``res`` (an EvalResult) in ``world``, written
+    atomically (temporary file + rename), with its proper steps in the title."""
+    import os
+    import secrets
+    out = Path(out)
+    tmp = out / f".trajectory_test.png.{secrets.token_hex(4)}.tmp.png"
+    try:
+        plot_trajectory(world, res.poses, tmp, res.ranges, title=f"{title} ({res.proper_steps} proper steps)",
+                        failed_at=res.proper_steps if res.failed else None)
+        os.replace(tmp, out / "trajectory_test.png")
+    finally:
+        tmp.unlink(missing_ok=True)
+    return out / "trajectory_test.png"

@@ -148,12 +148,12 @@ def add_arguments(sp) -> None:
 
 
 def main(args) -> int:
-    from .cli import _parse_sets
+    from .core.config import parse_overrides
     from .core.paths import config_dir
     from .seeds import parse_range, run_jobs
     seeds = parse_range(args.seeds)
-    sets = dict(_parse_sets(args.set), **{"convergence.budget_minutes": args.budget_minutes})
-    dqn_over = _parse_sets(args.dqn)
+    sets = dict(parse_overrides(args.set), **{"convergence.budget_minutes": args.budget_minutes})
+    dqn_over = parse_overrides(args.dqn)
     params = [str(config_dir() / "tasks" / "wall_following.yaml"), *(args.params or ["manual"])]
     obs_types = args.obs.split(",")
     if args.tensorboard:

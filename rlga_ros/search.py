@@ -196,7 +196,7 @@ def add_arguments(sp) -> None:
 
 
 def main(args) -> int:
-    from .cli import _parse_sets
+    from .core.config import parse_overrides
     from .core.paths import config_dir
     from .seeds import parse_range
     seeds = parse_range(args.seeds)
@@ -213,13 +213,13 @@ def main(args) -> int:
     if set(held_out) & set(seeds):
         raise UsageError(f"--validate-seeds {args.validate_seeds}: overlaps --seeds {args.seeds} (held-out means unseen)")
     try:
-        res = run_search(args.algo, args.trials, seeds, args.budget_minutes, backend, params, _parse_sets(args.set),
+        res = run_search(args.algo, args.trials, seeds, args.budget_minutes, backend, params, parse_overrides(args.set),
                          args.parallel, args.sampler_seed, args.startup, study,
                          log=lambda s: print(s, flush=True))
         if held_out:
             print(f"validating the best and the base parameters on held-out seeds {args.validate_seeds} ...", flush=True)
             res["validation"] = validate(args.algo, res["best"]["params"], held_out, args.budget_minutes, backend,
-                                         params, _parse_sets(args.set))
+                                         params, parse_overrides(args.set))
     finally:
         backend.close()
     res["backend"] = args.backend

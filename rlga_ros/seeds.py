@@ -106,8 +106,8 @@ def main(args) -> int:
     seeds = parse_range(args.seeds)
     algos = args.algo.split(",")
     sets = {}
-    from .cli import _parse_sets
-    sets.update(_parse_sets(args.set))
+    from .core.config import parse_overrides
+    sets.update(parse_overrides(args.set))
     sets["convergence.budget_minutes"] = args.budget_minutes
     from .core.paths import config_dir
     params = [str(config_dir() / "tasks" / "wall_following.yaml"), *(args.params or ["manual"])]

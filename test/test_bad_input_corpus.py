@@ -180,9 +180,10 @@ def test_rlga_process_bad_input_exit_2(tmp_path):
 def test_a_programming_valueerror_keeps_its_traceback(monkeypatch):
     """cli.main turns RlgaError into one line; a plain ValueError (a bug) must propagate."""
     from rlga_ros import cli
+    from rlga_ros.commands import evaluate
 
     def broken(_args):
         raise ValueError("a bug, not bad input")
-    monkeypatch.setattr(cli, "cmd_evaluate", broken)
+    monkeypatch.setattr(evaluate, "main", broken)
     with pytest.raises(ValueError, match="a bug"):
         cli.main(["evaluate", "somewhere"])

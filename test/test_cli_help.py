@@ -33,3 +33,15 @@ def test_help_names_units():
     assert '(default: 120.0)' in text['rlga seeds'] and 'robot minutes' in text['rlga seeds']
     assert '[s]' in text['rlga launch'] and '(default: lockstep)' in text['rlga launch']
     assert 'robot minutes' in text['rlga learn'] and '[steps]' in text['rlga evaluate']
+
+
+def test_every_subcommand_dispatches_to_a_function_that_exists():
+    """cli.py is parser + dispatch: each subcommand's ``func`` names a module function that imports."""
+    import importlib
+
+    top = [a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)][0]
+    for name, sp in top.choices.items():
+        func = sp.get_default('func')
+        assert func is not None, f'rlga {name}: no set_defaults(func=...)'
+        module = importlib.import_module(f'.{func.module}', 'rlga_ros')
+        assert callable(getattr(module, func.function, None)), f'rlga {name}: {func.module}:{func.function} missing'

@@ -247,38 +247,12 @@ def parse_starts(spec: str) -> str | list[int]:
         raise UsageError(f"--starts: expected 'all' or a comma list of start indices, got {spec!r}") from None
 
 
-@dataclass
-class LoadedPolicy:
-    """A saved artefact ready to assess: its greedy table, encoder, config and action set."""
-
-    policy: np.ndarray
-    encoder: object
-    cfg: object
-    actions: ActionSet
-    meta: dict
-
-    @property
-    def label(self) -> str:
-        m = self.meta
-        return f"{m.get('algo', '?')} seed {m.get('seed', '?')}"
-
-
-def load_policy(directory: str | Path) -> LoadedPolicy:
-    """Load an artefact directory (``policy.npz``, ``meta.json``, ``som.npz``) for :func:`assess`."""
-    from . import artifacts
-    from .config import learning_config_from_mapping
-    from .som import StateEncoder
-    art = artifacts.load(directory)
-    cfg = learning_config_from_mapping(art.meta["config"], f"{directory}/meta.json: ")
-    acts = ActionSet(tuple(art.meta["actions"]["angular_speeds"]), art.meta["actions"]["linear_speed"])
-    return LoadedPolicy(art.policy, StateEncoder.load(art.som_path), cfg, acts, art.meta)
-
-
 def assess_artifact(directory: str | Path, maps: Iterable[str | WorldMap], **kw) -> Assessment:
     """:func:`assess` a saved greedy policy with its own encoder, task, robot and sonar models."""
-    lp = load_policy(directory)
-    kw.setdefault("label", f"{directory} ({lp.label})")
-    return assess(lp.policy, maps, encoder=lp.encoder, cfg=lp.cfg, actions=lp.actions, **kw)
+    from .policy import SavedPolicy
+    sp = SavedPolicy.load(directory)
+    kw.setdefault("label", f"{directory} ({sp.label})")
+    return assess(sp.policy, maps, encoder=sp.encoder, cfg=sp.cfg, actions=sp.actions, **kw)
 
 
 def reactive_config():

@@ -416,3 +416,46 @@ def load_learning_config(paths: list[str | Path] | tuple = (), overrides: Mappin
                 nested[head] = v
         cfg = learning_config_from_mapping(nested, "override ", cfg)
     return cfg
+
+
+def parse_overrides(items: list[str] | tuple = ()) -> dict[str, Any]:
+    """``--set key=value`` items as {key: value}: the value read as YAML (numbers, booleans, lists), a number
+    like ``1e-3`` as a float (YAML 1.1 would keep it text); ConfigError for an item without ``=``."""
+    from .safe_load import load_yaml_text
+    out = {}
+    for it in items or []:
+        key, sep, val = it.partition("=")
+        if not sep:
+            raise ConfigError(f"--set expects key=value, got {it!r}")
+        value = load_yaml_text(val, f"--set {key.strip()}", error=ConfigError, max_bytes=1 << 16)
+        if isinstance(value, str):           # 1e-3: a number on the command line, text in YAML 1.1
+            try:
+                value = float(value) if value.strip().lower() not in ("nan", "inf", "-inf", "+inf") else value
+            except ValueError:
+                pass
+        out[key.strip()] = value
+    return out
+
+
+def task_preset(task: str) -> Path:
+    """``config/tasks/<task>.yaml``: a task's maps and settings, read before the user's parameter files."""
+    from .paths import config_dir
+    return config_dir() / "tasks" / f"{task}.yaml"
+
+
+def load_task_config(task: str, params: list[str | Path] | tuple = (), overrides: Mapping[str, Any] | None = None
+                     ) -> LearningConfig:
+    """:func:`load_learning_config` of the task preset, then ``params`` (names or files), then ``overrides``."""
+    return load_learning_config([task_preset(task), *params], overrides)
+
+
+def config_from_options(task: str, params: list[str | Path] | tuple, sets: list[str] | tuple = (),
+                        algo: str | None = None, budget_minutes: float | None = None) -> LearningConfig:
+    """The LearningConfig of ``rlga learn``/``demo``/``learn-offline``: the task preset, ``--params`` files,
+    ``--set`` items, ``--algo`` (unless a ``--set algo=`` names it) and ``--budget-minutes`` (if given)."""
+    overrides = parse_overrides(sets)
+    if algo is not None:
+        overrides.setdefault("algo", algo)
+    if budget_minutes is not None:
+        overrides["convergence.budget_minutes"] = budget_minutes
+    return load_task_config(task, params, overrides)

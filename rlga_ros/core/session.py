@@ -130,3 +130,18 @@ def negatives_per_window(flags, period: float, window_minutes: float = 4.7) -> n
     w = max(1, int(round(window_minutes * 60.0 / period)))
     n = (len(f) + w - 1) // w
     return np.array([int(f[i * w:(i + 1) * w].sum()) for i in range(n)], dtype=np.int64)
+
+
+def negatives_csv(flags, period: float, window_minutes: float = 4.7) -> str:
+    """``negatives.csv`` of an artefact: ``window_end_min,negatives`` per window (paper Fig. 7: 4.7 min)."""
+    counts = negatives_per_window(flags, period, window_minutes)
+    lines = ["window_end_min,negatives"] + [f"{(i + 1) * window_minutes:.1f},{c}" for i, c in enumerate(counts)]
+    return "\n".join(lines) + "\n"
+
+
+def write_negatives_csv(flags, period: float, path, window_minutes: float = 4.7) -> None:
+    """:func:`negatives_csv` written atomically to ``path``."""
+    from pathlib import Path
+
+    from .artifacts import atomic_write_bytes
+    atomic_write_bytes(Path(path), negatives_csv(flags, period, window_minutes).encode())
