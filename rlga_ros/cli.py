@@ -53,7 +53,7 @@ COMMANDS = {
     "bench-graph": _Command("bench_graph:main", with_argv=True),
     "bench-record": _Command("bench_record:main"),
     "seeds": _Command("seeds:main"),
-    "experiment": _Command("experiments:main"),
+    "experiment": _Command("experiments.command:main"),
     "baseline-dqn": _Command("sb3_baseline:main"),
     "search": _Command("search:main"),
     "bag": _Command("commands.bag:main"),
@@ -185,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("experiment", help="the paper's experiments over seeds: table1, fig7, stability, "
                                            "trajectories, door (raw JSON, tables, PNGs)")
-    from .experiments import add_arguments as experiment_arguments
+    from .experiments.command import add_arguments as experiment_arguments
     experiment_arguments(sp)
 
     sp = sub.add_parser("baseline-dqn", help="Stable-Baselines3 DQN baseline judged by the same convergence rule "

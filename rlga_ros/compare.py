@@ -95,7 +95,7 @@ def _fresh_fraction(row: dict, m: str) -> float:
 
 
 def summarise(rows: list[dict], labels: list[str], budget: float, maps: list[str]) -> dict:
-    from .experiments import log_rank, mann_whitney
+    from .experiments.stats import log_rank, mann_whitney
     out = {}
     ref = [r for r in rows if r["label"] == labels[0]]
     for lab in labels:
