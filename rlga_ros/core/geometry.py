@@ -228,12 +228,6 @@ class RayFan:
         T[4, 0], T[4, 1] = x * s - y * c, x * c + y * s   # o×r = p×(R r0) + o0×r0
         return np.matmul(T, self._F0, out=out)
 
-    def world_rays(self, x: float, y: float, theta: float) -> tuple[np.ndarray, np.ndarray]:
-        """World-frame ``(origins, directions)`` of the fan at pose ``(x, y, theta)`` (for tests/plots)."""
-        c, s = math.cos(theta), math.sin(theta)
-        rot = np.array([[c, -s], [s, c]])
-        return self.origins @ rot.T + np.array([x, y]), self.directions @ rot.T
-
 
 def ray_segment_intersections(origins: ArrayLike, directions: ArrayLike,
                               segments: ArrayLike | SegmentSet) -> RayHits:

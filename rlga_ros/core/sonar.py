@@ -113,11 +113,6 @@ class SonarRing:
     def n(self) -> int:
         return self._n
 
-    def ray_distances(self, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
-        """``(n, k)`` hit distance and ``|cos|`` incidence of every ray (diagnostics, tests)."""
-        hits = self.segments.cast_fan(self.fan, pose.x, pose.y, pose.theta)
-        return hits.dist.reshape(self._k, self._n).T, hits.cos_incidence.reshape(self._k, self._n).T
-
     def measure(self, pose: Pose, rng: np.random.Generator | None = None) -> np.ndarray:
         """``(n,)`` float64 readings [m] at ``pose``; ``rng=None`` gives the noiseless readings."""
         return self.measure_xyt(pose.x, pose.y, pose.theta, rng)
