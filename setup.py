@@ -62,7 +62,7 @@ setup(
         # gymnasium is pure Python + numpy (cloudpickle, typing_extensions, farama-notifications): light
         # enough for CI, so the Gymnasium env test runs there; SB3/torch/optuna/ray tests skip without them.
         # colcon (core, ros, bash): test_colcon_build builds the package as `colcon build` does on ROS 2.
-        'test': ['pytest>=7', 'pytest-timeout>=2.1', 'gymnasium>=1.0',
+        'test': ['pytest>=7', 'pytest-timeout>=2.1', 'gymnasium>=1.0', 'ruff>=0.17,<0.18',
                  'colcon-core>=0.15', 'colcon-ros>=0.4', 'colcon-bash>=0.5'],
         'experiments': [
             'matplotlib>=3.6',
