@@ -56,7 +56,7 @@ COMMANDS = {
     "experiment": _Command("experiments.command:main"),
     "baseline-dqn": _Command("sb3_baseline:main"),
     "search": _Command("search:main"),
-    "bag": _Command("commands.bag:main"),
+    "bag": _Command("bags.command:main"),
     "learn-offline": _Command("offline:main"),
     "compare": _Command("compare:main"),
     "bench": _Command("bench:main"),

@@ -6,7 +6,7 @@
 Topics (names resolved in the node's namespace, written under their full names, e.g. ``/sonar``):
 ``sonar`` (or ``sonar_00`` … ``sonar_15`` with ``sonar_layout:=per_topic``), ``bumper``, ``odom``,
 ``cmd_vel``, ``initialpose``, ``state``, ``/clock``, ``learner/status``, ``/diagnostics``, ``markers``,
-``map_markers`` (docs/TOPICS.md), and, written by the recorder itself (``tf``, :mod:`rlga_ros.tf_bag`),
+``map_markers`` (docs/TOPICS.md), and, written by the recorder itself (``tf``, :mod:`rlga_ros.bags.tf`),
 ``/tf_static`` and ``/tf`` (one ``odom → base_link`` per ``odom`` message, at its stamp).
 
 - **Raw CDR.** Subscriptions are ``raw=True``: rclpy hands over the serialized bytes, which go into
@@ -45,7 +45,8 @@ from pathlib import Path
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from . import bags, tf_bag
+from . import bags
+from .bags import tf as tf_bag
 from .core import frames
 from .core.config import param
 from .core.sonar import SonarConfig

@@ -22,7 +22,7 @@ def _cli(*args) -> int:
 
 @pytest.mark.parametrize('bag', SAMPLES, ids=lambda p: p.name)
 def test_sample_bag_places_every_reading_and_marker_in_odom(bag):
-    from rlga_ros import bagview
+    from rlga_ros.bags import view as bagview
     rep = bagview.tf_report(bag)
     assert rep['tf_static'] == 1 and rep['tf'] > 0, rep
     assert rep['map_markers'] == 1 and rep['markers'] > 0, rep
@@ -35,7 +35,7 @@ def test_tf_report_finds_a_missing_transform(tmp_path):
     """The check can fail: the same bag without /tf leaves every Range unplaced."""
     from test_bags import _copy_bag
 
-    from rlga_ros import bagview
+    from rlga_ros.bags import view as bagview
     bag = _copy_bag(SAMPLES[1], tmp_path / 'no_tf', drop=('/tf',))
     rep = bagview.tf_report(bag)
     assert rep['tf'] == 0 and rep['unplaced'] >= rep['ranges'] > 0     # only the walls (in odom) are placed
@@ -80,7 +80,7 @@ def test_bag_render_gif(tmp_path, capsys):
     assert _cli('bag', 'render', SAMPLES[1], '--out', out, '--every', '2') == 0
     with Image.open(out) as im:
         n = im.n_frames
-    from rlga_ros import bagview
+    from rlga_ros.bags import view as bagview
     run = bagview.read_run(SAMPLES[1])
     assert n == len(range(0, len(run.stamps), 2)) > 5
     assert 'wrote' in capsys.readouterr().err
@@ -143,7 +143,7 @@ def test_namespaced_graph_prefixes_every_frame_and_still_learns(tmp_path, ros_do
     """`rlga launch learn --ns robot1 --record`: frames robot1/base_link, robot1/sonar_00 ... (REP 105 with
     several robots), the consumers still find their transducers (400 steps learnt), and the bag's
     /tf_static and /tf place every reading in robot1/odom."""
-    from rlga_ros import bagview
+    from rlga_ros.bags import view as bagview
     params = tmp_path / 'p.yaml'
     params.write_text(f'/**:\n  ros__parameters:\n    som: {som_file}\n    convergence:\n      budget_minutes: 1.0\n')
     env = ros_helpers.subprocess_env(ros_domain_id)

@@ -2,7 +2,8 @@
 
 The recorder node (:mod:`rlga_ros.recorder`) and the player (:mod:`rlga_ros.player`) are the rclpy
 shells; ``rlga bag info`` and ``rlga learn-offline`` (:mod:`rlga_ros.offline`) need no ROS at all.
-See docs/BAGS.md.
+See docs/BAGS.md. Beside this module: :mod:`.tf` (TF written into a bag), :mod:`.view` (the TF check,
+``rlga bag render``), :mod:`.command` (``rlga bag``).
 """
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from .core.errors import RlgaError
+from ..core.errors import RlgaError
 
 RANGE = "sensor_msgs/msg/Range"
 ODOM = "nav_msgs/msg/Odometry"
@@ -144,7 +145,7 @@ def _check_path(path) -> Path:
                            f"`rlga bag repair {p}` rebuilds it from what was written")
         raise BagError(f"{p}: not a rosbag2 bag (metadata.yaml missing)")
     if p.is_dir():       # checked with the core's caps (size, aliases, depth) before rosbags parses it
-        from .core.safe_load import load_yaml_file
+        from ..core.safe_load import load_yaml_file
         try:
             md = load_yaml_file(p / "metadata.yaml", what="bag metadata", expect=dict, error=BagError)
             if not isinstance(md.get("rosbag2_bagfile_information"), dict):
@@ -191,7 +192,7 @@ def bag_info(path) -> dict:
                                "serialization_format": c.ext.serialization_format,
                                "qos": [{"reliability": x.reliability.name, "history": x.history.name,
                                         "depth": x.depth, "durability": x.durability.name} for x in q]})
-            from .core.safe_load import load_yaml_file
+            from ..core.safe_load import load_yaml_file
             md = load_yaml_file(p / "metadata.yaml", what="bag metadata", expect=dict,
                                 error=BagError).get("rosbag2_bagfile_information", {})
             if not isinstance(md, dict):

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import bags
-from .core import frames
+from .. import bags
+from ..core import frames
 
 
 def _ns(stamp) -> int:
@@ -147,7 +147,7 @@ def read_run(path, map_name: str | None = None) -> Run:
     if walls is None:
         if map_name is None:
             raise bags.BagError(f"{path}: no /map_markers in the bag (recorded before they existed): pass --map NAME")
-        from .core.maps import load_map
+        from ..core.maps import load_map
         walls = load_map(map_name).segments
     stamps = np.array(sorted(odom), dtype=np.int64)
     arr = np.array([odom[s] for s in stamps], dtype=float)
@@ -160,7 +160,7 @@ def read_run(path, map_name: str | None = None) -> Run:
 
 
 def frames_default_sonar():
-    from .core.sonar import SonarConfig
+    from ..core.sonar import SonarConfig
     return SonarConfig()
 
 
@@ -223,8 +223,8 @@ class _FfmpegSink:
 def render(path, out, map_name: str | None = None, fps: float = 10.0, every: int = 1, dpi: int = 80,
            radius: float = 0.24, stream=None) -> dict:
     """Animate the bag into ``out`` (.gif or .mp4); returns frames, size. Progress on ``stream``."""
-    from .plotting import _plt
-    from .progress import ProgressLine
+    from ..plotting import _plt
+    from ..progress import ProgressLine
     out = Path(out)
     suffix = out.suffix.lower()
     if suffix not in (".gif", ".mp4"):

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import sys
 
-from . import bags
-from .core import frames
+from .. import bags
+from ..core import frames
 
 
 def _stamp(ts, ns: int):

@@ -7,7 +7,7 @@ from ..core import exit_codes as ec
 
 
 def main(args) -> int:
-    from ..bags import bag_info, format_info
+    from . import bag_info, format_info
     if args.bag_cmd == "info":
         info = bag_info(args.bag)
         print(json.dumps(info, indent=2) if args.json else format_info(info))
@@ -16,7 +16,7 @@ def main(args) -> int:
         from ..player import play
         return play(args)
     if args.bag_cmd == "repair":
-        from ..bags import repair
+        from . import repair
         res = repair(args.bag)
         if not res["repaired"]:
             print(f"{res['path']}: nothing to repair ({res['reason']})")
@@ -25,7 +25,7 @@ def main(args) -> int:
                   f"{res['unreadable_tail_bytes']} bytes of an unfinished tail dropped; original kept as {res['damaged']}")
         return ec.OK
     if args.bag_cmd == "render":
-        from ..bagview import render
+        from .view import render
         render(args.bag, args.out, map_name=args.map, fps=args.fps, every=args.every, dpi=args.dpi)
         return ec.OK
     return ec.FAILURE
