@@ -183,3 +183,23 @@ def test_small_jump_back_is_recognised_by_a_run_of_late_readings():
                 cycle(5 * P)
             assert a.resyncs == 1 and a.complete == 4 + sum(map(len, got)) + 1
     assert len(warned) == 2 and 'jumped back' in warned[0]
+
+
+def test_stamp_rule_forgets_cycles_below_the_callers_floor_uncounted():
+    """A listener that joined during the start-up cycle holds half of it: not a dropped cycle once forgotten."""
+    a = StampAssembler(extras=('state',))
+    for i in range(8):                                   # the second half of cycle 0 (joined late)
+        a.add_range(0, 15 - i, 1.0)
+    assert a.forget_through(0) == 1 and not a.pending
+    assert a.add(0, 'state', 3) is None                  # late: ignored
+    for i in range(16):
+        a.add_range(P, i, 1.0)
+    c = a.add(P, 'state', 4)
+    assert c is not None and c.ns == P
+    assert (a.complete, a.dropped, a.late) == (1, 0, 1)
+    b = StampAssembler(extras=('state',))               # without forgetting it is counted, as before
+    for i in range(8):
+        b.add_range(0, 15 - i, 1.0)
+    for i in range(16):
+        b.add_range(P, i, 1.0)
+    assert b.add(P, 'state', 4) is not None and b.dropped == 1

@@ -149,6 +149,20 @@ class StampAssembler(_Counts):
         """Nothing to do: a stamp's cycle is complete or not (the window rule's time-out)."""
         return None
 
+    def forget_through(self, ns: int) -> int:
+        """The caller will never use a cycle stamped ``<= ns``: forget the incomplete ones, uncounted.
+
+        Why: ``dropped`` counts cycles that were *needed* and arrived incomplete. A learner that starts
+        listening while the simulator publishes its start-up cycle may hold part of it; that cycle is
+        below its floor, so losing its other half is no loss and must not read as one. Later messages of
+        such stamps count as ``late``. Returns how many pending cycles were forgotten.
+        """
+        gone = [k for k in self.pending if k <= ns]
+        for k in gone:
+            del self.pending[k]
+        self.last_ns = max(self.last_ns, int(ns))
+        return len(gone)
+
     def add_range(self, ns: int, index: int, value: float, now: float | None = None) -> Cycle | None:
         c = self._get(ns)
         if c is None:

@@ -300,6 +300,7 @@ class LearnerNode(c.ShellNode):
     def issue(self, cmd) -> None:
         newest = max(self.cycles.pending, default=-1)
         self.floor = max(self.floor, self.cycles.last_ns, newest)
+        self.cycles.forget_through(self.floor)      # cycles it never waits for are not "dropped"
         self.waiting = True
         self._issued_at = time.monotonic()
         self._stall_warned = False
