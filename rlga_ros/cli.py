@@ -492,7 +492,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--budget-minutes", type=float, default=120.0, help="learning budget per run [robot minutes]")
     sp.add_argument("--rejudge", type=int, default=2, help="fresh 10-minute runs per start pose of the test map that "
                     "re-judge every final policy (0: none; default: %(default)s)")
-    sp.add_argument("--jobs", type=int, default=2, help="parallel runs [processes]")
+    sp.add_argument("--jobs", type=int, default=2, help="parallel runs [processes, or CPUs of a local Ray]")
+    from .backends import add_arguments as backend_arguments
+    backend_arguments(sp)
     sp.add_argument("--out", default="runs/seeds", help="per-run JSON, summary.json, learning_curves.png")
 
     sp = sub.add_parser("experiment", help="the paper's experiments over seeds: table1, fig7, stability, "

@@ -15,7 +15,7 @@ import json
 import math
 import statistics
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import as_completed
 from pathlib import Path
 
 import numpy as np
@@ -181,9 +181,11 @@ def main(args) -> int:
                 continue
         todo.append(job)
     print(f"rlga compare: {len(variants)} variants × {len(seeds)} seeds = {len(jobs)} runs "
-          f"({len(jobs) - len(todo)} cached in {out}/), {args.jobs} jobs", flush=True)
-    with ProcessPoolExecutor(args.jobs) as ex:
-        for k, r in enumerate(ex.map(one_job, todo), 1):
+          f"({len(jobs) - len(todo)} cached in {out}/), {args.jobs} jobs, backend {args.backend}", flush=True)
+    from .backends import make_backend
+    with make_backend(args.backend, args.jobs, args.address) as ex:
+        for k, fu in enumerate(as_completed([ex.submit(one_job, job) for job in todo]), 1):
+            r = fu.result()
             rows.append(r)
             (out / f"{r['label']}-seed{r['seed']}.json").write_text(json.dumps(r) + "\n")
             fr = " ".join(f"{m} {_fresh_fraction(r, m):.2f}" for m in maps)
@@ -213,5 +215,7 @@ def add_arguments(sp) -> None:
                     help="fresh 10-minute runs per start pose in the re-test (default: %(default)s)")
     sp.add_argument("--maps", default="test", help="maps of the fresh re-test, comma separated (default: %(default)s)")
     sp.add_argument("--jobs", type=int, default=2, help="parallel processes (default: %(default)s)")
+    from .backends import add_arguments as add_backend_arguments
+    add_backend_arguments(sp)
     sp.add_argument("--out", default="runs/compare", help="directory for raw rows and summary.json "
                                                           "(default: %(default)s)")

@@ -20,7 +20,7 @@ import json
 import math
 import statistics
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from pathlib import Path
 
 import numpy as np
@@ -114,9 +114,12 @@ def make_specs(labels: list[str], seeds: list[int], budget: float, rejudge: int,
     return out
 
 
-def run_specs(specs: list[dict], out: Path, jobs: int, log=print) -> tuple[list[dict], dict]:
-    """Rows for ``specs`` (cached ones from ``out/runs``, the rest learnt in a process pool), sorted by
-    (label, seed); and timing (wall seconds, how many were learnt)."""
+def run_specs(specs: list[dict], out: Path, jobs: int, log=print, backend: str = "local",
+              address: str | None = None) -> tuple[list[dict], dict]:
+    """Rows for ``specs`` (cached ones from ``out/runs``, the rest learnt on ``backend``: a process pool
+    of ``jobs`` or Ray, :mod:`rlga_ros.backends`), sorted by (label, seed); and timing (wall seconds, how
+    many were learnt)."""
+    from .backends import make_backend
     rdir = out / "runs"
     rdir.mkdir(parents=True, exist_ok=True)
     rows, todo = [], []
@@ -130,8 +133,9 @@ def run_specs(specs: list[dict], out: Path, jobs: int, log=print) -> tuple[list[
         todo.append(sp)
     t0 = time.perf_counter()
     if todo:
-        log(f"{len(todo)} runs to learn ({len(specs) - len(todo)} cached in {rdir}/), {jobs} processes", flush=True)
-        with ProcessPoolExecutor(jobs) as ex:
+        with make_backend(backend, jobs, address) as ex:
+            log(f"{len(todo)} runs to learn ({len(specs) - len(todo)} cached in {rdir}/), backend {backend}, "
+                f"{ex.workers} workers", flush=True)
             futs = [ex.submit(run_job, sp) for sp in todo]
             for k, fu in enumerate(as_completed(futs), 1):
                 r = fu.result()
@@ -143,6 +147,11 @@ def run_specs(specs: list[dict], out: Path, jobs: int, log=print) -> tuple[list[
                     f"{time.perf_counter() - t0:.0f} s elapsed)", flush=True)
     rows.sort(key=lambda r: (list(STRATEGIES).index(r["label"].removeprefix("door-")), r["seed"]))
     return rows, {"wall_seconds": time.perf_counter() - t0, "learnt": len(todo), "cached": len(specs) - len(todo)}
+
+
+def _backend(args) -> tuple[str, str | None]:
+    """(``--backend``, ``--address``) of an experiment's arguments (a script's Namespace may lack them)."""
+    return getattr(args, "backend", "local"), getattr(args, "address", None)
 
 
 # ---------------------------------------------------------------- statistics (pure functions, tested)
@@ -371,7 +380,7 @@ def reactive_row(seeds: list[int], sets: dict, rejudge: int) -> tuple[dict, dict
 
 def exp_table1(args, out: Path, log) -> dict:
     specs = make_specs(list(STRATEGIES), parse_range(args.seeds), args.budget, args.rejudge, args.chi_steps, args.sets)
-    rows, timing = run_specs(specs, out, args.jobs, log)
+    rows, timing = run_specs(specs, out, args.jobs, log, *_backend(args))
     agg = aggregate_table1(rows, args.budget)
     agg["reactive"], reactive_timing = reactive_row(parse_range(args.seeds), args.sets, args.rejudge)
     timing.update(reactive_timing)
@@ -386,7 +395,7 @@ def exp_table1(args, out: Path, log) -> dict:
 def exp_fig7(args, out: Path, log) -> dict:
     labels = ["ttd-manual", "rlga-manual"]
     specs = make_specs(labels, parse_range(args.seeds), args.budget, args.rejudge, args.chi_steps, args.sets)
-    rows, timing = run_specs(specs, out, args.jobs, log)
+    rows, timing = run_specs(specs, out, args.jobs, log, *_backend(args))
     series = {f"{r['label']} seed {r['seed']}": np.array(r["negatives_per_window"]) for r in rows}
     n = max(len(v) for v in series.values())
     lines = ["window_end_min," + ",".join(series)]
@@ -410,7 +419,7 @@ def exp_fig7(args, out: Path, log) -> dict:
 
 def exp_stability(args, out: Path, log) -> dict:
     specs = make_specs(list(STRATEGIES), parse_range(args.seeds), args.budget, args.rejudge, args.chi_steps, args.sets)
-    rows, timing = run_specs(specs, out, args.jobs, log)
+    rows, timing = run_specs(specs, out, args.jobs, log, *_backend(args))
     res = {"definition": "radius = max_i ||chi_i - mean(chi)||_2 over the converged runs' greedy policies; chi_i = "
                          f"steady vector of P estimated from one {args.chi_steps}-step greedy run in the test map "
                          "(radius_learning_chain: chi_i = steady vector of the chain the learner estimated while "
@@ -481,7 +490,7 @@ def exp_trajectories(args, out: Path, log) -> dict:
     row = None
     for s in parse_range(args.seeds):           # the first converged seed (learning only as far as needed)
         rows, t = run_specs(make_specs([label], [s], args.budget, args.rejudge, args.chi_steps, args.sets), out,
-                            args.jobs, log)
+                            args.jobs, log, *_backend(args))
         for k in timing:
             timing[k] += t[k]
         if rows[0]["converged"]:
@@ -528,7 +537,7 @@ def exp_door(args, out: Path, log) -> dict:
     from .core.maps import load_map
     label = "door-" + (args.strategy or "rlga-manual")
     specs = make_specs([label], parse_range(args.seeds), args.budget, args.rejudge, 0, args.sets, task="door_traversal")
-    rows, timing = run_specs(specs, out, args.jobs, log)
+    rows, timing = run_specs(specs, out, args.jobs, log, *_backend(args))
     s = summarise_strategy(rows, args.budget)
     res = {"label": label, "budget_minutes": args.budget, "summary": s, "doors": {}}
     conv = [r for r in rows if r["converged"]]
@@ -572,7 +581,9 @@ def add_arguments(sp) -> None:
     sp.add_argument("--seeds", default=None, help="'A..B' or a comma list (default per experiment: "
                     + ", ".join(f"{k} {v}" for k, v in DEFAULT_SEEDS.items()) + ")")
     sp.add_argument("--out", default="runs/experiments", help="directory of the raw JSON, tables and PNGs")
-    sp.add_argument("--jobs", type=int, default=2, help="parallel runs [processes]")
+    sp.add_argument("--jobs", type=int, default=2, help="parallel runs [processes, or CPUs of a local Ray]")
+    from .backends import add_arguments as add_backend_arguments
+    add_backend_arguments(sp)
     sp.add_argument("--budget-minutes", type=float, default=None, help="robot-time budget (default 120; door 240)")
     sp.add_argument("--rejudge", type=int, default=2, help="fresh 10-minute runs per start pose of the test map that "
                     "re-judge every final policy (0: none; default: %(default)s)")
@@ -595,6 +606,7 @@ def main(args) -> int:
     timing = EXPERIMENTS[args.name](args, out, print)
     timing["total_wall_seconds"] = time.perf_counter() - t0
     timing["jobs"] = args.jobs
+    timing["backend"] = _backend(args)[0]
     (out / f"{args.name}_timing.json").write_text(json.dumps(timing, indent=2) + "\n")
     print(f"wall time {timing['total_wall_seconds']:.0f} s ({timing['learnt']} runs learnt, {timing['cached']} cached); "
           f"results in {out}/", flush=True)

@@ -139,6 +139,8 @@ def add_arguments(sp) -> None:
     sp.add_argument("--rejudge", type=int, default=2, help="fresh 10-minute runs per start pose of the test map that "
                     "re-judge every converged policy (0: none; default: %(default)s)")
     sp.add_argument("--jobs", type=int, default=2, help="parallel runs [processes]")
+    from .backends import add_arguments as add_backend_arguments
+    add_backend_arguments(sp)
     sp.add_argument("--out", default="runs/baseline-dqn", help="directory for the per-run JSON, summary.json and "
                                                                "models/ (each run's final model, SB3 .zip)")
     sp.add_argument("--no-save-model", action="store_true", help="do not save the models")
@@ -166,5 +168,6 @@ def main(args) -> int:
     jobs = [(s, o, params, sets, dqn_over, args.rejudge, model_dir, args.tensorboard) for o in obs_types for s in seeds]
     print(f"rlga baseline-dqn --obs {args.obs} --seeds {args.seeds} --budget-minutes {args.budget_minutes:g} "
           f"--jobs {args.jobs}: {len(jobs)} runs", flush=True)
-    run_jobs(one_run, jobs, args.jobs, Path(args.out), args.budget_minutes)
+    run_jobs(one_run, jobs, args.jobs, Path(args.out), args.budget_minutes,
+             backend=getattr(args, "backend", "local"), address=getattr(args, "address", None))
     return 0

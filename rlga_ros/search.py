@@ -19,13 +19,16 @@ import json
 import math
 import time
 import warnings
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, wait
 from pathlib import Path
 from typing import Callable
 
 import yaml
 
+from .backends import LocalBackend, RayBackend, make_backend  # noqa: F401  (LocalBackend, RayBackend: the API)
+from .backends import add_arguments as add_backend_arguments
 from .core.errors import UsageError
+from .seeds import one_run
 
 #: name → (low, high, integer?) — the ranges of the paper's grid
 SPACE = {
@@ -58,45 +61,6 @@ def make_study(seed: int, startup: int, storage: str | None = None, name: str | 
                                load_if_exists=storage is not None)
 
 
-class LocalBackend:
-    """A process pool; ``submit(job)`` → concurrent Future of :func:`rlga_ros.seeds.one_run`."""
-
-    def __init__(self, jobs: int):
-        self.workers = jobs
-        self._ex = ProcessPoolExecutor(jobs)
-
-    def submit(self, job) -> Future:
-        from .seeds import one_run
-        return self._ex.submit(one_run, job)
-
-    def close(self) -> None:
-        self._ex.shutdown(cancel_futures=True)
-
-
-class RayBackend:
-    """Ray tasks (one CPU each); ``ObjectRef.future()`` gives the same Future interface as the pool."""
-
-    def __init__(self, jobs: int, address: str | None = None):
-        import ray
-        from .seeds import one_run
-        self._ray = ray
-        self._own = not ray.is_initialized()
-        if self._own:
-            if address:
-                ray.init(address=address, log_to_driver=False)
-            else:
-                ray.init(num_cpus=jobs, include_dashboard=False, log_to_driver=False)
-        self.workers = max(1, int(ray.cluster_resources().get("CPU", jobs)))
-        self._remote = ray.remote(num_cpus=1)(one_run)
-
-    def submit(self, job) -> Future:
-        return self._remote.remote(job).future()
-
-    def close(self) -> None:
-        if self._own:
-            self._ray.shutdown()
-
-
 def run_search(algo: str, trials: int, seeds: list[int], budget_minutes: float, backend,
                params: list[str], sets: dict | None = None, parallel: int | None = None, sampler_seed: int = 0,
                startup: int = 10, study=None, log: Callable[[str], None] = print) -> dict:
@@ -117,7 +81,7 @@ def run_search(algo: str, trials: int, seeds: list[int], budget_minutes: float, 
         job_sets = dict(base_sets, **{f"ttd.{k}": v for k, v in p.items()})
         live[trial.number] = {"trial": trial, "params": p, "rows": [], "t0": time.perf_counter()}
         for s in seeds:
-            pending[backend.submit((algo, s, params, job_sets, 0))] = (trial.number, s)
+            pending[backend.submit(one_run, (algo, s, params, job_sets, 0))] = (trial.number, s)
         asked += 1
 
     while asked < min(parallel, trials):
@@ -155,7 +119,7 @@ def validate(algo: str, best_params: dict, seeds: list[int], budget_minutes: flo
     ``seeds``, same rule as the search: a 4-seed optimum that does not hold here was seed luck."""
     base_sets = dict(sets or {}, algo=algo, **{"convergence.budget_minutes": budget_minutes})
     variants = {"best": dict(base_sets, **{f"ttd.{k}": v for k, v in best_params.items()}), "base": base_sets}
-    futs = {(name, s): backend.submit((algo, s, params, v, 0)) for name, v in variants.items() for s in seeds}
+    futs = {(name, s): backend.submit(one_run, (algo, s, params, v, 0)) for name, v in variants.items() for s in seeds}
     out = {"seeds": seeds}
     for name in variants:
         rows = sorted((futs[(name, s)].result() for s in seeds), key=lambda r: r["seed"])
@@ -180,9 +144,7 @@ def add_arguments(sp) -> None:
     sp.add_argument("--seeds", default="1..4", help="'A..B' or a comma list; objective = mean over them")
     sp.add_argument("--budget-minutes", type=float, default=120.0, help="robot-time budget per run (and the "
                                                                         "value of a run that does not converge)")
-    sp.add_argument("--backend", default="local", choices=("local", "ray"), help="local process pool or Ray")
-    sp.add_argument("--address", default=None, help="Ray cluster address (ray.init(address=...)); default: a "
-                                                     "private local Ray instance with --jobs CPUs")
+    add_backend_arguments(sp)
     sp.add_argument("--jobs", type=int, default=2, help="local processes / CPUs of the local Ray instance")
     sp.add_argument("--parallel", type=int, default=None, help="trials in flight at once (default: ceil(workers / seeds))")
     sp.add_argument("--startup", type=int, default=10, help="random trials before TPE takes over")
@@ -205,7 +167,7 @@ def main(args) -> int:
     params = [str(config_dir() / "tasks" / "wall_following.yaml"), *(args.params or ["manual"])]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    backend = RayBackend(args.jobs, args.address) if args.backend == "ray" else LocalBackend(args.jobs)
+    backend = make_backend(args.backend, args.jobs, args.address)
     print(f"rlga search --algo {args.algo} --trials {args.trials} --seeds {args.seeds} --budget-minutes "
           f"{args.budget_minutes:g} --backend {args.backend}: {backend.workers} workers", flush=True)
     study = make_study(args.sampler_seed, args.startup, args.storage, f"rlga-{args.algo}" if args.storage else None)

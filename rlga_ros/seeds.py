@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import statistics
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import as_completed
 from pathlib import Path
 
 
@@ -113,8 +113,9 @@ def main(args) -> int:
     params = [str(config_dir() / "tasks" / "wall_following.yaml"), *(args.params or ["manual"])]
     jobs = [(a, s, params, sets, args.rejudge) for a in algos for s in seeds]
     print(f"rlga seeds --algo {args.algo} --seeds {args.seeds} --budget-minutes {args.budget_minutes} "
-          f"--jobs {args.jobs}: {len(jobs)} runs", flush=True)
-    run_jobs(one_run, jobs, args.jobs, Path(args.out), args.budget_minutes, figure=plot_seeds)
+          f"--jobs {args.jobs} --backend {getattr(args, 'backend', 'local')}: {len(jobs)} runs", flush=True)
+    run_jobs(one_run, jobs, args.jobs, Path(args.out), args.budget_minutes, figure=plot_seeds,
+             backend=getattr(args, "backend", "local"), address=getattr(args, "address", None))
     return 0
 
 
@@ -133,20 +134,26 @@ def plot_seeds(rows: list[dict], out: Path) -> Path | None:
     return path
 
 
-def run_jobs(fn, jobs: list, n_jobs: int, out: Path, budget_minutes: float, figure=None) -> dict:
-    """Run ``fn`` over ``jobs`` in a process pool; one JSON per row in ``out``, a progress line per run,
-    then ``summary.json`` and the table. Shared by ``rlga seeds`` and ``rlga baseline-dqn``."""
+def run_jobs(fn, jobs: list, n_jobs: int, out: Path, budget_minutes: float, figure=None,
+             backend: str = "local", address: str | None = None) -> dict:
+    """Run ``fn`` over ``jobs`` on a backend (:mod:`rlga_ros.backends`: a process pool or Ray); one JSON
+    per row in ``out``, a progress line per run as it ends, then ``summary.json`` and the table (rows in
+    job order, wherever and in whatever order they ran). Shared by ``rlga seeds`` and ``rlga baseline-dqn``."""
+    from .backends import make_backend
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    rows = []
-    with ProcessPoolExecutor(n_jobs) as ex:
-        for k, r in enumerate(ex.map(fn, jobs), 1):
-            rows.append(r)
+    done: dict[int, dict] = {}
+    with make_backend(backend, n_jobs, address) as be:
+        futs = {be.submit(fn, job): i for i, job in enumerate(jobs)}
+        for k, fu in enumerate(as_completed(futs), 1):
+            r = done[futs[fu]] = fu.result()
             (out / f"{r['algo']}-seed{r['seed']}.json").write_text(json.dumps(r, indent=2) + "\n")
             verdict = f"converged in {r['minutes']:.1f} min" if r["converged"] else "not converged"
             print(f"[{k}/{len(jobs)}] {r['algo']} seed {r['seed']}: {verdict}, best check {r['best_check']}, "
                   f"re-judged proper {r['rejudged_proper']}/{r['rejudged']} ({r['wall_seconds']:.0f} s)", flush=True)
+    rows = [done[i] for i in sorted(done)]
     summary = summarise(rows)
+    summary["backend"] = backend
     summary["wall_seconds"] = time.perf_counter() - t0
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print("\n" + format_table(summary, budget_minutes))
