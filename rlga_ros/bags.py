@@ -13,6 +13,7 @@ from pathlib import Path
 from .core.errors import RlgaError
 
 RANGE = "sensor_msgs/msg/Range"
+SCAN = "sensor_msgs/msg/LaserScan"
 ODOM = "nav_msgs/msg/Odometry"
 TWIST = "geometry_msgs/msg/Twist"
 POSE = "geometry_msgs/msg/PoseWithCovarianceStamped"
@@ -37,12 +38,15 @@ class TopicSpec:
 
 
 def sonar_topic_names(layout: str = "single_topic", prefix: str = "sonar") -> list[str]:
+    if layout == "scan":
+        return [f"{prefix}_scan"]       # = nodes.sonar_scan.scan_topic (not imported: no rclpy here)
     return [prefix] if layout == "single_topic" else [f"{prefix}_{i:02d}" for i in range(16)]
 
 
 def graph_topics(sonar_layout: str = "single_topic", sonar_topic: str = "sonar") -> list[TopicSpec]:
     """Every topic of docs/TOPICS.md, sonar per ``sonar_layout``."""
-    return ([TopicSpec(t, RANGE, "sensor") for t in sonar_topic_names(sonar_layout, sonar_topic)] +
+    sonar_type = SCAN if sonar_layout == "scan" else RANGE
+    return ([TopicSpec(t, sonar_type, "sensor") for t in sonar_topic_names(sonar_layout, sonar_topic)] +
             [TopicSpec("bumper", RANGE, "sensor"), TopicSpec("odom", ODOM, "sensor"),
              TopicSpec("cmd_vel", TWIST, "command"), TopicSpec("initialpose", POSE, "command"),
              TopicSpec("state", JOINT, "command"), TopicSpec("/clock", CLOCK, "command"),

@@ -67,6 +67,9 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
                     help="leave out a measurement (repeatable)")
     sp.add_argument("--only", choices=["throughput", "realtime", "lockstep-latency", "nomad"], default=None,
                     help="run only this measurement")
+    sp.add_argument("--sonar-layouts", default="single_topic,scan", metavar="L1,L2",
+                    help="lock-step learn graph: sonar layouts measured, each its own graph (single_topic: 16 "
+                         "Range messages per cycle; scan: one LaserScan; per_topic) (default: %(default)s)")
     sp.add_argument("--json", default=None, metavar="FILE", help="also write the figures to this JSON file")
     sp.add_argument("--verbose", action="store_true", help="show every node's output")
 
@@ -300,6 +303,40 @@ def measure_nomad(args, policy: Path, tmp: Path, dom: list[str], out, env: dict)
     return res
 
 
+def _throughput(args, tmp: Path, dom: list[str], out, layout: str) -> dict:
+    """(1) for one sonar layout: cycles/s of the lock-step learn graph, and the graph's CPU seconds."""
+    from . import launcher
+    n_total = args.warmup + args.cycles
+    budget = n_total * PERIOD / 60.0 * 3 + 10.0      # never the end of learning
+    params = tmp / f"learn-{layout}.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    save_every_s: 0.0\n"
+                      f"    sonar_layout: {layout}\n"
+                      f"    convergence:\n      budget_minutes: {budget}\n")
+    print(f"[bench-graph] 1/3 lock-step learn graph, sonar {layout}: {args.warmup} + {args.cycles} cycles ...",
+          flush=True)
+    probe = Probe("lockstep", sonar=False, cmd_vel=False)
+    cpu: dict[str, float] = {}
+    try:
+        la = _launch_args(["learn", "--mode", "lockstep", "--seed", str(args.seed), "--params-file",
+                           str(params), "--out", str(tmp / f"learn-{layout}"), *dom])
+        with launcher.graph(la, out) as (children, _):
+            probe.spin_until(lambda: len(probe.clock) > args.warmup, children, 60 + args.warmup / 20)
+            c0 = {ch.name: _cpu_s(ch.proc.pid) for ch in children}
+            probe.spin_until(lambda: len(probe.clock) > n_total, children, 60 + n_total / 20)
+            cpu = {ch.name: _cpu_s(ch.proc.pid) - c0[ch.name] for ch in children}
+    finally:
+        probe.close()
+    t = [tc for _, tc in probe.clock]
+    if len(t) <= n_total:
+        return {"layout": layout, "error": f"only {len(t)} cycles seen"}
+    dt = (t[n_total] - t[args.warmup]) * 1e-9
+    per = np.diff(t[args.warmup:n_total + 1]) * 1e-9
+    total = sum(cpu.values())
+    return {"layout": layout, "cycles": args.cycles, "seconds": dt, "cycles_per_s": args.cycles / dt,
+            "cycle_ms": _pct_ms(per), "cpu_s": cpu, "cpu_s_total": total,
+            "cpu_ms_per_cycle": 1e3 * total / args.cycles, "cycles_per_cpu_s": args.cycles / total if total else None}
+
+
 def measure(args, cmdline: str) -> dict:
     import rclpy
 
@@ -318,35 +355,19 @@ def measure(args, cmdline: str) -> dict:
         "executor": os.environ.get("RLGA_EXECUTOR", "events"), "ros_domain_id": domain}}
     if args.only:
         args.skip = [k for k in ("throughput", "realtime", "lockstep-latency", "nomad") if k != args.only]
+    bad = [x for x in args.sonar_layouts.split(",") if x not in ("single_topic", "per_topic", "scan")]
+    if bad:
+        from .core.errors import UsageError
+        raise UsageError(f"--sonar-layouts: {', '.join(bad)} not among single_topic, per_topic, scan")
     rclpy.init(domain_id=domain)
     try:
         with tempfile.TemporaryDirectory(prefix="rlga-bench-graph-") as tmpd:
             tmp = Path(tmpd)
             dom = ["--domain-id", str(domain)]
             if "throughput" not in args.skip:
-                n_total = args.warmup + args.cycles
-                budget = n_total * PERIOD / 60.0 * 3 + 10.0      # never the end of learning
-                params = tmp / "learn.yaml"
-                params.write_text("/**:\n  ros__parameters:\n    save_every_s: 0.0\n"
-                                  f"    convergence:\n      budget_minutes: {budget}\n")
-                print(f"[bench-graph] 1/3 lock-step learn graph: {args.warmup} + {args.cycles} cycles ...", flush=True)
-                probe = Probe("lockstep", sonar=False, cmd_vel=False)
-                try:
-                    la = _launch_args(["learn", "--mode", "lockstep", "--seed", str(args.seed), "--params-file",
-                                       str(params), "--out", str(tmp / "learn"), *dom])
-                    with launcher.graph(la, out) as (children, _):
-                        probe.spin_until(lambda: len(probe.clock) > n_total, children, 60 + n_total / 20)
-                finally:
-                    probe.close()
-                t = [tc for _, tc in probe.clock]
-                if len(t) > n_total:
-                    dt = (t[n_total] - t[args.warmup]) * 1e-9
-                    per = np.diff(t[args.warmup:n_total + 1]) * 1e-9
-                    res["lockstep_throughput"] = {"cycles": args.cycles, "seconds": dt,
-                                                  "cycles_per_s": args.cycles / dt,
-                                                  "cycle_ms": _pct_ms(per)}
-                else:
-                    res["lockstep_throughput"] = {"error": f"only {len(t)} cycles seen"}
+                for layout in args.sonar_layouts.split(","):
+                    key = "lockstep_throughput" + ("" if layout == "single_topic" else f"_{layout}")
+                    res[key] = _throughput(args, tmp, dom, out, layout)
             policy = _policy(args, tmp) if {"realtime", "lockstep-latency", "nomad"} - set(args.skip) else None
             if "realtime" not in args.skip:
                 print(f"[bench-graph] 2/3 real-time execute graph for {args.realtime_seconds:g} s ...", flush=True)
@@ -416,15 +437,21 @@ def report(res: dict) -> str:
     lines = [f"command: {res['command']}",
              f"machine: {m['cpus']} CPUs, Python {m['python']}, {m['platform']}, RMW {m['rmw']}, "
              f"rclpy executor {m['executor']}, ROS_DOMAIN_ID {m['ros_domain_id']} (localhost only)", ""]
-    if "lockstep_throughput" in res:
-        r = res["lockstep_throughput"]
+    for key in [k for k in res if k.startswith("lockstep_throughput")]:
+        r = res[key]
+        layout = r.get("layout", "single_topic")
         if "error" in r:
-            lines.append(f"lock-step learn graph (sim+encoder+learner): {r['error']}")
+            lines.append(f"lock-step learn graph (sim+encoder+learner, sonar {layout}): {r['error']}")
         else:
             c = r["cycle_ms"]
-            lines.append(f"lock-step learn graph (sim+encoder+learner, 3 processes): {r['cycles_per_s']:8.0f} cycles/s"
-                         f"   ({r['cycles']} cycles in {r['seconds']:.2f} s; cycle p50 {c['p50']:.2f} ms, "
-                         f"p99 {c['p99']:.2f} ms, max {c['max']:.1f} ms)")
+            cpu = r.get("cpu_s_total")
+            lines.append(f"lock-step learn graph (sim+encoder+learner, 3 processes, sonar {layout}): "
+                         f"{r['cycles_per_s']:8.0f} cycles/s wall   ({r['cycles']} cycles in {r['seconds']:.2f} s; "
+                         f"cycle p50 {c['p50']:.2f} ms, p99 {c['p99']:.2f} ms, max {c['max']:.1f} ms)")
+            if cpu:
+                lines.append(f"  CPU {cpu:.2f} s (" + ", ".join(f"{k} {v:.2f}" for k, v in r["cpu_s"].items())
+                             + f"): {r['cpu_ms_per_cycle']:.2f} ms CPU per cycle, {r['cycles_per_cpu_s']:.0f} "
+                             "cycles per CPU-second")
     if "realtime_period" in res:
         r = res["realtime_period"]
         p, d = r["period_ms"], r["abs_dev_ms"]

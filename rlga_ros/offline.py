@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .bags import JOINT, ODOM, POSE, RANGE, TWIST, BagError, open_reader
+from .bags import JOINT, ODOM, POSE, RANGE, SCAN, TWIST, BagError, open_reader
 from .core.errors import UsageError
 
 BOOL = "std_msgs/msg/Bool"
@@ -95,6 +95,12 @@ def _reading(m) -> float:
     return r
 
 
+def _scan_readings(m) -> list[float]:
+    """A ring LaserScan's 16 readings, REP 117 as :func:`_reading` (= nodes.sonar_scan.scan_readings)."""
+    hi, lo = float(m.range_max), float(m.range_min)
+    return [(hi if r > 0 else lo) if math.isinf(r) else r for r in map(float, m.ranges)]
+
+
 def _remaps(items: list[str]) -> dict[str, str]:
     out = {}
     for it in items or []:
@@ -134,16 +140,19 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = "s
         for c in reader.connections:
             by_name.setdefault(remap.get(c.topic, c.topic), []).append(c)
         per_topic = [f"{pre}/sonar_{i:02d}" for i in range(N_SONARS)]
+        sonar_type = RANGE
         if f"{pre}/sonar" in by_name:
             sonar_topics = {f"{pre}/sonar": None}
         elif all(t in by_name for t in per_topic):
             sonar_topics = {t: i for i, t in enumerate(per_topic)}
+        elif f"{pre}/sonar_scan" in by_name:          # sonar_layout scan: one LaserScan per ring
+            sonar_topics, sonar_type = {f"{pre}/sonar_scan": "scan"}, SCAN
         else:
             sonar_topics = {}
         T = {k: f"{pre}/{k}" for k in ("bumper", "odom", "cmd_vel", "initialpose", "state")}
         want = {T["bumper"]: RANGE, T["odom"]: ODOM, T["cmd_vel"]: TWIST}
         missing = [t for t in want if t not in by_name] + \
-            ([] if sonar_topics else [f"{pre}/sonar (or {pre}/sonar_00..{pre}/sonar_15)"])
+            ([] if sonar_topics else [f"{pre}/sonar (or {pre}/sonar_00..{pre}/sonar_15, or {pre}/sonar_scan)"])
         if missing:
             have = ", ".join(sorted(c.topic for c in reader.connections)) or "none"
             raise BagError(f"{bag}: topic(s) {', '.join(missing)} missing; use --remap OLD:=NEW or "
@@ -151,7 +160,7 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = "s
         bool_bumper = all(c.msgtype == BOOL for c in by_name[T["bumper"]])
         if bool_bumper:
             want[T["bumper"]] = BOOL
-        types = {**{t: RANGE for t in sonar_topics}, **want, T["initialpose"]: POSE, T["state"]: JOINT}
+        types = {**{t: sonar_type for t in sonar_topics}, **want, T["initialpose"]: POSE, T["state"]: JOINT}
         for t, msgtype in types.items():
             for c in by_name.get(t, []):
                 if c.msgtype != msgtype:
@@ -200,7 +209,14 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = "s
                     if len(m.position) == 1:        # the encoder's answer may precede the cycle's odom
                         states.setdefault(ns, int(m.position[0]))
                     continue
-                if topic in sonar_topics:
+                if topic in sonar_topics and sonar_type == SCAN:
+                    if len(m.ranges) != N_SONARS:
+                        counts["bad_scans"] = counts.get("bad_scans", 0) + 1
+                        continue
+                    emit(asm.poll(t_log * 1e-9))
+                    for i, v in enumerate(_scan_readings(m)):
+                        emit(asm.add_range(ns, i, v, t_log * 1e-9))
+                elif topic in sonar_topics:
                     i = sonar_topics[topic]
                     if i is None:
                         i = frame_index.get(m.header.frame_id)

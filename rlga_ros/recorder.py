@@ -4,7 +4,7 @@
     rlga launch learn --record bags/run1 ...        # the same, as one more process of the graph
 
 Topics (names resolved in the node's namespace, written under their full names, e.g. ``/sonar``):
-``sonar`` (or ``sonar_00`` … ``sonar_15`` with ``sonar_layout:=per_topic``), ``bumper``, ``odom``,
+``sonar`` (or ``sonar_00`` … ``sonar_15`` with ``sonar_layout:=per_topic``, ``sonar_scan`` with ``scan``), ``bumper``, ``odom``,
 ``cmd_vel``, ``initialpose``, ``state``, ``/clock``, ``learner/status``, ``/diagnostics``, ``markers``,
 ``map_markers`` (docs/TOPICS.md), and, written by the recorder itself (``tf``, :mod:`rlga_ros.tf_bag`),
 ``/tf_static`` and ``/tf`` (one ``odom → base_link`` per ``odom`` message, at its stamp).
@@ -60,9 +60,9 @@ class RecorderParams:
     mode: str = param("lockstep", "the graph's mode (selects the QoS table)", choices=("lockstep", "realtime"))
     sensor_qos: str = param("auto", "auto, sensor_data or reliable (as the sim's)",
                             choices=("auto", "sensor_data", "reliable"))
-    sonar_layout: str = param("single_topic", "single_topic or per_topic (as the sim's)",
-                              choices=("single_topic", "per_topic"))
-    sonar_topic: str = param("sonar", "sonar topic (single_topic) or prefix (per_topic)")
+    sonar_layout: str = param("single_topic", "single_topic, per_topic or scan (as the sim's)",
+                              choices=("single_topic", "per_topic", "scan"))
+    sonar_topic: str = param("sonar", "sonar topic (single_topic) or prefix (per_topic, scan)")
     depth: int = param(1000, "reader queue depth per topic", 1, 1_000_000)
     flush_every_s: float = param(0.25, "seconds between flushes of the bag (chunk closed / sqlite3 commit): "
                                       "what a SIGKILL can lose", 0.01, 10.0)

@@ -19,14 +19,16 @@ SEED = 4
 BUDGET_MIN = 3.0          # 600 robot steps (plus teleports)
 
 
-def test_lockstep_graph_matches_headless(tmp_path, run_node, som_file):
+@pytest.mark.parametrize('layout', ['single_topic', 'scan'])
+def test_lockstep_graph_matches_headless(tmp_path, run_node, som_file, layout):
+    """Also with the ring as one LaserScan per cycle (sonar_layout scan): the same Q-table."""
     from rlga_ros.core import artifacts
     from rlga_ros.core.config import load_learning_config
     from rlga_ros.core.learning import build_run
 
     params = tmp_path / 'params.yaml'
     params.write_text('/**:\n  ros__parameters:\n'
-                      f'    som: {som_file}\n'
+                      f'    som: {som_file}\n    sonar_layout: {layout}\n'
                       f'    convergence:\n      budget_minutes: {BUDGET_MIN}\n      check_every_steps: 200\n')
     out = tmp_path / 'out'
     proc = run_node([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'learn', '--mode', 'lockstep',
@@ -35,7 +37,7 @@ def test_lockstep_graph_matches_headless(tmp_path, run_node, som_file):
     log = proc.read_log()
     rate = re.search(r'(\d+) cycles at (\d+) cycles/s', log)
     assert rate, log
-    sys.stdout.write(f'\nlock-step graph: {rate.group(1)} cycles at {rate.group(2)} cycles/s\n')
+    sys.stdout.write(f'\nlock-step graph ({layout}): {rate.group(1)} cycles at {rate.group(2)} cycles/s\n')
 
     cfg = load_learning_config([], {'som': som_file, 'convergence.budget_minutes': BUDGET_MIN,
                                     'convergence.check_every_steps': 200})

@@ -26,6 +26,7 @@ from ..core.cycles import CycleConfig, make_assembler
 from ..core.learning import resolve_som
 from ..core.som import SomFileError, StateEncoder
 from . import common as c
+from .sonar_scan import scan_topic, subscribe_scan
 from . import diagnostics as diag
 
 
@@ -34,8 +35,9 @@ class EncoderParams:
     som: str = param("wall_following", "trained state encoder: a name in config/som or a path to a .npz")
     mode: str = param("realtime", "realtime or lockstep (selects the default QoS)", choices=("realtime", "lockstep"))
     sonar_layout: str = param("single_topic", "single_topic: all transducers on `sonar_topic`, index from "
-                                              "frame_id; per_topic: `<sonar_topic>_00` .. `_15`",
-                              choices=("single_topic", "per_topic"))
+                                              "frame_id; per_topic: `<sonar_topic>_00` .. `_15`; scan: one "
+                                              "LaserScan of 16 ranges on `<sonar_topic>_scan`",
+                              choices=("single_topic", "per_topic", "scan"))
     sonar_topic: str = param("sonar", "sonar topic (single_topic) or topic prefix (per_topic)")
     sonar_frame_format: str = param(c.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
     sonar_frame_ids: tuple[str, ...] = param(("",), "explicit 16 frame_ids in transducer order (overrides "
@@ -50,7 +52,13 @@ class EncoderParams:
 def check_sonar_params(p) -> None:
     """The sonar parameters the subscriptions need (frame ids, topic names): start-up and runtime alike."""
     frame_index(p)
-    c.check_topic(p.sonar_topic if p.sonar_layout == "single_topic" else f"{p.sonar_topic}_00", "sonar_topic")
+    c.check_topic(sonar_input_topic(p), "sonar_topic")
+
+
+def sonar_input_topic(p) -> str:
+    """The (first) topic the sonar subscriptions read: ``sonar``, ``sonar_00`` or ``sonar_scan``."""
+    return {"single_topic": p.sonar_topic, "scan": scan_topic(p.sonar_topic)}.get(p.sonar_layout,
+                                                                                    f"{p.sonar_topic}_00")
 
 
 def _build(nested: dict) -> EncoderParams:
@@ -78,7 +86,11 @@ def frame_index(p) -> dict[str, int]:
 
 
 def subscribe_sonars(node, p, qos, on_reading) -> None:
-    """Subscribe the 16 transducers per ``p`` (layout, topic/prefix, frame ids): ``on_reading(msg, index)``."""
+    """Subscribe the 16 transducers per ``p`` (layout, topic/prefix, frame ids): ``on_reading(ns, index,
+    value)`` per reading, ``value`` in metres with REP 117 applied (NaN = invalid)."""
+    if p.sonar_layout == "scan":
+        subscribe_scan(node, scan_topic(p.sonar_topic), qos, on_reading)
+        return
     if p.sonar_layout == "single_topic":
         index = frame_index(p)
         unknown: set[str] = set()
@@ -93,12 +105,13 @@ def subscribe_sonars(node, p, qos, on_reading) -> None:
                     node.get_logger().warn(f"ignoring Range with unknown frame_id {msg.header.frame_id!r} "
                                            f"(expected {sorted(index)[:2]}..., see sonar_frame_format)")
                 return
-            on_reading(msg, i)
+            on_reading(c.stamp_ns(msg.header.stamp), i, c.reading(msg))
 
         node.create_subscription(Range, p.sonar_topic, cb, qos)
     else:
         for i, topic in enumerate(c.sonar_topics("per_topic", p.sonar_topic)):
-            node.create_subscription(Range, topic, lambda msg, i=i: on_reading(msg, i), qos)
+            node.create_subscription(
+                Range, topic, lambda msg, i=i: on_reading(c.stamp_ns(msg.header.stamp), i, c.reading(msg)), qos)
 
 
 class EncoderNode(c.ShellNode):
@@ -125,8 +138,8 @@ class EncoderNode(c.ShellNode):
                                f"on {self.p.sonar_topic!r}, cycles by {self.p.cycle.assembly}")
         self.announce_ready(f"{self.encoder.n_states} states")
 
-    def on_reading(self, msg: Range, index: int) -> None:
-        self.on_cycle(self.cycles.add_range(c.stamp_ns(msg.header.stamp), index, c.reading(msg), time.monotonic()))
+    def on_reading(self, ns: int, index: int, value: float) -> None:
+        self.on_cycle(self.cycles.add_range(ns, index, value, time.monotonic()))
 
     def on_poll(self) -> None:
         self.on_cycle(self.cycles.poll(time.monotonic()))

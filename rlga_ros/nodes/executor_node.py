@@ -69,9 +69,10 @@ class ExecutorParams:
                                    "wall clock) [s]; 0 = 1.05 control periods", 0.0, 3600.0)
     cycle: CycleConfig = CycleConfig()
     sonar_layout: str = param("single_topic", "single_topic: all transducers on `sonar_topic`, index from "
-                                              "frame_id; per_topic: `<sonar_topic>_00` .. `_15`",
-                              choices=("single_topic", "per_topic"))
-    sonar_topic: str = param("sonar", "sonar topic (single_topic) or topic prefix (per_topic)")
+                                              "frame_id; per_topic: `<sonar_topic>_00` .. `_15`; scan: one "
+                                              "LaserScan of 16 ranges on `<sonar_topic>_scan`",
+                              choices=("single_topic", "per_topic", "scan"))
+    sonar_topic: str = param("sonar", "sonar topic (single_topic) or topic prefix (per_topic, scan)")
     sonar_frame_format: str = param(c.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
     sonar_frame_ids: tuple[str, ...] = param(("",), "explicit 16 frame_ids ([''] = use sonar_frame_format)")
     bumper_topic: str = param("bumper", "bumper topic")
@@ -206,8 +207,8 @@ class ExecutorNode(c.ShellNode):
         return run
 
     # -- inputs: a complete cycle commands at once -------------------------------------------------
-    def on_reading(self, msg: Range, index: int) -> None:
-        self.on_cycle(self.cycles.add_range(c.stamp_ns(msg.header.stamp), index, c.reading(msg), time.monotonic()))
+    def on_reading(self, ns: int, index: int, value: float) -> None:
+        self.on_cycle(self.cycles.add_range(ns, index, value, time.monotonic()))
 
     def on_bumper(self, msg) -> None:
         pressed = c.bumper_pressed(msg)

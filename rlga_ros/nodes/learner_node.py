@@ -47,7 +47,7 @@ from ..core.simulator import SensorFrame
 from ..progress import ProgressLine, describe
 from . import common as c
 from . import diagnostics as diag
-from .encoder_node import check_sonar_params, load_encoder, subscribe_sonars
+from .encoder_node import check_sonar_params, load_encoder, sonar_input_topic, subscribe_sonars
 
 
 @dataclass(frozen=True)
@@ -63,9 +63,9 @@ class LearnerNodeParams:
     exit_on_done: bool = param(True, "exit (code 0) once learning has ended (converged or budget)")
     sensor_qos: str = param("auto", "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
                             choices=("auto", "sensor_data", "reliable"))
-    sonar_layout: str = param("single_topic", "single_topic or per_topic (as the sim's)",
-                              choices=("single_topic", "per_topic"))
-    sonar_topic: str = param("sonar", "sonar topic (single_topic) or prefix (per_topic)")
+    sonar_layout: str = param("single_topic", "single_topic, per_topic or scan (as the sim's)",
+                              choices=("single_topic", "per_topic", "scan"))
+    sonar_topic: str = param("sonar", "sonar topic (single_topic) or prefix (per_topic, scan)")
     sonar_frame_format: str = param(c.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
     sonar_frame_ids: tuple[str, ...] = param(("",), "explicit 16 frame_ids ([''] = use sonar_frame_format)")
     status_every_s: float = param(1.0, "publish learner/status every this many wall seconds", 0.01, 3600.0)
@@ -253,8 +253,7 @@ class LearnerNode(c.ShellNode):
         for sub in self.inputs:
             if sub.get_publisher_count() < 1:
                 missing.append(f"{sub.topic_name} publisher")
-        topic = self.resolve_topic_name(self.p.sonar_topic if self.p.sonar_layout == "single_topic"
-                                        else f"{self.p.sonar_topic}_00")
+        topic = self.resolve_topic_name(sonar_input_topic(self.p))
         if self.count_publishers(topic) < 1:
             missing.append(f"{topic} publisher")
         if self.count_subscribers(topic) < 2:     # us and the encoder
@@ -311,8 +310,8 @@ class LearnerNode(c.ShellNode):
         else:
             raise TypeError(f"unknown command {cmd!r}")
 
-    def on_reading(self, msg: Range, index: int) -> None:
-        self.consume(self.cycles.add_range(c.stamp_ns(msg.header.stamp), index, c.reading(msg)))
+    def on_reading(self, ns: int, index: int, value: float) -> None:
+        self.consume(self.cycles.add_range(ns, index, value))
 
     def on_bumper(self, msg: Range) -> None:
         self.consume(self.cycles.add(c.stamp_ns(msg.header.stamp), "bumper", c.bumper_pressed(msg)))

@@ -31,13 +31,14 @@ from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import Range
+from sensor_msgs.msg import LaserScan, Range
 
 from ..core import frames
 from ..core.config import param
 from ..core.simulator import RobotConfig, SensorFrame, Simulator
 from ..core.sonar import SonarConfig
 from . import common as c
+from .sonar_scan import scan_msg, scan_topic
 from . import diagnostics as diag
 from . import markers as mk
 
@@ -60,8 +61,9 @@ class SimParams:
     control_period: float = param(0.3, "simulated time per step [s]", 0.01, 10.0)
     start_index: int = param(0, "index of the map start pose used at start-up", 0, 10000)
     sonar_layout: str = param("single_topic", "single_topic: all 16 transducers on `sonar`; "
-                                              "per_topic: `sonar_00` .. `sonar_15`",
-                              choices=("single_topic", "per_topic"))
+                                              "per_topic: `sonar_00` .. `sonar_15`; scan: one LaserScan of "
+                                              "16 ranges on `sonar_scan` (one message per ring)",
+                              choices=("single_topic", "per_topic", "scan"))
     sensor_qos: str = param("auto", "sensor QoS: auto (reliable in lockstep, sensor_data in realtime), "
                                     "sensor_data (best effort) or reliable",
                             choices=("auto", "sensor_data", "reliable"))
@@ -150,9 +152,14 @@ class SimNode(c.ShellNode):
         pre = c.frame_prefix(self, self.p.frame_prefix)
         self.frames = {f: frames.prefixed(f, pre) for f in (frames.ODOM, frames.BASE, frames.BUMPER)}
         self.frame_ids = [frames.prefixed(f, pre) for f in c.sonar_frame_ids()]
-        topics = c.sonar_topics(self.p.sonar_layout)
-        pubs = {t: self.create_publisher(Range, t, sq) for t in dict.fromkeys(topics)}
-        self.sonar_pubs = [pubs[t] for t in topics]
+        if self.p.sonar_layout == "scan":
+            self.scan_pub = self.create_publisher(LaserScan, scan_topic(), sq)
+            self.sonar_pubs = [self.scan_pub]
+        else:
+            self.scan_pub = None
+            topics = c.sonar_topics(self.p.sonar_layout)
+            pubs = {t: self.create_publisher(Range, t, sq) for t in dict.fromkeys(topics)}
+            self.sonar_pubs = [pubs[t] for t in topics]
         self.bumper_pub = self.create_publisher(Range, "bumper", sq)
         self.odom_pub = self.create_publisher(Odometry, "odom", sq)
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", c.command_qos(self.p.mode))
@@ -256,16 +263,23 @@ class SimNode(c.ShellNode):
         ns = self.k * self.period_ns
         self.k += 1
         s = self.sonar_cfg
-        msgs = c.range_msgs(ns, self.frame_ids, math.radians(s.field_of_view_deg), s.min_range, s.max_range,
-                            s.noise_sigma_m ** 2)
         no_echo = math.inf if self.p.no_echo == "rep117" else None
-        for m, r in zip(msgs, frame.ranges):
-            # the core clips to [min_range, max_range]; max_range = no echo (consumers map +inf back to it)
-            m.range = no_echo if no_echo is not None and r >= s.max_range else float(r)
+        # the core clips to [min_range, max_range]; max_range = no echo (consumers map +inf back to it)
+        values = [no_echo if no_echo is not None and r >= s.max_range else float(r) for r in frame.ranges]
+        if self.scan_pub is not None:            # one LaserScan per ring (nodes/sonar_scan.py)
+            scan = scan_msg(ns, self.frames[frames.BASE], s.min_range, s.max_range, self.period_ns * 1e-9)
+            scan.ranges = values
+            sonar = [(self.scan_pub, scan)]
+        else:
+            msgs = c.range_msgs(ns, self.frame_ids, math.radians(s.field_of_view_deg), s.min_range, s.max_range,
+                                s.noise_sigma_m ** 2)
+            for m, v in zip(msgs, values):
+                m.range = v
+            sonar = list(zip(self.sonar_pubs, msgs))
         clock = ClockMsg()
         clock.clock = c.ns_stamp(ns)
         # /clock last: the cycle's data is out before sim time reaches its stamp
-        self._last = [*zip(self.sonar_pubs, msgs),
+        self._last = [*sonar,
                       (self.bumper_pub, c.bumper_msg(ns, bool(frame.bumper), self.frames[frames.BUMPER])),
                       (self.odom_pub, c.odom_msg(ns, frame.pose, *frame.velocity, self.frames[frames.ODOM],
                                                  self.frames[frames.BASE]))]
