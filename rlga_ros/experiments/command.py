@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 from .paper import DEFAULT_BUDGET, DEFAULT_SEEDS, EXPERIMENTS
+from .runs import _backend
 
 
 def add_arguments(sp) -> None:
@@ -13,7 +14,9 @@ def add_arguments(sp) -> None:
     sp.add_argument("--seeds", default=None, help="'A..B' or a comma list (default per experiment: "
                     + ", ".join(f"{k} {v}" for k, v in DEFAULT_SEEDS.items()) + ")")
     sp.add_argument("--out", default="runs/experiments", help="directory of the raw JSON, tables and PNGs")
-    sp.add_argument("--jobs", type=int, default=2, help="parallel runs [processes]")
+    sp.add_argument("--jobs", type=int, default=2, help="parallel runs [processes, or CPUs of a local Ray]")
+    from ..backends import add_arguments as add_backend_arguments
+    add_backend_arguments(sp)
     sp.add_argument("--budget-minutes", type=float, default=None, help="robot-time budget (default 120; door 240)")
     sp.add_argument("--rejudge", type=int, default=2, help="fresh 10-minute runs per start pose of the test map that "
                     "re-judge every final policy (0: none; default: %(default)s)")
@@ -36,6 +39,7 @@ def main(args) -> int:
     timing = EXPERIMENTS[args.name](args, out, print)
     timing["total_wall_seconds"] = time.perf_counter() - t0
     timing["jobs"] = args.jobs
+    timing["backend"] = _backend(args)[0]
     (out / f"{args.name}_timing.json").write_text(json.dumps(timing, indent=2) + "\n")
     print(f"wall time {timing['total_wall_seconds']:.0f} s ({timing['learnt']} runs learnt, {timing['cached']} cached); "
           f"results in {out}/", flush=True)

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..seeds import parse_range
 from .figures import _f, _plt, plot_chi, plot_fig4, table1_markdown
-from .runs import STRATEGIES, WINDOW_MIN, make_specs, run_specs
+from .runs import STRATEGIES, WINDOW_MIN, _backend, make_specs, run_specs
 from .stats import aggregate_table1, sphere_radius, summarise_strategy
 
 TRAJ_SEED = 5_555
@@ -55,7 +55,7 @@ def reactive_row(seeds: list[int], sets: dict, rejudge: int) -> tuple[dict, dict
 
 def exp_table1(args, out: Path, log) -> dict:
     specs = make_specs(list(STRATEGIES), parse_range(args.seeds), args.budget, args.rejudge, args.chi_steps, args.sets)
-    rows, timing = run_specs(specs, out, args.jobs, log)
+    rows, timing = run_specs(specs, out, args.jobs, log, *_backend(args))
     agg = aggregate_table1(rows, args.budget)
     agg["reactive"], reactive_timing = reactive_row(parse_range(args.seeds), args.sets, args.rejudge)
     timing.update(reactive_timing)
@@ -70,7 +70,7 @@ def exp_table1(args, out: Path, log) -> dict:
 def exp_fig7(args, out: Path, log) -> dict:
     labels = ["ttd-manual", "rlga-manual"]
     specs = make_specs(labels, parse_range(args.seeds), args.budget, args.rejudge, args.chi_steps, args.sets)
-    rows, timing = run_specs(specs, out, args.jobs, log)
+    rows, timing = run_specs(specs, out, args.jobs, log, *_backend(args))
     series = {f"{r['label']} seed {r['seed']}": np.array(r["negatives_per_window"]) for r in rows}
     n = max(len(v) for v in series.values())
     lines = ["window_end_min," + ",".join(series)]
@@ -94,7 +94,7 @@ def exp_fig7(args, out: Path, log) -> dict:
 
 def exp_stability(args, out: Path, log) -> dict:
     specs = make_specs(list(STRATEGIES), parse_range(args.seeds), args.budget, args.rejudge, args.chi_steps, args.sets)
-    rows, timing = run_specs(specs, out, args.jobs, log)
+    rows, timing = run_specs(specs, out, args.jobs, log, *_backend(args))
     res = {"definition": "radius = max_i ||chi_i - mean(chi)||_2 over the converged runs' greedy policies; chi_i = "
                          f"steady vector of P estimated from one {args.chi_steps}-step greedy run in the test map "
                          "(radius_learning_chain: chi_i = steady vector of the chain the learner estimated while "
@@ -165,7 +165,7 @@ def exp_trajectories(args, out: Path, log) -> dict:
     row = None
     for s in parse_range(args.seeds):           # the first converged seed (learning only as far as needed)
         rows, t = run_specs(make_specs([label], [s], args.budget, args.rejudge, args.chi_steps, args.sets), out,
-                            args.jobs, log)
+                            args.jobs, log, *_backend(args))
         for k in timing:
             timing[k] += t[k]
         if rows[0]["converged"]:
@@ -212,7 +212,7 @@ def exp_door(args, out: Path, log) -> dict:
     from ..core.maps import load_map
     label = "door-" + (args.strategy or "rlga-manual")
     specs = make_specs([label], parse_range(args.seeds), args.budget, args.rejudge, 0, args.sets, task="door_traversal")
-    rows, timing = run_specs(specs, out, args.jobs, log)
+    rows, timing = run_specs(specs, out, args.jobs, log, *_backend(args))
     s = summarise_strategy(rows, args.budget)
     res = {"label": label, "budget_minutes": args.budget, "summary": s, "doors": {}}
     conv = [r for r in rows if r["converged"]]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from pathlib import Path
 
 import numpy as np
@@ -91,9 +91,12 @@ def make_specs(labels: list[str], seeds: list[int], budget: float, rejudge: int,
     return out
 
 
-def run_specs(specs: list[dict], out: Path, jobs: int, log=print) -> tuple[list[dict], dict]:
-    """Rows for ``specs`` (cached ones from ``out/runs``, the rest learnt in a process pool), sorted by
-    (label, seed); and timing (wall seconds, how many were learnt)."""
+def run_specs(specs: list[dict], out: Path, jobs: int, log=print, backend: str = "local",
+              address: str | None = None) -> tuple[list[dict], dict]:
+    """Rows for ``specs`` (cached ones from ``out/runs``, the rest learnt on ``backend``: a process pool
+    of ``jobs`` or Ray, :mod:`rlga_ros.backends`), sorted by (label, seed); and timing (wall seconds, how
+    many were learnt)."""
+    from ..backends import make_backend
     rdir = out / "runs"
     rdir.mkdir(parents=True, exist_ok=True)
     rows, todo = [], []
@@ -107,8 +110,9 @@ def run_specs(specs: list[dict], out: Path, jobs: int, log=print) -> tuple[list[
         todo.append(sp)
     t0 = time.perf_counter()
     if todo:
-        log(f"{len(todo)} runs to learn ({len(specs) - len(todo)} cached in {rdir}/), {jobs} processes", flush=True)
-        with ProcessPoolExecutor(jobs) as ex:
+        with make_backend(backend, jobs, address) as ex:
+            log(f"{len(todo)} runs to learn ({len(specs) - len(todo)} cached in {rdir}/), backend {backend}, "
+                f"{ex.workers} workers", flush=True)
             futs = [ex.submit(run_job, sp) for sp in todo]
             for k, fu in enumerate(as_completed(futs), 1):
                 r = fu.result()
@@ -120,3 +124,8 @@ def run_specs(specs: list[dict], out: Path, jobs: int, log=print) -> tuple[list[
                     f"{time.perf_counter() - t0:.0f} s elapsed)", flush=True)
     rows.sort(key=lambda r: (list(STRATEGIES).index(r["label"].removeprefix("door-")), r["seed"]))
     return rows, {"wall_seconds": time.perf_counter() - t0, "learnt": len(todo), "cached": len(specs) - len(todo)}
+
+
+def _backend(args) -> tuple[str, str | None]:
+    """(``--backend``, ``--address``) of an experiment's arguments (a script's Namespace may lack them)."""
+    return getattr(args, "backend", "local"), getattr(args, "address", None)
