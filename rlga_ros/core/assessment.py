@@ -257,9 +257,8 @@ def assess_artifact(directory: str | Path, maps: Iterable[str | WorldMap], **kw)
 
 def reactive_config():
     """The LearningConfig the reactive baseline is judged under: the wall-following preset, manual params."""
-    from .config import load_learning_config
-    from .paths import config_dir
-    return load_learning_config([config_dir() / "tasks" / "wall_following.yaml", "manual"], {})
+    from .config import load_task_config
+    return load_task_config("wall_following", ["manual"], {})
 
 
 def assess_reactive(maps: Iterable[str | WorldMap], params=None, cfg=None, **kw) -> Assessment:

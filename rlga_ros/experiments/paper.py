@@ -25,17 +25,16 @@ def reactive_row(seeds: list[int], sets: dict, rejudge: int) -> tuple[dict, dict
     meets at its first check), and ``rejudge`` fresh runs per test start. Nothing is learnt, so it has no
     learning time; it says what this simulator allows on the same sonars and actions."""
     from ..core.assessment import assess
-    from ..core.config import load_learning_config
+    from ..core.config import load_task_config
     from ..core.evaluation import ConvergenceCheck
     from ..core.learning import seeds as run_seeds
     from ..core.maps import load_map
-    from ..core.paths import config_dir
     from ..core.reactive import ReactiveParams, ReactiveWallFollower
     from ..core.som import StateEncoder
     from ..core.actions import ActionSet
     from ..core.learning import resolve_som
     from ..core.tasks import make_task
-    cfg = load_learning_config([config_dir() / "tasks" / "wall_following.yaml", "manual"], sets)
+    cfg = load_task_config("wall_following", ["manual"], sets)
     world = load_map(cfg.convergence.test_map)
     actions = ActionSet(linear_speed=cfg.robot.linear_speed)
     encoder = StateEncoder.load(resolve_som(cfg.som))
@@ -151,10 +150,8 @@ def _policy_run(policy, world, task_name, cfg, start, steps, seed, stop=False):
 
 
 def _cfg(spec):
-    from ..core.config import load_learning_config
-    from ..core.paths import config_dir
-    return load_learning_config([config_dir() / "tasks" / f"{spec['task']}.yaml", *spec["params"]],
-                                dict(spec["sets"], algo=spec["algo"]))
+    from ..core.config import load_task_config
+    return load_task_config(spec["task"], spec["params"], dict(spec["sets"], algo=spec["algo"]))
 
 
 def exp_trajectories(args, out: Path, log) -> dict:

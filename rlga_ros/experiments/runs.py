@@ -37,10 +37,10 @@ def greedy_chain_chi(policy: np.ndarray, world, encoder, task, actions, cfg, ste
 
 def run_job(spec: dict) -> dict:
     """Learn one run of ``spec`` and return its row (JSON-serialisable)."""
-    from ..core.paths import config_dir
+    from ..core.config import task_preset
     from ..core.session import negatives_per_window
     from ..seeds import execute
-    params = [str(config_dir() / "tasks" / f"{spec['task']}.yaml"), *spec["params"]]
+    params = [str(task_preset(spec["task"])), *spec["params"]]
     sets = dict(spec["sets"], **{"convergence.budget_minutes": spec["budget"]})
     row, run = execute((spec["algo"], spec["seed"], params, sets, spec["rejudge"]))
     policy = run.learner.greedy()
@@ -65,10 +65,9 @@ def config_fingerprint(task: str, params: str, sets: dict | None = None) -> str:
 
     import yaml
 
-    from ..core.config import resolve_params
+    from ..core.config import resolve_params, task_preset
     from ..core.learning import resolve_som
-    from ..core.paths import config_dir
-    preset = config_dir() / "tasks" / f"{task}.yaml"
+    preset = task_preset(task)
     h = hashlib.sha256(preset.read_bytes())
     h.update(resolve_params(params).read_bytes())
     som = (sets or {}).get("som") or (yaml.safe_load(preset.read_text()) or {}).get("som", "wall_following")
