@@ -42,7 +42,8 @@ class _Command:
         return fn(args, argv) if self.with_argv else fn(args)
 
 
-#: subcommand -> the function that runs it (``rlga_ros.<module>:<function>``)
+#: subcommand -> the function that runs it (``rlga_ros.<module>:<function>``); ``rlga bag`` has one per
+#: sub-subcommand (:data:`BAG_COMMANDS`)
 COMMANDS = {
     "learn": _Command("commands.learn:main"),
     "demo": _Command("demo:main"),
@@ -56,10 +57,15 @@ COMMANDS = {
     "experiment": _Command("experiments.command:main"),
     "baseline-dqn": _Command("sb3_baseline:main"),
     "search": _Command("search:main"),
-    "bag": _Command("bags.command:main"),
     "learn-offline": _Command("offline:main"),
     "compare": _Command("compare:main"),
     "bench": _Command("bench:main"),
+}
+BAG_COMMANDS = {
+    "info": _Command("bags.command:info"),
+    "repair": _Command("bags.command:repair"),
+    "play": _Command("player:play"),
+    "render": _Command("bags.command:render"),
 }
 
 
@@ -234,6 +240,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--json", default=None, help="also write the figures to this JSON file")
     for name, command in COMMANDS.items():
         sub.choices[name].set_defaults(func=command)
+    for name, command in BAG_COMMANDS.items():
+        bsub.choices[name].set_defaults(func=command)
     _show_defaults(p)
     return p
 

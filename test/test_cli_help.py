@@ -36,12 +36,14 @@ def test_help_names_units():
 
 
 def test_every_subcommand_dispatches_to_a_function_that_exists():
-    """cli.py is parser + dispatch: each subcommand's ``func`` names a module function that imports."""
+    """cli.py is parser + dispatch: each (sub-)subcommand's ``func`` names a module function that imports."""
     import importlib
 
-    top = [a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)][0]
-    for name, sp in top.choices.items():
-        func = sp.get_default('func')
-        assert func is not None, f'rlga {name}: no set_defaults(func=...)'
+    leaves = [(path, p) for path, p in _parsers(build_parser())
+              if len(path) > 1 and not any(isinstance(a, argparse._SubParsersAction) for a in p._actions)]
+    assert len(leaves) > 15
+    for path, p in leaves:
+        func = p.get_default('func')
+        assert func is not None, f"{' '.join(path)}: no set_defaults(func=...)"
         module = importlib.import_module(f'.{func.module}', 'rlga_ros')
-        assert callable(getattr(module, func.function, None)), f'rlga {name}: {func.module}:{func.function} missing'
+        assert callable(getattr(module, func.function, None)), f"{' '.join(path)}: {func.module}:{func.function}"

@@ -1,4 +1,4 @@
-"""``rlga bag info | play | repair | render``: the rosbag2 tools of the graph's bags."""
+"""``rlga bag info | repair | render``: the ROS-free bag tools (``rlga bag play`` is :func:`rlga_ros.player.play`)."""
 from __future__ import annotations
 
 import json
@@ -6,26 +6,25 @@ import json
 from ..core import exit_codes as ec
 
 
-def main(args) -> int:
+def info(args) -> int:
     from . import bag_info, format_info
-    if args.bag_cmd == "info":
-        info = bag_info(args.bag)
-        print(json.dumps(info, indent=2) if args.json else format_info(info))
-        return 0
-    if args.bag_cmd == "play":
-        from ..player import play
-        return play(args)
-    if args.bag_cmd == "repair":
-        from . import repair
-        res = repair(args.bag)
-        if not res["repaired"]:
-            print(f"{res['path']}: nothing to repair ({res['reason']})")
-        else:
-            print(f"{res['path']}: rebuilt from {res['source']} ({res['storage']}): {res['messages']} messages kept, "
-                  f"{res['unreadable_tail_bytes']} bytes of an unfinished tail dropped; original kept as {res['damaged']}")
-        return ec.OK
-    if args.bag_cmd == "render":
-        from .view import render
-        render(args.bag, args.out, map_name=args.map, fps=args.fps, every=args.every, dpi=args.dpi)
-        return ec.OK
-    return ec.FAILURE
+    doc = bag_info(args.bag)
+    print(json.dumps(doc, indent=2) if args.json else format_info(doc))
+    return ec.OK
+
+
+def repair(args) -> int:
+    from . import repair as repair_bag
+    res = repair_bag(args.bag)
+    if not res["repaired"]:
+        print(f"{res['path']}: nothing to repair ({res['reason']})")
+    else:
+        print(f"{res['path']}: rebuilt from {res['source']} ({res['storage']}): {res['messages']} messages kept, "
+              f"{res['unreadable_tail_bytes']} bytes of an unfinished tail dropped; original kept as {res['damaged']}")
+    return ec.OK
+
+
+def render(args) -> int:
+    from .view import render as render_bag
+    render_bag(args.bag, args.out, map_name=args.map, fps=args.fps, every=args.every, dpi=args.dpi)
+    return ec.OK
