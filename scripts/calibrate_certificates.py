@@ -176,7 +176,31 @@ def summarise(rows: list[dict], budget: float) -> str:
                 ps.append(f"{k}/{n} ({lo:.2f}–{hi:.2f})")
         lines.append(f"| {r} | {c120}/{len(rows)} | {len(t)}/{len(rows)} | {ms} | {med} | {cells[0]} | "
                      f"{'; '.join(ps) or '–'} | {cells[1]} |")
+    lines.append("")
+    lines.append(tests(rows, budget))
     return "\n".join(lines)
+
+
+def tests(rows: list[dict], budget: float) -> str:
+    """rounds3 against rounds2: the price (Fisher on certified counts, log-rank on learning times censored at
+    the budget) and the gain (Mann–Whitney on the certified policies' per-policy fresh test-map fractions)."""
+    from rlga_ros.compare import fisher_exact
+    from rlga_ros.experiments import log_rank, mann_whitney
+    out = []
+    a, b = "rounds2", "rounds3"
+    ca = sum(a in r["rules"] for r in rows)
+    cb = sum(b in r["rules"] for r in rows)
+    ev = lambda rule: [(r["rules"][rule]["minutes"], True) if rule in r["rules"] else (budget, False)  # noqa: E731
+                       for r in rows]
+    frac = lambda rule: [sum(map(sum, r["rules"][rule]["fresh"]["test"])) /  # noqa: E731
+                         sum(map(len, r["rules"][rule]["fresh"]["test"])) for r in rows if rule in r["rules"]]
+    out.append(f"{b} vs {a}: certified {cb}/{len(rows)} vs {ca}/{len(rows)}, Fisher p = "
+               f"{fisher_exact(cb, len(rows) - cb, ca, len(rows) - ca):.3g}; log-rank p = {log_rank(ev(b), ev(a))['p']:.3g}; "
+               f"per-policy fresh fraction Mann–Whitney p = {mann_whitney(frac(b), frac(a))['p']:.3g}")
+    same = sum(1 for r in rows if a in r["rules"] and b in r["rules"]
+               and r["rules"][a]["call"] == r["rules"][b]["call"])
+    out.append(f"{b} certified at the same check as {a} in {same} of {cb} seeds")
+    return "\n".join(out)
 
 
 def main() -> int:
@@ -193,15 +217,23 @@ def main() -> int:
     ap.add_argument("--compare-out", help="also write each seed's 120-minute default-rule row for `rlga compare "
                                           "--variant LABEL --out DIR` here (LABEL via --compare-label)")
     ap.add_argument("--compare-label", default="base")
+    ap.add_argument("--summary-only", action="store_true", help="print the table of the rows cached in --out")
     a = ap.parse_args()
-    from rlga_ros.cli import _parse_sets
-    sets = _parse_sets(a.set) if a.set else {}
+    from rlga_ros.core.config import parse_overrides
+    sets = parse_overrides(a.set) if a.set else {}
     TRACK[:] = [r for r in a.track.split(",") if r]
     if not set(TRACK) <= set(RULES) or not TRACK:
         ap.error(f"--track: rules are {list(RULES)}")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     rows, t0 = [], time.perf_counter()
+    if a.summary_only:
+        rows = [json.loads((out / f"seed{s}.json").read_text()) for s in parse_range(a.seeds)
+                if (out / f"seed{s}.json").exists()]
+        print(summarise(rows, a.budget_minutes))
+        print(f"\n{len(rows)} seeds; CPU of all rows {sum(r['cpu_seconds'] for r in rows):.0f} s, wall of all rows "
+              f"{sum(r['wall_seconds'] for r in rows):.0f} s")
+        return 0
     for s in parse_range(a.seeds):
         f = out / f"seed{s}.json"
         key = {"budget": a.budget_minutes, "sets": sets, "track": TRACK}
