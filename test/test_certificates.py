@@ -132,3 +132,21 @@ def test_a_recorded_attempts_check_holds_every_attempt_for_the_plot():
     spin = np.zeros(run.encoder.n_states, dtype=np.int64)
     res = run.check(spin, record=True)
     assert res.poses.shape == (res.steps + res.extra["runs"], 3) and len(res.states) == len(res.poses)
+
+
+def test_compare_retests_door_policies_in_single_attempts():
+    from rlga_ros.compare import _job_key, fresh_retest
+    from rlga_ros.core.learning import build_run
+    cfg = load_learning_config([config_dir() / "tasks" / "door_traversal.yaml"], {})
+    run = build_run(cfg, 2)
+    spin = np.zeros(run.encoder.n_states, dtype=np.int64)
+    out = fresh_retest(spin, run.test_world, run.encoder, run.check.task, run.actions, cfg, 2, 2, unit="attempt")
+    assert len(out) == len(run.test_world.starts) and all(row == [False, False] for row in out)
+    wf = load_learning_config([], {})
+    wrun = build_run(wf, 2)
+    with pytest.raises(SystemExit, match="needs an episodic task"):
+        fresh_retest(spin[:wrun.encoder.n_states], wrun.test_world, wrun.encoder, wrun.check.task, wrun.actions, wf,
+                     1, 2, unit="attempt")
+    job = ("a", "rlga", 1, ["p"], {}, 3, ["test"])
+    assert _job_key(job + ("run",)) == _job_key(job)          # earlier cached rows stay valid
+    assert _job_key(job + ("attempt",)) != _job_key(job)
