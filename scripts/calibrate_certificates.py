@@ -203,6 +203,40 @@ def tests(rows: list[dict], budget: float) -> str:
     return "\n".join(out)
 
 
+def filter_rounds(rows: list[dict], rounds: int) -> str:
+    """Which rounds-3 certificates would also have been ``rounds`` certificates at the same check (the extra
+    runs of that call's plan, same seeds as the real rule), and how those policies fare in the cached fresh
+    runs. The others would certify later or never (not measured): a filter, not the rule's calibration."""
+    from rlga_ros.core.learning import seeds as run_seeds
+    cfg = load_learning_config([config_dir() / "tasks" / "wall_following.yaml", "manual"])
+    kept = []
+    for row in rows:
+        g = row["rules"].get("rounds3")
+        if g is None:
+            continue
+        run = build_run(cfg, row["seed"])
+        chk = ConvergenceCheck(run.test_world, run.encoder, run.check.task, run.actions, cfg.convergence.steps,
+                               cfg.convergence.test_start, run_seeds(row["seed"])[2], sim_kwargs=run.check.sim_kwargs,
+                               rule="certified", rounds=rounds)
+        pol = np.array(g["policy"], dtype=np.int64)
+        ok = True
+        for start, seed in chk.plan(g["call"])[18:]:
+            env = ControlEnv(Simulator(run.test_world, seed=seed, **chk.sim_kwargs), run.encoder, chk.task, run.actions)
+            if run_policy(pol, env, chk.task, chk.steps, start, np.random.default_rng(seed)).failed:
+                ok = False
+                break
+        if ok:
+            kept.append(g)
+    k = sum(x for g in kept for st in g["fresh"]["test"] for x in st)
+    n = sum(len(st) for g in kept for st in g["fresh"]["test"])
+    per = [(sum(sum(g["fresh"]["test"][i]) for g in kept), sum(len(g["fresh"]["test"][i]) for g in kept))
+           for i in range(6)] if kept else []
+    lo, hi = wilson(k, n) if n else (0, 0)
+    return (f"rounds {rounds} at the rounds-3 check: {len(kept)} of {sum('rounds3' in r['rules'] for r in rows)} "
+            f"certificates kept; fresh test-map runs {k}/{n} = {k / max(n, 1):.2f} ({lo:.2f}–{hi:.2f}); per start "
+            + ", ".join(f"{a}/{b}" for a, b in per))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", default="1..30")
@@ -218,6 +252,8 @@ def main() -> int:
                                           "--variant LABEL --out DIR` here (LABEL via --compare-label)")
     ap.add_argument("--compare-label", default="base")
     ap.add_argument("--summary-only", action="store_true", help="print the table of the rows cached in --out")
+    ap.add_argument("--filter-rounds", type=int, help="with --summary-only: which rounds-3 certificates pass this "
+                                                      "many rounds at the same check")
     a = ap.parse_args()
     from rlga_ros.core.config import parse_overrides
     sets = parse_overrides(a.set) if a.set else {}
@@ -231,6 +267,8 @@ def main() -> int:
         rows = [json.loads((out / f"seed{s}.json").read_text()) for s in parse_range(a.seeds)
                 if (out / f"seed{s}.json").exists()]
         print(summarise(rows, a.budget_minutes))
+        if a.filter_rounds:
+            print(filter_rounds(rows, a.filter_rounds))
         print(f"\n{len(rows)} seeds; CPU of all rows {sum(r['cpu_seconds'] for r in rows):.0f} s, wall of all rows "
               f"{sum(r['wall_seconds'] for r in rows):.0f} s")
         return 0

@@ -33,6 +33,8 @@ def test_also_maps_is_refused_with_the_paper_rule_and_for_evaluation_maps():
     cfg = load_learning_config([], {"convergence.also_maps": "training,eval_office"})
     with pytest.raises(ConfigError, match="convergence.also_maps: map 'eval_office'"):
         build_run(cfg, 1)
+    with pytest.raises(ConfigError, match="^convergence.also_maps: .*nosuchmap"):
+        build_run(load_learning_config([], {"convergence.also_maps": "nosuchmap"}), 1)
     run = build_run(load_learning_config([], {"convergence.also_maps": "training"}), 1)
     assert [w.name for w, _ in run.check.also] == ["training"] and run.check.certificate_runs == 24
 

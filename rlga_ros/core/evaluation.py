@@ -166,6 +166,8 @@ class ConvergenceCheck:
     def from_config(cls, world: WorldMap, encoder, task: Task, actions: ActionSet, cfg, seed: int
                     ) -> "ConvergenceCheck":
         """The judge a LearningConfig describes (``cfg.convergence``, robot and sonar models)."""
+        from .config import ConfigError
+        from .errors import RlgaError
         from .eval_maps import refuse_for_learning
         from .maps import load_map
         from .tasks import make_task
@@ -173,7 +175,11 @@ class ConvergenceCheck:
         also = []
         for name in (m.strip() for m in c.also_maps.split(",")):
             if name:
-                w = refuse_for_learning(load_map(name), "convergence.also_maps")
+                try:
+                    w = load_map(name)
+                except RlgaError as e:
+                    raise ConfigError(f"convergence.also_maps: {e}") from None
+                w = refuse_for_learning(w, "convergence.also_maps")
                 also.append((w, make_task(cfg.task, w, cfg)))
         return cls(world, encoder, task, actions, c.steps, c.test_start, seed, c.runs,
                    sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar}, rule=c.rule, rounds=c.rounds, also=also,
