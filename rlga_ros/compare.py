@@ -40,16 +40,14 @@ def fresh_retest(policy, world, encoder, task, actions, cfg, rounds: int, seed: 
     """proper[start][round]: ``rounds`` fresh-noise runs of ``cfg.convergence.steps`` from every start.
     (The same runs as :func:`~rlga_ros.core.assessment.assess`, with this command's own seed rule, so that
     ``rlga compare`` rows stay reproducible and the two commands' fresh runs never share noise.)"""
-    from .core.env import ControlEnv
-    from .core.evaluation import run_policy
-    from .core.simulator import Simulator
+    from .core.rollouts import Rollouts
+    runner = Rollouts(world, encoder, task, actions, cfg.robot, cfg.sonar, cfg.convergence.rollouts)
     out = []
     for i, start in enumerate(world.starts):
         row = []
         for r in range(rounds):
             s = int(np.random.SeedSequence([FRESH_SEED_TAG, seed, i, r]).generate_state(1)[0])
-            env = ControlEnv(Simulator(world, cfg.robot, cfg.sonar, seed=s), encoder, task, actions)
-            res = run_policy(policy, env, task, cfg.convergence.steps, start, np.random.default_rng(s))
+            res = runner.run(policy, start, s, cfg.convergence.steps)
             row.append(not res.failed)
         out.append(row)
     return out

@@ -4,7 +4,7 @@ Why: one 10-minute run is a noisy draw (issue 8: converged policies passed 5 of 
 policy is judged here by the *fraction* of fresh runs it controls properly, per map and per start,
 with a 95 % Wilson score interval. Every run is :func:`~rlga_ros.core.evaluation.run_policy` (the
 task's own proper-control rule) from one start pose of one map, in a fresh simulator with its own
-noise seed. The same function judges a learnt artefact (a state → action table) and the hand-coded
+noise seed (or its compiled twin, :mod:`.rollouts`, under ``convergence.rollouts: compiled``). The same function judges a learnt artefact (a state → action table) and the hand-coded
 reactive controller (a callable on the raw readings), so their figures compare directly — and, with
 the same seeds, on identical sensor noise draws (common random numbers).
 
@@ -27,11 +27,9 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 from .actions import ActionSet
-from .env import ControlEnv
 from .errors import UsageError
-from .evaluation import run_policy
 from .maps import WorldMap, load_map
-from .simulator import Simulator
+from .rollouts import Rollouts
 from .tasks import make_task
 
 #: first word of every assessment seed's entropy ("evmp"); no learning seed uses it
@@ -180,7 +178,8 @@ def _start_indices(world: WorldMap, starts: str | Sequence[int]) -> list[int]:
 
 def assess(policy, maps: Iterable[str | WorldMap], *, encoder, cfg, actions: ActionSet | None = None,
            starts: str | Sequence[int] = "all", seeds: int = 10, steps: int = 2000, salt: int = 0,
-           label: str = "policy", progress: Callable[[int, int, RunRecord], None] | None = None) -> Assessment:
+           label: str = "policy", progress: Callable[[int, int, RunRecord], None] | None = None,
+           rollouts: str | None = None) -> Assessment:
     """Run ``policy`` greedily for ``steps`` control steps from each start of each map, ``seeds`` times.
 
     ``policy``: a state → action table, or a callable on the :class:`Observation` (a ``reset()``
@@ -188,7 +187,8 @@ def assess(policy, maps: Iterable[str | WorldMap], *, encoder, cfg, actions: Act
     indexes (callables get its state too, and may ignore it). ``cfg``: a ``LearningConfig`` giving the
     task, its parameters, robot and sonar models. ``starts``: ``"all"`` or start indices (each must
     exist in every map). ``salt``: another independent set of fresh seeds. ``progress(done, total,
-    record)`` is called after every run.
+    record)`` is called after every run. ``rollouts``: ``'pymunk'`` or ``'compiled'`` (default: the
+    config's ``convergence.rollouts``; callables always run on pymunk).
     """
     if seeds < 1:
         raise UsageError(f"seeds: need at least 1 run per start, got {seeds}")
@@ -203,19 +203,22 @@ def assess(policy, maps: Iterable[str | WorldMap], *, encoder, cfg, actions: Act
     out = Assessment(label=label, steps=steps, seeds=seeds, salt=salt, maps=[w.name for w in worlds])
     t0, c0 = time.perf_counter(), time.process_time()
     reset = getattr(policy, "reset", None)
+    backend = rollouts or getattr(cfg.convergence, "rollouts", "pymunk")
+    runners = {}
     for w, i in plan:
         task = make_task(cfg.task, w, cfg)
+        runner = runners.get(w.name)
+        if runner is None:
+            runner = runners[w.name] = Rollouts(w, encoder, task, actions, cfg.robot, cfg.sonar, backend)
         for k in range(seeds):
             seed = run_seed(w.name, i, k, salt)
-            sim = Simulator(w, cfg.robot, cfg.sonar, seed=seed)
-            env = ControlEnv(sim, encoder, task, actions)
             if callable(reset):
                 reset()
             sampler = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
-            res = run_policy(policy, env, task, steps, w.starts[i], sampler)
-            p = sim.pose
+            res = runner.run(policy, w.starts[i], seed, steps, sampler)
+            x, y, _ = res.extra["end"]
             rec = RunRecord(w.name, i, k, seed, not res.failed, res.proper_steps, res.steps, res.negatives,
-                            res.failure_reason, (round(p.x, 3), round(p.y, 3)))
+                            res.failure_reason, (round(x, 3), round(y, 3)))
             out.runs.append(rec)
             if progress is not None:
                 progress(len(out.runs), total, rec)

@@ -17,7 +17,6 @@ from .actions import ActionSet
 from .env import ControlEnv
 from .maps import Pose, WorldMap
 from .protocol import Act, Observation, Teleport
-from .simulator import Simulator
 from .tasks import ProperControl, Task
 
 
@@ -103,7 +102,8 @@ class ConvergenceCheck:
     """
 
     def __init__(self, world: WorldMap, encoder, task: Task, actions: ActionSet, steps: int, start_index: int,
-                 seed: int, runs: int = 1, sim_kwargs: dict | None = None, rule: str = "paper", rounds: int = 2):
+                 seed: int, runs: int = 1, sim_kwargs: dict | None = None, rule: str = "paper", rounds: int = 2,
+                 rollouts: str = "pymunk"):
         if not 0 <= start_index < len(world.starts):
             raise ValueError(f"convergence.test_start {start_index} outside the {len(world.starts)} starts of "
                              f"map {world.name!r}")
@@ -115,6 +115,9 @@ class ConvergenceCheck:
         self.starts = [world.starts[(start_index + i) % len(world.starts)] for i in range(runs)]
         self.sim_kwargs = sim_kwargs or {}
         self.calls = 0
+        from .rollouts import Rollouts   # the run itself: pymunk reference or compiled kernels
+        self.rollouts = Rollouts(world, encoder, task, actions, self.sim_kwargs.get("robot"),
+                                 self.sim_kwargs.get("sonar"), rollouts)
 
     @classmethod
     def from_config(cls, world: WorldMap, encoder, task: Task, actions: ActionSet, cfg, seed: int
@@ -122,7 +125,8 @@ class ConvergenceCheck:
         """The judge a LearningConfig describes (``cfg.convergence``, robot and sonar models)."""
         c = cfg.convergence
         return cls(world, encoder, task, actions, c.steps, c.test_start, seed, c.runs,
-                   sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar}, rule=c.rule, rounds=c.rounds)
+                   sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar}, rule=c.rule, rounds=c.rounds,
+                   rollouts=c.rollouts)
 
     @property
     def certificate_runs(self) -> int:
@@ -158,9 +162,7 @@ class ConvergenceCheck:
         plan = self.plan(call)
         passed = 0
         for start, seed in plan:
-            sim = Simulator(self.world, seed=seed, **self.sim_kwargs)
-            env = ControlEnv(sim, self.encoder, self.task, self.actions)
-            res = run_policy(policy, env, self.task, self.steps, start, np.random.default_rng(seed), record)
+            res = self.rollouts.run(policy, start, seed, self.steps, record=record)
             if res.failed:
                 break
             passed += 1
