@@ -29,6 +29,7 @@ RANGES: dict[tuple[tuple[str, ...], str], tuple[float | None, float | None]] = {
     (("train-som",), "states"): (2, 100_000),
     (("train-som",), "seed"): (0, SEED_MAX),
     (("bench",), "steps"): (1, 10**7),
+    (("bench",), "loop_steps"): (1, 10**7),
     (("seeds",), "rejudge"): (0, 1000),
     (("seeds",), "jobs"): (1, 256),
 }

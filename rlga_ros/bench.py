@@ -1,30 +1,56 @@
 """``rlga bench``: how many control steps per second each stage of the headless loop sustains.
 
-Stages (one call each per control step): sonar ring (16 cones), the whole simulator step (pymunk
-sub-steps + sonar + bumper), state encoding, reinforcement, TTD(λ,m) update; then the complete loop
-(simulator → encoder → task → learner, RL-GA and TTD) as it runs during learning, GA and all.
+Three parts, CPU time beside wall time everywhere (this machine's wall time varies a lot):
+
+- stages, one call each per control step: sonar ring (16 cones), the whole simulator step (pymunk
+  sub-steps + sonar + bumper), state encoding, reinforcement, TTD(λ,m) update — for the pymunk
+  reference and, where numba is installed, for the compiled kernels (timed inside a compiled loop, as
+  the rollout calls them), plus greedy judging rollouts (``convergence.rollouts``) of both backends;
+- the whole learning loop *with* its convergence checks (RL-GA and TTD, ``--loop-steps`` robot steps),
+  split into simulator, sonar, SOM, learner and checks, and end to end, for each judge backend;
+- the numba JIT: compile time in a fresh process with an empty cache, and the load time from the
+  cache (``cache=True``) in a second one.
 """
 from __future__ import annotations
 
 import json
+import os
 import platform
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
 
 
-def _rate(fn, n: int) -> float:
+class _Clock:
+    """Wall and CPU seconds of a block (``with clock: ...``), summed over uses."""
+
+    def __init__(self):
+        self.wall = self.cpu = 0.0
+
+    def __enter__(self):
+        self._w, self._c = time.perf_counter(), time.process_time()
+
+    def __exit__(self, *exc):
+        self.wall += time.perf_counter() - self._w
+        self.cpu += time.process_time() - self._c
+
+
+def _rate(fn, n: int) -> dict:
     fn()  # warm up
-    t0 = time.perf_counter()
-    for _ in range(n):
-        fn()
-    return n / (time.perf_counter() - t0)
+    c = _Clock()
+    with c:
+        for _ in range(n):
+            fn()
+    return {"steps_per_second": n / max(c.cpu, 1e-12), "wall_steps_per_second": n / max(c.wall, 1e-12)}
 
 
-def measure(steps: int = 20000) -> dict:
+def _pymunk_stages(steps: int) -> dict:
     from .core.actions import ActionSet
     from .core.config import LearningConfig
-    from .core.learning import build_run, resolve_som
+    from .core.learning import resolve_som
     from .core.maps import load_map
     from .core.simulator import Simulator
     from .core.som import StateEncoder
@@ -38,7 +64,7 @@ def measure(steps: int = 20000) -> dict:
     rng = np.random.default_rng(0)
     acts = ActionSet()
     ws = [acts.command(int(a)) for a in rng.integers(0, acts.n, 4096)]
-    k = iter(range(10**9))
+    k = iter(range(10**12))
 
     def sim_step():
         i = next(k) & 4095
@@ -52,35 +78,251 @@ def measure(steps: int = 20000) -> dict:
     q = init_q(enc.n_states, acts.n, rng)
     ttd = TTD(q, cfg.ttd)
     st = rng.integers(0, enc.n_states, 4096)
-    rates = {
+    return {
         "sonar_ring": _rate(lambda: sim.sonar.measure(sim.pose, rng), steps),
         "simulator_step": _rate(sim_step, steps),
         "encode": _rate(lambda: enc.encode(frame.ranges), steps),
         "reinforcement": _rate(lambda: task.reinforcement(frame), steps),
         "ttd_update": _rate(lambda: ttd.observe(int(st[next(k) & 4095]), 1, -1.0, int(st[7])), steps),
     }
+
+
+def _compiled_stages(steps: int) -> dict:
+    """The kernels timed inside compiled loops (their per-call cost inside a rollout)."""
+    from .core import compiled as C
+    from .core import kernels as K
+    from .core.actions import ActionSet
+    from .core.config import LearningConfig
+    from .core.learning import resolve_som
+    from .core.maps import load_map
+    from .core.som import StateEncoder
+    from .core.tasks import make_task
+
+    cfg = LearningConfig()
+    world = load_map("training")
+    enc = StateEncoder.load(resolve_som(cfg.som))
+    acts = ActionSet()
+    j = C.CompiledJudge(world, enc, make_task("wall_following", world, cfg), acts, cfg.robot, cfg.sonar)
+    p = world.starts[0]
+    out = np.empty(16)
+    starts = np.array([[s.x, s.y, s.theta] for s in world.starts])
+    ang = np.asarray(acts.angular_speeds)
+
+    def timed(fn, *args):
+        fn(10, *args)
+        c = _Clock()
+        with c:
+            fn(steps, *args)
+        return {"steps_per_second": steps / max(c.cpu, 1e-12), "wall_steps_per_second": steps / max(c.wall, 1e-12)}
+
+    st = np.array([p.x, p.y, p.theta, 0.0, 0.0, 0.0])
+    return {
+        "sonar_ring": timed(K.bench_sonar, j.seg, j.rays, j.fp, j.ip, p.x, p.y, p.theta, out),
+        "simulator_step": timed(K.bench_simulator, j.seg, j.rays, j.fp, j.ip, st, np.zeros((8, 2)), np.zeros(8),
+                                ang, starts, out),
+        "encode": timed(K.bench_som, np.full(16, 1.0), j.sel, j.m1, j.c1, j.table, j.fp, j.ip),
+    }
+
+
+def _judge_policy():
+    """A fixed greedy table for the rollout benchmark: the reactive wall follower distilled into a state →
+    action table in the test map (no saved run needed; its runs last ~100-300 steps before a failure,
+    so the figure includes the per-run set-up cost)."""
+    from .core.actions import ActionSet
+    from .core.config import LearningConfig
+    from .core.env import ControlEnv
+    from .core.learning import resolve_som
+    from .core.maps import load_map
+    from .core.protocol import Act, Teleport
+    from .core.reactive import ReactiveWallFollower
+    from .core.simulator import Simulator
+    from .core.som import StateEncoder
+    from .core.tasks import make_task
+    cfg, acts = LearningConfig(), ActionSet()
+    enc = StateEncoder.load(resolve_som(cfg.som))
+    world = load_map(cfg.convergence.test_map)
+    task = make_task(cfg.task, world, cfg)
+    counts = np.zeros((enc.n_states, acts.n))
+    follower = ReactiveWallFollower(acts)
+    for i, start in enumerate(world.starts):
+        env = ControlEnv(Simulator(world, seed=i), enc, task, acts)
+        obs = env.apply(Teleport(start))
+        for _ in range(400):
+            a = int(follower(obs))
+            counts[obs.state, a] += 1
+            obs = env.apply(Act(a))
+    return counts.argmax(axis=1), cfg, enc, world, task, acts
+
+
+def _rollouts(steps: int, backends: list[str]) -> dict:
+    """Greedy judging runs (as the convergence check makes them), steps/s of each backend."""
+    from .core.rollouts import Rollouts
+    policy, cfg, enc, world, task, acts = _judge_policy()
+    out = {}
+    for b in backends:
+        r = Rollouts(world, enc, task, acts, cfg.robot, cfg.sonar, b)
+        r.run(policy, world.starts[0], 1, 10)
+        c, n, k = _Clock(), 0, 0
+        with c:
+            while n < steps:
+                n += r.run(policy, world.starts[k % len(world.starts)], 10_000 + k, cfg.convergence.steps).steps
+                k += 1
+        out[b] = {"steps_per_second": n / c.cpu, "wall_steps_per_second": n / c.wall, "steps": n, "runs": k}
+    return out
+
+
+def _loop(algo: str, backend: str, robot_steps: int, seed: int, split: bool) -> dict:
+    """One learning run with its convergence checks for ``robot_steps`` robot steps (or until it
+    converges). ``split``: time the stages (wrappers add ~1 µs a call); else end to end only."""
+    from .core.config import LearningConfig, ConvergenceParams
+    from .core.learning import build_run
+    from .core.protocol import Act
+    import dataclasses
+    cfg = LearningConfig(algo=algo)
+    cfg = dataclasses.replace(cfg, convergence=dataclasses.replace(
+        cfg.convergence, rollouts=backend, budget_minutes=robot_steps * cfg.robot.control_period / 60.0))
+    assert isinstance(cfg.convergence, ConvergenceParams)
+    run = build_run(cfg, seed)
+    env = run.make_env()
+    sess = run.session
+    clocks = {k: _Clock() for k in ("simulator", "sonar", "som", "checks")}
+    if split:
+        def wrap(obj, name, clock):
+            f = getattr(obj, name)
+
+            def timed(*a, **kw):
+                with clock:
+                    return f(*a, **kw)
+            setattr(obj, name, timed)
+        in_check = [False]
+        wrap(env.sim, "step", clocks["simulator"])
+        wrap(env.sim, "teleport", clocks["simulator"])
+        wrap(env.sim.sonar, "measure_xyt", clocks["sonar"])
+        enc_f = env.encoder.encode
+
+        def enc_timed(r):
+            if in_check[0]:
+                return enc_f(r)
+            with clocks["som"]:
+                return enc_f(r)
+        env.encoder.encode = enc_timed
+        chk = sess.check
+
+        def check_timed(policy):
+            in_check[0] = True
+            try:
+                with clocks["checks"]:
+                    return chk(policy)
+            finally:
+                in_check[0] = False
+        sess.check = check_timed
+    total = _Clock()
+    check_steps = [0]
+    orig = sess.check
+
+    def counting(policy):
+        res = orig(policy)
+        # simulator steps the check made: the runs before the returned one passed all their steps
+        check_steps[0] += res.steps + (res.extra.get("runs", 1) - 1) * cfg.convergence.steps
+        return res
+    sess.check = counting
+    with total:
+        sess.run(env)
+    if split:
+        env.encoder.encode = enc_f
+    n = sess.robot_steps
+    out = {"robot_steps": n, "check_steps": check_steps[0], "checks": len(sess.checks),
+           "converged": sess.converged, "cpu_seconds": total.cpu, "wall_seconds": total.wall,
+           "steps_per_second": n / total.cpu, "wall_steps_per_second": n / total.wall,
+           "all_sim_steps_per_second": (n + check_steps[0]) / total.cpu}
+    if split:
+        sim_only = clocks["simulator"].cpu - clocks["sonar"].cpu
+        stage = {"simulator (physics, bumper)": sim_only, "sonar": clocks["sonar"].cpu, "som": clocks["som"].cpu,
+                 "checks": clocks["checks"].cpu}
+        stage["learner + glue"] = total.cpu - sum(stage.values())
+        out["stage_cpu_seconds"] = stage
+        out["stage_us_per_robot_step"] = {k: 1e6 * v / n for k, v in stage.items()}
+    return out
+
+
+def jit_times() -> dict:
+    """Seconds (wall, CPU) to compile every kernel with an empty numba cache, then to load them from it,
+    each in a fresh process."""
+    code = ("import time;c=time.process_time();w=time.perf_counter();"
+            "from rlga_ros.core import compiled;compiled.warm_up();"
+            "print(time.perf_counter()-w, time.process_time()-c)")
+    out = {}
+    with tempfile.TemporaryDirectory(prefix="rlga_numba_") as d:
+        env = dict(os.environ, NUMBA_CACHE_DIR=d)
+        for label in ("cold_compile", "cached_load"):
+            t = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+            wall, cpu = (float(x) for x in t.stdout.split()[-2:])
+            out[label] = {"wall_seconds": wall, "cpu_seconds": cpu}
+    return out
+
+
+def measure(steps: int = 20000, loop_steps: int = 20000, backends: list[str] | None = None,
+            jit: bool = True, seed: int = 1) -> dict:
+    from .core import compiled
+    backends = backends or (["pymunk", "compiled"] if compiled.HAVE_NUMBA else ["pymunk"])
+    if "compiled" in backends:
+        compiled.require_numba("rlga bench --backends")
+    res = {"steps": steps, "loop_steps": loop_steps, "seed": seed, "python": platform.python_version(),
+           "machine": platform.machine(), "numpy": np.__version__, "backends": backends}
+    if jit and "compiled" in backends:
+        res["jit"] = jit_times()
+    if "compiled" in backends:
+        compiled.warm_up()
+    stages = {"pymunk": _pymunk_stages(steps)}
+    if "compiled" in backends:
+        stages["compiled"] = _compiled_stages(steps)
+    res["stages"] = stages
+    res["rollouts"] = _rollouts(max(steps, 20000), backends)
+    loops = {}
     for algo in ("rlga", "ttd"):
-        cfg_a = LearningConfig(algo=algo)
-        run = build_run(cfg_a, seed=1)
-        env = run.make_env()
-        loop = run.learner.run()
-        cmd = next(loop)
-        n_act = 0
-        t0 = time.perf_counter()
-        while n_act < steps:
-            obs = env.apply(cmd)
-            n_act += type(cmd).__name__ == "Act"
-            cmd = loop.send(obs)
-        rates[f"full_loop_{algo}"] = steps / (time.perf_counter() - t0)
-    return {"steps_per_second": rates, "steps": steps, "python": platform.python_version(),
-            "machine": platform.machine(), "numpy": np.__version__}
+        for b in backends:
+            end_to_end = _loop(algo, b, loop_steps, seed, split=False)
+            end_to_end["split"] = _loop(algo, b, loop_steps, seed, split=True)
+            loops[f"{algo}/{b}"] = end_to_end
+    res["loops"] = loops
+    # the figures of the earlier bench, under their old names (pymunk)
+    res["steps_per_second"] = {k: v["steps_per_second"] for k, v in stages["pymunk"].items()}
+    return res
+
+
+def _r(d: dict) -> str:
+    return f"{d['steps_per_second']:12,.0f}/s CPU {d['wall_steps_per_second']:12,.0f}/s wall"
 
 
 def main(args) -> int:
-    res = measure(args.steps)
-    print(f"rlga bench ({args.steps} steps per stage, one core, Python {res['python']}):")
-    for name, r in res["steps_per_second"].items():
-        print(f"  {name:<16} {r:12,.0f} steps/s  ({1e6 / r:7.1f} µs/step)")
+    backends = [b.strip() for b in (getattr(args, "backends", None) or "").split(",") if b.strip()] or None
+    from .core.compiled import BACKENDS
+    from .core.errors import UsageError
+    for b in backends or ():
+        if b not in BACKENDS:
+            raise UsageError(f"--backends: {b!r} is not one of {', '.join(BACKENDS)}")
+    res = measure(args.steps, getattr(args, "loop_steps", 20000), backends, jit=not getattr(args, "no_jit", False))
+    print(f"rlga bench (one core, Python {res['python']}; steps/s by CPU time, then by wall time)")
+    if "jit" in res:
+        j = res["jit"]
+        print(f"numba JIT: compile {j['cold_compile']['wall_seconds']:.1f} s wall / "
+              f"{j['cold_compile']['cpu_seconds']:.1f} s CPU (empty cache); load from the cache "
+              f"{j['cached_load']['wall_seconds']:.2f} s wall / {j['cached_load']['cpu_seconds']:.2f} s CPU")
+    print(f"stages ({args.steps} calls each):")
+    for b, st in res["stages"].items():
+        for name, d in st.items():
+            print(f"  {b:<9} {name:<15} {_r(d)}  ({1e6 / d['steps_per_second']:6.1f} µs)")
+    print("greedy judging rollouts (convergence checks, fresh re-tests):")
+    for b, d in res["rollouts"].items():
+        print(f"  {b:<9} {_r(d)}  ({d['steps']} steps in {d['runs']} runs)")
+    print(f"whole learning loop with its convergence checks (seed {res['seed']}, up to {res['loop_steps']} "
+          f"robot steps; steps/s = robot steps per second):")
+    for key, d in res["loops"].items():
+        print(f"  {key:<15} {_r(d)}  {d['robot_steps']} robot steps + {d['check_steps']} check steps "
+              f"({d['checks']} checks{', converged' if d['converged'] else ''}) in {d['cpu_seconds']:.1f} s CPU, "
+              f"{d['wall_seconds']:.1f} s wall")
+        s = d["split"]["stage_us_per_robot_step"]
+        print("      µs CPU per robot step: " + ", ".join(f"{k} {v:.1f}" for k, v in s.items()))
     if args.json:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=2)

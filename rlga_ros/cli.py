@@ -541,6 +541,11 @@ def build_parser() -> argparse.ArgumentParser:
     compare_arguments(sp)
     sp = sub.add_parser("bench", help="control steps per second, stage by stage")
     sp.add_argument("--steps", type=int, default=20000, help="control steps per stage [steps]")
+    sp.add_argument("--loop-steps", type=int, default=20000,
+                    help="robot steps of each whole learning loop with its convergence checks [steps]")
+    sp.add_argument("--backends", default=None, help="judge backends to time, comma separated: pymunk, "
+                    "compiled (default: both where numba is installed)")
+    sp.add_argument("--no-jit", action="store_true", help="skip timing the numba compile (two subprocesses)")
     sp.add_argument("--json", default=None, help="also write the figures to this JSON file")
     _show_defaults(p)
     return p

@@ -23,6 +23,8 @@ import pytest
 from rlga_ros.core import compiled as C
 
 pytestmark = pytest.mark.skipif(not C.HAVE_NUMBA, reason="numba not installed")
+if C.HAVE_NUMBA:
+    from rlga_ros.core import kernels as K
 
 from rlga_ros.core.actions import ActionSet  # noqa: E402
 from rlga_ros.core.config import ConfigError, LearningConfig, load_learning_config  # noqa: E402
@@ -90,9 +92,9 @@ def test_noiseless_sonar_and_states_match_the_reference(map_name, enc):
     far, states_differ = 0, 0
     for p in poses:
         ref = ring.measure(p, None)
-        C.sonar_ring(j.seg, j.rays, j.fp, j.ip, p.x, p.y, p.theta, False, out)
+        K.sonar_ring(j.seg, j.rays, j.fp, j.ip, p.x, p.y, p.theta, False, out)
         far += int(np.sum(np.abs(ref - out) > 1e-4))
-        states_differ += enc.encode(wire_ranges(ref)) != C.som_state(wire_ranges(out), j.sel, j.m1, j.c1, j.table,
+        states_differ += enc.encode(wire_ranges(ref)) != K.som_state(wire_ranges(out), j.sel, j.m1, j.c1, j.table,
                                                                        j.fp, j.ip)
     assert far <= 0.005 * 16 * len(poses), far
     assert states_differ <= 0.005 * len(poses), states_differ
@@ -118,7 +120,7 @@ def test_motion_with_wall_contact_matches_pymunk(enc):
                 a = int(rng.integers(0, ACTS.n))
             v, w = ACTS.command(a)
             f = sim.step(v, w)
-            bump = C.motion_step(j.seg, j.fp, j.ip, st, nrm, pen, v, w)
+            bump = K.motion_step(j.seg, j.fp, j.ip, st, nrm, pen, v, w)
             worst = max(worst, math.hypot(f.pose.x - st[0], f.pose.y - st[1]))
             steps += 1
             bump_same += bump == f.bumper
@@ -156,10 +158,10 @@ def test_noisy_readings_have_the_reference_distribution(enc):
     for pose in (world.starts[0], Pose(world.starts[1].x, world.starts[1].y, world.starts[1].theta + 0.9)):
         rng = np.random.default_rng(11)
         ref = np.array([ring.measure(pose, rng) for _ in range(n)])
-        C.seed_noise(12)
+        K.seed_noise(12)
         comp = np.empty((n, 16))
         for k in range(n):
-            C.sonar_ring(j.seg, j.rays, j.fp, j.ip, pose.x, pose.y, pose.theta, True, out)
+            K.sonar_ring(j.seg, j.rays, j.fp, j.ip, pose.x, pose.y, pose.theta, True, out)
             comp[k] = out
         for arr in (ref, comp):
             assert arr.min() >= CFG.sonar.min_range and arr.max() <= CFG.sonar.max_range

@@ -28,7 +28,7 @@ REQUIRED_EXEC_DEPENDS = {
 ROSDEP_PY = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml', 'matplotlib': 'python3-matplotlib',
              'PIL': 'python3-pil'}
 # Import name -> PyPI distribution for libraries rosdep does not cover (setup.py must list them).
-PIP_ONLY = {'pymunk': 'pymunk', 'minisom': 'minisom', 'rosbags': 'rosbags', 'scipy': 'scipy',
+PIP_ONLY = {'pymunk': 'pymunk', 'numba': 'numba', 'minisom': 'minisom', 'rosbags': 'rosbags', 'scipy': 'scipy',
             'optuna': 'optuna', 'ray': 'ray', 'gymnasium': 'gymnasium',
             'stable_baselines3': 'stable-baselines3', 'torch': 'torch'}
 # Import names that belong to ROS itself (need a ROS install: never in the pure core).
