@@ -287,9 +287,10 @@ class ConvergenceParams:
                       "proper, a certificate of rounds x every start pose with fresh noise, all proper; 'paper': "
                       "the paper's single run (or `runs` runs) from test_start", choices=("certified", "paper"))
     rounds: int = param(2, "rule 'certified': fresh-noise runs per start pose in the certificate", 1, 100)
-    rollouts: str = param("pymunk", "how the judge's greedy runs are simulated: 'pymunk' (the reference simulator) "
-                          "or 'compiled' (numba kernels of the same model, ~20x faster; wall following with a "
-                          "state table, else pymunk; docs/PERFORMANCE.md)", choices=("pymunk", "compiled"))
+    rollouts: str = param("compiled", "how the judge's greedy runs (checks, fresh re-tests) are simulated: "
+                          "'compiled' (numba kernels of the pymunk model, ~20x faster, same statistics on 30 seeds; "
+                          "wall following with a state table, else pymunk) or 'pymunk' (the reference simulator; "
+                          "the figures measured before it, docs/PERFORMANCE.md)", choices=("pymunk", "compiled"))
 
 
 @dataclass(frozen=True)
