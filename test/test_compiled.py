@@ -223,6 +223,14 @@ def test_convergence_check_backend_switch(enc, table):
         load_learning_config([], {"convergence.rollouts": "numba"})
 
 
+def test_bad_policies_are_refused_before_the_kernel(enc):
+    j, world = judge("test", enc)
+    with pytest.raises(ValueError, match="action 7 outside 0..4"):
+        j.run(np.full(enc.n_states, 7), world.starts[0], 1, 10)
+    with pytest.raises(ValueError, match="one action per state"):
+        j.run(np.zeros(5, dtype=np.int64), world.starts[0], 1, 10)
+
+
 def test_kernel_seed_is_32_bit_for_any_run_seed():
     for s in (0, 1, 2 ** 32 + 5, (1 << 63) | 12345):
         k = C.kernel_seed(s)

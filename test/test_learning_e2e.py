@@ -9,7 +9,7 @@ from rlga_ros.core import artifacts
 from rlga_ros.core.config import load_learning_config
 from rlga_ros.core.learning import build_run
 
-SEED = 22    # converges in 58 robot-minutes under the certified judge (most seeds take longer; docs/LEARNING.md)
+SEED = 22    # certified after 59 robot-minutes (58 with convergence.rollouts=pymunk); most seeds take longer
 
 
 @pytest.fixture(scope="module")

@@ -170,6 +170,7 @@ class CompiledJudge:
         self.side = np.asarray(task.p.side_sonars, dtype=np.int64)
         self.angular = np.asarray(actions.angular_speeds, dtype=np.float64)
         self.n = sonar_cfg.n_transducers
+        self.n_states = max(int(encoder.n_states), int(self.table.max()) + 1)
         self._empty = (np.zeros((1, 3)), np.zeros((1, self.n)), np.zeros(1, np.int64), np.zeros(1),
                        np.zeros(1, np.bool_))
 
@@ -180,6 +181,12 @@ class CompiledJudge:
         p = wire_pose(start)
         th0 = math.remainder(float(p.theta), _TWO_PI)
         pol = np.ascontiguousarray(policy, dtype=np.int64)
+        # the kernels do not bounds-check: refuse what ActionSet.command / the table lookup would refuse
+        if pol.ndim != 1 or pol.shape[0] < self.n_states:
+            raise ValueError(f"policy: expected one action per state ({self.n_states}), got shape {pol.shape}")
+        if pol.min() < 0 or pol.max() >= self.angular.shape[0]:
+            bad = int(pol[(pol < 0) | (pol >= self.angular.shape[0])][0])
+            raise ValueError(f"action {bad} outside 0..{self.angular.shape[0] - 1}")
         if record:
             bufs = (np.zeros((steps + 1, 3)), np.zeros((steps + 1, self.n)), np.zeros(steps + 1, np.int64),
                     np.zeros(steps + 1), np.zeros(steps + 1, np.bool_))
