@@ -33,3 +33,17 @@ def test_help_names_units():
     assert '(default: 120.0)' in text['rlga seeds'] and 'robot minutes' in text['rlga seeds']
     assert '[s]' in text['rlga launch'] and '(default: lockstep)' in text['rlga launch']
     assert 'robot minutes' in text['rlga learn'] and '[steps]' in text['rlga evaluate']
+
+
+def test_every_subcommand_dispatches_to_a_function_that_exists():
+    """cli.py is parser + dispatch: each (sub-)subcommand's ``func`` names a module function that imports."""
+    import importlib
+
+    leaves = [(path, p) for path, p in _parsers(build_parser())
+              if len(path) > 1 and not any(isinstance(a, argparse._SubParsersAction) for a in p._actions)]
+    assert len(leaves) > 15
+    for path, p in leaves:
+        func = p.get_default('func')
+        assert func is not None, f"{' '.join(path)}: no set_defaults(func=...)"
+        module = importlib.import_module(f'.{func.module}', 'rlga_ros')
+        assert callable(getattr(module, func.function, None)), f"{' '.join(path)}: {func.module}:{func.function}"
