@@ -156,7 +156,7 @@ def _judge_policy():
 
 def _rollouts(steps: int, backends: list[str]) -> dict:
     """Greedy judging runs (as the convergence check makes them), steps/s of each backend."""
-    from .core.rollouts import Rollouts
+    from .core.evaluation import Rollouts
     policy, cfg, enc, world, task, acts = _judge_policy()
     out = {}
     for b in backends:
@@ -174,10 +174,10 @@ def _rollouts(steps: int, backends: list[str]) -> dict:
 def _loop(algo: str, backend: str, robot_steps: int, seed: int, split: bool) -> dict:
     """One learning run with its convergence checks for ``robot_steps`` robot steps (or until it
     converges). ``split``: time the stages (wrappers add ~1 µs a call); else end to end only."""
-    from .core.config import LearningConfig, ConvergenceParams
-    from .core.learning import build_run
-    from .core.protocol import Act
     import dataclasses
+
+    from .core.config import ConvergenceParams, LearningConfig
+    from .core.learning import build_run
     cfg = LearningConfig(algo=algo)
     cfg = dataclasses.replace(cfg, convergence=dataclasses.replace(
         cfg.convergence, rollouts=backend, budget_minutes=robot_steps * cfg.robot.control_period / 60.0))

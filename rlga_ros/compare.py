@@ -40,7 +40,7 @@ def fresh_retest(policy, world, encoder, task, actions, cfg, rounds: int, seed: 
     """proper[start][round]: ``rounds`` fresh-noise runs of ``cfg.convergence.steps`` from every start.
     (The same runs as :func:`~rlga_ros.core.assessment.assess`, with this command's own seed rule, so that
     ``rlga compare`` rows stay reproducible and the two commands' fresh runs never share noise.)"""
-    from .core.rollouts import Rollouts
+    from .core.evaluation import Rollouts
     runner = Rollouts(world, encoder, task, actions, cfg.robot, cfg.sonar, cfg.convergence.rollouts)
     out = []
     for i, start in enumerate(world.starts):

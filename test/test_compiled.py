@@ -29,11 +29,10 @@ if C.HAVE_NUMBA:
 from rlga_ros.core.actions import ActionSet  # noqa: E402
 from rlga_ros.core.config import ConfigError, LearningConfig, load_learning_config  # noqa: E402
 from rlga_ros.core.env import ControlEnv  # noqa: E402
-from rlga_ros.core.evaluation import ConvergenceCheck, run_policy  # noqa: E402
+from rlga_ros.core.evaluation import ConvergenceCheck, Rollouts, run_policy  # noqa: E402
 from rlga_ros.core.maps import Pose, load_map  # noqa: E402
 from rlga_ros.core.protocol import Act, Teleport  # noqa: E402
 from rlga_ros.core.reactive import ReactiveWallFollower  # noqa: E402
-from rlga_ros.core.rollouts import Rollouts  # noqa: E402
 from rlga_ros.core.simulator import Simulator  # noqa: E402
 from rlga_ros.core.som import StateEncoder  # noqa: E402
 from rlga_ros.core.tasks import make_task  # noqa: E402

@@ -4,9 +4,12 @@ Why: one 10-minute run is a noisy draw (issue 8: converged policies passed 5 of 
 policy is judged here by the *fraction* of fresh runs it controls properly, per map and per start,
 with a 95 % Wilson score interval. Every run is :func:`~rlga_ros.core.evaluation.run_policy` (the
 task's own proper-control rule) from one start pose of one map, in a fresh simulator with its own
-noise seed (or its compiled twin, :mod:`.rollouts`, under ``convergence.rollouts: compiled``). The same function judges a learnt artefact (a state → action table) and the hand-coded
-reactive controller (a callable on the raw readings), so their figures compare directly — and, with
-the same seeds, on identical sensor noise draws (common random numbers).
+noise seed (or its compiled twin under ``convergence.rollouts: compiled``,
+:class:`~rlga_ros.core.evaluation.Rollouts`). The same function judges a learnt artefact (a state →
+action table) and the hand-coded reactive controller (a callable on the raw readings), so their figures
+compare directly — and, with the same seeds on the same backend, on identical sensor noise draws
+(common random numbers; callables always run on pymunk, so a table judged by the compiled kernels
+meets other draws of the same noise).
 
 Seed derivation (:func:`run_seed`): run ``k`` (0-based) from start ``i`` of map ``name`` gets
 ``SeedSequence([0x65766D70, salt, crc32(name), i, k]).generate_state(2)`` as one 64-bit integer with bit 63
@@ -28,8 +31,8 @@ import numpy as np
 
 from .actions import ActionSet
 from .errors import UsageError
+from .evaluation import Rollouts
 from .maps import WorldMap, load_map
-from .rollouts import Rollouts
 from .tasks import make_task
 
 #: first word of every assessment seed's entropy ("evmp"); no learning seed uses it

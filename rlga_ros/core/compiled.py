@@ -34,6 +34,41 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .kernel_layout import (
+    F_BIASC,
+    F_COS_CRIT,
+    F_DMAX,
+    F_DMIN,
+    F_DT,
+    F_HI,
+    F_INC_LO,
+    F_INC_W,
+    F_INV,
+    F_LIN,
+    F_LO,
+    F_MAXR,
+    F_MINR,
+    F_NEG,
+    F_PSPEC,
+    F_RADIUS,
+    F_SIG_M,
+    F_SIG_REL,
+    F_SLOP,
+    F_SOFT,
+    F_VMAX,
+    F_WALL_R,
+    F_WMAX,
+    I_ITER,
+    I_K,
+    I_LIMIT,
+    I_N,
+    I_NFRONT,
+    I_P,
+    I_SUB,
+    N_FP,
+    N_IP,
+)
+
 #: numba is installed (checked without importing it: the kernels import it when first needed)
 HAVE_NUMBA = importlib.util.find_spec("numba") is not None
 
@@ -41,14 +76,6 @@ __all__ = ["HAVE_NUMBA", "BACKENDS", "CompiledJudge", "kernel_seed", "require_nu
 
 BACKENDS = ("pymunk", "compiled")
 _TWO_PI = 2.0 * math.pi
-
-# indices into the packed float parameter vector ``fp``
-(F_MAXR, F_MINR, F_SIG_M, F_SIG_REL, F_PSPEC, F_SOFT, F_INC_LO, F_INC_W, F_COS_CRIT, F_RADIUS, F_WALL_R,
- F_SLOP, F_BIASC, F_DT, F_VMAX, F_WMAX, F_DMIN, F_DMAX, F_NEG, F_LO, F_HI, F_INV, F_LIN) = range(23)
-N_FP = 23
-# indices into the packed int parameter vector ``ip``
-I_N, I_K, I_SUB, I_ITER, I_P, I_LIMIT, I_NFRONT = range(7)
-N_IP = 7
 
 
 def require_numba(key: str = "convergence.rollouts") -> None:
@@ -210,16 +237,17 @@ class CompiledJudge:
 def warm_up() -> float:
     """Compile (or load from the cache) every kernel once; returns the seconds it took."""
     import time
+
     from .actions import ActionSet
     from .config import LearningConfig
     from .maps import load_map
+    from .paths import config_dir
     from .som import StateEncoder
     from .tasks import make_task
-    from .learning import resolve_som
     t0 = time.perf_counter()
     cfg = LearningConfig()
     world = load_map(cfg.convergence.test_map)
-    enc = StateEncoder.load(resolve_som(cfg.som))
+    enc = StateEncoder.load(config_dir() / "som" / f"{cfg.som}.npz")
     judge = CompiledJudge(world, enc, make_task(cfg.task, world, cfg), ActionSet(), cfg.robot, cfg.sonar)
     judge.run(np.zeros(enc.n_states, dtype=np.int64), world.starts[0], 1, 5, record=True)
     judge.run(np.zeros(enc.n_states, dtype=np.int64), world.starts[0], None, 5, record=False)

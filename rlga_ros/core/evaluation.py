@@ -13,10 +13,13 @@ from typing import Callable
 
 import numpy as np
 
+from . import compiled
 from .actions import ActionSet
 from .env import ControlEnv
 from .maps import Pose, WorldMap
 from .protocol import Act, Observation, Teleport
+from .simulator import RobotConfig, Simulator
+from .sonar import SonarConfig
 from .tasks import ProperControl, Task
 
 
@@ -85,6 +88,55 @@ def run_policy(policy: np.ndarray | Callable[[Observation], int], env: ControlEn
     return res
 
 
+class Rollouts:
+    """One greedy judging run, on the pymunk reference or in the compiled kernels (``convergence.rollouts``).
+
+    The convergence check, :func:`~rlga_ros.core.assessment.assess` and ``rlga compare``'s fresh re-tests
+    all make their runs here: ``backend='pymunk'`` is :func:`run_policy` in a fresh
+    :class:`~rlga_ros.core.simulator.Simulator` (the reference); ``'compiled'`` is
+    :class:`~rlga_ros.core.compiled.CompiledJudge` (same model and stop rule, its own noise stream),
+    which falls back to pymunk where the kernels do not apply (door traversal, callable policies).
+    """
+
+    def __init__(self, world: WorldMap, encoder, task, actions, robot: RobotConfig | None = None,
+                 sonar: SonarConfig | None = None, backend: str = "pymunk"):
+        if backend not in compiled.BACKENDS:
+            raise ValueError(f"rollouts backend must be one of {compiled.BACKENDS}, got {backend!r}")
+        if backend == "compiled":
+            compiled.require_numba()
+        self.world, self.encoder, self.task, self.actions = world, encoder, task, actions
+        self.robot, self.sonar = robot or RobotConfig(), sonar or SonarConfig()
+        self.backend = backend
+        self._judge: compiled.CompiledJudge | None = None
+
+    def uses_compiled(self, policy) -> bool:
+        return self.backend == "compiled" and compiled.supports(self.task, policy)
+
+    def run(self, policy, start: Pose, seed: int, steps: int, sampler: np.random.Generator | None = None,
+            record: bool = False) -> EvalResult:
+        """``steps`` greedy steps from ``start`` with sonar noise seeded by ``seed``, stopped at the first
+        failure; ``sampler`` draws episodic restarts (pymunk path; default ``default_rng(seed)``).
+        ``extra['end']`` is the final (x, y, theta), ``extra['backend']`` the path taken."""
+        if self.uses_compiled(policy):
+            if self._judge is None:
+                self._judge = compiled.CompiledJudge(self.world, self.encoder, self.task, self.actions,
+                                                     self.robot, self.sonar)
+            r = self._judge.run(policy, start, seed, steps, record)
+            res = EvalResult(steps=r.steps, proper_steps=r.proper_steps, failed=r.failed, negatives=r.negatives,
+                             episodes=0, failure_reason="local problem" if r.failed else "")
+            if record:
+                res.poses, res.ranges, res.states = r.poses, r.ranges, r.states
+            res.extra.update(end=r.end, backend="compiled")
+            return res
+        sim = Simulator(self.world, self.robot, self.sonar, seed=seed)
+        env = ControlEnv(sim, self.encoder, self.task, self.actions)
+        res = run_policy(policy, env, self.task, steps, start,
+                         np.random.default_rng(seed) if sampler is None else sampler, record)
+        p = sim.pose
+        res.extra.update(end=(p.x, p.y, p.theta), backend="pymunk")
+        return res
+
+
 class ConvergenceCheck:
     """Judges the greedy policy in a private simulator of the test map (not robot learning time).
 
@@ -115,7 +167,6 @@ class ConvergenceCheck:
         self.starts = [world.starts[(start_index + i) % len(world.starts)] for i in range(runs)]
         self.sim_kwargs = sim_kwargs or {}
         self.calls = 0
-        from .rollouts import Rollouts   # the run itself: pymunk reference or compiled kernels
         self.rollouts = Rollouts(world, encoder, task, actions, self.sim_kwargs.get("robot"),
                                  self.sim_kwargs.get("sonar"), rollouts)
 

@@ -12,9 +12,38 @@ import math
 import numpy as np
 from numba import njit
 
-from .compiled import (F_BIASC, F_COS_CRIT, F_DMAX, F_DMIN, F_DT, F_HI, F_INC_LO, F_INC_W, F_INV, F_LIN, F_LO,
-                       F_MAXR, F_MINR, F_NEG, F_PSPEC, F_RADIUS, F_SIG_M, F_SIG_REL, F_SLOP, F_SOFT, F_VMAX,
-                       F_WALL_R, F_WMAX, I_ITER, I_K, I_LIMIT, I_N, I_NFRONT, I_P, I_SUB)
+from .kernel_layout import (
+    F_BIASC,
+    F_COS_CRIT,
+    F_DMAX,
+    F_DMIN,
+    F_DT,
+    F_HI,
+    F_INC_LO,
+    F_INC_W,
+    F_INV,
+    F_LIN,
+    F_LO,
+    F_MAXR,
+    F_MINR,
+    F_NEG,
+    F_PSPEC,
+    F_RADIUS,
+    F_SIG_M,
+    F_SIG_REL,
+    F_SLOP,
+    F_SOFT,
+    F_VMAX,
+    F_WALL_R,
+    F_WMAX,
+    I_ITER,
+    I_K,
+    I_LIMIT,
+    I_N,
+    I_NFRONT,
+    I_P,
+    I_SUB,
+)
 
 _MISS = 1e30          # distance of a ray that returns no echo
 _TWO_PI = 2.0 * math.pi
