@@ -277,7 +277,7 @@ def measure(steps: int = 20000, loop_steps: int = 20000, backends: list[str] | N
     if "compiled" in backends:
         stages["compiled"] = _compiled_stages(steps)
     res["stages"] = stages
-    res["rollouts"] = _rollouts(max(steps, 20000), backends)
+    res["rollouts"] = _rollouts(steps, backends)
     loops = {}
     for algo in ("rlga", "ttd"):
         for b in backends:

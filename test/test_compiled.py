@@ -235,3 +235,22 @@ def test_kernel_seed_is_32_bit_for_any_run_seed():
         k = C.kernel_seed(s)
         assert 0 <= k < 2 ** 32 and k == C.kernel_seed(s)
     assert C.kernel_seed(1) != C.kernel_seed(2)
+
+
+def test_bench_reports_both_backends_and_the_loop_with_checks(capsys):
+    """``rlga bench`` (tiny sizes, JIT timing skipped): every stage, rollout and loop figure of both
+    backends is there, with CPU and wall rates; the checks' simulator steps are counted."""
+    from rlga_ros.bench import measure
+    from rlga_ros.cli import main as rlga
+    res = measure(steps=300, loop_steps=400, jit=False)
+    assert set(res["stages"]) == {"pymunk", "compiled"} and set(res["rollouts"]) == {"pymunk", "compiled"}
+    for st in res["stages"].values():
+        for d in st.values():
+            assert d["steps_per_second"] > 0 and d["wall_steps_per_second"] > 0
+    for key in ("rlga/pymunk", "rlga/compiled", "ttd/pymunk", "ttd/compiled"):
+        d = res["loops"][key]
+        assert d["robot_steps"] == 400 and d["checks"] == 2 and d["check_steps"] >= 2
+        assert set(d["split"]["stage_us_per_robot_step"]) == {"simulator (physics, bumper)", "sonar", "som",
+                                                               "checks", "learner + glue"}
+    assert rlga(["bench", "--backends", "pymunk,numba"]) == 2
+    assert "--backends: 'numba' is not one of pymunk, compiled" in capsys.readouterr().err
