@@ -10,6 +10,8 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from .core import contract
+from .core.contract import QosSpec
 from .core.errors import RlgaError
 
 RANGE = "sensor_msgs/msg/Range"
@@ -21,7 +23,6 @@ CLOCK = "rosgraph_msgs/msg/Clock"
 DIAG = "diagnostic_msgs/msg/DiagnosticArray"
 MARKERS = "visualization_msgs/msg/MarkerArray"
 TF = "tf2_msgs/msg/TFMessage"
-LOCKSTEP_DEPTH = 1000    # = nodes.common.LOCKSTEP_DEPTH (not imported: no rclpy here)
 
 
 class BagError(RlgaError, ValueError):
@@ -36,13 +37,9 @@ class TopicSpec:
     required: bool = True   # the recorder's "all topics" handshake waits for a publisher (not for optional ones)
 
 
-def sonar_topic_names(layout: str = "single_topic", prefix: str = "sonar") -> list[str]:
-    return [prefix] if layout == "single_topic" else [f"{prefix}_{i:02d}" for i in range(16)]
-
-
 def graph_topics(sonar_layout: str = "single_topic", sonar_topic: str = "sonar") -> list[TopicSpec]:
     """Every topic of docs/TOPICS.md, sonar per ``sonar_layout``."""
-    return ([TopicSpec(t, RANGE, "sensor") for t in sonar_topic_names(sonar_layout, sonar_topic)] +
+    return ([TopicSpec(t, RANGE, "sensor") for t in dict.fromkeys(contract.sonar_topics(sonar_layout, sonar_topic))] +
             [TopicSpec("bumper", RANGE, "sensor"), TopicSpec("odom", ODOM, "sensor"),
              TopicSpec("cmd_vel", TWIST, "command"), TopicSpec("initialpose", POSE, "command"),
              TopicSpec("state", JOINT, "command"), TopicSpec("/clock", CLOCK, "command"),
@@ -56,28 +53,21 @@ TF_TOPICS = (TopicSpec("/tf_static", TF, "latched", required=False), TopicSpec("
 """Written by the recorder itself from the odometry and the sonar geometry (no tf2_msgs for rclpy here)."""
 
 
-@dataclass(frozen=True)
-class OfferedQos:
-    reliable: bool
-    depth: int
-    transient_local: bool = False
-
-
-def offered_qos(spec: TopicSpec, mode: str, sensor_qos: str = "auto") -> OfferedQos:
-    """The QoS the project's publishers offer on ``spec`` (docs/TOPICS.md, QoS table)."""
+def offered_qos(spec: TopicSpec, mode: str, sensor_qos: str = "auto") -> QosSpec:
+    """The QoS the project's publishers offer on ``spec`` (docs/TOPICS.md, QoS table; sensor and command
+    topics: :mod:`rlga_ros.core.contract`)."""
     if spec.kind == "status":
-        return OfferedQos(True, 10)
+        return QosSpec(True, 10)
     if spec.kind == "latched":
-        return OfferedQos(True, 1, transient_local=True)
+        return QosSpec(True, 1, transient_local=True)
     if spec.kind == "tf":
-        return OfferedQos(True, 100)        # tf2_ros' TransformBroadcaster
+        return QosSpec(True, 100)        # tf2_ros' TransformBroadcaster
     if spec.kind == "command":
-        return OfferedQos(True, LOCKSTEP_DEPTH if mode == "lockstep" else 10)
-    choice = sensor_qos if sensor_qos != "auto" else ("reliable" if mode == "lockstep" else "sensor_data")
-    return OfferedQos(True, LOCKSTEP_DEPTH) if choice == "reliable" else OfferedQos(False, 64)
+        return contract.command_qos(mode)
+    return contract.sensor_qos(sensor_qos, mode)
 
 
-def _rosbags_qos(q: OfferedQos):
+def _rosbags_qos(q: QosSpec):
     from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
                                     QosTime)
     zero = QosTime(0, 0)
@@ -109,7 +99,7 @@ def open_writer(path, storage: str = "mcap", compress: bool = False):
 
 
 def add_connection(writer, topic: str, spec: TopicSpec, mode: str, sensor_qos: str = "auto",
-                   offered: OfferedQos | None = None):
+                   offered: QosSpec | None = None):
     """A connection with the QoS the project's publishers offer on ``spec`` (or ``offered``: discovered)."""
     q = offered if offered is not None else offered_qos(spec, mode, sensor_qos)
     return writer.add_connection(topic, spec.msgtype, typestore=typestore(), serialization_format="cdr",
@@ -269,9 +259,9 @@ def recorded_keys(path) -> tuple[dict[str, set], dict[str, int]]:
             counts[c.topic] = counts.get(c.topic, 0) + 1
             m = r.deserialize(raw, c.msgtype)
             if c.topic == "/clock":
-                per.setdefault(c.topic, set()).add(int(m.clock.sec) * 1_000_000_000 + int(m.clock.nanosec))
+                per.setdefault(c.topic, set()).add(contract.stamp_ns(m.clock))
             elif hasattr(m, "header") and c.topic not in ("/initialpose", "/learner/status"):
-                ns = int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
+                ns = contract.stamp_ns(m.header.stamp)
                 per.setdefault(c.topic, set()).add((ns, m.header.frame_id) if c.topic == "/sonar" else ns)
     finally:
         r.close()

@@ -21,11 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from . import bags
-from .core import frames
-
-
-def _ns(stamp) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+from .core import contract, frames
 
 
 def _yaw(q) -> float:
@@ -52,18 +48,18 @@ def tf_report(path, root: str = frames.ODOM) -> dict:
                     if key == "tf_static":
                         static[tr.child_frame_id] = tr.header.frame_id
                     else:
-                        dynamic[(tr.child_frame_id, _ns(tr.header.stamp))] = tr.header.frame_id
+                        dynamic[(tr.child_frame_id, contract.stamp_ns(tr.header.stamp))] = tr.header.frame_id
             elif c.msgtype == bags.RANGE:
                 m = r.deserialize(raw, c.msgtype)
                 counts["ranges"] += 1
-                stamped.append((c.topic, m.header.frame_id, _ns(m.header.stamp)))
+                stamped.append((c.topic, m.header.frame_id, contract.stamp_ns(m.header.stamp)))
             elif c.msgtype == bags.MARKERS:
                 m = r.deserialize(raw, c.msgtype)
                 counts["map_markers" if c.topic.endswith("map_markers") else "markers"] += 1
                 for mk in m.markers:
                     # latched map markers have no meaningful stamp: frame only
                     stamped.append((c.topic, mk.header.frame_id, -1 if c.topic.endswith("map_markers")
-                                    else _ns(mk.header.stamp)))
+                                    else contract.stamp_ns(mk.header.stamp)))
     finally:
         r.close()
 
@@ -105,7 +101,7 @@ def _index(frame: str, order: dict[str, int]) -> int | None:
     if frame in order:
         return order[frame]
     m = re.search(r"(\d+)$", frame)
-    return int(m.group(1)) if m and int(m.group(1)) < 16 else None
+    return int(m.group(1)) if m and int(m.group(1)) < contract.N_SONARS else None
 
 
 def read_run(path, map_name: str | None = None) -> Run:
@@ -131,14 +127,14 @@ def read_run(path, map_name: str | None = None) -> Run:
             elif c.msgtype == bags.ODOM:
                 m = r.deserialize(raw, c.msgtype)
                 p, q = m.pose.pose.position, m.pose.pose.orientation
-                odom[_ns(m.header.stamp)] = (p.x, p.y, _yaw(q), m.twist.twist.linear.x, m.twist.twist.angular.z)
+                odom[contract.stamp_ns(m.header.stamp)] = (p.x, p.y, _yaw(q), m.twist.twist.linear.x, m.twist.twist.angular.z)
             elif c.msgtype == bags.RANGE and "bumper" not in c.topic:
                 m = r.deserialize(raw, c.msgtype)
                 i = _index(m.header.frame_id, {})
                 if i is None:
                     continue
                 max_range, fov = float(m.max_range), float(m.field_of_view)
-                row = ranges.setdefault(_ns(m.header.stamp), np.full(16, np.nan))
+                row = ranges.setdefault(contract.stamp_ns(m.header.stamp), np.full(contract.N_SONARS, np.nan))
                 row[i] = float(m.range)
     finally:
         r.close()
@@ -151,11 +147,11 @@ def read_run(path, map_name: str | None = None) -> Run:
         walls = load_map(map_name).segments
     stamps = np.array(sorted(odom), dtype=np.int64)
     arr = np.array([odom[s] for s in stamps], dtype=float)
-    rng = np.array([ranges.get(s, np.full(16, np.nan)) for s in stamps])
+    rng = np.array([ranges.get(s, np.full(contract.N_SONARS, np.nan)) for s in stamps])
     order = sorted((m for m in mounts.values() if _index(m.child, {}) is not None and "sonar" in m.child),
                    key=lambda m: _index(m.child, {}))
-    if len(order) != 16:
-        order = frames.sonar_mounts(frames_default_sonar(), [frames.SONAR_FORMAT % i for i in range(16)])
+    if len(order) != contract.N_SONARS:
+        order = frames.sonar_mounts(frames_default_sonar(), contract.sonar_frame_ids())
     return Run(np.asarray(walls, float), stamps, arr[:, :3], arr[:, 3:5], rng, max_range, fov, order)
 
 

@@ -46,6 +46,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .core import contract
+
 PERIOD = 0.3
 
 
@@ -113,19 +115,19 @@ class Probe:
 
     def on_clock(self, msg) -> None:
         t = time.monotonic_ns()
-        ns = self.c.stamp_ns(msg.clock)
+        ns = contract.stamp_ns(msg.clock)
         if ns > self._last_clock:
             self._last_clock = ns
             self.clock.append((ns, t))
 
     def on_range(self, msg) -> None:
         t = time.monotonic_ns()
-        ns = self.c.stamp_ns(msg.header.stamp)
+        ns = contract.stamp_ns(msg.header.stamp)
         seen = self._seen.setdefault(ns, set())
-        if len(seen) == self.c.N_SONARS:
+        if len(seen) == contract.N_SONARS:
             return                       # a lock-step republish of a complete cycle
         seen.add(msg.header.frame_id)
-        if len(seen) == self.c.N_SONARS:
+        if len(seen) == contract.N_SONARS:
             self.cycles.append((ns, t))
             for old in [k for k in self._seen if k < ns - 10 * 10**9]:
                 del self._seen[old]

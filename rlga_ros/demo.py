@@ -29,6 +29,7 @@ from pathlib import Path
 import yaml
 
 from .core import exit_codes as ec
+from .core.contract import READY_PREFIX
 
 ALERT = re.compile(r"\[(WARN|ERROR|FATAL)\]|Traceback|\berror:|\bERROR\b|\bWARNING\b")
 _ROS_LOG = re.compile(r"^\[(DEBUG|INFO)\] ")
@@ -39,7 +40,7 @@ def show_line(name: str, rest: str) -> bool:
     (progress, verdict, saves) but not its ROS INFO log or the readiness line."""
     if name == "launch" or ALERT.search(rest):
         return True
-    return name == "learner" and not _ROS_LOG.match(rest) and not rest.startswith("RLGA_READY")
+    return name == "learner" and not _ROS_LOG.match(rest) and not rest.startswith(READY_PREFIX)
 
 
 def _typed(obj) -> dict:

@@ -42,11 +42,11 @@ import yaml
 
 from . import dds_env, procs
 from .core import exit_codes as ec
+from .core.contract import READY_PREFIX, RECORDER_NODE
 from .core.errors import UsageError
 from .core.safe_load import load_yaml_file
 
-READY_PREFIX = "RLGA_READY"   # = rlga_ros.nodes.common.READY_PREFIX (not imported: no rclpy here)
-RECORDER = "recorder"
+RECORDER = RECORDER_NODE
 SCENARIOS = {"learn": ("sim", "encoder", "learner"), "execute": ("sim", "executor"),
              "execute-external": ("executor",)}
 

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import tempfile
 import time
@@ -35,11 +34,11 @@ from pathlib import Path
 import numpy as np
 
 from .bags import JOINT, ODOM, POSE, RANGE, TWIST, BagError, open_reader
+from .core import contract
+from .core.contract import N_SONARS, SONAR_FRAME_FORMAT
 from .core.errors import UsageError
 
 BOOL = "std_msgs/msg/Bool"
-
-N_SONARS = 16
 
 
 def add_arguments(sp: argparse.ArgumentParser) -> None:
@@ -56,7 +55,7 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--passes", type=int, default=3, help="replays of the whole data set through TTD")
     sp.add_argument("--train-som", action="store_true", help="train a new SOM from the recorded sonar first")
     sp.add_argument("--period", type=float, default=0.3, help="control period of the recording [s]")
-    sp.add_argument("--sonar-frame-format", default="sonar_%02d", help="frame_id of transducer i (a %%-format of i)")
+    sp.add_argument("--sonar-frame-format", default=SONAR_FRAME_FORMAT, help="frame_id of transducer i (a %%-format of i)")
     sp.add_argument("--topic-prefix", default="", metavar="NS",
                     help="read NS/sonar (or NS/sonar_00..15), NS/bumper, NS/odom, NS/cmd_vel, e.g. /nomad")
     sp.add_argument("--cycle-assembly", default="stamp", choices=["stamp", "window"],
@@ -88,13 +87,6 @@ class CycleRec:
             and not np.isnan(self.ranges).any()
 
 
-def _reading(m) -> float:
-    r = float(m.range)
-    if math.isinf(r):
-        return float(m.max_range) if r > 0 else float(m.min_range)
-    return r
-
-
 def _remaps(items: list[str]) -> dict[str, str]:
     out = {}
     for it in items or []:
@@ -105,27 +97,18 @@ def _remaps(items: list[str]) -> dict[str, str]:
     return out
 
 
-def _odom(m) -> tuple:
-    from .core.maps import Pose
-    from .core.wire import quaternion_to_yaw
-    p, o, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
-    return (Pose(float(p.x), float(p.y), quaternion_to_yaw(o.x, o.y, o.z, o.w)),
-            (float(tw.linear.x), float(tw.angular.z)))
-
-
-def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = "sonar_%02d",
+def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = SONAR_FRAME_FORMAT,
                 cycle_cfg=None, period: float = 0.3, prefix: str = "") -> tuple[list[CycleRec], dict]:
     """The cycles of one bag in stamp order, and counts.
 
-    Cycles are assembled by :mod:`rlga_ros.core.cycles` exactly as the nodes do (``cycle_cfg``, a
+    Messages are read and cycles assembled by :mod:`rlga_ros.core.contract` exactly as the nodes do (``cycle_cfg``, a
     :class:`~rlga_ros.core.cycles.CycleConfig`; default: one stamp per ring). With the stamp rule and a
     ``sensor_msgs/Range`` bumper, bumper and odometry belong to the cycle by stamp; otherwise (window rule,
     ``std_msgs/Bool`` bumper of a real driver) a cycle takes the newest bumper state and odometry read
     before it completed (bag order = receive order). ``prefix`` (e.g. ``/nomad``) is prepended to every
     topic name looked for.
     """
-    from .core.cycles import CycleConfig, make_assembler
-    cycle_cfg = cycle_cfg or CycleConfig()
+    cycle_cfg = cycle_cfg or contract.CycleConfig()
     remap = remap or {}
     pre = "/" + prefix.strip("/") if prefix.strip("/") else ""
     reader = open_reader(bag)
@@ -133,7 +116,7 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = "s
         by_name = {}
         for c in reader.connections:
             by_name.setdefault(remap.get(c.topic, c.topic), []).append(c)
-        per_topic = [f"{pre}/sonar_{i:02d}" for i in range(N_SONARS)]
+        per_topic = [f"{pre}/{t}" for t in contract.sonar_topics("per_topic")]
         if f"{pre}/sonar" in by_name:
             sonar_topics = {f"{pre}/sonar": None}
         elif all(t in by_name for t in per_topic):
@@ -159,10 +142,10 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = "s
                     raise BagError(f"{bag}: topic {c.topic} has type {c.msgtype}, expected {exp}")
         conns = [c for t in types for c in by_name.get(t, [])]
         topic_of = {c.id: remap.get(c.topic, c.topic) for c in conns}
-        frame_index = {frame_format % i: i for i in range(N_SONARS)}
+        frame_index = contract.FrameIndex(frame_format % i for i in range(N_SONARS))
         by_stamp = cycle_cfg.assembly == "stamp" and not bool_bumper
         try:
-            asm = make_assembler(cycle_cfg, period, extras=("bumper", "odom") if by_stamp else (), bag=True)
+            asm = contract.make_assembler(cycle_cfg, period, extras=("bumper", "odom") if by_stamp else (), bag=True)
         except ValueError as e:
             raise BagError(f"{bag}: {e}") from None
         cycles: dict[int, CycleRec] = {}
@@ -193,33 +176,31 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = "s
                     pending.append(("teleport",))
                     continue
                 if topic == T["bumper"] and bool_bumper:
-                    newest["bumper"] = bool(m.data)
+                    newest["bumper"] = contract.bumper_pressed(m)
                     continue
-                ns = int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
+                ns = contract.stamp_ns(m.header.stamp)
                 if topic == T["state"]:
-                    if len(m.position) == 1:        # the encoder's answer may precede the cycle's odom
-                        states.setdefault(ns, int(m.position[0]))
+                    s = contract.state_of(m)
+                    if s is not None:               # the encoder's answer may precede the cycle's odom
+                        states.setdefault(ns, s)
                     continue
                 if topic in sonar_topics:
                     i = sonar_topics[topic]
                     if i is None:
-                        i = frame_index.get(m.header.frame_id)
-                        if i is None:   # a namespaced frame (robot1/sonar_03) is the same transducer
-                            i = frame_index.get(m.header.frame_id.rsplit("/", 1)[-1])
+                        i = frame_index(m.header.frame_id)
                         if i is None:
                             counts["unknown_frames"] += 1
                             continue
                     emit(asm.poll(t_log * 1e-9))
-                    emit(asm.add_range(ns, i, _reading(m), t_log * 1e-9))
+                    emit(contract.add_reading(asm, m, i, t_log * 1e-9))
                 elif topic == T["bumper"]:
-                    pressed = not (float(m.range) > float(m.max_range))
-                    newest["bumper"] = pressed
+                    newest["bumper"] = contract.bumper_pressed(m)
                     if by_stamp:
-                        emit(asm.add(ns, "bumper", pressed))
+                        emit(contract.add_extra(asm, m, "bumper", newest["bumper"]))
                 elif topic == T["odom"]:
-                    newest["odom"] = _odom(m)
+                    newest["odom"] = contract.odom_value(m)
                     if by_stamp:
-                        emit(asm.add(ns, "odom", newest["odom"]))
+                        emit(contract.add_extra(asm, m, "odom", newest["odom"]))
         except BagError:
             raise
         except Exception as e:  # a damaged chunk / record in the middle of the file
@@ -327,7 +308,7 @@ def main(args) -> int:
 
 
 def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: int = 1, passes: int = 3,
-                  train_som: bool = False, period: float = 0.3, frame_format: str = "sonar_%02d",
+                  train_som: bool = False, period: float = 0.3, frame_format: str = SONAR_FRAME_FORMAT,
                   check: bool = False, prefix: str = "", cycle=None, overwrite: bool = False) -> dict:
     """Learn from ``bags`` with the LearningConfig ``cfg`` and save the artefacts in ``out``; returns the
     learning result (also written to ``out/metrics.json``). Used by the CLI and the learner node."""

@@ -30,9 +30,9 @@ import time
 from pathlib import Path
 
 from . import bags
+from .core import contract
 
-
-PLAY_DEPTH = 1000
+PLAY_DEPTH = contract.LOCKSTEP_DEPTH
 
 
 def add_arguments(bp: argparse.ArgumentParser) -> None:
@@ -78,7 +78,7 @@ def _rclpy_qos(q):
         return QoSProfile(depth=10)
     keep_all = q.history.name == "KEEP_ALL"
     return QoSProfile(history=HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST,
-                      depth=max(1, int(q.depth)) if not keep_all else 1000,
+                      depth=max(1, int(q.depth)) if not keep_all else PLAY_DEPTH,
                       reliability=(ReliabilityPolicy.BEST_EFFORT if q.reliability.name == "BEST_EFFORT"
                                    else ReliabilityPolicy.RELIABLE),
                       durability=(DurabilityPolicy.TRANSIENT_LOCAL if q.durability.name == "TRANSIENT_LOCAL"
@@ -154,8 +154,8 @@ class _Pacer:
                 if "header" not in getattr(cls, "_fields_and_field_types", {}):
                     raise bags.BagError(f"--pace-on {self.args.pace_on}: type {types[0]} has no header stamp")
                 self.sub = self.node.create_subscription(
-                    cls, topic, lambda m: self.answers.add(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec),
-                    QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+                    cls, topic, lambda m: self.answers.add(contract.stamp_ns(m.header.stamp)),
+                    QoSProfile(depth=PLAY_DEPTH, reliability=ReliabilityPolicy.RELIABLE))
                 return True
             time.sleep(0.05)
         return False
@@ -176,7 +176,7 @@ class _Pacer:
         if conn.id != self.source.id:
             return
         h = self.typestore.deserialize_cdr(bytes(raw), conn.msgtype).header.stamp
-        stamp = int(h.sec) * 1_000_000_000 + int(h.nanosec)
+        stamp = contract.stamp_ns(h)
         if stamp != self.current:
             self._wait_answer()
             self.current = stamp

@@ -49,6 +49,7 @@ from . import bags, tf_bag
 from .core import frames
 from .core.config import param
 from .core.sonar import SonarConfig
+from .core import contract
 from .nodes import common as c
 
 
@@ -63,7 +64,7 @@ class RecorderParams:
     sonar_layout: str = param("single_topic", "single_topic or per_topic (as the sim's)",
                               choices=("single_topic", "per_topic"))
     sonar_topic: str = param("sonar", "sonar topic (single_topic) or prefix (per_topic)")
-    depth: int = param(1000, "reader queue depth per topic", 1, 1_000_000)
+    depth: int = param(contract.LOCKSTEP_DEPTH, "reader queue depth per topic", 1, 1_000_000)
     flush_every_s: float = param(0.25, "seconds between flushes of the bag (chunk closed / sqlite3 commit): "
                                       "what a SIGKILL can lose", 0.01, 10.0)
     wait_topics: tuple[str, ...] = param(("",), "topics (as named above) whose publishers must be matched "
@@ -76,7 +77,7 @@ class RecorderParams:
                                     "0.5 s), each with its own type and QoS")
     tf: bool = param(True, "write /tf_static (base_link -> sonar frames, bumper; from sonar.*) at the start and "
                            "/tf (odom -> base_link) for every odom message (no tf2_msgs for rclpy here)")
-    sonar_frame_format: str = param("sonar_%02d", "frame id of transducer i in /tf_static (as the sim's)")
+    sonar_frame_format: str = param(contract.SONAR_FRAME_FORMAT, "frame id of transducer i in /tf_static (as the sim's)")
     frame_prefix: str = param("auto", "prefix of the /tf_static frame ids: auto = the node's namespace "
                                       "(as the sim's), '' = none, or a name")
     base_frame: str = param("base_link", "robot frame of /tf_static")
@@ -98,14 +99,14 @@ def reader_qos(spec: bags.TopicSpec, p: RecorderParams) -> QoSProfile:
 
 class RecorderNode(c.ShellNode):
     def __init__(self, **kwargs):
-        super().__init__(c.RECORDER_NODE, **kwargs)
+        super().__init__(contract.RECORDER_NODE, **kwargs)
         specs = c.declare_config(self, RecorderParams(), runtime=())
         self.p = c.read_config(self, specs, lambda d: c.config_from_nested(RecorderParams, d))
         sonar_specs = c.declare_config(self, SonarConfig(), "sonar.", runtime=())    # the mounts, from the sim's parameters
         self.sonar = c.read_config(self, sonar_specs, lambda d: c.config_from_nested(SonarConfig, d["sonar"], "sonar."))
         pre = c.frame_prefix(self, self.p.frame_prefix)
         self.static_tf = frames.static_mounts(self.sonar, [frames.prefixed(f, pre) for f in
-                                                           c.sonar_frame_ids(self.p.sonar_frame_format)],
+                                                           contract.sonar_frame_ids(self.p.sonar_frame_format)],
                                               frames.prefixed(self.p.base_frame, pre),
                                               frames.prefixed(self.p.bumper_frame, pre))
         if not self.p.out:
@@ -143,7 +144,7 @@ class RecorderNode(c.ShellNode):
         # latched True once every awaited topic has a matched publisher: `rlga launch --record` makes the
         # learner wait for it (learner parameter wait_for_recorder), so no command goes unrecorded
         from std_msgs.msg import Bool
-        self.matched_pub = self.create_publisher(Bool, c.RECORDER_MATCHED, c.recorder_matched_qos())
+        self.matched_pub = self.create_publisher(Bool, contract.RECORDER_MATCHED, c.recorder_matched_qos())
         self.matched_pub.publish(Bool(data=False))
         from rclpy.clock import Clock, ClockType
         self._match_timer = self.create_timer(0.05, self._check_matched, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -158,7 +159,7 @@ class RecorderNode(c.ShellNode):
         """Subscribe the wanted (or, with all_topics, every) topic once a publisher of it is discovered:
         its type, and the QoS its publishers offer (reliable / transient local only if all of them are)."""
         types = dict(self.get_topic_names_and_types())
-        own = {self.resolve_topic_name(c.RECORDER_MATCHED), "/rosout", "/parameter_events"}
+        own = {self.resolve_topic_name(contract.RECORDER_MATCHED), "/rosout", "/parameter_events"}
         todo = list(self._wanted)
         if self.p.all_topics:
             todo += sorted(types)
@@ -178,9 +179,9 @@ class RecorderNode(c.ShellNode):
                 self.get_logger().warn(f"not recording {name}: type {msgtype} unknown to rclpy or rosbags here")
                 continue
             q = [p.qos_profile for p in pubs]
-            offered = bags.OfferedQos(reliable=all(x.reliability == ReliabilityPolicy.RELIABLE for x in q),
-                                      depth=max(1, max(int(x.depth) for x in q)),
-                                      transient_local=all(x.durability == DurabilityPolicy.TRANSIENT_LOCAL for x in q))
+            offered = contract.QosSpec(reliable=all(x.reliability == ReliabilityPolicy.RELIABLE for x in q),
+                                       depth=max(1, max(int(x.depth) for x in q)),
+                                       transient_local=all(x.durability == DurabilityPolicy.TRANSIENT_LOCAL for x in q))
             spec = bags.TopicSpec(name, msgtype, "discovered")
             i = len(self.topics)
             self.topics.append(spec)

@@ -894,6 +894,7 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
     from sensor_msgs.msg import JointState, Range
 
     from rlga_ros.nodes import common as c
+    from rlga_ros.core import contract
     from rlga_ros.nodes.encoder_node import EncoderNode
     from rlga_ros.nodes.executor_node import ExecutorNode
     from rlga_ros.nodes.learner_node import LearnerNode
@@ -1012,9 +1013,9 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
     def state(positions: list[float], names: list[str]) -> None:
         m = JointState()
         m.position, m.name = positions, names
-        if c.state_of(m) is None:
+        if contract.state_of(m) is None:
             raise Rejected("state rejected")
-        raise Accepted(f"state {positions} {names} accepted as {c.state_of(m)}")
+        raise Accepted(f"state {positions} {names} accepted as {contract.state_of(m)}")
 
     for name, pn in [("state-nan", ([float("nan")], ["som_state"])), ("state-negative", ([-1.0], ["som_state"])),
                      ("state-fraction", ([2.5], ["som_state"])), ("state-two", ([1.0, 2.0], ["som_state"])),

@@ -66,6 +66,7 @@ def test_recorder_closes_a_readable_bag_on_signal(tmp_path, run_node, rclpy_cont
     from sensor_msgs.msg import Range
 
     from rlga_ros.nodes import common as c
+    from rlga_ros.core import contract
 
     bag = tmp_path / 'bag'
     proc = run_node([sys.executable, '-m', 'rlga_ros.recorder', '--ros-args', '-p', f'out:={bag}',
@@ -77,7 +78,7 @@ def test_recorder_closes_a_readable_bag_on_signal(tmp_path, run_node, rclpy_cont
         cmd = node.create_publisher(Twist, 'cmd_vel', c.command_qos('lockstep'))
         assert ros_helpers.spin_until(node, lambda: sonar.get_subscription_count() and cmd.get_subscription_count(), 20)
         for k in range(1, 11):
-            for m in c.range_msgs(k * 300_000_000, c.sonar_frame_ids(), 0.4, 0.15, 6.5):
+            for m in c.range_msgs(k * 300_000_000, contract.sonar_frame_ids(), 0.4, 0.15, 6.5):
                 m.range = 1.0 + 0.01 * k
                 sonar.publish(m)
             cmd.publish(c.twist_msg(0.1524, 0.3))
@@ -346,6 +347,7 @@ def test_bag_play_into_an_encoder_gives_the_recorded_states(run_node, rclpy_cont
     from sensor_msgs.msg import JointState
 
     from rlga_ros.nodes import common as c
+    from rlga_ros.core import contract
     recorded = {}
     with AnyReader([SAMPLE_LEARN]) as r:
         for conn, _t, raw in r.messages():
@@ -359,9 +361,9 @@ def test_bag_play_into_an_encoder_gives_the_recorded_states(run_node, rclpy_cont
     got, clocks = {}, []
     try:
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        sub = node.create_subscription(JointState, 'state', lambda m: got.__setitem__(c.stamp_ns(m.header.stamp),
-                                                                                     c.state_of(m)), qos)
-        node.create_subscription(Clock, '/clock', lambda m: clocks.append(c.stamp_ns(m.clock)), qos)
+        sub = node.create_subscription(JointState, 'state', lambda m: got.__setitem__(contract.stamp_ns(m.header.stamp),
+                                                                                     contract.state_of(m)), qos)
+        node.create_subscription(Clock, '/clock', lambda m: clocks.append(contract.stamp_ns(m.clock)), qos)
         assert ros_helpers.spin_until(node, lambda: sub.get_publisher_count() >= 1, 20)
         pace = ['--pace-timeout', '120'] if '--pace-on' in pacing else []      # no speed bound on the encoder
         player = run_node([sys.executable, '-m', 'rlga_ros.cli', 'bag', 'play', str(SAMPLE_LEARN), *pacing, *pace,
@@ -451,6 +453,7 @@ def test_recorder_records_a_drivers_topics_with_their_types_qos_and_wall_time(tm
 
     from rlga_ros import bags
     from rlga_ros.nodes import common as c
+    from rlga_ros.core import contract
     bag = tmp_path / 'bag'
     proc = run_node([sys.executable, '-m', 'rlga_ros.recorder', '--ros-args', '-p', f'out:={bag}',
                      '-p', 'topics:=[/nomad/sonar_00, /nomad/bumper]', '-p', 'all_topics:=true', '-p', 'tf:=false'])

@@ -299,6 +299,7 @@ def test_encoder_keeps_producing_states_through_future_stamps_and_restart(rclpy_
     from sensor_msgs.msg import JointState
 
     from rlga_ros.nodes import common as c
+    from rlga_ros.core import contract
     driver = run_node([sys.executable, '-m', 'rlga_ros.fake_nomad', '--seed', '5'])
     enc = run_node(ros_helpers.node_args(
         'encoder', '-p', 'sonar_layout:=per_topic', '-p', 'sonar_topic:=/nomad/sonar', '-p', 'sensor_qos:=sensor_data',
@@ -307,7 +308,7 @@ def test_encoder_keeps_producing_states_through_future_stamps_and_restart(rclpy_
     assert ros_helpers.wait_for_log(enc, 'RLGA_READY encoder', timeout=30), enc.read_log()
     probe = Probe(rclpy_context)
     states = []
-    probe.node.create_subscription(JointState, 'state', lambda m: states.append((time.monotonic(), c.state_of(m))),
+    probe.node.create_subscription(JointState, 'state', lambda m: states.append((time.monotonic(), contract.state_of(m))),
                                    c.command_qos('realtime'))
     since = lambda t0, n: probe.spin(lambda: sum(1 for t, _s in states if t > t0) >= n, 20)   # noqa: E731
     try:

@@ -72,6 +72,7 @@ def test_executor_commands_on_each_complete_cycle(rclpy_context, run_node, polic
     from sensor_msgs.msg import Range
 
     from rlga_ros.nodes import common as c
+    from rlga_ros.core import contract
 
     proc = run_node(ros_helpers.node_args('executor', '-p', f'policy_dir:={policy_dir}', '-p', 'control_period:=5.0',
                                           '-p', 'report_every_s:=0.5'))
@@ -84,7 +85,7 @@ def test_executor_commands_on_each_complete_cycle(rclpy_context, run_node, polic
     node.create_subscription(Twist, 'cmd_vel', cmds.append, 10)
 
     def ranges(ns):
-        for m in c.range_msgs(ns, c.sonar_frame_ids(), 0.4, 0.15, 6.5):
+        for m in c.range_msgs(ns, contract.sonar_frame_ids(), 0.4, 0.15, 6.5):
             m.range = 0.5
             sonar.publish(m)
 

@@ -91,6 +91,7 @@ def test_no_echo_is_inf_by_rep117_or_max_range_on_request(rclpy_context, run_nod
     """With a 1 m sonar most transducers get no echo: published as +inf (REP 117) or, with
     no_echo:=max_range, as max_range (what such drivers send); the consumers read both as max_range."""
     from rlga_ros.nodes import common as c
+    from rlga_ros.core import contract
     proc = run_node(ros_helpers.node_args('sim', '-p', 'mode:=lockstep', '-p', 'republish_s:=0.3',
                                           '-p', 'sonar.max_range:=1.0', '-p', f'no_echo:={no_echo}'))
     assert ros_helpers.wait_for_log(proc, 'RLGA_READY sim', timeout=30), proc.read_log()
@@ -101,6 +102,6 @@ def test_no_echo_is_inf_by_rep117_or_max_range_on_request(rclpy_context, run_nod
         far = [r for r in ranges if not r < 1.0]
         assert len(far) >= 4, ranges
         assert all(r == (math.inf if no_echo == 'rep117' else 1.0) for r in far), ranges
-        assert all(c.reading(m) == (1.0 if not m.range < 1.0 else m.range) for m in got['sonar'][:16])
+        assert all(contract.reading(m) == (1.0 if not m.range < 1.0 else m.range) for m in got['sonar'][:16])
     finally:
         node.destroy_node()

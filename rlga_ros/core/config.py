@@ -23,6 +23,10 @@ class ConfigError(RlgaError, ValueError):
     """A parameter file or value is wrong; the message names the file/key and the problem."""
 
 
+class ParamError(ConfigError):
+    """A node parameter is invalid; the message names the parameter. The node refuses to start."""
+
+
 #: Ranges of the fields of dataclasses defined outside this module (their modules cannot import
 #: :func:`param` without an import cycle). Same keys as :func:`param`'s metadata. Why these bounds:
 #: docs/BAD_INPUT.md ("Parameters").

@@ -20,7 +20,6 @@ from .sonar import SonarConfig
 ODOM = "odom"
 BASE = "base_link"
 BUMPER = "bumper"
-SONAR_FORMAT = "sonar_%02d"
 
 
 def prefixed(frame: str, prefix: str = "") -> str:

@@ -1,4 +1,8 @@
-"""What every rlga_ros node shares: parameters from core dataclasses, QoS, messages, cycles, main().
+"""What every rlga_ros node shares: parameters from core dataclasses, QoS, messages, main().
+
+The topic contract itself (names, queue depths, REP 117, reading messages, cycle assembly) is ROS-free
+in :mod:`rlga_ros.core.contract`; this module turns it into rclpy objects.
+
 
 - **Parameters.** A node's parameters are the fields of a frozen core dataclass declared with
   :func:`rlga_ros.core.config.param`; :func:`declare_config` turns every field (nested sections become
@@ -7,13 +11,11 @@
   The values are validated by the core (``from_mapping`` / ``learning_config_from_mapping``), at start-up
   (:class:`ParamError` → message on stderr, exit code 2) and on every runtime change
   (:func:`install_validator`). A range is written once, in the core.
-- **QoS.** Lock-step mode: RELIABLE, KEEP_LAST, depth 1000 everywhere (16 Range messages per cycle
-  must never be dropped). Real-time mode: sensors best effort (``qos_profile_sensor_data`` with a deeper
-  queue), commands reliable.
+- **QoS.** The profiles of :func:`rlga_ros.core.contract.sensor_qos`/``command_qos`` as rclpy
+  ``QoSProfile``: lock-step mode RELIABLE, KEEP_LAST, depth 1000 everywhere (16 Range messages per cycle
+  must never be dropped); real-time mode sensors best effort (depth 64), commands reliable.
 - **Messages.** Conversions between core values and ROS messages, in one place, through
   :mod:`rlga_ros.core.wire` so that headless runs and the node graph see bit-identical values.
-- **Cycles.** :mod:`rlga_ros.core.cycles` puts the messages of one ring cycle back together (by
-  ``header.stamp``, or per-transducer stamps within a window); ``CycleAssembler`` is its stamp rule.
 - **main().** :func:`spin_main`: the Jazzy idiom (``rclpy.init``, spin in ``try``, catch
   ``KeyboardInterrupt``/``ExternalShutdownException``, ``finally: destroy_node(); try_shutdown()``),
   with its own SIGINT/SIGTERM handling: a signal only sets a stop flag, the spin loop then ends between
@@ -48,26 +50,13 @@ from sensor_msgs.msg import JointState, Range
 
 from .. import procs
 from ..core import exit_codes as ec
-from ..core.config import ConfigError, field_meta, from_mapping
+from ..core import contract
+from ..core.config import ConfigError, ParamError, field_meta, from_mapping
 from ..core.errors import EXIT_BAD_INPUT
 from ..core.safe_load import load_yaml_file
-from ..core.cycles import Cycle, CycleConfig, StampAssembler, make_assembler  # noqa: F401  (re-exported)
+from ..core.contract import READY_PREFIX, RECORDER_MATCHED, STATE_JOINT, QosSpec
 from ..core.maps import Pose
-from ..core.wire import quaternion_to_yaw, yaw_to_quaternion
-
-N_SONARS = 16
-SONAR_FRAME_FORMAT = "sonar_%02d"
-STATE_JOINT = "som_state"
-READY_PREFIX = "RLGA_READY"
-LOCKSTEP_DEPTH = 1000
-"""Queue depth of reliable topics in lock-step mode. One cycle is 19 messages, but a bag played faster than
-recorded into a consumer that stalls (GC, a loaded machine) delivers a burst when it resumes: a KEEP_LAST
-reader replaces what it has not taken yet, so the queue holds ~50 cycles (a 0.75 s stall at 20x)."""
-
-
-class ParamError(ConfigError):
-    """A node parameter is invalid; the message names the parameter. The node refuses to start."""
-
+from ..core.wire import yaw_to_quaternion
 
 # --------------------------------------------------------------------------------------------------
 # Parameters from core dataclasses
@@ -279,12 +268,6 @@ def install_validator(node: Node, specs: list[ParamSpec], build: Callable[[dict]
 # --------------------------------------------------------------------------------------------------
 # QoS
 
-RECORDER_NODE = "recorder"
-"""Node name of ``rlga_ros.recorder`` (the sim looks for its readers before the start-up cycle)."""
-RECORDER_MATCHED = "recorder/matched"
-"""Latched ``std_msgs/Bool`` of ``rlga_ros.recorder``: True once it has matched every awaited topic."""
-
-
 def recorder_matched_qos() -> QoSProfile:
     """Reliable, transient local, depth 1: a node that subscribes late still gets the recorder's verdict."""
     return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -301,36 +284,26 @@ def subscribe_recorder_matched(node, on_matched) -> None:
     node.create_subscription(Bool, RECORDER_MATCHED, lambda msg: on_matched(bool(msg.data)), recorder_matched_qos())
 
 
+def qos_profile(spec: QosSpec) -> QoSProfile:
+    """The rclpy profile of a contract :class:`~rlga_ros.core.contract.QosSpec` (KEEP_LAST)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=spec.depth,
+                      reliability=ReliabilityPolicy.RELIABLE if spec.reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local else DurabilityPolicy.VOLATILE)
+
+
 def command_qos(mode: str) -> QoSProfile:
-    """cmd_vel, initialpose, state: always reliable; deep in lock-step mode."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOCKSTEP_DEPTH if mode == "lockstep" else 10,
-                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+    """cmd_vel, initialpose, state: always reliable; deep in lock-step mode (:func:`contract.command_qos`)."""
+    return qos_profile(contract.command_qos(mode))
 
 
 def sensor_qos(choice: str, mode: str) -> QoSProfile:
-    """Sensor topics. ``auto``: reliable in lock-step, sensor data (best effort) in real time.
-
-    The best-effort profile is ``qos_profile_sensor_data`` with a queue of 64 instead of 5, since one
-    cycle is a burst of 16 Range messages on one topic.
-    """
-    if choice == "auto":
-        choice = "reliable" if mode == "lockstep" else "sensor_data"
-    if choice == "reliable":
-        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOCKSTEP_DEPTH,
-                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-    if choice == "sensor_data":
-        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64,
-                          reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
-    raise ParamError(f"parameter sensor_qos: must be auto, sensor_data or reliable, got {choice!r}")
+    """Sensor topics. ``auto``: reliable in lock-step, sensor data (best effort, a queue of 64 instead of
+    ``qos_profile_sensor_data``'s 5: one cycle is a burst of 16 Range messages) in real time."""
+    return qos_profile(contract.sensor_qos(choice, mode))
 
 
 # --------------------------------------------------------------------------------------------------
 # Time stamps
-
-def stamp_ns(stamp) -> int:
-    """``builtin_interfaces/Time`` → integer nanoseconds (the key cycles are assembled by)."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
 
 def ns_stamp(ns: int):
     """Integer nanoseconds → ``builtin_interfaces/Time``."""
@@ -340,37 +313,12 @@ def ns_stamp(ns: int):
 # --------------------------------------------------------------------------------------------------
 # Messages
 
-def sonar_frame_ids(fmt: str = SONAR_FRAME_FORMAT, explicit: Iterable[str] = ()) -> list[str]:
-    """The 16 frame ids, transducer order: ``explicit`` if given (16 names), else ``fmt % i``."""
-    ids = [str(x) for x in explicit]
-    if ids:
-        if len(ids) != N_SONARS or len(set(ids)) != N_SONARS:
-            raise ParamError(f"parameter sonar_frame_ids: needs {N_SONARS} distinct names, got {ids}")
-        return ids
-    try:
-        return [fmt % i for i in range(N_SONARS)]
-    except (TypeError, ValueError) as e:
-        raise ParamError(f"parameter sonar_frame_format: {fmt!r} is not a %-format for an index ({e})") from None
-
-
 def frame_prefix(node: Node, choice: str = "auto") -> str:
     """The frame-id prefix of a node: ``auto`` = its namespace (``/robot1`` → ``robot1``; REP 105 with
     several robots: ``robot1/base_link``), ``''``/``/`` = none, anything else as given."""
     if choice == "auto":
         return node.get_namespace().strip("/")
     return choice.strip("/")
-
-
-def unprefixed(frame_id: str) -> str:
-    """``robot1/sonar_03`` → ``sonar_03``: consumers match transducers by their own frame name."""
-    return frame_id.rsplit("/", 1)[-1]
-
-
-def sonar_topics(layout: str, prefix: str = "sonar") -> list[str]:
-    """Topic per transducer: all ``prefix`` (single_topic) or ``prefix_00`` … ``prefix_15`` (per_topic)."""
-    if layout == "single_topic":
-        return [prefix] * N_SONARS
-    return [f"{prefix}_{i:02d}" for i in range(N_SONARS)]
 
 
 def range_msgs(ns: int, frame_ids: list[str], fov: float, min_range: float, max_range: float,
@@ -389,17 +337,6 @@ def range_msgs(ns: int, frame_ids: list[str], fov: float, min_range: float, max_
     return out
 
 
-def reading(msg: Range) -> float:
-    """One sonar reading in metres (float32 → float64), REP 117: +inf → max_range, −inf → min_range.
-
-    NaN (an invalid measurement) stays NaN; the caller drops the cycle.
-    """
-    r = float(msg.range)
-    if math.isinf(r):
-        return float(msg.max_range) if r > 0 else float(msg.min_range)
-    return r
-
-
 def bumper_msg(ns: int, pressed: bool, frame_id: str = "bumper") -> Range:
     """REP 117 fixed-distance ranger: min_range == max_range == 0, −inf = contact, +inf = free."""
     m = Range()
@@ -410,14 +347,6 @@ def bumper_msg(ns: int, pressed: bool, frame_id: str = "bumper") -> Range:
     m.min_range = m.max_range = 0.0
     m.range = -math.inf if pressed else math.inf
     return m
-
-
-def bumper_pressed(msg: Any) -> bool:
-    """Contact from a ``sensor_msgs/Range`` (REP 117: anything but a reading beyond max_range = contact,
-    NaN included, to fail safe) or a ``std_msgs/Bool``."""
-    if isinstance(msg, Range):
-        return not (float(msg.range) > float(msg.max_range))
-    return bool(msg.data)
 
 
 def odom_msg(ns: int, pose: Pose, v: float = 0.0, w: float = 0.0, frame_id: str = "odom",
@@ -431,12 +360,6 @@ def odom_msg(ns: int, pose: Pose, v: float = 0.0, w: float = 0.0, frame_id: str 
     q.x, q.y, q.z, q.w = yaw_to_quaternion(float(pose.theta))
     m.twist.twist.linear.x, m.twist.twist.angular.z = float(v), float(w)
     return m
-
-
-def pose_of(msg_pose) -> Pose:
-    """geometry_msgs/Pose → core Pose (yaw through :func:`rlga_ros.core.wire.quaternion_to_yaw`)."""
-    o = msg_pose.orientation
-    return Pose(float(msg_pose.position.x), float(msg_pose.position.y), quaternion_to_yaw(o.x, o.y, o.z, o.w))
 
 
 def initialpose_msg(pose: Pose, ns: int = 0, frame_id: str = "odom") -> PoseWithCovarianceStamped:
@@ -462,24 +385,6 @@ def state_msg(ns: int, state: int) -> JointState:
     m.name = [STATE_JOINT]
     m.position = [float(state)]
     return m
-
-
-def state_of(msg: JointState) -> int | None:
-    """The state index in a ``state`` message, or None if it is not a well-formed one."""
-    if len(msg.position) != 1 or (msg.name and msg.name[0] != STATE_JOINT):
-        return None
-    s = float(msg.position[0])
-    if not (math.isfinite(s) and s >= 0 and s.is_integer()):
-        return None
-    return int(s)
-
-
-# --------------------------------------------------------------------------------------------------
-# Cycles
-
-# Cycle and CycleAssembler live in the core (rlga_ros.core.cycles, no rclpy): the stamp rule is the
-# graph's (sim: one stamp per ring), the window rule the real drivers' (one stamp per transducer).
-CycleAssembler = StampAssembler
 
 
 # --------------------------------------------------------------------------------------------------

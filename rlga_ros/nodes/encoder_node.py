@@ -25,6 +25,7 @@ from ..core.config import param
 from ..core.cycles import CycleConfig, make_assembler
 from ..core.learning import resolve_som
 from ..core.som import SomFileError, StateEncoder
+from ..core import contract
 from . import common as c
 from . import diagnostics as diag
 
@@ -37,7 +38,7 @@ class EncoderParams:
                                               "frame_id; per_topic: `<sonar_topic>_00` .. `_15`",
                               choices=("single_topic", "per_topic"))
     sonar_topic: str = param("sonar", "sonar topic (single_topic) or topic prefix (per_topic)")
-    sonar_frame_format: str = param(c.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
+    sonar_frame_format: str = param(contract.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
     sonar_frame_ids: tuple[str, ...] = param(("",), "explicit 16 frame_ids in transducer order (overrides "
                                                      "sonar_frame_format; [''] = unused)")
     sensor_qos: str = param("auto", "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
@@ -72,9 +73,8 @@ def load_encoder(som: str) -> StateEncoder:
     return c.load_cached(path, load)
 
 
-def frame_index(p) -> dict[str, int]:
-    return {fid: i for i, fid in enumerate(c.sonar_frame_ids(p.sonar_frame_format,
-                                                              [x for x in p.sonar_frame_ids if x]))}
+def frame_index(p) -> contract.FrameIndex:
+    return contract.FrameIndex(contract.sonar_frame_ids(p.sonar_frame_format, [x for x in p.sonar_frame_ids if x]))
 
 
 def subscribe_sonars(node, p, qos, on_reading) -> None:
@@ -84,20 +84,18 @@ def subscribe_sonars(node, p, qos, on_reading) -> None:
         unknown: set[str] = set()
 
         def cb(msg: Range) -> None:
-            i = index.get(msg.header.frame_id)
-            if i is None:       # a namespaced frame (robot1/sonar_03) is the same transducer
-                i = index.get(c.unprefixed(msg.header.frame_id))
+            i = index(msg.header.frame_id)
             if i is None:
                 if msg.header.frame_id not in unknown:
                     unknown.add(msg.header.frame_id)
                     node.get_logger().warn(f"ignoring Range with unknown frame_id {msg.header.frame_id!r} "
-                                           f"(expected {sorted(index)[:2]}..., see sonar_frame_format)")
+                                           f"(expected {sorted(index.index)[:2]}..., see sonar_frame_format)")
                 return
             on_reading(msg, i)
 
         node.create_subscription(Range, p.sonar_topic, cb, qos)
     else:
-        for i, topic in enumerate(c.sonar_topics("per_topic", p.sonar_topic)):
+        for i, topic in enumerate(contract.sonar_topics("per_topic", p.sonar_topic)):
             node.create_subscription(Range, topic, lambda msg, i=i: on_reading(msg, i), qos)
 
 
@@ -126,7 +124,7 @@ class EncoderNode(c.ShellNode):
         self.announce_ready(f"{self.encoder.n_states} states")
 
     def on_reading(self, msg: Range, index: int) -> None:
-        self.on_cycle(self.cycles.add_range(c.stamp_ns(msg.header.stamp), index, c.reading(msg), time.monotonic()))
+        self.on_cycle(contract.add_reading(self.cycles, msg, index, time.monotonic()))
 
     def on_poll(self) -> None:
         self.on_cycle(self.cycles.poll(time.monotonic()))
@@ -136,7 +134,7 @@ class EncoderNode(c.ShellNode):
             return
         if np.isnan(cyc.ranges).any():
             self.invalid += 1
-            bad = [i for i in range(c.N_SONARS) if np.isnan(cyc.ranges[i])]
+            bad = [i for i in range(contract.N_SONARS) if np.isnan(cyc.ranges[i])]
             self.get_logger().warn(f"dropped cycle at {cyc.ns * 1e-9:.3f} s: NaN reading from sonar(s) {bad}")
             return
         self.state_pub.publish(c.state_msg(cyc.ns, self.encoder.encode(cyc.ranges)))

@@ -52,6 +52,7 @@ from ..core.config import param
 from ..core.cycles import CycleConfig, make_assembler
 from ..core.execution import Watchdog, check_policy
 from ..core.som import SomFileError, StateEncoder
+from ..core import contract
 from . import common as c
 from . import diagnostics as diag
 from .encoder_node import check_sonar_params, subscribe_sonars
@@ -72,7 +73,7 @@ class ExecutorParams:
                                               "frame_id; per_topic: `<sonar_topic>_00` .. `_15`",
                               choices=("single_topic", "per_topic"))
     sonar_topic: str = param("sonar", "sonar topic (single_topic) or topic prefix (per_topic)")
-    sonar_frame_format: str = param(c.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
+    sonar_frame_format: str = param(contract.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
     sonar_frame_ids: tuple[str, ...] = param(("",), "explicit 16 frame_ids ([''] = use sonar_frame_format)")
     bumper_topic: str = param("bumper", "bumper topic")
     bumper_type: str = param("range", "range: sensor_msgs/Range (REP 117, -inf = contact); bool: std_msgs/Bool",
@@ -207,14 +208,14 @@ class ExecutorNode(c.ShellNode):
 
     # -- inputs: a complete cycle commands at once -------------------------------------------------
     def on_reading(self, msg: Range, index: int) -> None:
-        self.on_cycle(self.cycles.add_range(c.stamp_ns(msg.header.stamp), index, c.reading(msg), time.monotonic()))
+        self.on_cycle(contract.add_reading(self.cycles, msg, index, time.monotonic()))
 
     def on_bumper(self, msg) -> None:
-        pressed = c.bumper_pressed(msg)
+        pressed = contract.bumper_pressed(msg)
         was = self.pressed
         cyc = None
         if isinstance(msg, Range):
-            ns = c.stamp_ns(msg.header.stamp)
+            ns = contract.stamp_ns(msg.header.stamp)
             if ns >= self._bumper_ns:                  # the newest state, not a late message
                 self._bumper_ns, self.pressed = ns, pressed
             if self.sync_bumper:

@@ -45,6 +45,7 @@ from ..core.learning import build_run, seeds
 from ..core.protocol import Act, Teleport
 from ..core.simulator import SensorFrame
 from ..progress import ProgressLine, describe
+from ..core import contract
 from . import common as c
 from . import diagnostics as diag
 from .encoder_node import check_sonar_params, load_encoder, subscribe_sonars
@@ -66,7 +67,7 @@ class LearnerNodeParams:
     sonar_layout: str = param("single_topic", "single_topic or per_topic (as the sim's)",
                               choices=("single_topic", "per_topic"))
     sonar_topic: str = param("sonar", "sonar topic (single_topic) or prefix (per_topic)")
-    sonar_frame_format: str = param(c.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
+    sonar_frame_format: str = param(contract.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
     sonar_frame_ids: tuple[str, ...] = param(("",), "explicit 16 frame_ids ([''] = use sonar_frame_format)")
     status_every_s: float = param(1.0, "publish learner/status every this many wall seconds", 0.01, 3600.0)
     settle_s: float = param(0.3, "after all endpoints matched, wait this long before the first command",
@@ -163,7 +164,7 @@ class LearnerNode(c.ShellNode):
         self.cmd_pub = self.create_publisher(Twist, "cmd_vel", qc)
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, "initialpose", qc)
         self.status_pub = self.create_publisher(DiagnosticArray, "learner/status", 10)
-        self.cycles = c.CycleAssembler(extras=("bumper", "odom", "state"))
+        self.cycles = contract.StampAssembler(extras=("bumper", "odom", "state"))
         subscribe_sonars(self, self.p, qs, self.on_reading)
         self.inputs = [
             self.create_subscription(Range, "bumper", self.on_bumper, qs),
@@ -311,24 +312,23 @@ class LearnerNode(c.ShellNode):
             raise TypeError(f"unknown command {cmd!r}")
 
     def on_reading(self, msg: Range, index: int) -> None:
-        self.consume(self.cycles.add_range(c.stamp_ns(msg.header.stamp), index, c.reading(msg)))
+        self.consume(contract.add_reading(self.cycles, msg, index))
 
     def on_bumper(self, msg: Range) -> None:
-        self.consume(self.cycles.add(c.stamp_ns(msg.header.stamp), "bumper", c.bumper_pressed(msg)))
+        self.consume(contract.add_extra(self.cycles, msg, "bumper", contract.bumper_pressed(msg)))
 
     def on_odom(self, msg: Odometry) -> None:
-        tw = msg.twist.twist
-        value = (c.pose_of(msg.pose.pose), (float(tw.linear.x), float(tw.angular.z)))
+        value = contract.odom_value(msg)
         if self.resumed and self.phase == "waiting for the graph":    # resume: the sim's current cycle
-            self._first = (c.stamp_ns(msg.header.stamp), value[0])
-        self.consume(self.cycles.add(c.stamp_ns(msg.header.stamp), "odom", value))
+            self._first = (contract.stamp_ns(msg.header.stamp), value[0])
+        self.consume(contract.add_extra(self.cycles, msg, "odom", value))
 
     def on_state(self, msg: JointState) -> None:
-        s = c.state_of(msg)
+        s = contract.state_of(msg)
         if s is None or s >= self.run.encoder.n_states:
             self.get_logger().warn(f"ignoring malformed state message {list(msg.name)} {list(msg.position)}")
             return
-        self.consume(self.cycles.add(c.stamp_ns(msg.header.stamp), "state", s))
+        self.consume(contract.add_extra(self.cycles, msg, "state", s))
 
     def consume(self, cyc) -> None:
         if cyc is None or not self.waiting or cyc.ns <= self.floor:

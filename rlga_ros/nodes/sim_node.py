@@ -37,6 +37,7 @@ from ..core import frames
 from ..core.config import param
 from ..core.simulator import RobotConfig, SensorFrame, Simulator
 from ..core.sonar import SonarConfig
+from ..core import contract
 from . import common as c
 from . import diagnostics as diag
 from . import markers as mk
@@ -109,8 +110,8 @@ def _build(nested: dict):
             obj.validate()
         except ValueError as e:
             raise c.ParamError(f"{where}{e}") from None
-    if sonar.n_transducers != c.N_SONARS:
-        raise c.ParamError(f"sonar.n_transducers: the topic contract has {c.N_SONARS} transducers, "
+    if sonar.n_transducers != contract.N_SONARS:
+        raise c.ParamError(f"sonar.n_transducers: the topic contract has {contract.N_SONARS} transducers, "
                            f"got {sonar.n_transducers}")
     world = _world(params.map)
     if params.start_index >= len(world.starts):
@@ -149,8 +150,8 @@ class SimNode(c.ShellNode):
         cq = c.command_qos(self.p.mode)
         pre = c.frame_prefix(self, self.p.frame_prefix)
         self.frames = {f: frames.prefixed(f, pre) for f in (frames.ODOM, frames.BASE, frames.BUMPER)}
-        self.frame_ids = [frames.prefixed(f, pre) for f in c.sonar_frame_ids()]
-        topics = c.sonar_topics(self.p.sonar_layout)
+        self.frame_ids = [frames.prefixed(f, pre) for f in contract.sonar_frame_ids()]
+        topics = contract.sonar_topics(self.p.sonar_layout)
         pubs = {t: self.create_publisher(Range, t, sq) for t in dict.fromkeys(topics)}
         self.sonar_pubs = [pubs[t] for t in topics]
         self.bumper_pub = self.create_publisher(Range, "bumper", sq)
@@ -238,7 +239,7 @@ class SimNode(c.ShellNode):
         """The recorder's reader of ``pub``'s topic is discovered, and every discovered reader is matched
         by ``pub`` (the recorder seeing this publisher does not mean this writer has matched it yet)."""
         infos = self.get_subscriptions_info_by_topic(pub.topic_name)
-        return (any(i.node_name == c.RECORDER_NODE for i in infos)
+        return (any(i.node_name == contract.RECORDER_NODE for i in infos)
                 and pub.get_subscription_count() >= len(infos))
 
     def _try_start(self) -> None:
@@ -300,7 +301,7 @@ class SimNode(c.ShellNode):
         self.publish(self.sim.step(v, w))
 
     def on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
-        pose = c.pose_of(msg.pose.pose)
+        pose = contract.pose_of(msg.pose.pose)
         if not self.world.contains(pose.x, pose.y) or not math.isfinite(pose.theta):
             self.rejected += 1
             self.get_logger().warn(f"rejected initialpose ({pose.x:.6g}, {pose.y:.6g}, {pose.theta:.6g}): outside "
