@@ -48,7 +48,6 @@ import numpy as np
 
 from .core import contract
 
-PERIOD = 0.3
 
 
 def add_arguments(sp: argparse.ArgumentParser) -> None:
@@ -308,6 +307,8 @@ def measure(args, cmdline: str) -> dict:
     from . import launcher
     from .demo import ALERT
 
+    from .core.simulator import RobotConfig
+    period = RobotConfig.control_period     # the graphs run on the nodes' defaults (no file sets robot.*)
     env = launcher.launch_env(args.domain_id)
     domain = int(env["ROS_DOMAIN_ID"])
     from . import dds_env
@@ -327,7 +328,7 @@ def measure(args, cmdline: str) -> dict:
             dom = ["--domain-id", str(domain)]
             if "throughput" not in args.skip:
                 n_total = args.warmup + args.cycles
-                budget = n_total * PERIOD / 60.0 * 3 + 10.0      # never the end of learning
+                budget = n_total * period / 60.0 * 3 + 10.0      # never the end of learning
                 params = tmp / "learn.yaml"
                 params.write_text("/**:\n  ros__parameters:\n    save_every_s: 0.0\n"
                                   f"    convergence:\n      budget_minutes: {budget}\n")
@@ -366,17 +367,17 @@ def measure(args, cmdline: str) -> dict:
                 t = np.asarray([tc for _, tc in probe.clock[n0:]], dtype=np.int64)
                 per = np.diff(t) * 1e-9
                 stamps = np.asarray([s for s, _ in probe.clock[n0:]], dtype=np.int64)
-                lost = int(np.sum(np.diff(stamps) // int(PERIOD * 1e9) - 1)) if len(stamps) > 1 else 0
+                lost = int(np.sum(np.diff(stamps) // int(period * 1e9) - 1)) if len(stamps) > 1 else 0
                 cyc = probe.cycles[c0:]
                 lat = latencies(cyc, probe.cmds[m0:])
                 res["realtime_period"] = {"seconds": args.realtime_seconds, "clock_messages": int(len(t)),
                                           "clock_stamps_missed": lost,
                                           "period_ms": _pct_ms(per, (1, 50, 99)),
                                           "mean_period_ms": float(per.mean() * 1e3) if len(per) else None,
-                                          "abs_dev_ms": _pct_ms(np.abs(per - PERIOD))}
+                                          "abs_dev_ms": _pct_ms(np.abs(per - period))}
                 res["latency_realtime"] = {"cycles": len(cyc), "cmd_vel": len(probe.cmds) - m0,
                                            "answered": int(len(lat)),
-                                           "within_half_period": int(np.sum(lat < PERIOD / 2)),
+                                           "within_half_period": int(np.sum(lat < period / 2)),
                                            "ms": _pct_ms(lat, (1, 50, 99))}
             if "lockstep-latency" not in args.skip:
                 print(f"[bench-graph] 3/3 lock-step execute graph: {args.latency_cycles} cycles ...", flush=True)

@@ -80,7 +80,6 @@ def run_graph(args, cfg, out: Path) -> int:
     from . import launcher
     from .cli import PolicySetup, _plot_eval, _write_negatives_csv
     from .plotting import plot_run_curve
-    from .core.simulator import RobotConfig   # the learning session's control period (build_run's default)
 
     t0 = time.monotonic()
     params = write_ros_params(cfg, out / "ros_params.yaml")
@@ -110,13 +109,13 @@ def run_graph(args, cfg, out: Path) -> int:
 
     metrics = json.loads((out / "metrics.json").read_text())
     ps = PolicySetup.load(out)
-    _write_negatives_csv(ps.art.arrays["negative_flags"], RobotConfig.control_period, out / "negatives.csv")
+    _write_negatives_csv(ps.art.arrays["negative_flags"], cfg.robot.control_period, out / "negatives.csv")
     files = ["policy.npz", "meta.json", "som.npz", "metrics.json", "negatives.csv", "ros_params.yaml"]
     if not args.no_plot:
         world, ev = ps.convergence_check(record=True)
         _plot_eval(out, world, ev, title=f"{cfg.algo} seed {args.seed} (node graph): greedy policy in {world.name}")
-        plot_run_curve(out, metrics, ps.art.arrays["negative_flags"], RobotConfig.control_period, cfg.convergence.steps,
-                   f"{cfg.task}, {cfg.algo} seed {args.seed} (node graph)")
+        plot_run_curve(out, metrics, ps.art.arrays["negative_flags"], cfg.robot.control_period,
+                       cfg.convergence.steps, f"{cfg.task}, {cfg.algo} seed {args.seed} (node graph)")
         files += ["trajectory_test.png", "learning_curve.png"]
         judged = (f"; last convergence check replayed in {world.name!r}: "
                   f"{ev.proper_steps}/{cfg.convergence.steps} proper steps")

@@ -40,7 +40,7 @@ from sensor_msgs.msg import Range
 from std_msgs.msg import Bool, String
 
 from .core.maps import load_map
-from .core.simulator import Simulator
+from .core.simulator import RobotConfig, Simulator
 from .core.wire import yaw_to_quaternion
 
 
@@ -168,7 +168,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--map", default="test")
     ap.add_argument("--start", type=int, default=0, help="start pose index in the map")
-    ap.add_argument("--period", type=float, default=0.3, help="ring period [s] (steady wall clock)")
+    ap.add_argument("--period", type=float, default=RobotConfig.control_period,
+                    help="ring period [s] (steady wall clock; the simulated robot keeps RobotConfig's)")
     ap.add_argument("--spacing-ms", type=float, default=4.0, help="time between transducers [ms]")
     ap.add_argument("--jitter-ms", type=float, default=1.5, help="± stamp jitter per reading [ms]")
     ap.add_argument("--swap", type=float, default=0.02, help="probability that a neighbour pair is published swapped")

@@ -37,6 +37,7 @@ from .bags import JOINT, ODOM, POSE, RANGE, TWIST, BagError, open_reader
 from .core import contract
 from .core.contract import N_SONARS, SONAR_FRAME_FORMAT
 from .core.errors import UsageError
+from .core.simulator import RobotConfig
 
 BOOL = "std_msgs/msg/Bool"
 
@@ -54,17 +55,17 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--seed", type=int, default=1, help="seed of the initial Q-table (and of --train-som)")
     sp.add_argument("--passes", type=int, default=3, help="replays of the whole data set through TTD")
     sp.add_argument("--train-som", action="store_true", help="train a new SOM from the recorded sonar first")
-    sp.add_argument("--period", type=float, default=0.3, help="control period of the recording [s]")
     sp.add_argument("--sonar-frame-format", default=SONAR_FRAME_FORMAT, help="frame_id of transducer i (a %%-format of i)")
     sp.add_argument("--topic-prefix", default="", metavar="NS",
                     help="read NS/sonar (or NS/sonar_00..15), NS/bumper, NS/odom, NS/cmd_vel, e.g. /nomad")
     sp.add_argument("--cycle-assembly", default="stamp", choices=["stamp", "window"],
                     help="stamp: a ring is one header.stamp (the sim); window: the newest reading of each "
-                         "transducer within one period (real drivers stamp each transducer)")
+                         "transducer within one control period, robot.control_period of --params/--set "
+                         "(real drivers stamp each transducer)")
     sp.add_argument("--missing", default="hold", choices=["hold", "last"],
                     help="window: a dropped reading drops the ring (hold) or uses the transducer's last one (last)")
     sp.add_argument("--window", type=float, default=0.0,
-                    help="window: the longest span of one ring's stamps [s] (0 = --period)")
+                    help="window: the longest span of one ring's stamps [s] (0 = robot.control_period)")
     sp.add_argument("--max-age", type=float, default=0.0,
                     help="--missing last: oldest reading that may fill a gap [s] (0 = 1.5 periods)")
     sp.add_argument("--check", action="store_true", help="judge the result with the learner's convergence check")
@@ -98,7 +99,8 @@ def _remaps(items: list[str]) -> dict[str, str]:
 
 
 def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = SONAR_FRAME_FORMAT,
-                cycle_cfg=None, period: float = 0.3, prefix: str = "") -> tuple[list[CycleRec], dict]:
+                cycle_cfg=None, period: float = RobotConfig.control_period, prefix: str = ""
+                ) -> tuple[list[CycleRec], dict]:
     """The cycles of one bag in stamp order, and counts.
 
     Messages are read and cycles assembled by :mod:`rlga_ros.core.contract` exactly as the nodes do (``cycle_cfg``, a
@@ -302,16 +304,17 @@ def main(args) -> int:
         args.params = ["manual"]
     cfg = _learning_config(args)
     learn_offline(cfg, args.bag, Path(args.out), remap=args.remap, seed=args.seed, passes=args.passes,
-                  train_som=args.train_som, period=args.period, frame_format=args.sonar_frame_format,
+                  train_som=args.train_som, frame_format=args.sonar_frame_format,
                   check=args.check, prefix=args.topic_prefix, cycle=cycle_config(args), overwrite=args.overwrite)
     return 0
 
 
 def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: int = 1, passes: int = 3,
-                  train_som: bool = False, period: float = 0.3, frame_format: str = SONAR_FRAME_FORMAT,
+                  train_som: bool = False, frame_format: str = SONAR_FRAME_FORMAT,
                   check: bool = False, prefix: str = "", cycle=None, overwrite: bool = False) -> dict:
     """Learn from ``bags`` with the LearningConfig ``cfg`` and save the artefacts in ``out``; returns the
-    learning result (also written to ``out/metrics.json``). Used by the CLI and the learner node."""
+    learning result (also written to ``out/metrics.json``). Used by the CLI and the learner node. The
+    control period of the recording is ``cfg.robot.control_period``, as for every node."""
     from .core import artifacts
     from .core.actions import ActionSet
     from .core.config import to_mapping
@@ -322,6 +325,7 @@ def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: in
     from .core.ttd import greedy_policy
 
     t0 = time.perf_counter()
+    period = cfg.robot.control_period
     if passes < 1:
         raise UsageError("--passes must be >= 1")
     remap = _remaps(list(remap))

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .core.maps import WorldMap
+from .core.simulator import RobotConfig
 
 
 def _plt():
@@ -81,7 +82,7 @@ def plot_negatives(series: dict[str, np.ndarray], path: str | Path, window_minut
     return path
 
 
-def plot_learning_curve(runs: list[dict], path: str | Path, period: float = 0.3, window_minutes: float = 4.7,
+def plot_learning_curve(runs: list[dict], path: str | Path, period: float = RobotConfig.control_period, window_minutes: float = 4.7,
                         title: str = "") -> Path:
     """The learning curve of one or more runs against robot minutes, three panels sharing the x axis:
 
@@ -151,7 +152,7 @@ def plot_learning_curve(runs: list[dict], path: str | Path, period: float = 0.3,
     return path
 
 
-def curve_of(metrics: dict, flags, period: float = 0.3, check_steps: int = 0, label: str = "",
+def curve_of(metrics: dict, flags, period: float = RobotConfig.control_period, check_steps: int = 0, label: str = "",
              window_minutes: float = 4.7) -> dict:
     """A :func:`plot_learning_curve` run from a ``metrics.json`` dict and the per-step negative flags."""
     from .core.session import negatives_per_window

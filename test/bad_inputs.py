@@ -806,10 +806,11 @@ def bag_cases(work: Path, repo: Path) -> list[Case]:
 def ros_param_specs(bad_map: Path, bad_som: Path, bad_policy: Path) -> dict[str, list[tuple[str, dict[str, Any], str]]]:
     """Per node: (case name, parameter overrides, the parameter the error must name)."""
     big = int(BIG_INT[:30])       # beyond int64: the ROS layer itself refuses it
-    sim = [("control_period-1e-9", {"control_period": 1e-9}, "control_period"),
-           ("control_period-0", {"control_period": 0.0}, "control_period"),
-           ("control_period-100", {"control_period": 100.0}, "control_period"),
-           ("control_period-text", {"control_period": "fast"}, "control_period"),
+    sim = [("robot.control_period-1e-9", {"robot.control_period": 1e-9}, "robot.control_period"),
+           ("robot.control_period-0", {"robot.control_period": 0.0}, "robot.control_period"),
+           ("robot.control_period-100", {"robot.control_period": 100.0}, "robot.control_period"),
+           ("robot.control_period-text", {"robot.control_period": "fast"}, "robot.control_period"),
+           ("control_period-renamed", {"control_period": 0.2}, "renamed robot.control_period"),
            ("map-nope", {"map": "nope"}, "map"), ("map-bowtie", {"map": str(bad_map)}, "map"),
            ("map-empty", {"map": ""}, "map"), ("start_index-99", {"start_index": 99}, "start_index"),
            ("start_index--1", {"start_index": -1}, "start_index"), ("seed--1", {"seed": -1}, "seed"),
@@ -831,6 +832,8 @@ def ros_param_specs(bad_map: Path, bad_som: Path, bad_policy: Path) -> dict[str,
            ("sonar.p_miss-2", {"sonar.p_specular_miss": 2.0}, "sonar.p_specular_miss")]
     enc = [("som-nope", {"som": "nope"}, "som"), ("som-garbage", {"som": str(bad_som)}, "som"),
            ("som-empty", {"som": ""}, "som"),
+           ("robot.control_period-1e-9", {"robot.control_period": 1e-9}, "robot.control_period"),
+           ("control_period-renamed", {"control_period": 0.3}, "renamed robot.control_period"),
            ("frame_ids-3", {"sonar_frame_ids": ["a", "b", "c"]}, "sonar_frame_ids"),
            ("frame_ids-dup", {"sonar_frame_ids": ["a"] * 16}, "sonar_frame_ids"),
            ("frame_format-%d%d", {"sonar_frame_format": "%d%d"}, "sonar_frame_format"),
@@ -841,8 +844,9 @@ def ros_param_specs(bad_map: Path, bad_som: Path, bad_policy: Path) -> dict[str,
            ("mode-x", {"mode": "x"}, "mode")]
     ex = [("policy_dir-empty", {"policy_dir": ""}, "policy_dir"), ("policy_dir-nope", {"policy_dir": "/nonexistent"}, "policy_dir"),
           ("policy_dir-bad-meta", {"policy_dir": str(bad_policy)}, "policy_dir"),
-          ("control_period-1e-9", {"control_period": 1e-9}, "control_period"),
-          ("control_period-1000", {"control_period": 1000.0}, "control_period"),
+          ("robot.control_period-1e-9", {"robot.control_period": 1e-9}, "robot.control_period"),
+          ("robot.control_period-1000", {"robot.control_period": 1000.0}, "robot.control_period"),
+          ("control_period-renamed", {"control_period": 0.3}, "renamed robot.control_period"),
           ("max_linear--1", {"max_linear_speed": -1.0}, "max_linear_speed"),
           ("max_angular-1e9", {"max_angular_speed": 1e9}, "max_angular_speed"),
           ("stale--1", {"stale_after_s": -1.0}, "stale_after_s"),
@@ -879,7 +883,7 @@ def ros_param_specs(bad_map: Path, bad_som: Path, bad_policy: Path) -> dict[str,
     return {"sim": sim, "encoder": enc, "executor": ex, "learner": le}
 
 
-WRONG_TYPE_CASES = {"control_period-text", "seed-float", "robot.radius-int", "ttd.m-float"}
+WRONG_TYPE_CASES = {"robot.control_period-text", "seed-float", "robot.radius-int", "ttd.m-float"}
 
 
 def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> tuple[list[Case], Callable[[], None]]:

@@ -116,7 +116,8 @@ def test_every_numeric_parameter_has_a_declared_range():
     from rlga_ros.nodes.encoder_node import EncoderParams
     from rlga_ros.nodes.executor_node import ExecutorParams
     from rlga_ros.nodes.learner_node import LearnerNodeParams
-    from rlga_ros.nodes.sim_node import SimParams, _RobotRest
+    from rlga_ros.core.simulator import RobotConfig
+    from rlga_ros.nodes.sim_node import SimParams
 
     def walk(obj, prefix=""):
         for f in dataclasses.fields(obj):
@@ -131,7 +132,7 @@ def test_every_numeric_parameter_has_a_declared_range():
                 if md.get("lo") is None or md.get("hi") is None:
                     yield prefix + f.name
 
-    missing = [n for obj in (LearningConfig(), SimParams(), _RobotRest(), EncoderParams(), ExecutorParams(),
+    missing = [n for obj in (LearningConfig(), SimParams(), RobotConfig(), EncoderParams(), ExecutorParams(),
                              LearnerNodeParams()) for n in walk(obj)]
     assert not missing, f"declare lo/hi (param(...) or core.config.EXTERNAL_RANGES) for: {missing}"
 
@@ -156,7 +157,9 @@ BOMB = "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
     ("sim", lambda t: ["-p", "map:="], "bad ROS arguments"),
     ("sim", lambda t: ["-p", "sonar.max_range:=[]"], "sonar.max_range"),
     ("sim", lambda t: ["-p", "seed:=" + "9" * 400], "seed"),
-    ("sim", lambda t: ["-p", "control_period:=0.000000001"], "control_period"),
+    ("sim", lambda t: ["-p", "robot.control_period:=0.000000001"], "robot.control_period"),
+    ("sim", lambda t: ["--params-file", _params_file(t, "old.yaml", "/**:\n  ros__parameters:\n    control_period: 0.2\n")],
+     "parameter control_period: renamed robot.control_period"),
     ("learner", lambda t: ["-p", "wall_following.close_sonars:=[]"], "close_sonars"),
 ])
 def test_node_processes_refuse_bad_input(run_node, tmp_path, node, make_args, needle):

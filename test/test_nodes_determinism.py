@@ -74,3 +74,34 @@ def test_door_task_through_the_graph_matches_headless(tmp_path, run_node):
     assert art.meta['config']['task'] == 'door_traversal' and art.meta['config']['som'] == 'door_traversal'
     assert art.meta['result']['learning_steps'] == res.learning_steps == 600
     assert np.array_equal(art.q, run.learner.q), f'max |dQ| = {np.abs(art.q - run.learner.q).max()}'
+
+
+def test_a_non_default_control_period_reaches_sim_and_learner(tmp_path, run_node, som_file):
+    """``robot.control_period: 0.2`` in the parameter file: the sim steps 0.2 s per command, the learner counts
+    0.2 s per step, and the graph still learns the headless run's Q-table at 0.2 s (before, the sim had its
+    own top-level ``control_period`` and stayed at 0.3 s while the learner counted 0.2 s)."""
+    from rlga_ros.core import artifacts
+    from rlga_ros.core.config import load_learning_config
+    from rlga_ros.core.learning import build_run
+
+    budget = 2.0                          # 600 steps of 0.2 s
+    params = tmp_path / 'params.yaml'
+    params.write_text('/**:\n  ros__parameters:\n'
+                      f'    som: {som_file}\n    robot:\n      control_period: 0.2\n'
+                      f'    convergence:\n      budget_minutes: {budget}\n      check_every_steps: 200\n')
+    out = tmp_path / 'out'
+    proc = run_node([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'learn', '--mode', 'lockstep',
+                     '--seed', str(SEED), '--params-file', str(params), '--out', str(out)], grace=20)
+    assert proc.wait(timeout=120) == 3, proc.read_log()
+    log = proc.read_log()
+    assert 'period 0.2 s' in log, log                      # the sim's start-up line
+
+    cfg = load_learning_config([], {'som': som_file, 'robot.control_period': 0.2,
+                                    'convergence.budget_minutes': budget, 'convergence.check_every_steps': 200})
+    run = build_run(cfg, SEED)
+    res = run.run()
+    art = artifacts.load(out)
+    assert art.meta['config']['robot']['control_period'] == 0.2
+    assert art.meta['result']['learning_steps'] == res.learning_steps == 600
+    assert np.array_equal(art.q, run.learner.q), f'max |dQ| = {np.abs(art.q - run.learner.q).max()}'
+    assert art.arrays['negative_flags'].tolist() == list(run.session.negative_flags)

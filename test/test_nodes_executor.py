@@ -21,7 +21,7 @@ def test_executor_with_driver_like_fake(rclpy_context, run_node, policy_dir):
     proc = run_node(ros_helpers.node_args(
         'executor', '-p', f'policy_dir:={policy_dir}', '-p', 'sonar_layout:=per_topic',
         '-p', 'sonar_topic:=/nomad/sonar', '-p', 'sonar_frame_format:=nomad_sonar_%d',
-        '-p', 'bumper_topic:=/nomad/bumper_pressed', '-p', 'bumper_type:=bool', '-p', 'control_period:=0.1',
+        '-p', 'bumper_topic:=/nomad/bumper_pressed', '-p', 'bumper_type:=bool', '-p', 'robot.control_period:=0.1',
         '-r', 'cmd_vel:=/nomad/cmd_vel'))
     assert ros_helpers.wait_for_log(proc, 'RLGA_READY executor', timeout=30), proc.read_log()
     node = Node('fake_nomad_' + uuid.uuid4().hex[:6], context=rclpy_context)
@@ -74,7 +74,7 @@ def test_executor_commands_on_each_complete_cycle(rclpy_context, run_node, polic
     from rlga_ros.nodes import common as c
     from rlga_ros.core import contract
 
-    proc = run_node(ros_helpers.node_args('executor', '-p', f'policy_dir:={policy_dir}', '-p', 'control_period:=5.0',
+    proc = run_node(ros_helpers.node_args('executor', '-p', f'policy_dir:={policy_dir}', '-p', 'robot.control_period:=5.0',
                                           '-p', 'report_every_s:=0.5'))
     assert ros_helpers.wait_for_log(proc, 'RLGA_READY executor', timeout=30), proc.read_log()
     node = Node('fake_sim_' + uuid.uuid4().hex[:6], context=rclpy_context)

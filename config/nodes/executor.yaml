@@ -3,7 +3,8 @@
   ros__parameters:
     policy_dir: ""          # required: an artefact directory (rlga launch --policy DIR sets it)
     mode: realtime
-    control_period: 0.3
+    robot:
+      control_period: 0.3
     stale_after_s: 0.0      # 0 = 1.5 control periods
     sonar_layout: single_topic
     sonar_topic: sonar

@@ -6,7 +6,8 @@
 /**:
   ros__parameters:
     mode: realtime
-    control_period: 0.3
+    robot:
+      control_period: 0.3
     watchdog_s: 0.0                    # 0 = 1.05 control periods (steady wall clock): zero Twist on sensor loss
     sonar_layout: per_topic
     sonar_topic: /nomad/sonar          # /nomad/sonar_00 .. /nomad/sonar_15

@@ -5,12 +5,12 @@
     map: training
     seed: 0                 # `rlga launch learn` passes core.learning.seeds(run seed)[1]
     mode: realtime          # realtime | lockstep
-    control_period: 0.3
     start_index: 0
     sonar_layout: single_topic   # single_topic | per_topic
     sensor_qos: auto        # auto | sensor_data | reliable
     republish_s: 1.0
-    robot:
+    robot:                  # the one control period: robot.control_period (sim, encoder, learner, executor)
+      control_period: 0.3
       radius: 0.24
       linear_speed: 0.1524
       max_angular_speed: 0.8

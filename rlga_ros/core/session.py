@@ -1,7 +1,7 @@
 """A learning run: the learner's command loop plus robot-time accounting, convergence and metrics.
 
 Robot time is what the paper's Table I measures: every executed control step in the training map
-(greedy runs and GA evaluations alike) costs one control period (0.3 s); teleports, off-line replays and
+(greedy runs and GA evaluations alike) costs one control period (``robot.control_period``, 0.3 s by default); teleports, off-line replays and
 the convergence checks in the test map cost nothing. Every ``check_every_steps`` steps the greedy policy
 is judged in the test map; the first success ends learning with that learning time. The same class
 drives the headless run (:meth:`run`) and the learner node (:meth:`observe`), so both stop at the same step.
@@ -18,6 +18,7 @@ from .config import ConvergenceParams
 from .evaluation import EvalResult
 from .learner import Learner
 from .protocol import Act, Command, Observation
+from .simulator import RobotConfig
 
 
 @dataclass
@@ -48,7 +49,7 @@ class SessionResult:
 
 class LearningSession:
     def __init__(self, learner: Learner, check: Callable[[np.ndarray], EvalResult], params: ConvergenceParams,
-                 control_period: float = 0.3, on_check: Callable[[CheckRecord], None] | None = None):
+                 control_period: float = RobotConfig.control_period, on_check: Callable[[CheckRecord], None] | None = None):
         self.learner, self.check, self.p = learner, check, params
         self.period = control_period
         self.on_check = on_check

@@ -42,6 +42,7 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
                               ParameterException, ParameterUninitializedException)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
@@ -56,6 +57,7 @@ from ..core.errors import EXIT_BAD_INPUT
 from ..core.safe_load import load_yaml_file
 from ..core.contract import READY_PREFIX, RECORDER_MATCHED, STATE_JOINT, QosSpec
 from ..core.maps import Pose
+from ..core.simulator import RobotConfig
 from ..core.wire import yaw_to_quaternion
 
 # --------------------------------------------------------------------------------------------------
@@ -146,6 +148,32 @@ def config_from_nested(cls: type, data: Mapping[str, Any], where: str = "") -> A
         sub = config_from_nested(type(getattr(obj, k)), data[k], f"{where}{k}.")
         obj = dataclasses.replace(obj, **{k: sub})
     return obj
+
+
+@dataclass(frozen=True)
+class RobotPeriod:
+    """The ``robot.*`` section of a node that needs only the control period (encoder, executor): the same
+    ROS parameter ``robot.control_period`` as the sim's and the learner's, so one parameter file entry
+    reaches all four (the default, range and doc are :class:`~rlga_ros.core.simulator.RobotConfig`'s)."""
+
+    RANGES_OF = RobotConfig
+
+    control_period: float = RobotConfig.control_period
+
+
+MOVED = {"control_period": "robot.control_period"}
+"""Old parameter name → new one. Still declared (untyped, read-only) so that a value for it is refused at
+start-up with the new name instead of being ignored as an undeclared parameter."""
+
+
+def refuse_moved(node: Node, moved: Mapping[str, str] = MOVED) -> None:
+    """ParamError when an old (renamed) parameter of ``moved`` has a value (parameter file or ``-p``)."""
+    for old, new in moved.items():
+        d = ParameterDescriptor(name=old, description=f"renamed: use {new}", dynamic_typing=True, read_only=True)
+        node.declare_parameter(old, None, d)
+        if node.get_parameter(old).type_ != Parameter.Type.NOT_SET:
+            raise ParamError(f"parameter {old}: renamed {new} (one value for the sim, encoder, learner and "
+                             f"executor); set {new} instead")
 
 
 def declare_config(node: Node, defaults: Any, prefix: str = "", runtime: Iterable[str] | None = None) -> list[ParamSpec]:

@@ -43,7 +43,7 @@ class EncoderParams:
                                                      "sonar_frame_format; [''] = unused)")
     sensor_qos: str = param("auto", "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
                             choices=("auto", "sensor_data", "reliable"))
-    control_period: float = param(0.3, "control period [s]: the default cycle window", 0.01, 10.0)
+    robot: c.RobotPeriod = c.RobotPeriod()             # robot.control_period: the default cycle window
     cycle: CycleConfig = CycleConfig()
     report_every_s: float = param(10.0, "log cycle counts every this many wall seconds (0 = never)", 0.0, 3600.0)
 
@@ -102,13 +102,14 @@ def subscribe_sonars(node, p, qos, on_reading) -> None:
 class EncoderNode(c.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("encoder", **kwargs)
+        c.refuse_moved(self)
         specs = c.declare_config(self, EncoderParams(), runtime=())
         self.p = c.read_config(self, specs, _build)       # validates frame ids, topics, the SOM file
         c.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
             "encoder parameters changed: they take effect when the node restarts"))
         path = resolve_som(self.p.som)
         self.encoder = load_encoder(self.p.som)
-        self.cycles = make_assembler(self.p.cycle, self.p.control_period, warn=self.get_logger().warn)
+        self.cycles = make_assembler(self.p.cycle, self.p.robot.control_period, warn=self.get_logger().warn)
         self.invalid = 0
         self.state_pub = self.create_publisher(JointState, "state", c.command_qos(self.p.mode))
         subscribe_sonars(self, self.p, c.sensor_qos(self.p.sensor_qos, self.p.mode), self.on_reading)

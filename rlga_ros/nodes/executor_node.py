@@ -16,7 +16,7 @@ stamp; otherwise the newest bumper state. The command is the greedy action of th
 clamped to ``max_linear_speed``/``max_angular_speed``, or a zero Twist while the bumper is pressed.
 
 **Fail-safe on wall time** (``mode: realtime``). A steady-clock watchdog, independent of sim time, of
-the stamps and of the data path, ticks every ``control_period``/40: when no complete cycle arrived for
+the stamps and of the data path, ticks every ``robot.control_period``/40: when no complete cycle arrived for
 ``watchdog_s`` (0 = 1.05 control periods) it publishes a zero Twist (repeated every control period
 while it holds), so a zero Twist goes out within one control period + 10 % of the last cycle, also
 while the sim or driver is stopped. A bumper contact sends a zero Twist at once. A cycle whose stamp
@@ -63,7 +63,7 @@ class ExecutorParams:
     policy_dir: str = param("", "artefact directory written by a learner (policy.npz, meta.json, som.npz)")
     mode: str = param("realtime", "realtime: publish on a timer with a watchdog; lockstep: one command per cycle",
                       choices=("realtime", "lockstep"))
-    control_period: float = param(0.3, "command period [s] (node clock)", 0.01, 10.0)
+    robot: c.RobotPeriod = c.RobotPeriod()             # robot.control_period: the command period (node clock)
     stale_after_s: float = param(0.0, "do not act on a cycle whose stamp is older than this by the node clock "
                                       "[s]; 0 = 1.5 control periods", 0.0, 3600.0)
     watchdog_s: float = param(0.0, "realtime: zero Twist when no complete cycle arrived for this long (steady "
@@ -135,15 +135,20 @@ RUNTIME = ("max_linear_speed", "max_angular_speed", "stale_after_s", "watchdog_s
 class ExecutorNode(c.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("executor", **kwargs)
+        c.refuse_moved(self)
         specs = c.declare_config(self, ExecutorParams(), runtime=RUNTIME)
         self.p = c.read_config(self, specs, _build)       # every check, also the policy files
         c.install_validator(self, specs, _build, self._apply)
         self.art, self.encoder, self.actions = load_policy(self.p.policy_dir)
+        learnt = ((self.art.meta.get("config") or {}).get("robot") or {}).get("control_period")
+        if learnt is not None and learnt != self.p.robot.control_period:
+            self.get_logger().warn(f"robot.control_period {self.p.robot.control_period} s, but the policy learnt "
+                                   f"with {learnt} s: each action now lasts a different time")
         self.policy = np.asarray(self.art.policy, dtype=np.int64)
         self.lockstep = self.p.mode == "lockstep"
         window = self.p.cycle.assembly == "window"
         self.sync_bumper = self.p.bumper_type == "range" and self.p.bumper_sync != "latest" and not window
-        self.cycles = make_assembler(self.p.cycle, self.p.control_period,
+        self.cycles = make_assembler(self.p.cycle, self.p.robot.control_period,
                                      extras=("bumper",) if self.sync_bumper else (), warn=self.get_logger().warn)
         self.resync_ns = int(round(self.p.cycle.resync_s * 1e9))
         self.clock_warnings = 0
@@ -167,7 +172,7 @@ class ExecutorNode(c.ShellNode):
             self.create_subscription(Range, self.p.bumper_topic, self._guard(self.on_bumper), qs)
         self._apply(self.p)
         if not self.lockstep:
-            self.create_timer(self.p.control_period / 40, self._guard(self.on_watchdog), clock=self.steady)
+            self.create_timer(self.p.robot.control_period / 40, self._guard(self.on_watchdog), clock=self.steady)
         if self.p.report_every_s > 0:
             self.create_timer(self.p.report_every_s, self._guard(self.report), clock=self.steady)
         self._window = diag.Window()
@@ -181,10 +186,10 @@ class ExecutorNode(c.ShellNode):
     def _apply(self, p: ExecutorParams) -> None:
         """Runtime-changeable: speed limits, the stale time and the watchdog (the rest needs a restart)."""
         self.max_v, self.max_w = p.max_linear_speed, p.max_angular_speed
-        self.stale_ns = int(round((p.stale_after_s or 1.5 * p.control_period) * 1e9))
-        deadline = p.watchdog_s or 1.05 * p.control_period
+        self.stale_ns = int(round((p.stale_after_s or 1.5 * p.robot.control_period) * 1e9))
+        deadline = p.watchdog_s or 1.05 * p.robot.control_period
         if getattr(self, "watchdog", None) is None:
-            self.watchdog = Watchdog(deadline, p.control_period)
+            self.watchdog = Watchdog(deadline, p.robot.control_period)
         else:
             self.watchdog.deadline_s = deadline
 
@@ -268,7 +273,7 @@ class ExecutorNode(c.ShellNode):
         now = time.monotonic()
         self.on_cycle(self.cycles.poll(now))           # window rule: a ring whose last reading was dropped
         why = self.watchdog.check(now)
-        if why is None and self.pressed and now - self._bumper_zero >= self.p.control_period:
+        if why is None and self.pressed and now - self._bumper_zero >= self.p.robot.control_period:
             why = "bumper pressed"                     # repeat the bumper's zero every control period
         if why is None:
             return

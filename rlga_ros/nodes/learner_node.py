@@ -117,6 +117,7 @@ def _build_node(nested: dict) -> "LearnerNodeParams":
 class LearnerNode(c.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("learner", **kwargs)
+        c.refuse_moved(self)
         lspecs = c.declare_config(self, LearningConfig(), runtime=())
         nspecs = c.declare_config(self, LearnerNodeParams(), runtime=())
         build_l, build_n = _build_learning, _build_node
@@ -236,7 +237,7 @@ class LearnerNode(c.ShellNode):
         bags = [b for b in self.p.bag if b]
         try:
             res = learn_offline(self.cfg, bags, Path(self.p.out_dir), seed=self.p.seed, passes=self.p.offline_passes,
-                                train_som=self.p.offline_train_som, period=self.cfg.robot.control_period,
+                                train_som=self.p.offline_train_som,
                                 frame_format=self.p.sonar_frame_format, overwrite=self.p.overwrite)
         except (BagError, ValueError, OSError) as e:
             raise c.ParamError(f"bag: offline learning failed: {e}") from None

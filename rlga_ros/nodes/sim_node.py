@@ -51,14 +51,14 @@ except ImportError:  # pragma: no cover - depends on the installation
 
 @dataclass(frozen=True)
 class SimParams:
-    """Parameters of the ``sim`` node (plus ``robot.*`` and ``sonar.*`` from the core configs)."""
+    """Parameters of the ``sim`` node (plus ``robot.*`` and ``sonar.*`` from the core configs; the control
+    period is ``robot.control_period``, as the learner's)."""
 
     map: str = param("training", "map to simulate: a name in config/maps or a path to a map file")
     seed: int = param(0, "seed of the sonar noise; `rlga launch learn` passes core.learning.seeds(run seed)[1] "
                          "so the graph matches the headless run", 0, 2**63 - 1)
     mode: str = param("realtime", "realtime: step every control period of wall time with the last cmd_vel; "
                                   "lockstep: step exactly once per cmd_vel", choices=("realtime", "lockstep"))
-    control_period: float = param(0.3, "simulated time per step [s]", 0.01, 10.0)
     start_index: int = param(0, "index of the map start pose used at start-up", 0, 10000)
     sonar_layout: str = param("single_topic", "single_topic: all 16 transducers on `sonar`; "
                                               "per_topic: `sonar_00` .. `sonar_15`",
@@ -88,23 +88,10 @@ class SimParams:
 
 
 
-@dataclass(frozen=True)
-class _RobotRest:
-    """RobotConfig without control_period (that one is the top-level ``control_period``)."""
-
-    RANGES_OF = RobotConfig          # same ranges as the core's RobotConfig (core.config.EXTERNAL_RANGES)
-
-    radius: float = RobotConfig.radius
-    linear_speed: float = RobotConfig.linear_speed
-    max_angular_speed: float = RobotConfig.max_angular_speed
-    substeps: int = RobotConfig.substeps
-
-
 def _build(nested: dict):
     params = c.config_from_nested(SimParams, {k: v for k, v in nested.items() if k not in ("robot", "sonar")})
-    rest = c.config_from_nested(_RobotRest, nested.get("robot", {}), "robot.")
+    robot = c.config_from_nested(RobotConfig, nested.get("robot", {}), "robot.")
     sonar = c.config_from_nested(SonarConfig, nested.get("sonar", {}), "sonar.")
-    robot = RobotConfig(control_period=params.control_period, **dataclasses.asdict(rest))
     for where, obj in (("robot.", robot), ("sonar.", sonar)):
         try:
             obj.validate()
@@ -128,7 +115,8 @@ def _world(name: str):
 class SimNode(c.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("sim", **kwargs)
-        specs = (c.declare_config(self, SimParams(), runtime=()) + c.declare_config(self, _RobotRest(), "robot.", runtime=())
+        c.refuse_moved(self)
+        specs = (c.declare_config(self, SimParams(), runtime=()) + c.declare_config(self, RobotConfig(), "robot.", runtime=())
                  + c.declare_config(self, SonarConfig(), "sonar.", runtime=()))
         self.p, robot, sonar, world = c.read_config(self, specs, _build)
         c.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
@@ -136,7 +124,7 @@ class SimNode(c.ShellNode):
         self.world, self.robot_cfg, self.sonar_cfg = world, robot, sonar
         self.start = world.starts[self.p.start_index]
         self.sim = Simulator(world, robot, sonar, seed=self.p.seed)
-        self.period_ns = int(round(self.p.control_period * 1e9))
+        self.period_ns = int(round(self.robot_cfg.control_period * 1e9))
         self.lockstep = self.p.mode == "lockstep"
         self.k = 0
         self._resumed_frame = self._resume() if self.p.resume else None
@@ -161,7 +149,7 @@ class SimNode(c.ShellNode):
         self.markers = None
         if self.p.markers:
             self.markers = mk.RobotMarkers(robot.radius, self.frame_ids, math.radians(sonar.field_of_view_deg),
-                                           sonar.max_range, self.p.control_period, base=self.frames[frames.BASE])
+                                           sonar.max_range, self.robot_cfg.control_period, base=self.frames[frames.BASE])
             self.markers_pub = self.create_publisher(mk.MarkerArray, "markers", sq)
             self.map_markers_pub = self.create_publisher(mk.MarkerArray, "map_markers", c.latched_qos())
             self.map_markers_pub.publish(mk.map_markers(world, odom=self.frames[frames.ODOM]))
@@ -186,7 +174,7 @@ class SimNode(c.ShellNode):
             self._start()
         self.get_logger().info(
             f"map {world.name!r} ({world.source}), start {self.start}, mode {self.p.mode}, "
-            f"period {self.p.control_period} s, seed {self.p.seed}, sonar {self.p.sonar_layout}"
+            f"period {self.robot_cfg.control_period} s, seed {self.p.seed}, sonar {self.p.sonar_layout}"
             f"{', waiting for the recorder' if self.p.wait_for_recorder else ''}")
         self.announce_ready(self.p.mode)
 
@@ -201,7 +189,7 @@ class SimNode(c.ShellNode):
         cfg, commands = r.run.cfg, r.doc["commands"]
         wrong = [name for name, mine, theirs in (
             ("map", self.world.name, r.run.world.name), ("seed", self.p.seed, seeds(r.run.seed)[1]),
-            ("mode", self.p.mode, "lockstep"), ("robot.*/control_period", self.robot_cfg, cfg.robot),
+            ("mode", self.p.mode, "lockstep"), ("robot.*", self.robot_cfg, cfg.robot),
             ("sonar.*", self.sonar_cfg, cfg.sonar)) if mine != theirs]
         if wrong:
             raise c.ParamError(f"resume: parameters {', '.join(wrong)} differ from the run checkpointed in "
@@ -230,7 +218,7 @@ class SimNode(c.ShellNode):
                                   clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
             self.publish(self.sim.reset(self.start))
-            self.create_timer(self.p.control_period, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.create_timer(self.robot_cfg.control_period, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _on_recorder(self, matched: bool) -> None:
         self._recorder_matched = matched
@@ -332,7 +320,7 @@ class SimNode(c.ShellNode):
     def diagnose(self) -> diag.Report:
         """WARN on rejected commands and (real time) on a control period overrun by > 50 % in the window."""
         r = diag.Report(values={"cycles": self.k, "steps": self.steps, "teleports": self.teleports,
-                                "rejected_commands": self.rejected, "control_period_s": self.p.control_period})
+                                "rejected_commands": self.rejected, "control_period_s": self.robot_cfg.control_period})
         if self._frame is not None:
             p = self._frame.pose
             r.values.update(x=round(p.x, 4), y=round(p.y, 4), theta=round(p.theta, 4), bumper=bool(self._frame.bumper))
@@ -343,9 +331,9 @@ class SimNode(c.ShellNode):
             r.worse(diag.WARN, f"{d} commands rejected (non-finite cmd_vel or bad initialpose)")
         if not self.lockstep and self._tick_max:
             r.values["max_tick_interval_s"] = round(self._tick_max, 4)
-            if self._tick_max > 1.5 * self.p.control_period:
+            if self._tick_max > 1.5 * self.robot_cfg.control_period:
                 r.worse(diag.WARN, f"control period overrun: {self._tick_max * 1e3:.0f} ms between ticks "
-                                   f"(period {self.p.control_period * 1e3:.0f} ms)")
+                                   f"(period {self.robot_cfg.control_period * 1e3:.0f} ms)")
             self._tick_max = 0.0
         return r
 
