@@ -86,6 +86,7 @@ setup(
             'encoder = rlga_ros.nodes.encoder_node:main',
             'learner = rlga_ros.nodes.learner_node:main',
             'executor = rlga_ros.nodes.executor_node:main',
+            'offline_learner = rlga_ros.nodes.offline_learner_node:main',
             'rlga = rlga_ros.cli:main',
         ],
     },

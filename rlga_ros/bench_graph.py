@@ -95,8 +95,7 @@ class Probe:
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import Range
 
-        from .nodes import common as c
-        self.c = c
+        from .nodes import messages, spinning
         Probe.count += 1
         self.node = Node(f"bench_probe_{os.getpid()}_{Probe.count}")
         self.clock: list[tuple[int, int]] = []        # (stamp ns, receipt ns), new stamps only
@@ -104,12 +103,12 @@ class Probe:
         self.cmds: list[int] = []                     # receipt ns
         self._seen: dict[int, set] = {}
         self._last_clock = -1
-        self.node.create_subscription(Clock, "/clock", self.on_clock, c.command_qos(mode))
+        self.node.create_subscription(Clock, "/clock", self.on_clock, messages.command_qos(mode))
         if sonar:
-            self.node.create_subscription(Range, "sonar", self.on_range, c.sensor_qos("auto", mode))
+            self.node.create_subscription(Range, "sonar", self.on_range, messages.sensor_qos("auto", mode))
         if cmd_vel:
-            self.node.create_subscription(Twist, "cmd_vel", self.on_cmd, c.command_qos(mode))
-        self.executor = c.make_executor()
+            self.node.create_subscription(Twist, "cmd_vel", self.on_cmd, messages.command_qos(mode))
+        self.executor = spinning.make_executor()
         self.executor.add_node(self.node)
 
     def on_clock(self, msg) -> None:
@@ -221,8 +220,8 @@ def measure_nomad(args, policy: Path, tmp: Path, dom: list[str], out, env: dict)
         node.create_subscription(Range, f"/nomad/sonar_{i:02d}", lambda _m: sonar.append(time.monotonic()),
                                  qos_profile_sensor_data)
     faults = node.create_publisher(String, "/fake_nomad/fault", 10)
-    from .nodes import common as c
-    ex = c.make_executor()
+    from .nodes import spinning
+    ex = spinning.make_executor()
     ex.add_node(node)
     log = tmp / "fake_nomad.log"
     with open(log, "wb") as f:

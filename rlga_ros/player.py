@@ -199,12 +199,12 @@ def play(args, out=sys.stdout) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from .nodes import common as c
+    from .nodes import spinning
     if args.domain_id is not None:
         os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
     from . import dds_env
     dds_env.localhost_env(os.environ)          # DDS on loopback only, as every rlga_ros process
-    with c.StopOnSignal() as signals:
+    with spinning.StopOnSignal() as signals:
         rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)   # not sys.argv: --remap is ours
         try:
             node = rclpy.create_node("rlga_bag_player")
@@ -218,7 +218,7 @@ def _play(node, args, info, conns, clock, signals, out) -> int:
     from rosbags.rosbag2 import Reader
     from rosgraph_msgs.msg import Clock as ClockMsg
 
-    from .nodes import common as c
+    from .nodes import messages
     pubs, reliable = {}, {}
     for conn, name, cls, qos in conns:
         # Playback runs faster than the recording and a consumer may stall (GC, a loaded machine): a
@@ -227,7 +227,7 @@ def _play(node, args, info, conns, clock, signals, out) -> int:
             qos.depth = max(qos.depth, PLAY_DEPTH)
         pubs[conn.id] = node.create_publisher(cls, name, qos)
         reliable[conn.id] = qos.reliability == ReliabilityPolicy.RELIABLE
-    clock_pub = node.create_publisher(ClockMsg, "/clock", c.command_qos("lockstep")) if clock else None
+    clock_pub = node.create_publisher(ClockMsg, "/clock", messages.command_qos("lockstep")) if clock else None
     by_name = {name: pubs[conn.id] for conn, name, _cls, _q in conns}
     if clock_pub is not None:
         by_name.setdefault("/clock", clock_pub)
@@ -268,7 +268,7 @@ def _play(node, args, info, conns, clock, signals, out) -> int:
             if pacer is not None:      # before /clock moves on: sim time never runs ahead of the answer
                 pacer.before(conn, raw)
             if clock_pub is not None and (last_clock is None or t - last_clock >= step_ns):
-                clock_pub.publish(ClockMsg(clock=c.ns_stamp(t)))
+                clock_pub.publish(ClockMsg(clock=messages.ns_stamp(t)))
                 last_clock = t
                 clocks += 1
             pub = pubs[conn.id]

@@ -10,7 +10,7 @@ Two independent mechanisms (ROS-free; used by ``rlga launch``, ``rlga demo`` and
   SIGINT/SIGTERM means "stop now" to a node; repeated SIGHUPs only repeat "stop". (Before Python has
   installed its handler, SIGHUP terminates, as it should.) If the parent died between fork and prctl,
   the child signals itself.
-- **In every node** (:func:`watch_parent`, started by ``nodes.common.spin_main``): ``RLGA_PARENT_PID``
+- **In every node** (:func:`watch_parent`, started by ``nodes.spinning.spin_main``): ``RLGA_PARENT_PID``
   names the process that must stay alive; a thread checks it every 0.25 s and when it is gone (or
   the node was re-parented) asks the node to stop, and ends the process after ``grace`` s if the stop
   hangs. This covers what PDEATHSIG does not: a node started through a wrapper, or with an exec

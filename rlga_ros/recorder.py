@@ -50,7 +50,7 @@ from .core import frames
 from .core.config import param
 from .core.sonar import SonarConfig
 from .core import contract
-from .nodes import common as c
+from .nodes import messages, parameters, spinning
 
 
 @dataclass(frozen=True)
@@ -97,20 +97,20 @@ def reader_qos(spec: bags.TopicSpec, p: RecorderParams) -> QoSProfile:
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if offered.transient_local else DurabilityPolicy.VOLATILE)
 
 
-class RecorderNode(c.ShellNode):
+class RecorderNode(spinning.ShellNode):
     def __init__(self, **kwargs):
         super().__init__(contract.RECORDER_NODE, **kwargs)
-        specs = c.declare_config(self, RecorderParams(), runtime=())
-        self.p = c.read_config(self, specs, lambda d: c.config_from_nested(RecorderParams, d))
-        sonar_specs = c.declare_config(self, SonarConfig(), "sonar.", runtime=())    # the mounts, from the sim's parameters
-        self.sonar = c.read_config(self, sonar_specs, lambda d: c.config_from_nested(SonarConfig, d["sonar"], "sonar."))
-        pre = c.frame_prefix(self, self.p.frame_prefix)
+        specs = parameters.declare_config(self, RecorderParams(), runtime=())
+        self.p = parameters.read_config(self, specs, lambda d: parameters.config_from_nested(RecorderParams, d))
+        sonar_specs = parameters.declare_config(self, SonarConfig(), "sonar.", runtime=())    # the mounts, from the sim's parameters
+        self.sonar = parameters.read_config(self, sonar_specs, lambda d: parameters.config_from_nested(SonarConfig, d["sonar"], "sonar."))
+        pre = messages.frame_prefix(self, self.p.frame_prefix)
         self.static_tf = frames.static_mounts(self.sonar, [frames.prefixed(f, pre) for f in
                                                            contract.sonar_frame_ids(self.p.sonar_frame_format)],
                                               frames.prefixed(self.p.base_frame, pre),
                                               frames.prefixed(self.p.bumper_frame, pre))
         if not self.p.out:
-            raise c.ParamError("parameter out: the bag directory to create is required")
+            raise parameters.ParamError("parameter out: the bag directory to create is required")
         explicit = [t for t in self.p.topics if t]
         self.topics = [] if explicit else bags.graph_topics(self.p.sonar_layout, self.p.sonar_topic)
         self.names = [self.resolve_topic_name(t.name) for t in self.topics]
@@ -124,7 +124,7 @@ class RecorderNode(c.ShellNode):
         wait = [x for x in self.p.wait_topics if x] if not explicit else []
         unknown = set(wait) - {t.name for t in self.topics}
         if unknown:
-            raise c.ParamError(f"parameter wait_topics: unknown topics {sorted(unknown)} "
+            raise parameters.ParamError(f"parameter wait_topics: unknown topics {sorted(unknown)} "
                                f"(recorded: {[t.name for t in self.topics]})")
         self.queue: queue.SimpleQueue = queue.SimpleQueue()     # (topic index, log time, bytes) | None
         self.max_backlog = 0
@@ -136,7 +136,7 @@ class RecorderNode(c.ShellNode):
         self.thread.start()
         self._opened.wait()
         if self._open_error is not None:
-            raise c.ParamError(str(self._open_error))
+            raise parameters.ParamError(str(self._open_error))
         self.subs = [self.create_subscription(_rclpy_type(t.msgtype), t.name, self._callback(i),
                                               reader_qos(t, self.p), raw=True)
                      for i, t in enumerate(self.topics)]
@@ -144,7 +144,7 @@ class RecorderNode(c.ShellNode):
         # latched True once every awaited topic has a matched publisher: `rlga launch --record` makes the
         # learner wait for it (learner parameter wait_for_recorder), so no command goes unrecorded
         from std_msgs.msg import Bool
-        self.matched_pub = self.create_publisher(Bool, contract.RECORDER_MATCHED, c.recorder_matched_qos())
+        self.matched_pub = self.create_publisher(Bool, contract.RECORDER_MATCHED, messages.recorder_matched_qos())
         self.matched_pub.publish(Bool(data=False))
         from rclpy.clock import Clock, ClockType
         self._match_timer = self.create_timer(0.05, self._check_matched, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -327,7 +327,7 @@ class RecorderNode(c.ShellNode):
 
 
 def main(args=None) -> int:
-    return c.spin_main(lambda: RecorderNode(), args, prog="recorder")
+    return spinning.spin_main(lambda: RecorderNode(), args, prog="recorder")
 
 
 if __name__ == "__main__":

@@ -877,7 +877,7 @@ def ros_param_specs(bad_map: Path, bad_som: Path, bad_policy: Path) -> dict[str,
           ("status-0", {"status_every_s": 0.0}, "status_every_s"),
           ("frame_format-bad", {"sonar_frame_format": "%d%d"}, "sonar_frame_format"),
           ("sonar_topic-bad", {"sonar_topic": "a b"}, "sonar_topic"),
-          ("passes-0", {"offline_passes": 0}, "offline_passes"),
+          ("offline_passes-moved", {"offline_passes": 0}, "offline_passes: offline learning from bags is the offline_learner"),
           ("mutation-x", {"rlga.mutation_rule": "random"}, "mutation_rule"),
           ("sonar.max_range-1e12", {"sonar.max_range": 1e12}, "sonar.max_range")]
     return {"sim": sim, "encoder": enc, "executor": ex, "learner": le}
@@ -897,7 +897,7 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
     from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import JointState, Range
 
-    from rlga_ros.nodes import common as c
+    from rlga_ros.nodes import parameters
     from rlga_ros.core import contract
     from rlga_ros.nodes.encoder_node import EncoderNode
     from rlga_ros.nodes.executor_node import ExecutorNode
@@ -945,7 +945,7 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
     for node, specs in ros_param_specs(bad_map, bad_som, bad_policy).items():
         for name, ov, needle in specs:
             cases.append(Case("ros_start", f"{node}:{name}", lambda node=node, ov=ov: start(node, ov),
-                              (c.ParamError,), (needle,)))
+                              (parameters.ParamError,), (needle,)))
             # a value of the wrong ROS type is refused by rclpy itself, whose reason does not name the
             # parameter (the caller of set_parameters knows it): that reason is what must appear then;
             # a parameter that only takes effect at start-up is read-only (rclpy names it)

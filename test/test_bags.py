@@ -65,7 +65,7 @@ def test_recorder_closes_a_readable_bag_on_signal(tmp_path, run_node, rclpy_cont
     from rosbags.highlevel import AnyReader
     from sensor_msgs.msg import Range
 
-    from rlga_ros.nodes import common as c
+    from rlga_ros.nodes import messages
     from rlga_ros.core import contract
 
     bag = tmp_path / 'bag'
@@ -74,14 +74,14 @@ def test_recorder_closes_a_readable_bag_on_signal(tmp_path, run_node, rclpy_cont
     assert ros_helpers.wait_for_log(proc, 'RLGA_READY recorder', 30), proc.read_log()
     node = Node('probe', context=rclpy_context)
     try:
-        sonar = node.create_publisher(Range, 'sonar', c.sensor_qos('auto', 'lockstep'))
-        cmd = node.create_publisher(Twist, 'cmd_vel', c.command_qos('lockstep'))
+        sonar = node.create_publisher(Range, 'sonar', messages.sensor_qos('auto', 'lockstep'))
+        cmd = node.create_publisher(Twist, 'cmd_vel', messages.command_qos('lockstep'))
         assert ros_helpers.spin_until(node, lambda: sonar.get_subscription_count() and cmd.get_subscription_count(), 20)
         for k in range(1, 11):
-            for m in c.range_msgs(k * 300_000_000, contract.sonar_frame_ids(), 0.4, 0.15, 6.5):
+            for m in messages.range_msgs(k * 300_000_000, contract.sonar_frame_ids(), 0.4, 0.15, 6.5):
                 m.range = 1.0 + 0.01 * k
                 sonar.publish(m)
-            cmd.publish(c.twist_msg(0.1524, 0.3))
+            cmd.publish(messages.twist_msg(0.1524, 0.3))
         # handshake, not a sleep: the recorder's reliable readers have acknowledged every sample (what
         # they acknowledged and the recorder has not yet dispatched when the signal comes, it takes on close)
         from rclpy.duration import Duration
@@ -346,7 +346,6 @@ def test_bag_play_into_an_encoder_gives_the_recorded_states(run_node, rclpy_cont
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
-    from rlga_ros.nodes import common as c
     from rlga_ros.core import contract
     recorded = {}
     with AnyReader([SAMPLE_LEARN]) as r:
@@ -423,21 +422,27 @@ def test_bag_play_bad_bags_give_the_info_errors(tmp_path, capsys):
     assert '--pace-source /nope: not a topic this replay publishes' in capsys.readouterr().err
 
 
-def test_learner_node_offline_mode(tmp_path, run_node):
-    """`ros2 run rlga_ros learner --ros-args -p bag:=[...]`: the CLI's offline learning, no graph needed."""
+def test_offline_learner_node(tmp_path, run_node):
+    """`ros2 run rlga_ros offline_learner --ros-args -p bag:=[...]`: the CLI's offline learning, no graph
+    needed; the learner node refuses the offline parameters it used to take, pointing here."""
     from rlga_ros.core import artifacts
     out = tmp_path / 'offline'
-    proc = run_node([sys.executable, '-m', 'rlga_ros.nodes.learner_node', '--ros-args',
-                     '-p', f"bag:=['{SAMPLE_LEARN}']", '-p', f'out_dir:={out}', '-p', 'offline_passes:=2'])
+    proc = run_node([sys.executable, '-m', 'rlga_ros.nodes.offline_learner_node', '--ros-args',
+                     '-p', f"bag:=['{SAMPLE_LEARN}']", '-p', f'out_dir:={out}', '-p', 'passes:=2'])
     assert proc.wait(timeout=60) == 0, proc.read_log()
     art = artifacts.load(out)
     assert art.meta['algo'] == 'ttd-offline' and art.meta['offline']['passes'] == 2
     assert art.meta['offline']['recorded_states_equal'] == art.meta['offline']['recorded_states_checked'] > 400
-    bad = run_node([sys.executable, '-m', 'rlga_ros.nodes.learner_node', '--ros-args',
+    bad = run_node([sys.executable, '-m', 'rlga_ros.nodes.offline_learner_node', '--ros-args',
                     '-p', f"bag:=['{tmp_path / 'nope'}']", '-p', f'out_dir:={tmp_path / "o2"}'])
     assert bad.wait(timeout=60) == 2
     assert 'offline learning failed' in bad.read_log() and 'no such bag' in bad.read_log()
     assert not (tmp_path / 'o2').exists()
+    old = run_node([sys.executable, '-m', 'rlga_ros.nodes.learner_node', '--ros-args',
+                    '-p', f"bag:=['{SAMPLE_LEARN}']", '-p', f'out_dir:={tmp_path / "o3"}'])
+    assert old.wait(timeout=60) == 2
+    assert 'parameter bag: offline learning from bags is the offline_learner node' in old.read_log(), old.read_log()
+    assert not (tmp_path / 'o3').exists()
 
 
 def test_recorder_records_a_drivers_topics_with_their_types_qos_and_wall_time(tmp_path, run_node, rclpy_context):
@@ -452,8 +457,7 @@ def test_recorder_records_a_drivers_topics_with_their_types_qos_and_wall_time(tm
     from std_msgs.msg import Bool, String
 
     from rlga_ros import bags
-    from rlga_ros.nodes import common as c
-    from rlga_ros.core import contract
+    from rlga_ros.nodes import messages
     bag = tmp_path / 'bag'
     proc = run_node([sys.executable, '-m', 'rlga_ros.recorder', '--ros-args', '-p', f'out:={bag}',
                      '-p', 'topics:=[/nomad/sonar_00, /nomad/bumper]', '-p', 'all_topics:=true', '-p', 'tf:=false'])
@@ -461,7 +465,7 @@ def test_recorder_records_a_drivers_topics_with_their_types_qos_and_wall_time(tm
     node = Node('driver', context=rclpy_context)
     t_before = time.time_ns()
     try:
-        sonar = node.create_publisher(Range, '/nomad/sonar_00', c.sensor_qos('sensor_data', 'realtime'))
+        sonar = node.create_publisher(Range, '/nomad/sonar_00', messages.sensor_qos('sensor_data', 'realtime'))
         bumper = node.create_publisher(Bool, '/nomad/bumper', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
         other = node.create_publisher(String, '/driver/log', 10)
         assert ros_helpers.wait_for_log(proc, 'matched the publishers of 2 topics', 20), proc.read_log()

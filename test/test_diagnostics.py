@@ -25,10 +25,10 @@ def test_report_levels_only_rise_and_values_are_numbers():
 def _ranges(node_pub, stamp_ns, indices):
     from sensor_msgs.msg import Range
 
-    from rlga_ros.nodes import common as c
+    from rlga_ros.nodes import messages
     for i in indices:
         m = Range()
-        m.header.stamp = c.ns_stamp(stamp_ns)
+        m.header.stamp = messages.ns_stamp(stamp_ns)
         m.header.frame_id = f'sonar_{i:02d}'
         m.min_range, m.max_range, m.range = 0.15, 6.5, 1.0
         node_pub.publish(m)
@@ -39,7 +39,7 @@ def test_encoder_diagnostics_warn_on_incomplete_cycles_and_recover(run_node, rcl
     from rclpy.node import Node
     from sensor_msgs.msg import Range
 
-    from rlga_ros.nodes.common import sensor_qos
+    from rlga_ros.nodes.messages import sensor_qos
     proc = run_node([sys.executable, '-m', 'rlga_ros.nodes.encoder_node', '--ros-args', '-p', 'mode:=lockstep',
                      '-p', 'diagnostics_period:=0.2'])
     assert ros_helpers.wait_for_log(proc, 'RLGA_READY encoder', 30), proc.read_log()

@@ -298,7 +298,7 @@ def test_encoder_keeps_producing_states_through_future_stamps_and_restart(rclpy_
     ring and after a driver restart (stamps back), with the resync warned about."""
     from sensor_msgs.msg import JointState
 
-    from rlga_ros.nodes import common as c
+    from rlga_ros.nodes import messages
     from rlga_ros.core import contract
     driver = run_node([sys.executable, '-m', 'rlga_ros.fake_nomad', '--seed', '5'])
     enc = run_node(ros_helpers.node_args(
@@ -309,7 +309,7 @@ def test_encoder_keeps_producing_states_through_future_stamps_and_restart(rclpy_
     probe = Probe(rclpy_context)
     states = []
     probe.node.create_subscription(JointState, 'state', lambda m: states.append((time.monotonic(), contract.state_of(m))),
-                                   c.command_qos('realtime'))
+                                   messages.command_qos('realtime'))
     since = lambda t0, n: probe.spin(lambda: sum(1 for t, _s in states if t > t0) >= n, 20)   # noqa: E731
     try:
         assert since(0.0, 5), enc.read_log()

@@ -49,7 +49,7 @@ def test_sigkill_of_the_recorder_loses_nothing_flushed(run_node, ros_domain_id, 
     from sensor_msgs.msg import JointState
 
     from rlga_ros import bags
-    from rlga_ros.nodes.common import command_qos
+    from rlga_ros.nodes.messages import command_qos
 
     bag = tmp_path / 'bag'
     proc, _ = _launch_learn(run_node, ros_domain_id, tmp_path, som_file, '--record', str(bag),

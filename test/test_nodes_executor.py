@@ -71,21 +71,21 @@ def test_executor_commands_on_each_complete_cycle(rclpy_context, run_node, polic
     from rclpy.node import Node
     from sensor_msgs.msg import Range
 
-    from rlga_ros.nodes import common as c
+    from rlga_ros.nodes import messages
     from rlga_ros.core import contract
 
     proc = run_node(ros_helpers.node_args('executor', '-p', f'policy_dir:={policy_dir}', '-p', 'robot.control_period:=5.0',
                                           '-p', 'report_every_s:=0.5'))
     assert ros_helpers.wait_for_log(proc, 'RLGA_READY executor', timeout=30), proc.read_log()
     node = Node('fake_sim_' + uuid.uuid4().hex[:6], context=rclpy_context)
-    qos = c.sensor_qos('reliable', 'lockstep')
+    qos = messages.sensor_qos('reliable', 'lockstep')
     sonar = node.create_publisher(Range, 'sonar', qos)
     bumper = node.create_publisher(Range, 'bumper', qos)
     cmds = []
     node.create_subscription(Twist, 'cmd_vel', cmds.append, 10)
 
     def ranges(ns):
-        for m in c.range_msgs(ns, contract.sonar_frame_ids(), 0.4, 0.15, 6.5):
+        for m in messages.range_msgs(ns, contract.sonar_frame_ids(), 0.4, 0.15, 6.5):
             m.range = 0.5
             sonar.publish(m)
 
@@ -94,7 +94,7 @@ def test_executor_commands_on_each_complete_cycle(rclpy_context, run_node, polic
         def cycle_answered():
             ns = now()
             ranges(ns)
-            bumper.publish(c.bumper_msg(ns, False))
+            bumper.publish(messages.bumper_msg(ns, False))
             # a drive command: the watchdog's "no cycle yet" zero Twists come before any sonar arrived
             return ros_helpers.spin_until(node, lambda: any(m.linear.x > 0 for m in cmds), 0.2)
         assert ros_helpers.spin_until(node, cycle_answered, 15), proc.read_log()     # discovery
@@ -102,13 +102,13 @@ def test_executor_commands_on_each_complete_cycle(rclpy_context, run_node, polic
         ns = now()
         ranges(ns)
         assert not ros_helpers.spin_until(node, lambda: bool(cmds), 0.5), cmds      # bumper of the cycle missing
-        bumper.publish(c.bumper_msg(ns, False))
+        bumper.publish(messages.bumper_msg(ns, False))
         assert ros_helpers.spin_until(node, lambda: bool(cmds), 1.0), proc.read_log()
         assert cmds[-1].linear.x > 0.0, cmds[-1]
         cmds.clear()
         ns = now()
         ranges(ns)
-        bumper.publish(c.bumper_msg(ns, True))
+        bumper.publish(messages.bumper_msg(ns, True))
         assert ros_helpers.spin_until(node, lambda: bool(cmds), 1.0), proc.read_log()
         assert cmds[-1].linear.x == cmds[-1].angular.z == 0.0, cmds[-1]
         assert ros_helpers.wait_for_log(proc, 'bumper zero), ', timeout=3), proc.read_log()

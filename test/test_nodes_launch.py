@@ -62,7 +62,7 @@ def _clock_ticks(context, n: int, timeout: float = 120.0) -> bool:
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
 
-    from rlga_ros.nodes.common import command_qos
+    from rlga_ros.nodes.messages import command_qos
     seen = []
     node = Node('clock_probe_' + uuid.uuid4().hex[:8], context=context)
     node.create_subscription(Clock, '/clock', seen.append, command_qos('lockstep'))

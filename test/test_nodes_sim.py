@@ -20,7 +20,7 @@ def _graph(rclpy_context):
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import Range
 
-    from rlga_ros.nodes.common import command_qos, sensor_qos
+    from rlga_ros.nodes.messages import command_qos, sensor_qos
 
     node = Node('sim_probe_' + uuid.uuid4().hex[:6], context=rclpy_context)
     got = {'sonar': [], 'bumper': [], 'odom': [], 'clock': []}
@@ -90,7 +90,7 @@ def test_lockstep_cycle_per_command(rclpy_context, run_node):
 def test_no_echo_is_inf_by_rep117_or_max_range_on_request(rclpy_context, run_node, no_echo):
     """With a 1 m sonar most transducers get no echo: published as +inf (REP 117) or, with
     no_echo:=max_range, as max_range (what such drivers send); the consumers read both as max_range."""
-    from rlga_ros.nodes import common as c
+
     from rlga_ros.core import contract
     proc = run_node(ros_helpers.node_args('sim', '-p', 'mode:=lockstep', '-p', 'republish_s:=0.3',
                                           '-p', 'sonar.max_range:=1.0', '-p', f'no_echo:={no_echo}'))

@@ -162,7 +162,7 @@ def test_console_scripts_declared():
     assert _console_scripts() == {
         'sim': 'rlga_ros.nodes.sim_node', 'encoder': 'rlga_ros.nodes.encoder_node',
         'learner': 'rlga_ros.nodes.learner_node', 'executor': 'rlga_ros.nodes.executor_node',
-        'rlga': 'rlga_ros.cli'}
+        'offline_learner': 'rlga_ros.nodes.offline_learner_node', 'rlga': 'rlga_ros.cli'}
 
 
 def _installed_in_this_venv():
@@ -258,3 +258,13 @@ def test_core_does_not_import_rclpy():
 def test_core_does_not_import_ros_messages():
     bad = _core_violations(_is_ros_interface)
     assert not bad, f'ROS message packages belong in rlga_ros/nodes, not the core: {bad}'
+
+
+def test_learner_node_does_not_import_the_offline_tools():
+    """The learner node drives a live graph; offline learning from bags is the offline_learner node."""
+    import ast
+    tree = ast.parse((ROOT / PKG / 'nodes' / 'learner_node.py').read_text())
+    mods = {(n.module or '') for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    mods |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    bad = sorted(m for m in mods if m.split('.')[-1] in ('offline', 'bags') or m.endswith('.offline'))
+    assert not bad, f'learner_node imports {bad}'

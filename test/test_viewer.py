@@ -102,7 +102,7 @@ def test_sim_publishes_latched_map_markers_and_cycle_markers(run_node, rclpy_con
     from sensor_msgs.msg import Range
     from visualization_msgs.msg import MarkerArray
 
-    from rlga_ros.nodes.common import sensor_qos
+    from rlga_ros.nodes.messages import sensor_qos
     proc = run_node([sys.executable, '-m', 'rlga_ros.nodes.sim_node', '--ros-args', '-p', 'mode:=realtime',
                      '-p', 'map:=test'])
     assert ros_helpers.wait_for_log(proc, 'RLGA_READY sim', 30), proc.read_log()

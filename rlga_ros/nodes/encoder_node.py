@@ -26,7 +26,7 @@ from ..core.cycles import CycleConfig, make_assembler
 from ..core.learning import resolve_som
 from ..core.som import SomFileError, StateEncoder
 from ..core import contract
-from . import common as c
+from . import messages, parameters, spinning
 from . import diagnostics as diag
 
 
@@ -43,7 +43,7 @@ class EncoderParams:
                                                      "sonar_frame_format; [''] = unused)")
     sensor_qos: str = param("auto", "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
                             choices=("auto", "sensor_data", "reliable"))
-    robot: c.RobotPeriod = c.RobotPeriod()             # robot.control_period: the default cycle window
+    robot: parameters.RobotPeriod = parameters.RobotPeriod()             # robot.control_period: the default cycle window
     cycle: CycleConfig = CycleConfig()
     report_every_s: float = param(10.0, "log cycle counts every this many wall seconds (0 = never)", 0.0, 3600.0)
 
@@ -51,11 +51,11 @@ class EncoderParams:
 def check_sonar_params(p) -> None:
     """The sonar parameters the subscriptions need (frame ids, topic names): start-up and runtime alike."""
     frame_index(p)
-    c.check_topic(p.sonar_topic if p.sonar_layout == "single_topic" else f"{p.sonar_topic}_00", "sonar_topic")
+    parameters.check_topic(p.sonar_topic if p.sonar_layout == "single_topic" else f"{p.sonar_topic}_00", "sonar_topic")
 
 
 def _build(nested: dict) -> EncoderParams:
-    p = c.config_from_nested(EncoderParams, nested)
+    p = parameters.config_from_nested(EncoderParams, nested)
     check_sonar_params(p)
     load_encoder(p.som)
     return p
@@ -69,8 +69,8 @@ def load_encoder(som: str) -> StateEncoder:
         try:
             return StateEncoder.load(path)
         except (SomFileError, OSError) as e:
-            raise c.ParamError(f"parameter som: cannot load {path}: {e}") from None
-    return c.load_cached(path, load)
+            raise parameters.ParamError(f"parameter som: cannot load {path}: {e}") from None
+    return parameters.load_cached(path, load)
 
 
 def frame_index(p) -> contract.FrameIndex:
@@ -99,20 +99,20 @@ def subscribe_sonars(node, p, qos, on_reading) -> None:
             node.create_subscription(Range, topic, lambda msg, i=i: on_reading(msg, i), qos)
 
 
-class EncoderNode(c.ShellNode):
+class EncoderNode(spinning.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("encoder", **kwargs)
-        c.refuse_moved(self)
-        specs = c.declare_config(self, EncoderParams(), runtime=())
-        self.p = c.read_config(self, specs, _build)       # validates frame ids, topics, the SOM file
-        c.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
+        parameters.refuse_moved(self)
+        specs = parameters.declare_config(self, EncoderParams(), runtime=())
+        self.p = parameters.read_config(self, specs, _build)       # validates frame ids, topics, the SOM file
+        parameters.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
             "encoder parameters changed: they take effect when the node restarts"))
         path = resolve_som(self.p.som)
         self.encoder = load_encoder(self.p.som)
         self.cycles = make_assembler(self.p.cycle, self.p.robot.control_period, warn=self.get_logger().warn)
         self.invalid = 0
-        self.state_pub = self.create_publisher(JointState, "state", c.command_qos(self.p.mode))
-        subscribe_sonars(self, self.p, c.sensor_qos(self.p.sensor_qos, self.p.mode), self.on_reading)
+        self.state_pub = self.create_publisher(JointState, "state", messages.command_qos(self.p.mode))
+        subscribe_sonars(self, self.p, messages.sensor_qos(self.p.sensor_qos, self.p.mode), self.on_reading)
         self._reported = (0, 0)
         if self.p.cycle.assembly == "window":         # close rings whose last readings were dropped
             self.create_timer(self.cycles.settle_s / 4, self.on_poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -138,7 +138,7 @@ class EncoderNode(c.ShellNode):
             bad = [i for i in range(contract.N_SONARS) if np.isnan(cyc.ranges[i])]
             self.get_logger().warn(f"dropped cycle at {cyc.ns * 1e-9:.3f} s: NaN reading from sonar(s) {bad}")
             return
-        self.state_pub.publish(c.state_msg(cyc.ns, self.encoder.encode(cyc.ranges)))
+        self.state_pub.publish(messages.state_msg(cyc.ns, self.encoder.encode(cyc.ranges)))
 
     def counts(self) -> str:
         a = self.cycles
@@ -179,7 +179,7 @@ class EncoderNode(c.ShellNode):
 
 
 def main(args=None) -> int:
-    return c.spin_main(lambda: EncoderNode(), args, prog="encoder")
+    return spinning.spin_main(lambda: EncoderNode(), args, prog="encoder")
 
 
 if __name__ == "__main__":

@@ -53,7 +53,7 @@ from ..core.cycles import CycleConfig, make_assembler
 from ..core.execution import Watchdog, check_policy
 from ..core.som import SomFileError, StateEncoder
 from ..core import contract
-from . import common as c
+from . import messages, parameters, spinning
 from . import diagnostics as diag
 from .encoder_node import check_sonar_params, subscribe_sonars
 
@@ -63,7 +63,7 @@ class ExecutorParams:
     policy_dir: str = param("", "artefact directory written by a learner (policy.npz, meta.json, som.npz)")
     mode: str = param("realtime", "realtime: publish on a timer with a watchdog; lockstep: one command per cycle",
                       choices=("realtime", "lockstep"))
-    robot: c.RobotPeriod = c.RobotPeriod()             # robot.control_period: the command period (node clock)
+    robot: parameters.RobotPeriod = parameters.RobotPeriod()             # robot.control_period: the command period (node clock)
     stale_after_s: float = param(0.0, "do not act on a cycle whose stamp is older than this by the node clock "
                                       "[s]; 0 = 1.5 control periods", 0.0, 3600.0)
     watchdog_s: float = param(0.0, "realtime: zero Twist when no complete cycle arrived for this long (steady "
@@ -91,13 +91,13 @@ class ExecutorParams:
 
 def _build(nested: dict) -> ExecutorParams:
     """Every check start-up makes, so a runtime change is refused exactly when a start would be."""
-    p = c.config_from_nested(ExecutorParams, nested)
+    p = parameters.config_from_nested(ExecutorParams, nested)
     check_sonar_params(p)
-    c.check_topic(p.bumper_topic, "bumper_topic")
+    parameters.check_topic(p.bumper_topic, "bumper_topic")
     if p.bumper_type == "bool" and p.bumper_sync == "stamp":
-        raise c.ParamError("parameter bumper_sync: 'stamp' needs bumper_type range (std_msgs/Bool has no stamp)")
+        raise parameters.ParamError("parameter bumper_sync: 'stamp' needs bumper_type range (std_msgs/Bool has no stamp)")
     if p.cycle.assembly == "window" and p.bumper_sync == "stamp":
-        raise c.ParamError("parameter bumper_sync: 'stamp' needs cycle.assembly stamp (a driver's bumper has "
+        raise parameters.ParamError("parameter bumper_sync: 'stamp' needs cycle.assembly stamp (a driver's bumper has "
                            "its own stamps): use latest")
     load_policy(p.policy_dir)
     return p
@@ -106,7 +106,7 @@ def _build(nested: dict) -> ExecutorParams:
 def load_policy(policy_dir: str):
     """(artefact, encoder, actions) of ``policy_dir``, consistent with each other, or ParamError."""
     if not policy_dir:
-        raise c.ParamError("parameter policy_dir: required (an artefact directory from a learner)")
+        raise parameters.ParamError("parameter policy_dir: required (an artefact directory from a learner)")
 
     def load():
         try:
@@ -116,29 +116,29 @@ def load_policy(policy_dir: str):
             acts = art.meta["actions"]
             actions = ActionSet(tuple(acts["angular_speeds"]), acts["linear_speed"])
         except (artifacts.ArtifactError, SomFileError, OSError, KeyError, ValueError) as e:
-            raise c.ParamError(f"parameter policy_dir: {e}") from None
+            raise parameters.ParamError(f"parameter policy_dir: {e}") from None
         if encoder.n_states != art.q.shape[0]:
-            raise c.ParamError(f"parameter policy_dir: som.npz has {encoder.n_states} states, the policy "
+            raise parameters.ParamError(f"parameter policy_dir: som.npz has {encoder.n_states} states, the policy "
                                f"{art.q.shape[0]}")
         try:   # before the first command: never an index error in a callback
             check_policy(art.policy, art.q, encoder.n_states, actions.n, policy_dir)
         except ValueError as e:
-            raise c.ParamError(f"parameter policy_dir: inconsistent artefact: {e}") from None
+            raise parameters.ParamError(f"parameter policy_dir: inconsistent artefact: {e}") from None
         return art, encoder, actions
-    return c.load_cached(f"{policy_dir}/meta.json", load)
+    return parameters.load_cached(f"{policy_dir}/meta.json", load)
 
 
 RUNTIME = ("max_linear_speed", "max_angular_speed", "stale_after_s", "watchdog_s")
 """The parameters that take effect while the executor runs (:meth:`ExecutorNode._apply`); the rest are read-only."""
 
 
-class ExecutorNode(c.ShellNode):
+class ExecutorNode(spinning.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("executor", **kwargs)
-        c.refuse_moved(self)
-        specs = c.declare_config(self, ExecutorParams(), runtime=RUNTIME)
-        self.p = c.read_config(self, specs, _build)       # every check, also the policy files
-        c.install_validator(self, specs, _build, self._apply)
+        parameters.refuse_moved(self)
+        specs = parameters.declare_config(self, ExecutorParams(), runtime=RUNTIME)
+        self.p = parameters.read_config(self, specs, _build)       # every check, also the policy files
+        parameters.install_validator(self, specs, _build, self._apply)
         self.art, self.encoder, self.actions = load_policy(self.p.policy_dir)
         learnt = ((self.art.meta.get("config") or {}).get("robot") or {}).get("control_period")
         if learnt is not None and learnt != self.p.robot.control_period:
@@ -163,8 +163,8 @@ class ExecutorNode(c.ShellNode):
         self.trips: list[float] = []                    # wall s from the last cycle to the watchdog's zero
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._bumper_zero = 0.0                         # monotonic time of the last bumper zero Twist
-        qs = c.sensor_qos(self.p.sensor_qos, self.p.mode)
-        self.cmd_pub = self.create_publisher(Twist, "cmd_vel", c.command_qos(self.p.mode))
+        qs = messages.sensor_qos(self.p.sensor_qos, self.p.mode)
+        self.cmd_pub = self.create_publisher(Twist, "cmd_vel", messages.command_qos(self.p.mode))
         subscribe_sonars(self, self.p, qs, self._guard(self.on_reading))
         if self.p.bumper_type == "bool":
             self.create_subscription(Bool, self.p.bumper_topic, self._guard(self.on_bumper), qs)
@@ -313,7 +313,7 @@ class ExecutorNode(c.ShellNode):
         v, w = self.actions.command(self.action)
         v = float(np.clip(v, -self.max_v, self.max_v))
         w = float(np.clip(w, -self.max_w, self.max_w))
-        self.cmd_pub.publish(c.twist_msg(v, w))
+        self.cmd_pub.publish(messages.twist_msg(v, w))
 
     # -- reporting -------------------------------------------------------------------------------
     def counts(self) -> str:
@@ -385,7 +385,7 @@ class ExecutorNode(c.ShellNode):
 
 
 def main(args=None) -> int:
-    return c.spin_main(lambda: ExecutorNode(), args, prog="executor")
+    return spinning.spin_main(lambda: ExecutorNode(), args, prog="executor")
 
 
 if __name__ == "__main__":

@@ -46,7 +46,7 @@ from ..core.protocol import Act, Teleport
 from ..core.simulator import SensorFrame
 from ..progress import ProgressLine, describe
 from ..core import contract
-from . import common as c
+from . import messages, parameters, spinning
 from . import diagnostics as diag
 from .encoder_node import check_sonar_params, load_encoder, subscribe_sonars
 
@@ -76,10 +76,6 @@ class LearnerNodeParams:
                                     0.1, 3600.0)
     wait_for_recorder: bool = param(False, "also wait until a recorder (rlga_ros.recorder) has matched every "
                                            "topic and our commands (`rlga launch --record` sets it)")
-    bag: tuple[str, ...] = param(("",), "offline mode: learn by TTD(λ,m) from these recorded bags "
-                                        "(as `rlga learn-offline`), save to out_dir and exit; no graph needed")
-    offline_passes: int = param(3, "offline mode: replays of the recorded data through TTD", 1, 1000)
-    offline_train_som: bool = param(False, "offline mode: train a new SOM from the recorded sonar first")
     resume: bool = param(False, "continue the run checkpointed in out_dir (re-executed headless, verified bit for "
                                 "bit; the sim needs resume:=out_dir for a bit-identical continuation)")
     checkpoint_every: int = param(1000, "write out_dir/checkpoint.json every this many answered commands "
@@ -87,53 +83,54 @@ class LearnerNodeParams:
     overwrite: bool = param(False, "let saves replace a converged or better policy in out_dir")
 
 
+OFFLINE_MOVED = {k: "offline learning from bags is the offline_learner node (ros2 run rlga_ros offline_learner "
+                    "--ros-args -p \"bag:=[...]\" ...) or `rlga learn-offline`"
+                 for k in ("bag", "offline_passes", "offline_train_som")}
+"""The offline mode's parameters of earlier versions: refused with a pointer instead of being ignored."""
+
+
 def _build_learning(nested: dict) -> LearningConfig:
     """The learning parameters plus the files they name: start-up and runtime refuse the same values."""
     cfg = learning_config_from_mapping(nested)
     load_encoder(cfg.som)                      # the SOM file must load (ParamError "parameter som: ...")
-    world = c.load_map_param(cfg.train_map, "train_map")
-    test = c.load_map_param(cfg.convergence.test_map, "convergence.test_map")
+    world = parameters.load_map_param(cfg.train_map, "train_map")
+    test = parameters.load_map_param(cfg.convergence.test_map, "convergence.test_map")
     if cfg.convergence.test_start >= len(test.starts):
-        raise c.ParamError(f"parameter convergence.test_start: {cfg.convergence.test_start} outside the "
+        raise parameters.ParamError(f"parameter convergence.test_start: {cfg.convergence.test_start} outside the "
                            f"{len(test.starts)} start poses of map {test.name!r}")
     if cfg.task == "door_traversal":
         for key, w in (("train_map", world), ("convergence.test_map", test)):
             if w.door is None:
-                raise c.ParamError(f"parameter {key}: map {w.name!r} has no door (task door_traversal)")
+                raise parameters.ParamError(f"parameter {key}: map {w.name!r} has no door (task door_traversal)")
     for key in ("close_sonars", "side_sonars"):
         bad = [i for i in getattr(cfg.wall_following, key) if i >= cfg.sonar.n_transducers]
         if bad:
-            raise c.ParamError(f"parameter wall_following.{key}: sonar {bad[0]} beyond the "
+            raise parameters.ParamError(f"parameter wall_following.{key}: sonar {bad[0]} beyond the "
                                f"{cfg.sonar.n_transducers} transducers")
     return cfg
 
 
 def _build_node(nested: dict) -> "LearnerNodeParams":
-    p = c.config_from_nested(LearnerNodeParams, nested)
+    p = parameters.config_from_nested(LearnerNodeParams, nested)
     check_sonar_params(p)
     return p
 
 
-class LearnerNode(c.ShellNode):
+class LearnerNode(spinning.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("learner", **kwargs)
-        c.refuse_moved(self)
-        lspecs = c.declare_config(self, LearningConfig(), runtime=())
-        nspecs = c.declare_config(self, LearnerNodeParams(), runtime=())
+        parameters.refuse_moved(self, {**parameters.MOVED, **OFFLINE_MOVED})
+        lspecs = parameters.declare_config(self, LearningConfig(), runtime=())
+        nspecs = parameters.declare_config(self, LearnerNodeParams(), runtime=())
         build_l, build_n = _build_learning, _build_node
-        self.p = c.read_config(self, nspecs, build_n)
-        if self.p.bag != ("",):        # offline: the maps and SOM of the config are not all needed
-            build_l = lambda d: learning_config_from_mapping(d)  # noqa: E731
-        self.cfg = c.read_config(self, lspecs, build_l)
+        self.p = parameters.read_config(self, nspecs, build_n)
+        self.cfg = parameters.read_config(self, lspecs, build_l)
         warn_restart = lambda _cfg: self.get_logger().warn(  # noqa: E731
             "learner parameters changed: the running learning run keeps its configuration; "
             "they take effect when the node restarts")
-        c.install_validator(self, lspecs, build_l, warn_restart)
-        c.install_validator(self, nspecs, build_n, warn_restart)
+        parameters.install_validator(self, lspecs, build_l, warn_restart)
+        parameters.install_validator(self, nspecs, build_n, warn_restart)
         self.done = False
-        if self.p.bag != ("",):
-            self.learn_offline()
-            return
         self.out = Path(self.p.out_dir)
         self.resumed = self._resume() if self.p.resume else None
         if self.resumed is None:
@@ -141,9 +138,9 @@ class LearnerNode(c.ShellNode):
                 self.run = build_run(self.cfg, self.p.seed)
                 artifacts.check_replace(self.out, self.run.meta(), self.p.overwrite, starting=True)
             except artifacts.ArtifactRefused as e:
-                raise c.ParamError(f"out_dir: {e}") from None
+                raise parameters.ParamError(f"out_dir: {e}") from None
             except (ValueError, OSError) as e:   # MapError, SomFileError, ConfigError are ValueErrors
-                raise c.ParamError(f"cannot build the learning run: {e}") from None
+                raise parameters.ParamError(f"cannot build the learning run: {e}") from None
         self.session = self.run.session
         n0 = self.resumed.doc["commands"] if self.resumed else 0
         self.ckpt = checkpoint.Checkpointer(self.run, self.out, self.p.checkpoint_every, commands=n0,
@@ -160,8 +157,8 @@ class LearnerNode(c.ShellNode):
         self._saved_steps: int | None = None       # robot steps at the last successful save
         self.period_ns = int(round(self.session.period * 1e9))
 
-        qs = c.sensor_qos(self.p.sensor_qos, self.p.mode)
-        qc = c.command_qos(self.p.mode)
+        qs = messages.sensor_qos(self.p.sensor_qos, self.p.mode)
+        qc = messages.command_qos(self.p.mode)
         self.cmd_pub = self.create_publisher(Twist, "cmd_vel", qc)
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, "initialpose", qc)
         self.status_pub = self.create_publisher(DiagnosticArray, "learner/status", 10)
@@ -175,7 +172,7 @@ class LearnerNode(c.ShellNode):
         self.create_service(Trigger, "~/save", self.on_save)
         self._recorder_matched = False
         if self.p.wait_for_recorder:     # rlga_ros.recorder: latched True once it has matched every topic
-            c.subscribe_recorder_matched(self, self._on_recorder)
+            messages.subscribe_recorder_matched(self, self._on_recorder)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(self.p.status_every_s, self.publish_status, clock=steady)
         self._start_timer = self.create_timer(0.05, self.try_start, clock=steady)
@@ -221,28 +218,13 @@ class LearnerNode(c.ShellNode):
                                                  f"nothing to resume")
             r = checkpoint.resume(self.out)
         except checkpoint.CheckpointError as e:
-            raise c.ParamError(f"resume: {e}") from None
+            raise parameters.ParamError(f"resume: {e}") from None
         self.run = r.run
         self.get_logger().info(
             f"resumed from {self.out / checkpoint.NAME}: re-executed {doc['commands']} commands headless in "
             f"{r.replay_seconds:.1f} s wall ({r.replay_cpu_seconds:.1f} s CPU), identical to the checkpoint; "
             f"continuing at {r.run.session.minutes:.1f} robot-minutes")
         return r
-
-    def learn_offline(self) -> None:
-        """``-p bag:=[...]``: the core's offline learning from recorded bags instead of a live graph."""
-        from ..bags import BagError
-        from ..offline import learn_offline
-        self.done = True
-        bags = [b for b in self.p.bag if b]
-        try:
-            res = learn_offline(self.cfg, bags, Path(self.p.out_dir), seed=self.p.seed, passes=self.p.offline_passes,
-                                train_som=self.p.offline_train_som,
-                                frame_format=self.p.sonar_frame_format, overwrite=self.p.overwrite)
-        except (BagError, ValueError, OSError) as e:
-            raise c.ParamError(f"bag: offline learning failed: {e}") from None
-        self.get_logger().info(f"offline: learnt from {res['learning_steps']} recorded transitions -> {self.p.out_dir}")
-        self.finish(0)
 
     # -- start-up --------------------------------------------------------------------------------
     def graph_ready(self) -> list[str]:
@@ -307,9 +289,9 @@ class LearnerNode(c.ShellNode):
         self._issued_at = time.monotonic()
         self._stall_warned = False
         if isinstance(cmd, Act):
-            self.cmd_pub.publish(c.twist_msg(*self.run.actions.command(cmd.action)))
+            self.cmd_pub.publish(messages.twist_msg(*self.run.actions.command(cmd.action)))
         elif isinstance(cmd, Teleport):
-            self.pose_pub.publish(c.initialpose_msg(cmd.pose))
+            self.pose_pub.publish(messages.initialpose_msg(cmd.pose))
         else:
             raise TypeError(f"unknown command {cmd!r}")
 
@@ -485,7 +467,7 @@ class LearnerNode(c.ShellNode):
 
 
 def main(args=None) -> int:
-    return c.spin_main(lambda: LearnerNode(), args, prog="learner")
+    return spinning.spin_main(lambda: LearnerNode(), args, prog="learner")
 
 
 if __name__ == "__main__":

@@ -38,7 +38,7 @@ from ..core.config import param
 from ..core.simulator import RobotConfig, SensorFrame, Simulator
 from ..core.sonar import SonarConfig
 from ..core import contract
-from . import common as c
+from . import messages, parameters, spinning
 from . import diagnostics as diag
 from . import markers as mk
 
@@ -89,37 +89,37 @@ class SimParams:
 
 
 def _build(nested: dict):
-    params = c.config_from_nested(SimParams, {k: v for k, v in nested.items() if k not in ("robot", "sonar")})
-    robot = c.config_from_nested(RobotConfig, nested.get("robot", {}), "robot.")
-    sonar = c.config_from_nested(SonarConfig, nested.get("sonar", {}), "sonar.")
+    params = parameters.config_from_nested(SimParams, {k: v for k, v in nested.items() if k not in ("robot", "sonar")})
+    robot = parameters.config_from_nested(RobotConfig, nested.get("robot", {}), "robot.")
+    sonar = parameters.config_from_nested(SonarConfig, nested.get("sonar", {}), "sonar.")
     for where, obj in (("robot.", robot), ("sonar.", sonar)):
         try:
             obj.validate()
         except ValueError as e:
-            raise c.ParamError(f"{where}{e}") from None
+            raise parameters.ParamError(f"{where}{e}") from None
     if sonar.n_transducers != contract.N_SONARS:
-        raise c.ParamError(f"sonar.n_transducers: the topic contract has {contract.N_SONARS} transducers, "
+        raise parameters.ParamError(f"sonar.n_transducers: the topic contract has {contract.N_SONARS} transducers, "
                            f"got {sonar.n_transducers}")
     world = _world(params.map)
     if params.start_index >= len(world.starts):
-        raise c.ParamError(f"parameter start_index: {params.start_index} outside the {len(world.starts)} "
+        raise parameters.ParamError(f"parameter start_index: {params.start_index} outside the {len(world.starts)} "
                            f"start poses of map {world.name!r}")
     return params, robot, sonar, world
 
 
 def _world(name: str):
     """The map: the same check at start-up and on every runtime change (cached while the file is unchanged)."""
-    return c.load_map_param(name, "map")
+    return parameters.load_map_param(name, "map")
 
 
-class SimNode(c.ShellNode):
+class SimNode(spinning.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("sim", **kwargs)
-        c.refuse_moved(self)
-        specs = (c.declare_config(self, SimParams(), runtime=()) + c.declare_config(self, RobotConfig(), "robot.", runtime=())
-                 + c.declare_config(self, SonarConfig(), "sonar.", runtime=()))
-        self.p, robot, sonar, world = c.read_config(self, specs, _build)
-        c.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
+        parameters.refuse_moved(self)
+        specs = (parameters.declare_config(self, SimParams(), runtime=()) + parameters.declare_config(self, RobotConfig(), "robot.", runtime=())
+                 + parameters.declare_config(self, SonarConfig(), "sonar.", runtime=()))
+        self.p, robot, sonar, world = parameters.read_config(self, specs, _build)
+        parameters.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
             "sim parameters changed: they take effect when the node restarts"))
         self.world, self.robot_cfg, self.sonar_cfg = world, robot, sonar
         self.start = world.starts[self.p.start_index]
@@ -134,9 +134,9 @@ class SimNode(c.ShellNode):
         self._last: list = []
         self._last_pub = time.monotonic()
 
-        sq = c.sensor_qos(self.p.sensor_qos, self.p.mode)
-        cq = c.command_qos(self.p.mode)
-        pre = c.frame_prefix(self, self.p.frame_prefix)
+        sq = messages.sensor_qos(self.p.sensor_qos, self.p.mode)
+        cq = messages.command_qos(self.p.mode)
+        pre = messages.frame_prefix(self, self.p.frame_prefix)
         self.frames = {f: frames.prefixed(f, pre) for f in (frames.ODOM, frames.BASE, frames.BUMPER)}
         self.frame_ids = [frames.prefixed(f, pre) for f in contract.sonar_frame_ids()]
         topics = contract.sonar_topics(self.p.sonar_layout)
@@ -144,19 +144,19 @@ class SimNode(c.ShellNode):
         self.sonar_pubs = [pubs[t] for t in topics]
         self.bumper_pub = self.create_publisher(Range, "bumper", sq)
         self.odom_pub = self.create_publisher(Odometry, "odom", sq)
-        self.clock_pub = self.create_publisher(ClockMsg, "/clock", c.command_qos(self.p.mode))
+        self.clock_pub = self.create_publisher(ClockMsg, "/clock", messages.command_qos(self.p.mode))
         self.create_subscription(Twist, "cmd_vel", self.on_cmd_vel, cq)
         self.markers = None
         if self.p.markers:
             self.markers = mk.RobotMarkers(robot.radius, self.frame_ids, math.radians(sonar.field_of_view_deg),
                                            sonar.max_range, self.robot_cfg.control_period, base=self.frames[frames.BASE])
             self.markers_pub = self.create_publisher(mk.MarkerArray, "markers", sq)
-            self.map_markers_pub = self.create_publisher(mk.MarkerArray, "map_markers", c.latched_qos())
+            self.map_markers_pub = self.create_publisher(mk.MarkerArray, "map_markers", messages.latched_qos())
             self.map_markers_pub.publish(mk.map_markers(world, odom=self.frames[frames.ODOM]))
         self.tf_pub = None
         if self.p.publish_tf and TFMessage is not None:
             self.tf_pub = self.create_publisher(TFMessage, "/tf", sq)
-            static = self.create_publisher(TFMessage, "/tf_static", c.latched_qos())
+            static = self.create_publisher(TFMessage, "/tf_static", messages.latched_qos())
             static.publish(TFMessage(transforms=[_transform(m, 0) for m in frames.static_mounts(
                 sonar, self.frame_ids, self.frames[frames.BASE], self.frames[frames.BUMPER])]))
         self.create_subscription(PoseWithCovarianceStamped, "initialpose", self.on_initialpose, cq)
@@ -168,7 +168,7 @@ class SimNode(c.ShellNode):
         self.diagnostics = diag.attach(self, self.diagnose, hardware_id=f"rlga_ros sim map {world.name}")
         self._recorder_matched = False
         if self.p.wait_for_recorder:     # rlga_ros.recorder: latched True once it has matched every topic
-            c.subscribe_recorder_matched(self, self._on_recorder)
+            messages.subscribe_recorder_matched(self, self._on_recorder)
             self._start_timer = self.create_timer(0.05, self._try_start, clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
             self._start()
@@ -185,14 +185,14 @@ class SimNode(c.ShellNode):
         try:
             r = checkpoint.resume(self.p.resume)
         except checkpoint.CheckpointError as e:
-            raise c.ParamError(f"resume: {e}") from None
+            raise parameters.ParamError(f"resume: {e}") from None
         cfg, commands = r.run.cfg, r.doc["commands"]
         wrong = [name for name, mine, theirs in (
             ("map", self.world.name, r.run.world.name), ("seed", self.p.seed, seeds(r.run.seed)[1]),
             ("mode", self.p.mode, "lockstep"), ("robot.*", self.robot_cfg, cfg.robot),
             ("sonar.*", self.sonar_cfg, cfg.sonar)) if mine != theirs]
         if wrong:
-            raise c.ParamError(f"resume: parameters {', '.join(wrong)} differ from the run checkpointed in "
+            raise parameters.ParamError(f"resume: parameters {', '.join(wrong)} differ from the run checkpointed in "
                                f"{self.p.resume} (it needs map:={r.run.world.name} seed:={seeds(r.run.seed)[1]} "
                                f"mode:=lockstep and its robot/sonar parameters)")
         self.sim = r.env.sim
@@ -245,25 +245,25 @@ class SimNode(c.ShellNode):
         ns = self.k * self.period_ns
         self.k += 1
         s = self.sonar_cfg
-        msgs = c.range_msgs(ns, self.frame_ids, math.radians(s.field_of_view_deg), s.min_range, s.max_range,
+        msgs = messages.range_msgs(ns, self.frame_ids, math.radians(s.field_of_view_deg), s.min_range, s.max_range,
                             s.noise_sigma_m ** 2)
         no_echo = math.inf if self.p.no_echo == "rep117" else None
         for m, r in zip(msgs, frame.ranges):
             # the core clips to [min_range, max_range]; max_range = no echo (consumers map +inf back to it)
             m.range = no_echo if no_echo is not None and r >= s.max_range else float(r)
         clock = ClockMsg()
-        clock.clock = c.ns_stamp(ns)
+        clock.clock = messages.ns_stamp(ns)
         # /clock last: the cycle's data is out before sim time reaches its stamp
         self._last = [*zip(self.sonar_pubs, msgs),
-                      (self.bumper_pub, c.bumper_msg(ns, bool(frame.bumper), self.frames[frames.BUMPER])),
-                      (self.odom_pub, c.odom_msg(ns, frame.pose, *frame.velocity, self.frames[frames.ODOM],
+                      (self.bumper_pub, messages.bumper_msg(ns, bool(frame.bumper), self.frames[frames.BUMPER])),
+                      (self.odom_pub, messages.odom_msg(ns, frame.pose, *frame.velocity, self.frames[frames.ODOM],
                                                  self.frames[frames.BASE]))]
         if self.tf_pub is not None:
             p = frame.pose
             self._last.append((self.tf_pub, TFMessage(transforms=[_transform(
                 frames.Mount(self.frames[frames.ODOM], self.frames[frames.BASE], p.x, p.y, p.theta), ns)])))
         if self.markers is not None and self.markers_pub.get_subscription_count():   # no viewer, no cost
-            self._last.append((self.markers_pub, self.markers.update(c.ns_stamp(ns), frame.ranges, *frame.velocity)))
+            self._last.append((self.markers_pub, self.markers.update(messages.ns_stamp(ns), frame.ranges, *frame.velocity)))
         self._last.append((self.clock_pub, clock))
         self._send()
 
@@ -344,7 +344,7 @@ class SimNode(c.ShellNode):
 
 def _transform(m: frames.Mount, ns: int):
     t = TransformStamped()
-    t.header.stamp = c.ns_stamp(ns)
+    t.header.stamp = messages.ns_stamp(ns)
     t.header.frame_id, t.child_frame_id = m.parent, m.child
     t.transform.translation.x, t.transform.translation.y = float(m.x), float(m.y)
     q = t.transform.rotation
@@ -353,7 +353,7 @@ def _transform(m: frames.Mount, ns: int):
 
 
 def main(args=None) -> int:
-    return c.spin_main(lambda: SimNode(), args, prog="sim")
+    return spinning.spin_main(lambda: SimNode(), args, prog="sim")
 
 
 if __name__ == "__main__":
