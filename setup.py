@@ -87,6 +87,7 @@ setup(
             'learner = rlga_ros.nodes.learner_node:main',
             'executor = rlga_ros.nodes.executor_node:main',
             'offline_learner = rlga_ros.nodes.offline_learner_node:main',
+            'recorder = rlga_ros.nodes.recorder_node:main',
             'rlga = rlga_ros.cli:main',
         ],
     },

@@ -3,7 +3,7 @@
 The learning graph of ``rlga launch learn`` (sim + encoder + learner) for colcon users: the same nodes with
 the same parameters (``test/test_launch_files.py`` compares ``NODES`` with ``rlga_ros.launcher``). What
 ``rlga launch`` adds and this file does not: readiness waits, clean staged shutdown, exit codes and
-``--record`` (run ``python3 -m rlga_ros.recorder`` beside it).
+``--record`` (run ``python3 -m rlga_ros.nodes.recorder_node`` beside it).
 """
 import yaml
 from launch import LaunchDescription

@@ -1,6 +1,6 @@
 """rosbag2 bags of the node graph, ROS-free (``rosbags`` only): topic table, writing, inspection, reading.
 
-The recorder node (:mod:`rlga_ros.recorder`) and the player (:mod:`rlga_ros.player`) are the rclpy
+The recorder node (:mod:`rlga_ros.nodes.recorder_node`) and the player (:mod:`rlga_ros.nodes.player`) are the rclpy
 shells; ``rlga bag info`` and ``rlga learn-offline`` (:mod:`rlga_ros.offline`) need no ROS at all.
 See docs/BAGS.md.
 """

@@ -19,7 +19,7 @@ end), observed by one probe node in this process that time-stamps every message 
    in real time its timer on ``/clock`` is only the watchdog.
 
 4. **realistic driver** (``nomad``) — the executor with ``config/nodes/executor_nomad.yaml`` against
-   :mod:`rlga_ros.fake_nomad` (per-transducer stamps 4 ms apart, ± jitter, swaps, 0.5 % dropped
+   :mod:`rlga_ros.nodes.fake_nomad` (per-transducer stamps 4 ms apart, ± jitter, swaps, 0.5 % dropped
    readings, ``std_msgs/Bool`` bumper): for ``--nomad-seconds`` the fraction of the driver's rings
    followed by a non-zero command before the next ring; then ``--nomad-losses`` sensor losses,
    alternately a 1 s sonar dropout and a 1 s SIGSTOP of the driver: the wall time from the probe's
@@ -45,9 +45,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from .core import contract
-
 
 
 def add_arguments(sp: argparse.ArgumentParser) -> None:
@@ -82,68 +79,6 @@ def _pct(x, qs=(50, 99)) -> dict:
 def _pct_ms(seconds, qs=(50, 99)) -> dict:
     """:func:`_pct` of durations in seconds, reported in milliseconds (the count stays a count)."""
     return {k: (v * 1e3 if isinstance(v, float) else v) for k, v in _pct(seconds, qs).items()}
-
-
-class Probe:
-    """Receipt times of /clock stamps, completed sonar cycles and cmd_vel messages."""
-
-    count = 0
-
-    def __init__(self, mode: str, sonar: bool = True, cmd_vel: bool = True):
-        from geometry_msgs.msg import Twist
-        from rclpy.node import Node
-        from rosgraph_msgs.msg import Clock
-        from sensor_msgs.msg import Range
-
-        from .nodes import messages, spinning
-        Probe.count += 1
-        self.node = Node(f"bench_probe_{os.getpid()}_{Probe.count}")
-        self.clock: list[tuple[int, int]] = []        # (stamp ns, receipt ns), new stamps only
-        self.cycles: list[tuple[int, int]] = []       # (stamp ns, receipt ns of the 16th Range)
-        self.cmds: list[int] = []                     # receipt ns
-        self._seen: dict[int, set] = {}
-        self._last_clock = -1
-        self.node.create_subscription(Clock, "/clock", self.on_clock, messages.command_qos(mode))
-        if sonar:
-            self.node.create_subscription(Range, "sonar", self.on_range, messages.sensor_qos("auto", mode))
-        if cmd_vel:
-            self.node.create_subscription(Twist, "cmd_vel", self.on_cmd, messages.command_qos(mode))
-        self.executor = spinning.make_executor()
-        self.executor.add_node(self.node)
-
-    def on_clock(self, msg) -> None:
-        t = time.monotonic_ns()
-        ns = contract.stamp_ns(msg.clock)
-        if ns > self._last_clock:
-            self._last_clock = ns
-            self.clock.append((ns, t))
-
-    def on_range(self, msg) -> None:
-        t = time.monotonic_ns()
-        ns = contract.stamp_ns(msg.header.stamp)
-        seen = self._seen.setdefault(ns, set())
-        if len(seen) == contract.N_SONARS:
-            return                       # a lock-step republish of a complete cycle
-        seen.add(msg.header.frame_id)
-        if len(seen) == contract.N_SONARS:
-            self.cycles.append((ns, t))
-            for old in [k for k in self._seen if k < ns - 10 * 10**9]:
-                del self._seen[old]
-
-    def on_cmd(self, _msg) -> None:
-        self.cmds.append(time.monotonic_ns())
-
-    def spin_until(self, done, children, timeout: float) -> None:
-        deadline = time.monotonic() + timeout
-        while not done() and time.monotonic() < deadline:
-            dead = [ch for ch in children if ch.proc.poll() is not None]
-            if dead:
-                raise RuntimeError(f"{dead[0].name} exited with {dead[0].proc.returncode} during the measurement")
-            self.executor.spin_once(timeout_sec=0.05)
-
-    def close(self) -> None:
-        self.executor.remove_node(self.node)
-        self.node.destroy_node()
 
 
 def latencies(cycles: list[tuple[int, int]], cmds: list[int]) -> np.ndarray:
@@ -203,29 +138,14 @@ def measure_nomad(args, policy: Path, tmp: Path, dom: list[str], out, env: dict)
     import signal
     import subprocess
 
-    from geometry_msgs.msg import Twist
-    from rclpy.node import Node
-    from rclpy.qos import qos_profile_sensor_data
-    from sensor_msgs.msg import Range
-    from std_msgs.msg import String
-
     from . import launcher
     from .core.paths import config_dir
-    node = Node(f"bench_nomad_probe_{os.getpid()}")
-    cmds: list[tuple[float, bool]] = []          # (monotonic, non-zero)
-    sonar: list[float] = []
-    node.create_subscription(Twist, "/nomad/cmd_vel",
-                             lambda m: cmds.append((time.monotonic(), m.linear.x != 0.0 or m.angular.z != 0.0)), 50)
-    for i in range(16):
-        node.create_subscription(Range, f"/nomad/sonar_{i:02d}", lambda _m: sonar.append(time.monotonic()),
-                                 qos_profile_sensor_data)
-    faults = node.create_publisher(String, "/fake_nomad/fault", 10)
-    from .nodes import spinning
-    ex = spinning.make_executor()
-    ex.add_node(node)
+    from .nodes.bench_probe import NomadProbe
+    probe = NomadProbe()
+    cmds, sonar = probe.cmds, probe.sonar
     log = tmp / "fake_nomad.log"
     with open(log, "wb") as f:
-        drv = subprocess.Popen([sys.executable, "-m", "rlga_ros.fake_nomad", "--seed", str(args.seed)], env=env,
+        drv = subprocess.Popen([sys.executable, "-m", "rlga_ros.nodes.fake_nomad", "--seed", str(args.seed)], env=env,
                                stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
     res: dict = {}
     try:
@@ -240,7 +160,7 @@ def measure_nomad(args, policy: Path, tmp: Path, dom: list[str], out, env: dict)
                 while not done() and time.monotonic() < end:
                     if drv.poll() is not None or children[0].proc.poll() is not None:
                         raise RuntimeError("the fake driver or the executor exited during the measurement")
-                    ex.spin_once(timeout_sec=0.02)
+                    probe.spin_once(0.02)
 
             spin(lambda: sum(n for _, n in cmds) >= 5 and "FAKE_NOMAD_STATS" in log.read_text(errors="replace"), 60)
             spin(lambda: False, 2.2)                                  # a stats line after the start
@@ -266,7 +186,7 @@ def measure_nomad(args, policy: Path, tmp: Path, dom: list[str], out, env: dict)
                 spin(lambda: sum(1 for t, n in cmds if t > t0 and n) >= 3, 30)      # driving
                 t0 = time.monotonic()
                 if kind == "dropout":
-                    faults.publish(String(data="dropout 1.0"))
+                    probe.fault("dropout 1.0")
                 else:
                     os.kill(drv.pid, signal.SIGSTOP)
                 try:
@@ -295,14 +215,11 @@ def measure_nomad(args, policy: Path, tmp: Path, dom: list[str], out, env: dict)
             except subprocess.TimeoutExpired:
                 os.killpg(drv.pid, signal.SIGKILL)
                 drv.wait()
-        ex.remove_node(node)
-        node.destroy_node()
+        probe.close()
     return res
 
 
 def measure(args, cmdline: str) -> dict:
-    import rclpy
-
     from . import launcher
     from .demo import ALERT
 
@@ -320,7 +237,8 @@ def measure(args, cmdline: str) -> dict:
         "executor": os.environ.get("RLGA_EXECUTOR", "events"), "ros_domain_id": domain}}
     if args.only:
         args.skip = [k for k in ("throughput", "realtime", "lockstep-latency", "nomad") if k != args.only]
-    rclpy.init(domain_id=domain)
+    from .nodes import bench_probe
+    bench_probe.init(domain)
     try:
         with tempfile.TemporaryDirectory(prefix="rlga-bench-graph-") as tmpd:
             tmp = Path(tmpd)
@@ -332,7 +250,7 @@ def measure(args, cmdline: str) -> dict:
                 params.write_text("/**:\n  ros__parameters:\n    save_every_s: 0.0\n"
                                   f"    convergence:\n      budget_minutes: {budget}\n")
                 print(f"[bench-graph] 1/3 lock-step learn graph: {args.warmup} + {args.cycles} cycles ...", flush=True)
-                probe = Probe("lockstep", sonar=False, cmd_vel=False)
+                probe = bench_probe.Probe("lockstep", sonar=False, cmd_vel=False)
                 try:
                     la = _launch_args(["learn", "--mode", "lockstep", "--seed", str(args.seed), "--params-file",
                                        str(params), "--out", str(tmp / "learn"), *dom])
@@ -352,7 +270,7 @@ def measure(args, cmdline: str) -> dict:
             policy = _policy(args, tmp) if {"realtime", "lockstep-latency", "nomad"} - set(args.skip) else None
             if "realtime" not in args.skip:
                 print(f"[bench-graph] 2/3 real-time execute graph for {args.realtime_seconds:g} s ...", flush=True)
-                probe = Probe("realtime")
+                probe = bench_probe.Probe("realtime")
                 try:
                     la = _launch_args(["execute", "--mode", "realtime", "--policy", str(policy), "--map", "test",
                                        *dom])
@@ -380,7 +298,7 @@ def measure(args, cmdline: str) -> dict:
                                            "ms": _pct_ms(lat, (1, 50, 99))}
             if "lockstep-latency" not in args.skip:
                 print(f"[bench-graph] 3/3 lock-step execute graph: {args.latency_cycles} cycles ...", flush=True)
-                probe = Probe("lockstep")
+                probe = bench_probe.Probe("lockstep")
                 try:
                     la = _launch_args(["execute", "--mode", "lockstep", "--policy", str(policy), "--map", "test",
                                        *dom])
@@ -403,7 +321,7 @@ def measure(args, cmdline: str) -> dict:
                       f"{args.nomad_losses} sensor losses ...", flush=True)
                 res.update(measure_nomad(args, policy, tmp, dom, out, env))
     finally:
-        rclpy.try_shutdown()
+        bench_probe.shutdown()
         if isinstance(out, launcher.FilteredOutput) and any(out.hidden.values()) and args.verbose:
             out.dump_hidden()
     return res

@@ -363,7 +363,7 @@ def cmd_bag(args) -> int:
         print(json.dumps(info, indent=2) if args.json else format_info(info))
         return 0
     if args.bag_cmd == "play":
-        from .player import play
+        from .nodes.player import play
         return play(args)
     if args.bag_cmd == "repair":
         from .bags import repair
@@ -522,7 +522,7 @@ def build_parser() -> argparse.ArgumentParser:
                                         "from what it wrote; the original is kept as BAG.damaged")
     bp.add_argument("bag", help="rosbag2 bag directory (mcap or sqlite3) left behind by a killed recorder")
     bp = bsub.add_parser("play", help="publish a bag's messages (recorded types and QoS) and /clock into a live graph")
-    from .player import add_arguments as play_arguments
+    from .nodes.player import add_arguments as play_arguments
     play_arguments(bp)
     bp = bsub.add_parser("render", help="animate a bag (walls, robot, 16 sonar cones, trajectory) into a GIF or MP4",
                          formatter_class=argparse.ArgumentDefaultsHelpFormatter)

@@ -21,7 +21,7 @@ and SIGKILL after a timeout. Exit codes (:mod:`rlga_ros.core.exit_codes`, README
 Ctrl-C/SIGTERM; both: 2 when a node refused its parameters or input, 1 on any other failure (a node
 died, did not stop cleanly, or a final save failed).
 
-``--record DIR`` adds ``python -m rlga_ros.recorder`` (docs/BAGS.md): started first (the others once it
+``--record DIR`` adds ``python -m rlga_ros.nodes.recorder_node`` (docs/BAGS.md): started first (the others once it
 is ready), stopped last; in ``learn`` the learner waits for its ``recorder/matched`` handshake.
 """
 from __future__ import annotations
@@ -67,7 +67,7 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--remap", action="append", default=[], metavar="FROM:=TO",
                     help="topic remapping for every node (execute-external: the driver's topic names)")
     sp.add_argument("--record", default=None, metavar="DIR",
-                    help="record the graph's topics into a new rosbag2 bag DIR (rlga_ros.recorder, started first)")
+                    help="record the graph's topics into a new rosbag2 bag DIR (rlga_ros.nodes.recorder_node, started first)")
     sp.add_argument("--record-storage", default="mcap", choices=["mcap", "sqlite3"], help="storage of --record")
     sp.add_argument("--record-compress", action="store_true", help="--record with zstd-compressed mcap chunks")
     sp.add_argument("--resume", default=None, metavar="DIR",
@@ -190,7 +190,7 @@ def node_commands(args) -> dict[str, list[str]]:
         if "sim" in cmds:
             cmds["sim"] += ["-p", "wait_for_recorder:=true"]     # the bag starts at the start-up cycle
         # first: it is subscribed before any other node publishes, and it is stopped last
-        cmds = {RECORDER: [sys.executable, "-m", "rlga_ros.recorder", "--ros-args", *common, *rec], **cmds}
+        cmds = {RECORDER: [sys.executable, "-m", "rlga_ros.nodes.recorder_node", "--ros-args", *common, *rec], **cmds}
     return cmds
 
 

@@ -2,7 +2,7 @@
 
     rlga learn-offline --bag bags/learn_lockstep --out runs/offline [--train-som] [--passes 3]
 
-1. **Frames.** Messages are read in the bag's order (= receive order, see :mod:`rlga_ros.recorder`).
+1. **Frames.** Messages are read in the bag's order (= receive order, see :mod:`rlga_ros.nodes.recorder_node`).
    A cycle is one ``header.stamp``: its 16 ``sonar`` ranges (by ``frame_id`` ``sonar_00`` … or by topic
    ``sonar_00`` … ``sonar_15``), ``bumper`` and ``odom`` (pose, twist); repeated stamps (the lock-step sim's
    idle republish) are ignored. REP 117 as in the nodes: ±inf → max/min range; NaN → cycle invalid.

@@ -38,7 +38,7 @@ def main(storage: str, wait_s: float) -> dict:
         raise SystemExit(f"the graph did not start; see {work / 'launch.log'}")
     time.sleep(wait_s)
     rec = next(p for p in ros_helpers.descendants(proc.pid)
-               if b"rlga_ros.recorder" in Path(f"/proc/{p}/cmdline").read_bytes())
+               if b"rlga_ros.nodes.recorder_node" in Path(f"/proc/{p}/cmdline").read_bytes())
     os.kill(rec, signal.SIGKILL)
     rc = proc.wait(120)
     m = json.loads((work / "out" / "metrics.json").read_text())

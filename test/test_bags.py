@@ -69,7 +69,7 @@ def test_recorder_closes_a_readable_bag_on_signal(tmp_path, run_node, rclpy_cont
     from rlga_ros.core import contract
 
     bag = tmp_path / 'bag'
-    proc = run_node([sys.executable, '-m', 'rlga_ros.recorder', '--ros-args', '-p', f'out:={bag}',
+    proc = run_node([sys.executable, '-m', 'rlga_ros.nodes.recorder_node', '--ros-args', '-p', f'out:={bag}',
                      '-p', f'storage:={storage}'])
     assert ros_helpers.wait_for_log(proc, 'RLGA_READY recorder', 30), proc.read_log()
     node = Node('probe', context=rclpy_context)
@@ -102,7 +102,7 @@ def test_recorder_closes_a_readable_bag_on_signal(tmp_path, run_node, rclpy_cont
 
 def test_recorder_refuses_an_existing_bag(tmp_path, run_node):
     (tmp_path / 'bag').mkdir()
-    proc = run_node([sys.executable, '-m', 'rlga_ros.recorder', '--ros-args', '-p', f'out:={tmp_path / "bag"}'])
+    proc = run_node([sys.executable, '-m', 'rlga_ros.nodes.recorder_node', '--ros-args', '-p', f'out:={tmp_path / "bag"}'])
     assert proc.wait(timeout=30) == 2
     assert 'exists already' in proc.read_log()
 
@@ -459,7 +459,7 @@ def test_recorder_records_a_drivers_topics_with_their_types_qos_and_wall_time(tm
     from rlga_ros import bags
     from rlga_ros.nodes import messages
     bag = tmp_path / 'bag'
-    proc = run_node([sys.executable, '-m', 'rlga_ros.recorder', '--ros-args', '-p', f'out:={bag}',
+    proc = run_node([sys.executable, '-m', 'rlga_ros.nodes.recorder_node', '--ros-args', '-p', f'out:={bag}',
                      '-p', 'topics:=[/nomad/sonar_00, /nomad/bumper]', '-p', 'all_topics:=true', '-p', 'tf:=false'])
     assert ros_helpers.wait_for_log(proc, 'RLGA_READY recorder', 30), proc.read_log()
     node = Node('driver', context=rclpy_context)

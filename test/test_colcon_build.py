@@ -21,7 +21,7 @@ import ros_helpers
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE_FILES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'rlga_ros', 'config', 'launch')
-EXECUTABLES = ('sim', 'encoder', 'learner', 'executor', 'rlga')
+EXECUTABLES = ('sim', 'encoder', 'learner', 'executor', 'offline_learner', 'recorder', 'rlga')
 
 
 @pytest.fixture(scope='module')

@@ -1,4 +1,4 @@
-"""The executor against a realistic driver (rlga_ros/fake_nomad.py, a real process): it drives on ≥ 95 % of
+"""The executor against a realistic driver (rlga_ros/nodes/fake_nomad.py, a real process): it drives on ≥ 95 % of
 the ring cycles and fails safe on wall time — sensor dropout, the driver stopped (SIGSTOP), a future-stamped
 ring, a driver restart (stamps back), the bumper, an exception in a callback, an inconsistent artefact; the
 encoder keeps producing states through clock jumps; offline learning from a bag of the driver.
@@ -77,7 +77,7 @@ class Probe:
 @pytest.fixture
 def nomad(rclpy_context, run_node, policy_dir):
     """(driver process, executor process, probe) with the shipped executor_nomad.yaml, robot driving."""
-    driver = run_node([sys.executable, '-m', 'rlga_ros.fake_nomad', '--seed', '3'])
+    driver = run_node([sys.executable, '-m', 'rlga_ros.nodes.fake_nomad', '--seed', '3'])
     assert ros_helpers.wait_for_log(driver, 'FAKE_NOMAD_READY', timeout=30), driver.read_log()
     execu = run_node(executor_args(policy_dir))
     assert ros_helpers.wait_for_log(execu, 'RLGA_READY executor', timeout=30), execu.read_log()
@@ -188,7 +188,7 @@ def test_driver_stopped_sigstop_zero_twist_on_wall_time(nomad):
 def test_exception_in_callback_zero_twist_and_exit_1(rclpy_context, run_node, policy_dir):
     """An exception inside a callback (here: the 20th command) publishes a zero Twist and ends the
     executor with exit code 1 (not a robot left driving by a dead node)."""
-    driver = run_node([sys.executable, '-m', 'rlga_ros.fake_nomad', '--drop', '0'])
+    driver = run_node([sys.executable, '-m', 'rlga_ros.nodes.fake_nomad', '--drop', '0'])
     assert ros_helpers.wait_for_log(driver, 'FAKE_NOMAD_READY', timeout=30), driver.read_log()
     code = ('import sys; from rlga_ros.nodes import executor_node as e\n'
             'orig = e.ExecutorNode.command\n'
@@ -300,7 +300,7 @@ def test_encoder_keeps_producing_states_through_future_stamps_and_restart(rclpy_
 
     from rlga_ros.nodes import messages
     from rlga_ros.core import contract
-    driver = run_node([sys.executable, '-m', 'rlga_ros.fake_nomad', '--seed', '5'])
+    driver = run_node([sys.executable, '-m', 'rlga_ros.nodes.fake_nomad', '--seed', '5'])
     enc = run_node(ros_helpers.node_args(
         'encoder', '-p', 'sonar_layout:=per_topic', '-p', 'sonar_topic:=/nomad/sonar', '-p', 'sensor_qos:=sensor_data',
         '-p', 'cycle.assembly:=window', '-p', 'cycle.missing:=last', '-p', 'report_every_s:=1.0'))

@@ -25,7 +25,7 @@ pytest.importorskip('rclpy')
 WAIT = 120.0        # generous: a hang, not a speed check
 NODE_MODULE = {'sim': 'rlga_ros.nodes.sim_node', 'encoder': 'rlga_ros.nodes.encoder_node',
                'learner': 'rlga_ros.nodes.learner_node', 'executor': 'rlga_ros.nodes.executor_node',
-               'recorder': 'rlga_ros.recorder'}
+               'recorder': 'rlga_ros.nodes.recorder_node'}
 
 
 def _params(tmp_path, som_file, budget=60.0) -> str:

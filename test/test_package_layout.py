@@ -162,7 +162,8 @@ def test_console_scripts_declared():
     assert _console_scripts() == {
         'sim': 'rlga_ros.nodes.sim_node', 'encoder': 'rlga_ros.nodes.encoder_node',
         'learner': 'rlga_ros.nodes.learner_node', 'executor': 'rlga_ros.nodes.executor_node',
-        'offline_learner': 'rlga_ros.nodes.offline_learner_node', 'rlga': 'rlga_ros.cli'}
+        'offline_learner': 'rlga_ros.nodes.offline_learner_node',
+        'recorder': 'rlga_ros.nodes.recorder_node', 'rlga': 'rlga_ros.cli'}
 
 
 def _installed_in_this_venv():
@@ -268,3 +269,18 @@ def test_learner_node_does_not_import_the_offline_tools():
     mods |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
     bad = sorted(m for m in mods if m.split('.')[-1] in ('offline', 'bags') or m.endswith('.offline'))
     assert not bad, f'learner_node imports {bad}'
+
+
+def test_every_rclpy_module_is_under_nodes():
+    """Folders show the layers: rclpy (and ROS messages) only in rlga_ros/nodes; the tools around the core
+    (bags, launcher, bench, offline learning) run without it."""
+    bad = []
+    for path in sorted((ROOT / PKG).rglob('*.py')):
+        rel = path.relative_to(ROOT / PKG)
+        if rel.parts[0] == 'nodes':
+            continue
+        names = top_level_imports(path.read_text(), str(path))
+        ros = sorted(n for n in names if n == 'rclpy' or _is_ros_interface(n))
+        if ros:
+            bad.append(f'{rel}: {ros}')
+    assert not bad, f'move these rclpy parts under rlga_ros/nodes/: {bad}'

@@ -1,5 +1,5 @@
 # executor against a real Nomad200 driver (example): per-transducer topics, each transducer stamped when it
-# fires (e.g. 4 ms apart), Bool bumper, best effort. Checked against rlga_ros/fake_nomad.py
+# fires (e.g. 4 ms apart), Bool bumper, best effort. Checked against rlga_ros/nodes/fake_nomad.py
 # (test/test_faults_executor.py, rlga bench-graph --only nomad).
 #   rlga launch execute-external --policy runs/demo --params-file config/nodes/executor_nomad.yaml \
 #       --remap cmd_vel:=/nomad/cmd_vel

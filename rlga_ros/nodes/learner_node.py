@@ -74,7 +74,7 @@ class LearnerNodeParams:
                             0.0, 60.0)
     answer_timeout_s: float = param(10.0, "warn when a command has no answer after this many wall seconds",
                                     0.1, 3600.0)
-    wait_for_recorder: bool = param(False, "also wait until a recorder (rlga_ros.recorder) has matched every "
+    wait_for_recorder: bool = param(False, "also wait until a recorder (rlga_ros.nodes.recorder_node) has matched every "
                                            "topic and our commands (`rlga launch --record` sets it)")
     resume: bool = param(False, "continue the run checkpointed in out_dir (re-executed headless, verified bit for "
                                 "bit; the sim needs resume:=out_dir for a bit-identical continuation)")
@@ -171,7 +171,7 @@ class LearnerNode(spinning.ShellNode):
         ]
         self.create_service(Trigger, "~/save", self.on_save)
         self._recorder_matched = False
-        if self.p.wait_for_recorder:     # rlga_ros.recorder: latched True once it has matched every topic
+        if self.p.wait_for_recorder:     # rlga_ros.nodes.recorder_node: latched True once it has matched every topic
             messages.subscribe_recorder_matched(self, self._on_recorder)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(self.p.status_every_s, self.publish_status, clock=steady)

@@ -69,7 +69,7 @@ class SimParams:
     republish_s: float = param(1.0, "lockstep: publish the newest cycle again after this many idle wall "
                                     "seconds (0 = never)", 0.0, 3600.0)
     wait_for_recorder: bool = param(False, "publish the start-up cycle (and, in real time, start ticking) only once a "
-                                           "recorder (rlga_ros.recorder) has matched every topic and this node's "
+                                           "recorder (rlga_ros.nodes.recorder_node) has matched every topic and this node's "
                                            "writers have matched the recorder's readers: `rlga launch ... --record` "
                                            "sets it, so the bag starts at cycle 0")
     no_echo: str = param("rep117", "range published when a transducer got no echo: rep117 (+inf, as REP 117 "
@@ -167,7 +167,7 @@ class SimNode(spinning.ShellNode):
         self._frame = None
         self.diagnostics = diag.attach(self, self.diagnose, hardware_id=f"rlga_ros sim map {world.name}")
         self._recorder_matched = False
-        if self.p.wait_for_recorder:     # rlga_ros.recorder: latched True once it has matched every topic
+        if self.p.wait_for_recorder:     # rlga_ros.nodes.recorder_node: latched True once it has matched every topic
             messages.subscribe_recorder_matched(self, self._on_recorder)
             self._start_timer = self.create_timer(0.05, self._try_start, clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:

@@ -1,6 +1,7 @@
 """``recorder``: the graph's topics into a rosbag2 bag, written with ``rosbags`` (no ros2 CLI needed).
 
-    python -m rlga_ros.recorder --ros-args -p out:=bags/run1 [-p storage:=sqlite3] [-p mode:=realtime]
+    python -m rlga_ros.nodes.recorder_node --ros-args -p out:=bags/run1 [-p storage:=sqlite3] [-p mode:=realtime]
+    ros2 run rlga_ros recorder --ros-args ...      # the same, as the console script ``recorder``
     rlga launch learn --record bags/run1 ...        # the same, as one more process of the graph
 
 Topics (names resolved in the node's namespace, written under their full names, e.g. ``/sonar``):
@@ -31,7 +32,8 @@ Topics (names resolved in the node's namespace, written under their full names, 
   and ``rlga bag repair BAG`` turns what was written into a complete bag (docs/BAGS.md).
 - **Counts.** Received and written messages are counted per topic; on SIGINT/SIGTERM the writer is
   closed (bag readable), the counts are printed and stored in the bag's ``custom_data``
-  (``rlga_ros.recorder``). ``out`` must not exist (rosbags never overwrites).
+  (key ``rlga_ros.recorder``, the module's former name: old and new bags read alike). ``out`` must not
+  exist (rosbags never overwrites).
 """
 from __future__ import annotations
 
@@ -45,12 +47,12 @@ from pathlib import Path
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from . import bags, tf_bag
-from .core import frames
-from .core.config import param
-from .core.sonar import SonarConfig
-from .core import contract
-from .nodes import messages, parameters, spinning
+from .. import bags, tf_bag
+from ..core import frames
+from ..core.config import param
+from ..core.sonar import SonarConfig
+from ..core import contract
+from . import messages, parameters, spinning
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """A fake Nomad200 driver for tests and ``rlga bench-graph`` (a real process over real DDS): realistic sonar
 timing, driven by the core simulator.
 
-    python -m rlga_ros.fake_nomad [--map test] [--period 0.3] [--jitter-ms 1.5] [--drop 0.005] [--seed 1]
+    python -m rlga_ros.nodes.fake_nomad [--map test] [--period 0.3] [--jitter-ms 1.5] [--drop 0.005] [--seed 1]
 
 Why: a real driver stamps each transducer when it fires (sensor_msgs/Range: "the time the ranger returned
 the distance reading"), so the 16 readings of a ring never share a stamp. This fake does what such a
@@ -39,9 +39,9 @@ from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import Range
 from std_msgs.msg import Bool, String
 
-from .core.maps import load_map
-from .core.simulator import RobotConfig, Simulator
-from .core.wire import yaw_to_quaternion
+from ..core.maps import load_map
+from ..core.simulator import RobotConfig, Simulator
+from ..core.wire import yaw_to_quaternion
 
 
 def _stamp(msg, ns: int) -> None:

@@ -29,8 +29,8 @@ import sys
 import time
 from pathlib import Path
 
-from . import bags
-from .core import contract
+from .. import bags
+from ..core import contract
 
 PLAY_DEPTH = contract.LOCKSTEP_DEPTH
 
@@ -199,10 +199,10 @@ def play(args, out=sys.stdout) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from .nodes import spinning
+    from . import spinning
     if args.domain_id is not None:
         os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
-    from . import dds_env
+    from .. import dds_env
     dds_env.localhost_env(os.environ)          # DDS on loopback only, as every rlga_ros process
     with spinning.StopOnSignal() as signals:
         rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)   # not sys.argv: --remap is ours
@@ -218,7 +218,7 @@ def _play(node, args, info, conns, clock, signals, out) -> int:
     from rosbags.rosbag2 import Reader
     from rosgraph_msgs.msg import Clock as ClockMsg
 
-    from .nodes import messages
+    from . import messages
     pubs, reliable = {}, {}
     for conn, name, cls, qos in conns:
         # Playback runs faster than the recording and a consumer may stall (GC, a loaded machine): a
