@@ -291,7 +291,7 @@ def learn(trajs: list[Trajectory], n_states: int, n_actions: int, ttd_params, se
 
 def cycle_config(args):
     """The ``--cycle-assembly``/``--missing``/``--max-age`` options as a core CycleConfig (validated)."""
-    from .core.config import from_mapping
+    from .core.fields import from_mapping
     from .core.cycles import CycleConfig
     return from_mapping(CycleConfig, {"assembly": args.cycle_assembly, "missing": args.missing,
                                       "window_s": args.window, "max_age_s": args.max_age}, "--")
@@ -317,7 +317,7 @@ def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: in
     control period of the recording is ``cfg.robot.control_period``, as for every node."""
     from .core import artifacts
     from .core.actions import ActionSet
-    from .core.config import to_mapping
+    from .core.fields import to_mapping
     from .core.learning import resolve_som
     from .core.maps import load_map
     from .core.som import EncoderConfig, StateEncoder, train_encoder

@@ -107,7 +107,7 @@ def test_corpus_size_and_memory(corpus):
 
 def test_every_numeric_parameter_has_a_declared_range():
     """Sane ranges for every parameter: each numeric field of the learning config and of the node
-    parameter sets declares lo and hi (param() or core.config.EXTERNAL_RANGES). A new key without
+    parameter sets declares lo and hi (param(), core/fields.py). A new key without
     one still gets the DEFAULT_ABS_LIMIT fallback, but this test asks for a real range."""
     import dataclasses
     import typing
@@ -134,7 +134,7 @@ def test_every_numeric_parameter_has_a_declared_range():
 
     missing = [n for obj in (LearningConfig(), SimParams(), RobotConfig(), EncoderParams(), ExecutorParams(),
                              LearnerNodeParams()) for n in walk(obj)]
-    assert not missing, f"declare lo/hi (param(...) or core.config.EXTERNAL_RANGES) for: {missing}"
+    assert not missing, f"declare lo/hi (param(...)) for: {missing}"
 
 
 # --- the real entry points, as processes: exit code 2, one line on stderr, no traceback --------------

@@ -55,6 +55,31 @@ def test_learner_parameters_from_learning_config(rclpy_context, som_file):
         node.destroy_node()
 
 
+def test_robot_and_sonar_parameters_carry_description_and_range(rclpy_context):
+    """robot.* and sonar.* are declared from the same param() metadata as the learning parameters: the sim,
+    encoder and executor describe robot.control_period alike, with its range."""
+    from rlga_ros.nodes.sim_node import SimNode
+
+    node = SimNode(context=rclpy_context)
+    try:
+        for name, lo, hi, words in [('robot.control_period', 0.01, 10.0, 'control period'),
+                                    ('robot.radius', 0.05, 2.0, 'radius'),
+                                    ('sonar.max_range', 0.01, 50.0, 'longest reading')]:
+            d = node.describe_parameter(name)
+            assert words in d.description, (name, d.description)
+            assert (d.floating_point_range[0].from_value, d.floating_point_range[0].to_value) == (lo, hi), name
+        assert node.describe_parameter('sonar.rays_per_cone').integer_range[0].to_value == 100
+        assert not node.has_parameter('control_period') or node.describe_parameter('control_period').read_only
+    finally:
+        node.destroy_node()
+    from rlga_ros.core.simulator import RobotConfig
+    from rlga_ros.nodes import parameters
+    [spec] = parameters.config_specs(parameters.RobotPeriod(), 'robot.')
+    d = parameters.config_specs(RobotConfig(), 'robot.')[3].descriptor
+    assert spec.name == 'robot.control_period' and spec.descriptor.description == d.description
+    assert spec.descriptor.floating_point_range == d.floating_point_range
+
+
 def test_executor_and_encoder_start(rclpy_context, som_file, policy_dir):
     from rclpy.parameter import Parameter
 

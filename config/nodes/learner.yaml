@@ -11,11 +11,8 @@
     save_every_s: 60.0
     mode: lockstep
     exit_on_done: true
-    ttd:
-      beta: 0.35
-      lam: 0.8
-      gamma: 0.95
-      m: 30
+    # ttd.*: the paper's manual selection (beta 0.35, lam 0.8, gamma 0.95, m 30) is the default of core
+    # TTDParams, = config/params/manual.yaml; set ttd.beta etc. here only to change it
     rlga:
       replays: 5
       population_initial: 10

@@ -113,7 +113,7 @@ class Checkpointer:
                       file=sys.stderr, flush=True)
 
     def document(self, finished: bool = False) -> dict:
-        from .config import to_mapping
+        from .fields import to_mapping
         s = self.run.session
         return {"format": FORMAT, "version": VERSION, "run_id": self.run.run_id, "seed": self.run.seed,
                 "config": to_mapping(self.run.cfg), "som": str(self.run.som_path),
@@ -222,7 +222,7 @@ def _flat(d, prefix: str = "") -> dict:
 
 def differences(doc: dict, cfg, seed: int) -> list[str]:
     """Parameters (dotted) and ``seed`` in which ``cfg``/``seed`` differ from the checkpoint's run."""
-    from .config import to_mapping
+    from .fields import to_mapping
     mine = _flat(json.loads(json.dumps(to_mapping(cfg), default=str)))
     theirs = _flat(doc["config"])
     diff = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))

@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Iterable
 
-from .config import ParamError
+from .fields import ParamError
 from .cycles import N_SONARS, Cycle, CycleConfig, StampAssembler, WindowAssembler, make_assembler
 from .maps import Pose
 from .wire import quaternion_to_yaw

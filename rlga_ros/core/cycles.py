@@ -40,7 +40,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from .config import param
+from .fields import param
 
 N_SONARS = 16
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .config import ConfigError
+from .fields import ConfigError
 from .maps import WorldMap, available_maps
 
 EVAL_PREFIX = "eval_"

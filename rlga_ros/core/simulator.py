@@ -11,7 +11,7 @@ so learning runs as fast as the CPU allows and is deterministic from the seed.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import pymunk
@@ -21,7 +21,7 @@ try:  # pymunk's cffi functions, called without the Python property/step wrapper
 except ImportError:  # pragma: no cover - a pymunk without it falls back to the public API
     _chipmunk = None
 
-from .checks import require_finite_fields
+from .fields import ConfigError, param, validate
 from .geometry import SegmentSet
 from .maps import Pose, WorldMap
 from .sonar import SonarConfig, SonarRing
@@ -42,25 +42,21 @@ _TWO_PI = 2.0 * math.pi
 class RobotConfig:
     """Body and drive of the robot (paper: 15.24 cm/s, commands every 300 ms)."""
 
-    radius: float = 0.24
-    linear_speed: float = 0.1524
-    max_angular_speed: float = 0.8
-    control_period: float = 0.3
-    substeps: int = 6
+    radius: float = param(0.24, "robot body radius [m]", 0.05, 2.0)
+    linear_speed: float = param(0.1524, "forward speed [m/s]", 0.01, 2.0)
+    max_angular_speed: float = param(0.8, "largest |angular velocity| [rad/s]", 0.01, 10.0)
+    control_period: float = param(0.3, "robot time per control step [s]: the one control period of every node "
+                                       "and of the learning session", 0.01, 10.0)
+    substeps: int = param(6, "physics sub-steps per control period", 1, 100)
 
-    def validate(self) -> "RobotConfig":
-        """Raise ``ValueError`` naming the first bad field; returns ``self`` for chaining."""
-        require_finite_fields(self)
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if v <= 0:
-                raise ValueError(f"{f.name}: must be > 0, got {v!r}")
-        if not isinstance(self.substeps, int):
-            raise ValueError(f"substeps: expected a positive integer, got {self.substeps!r}")
+    def validate(self, where: str = "") -> "RobotConfig":
+        """ConfigError (a ValueError) naming the first bad field (the fields' ranges, then the sub-step
+        rule); returns ``self`` for chaining."""
+        validate(self, where)
         # keep a substep's travel well below the body radius: pymunk must see every contact
         if self.linear_speed * self.control_period / self.substeps > 0.25 * self.radius:
-            raise ValueError(f"substeps: {self.substeps} is too few; each substep would move more than a "
-                             f"quarter of the radius ({self.linear_speed * self.control_period / self.substeps:.3f} m)")
+            raise ConfigError(f"{where}substeps: {self.substeps} is too few; each substep would move more than a "
+                              f"quarter of the radius ({self.linear_speed * self.control_period / self.substeps:.3f} m)")
         return self
 
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .checks import require_finite_fields
+from .fields import ConfigError, param, validate
 from .geometry import MISS, RayFan, SegmentSet
 from .maps import Pose
 
@@ -33,42 +33,26 @@ __all__ = ["SonarConfig", "SonarRing"]
 class SonarConfig:
     """Sonar ring parameters (SI units; angles in degrees as the names say)."""
 
-    n_transducers: int = 16
-    min_range: float = 0.15
-    max_range: float = 6.5
-    field_of_view_deg: float = 25.0
-    rays_per_cone: int = 5
-    mount_radius: float = 0.24
-    noise_sigma_m: float = 0.01
-    noise_sigma_rel: float = 0.01
-    p_specular_miss: float = 0.0
-    critical_incidence_deg: float = 65.0
-    incidence_soft_deg: float = 10.0
+    n_transducers: int = param(16, "transducers in the ring", 1, 64)
+    min_range: float = param(0.15, "shortest reading [m]", 0.0, 10.0)
+    max_range: float = param(6.5, "longest reading [m]", 0.01, 50.0)
+    field_of_view_deg: float = param(25.0, "cone width [deg]", 0.0, 179.0)
+    rays_per_cone: int = param(5, "rays cast per transducer", 1, 100)
+    mount_radius: float = param(0.24, "transducer distance from the centre [m]", 0.0, 2.0)
+    noise_sigma_m: float = param(0.01, "absolute noise [m]", 0.0, 1.0)
+    noise_sigma_rel: float = param(0.01, "relative noise", 0.0, 1.0)
+    p_specular_miss: float = param(0.0, "probability of a missed echo", 0.0, 1.0)
+    critical_incidence_deg: float = param(65.0, "no echo beyond this incidence [deg]", 0.0, 90.0, lo_open=True)
+    incidence_soft_deg: float = param(10.0, "half-width of the soft specular band [deg]", 0.0, 45.0)
 
-    def validate(self) -> "SonarConfig":
-        """Raise ``ValueError`` naming the first bad field; returns ``self`` for chaining."""
-        require_finite_fields(self)
-        for name in ("n_transducers", "rays_per_cone"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or v < 1:
-                raise ValueError(f"{name}: expected a positive integer, got {v!r}")
-        if self.min_range < 0.0:
-            raise ValueError(f"min_range: must be >= 0, got {self.min_range}")
+    def validate(self, where: str = "") -> "SonarConfig":
+        """ConfigError (a ValueError) naming the first bad field (the fields' ranges, then the relations
+        between them); returns ``self`` for chaining."""
+        validate(self, where)
         if self.max_range <= self.min_range:
-            raise ValueError(f"max_range: must be > min_range ({self.min_range}), got {self.max_range}")
-        if not 0.0 <= self.field_of_view_deg < 180.0:
-            raise ValueError(f"field_of_view_deg: must be in [0, 180), got {self.field_of_view_deg}")
+            raise ConfigError(f"{where}max_range: must be > min_range ({self.min_range}), got {self.max_range}")
         if self.rays_per_cone > 1 and self.field_of_view_deg == 0.0:
-            raise ValueError("field_of_view_deg: must be > 0 when rays_per_cone > 1")
-        for name in ("mount_radius", "noise_sigma_m", "noise_sigma_rel"):
-            if getattr(self, name) < 0.0:
-                raise ValueError(f"{name}: must be >= 0, got {getattr(self, name)}")
-        if not 0.0 <= self.p_specular_miss <= 1.0:
-            raise ValueError(f"p_specular_miss: must be in [0, 1], got {self.p_specular_miss}")
-        if not 0.0 < self.critical_incidence_deg <= 90.0:
-            raise ValueError(f"critical_incidence_deg: must be in (0, 90], got {self.critical_incidence_deg}")
-        if not 0.0 <= self.incidence_soft_deg <= 45.0:
-            raise ValueError(f"incidence_soft_deg: must be in [0, 45], got {self.incidence_soft_deg}")
+            raise ConfigError(f"{where}field_of_view_deg: must be > 0 when rays_per_cone > 1")
         return self
 
 

@@ -21,7 +21,7 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState, Range
 
-from ..core.config import param
+from ..core.fields import param
 from ..core.cycles import CycleConfig, make_assembler
 from ..core.learning import resolve_som
 from ..core.som import SomFileError, StateEncoder

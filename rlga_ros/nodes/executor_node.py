@@ -48,7 +48,7 @@ from std_msgs.msg import Bool
 
 from ..core import artifacts
 from ..core.actions import ActionSet
-from ..core.config import param
+from ..core.fields import param
 from ..core.cycles import CycleConfig, make_assembler
 from ..core.execution import Watchdog, check_policy
 from ..core.som import SomFileError, StateEncoder

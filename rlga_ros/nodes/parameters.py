@@ -22,7 +22,7 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ..core.config import ConfigError, ParamError, field_meta, from_mapping
+from ..core.fields import ConfigError, ParamError, field_meta, from_mapping
 from ..core.simulator import RobotConfig
 
 __all__ = ["ParamError", "ParamSpec", "RobotPeriod", "MOVED", "refuse_moved", "config_specs", "nest",
@@ -122,9 +122,8 @@ class RobotPeriod:
     ROS parameter ``robot.control_period`` as the sim's and the learner's, so one parameter file entry
     reaches all four (the default, range and doc are :class:`~rlga_ros.core.simulator.RobotConfig`'s)."""
 
-    RANGES_OF = RobotConfig
-
-    control_period: float = RobotConfig.control_period
+    control_period: float = dataclasses.field(default=RobotConfig.control_period,
+                                              metadata=RobotConfig.__dataclass_fields__["control_period"].metadata)
 
 
 MOVED = {"control_period": "renamed robot.control_period (one value for the sim, encoder, learner and "

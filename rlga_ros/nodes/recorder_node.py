@@ -49,7 +49,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from .. import bags, tf_bag
 from ..core import frames
-from ..core.config import param
+from ..core.fields import param
 from ..core.sonar import SonarConfig
 from ..core import contract
 from . import messages, parameters, spinning

@@ -34,7 +34,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Range
 
 from ..core import frames
-from ..core.config import param
+from ..core.fields import param
 from ..core.simulator import RobotConfig, SensorFrame, Simulator
 from ..core.sonar import SonarConfig
 from ..core import contract
