@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import numbers
 import typing
 from dataclasses import field
 from typing import Any, Mapping
@@ -59,12 +60,13 @@ def _type_of(cls: type, f: dataclasses.Field) -> Any:
 def _number(name: str, v: Any, integer: bool) -> int | float:
     """An int (``integer``) or finite float from ``v``; ints beyond 64 bits and non-finite floats refused."""
     if integer:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or (isinstance(v, float) and not v.is_integer()):
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or (
+                not isinstance(v, numbers.Integral) and not float(v).is_integer()):
             raise ConfigError(f"{name}: expected an integer, got {_short(v)}")
         if abs(v) > INT64_MAX:
             raise ConfigError(f"{name}: integer out of range (more than 64 bits), got {_short(v)}")
         return int(v)
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
+    if isinstance(v, bool) or not isinstance(v, numbers.Real):
         hint = ""
         if isinstance(v, str):
             try:
@@ -119,7 +121,7 @@ def check_value(cls: type, f: dataclasses.Field, value: Any, where: str) -> Any:
             if elem is float:
                 out.append(_number(f"{name}[{i}]", v, False))
             elif elem is int:
-                if isinstance(v, bool) or not isinstance(v, int):
+                if isinstance(v, bool) or not isinstance(v, numbers.Integral):
                     raise ConfigError(f"{name}[{i}]: expected an integer, got {_short(v)}")
                 out.append(_number(f"{name}[{i}]", v, True))
             elif elem is str:
@@ -135,7 +137,7 @@ def check_value(cls: type, f: dataclasses.Field, value: Any, where: str) -> Any:
         lo, hi = -DEFAULT_ABS_LIMIT, DEFAULT_ABS_LIMIT
     items = value if isinstance(value, tuple) else (value,)
     for v in items:
-        if isinstance(v, (int, float)) and not isinstance(v, bool):
+        if isinstance(v, numbers.Real) and not isinstance(v, bool):
             if lo is not None and (v < lo or (md.get("lo_open") and v == lo)):
                 rel = ">" if md.get("lo_open") else ">="
                 raise ConfigError(f"{name}: must be {rel} {lo}, got {_short(v)}")

@@ -53,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from .errors import RlgaError
+from .fields import ConfigError, param, validate
 from .safe_load import load_json_text, load_npz
 
 __all__ = [
@@ -104,47 +105,34 @@ def _is_int(v: Any) -> bool:
     return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
-def _is_pos_number(v: Any) -> bool:
-    return (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-            and math.isfinite(v) and v > 0)
-
-
 @dataclass(frozen=True)
 class EncoderConfig:
     """Parameters of the two-layer encoder (all immutable; lists are turned into tuples)."""
 
-    #: transducers of the front group (i points at i * 22.5 deg CCW from the front; 12 = right)
-    front_sonars: tuple[int, ...] = (14, 15, 0, 1)
-    #: transducers of the right group
-    right_sonars: tuple[int, ...] = (10, 11, 12, 13)
-    #: length of a reading vector
-    n_sonars: int = 16
-    #: shortest reading the sonar reports [m]; readings are clipped up to it
-    min_range: float = 0.15
-    #: readings above this [m] all encode as the same "far"
-    clip_range: float = 1.2
-    #: 'linear': x = r / clip_range;  'inverse': x = min_range / r rescaled to [0, 1] (1 = near)
-    transform: str = 'linear'
-    #: (rows, cols) of each first-layer map (one per group)
-    first_shape: tuple[int, int] = (6, 6)
-    #: number of states = nodes of the second-layer map
-    n_states: int = 220
-    #: (rows, cols) of the second-layer map; None -> auto_grid_shape(n_states) (220 -> (20, 11))
-    second_shape: tuple[int, int] | None = None
-    #: MiniSom weight initialisation: 'pca' (deterministic) or 'random' (samples from the data)
-    init: str = 'pca'
-    #: training iterations (one sample each, random order) of each first-layer map
-    first_iterations: int = 5000
-    #: training iterations of the second-layer map
-    second_iterations: int = 10000
-    #: initial neighbourhood radius of the first-layer maps (decays to a third)
-    first_sigma: float = 1.5
-    #: initial neighbourhood radius of the second-layer map
-    second_sigma: float = 3.0
-    #: initial learning rate (all maps; decays to a third)
-    learning_rate: float = 0.5
-    #: training seed (non-negative integer)
-    seed: int = 0
+    front_sonars: tuple[int, ...] = param((14, 15, 0, 1), "transducers of the front group (i points at "
+                                          "i * 22.5 deg CCW from the front; 12 = right)", 0, 63)
+    right_sonars: tuple[int, ...] = param((10, 11, 12, 13), "transducers of the right group", 0, 63)
+    n_sonars: int = param(16, "length of a reading vector", 1, 64)
+    min_range: float = param(0.15, "shortest reading the sonar reports [m]; readings are clipped up to it",
+                             0.0, 10.0, lo_open=True)
+    clip_range: float = param(1.2, "readings above this [m] all encode as the same 'far'", 0.0, 50.0, lo_open=True)
+    transform: str = param("linear", "'linear': x = r / clip_range; 'inverse': x = min_range / r rescaled to "
+                                     "[0, 1] (1 = near)", choices=_TRANSFORMS)
+    first_shape: tuple[int, int] = param((6, 6), "(rows, cols) of each first-layer map (one per group)", 1, 1000)
+    n_states: int = param(220, "number of states = nodes of the second-layer map", 2, MAX_STATES)
+    second_shape: tuple[int, int] | None = param(None, "(rows, cols) of the second-layer map; None -> "
+                                                       "auto_grid_shape(n_states) (220 -> (20, 11))", 1, MAX_STATES)
+    init: str = param("pca", "MiniSom weight initialisation: 'pca' (deterministic) or 'random' (samples from "
+                             "the data)", choices=_INITS)
+    first_iterations: int = param(5000, "training iterations (one sample each, random order) of each "
+                                        "first-layer map", 1, 10**8)
+    second_iterations: int = param(10000, "training iterations of the second-layer map", 1, 10**8)
+    first_sigma: float = param(1.5, "initial neighbourhood radius of the first-layer maps (decays to a third)",
+                               0.0, 1000.0, lo_open=True)
+    second_sigma: float = param(3.0, "initial neighbourhood radius of the second-layer map", 0.0, 1000.0,
+                                lo_open=True)
+    learning_rate: float = param(0.5, "initial learning rate (all maps; decays to a third)", 0.0, 100.0, lo_open=True)
+    seed: int = param(0, "training seed (non-negative integer)", 0, 2**63 - 1)
 
     def __post_init__(self) -> None:
         for name in ('front_sonars', 'right_sonars', 'first_shape', 'second_shape'):
@@ -172,59 +160,31 @@ class EncoderConfig:
 
     # -- validation ----------------------------------------------------------------------------
     def validate(self) -> EncoderConfig:
-        """Raise ``ValueError`` naming the offending field; return ``self`` when valid."""
-        if not _is_int(self.n_sonars) or self.n_sonars <= 0:
-            raise ValueError(f'n_sonars: must be a positive integer, got {self.n_sonars!r}')
+        """Raise ``ValueError`` (a ConfigError) naming the offending field: each field against its
+        :func:`~.fields.param` range, then the relations between fields; return ``self`` when valid."""
+        validate(self)
         for name in ('front_sonars', 'right_sonars'):
             sonars = getattr(self, name)
-            if not isinstance(sonars, tuple) or len(sonars) == 0:
-                raise ValueError(f'{name}: must be a non-empty sequence of sonar indices, '
-                                 f'got {sonars!r}')
-            for i in sonars:
-                if not _is_int(i) or not 0 <= i < self.n_sonars:
-                    raise ValueError(f'{name}: sonar index {i!r} is not an integer in '
-                                     f'[0, {self.n_sonars - 1}]')
+            bad = [i for i in sonars if not 0 <= i < self.n_sonars]
+            if bad:
+                raise ConfigError(f'{name}: sonar index {bad[0]!r} is not an integer in [0, {self.n_sonars - 1}]')
             if len(set(sonars)) != len(sonars):
-                raise ValueError(f'{name}: duplicate sonar indices in {sonars!r}')
+                raise ConfigError(f'{name}: duplicate sonar indices in {sonars!r}')
             if self.init == 'pca' and len(sonars) < 2:
-                raise ValueError(f"{name}: init='pca' needs at least 2 sonars per group")
-        if not _is_pos_number(self.min_range):
-            raise ValueError(f'min_range: must be a positive number, got {self.min_range!r}')
-        if not _is_pos_number(self.clip_range) or self.clip_range <= self.min_range:
-            raise ValueError(f'clip_range: must be a number > min_range ({self.min_range}), '
-                             f'got {self.clip_range!r}')
-        if self.transform not in _TRANSFORMS:
-            raise ValueError(f'transform: must be one of {_TRANSFORMS}, got {self.transform!r}')
-        if self.init not in _INITS:
-            raise ValueError(f'init: must be one of {_INITS}, got {self.init!r}')
+                raise ConfigError(f"{name}: init='pca' needs at least 2 sonars per group")
+        if self.clip_range <= self.min_range:
+            raise ConfigError(f'clip_range: must be a number > min_range ({self.min_range}), got {self.clip_range!r}')
         for name in ('first_shape', 'second_shape'):
             shape = getattr(self, name)
             if shape is None and name == 'second_shape':
                 continue
-            if (not isinstance(shape, tuple) or len(shape) != 2
-                    or not all(_is_int(s) and s > 0 for s in shape)):
-                raise ValueError(f'{name}: must be two positive integers (rows, cols), '
-                                 f'got {shape!r}')
+            if not isinstance(shape, tuple) or len(shape) != 2 or not all(_is_int(v) for v in shape):
+                raise ConfigError(f'{name}: must be two positive integers (rows, cols), got {shape!r}')
         if self.first_nodes < 2:
-            raise ValueError(f'first_shape: a map needs at least 2 nodes, '
-                             f'got {self.first_shape!r}')
-        if not _is_int(self.n_states) or self.n_states < 2:
-            raise ValueError(f'n_states: must be an integer >= 2, got {self.n_states!r}')
-        if self.second_shape is not None and \
-                self.second_shape[0] * self.second_shape[1] != self.n_states:
-            raise ValueError(f'second_shape: {self.second_shape!r} has '
-                             f'{self.second_shape[0] * self.second_shape[1]} nodes but '
-                             f'n_states is {self.n_states}')
-        for name in ('first_iterations', 'second_iterations'):
-            v = getattr(self, name)
-            if not _is_int(v) or v <= 0:
-                raise ValueError(f'{name}: must be a positive integer, got {v!r}')
-        for name in ('first_sigma', 'second_sigma', 'learning_rate'):
-            v = getattr(self, name)
-            if not _is_pos_number(v):
-                raise ValueError(f'{name}: must be a positive number, got {v!r}')
-        if not _is_int(self.seed) or self.seed < 0:
-            raise ValueError(f'seed: must be a non-negative integer, got {self.seed!r}')
+            raise ConfigError(f'first_shape: a map needs at least 2 nodes, got {self.first_shape!r}')
+        if self.second_shape is not None and self.second_shape[0] * self.second_shape[1] != self.n_states:
+            raise ConfigError(f'second_shape: {self.second_shape!r} has '
+                              f'{self.second_shape[0] * self.second_shape[1]} nodes but n_states is {self.n_states}')
         return self
 
     # -- (de)serialisation ---------------------------------------------------------------------
