@@ -95,7 +95,7 @@ def _fresh_fraction(row: dict, m: str) -> float:
 
 
 def summarise(rows: list[dict], labels: list[str], budget: float, maps: list[str]) -> dict:
-    from .experiments import log_rank, mann_whitney
+    from .experiments.stats import log_rank, mann_whitney
     out = {}
     ref = [r for r in rows if r["label"] == labels[0]]
     for lab in labels:
@@ -148,9 +148,9 @@ def format_table(summary: dict, budget: float, maps: list[str]) -> str:
 
 def parse_variant(text: str) -> tuple[str, dict]:
     """'name:key=v,key=v' (or 'name' alone = no overrides) → (name, overrides)."""
-    from .cli import _parse_sets
+    from .core.config import parse_overrides
     name, _, rest = text.partition(":")
-    return name, _parse_sets([x for x in rest.split(",") if x]) if rest else {}
+    return name, parse_overrides([x for x in rest.split(",") if x]) if rest else {}
 
 
 def main(args) -> int:

@@ -67,7 +67,7 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--remap", action="append", default=[], metavar="FROM:=TO",
                     help="topic remapping for every node (execute-external: the driver's topic names)")
     sp.add_argument("--record", default=None, metavar="DIR",
-                    help="record the graph's topics into a new rosbag2 bag DIR (rlga_ros.nodes.recorder_node, started first)")
+                    help="record the graph's topics into a new rosbag2 bag DIR (the recorder node, started first)")
     sp.add_argument("--record-storage", default="mcap", choices=["mcap", "sqlite3"], help="storage of --record")
     sp.add_argument("--record-compress", action="store_true", help="--record with zstd-compressed mcap chunks")
     sp.add_argument("--resume", default=None, metavar="DIR",

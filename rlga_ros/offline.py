@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -33,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .bags import JOINT, ODOM, POSE, RANGE, TWIST, BagError, open_reader
+from .bags import JOINT, ODOM, POSE, RANGE, SCAN, TWIST, BagError, open_reader
 from .core import contract
 from .core.contract import N_SONARS, SONAR_FRAME_FORMAT
 from .core.errors import UsageError
@@ -55,7 +54,8 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--seed", type=int, default=1, help="seed of the initial Q-table (and of --train-som)")
     sp.add_argument("--passes", type=int, default=3, help="replays of the whole data set through TTD")
     sp.add_argument("--train-som", action="store_true", help="train a new SOM from the recorded sonar first")
-    sp.add_argument("--sonar-frame-format", default=SONAR_FRAME_FORMAT, help="frame_id of transducer i (a %%-format of i)")
+    sp.add_argument("--sonar-frame-format", default=SONAR_FRAME_FORMAT,
+                    help="frame_id of transducer i (a %%-format of i)")
     sp.add_argument("--topic-prefix", default="", metavar="NS",
                     help="read NS/sonar (or NS/sonar_00..15), NS/bumper, NS/odom, NS/cmd_vel, e.g. /nomad")
     sp.add_argument("--cycle-assembly", default="stamp", choices=["stamp", "window"],
@@ -119,16 +119,19 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = SO
         for c in reader.connections:
             by_name.setdefault(remap.get(c.topic, c.topic), []).append(c)
         per_topic = [f"{pre}/{t}" for t in contract.sonar_topics("per_topic")]
+        sonar_type = RANGE
         if f"{pre}/sonar" in by_name:
             sonar_topics = {f"{pre}/sonar": None}
         elif all(t in by_name for t in per_topic):
             sonar_topics = {t: i for i, t in enumerate(per_topic)}
+        elif f"{pre}/{contract.scan_topic()}" in by_name:          # sonar_layout scan: one LaserScan per ring
+            sonar_topics, sonar_type = {f"{pre}/{contract.scan_topic()}": "scan"}, SCAN
         else:
             sonar_topics = {}
         T = {k: f"{pre}/{k}" for k in ("bumper", "odom", "cmd_vel", "initialpose", "state")}
         want = {T["bumper"]: RANGE, T["odom"]: ODOM, T["cmd_vel"]: TWIST}
         missing = [t for t in want if t not in by_name] + \
-            ([] if sonar_topics else [f"{pre}/sonar (or {pre}/sonar_00..{pre}/sonar_15)"])
+            ([] if sonar_topics else [f"{pre}/sonar (or {pre}/sonar_00..{pre}/sonar_15, or {pre}/sonar_scan)"])
         if missing:
             have = ", ".join(sorted(c.topic for c in reader.connections)) or "none"
             raise BagError(f"{bag}: topic(s) {', '.join(missing)} missing; use --remap OLD:=NEW or "
@@ -136,7 +139,7 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = SO
         bool_bumper = all(c.msgtype == BOOL for c in by_name[T["bumper"]])
         if bool_bumper:
             want[T["bumper"]] = BOOL
-        types = {**{t: RANGE for t in sonar_topics}, **want, T["initialpose"]: POSE, T["state"]: JOINT}
+        types = {**{t: sonar_type for t in sonar_topics}, **want, T["initialpose"]: POSE, T["state"]: JOINT}
         for t, msgtype in types.items():
             for c in by_name.get(t, []):
                 if c.msgtype != msgtype:
@@ -186,7 +189,14 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = SO
                     if s is not None:               # the encoder's answer may precede the cycle's odom
                         states.setdefault(ns, s)
                     continue
-                if topic in sonar_topics:
+                if topic in sonar_topics and sonar_type == SCAN:
+                    if len(m.ranges) != N_SONARS:
+                        counts["bad_scans"] = counts.get("bad_scans", 0) + 1
+                        continue
+                    emit(asm.poll(t_log * 1e-9))
+                    for i, v in enumerate(contract.scan_readings(m)):
+                        emit(asm.add_range(ns, i, v, t_log * 1e-9))
+                elif topic in sonar_topics:
                     i = sonar_topics[topic]
                     if i is None:
                         i = frame_index(m.header.frame_id)
@@ -291,18 +301,18 @@ def learn(trajs: list[Trajectory], n_states: int, n_actions: int, ttd_params, se
 
 def cycle_config(args):
     """The ``--cycle-assembly``/``--missing``/``--max-age`` options as a core CycleConfig (validated)."""
-    from .core.fields import from_mapping
     from .core.cycles import CycleConfig
+    from .core.fields import from_mapping
     return from_mapping(CycleConfig, {"assembly": args.cycle_assembly, "missing": args.missing,
                                       "window_s": args.window, "max_age_s": args.max_age}, "--")
 
 
 def main(args) -> int:
     """``rlga learn-offline``: the parameters from the command line, then :func:`learn_offline`."""
-    from .cli import _learning_config
+    from .core.config import config_from_options
     if args.params is None:
         args.params = ["manual"]
-    cfg = _learning_config(args)
+    cfg = config_from_options(args.task, args.params, args.set, args.algo, args.budget_minutes)
     learn_offline(cfg, args.bag, Path(args.out), remap=args.remap, seed=args.seed, passes=args.passes,
                   train_som=args.train_som, frame_format=args.sonar_frame_format,
                   check=args.check, prefix=args.topic_prefix, cycle=cycle_config(args), overwrite=args.overwrite)
@@ -404,7 +414,3 @@ def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: in
           f"{passes} passes{chk} -> {out}/ (rlga evaluate {out})")
     return result
 
-
-if __name__ == "__main__":  # pragma: no cover
-    from .cli import main as cli_main
-    sys.exit(cli_main(["learn-offline", *sys.argv[1:]]))

@@ -877,7 +877,8 @@ def ros_param_specs(bad_map: Path, bad_som: Path, bad_policy: Path) -> dict[str,
           ("status-0", {"status_every_s": 0.0}, "status_every_s"),
           ("frame_format-bad", {"sonar_frame_format": "%d%d"}, "sonar_frame_format"),
           ("sonar_topic-bad", {"sonar_topic": "a b"}, "sonar_topic"),
-          ("offline_passes-moved", {"offline_passes": 0}, "offline_passes: offline learning from bags is the offline_learner"),
+          ("offline_passes-moved", {"offline_passes": 0},
+           "offline_passes: offline learning from bags is the offline_learner"),
           ("mutation-x", {"rlga.mutation_rule": "random"}, "mutation_rule"),
           ("sonar.max_range-1e12", {"sonar.max_range": 1e12}, "sonar.max_range")]
     return {"sim": sim, "encoder": enc, "executor": ex, "learner": le}
@@ -897,8 +898,8 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
     from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import JointState, Range
 
-    from rlga_ros.nodes import parameters
     from rlga_ros.core import contract
+    from rlga_ros.nodes import parameters
     from rlga_ros.nodes.encoder_node import EncoderNode
     from rlga_ros.nodes.executor_node import ExecutorNode
     from rlga_ros.nodes.learner_node import LearnerNode

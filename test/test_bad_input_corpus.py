@@ -17,7 +17,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 import ros_helpers
 
 HERE = Path(__file__).resolve().parent
@@ -113,10 +112,10 @@ def test_every_numeric_parameter_has_a_declared_range():
     import typing
 
     from rlga_ros.core.config import LearningConfig, field_meta
+    from rlga_ros.core.simulator import RobotConfig
     from rlga_ros.nodes.encoder_node import EncoderParams
     from rlga_ros.nodes.executor_node import ExecutorParams
     from rlga_ros.nodes.learner_node import LearnerNodeParams
-    from rlga_ros.core.simulator import RobotConfig
     from rlga_ros.nodes.sim_node import SimParams
 
     def walk(obj, prefix=""):
@@ -158,7 +157,8 @@ BOMB = "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
     ("sim", lambda t: ["-p", "sonar.max_range:=[]"], "sonar.max_range"),
     ("sim", lambda t: ["-p", "seed:=" + "9" * 400], "seed"),
     ("sim", lambda t: ["-p", "robot.control_period:=0.000000001"], "robot.control_period"),
-    ("sim", lambda t: ["--params-file", _params_file(t, "old.yaml", "/**:\n  ros__parameters:\n    control_period: 0.2\n")],
+    ("sim", lambda t: ["--params-file",
+                       _params_file(t, "old.yaml", "/**:\n  ros__parameters:\n    control_period: 0.2\n")],
      "parameter control_period: renamed robot.control_period"),
     ("learner", lambda t: ["-p", "wall_following.close_sonars:=[]"], "close_sonars"),
 ])
@@ -183,9 +183,10 @@ def test_rlga_process_bad_input_exit_2(tmp_path):
 def test_a_programming_valueerror_keeps_its_traceback(monkeypatch):
     """cli.main turns RlgaError into one line; a plain ValueError (a bug) must propagate."""
     from rlga_ros import cli
+    from rlga_ros.commands import evaluate
 
     def broken(_args):
         raise ValueError("a bug, not bad input")
-    monkeypatch.setattr(cli, "cmd_evaluate", broken)
+    monkeypatch.setattr(evaluate, "main", broken)
     with pytest.raises(ValueError, match="a bug"):
         cli.main(["evaluate", "somewhere"])

@@ -12,9 +12,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
-import numpy as np
 import pytest
-
 import ros_helpers
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -65,8 +63,8 @@ def test_recorder_closes_a_readable_bag_on_signal(tmp_path, run_node, rclpy_cont
     from rosbags.highlevel import AnyReader
     from sensor_msgs.msg import Range
 
-    from rlga_ros.nodes import messages
     from rlga_ros.core import contract
+    from rlga_ros.nodes import messages
 
     bag = tmp_path / 'bag'
     proc = run_node([sys.executable, '-m', 'rlga_ros.nodes.recorder_node', '--ros-args', '-p', f'out:={bag}',
@@ -102,7 +100,8 @@ def test_recorder_closes_a_readable_bag_on_signal(tmp_path, run_node, rclpy_cont
 
 def test_recorder_refuses_an_existing_bag(tmp_path, run_node):
     (tmp_path / 'bag').mkdir()
-    proc = run_node([sys.executable, '-m', 'rlga_ros.nodes.recorder_node', '--ros-args', '-p', f'out:={tmp_path / "bag"}'])
+    proc = run_node([sys.executable, '-m', 'rlga_ros.nodes.recorder_node', '--ros-args',
+                     '-p', f'out:={tmp_path / "bag"}'])
     assert proc.wait(timeout=30) == 2
     assert 'exists already' in proc.read_log()
 
@@ -478,7 +477,7 @@ def test_recorder_records_a_drivers_topics_with_their_types_qos_and_wall_time(tm
             bumper.publish(Bool(data=k == 3))
             other.publish(String(data=f'line {k}'))
             ros_helpers.spin_until(node, lambda: False, 0.05)
-        from rclpy.duration import Duration          # handshake: the reliable samples acknowledged
+        from rclpy.duration import Duration  # handshake: the reliable samples acknowledged
         for pub in (bumper, other):
             assert pub.wait_for_all_acked(Duration(seconds=120)), proc.read_log()
     finally:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import uuid
 
 import pytest
-
 import ros_helpers
 
 pytest.importorskip('rclpy')
@@ -71,10 +70,11 @@ def test_executor_commands_on_each_complete_cycle(rclpy_context, run_node, polic
     from rclpy.node import Node
     from sensor_msgs.msg import Range
 
-    from rlga_ros.nodes import messages
     from rlga_ros.core import contract
+    from rlga_ros.nodes import messages
 
-    proc = run_node(ros_helpers.node_args('executor', '-p', f'policy_dir:={policy_dir}', '-p', 'robot.control_period:=5.0',
+    proc = run_node(ros_helpers.node_args('executor', '-p', f'policy_dir:={policy_dir}',
+                                          '-p', 'robot.control_period:=5.0',
                                           '-p', 'report_every_s:=0.5'))
     assert ros_helpers.wait_for_log(proc, 'RLGA_READY executor', timeout=30), proc.read_log()
     node = Node('fake_sim_' + uuid.uuid4().hex[:6], context=rclpy_context)

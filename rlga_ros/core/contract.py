@@ -15,14 +15,15 @@ import math
 from dataclasses import dataclass
 from typing import Any, Iterable
 
-from .fields import ParamError
 from .cycles import N_SONARS, Cycle, CycleConfig, StampAssembler, WindowAssembler, make_assembler
+from .fields import ParamError
 from .maps import Pose
 from .wire import quaternion_to_yaw
 
 __all__ = ["N_SONARS", "SONAR_FRAME_FORMAT", "STATE_JOINT", "READY_PREFIX", "LOCKSTEP_DEPTH", "SENSOR_DATA_DEPTH",
            "RECORDER_NODE", "RECORDER_MATCHED", "QosSpec", "command_qos", "sensor_qos", "stamp_ns",
-           "sonar_frame_ids", "unprefixed", "sonar_topics", "FrameIndex", "reading", "bumper_pressed", "pose_of",
+           "sonar_frame_ids", "unprefixed", "scan_topic", "sonar_topics", "scan_readings", "FrameIndex", "reading",
+           "bumper_pressed", "pose_of",
            "odom_value", "state_of", "add_reading", "add_extra", "Cycle", "CycleConfig", "StampAssembler",
            "WindowAssembler", "make_assembler", "ParamError"]
 
@@ -100,10 +101,18 @@ def unprefixed(frame_id: str) -> str:
     return frame_id.rsplit("/", 1)[-1]
 
 
+def scan_topic(prefix: str = "sonar") -> str:
+    """The ring's LaserScan topic (``sonar_layout: scan``) for a ``sonar_topic`` prefix: ``sonar_scan``."""
+    return f"{prefix}_scan"
+
+
 def sonar_topics(layout: str, prefix: str = "sonar") -> list[str]:
-    """Topic per transducer: all ``prefix`` (single_topic) or ``prefix_00`` … ``prefix_15`` (per_topic)."""
+    """Topic per transducer: all ``prefix`` (single_topic), ``prefix_00`` … ``prefix_15`` (per_topic) or all
+    the one scan topic (scan)."""
     if layout == "single_topic":
         return [prefix] * N_SONARS
+    if layout == "scan":
+        return [scan_topic(prefix)] * N_SONARS
     return [f"{prefix}_{i:02d}" for i in range(N_SONARS)]
 
 
@@ -131,6 +140,17 @@ def reading(msg: Any) -> float:
     if math.isinf(r):
         return float(msg.max_range) if r > 0 else float(msg.min_range)
     return r
+
+
+def scan_readings(msg: Any) -> list[float]:
+    """The readings of a ring ``LaserScan`` in metres, REP 117 as :func:`reading`: +inf → range_max,
+    −inf → range_min, NaN stays NaN (the consumer drops the cycle)."""
+    hi, lo = float(msg.range_max), float(msg.range_min)
+    out = []
+    for r in msg.ranges:
+        r = float(r)
+        out.append((hi if r > 0 else lo) if math.isinf(r) else r)
+    return out
 
 
 def bumper_pressed(msg: Any) -> bool:

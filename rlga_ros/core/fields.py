@@ -19,6 +19,7 @@ from typing import Any, Mapping
 
 from .errors import RlgaError
 
+
 class ConfigError(RlgaError, ValueError):
     """A parameter file or value is wrong; the message names the file/key and the problem."""
 

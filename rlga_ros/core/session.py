@@ -1,7 +1,8 @@
 """A learning run: the learner's command loop plus robot-time accounting, convergence and metrics.
 
 Robot time is what the paper's Table I measures: every executed control step in the training map
-(greedy runs and GA evaluations alike) costs one control period (``robot.control_period``, 0.3 s by default); teleports, off-line replays and
+(greedy runs and GA evaluations alike) costs one control period (``robot.control_period``, 0.3 s by default);
+teleports, off-line replays and
 the convergence checks in the test map cost nothing. Every ``check_every_steps`` steps the greedy policy
 is judged in the test map; the first success ends learning with that learning time. The same class
 drives the headless run (:meth:`run`) and the learner node (:meth:`observe`), so both stop at the same step.
@@ -49,7 +50,8 @@ class SessionResult:
 
 class LearningSession:
     def __init__(self, learner: Learner, check: Callable[[np.ndarray], EvalResult], params: ConvergenceParams,
-                 control_period: float = RobotConfig.control_period, on_check: Callable[[CheckRecord], None] | None = None):
+                 control_period: float = RobotConfig.control_period,
+                 on_check: Callable[[CheckRecord], None] | None = None):
         self.learner, self.check, self.p = learner, check, params
         self.period = control_period
         self.on_check = on_check
@@ -131,3 +133,18 @@ def negatives_per_window(flags, period: float, window_minutes: float = 4.7) -> n
     w = max(1, int(round(window_minutes * 60.0 / period)))
     n = (len(f) + w - 1) // w
     return np.array([int(f[i * w:(i + 1) * w].sum()) for i in range(n)], dtype=np.int64)
+
+
+def negatives_csv(flags, period: float, window_minutes: float = 4.7) -> str:
+    """``negatives.csv`` of an artefact: ``window_end_min,negatives`` per window (paper Fig. 7: 4.7 min)."""
+    counts = negatives_per_window(flags, period, window_minutes)
+    lines = ["window_end_min,negatives"] + [f"{(i + 1) * window_minutes:.1f},{c}" for i, c in enumerate(counts)]
+    return "\n".join(lines) + "\n"
+
+
+def write_negatives_csv(flags, period: float, path, window_minutes: float = 4.7) -> None:
+    """:func:`negatives_csv` written atomically to ``path``."""
+    from pathlib import Path
+
+    from .artifacts import atomic_write_bytes
+    atomic_write_bytes(Path(path), negatives_csv(flags, period, window_minutes).encode())

@@ -55,8 +55,9 @@ class RobotConfig:
         validate(self, where)
         # keep a substep's travel well below the body radius: pymunk must see every contact
         if self.linear_speed * self.control_period / self.substeps > 0.25 * self.radius:
+            step = self.linear_speed * self.control_period / self.substeps
             raise ConfigError(f"{where}substeps: {self.substeps} is too few; each substep would move more than a "
-                              f"quarter of the radius ({self.linear_speed * self.control_period / self.substeps:.3f} m)")
+                              f"quarter of the radius ({step:.3f} m)")
         return self
 
 

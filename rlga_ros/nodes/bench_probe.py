@@ -97,8 +97,8 @@ class NomadProbe:
             Twist, "/nomad/cmd_vel",
             lambda m: self.cmds.append((time.monotonic(), m.linear.x != 0.0 or m.angular.z != 0.0)), 50)
         for i in range(contract.N_SONARS):
-            self.node.create_subscription(Range, f"/nomad/sonar_{i:02d}", lambda _m: self.sonar.append(time.monotonic()),
-                                          qos_profile_sensor_data)
+            self.node.create_subscription(Range, f"/nomad/sonar_{i:02d}",
+                                          lambda _m: self.sonar.append(time.monotonic()), qos_profile_sensor_data)
         self.faults = self.node.create_publisher(String, "/fake_nomad/fault", 10)
         self.executor = spinning.make_executor()
         self.executor.add_node(self.node)

@@ -21,13 +21,14 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState, Range
 
-from ..core.fields import param
+from ..core import contract
 from ..core.cycles import CycleConfig, make_assembler
+from ..core.fields import param
 from ..core.learning import resolve_som
 from ..core.som import SomFileError, StateEncoder
-from ..core import contract
-from . import messages, parameters, spinning
 from . import diagnostics as diag
+from . import messages, parameters, spinning
+from .sonar_scan import subscribe_scan
 
 
 @dataclass(frozen=True)
@@ -35,15 +36,16 @@ class EncoderParams:
     som: str = param("wall_following", "trained state encoder: a name in config/som or a path to a .npz")
     mode: str = param("realtime", "realtime or lockstep (selects the default QoS)", choices=("realtime", "lockstep"))
     sonar_layout: str = param("single_topic", "single_topic: all transducers on `sonar_topic`, index from "
-                                              "frame_id; per_topic: `<sonar_topic>_00` .. `_15`",
-                              choices=("single_topic", "per_topic"))
+                                              "frame_id; per_topic: `<sonar_topic>_00` .. `_15`; scan: one "
+                                              "LaserScan of 16 ranges on `<sonar_topic>_scan`",
+                              choices=("single_topic", "per_topic", "scan"))
     sonar_topic: str = param("sonar", "sonar topic (single_topic) or topic prefix (per_topic)")
     sonar_frame_format: str = param(contract.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
     sonar_frame_ids: tuple[str, ...] = param(("",), "explicit 16 frame_ids in transducer order (overrides "
                                                      "sonar_frame_format; [''] = unused)")
     sensor_qos: str = param("auto", "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
                             choices=("auto", "sensor_data", "reliable"))
-    robot: parameters.RobotPeriod = parameters.RobotPeriod()             # robot.control_period: the default cycle window
+    robot: parameters.RobotPeriod = parameters.RobotPeriod()     # robot.control_period: the default cycle window
     cycle: CycleConfig = CycleConfig()
     report_every_s: float = param(10.0, "log cycle counts every this many wall seconds (0 = never)", 0.0, 3600.0)
 
@@ -51,7 +53,13 @@ class EncoderParams:
 def check_sonar_params(p) -> None:
     """The sonar parameters the subscriptions need (frame ids, topic names): start-up and runtime alike."""
     frame_index(p)
-    parameters.check_topic(p.sonar_topic if p.sonar_layout == "single_topic" else f"{p.sonar_topic}_00", "sonar_topic")
+    parameters.check_topic(sonar_input_topic(p), "sonar_topic")
+
+
+def sonar_input_topic(p) -> str:
+    """The (first) topic the sonar subscriptions read: ``sonar``, ``sonar_00`` or ``sonar_scan``."""
+    return {"single_topic": p.sonar_topic, "scan": contract.scan_topic(p.sonar_topic)}.get(p.sonar_layout,
+                                                                                             f"{p.sonar_topic}_00")
 
 
 def _build(nested: dict) -> EncoderParams:
@@ -78,7 +86,11 @@ def frame_index(p) -> contract.FrameIndex:
 
 
 def subscribe_sonars(node, p, qos, on_reading) -> None:
-    """Subscribe the 16 transducers per ``p`` (layout, topic/prefix, frame ids): ``on_reading(msg, index)``."""
+    """Subscribe the 16 transducers per ``p`` (layout, topic/prefix, frame ids): ``on_reading(ns, index,
+    value)`` per reading, ``value`` in metres with REP 117 applied (NaN = invalid)."""
+    if p.sonar_layout == "scan":
+        subscribe_scan(node, contract.scan_topic(p.sonar_topic), qos, on_reading)
+        return
     if p.sonar_layout == "single_topic":
         index = frame_index(p)
         unknown: set[str] = set()
@@ -91,12 +103,13 @@ def subscribe_sonars(node, p, qos, on_reading) -> None:
                     node.get_logger().warn(f"ignoring Range with unknown frame_id {msg.header.frame_id!r} "
                                            f"(expected {sorted(index.index)[:2]}..., see sonar_frame_format)")
                 return
-            on_reading(msg, i)
+            on_reading(contract.stamp_ns(msg.header.stamp), i, contract.reading(msg))
 
         node.create_subscription(Range, p.sonar_topic, cb, qos)
     else:
         for i, topic in enumerate(contract.sonar_topics("per_topic", p.sonar_topic)):
-            node.create_subscription(Range, topic, lambda msg, i=i: on_reading(msg, i), qos)
+            node.create_subscription(Range, topic, lambda msg, i=i: on_reading(
+                contract.stamp_ns(msg.header.stamp), i, contract.reading(msg)), qos)
 
 
 class EncoderNode(spinning.ShellNode):
@@ -124,8 +137,8 @@ class EncoderNode(spinning.ShellNode):
                                f"on {self.p.sonar_topic!r}, cycles by {self.p.cycle.assembly}")
         self.announce_ready(f"{self.encoder.n_states} states")
 
-    def on_reading(self, msg: Range, index: int) -> None:
-        self.on_cycle(contract.add_reading(self.cycles, msg, index, time.monotonic()))
+    def on_reading(self, ns: int, index: int, value: float) -> None:
+        self.on_cycle(self.cycles.add_range(ns, index, value, time.monotonic()))
 
     def on_poll(self) -> None:
         self.on_cycle(self.cycles.poll(time.monotonic()))

@@ -46,15 +46,14 @@ from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import Range
 from std_msgs.msg import Bool
 
-from ..core import artifacts
+from ..core import artifacts, contract
 from ..core.actions import ActionSet
-from ..core.fields import param
 from ..core.cycles import CycleConfig, make_assembler
 from ..core.execution import Watchdog, check_policy
+from ..core.fields import param
 from ..core.som import SomFileError, StateEncoder
-from ..core import contract
-from . import messages, parameters, spinning
 from . import diagnostics as diag
+from . import messages, parameters, spinning
 from .encoder_node import check_sonar_params, subscribe_sonars
 
 
@@ -63,16 +62,17 @@ class ExecutorParams:
     policy_dir: str = param("", "artefact directory written by a learner (policy.npz, meta.json, som.npz)")
     mode: str = param("realtime", "realtime: publish on a timer with a watchdog; lockstep: one command per cycle",
                       choices=("realtime", "lockstep"))
-    robot: parameters.RobotPeriod = parameters.RobotPeriod()             # robot.control_period: the command period (node clock)
+    robot: parameters.RobotPeriod = parameters.RobotPeriod()     # robot.control_period: the command period
     stale_after_s: float = param(0.0, "do not act on a cycle whose stamp is older than this by the node clock "
                                       "[s]; 0 = 1.5 control periods", 0.0, 3600.0)
     watchdog_s: float = param(0.0, "realtime: zero Twist when no complete cycle arrived for this long (steady "
                                    "wall clock) [s]; 0 = 1.05 control periods", 0.0, 3600.0)
     cycle: CycleConfig = CycleConfig()
     sonar_layout: str = param("single_topic", "single_topic: all transducers on `sonar_topic`, index from "
-                                              "frame_id; per_topic: `<sonar_topic>_00` .. `_15`",
-                              choices=("single_topic", "per_topic"))
-    sonar_topic: str = param("sonar", "sonar topic (single_topic) or topic prefix (per_topic)")
+                                              "frame_id; per_topic: `<sonar_topic>_00` .. `_15`; scan: one "
+                                              "LaserScan of 16 ranges on `<sonar_topic>_scan`",
+                              choices=("single_topic", "per_topic", "scan"))
+    sonar_topic: str = param("sonar", "sonar topic (single_topic) or topic prefix (per_topic, scan)")
     sonar_frame_format: str = param(contract.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
     sonar_frame_ids: tuple[str, ...] = param(("",), "explicit 16 frame_ids ([''] = use sonar_frame_format)")
     bumper_topic: str = param("bumper", "bumper topic")
@@ -95,7 +95,8 @@ def _build(nested: dict) -> ExecutorParams:
     check_sonar_params(p)
     parameters.check_topic(p.bumper_topic, "bumper_topic")
     if p.bumper_type == "bool" and p.bumper_sync == "stamp":
-        raise parameters.ParamError("parameter bumper_sync: 'stamp' needs bumper_type range (std_msgs/Bool has no stamp)")
+        raise parameters.ParamError("parameter bumper_sync: 'stamp' needs bumper_type range "
+                                    "(std_msgs/Bool has no stamp)")
     if p.cycle.assembly == "window" and p.bumper_sync == "stamp":
         raise parameters.ParamError("parameter bumper_sync: 'stamp' needs cycle.assembly stamp (a driver's bumper has "
                            "its own stamps): use latest")
@@ -212,8 +213,8 @@ class ExecutorNode(spinning.ShellNode):
         return run
 
     # -- inputs: a complete cycle commands at once -------------------------------------------------
-    def on_reading(self, msg: Range, index: int) -> None:
-        self.on_cycle(contract.add_reading(self.cycles, msg, index, time.monotonic()))
+    def on_reading(self, ns: int, index: int, value: float) -> None:
+        self.on_cycle(self.cycles.add_range(ns, index, value, time.monotonic()))
 
     def on_bumper(self, msg) -> None:
         pressed = contract.bumper_pressed(msg)

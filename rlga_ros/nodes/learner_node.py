@@ -37,7 +37,7 @@ from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState, Range
 from std_srvs.srv import Trigger
 
-from ..core import artifacts, checkpoint
+from ..core import artifacts, checkpoint, contract
 from ..core import exit_codes as ec
 from ..core.config import LearningConfig, learning_config_from_mapping, param
 from ..core.env import make_observation
@@ -45,10 +45,9 @@ from ..core.learning import build_run, seeds
 from ..core.protocol import Act, Teleport
 from ..core.simulator import SensorFrame
 from ..progress import ProgressLine, describe
-from ..core import contract
-from . import messages, parameters, spinning
 from . import diagnostics as diag
-from .encoder_node import check_sonar_params, load_encoder, subscribe_sonars
+from . import messages, parameters, spinning
+from .encoder_node import check_sonar_params, load_encoder, sonar_input_topic, subscribe_sonars
 
 
 @dataclass(frozen=True)
@@ -64,9 +63,9 @@ class LearnerNodeParams:
     exit_on_done: bool = param(True, "exit (code 0) once learning has ended (converged or budget)")
     sensor_qos: str = param("auto", "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
                             choices=("auto", "sensor_data", "reliable"))
-    sonar_layout: str = param("single_topic", "single_topic or per_topic (as the sim's)",
-                              choices=("single_topic", "per_topic"))
-    sonar_topic: str = param("sonar", "sonar topic (single_topic) or prefix (per_topic)")
+    sonar_layout: str = param("single_topic", "single_topic, per_topic or scan (as the sim's)",
+                              choices=("single_topic", "per_topic", "scan"))
+    sonar_topic: str = param("sonar", "sonar topic (single_topic) or prefix (per_topic, scan)")
     sonar_frame_format: str = param(contract.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
     sonar_frame_ids: tuple[str, ...] = param(("",), "explicit 16 frame_ids ([''] = use sonar_frame_format)")
     status_every_s: float = param(1.0, "publish learner/status every this many wall seconds", 0.01, 3600.0)
@@ -74,7 +73,7 @@ class LearnerNodeParams:
                             0.0, 60.0)
     answer_timeout_s: float = param(10.0, "warn when a command has no answer after this many wall seconds",
                                     0.1, 3600.0)
-    wait_for_recorder: bool = param(False, "also wait until a recorder (rlga_ros.nodes.recorder_node) has matched every "
+    wait_for_recorder: bool = param(False, "also wait until a recorder (nodes/recorder_node.py) has matched every "
                                            "topic and our commands (`rlga launch --record` sets it)")
     resume: bool = param(False, "continue the run checkpointed in out_dir (re-executed headless, verified bit for "
                                 "bit; the sim needs resume:=out_dir for a bit-identical continuation)")
@@ -237,8 +236,7 @@ class LearnerNode(spinning.ShellNode):
         for sub in self.inputs:
             if sub.get_publisher_count() < 1:
                 missing.append(f"{sub.topic_name} publisher")
-        topic = self.resolve_topic_name(self.p.sonar_topic if self.p.sonar_layout == "single_topic"
-                                        else f"{self.p.sonar_topic}_00")
+        topic = self.resolve_topic_name(sonar_input_topic(self.p))
         if self.count_publishers(topic) < 1:
             missing.append(f"{topic} publisher")
         if self.count_subscribers(topic) < 2:     # us and the encoder
@@ -295,8 +293,8 @@ class LearnerNode(spinning.ShellNode):
         else:
             raise TypeError(f"unknown command {cmd!r}")
 
-    def on_reading(self, msg: Range, index: int) -> None:
-        self.consume(contract.add_reading(self.cycles, msg, index))
+    def on_reading(self, ns: int, index: int, value: float) -> None:
+        self.consume(self.cycles.add_range(ns, index, value))
 
     def on_bumper(self, msg: Range) -> None:
         self.consume(contract.add_extra(self.cycles, msg, "bumper", contract.bumper_pressed(msg)))

@@ -24,7 +24,6 @@ from ..core.contract import RECORDER_MATCHED, STATE_JOINT, QosSpec
 from ..core.maps import Pose
 from ..core.wire import yaw_to_quaternion
 
-
 # --------------------------------------------------------------------------------------------------
 # QoS
 
@@ -46,9 +45,10 @@ def subscribe_recorder_matched(node, on_matched) -> None:
 
 def qos_profile(spec: QosSpec) -> QoSProfile:
     """The rclpy profile of a contract :class:`~rlga_ros.core.contract.QosSpec` (KEEP_LAST)."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=spec.depth,
-                      reliability=ReliabilityPolicy.RELIABLE if spec.reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local else DurabilityPolicy.VOLATILE)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=spec.depth,
+        reliability=ReliabilityPolicy.RELIABLE if spec.reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local else DurabilityPolicy.VOLATILE)
 
 
 def command_qos(mode: str) -> QoSProfile:

@@ -15,10 +15,13 @@ import typing
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping
 
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
-                                SetParametersResult)
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterException, ParameterUninitializedException)
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+    ParameterUninitializedException,
+)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -141,7 +144,8 @@ def refuse_moved(node: Node, moved: Mapping[str, str] = MOVED) -> None:
             raise ParamError(f"parameter {old}: {hint}")
 
 
-def declare_config(node: Node, defaults: Any, prefix: str = "", runtime: Iterable[str] | None = None) -> list[ParamSpec]:
+def declare_config(node: Node, defaults: Any, prefix: str = "",
+                   runtime: Iterable[str] | None = None) -> list[ParamSpec]:
     """Declare one ROS parameter per leaf of ``defaults``; type/range errors become :class:`ParamError`.
 
     ``runtime``: the names that take effect while the node runs; every other one is declared

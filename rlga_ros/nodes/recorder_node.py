@@ -5,9 +5,9 @@
     rlga launch learn --record bags/run1 ...        # the same, as one more process of the graph
 
 Topics (names resolved in the node's namespace, written under their full names, e.g. ``/sonar``):
-``sonar`` (or ``sonar_00`` … ``sonar_15`` with ``sonar_layout:=per_topic``), ``bumper``, ``odom``,
+``sonar`` (or ``sonar_00`` … ``sonar_15`` with ``sonar_layout:=per_topic``, ``sonar_scan`` with ``scan``), ``bumper``, ``odom``,
 ``cmd_vel``, ``initialpose``, ``state``, ``/clock``, ``learner/status``, ``/diagnostics``, ``markers``,
-``map_markers`` (docs/TOPICS.md), and, written by the recorder itself (``tf``, :mod:`rlga_ros.tf_bag`),
+``map_markers`` (docs/TOPICS.md), and, written by the recorder itself (``tf``, :mod:`rlga_ros.bags.tf`),
 ``/tf_static`` and ``/tf`` (one ``odom → base_link`` per ``odom`` message, at its stamp).
 
 - **Raw CDR.** Subscriptions are ``raw=True``: rclpy hands over the serialized bytes, which go into
@@ -47,11 +47,11 @@ from pathlib import Path
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .. import bags, tf_bag
-from ..core import frames
+from .. import bags
+from ..bags import tf as tf_bag
+from ..core import contract, frames
 from ..core.fields import param
 from ..core.sonar import SonarConfig
-from ..core import contract
 from . import messages, parameters, spinning
 
 
@@ -63,9 +63,9 @@ class RecorderParams:
     mode: str = param("lockstep", "the graph's mode (selects the QoS table)", choices=("lockstep", "realtime"))
     sensor_qos: str = param("auto", "auto, sensor_data or reliable (as the sim's)",
                             choices=("auto", "sensor_data", "reliable"))
-    sonar_layout: str = param("single_topic", "single_topic or per_topic (as the sim's)",
-                              choices=("single_topic", "per_topic"))
-    sonar_topic: str = param("sonar", "sonar topic (single_topic) or prefix (per_topic)")
+    sonar_layout: str = param("single_topic", "single_topic, per_topic or scan (as the sim's)",
+                              choices=("single_topic", "per_topic", "scan"))
+    sonar_topic: str = param("sonar", "sonar topic (single_topic) or prefix (per_topic, scan)")
     depth: int = param(contract.LOCKSTEP_DEPTH, "reader queue depth per topic", 1, 1_000_000)
     flush_every_s: float = param(0.25, "seconds between flushes of the bag (chunk closed / sqlite3 commit): "
                                       "what a SIGKILL can lose", 0.01, 10.0)
@@ -79,7 +79,8 @@ class RecorderParams:
                                     "0.5 s), each with its own type and QoS")
     tf: bool = param(True, "write /tf_static (base_link -> sonar frames, bumper; from sonar.*) at the start and "
                            "/tf (odom -> base_link) for every odom message (no tf2_msgs for rclpy here)")
-    sonar_frame_format: str = param(contract.SONAR_FRAME_FORMAT, "frame id of transducer i in /tf_static (as the sim's)")
+    sonar_frame_format: str = param(contract.SONAR_FRAME_FORMAT,
+                                    "frame id of transducer i in /tf_static (as the sim's)")
     frame_prefix: str = param("auto", "prefix of the /tf_static frame ids: auto = the node's namespace "
                                       "(as the sim's), '' = none, or a name")
     base_frame: str = param("base_link", "robot frame of /tf_static")
@@ -104,8 +105,10 @@ class RecorderNode(spinning.ShellNode):
         super().__init__(contract.RECORDER_NODE, **kwargs)
         specs = parameters.declare_config(self, RecorderParams(), runtime=())
         self.p = parameters.read_config(self, specs, lambda d: parameters.config_from_nested(RecorderParams, d))
-        sonar_specs = parameters.declare_config(self, SonarConfig(), "sonar.", runtime=())    # the mounts, from the sim's parameters
-        self.sonar = parameters.read_config(self, sonar_specs, lambda d: parameters.config_from_nested(SonarConfig, d["sonar"], "sonar."))
+        # the mounts, from the sim's parameters
+        sonar_specs = parameters.declare_config(self, SonarConfig(), "sonar.", runtime=())
+        self.sonar = parameters.read_config(
+            self, sonar_specs, lambda d: parameters.config_from_nested(SonarConfig, d["sonar"], "sonar."))
         pre = messages.frame_prefix(self, self.p.frame_prefix)
         self.static_tf = frames.static_mounts(self.sonar, [frames.prefixed(f, pre) for f in
                                                            contract.sonar_frame_ids(self.p.sonar_frame_format)],

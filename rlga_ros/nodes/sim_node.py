@@ -21,7 +21,6 @@ re-executed headless to the checkpoint, and its current cycle is published again
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import sys
 import time
@@ -31,16 +30,16 @@ from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import Range
+from sensor_msgs.msg import LaserScan, Range
 
-from ..core import frames
+from ..core import contract, frames
 from ..core.fields import param
 from ..core.simulator import RobotConfig, SensorFrame, Simulator
 from ..core.sonar import SonarConfig
-from ..core import contract
-from . import messages, parameters, spinning
 from . import diagnostics as diag
 from . import markers as mk
+from . import messages, parameters, spinning
+from .sonar_scan import scan_msg
 
 try:  # a real ROS install has tf2_msgs; the venv's wheels do not (the recorder writes TF into bags instead)
     from geometry_msgs.msg import TransformStamped
@@ -61,15 +60,16 @@ class SimParams:
                                   "lockstep: step exactly once per cmd_vel", choices=("realtime", "lockstep"))
     start_index: int = param(0, "index of the map start pose used at start-up", 0, 10000)
     sonar_layout: str = param("single_topic", "single_topic: all 16 transducers on `sonar`; "
-                                              "per_topic: `sonar_00` .. `sonar_15`",
-                              choices=("single_topic", "per_topic"))
+                                              "per_topic: `sonar_00` .. `sonar_15`; scan: one LaserScan of "
+                                              "16 ranges on `sonar_scan` (one message per ring)",
+                              choices=("single_topic", "per_topic", "scan"))
     sensor_qos: str = param("auto", "sensor QoS: auto (reliable in lockstep, sensor_data in realtime), "
                                     "sensor_data (best effort) or reliable",
                             choices=("auto", "sensor_data", "reliable"))
     republish_s: float = param(1.0, "lockstep: publish the newest cycle again after this many idle wall "
                                     "seconds (0 = never)", 0.0, 3600.0)
     wait_for_recorder: bool = param(False, "publish the start-up cycle (and, in real time, start ticking) only once a "
-                                           "recorder (rlga_ros.nodes.recorder_node) has matched every topic and this node's "
+                                           "recorder (nodes/recorder_node.py) has matched every topic and this node's "
                                            "writers have matched the recorder's readers: `rlga launch ... --record` "
                                            "sets it, so the bag starts at cycle 0")
     no_echo: str = param("rep117", "range published when a transducer got no echo: rep117 (+inf, as REP 117 "
@@ -116,7 +116,8 @@ class SimNode(spinning.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("sim", **kwargs)
         parameters.refuse_moved(self)
-        specs = (parameters.declare_config(self, SimParams(), runtime=()) + parameters.declare_config(self, RobotConfig(), "robot.", runtime=())
+        specs = (parameters.declare_config(self, SimParams(), runtime=())
+                 + parameters.declare_config(self, RobotConfig(), "robot.", runtime=())
                  + parameters.declare_config(self, SonarConfig(), "sonar.", runtime=()))
         self.p, robot, sonar, world = parameters.read_config(self, specs, _build)
         parameters.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
@@ -139,9 +140,14 @@ class SimNode(spinning.ShellNode):
         pre = messages.frame_prefix(self, self.p.frame_prefix)
         self.frames = {f: frames.prefixed(f, pre) for f in (frames.ODOM, frames.BASE, frames.BUMPER)}
         self.frame_ids = [frames.prefixed(f, pre) for f in contract.sonar_frame_ids()]
-        topics = contract.sonar_topics(self.p.sonar_layout)
-        pubs = {t: self.create_publisher(Range, t, sq) for t in dict.fromkeys(topics)}
-        self.sonar_pubs = [pubs[t] for t in topics]
+        if self.p.sonar_layout == "scan":
+            self.scan_pub = self.create_publisher(LaserScan, contract.scan_topic(), sq)
+            self.sonar_pubs = [self.scan_pub]
+        else:
+            self.scan_pub = None
+            topics = contract.sonar_topics(self.p.sonar_layout)
+            pubs = {t: self.create_publisher(Range, t, sq) for t in dict.fromkeys(topics)}
+            self.sonar_pubs = [pubs[t] for t in topics]
         self.bumper_pub = self.create_publisher(Range, "bumper", sq)
         self.odom_pub = self.create_publisher(Odometry, "odom", sq)
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", messages.command_qos(self.p.mode))
@@ -149,7 +155,7 @@ class SimNode(spinning.ShellNode):
         self.markers = None
         if self.p.markers:
             self.markers = mk.RobotMarkers(robot.radius, self.frame_ids, math.radians(sonar.field_of_view_deg),
-                                           sonar.max_range, self.robot_cfg.control_period, base=self.frames[frames.BASE])
+                                           sonar.max_range, robot.control_period, base=self.frames[frames.BASE])
             self.markers_pub = self.create_publisher(mk.MarkerArray, "markers", sq)
             self.map_markers_pub = self.create_publisher(mk.MarkerArray, "map_markers", messages.latched_qos())
             self.map_markers_pub.publish(mk.map_markers(world, odom=self.frames[frames.ODOM]))
@@ -218,7 +224,8 @@ class SimNode(spinning.ShellNode):
                                   clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
             self.publish(self.sim.reset(self.start))
-            self.create_timer(self.robot_cfg.control_period, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.create_timer(self.robot_cfg.control_period, self.on_tick,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _on_recorder(self, matched: bool) -> None:
         self._recorder_matched = matched
@@ -245,16 +252,23 @@ class SimNode(spinning.ShellNode):
         ns = self.k * self.period_ns
         self.k += 1
         s = self.sonar_cfg
-        msgs = messages.range_msgs(ns, self.frame_ids, math.radians(s.field_of_view_deg), s.min_range, s.max_range,
-                            s.noise_sigma_m ** 2)
         no_echo = math.inf if self.p.no_echo == "rep117" else None
-        for m, r in zip(msgs, frame.ranges):
-            # the core clips to [min_range, max_range]; max_range = no echo (consumers map +inf back to it)
-            m.range = no_echo if no_echo is not None and r >= s.max_range else float(r)
+        # the core clips to [min_range, max_range]; max_range = no echo (consumers map +inf back to it)
+        values = [no_echo if no_echo is not None and r >= s.max_range else float(r) for r in frame.ranges]
+        if self.scan_pub is not None:            # one LaserScan per ring (nodes/sonar_scan.py)
+            scan = scan_msg(ns, self.frames[frames.BASE], s.min_range, s.max_range, self.period_ns * 1e-9)
+            scan.ranges = values
+            sonar = [(self.scan_pub, scan)]
+        else:
+            msgs = messages.range_msgs(ns, self.frame_ids, math.radians(s.field_of_view_deg), s.min_range, s.max_range,
+                                s.noise_sigma_m ** 2)
+            for m, v in zip(msgs, values):
+                m.range = v
+            sonar = list(zip(self.sonar_pubs, msgs))
         clock = ClockMsg()
         clock.clock = messages.ns_stamp(ns)
         # /clock last: the cycle's data is out before sim time reaches its stamp
-        self._last = [*zip(self.sonar_pubs, msgs),
+        self._last = [*sonar,
                       (self.bumper_pub, messages.bumper_msg(ns, bool(frame.bumper), self.frames[frames.BUMPER])),
                       (self.odom_pub, messages.odom_msg(ns, frame.pose, *frame.velocity, self.frames[frames.ODOM],
                                                  self.frames[frames.BASE]))]
@@ -263,7 +277,8 @@ class SimNode(spinning.ShellNode):
             self._last.append((self.tf_pub, TFMessage(transforms=[_transform(
                 frames.Mount(self.frames[frames.ODOM], self.frames[frames.BASE], p.x, p.y, p.theta), ns)])))
         if self.markers is not None and self.markers_pub.get_subscription_count():   # no viewer, no cost
-            self._last.append((self.markers_pub, self.markers.update(messages.ns_stamp(ns), frame.ranges, *frame.velocity)))
+            markers = self.markers.update(messages.ns_stamp(ns), frame.ranges, *frame.velocity)
+            self._last.append((self.markers_pub, markers))
         self._last.append((self.clock_pub, clock))
         self._send()
 

@@ -26,6 +26,7 @@ from ..core.errors import EXIT_BAD_INPUT
 from ..core.safe_load import load_yaml_file
 from .parameters import ParamError, one_line
 
+
 class ShellNode(Node):
     """A node with a ``finished`` future (spin until it is done) and a ``close()`` hook for shutdown."""
 

@@ -2,7 +2,8 @@
 
 The recorder node (:mod:`rlga_ros.nodes.recorder_node`) and the player (:mod:`rlga_ros.nodes.player`) are the rclpy
 shells; ``rlga bag info`` and ``rlga learn-offline`` (:mod:`rlga_ros.offline`) need no ROS at all.
-See docs/BAGS.md.
+See docs/BAGS.md. Beside this module: :mod:`.tf` (TF written into a bag), :mod:`.view` (the TF check,
+``rlga bag render``), :mod:`.command` (``rlga bag``).
 """
 from __future__ import annotations
 
@@ -10,11 +11,12 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from .core import contract
-from .core.contract import QosSpec
-from .core.errors import RlgaError
+from ..core import contract
+from ..core.contract import QosSpec
+from ..core.errors import RlgaError
 
 RANGE = "sensor_msgs/msg/Range"
+SCAN = "sensor_msgs/msg/LaserScan"
 ODOM = "nav_msgs/msg/Odometry"
 TWIST = "geometry_msgs/msg/Twist"
 POSE = "geometry_msgs/msg/PoseWithCovarianceStamped"
@@ -39,7 +41,9 @@ class TopicSpec:
 
 def graph_topics(sonar_layout: str = "single_topic", sonar_topic: str = "sonar") -> list[TopicSpec]:
     """Every topic of docs/TOPICS.md, sonar per ``sonar_layout``."""
-    return ([TopicSpec(t, RANGE, "sensor") for t in dict.fromkeys(contract.sonar_topics(sonar_layout, sonar_topic))] +
+    sonar_type = SCAN if sonar_layout == "scan" else RANGE
+    sonar = dict.fromkeys(contract.sonar_topics(sonar_layout, sonar_topic))
+    return ([TopicSpec(t, sonar_type, "sensor") for t in sonar] +
             [TopicSpec("bumper", RANGE, "sensor"), TopicSpec("odom", ODOM, "sensor"),
              TopicSpec("cmd_vel", TWIST, "command"), TopicSpec("initialpose", POSE, "command"),
              TopicSpec("state", JOINT, "command"), TopicSpec("/clock", CLOCK, "command"),
@@ -68,8 +72,7 @@ def offered_qos(spec: TopicSpec, mode: str, sensor_qos: str = "auto") -> QosSpec
 
 
 def _rosbags_qos(q: QosSpec):
-    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
-                                    QosTime)
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
     zero = QosTime(0, 0)
     return Qos(QosHistory.KEEP_LAST, q.depth, QosReliability.RELIABLE if q.reliable else QosReliability.BEST_EFFORT,
                QosDurability.TRANSIENT_LOCAL if q.transient_local else QosDurability.VOLATILE, zero, zero, QosLiveliness.AUTOMATIC, zero, False)
@@ -134,7 +137,7 @@ def _check_path(path) -> Path:
                            f"`rlga bag repair {p}` rebuilds it from what was written")
         raise BagError(f"{p}: not a rosbag2 bag (metadata.yaml missing)")
     if p.is_dir():       # checked with the core's caps (size, aliases, depth) before rosbags parses it
-        from .core.safe_load import load_yaml_file
+        from ..core.safe_load import load_yaml_file
         try:
             md = load_yaml_file(p / "metadata.yaml", what="bag metadata", expect=dict, error=BagError)
             if not isinstance(md.get("rosbag2_bagfile_information"), dict):
@@ -181,7 +184,7 @@ def bag_info(path) -> dict:
                                "serialization_format": c.ext.serialization_format,
                                "qos": [{"reliability": x.reliability.name, "history": x.history.name,
                                         "depth": x.depth, "durability": x.durability.name} for x in q]})
-            from .core.safe_load import load_yaml_file
+            from ..core.safe_load import load_yaml_file
             md = load_yaml_file(p / "metadata.yaml", what="bag metadata", expect=dict,
                                 error=BagError).get("rosbag2_bagfile_information", {})
             if not isinstance(md, dict):
