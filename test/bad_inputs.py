@@ -1008,7 +1008,7 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
             m.header.frame_id = f"sonar_{i:02d}"
             m.min_range, m.max_range = 0.15, 6.5
             m.range = value if i == 3 else 1.0
-            e.on_reading(m, i)
+            e.on_reading(contract.stamp_ns(m.header.stamp), i, contract.reading(m))   # as subscribe_sonars does
         if e.invalid == before[0] + 1:
             raise Rejected(f"cycle with range {value} dropped")
         raise Accepted(f"cycle with range {value} encoded")

@@ -18,7 +18,8 @@ OWN = {
     'LOCKSTEP_DEPTH': r'\bLOCKSTEP_DEPTH\s*=\s*1000\b',
     'N_SONARS': r'\bN_SONARS\s*=\s*16\b',
     'stamp_ns': r'\.sec\)?\s*\*\s*1_000_000_000',
-    'REP 117 reading': r'float\(\w+\.max_range\) if r > 0',
+    'REP 117 reading': r'float\(\w+\.max_range\) if r > 0|if math\.isinf\(r\)',
+    'scan topic': r'\{\w+\}_scan"|sonar_scan"',
 }
 HOMES = {'N_SONARS': 'rlga_ros/core/cycles.py'}     # the contract re-exports the assembler's constant
 
