@@ -35,21 +35,48 @@ from rlga_ros.core.som import StateEncoder  # noqa: E402
 COLLECT_SALT = 0x5EED       # collection runs never share noise with the judged runs (salt 0)
 
 
-class Recorder(ReactiveWallFollower):
-    """The reactive controller, counting (state, action) and summing its wanted angular speed per state."""
+class Agent(ReactiveWallFollower):
+    """The reactive controller run on every reading: it labels each (state, memory) cell with its wanted
+    angular speed and action, and drives itself (``table is None``) or lets a table over the cells drive.
 
-    def __init__(self, actions, params, n_states: int):
+    ``memory``: ``none`` (a cell is a SOM state, as in the learner), ``prev_action`` (SOM state x the
+    action taken last period) or ``latch`` (SOM state x the reactive controller's corner latch, the one
+    bit of memory it keeps). The latch follows the readings whoever drives.
+    """
+
+    def __init__(self, actions, params, n_states: int, memory: str = "none", table: np.ndarray | None = None,
+                 prior: "Agent | None" = None):
         super().__init__(actions, params)
-        self.counts = np.zeros((n_states, len(actions.angular_speeds)), dtype=np.int64)
-        self.wanted = np.zeros(n_states)
+        self.memory, self.table = memory, table
+        self.n_aux = {"none": 1, "prev_action": len(actions.angular_speeds), "latch": 2}[memory]
+        self.counts = np.zeros((n_states * self.n_aux, len(actions.angular_speeds)), dtype=np.int64)
+        self.wanted = np.zeros(n_states * self.n_aux)
+        if prior is not None:
+            self.counts += prior.counts
+            self.wanted += prior.wanted
+        self._straight = int(np.argmin(np.abs(self._speeds)))
+        self._prev = self._straight
+
+    def reset(self) -> None:
+        super().reset()
+        self._prev = self._straight
+
+    def cell(self, state: int) -> int:
+        aux = {"none": 0, "prev_action": self._prev, "latch": int(self._corner)}[self.memory]
+        return state * self.n_aux + aux
 
     def __call__(self, obs) -> int:
-        w = self.p.side * self.angular_speed(obs.frame.ranges)
-        self.wanted[obs.state] += w
+        w = self.p.side * self.angular_speed(obs.frame.ranges)      # updates the latch
+        c = self.cell(obs.state)
+        self.wanted[c] += w
         w += self._carry
         a = int(np.argmin(np.abs(self._speeds - w)))
         self._carry = max(-self._w_max, min(self._w_max, w - self._speeds[a]))
-        self.counts[obs.state, a] += 1
+        self.counts[c, a] += 1
+        if self.table is not None:
+            a = int(self.table[c])
+            self._carry = 0.0                   # the table drove: no dithering debt of the expert's
+        self._prev = a
         return a
 
 
@@ -61,24 +88,9 @@ class NearestAction(ReactiveWallFollower):
         return int(np.argmin(np.abs(self._speeds - self.p.side * self.angular_speed(obs.frame.ranges))))
 
 
-class DaggerPolicy(Recorder):
-    """Drives with ``table``; the reactive controller, run alongside on the same readings, labels every
-    state the table visits (DAgger: the learner's own state distribution, the expert's answers)."""
-
-    def __init__(self, actions, params, n_states: int, table: np.ndarray, prior: Recorder):
-        super().__init__(actions, params, n_states)
-        self.table = table
-        self.counts += prior.counts
-        self.wanted += prior.wanted
-
-    def __call__(self, obs) -> int:
-        super().__call__(obs)          # the expert's label (its latch follows the readings)
-        return int(self.table[obs.state])
-
-
-def distil(rec: Recorder, speeds: np.ndarray, rule: str) -> np.ndarray:
-    """``majority``: each state's most frequent action; ``mean``: the action nearest the state's mean
-    wanted angular speed. Unvisited states: the most frequent action overall."""
+def distil(rec: Agent, speeds: np.ndarray, rule: str) -> np.ndarray:
+    """``majority``: each cell's most frequent action; ``mean``: the action nearest the cell's mean
+    wanted angular speed. Unvisited cells: the most frequent action overall."""
     n = rec.counts.sum(axis=1)
     if rule == "majority":
         table = rec.counts.argmax(axis=1)
@@ -95,6 +107,8 @@ def main() -> int:
     ap.add_argument("--maps", default="training,test,eval", help="maps judged on")
     ap.add_argument("--steps", type=int, default=2000, help="steps per run (2000 = 10 robot-minutes)")
     ap.add_argument("--dagger", type=int, default=5, help="DAgger rounds after the first distillation")
+    ap.add_argument("--memory", default="none,prev_action,latch",
+                    help="table cells: SOM state alone (none), x previous action, x the corner latch")
     ap.add_argument("--json", default=None, help="write the figures here")
     a = ap.parse_args()
     t0, c0 = time.perf_counter(), time.process_time()
@@ -107,34 +121,40 @@ def main() -> int:
     out: dict = {"command": "scripts/state_policy_ceiling.py " + " ".join(sys.argv[1:]), "n_states": n_s}
 
     speeds = np.asarray(actions.angular_speeds, dtype=np.float64)
-    for name, src in (("training-only", ["training"]), ("oracle (all judged maps)", maps)):
-        rec = Recorder(actions, ReactiveParams(), n_s)
-        res = assess(rec, src, salt=COLLECT_SALT, label="reactive (collecting)", **kw)
-        visited = int((rec.counts.sum(axis=1) > 0).sum())
-        agree = float(rec.counts.max(axis=1).sum() / max(1, rec.counts.sum()))
-        out[name] = {"collected_on": src, "collection_steps": int(rec.counts.sum()),
-                     "collection_proper": [res.total().k, res.total().n], "states_visited": visited,
-                     "majority_agreement": agree}
-        print(f"\n== distilled from {', '.join(src)}: {visited}/{n_s} states visited in {int(rec.counts.sum())} "
-              f"steps; the reactive action is its state's majority action in {100 * agree:.1f} % of steps")
-        for rule in ("majority", "mean"):
-            j = assess(distil(rec, speeds, rule), maps, label=f"distilled table ({rule}), {name}", **kw)
-            out[name][rule] = {"judged": {m: [p.k, p.n] for m, p in j.per_map().items()},
-                               "judged_total": [j.total().k, j.total().n]}
+
+    def judged(j):
+        return {"judged": {m: [p.k, p.n] for m, p in j.per_map().items()}, "judged_total": [j.total().k, j.total().n]}
+
+    for memory in a.memory.split(","):
+        for name, src in (("training-only", ["training"]), ("oracle (all judged maps)", maps)):
+            key = f"{memory} / {name}"
+            rec = Agent(actions, ReactiveParams(), n_s, memory)
+            res = assess(rec, src, salt=COLLECT_SALT, label="reactive (collecting)", **kw)
+            visited = int((rec.counts.sum(axis=1) > 0).sum())
+            agree = float(rec.counts.max(axis=1).sum() / max(1, rec.counts.sum()))
+            out[key] = {"memory": memory, "collected_on": src, "collection_steps": int(rec.counts.sum()),
+                        "collection_proper": [res.total().k, res.total().n], "cells_visited": visited,
+                        "cells": int(rec.counts.shape[0]), "majority_agreement": agree}
+            print(f"\n== memory {memory}, distilled from {', '.join(src)}: {visited}/{rec.counts.shape[0]} cells "
+                  f"visited in {int(rec.counts.sum())} steps; the reactive action is its cell's majority action "
+                  f"in {100 * agree:.1f} % of steps")
+            for rule in ("majority", "mean"):
+                pol = Agent(actions, ReactiveParams(), n_s, memory, distil(rec, speeds, rule))
+                j = assess(pol, maps, label=f"table ({rule}), memory {memory}, {name}", **kw)
+                out[key][rule] = judged(j)
+                print(j.table())
+            d = rec                                 # DAgger from the mean-speed table, a.dagger rounds
+            hist = []
+            for k in range(a.dagger):
+                d = Agent(actions, ReactiveParams(), n_s, memory, distil(d, speeds, "mean"), d)
+                drv = assess(d, src, salt=COLLECT_SALT + 1 + k, label="dagger (collecting)", **kw)
+                hist.append([drv.total().k, drv.total().n])
+            pol = Agent(actions, ReactiveParams(), n_s, memory, distil(d, speeds, "mean"))
+            j = assess(pol, maps, label=f"DAgger table ({a.dagger} rounds), memory {memory}, {name}", **kw)
+            out[key]["dagger"] = dict(judged(j), rounds=a.dagger, collection_proper_per_round=hist,
+                                      cells_visited=int((d.counts.sum(axis=1) > 0).sum()))
+            print(f"DAgger rounds (table-driven collection runs proper): {hist}")
             print(j.table())
-        d = rec                                 # DAgger from the mean-speed table, a.dagger rounds
-        hist = []
-        for k in range(a.dagger):
-            d = DaggerPolicy(actions, ReactiveParams(), n_s, distil(d, speeds, "mean"), d)
-            drv = assess(d, src, salt=COLLECT_SALT + 1 + k, label="dagger (collecting)", **kw)
-            hist.append([drv.total().k, drv.total().n])
-        j = assess(distil(d, speeds, "mean"), maps, label=f"DAgger table ({a.dagger} rounds), {name}", **kw)
-        out[name]["dagger"] = {"rounds": a.dagger, "collection_proper_per_round": hist,
-                               "states_visited": int((d.counts.sum(axis=1) > 0).sum()),
-                               "judged": {m: [p.k, p.n] for m, p in j.per_map().items()},
-                               "judged_total": [j.total().k, j.total().n]}
-        print(f"DAgger rounds (table-driven collection runs proper): {hist}")
-        print(j.table())
     near = assess(NearestAction(actions, ReactiveParams()), maps, label="reactive, nearest action (no dither)", **kw)
     out["reactive_nearest_action"] = {"judged": {m: [p.k, p.n] for m, p in near.per_map().items()},
                                       "judged_total": [near.total().k, near.total().n]}
