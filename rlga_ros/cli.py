@@ -64,7 +64,7 @@ COMMANDS = {
 BAG_COMMANDS = {
     "info": _Command("bags.command:info"),
     "repair": _Command("bags.command:repair"),
-    "play": _Command("player:play"),
+    "play": _Command("nodes.player:play"),
     "render": _Command("bags.command:render"),
 }
 
@@ -216,7 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
                                         "from what it wrote; the original is kept as BAG.damaged")
     bp.add_argument("bag", help="rosbag2 bag directory (mcap or sqlite3) left behind by a killed recorder")
     bp = bsub.add_parser("play", help="publish a bag's messages (recorded types and QoS) and /clock into a live graph")
-    from .player import add_arguments as play_arguments
+    from .nodes.player import add_arguments as play_arguments
     play_arguments(bp)
     bp = bsub.add_parser("render", help="animate a bag (walls, robot, 16 sonar cones, trajectory) into a GIF or MP4",
                          formatter_class=argparse.ArgumentDefaultsHelpFormatter)

@@ -2,7 +2,7 @@
 
     rlga learn-offline --bag bags/learn_lockstep --out runs/offline [--train-som] [--passes 3]
 
-1. **Frames.** Messages are read in the bag's order (= receive order, see :mod:`rlga_ros.recorder`).
+1. **Frames.** Messages are read in the bag's order (= receive order, see :mod:`rlga_ros.nodes.recorder_node`).
    A cycle is one ``header.stamp``: its 16 ``sonar`` ranges (by ``frame_id`` ``sonar_00`` … or by topic
    ``sonar_00`` … ``sonar_15``), ``bumper`` and ``odom`` (pose, twist); repeated stamps (the lock-step sim's
    idle republish) are ignored. REP 117 as in the nodes: ±inf → max/min range; NaN → cycle invalid.
@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -34,11 +33,12 @@ from pathlib import Path
 import numpy as np
 
 from .bags import JOINT, ODOM, POSE, RANGE, SCAN, TWIST, BagError, open_reader
+from .core import contract
+from .core.contract import N_SONARS, SONAR_FRAME_FORMAT
 from .core.errors import UsageError
+from .core.simulator import RobotConfig
 
 BOOL = "std_msgs/msg/Bool"
-
-N_SONARS = 16
 
 
 def add_arguments(sp: argparse.ArgumentParser) -> None:
@@ -54,17 +54,18 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--seed", type=int, default=1, help="seed of the initial Q-table (and of --train-som)")
     sp.add_argument("--passes", type=int, default=3, help="replays of the whole data set through TTD")
     sp.add_argument("--train-som", action="store_true", help="train a new SOM from the recorded sonar first")
-    sp.add_argument("--period", type=float, default=0.3, help="control period of the recording [s]")
-    sp.add_argument("--sonar-frame-format", default="sonar_%02d", help="frame_id of transducer i (a %%-format of i)")
+    sp.add_argument("--sonar-frame-format", default=SONAR_FRAME_FORMAT,
+                    help="frame_id of transducer i (a %%-format of i)")
     sp.add_argument("--topic-prefix", default="", metavar="NS",
                     help="read NS/sonar (or NS/sonar_00..15), NS/bumper, NS/odom, NS/cmd_vel, e.g. /nomad")
     sp.add_argument("--cycle-assembly", default="stamp", choices=["stamp", "window"],
                     help="stamp: a ring is one header.stamp (the sim); window: the newest reading of each "
-                         "transducer within one period (real drivers stamp each transducer)")
+                         "transducer within one control period, robot.control_period of --params/--set "
+                         "(real drivers stamp each transducer)")
     sp.add_argument("--missing", default="hold", choices=["hold", "last"],
                     help="window: a dropped reading drops the ring (hold) or uses the transducer's last one (last)")
     sp.add_argument("--window", type=float, default=0.0,
-                    help="window: the longest span of one ring's stamps [s] (0 = --period)")
+                    help="window: the longest span of one ring's stamps [s] (0 = robot.control_period)")
     sp.add_argument("--max-age", type=float, default=0.0,
                     help="--missing last: oldest reading that may fill a gap [s] (0 = 1.5 periods)")
     sp.add_argument("--check", action="store_true", help="judge the result with the learner's convergence check")
@@ -87,19 +88,6 @@ class CycleRec:
             and not np.isnan(self.ranges).any()
 
 
-def _reading(m) -> float:
-    r = float(m.range)
-    if math.isinf(r):
-        return float(m.max_range) if r > 0 else float(m.min_range)
-    return r
-
-
-def _scan_readings(m) -> list[float]:
-    """A ring LaserScan's 16 readings, REP 117 as :func:`_reading` (= nodes.sonar_scan.scan_readings)."""
-    hi, lo = float(m.range_max), float(m.range_min)
-    return [(hi if r > 0 else lo) if math.isinf(r) else r for r in map(float, m.ranges)]
-
-
 def _remaps(items: list[str]) -> dict[str, str]:
     out = {}
     for it in items or []:
@@ -110,27 +98,19 @@ def _remaps(items: list[str]) -> dict[str, str]:
     return out
 
 
-def _odom(m) -> tuple:
-    from .core.maps import Pose
-    from .core.wire import quaternion_to_yaw
-    p, o, tw = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist
-    return (Pose(float(p.x), float(p.y), quaternion_to_yaw(o.x, o.y, o.z, o.w)),
-            (float(tw.linear.x), float(tw.angular.z)))
-
-
-def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = "sonar_%02d",
-                cycle_cfg=None, period: float = 0.3, prefix: str = "") -> tuple[list[CycleRec], dict]:
+def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = SONAR_FRAME_FORMAT,
+                cycle_cfg=None, period: float = RobotConfig.control_period, prefix: str = ""
+                ) -> tuple[list[CycleRec], dict]:
     """The cycles of one bag in stamp order, and counts.
 
-    Cycles are assembled by :mod:`rlga_ros.core.cycles` exactly as the nodes do (``cycle_cfg``, a
+    Messages are read and cycles assembled by :mod:`rlga_ros.core.contract` exactly as the nodes do (``cycle_cfg``, a
     :class:`~rlga_ros.core.cycles.CycleConfig`; default: one stamp per ring). With the stamp rule and a
     ``sensor_msgs/Range`` bumper, bumper and odometry belong to the cycle by stamp; otherwise (window rule,
     ``std_msgs/Bool`` bumper of a real driver) a cycle takes the newest bumper state and odometry read
     before it completed (bag order = receive order). ``prefix`` (e.g. ``/nomad``) is prepended to every
     topic name looked for.
     """
-    from .core.cycles import CycleConfig, make_assembler
-    cycle_cfg = cycle_cfg or CycleConfig()
+    cycle_cfg = cycle_cfg or contract.CycleConfig()
     remap = remap or {}
     pre = "/" + prefix.strip("/") if prefix.strip("/") else ""
     reader = open_reader(bag)
@@ -138,14 +118,14 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = "s
         by_name = {}
         for c in reader.connections:
             by_name.setdefault(remap.get(c.topic, c.topic), []).append(c)
-        per_topic = [f"{pre}/sonar_{i:02d}" for i in range(N_SONARS)]
+        per_topic = [f"{pre}/{t}" for t in contract.sonar_topics("per_topic")]
         sonar_type = RANGE
         if f"{pre}/sonar" in by_name:
             sonar_topics = {f"{pre}/sonar": None}
         elif all(t in by_name for t in per_topic):
             sonar_topics = {t: i for i, t in enumerate(per_topic)}
-        elif f"{pre}/sonar_scan" in by_name:          # sonar_layout scan: one LaserScan per ring
-            sonar_topics, sonar_type = {f"{pre}/sonar_scan": "scan"}, SCAN
+        elif f"{pre}/{contract.scan_topic()}" in by_name:          # sonar_layout scan: one LaserScan per ring
+            sonar_topics, sonar_type = {f"{pre}/{contract.scan_topic()}": "scan"}, SCAN
         else:
             sonar_topics = {}
         T = {k: f"{pre}/{k}" for k in ("bumper", "odom", "cmd_vel", "initialpose", "state")}
@@ -167,10 +147,10 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = "s
                     raise BagError(f"{bag}: topic {c.topic} has type {c.msgtype}, expected {exp}")
         conns = [c for t in types for c in by_name.get(t, [])]
         topic_of = {c.id: remap.get(c.topic, c.topic) for c in conns}
-        frame_index = {frame_format % i: i for i in range(N_SONARS)}
+        frame_index = contract.FrameIndex(frame_format % i for i in range(N_SONARS))
         by_stamp = cycle_cfg.assembly == "stamp" and not bool_bumper
         try:
-            asm = make_assembler(cycle_cfg, period, extras=("bumper", "odom") if by_stamp else (), bag=True)
+            asm = contract.make_assembler(cycle_cfg, period, extras=("bumper", "odom") if by_stamp else (), bag=True)
         except ValueError as e:
             raise BagError(f"{bag}: {e}") from None
         cycles: dict[int, CycleRec] = {}
@@ -201,40 +181,38 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = "s
                     pending.append(("teleport",))
                     continue
                 if topic == T["bumper"] and bool_bumper:
-                    newest["bumper"] = bool(m.data)
+                    newest["bumper"] = contract.bumper_pressed(m)
                     continue
-                ns = int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
+                ns = contract.stamp_ns(m.header.stamp)
                 if topic == T["state"]:
-                    if len(m.position) == 1:        # the encoder's answer may precede the cycle's odom
-                        states.setdefault(ns, int(m.position[0]))
+                    s = contract.state_of(m)
+                    if s is not None:               # the encoder's answer may precede the cycle's odom
+                        states.setdefault(ns, s)
                     continue
                 if topic in sonar_topics and sonar_type == SCAN:
                     if len(m.ranges) != N_SONARS:
                         counts["bad_scans"] = counts.get("bad_scans", 0) + 1
                         continue
                     emit(asm.poll(t_log * 1e-9))
-                    for i, v in enumerate(_scan_readings(m)):
+                    for i, v in enumerate(contract.scan_readings(m)):
                         emit(asm.add_range(ns, i, v, t_log * 1e-9))
                 elif topic in sonar_topics:
                     i = sonar_topics[topic]
                     if i is None:
-                        i = frame_index.get(m.header.frame_id)
-                        if i is None:   # a namespaced frame (robot1/sonar_03) is the same transducer
-                            i = frame_index.get(m.header.frame_id.rsplit("/", 1)[-1])
+                        i = frame_index(m.header.frame_id)
                         if i is None:
                             counts["unknown_frames"] += 1
                             continue
                     emit(asm.poll(t_log * 1e-9))
-                    emit(asm.add_range(ns, i, _reading(m), t_log * 1e-9))
+                    emit(contract.add_reading(asm, m, i, t_log * 1e-9))
                 elif topic == T["bumper"]:
-                    pressed = not (float(m.range) > float(m.max_range))
-                    newest["bumper"] = pressed
+                    newest["bumper"] = contract.bumper_pressed(m)
                     if by_stamp:
-                        emit(asm.add(ns, "bumper", pressed))
+                        emit(contract.add_extra(asm, m, "bumper", newest["bumper"]))
                 elif topic == T["odom"]:
-                    newest["odom"] = _odom(m)
+                    newest["odom"] = contract.odom_value(m)
                     if by_stamp:
-                        emit(asm.add(ns, "odom", newest["odom"]))
+                        emit(contract.add_extra(asm, m, "odom", newest["odom"]))
         except BagError:
             raise
         except Exception as e:  # a damaged chunk / record in the middle of the file
@@ -323,8 +301,8 @@ def learn(trajs: list[Trajectory], n_states: int, n_actions: int, ttd_params, se
 
 def cycle_config(args):
     """The ``--cycle-assembly``/``--missing``/``--max-age`` options as a core CycleConfig (validated)."""
-    from .core.config import from_mapping
     from .core.cycles import CycleConfig
+    from .core.fields import from_mapping
     return from_mapping(CycleConfig, {"assembly": args.cycle_assembly, "missing": args.missing,
                                       "window_s": args.window, "max_age_s": args.max_age}, "--")
 
@@ -336,19 +314,20 @@ def main(args) -> int:
         args.params = ["manual"]
     cfg = config_from_options(args.task, args.params, args.set, args.algo, args.budget_minutes)
     learn_offline(cfg, args.bag, Path(args.out), remap=args.remap, seed=args.seed, passes=args.passes,
-                  train_som=args.train_som, period=args.period, frame_format=args.sonar_frame_format,
+                  train_som=args.train_som, frame_format=args.sonar_frame_format,
                   check=args.check, prefix=args.topic_prefix, cycle=cycle_config(args), overwrite=args.overwrite)
     return 0
 
 
 def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: int = 1, passes: int = 3,
-                  train_som: bool = False, period: float = 0.3, frame_format: str = "sonar_%02d",
+                  train_som: bool = False, frame_format: str = SONAR_FRAME_FORMAT,
                   check: bool = False, prefix: str = "", cycle=None, overwrite: bool = False) -> dict:
     """Learn from ``bags`` with the LearningConfig ``cfg`` and save the artefacts in ``out``; returns the
-    learning result (also written to ``out/metrics.json``). Used by the CLI and the learner node."""
+    learning result (also written to ``out/metrics.json``). Used by the CLI and the learner node. The
+    control period of the recording is ``cfg.robot.control_period``, as for every node."""
     from .core import artifacts
     from .core.actions import ActionSet
-    from .core.config import to_mapping
+    from .core.fields import to_mapping
     from .core.learning import resolve_som
     from .core.maps import load_map
     from .core.som import EncoderConfig, StateEncoder, train_encoder
@@ -356,6 +335,7 @@ def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: in
     from .core.ttd import greedy_policy
 
     t0 = time.perf_counter()
+    period = cfg.robot.control_period
     if passes < 1:
         raise UsageError("--passes must be >= 1")
     remap = _remaps(list(remap))

@@ -17,7 +17,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 import ros_helpers
 
 HERE = Path(__file__).resolve().parent
@@ -107,16 +106,17 @@ def test_corpus_size_and_memory(corpus):
 
 def test_every_numeric_parameter_has_a_declared_range():
     """Sane ranges for every parameter: each numeric field of the learning config and of the node
-    parameter sets declares lo and hi (param() or core.config.EXTERNAL_RANGES). A new key without
+    parameter sets declares lo and hi (param(), core/fields.py). A new key without
     one still gets the DEFAULT_ABS_LIMIT fallback, but this test asks for a real range."""
     import dataclasses
     import typing
 
     from rlga_ros.core.config import LearningConfig, field_meta
+    from rlga_ros.core.simulator import RobotConfig
     from rlga_ros.nodes.encoder_node import EncoderParams
     from rlga_ros.nodes.executor_node import ExecutorParams
     from rlga_ros.nodes.learner_node import LearnerNodeParams
-    from rlga_ros.nodes.sim_node import SimParams, _RobotRest
+    from rlga_ros.nodes.sim_node import SimParams
 
     def walk(obj, prefix=""):
         for f in dataclasses.fields(obj):
@@ -131,9 +131,9 @@ def test_every_numeric_parameter_has_a_declared_range():
                 if md.get("lo") is None or md.get("hi") is None:
                     yield prefix + f.name
 
-    missing = [n for obj in (LearningConfig(), SimParams(), _RobotRest(), EncoderParams(), ExecutorParams(),
+    missing = [n for obj in (LearningConfig(), SimParams(), RobotConfig(), EncoderParams(), ExecutorParams(),
                              LearnerNodeParams()) for n in walk(obj)]
-    assert not missing, f"declare lo/hi (param(...) or core.config.EXTERNAL_RANGES) for: {missing}"
+    assert not missing, f"declare lo/hi (param(...)) for: {missing}"
 
 
 # --- the real entry points, as processes: exit code 2, one line on stderr, no traceback --------------
@@ -156,7 +156,10 @@ BOMB = "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
     ("sim", lambda t: ["-p", "map:="], "bad ROS arguments"),
     ("sim", lambda t: ["-p", "sonar.max_range:=[]"], "sonar.max_range"),
     ("sim", lambda t: ["-p", "seed:=" + "9" * 400], "seed"),
-    ("sim", lambda t: ["-p", "control_period:=0.000000001"], "control_period"),
+    ("sim", lambda t: ["-p", "robot.control_period:=0.000000001"], "robot.control_period"),
+    ("sim", lambda t: ["--params-file",
+                       _params_file(t, "old.yaml", "/**:\n  ros__parameters:\n    control_period: 0.2\n")],
+     "parameter control_period: renamed robot.control_period"),
     ("learner", lambda t: ["-p", "wall_following.close_sonars:=[]"], "close_sonars"),
 ])
 def test_node_processes_refuse_bad_input(run_node, tmp_path, node, make_args, needle):

@@ -9,7 +9,6 @@ import sys
 import time
 
 import pytest
-
 import ros_helpers
 
 pytest.importorskip('rclpy')
@@ -23,7 +22,7 @@ def _cli(*args) -> int:
 def test_scan_readings_apply_rep117_like_range():
     from sensor_msgs.msg import Range
 
-    from rlga_ros.nodes import common as c
+    from rlga_ros.core import contract
     from rlga_ros.nodes.sonar_scan import scan_msg, scan_readings
     m = scan_msg(7, 'base_link', 0.15, 6.5, 0.3)
     vals = [1.0 + i * 0.25 for i in range(16)]
@@ -34,7 +33,7 @@ def test_scan_readings_apply_rep117_like_range():
     r.min_range, r.max_range = 0.15, 6.5
     for v, g in zip(vals, got):
         r.range = v
-        want = c.reading(r)
+        want = contract.reading(r)
         assert (math.isnan(g) and math.isnan(want)) or g == pytest.approx(want)
     assert m.angle_increment * 16 == pytest.approx(2 * math.pi) and m.angle_min == 0.0
     assert m.scan_time == pytest.approx(0.3) and m.time_increment == 0.0
@@ -75,11 +74,12 @@ def test_encoder_refuses_a_scan_that_is_not_a_16_transducer_ring(run_node, rclpy
     proc = run_node([sys.executable, '-m', 'rlga_ros.nodes.encoder_node', '--ros-args', '-p', f'som:={som_file}',
                      '-p', 'sonar_layout:=scan', '-p', 'mode:=lockstep'])
     node = Node('scan_probe', context=rclpy_context)
-    from rlga_ros.nodes import common as c
+    from rlga_ros.core import contract
+    from rlga_ros.nodes import messages
     states = []
-    node.create_subscription(JointState, 'state', states.append, c.command_qos('lockstep'))
+    node.create_subscription(JointState, 'state', states.append, messages.command_qos('lockstep'))
     from sensor_msgs.msg import LaserScan
-    pub = node.create_publisher(LaserScan, 'sonar_scan', c.sensor_qos('auto', 'lockstep'))
+    pub = node.create_publisher(LaserScan, 'sonar_scan', messages.sensor_qos('auto', 'lockstep'))
     assert ros_helpers.spin_until(node, lambda: pub.get_subscription_count() > 0, 60)
     bad = scan_msg(300_000_000, 'base_link', 0.15, 6.5, 0.3)
     bad.ranges = [1.0] * 15
@@ -89,7 +89,7 @@ def test_encoder_refuses_a_scan_that_is_not_a_16_transducer_ring(run_node, rclpy
         pub.publish(m)
         time.sleep(0.05)
     assert ros_helpers.spin_until(node, lambda: states, 30), proc.read_log()
-    assert [c.stamp_ns(s.header.stamp) for s in states] == [600_000_000]
+    assert [contract.stamp_ns(s.header.stamp) for s in states] == [600_000_000]
     node.destroy_node()
     log = proc.read_log()
     assert log.count('ignoring LaserScan') == 1 and 'with 15 ranges' in log, log

@@ -1,4 +1,4 @@
-"""``rlga bag info | repair | render``: the ROS-free bag tools (``rlga bag play`` is :func:`rlga_ros.player.play`)."""
+"""``rlga bag info | repair | render``: the ROS-free bag tools (``rlga bag play``: :mod:`rlga_ros.nodes.player`)."""
 from __future__ import annotations
 
 import json

@@ -16,7 +16,7 @@ stamp; otherwise the newest bumper state. The command is the greedy action of th
 clamped to ``max_linear_speed``/``max_angular_speed``, or a zero Twist while the bumper is pressed.
 
 **Fail-safe on wall time** (``mode: realtime``). A steady-clock watchdog, independent of sim time, of
-the stamps and of the data path, ticks every ``control_period``/40: when no complete cycle arrived for
+the stamps and of the data path, ticks every ``robot.control_period``/40: when no complete cycle arrived for
 ``watchdog_s`` (0 = 1.05 control periods) it publishes a zero Twist (repeated every control period
 while it holds), so a zero Twist goes out within one control period + 10 % of the last cycle, also
 while the sim or driver is stopped. A bumper contact sends a zero Twist at once. A cycle whose stamp
@@ -46,14 +46,14 @@ from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import Range
 from std_msgs.msg import Bool
 
-from ..core import artifacts
+from ..core import artifacts, contract
 from ..core.actions import ActionSet
-from ..core.config import param
 from ..core.cycles import CycleConfig, make_assembler
 from ..core.execution import Watchdog, check_policy
+from ..core.fields import param
 from ..core.som import SomFileError, StateEncoder
-from . import common as c
 from . import diagnostics as diag
+from . import messages, parameters, spinning
 from .encoder_node import check_sonar_params, subscribe_sonars
 
 
@@ -62,7 +62,7 @@ class ExecutorParams:
     policy_dir: str = param("", "artefact directory written by a learner (policy.npz, meta.json, som.npz)")
     mode: str = param("realtime", "realtime: publish on a timer with a watchdog; lockstep: one command per cycle",
                       choices=("realtime", "lockstep"))
-    control_period: float = param(0.3, "command period [s] (node clock)", 0.01, 10.0)
+    robot: parameters.RobotPeriod = parameters.RobotPeriod()     # robot.control_period: the command period
     stale_after_s: float = param(0.0, "do not act on a cycle whose stamp is older than this by the node clock "
                                       "[s]; 0 = 1.5 control periods", 0.0, 3600.0)
     watchdog_s: float = param(0.0, "realtime: zero Twist when no complete cycle arrived for this long (steady "
@@ -73,7 +73,7 @@ class ExecutorParams:
                                               "LaserScan of 16 ranges on `<sonar_topic>_scan`",
                               choices=("single_topic", "per_topic", "scan"))
     sonar_topic: str = param("sonar", "sonar topic (single_topic) or topic prefix (per_topic, scan)")
-    sonar_frame_format: str = param(c.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
+    sonar_frame_format: str = param(contract.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
     sonar_frame_ids: tuple[str, ...] = param(("",), "explicit 16 frame_ids ([''] = use sonar_frame_format)")
     bumper_topic: str = param("bumper", "bumper topic")
     bumper_type: str = param("range", "range: sensor_msgs/Range (REP 117, -inf = contact); bool: std_msgs/Bool",
@@ -91,13 +91,14 @@ class ExecutorParams:
 
 def _build(nested: dict) -> ExecutorParams:
     """Every check start-up makes, so a runtime change is refused exactly when a start would be."""
-    p = c.config_from_nested(ExecutorParams, nested)
+    p = parameters.config_from_nested(ExecutorParams, nested)
     check_sonar_params(p)
-    c.check_topic(p.bumper_topic, "bumper_topic")
+    parameters.check_topic(p.bumper_topic, "bumper_topic")
     if p.bumper_type == "bool" and p.bumper_sync == "stamp":
-        raise c.ParamError("parameter bumper_sync: 'stamp' needs bumper_type range (std_msgs/Bool has no stamp)")
+        raise parameters.ParamError("parameter bumper_sync: 'stamp' needs bumper_type range "
+                                    "(std_msgs/Bool has no stamp)")
     if p.cycle.assembly == "window" and p.bumper_sync == "stamp":
-        raise c.ParamError("parameter bumper_sync: 'stamp' needs cycle.assembly stamp (a driver's bumper has "
+        raise parameters.ParamError("parameter bumper_sync: 'stamp' needs cycle.assembly stamp (a driver's bumper has "
                            "its own stamps): use latest")
     load_policy(p.policy_dir)
     return p
@@ -106,7 +107,7 @@ def _build(nested: dict) -> ExecutorParams:
 def load_policy(policy_dir: str):
     """(artefact, encoder, actions) of ``policy_dir``, consistent with each other, or ParamError."""
     if not policy_dir:
-        raise c.ParamError("parameter policy_dir: required (an artefact directory from a learner)")
+        raise parameters.ParamError("parameter policy_dir: required (an artefact directory from a learner)")
 
     def load():
         try:
@@ -116,34 +117,39 @@ def load_policy(policy_dir: str):
             acts = art.meta["actions"]
             actions = ActionSet(tuple(acts["angular_speeds"]), acts["linear_speed"])
         except (artifacts.ArtifactError, SomFileError, OSError, KeyError, ValueError) as e:
-            raise c.ParamError(f"parameter policy_dir: {e}") from None
+            raise parameters.ParamError(f"parameter policy_dir: {e}") from None
         if encoder.n_states != art.q.shape[0]:
-            raise c.ParamError(f"parameter policy_dir: som.npz has {encoder.n_states} states, the policy "
+            raise parameters.ParamError(f"parameter policy_dir: som.npz has {encoder.n_states} states, the policy "
                                f"{art.q.shape[0]}")
         try:   # before the first command: never an index error in a callback
             check_policy(art.policy, art.q, encoder.n_states, actions.n, policy_dir)
         except ValueError as e:
-            raise c.ParamError(f"parameter policy_dir: inconsistent artefact: {e}") from None
+            raise parameters.ParamError(f"parameter policy_dir: inconsistent artefact: {e}") from None
         return art, encoder, actions
-    return c.load_cached(f"{policy_dir}/meta.json", load)
+    return parameters.load_cached(f"{policy_dir}/meta.json", load)
 
 
 RUNTIME = ("max_linear_speed", "max_angular_speed", "stale_after_s", "watchdog_s")
 """The parameters that take effect while the executor runs (:meth:`ExecutorNode._apply`); the rest are read-only."""
 
 
-class ExecutorNode(c.ShellNode):
+class ExecutorNode(spinning.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("executor", **kwargs)
-        specs = c.declare_config(self, ExecutorParams(), runtime=RUNTIME)
-        self.p = c.read_config(self, specs, _build)       # every check, also the policy files
-        c.install_validator(self, specs, _build, self._apply)
+        parameters.refuse_moved(self)
+        specs = parameters.declare_config(self, ExecutorParams(), runtime=RUNTIME)
+        self.p = parameters.read_config(self, specs, _build)       # every check, also the policy files
+        parameters.install_validator(self, specs, _build, self._apply)
         self.art, self.encoder, self.actions = load_policy(self.p.policy_dir)
+        learnt = ((self.art.meta.get("config") or {}).get("robot") or {}).get("control_period")
+        if learnt is not None and learnt != self.p.robot.control_period:
+            self.get_logger().warn(f"robot.control_period {self.p.robot.control_period} s, but the policy learnt "
+                                   f"with {learnt} s: each action now lasts a different time")
         self.policy = np.asarray(self.art.policy, dtype=np.int64)
         self.lockstep = self.p.mode == "lockstep"
         window = self.p.cycle.assembly == "window"
         self.sync_bumper = self.p.bumper_type == "range" and self.p.bumper_sync != "latest" and not window
-        self.cycles = make_assembler(self.p.cycle, self.p.control_period,
+        self.cycles = make_assembler(self.p.cycle, self.p.robot.control_period,
                                      extras=("bumper",) if self.sync_bumper else (), warn=self.get_logger().warn)
         self.resync_ns = int(round(self.p.cycle.resync_s * 1e9))
         self.clock_warnings = 0
@@ -158,8 +164,8 @@ class ExecutorNode(c.ShellNode):
         self.trips: list[float] = []                    # wall s from the last cycle to the watchdog's zero
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._bumper_zero = 0.0                         # monotonic time of the last bumper zero Twist
-        qs = c.sensor_qos(self.p.sensor_qos, self.p.mode)
-        self.cmd_pub = self.create_publisher(Twist, "cmd_vel", c.command_qos(self.p.mode))
+        qs = messages.sensor_qos(self.p.sensor_qos, self.p.mode)
+        self.cmd_pub = self.create_publisher(Twist, "cmd_vel", messages.command_qos(self.p.mode))
         subscribe_sonars(self, self.p, qs, self._guard(self.on_reading))
         if self.p.bumper_type == "bool":
             self.create_subscription(Bool, self.p.bumper_topic, self._guard(self.on_bumper), qs)
@@ -167,7 +173,7 @@ class ExecutorNode(c.ShellNode):
             self.create_subscription(Range, self.p.bumper_topic, self._guard(self.on_bumper), qs)
         self._apply(self.p)
         if not self.lockstep:
-            self.create_timer(self.p.control_period / 40, self._guard(self.on_watchdog), clock=self.steady)
+            self.create_timer(self.p.robot.control_period / 40, self._guard(self.on_watchdog), clock=self.steady)
         if self.p.report_every_s > 0:
             self.create_timer(self.p.report_every_s, self._guard(self.report), clock=self.steady)
         self._window = diag.Window()
@@ -181,10 +187,10 @@ class ExecutorNode(c.ShellNode):
     def _apply(self, p: ExecutorParams) -> None:
         """Runtime-changeable: speed limits, the stale time and the watchdog (the rest needs a restart)."""
         self.max_v, self.max_w = p.max_linear_speed, p.max_angular_speed
-        self.stale_ns = int(round((p.stale_after_s or 1.5 * p.control_period) * 1e9))
-        deadline = p.watchdog_s or 1.05 * p.control_period
+        self.stale_ns = int(round((p.stale_after_s or 1.5 * p.robot.control_period) * 1e9))
+        deadline = p.watchdog_s or 1.05 * p.robot.control_period
         if getattr(self, "watchdog", None) is None:
-            self.watchdog = Watchdog(deadline, p.control_period)
+            self.watchdog = Watchdog(deadline, p.robot.control_period)
         else:
             self.watchdog.deadline_s = deadline
 
@@ -211,11 +217,11 @@ class ExecutorNode(c.ShellNode):
         self.on_cycle(self.cycles.add_range(ns, index, value, time.monotonic()))
 
     def on_bumper(self, msg) -> None:
-        pressed = c.bumper_pressed(msg)
+        pressed = contract.bumper_pressed(msg)
         was = self.pressed
         cyc = None
         if isinstance(msg, Range):
-            ns = c.stamp_ns(msg.header.stamp)
+            ns = contract.stamp_ns(msg.header.stamp)
             if ns >= self._bumper_ns:                  # the newest state, not a late message
                 self._bumper_ns, self.pressed = ns, pressed
             if self.sync_bumper:
@@ -268,7 +274,7 @@ class ExecutorNode(c.ShellNode):
         now = time.monotonic()
         self.on_cycle(self.cycles.poll(now))           # window rule: a ring whose last reading was dropped
         why = self.watchdog.check(now)
-        if why is None and self.pressed and now - self._bumper_zero >= self.p.control_period:
+        if why is None and self.pressed and now - self._bumper_zero >= self.p.robot.control_period:
             why = "bumper pressed"                     # repeat the bumper's zero every control period
         if why is None:
             return
@@ -308,7 +314,7 @@ class ExecutorNode(c.ShellNode):
         v, w = self.actions.command(self.action)
         v = float(np.clip(v, -self.max_v, self.max_v))
         w = float(np.clip(w, -self.max_w, self.max_w))
-        self.cmd_pub.publish(c.twist_msg(v, w))
+        self.cmd_pub.publish(messages.twist_msg(v, w))
 
     # -- reporting -------------------------------------------------------------------------------
     def counts(self) -> str:
@@ -380,7 +386,7 @@ class ExecutorNode(c.ShellNode):
 
 
 def main(args=None) -> int:
-    return c.spin_main(lambda: ExecutorNode(), args, prog="executor")
+    return spinning.spin_main(lambda: ExecutorNode(), args, prog="executor")
 
 
 if __name__ == "__main__":

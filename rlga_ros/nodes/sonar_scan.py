@@ -17,6 +17,8 @@ The contract of the scan (docs/TOPICS.md, "One message per ring"):
 - ``time_increment = 0`` (one stamp per ring, as the sim's Range messages), ``scan_time`` = the period.
 
 A scan with another number of ranges is refused with a warning (once per distinct length), not guessed.
+Its topic and how it is read (:func:`~rlga_ros.core.contract.scan_topic`, ``scan_readings``) are the
+ROS-free contract's, shared with ``rlga learn-offline``; this module builds and subscribes the message.
 """
 from __future__ import annotations
 
@@ -25,16 +27,10 @@ from typing import Callable
 
 from sensor_msgs.msg import LaserScan
 
-from .common import N_SONARS, ns_stamp, stamp_ns
+from ..core.contract import N_SONARS, scan_readings, scan_topic, stamp_ns
+from .messages import ns_stamp
 
-SCAN_TYPE = "sensor_msgs/msg/LaserScan"
-
-__all__ = ["SCAN_TYPE", "scan_msg", "scan_readings", "scan_topic", "subscribe_scan"]
-
-
-def scan_topic(prefix: str = "sonar") -> str:
-    """The scan's topic for a ``sonar_topic`` prefix (``sonar`` → ``sonar_scan``)."""
-    return f"{prefix}_scan"
+__all__ = ["scan_msg", "scan_readings", "scan_topic", "subscribe_scan"]
 
 
 def scan_msg(ns: int, frame_id: str, range_min: float, range_max: float, period: float) -> LaserScan:
@@ -49,17 +45,6 @@ def scan_msg(ns: int, frame_id: str, range_min: float, range_max: float, period:
     m.scan_time = float(period)
     m.range_min, m.range_max = float(range_min), float(range_max)
     return m
-
-
-def scan_readings(msg: LaserScan) -> list[float]:
-    """The 16 readings in metres, REP 117 as :func:`rlga_ros.nodes.common.reading`: +inf → range_max,
-    −inf → range_min, NaN stays NaN (the caller drops the cycle)."""
-    hi, lo = float(msg.range_max), float(msg.range_min)
-    out = []
-    for r in msg.ranges:
-        r = float(r)
-        out.append((hi if r > 0 else lo) if math.isinf(r) else r)
-    return out
 
 
 def subscribe_scan(node, topic: str, qos, on_reading: Callable[[int, int, float], None]) -> None:

@@ -1,6 +1,7 @@
 """``recorder``: the graph's topics into a rosbag2 bag, written with ``rosbags`` (no ros2 CLI needed).
 
-    python -m rlga_ros.recorder --ros-args -p out:=bags/run1 [-p storage:=sqlite3] [-p mode:=realtime]
+    python -m rlga_ros.nodes.recorder_node --ros-args -p out:=bags/run1 [-p storage:=sqlite3] [-p mode:=realtime]
+    ros2 run rlga_ros recorder --ros-args ...      # the same, as the console script ``recorder``
     rlga launch learn --record bags/run1 ...        # the same, as one more process of the graph
 
 Topics (names resolved in the node's namespace, written under their full names, e.g. ``/sonar``):
@@ -31,7 +32,8 @@ Topics (names resolved in the node's namespace, written under their full names, 
   and ``rlga bag repair BAG`` turns what was written into a complete bag (docs/BAGS.md).
 - **Counts.** Received and written messages are counted per topic; on SIGINT/SIGTERM the writer is
   closed (bag readable), the counts are printed and stored in the bag's ``custom_data``
-  (``rlga_ros.recorder``). ``out`` must not exist (rosbags never overwrites).
+  (key ``rlga_ros.recorder``, the module's former name: old and new bags read alike). ``out`` must not
+  exist (rosbags never overwrites).
 """
 from __future__ import annotations
 
@@ -45,12 +47,12 @@ from pathlib import Path
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from . import bags
-from .bags import tf as tf_bag
-from .core import frames
-from .core.config import param
-from .core.sonar import SonarConfig
-from .nodes import common as c
+from .. import bags
+from ..bags import tf as tf_bag
+from ..core import contract, frames
+from ..core.fields import param
+from ..core.sonar import SonarConfig
+from . import messages, parameters, spinning
 
 
 @dataclass(frozen=True)
@@ -64,7 +66,7 @@ class RecorderParams:
     sonar_layout: str = param("single_topic", "single_topic, per_topic or scan (as the sim's)",
                               choices=("single_topic", "per_topic", "scan"))
     sonar_topic: str = param("sonar", "sonar topic (single_topic) or prefix (per_topic, scan)")
-    depth: int = param(1000, "reader queue depth per topic", 1, 1_000_000)
+    depth: int = param(contract.LOCKSTEP_DEPTH, "reader queue depth per topic", 1, 1_000_000)
     flush_every_s: float = param(0.25, "seconds between flushes of the bag (chunk closed / sqlite3 commit): "
                                       "what a SIGKILL can lose", 0.01, 10.0)
     wait_topics: tuple[str, ...] = param(("",), "topics (as named above) whose publishers must be matched "
@@ -77,7 +79,8 @@ class RecorderParams:
                                     "0.5 s), each with its own type and QoS")
     tf: bool = param(True, "write /tf_static (base_link -> sonar frames, bumper; from sonar.*) at the start and "
                            "/tf (odom -> base_link) for every odom message (no tf2_msgs for rclpy here)")
-    sonar_frame_format: str = param("sonar_%02d", "frame id of transducer i in /tf_static (as the sim's)")
+    sonar_frame_format: str = param(contract.SONAR_FRAME_FORMAT,
+                                    "frame id of transducer i in /tf_static (as the sim's)")
     frame_prefix: str = param("auto", "prefix of the /tf_static frame ids: auto = the node's namespace "
                                       "(as the sim's), '' = none, or a name")
     base_frame: str = param("base_link", "robot frame of /tf_static")
@@ -97,20 +100,22 @@ def reader_qos(spec: bags.TopicSpec, p: RecorderParams) -> QoSProfile:
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if offered.transient_local else DurabilityPolicy.VOLATILE)
 
 
-class RecorderNode(c.ShellNode):
+class RecorderNode(spinning.ShellNode):
     def __init__(self, **kwargs):
-        super().__init__(c.RECORDER_NODE, **kwargs)
-        specs = c.declare_config(self, RecorderParams(), runtime=())
-        self.p = c.read_config(self, specs, lambda d: c.config_from_nested(RecorderParams, d))
-        sonar_specs = c.declare_config(self, SonarConfig(), "sonar.", runtime=())    # the mounts, from the sim's parameters
-        self.sonar = c.read_config(self, sonar_specs, lambda d: c.config_from_nested(SonarConfig, d["sonar"], "sonar."))
-        pre = c.frame_prefix(self, self.p.frame_prefix)
+        super().__init__(contract.RECORDER_NODE, **kwargs)
+        specs = parameters.declare_config(self, RecorderParams(), runtime=())
+        self.p = parameters.read_config(self, specs, lambda d: parameters.config_from_nested(RecorderParams, d))
+        # the mounts, from the sim's parameters
+        sonar_specs = parameters.declare_config(self, SonarConfig(), "sonar.", runtime=())
+        self.sonar = parameters.read_config(
+            self, sonar_specs, lambda d: parameters.config_from_nested(SonarConfig, d["sonar"], "sonar."))
+        pre = messages.frame_prefix(self, self.p.frame_prefix)
         self.static_tf = frames.static_mounts(self.sonar, [frames.prefixed(f, pre) for f in
-                                                           c.sonar_frame_ids(self.p.sonar_frame_format)],
+                                                           contract.sonar_frame_ids(self.p.sonar_frame_format)],
                                               frames.prefixed(self.p.base_frame, pre),
                                               frames.prefixed(self.p.bumper_frame, pre))
         if not self.p.out:
-            raise c.ParamError("parameter out: the bag directory to create is required")
+            raise parameters.ParamError("parameter out: the bag directory to create is required")
         explicit = [t for t in self.p.topics if t]
         self.topics = [] if explicit else bags.graph_topics(self.p.sonar_layout, self.p.sonar_topic)
         self.names = [self.resolve_topic_name(t.name) for t in self.topics]
@@ -124,7 +129,7 @@ class RecorderNode(c.ShellNode):
         wait = [x for x in self.p.wait_topics if x] if not explicit else []
         unknown = set(wait) - {t.name for t in self.topics}
         if unknown:
-            raise c.ParamError(f"parameter wait_topics: unknown topics {sorted(unknown)} "
+            raise parameters.ParamError(f"parameter wait_topics: unknown topics {sorted(unknown)} "
                                f"(recorded: {[t.name for t in self.topics]})")
         self.queue: queue.SimpleQueue = queue.SimpleQueue()     # (topic index, log time, bytes) | None
         self.max_backlog = 0
@@ -136,7 +141,7 @@ class RecorderNode(c.ShellNode):
         self.thread.start()
         self._opened.wait()
         if self._open_error is not None:
-            raise c.ParamError(str(self._open_error))
+            raise parameters.ParamError(str(self._open_error))
         self.subs = [self.create_subscription(_rclpy_type(t.msgtype), t.name, self._callback(i),
                                               reader_qos(t, self.p), raw=True)
                      for i, t in enumerate(self.topics)]
@@ -144,7 +149,7 @@ class RecorderNode(c.ShellNode):
         # latched True once every awaited topic has a matched publisher: `rlga launch --record` makes the
         # learner wait for it (learner parameter wait_for_recorder), so no command goes unrecorded
         from std_msgs.msg import Bool
-        self.matched_pub = self.create_publisher(Bool, c.RECORDER_MATCHED, c.recorder_matched_qos())
+        self.matched_pub = self.create_publisher(Bool, contract.RECORDER_MATCHED, messages.recorder_matched_qos())
         self.matched_pub.publish(Bool(data=False))
         from rclpy.clock import Clock, ClockType
         self._match_timer = self.create_timer(0.05, self._check_matched, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -159,7 +164,7 @@ class RecorderNode(c.ShellNode):
         """Subscribe the wanted (or, with all_topics, every) topic once a publisher of it is discovered:
         its type, and the QoS its publishers offer (reliable / transient local only if all of them are)."""
         types = dict(self.get_topic_names_and_types())
-        own = {self.resolve_topic_name(c.RECORDER_MATCHED), "/rosout", "/parameter_events"}
+        own = {self.resolve_topic_name(contract.RECORDER_MATCHED), "/rosout", "/parameter_events"}
         todo = list(self._wanted)
         if self.p.all_topics:
             todo += sorted(types)
@@ -179,9 +184,9 @@ class RecorderNode(c.ShellNode):
                 self.get_logger().warn(f"not recording {name}: type {msgtype} unknown to rclpy or rosbags here")
                 continue
             q = [p.qos_profile for p in pubs]
-            offered = bags.OfferedQos(reliable=all(x.reliability == ReliabilityPolicy.RELIABLE for x in q),
-                                      depth=max(1, max(int(x.depth) for x in q)),
-                                      transient_local=all(x.durability == DurabilityPolicy.TRANSIENT_LOCAL for x in q))
+            offered = contract.QosSpec(reliable=all(x.reliability == ReliabilityPolicy.RELIABLE for x in q),
+                                       depth=max(1, max(int(x.depth) for x in q)),
+                                       transient_local=all(x.durability == DurabilityPolicy.TRANSIENT_LOCAL for x in q))
             spec = bags.TopicSpec(name, msgtype, "discovered")
             i = len(self.topics)
             self.topics.append(spec)
@@ -327,7 +332,7 @@ class RecorderNode(c.ShellNode):
 
 
 def main(args=None) -> int:
-    return c.spin_main(lambda: RecorderNode(), args, prog="recorder")
+    return spinning.spin_main(lambda: RecorderNode(), args, prog="recorder")
 
 
 if __name__ == "__main__":
