@@ -64,7 +64,7 @@ COMMANDS = {
 BAG_COMMANDS = {
     "info": _Command("bags.command:info"),
     "repair": _Command("bags.command:repair"),
-    "play": _Command("player:play"),
+    "play": _Command("nodes.player:play"),
     "render": _Command("bags.command:render"),
 }
 
@@ -216,7 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
                                         "from what it wrote; the original is kept as BAG.damaged")
     bp.add_argument("bag", help="rosbag2 bag directory (mcap or sqlite3) left behind by a killed recorder")
     bp = bsub.add_parser("play", help="publish a bag's messages (recorded types and QoS) and /clock into a live graph")
-    from .player import add_arguments as play_arguments
+    from .nodes.player import add_arguments as play_arguments
     play_arguments(bp)
     bp = bsub.add_parser("render", help="animate a bag (walls, robot, 16 sonar cones, trajectory) into a GIF or MP4",
                          formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -237,6 +237,11 @@ def build_parser() -> argparse.ArgumentParser:
     compare_arguments(sp)
     sp = sub.add_parser("bench", help="control steps per second, stage by stage")
     sp.add_argument("--steps", type=int, default=20000, help="control steps per stage [steps]")
+    sp.add_argument("--loop-steps", type=int, default=20000,
+                    help="robot steps of each whole learning loop with its convergence checks [steps]")
+    sp.add_argument("--backends", default=None, help="judge backends to time, comma separated: pymunk, "
+                    "compiled (default: both where numba is installed)")
+    sp.add_argument("--no-jit", action="store_true", help="skip timing the numba compile (two subprocesses)")
     sp.add_argument("--json", default=None, help="also write the figures to this JSON file")
     for name, command in COMMANDS.items():
         sub.choices[name].set_defaults(func=command)

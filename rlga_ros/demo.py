@@ -29,6 +29,7 @@ from pathlib import Path
 import yaml
 
 from .core import exit_codes as ec
+from .core.contract import READY_PREFIX
 
 ALERT = re.compile(r"\[(WARN|ERROR|FATAL)\]|Traceback|\berror:|\bERROR\b|\bWARNING\b")
 _ROS_LOG = re.compile(r"^\[(DEBUG|INFO)\] ")
@@ -39,7 +40,7 @@ def show_line(name: str, rest: str) -> bool:
     (progress, verdict, saves) but not its ROS INFO log or the readiness line."""
     if name == "launch" or ALERT.search(rest):
         return True
-    return name == "learner" and not _ROS_LOG.match(rest) and not rest.startswith("RLGA_READY")
+    return name == "learner" and not _ROS_LOG.match(rest) and not rest.startswith(READY_PREFIX)
 
 
 def _typed(obj) -> dict:
@@ -77,7 +78,8 @@ def execute_hint(out: Path) -> str:
 
 def main(args) -> int:
     """``rlga demo``: learning through the node graph, or ``--headless`` in-process (``rlga learn``)."""
-    from .commands.learn import learning_config, main as learn
+    from .commands.learn import learning_config
+    from .commands.learn import main as learn
     if args.headless:
         code = learn(args, default_out="runs/demo")
         if code in (ec.OK, ec.NOT_CONVERGED):
@@ -92,7 +94,6 @@ def run_graph(args, cfg, out: Path) -> int:
     from .core.policy import SavedPolicy
     from .core.session import write_negatives_csv
     from .plotting import plot_eval_run, plot_run_curve
-    from .core.simulator import RobotConfig   # the learning session's control period (build_run's default)
 
     t0 = time.monotonic()
     params = write_ros_params(cfg, out / "ros_params.yaml")
@@ -122,13 +123,13 @@ def run_graph(args, cfg, out: Path) -> int:
 
     metrics = json.loads((out / "metrics.json").read_text())
     ps = SavedPolicy.load(out)
-    write_negatives_csv(ps.art.arrays["negative_flags"], RobotConfig.control_period, out / "negatives.csv")
+    write_negatives_csv(ps.art.arrays["negative_flags"], cfg.robot.control_period, out / "negatives.csv")
     files = ["policy.npz", "meta.json", "som.npz", "metrics.json", "negatives.csv", "ros_params.yaml"]
     if not args.no_plot:
         world, ev = ps.convergence_check(record=True)
         plot_eval_run(out, world, ev, title=f"{cfg.algo} seed {args.seed} (node graph): greedy policy in {world.name}")
-        plot_run_curve(out, metrics, ps.art.arrays["negative_flags"], RobotConfig.control_period, cfg.convergence.steps,
-                   f"{cfg.task}, {cfg.algo} seed {args.seed} (node graph)")
+        plot_run_curve(out, metrics, ps.art.arrays["negative_flags"], cfg.robot.control_period,
+                       cfg.convergence.steps, f"{cfg.task}, {cfg.algo} seed {args.seed} (node graph)")
         files += ["trajectory_test.png", "learning_curve.png"]
         judged = (f"; last convergence check replayed in {world.name!r}: "
                   f"{ev.proper_steps}/{cfg.convergence.steps} proper steps")

@@ -29,12 +29,10 @@ import numpy as np  # noqa: E402                      # per GA call, threads onl
 from rlga_ros.compare import fresh_retest  # noqa: E402
 from rlga_ros.core.assessment import wilson  # noqa: E402
 from rlga_ros.core.config import load_learning_config  # noqa: E402
-from rlga_ros.core.env import ControlEnv  # noqa: E402
-from rlga_ros.core.evaluation import ConvergenceCheck, EvalResult, run_policy  # noqa: E402
+from rlga_ros.core.evaluation import ConvergenceCheck, EvalResult  # noqa: E402
 from rlga_ros.core.learning import build_run  # noqa: E402
 from rlga_ros.core.maps import load_map  # noqa: E402
 from rlga_ros.core.paths import config_dir  # noqa: E402
-from rlga_ros.core.simulator import Simulator  # noqa: E402
 from rlga_ros.core.tasks import make_task  # noqa: E402
 from rlga_ros.seeds import parse_range  # noqa: E402
 
@@ -53,15 +51,15 @@ class Tracker:
         train = load_map(cfg.train_map)
         self.full = ConvergenceCheck(run.test_world, run.encoder, run.check.task, run.actions, cfg.convergence.steps,
                                      cfg.convergence.test_start, run.check.seed, sim_kwargs=run.check.sim_kwargs,
-                                     rule="certified", rounds=3, also=[(train, make_task(cfg.task, train, cfg))])
+                                     rule="certified", rounds=3, also=[(train, make_task(cfg.task, train, cfg))],
+                                     rollouts=cfg.convergence.rollouts)   # the judge's runs, as the real rule
         self.first: dict[str, dict] = {}
         self.calls = 0
         self.steps120 = int(round(120 * 60 / cfg.robot.control_period))
         self.at120: dict | None = None
 
-    def _run(self, world, task, start, seed) -> bool:
-        env = ControlEnv(Simulator(world, seed=seed, **self.full.sim_kwargs), self.run.encoder, task, self.run.actions)
-        return not run_policy(self.policy, env, task, self.full.steps, start, np.random.default_rng(seed)).failed
+    def _run(self, runner, start, seed) -> bool:
+        return not runner.run(self.policy, start, seed, self.full.steps).failed
 
     def __call__(self, policy, record=False) -> EvalResult:
         call, self.calls = self.calls, self.calls + 1
@@ -71,14 +69,14 @@ class Tracker:
             todo = []
         need = max((RULES[r][0] for r in todo), default=0)
         world, task = self.full.also[0]              # rounds 0 and 1 of the rounds-3 plan = a rounds-2 certificate
-        train = lambda: all(self._run(world, task, world.starts[i], seed)  # noqa: E731
+        train = lambda: all(self._run(self.full.also_rollouts[0], world.starts[i], seed)  # noqa: E731
                             for _k, i, seed in self.full.also_plan(call)[:2 * len(world.starts)])
         only_train = bool(todo) and all(RULES[r][1] for r in todo)
         train_ok = train() if only_train else False  # verdicts do not depend on the order; this is cheaper
         passed = 0
         if train_ok or not only_train:
             for start, seed in self.full.plan(call)[:need]:
-                if not self._run(self.run.test_world, self.full.task, start, seed):
+                if not self._run(self.full.rollouts, start, seed):
                     break
                 passed += 1
         certifies = any(passed >= RULES[r][0] and not RULES[r][1] for r in todo if r in TRACK)
@@ -203,12 +201,12 @@ def tests(rows: list[dict], budget: float) -> str:
     return "\n".join(out)
 
 
-def filter_rounds(rows: list[dict], rounds: int) -> str:
+def filter_rounds(rows: list[dict], rounds: int, sets: dict) -> str:
     """Which rounds-3 certificates would also have been ``rounds`` certificates at the same check (the extra
     runs of that call's plan, same seeds as the real rule), and how those policies fare in the cached fresh
     runs. The others would certify later or never (not measured): a filter, not the rule's calibration."""
     from rlga_ros.core.learning import seeds as run_seeds
-    cfg = load_learning_config([config_dir() / "tasks" / "wall_following.yaml", "manual"])
+    cfg = load_learning_config([config_dir() / "tasks" / "wall_following.yaml", "manual"], sets)
     kept = []
     for row in rows:
         g = row["rules"].get("rounds3")
@@ -217,12 +215,11 @@ def filter_rounds(rows: list[dict], rounds: int) -> str:
         run = build_run(cfg, row["seed"])
         chk = ConvergenceCheck(run.test_world, run.encoder, run.check.task, run.actions, cfg.convergence.steps,
                                cfg.convergence.test_start, run_seeds(row["seed"])[2], sim_kwargs=run.check.sim_kwargs,
-                               rule="certified", rounds=rounds)
+                               rule="certified", rounds=rounds, rollouts=cfg.convergence.rollouts)
         pol = np.array(g["policy"], dtype=np.int64)
         ok = True
         for start, seed in chk.plan(g["call"])[18:]:
-            env = ControlEnv(Simulator(run.test_world, seed=seed, **chk.sim_kwargs), run.encoder, chk.task, run.actions)
-            if run_policy(pol, env, chk.task, chk.steps, start, np.random.default_rng(seed)).failed:
+            if chk.rollouts.run(pol, start, seed, chk.steps).failed:
                 ok = False
                 break
         if ok:
@@ -268,7 +265,7 @@ def main() -> int:
                 if (out / f"seed{s}.json").exists()]
         print(summarise(rows, a.budget_minutes))
         if a.filter_rounds:
-            print(filter_rounds(rows, a.filter_rounds))
+            print(filter_rounds(rows, a.filter_rounds, sets))
         print(f"\n{len(rows)} seeds; CPU of all rows {sum(r['cpu_seconds'] for r in rows):.0f} s, wall of all rows "
               f"{sum(r['wall_seconds'] for r in rows):.0f} s")
         return 0

@@ -806,10 +806,11 @@ def bag_cases(work: Path, repo: Path) -> list[Case]:
 def ros_param_specs(bad_map: Path, bad_som: Path, bad_policy: Path) -> dict[str, list[tuple[str, dict[str, Any], str]]]:
     """Per node: (case name, parameter overrides, the parameter the error must name)."""
     big = int(BIG_INT[:30])       # beyond int64: the ROS layer itself refuses it
-    sim = [("control_period-1e-9", {"control_period": 1e-9}, "control_period"),
-           ("control_period-0", {"control_period": 0.0}, "control_period"),
-           ("control_period-100", {"control_period": 100.0}, "control_period"),
-           ("control_period-text", {"control_period": "fast"}, "control_period"),
+    sim = [("robot.control_period-1e-9", {"robot.control_period": 1e-9}, "robot.control_period"),
+           ("robot.control_period-0", {"robot.control_period": 0.0}, "robot.control_period"),
+           ("robot.control_period-100", {"robot.control_period": 100.0}, "robot.control_period"),
+           ("robot.control_period-text", {"robot.control_period": "fast"}, "robot.control_period"),
+           ("control_period-renamed", {"control_period": 0.2}, "renamed robot.control_period"),
            ("map-nope", {"map": "nope"}, "map"), ("map-bowtie", {"map": str(bad_map)}, "map"),
            ("map-empty", {"map": ""}, "map"), ("start_index-99", {"start_index": 99}, "start_index"),
            ("start_index--1", {"start_index": -1}, "start_index"), ("seed--1", {"seed": -1}, "seed"),
@@ -831,6 +832,8 @@ def ros_param_specs(bad_map: Path, bad_som: Path, bad_policy: Path) -> dict[str,
            ("sonar.p_miss-2", {"sonar.p_specular_miss": 2.0}, "sonar.p_specular_miss")]
     enc = [("som-nope", {"som": "nope"}, "som"), ("som-garbage", {"som": str(bad_som)}, "som"),
            ("som-empty", {"som": ""}, "som"),
+           ("robot.control_period-1e-9", {"robot.control_period": 1e-9}, "robot.control_period"),
+           ("control_period-renamed", {"control_period": 0.3}, "renamed robot.control_period"),
            ("frame_ids-3", {"sonar_frame_ids": ["a", "b", "c"]}, "sonar_frame_ids"),
            ("frame_ids-dup", {"sonar_frame_ids": ["a"] * 16}, "sonar_frame_ids"),
            ("frame_format-%d%d", {"sonar_frame_format": "%d%d"}, "sonar_frame_format"),
@@ -841,8 +844,9 @@ def ros_param_specs(bad_map: Path, bad_som: Path, bad_policy: Path) -> dict[str,
            ("mode-x", {"mode": "x"}, "mode")]
     ex = [("policy_dir-empty", {"policy_dir": ""}, "policy_dir"), ("policy_dir-nope", {"policy_dir": "/nonexistent"}, "policy_dir"),
           ("policy_dir-bad-meta", {"policy_dir": str(bad_policy)}, "policy_dir"),
-          ("control_period-1e-9", {"control_period": 1e-9}, "control_period"),
-          ("control_period-1000", {"control_period": 1000.0}, "control_period"),
+          ("robot.control_period-1e-9", {"robot.control_period": 1e-9}, "robot.control_period"),
+          ("robot.control_period-1000", {"robot.control_period": 1000.0}, "robot.control_period"),
+          ("control_period-renamed", {"control_period": 0.3}, "renamed robot.control_period"),
           ("max_linear--1", {"max_linear_speed": -1.0}, "max_linear_speed"),
           ("max_angular-1e9", {"max_angular_speed": 1e9}, "max_angular_speed"),
           ("stale--1", {"stale_after_s": -1.0}, "stale_after_s"),
@@ -873,13 +877,14 @@ def ros_param_specs(bad_map: Path, bad_som: Path, bad_policy: Path) -> dict[str,
           ("status-0", {"status_every_s": 0.0}, "status_every_s"),
           ("frame_format-bad", {"sonar_frame_format": "%d%d"}, "sonar_frame_format"),
           ("sonar_topic-bad", {"sonar_topic": "a b"}, "sonar_topic"),
-          ("passes-0", {"offline_passes": 0}, "offline_passes"),
+          ("offline_passes-moved", {"offline_passes": 0},
+           "offline_passes: offline learning from bags is the offline_learner"),
           ("mutation-x", {"rlga.mutation_rule": "random"}, "mutation_rule"),
           ("sonar.max_range-1e12", {"sonar.max_range": 1e12}, "sonar.max_range")]
     return {"sim": sim, "encoder": enc, "executor": ex, "learner": le}
 
 
-WRONG_TYPE_CASES = {"control_period-text", "seed-float", "robot.radius-int", "ttd.m-float"}
+WRONG_TYPE_CASES = {"robot.control_period-text", "seed-float", "robot.radius-int", "ttd.m-float"}
 
 
 def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> tuple[list[Case], Callable[[], None]]:
@@ -893,7 +898,8 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
     from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import JointState, Range
 
-    from rlga_ros.nodes import common as c
+    from rlga_ros.core import contract
+    from rlga_ros.nodes import parameters
     from rlga_ros.nodes.encoder_node import EncoderNode
     from rlga_ros.nodes.executor_node import ExecutorNode
     from rlga_ros.nodes.learner_node import LearnerNode
@@ -940,7 +946,7 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
     for node, specs in ros_param_specs(bad_map, bad_som, bad_policy).items():
         for name, ov, needle in specs:
             cases.append(Case("ros_start", f"{node}:{name}", lambda node=node, ov=ov: start(node, ov),
-                              (c.ParamError,), (needle,)))
+                              (parameters.ParamError,), (needle,)))
             # a value of the wrong ROS type is refused by rclpy itself, whose reason does not name the
             # parameter (the caller of set_parameters knows it): that reason is what must appear then;
             # a parameter that only takes effect at start-up is read-only (rclpy names it)
@@ -1002,7 +1008,7 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
             m.header.frame_id = f"sonar_{i:02d}"
             m.min_range, m.max_range = 0.15, 6.5
             m.range = value if i == 3 else 1.0
-            e.on_reading(m, i)
+            e.on_reading(contract.stamp_ns(m.header.stamp), i, contract.reading(m))   # as subscribe_sonars does
         if e.invalid == before[0] + 1:
             raise Rejected(f"cycle with range {value} dropped")
         raise Accepted(f"cycle with range {value} encoded")
@@ -1012,9 +1018,9 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
     def state(positions: list[float], names: list[str]) -> None:
         m = JointState()
         m.position, m.name = positions, names
-        if c.state_of(m) is None:
+        if contract.state_of(m) is None:
             raise Rejected("state rejected")
-        raise Accepted(f"state {positions} {names} accepted as {c.state_of(m)}")
+        raise Accepted(f"state {positions} {names} accepted as {contract.state_of(m)}")
 
     for name, pn in [("state-nan", ([float("nan")], ["som_state"])), ("state-negative", ([-1.0], ["som_state"])),
                      ("state-fraction", ([2.5], ["som_state"])), ("state-two", ([1.0, 2.0], ["som_state"])),

@@ -37,6 +37,9 @@ def test_also_maps_is_refused_with_the_paper_rule_and_for_evaluation_maps():
         build_run(load_learning_config([], {"convergence.also_maps": "nosuchmap"}), 1)
     run = build_run(load_learning_config([], {"convergence.also_maps": "training"}), 1)
     assert [w.name for w, _ in run.check.also] == ["training"] and run.check.certificate_runs == 24
+    # the further map's runs go through the judge's own backend (convergence.rollouts), in that map
+    r = run.check.also_rollouts[0].run(np.full(run.encoder.n_states, 2), run.check.also[0][0].starts[0], 7, 50)
+    assert r.steps <= 50 and r.extra["backend"] == run.check.rollouts.backend
 
 
 class Toy(ConvergenceCheck):

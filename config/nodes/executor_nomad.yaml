@@ -1,12 +1,13 @@
 # executor against a real Nomad200 driver (example): per-transducer topics, each transducer stamped when it
-# fires (e.g. 4 ms apart), Bool bumper, best effort. Checked against rlga_ros/fake_nomad.py
+# fires (e.g. 4 ms apart), Bool bumper, best effort. Checked against rlga_ros/nodes/fake_nomad.py
 # (test/test_faults_executor.py, rlga bench-graph --only nomad).
 #   rlga launch execute-external --policy runs/demo --params-file config/nodes/executor_nomad.yaml \
 #       --remap cmd_vel:=/nomad/cmd_vel
 /**:
   ros__parameters:
     mode: realtime
-    control_period: 0.3
+    robot:
+      control_period: 0.3
     watchdog_s: 0.0                    # 0 = 1.05 control periods (steady wall clock): zero Twist on sensor loss
     sonar_layout: per_topic
     sonar_topic: /nomad/sonar          # /nomad/sonar_00 .. /nomad/sonar_15

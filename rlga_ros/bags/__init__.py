@@ -1,6 +1,6 @@
 """rosbag2 bags of the node graph, ROS-free (``rosbags`` only): topic table, writing, inspection, reading.
 
-The recorder node (:mod:`rlga_ros.recorder`) and the player (:mod:`rlga_ros.player`) are the rclpy
+The recorder node (:mod:`rlga_ros.nodes.recorder_node`) and the player (:mod:`rlga_ros.nodes.player`) are the rclpy
 shells; ``rlga bag info`` and ``rlga learn-offline`` (:mod:`rlga_ros.offline`) need no ROS at all.
 See docs/BAGS.md. Beside this module: :mod:`.tf` (TF written into a bag), :mod:`.view` (the TF check,
 ``rlga bag render``), :mod:`.command` (``rlga bag``).
@@ -11,6 +11,8 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..core import contract
+from ..core.contract import QosSpec
 from ..core.errors import RlgaError
 
 RANGE = "sensor_msgs/msg/Range"
@@ -23,7 +25,6 @@ CLOCK = "rosgraph_msgs/msg/Clock"
 DIAG = "diagnostic_msgs/msg/DiagnosticArray"
 MARKERS = "visualization_msgs/msg/MarkerArray"
 TF = "tf2_msgs/msg/TFMessage"
-LOCKSTEP_DEPTH = 1000    # = nodes.common.LOCKSTEP_DEPTH (not imported: no rclpy here)
 
 
 class BagError(RlgaError, ValueError):
@@ -38,16 +39,11 @@ class TopicSpec:
     required: bool = True   # the recorder's "all topics" handshake waits for a publisher (not for optional ones)
 
 
-def sonar_topic_names(layout: str = "single_topic", prefix: str = "sonar") -> list[str]:
-    if layout == "scan":
-        return [f"{prefix}_scan"]       # = nodes.sonar_scan.scan_topic (not imported: no rclpy here)
-    return [prefix] if layout == "single_topic" else [f"{prefix}_{i:02d}" for i in range(16)]
-
-
 def graph_topics(sonar_layout: str = "single_topic", sonar_topic: str = "sonar") -> list[TopicSpec]:
     """Every topic of docs/TOPICS.md, sonar per ``sonar_layout``."""
     sonar_type = SCAN if sonar_layout == "scan" else RANGE
-    return ([TopicSpec(t, sonar_type, "sensor") for t in sonar_topic_names(sonar_layout, sonar_topic)] +
+    sonar = dict.fromkeys(contract.sonar_topics(sonar_layout, sonar_topic))
+    return ([TopicSpec(t, sonar_type, "sensor") for t in sonar] +
             [TopicSpec("bumper", RANGE, "sensor"), TopicSpec("odom", ODOM, "sensor"),
              TopicSpec("cmd_vel", TWIST, "command"), TopicSpec("initialpose", POSE, "command"),
              TopicSpec("state", JOINT, "command"), TopicSpec("/clock", CLOCK, "command"),
@@ -61,30 +57,22 @@ TF_TOPICS = (TopicSpec("/tf_static", TF, "latched", required=False), TopicSpec("
 """Written by the recorder itself from the odometry and the sonar geometry (no tf2_msgs for rclpy here)."""
 
 
-@dataclass(frozen=True)
-class OfferedQos:
-    reliable: bool
-    depth: int
-    transient_local: bool = False
-
-
-def offered_qos(spec: TopicSpec, mode: str, sensor_qos: str = "auto") -> OfferedQos:
-    """The QoS the project's publishers offer on ``spec`` (docs/TOPICS.md, QoS table)."""
+def offered_qos(spec: TopicSpec, mode: str, sensor_qos: str = "auto") -> QosSpec:
+    """The QoS the project's publishers offer on ``spec`` (docs/TOPICS.md, QoS table; sensor and command
+    topics: :mod:`rlga_ros.core.contract`)."""
     if spec.kind == "status":
-        return OfferedQos(True, 10)
+        return QosSpec(True, 10)
     if spec.kind == "latched":
-        return OfferedQos(True, 1, transient_local=True)
+        return QosSpec(True, 1, transient_local=True)
     if spec.kind == "tf":
-        return OfferedQos(True, 100)        # tf2_ros' TransformBroadcaster
+        return QosSpec(True, 100)        # tf2_ros' TransformBroadcaster
     if spec.kind == "command":
-        return OfferedQos(True, LOCKSTEP_DEPTH if mode == "lockstep" else 10)
-    choice = sensor_qos if sensor_qos != "auto" else ("reliable" if mode == "lockstep" else "sensor_data")
-    return OfferedQos(True, LOCKSTEP_DEPTH) if choice == "reliable" else OfferedQos(False, 64)
+        return contract.command_qos(mode)
+    return contract.sensor_qos(sensor_qos, mode)
 
 
-def _rosbags_qos(q: OfferedQos):
-    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
-                                    QosTime)
+def _rosbags_qos(q: QosSpec):
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
     zero = QosTime(0, 0)
     return Qos(QosHistory.KEEP_LAST, q.depth, QosReliability.RELIABLE if q.reliable else QosReliability.BEST_EFFORT,
                QosDurability.TRANSIENT_LOCAL if q.transient_local else QosDurability.VOLATILE, zero, zero, QosLiveliness.AUTOMATIC, zero, False)
@@ -114,7 +102,7 @@ def open_writer(path, storage: str = "mcap", compress: bool = False):
 
 
 def add_connection(writer, topic: str, spec: TopicSpec, mode: str, sensor_qos: str = "auto",
-                   offered: OfferedQos | None = None):
+                   offered: QosSpec | None = None):
     """A connection with the QoS the project's publishers offer on ``spec`` (or ``offered``: discovered)."""
     q = offered if offered is not None else offered_qos(spec, mode, sensor_qos)
     return writer.add_connection(topic, spec.msgtype, typestore=typestore(), serialization_format="cdr",
@@ -274,9 +262,9 @@ def recorded_keys(path) -> tuple[dict[str, set], dict[str, int]]:
             counts[c.topic] = counts.get(c.topic, 0) + 1
             m = r.deserialize(raw, c.msgtype)
             if c.topic == "/clock":
-                per.setdefault(c.topic, set()).add(int(m.clock.sec) * 1_000_000_000 + int(m.clock.nanosec))
+                per.setdefault(c.topic, set()).add(contract.stamp_ns(m.clock))
             elif hasattr(m, "header") and c.topic not in ("/initialpose", "/learner/status"):
-                ns = int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
+                ns = contract.stamp_ns(m.header.stamp)
                 per.setdefault(c.topic, set()).add((ns, m.header.frame_id) if c.topic == "/sonar" else ns)
     finally:
         r.close()

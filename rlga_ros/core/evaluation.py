@@ -13,11 +13,13 @@ from typing import Callable
 
 import numpy as np
 
+from . import compiled
 from .actions import ActionSet
 from .env import ControlEnv
 from .maps import Pose, WorldMap
 from .protocol import Act, Observation, Teleport
-from .simulator import Simulator
+from .simulator import RobotConfig, Simulator
+from .sonar import SonarConfig
 from .tasks import ProperControl, Task
 
 
@@ -116,6 +118,55 @@ def run_attempt(policy: np.ndarray | Callable[[Observation], int], env: ControlE
     return res
 
 
+class Rollouts:
+    """One greedy judging run, on the pymunk reference or in the compiled kernels (``convergence.rollouts``).
+
+    The convergence check, :func:`~rlga_ros.core.assessment.assess` and ``rlga compare``'s fresh re-tests
+    all make their runs here: ``backend='pymunk'`` is :func:`run_policy` in a fresh
+    :class:`~rlga_ros.core.simulator.Simulator` (the reference); ``'compiled'`` is
+    :class:`~rlga_ros.core.compiled.CompiledJudge` (same model and stop rule, its own noise stream),
+    which falls back to pymunk where the kernels do not apply (door traversal, callable policies).
+    """
+
+    def __init__(self, world: WorldMap, encoder, task, actions, robot: RobotConfig | None = None,
+                 sonar: SonarConfig | None = None, backend: str = "pymunk"):
+        if backend not in compiled.BACKENDS:
+            raise ValueError(f"rollouts backend must be one of {compiled.BACKENDS}, got {backend!r}")
+        if backend == "compiled":
+            compiled.require_numba()
+        self.world, self.encoder, self.task, self.actions = world, encoder, task, actions
+        self.robot, self.sonar = robot or RobotConfig(), sonar or SonarConfig()
+        self.backend = backend
+        self._judge: compiled.CompiledJudge | None = None
+
+    def uses_compiled(self, policy) -> bool:
+        return self.backend == "compiled" and compiled.supports(self.task, policy)
+
+    def run(self, policy, start: Pose, seed: int, steps: int, sampler: np.random.Generator | None = None,
+            record: bool = False) -> EvalResult:
+        """``steps`` greedy steps from ``start`` with sonar noise seeded by ``seed``, stopped at the first
+        failure; ``sampler`` draws episodic restarts (pymunk path; default ``default_rng(seed)``).
+        ``extra['end']`` is the final (x, y, theta), ``extra['backend']`` the path taken."""
+        if self.uses_compiled(policy):
+            if self._judge is None:
+                self._judge = compiled.CompiledJudge(self.world, self.encoder, self.task, self.actions,
+                                                     self.robot, self.sonar)
+            r = self._judge.run(policy, start, seed, steps, record)
+            res = EvalResult(steps=r.steps, proper_steps=r.proper_steps, failed=r.failed, negatives=r.negatives,
+                             episodes=0, failure_reason="local problem" if r.failed else "")
+            if record:
+                res.poses, res.ranges, res.states = r.poses, r.ranges, r.states
+            res.extra.update(end=r.end, backend="compiled")
+            return res
+        sim = Simulator(self.world, self.robot, self.sonar, seed=seed)
+        env = ControlEnv(sim, self.encoder, self.task, self.actions)
+        res = run_policy(policy, env, self.task, steps, start,
+                         np.random.default_rng(seed) if sampler is None else sampler, record)
+        p = sim.pose
+        res.extra.update(end=(p.x, p.y, p.theta), backend="pymunk")
+        return res
+
+
 class ConvergenceCheck:
     """Judges the greedy policy in a private simulator of the test map (not robot learning time).
 
@@ -142,7 +193,7 @@ class ConvergenceCheck:
 
     def __init__(self, world: WorldMap, encoder, task: Task, actions: ActionSet, steps: int, start_index: int,
                  seed: int, runs: int = 1, sim_kwargs: dict | None = None, rule: str = "paper", rounds: int = 2,
-                 also: list | None = None, attempts: int = 60, attempt_failures: int = 2):
+                 also: list | None = None, attempts: int = 60, attempt_failures: int = 2, rollouts: str = "pymunk"):
         if not 0 <= start_index < len(world.starts):
             raise ValueError(f"convergence.test_start {start_index} outside the {len(world.starts)} starts of "
                              f"map {world.name!r}")
@@ -161,6 +212,10 @@ class ConvergenceCheck:
         self.also = list(also or [])
         self.attempts, self.attempt_failures = attempts, attempt_failures
         self.calls = 0
+        self.rollouts = Rollouts(world, encoder, task, actions, self.sim_kwargs.get("robot"),
+                                 self.sim_kwargs.get("sonar"), rollouts)
+        self.also_rollouts = [Rollouts(w, encoder, t, actions, self.sim_kwargs.get("robot"),
+                                       self.sim_kwargs.get("sonar"), rollouts) for w, t in self.also]
 
     @classmethod
     def from_config(cls, world: WorldMap, encoder, task: Task, actions: ActionSet, cfg, seed: int
@@ -183,7 +238,7 @@ class ConvergenceCheck:
                 also.append((w, make_task(cfg.task, w, cfg)))
         return cls(world, encoder, task, actions, c.steps, c.test_start, seed, c.runs,
                    sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar}, rule=c.rule, rounds=c.rounds, also=also,
-                   attempts=c.attempts, attempt_failures=c.attempt_failures)
+                   attempts=c.attempts, attempt_failures=c.attempt_failures, rollouts=c.rollouts)
 
     @property
     def certificate_runs(self) -> int:
@@ -263,17 +318,13 @@ class ConvergenceCheck:
         plan = self.plan(call)
         passed = 0
         for start, seed in plan:
-            sim = Simulator(self.world, seed=seed, **self.sim_kwargs)
-            env = ControlEnv(sim, self.encoder, self.task, self.actions)
-            res = run_policy(policy, env, self.task, self.steps, start, np.random.default_rng(seed), record)
+            res = self.rollouts.run(policy, start, seed, self.steps, record=record)
             if res.failed:
                 break
             passed += 1
         if not res.failed:
             for k, i, seed in self.also_plan(call) if self.rule == "certified" else ():
-                world, task = self.also[k]
-                env = ControlEnv(Simulator(world, seed=seed, **self.sim_kwargs), self.encoder, task, self.actions)
-                res = run_policy(policy, env, task, self.steps, world.starts[i], np.random.default_rng(seed), record)
+                res = self.also_rollouts[k].run(policy, self.also[k][0].starts[i], seed, self.steps, record=record)
                 if res.failed:
                     break
                 passed += 1

@@ -21,13 +21,14 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState, Range
 
-from ..core.config import param
+from ..core import contract
 from ..core.cycles import CycleConfig, make_assembler
+from ..core.fields import param
 from ..core.learning import resolve_som
 from ..core.som import SomFileError, StateEncoder
-from . import common as c
-from .sonar_scan import scan_topic, subscribe_scan
 from . import diagnostics as diag
+from . import messages, parameters, spinning
+from .sonar_scan import subscribe_scan
 
 
 @dataclass(frozen=True)
@@ -39,12 +40,12 @@ class EncoderParams:
                                               "LaserScan of 16 ranges on `<sonar_topic>_scan`",
                               choices=("single_topic", "per_topic", "scan"))
     sonar_topic: str = param("sonar", "sonar topic (single_topic) or topic prefix (per_topic)")
-    sonar_frame_format: str = param(c.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
+    sonar_frame_format: str = param(contract.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
     sonar_frame_ids: tuple[str, ...] = param(("",), "explicit 16 frame_ids in transducer order (overrides "
                                                      "sonar_frame_format; [''] = unused)")
     sensor_qos: str = param("auto", "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
                             choices=("auto", "sensor_data", "reliable"))
-    control_period: float = param(0.3, "control period [s]: the default cycle window", 0.01, 10.0)
+    robot: parameters.RobotPeriod = parameters.RobotPeriod()     # robot.control_period: the default cycle window
     cycle: CycleConfig = CycleConfig()
     report_every_s: float = param(10.0, "log cycle counts every this many wall seconds (0 = never)", 0.0, 3600.0)
 
@@ -52,17 +53,17 @@ class EncoderParams:
 def check_sonar_params(p) -> None:
     """The sonar parameters the subscriptions need (frame ids, topic names): start-up and runtime alike."""
     frame_index(p)
-    c.check_topic(sonar_input_topic(p), "sonar_topic")
+    parameters.check_topic(sonar_input_topic(p), "sonar_topic")
 
 
 def sonar_input_topic(p) -> str:
     """The (first) topic the sonar subscriptions read: ``sonar``, ``sonar_00`` or ``sonar_scan``."""
-    return {"single_topic": p.sonar_topic, "scan": scan_topic(p.sonar_topic)}.get(p.sonar_layout,
-                                                                                    f"{p.sonar_topic}_00")
+    return {"single_topic": p.sonar_topic, "scan": contract.scan_topic(p.sonar_topic)}.get(p.sonar_layout,
+                                                                                             f"{p.sonar_topic}_00")
 
 
 def _build(nested: dict) -> EncoderParams:
-    p = c.config_from_nested(EncoderParams, nested)
+    p = parameters.config_from_nested(EncoderParams, nested)
     check_sonar_params(p)
     load_encoder(p.som)
     return p
@@ -76,57 +77,55 @@ def load_encoder(som: str) -> StateEncoder:
         try:
             return StateEncoder.load(path)
         except (SomFileError, OSError) as e:
-            raise c.ParamError(f"parameter som: cannot load {path}: {e}") from None
-    return c.load_cached(path, load)
+            raise parameters.ParamError(f"parameter som: cannot load {path}: {e}") from None
+    return parameters.load_cached(path, load)
 
 
-def frame_index(p) -> dict[str, int]:
-    return {fid: i for i, fid in enumerate(c.sonar_frame_ids(p.sonar_frame_format,
-                                                              [x for x in p.sonar_frame_ids if x]))}
+def frame_index(p) -> contract.FrameIndex:
+    return contract.FrameIndex(contract.sonar_frame_ids(p.sonar_frame_format, [x for x in p.sonar_frame_ids if x]))
 
 
 def subscribe_sonars(node, p, qos, on_reading) -> None:
     """Subscribe the 16 transducers per ``p`` (layout, topic/prefix, frame ids): ``on_reading(ns, index,
     value)`` per reading, ``value`` in metres with REP 117 applied (NaN = invalid)."""
     if p.sonar_layout == "scan":
-        subscribe_scan(node, scan_topic(p.sonar_topic), qos, on_reading)
+        subscribe_scan(node, contract.scan_topic(p.sonar_topic), qos, on_reading)
         return
     if p.sonar_layout == "single_topic":
         index = frame_index(p)
         unknown: set[str] = set()
 
         def cb(msg: Range) -> None:
-            i = index.get(msg.header.frame_id)
-            if i is None:       # a namespaced frame (robot1/sonar_03) is the same transducer
-                i = index.get(c.unprefixed(msg.header.frame_id))
+            i = index(msg.header.frame_id)
             if i is None:
                 if msg.header.frame_id not in unknown:
                     unknown.add(msg.header.frame_id)
                     node.get_logger().warn(f"ignoring Range with unknown frame_id {msg.header.frame_id!r} "
-                                           f"(expected {sorted(index)[:2]}..., see sonar_frame_format)")
+                                           f"(expected {sorted(index.index)[:2]}..., see sonar_frame_format)")
                 return
-            on_reading(c.stamp_ns(msg.header.stamp), i, c.reading(msg))
+            on_reading(contract.stamp_ns(msg.header.stamp), i, contract.reading(msg))
 
         node.create_subscription(Range, p.sonar_topic, cb, qos)
     else:
-        for i, topic in enumerate(c.sonar_topics("per_topic", p.sonar_topic)):
-            node.create_subscription(
-                Range, topic, lambda msg, i=i: on_reading(c.stamp_ns(msg.header.stamp), i, c.reading(msg)), qos)
+        for i, topic in enumerate(contract.sonar_topics("per_topic", p.sonar_topic)):
+            node.create_subscription(Range, topic, lambda msg, i=i: on_reading(
+                contract.stamp_ns(msg.header.stamp), i, contract.reading(msg)), qos)
 
 
-class EncoderNode(c.ShellNode):
+class EncoderNode(spinning.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("encoder", **kwargs)
-        specs = c.declare_config(self, EncoderParams(), runtime=())
-        self.p = c.read_config(self, specs, _build)       # validates frame ids, topics, the SOM file
-        c.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
+        parameters.refuse_moved(self)
+        specs = parameters.declare_config(self, EncoderParams(), runtime=())
+        self.p = parameters.read_config(self, specs, _build)       # validates frame ids, topics, the SOM file
+        parameters.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
             "encoder parameters changed: they take effect when the node restarts"))
         path = resolve_som(self.p.som)
         self.encoder = load_encoder(self.p.som)
-        self.cycles = make_assembler(self.p.cycle, self.p.control_period, warn=self.get_logger().warn)
+        self.cycles = make_assembler(self.p.cycle, self.p.robot.control_period, warn=self.get_logger().warn)
         self.invalid = 0
-        self.state_pub = self.create_publisher(JointState, "state", c.command_qos(self.p.mode))
-        subscribe_sonars(self, self.p, c.sensor_qos(self.p.sensor_qos, self.p.mode), self.on_reading)
+        self.state_pub = self.create_publisher(JointState, "state", messages.command_qos(self.p.mode))
+        subscribe_sonars(self, self.p, messages.sensor_qos(self.p.sensor_qos, self.p.mode), self.on_reading)
         self._reported = (0, 0)
         if self.p.cycle.assembly == "window":         # close rings whose last readings were dropped
             self.create_timer(self.cycles.settle_s / 4, self.on_poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -149,10 +148,10 @@ class EncoderNode(c.ShellNode):
             return
         if np.isnan(cyc.ranges).any():
             self.invalid += 1
-            bad = [i for i in range(c.N_SONARS) if np.isnan(cyc.ranges[i])]
+            bad = [i for i in range(contract.N_SONARS) if np.isnan(cyc.ranges[i])]
             self.get_logger().warn(f"dropped cycle at {cyc.ns * 1e-9:.3f} s: NaN reading from sonar(s) {bad}")
             return
-        self.state_pub.publish(c.state_msg(cyc.ns, self.encoder.encode(cyc.ranges)))
+        self.state_pub.publish(messages.state_msg(cyc.ns, self.encoder.encode(cyc.ranges)))
 
     def counts(self) -> str:
         a = self.cycles
@@ -193,7 +192,7 @@ class EncoderNode(c.ShellNode):
 
 
 def main(args=None) -> int:
-    return c.spin_main(lambda: EncoderNode(), args, prog="encoder")
+    return spinning.spin_main(lambda: EncoderNode(), args, prog="encoder")
 
 
 if __name__ == "__main__":

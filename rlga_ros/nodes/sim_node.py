@@ -21,7 +21,6 @@ re-executed headless to the checkpoint, and its current cycle is published again
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import sys
 import time
@@ -33,14 +32,14 @@ from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import LaserScan, Range
 
-from ..core import frames
-from ..core.config import param
+from ..core import contract, frames
+from ..core.fields import param
 from ..core.simulator import RobotConfig, SensorFrame, Simulator
 from ..core.sonar import SonarConfig
-from . import common as c
-from .sonar_scan import scan_msg, scan_topic
 from . import diagnostics as diag
 from . import markers as mk
+from . import messages, parameters, spinning
+from .sonar_scan import scan_msg
 
 try:  # a real ROS install has tf2_msgs; the venv's wheels do not (the recorder writes TF into bags instead)
     from geometry_msgs.msg import TransformStamped
@@ -51,14 +50,14 @@ except ImportError:  # pragma: no cover - depends on the installation
 
 @dataclass(frozen=True)
 class SimParams:
-    """Parameters of the ``sim`` node (plus ``robot.*`` and ``sonar.*`` from the core configs)."""
+    """Parameters of the ``sim`` node (plus ``robot.*`` and ``sonar.*`` from the core configs; the control
+    period is ``robot.control_period``, as the learner's)."""
 
     map: str = param("training", "map to simulate: a name in config/maps or a path to a map file")
     seed: int = param(0, "seed of the sonar noise; `rlga launch learn` passes core.learning.seeds(run seed)[1] "
                          "so the graph matches the headless run", 0, 2**63 - 1)
     mode: str = param("realtime", "realtime: step every control period of wall time with the last cmd_vel; "
                                   "lockstep: step exactly once per cmd_vel", choices=("realtime", "lockstep"))
-    control_period: float = param(0.3, "simulated time per step [s]", 0.01, 10.0)
     start_index: int = param(0, "index of the map start pose used at start-up", 0, 10000)
     sonar_layout: str = param("single_topic", "single_topic: all 16 transducers on `sonar`; "
                                               "per_topic: `sonar_00` .. `sonar_15`; scan: one LaserScan of "
@@ -70,7 +69,7 @@ class SimParams:
     republish_s: float = param(1.0, "lockstep: publish the newest cycle again after this many idle wall "
                                     "seconds (0 = never)", 0.0, 3600.0)
     wait_for_recorder: bool = param(False, "publish the start-up cycle (and, in real time, start ticking) only once a "
-                                           "recorder (rlga_ros.recorder) has matched every topic and this node's "
+                                           "recorder (nodes/recorder_node.py) has matched every topic and this node's "
                                            "writers have matched the recorder's readers: `rlga launch ... --record` "
                                            "sets it, so the bag starts at cycle 0")
     no_echo: str = param("rep117", "range published when a transducer got no echo: rep117 (+inf, as REP 117 "
@@ -89,55 +88,44 @@ class SimParams:
 
 
 
-@dataclass(frozen=True)
-class _RobotRest:
-    """RobotConfig without control_period (that one is the top-level ``control_period``)."""
-
-    RANGES_OF = RobotConfig          # same ranges as the core's RobotConfig (core.config.EXTERNAL_RANGES)
-
-    radius: float = RobotConfig.radius
-    linear_speed: float = RobotConfig.linear_speed
-    max_angular_speed: float = RobotConfig.max_angular_speed
-    substeps: int = RobotConfig.substeps
-
-
 def _build(nested: dict):
-    params = c.config_from_nested(SimParams, {k: v for k, v in nested.items() if k not in ("robot", "sonar")})
-    rest = c.config_from_nested(_RobotRest, nested.get("robot", {}), "robot.")
-    sonar = c.config_from_nested(SonarConfig, nested.get("sonar", {}), "sonar.")
-    robot = RobotConfig(control_period=params.control_period, **dataclasses.asdict(rest))
+    params = parameters.config_from_nested(SimParams, {k: v for k, v in nested.items() if k not in ("robot", "sonar")})
+    robot = parameters.config_from_nested(RobotConfig, nested.get("robot", {}), "robot.")
+    sonar = parameters.config_from_nested(SonarConfig, nested.get("sonar", {}), "sonar.")
     for where, obj in (("robot.", robot), ("sonar.", sonar)):
         try:
             obj.validate()
         except ValueError as e:
-            raise c.ParamError(f"{where}{e}") from None
-    if sonar.n_transducers != c.N_SONARS:
-        raise c.ParamError(f"sonar.n_transducers: the topic contract has {c.N_SONARS} transducers, "
+            raise parameters.ParamError(f"{where}{e}") from None
+    if sonar.n_transducers != contract.N_SONARS:
+        raise parameters.ParamError(f"sonar.n_transducers: the topic contract has {contract.N_SONARS} transducers, "
                            f"got {sonar.n_transducers}")
     world = _world(params.map)
     if params.start_index >= len(world.starts):
-        raise c.ParamError(f"parameter start_index: {params.start_index} outside the {len(world.starts)} "
+        raise parameters.ParamError(f"parameter start_index: {params.start_index} outside the {len(world.starts)} "
                            f"start poses of map {world.name!r}")
     return params, robot, sonar, world
 
 
 def _world(name: str):
     """The map: the same check at start-up and on every runtime change (cached while the file is unchanged)."""
-    return c.load_map_param(name, "map")
+    return parameters.load_map_param(name, "map")
 
 
-class SimNode(c.ShellNode):
+class SimNode(spinning.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("sim", **kwargs)
-        specs = (c.declare_config(self, SimParams(), runtime=()) + c.declare_config(self, _RobotRest(), "robot.", runtime=())
-                 + c.declare_config(self, SonarConfig(), "sonar.", runtime=()))
-        self.p, robot, sonar, world = c.read_config(self, specs, _build)
-        c.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
+        parameters.refuse_moved(self)
+        specs = (parameters.declare_config(self, SimParams(), runtime=())
+                 + parameters.declare_config(self, RobotConfig(), "robot.", runtime=())
+                 + parameters.declare_config(self, SonarConfig(), "sonar.", runtime=()))
+        self.p, robot, sonar, world = parameters.read_config(self, specs, _build)
+        parameters.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
             "sim parameters changed: they take effect when the node restarts"))
         self.world, self.robot_cfg, self.sonar_cfg = world, robot, sonar
         self.start = world.starts[self.p.start_index]
         self.sim = Simulator(world, robot, sonar, seed=self.p.seed)
-        self.period_ns = int(round(self.p.control_period * 1e9))
+        self.period_ns = int(round(self.robot_cfg.control_period * 1e9))
         self.lockstep = self.p.mode == "lockstep"
         self.k = 0
         self._resumed_frame = self._resume() if self.p.resume else None
@@ -147,34 +135,34 @@ class SimNode(c.ShellNode):
         self._last: list = []
         self._last_pub = time.monotonic()
 
-        sq = c.sensor_qos(self.p.sensor_qos, self.p.mode)
-        cq = c.command_qos(self.p.mode)
-        pre = c.frame_prefix(self, self.p.frame_prefix)
+        sq = messages.sensor_qos(self.p.sensor_qos, self.p.mode)
+        cq = messages.command_qos(self.p.mode)
+        pre = messages.frame_prefix(self, self.p.frame_prefix)
         self.frames = {f: frames.prefixed(f, pre) for f in (frames.ODOM, frames.BASE, frames.BUMPER)}
-        self.frame_ids = [frames.prefixed(f, pre) for f in c.sonar_frame_ids()]
+        self.frame_ids = [frames.prefixed(f, pre) for f in contract.sonar_frame_ids()]
         if self.p.sonar_layout == "scan":
-            self.scan_pub = self.create_publisher(LaserScan, scan_topic(), sq)
+            self.scan_pub = self.create_publisher(LaserScan, contract.scan_topic(), sq)
             self.sonar_pubs = [self.scan_pub]
         else:
             self.scan_pub = None
-            topics = c.sonar_topics(self.p.sonar_layout)
+            topics = contract.sonar_topics(self.p.sonar_layout)
             pubs = {t: self.create_publisher(Range, t, sq) for t in dict.fromkeys(topics)}
             self.sonar_pubs = [pubs[t] for t in topics]
         self.bumper_pub = self.create_publisher(Range, "bumper", sq)
         self.odom_pub = self.create_publisher(Odometry, "odom", sq)
-        self.clock_pub = self.create_publisher(ClockMsg, "/clock", c.command_qos(self.p.mode))
+        self.clock_pub = self.create_publisher(ClockMsg, "/clock", messages.command_qos(self.p.mode))
         self.create_subscription(Twist, "cmd_vel", self.on_cmd_vel, cq)
         self.markers = None
         if self.p.markers:
             self.markers = mk.RobotMarkers(robot.radius, self.frame_ids, math.radians(sonar.field_of_view_deg),
-                                           sonar.max_range, self.p.control_period, base=self.frames[frames.BASE])
+                                           sonar.max_range, robot.control_period, base=self.frames[frames.BASE])
             self.markers_pub = self.create_publisher(mk.MarkerArray, "markers", sq)
-            self.map_markers_pub = self.create_publisher(mk.MarkerArray, "map_markers", c.latched_qos())
+            self.map_markers_pub = self.create_publisher(mk.MarkerArray, "map_markers", messages.latched_qos())
             self.map_markers_pub.publish(mk.map_markers(world, odom=self.frames[frames.ODOM]))
         self.tf_pub = None
         if self.p.publish_tf and TFMessage is not None:
             self.tf_pub = self.create_publisher(TFMessage, "/tf", sq)
-            static = self.create_publisher(TFMessage, "/tf_static", c.latched_qos())
+            static = self.create_publisher(TFMessage, "/tf_static", messages.latched_qos())
             static.publish(TFMessage(transforms=[_transform(m, 0) for m in frames.static_mounts(
                 sonar, self.frame_ids, self.frames[frames.BASE], self.frames[frames.BUMPER])]))
         self.create_subscription(PoseWithCovarianceStamped, "initialpose", self.on_initialpose, cq)
@@ -185,14 +173,14 @@ class SimNode(c.ShellNode):
         self._frame = None
         self.diagnostics = diag.attach(self, self.diagnose, hardware_id=f"rlga_ros sim map {world.name}")
         self._recorder_matched = False
-        if self.p.wait_for_recorder:     # rlga_ros.recorder: latched True once it has matched every topic
-            c.subscribe_recorder_matched(self, self._on_recorder)
+        if self.p.wait_for_recorder:     # rlga_ros.nodes.recorder_node: latched True once it has matched every topic
+            messages.subscribe_recorder_matched(self, self._on_recorder)
             self._start_timer = self.create_timer(0.05, self._try_start, clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
             self._start()
         self.get_logger().info(
             f"map {world.name!r} ({world.source}), start {self.start}, mode {self.p.mode}, "
-            f"period {self.p.control_period} s, seed {self.p.seed}, sonar {self.p.sonar_layout}"
+            f"period {self.robot_cfg.control_period} s, seed {self.p.seed}, sonar {self.p.sonar_layout}"
             f"{', waiting for the recorder' if self.p.wait_for_recorder else ''}")
         self.announce_ready(self.p.mode)
 
@@ -203,14 +191,14 @@ class SimNode(c.ShellNode):
         try:
             r = checkpoint.resume(self.p.resume)
         except checkpoint.CheckpointError as e:
-            raise c.ParamError(f"resume: {e}") from None
+            raise parameters.ParamError(f"resume: {e}") from None
         cfg, commands = r.run.cfg, r.doc["commands"]
         wrong = [name for name, mine, theirs in (
             ("map", self.world.name, r.run.world.name), ("seed", self.p.seed, seeds(r.run.seed)[1]),
-            ("mode", self.p.mode, "lockstep"), ("robot.*/control_period", self.robot_cfg, cfg.robot),
+            ("mode", self.p.mode, "lockstep"), ("robot.*", self.robot_cfg, cfg.robot),
             ("sonar.*", self.sonar_cfg, cfg.sonar)) if mine != theirs]
         if wrong:
-            raise c.ParamError(f"resume: parameters {', '.join(wrong)} differ from the run checkpointed in "
+            raise parameters.ParamError(f"resume: parameters {', '.join(wrong)} differ from the run checkpointed in "
                                f"{self.p.resume} (it needs map:={r.run.world.name} seed:={seeds(r.run.seed)[1]} "
                                f"mode:=lockstep and its robot/sonar parameters)")
         self.sim = r.env.sim
@@ -236,7 +224,8 @@ class SimNode(c.ShellNode):
                                   clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
             self.publish(self.sim.reset(self.start))
-            self.create_timer(self.p.control_period, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.create_timer(self.robot_cfg.control_period, self.on_tick,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _on_recorder(self, matched: bool) -> None:
         self._recorder_matched = matched
@@ -245,7 +234,7 @@ class SimNode(c.ShellNode):
         """The recorder's reader of ``pub``'s topic is discovered, and every discovered reader is matched
         by ``pub`` (the recorder seeing this publisher does not mean this writer has matched it yet)."""
         infos = self.get_subscriptions_info_by_topic(pub.topic_name)
-        return (any(i.node_name == c.RECORDER_NODE for i in infos)
+        return (any(i.node_name == contract.RECORDER_NODE for i in infos)
                 and pub.get_subscription_count() >= len(infos))
 
     def _try_start(self) -> None:
@@ -271,24 +260,25 @@ class SimNode(c.ShellNode):
             scan.ranges = values
             sonar = [(self.scan_pub, scan)]
         else:
-            msgs = c.range_msgs(ns, self.frame_ids, math.radians(s.field_of_view_deg), s.min_range, s.max_range,
+            msgs = messages.range_msgs(ns, self.frame_ids, math.radians(s.field_of_view_deg), s.min_range, s.max_range,
                                 s.noise_sigma_m ** 2)
             for m, v in zip(msgs, values):
                 m.range = v
             sonar = list(zip(self.sonar_pubs, msgs))
         clock = ClockMsg()
-        clock.clock = c.ns_stamp(ns)
+        clock.clock = messages.ns_stamp(ns)
         # /clock last: the cycle's data is out before sim time reaches its stamp
         self._last = [*sonar,
-                      (self.bumper_pub, c.bumper_msg(ns, bool(frame.bumper), self.frames[frames.BUMPER])),
-                      (self.odom_pub, c.odom_msg(ns, frame.pose, *frame.velocity, self.frames[frames.ODOM],
+                      (self.bumper_pub, messages.bumper_msg(ns, bool(frame.bumper), self.frames[frames.BUMPER])),
+                      (self.odom_pub, messages.odom_msg(ns, frame.pose, *frame.velocity, self.frames[frames.ODOM],
                                                  self.frames[frames.BASE]))]
         if self.tf_pub is not None:
             p = frame.pose
             self._last.append((self.tf_pub, TFMessage(transforms=[_transform(
                 frames.Mount(self.frames[frames.ODOM], self.frames[frames.BASE], p.x, p.y, p.theta), ns)])))
         if self.markers is not None and self.markers_pub.get_subscription_count():   # no viewer, no cost
-            self._last.append((self.markers_pub, self.markers.update(c.ns_stamp(ns), frame.ranges, *frame.velocity)))
+            markers = self.markers.update(messages.ns_stamp(ns), frame.ranges, *frame.velocity)
+            self._last.append((self.markers_pub, markers))
         self._last.append((self.clock_pub, clock))
         self._send()
 
@@ -314,7 +304,7 @@ class SimNode(c.ShellNode):
         self.publish(self.sim.step(v, w))
 
     def on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
-        pose = c.pose_of(msg.pose.pose)
+        pose = contract.pose_of(msg.pose.pose)
         if not self.world.contains(pose.x, pose.y) or not math.isfinite(pose.theta):
             self.rejected += 1
             self.get_logger().warn(f"rejected initialpose ({pose.x:.6g}, {pose.y:.6g}, {pose.theta:.6g}): outside "
@@ -345,7 +335,7 @@ class SimNode(c.ShellNode):
     def diagnose(self) -> diag.Report:
         """WARN on rejected commands and (real time) on a control period overrun by > 50 % in the window."""
         r = diag.Report(values={"cycles": self.k, "steps": self.steps, "teleports": self.teleports,
-                                "rejected_commands": self.rejected, "control_period_s": self.p.control_period})
+                                "rejected_commands": self.rejected, "control_period_s": self.robot_cfg.control_period})
         if self._frame is not None:
             p = self._frame.pose
             r.values.update(x=round(p.x, 4), y=round(p.y, 4), theta=round(p.theta, 4), bumper=bool(self._frame.bumper))
@@ -356,9 +346,9 @@ class SimNode(c.ShellNode):
             r.worse(diag.WARN, f"{d} commands rejected (non-finite cmd_vel or bad initialpose)")
         if not self.lockstep and self._tick_max:
             r.values["max_tick_interval_s"] = round(self._tick_max, 4)
-            if self._tick_max > 1.5 * self.p.control_period:
+            if self._tick_max > 1.5 * self.robot_cfg.control_period:
                 r.worse(diag.WARN, f"control period overrun: {self._tick_max * 1e3:.0f} ms between ticks "
-                                   f"(period {self.p.control_period * 1e3:.0f} ms)")
+                                   f"(period {self.robot_cfg.control_period * 1e3:.0f} ms)")
             self._tick_max = 0.0
         return r
 
@@ -369,7 +359,7 @@ class SimNode(c.ShellNode):
 
 def _transform(m: frames.Mount, ns: int):
     t = TransformStamped()
-    t.header.stamp = c.ns_stamp(ns)
+    t.header.stamp = messages.ns_stamp(ns)
     t.header.frame_id, t.child_frame_id = m.parent, m.child
     t.transform.translation.x, t.transform.translation.y = float(m.x), float(m.y)
     q = t.transform.rotation
@@ -378,7 +368,7 @@ def _transform(m: frames.Mount, ns: int):
 
 
 def main(args=None) -> int:
-    return c.spin_main(lambda: SimNode(), args, prog="sim")
+    return spinning.spin_main(lambda: SimNode(), args, prog="sim")
 
 
 if __name__ == "__main__":

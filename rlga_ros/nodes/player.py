@@ -29,10 +29,10 @@ import sys
 import time
 from pathlib import Path
 
-from . import bags
+from .. import bags
+from ..core import contract
 
-
-PLAY_DEPTH = 1000
+PLAY_DEPTH = contract.LOCKSTEP_DEPTH
 
 
 def add_arguments(bp: argparse.ArgumentParser) -> None:
@@ -78,7 +78,7 @@ def _rclpy_qos(q):
         return QoSProfile(depth=10)
     keep_all = q.history.name == "KEEP_ALL"
     return QoSProfile(history=HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST,
-                      depth=max(1, int(q.depth)) if not keep_all else 1000,
+                      depth=max(1, int(q.depth)) if not keep_all else PLAY_DEPTH,
                       reliability=(ReliabilityPolicy.BEST_EFFORT if q.reliability.name == "BEST_EFFORT"
                                    else ReliabilityPolicy.RELIABLE),
                       durability=(DurabilityPolicy.TRANSIENT_LOCAL if q.durability.name == "TRANSIENT_LOCAL"
@@ -154,8 +154,8 @@ class _Pacer:
                 if "header" not in getattr(cls, "_fields_and_field_types", {}):
                     raise bags.BagError(f"--pace-on {self.args.pace_on}: type {types[0]} has no header stamp")
                 self.sub = self.node.create_subscription(
-                    cls, topic, lambda m: self.answers.add(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec),
-                    QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+                    cls, topic, lambda m: self.answers.add(contract.stamp_ns(m.header.stamp)),
+                    QoSProfile(depth=PLAY_DEPTH, reliability=ReliabilityPolicy.RELIABLE))
                 return True
             time.sleep(0.05)
         return False
@@ -176,7 +176,7 @@ class _Pacer:
         if conn.id != self.source.id:
             return
         h = self.typestore.deserialize_cdr(bytes(raw), conn.msgtype).header.stamp
-        stamp = int(h.sec) * 1_000_000_000 + int(h.nanosec)
+        stamp = contract.stamp_ns(h)
         if stamp != self.current:
             self._wait_answer()
             self.current = stamp
@@ -199,12 +199,12 @@ def play(args, out=sys.stdout) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from .nodes import common as c
+    from . import spinning
     if args.domain_id is not None:
         os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
-    from . import dds_env
+    from .. import dds_env
     dds_env.localhost_env(os.environ)          # DDS on loopback only, as every rlga_ros process
-    with c.StopOnSignal() as signals:
+    with spinning.StopOnSignal() as signals:
         rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)   # not sys.argv: --remap is ours
         try:
             node = rclpy.create_node("rlga_bag_player")
@@ -218,7 +218,7 @@ def _play(node, args, info, conns, clock, signals, out) -> int:
     from rosbags.rosbag2 import Reader
     from rosgraph_msgs.msg import Clock as ClockMsg
 
-    from .nodes import common as c
+    from . import messages
     pubs, reliable = {}, {}
     for conn, name, cls, qos in conns:
         # Playback runs faster than the recording and a consumer may stall (GC, a loaded machine): a
@@ -227,7 +227,7 @@ def _play(node, args, info, conns, clock, signals, out) -> int:
             qos.depth = max(qos.depth, PLAY_DEPTH)
         pubs[conn.id] = node.create_publisher(cls, name, qos)
         reliable[conn.id] = qos.reliability == ReliabilityPolicy.RELIABLE
-    clock_pub = node.create_publisher(ClockMsg, "/clock", c.command_qos("lockstep")) if clock else None
+    clock_pub = node.create_publisher(ClockMsg, "/clock", messages.command_qos("lockstep")) if clock else None
     by_name = {name: pubs[conn.id] for conn, name, _cls, _q in conns}
     if clock_pub is not None:
         by_name.setdefault("/clock", clock_pub)
@@ -268,7 +268,7 @@ def _play(node, args, info, conns, clock, signals, out) -> int:
             if pacer is not None:      # before /clock moves on: sim time never runs ahead of the answer
                 pacer.before(conn, raw)
             if clock_pub is not None and (last_clock is None or t - last_clock >= step_ns):
-                clock_pub.publish(ClockMsg(clock=c.ns_stamp(t)))
+                clock_pub.publish(ClockMsg(clock=messages.ns_stamp(t)))
                 last_clock = t
                 clocks += 1
             pub = pubs[conn.id]
