@@ -5,10 +5,12 @@ the same nodes with the same parameters (``test/test_launch_files.py`` compares 
 ``rlga_ros.launcher``). Against a real robot start only the executor (``ros2 run rlga_ros executor``
 with ``config/nodes/executor_nomad.yaml``), as ``rlga launch execute-external`` does.
 """
-from launch import LaunchDescription
+
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+from launch import LaunchDescription
 
 ARGUMENTS = {"policy": "", "mode": "lockstep", "map": "", "params_file": "", "ns": ""}
 # node -> ROS parameters; "{x}" = a launch argument; an empty value is left out
@@ -20,6 +22,7 @@ NODES = {
 
 def values(args: dict) -> dict:
     import os
+
     if not args["policy"]:
         raise RuntimeError("execute.launch.py: policy:=DIR is required (an artefact directory from a learner)")
     return dict(args, policy=os.path.abspath(args["policy"]))
@@ -39,10 +42,20 @@ def parameters(node: str, v: dict) -> dict:
 def _nodes(context):
     v = values({k: LaunchConfiguration(k).perform(context) for k in ARGUMENTS})
     files = [v["params_file"]] if v["params_file"] else []
-    return [Node(package="rlga_ros", executable=n, name=n, namespace=v["ns"], output="screen",
-                 parameters=[*files, parameters(n, v)]) for n in NODES]
+    return [
+        Node(
+            package="rlga_ros",
+            executable=n,
+            name=n,
+            namespace=v["ns"],
+            output="screen",
+            parameters=[*files, parameters(n, v)],
+        )
+        for n in NODES
+    ]
 
 
 def generate_launch_description():
-    return LaunchDescription([*(DeclareLaunchArgument(k, default_value=d) for k, d in ARGUMENTS.items()),
-                              OpaqueFunction(function=_nodes)])
+    return LaunchDescription(
+        [*(DeclareLaunchArgument(k, default_value=d) for k, d in ARGUMENTS.items()), OpaqueFunction(function=_nodes)]
+    )

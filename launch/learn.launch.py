@@ -5,11 +5,13 @@ the same parameters (``test/test_launch_files.py`` compares ``NODES`` with ``rlg
 ``rlga launch`` adds and this file does not: readiness waits, clean staged shutdown, exit codes and
 ``--record`` (run ``python3 -m rlga_ros.nodes.recorder_node`` beside it).
 """
+
 import yaml
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+
+from launch import LaunchDescription
 
 ARGUMENTS = {"seed": "1", "mode": "lockstep", "map": "", "out": "", "params_file": "", "ns": ""}
 # node -> ROS parameters; "{x}" = a launch argument or a derived value; an empty value is left out
@@ -23,7 +25,9 @@ NODES = {
 def values(args: dict) -> dict:
     """The launch arguments plus what ``rlga launch learn`` derives: the sim's seed, the training map."""
     import os
+
     from rlga_ros.core.learning import seeds
+
     v = dict(args)
     v["sim_seed"] = str(seeds(int(v["seed"]))[1])
     v["out"] = os.path.abspath(v["out"] or f"runs/ros-learn-seed{v['seed']}")
@@ -51,10 +55,20 @@ def parameters(node: str, v: dict) -> dict:
 def _nodes(context):
     v = values({k: LaunchConfiguration(k).perform(context) for k in ARGUMENTS})
     files = [v["params_file"]] if v["params_file"] else []
-    return [Node(package="rlga_ros", executable=n, name=n, namespace=v["ns"], output="screen",
-                 parameters=[*files, parameters(n, v)]) for n in NODES]
+    return [
+        Node(
+            package="rlga_ros",
+            executable=n,
+            name=n,
+            namespace=v["ns"],
+            output="screen",
+            parameters=[*files, parameters(n, v)],
+        )
+        for n in NODES
+    ]
 
 
 def generate_launch_description():
-    return LaunchDescription([*(DeclareLaunchArgument(k, default_value=d) for k, d in ARGUMENTS.items()),
-                              OpaqueFunction(function=_nodes)])
+    return LaunchDescription(
+        [*(DeclareLaunchArgument(k, default_value=d) for k, d in ARGUMENTS.items()), OpaqueFunction(function=_nodes)]
+    )

@@ -5,6 +5,7 @@ gets its range by adding one row. A value outside its range is a :class:`~rlga_r
 (one line, exit code 2), never a run with a silently wrong meaning (``rlga evaluate --steps -5`` used to
 report PROPER after zero steps).
 """
+
 from __future__ import annotations
 
 import math
@@ -48,6 +49,9 @@ def check(args: Any) -> None:
         if isinstance(v, float) and not math.isfinite(v):
             raise UsageError(f"{option}: must be a finite number, got {v}")
         if (lo is not None and v < lo) or (hi is not None and v > hi):
-            shown = v if abs(v) < 10**30 else (f"an integer of {len(str(abs(v)))} digits" if isinstance(v, int)
-                                               else f"{v:.3g}")
+            shown = (
+                v
+                if abs(v) < 10**30
+                else (f"an integer of {len(str(abs(v)))} digits" if isinstance(v, int) else f"{v:.3g}")
+            )
             raise UsageError(f"{option}: must be in [{lo}, {hi}], got {shown}")

@@ -10,6 +10,7 @@ Both backends return ``concurrent.futures.Future`` objects, so callers use ``as_
 keep their own order and caching; a run's result does not depend on where it ran (every run seeds its
 own generators from its job).
 """
+
 from __future__ import annotations
 
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -55,8 +56,9 @@ class RayBackend:
         try:
             import ray
         except ImportError as e:
-            raise UsageError("--backend ray needs Ray: bash scripts/setup_venv.sh experiments "
-                             "(or pip install -e '.[experiments]')") from e
+            raise UsageError(
+                "--backend ray needs Ray: bash scripts/setup_venv.sh experiments (or pip install -e '.[experiments]')"
+            ) from e
         if jobs < 1:
             raise UsageError(f"--jobs: must be at least 1, got {jobs}")
         self._ray = ray
@@ -103,7 +105,15 @@ def make_backend(name: str, jobs: int, address: str | None = None):
 
 def add_arguments(sp) -> None:
     """``--backend`` and ``--address`` (``--jobs`` stays with each command: its default differs)."""
-    sp.add_argument("--backend", default="local", choices=BACKENDS,
-                    help="local: a process pool of --jobs processes; ray: Ray tasks (default: %(default)s)")
-    sp.add_argument("--address", default=None, help="--backend ray: address of an existing Ray cluster "
-                    "(ray.init(address=...)); default: a private local instance with --jobs CPUs")
+    sp.add_argument(
+        "--backend",
+        default="local",
+        choices=BACKENDS,
+        help="local: a process pool of --jobs processes; ray: Ray tasks (default: %(default)s)",
+    )
+    sp.add_argument(
+        "--address",
+        default=None,
+        help="--backend ray: address of an existing Ray cluster "
+        "(ray.init(address=...)); default: a private local instance with --jobs CPUs",
+    )

@@ -11,6 +11,7 @@ Three parts, CPU time beside wall time everywhere (this machine's wall time vari
 - the numba JIT: compile time in a fresh process with an empty cache, and the load time from the
   cache (``cache=True``) in a second one.
 """
+
 from __future__ import annotations
 
 import json
@@ -118,8 +119,9 @@ def _compiled_stages(steps: int) -> dict:
     st = np.array([p.x, p.y, p.theta, 0.0, 0.0, 0.0])
     return {
         "sonar_ring": timed(K.bench_sonar, j.seg, j.rays, j.fp, j.ip, p.x, p.y, p.theta, out),
-        "simulator_step": timed(K.bench_simulator, j.seg, j.rays, j.fp, j.ip, st, np.zeros((8, 2)), np.zeros(8),
-                                ang, starts, out),
+        "simulator_step": timed(
+            K.bench_simulator, j.seg, j.rays, j.fp, j.ip, st, np.zeros((8, 2)), np.zeros(8), ang, starts, out
+        ),
         "encode": timed(K.bench_som, np.full(16, 1.0), j.sel, j.m1, j.c1, j.table, j.fp, j.ip),
     }
 
@@ -138,6 +140,7 @@ def _judge_policy():
     from .core.simulator import Simulator
     from .core.som import StateEncoder
     from .core.tasks import make_task
+
     cfg, acts = LearningConfig(), ActionSet()
     enc = StateEncoder.load(resolve_som(cfg.som))
     world = load_map(cfg.convergence.test_map)
@@ -157,6 +160,7 @@ def _judge_policy():
 def _rollouts(steps: int, backends: list[str]) -> dict:
     """Greedy judging runs (as the convergence check makes them), steps/s of each backend."""
     from .core.evaluation import Rollouts
+
     policy, cfg, enc, world, task, acts = _judge_policy()
     out = {}
     for b in backends:
@@ -178,22 +182,30 @@ def _loop(algo: str, backend: str, robot_steps: int, seed: int, split: bool) -> 
 
     from .core.config import ConvergenceParams, LearningConfig
     from .core.learning import build_run
+
     cfg = LearningConfig(algo=algo)
-    cfg = dataclasses.replace(cfg, convergence=dataclasses.replace(
-        cfg.convergence, rollouts=backend, budget_minutes=robot_steps * cfg.robot.control_period / 60.0))
+    cfg = dataclasses.replace(
+        cfg,
+        convergence=dataclasses.replace(
+            cfg.convergence, rollouts=backend, budget_minutes=robot_steps * cfg.robot.control_period / 60.0
+        ),
+    )
     assert isinstance(cfg.convergence, ConvergenceParams)
     run = build_run(cfg, seed)
     env = run.make_env()
     sess = run.session
     clocks = {k: _Clock() for k in ("simulator", "sonar", "som", "checks")}
     if split:
+
         def wrap(obj, name, clock):
             f = getattr(obj, name)
 
             def timed(*a, **kw):
                 with clock:
                     return f(*a, **kw)
+
             setattr(obj, name, timed)
+
         in_check = [False]
         wrap(env.sim, "step", clocks["simulator"])
         wrap(env.sim, "teleport", clocks["simulator"])
@@ -205,6 +217,7 @@ def _loop(algo: str, backend: str, robot_steps: int, seed: int, split: bool) -> 
                 return enc_f(r)
             with clocks["som"]:
                 return enc_f(r)
+
         env.encoder.encode = enc_timed
         chk = sess.check
 
@@ -215,6 +228,7 @@ def _loop(algo: str, backend: str, robot_steps: int, seed: int, split: bool) -> 
                     return chk(policy)
             finally:
                 in_check[0] = False
+
         sess.check = check_timed
     total = _Clock()
     check_steps = [0]
@@ -225,20 +239,32 @@ def _loop(algo: str, backend: str, robot_steps: int, seed: int, split: bool) -> 
         # simulator steps the check made: the runs before the returned one passed all their steps
         check_steps[0] += res.steps + (res.extra.get("runs", 1) - 1) * cfg.convergence.steps
         return res
+
     sess.check = counting
     with total:
         sess.run(env)
     if split:
         env.encoder.encode = enc_f
     n = sess.robot_steps
-    out = {"robot_steps": n, "check_steps": check_steps[0], "checks": len(sess.checks),
-           "converged": sess.converged, "cpu_seconds": total.cpu, "wall_seconds": total.wall,
-           "steps_per_second": n / total.cpu, "wall_steps_per_second": n / total.wall,
-           "all_sim_steps_per_second": (n + check_steps[0]) / total.cpu}
+    out = {
+        "robot_steps": n,
+        "check_steps": check_steps[0],
+        "checks": len(sess.checks),
+        "converged": sess.converged,
+        "cpu_seconds": total.cpu,
+        "wall_seconds": total.wall,
+        "steps_per_second": n / total.cpu,
+        "wall_steps_per_second": n / total.wall,
+        "all_sim_steps_per_second": (n + check_steps[0]) / total.cpu,
+    }
     if split:
         sim_only = clocks["simulator"].cpu - clocks["sonar"].cpu
-        stage = {"simulator (physics, bumper)": sim_only, "sonar": clocks["sonar"].cpu, "som": clocks["som"].cpu,
-                 "checks": clocks["checks"].cpu}
+        stage = {
+            "simulator (physics, bumper)": sim_only,
+            "sonar": clocks["sonar"].cpu,
+            "som": clocks["som"].cpu,
+            "checks": clocks["checks"].cpu,
+        }
         stage["learner + glue"] = total.cpu - sum(stage.values())
         out["stage_cpu_seconds"] = stage
         out["stage_us_per_robot_step"] = {k: 1e6 * v / n for k, v in stage.items()}
@@ -248,9 +274,11 @@ def _loop(algo: str, backend: str, robot_steps: int, seed: int, split: bool) -> 
 def jit_times() -> dict:
     """Seconds (wall, CPU) to compile every kernel with an empty numba cache, then to load them from it,
     each in a fresh process."""
-    code = ("import time;c=time.process_time();w=time.perf_counter();"
-            "from rlga_ros.core import compiled;compiled.warm_up();"
-            "print(time.perf_counter()-w, time.process_time()-c)")
+    code = (
+        "import time;c=time.process_time();w=time.perf_counter();"
+        "from rlga_ros.core import compiled;compiled.warm_up();"
+        "print(time.perf_counter()-w, time.process_time()-c)"
+    )
     out = {}
     with tempfile.TemporaryDirectory(prefix="rlga_numba_") as d:
         env = dict(os.environ, NUMBA_CACHE_DIR=d)
@@ -261,14 +289,23 @@ def jit_times() -> dict:
     return out
 
 
-def measure(steps: int = 20000, loop_steps: int = 20000, backends: list[str] | None = None,
-            jit: bool = True, seed: int = 1) -> dict:
+def measure(
+    steps: int = 20000, loop_steps: int = 20000, backends: list[str] | None = None, jit: bool = True, seed: int = 1
+) -> dict:
     from .core import compiled
+
     backends = backends or (["pymunk", "compiled"] if compiled.HAVE_NUMBA else ["pymunk"])
     if "compiled" in backends:
         compiled.require_numba("rlga bench --backends")
-    res = {"steps": steps, "loop_steps": loop_steps, "seed": seed, "python": platform.python_version(),
-           "machine": platform.machine(), "numpy": np.__version__, "backends": backends}
+    res = {
+        "steps": steps,
+        "loop_steps": loop_steps,
+        "seed": seed,
+        "python": platform.python_version(),
+        "machine": platform.machine(),
+        "numpy": np.__version__,
+        "backends": backends,
+    }
     if jit and "compiled" in backends:
         res["jit"] = jit_times()
     if "compiled" in backends:
@@ -298,6 +335,7 @@ def main(args) -> int:
     backends = [b.strip() for b in (getattr(args, "backends", None) or "").split(",") if b.strip()] or None
     from .core.compiled import BACKENDS
     from .core.errors import UsageError
+
     for b in backends or ():
         if b not in BACKENDS:
             raise UsageError(f"--backends: {b!r} is not one of {', '.join(BACKENDS)}")
@@ -305,9 +343,11 @@ def main(args) -> int:
     print(f"rlga bench (one core, Python {res['python']}; steps/s by CPU time, then by wall time)")
     if "jit" in res:
         j = res["jit"]
-        print(f"numba JIT: compile {j['cold_compile']['wall_seconds']:.1f} s wall / "
-              f"{j['cold_compile']['cpu_seconds']:.1f} s CPU (empty cache); load from the cache "
-              f"{j['cached_load']['wall_seconds']:.2f} s wall / {j['cached_load']['cpu_seconds']:.2f} s CPU")
+        print(
+            f"numba JIT: compile {j['cold_compile']['wall_seconds']:.1f} s wall / "
+            f"{j['cold_compile']['cpu_seconds']:.1f} s CPU (empty cache); load from the cache "
+            f"{j['cached_load']['wall_seconds']:.2f} s wall / {j['cached_load']['cpu_seconds']:.2f} s CPU"
+        )
     print(f"stages ({args.steps} calls each):")
     for b, st in res["stages"].items():
         for name, d in st.items():
@@ -315,12 +355,16 @@ def main(args) -> int:
     print("greedy judging rollouts (convergence checks, fresh re-tests):")
     for b, d in res["rollouts"].items():
         print(f"  {b:<9} {_r(d)}  ({d['steps']} steps in {d['runs']} runs)")
-    print(f"whole learning loop with its convergence checks (seed {res['seed']}, up to {res['loop_steps']} "
-          f"robot steps; steps/s = robot steps per second):")
+    print(
+        f"whole learning loop with its convergence checks (seed {res['seed']}, up to {res['loop_steps']} "
+        f"robot steps; steps/s = robot steps per second):"
+    )
     for key, d in res["loops"].items():
-        print(f"  {key:<15} {_r(d)}  {d['robot_steps']} robot steps + {d['check_steps']} check steps "
-              f"({d['checks']} checks{', converged' if d['converged'] else ''}) in {d['cpu_seconds']:.1f} s CPU, "
-              f"{d['wall_seconds']:.1f} s wall")
+        print(
+            f"  {key:<15} {_r(d)}  {d['robot_steps']} robot steps + {d['check_steps']} check steps "
+            f"({d['checks']} checks{', converged' if d['converged'] else ''}) in {d['cpu_seconds']:.1f} s CPU, "
+            f"{d['wall_seconds']:.1f} s wall"
+        )
         s = d["split"]["stage_us_per_robot_step"]
         print("      µs CPU per robot step: " + ", ".join(f"{k} {v:.1f}" for k, v in s.items()))
     if args.json:

@@ -32,6 +32,7 @@ later was not answered by the executor (an executor that commands from a timer a
 cycles one period late, with the previous cycle's state); ``within_half_period`` counts the cycles
 answered in the same period.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -52,22 +53,46 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--warmup", type=int, default=200, help="lock-step: cycles skipped before measuring")
     sp.add_argument("--realtime-seconds", type=float, default=30.0, help="real-time run: wall seconds measured")
     sp.add_argument("--latency-cycles", type=int, default=2000, help="lock-step execute graph: cycles measured")
-    sp.add_argument("--policy", default=None, metavar="DIR",
-                    help="policy for the execute graphs (default: a headless run learns one first, ~5 s)")
+    sp.add_argument(
+        "--policy",
+        default=None,
+        metavar="DIR",
+        help="policy for the execute graphs (default: a headless run learns one first, ~5 s)",
+    )
     sp.add_argument("--seed", type=int, default=1, help="run seed of the learn graph (and of the policy)")
     sp.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: env or derived)")
-    sp.add_argument("--nomad-seconds", type=float, default=60.0,
-                    help="realistic driver: wall seconds [s] over which the rings driven are counted")
-    sp.add_argument("--nomad-losses", type=int, default=20,
-                    help="realistic driver: sensor losses (alternately 1 s dropout, 1 s SIGSTOP) timed")
-    sp.add_argument("--skip", action="append", default=[],
-                    choices=["throughput", "realtime", "lockstep-latency", "nomad"],
-                    help="leave out a measurement (repeatable)")
-    sp.add_argument("--only", choices=["throughput", "realtime", "lockstep-latency", "nomad"], default=None,
-                    help="run only this measurement")
-    sp.add_argument("--sonar-layouts", default="single_topic,scan", metavar="L1,L2",
-                    help="lock-step learn graph: sonar layouts measured, each its own graph (single_topic: 16 "
-                         "Range messages per cycle; scan: one LaserScan; per_topic) (default: %(default)s)")
+    sp.add_argument(
+        "--nomad-seconds",
+        type=float,
+        default=60.0,
+        help="realistic driver: wall seconds [s] over which the rings driven are counted",
+    )
+    sp.add_argument(
+        "--nomad-losses",
+        type=int,
+        default=20,
+        help="realistic driver: sensor losses (alternately 1 s dropout, 1 s SIGSTOP) timed",
+    )
+    sp.add_argument(
+        "--skip",
+        action="append",
+        default=[],
+        choices=["throughput", "realtime", "lockstep-latency", "nomad"],
+        help="leave out a measurement (repeatable)",
+    )
+    sp.add_argument(
+        "--only",
+        choices=["throughput", "realtime", "lockstep-latency", "nomad"],
+        default=None,
+        help="run only this measurement",
+    )
+    sp.add_argument(
+        "--sonar-layouts",
+        default="single_topic,scan",
+        metavar="L1,L2",
+        help="lock-step learn graph: sonar layouts measured, each its own graph (single_topic: 16 "
+        "Range messages per cycle; scan: one LaserScan; per_topic) (default: %(default)s)",
+    )
     sp.add_argument("--json", default=None, metavar="FILE", help="also write the figures to this JSON file")
     sp.add_argument("--verbose", action="store_true", help="show every node's output")
 
@@ -105,6 +130,7 @@ def latencies(cycles: list[tuple[int, int]], cmds: list[int]) -> np.ndarray:
 
 def _launch_args(argv: list[str]):
     from . import launcher
+
     p = argparse.ArgumentParser()
     launcher.add_arguments(p)
     return p.parse_args(argv)
@@ -116,6 +142,7 @@ def _policy(args, tmp: Path) -> Path:
     from .core.config import load_learning_config
     from .core.learning import build_run
     from .core.paths import config_dir
+
     print("[bench-graph] learning a policy for the execute graphs (headless, as `rlga learn`) ...", flush=True)
     run = build_run(load_learning_config([config_dir() / "tasks" / "wall_following.yaml", "manual"], {}), args.seed)
     run.run()
@@ -144,17 +171,33 @@ def measure_nomad(args, policy: Path, tmp: Path, dom: list[str], out, env: dict)
     from . import launcher
     from .core.paths import config_dir
     from .nodes.bench_probe import NomadProbe
+
     probe = NomadProbe()
     cmds, sonar = probe.cmds, probe.sonar
     log = tmp / "fake_nomad.log"
     with open(log, "wb") as f:
-        drv = subprocess.Popen([sys.executable, "-m", "rlga_ros.nodes.fake_nomad", "--seed", str(args.seed)], env=env,
-                               stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+        drv = subprocess.Popen(
+            [sys.executable, "-m", "rlga_ros.nodes.fake_nomad", "--seed", str(args.seed)],
+            env=env,
+            stdout=f,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+        )
     res: dict = {}
     try:
-        la = _launch_args(["execute-external", "--policy", str(policy), "--params-file",
-                           str(config_dir() / "nodes" / "executor_nomad.yaml"), "--remap", "cmd_vel:=/nomad/cmd_vel",
-                           *dom])
+        la = _launch_args(
+            [
+                "execute-external",
+                "--policy",
+                str(policy),
+                "--params-file",
+                str(config_dir() / "nodes" / "executor_nomad.yaml"),
+                "--remap",
+                "cmd_vel:=/nomad/cmd_vel",
+                *dom,
+            ]
+        )
         with launcher.graph(la, out) as (children, _):
             exe = children[0].proc.pid
 
@@ -166,7 +209,7 @@ def measure_nomad(args, policy: Path, tmp: Path, dom: list[str], out, env: dict)
                     probe.spin_once(0.02)
 
             spin(lambda: sum(n for _, n in cmds) >= 5 and "FAKE_NOMAD_STATS" in log.read_text(errors="replace"), 60)
-            spin(lambda: False, 2.2)                                  # a stats line after the start
+            spin(lambda: False, 2.2)  # a stats line after the start
             s0, w0, p0 = _driver_stats(log), time.perf_counter(), time.process_time()
             cpu0 = (_cpu_s(exe), _cpu_s(drv.pid))
             spin(lambda: False, args.nomad_seconds)
@@ -174,19 +217,22 @@ def measure_nomad(args, policy: Path, tmp: Path, dom: list[str], out, env: dict)
             cpu1 = (_cpu_s(exe), _cpu_s(drv.pid))
             rings = s1["rings"] - s0["rings"]
             driven = s1["rings_driven"] - s0["rings_driven"]
-            res["nomad_driving"] = {"wall_s": w1 - w0, "rings": rings, "rings_driven": driven,
-                                    "fraction": driven / rings if rings else None,
-                                    "readings_dropped": s1["readings_dropped"] - s0["readings_dropped"],
-                                    "rings_incomplete": rings - (s1["rings_complete"] - s0["rings_complete"]),
-                                    "distance_m": s1["distance_m"] - s0["distance_m"],
-                                    "cpu_s": {"executor": cpu1[0] - cpu0[0], "driver": cpu1[1] - cpu0[1],
-                                              "probe": p1 - p0}}
+            res["nomad_driving"] = {
+                "wall_s": w1 - w0,
+                "rings": rings,
+                "rings_driven": driven,
+                "fraction": driven / rings if rings else None,
+                "readings_dropped": s1["readings_dropped"] - s0["readings_dropped"],
+                "rings_incomplete": rings - (s1["rings_complete"] - s0["rings_complete"]),
+                "distance_m": s1["distance_m"] - s0["distance_m"],
+                "cpu_s": {"executor": cpu1[0] - cpu0[0], "driver": cpu1[1] - cpu0[1], "probe": p1 - p0},
+            }
             lat = {"dropout": [], "sigstop": []}
             cpu0, w0, p0 = (_cpu_s(exe), _cpu_s(drv.pid)), time.perf_counter(), time.process_time()
             for k in range(args.nomad_losses):
                 kind = "dropout" if k % 2 == 0 else "sigstop"
                 t0 = time.monotonic()
-                spin(lambda: sum(1 for t, n in cmds if t > t0 and n) >= 3, 30)      # driving
+                spin(lambda: sum(1 for t, n in cmds if t > t0 and n) >= 3, 30)  # driving
                 t0 = time.monotonic()
                 if kind == "dropout":
                     probe.fault("dropout 1.0")
@@ -205,11 +251,15 @@ def measure_nomad(args, policy: Path, tmp: Path, dom: list[str], out, env: dict)
                     lat[kind].append(tz - before[-1])
             cpu1, w1, p1 = (_cpu_s(exe), _cpu_s(drv.pid)), time.perf_counter(), time.process_time()
             both = lat["dropout"] + lat["sigstop"]
-            res["nomad_loss"] = {"losses": args.nomad_losses, "zero_twists": len(both),
-                                 "ms": _pct_ms(both, (50, 99)), "dropout_ms": _pct_ms(lat["dropout"], (50, 99)),
-                                 "sigstop_ms": _pct_ms(lat["sigstop"], (50, 99)), "wall_s": w1 - w0,
-                                 "cpu_s": {"executor": cpu1[0] - cpu0[0], "driver": cpu1[1] - cpu0[1],
-                                           "probe": p1 - p0}}
+            res["nomad_loss"] = {
+                "losses": args.nomad_losses,
+                "zero_twists": len(both),
+                "ms": _pct_ms(both, (50, 99)),
+                "dropout_ms": _pct_ms(lat["dropout"], (50, 99)),
+                "sigstop_ms": _pct_ms(lat["sigstop"], (50, 99)),
+                "wall_s": w1 - w0,
+                "cpu_s": {"executor": cpu1[0] - cpu0[0], "driver": cpu1[1] - cpu0[1], "probe": p1 - p0},
+            }
     finally:
         if drv.poll() is None:
             os.killpg(drv.pid, signal.SIGINT)
@@ -226,19 +276,35 @@ def _throughput(args, tmp: Path, dom: list[str], out, layout: str, period: float
     """(1) for one sonar layout: cycles/s of the lock-step learn graph, and the graph's CPU seconds."""
     from . import launcher
     from .nodes.bench_probe import Probe
+
     n_total = args.warmup + args.cycles
-    budget = n_total * period / 60.0 * 3 + 10.0      # never the end of learning
+    budget = n_total * period / 60.0 * 3 + 10.0  # never the end of learning
     params = tmp / f"learn-{layout}.yaml"
-    params.write_text("/**:\n  ros__parameters:\n    save_every_s: 0.0\n"
-                      f"    sonar_layout: {layout}\n"
-                      f"    convergence:\n      budget_minutes: {budget}\n")
-    print(f"[bench-graph] 1/3 lock-step learn graph, sonar {layout}: {args.warmup} + {args.cycles} cycles ...",
-          flush=True)
+    params.write_text(
+        "/**:\n  ros__parameters:\n    save_every_s: 0.0\n"
+        f"    sonar_layout: {layout}\n"
+        f"    convergence:\n      budget_minutes: {budget}\n"
+    )
+    print(
+        f"[bench-graph] 1/3 lock-step learn graph, sonar {layout}: {args.warmup} + {args.cycles} cycles ...", flush=True
+    )
     probe = Probe("lockstep", sonar=False, cmd_vel=False)
     cpu: dict[str, float] = {}
     try:
-        la = _launch_args(["learn", "--mode", "lockstep", "--seed", str(args.seed), "--params-file",
-                           str(params), "--out", str(tmp / f"learn-{layout}"), *dom])
+        la = _launch_args(
+            [
+                "learn",
+                "--mode",
+                "lockstep",
+                "--seed",
+                str(args.seed),
+                "--params-file",
+                str(params),
+                "--out",
+                str(tmp / f"learn-{layout}"),
+                *dom,
+            ]
+        )
         with launcher.graph(la, out) as (children, _):
             probe.spin_until(lambda: len(probe.clock) > args.warmup, children, 60 + args.warmup / 20)
             c0 = {ch.name: _cpu_s(ch.proc.pid) for ch in children}
@@ -250,35 +316,54 @@ def _throughput(args, tmp: Path, dom: list[str], out, layout: str, period: float
     if len(t) <= n_total:
         return {"layout": layout, "error": f"only {len(t)} cycles seen"}
     dt = (t[n_total] - t[args.warmup]) * 1e-9
-    per = np.diff(t[args.warmup:n_total + 1]) * 1e-9
+    per = np.diff(t[args.warmup : n_total + 1]) * 1e-9
     total = sum(cpu.values())
-    return {"layout": layout, "cycles": args.cycles, "seconds": dt, "cycles_per_s": args.cycles / dt,
-            "cycle_ms": _pct_ms(per), "cpu_s": cpu, "cpu_s_total": total,
-            "cpu_ms_per_cycle": 1e3 * total / args.cycles, "cycles_per_cpu_s": args.cycles / total if total else None}
+    return {
+        "layout": layout,
+        "cycles": args.cycles,
+        "seconds": dt,
+        "cycles_per_s": args.cycles / dt,
+        "cycle_ms": _pct_ms(per),
+        "cpu_s": cpu,
+        "cpu_s_total": total,
+        "cpu_ms_per_cycle": 1e3 * total / args.cycles,
+        "cycles_per_cpu_s": args.cycles / total if total else None,
+    }
 
 
 def measure(args, cmdline: str) -> dict:
     from . import launcher
     from .core.simulator import RobotConfig
     from .demo import ALERT
-    period = RobotConfig.control_period     # the graphs run on the nodes' defaults (no file sets robot.*)
+
+    period = RobotConfig.control_period  # the graphs run on the nodes' defaults (no file sets robot.*)
     env = launcher.launch_env(args.domain_id)
     domain = int(env["ROS_DOMAIN_ID"])
     from . import dds_env
-    dds_env.localhost_env(os.environ)          # this process's own participant: loopback only, as the graph's
+
+    dds_env.localhost_env(os.environ)  # this process's own participant: loopback only, as the graph's
     os.environ["ROS_DOMAIN_ID"] = env["ROS_DOMAIN_ID"]
     out = sys.stdout if args.verbose else launcher.FilteredOutput(lambda _n, rest: bool(ALERT.search(rest)))
-    res: dict = {"command": cmdline, "machine": {
-        "cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform(),
-        "rmw": os.environ.get("RMW_IMPLEMENTATION", "default (rmw_fastrtps_cpp)"),
-        "executor": os.environ.get("RLGA_EXECUTOR", "events"), "ros_domain_id": domain}}
+    res: dict = {
+        "command": cmdline,
+        "machine": {
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "platform": platform.platform(),
+            "rmw": os.environ.get("RMW_IMPLEMENTATION", "default (rmw_fastrtps_cpp)"),
+            "executor": os.environ.get("RLGA_EXECUTOR", "events"),
+            "ros_domain_id": domain,
+        },
+    }
     if args.only:
         args.skip = [k for k in ("throughput", "realtime", "lockstep-latency", "nomad") if k != args.only]
     bad = [x for x in args.sonar_layouts.split(",") if x not in ("single_topic", "per_topic", "scan")]
     if bad:
         from .core.errors import UsageError
+
         raise UsageError(f"--sonar-layouts: {', '.join(bad)} not among single_topic, per_topic, scan")
     from .nodes import bench_probe
+
     bench_probe.init(domain)
     try:
         with tempfile.TemporaryDirectory(prefix="rlga-bench-graph-") as tmpd:
@@ -293,8 +378,7 @@ def measure(args, cmdline: str) -> dict:
                 print(f"[bench-graph] 2/3 real-time execute graph for {args.realtime_seconds:g} s ...", flush=True)
                 probe = bench_probe.Probe("realtime")
                 try:
-                    la = _launch_args(["execute", "--mode", "realtime", "--policy", str(policy), "--map", "test",
-                                       *dom])
+                    la = _launch_args(["execute", "--mode", "realtime", "--policy", str(policy), "--map", "test", *dom])
                     with launcher.graph(la, out) as (children, _):
                         probe.spin_until(lambda: len(probe.clock) >= 3, children, 30)  # running
                         n0, c0, m0 = len(probe.clock), len(probe.cycles), len(probe.cmds)
@@ -308,38 +392,52 @@ def measure(args, cmdline: str) -> dict:
                 lost = int(np.sum(np.diff(stamps) // int(period * 1e9) - 1)) if len(stamps) > 1 else 0
                 cyc = probe.cycles[c0:]
                 lat = latencies(cyc, probe.cmds[m0:])
-                res["realtime_period"] = {"seconds": args.realtime_seconds, "clock_messages": int(len(t)),
-                                          "clock_stamps_missed": lost,
-                                          "period_ms": _pct_ms(per, (1, 50, 99)),
-                                          "mean_period_ms": float(per.mean() * 1e3) if len(per) else None,
-                                          "abs_dev_ms": _pct_ms(np.abs(per - period))}
-                res["latency_realtime"] = {"cycles": len(cyc), "cmd_vel": len(probe.cmds) - m0,
-                                           "answered": int(len(lat)),
-                                           "within_half_period": int(np.sum(lat < period / 2)),
-                                           "ms": _pct_ms(lat, (1, 50, 99))}
+                res["realtime_period"] = {
+                    "seconds": args.realtime_seconds,
+                    "clock_messages": int(len(t)),
+                    "clock_stamps_missed": lost,
+                    "period_ms": _pct_ms(per, (1, 50, 99)),
+                    "mean_period_ms": float(per.mean() * 1e3) if len(per) else None,
+                    "abs_dev_ms": _pct_ms(np.abs(per - period)),
+                }
+                res["latency_realtime"] = {
+                    "cycles": len(cyc),
+                    "cmd_vel": len(probe.cmds) - m0,
+                    "answered": int(len(lat)),
+                    "within_half_period": int(np.sum(lat < period / 2)),
+                    "ms": _pct_ms(lat, (1, 50, 99)),
+                }
             if "lockstep-latency" not in args.skip:
                 print(f"[bench-graph] 3/3 lock-step execute graph: {args.latency_cycles} cycles ...", flush=True)
                 probe = bench_probe.Probe("lockstep")
                 try:
-                    la = _launch_args(["execute", "--mode", "lockstep", "--policy", str(policy), "--map", "test",
-                                       *dom])
+                    la = _launch_args(["execute", "--mode", "lockstep", "--policy", str(policy), "--map", "test", *dom])
                     with launcher.graph(la, out) as (children, _):
                         probe.spin_until(lambda: len(probe.cycles) >= 50, children, 30)
                         c0, m0 = len(probe.cycles), len(probe.cmds)
-                        probe.spin_until(lambda: len(probe.cycles) >= c0 + args.latency_cycles, children,
-                                         60 + args.latency_cycles / 20)
+                        probe.spin_until(
+                            lambda: len(probe.cycles) >= c0 + args.latency_cycles,
+                            children,
+                            60 + args.latency_cycles / 20,
+                        )
                 finally:
                     probe.close()
-                cyc = probe.cycles[c0:c0 + args.latency_cycles]
+                cyc = probe.cycles[c0 : c0 + args.latency_cycles]
                 lat = latencies(cyc, probe.cmds[m0:])
                 dt = (cyc[-1][1] - cyc[0][1]) * 1e-9 if len(cyc) > 1 else float("nan")
-                res["latency_lockstep"] = {"cycles": len(cyc), "answered": int(len(lat)),
-                                           "cmd_vel": len(probe.cmds) - m0,
-                                           "cycles_per_s": (len(cyc) - 1) / dt,
-                                           "ms": _pct_ms(lat, (1, 50, 99))}
+                res["latency_lockstep"] = {
+                    "cycles": len(cyc),
+                    "answered": int(len(lat)),
+                    "cmd_vel": len(probe.cmds) - m0,
+                    "cycles_per_s": (len(cyc) - 1) / dt,
+                    "ms": _pct_ms(lat, (1, 50, 99)),
+                }
             if "nomad" not in args.skip:
-                print(f"[bench-graph] 4/4 executor + fake realistic driver: {args.nomad_seconds:g} s driving, "
-                      f"{args.nomad_losses} sensor losses ...", flush=True)
+                print(
+                    f"[bench-graph] 4/4 executor + fake realistic driver: {args.nomad_seconds:g} s driving, "
+                    f"{args.nomad_losses} sensor losses ...",
+                    flush=True,
+                )
                 res.update(measure_nomad(args, policy, tmp, dom, out, env))
     finally:
         bench_probe.shutdown()
@@ -354,9 +452,12 @@ def _f(v, fmt="{:.2f}") -> str:
 
 def report(res: dict) -> str:
     m = res["machine"]
-    lines = [f"command: {res['command']}",
-             f"machine: {m['cpus']} CPUs, Python {m['python']}, {m['platform']}, RMW {m['rmw']}, "
-             f"rclpy executor {m['executor']}, ROS_DOMAIN_ID {m['ros_domain_id']} (localhost only)", ""]
+    lines = [
+        f"command: {res['command']}",
+        f"machine: {m['cpus']} CPUs, Python {m['python']}, {m['platform']}, RMW {m['rmw']}, "
+        f"rclpy executor {m['executor']}, ROS_DOMAIN_ID {m['ros_domain_id']} (localhost only)",
+        "",
+    ]
     for key in [k for k in res if k.startswith("lockstep_throughput")]:
         r = res[key]
         layout = r.get("layout", "single_topic")
@@ -365,48 +466,63 @@ def report(res: dict) -> str:
         else:
             c = r["cycle_ms"]
             cpu = r.get("cpu_s_total")
-            lines.append(f"lock-step learn graph (sim+encoder+learner, 3 processes, sonar {layout}): "
-                         f"{r['cycles_per_s']:8.0f} cycles/s wall   ({r['cycles']} cycles in {r['seconds']:.2f} s; "
-                         f"cycle p50 {c['p50']:.2f} ms, p99 {c['p99']:.2f} ms, max {c['max']:.1f} ms)")
+            lines.append(
+                f"lock-step learn graph (sim+encoder+learner, 3 processes, sonar {layout}): "
+                f"{r['cycles_per_s']:8.0f} cycles/s wall   ({r['cycles']} cycles in {r['seconds']:.2f} s; "
+                f"cycle p50 {c['p50']:.2f} ms, p99 {c['p99']:.2f} ms, max {c['max']:.1f} ms)"
+            )
             if cpu:
-                lines.append(f"  CPU {cpu:.2f} s (" + ", ".join(f"{k} {v:.2f}" for k, v in r["cpu_s"].items())
-                             + f"): {r['cpu_ms_per_cycle']:.2f} ms CPU per cycle, {r['cycles_per_cpu_s']:.0f} "
-                             "cycles per CPU-second")
+                lines.append(
+                    f"  CPU {cpu:.2f} s ("
+                    + ", ".join(f"{k} {v:.2f}" for k, v in r["cpu_s"].items())
+                    + f"): {r['cpu_ms_per_cycle']:.2f} ms CPU per cycle, {r['cycles_per_cpu_s']:.0f} "
+                    "cycles per CPU-second"
+                )
     if "realtime_period" in res:
         r = res["realtime_period"]
         p, d = r["period_ms"], r["abs_dev_ms"]
-        lines.append(f"real-time /clock period ({r['seconds']:g} s, {r['clock_messages']} periods, "
-                     f"{r['clock_stamps_missed']} stamps missed): p50 {_f(p['p50'])} ms, p99 {_f(p['p99'])} ms, "
-                     f"max {_f(p['max'])} ms, min(p1) {_f(p['p1'])} ms, mean {_f(r['mean_period_ms'], '{:.3f}')} ms")
+        lines.append(
+            f"real-time /clock period ({r['seconds']:g} s, {r['clock_messages']} periods, "
+            f"{r['clock_stamps_missed']} stamps missed): p50 {_f(p['p50'])} ms, p99 {_f(p['p99'])} ms, "
+            f"max {_f(p['max'])} ms, min(p1) {_f(p['p1'])} ms, mean {_f(r['mean_period_ms'], '{:.3f}')} ms"
+        )
         lines.append(f"  |period - 300 ms|: p50 {_f(d['p50'])} ms, p99 {_f(d['p99'])} ms, max {_f(d['max'])} ms")
     if "latency_realtime" in res:
         r = res["latency_realtime"]
         x = r["ms"]
-        lines.append(f"sonar->cmd_vel, executor real time (event-driven): p50 {_f(x['p50'])} ms, "
-                     f"p99 {_f(x['p99'])} ms, max {_f(x['max'])} ms, p1 {_f(x['p1'])} ms "
-                     f"({r['answered']} of {r['cycles']} cycles answered before the next, "
-                     f"{r['within_half_period']} within 150 ms; {r['cmd_vel']} cmd_vel)")
+        lines.append(
+            f"sonar->cmd_vel, executor real time (event-driven): p50 {_f(x['p50'])} ms, "
+            f"p99 {_f(x['p99'])} ms, max {_f(x['max'])} ms, p1 {_f(x['p1'])} ms "
+            f"({r['answered']} of {r['cycles']} cycles answered before the next, "
+            f"{r['within_half_period']} within 150 ms; {r['cmd_vel']} cmd_vel)"
+        )
     if "latency_lockstep" in res:
         r = res["latency_lockstep"]
         x = r["ms"]
-        lines.append(f"sonar->cmd_vel, executor lock-step (answers each cycle): p50 {_f(x['p50'])} ms, "
-                     f"p99 {_f(x['p99'])} ms, max {_f(x['max'])} ms ({r['answered']} of {r['cycles']} cycles; "
-                     f"sim+executor {r['cycles_per_s']:.0f} cycles/s)")
+        lines.append(
+            f"sonar->cmd_vel, executor lock-step (answers each cycle): p50 {_f(x['p50'])} ms, "
+            f"p99 {_f(x['p99'])} ms, max {_f(x['max'])} ms ({r['answered']} of {r['cycles']} cycles; "
+            f"sim+executor {r['cycles_per_s']:.0f} cycles/s)"
+        )
     if "nomad_driving" in res:
         r = res["nomad_driving"]
         cpu = r["cpu_s"]
-        lines.append(f"fake realistic driver (executor_nomad.yaml): {r['rings_driven']} of {r['rings']} rings driven "
-                     f"({100 * (r['fraction'] or 0):.1f} %; {r['readings_dropped']} readings dropped, "
-                     f"{r['rings_incomplete']} rings incomplete, {r['distance_m']:.1f} m) in {r['wall_s']:.1f} s wall; "
-                     f"CPU {cpu['executor']:.1f} s executor, {cpu['driver']:.1f} s driver, {cpu['probe']:.1f} s probe")
+        lines.append(
+            f"fake realistic driver (executor_nomad.yaml): {r['rings_driven']} of {r['rings']} rings driven "
+            f"({100 * (r['fraction'] or 0):.1f} %; {r['readings_dropped']} readings dropped, "
+            f"{r['rings_incomplete']} rings incomplete, {r['distance_m']:.1f} m) in {r['wall_s']:.1f} s wall; "
+            f"CPU {cpu['executor']:.1f} s executor, {cpu['driver']:.1f} s driver, {cpu['probe']:.1f} s probe"
+        )
     if "nomad_loss" in res:
         r = res["nomad_loss"]
         x, d, g, cpu = r["ms"], r["dropout_ms"], r["sigstop_ms"], r["cpu_s"]
-        lines.append(f"  zero Twist after sensor loss (probe's last sonar reading -> its first zero Twist, wall): "
-                     f"p50 {_f(x['p50'], '{:.0f}')} ms, p99 {_f(x['p99'], '{:.0f}')} ms, max {_f(x['max'], '{:.0f}')} ms "
-                     f"({r['zero_twists']} of {r['losses']} losses; dropout p99 {_f(d['p99'], '{:.0f}')} ms, "
-                     f"SIGSTOP p99 {_f(g['p99'], '{:.0f}')} ms) in {r['wall_s']:.1f} s wall; CPU "
-                     f"{cpu['executor']:.1f} s executor, {cpu['driver']:.1f} s driver, {cpu['probe']:.1f} s probe")
+        lines.append(
+            f"  zero Twist after sensor loss (probe's last sonar reading -> its first zero Twist, wall): "
+            f"p50 {_f(x['p50'], '{:.0f}')} ms, p99 {_f(x['p99'], '{:.0f}')} ms, max {_f(x['max'], '{:.0f}')} ms "
+            f"({r['zero_twists']} of {r['losses']} losses; dropout p99 {_f(d['p99'], '{:.0f}')} ms, "
+            f"SIGSTOP p99 {_f(g['p99'], '{:.0f}')} ms) in {r['wall_s']:.1f} s wall; CPU "
+            f"{cpu['executor']:.1f} s executor, {cpu['driver']:.1f} s driver, {cpu['probe']:.1f} s probe"
+        )
     return "\n".join(lines)
 
 

@@ -9,6 +9,7 @@ budget, learning time of the converged runs, and the fresh proper fraction of th
 log-rank test on the learning times (non-converged runs censored at the budget), and Mann–Whitney on the
 per-seed fresh proper fractions. Raw rows go to ``--out``; ``summary.json`` holds the table.
 """
+
 from __future__ import annotations
 
 import json
@@ -31,13 +32,15 @@ def fisher_exact(a: int, b: int, c: int, d: int) -> float:
 
     def prob(x):
         return math.comb(c1, x) * math.comb(n - c1, r1 - x) / math.comb(n, r1)
+
     p0 = prob(a)
     lo, hi = max(0, r1 + c1 - n), min(r1, c1)
     return min(1.0, sum(prob(x) for x in range(lo, hi + 1) if prob(x) <= p0 * (1 + 1e-9)))
 
 
-def fresh_retest(policy, world, encoder, task, actions, cfg, rounds: int, seed: int, unit: str = "run"
-                 ) -> list[list[bool]]:
+def fresh_retest(
+    policy, world, encoder, task, actions, cfg, rounds: int, seed: int, unit: str = "run"
+) -> list[list[bool]]:
     """proper[start][round]: ``rounds`` fresh-noise runs of ``cfg.convergence.steps`` from every start
     (``unit='attempt'``: single attempts of an episodic task from every start, success = the episode ends
     within ``episode_steps`` without a local problem).
@@ -46,6 +49,7 @@ def fresh_retest(policy, world, encoder, task, actions, cfg, rounds: int, seed: 
     from .core.env import ControlEnv
     from .core.evaluation import Rollouts, run_attempt
     from .core.simulator import Simulator
+
     if unit == "attempt" and task.episode_steps is None:
         raise SystemExit("rlga compare: --fresh-unit attempt needs an episodic task (e.g. --task door_traversal)")
     runner = Rollouts(world, encoder, task, actions, cfg.robot, cfg.sonar, cfg.convergence.rollouts)
@@ -68,7 +72,7 @@ def _job_key(job: tuple) -> list:
     """What a cached row must have been learnt from (a code change is not detected: use a new --out)."""
     label, algo, seed, params, sets, rounds, maps, *unit = job
     key = [label, algo, seed, [str(p) for p in params], sorted(sets.items()), rounds, list(maps)]
-    if unit and unit[0] != "run":      # rows re-tested in 10-minute runs keep their earlier keys
+    if unit and unit[0] != "run":  # rows re-tested in 10-minute runs keep their earlier keys
         key.append(unit[0])
     return json.loads(json.dumps(key))
 
@@ -81,6 +85,7 @@ def one_job(job: tuple) -> dict:
     from .core.learning import build_run
     from .core.maps import load_map
     from .core.tasks import make_task
+
     cfg = load_learning_config(params, dict(sets, algo=algo))
     run = build_run(cfg, seed)
     t0, c0 = time.perf_counter(), time.process_time()
@@ -90,15 +95,28 @@ def one_job(job: tuple) -> dict:
     fresh = {}
     for m in maps:
         world = run.test_world if m == cfg.convergence.test_map else load_map(m)
-        fresh[m] = fresh_retest(policy, world, run.encoder, make_task(cfg.task, world, cfg), run.actions, cfg,
-                                rounds, seed, unit)
+        fresh[m] = fresh_retest(
+            policy, world, run.encoder, make_task(cfg.task, world, cfg), run.actions, cfg, rounds, seed, unit
+        )
     st = run.learner.stats
-    return {"job": _job_key(job), "label": label, "algo": algo, "seed": seed, "converged": res.converged,
-            "minutes": res.learning_minutes, "checks": len(res.checks),
-            "wall_seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0,
-            "learn_cpu_seconds": learn_cpu, "fresh": fresh, "local_problems": st.local_problems,
-            "unsolved": st.unsolved, "generations": st.generations, "sets": sets,
-            "policy": [int(a) for a in policy]}
+    return {
+        "job": _job_key(job),
+        "label": label,
+        "algo": algo,
+        "seed": seed,
+        "converged": res.converged,
+        "minutes": res.learning_minutes,
+        "checks": len(res.checks),
+        "wall_seconds": time.perf_counter() - t0,
+        "cpu_seconds": time.process_time() - c0,
+        "learn_cpu_seconds": learn_cpu,
+        "fresh": fresh,
+        "local_problems": st.local_problems,
+        "unsolved": st.unsolved,
+        "generations": st.generations,
+        "sets": sets,
+        "policy": [int(a) for a in policy],
+    }
 
 
 def _fresh_fraction(row: dict, m: str) -> float:
@@ -108,43 +126,62 @@ def _fresh_fraction(row: dict, m: str) -> float:
 
 def summarise(rows: list[dict], labels: list[str], budget: float, maps: list[str]) -> dict:
     from .experiments.stats import log_rank, mann_whitney
+
     out = {}
     ref = [r for r in rows if r["label"] == labels[0]]
     for lab in labels:
         rs = sorted((r for r in rows if r["label"] == lab), key=lambda r: r["seed"])
         conv = [r for r in rs if r["converged"]]
         t = [r["minutes"] for r in conv]
-        s = {"runs": len(rs), "converged": len(conv),
-             "mean_min": statistics.fmean(t) if t else None,
-             "sd_min": statistics.stdev(t) if len(t) > 1 else None,
-             "median_min": statistics.median(t) if t else None,
-             "cpu_seconds": sum(r["cpu_seconds"] for r in rs), "fresh": {}}
+        s = {
+            "runs": len(rs),
+            "converged": len(conv),
+            "mean_min": statistics.fmean(t) if t else None,
+            "sd_min": statistics.stdev(t) if len(t) > 1 else None,
+            "median_min": statistics.median(t) if t else None,
+            "cpu_seconds": sum(r["cpu_seconds"] for r in rs),
+            "fresh": {},
+        }
         for m in maps:
             k = sum(x for r in conv for st in r["fresh"][m] for x in st)
             n = sum(len(st) for r in conv for st in r["fresh"][m])
             per_start = [[sum(r["fresh"][m][i]) for r in conv] for i in range(len(rs[0]["fresh"][m]))] if rs else []
-            s["fresh"][m] = {"proper": k, "runs": n, "fraction": k / n if n else None, "wilson": wilson(k, n),
-                             "per_start": [sum(v) for v in per_start],
-                             "per_start_runs": (len(conv) * len(rs[0]["fresh"][m][0])) if rs else 0}
+            s["fresh"][m] = {
+                "proper": k,
+                "runs": n,
+                "fraction": k / n if n else None,
+                "wilson": wilson(k, n),
+                "per_start": [sum(v) for v in per_start],
+                "per_start_runs": (len(conv) * len(rs[0]["fresh"][m][0])) if rs else 0,
+            }
         if lab != labels[0]:
             s["vs"] = labels[0]
-            s["fisher_p"] = fisher_exact(len(conv), len(rs) - len(conv), sum(r["converged"] for r in ref),
-                                         sum(not r["converged"] for r in ref))
+            s["fisher_p"] = fisher_exact(
+                len(conv), len(rs) - len(conv), sum(r["converged"] for r in ref), sum(not r["converged"] for r in ref)
+            )
             ev = lambda xs: [(r["minutes"] if r["converged"] else budget, bool(r["converged"])) for r in xs]
             s["logrank_p"] = log_rank(ev(rs), ev(ref))["p"]
-            s["fresh_mwu_p"] = {m: mann_whitney([_fresh_fraction(r, m) for r in rs],
-                                                [_fresh_fraction(r, m) for r in ref])["p"] for m in maps}
+            s["fresh_mwu_p"] = {
+                m: mann_whitney([_fresh_fraction(r, m) for r in rs], [_fresh_fraction(r, m) for r in ref])["p"]
+                for m in maps
+            }
         out[lab] = s
     return out
 
 
 def format_table(summary: dict, budget: float, maps: list[str]) -> str:
-    head = f"| variant | converged ≤ {budget:g} min | time mean ± σ | median | " + " | ".join(
-        f"fresh proper, {m} (95 % CI)" for m in maps) + " | p (Fisher / log-rank / fresh MWU) |"
+    head = (
+        f"| variant | converged ≤ {budget:g} min | time mean ± σ | median | "
+        + " | ".join(f"fresh proper, {m} (95 % CI)" for m in maps)
+        + " | p (Fisher / log-rank / fresh MWU) |"
+    )
     lines = [head, "|" + "---|" * (5 + len(maps))]
     for lab, s in summary.items():
-        ms = (f"{s['mean_min']:.1f} ± {s['sd_min']:.1f}" if s["sd_min"] is not None else
-              (f"{s['mean_min']:.1f}" if s["mean_min"] is not None else "–"))
+        ms = (
+            f"{s['mean_min']:.1f} ± {s['sd_min']:.1f}"
+            if s["sd_min"] is not None
+            else (f"{s['mean_min']:.1f}" if s["mean_min"] is not None else "–")
+        )
         med = f"{s['median_min']:.1f}" if s["median_min"] is not None else "–"
         fr = []
         for m in maps:
@@ -153,7 +190,8 @@ def format_table(summary: dict, budget: float, maps: list[str]) -> str:
         p = "–"
         if "fisher_p" in s:
             p = f"{s['fisher_p']:.3g} / {s['logrank_p']:.3g} / " + ", ".join(
-                f"{s['fresh_mwu_p'][m]:.3g}" if s["fresh_mwu_p"][m] is not None else "–" for m in maps)
+                f"{s['fresh_mwu_p'][m]:.3g}" if s["fresh_mwu_p"][m] is not None else "–" for m in maps
+            )
         lines.append(f"| {lab} | {s['converged']}/{s['runs']} | {ms} | {med} | " + " | ".join(fr) + f" | {p} |")
     return "\n".join(lines)
 
@@ -161,6 +199,7 @@ def format_table(summary: dict, budget: float, maps: list[str]) -> str:
 def parse_variant(text: str) -> tuple[str, dict]:
     """'name:key=v,key=v' (or 'name' alone = no overrides) → (name, overrides)."""
     from .core.config import parse_overrides
+
     name, _, rest = text.partition(":")
     return name, parse_overrides([x for x in rest.split(",") if x]) if rest else {}
 
@@ -168,6 +207,7 @@ def parse_variant(text: str) -> tuple[str, dict]:
 def main(args) -> int:
     from .core.paths import config_dir
     from .seeds import parse_range
+
     seeds = parse_range(args.seeds)
     variants = [parse_variant(v) for v in args.variant]
     labels = [v[0] for v in variants]
@@ -176,7 +216,7 @@ def main(args) -> int:
     maps = args.maps.split(",")
     params = [str(config_dir() / "tasks" / f"{args.task}.yaml"), *(args.params or ["manual"])]
     jobs = []
-    for s in seeds:                      # seed-major: every variant advances together (partial results compare)
+    for s in seeds:  # seed-major: every variant advances together (partial results compare)
         for lab, sets in variants:
             sets = dict(sets)
             sets.setdefault("convergence.budget_minutes", args.budget_minutes)
@@ -184,7 +224,7 @@ def main(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0, rows, todo = time.perf_counter(), [], []
-    for job in jobs:                     # a row learnt before with the very same job is reused
+    for job in jobs:  # a row learnt before with the very same job is reused
         f = out / f"{job[0]}-seed{job[2]}.json"
         if f.exists():
             r = json.loads(f.read_text())
@@ -192,9 +232,13 @@ def main(args) -> int:
                 rows.append(r)
                 continue
         todo.append(job)
-    print(f"rlga compare: {len(variants)} variants × {len(seeds)} seeds = {len(jobs)} runs "
-          f"({len(jobs) - len(todo)} cached in {out}/), {args.jobs} jobs, backend {args.backend}", flush=True)
+    print(
+        f"rlga compare: {len(variants)} variants × {len(seeds)} seeds = {len(jobs)} runs "
+        f"({len(jobs) - len(todo)} cached in {out}/), {args.jobs} jobs, backend {args.backend}",
+        flush=True,
+    )
     from .backends import make_backend
+
     with make_backend(args.backend, args.jobs, args.address) as ex:
         for k, fu in enumerate(as_completed([ex.submit(one_job, job) for job in todo]), 1):
             r = fu.result()
@@ -202,8 +246,11 @@ def main(args) -> int:
             (out / f"{r['label']}-seed{r['seed']}.json").write_text(json.dumps(r) + "\n")
             fr = " ".join(f"{m} {_fresh_fraction(r, m):.2f}" for m in maps)
             verdict = f"converged {r['minutes']:.1f} min" if r["converged"] else "not converged"
-            print(f"[{k}/{len(todo)}] {r['label']} seed {r['seed']}: {verdict}; fresh proper {fr} "
-                  f"({r['cpu_seconds']:.0f} s CPU)", flush=True)
+            print(
+                f"[{k}/{len(todo)}] {r['label']} seed {r['seed']}: {verdict}; fresh proper {fr} "
+                f"({r['cpu_seconds']:.0f} s CPU)",
+                flush=True,
+            )
     budget = float(variants[0][1].get("convergence.budget_minutes", args.budget_minutes))
     summary = summarise(rows, labels, budget, maps)
     wall = time.perf_counter() - t0
@@ -215,22 +262,41 @@ def main(args) -> int:
 
 
 def add_arguments(sp) -> None:
-    sp.add_argument("--variant", action="append", required=True, metavar="NAME[:key=v,...]",
-                    help="a variant: a name and its config overrides (repeat; the first is the reference)")
+    sp.add_argument(
+        "--variant",
+        action="append",
+        required=True,
+        metavar="NAME[:key=v,...]",
+        help="a variant: a name and its config overrides (repeat; the first is the reference)",
+    )
     sp.add_argument("--seeds", default="1..30", help="seeds, 'A..B' or 'a,b,c' (default: %(default)s)")
     sp.add_argument("--algo", default="rlga", choices=("rlga", "ttd"), help="learner (default: %(default)s)")
     sp.add_argument("--task", default="wall_following", help="task preset (default: %(default)s)")
     sp.add_argument("--params", action="append", help="parameter file or preset (default: manual)")
-    sp.add_argument("--budget-minutes", type=float, default=120.0,
-                    help="robot-minutes before a run counts as not converged (default: %(default)s)")
-    sp.add_argument("--fresh-rounds", type=int, default=3,
-                    help="fresh 10-minute runs per start pose in the re-test (default: %(default)s)")
-    sp.add_argument("--fresh-unit", default="run", choices=("run", "attempt"),
-                    help="what the re-test counts: 10-minute runs, or single attempts of an episodic task "
-                         "(door traversal), --fresh-rounds per start (default: %(default)s)")
+    sp.add_argument(
+        "--budget-minutes",
+        type=float,
+        default=120.0,
+        help="robot-minutes before a run counts as not converged (default: %(default)s)",
+    )
+    sp.add_argument(
+        "--fresh-rounds",
+        type=int,
+        default=3,
+        help="fresh 10-minute runs per start pose in the re-test (default: %(default)s)",
+    )
+    sp.add_argument(
+        "--fresh-unit",
+        default="run",
+        choices=("run", "attempt"),
+        help="what the re-test counts: 10-minute runs, or single attempts of an episodic task "
+        "(door traversal), --fresh-rounds per start (default: %(default)s)",
+    )
     sp.add_argument("--maps", default="test", help="maps of the fresh re-test, comma separated (default: %(default)s)")
     sp.add_argument("--jobs", type=int, default=2, help="parallel processes (default: %(default)s)")
     from .backends import add_arguments as add_backend_arguments
+
     add_backend_arguments(sp)
-    sp.add_argument("--out", default="runs/compare", help="directory for raw rows and summary.json "
-                                                          "(default: %(default)s)")
+    sp.add_argument(
+        "--out", default="runs/compare", help="directory for raw rows and summary.json (default: %(default)s)"
+    )

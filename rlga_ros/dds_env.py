@@ -9,6 +9,7 @@ address. Fail-safe: when the profile is missing, does not restrict UDP to 127.0.
 selected, the range is ``LOCALHOST`` (discovery still on this machine, sockets as rmw opens them).
 Used by :mod:`rlga_ros.launcher`, the test fixtures; ``scripts/ros_env.sh`` is its shell twin.
 """
+
 from __future__ import annotations
 
 import os
@@ -22,6 +23,7 @@ FASTRTPS_RMWS = ("", "rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp")
 
 def profile_path() -> Path:
     from .core.paths import config_dir
+
     return config_dir() / "dds" / "fastdds_localhost.xml"
 
 
@@ -32,7 +34,7 @@ def profile_is_loopback(path: Path) -> bool:
         root = ET.parse(path).getroot()
     except (OSError, ET.ParseError):
         return False
-    tag = lambda e: e.tag.rsplit("}", 1)[-1]                                    # noqa: E731
+    tag = lambda e: e.tag.rsplit("}", 1)[-1]  # noqa: E731
     builtin = [e for e in root.iter() if tag(e) == "useBuiltinTransports"]
     if not builtin or any((e.text or "").strip().lower() != "false" for e in builtin):
         return False
@@ -51,8 +53,8 @@ def profile_is_loopback(path: Path) -> bool:
 def localhost_env(env: MutableMapping[str, str] | None = None) -> MutableMapping[str, str]:
     """Set the loopback-only DDS variables in ``env`` (default ``os.environ``), in place; returns it."""
     env = os.environ if env is None else env
-    env["ROS_STATIC_PEERS"] = ""             # static peers would reach beyond localhost
-    env.pop("ROS_LOCALHOST_ONLY", None)      # deprecated in Jazzy; the range replaces it
+    env["ROS_STATIC_PEERS"] = ""  # static peers would reach beyond localhost
+    env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy; the range replaces it
     prof = profile_path()
     if env.get("RMW_IMPLEMENTATION", "") in FASTRTPS_RMWS and profile_is_loopback(prof):
         for k in PROFILE_VARS:

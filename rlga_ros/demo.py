@@ -14,6 +14,7 @@ the test map as the learner's convergence check judges it).
 Exit codes as ``rlga learn`` (:mod:`rlga_ros.core.exit_codes`): 0 converged, 3 not converged within
 the budget, 130 interrupted, 2 bad input (a node refused its parameters), 1 when a node failed.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -67,8 +68,10 @@ def write_ros_params(cfg, path: Path) -> Path:
     """The LearningConfig as a ROS parameter file for every node (``/**``; the sim and the encoder
     read ``train_map`` via the launcher and ``som``, the learner everything)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("# written by `rlga demo`: the learning configuration as ROS parameters\n"
-                    + yaml.safe_dump({"/**": {"ros__parameters": _typed(cfg)}}, sort_keys=False))
+    path.write_text(
+        "# written by `rlga demo`: the learning configuration as ROS parameters\n"
+        + yaml.safe_dump({"/**": {"ros__parameters": _typed(cfg)}}, sort_keys=False)
+    )
     return path
 
 
@@ -80,11 +83,14 @@ def main(args) -> int:
     """``rlga demo``: learning through the node graph, or ``--headless`` in-process (``rlga learn``)."""
     from .commands.learn import learning_config
     from .commands.learn import main as learn
+
     if args.headless:
         code = learn(args, default_out="runs/demo")
         if code in (ec.OK, ec.NOT_CONVERGED):
-            print(f"run the policy with the executor in the test map (Ctrl-C to stop):\n  "
-                  f"{execute_hint(Path(args.out or 'runs/demo'))}")
+            print(
+                f"run the policy with the executor in the test map (Ctrl-C to stop):\n  "
+                f"{execute_hint(Path(args.out or 'runs/demo'))}"
+            )
         return code
     return run_graph(args, learning_config(args), Path(args.out or "runs/demo"))
 
@@ -97,17 +103,19 @@ def run_graph(args, cfg, out: Path) -> int:
 
     t0 = time.monotonic()
     params = write_ros_params(cfg, out / "ros_params.yaml")
-    largv = ["learn", "--mode", "lockstep", "--seed", str(args.seed), "--params-file", str(params),
-             "--out", str(out)]
+    largv = ["learn", "--mode", "lockstep", "--seed", str(args.seed), "--params-file", str(params), "--out", str(out)]
     if args.domain_id is not None:
         largv += ["--domain-id", str(args.domain_id)]
     lp = argparse.ArgumentParser(prog="rlga launch")
     launcher.add_arguments(lp)
     largs = lp.parse_args(largv)
-    print(f"learning {cfg.task} with {cfg.algo} (seed {args.seed}) through the node graph (sim, encoder, "
-          f"learner over DDS, lock-step) in map {cfg.train_map!r}; convergence: {cfg.convergence.steps} "
-          f"proper steps in {cfg.convergence.test_map!r}, budget {cfg.convergence.budget_minutes:g} "
-          f"robot-minutes", flush=True)
+    print(
+        f"learning {cfg.task} with {cfg.algo} (seed {args.seed}) through the node graph (sim, encoder, "
+        f"learner over DDS, lock-step) in map {cfg.train_map!r}; convergence: {cfg.convergence.steps} "
+        f"proper steps in {cfg.convergence.test_map!r}, budget {cfg.convergence.budget_minutes:g} "
+        f"robot-minutes",
+        flush=True,
+    )
     print(f"  = rlga launch {shlex.join(largv)}", flush=True)
     stream = sys.stdout if args.verbose else launcher.FilteredOutput(show_line, sys.stdout)
     code = launcher.run(largs, out=stream)
@@ -128,19 +136,29 @@ def run_graph(args, cfg, out: Path) -> int:
     if not args.no_plot:
         world, ev = ps.convergence_check(record=True)
         plot_eval_run(out, world, ev, title=f"{cfg.algo} seed {args.seed} (node graph): greedy policy in {world.name}")
-        plot_run_curve(out, metrics, ps.art.arrays["negative_flags"], cfg.robot.control_period,
-                       cfg.convergence.steps, f"{cfg.task}, {cfg.algo} seed {args.seed} (node graph)")
+        plot_run_curve(
+            out,
+            metrics,
+            ps.art.arrays["negative_flags"],
+            cfg.robot.control_period,
+            cfg.convergence.steps,
+            f"{cfg.task}, {cfg.algo} seed {args.seed} (node graph)",
+        )
         files += ["trajectory_test.png", "learning_curve.png"]
-        judged = (f"; last convergence check replayed in {world.name!r}: "
-                  f"{ev.proper_steps}/{cfg.convergence.steps} proper steps")
+        judged = (
+            f"; last convergence check replayed in {world.name!r}: "
+            f"{ev.proper_steps}/{cfg.convergence.steps} proper steps"
+        )
     else:
         judged = ""
     converged = bool(metrics["converged"])
     ros = metrics.get("ros", {})
     verdict = "converged" if converged else "did NOT converge within the budget"
-    print(f"\n{verdict}: {metrics['learning_minutes']:.1f} robot-minutes ({metrics['learning_steps']} steps, "
-          f"{ros.get('cycles', '?')} graph cycles) in {wall:.1f} s wall "
-          f"({metrics['wall_seconds']:.1f} s in the learner){judged}")
+    print(
+        f"\n{verdict}: {metrics['learning_minutes']:.1f} robot-minutes ({metrics['learning_steps']} steps, "
+        f"{ros.get('cycles', '?')} graph cycles) in {wall:.1f} s wall "
+        f"({metrics['wall_seconds']:.1f} s in the learner){judged}"
+    )
     print(f"artefacts in {out}/: {', '.join(files)}")
     print(f"run the policy with the executor in the test map (Ctrl-C to stop):\n  {execute_hint(out)}")
     return ec.learning(converged)

@@ -18,6 +18,7 @@ learners' random restarts) and the sonar-noise seed of the simulator: same seed,
 observations. Registered as ``rlga_ros/WallFollowing-v0`` when this module is imported
 (``gymnasium.make("rlga_ros.gym_env:rlga_ros/WallFollowing-v0")`` imports it for you).
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -42,6 +43,7 @@ OBS_TYPES = ("state", "sonar")
 def default_config(params: tuple[str, ...] = ("manual",), sets: dict | None = None) -> LearningConfig:
     """The wall-following task preset + parameter files + dotted overrides, as ``rlga learn`` builds it."""
     from .core.paths import config_dir
+
     return load_learning_config([config_dir() / "tasks" / "wall_following.yaml", *params], sets or {})
 
 
@@ -50,9 +52,16 @@ class RlgaWallFollowingEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, obs: str = "state", config: LearningConfig | None = None, map_name: str | None = None,
-                 max_steps: int = 2000, start: str = "random", encoder: StateEncoder | None = None,
-                 render_mode: str | None = None):
+    def __init__(
+        self,
+        obs: str = "state",
+        config: LearningConfig | None = None,
+        map_name: str | None = None,
+        max_steps: int = 2000,
+        start: str = "random",
+        encoder: StateEncoder | None = None,
+        render_mode: str | None = None,
+    ):
         if obs not in OBS_TYPES:
             raise ValueError(f"obs must be one of {OBS_TYPES}, got {obs!r}")
         if start not in ("random", "first"):
@@ -62,6 +71,7 @@ class RlgaWallFollowingEnv(gym.Env):
         if render_mode is not None:
             raise ValueError("this environment does not render (render_mode must be None)")
         from .core.learning import resolve_som
+
         self.cfg = cfg = config or default_config()
         self.obs_type, self.max_steps, self.start = obs, int(max_steps), start
         self.world = load_map(map_name or cfg.train_map)
@@ -90,8 +100,12 @@ class RlgaWallFollowingEnv(gym.Env):
 
     def _info(self, o) -> dict:
         p = o.frame.pose
-        return {"state": int(o.state), "pose": (float(p.x), float(p.y), float(p.theta)),
-                "reward_negative": bool(o.reward < 0), "steps": self._steps}
+        return {
+            "state": int(o.state),
+            "pose": (float(p.x), float(p.y), float(p.theta)),
+            "reward_negative": bool(o.reward < 0),
+            "steps": self._steps,
+        }
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -101,7 +115,7 @@ class RlgaWallFollowingEnv(gym.Env):
             pose = self.task.sample_start(self.np_random) if self.start == "random" else self.world.starts[0]
         elif not isinstance(pose, Pose):
             pose = Pose(*pose)
-        noise_seed = int(self.np_random.integers(2 ** 63))
+        noise_seed = int(self.np_random.integers(2**63))
         o = self.control.observe(self.sim.reset(pose, seed=noise_seed))
         self._pc.reset()
         self._steps = 0

@@ -24,6 +24,7 @@ died, did not stop cleanly, or a final save failed).
 ``--record DIR`` adds ``python -m rlga_ros.nodes.recorder_node`` (docs/BAGS.md): started first (the others once it
 is ready), stopped last; in ``learn`` the learner waits for its ``recorder/matched`` handshake.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -47,40 +48,74 @@ from .core.errors import UsageError
 from .core.safe_load import load_yaml_file
 
 RECORDER = RECORDER_NODE
-SCENARIOS = {"learn": ("sim", "encoder", "learner"), "execute": ("sim", "executor"),
-             "execute-external": ("executor",)}
+SCENARIOS = {"learn": ("sim", "encoder", "learner"), "execute": ("sim", "executor"), "execute-external": ("executor",)}
 
 
 def add_arguments(sp: argparse.ArgumentParser) -> None:
-    sp.add_argument("scenario", choices=sorted(SCENARIOS),
-                    help="learn: sim + encoder + learner; execute: sim + executor; execute-external: executor only")
-    sp.add_argument("--mode", default="lockstep", choices=["lockstep", "realtime"],
-                    help="lockstep: one control period per command, use_sim_time; realtime: 0.3 s of wall time per step")
-    sp.add_argument("--params-file", action="append", default=[], metavar="YAML",
-                    help="ROS parameter file (/**: ros__parameters: ...) passed to every node (repeatable)")
+    sp.add_argument(
+        "scenario",
+        choices=sorted(SCENARIOS),
+        help="learn: sim + encoder + learner; execute: sim + executor; execute-external: executor only",
+    )
+    sp.add_argument(
+        "--mode",
+        default="lockstep",
+        choices=["lockstep", "realtime"],
+        help="lockstep: one control period per command, use_sim_time; realtime: 0.3 s of wall time per step",
+    )
+    sp.add_argument(
+        "--params-file",
+        action="append",
+        default=[],
+        metavar="YAML",
+        help="ROS parameter file (/**: ros__parameters: ...) passed to every node (repeatable)",
+    )
     sp.add_argument("--ns", default="", help="ROS namespace of all nodes and topics")
     sp.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: env or derived)")
     sp.add_argument("--out", default=None, help="learner artefact directory (default runs/ros-learn-seed<seed>)")
     sp.add_argument("--seed", type=int, default=1, help="run seed (as rlga learn --seed)")
     sp.add_argument("--policy", default=None, metavar="DIR", help="artefact directory for execute*")
     sp.add_argument("--map", default=None, help="map of the sim (and the learner's train_map)")
-    sp.add_argument("--remap", action="append", default=[], metavar="FROM:=TO",
-                    help="topic remapping for every node (execute-external: the driver's topic names)")
-    sp.add_argument("--record", default=None, metavar="DIR",
-                    help="record the graph's topics into a new rosbag2 bag DIR (the recorder node, started first)")
+    sp.add_argument(
+        "--remap",
+        action="append",
+        default=[],
+        metavar="FROM:=TO",
+        help="topic remapping for every node (execute-external: the driver's topic names)",
+    )
+    sp.add_argument(
+        "--record",
+        default=None,
+        metavar="DIR",
+        help="record the graph's topics into a new rosbag2 bag DIR (the recorder node, started first)",
+    )
     sp.add_argument("--record-storage", default="mcap", choices=["mcap", "sqlite3"], help="storage of --record")
     sp.add_argument("--record-compress", action="store_true", help="--record with zstd-compressed mcap chunks")
-    sp.add_argument("--resume", default=None, metavar="DIR",
-                    help="learn: continue the run checkpointed in DIR (seed and --out from it; pass the same "
-                         "--params-file as that run); lock-step resumes bit for bit")
+    sp.add_argument(
+        "--resume",
+        default=None,
+        metavar="DIR",
+        help="learn: continue the run checkpointed in DIR (seed and --out from it; pass the same "
+        "--params-file as that run); lock-step resumes bit for bit",
+    )
     sp.add_argument("--overwrite", action="store_true", help="learn: let the learner replace a better policy in --out")
-    sp.add_argument("--record-topics", nargs="+", default=None, metavar="TOPIC",
-                    help="--record these topics (e.g. a driver's) instead of the graph's, each with the type and "
-                         "QoS its publishers offer")
-    sp.add_argument("--record-all", action="store_true",
-                    help="--record also every other topic discovered in the graph, with its own type and QoS")
+    sp.add_argument(
+        "--record-topics",
+        nargs="+",
+        default=None,
+        metavar="TOPIC",
+        help="--record these topics (e.g. a driver's) instead of the graph's, each with the type and "
+        "QoS its publishers offer",
+    )
+    sp.add_argument(
+        "--record-all",
+        action="store_true",
+        help="--record also every other topic discovered in the graph, with its own type and QoS",
+    )
     sp.add_argument("--ready-timeout", type=float, default=60.0, help="wait for each node's readiness line [s]")
-    sp.add_argument("--stop-timeout", type=float, default=15.0, help="after SIGINT, wait this long before SIGTERM/SIGKILL [s]")
+    sp.add_argument(
+        "--stop-timeout", type=float, default=15.0, help="after SIGINT, wait this long before SIGTERM/SIGKILL [s]"
+    )
 
 
 def derived_domain_id(path: str | None = None) -> int:
@@ -135,10 +170,12 @@ def node_commands(args) -> dict[str, list[str]]:
     resume = getattr(args, "resume", None) if scenario == "learn" else None
     if resume:
         from .core import checkpoint
+
         doc = checkpoint.read(resume)
         if args.seed not in (1, doc["seed"]) or (args.out and Path(args.out).resolve() != Path(resume).resolve()):
-            raise UsageError(f"--resume {resume}: the seed ({doc['seed']}) and directory come from the checkpoint; "
-                             f"drop --seed/--out")
+            raise UsageError(
+                f"--resume {resume}: the seed ({doc['seed']}) and directory come from the checkpoint; drop --seed/--out"
+            )
         args.seed, args.out = doc["seed"], resume
     if "sim" in names:
         sim = list(mode)
@@ -172,8 +209,14 @@ def node_commands(args) -> dict[str, list[str]]:
     if getattr(args, "record", None):
         if Path(args.record).exists():
             raise UsageError(f"--record {args.record}: exists already (a bag is never overwritten)")
-        rec = ["-p", f"out:={Path(args.record).resolve()}", "-p", f"storage:={getattr(args, 'record_storage', 'mcap')}",
-               "-p", f"mode:={args.mode if scenario != 'execute-external' else 'realtime'}"]
+        rec = [
+            "-p",
+            f"out:={Path(args.record).resolve()}",
+            "-p",
+            f"storage:={getattr(args, 'record_storage', 'mcap')}",
+            "-p",
+            f"mode:={args.mode if scenario != 'execute-external' else 'realtime'}",
+        ]
         if getattr(args, "record_compress", False):
             rec += ["-p", "compress:=true"]
         if getattr(args, "record_topics", None):
@@ -188,7 +231,7 @@ def node_commands(args) -> dict[str, list[str]]:
         elif scenario == "execute":
             rec += ["-p", "wait_topics:=[sonar, bumper, odom, /clock, cmd_vel]"]
         if "sim" in cmds:
-            cmds["sim"] += ["-p", "wait_for_recorder:=true"]     # the bag starts at the start-up cycle
+            cmds["sim"] += ["-p", "wait_for_recorder:=true"]  # the bag starts at the start-up cycle
         # first: it is subscribed before any other node publishes, and it is stopped last
         cmds = {RECORDER: [sys.executable, "-m", "rlga_ros.nodes.recorder_node", "--ros-args", *common, *rec], **cmds}
     return cmds
@@ -255,6 +298,7 @@ class FilteredOutput:
 
     def __init__(self, show, stream=None, tail: int = 40):
         from collections import deque
+
         self.show, self.stream, self.tail = show, stream or sys.stdout, tail
         self.hidden: dict[str, deque] = {}
         self._deque = deque
@@ -283,8 +327,7 @@ class FilteredOutput:
         self.stream.flush()
 
 
-def spawn(cmds: dict[str, list[str]], env: dict[str, str], out=sys.stdout,
-          ready_timeout: float = 60.0) -> list[Child]:
+def spawn(cmds: dict[str, list[str]], env: dict[str, str], out=sys.stdout, ready_timeout: float = 60.0) -> list[Child]:
     """Start every node of ``cmds`` in its own process group, its output pumped prefixed to ``out``.
 
     A recorder is started first and the others only once it is ready (subscribed), so that it
@@ -297,8 +340,13 @@ def spawn(cmds: dict[str, list[str]], env: dict[str, str], out=sys.stdout,
                 if wait_ready(children, ready_timeout):
                     return children
             # own session (the whole group is signalled), dies with us (PDEATHSIG + RLGA_PARENT_PID)
-            proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                    stderr=subprocess.STDOUT, **procs.popen_kwargs(env))
+            proc = subprocess.Popen(
+                argv,
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                **procs.popen_kwargs(env),
+            )
             ch = Child(name, proc)
             ch.reader = threading.Thread(target=_pump, args=(ch, out, lock), daemon=True)
             ch.reader.start()
@@ -358,8 +406,9 @@ def run(args, out=sys.stdout) -> int:
     cmds = node_commands(args)
     env = launch_env(args.domain_id)
     main = "learner" if args.scenario == "learn" else None
-    print(f"[launch] {args.scenario} ({args.mode}) on ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}: "
-          f"{', '.join(cmds)}", flush=True)
+    print(
+        f"[launch] {args.scenario} ({args.mode}) on ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}: {', '.join(cmds)}", flush=True
+    )
     stop = threading.Event()
     why: list[str] = []
 
@@ -401,8 +450,11 @@ def run(args, out=sys.stdout) -> int:
                     continue
                 others = [o for o in children if o is not ch]
                 if ch.name == main and rc in (ec.OK, ec.NOT_CONVERGED, ec.INTERRUPTED):
-                    what = {ec.OK: "finished (converged)", ec.NOT_CONVERGED: "finished (not converged within "
-                            "the budget)", ec.INTERRUPTED: "was interrupted"}[rc]
+                    what = {
+                        ec.OK: "finished (converged)",
+                        ec.NOT_CONVERGED: "finished (not converged within the budget)",
+                        ec.INTERRUPTED: "was interrupted",
+                    }[rc]
                     print(f"[launch] {ch.name} {what}, exit {ec.describe(rc)}: stopping the others", flush=True)
                     stop_all(others, args.stop_timeout)
                     return verdict(rc, others)
@@ -417,8 +469,9 @@ def run(args, out=sys.stdout) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="rlga launch", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="rlga launch", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     add_arguments(p)
     args = p.parse_args(argv)
     try:

@@ -21,6 +21,7 @@
 Errors (missing bag, damaged file, missing topic, wrong type, other names → ``--remap OLD:=NEW``) name the
 bag and the problem and happen before anything is written.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -45,29 +46,59 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
     sp.add_argument("--bag", action="append", required=True, help="rosbag2 bag directory (repeatable)")
     sp.add_argument("--out", required=True, help="artefact directory (policy.npz, meta.json, som.npz, metrics.json)")
     sp.add_argument("--overwrite", action="store_true", help="replace a converged or better policy in --out")
-    sp.add_argument("--remap", action="append", default=[], metavar="OLD:=NEW",
-                    help="read bag topic OLD as NEW, e.g. /robot1/sonar:=/sonar (repeatable)")
-    sp.add_argument("--task", default="wall_following", choices=["wall_following", "door_traversal"],
-                    help="task whose reinforcement and encoder are used")
+    sp.add_argument(
+        "--remap",
+        action="append",
+        default=[],
+        metavar="OLD:=NEW",
+        help="read bag topic OLD as NEW, e.g. /robot1/sonar:=/sonar (repeatable)",
+    )
+    sp.add_argument(
+        "--task",
+        default="wall_following",
+        choices=["wall_following", "door_traversal"],
+        help="task whose reinforcement and encoder are used",
+    )
     sp.add_argument("--params", action="append", default=None, help="parameter file or name in config/params")
     sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one parameter")
     sp.add_argument("--seed", type=int, default=1, help="seed of the initial Q-table (and of --train-som)")
     sp.add_argument("--passes", type=int, default=3, help="replays of the whole data set through TTD")
     sp.add_argument("--train-som", action="store_true", help="train a new SOM from the recorded sonar first")
-    sp.add_argument("--sonar-frame-format", default=SONAR_FRAME_FORMAT,
-                    help="frame_id of transducer i (a %%-format of i)")
-    sp.add_argument("--topic-prefix", default="", metavar="NS",
-                    help="read NS/sonar (or NS/sonar_00..15), NS/bumper, NS/odom, NS/cmd_vel, e.g. /nomad")
-    sp.add_argument("--cycle-assembly", default="stamp", choices=["stamp", "window"],
-                    help="stamp: a ring is one header.stamp (the sim); window: the newest reading of each "
-                         "transducer within one control period, robot.control_period of --params/--set "
-                         "(real drivers stamp each transducer)")
-    sp.add_argument("--missing", default="hold", choices=["hold", "last"],
-                    help="window: a dropped reading drops the ring (hold) or uses the transducer's last one (last)")
-    sp.add_argument("--window", type=float, default=0.0,
-                    help="window: the longest span of one ring's stamps [s] (0 = robot.control_period)")
-    sp.add_argument("--max-age", type=float, default=0.0,
-                    help="--missing last: oldest reading that may fill a gap [s] (0 = 1.5 periods)")
+    sp.add_argument(
+        "--sonar-frame-format", default=SONAR_FRAME_FORMAT, help="frame_id of transducer i (a %%-format of i)"
+    )
+    sp.add_argument(
+        "--topic-prefix",
+        default="",
+        metavar="NS",
+        help="read NS/sonar (or NS/sonar_00..15), NS/bumper, NS/odom, NS/cmd_vel, e.g. /nomad",
+    )
+    sp.add_argument(
+        "--cycle-assembly",
+        default="stamp",
+        choices=["stamp", "window"],
+        help="stamp: a ring is one header.stamp (the sim); window: the newest reading of each "
+        "transducer within one control period, robot.control_period of --params/--set "
+        "(real drivers stamp each transducer)",
+    )
+    sp.add_argument(
+        "--missing",
+        default="hold",
+        choices=["hold", "last"],
+        help="window: a dropped reading drops the ring (hold) or uses the transducer's last one (last)",
+    )
+    sp.add_argument(
+        "--window",
+        type=float,
+        default=0.0,
+        help="window: the longest span of one ring's stamps [s] (0 = robot.control_period)",
+    )
+    sp.add_argument(
+        "--max-age",
+        type=float,
+        default=0.0,
+        help="--missing last: oldest reading that may fill a gap [s] (0 = 1.5 periods)",
+    )
     sp.add_argument("--check", action="store_true", help="judge the result with the learner's convergence check")
     sp.set_defaults(algo="ttd", budget_minutes=None)
 
@@ -79,13 +110,17 @@ class CycleRec:
     have: np.ndarray = field(default_factory=lambda: np.zeros(N_SONARS, dtype=bool))
     bumper: bool | None = None
     odom: tuple | None = None
-    commands: list = field(default_factory=list)    # ('act', w) / ('teleport',) received before this cycle
-    state: int | None = None                         # the recorded encoder state, if any
+    commands: list = field(default_factory=list)  # ('act', w) / ('teleport',) received before this cycle
+    state: int | None = None  # the recorded encoder state, if any
 
     @property
     def complete(self) -> bool:
-        return bool(self.have.all()) and self.bumper is not None and self.odom is not None \
+        return (
+            bool(self.have.all())
+            and self.bumper is not None
+            and self.odom is not None
             and not np.isnan(self.ranges).any()
+        )
 
 
 def _remaps(items: list[str]) -> dict[str, str]:
@@ -98,9 +133,14 @@ def _remaps(items: list[str]) -> dict[str, str]:
     return out
 
 
-def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = SONAR_FRAME_FORMAT,
-                cycle_cfg=None, period: float = RobotConfig.control_period, prefix: str = ""
-                ) -> tuple[list[CycleRec], dict]:
+def read_cycles(
+    bag,
+    remap: dict[str, str] | None = None,
+    frame_format: str = SONAR_FRAME_FORMAT,
+    cycle_cfg=None,
+    period: float = RobotConfig.control_period,
+    prefix: str = "",
+) -> tuple[list[CycleRec], dict]:
     """The cycles of one bag in stamp order, and counts.
 
     Messages are read and cycles assembled by :mod:`rlga_ros.core.contract` exactly as the nodes do (``cycle_cfg``, a
@@ -124,18 +164,21 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = SO
             sonar_topics = {f"{pre}/sonar": None}
         elif all(t in by_name for t in per_topic):
             sonar_topics = {t: i for i, t in enumerate(per_topic)}
-        elif f"{pre}/{contract.scan_topic()}" in by_name:          # sonar_layout scan: one LaserScan per ring
+        elif f"{pre}/{contract.scan_topic()}" in by_name:  # sonar_layout scan: one LaserScan per ring
             sonar_topics, sonar_type = {f"{pre}/{contract.scan_topic()}": "scan"}, SCAN
         else:
             sonar_topics = {}
         T = {k: f"{pre}/{k}" for k in ("bumper", "odom", "cmd_vel", "initialpose", "state")}
         want = {T["bumper"]: RANGE, T["odom"]: ODOM, T["cmd_vel"]: TWIST}
-        missing = [t for t in want if t not in by_name] + \
-            ([] if sonar_topics else [f"{pre}/sonar (or {pre}/sonar_00..{pre}/sonar_15, or {pre}/sonar_scan)"])
+        missing = [t for t in want if t not in by_name] + (
+            [] if sonar_topics else [f"{pre}/sonar (or {pre}/sonar_00..{pre}/sonar_15, or {pre}/sonar_scan)"]
+        )
         if missing:
             have = ", ".join(sorted(c.topic for c in reader.connections)) or "none"
-            raise BagError(f"{bag}: topic(s) {', '.join(missing)} missing; use --remap OLD:=NEW or "
-                           f"--topic-prefix for other names (the bag has: {have})")
+            raise BagError(
+                f"{bag}: topic(s) {', '.join(missing)} missing; use --remap OLD:=NEW or "
+                f"--topic-prefix for other names (the bag has: {have})"
+            )
         bool_bumper = all(c.msgtype == BOOL for c in by_name[T["bumper"]])
         if bool_bumper:
             want[T["bumper"]] = BOOL
@@ -155,8 +198,16 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = SO
             raise BagError(f"{bag}: {e}") from None
         cycles: dict[int, CycleRec] = {}
         pending: list = []
-        counts = {"messages": 0, "duplicates": 0, "unknown_frames": 0, "states": 0, "late": 0,
-                  "incomplete_dropped": 0, "filled": 0, "resyncs": 0}
+        counts = {
+            "messages": 0,
+            "duplicates": 0,
+            "unknown_frames": 0,
+            "states": 0,
+            "late": 0,
+            "incomplete_dropped": 0,
+            "filled": 0,
+            "resyncs": 0,
+        }
         newest = {"bumper": None, "odom": None}
         states: dict[int, int] = {}
 
@@ -186,7 +237,7 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = SO
                 ns = contract.stamp_ns(m.header.stamp)
                 if topic == T["state"]:
                     s = contract.state_of(m)
-                    if s is not None:               # the encoder's answer may precede the cycle's odom
+                    if s is not None:  # the encoder's answer may precede the cycle's odom
                         states.setdefault(ns, s)
                     continue
                 if topic in sonar_topics and sonar_type == SCAN:
@@ -223,12 +274,14 @@ def read_cycles(bag, remap: dict[str, str] | None = None, frame_format: str = SO
         if ns in cycles:
             cycles[ns].state = st
             counts["states"] += 1
-    counts.update(duplicates=asm.duplicates, late=asm.late, incomplete_dropped=asm.dropped, filled=asm.filled,
-                  resyncs=asm.resyncs)
+    counts.update(
+        duplicates=asm.duplicates, late=asm.late, incomplete_dropped=asm.dropped, filled=asm.filled, resyncs=asm.resyncs
+    )
     if unknown := counts["unknown_frames"]:
         if not cycles:
-            raise BagError(f"{bag}: no sonar frame_id matches {frame_format!r} ({unknown} messages); "
-                           f"see --sonar-frame-format")
+            raise BagError(
+                f"{bag}: no sonar frame_id matches {frame_format!r} ({unknown} messages); see --sonar-frame-format"
+            )
     return [cycles[k] for k in sorted(cycles)], counts
 
 
@@ -240,9 +293,12 @@ class Trajectory:
     terminal: bool = False
 
 
-def trajectories(cycles: list[CycleRec], encode, task, actions, period: float, stats: dict) -> tuple[list[Trajectory], list]:
+def trajectories(
+    cycles: list[CycleRec], encode, task, actions, period: float, stats: dict
+) -> tuple[list[Trajectory], list]:
     """Cut ``cycles`` into trajectories (see the module docstring); returns them and the frames used."""
     from .core.simulator import SensorFrame
+
     period_ns = int(round(period * 1e9))
     out: list[Trajectory] = []
     frames = []
@@ -254,8 +310,14 @@ def trajectories(cycles: list[CycleRec], encode, task, actions, period: float, s
             cur, prev_ns = None, None
             continue
         pose, velocity = cyc.odom
-        frame = SensorFrame(step=cyc.ns // period_ns, time=cyc.ns * 1e-9, pose=pose, ranges=cyc.ranges,
-                            bumper=bool(cyc.bumper), velocity=velocity)
+        frame = SensorFrame(
+            step=cyc.ns // period_ns,
+            time=cyc.ns * 1e-9,
+            pose=pose,
+            ranges=cyc.ranges,
+            bumper=bool(cyc.bumper),
+            velocity=velocity,
+        )
         s = int(encode(frame.ranges))
         frames.append((frame, s, cyc.state))
         gap = prev_ns is not None and cyc.ns - prev_ns > 1.5 * period_ns
@@ -288,11 +350,19 @@ def learn(trajs: list[Trajectory], n_states: int, n_actions: int, ttd_params, se
     from .core.learning import seeds
     from .core.markov import TransitionModel
     from .core.ttd import init_q, replay
+
     q = init_q(n_states, n_actions, np.random.default_rng(seeds(seed)[0]), ttd_params.q_init_low)
     for _ in range(passes):
         for t in trajs:
-            replay(q, ttd_params, np.asarray(t.states), np.asarray(t.actions), np.asarray(t.rewards),
-                   t.states[-1], t.terminal)
+            replay(
+                q,
+                ttd_params,
+                np.asarray(t.states),
+                np.asarray(t.actions),
+                np.asarray(t.rewards),
+                t.states[-1],
+                t.terminal,
+            )
     tm = TransitionModel(n_states)
     for t in trajs:
         tm.add_sequence(np.asarray(t.states))
@@ -303,25 +373,53 @@ def cycle_config(args):
     """The ``--cycle-assembly``/``--missing``/``--max-age`` options as a core CycleConfig (validated)."""
     from .core.cycles import CycleConfig
     from .core.fields import from_mapping
-    return from_mapping(CycleConfig, {"assembly": args.cycle_assembly, "missing": args.missing,
-                                      "window_s": args.window, "max_age_s": args.max_age}, "--")
+
+    return from_mapping(
+        CycleConfig,
+        {"assembly": args.cycle_assembly, "missing": args.missing, "window_s": args.window, "max_age_s": args.max_age},
+        "--",
+    )
 
 
 def main(args) -> int:
     """``rlga learn-offline``: the parameters from the command line, then :func:`learn_offline`."""
     from .core.config import config_from_options
+
     if args.params is None:
         args.params = ["manual"]
     cfg = config_from_options(args.task, args.params, args.set, args.algo, args.budget_minutes)
-    learn_offline(cfg, args.bag, Path(args.out), remap=args.remap, seed=args.seed, passes=args.passes,
-                  train_som=args.train_som, frame_format=args.sonar_frame_format,
-                  check=args.check, prefix=args.topic_prefix, cycle=cycle_config(args), overwrite=args.overwrite)
+    learn_offline(
+        cfg,
+        args.bag,
+        Path(args.out),
+        remap=args.remap,
+        seed=args.seed,
+        passes=args.passes,
+        train_som=args.train_som,
+        frame_format=args.sonar_frame_format,
+        check=args.check,
+        prefix=args.topic_prefix,
+        cycle=cycle_config(args),
+        overwrite=args.overwrite,
+    )
     return 0
 
 
-def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: int = 1, passes: int = 3,
-                  train_som: bool = False, frame_format: str = SONAR_FRAME_FORMAT,
-                  check: bool = False, prefix: str = "", cycle=None, overwrite: bool = False) -> dict:
+def learn_offline(
+    cfg,
+    bags: list,
+    out: Path,
+    *,
+    remap: list[str] = (),
+    seed: int = 1,
+    passes: int = 3,
+    train_som: bool = False,
+    frame_format: str = SONAR_FRAME_FORMAT,
+    check: bool = False,
+    prefix: str = "",
+    cycle=None,
+    overwrite: bool = False,
+) -> dict:
     """Learn from ``bags`` with the LearningConfig ``cfg`` and save the artefacts in ``out``; returns the
     learning result (also written to ``out/metrics.json``). Used by the CLI and the learner node. The
     control period of the recording is ``cfg.robot.control_period``, as for every node."""
@@ -340,11 +438,12 @@ def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: in
         raise UsageError("--passes must be >= 1")
     remap = _remaps(list(remap))
     all_cycles, per_bag = [], []
-    for bag in bags:                       # every bag is read and checked before anything is written
+    for bag in bags:  # every bag is read and checked before anything is written
         cycles, counts = read_cycles(bag, remap, frame_format, cycle, period, prefix)
         if not any(c.complete for c in cycles):
-            raise BagError(f"{bag}: no complete cycle (16 sonar ranges + bumper + odom"
-                           f"{' with one stamp; --cycle-assembly window for per-transducer stamps' if not cycle or cycle.assembly == 'stamp' else ''})")
+            by_stamp = not cycle or cycle.assembly == "stamp"
+            hint = " with one stamp; --cycle-assembly window for per-transducer stamps" if by_stamp else ""
+            raise BagError(f"{bag}: no complete cycle (16 sonar ranges + bumper + odom{hint})")
         all_cycles.append(cycles)
         per_bag.append({"bag": str(bag), "cycles": len(cycles), **counts})
     world = load_map(cfg.train_map)
@@ -356,7 +455,9 @@ def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: in
             try:
                 encoder = train_encoder(readings, EncoderConfig(seed=seed))
             except ValueError as e:
-                raise BagError(f"{', '.join(map(str, bags))}: cannot train a SOM from the recorded sonar: {e}") from None
+                raise BagError(
+                    f"{', '.join(map(str, bags))}: cannot train a SOM from the recorded sonar: {e}"
+                ) from None
             som_path = encoder.save(Path(tmp) / "som.npz")
         else:
             som_path = resolve_som(cfg.som)
@@ -376,41 +477,80 @@ def learn_offline(cfg, bags: list, out: Path, *, remap: list[str] = (), seed: in
             raise BagError(f"{', '.join(map(str, bags))}: no transitions (no cmd_vel between complete cycles)")
         q, tm = learn(trajs, encoder.n_states, actions.n, cfg.ttd, seed, passes)
         rewards = np.concatenate([np.asarray(t.rewards) for t in trajs])
-        arrays = {"q": q, "policy": greedy_policy(q), "transition_counts": tm.counts, "visits": tm.visits,
-                  "trajectory_starts": tm.starts, "trajectory_ends": tm.ends,
-                  "steady_vector": tm.steady_vector(),
-                  "negative_flags": (rewards < 0).astype(np.uint8)}
-        result = {"algo": "ttd-offline", "converged": False, "learning_steps": steps,
-                  "learning_minutes": steps * period / 60.0, "checks": [],
-                  "wall_seconds": time.perf_counter() - t0,
-                  "stats": {"negatives": int((rewards < 0).sum()), "trajectories": len(trajs), "passes": passes}}
+        arrays = {
+            "q": q,
+            "policy": greedy_policy(q),
+            "transition_counts": tm.counts,
+            "visits": tm.visits,
+            "trajectory_starts": tm.starts,
+            "trajectory_ends": tm.ends,
+            "steady_vector": tm.steady_vector(),
+            "negative_flags": (rewards < 0).astype(np.uint8),
+        }
+        result = {
+            "algo": "ttd-offline",
+            "converged": False,
+            "learning_steps": steps,
+            "learning_minutes": steps * period / 60.0,
+            "checks": [],
+            "wall_seconds": time.perf_counter() - t0,
+            "stats": {"negatives": int((rewards < 0).sum()), "trajectories": len(trajs), "passes": passes},
+        }
         if check:
             from .core.evaluation import ConvergenceCheck
             from .core.learning import seeds
+
             tw = load_map(cfg.convergence.test_map)
-            chk = ConvergenceCheck.from_config(tw, encoder, make_task(cfg.task, tw, cfg), actions, cfg,
-                                               seeds(seed)[2])
+            chk = ConvergenceCheck.from_config(tw, encoder, make_task(cfg.task, tw, cfg), actions, cfg, seeds(seed)[2])
             ev = chk(greedy_policy(q))
-            result["checks"] = [{"robot_steps": steps, "minutes": result["learning_minutes"],
-                                 "proper_steps": ev.proper_steps, "converged": ev.converged}]
+            result["checks"] = [
+                {
+                    "robot_steps": steps,
+                    "minutes": result["learning_minutes"],
+                    "proper_steps": ev.proper_steps,
+                    "converged": ev.converged,
+                }
+            ]
             result["converged"] = bool(ev.converged)
-        meta = {"algo": "ttd-offline", "task": cfg.task, "seed": seed, "n_states": encoder.n_states,
-                "n_actions": actions.n, "actions": {"angular_speeds": list(actions.angular_speeds),
-                                                    "linear_speed": actions.linear_speed},
-                "config": to_mapping(cfg), "som": "som.npz (trained from the bags)" if train_som else str(som_path),
-                "train_map": world.name, "test_map": cfg.convergence.test_map, "result": result,
-                "offline": {"bags": per_bag, "passes": passes, "period": period,
-                            "recorded_states_checked": state_match[0], "recorded_states_equal": state_match[1]}}
+        meta = {
+            "algo": "ttd-offline",
+            "task": cfg.task,
+            "seed": seed,
+            "n_states": encoder.n_states,
+            "n_actions": actions.n,
+            "actions": {"angular_speeds": list(actions.angular_speeds), "linear_speed": actions.linear_speed},
+            "config": to_mapping(cfg),
+            "som": "som.npz (trained from the bags)" if train_som else str(som_path),
+            "train_map": world.name,
+            "test_map": cfg.convergence.test_map,
+            "result": result,
+            "offline": {
+                "bags": per_bag,
+                "passes": passes,
+                "period": period,
+                "recorded_states_checked": state_match[0],
+                "recorded_states_equal": state_match[1],
+            },
+        }
         out = Path(out)
-        artifacts.save(out, arrays, meta, som_file=som_path, overwrite=overwrite,
-                       extra_files={"metrics.json": (json.dumps(result, indent=2) + "\n").encode()})
+        artifacts.save(
+            out,
+            arrays,
+            meta,
+            som_file=som_path,
+            overwrite=overwrite,
+            extra_files={"metrics.json": (json.dumps(result, indent=2) + "\n").encode()},
+        )
     for b in per_bag:
-        print(f"{b['bag']}: {b['cycles']} cycles, {b['transitions']} transitions in {b['trajectories']} "
-              f"trajectories ({b['teleports']} teleports, {b['gaps']} gaps, {b['incomplete']} incomplete cycles)")
+        print(
+            f"{b['bag']}: {b['cycles']} cycles, {b['transitions']} transitions in {b['trajectories']} "
+            f"trajectories ({b['teleports']} teleports, {b['gaps']} gaps, {b['incomplete']} incomplete cycles)"
+        )
     if state_match[0]:
         print(f"encoder states equal to the recorded /state: {state_match[1]}/{state_match[0]}")
     chk = f"; check: {result['checks'][0]['proper_steps']} proper steps" if result["checks"] else ""
-    print(f"learnt Q by TTD(λ,m) from {steps} transitions ({result['learning_minutes']:.1f} robot-minutes), "
-          f"{passes} passes{chk} -> {out}/ (rlga evaluate {out})")
+    print(
+        f"learnt Q by TTD(λ,m) from {steps} transitions ({result['learning_minutes']:.1f} robot-minutes), "
+        f"{passes} passes{chk} -> {out}/ (rlga evaluate {out})"
+    )
     return result
-

@@ -3,6 +3,7 @@
 matplotlib is an extra (``pip install rlga_ros[plots]``); it is imported only when a figure is drawn,
 with the non-interactive Agg backend so plotting works on a headless machine.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -20,11 +21,13 @@ def _plt():
         raise RuntimeError("plots need matplotlib: pip install 'rlga_ros[plots]'") from e
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     return plt
 
 
-def sonar_hits(poses: np.ndarray, ranges: np.ndarray, max_range: float, mount_radius: float = 0.24,
-               n: int = 16) -> np.ndarray:
+def sonar_hits(
+    poses: np.ndarray, ranges: np.ndarray, max_range: float, mount_radius: float = 0.24, n: int = 16
+) -> np.ndarray:
     """World (x, y) of every sonar echo shorter than ``max_range`` (the small dots of the paper's figures)."""
     ang = np.arange(n) * (2 * np.pi / n)
     th = poses[:, 2:3] + ang[None, :]
@@ -35,8 +38,15 @@ def sonar_hits(poses: np.ndarray, ranges: np.ndarray, max_range: float, mount_ra
     return np.stack([x[keep], y[keep]], axis=1)
 
 
-def plot_trajectory(world: WorldMap, poses: np.ndarray, path: str | Path, ranges: np.ndarray | None = None,
-                    title: str = "", max_range: float = 6.5, failed_at: int | None = None) -> Path:
+def plot_trajectory(
+    world: WorldMap,
+    poses: np.ndarray,
+    path: str | Path,
+    ranges: np.ndarray | None = None,
+    title: str = "",
+    max_range: float = 6.5,
+    failed_at: int | None = None,
+) -> Path:
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8, 6))
     for x1, y1, x2, y2 in world.segments:
@@ -45,7 +55,7 @@ def plot_trajectory(world: WorldMap, poses: np.ndarray, path: str | Path, ranges
         hits = sonar_hits(poses, ranges, max_range)
         ax.scatter(hits[:, 0], hits[:, 1], s=0.5, color="tab:orange", alpha=0.3, label="sonar echoes")
     xy = poses[:, :2].astype(float)
-    jumps = np.flatnonzero(np.hypot(*np.diff(xy, axis=0).T) > 0.5) + 1     # teleports between episodes
+    jumps = np.flatnonzero(np.hypot(*np.diff(xy, axis=0).T) > 0.5) + 1  # teleports between episodes
     xy = np.insert(xy, jumps, np.nan, axis=0)
     ax.plot(xy[:, 0], xy[:, 1], color="tab:blue", lw=1, label="robot centre")
     ax.plot(poses[0, 0], poses[0, 1], "go", label="start")
@@ -82,9 +92,13 @@ def plot_negatives(series: dict[str, np.ndarray], path: str | Path, window_minut
     return path
 
 
-def plot_learning_curve(runs: list[dict], path: str | Path, period: float = RobotConfig.control_period,
-                        window_minutes: float = 4.7,
-                        title: str = "") -> Path:
+def plot_learning_curve(
+    runs: list[dict],
+    path: str | Path,
+    period: float = RobotConfig.control_period,
+    window_minutes: float = 4.7,
+    title: str = "",
+) -> Path:
     """The learning curve of one or more runs against robot minutes, three panels sharing the x axis:
 
     1. negative reinforcements per ``window_minutes`` of robot time (the paper's Fig. 7 measure);
@@ -108,11 +122,13 @@ def plot_learning_curve(runs: list[dict], path: str | Path, period: float = Robo
             t = np.minimum((np.arange(len(neg)) + 1) * window_minutes, end)
             full = len(neg) if end >= len(neg) * window_minutes - 1e-9 else len(neg) - 1
             axes[0].plot(t[:full], neg[:full], marker="o", ms=3, lw=1, color=col, label=label)
-            if full < len(neg):       # the last window is shorter than the others: an open marker
-                axes[0].plot(t[full - 1:] if full else t[full:], neg[full - 1:] if full else neg[full:], ":",
-                             color=col, lw=1)
-                axes[0].plot(t[-1:], neg[-1:], "o", ms=5, mfc="none", color=col,
-                             label="last, partial window" if k == 0 else None)
+            if full < len(neg):  # the last window is shorter than the others: an open marker
+                axes[0].plot(
+                    t[full - 1 :] if full else t[full:], neg[full - 1 :] if full else neg[full:], ":", color=col, lw=1
+                )
+                axes[0].plot(
+                    t[-1:], neg[-1:], "o", ms=5, mfc="none", color=col, label="last, partial window" if k == 0 else None
+                )
         checks = run.get("checks", [])
         if checks:
             m = [c["minutes"] for c in checks]
@@ -124,10 +140,23 @@ def plot_learning_curve(runs: list[dict], path: str | Path, period: float = Robo
         if len(tl):
             end = run.get("minutes", tl[-1, 0] * period / 60.0)
             mins = np.r_[0.0, tl[:, 0] * period / 60.0, end]
-            axes[2].step(mins, np.r_[0, tl[:, 1], tl[-1, 1]], where="post", color=col, lw=1,
-                         label=f"{label} local problems".strip())
-            axes[2].step(mins, np.r_[0, tl[:, 2], tl[-1, 2]], where="post", color=col, lw=1, ls="--",
-                         label=f"{label} GA generations".strip())
+            axes[2].step(
+                mins,
+                np.r_[0, tl[:, 1], tl[-1, 1]],
+                where="post",
+                color=col,
+                lw=1,
+                label=f"{label} local problems".strip(),
+            )
+            axes[2].step(
+                mins,
+                np.r_[0, tl[:, 2], tl[-1, 2]],
+                where="post",
+                color=col,
+                lw=1,
+                ls="--",
+                label=f"{label} GA generations".strip(),
+            )
     need = max((r.get("check_steps", 0) for r in runs), default=0)
     if need:
         axes[1].axhline(need, color="0.5", ls="--", lw=0.8)
@@ -136,15 +165,24 @@ def plot_learning_curve(runs: list[dict], path: str | Path, period: float = Robo
     axes[2].set_ylabel("count so far")
     axes[2].set_xlabel("learning time [robot minutes]")
     if not any(len(r.get("timeline", [])) for r in runs):
-        axes[2].text(0.5, 0.5, "no local problems / GA generations (TTD)", transform=axes[2].transAxes,
-                     ha="center", va="center", color="0.4")
+        axes[2].text(
+            0.5,
+            0.5,
+            "no local problems / GA generations (TTD)",
+            transform=axes[2].transAxes,
+            ha="center",
+            va="center",
+            color="0.4",
+        )
     for ax in axes:
         ax.grid(alpha=0.3)
     for i, ax in enumerate(axes):
         handles, labels = ax.get_legend_handles_labels()
-        if not handles or (len(runs) > 8 and i > 0):     # many seeds: the first panel's legend names them
+        if not handles or (len(runs) > 8 and i > 0):  # many seeds: the first panel's legend names them
             continue
-        ax.legend(fontsize=6 if len(runs) > 8 else 7, loc="best", ncol=4 if len(runs) > 8 else (2 if len(runs) > 3 else 1))
+        ax.legend(
+            fontsize=6 if len(runs) > 8 else 7, loc="best", ncol=4 if len(runs) > 8 else (2 if len(runs) > 3 else 1)
+        )
     fig.suptitle(title)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -153,24 +191,45 @@ def plot_learning_curve(runs: list[dict], path: str | Path, period: float = Robo
     return path
 
 
-def curve_of(metrics: dict, flags, period: float = RobotConfig.control_period, check_steps: int = 0, label: str = "",
-             window_minutes: float = 4.7) -> dict:
+def curve_of(
+    metrics: dict,
+    flags,
+    period: float = RobotConfig.control_period,
+    check_steps: int = 0,
+    label: str = "",
+    window_minutes: float = 4.7,
+) -> dict:
     """A :func:`plot_learning_curve` run from a ``metrics.json`` dict and the per-step negative flags."""
     from .core.session import negatives_per_window
-    return {"label": label, "negatives": negatives_per_window(flags, period, window_minutes).tolist(),
-            "checks": metrics.get("checks", []), "timeline": metrics.get("timeline", []),
-            "minutes": metrics.get("learning_minutes"), "converged": metrics.get("converged"),
-            "check_steps": check_steps}
+
+    return {
+        "label": label,
+        "negatives": negatives_per_window(flags, period, window_minutes).tolist(),
+        "checks": metrics.get("checks", []),
+        "timeline": metrics.get("timeline", []),
+        "minutes": metrics.get("learning_minutes"),
+        "converged": metrics.get("converged"),
+        "check_steps": check_steps,
+    }
 
 
-def plot_run_curve(out: str | Path, metrics: dict, flags, period: float, check_steps: int, title: str,
-                   window_minutes: float = 4.7) -> Path:
+def plot_run_curve(
+    out: str | Path, metrics: dict, flags, period: float, check_steps: int, title: str, window_minutes: float = 4.7
+) -> Path:
     """``out/learning_curve.png`` of one learning run (``metrics.json`` dict + per-step negative flags):
     what ``rlga learn``, ``rlga demo`` and the learner node leave beside the artefacts."""
-    verdict = (f"converged after {metrics['learning_minutes']:.1f} robot-min" if metrics.get("converged")
-               else f"not converged in {metrics.get('learning_minutes', 0):.1f} robot-min")
-    return plot_learning_curve([curve_of(metrics, flags, period, check_steps, window_minutes=window_minutes)],
-                               Path(out) / "learning_curve.png", period, window_minutes, title=f"{title}: {verdict}")
+    verdict = (
+        f"converged after {metrics['learning_minutes']:.1f} robot-min"
+        if metrics.get("converged")
+        else f"not converged in {metrics.get('learning_minutes', 0):.1f} robot-min"
+    )
+    return plot_learning_curve(
+        [curve_of(metrics, flags, period, check_steps, window_minutes=window_minutes)],
+        Path(out) / "learning_curve.png",
+        period,
+        window_minutes,
+        title=f"{title}: {verdict}",
+    )
 
 
 def plot_eval_run(out: str | Path, world: WorldMap, res, title: str) -> Path:
@@ -178,11 +237,18 @@ def plot_eval_run(out: str | Path, world: WorldMap, res, title: str) -> Path:
     atomically (temporary file + rename), with its proper steps in the title."""
     import os
     import secrets
+
     out = Path(out)
     tmp = out / f".trajectory_test.png.{secrets.token_hex(4)}.tmp.png"
     try:
-        plot_trajectory(world, res.poses, tmp, res.ranges, title=f"{title} ({res.proper_steps} proper steps)",
-                        failed_at=res.proper_steps if res.failed else None)
+        plot_trajectory(
+            world,
+            res.poses,
+            tmp,
+            res.ranges,
+            title=f"{title} ({res.proper_steps} proper steps)",
+            failed_at=res.proper_steps if res.failed else None,
+        )
         os.replace(tmp, out / "trajectory_test.png")
     finally:
         tmp.unlink(missing_ok=True)

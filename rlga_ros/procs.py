@@ -16,6 +16,7 @@ Two independent mechanisms (ROS-free; used by ``rlga launch``, ``rlga demo`` and
   hangs. This covers what PDEATHSIG does not: a node started through a wrapper, or with an exec
   that clears it.
 """
+
 from __future__ import annotations
 
 import os
@@ -34,8 +35,9 @@ def _load_libc():
     if _libc is None:
         try:
             import ctypes
+
             _libc = ctypes.CDLL(None, use_errno=True)
-            _libc.prctl          # noqa: B018  resolve the symbol now
+            _libc.prctl  # noqa: B018  resolve the symbol now
         except (OSError, AttributeError):
             _libc = False
     return _libc
@@ -50,12 +52,13 @@ def set_pdeathsig(sig: int = PARENT_DEATH_SIGNAL) -> bool:
 def die_with_parent(sig: int = PARENT_DEATH_SIGNAL) -> Callable[[], None]:
     """A ``preexec_fn``: the child gets ``sig`` when its parent dies (and at once if it already has)."""
     parent = os.getpid()
-    _load_libc()                # load libc and resolve prctl now, not in the forked child
+    _load_libc()  # load libc and resolve prctl now, not in the forked child
 
     def preexec() -> None:
         set_pdeathsig(sig)
-        if os.getppid() != parent:          # the parent died before prctl took effect
+        if os.getppid() != parent:  # the parent died before prctl took effect
             os.kill(os.getpid(), sig)
+
     return preexec
 
 
@@ -83,15 +86,16 @@ def _alive(pid: int) -> bool:
             return True
 
 
-def watch_parent(on_lost: Callable[[str], None], grace: float = 15.0, every: float = 0.25,
-                 environ=None) -> threading.Thread | None:
+def watch_parent(
+    on_lost: Callable[[str], None], grace: float = 15.0, every: float = 0.25, environ=None
+) -> threading.Thread | None:
     """Call ``on_lost(why)`` once when the ``RLGA_PARENT_PID`` process is gone or this process was
     re-parented; ``os._exit(1)`` if it is still running ``grace`` s later. None without the variable."""
     value = (os.environ if environ is None else environ).get(PARENT_ENV, "").strip()
     if not value.isdigit():
         return None
     parent, ppid = int(value), os.getppid()
-    set_pdeathsig(PARENT_DEATH_SIGNAL)      # also when started without popen_kwargs (e.g. by a wrapper)
+    set_pdeathsig(PARENT_DEATH_SIGNAL)  # also when started without popen_kwargs (e.g. by a wrapper)
 
     def run() -> None:
         stop = threading.Event()

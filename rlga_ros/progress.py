@@ -1,4 +1,5 @@
 """One progress line for long runs: a bar when stderr is a terminal, periodic lines otherwise (CI, logs)."""
+
 from __future__ import annotations
 
 import sys
@@ -42,14 +43,21 @@ def describe(session) -> str:
     last = session.checks[-1] if session.checks else None
     check = f"last check {last.proper_steps}/{session.p.steps} proper" if last else "no check yet"
     need = getattr(session.check, "certificate_runs", None)
-    if last and need and session.p.rule == "attempts":      # successful attempts before the check stopped
-        check = (f"last check {last.runs_passed}/{session.p.attempts} attempts succeeded, {need} needed "
-                 f"(best {max(c.runs_passed for c in session.checks)})")
-    if last and need and session.p.rule == "certified":     # how far the certificate got (a screen = run 1)
+    if last and need and session.p.rule == "attempts":  # successful attempts before the check stopped
+        check = (
+            f"last check {last.runs_passed}/{session.p.attempts} attempts succeeded, {need} needed "
+            f"(best {max(c.runs_passed for c in session.checks)})"
+        )
+    if last and need and session.p.rule == "certified":  # how far the certificate got (a screen = run 1)
         check += f", {last.runs_passed}/{need} runs (best {max(c.runs_passed for c in session.checks)})"
     parts = [f"phase {st.phase}", f"negatives {st.negatives}"]
     if session.learner.algo == "rlga":
-        parts += [f"local problems {st.local_problems}", f"generations {st.generations}",
-                  f"population {st.population}", f"locked {st.locked_states}", f"active {st.active_states}"]
+        parts += [
+            f"local problems {st.local_problems}",
+            f"generations {st.generations}",
+            f"population {st.population}",
+            f"locked {st.locked_states}",
+            f"active {st.active_states}",
+        ]
     parts.append(check)
     return ", ".join(parts)

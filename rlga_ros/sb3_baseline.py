@@ -15,6 +15,7 @@ greedy table of a ``state`` model is what the judge ran). ``--tensorboard DIR`` 
 scalars and the judge's ``judge/proper_steps`` per check to TensorBoard (needs the ``tensorboard``
 package, which is not among the pinned extras: without it the option is refused before any run starts).
 """
+
 from __future__ import annotations
 
 import time
@@ -48,9 +49,11 @@ def greedy_table(model, n_states: int) -> np.ndarray:
 
 def sonar_policy(model):
     """A callable policy for :func:`~rlga_ros.core.evaluation.run_policy`: the greedy action on the readings."""
+
     def act(obs) -> int:
         a, _ = model.predict(np.asarray(obs.frame.ranges, dtype=np.float32), deterministic=True)
         return int(a)
+
     return act
 
 
@@ -69,7 +72,7 @@ def one_run(job: tuple) -> dict:
 
     torch.set_num_threads(1)
     cfg = load_learning_config(params, sets)
-    run = build_run(cfg, seed)                 # maps, encoder, the convergence check with its seeds
+    run = build_run(cfg, seed)  # maps, encoder, the convergence check with its seeds
     s_learn, s_sim, _ = seeds(seed)
     env = RlgaWallFollowingEnv(obs=obs, config=cfg, encoder=run.encoder)
     env.reset(seed=s_sim)
@@ -100,8 +103,15 @@ def one_run(job: tuple) -> dict:
 
     kw = dict(DQN_DEFAULTS, **dqn_over)
     kw.setdefault("policy_kwargs", {"net_arch": NET_ARCH})
-    model = DQN("MlpPolicy", env, seed=int(s_learn % 2 ** 31), device="cpu", verbose=0,
-                tensorboard_log=str(tb_dir) if tb_dir else None, **kw)
+    model = DQN(
+        "MlpPolicy",
+        env,
+        seed=int(s_learn % 2**31),
+        device="cpu",
+        verbose=0,
+        tensorboard_log=str(tb_dir) if tb_dir else None,
+        **kw,
+    )
     judge = Judge()
     name = f"dqn-{obs}-seed{seed}"
     t0 = time.perf_counter()
@@ -117,42 +127,79 @@ def one_run(job: tuple) -> dict:
     robust = judged = 0
     if judge.converged_at is not None and rejudge:
         robust, judged = rejudge_policy(run, greedy(), rejudge, seed)
-    return {"algo": f"dqn-{obs}", "seed": seed, "converged": judge.converged_at is not None,
-            "minutes": steps * cfg.robot.control_period / 60.0, "learning_steps": int(steps),
-            "wall_seconds": wall, "best_check": max((p for _, p in judge.checks), default=0),
-            "checks": len(judge.checks), "rejudged_proper": robust,
-            "rejudged": judged,
-            "dqn": {k: v for k, v in kw.items() if k != "policy_kwargs"}, "config": sets,
-            "model": str(saved) if saved else None}
+    return {
+        "algo": f"dqn-{obs}",
+        "seed": seed,
+        "converged": judge.converged_at is not None,
+        "minutes": steps * cfg.robot.control_period / 60.0,
+        "learning_steps": int(steps),
+        "wall_seconds": wall,
+        "best_check": max((p for _, p in judge.checks), default=0),
+        "checks": len(judge.checks),
+        "rejudged_proper": robust,
+        "rejudged": judged,
+        "dqn": {k: v for k, v in kw.items() if k != "policy_kwargs"},
+        "config": sets,
+        "model": str(saved) if saved else None,
+    }
 
 
 def add_arguments(sp) -> None:
     sp.add_argument("--seeds", default="1..4", help="'A..B' or a comma list")
-    sp.add_argument("--obs", default="state", help="state (one-hot SOM state), sonar (16 readings), or both: state,sonar")
-    sp.add_argument("--params", action="append", default=None, help="parameter files (default: manual; only "
-                                                                        "maps, robot, sonar and convergence matter)")
-    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="override one learning parameter, e.g. --set convergence.steps=1000")
-    sp.add_argument("--dqn", action="append", default=[], metavar="KEY=VALUE",
-                    help=f"override a DQN argument, e.g. --dqn learning_rate=5e-4 (defaults: {DQN_DEFAULTS})")
+    sp.add_argument(
+        "--obs", default="state", help="state (one-hot SOM state), sonar (16 readings), or both: state,sonar"
+    )
+    sp.add_argument(
+        "--params",
+        action="append",
+        default=None,
+        help="parameter files (default: manual; only maps, robot, sonar and convergence matter)",
+    )
+    sp.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one learning parameter, e.g. --set convergence.steps=1000",
+    )
+    sp.add_argument(
+        "--dqn",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help=f"override a DQN argument, e.g. --dqn learning_rate=5e-4 (defaults: {DQN_DEFAULTS})",
+    )
     sp.add_argument("--budget-minutes", type=float, default=120.0, help="learning budget per run [robot minutes]")
-    sp.add_argument("--rejudge", type=int, default=2, help="fresh 10-minute runs per start pose of the test map that "
-                    "re-judge every converged policy (0: none; default: %(default)s)")
+    sp.add_argument(
+        "--rejudge",
+        type=int,
+        default=2,
+        help="fresh 10-minute runs per start pose of the test map that "
+        "re-judge every converged policy (0: none; default: %(default)s)",
+    )
     sp.add_argument("--jobs", type=int, default=2, help="parallel runs [processes]")
     from .backends import add_arguments as add_backend_arguments
+
     add_backend_arguments(sp)
-    sp.add_argument("--out", default="runs/baseline-dqn", help="directory for the per-run JSON, summary.json and "
-                                                               "models/ (each run's final model, SB3 .zip)")
+    sp.add_argument(
+        "--out",
+        default="runs/baseline-dqn",
+        help="directory for the per-run JSON, summary.json and models/ (each run's final model, SB3 .zip)",
+    )
     sp.add_argument("--no-save-model", action="store_true", help="do not save the models")
-    sp.add_argument("--tensorboard", default=None, metavar="DIR",
-                    help="log training scalars and the judge's checks to TensorBoard in DIR (needs the "
-                         "tensorboard package)")
+    sp.add_argument(
+        "--tensorboard",
+        default=None,
+        metavar="DIR",
+        help="log training scalars and the judge's checks to TensorBoard in DIR (needs the tensorboard package)",
+    )
 
 
 def main(args) -> int:
     from .core.config import parse_overrides
     from .core.paths import config_dir
     from .seeds import parse_range, run_jobs
+
     seeds = parse_range(args.seeds)
     sets = dict(parse_overrides(args.set), **{"convergence.budget_minutes": args.budget_minutes})
     dqn_over = parse_overrides(args.dqn)
@@ -160,14 +207,27 @@ def main(args) -> int:
     obs_types = args.obs.split(",")
     if args.tensorboard:
         import importlib.util
-        if importlib.util.find_spec("tensorboard") is None:     # optional: not among the pinned extras
+
+        if importlib.util.find_spec("tensorboard") is None:  # optional: not among the pinned extras
             from .core.errors import UsageError
-            raise UsageError("--tensorboard: the tensorboard package is not installed (pip install tensorboard); "
-                             "nothing was run") from None
+
+            raise UsageError(
+                "--tensorboard: the tensorboard package is not installed (pip install tensorboard); nothing was run"
+            ) from None
     model_dir = None if args.no_save_model else str(Path(args.out) / "models")
     jobs = [(s, o, params, sets, dqn_over, args.rejudge, model_dir, args.tensorboard) for o in obs_types for s in seeds]
-    print(f"rlga baseline-dqn --obs {args.obs} --seeds {args.seeds} --budget-minutes {args.budget_minutes:g} "
-          f"--jobs {args.jobs}: {len(jobs)} runs", flush=True)
-    run_jobs(one_run, jobs, args.jobs, Path(args.out), args.budget_minutes,
-             backend=getattr(args, "backend", "local"), address=getattr(args, "address", None))
+    print(
+        f"rlga baseline-dqn --obs {args.obs} --seeds {args.seeds} --budget-minutes {args.budget_minutes:g} "
+        f"--jobs {args.jobs}: {len(jobs)} runs",
+        flush=True,
+    )
+    run_jobs(
+        one_run,
+        jobs,
+        args.jobs,
+        Path(args.out),
+        args.budget_minutes,
+        backend=getattr(args, "backend", "local"),
+        address=getattr(args, "address", None),
+    )
     return 0

@@ -3,17 +3,18 @@
 
     .venv/bin/python scripts/bench_resume.py --kills 100 --seed 3 [--json runs/bench-resume.json]
 
-A reference run is learnt once, never killed. Then, trial after trial, a fresh `rlga learn` is SIGKILLed
-at a moment drawn uniformly from [0, wall time of the reference process] (interpreter start-up included),
-every second trial (``--kill-resumes-every``) its resume is SIGKILLed too, and `rlga learn --resume DIR` finishes the run (when the
-kill came before the first checkpoint there is nothing to resume and the run starts again). Counted: kills
-that hit a live process, final Q-tables bit-identical to the reference's, artefacts that load, stale
-temporaries left. One process at a time.
+A reference run is learnt once, never killed. Then, trial after trial, a fresh `rlga learn` is SIGKILLed at a
+moment drawn uniformly from [0, wall time of the reference process] (interpreter start-up included), every
+second trial (``--kill-resumes-every``) its resume is SIGKILLed too, and `rlga learn --resume DIR` finishes
+the run (when the kill came before the first checkpoint there is nothing to resume and the run starts again).
+Counted: kills that hit a live process, final Q-tables bit-identical to the reference's, artefacts that load,
+stale temporaries left. One process at a time.
 
     .venv/bin/python scripts/bench_resume.py --replay-cost 9000 --seed 1
 
 measures what a resume costs instead: learn to command 9000, checkpoint, then rebuild + re-execute + verify.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -33,10 +34,32 @@ from rlga_ros.core import artifacts, checkpoint
 
 def learn(args, out: Path, resume: bool) -> list[str]:
     if resume and (out / checkpoint.NAME).exists():
-        return [sys.executable, "-m", "rlga_ros.cli", "learn", "--resume", str(out), "--checkpoint-every",
-                str(args.checkpoint_every), "--no-plot"]
-    return [sys.executable, "-m", "rlga_ros.cli", "learn", "--seed", str(args.seed), "--budget-minutes",
-            str(args.budget_minutes), "--checkpoint-every", str(args.checkpoint_every), "--no-plot", "--out", str(out)]
+        return [
+            sys.executable,
+            "-m",
+            "rlga_ros.cli",
+            "learn",
+            "--resume",
+            str(out),
+            "--checkpoint-every",
+            str(args.checkpoint_every),
+            "--no-plot",
+        ]
+    return [
+        sys.executable,
+        "-m",
+        "rlga_ros.cli",
+        "learn",
+        "--seed",
+        str(args.seed),
+        "--budget-minutes",
+        str(args.budget_minutes),
+        "--checkpoint-every",
+        str(args.checkpoint_every),
+        "--no-plot",
+        "--out",
+        str(out),
+    ]
 
 
 def run_and_kill(cmd: list[str], delay: float) -> bool:
@@ -55,8 +78,11 @@ def replay_cost(args) -> int:
     from rlga_ros.core.config import load_learning_config
     from rlga_ros.core.learning import build_run
     from rlga_ros.core.paths import config_dir
-    cfg = load_learning_config([config_dir() / "tasks" / "wall_following.yaml", "manual"],
-                               {"algo": "rlga", "convergence.budget_minutes": args.budget_minutes})
+
+    cfg = load_learning_config(
+        [config_dir() / "tasks" / "wall_following.yaml", "manual"],
+        {"algo": "rlga", "convergence.budget_minutes": args.budget_minutes},
+    )
     with tempfile.TemporaryDirectory(prefix="bench-resume-") as tmp:
         run = build_run(cfg, args.seed)
         env = run.make_env()
@@ -68,6 +94,7 @@ def replay_cost(args) -> int:
                 return judge(policy)
             finally:
                 in_checks[0] += time.process_time() - c0
+
         run.session.check = timed_check
         t, c = time.perf_counter(), time.process_time()
         checkpoint.replay(run, env, args.replay_cost)
@@ -78,12 +105,15 @@ def replay_cost(args) -> int:
         ck.write()
         w_wall, w_cpu = time.perf_counter() - t, time.process_time() - c
         r = checkpoint.resume(tmp)
-        print(f"seed {args.seed}: learning to command {args.replay_cost} ({run.session.robot_steps} robot steps, "
-              f"{run.session.minutes:.1f} robot-min): {learn_wall:.2f} s wall, {learn_cpu:.2f} s CPU ({in_checks[0]:.2f} s CPU in "
-              f"{len(run.session.checks)} convergence checks); checkpoint write "
-              f"{w_wall * 1e3:.1f} ms wall, {w_cpu * 1e3:.1f} ms CPU; resume (rebuild + re-execute + verify): "
-              f"{r.replay_seconds:.2f} s wall, {r.replay_cpu_seconds:.2f} s CPU = "
-              f"{args.replay_cost / max(r.replay_cpu_seconds, 1e-9):.0f} commands per CPU-second")
+        print(
+            f"seed {args.seed}: learning to command {args.replay_cost} ({run.session.robot_steps} robot steps, "
+            f"{run.session.minutes:.1f} robot-min): {learn_wall:.2f} s wall, {learn_cpu:.2f} s CPU "
+            f"({in_checks[0]:.2f} s CPU in "
+            f"{len(run.session.checks)} convergence checks); checkpoint write "
+            f"{w_wall * 1e3:.1f} ms wall, {w_cpu * 1e3:.1f} ms CPU; resume (rebuild + re-execute + verify): "
+            f"{r.replay_seconds:.2f} s wall, {r.replay_cpu_seconds:.2f} s CPU = "
+            f"{args.replay_cost / max(r.replay_cpu_seconds, 1e-9):.0f} commands per CPU-second"
+        )
     return 0
 
 
@@ -94,11 +124,21 @@ def main(argv=None) -> int:
     ap.add_argument("--budget-minutes", type=float, default=60.0)
     ap.add_argument("--checkpoint-every", type=int, default=500)
     ap.add_argument("--rng", type=int, default=0, help="seed of the kill moments")
-    ap.add_argument("--kill-resumes-every", type=int, default=2, metavar="K",
-                    help="every K-th run, SIGKILL its resume too (0 = never: one kill and one Q-table per run)")
+    ap.add_argument(
+        "--kill-resumes-every",
+        type=int,
+        default=2,
+        metavar="K",
+        help="every K-th run, SIGKILL its resume too (0 = never: one kill and one Q-table per run)",
+    )
     ap.add_argument("--json", default=None)
-    ap.add_argument("--replay-cost", type=int, default=None, metavar="COMMANDS",
-                    help="measure the cost of resuming at this command instead of killing")
+    ap.add_argument(
+        "--replay-cost",
+        type=int,
+        default=None,
+        metavar="COMMANDS",
+        help="measure the cost of resuming at this command instead of killing",
+    )
     args = ap.parse_args(argv)
     if args.replay_cost is not None:
         return replay_cost(args)
@@ -117,8 +157,11 @@ def main(argv=None) -> int:
             d = work / f"t{trials}"
             k0 = kills
             kills += run_and_kill(learn(args, d, False), rng.uniform(0.0, t_ref))
-            if args.kill_resumes_every and trials % args.kill_resumes_every == args.kill_resumes_every - 1 \
-                    and kills < args.kills:
+            if (
+                args.kill_resumes_every
+                and trials % args.kill_resumes_every == args.kill_resumes_every - 1
+                and kills < args.kills
+            ):
                 k = run_and_kill(learn(args, d, True), rng.uniform(0.0, t_ref))
                 kills += k
                 resumed_kills += k
@@ -138,23 +181,33 @@ def main(argv=None) -> int:
             stale += sum(1 for f in d.iterdir() if f.name.endswith(".tmp"))
             print(f"\rtrial {trials}: {kills} kills, {identical}/{trials} bit-identical", end="", flush=True)
     c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    res = {"kills": kills, "kills_of_resumed_runs": resumed_kills, "killed_runs": killed_runs,
-           "killed_runs_identical_q": killed_identical, "trials": trials, "identical_q": identical,
-           "loadable": loadable, "stale_temporaries": stale, "trials_killed_before_first_checkpoint": before_checkpoint,
-           "reference_wall_s": round(t_ref, 2), "wall_s": round(time.perf_counter() - t0, 1),
-           "cpu_s": round(c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime, 1),
-           "command": " ".join(["scripts/bench_resume.py", *(argv if argv is not None else sys.argv[1:])])}
-    print(f"\n{kills} SIGKILLs ({resumed_kills} of them of resumed runs) hit {killed_runs} of {trials} runs "
-          f"({trials - killed_runs} had finished before their kill moment); {before_checkpoint} were killed before "
-          f"their first checkpoint and started again, the others resumed: {killed_identical}/{killed_runs} killed "
-          f"runs and {identical}/{trials} of all ended with the never-killed run's Q-table bit for bit; "
-          f"{loadable}/{trials} loadable, {stale} stale temporaries; {res['wall_s']} s wall, {res['cpu_s']} s CPU "
-          f"(reference run {t_ref:.1f} s wall)")
+    res = {
+        "kills": kills,
+        "kills_of_resumed_runs": resumed_kills,
+        "killed_runs": killed_runs,
+        "killed_runs_identical_q": killed_identical,
+        "trials": trials,
+        "identical_q": identical,
+        "loadable": loadable,
+        "stale_temporaries": stale,
+        "trials_killed_before_first_checkpoint": before_checkpoint,
+        "reference_wall_s": round(t_ref, 2),
+        "wall_s": round(time.perf_counter() - t0, 1),
+        "cpu_s": round(c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime, 1),
+        "command": " ".join(["scripts/bench_resume.py", *(argv if argv is not None else sys.argv[1:])]),
+    }
+    print(
+        f"\n{kills} SIGKILLs ({resumed_kills} of them of resumed runs) hit {killed_runs} of {trials} runs "
+        f"({trials - killed_runs} had finished before their kill moment); {before_checkpoint} were killed before "
+        f"their first checkpoint and started again, the others resumed: {killed_identical}/{killed_runs} killed "
+        f"runs and {identical}/{trials} of all ended with the never-killed run's Q-table bit for bit; "
+        f"{loadable}/{trials} loadable, {stale} stale temporaries; {res['wall_s']} s wall, {res['cpu_s']} s CPU "
+        f"(reference run {t_ref:.1f} s wall)"
+    )
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(res, indent=2) + "\n")
     return 0 if identical == trials == loadable and stale == 0 else 1
-
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ policy in ``--fresh`` fresh runs exactly as `rlga seeds` (same starts, same nois
 failing run prints where it failed (rounded to the metre), why, and how often the learner had visited
 the states of the last steps before the failure.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -34,9 +35,18 @@ def main() -> int:
             if not run.run().converged:
                 continue
             policy, visits = run.learner.greedy(), run.learner.transitions.visits
-            judge = ConvergenceCheck(run.test_world, run.encoder, run.check.task, run.actions, cfg.convergence.steps,
-                                     0, 99_991 + seed, runs=1, sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar})
-            for i in range(args.fresh):     # as rlga_ros.seeds.rejudge_policy
+            judge = ConvergenceCheck(
+                run.test_world,
+                run.encoder,
+                run.check.task,
+                run.actions,
+                cfg.convergence.steps,
+                0,
+                99_991 + seed,
+                runs=1,
+                sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar},
+            )
+            for i in range(args.fresh):  # as rlga_ros.seeds.rejudge_policy
                 judge.starts = [run.test_world.starts[i % len(run.test_world.starts)]]
                 res = judge(policy, record=True)
                 if not res.failed:
@@ -45,7 +55,7 @@ def main() -> int:
                 x, y = (int(v) for v in np.round(res.poses[k, :2]))
                 spots[(algo, x, y)] += 1
                 reasons[(algo, res.failure_reason)] += 1
-                rows.append((algo, seed, i, x, y, [int(visits[s]) for s in res.states[max(0, k - 5):k + 4]]))
+                rows.append((algo, seed, i, x, y, [int(visits[s]) for s in res.states[max(0, k - 5) : k + 4]]))
     for algo, seed, i, x, y, v in rows:
         print(f"{algo} seed {seed} fresh run {i}: failed near ({x}, {y}) m; visits of the states around it {v}")
     print("failure reasons:", dict(reasons))

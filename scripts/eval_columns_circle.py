@@ -8,6 +8,7 @@ from the column's centre) and judges it with :func:`rlga_ros.core.assessment.ass
 same fresh seeds as ``rlga baseline-reactive``). If it is proper, a failure there is the controller's,
 not the map's (docs/LEARNING.md, "Evaluation maps and the reactive baseline").
 """
+
 from __future__ import annotations
 
 import argparse
@@ -41,9 +42,15 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=10)
     a = ap.parse_args()
     cfg = reactive_config()
-    res = assess(ConstantTurn(-cfg.robot.linear_speed / a.radius), ["eval_office"],
-                 encoder=StateEncoder.load(resolve_som(cfg.som)), cfg=cfg, starts=[5, 6], seeds=a.seeds,
-                 label=f"constant turn, radius {a.radius:g} m")
+    res = assess(
+        ConstantTurn(-cfg.robot.linear_speed / a.radius),
+        ["eval_office"],
+        encoder=StateEncoder.load(resolve_som(cfg.som)),
+        cfg=cfg,
+        starts=[5, 6],
+        seeds=a.seeds,
+        label=f"constant turn, radius {a.radius:g} m",
+    )
     print(res.table())
     return 0
 

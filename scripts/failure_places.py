@@ -8,6 +8,7 @@ policies, per 1 m cell, with the reason of the failure (too close ahead / too cl
 
     .venv/bin/python scripts/failure_places.py runs/compare-long480 --maps test,training --seeds 2
 """
+
 from __future__ import annotations
 
 import argparse
@@ -43,7 +44,9 @@ def main() -> None:
     for r in rows:
         sets = r.get("sets", r.get("config", {}))
         params = (r.get("spec") or {}).get("params", ["manual"])
-        cfg = load_learning_config([config_dir() / "tasks" / "wall_following.yaml", *params], dict(sets, algo=r["algo"]))
+        cfg = load_learning_config(
+            [config_dir() / "tasks" / "wall_following.yaml", *params], dict(sets, algo=r["algo"])
+        )
         enc = StateEncoder.load(resolve_som(cfg.som))
         a = assess(np.array(r["policy"]), maps, encoder=enc, cfg=cfg, seeds=args.seeds, salt=r["seed"])
         for m in maps:

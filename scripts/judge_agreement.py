@@ -10,6 +10,7 @@ differences, and the CPU seconds of each backend.
 
     .venv/bin/python scripts/judge_agreement.py 'runs/compare-rollouts/ref-seed*.json' --seeds 3
 """
+
 from __future__ import annotations
 
 import argparse
@@ -27,7 +28,7 @@ def sign_test(pos: int, neg: int) -> float:
     if n == 0:
         return 1.0
     k = min(pos, neg)
-    return min(1.0, 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2 ** n)
+    return min(1.0, 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2**n)
 
 
 def main() -> int:
@@ -42,6 +43,7 @@ def main() -> int:
     from rlga_ros.core.assessment import assess, reactive_config, wilson
     from rlga_ros.core.learning import resolve_som
     from rlga_ros.core.som import StateEncoder
+
     files = sorted({f for p in a.rows for f in glob.glob(p)})
     if not files:
         raise SystemExit(f"judge_agreement: no row files match {a.rows}")
@@ -54,36 +56,56 @@ def main() -> int:
         ks = {}
         for b in ("pymunk", "compiled"):
             c0 = time.process_time()
-            res = assess(policy, [a.map], encoder=enc, cfg=cfg, seeds=a.seeds, steps=a.steps, salt=a.salt,
-                         rollouts=b)
+            res = assess(policy, [a.map], encoder=enc, cfg=cfg, seeds=a.seeds, steps=a.steps, salt=a.salt, rollouts=b)
             cpu[b] += time.process_time() - c0
             ks[b] = (res.total().k, res.total().n, sum(r.proper_steps for r in res.runs))
         per.append({"file": f, "converged": row.get("converged"), **{b: list(v) for b, v in ks.items()}})
-        print(f"{f}: pymunk {ks['pymunk'][0]}/{ks['pymunk'][1]}, compiled {ks['compiled'][0]}/{ks['compiled'][1]}",
-              flush=True)
-    out = {"map": a.map, "seeds_per_start": a.seeds, "steps": a.steps, "salt": a.salt, "policies": per,
-           "cpu_seconds": cpu}
+        print(
+            f"{f}: pymunk {ks['pymunk'][0]}/{ks['pymunk'][1]}, compiled {ks['compiled'][0]}/{ks['compiled'][1]}",
+            flush=True,
+        )
+    out = {
+        "map": a.map,
+        "seeds_per_start": a.seeds,
+        "steps": a.steps,
+        "salt": a.salt,
+        "policies": per,
+        "cpu_seconds": cpu,
+    }
     for b in ("pymunk", "compiled"):
         k, n = sum(p[b][0] for p in per), sum(p[b][1] for p in per)
-        out[b] = {"proper": k, "runs": n, "fraction": k / n, "wilson95": wilson(k, n),
-                  "mean_proper_steps": sum(p[b][2] for p in per) / n}
+        out[b] = {
+            "proper": k,
+            "runs": n,
+            "fraction": k / n,
+            "wilson95": wilson(k, n),
+            "mean_proper_steps": sum(p[b][2] for p in per) / n,
+        }
     diff = [p["compiled"][0] - p["pymunk"][0] for p in per]
     pos, neg = sum(d > 0 for d in diff), sum(d < 0 for d in diff)
     fp = np.array([p["pymunk"][0] for p in per], float)
     fc = np.array([p["compiled"][0] for p in per], float)
-    out["sign_test"] = {"compiled_more": pos, "pymunk_more": neg, "ties": len(diff) - pos - neg,
-                        "p": sign_test(pos, neg)}
+    out["sign_test"] = {
+        "compiled_more": pos,
+        "pymunk_more": neg,
+        "ties": len(diff) - pos - neg,
+        "p": sign_test(pos, neg),
+    }
     out["correlation"] = float(np.corrcoef(fp, fc)[0, 1]) if fp.std() > 0 and fc.std() > 0 else None
     print(f"\n{len(per)} policies × {a.seeds} fresh runs per start of {a.map!r} per backend")
     for b in ("pymunk", "compiled"):
         o = out[b]
-        print(f"  {b:<9} proper {o['proper']}/{o['runs']} = {o['fraction']:.3f} "
-              f"(95 % {o['wilson95'][0]:.3f}–{o['wilson95'][1]:.3f}), mean proper steps {o['mean_proper_steps']:.0f}, "
-              f"{cpu[b]:.1f} s CPU")
+        print(
+            f"  {b:<9} proper {o['proper']}/{o['runs']} = {o['fraction']:.3f} "
+            f"(95 % {o['wilson95'][0]:.3f}–{o['wilson95'][1]:.3f}), mean proper steps {o['mean_proper_steps']:.0f}, "
+            f"{cpu[b]:.1f} s CPU"
+        )
     s = out["sign_test"]
-    print(f"  per policy: compiled more proper in {s['compiled_more']}, pymunk in {s['pymunk_more']}, "
-          f"ties {s['ties']}; sign test p = {s['p']:.3g}; correlation of per-policy counts "
-          f"{out['correlation'] if out['correlation'] is None else round(out['correlation'], 3)}")
+    print(
+        f"  per policy: compiled more proper in {s['compiled_more']}, pymunk in {s['pymunk_more']}, "
+        f"ties {s['ties']}; sign test p = {s['p']:.3g}; correlation of per-policy counts "
+        f"{out['correlation'] if out['correlation'] is None else round(out['correlation'], 3)}"
+    )
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(out, fh, indent=2)

@@ -1,7 +1,8 @@
 """What a map at the caps costs (config/maps/README.md quotes this): parse time, sonar step, float32 error.
 
-    .venv/bin/python scripts/measure_map_caps.py
+.venv/bin/python scripts/measure_map_caps.py
 """
+
 from __future__ import annotations
 
 import math
@@ -14,10 +15,11 @@ from rlga_ros.core.sonar import SonarConfig, SonarRing
 
 
 def ring_map(n: int, radius: float) -> str:
-    pts = [[round(radius * math.cos(2 * math.pi * i / n), 4), round(radius * math.sin(2 * math.pi * i / n), 4)]
-           for i in range(n)]
-    return (f"format: rlga_map/1\nname: ring\nwalls:\n  - points: {pts}\n    closed: true\n"
-            f"starts:\n  - [0.0, 0.0, 0]\n")
+    pts = [
+        [round(radius * math.cos(2 * math.pi * i / n), 4), round(radius * math.sin(2 * math.pi * i / n), 4)]
+        for i in range(n)
+    ]
+    return f"format: rlga_map/1\nname: ring\nwalls:\n  - points: {pts}\n    closed: true\nstarts:\n  - [0.0, 0.0, 0]\n"
 
 
 def main() -> None:
@@ -33,8 +35,10 @@ def main() -> None:
         for _ in range(reps):
             ring.measure_xyt(0.0, 0.0, 0.0, rng)
         sonar_ms = (time.process_time() - c) / reps * 1e3
-        print(f"{n:6d} segments ({len(text) / 1024:.0f} KiB): parse {parse_cpu:.2f} s CPU ({parse_wall:.2f} s wall), "
-              f"sonar ring {sonar_ms:.2f} ms CPU per step")
+        print(
+            f"{n:6d} segments ({len(text) / 1024:.0f} KiB): parse {parse_cpu:.2f} s CPU ({parse_wall:.2f} s wall), "
+            f"sonar ring {sonar_ms:.2f} ms CPU per step"
+        )
     for coord in (10.0, MAX_COORD, 1e6, 1e9):
         step = np.spacing(np.float32(coord))
         print(f"float32 spacing at |x| = {coord:g} m: {float(step):.2g} m")

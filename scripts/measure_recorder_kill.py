@@ -7,6 +7,7 @@ The count is an upper bound: the learner goes on answering until the launcher ha
 kill, and those cycles count as lost too (docs/BAGS.md, "Crash tolerance"). Work dir:
 /tmp/rlga-recorder-kill/<storage>.
 """
+
 from __future__ import annotations
 
 import json
@@ -27,18 +28,42 @@ def main(storage: str, wait_s: float) -> dict:
     work = Path(f"/tmp/rlga-recorder-kill/{storage}")
     shutil.rmtree(work, ignore_errors=True)
     work.mkdir(parents=True)
-    (work / "p.yaml").write_text("/**:\n  ros__parameters:\n    save_every_s: 0.0\n    convergence:\n"
-                                 "      budget_minutes: 600.0\n      check_every_steps: 100000\n")
+    (work / "p.yaml").write_text(
+        "/**:\n  ros__parameters:\n    save_every_s: 0.0\n    convergence:\n"
+        "      budget_minutes: 600.0\n      check_every_steps: 100000\n"
+    )
     env = ros_helpers.subprocess_env(int(os.environ.get("ROS_DOMAIN_ID", "22")))
     proc = ros_helpers.start_process(
-        [sys.executable, "-m", "rlga_ros.cli", "launch", "learn", "--seed", "5", "--params-file", str(work / "p.yaml"),
-         "--out", str(work / "out"), "--record", str(work / "bag"), "--record-storage", storage,
-         "--domain-id", env["ROS_DOMAIN_ID"]], env, work / "launch.log")
+        [
+            sys.executable,
+            "-m",
+            "rlga_ros.cli",
+            "launch",
+            "learn",
+            "--seed",
+            "5",
+            "--params-file",
+            str(work / "p.yaml"),
+            "--out",
+            str(work / "out"),
+            "--record",
+            str(work / "bag"),
+            "--record-storage",
+            storage,
+            "--domain-id",
+            env["ROS_DOMAIN_ID"],
+        ],
+        env,
+        work / "launch.log",
+    )
     if not ros_helpers.wait_for_log(proc, "graph ready: sending the first command", 120):
         raise SystemExit(f"the graph did not start; see {work / 'launch.log'}")
     time.sleep(wait_s)
-    rec = next(p for p in ros_helpers.descendants(proc.pid)
-               if b"rlga_ros.nodes.recorder_node" in Path(f"/proc/{p}/cmdline").read_bytes())
+    rec = next(
+        p
+        for p in ros_helpers.descendants(proc.pid)
+        if b"rlga_ros.nodes.recorder_node" in Path(f"/proc/{p}/cmdline").read_bytes()
+    )
     os.kill(rec, signal.SIGKILL)
     rc = proc.wait(120)
     m = json.loads((work / "out" / "metrics.json").read_text())
@@ -46,10 +71,17 @@ def main(storage: str, wait_s: float) -> dict:
     per, _ = bags.recorded_keys(work / "bag")
     recorded = len({k for k in per.get("/clock", ()) if k > 0})
     cycles, wall = m["ros"]["cycles"], m["wall_seconds"]
-    return {"storage": storage, "launcher_exit": rc, "cycles_run": cycles, "cycles_in_bag": recorded,
-            "lost_cycles_at_most": cycles - recorded, "cycles_per_s": round(cycles / wall),
-            "lost_seconds_at_most": round((cycles - recorded) / (cycles / wall), 3),
-            "messages_kept": res["messages"], "tail_bytes_dropped": res["unreadable_tail_bytes"]}
+    return {
+        "storage": storage,
+        "launcher_exit": rc,
+        "cycles_run": cycles,
+        "cycles_in_bag": recorded,
+        "lost_cycles_at_most": cycles - recorded,
+        "cycles_per_s": round(cycles / wall),
+        "lost_seconds_at_most": round((cycles - recorded) / (cycles / wall), 3),
+        "messages_kept": res["messages"],
+        "tail_bytes_dropped": res["unreadable_tail_bytes"],
+    }
 
 
 if __name__ == "__main__":

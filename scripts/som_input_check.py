@@ -12,6 +12,7 @@ and the share of readings in states whose majority class differs from the readin
 The shipped layout is compared with other clip ranges and sonar groups, each trained the same way
 (``rlga train-som`` recipe: 30,000 readings of the training map, seed 0).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -66,18 +67,29 @@ def main() -> None:
     sonar = {"sonar": SonarConfig()}
     data = {m: wander_readings(load_map(m), args.steps, 5, sim_kwargs=sonar) for m in ("training", "test")}
     train = wander_readings(load_map("training"), 30000, 0)
-    print(f"| layout | states used (training / test) | H(class | state) bits, training / test | "
-          f"readings against their state's majority, training / test |\n|---|---|---|---|")
-    base_h = {m: float(-sum(q * math.log2(q) for q in np.bincount(classes(r, p), minlength=3) / len(r) if q > 0))
-              for m, r in data.items()}
+    print(
+        "| layout | states used (training / test) | H(class | state) bits, training / test | "
+        "readings against their state's majority, training / test |\n|---|---|---|---|"
+    )
+    base_h = {
+        m: float(-sum(q * math.log2(q) for q in np.bincount(classes(r, p), minlength=3) / len(r) if q > 0))
+        for m, r in data.items()
+    }
     for name, change in LAYOUTS.items():
-        enc = StateEncoder.load(resolve_som("wall_following")) if change is None else \
-            train_encoder(train, dataclasses.replace(ENCODER_PRESETS["wall_following"], **change))
+        enc = (
+            StateEncoder.load(resolve_som("wall_following"))
+            if change is None
+            else train_encoder(train, dataclasses.replace(ENCODER_PRESETS["wall_following"], **change))
+        )
         res = {m: score(enc, r, classes(r, p)) for m, r in data.items()}
-        print(f"| {name} | {res['training'][0]} / {res['test'][0]} | {res['training'][1]:.3f} / "
-              f"{res['test'][1]:.3f} | {100 * res['training'][2]:.1f} % / {100 * res['test'][2]:.1f} % |")
-    print(f"\nH(class) without states: training {base_h['training']:.3f}, test {base_h['test']:.3f} bits; "
-          f"{time.perf_counter() - t0:.0f} s wall, {time.process_time() - c0:.0f} s CPU")
+        print(
+            f"| {name} | {res['training'][0]} / {res['test'][0]} | {res['training'][1]:.3f} / "
+            f"{res['test'][1]:.3f} | {100 * res['training'][2]:.1f} % / {100 * res['test'][2]:.1f} % |"
+        )
+    print(
+        f"\nH(class) without states: training {base_h['training']:.3f}, test {base_h['test']:.3f} bits; "
+        f"{time.perf_counter() - t0:.0f} s wall, {time.process_time() - c0:.0f} s CPU"
+    )
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ how often the reactive action is its state's majority action (how much the state
 
     .venv/bin/python scripts/state_policy_ceiling.py --seeds 10 --json runs/ceiling.json
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,7 +33,7 @@ from rlga_ros.core.learning import resolve_som  # noqa: E402
 from rlga_ros.core.reactive import ReactiveParams, ReactiveWallFollower  # noqa: E402
 from rlga_ros.core.som import StateEncoder  # noqa: E402
 
-COLLECT_SALT = 0x5EED       # collection runs never share noise with the judged runs (salt 0)
+COLLECT_SALT = 0x5EED  # collection runs never share noise with the judged runs (salt 0)
 
 
 class Agent(ReactiveWallFollower):
@@ -44,8 +45,15 @@ class Agent(ReactiveWallFollower):
     bit of memory it keeps). The latch follows the readings whoever drives.
     """
 
-    def __init__(self, actions, params, n_states: int, memory: str = "none", table: np.ndarray | None = None,
-                 prior: "Agent | None" = None):
+    def __init__(
+        self,
+        actions,
+        params,
+        n_states: int,
+        memory: str = "none",
+        table: np.ndarray | None = None,
+        prior: "Agent | None" = None,
+    ):
         super().__init__(actions, params)
         self.memory, self.table = memory, table
         self.n_aux = {"none": 1, "prev_action": len(actions.angular_speeds), "latch": 2}[memory]
@@ -66,7 +74,7 @@ class Agent(ReactiveWallFollower):
         return state * self.n_aux + aux
 
     def __call__(self, obs) -> int:
-        w = self.p.side * self.angular_speed(obs.frame.ranges)      # updates the latch
+        w = self.p.side * self.angular_speed(obs.frame.ranges)  # updates the latch
         c = self.cell(obs.state)
         self.wanted[c] += w
         w += self._carry
@@ -75,7 +83,7 @@ class Agent(ReactiveWallFollower):
         self.counts[c, a] += 1
         if self.table is not None:
             a = int(self.table[c])
-            self._carry = 0.0                   # the table drove: no dithering debt of the expert's
+            self._carry = 0.0  # the table drove: no dithering debt of the expert's
         self._prev = a
         return a
 
@@ -107,15 +115,18 @@ def main() -> int:
     ap.add_argument("--maps", default="training,test,eval", help="maps judged on")
     ap.add_argument("--steps", type=int, default=2000, help="steps per run (2000 = 10 robot-minutes)")
     ap.add_argument("--dagger", type=int, default=5, help="DAgger rounds after the first distillation")
-    ap.add_argument("--memory", default="none,prev_action,latch",
-                    help="table cells: SOM state alone (none), x previous action, x the corner latch")
+    ap.add_argument(
+        "--memory",
+        default="none,prev_action,latch",
+        help="table cells: SOM state alone (none), x previous action, x the corner latch",
+    )
     ap.add_argument("--json", default=None, help="write the figures here")
     a = ap.parse_args()
     t0, c0 = time.perf_counter(), time.process_time()
     cfg = reactive_config()
     actions = ActionSet(linear_speed=cfg.robot.linear_speed)
     encoder = StateEncoder.load(resolve_som(cfg.som))
-    n_s, n_a = encoder.n_states, len(actions.angular_speeds)
+    n_s = encoder.n_states
     maps = expand_maps(a.maps)
     kw = dict(encoder=encoder, cfg=cfg, actions=actions, steps=a.steps, seeds=a.seeds)
     out: dict = {"command": "scripts/state_policy_ceiling.py " + " ".join(sys.argv[1:]), "n_states": n_s}
@@ -132,18 +143,26 @@ def main() -> int:
             res = assess(rec, src, salt=COLLECT_SALT, label="reactive (collecting)", **kw)
             visited = int((rec.counts.sum(axis=1) > 0).sum())
             agree = float(rec.counts.max(axis=1).sum() / max(1, rec.counts.sum()))
-            out[key] = {"memory": memory, "collected_on": src, "collection_steps": int(rec.counts.sum()),
-                        "collection_proper": [res.total().k, res.total().n], "cells_visited": visited,
-                        "cells": int(rec.counts.shape[0]), "majority_agreement": agree}
-            print(f"\n== memory {memory}, distilled from {', '.join(src)}: {visited}/{rec.counts.shape[0]} cells "
-                  f"visited in {int(rec.counts.sum())} steps; the reactive action is its cell's majority action "
-                  f"in {100 * agree:.1f} % of steps")
+            out[key] = {
+                "memory": memory,
+                "collected_on": src,
+                "collection_steps": int(rec.counts.sum()),
+                "collection_proper": [res.total().k, res.total().n],
+                "cells_visited": visited,
+                "cells": int(rec.counts.shape[0]),
+                "majority_agreement": agree,
+            }
+            print(
+                f"\n== memory {memory}, distilled from {', '.join(src)}: {visited}/{rec.counts.shape[0]} cells "
+                f"visited in {int(rec.counts.sum())} steps; the reactive action is its cell's majority action "
+                f"in {100 * agree:.1f} % of steps"
+            )
             for rule in ("majority", "mean"):
                 pol = Agent(actions, ReactiveParams(), n_s, memory, distil(rec, speeds, rule))
                 j = assess(pol, maps, label=f"table ({rule}), memory {memory}, {name}", **kw)
                 out[key][rule] = judged(j)
                 print(j.table())
-            d = rec                                 # DAgger from the mean-speed table, a.dagger rounds
+            d = rec  # DAgger from the mean-speed table, a.dagger rounds
             hist = []
             for k in range(a.dagger):
                 d = Agent(actions, ReactiveParams(), n_s, memory, distil(d, speeds, "mean"), d)
@@ -151,17 +170,25 @@ def main() -> int:
                 hist.append([drv.total().k, drv.total().n])
             pol = Agent(actions, ReactiveParams(), n_s, memory, distil(d, speeds, "mean"))
             j = assess(pol, maps, label=f"DAgger table ({a.dagger} rounds), memory {memory}, {name}", **kw)
-            out[key]["dagger"] = dict(judged(j), rounds=a.dagger, collection_proper_per_round=hist,
-                                      cells_visited=int((d.counts.sum(axis=1) > 0).sum()))
+            out[key]["dagger"] = dict(
+                judged(j),
+                rounds=a.dagger,
+                collection_proper_per_round=hist,
+                cells_visited=int((d.counts.sum(axis=1) > 0).sum()),
+            )
             print(f"DAgger rounds (table-driven collection runs proper): {hist}")
             print(j.table())
     near = assess(NearestAction(actions, ReactiveParams()), maps, label="reactive, nearest action (no dither)", **kw)
-    out["reactive_nearest_action"] = {"judged": {m: [p.k, p.n] for m, p in near.per_map().items()},
-                                      "judged_total": [near.total().k, near.total().n]}
+    out["reactive_nearest_action"] = {
+        "judged": {m: [p.k, p.n] for m, p in near.per_map().items()},
+        "judged_total": [near.total().k, near.total().n],
+    }
     print(near.table())
     react = assess(ReactiveWallFollower(actions, ReactiveParams()), maps, label="reactive (raw sonars + memory)", **kw)
-    out["reactive"] = {"judged": {m: [p.k, p.n] for m, p in react.per_map().items()},
-                       "judged_total": [react.total().k, react.total().n]}
+    out["reactive"] = {
+        "judged": {m: [p.k, p.n] for m, p in react.per_map().items()},
+        "judged_total": [react.total().k, react.total().n],
+    }
     print("\n== the reactive controller itself, same runs")
     print(react.table())
     out["wall_seconds"], out["cpu_seconds"] = time.perf_counter() - t0, time.process_time() - c0

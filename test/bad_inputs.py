@@ -20,6 +20,7 @@ Run as a script (the tests do, in a subprocess with RLIMIT_AS set), one group pe
 
 The numbers in docs/BAD_INPUT.md come from ``test/test_bad_input_corpus.py`` (it prints the table).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -41,9 +42,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-MEMORY_CAP = 500 << 20          # bytes, per case
-CPU_LIMIT_S = 60.0              # per case: a "hang" (CPU time, immune to a busy machine)
-MAX_MESSAGE = 700               # characters of a one-line error
+MEMORY_CAP = 500 << 20  # bytes, per case
+CPU_LIMIT_S = 60.0  # per case: a "hang" (CPU time, immune to a busy machine)
+MAX_MESSAGE = 700  # characters of a one-line error
 
 
 @dataclass
@@ -52,7 +53,7 @@ class Case:
     name: str
     fn: Callable[[], Any]
     expect: tuple[type, ...]
-    needles: tuple = ()          # each must be in the message; a tuple element: one of its strings must
+    needles: tuple = ()  # each must be in the message; a tuple element: one of its strings must
 
 
 @dataclass
@@ -146,7 +147,8 @@ starts:
 """
 
 BILLION_LAUGHS = "a: &a [lol, lol, lol, lol, lol, lol, lol, lol, lol]\n" + "".join(
-    f"{chr(98 + i)}: &{chr(98 + i)} [{', '.join(['*' + chr(97 + i)] * 9)}]\n" for i in range(8))
+    f"{chr(98 + i)}: &{chr(98 + i)} [{', '.join(['*' + chr(97 + i)] * 9)}]\n" for i in range(8)
+)
 
 BIG_INT = "9" * 400
 
@@ -170,25 +172,32 @@ def _sparse(path: Path, size: int) -> Path:
 # ================================================================================================
 # Maps
 
+
 def map_cases(work: Path) -> list[Case]:
     from rlga_ros.core.maps import MapError, load_map, parse_map
 
     cases: list[Case] = []
 
     def text(name: str, t: str, *needles: str) -> None:
-        cases.append(Case("map", name, lambda t=t: parse_map(t, "/maps/bad.yaml"), (MapError,), ("bad.yaml",) + needles))
+        cases.append(
+            Case("map", name, lambda t=t: parse_map(t, "/maps/bad.yaml"), (MapError,), ("bad.yaml",) + needles)
+        )
 
     def file(name: str, data: str | bytes, *needles: str) -> None:
         p = _write(work / "maps" / f"{name}.yaml", data)
         cases.append(Case("map", name, lambda p=p: load_map(p), (MapError,), (p.name,) + needles))
 
     g = GOOD_MAP
-    parse_map(g, "good.yaml")           # the base must be good, or every case below is meaningless
+    parse_map(g, "good.yaml")  # the base must be good, or every case below is meaningless
     # document level
     for name, t in [("empty", ""), ("list", "- 1\n- 2\n"), ("scalar", "hello\n"), ("number", "42\n"), ("null", "~\n")]:
         text(f"doc-{name}", t, "document")
-    blocks = {"format": "format: rlga_map/1\n", "name": "name: box\n", "walls": g[g.index("walls:"):g.index("door:")],
-              "starts": g[g.index("starts:"):]}
+    blocks = {
+        "format": "format: rlga_map/1\n",
+        "name": "name: box\n",
+        "walls": g[g.index("walls:") : g.index("door:")],
+        "starts": g[g.index("starts:") :],
+    }
     for key, block in blocks.items():
         text(f"missing-{key}", g.replace(block, ""), key)
     text("unknown-key", g + "colour: red\n", "colour")
@@ -200,27 +209,47 @@ def map_cases(work: Path) -> list[Case]:
     text("wall_side-up", g + "wall_side: up\n", "wall_side")
     text("spread-200", g + "start_heading_spread_deg: 200\n", "start_heading_spread_deg")
     # walls structure
-    text("walls-scalar", g.replace(g[g.index("walls:"):g.index("door:")], "walls: 5\n"), "walls")
-    text("walls-empty", g.replace(g[g.index("walls:"):g.index("door:")], "walls: []\n"), "walls")
+    text("walls-scalar", g.replace(g[g.index("walls:") : g.index("door:")], "walls: 5\n"), "walls")
+    text("walls-empty", g.replace(g[g.index("walls:") : g.index("door:")], "walls: []\n"), "walls")
     text("wall-scalar", g.replace("  - points: [[0, 3], [3.5, 3]]", "  - 7"), "walls.1")
     text("wall-no-points", g.replace("  - points: [[0, 3], [3.5, 3]]", "  - closed: false"), "points")
-    text("wall-unknown-key", g.replace("  - points: [[0, 3], [3.5, 3]]", "  - points: [[0, 3], [3.5, 3]]\n    height: 2"),
-         "height")
+    text(
+        "wall-unknown-key",
+        g.replace("  - points: [[0, 3], [3.5, 3]]", "  - points: [[0, 3], [3.5, 3]]\n    height: 2"),
+        "height",
+    )
     text("wall-closed-yes", g.replace("    closed: true", "    closed: 'yes'"), "closed")
     text("points-scalar", g.replace("[[0, 3], [3.5, 3]]", "3"), "points")
     text("points-one", g.replace("[[0, 3], [3.5, 3]]", "[[0, 3]]"), "at least 2")
-    text("closed-two-points", g.replace("  - points: [[0, 3], [3.5, 3]]", "  - points: [[1, 4], [2, 4]]\n    closed: true"),
-         "at least 3")
+    text(
+        "closed-two-points",
+        g.replace("  - points: [[0, 3], [3.5, 3]]", "  - points: [[1, 4], [2, 4]]\n    closed: true"),
+        "at least 3",
+    )
     text("zero-length", g.replace("[[0, 3], [3.5, 3]]", "[[1, 3], [1, 3], [3.5, 3]]"), "zero-length")
     # coordinates: every place a coordinate appears x every kind of bad number
-    places = {"outer": ("[8, 0]", "[{v}, 0]", "walls.0.points.1"),
-              "inner": ("[3.5, 3]", "[{v}, 3]", "walls.1.points.1"),
-              "start": ("[1.0, 1.0, 0]", "[{v}, 1.0, 0]", "starts.0"),
-              "door": ("center: [4.0, 3.0]", "center: [{v}, 3.0]", "door.center"),
-              "region": ("[[3, 1], [5, 1]", "[[{v}, 1], [5, 1]", "start_region.0")}
-    values = {"nan": ".nan", "inf": ".inf", "-inf": "-.inf", "text": "abc", "null": "~", "bool": "true",
-              "list": "[1]", "1e300": "1.0e+300", "-2000": "-2000.0", "1001": "1001", "bigint": BIG_INT,
-              "1e400": "1.0e+400", "map": "{x: 1}"}
+    places = {
+        "outer": ("[8, 0]", "[{v}, 0]", "walls.0.points.1"),
+        "inner": ("[3.5, 3]", "[{v}, 3]", "walls.1.points.1"),
+        "start": ("[1.0, 1.0, 0]", "[{v}, 1.0, 0]", "starts.0"),
+        "door": ("center: [4.0, 3.0]", "center: [{v}, 3.0]", "door.center"),
+        "region": ("[[3, 1], [5, 1]", "[[{v}, 1], [5, 1]", "start_region.0"),
+    }
+    values = {
+        "nan": ".nan",
+        "inf": ".inf",
+        "-inf": "-.inf",
+        "text": "abc",
+        "null": "~",
+        "bool": "true",
+        "list": "[1]",
+        "1e300": "1.0e+300",
+        "-2000": "-2000.0",
+        "1001": "1001",
+        "bigint": BIG_INT,
+        "1e400": "1.0e+400",
+        "map": "{x: 1}",
+    }
     for pname, (old, new, where) in places.items():
         for vname, v in values.items():
             text(f"coord-{pname}-{vname}", g.replace(old, new.format(v=v)), where)
@@ -230,26 +259,48 @@ def map_cases(work: Path) -> list[Case]:
     text("start-heading-huge", g.replace("[1.0, 1.0, 0]", "[1.0, 1.0, 1.0e+6]"), "starts.0")
     # outer boundary
     text("outer-open", g.replace("    closed: true\n", "", 1), "walls.0", "closed")
-    text("outer-bowtie", g.replace("[[0, 0], [8, 0], [8, 6], [0, 6]]", "[[0, 0], [8, 6], [8, 0], [0, 6]]"),
-         "walls.0", "crosses itself")
-    text("outer-fold-back", g.replace("[[0, 0], [8, 0], [8, 6], [0, 6]]", "[[0, 0], [8, 0], [4, 0], [8, 6], [0, 6]]"),
-         "walls.0", "crosses itself")
-    text("outer-figure-8", g.replace("[[0, 0], [8, 0], [8, 6], [0, 6]]",
-                                     "[[0, 0], [4, 3], [8, 0], [8, 6], [4, 3], [0, 6]]"), "walls.0", "crosses itself")
-    text("outer-overlap", g.replace("[[0, 0], [8, 0], [8, 6], [0, 6]]",
-                                    "[[0, 0], [8, 0], [8, 6], [2, 6], [2, 0.0], [1, 0.0], [1, 6], [0, 6]]"),
-         "walls.0", "crosses itself")
+    text(
+        "outer-bowtie",
+        g.replace("[[0, 0], [8, 0], [8, 6], [0, 6]]", "[[0, 0], [8, 6], [8, 0], [0, 6]]"),
+        "walls.0",
+        "crosses itself",
+    )
+    text(
+        "outer-fold-back",
+        g.replace("[[0, 0], [8, 0], [8, 6], [0, 6]]", "[[0, 0], [8, 0], [4, 0], [8, 6], [0, 6]]"),
+        "walls.0",
+        "crosses itself",
+    )
+    text(
+        "outer-figure-8",
+        g.replace("[[0, 0], [8, 0], [8, 6], [0, 6]]", "[[0, 0], [4, 3], [8, 0], [8, 6], [4, 3], [0, 6]]"),
+        "walls.0",
+        "crosses itself",
+    )
+    text(
+        "outer-overlap",
+        g.replace(
+            "[[0, 0], [8, 0], [8, 6], [0, 6]]", "[[0, 0], [8, 0], [8, 6], [2, 6], [2, 0.0], [1, 0.0], [1, 6], [0, 6]]"
+        ),
+        "walls.0",
+        "crosses itself",
+    )
     text("outer-collinear", g.replace("[[0, 0], [8, 0], [8, 6], [0, 6]]", "[[0, 0], [4, 0], [8, 0]]"), "walls.0")
     text("inner-outside", g.replace("[[0, 3], [3.5, 3]]", "[[9, 3], [12, 3]]"), "walls.1", "outside the outer wall")
-    text("inner-half-outside", g.replace("[[0, 3], [3.5, 3]]", "[[0, 3], [-3.5, 3]]"), "walls.1", "outside the outer wall")
+    text(
+        "inner-half-outside",
+        g.replace("[[0, 3], [3.5, 3]]", "[[0, 3], [-3.5, 3]]"),
+        "walls.1",
+        "outside the outer wall",
+    )
     # starts
-    text("starts-empty", g[:g.index("starts:")] + "starts: []\n", "starts")
-    text("starts-scalar", g[:g.index("starts:")] + "starts: 3\n", "starts")
+    text("starts-empty", g[: g.index("starts:")] + "starts: []\n", "starts")
+    text("starts-scalar", g[: g.index("starts:")] + "starts: 3\n", "starts")
     text("start-outside", g.replace("[1.0, 1.0, 0]", "[20.0, 1.0, 0]"), "starts.0", "outside")
     text("start-far-outside", g.replace("[1.0, 1.0, 0]", "[100.0, 100.0, 0]"), "starts.0", "outside")
     text("start-in-wall", g.replace("[1.0, 1.0, 0]", "[0.1, 1.0, 0]"), "starts.0", "inside a wall")
     text("start-on-inner-wall", g.replace("[1.0, 1.0, 0]", "[2.0, 3.0, 0]"), "starts.0", "inside a wall")
-    text("starts-1001", g[:g.index("starts:")] + "starts:\n" + "  - [1.0, 1.0, 0]\n" * 1001, "starts", "1000")
+    text("starts-1001", g[: g.index("starts:")] + "starts:\n" + "  - [1.0, 1.0, 0]\n" * 1001, "starts", "1000")
     # door and region
     text("door-scalar", g.replace("door: {center: [4.0, 3.0], width: 1.0, normal_deg: 90}", "door: 1"), "door")
     text("door-no-width", g.replace("width: 1.0, ", ""), "door", "width")
@@ -262,17 +313,35 @@ def map_cases(work: Path) -> list[Case]:
     text("region-2-points", g.replace("[[3, 1], [5, 1], [5, 2], [3, 2]]", "[[3, 1], [5, 1]]"), "start_region")
     text("region-zero-area", g.replace("[[3, 1], [5, 1], [5, 2], [3, 2]]", "[[3, 1], [4, 1], [5, 1]]"), "start_region")
     text("region-wrong-side", g.replace("[[3, 1], [5, 1], [5, 2], [3, 2]]", "[[3, 4], [5, 4], [5, 5]]"), "start_region")
-    text("region-outside", g.replace("[[3, 1], [5, 1], [5, 2], [3, 2]]", "[[3, -1], [5, -1], [5, 2], [3, 2]]"),
-         "start_region.0", "outside")
-    text("region-1001", g.replace("[[3, 1], [5, 1], [5, 2], [3, 2]]",
-                                  str([[3 + i / 1000, 1 + (i % 2)] for i in range(1001)])), "start_region", "1000")
+    text(
+        "region-outside",
+        g.replace("[[3, 1], [5, 1], [5, 2], [3, 2]]", "[[3, -1], [5, -1], [5, 2], [3, 2]]"),
+        "start_region.0",
+        "outside",
+    )
+    text(
+        "region-1001",
+        g.replace("[[3, 1], [5, 1], [5, 2], [3, 2]]", str([[3 + i / 1000, 1 + (i % 2)] for i in range(1001)])),
+        "start_region",
+        "1000",
+    )
     # size caps
     n = 10_001
-    ring = [[round(400 * math.cos(2 * math.pi * i / n), 5), round(300 * math.sin(2 * math.pi * i / n), 5)] for i in range(n)]
+    ring = [
+        [round(400 * math.cos(2 * math.pi * i / n), 5), round(300 * math.sin(2 * math.pi * i / n), 5)] for i in range(n)
+    ]
     text("segments-10001", g.replace("[[0, 0], [8, 0], [8, 6], [0, 6]]", json.dumps(ring)), "walls", "10000")
-    text("walls-10001", g.replace(g[g.index("walls:"):g.index("door:")], "walls:\n" + "  - points: [[1, 1], [2, 2]]\n" * 10_001),
-         "walls", "10000")
-    file("walls-1e6", "format: rlga_map/1\nname: big\nwalls:\n" + "  - {points: [[1, 1], [2, 2]]}\n" * 60_000, "larger than")
+    text(
+        "walls-10001",
+        g.replace(g[g.index("walls:") : g.index("door:")], "walls:\n" + "  - points: [[1, 1], [2, 2]]\n" * 10_001),
+        "walls",
+        "10000",
+    )
+    file(
+        "walls-1e6",
+        "format: rlga_map/1\nname: big\nwalls:\n" + "  - {points: [[1, 1], [2, 2]]}\n" * 60_000,
+        "larger than",
+    )
     file("padded-2MB", g + "#" * (2 << 20) + "\n", "larger than")
     big = work / "maps" / "sparse-1GB.yaml"
     big.parent.mkdir(parents=True, exist_ok=True)
@@ -283,10 +352,20 @@ def map_cases(work: Path) -> list[Case]:
     text("alias-wide", "a: &a [1, 2]\nb: [" + ", ".join(["*a"] * 101) + "]\n", "aliases")
     text("alias-recursive", "a: &a [1, *a]\n", "recursive")
     text("alias-recursive-map", "a: &a {b: *a}\n", "recursive")
-    text("alias-merge-bomb", "a: &a {x: 1, y: 2}\n" + "".join(f"m{i}: &m{i} {{<<: [*{'a' if i == 0 else 'm' + str(i - 1)}]," +
-                                                              f" z{i}: {i}}}\n" for i in range(200)), "refused")
-    text("alias-517-bytes", "a: &a [x,x,x,x,x,x,x,x,x,x]\n" + "".join(
-        f"{c}: &{c} [{','.join(['*' + p] * 10)}]\n" for p, c in zip("abcdefgh", "bcdefghi")), "expands to more than")
+    text(
+        "alias-merge-bomb",
+        "a: &a {x: 1, y: 2}\n"
+        + "".join(
+            f"m{i}: &m{i} {{<<: [*{'a' if i == 0 else 'm' + str(i - 1)}]," + f" z{i}: {i}}}\n" for i in range(200)
+        ),
+        "refused",
+    )
+    text(
+        "alias-517-bytes",
+        "a: &a [x,x,x,x,x,x,x,x,x,x]\n"
+        + "".join(f"{c}: &{c} [{','.join(['*' + p] * 10)}]\n" for p, c in zip("abcdefgh", "bcdefghi")),
+        "expands to more than",
+    )
     text("nesting-100", "walls: " + "[" * 100 + "]" * 100 + "\n", "nested")
     text("nesting-5000", "walls: " + "[" * 5000 + "]" * 5000 + "\n", "bad.yaml")
     text("nesting-block-200", "".join("  " * i + f"k{i}:\n" for i in range(200)) + "  " * 200 + "v\n", "nested")
@@ -300,8 +379,18 @@ def map_cases(work: Path) -> list[Case]:
     file("not-utf8", g.encode().replace(b"box", b"b\xff\xfex"), "UTF-8")
     file("nul-bytes", b"\x00" * 64)
     file("random-bytes", bytes(np.random.default_rng(0).integers(0, 256, 4096, dtype=np.uint8)), "random-bytes")
-    cases.append(Case("map", "missing-file", lambda: load_map(work / "maps" / "nope.yaml"), (MapError,), ("nope.yaml", "not found")))
-    cases.append(Case("map", "directory", lambda: load_map(_dir(work / "maps" / "dir.yaml")), (MapError,), ("dir.yaml",)))
+    cases.append(
+        Case(
+            "map",
+            "missing-file",
+            lambda: load_map(work / "maps" / "nope.yaml"),
+            (MapError,),
+            ("nope.yaml", "not found"),
+        )
+    )
+    cases.append(
+        Case("map", "directory", lambda: load_map(_dir(work / "maps" / "dir.yaml")), (MapError,), ("dir.yaml",))
+    )
     cases.append(Case("map", "unknown-name", lambda: load_map("no_such_map"), (MapError,), ("no_such_map", "training")))
     return cases
 
@@ -314,8 +403,10 @@ def _dir(p: Path) -> Path:
 # ================================================================================================
 # Parameter files (every leaf of LearningConfig, data-driven: a new key gets its cases automatically)
 
+
 def _leaves(obj: Any, prefix: str = "") -> list[tuple[str, type, dataclasses.Field, Any]]:
     import typing
+
     out = []
     for f in dataclasses.fields(obj):
         v = getattr(obj, f.name)
@@ -326,7 +417,7 @@ def _leaves(obj: Any, prefix: str = "") -> list[tuple[str, type, dataclasses.Fie
     return out
 
 
-FILE_STRINGS = {"train_map", "som", "convergence.test_map"}      # checked when the run is built (cli cases)
+FILE_STRINGS = {"train_map", "som", "convergence.test_map"}  # checked when the run is built (cli cases)
 
 
 def bad_values(cls: type, f: dataclasses.Field, tp: Any) -> list[tuple[str, Any]]:
@@ -335,7 +426,7 @@ def bad_values(cls: type, f: dataclasses.Field, tp: Any) -> list[tuple[str, Any]
 
     try:
         from rlga_ros.core.config import DEFAULT_ABS_LIMIT, field_meta
-    except ImportError:          # an older rlga_ros (the corpus run against main, for the "before" counts)
+    except ImportError:  # an older rlga_ros (the corpus run against main, for the "before" counts)
         DEFAULT_ABS_LIMIT, field_meta = None, lambda _cls, f: dict(f.metadata or {})  # noqa: N806
     md = field_meta(cls, f)
     lo, hi, choices = md.get("lo"), md.get("hi"), md.get("choices")
@@ -373,6 +464,7 @@ def bad_values(cls: type, f: dataclasses.Field, tp: Any) -> list[tuple[str, Any]
 
 def _yaml_dump(data: Any) -> str:
     import yaml
+
     return yaml.safe_dump(data, sort_keys=False, allow_unicode=True, width=1 << 20)
 
 
@@ -385,7 +477,9 @@ def params_cases(work: Path) -> list[Case]:
 
     def file(name: str, content: str | bytes, *needles: str) -> None:
         p = _write(d / f"{name}.yaml", content)
-        cases.append(Case("params_file", name, lambda p=p: load_learning_config([p]), (ConfigError,), (p.name,) + needles))
+        cases.append(
+            Case("params_file", name, lambda p=p: load_learning_config([p]), (ConfigError,), (p.name,) + needles)
+        )
 
     for dotted, cls, f, tp in _leaves(LearningConfig()):
         if dotted in FILE_STRINGS:
@@ -395,7 +489,8 @@ def params_cases(work: Path) -> list[Case]:
             data = {head: {tail: v}} if tail else {dotted: v}
             if isinstance(v, float) and not math.isfinite(v):
                 text = _yaml_dump({head: {tail: 0.0}} if tail else {dotted: 0.0}).replace(
-                    "0.0", ".nan" if math.isnan(v) else ".inf")
+                    "0.0", ".nan" if math.isnan(v) else ".inf"
+                )
             else:
                 text = _yaml_dump(data)
             file(f"{dotted}-{vname}", text, dotted)
@@ -419,32 +514,55 @@ def params_cases(work: Path) -> list[Case]:
     file("population-min-above-max", "rlga: {population_min: 15, population_max: 10}\n", "population_min")
     file("substeps-too-few", "robot: {linear_speed: 1.5, substeps: 1}\n", "substeps")
     file("sonar-max-below-min", "sonar: {min_range: 2.0, max_range: 1.0}\n", "max_range")
-    cases.append(Case("params_file", "missing-file", lambda: load_learning_config([d / "nope.yaml"]), (ConfigError,),
-                      ("nope.yaml", "not found")))
-    cases.append(Case("params_file", "unknown-set", lambda: load_learning_config(["no_such_set"]), (ConfigError,),
-                      ("no_such_set",)))
+    cases.append(
+        Case(
+            "params_file",
+            "missing-file",
+            lambda: load_learning_config([d / "nope.yaml"]),
+            (ConfigError,),
+            ("nope.yaml", "not found"),
+        )
+    )
+    cases.append(
+        Case(
+            "params_file",
+            "unknown-set",
+            lambda: load_learning_config(["no_such_set"]),
+            (ConfigError,),
+            ("no_such_set",),
+        )
+    )
     big = _sparse(d / "sparse-1GB.yaml", 1 << 30)
-    cases.append(Case("params_file", "sparse-1GB", lambda: load_learning_config([big]), (ConfigError,),
-                      ("sparse-1GB.yaml", "larger than")))
+    cases.append(
+        Case(
+            "params_file",
+            "sparse-1GB",
+            lambda: load_learning_config([big]),
+            (ConfigError,),
+            ("sparse-1GB.yaml", "larger than"),
+        )
+    )
     return cases
 
 
 # ================================================================================================
 # The rlga command: --set, options, artefacts (in-process cli.main: exit code 2 and one line on stderr)
 
+
 def _cli(argv: list[str]) -> None:
     from rlga_ros import cli
+
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
         try:
             code = cli.main(argv)
-        except SystemExit as e:           # argparse: usage line + error line, exit 2
+        except SystemExit as e:  # argparse: usage line + error line, exit 2
             code = e.code
     text = err.getvalue().strip()
     if code == 2 and "Traceback" not in text:
         lines = text.splitlines()
         if len(lines) >= 2 and lines[0].startswith("usage:") and ": error: " in lines[-1]:
-            text = lines[-1]              # argparse's own form: the usage, then one error line
+            text = lines[-1]  # argparse's own form: the usage, then one error line
         raise CliError(text)
     if "Traceback" in text:
         raise AssertionError(f"exit code {code}, stderr {text[-300:]!r}")
@@ -459,74 +577,114 @@ def cli_cases(work: Path, good_policy: Path) -> list[Case]:
         cases.append(Case(kind, name, lambda argv=argv: _cli(argv), (CliError,), needles))
 
     learn = ["learn", "--no-plot", "--out", out, "--budget-minutes", "0.5"]
-    sets = [("ttd.beta=abc", "ttd.beta"), ("ttd.beta=7", "ttd.beta"), ("ttd.beta=0", "ttd.beta"),
-            ("ttd.beta=nan", "ttd.beta"), ("ttd.m=1.5", "ttd.m"), (f"ttd.m={BIG_INT}", "ttd.m"),
-            ("ttd.m=-3", "ttd.m"), ("ttd=5", "ttd"), ("ttd.beta.x=1", "beta.x"), ("nope=1", "nope"),
-            ("ttd.nope=1", "nope"), ("ttd.beta=[0.3", "--set ttd.beta"), ("ttd.beta", "key=value"),
-            ("=3", "override"), ("robot.control_period=1e-9", "robot.control_period"),
-            ("robot.control_period=0", "robot.control_period"), ("robot.control_period=-0.3", "robot.control_period"),
-            ("robot.radius=100", "robot.radius"), ("sonar.rays_per_cone=100000", "sonar.rays_per_cone"),
-            ("sonar.max_range=1e12", "sonar.max_range"), ("wall_following.close_sonars=[]", "close_sonars"),
-            ("wall_following.close_sonars=[99]", "close_sonars"), ("wall_following.d_min=0.9", "d_min"),
-            ("rlga.population_min=50", "population_min"), ("convergence.steps=0", "convergence.steps"),
-            ("convergence.test_start=99", "test_start"),
-            ("train_map=nope", "nope"), ("som=nope", "nope"), ("convergence.test_map=/nonexistent/m.yaml", "m.yaml"),
-            ("task=door_traversal", "door"), ("algo=sarsa", "algo"), ("task=juggling", "task"),
-            ("rlga.mutation_rule=random", "mutation_rule"), ("ttd.beta=!!python/object/apply:os.system [ls]", "ttd.beta"),
-            ("ttd.beta=&a [*a]", "recursive")]
+    sets = [
+        ("ttd.beta=abc", "ttd.beta"),
+        ("ttd.beta=7", "ttd.beta"),
+        ("ttd.beta=0", "ttd.beta"),
+        ("ttd.beta=nan", "ttd.beta"),
+        ("ttd.m=1.5", "ttd.m"),
+        (f"ttd.m={BIG_INT}", "ttd.m"),
+        ("ttd.m=-3", "ttd.m"),
+        ("ttd=5", "ttd"),
+        ("ttd.beta.x=1", "beta.x"),
+        ("nope=1", "nope"),
+        ("ttd.nope=1", "nope"),
+        ("ttd.beta=[0.3", "--set ttd.beta"),
+        ("ttd.beta", "key=value"),
+        ("=3", "override"),
+        ("robot.control_period=1e-9", "robot.control_period"),
+        ("robot.control_period=0", "robot.control_period"),
+        ("robot.control_period=-0.3", "robot.control_period"),
+        ("robot.radius=100", "robot.radius"),
+        ("sonar.rays_per_cone=100000", "sonar.rays_per_cone"),
+        ("sonar.max_range=1e12", "sonar.max_range"),
+        ("wall_following.close_sonars=[]", "close_sonars"),
+        ("wall_following.close_sonars=[99]", "close_sonars"),
+        ("wall_following.d_min=0.9", "d_min"),
+        ("rlga.population_min=50", "population_min"),
+        ("convergence.steps=0", "convergence.steps"),
+        ("convergence.test_start=99", "test_start"),
+        ("train_map=nope", "nope"),
+        ("som=nope", "nope"),
+        ("convergence.test_map=/nonexistent/m.yaml", "m.yaml"),
+        ("task=door_traversal", "door"),
+        ("algo=sarsa", "algo"),
+        ("task=juggling", "task"),
+        ("rlga.mutation_rule=random", "mutation_rule"),
+        ("ttd.beta=!!python/object/apply:os.system [ls]", "ttd.beta"),
+        ("ttd.beta=&a [*a]", "recursive"),
+    ]
     for s, needle in sets:
         cli("set", s[:40], learn + ["--set", s], needle)
     # the option --budget-minutes would override this --set (the option wins), so none here
-    cli("set", "convergence.budget_minutes=-1.0", ["learn", "--no-plot", "--out", out, "--set",
-                                                   "convergence.budget_minutes=-1.0"], "budget_minutes")
-    bad_map = _write(work / "cli" / "bowtie.yaml", GOOD_MAP.replace("[[0, 0], [8, 0], [8, 6], [0, 6]]", "[[0, 0], [8, 6], [8, 0], [0, 6]]"))
-    cli("set", "train_map=self-intersecting", learn + ["--set", f"train_map={bad_map}"], "bowtie.yaml", "crosses itself")
-    cli("set", "params=invalid-yaml", learn + ["--params", str(_write(work / "cli" / "bad.yaml", "ttd: [\n"))], "bad.yaml")
+    cli(
+        "set",
+        "convergence.budget_minutes=-1.0",
+        ["learn", "--no-plot", "--out", out, "--set", "convergence.budget_minutes=-1.0"],
+        "budget_minutes",
+    )
+    bad_map = _write(
+        work / "cli" / "bowtie.yaml",
+        GOOD_MAP.replace("[[0, 0], [8, 0], [8, 6], [0, 6]]", "[[0, 0], [8, 6], [8, 0], [0, 6]]"),
+    )
+    cli(
+        "set", "train_map=self-intersecting", learn + ["--set", f"train_map={bad_map}"], "bowtie.yaml", "crosses itself"
+    )
+    cli(
+        "set",
+        "params=invalid-yaml",
+        learn + ["--params", str(_write(work / "cli" / "bad.yaml", "ttd: [\n"))],
+        "bad.yaml",
+    )
     # options
-    opts = [("evaluate-steps--5", ["evaluate", str(good_policy), "--steps", "-5"], "--steps"),
-            ("evaluate-steps-0", ["evaluate", str(good_policy), "--steps", "0"], "--steps"),
-            ("evaluate-steps-1e8", ["evaluate", str(good_policy), "--steps", "100000000"], "--steps"),
-            ("evaluate-steps-text", ["evaluate", str(good_policy), "--steps", "many"], "--steps"),
-            ("evaluate-start-99", ["evaluate", str(good_policy), "--start", "99"], "--start"),
-            ("evaluate-start--1", ["evaluate", str(good_policy), "--start", "-1"], "--start"),
-            ("evaluate-seed--1", ["evaluate", str(good_policy), "--seed", "-1"], "--seed"),
-            ("evaluate-map-nope", ["evaluate", str(good_policy), "--map", "nope"], "nope"),
-            ("evaluate-map-bowtie", ["evaluate", str(good_policy), "--map", str(bad_map)], "bowtie.yaml"),
-            ("evaluate-missing-dir", ["evaluate", str(work / "nope")], "nope"),
-            ("evaluate-seeds-0", ["evaluate", str(good_policy), "--maps", "test", "--seeds", "0"], "--seeds"),
-            ("evaluate-starts-99", ["evaluate", str(good_policy), "--maps", "test", "--starts", "99"], "99"),
-            ("evaluate-maps-nope", ["evaluate", str(good_policy), "--maps", "nope"], "nope"),
-            ("reactive-steps-0", ["baseline-reactive", "--maps", "test", "--steps", "0"], "--steps"),
-            ("reactive-set-x", ["baseline-reactive", "--maps", "test", "--set", "gain=2"], "gain"),
-            ("learn-seed--1", learn + ["--seed", "-1"], "--seed"),
-            ("learn-seed-bigint", learn + ["--seed", BIG_INT], "--seed"),
-            ("learn-seed-text", learn + ["--seed", "x"], "--seed"),
-            ("learn-budget--1", ["learn", "--budget-minutes", "-1"], "--budget-minutes"),
-            ("learn-budget-0", ["learn", "--budget-minutes", "0"], "--budget-minutes"),
-            ("learn-budget-nan", ["learn", "--budget-minutes", "nan"], "--budget-minutes"),
-            ("learn-budget-inf", ["learn", "--budget-minutes", "inf"], "--budget-minutes"),
-            ("learn-task-x", ["learn", "--task", "x"], "--task"),
-            ("learn-params-missing", learn + ["--params", str(work / "nope.yaml")], "nope.yaml"),
-            ("train-som-states-1", ["train-som", "--states", "1", "--out", out + "/s.npz"], "--states"),
-            ("train-som-states-1e9", ["train-som", "--states", "1000000000", "--out", out + "/s.npz"], "--states"),
-            ("train-som-steps-0", ["train-som", "--steps", "0", "--out", out + "/s.npz"], "--steps"),
-            ("train-som-map-bowtie", ["train-som", "--map", str(bad_map), "--out", out + "/s.npz"], "bowtie.yaml"),
-            ("bench-steps-0", ["bench", "--steps", "0"], "--steps"),
-            ("seeds-text", ["seeds", "--seeds", "x", "--out", out], "seeds"),
-            ("seeds-reversed", ["seeds", "--seeds", "5..1", "--out", out], "seeds"),
-            ("seeds-huge", ["seeds", "--seeds", "1..999999999", "--out", out], "seeds"),
-            ("seeds-jobs-0", ["seeds", "--jobs", "0", "--out", out], "--jobs"),
-            ("bag-info-missing", ["bag", "info", str(work / "nobag")], "nobag"),
-            ("learn-offline-missing", ["learn-offline", "--bag", str(work / "nobag"), "--out", out], "nobag")]
+    opts = [
+        ("evaluate-steps--5", ["evaluate", str(good_policy), "--steps", "-5"], "--steps"),
+        ("evaluate-steps-0", ["evaluate", str(good_policy), "--steps", "0"], "--steps"),
+        ("evaluate-steps-1e8", ["evaluate", str(good_policy), "--steps", "100000000"], "--steps"),
+        ("evaluate-steps-text", ["evaluate", str(good_policy), "--steps", "many"], "--steps"),
+        ("evaluate-start-99", ["evaluate", str(good_policy), "--start", "99"], "--start"),
+        ("evaluate-start--1", ["evaluate", str(good_policy), "--start", "-1"], "--start"),
+        ("evaluate-seed--1", ["evaluate", str(good_policy), "--seed", "-1"], "--seed"),
+        ("evaluate-map-nope", ["evaluate", str(good_policy), "--map", "nope"], "nope"),
+        ("evaluate-map-bowtie", ["evaluate", str(good_policy), "--map", str(bad_map)], "bowtie.yaml"),
+        ("evaluate-missing-dir", ["evaluate", str(work / "nope")], "nope"),
+        ("evaluate-seeds-0", ["evaluate", str(good_policy), "--maps", "test", "--seeds", "0"], "--seeds"),
+        ("evaluate-starts-99", ["evaluate", str(good_policy), "--maps", "test", "--starts", "99"], "99"),
+        ("evaluate-maps-nope", ["evaluate", str(good_policy), "--maps", "nope"], "nope"),
+        ("reactive-steps-0", ["baseline-reactive", "--maps", "test", "--steps", "0"], "--steps"),
+        ("reactive-set-x", ["baseline-reactive", "--maps", "test", "--set", "gain=2"], "gain"),
+        ("learn-seed--1", learn + ["--seed", "-1"], "--seed"),
+        ("learn-seed-bigint", learn + ["--seed", BIG_INT], "--seed"),
+        ("learn-seed-text", learn + ["--seed", "x"], "--seed"),
+        ("learn-budget--1", ["learn", "--budget-minutes", "-1"], "--budget-minutes"),
+        ("learn-budget-0", ["learn", "--budget-minutes", "0"], "--budget-minutes"),
+        ("learn-budget-nan", ["learn", "--budget-minutes", "nan"], "--budget-minutes"),
+        ("learn-budget-inf", ["learn", "--budget-minutes", "inf"], "--budget-minutes"),
+        ("learn-task-x", ["learn", "--task", "x"], "--task"),
+        ("learn-params-missing", learn + ["--params", str(work / "nope.yaml")], "nope.yaml"),
+        ("train-som-states-1", ["train-som", "--states", "1", "--out", out + "/s.npz"], "--states"),
+        ("train-som-states-1e9", ["train-som", "--states", "1000000000", "--out", out + "/s.npz"], "--states"),
+        ("train-som-steps-0", ["train-som", "--steps", "0", "--out", out + "/s.npz"], "--steps"),
+        ("train-som-map-bowtie", ["train-som", "--map", str(bad_map), "--out", out + "/s.npz"], "bowtie.yaml"),
+        ("bench-steps-0", ["bench", "--steps", "0"], "--steps"),
+        ("seeds-text", ["seeds", "--seeds", "x", "--out", out], "seeds"),
+        ("seeds-reversed", ["seeds", "--seeds", "5..1", "--out", out], "seeds"),
+        ("seeds-huge", ["seeds", "--seeds", "1..999999999", "--out", out], "seeds"),
+        ("seeds-jobs-0", ["seeds", "--jobs", "0", "--out", out], "--jobs"),
+        ("bag-info-missing", ["bag", "info", str(work / "nobag")], "nobag"),
+        ("learn-offline-missing", ["learn-offline", "--bag", str(work / "nobag"), "--out", out], "nobag"),
+    ]
     bad_yaml = str(_write(work / "cli" / "launch-bad.yaml", "/**:\n  ros__parameters:\n    seed: [1, 2\n"))
     bomb = str(_write(work / "cli" / "launch-bomb.yaml", BILLION_LAUGHS))
     listed = str(_write(work / "cli" / "launch-list.yaml", "- 1\n"))
-    opts += [("launch-params-invalid-yaml", ["launch", "learn", "--params-file", bad_yaml, "--out", out], "launch-bad.yaml"),
-             ("launch-params-alias-bomb", ["launch", "learn", "--params-file", bomb, "--out", out], "expands"),
-             ("launch-params-list", ["launch", "learn", "--params-file", listed, "--out", out], "mapping"),
-             ("launch-params-missing", ["launch", "learn", "--params-file", str(work / "nope.yaml")], "nope.yaml"),
-             ("launch-remap-bad", ["launch", "learn", "--remap", "cmd_vel", "--out", out], "--remap"),
-             ("launch-execute-no-policy", ["launch", "execute"], "--policy")]
+    opts += [
+        ("launch-params-invalid-yaml", ["launch", "learn", "--params-file", bad_yaml, "--out", out], "launch-bad.yaml"),
+        ("launch-params-alias-bomb", ["launch", "learn", "--params-file", bomb, "--out", out], "expands"),
+        ("launch-params-list", ["launch", "learn", "--params-file", listed, "--out", out], "mapping"),
+        ("launch-params-missing", ["launch", "learn", "--params-file", str(work / "nope.yaml")], "nope.yaml"),
+        ("launch-remap-bad", ["launch", "learn", "--remap", "cmd_vel", "--out", out], "--remap"),
+        ("launch-execute-no-policy", ["launch", "execute"], "--policy"),
+    ]
     for name, argv, needle in opts:
         cli("cli_option", name, argv, needle)
     return cases
@@ -534,6 +692,7 @@ def cli_cases(work: Path, good_policy: Path) -> list[Case]:
 
 # ================================================================================================
 # SOM files, policy.npz, meta.json
+
 
 def _npz_bytes(arrays: dict[str, np.ndarray], compressed: bool = False) -> bytes:
     buf = io.BytesIO()
@@ -565,7 +724,7 @@ def _zip_stream(name: str, header: bytes, zeros: int) -> bytes:
             chunk = bytes(1 << 20)
             left = zeros
             while left > 0:
-                fh.write(chunk[:min(left, len(chunk))])
+                fh.write(chunk[: min(left, len(chunk))])
                 left -= len(chunk)
     return buf.getvalue()
 
@@ -617,32 +776,64 @@ def file_format_cases(work: Path, som_path: Path, good_policy: Path) -> list[Cas
     som("weights-shape", _npz_bytes({**good, "w_front": good["w_front"][:2]}), "shape")
     som("weights-missing", _npz_bytes({k: v for k, v in good.items() if k != "w_second"}), "weights")
     som("extra-member", _npz_bytes({**good, "x": np.zeros(3)}), "x")
-    som("object-pickle", _zip({"meta.npy": _npy(good["meta"]), "w_front.npy": _npy(np.array([{"a": 1}], dtype=object))}),
-        "w_front", "dtype")
-    som("header-6GiB", _zip({"meta.npy": _npy(good["meta"]),
-                             "w_front.npy": _forged_npy((20000, 20000, 2), payload=bytes(6 << 20))}), "w_front", "cap")
-    som("header-lies", _zip({"meta.npy": _npy(good["meta"]), "w_front.npy": _forged_npy((10, 10, 4), payload=bytes(16))}),
-        "w_front", "truncated or forged")
+    som(
+        "object-pickle",
+        _zip({"meta.npy": _npy(good["meta"]), "w_front.npy": _npy(np.array([{"a": 1}], dtype=object))}),
+        "w_front",
+        "dtype",
+    )
+    som(
+        "header-6GiB",
+        _zip({"meta.npy": _npy(good["meta"]), "w_front.npy": _forged_npy((20000, 20000, 2), payload=bytes(6 << 20))}),
+        "w_front",
+        "cap",
+    )
+    som(
+        "header-lies",
+        _zip({"meta.npy": _npy(good["meta"]), "w_front.npy": _forged_npy((10, 10, 4), payload=bytes(16))}),
+        "w_front",
+        "truncated or forged",
+    )
     som("header-negative", _zip({"meta.npy": _npy(good["meta"]), "w_front.npy": _forged_npy((-1, 4))}), "w_front")
-    som("header-garbage", _zip({"meta.npy": _npy(good["meta"]), "w_front.npy": b"\x93NUMPY\x01\x00\x10\x00{'descr': os}   \n"}),
-        "w_front")
-    som("members-100", _zip({**{f"w_{i}.npy": _npy(np.zeros(1)) for i in range(100)}, "meta.npy": _npy(good["meta"])}),
-        "members")
+    som(
+        "header-garbage",
+        _zip({"meta.npy": _npy(good["meta"]), "w_front.npy": b"\x93NUMPY\x01\x00\x10\x00{'descr': os}   \n"}),
+        "w_front",
+    )
+    som(
+        "members-100",
+        _zip({**{f"w_{i}.npy": _npy(np.zeros(1)) for i in range(100)}, "meta.npy": _npy(good["meta"])}),
+        "members",
+    )
     som("not-npy-member", _zip({"meta.npy": _npy(good["meta"]), "evil.sh": b"rm -rf /"}), "evil.sh")
-    som("structured-dtype", _zip({"meta.npy": _npy(good["meta"]),
-                                  "w_front.npy": _npy(np.zeros(3, dtype=[("a", "<f8"), ("b", "<i4")]))}), "w_front")
+    som(
+        "structured-dtype",
+        _zip({"meta.npy": _npy(good["meta"]), "w_front.npy": _npy(np.zeros(3, dtype=[("a", "<f8"), ("b", "<i4")]))}),
+        "w_front",
+    )
     som("zip-bomb-256MiB", _zip_stream("w_front.npy", _forged_npy((1 << 25,)), 1 << 28), "w_front")
     sp = _sparse(sdir / "sparse-1GB.npz", 1 << 30)
-    cases.append(Case("som_file", "sparse-1GB", lambda: StateEncoder.load(sp), (SomFileError,), ("sparse-1GB.npz", "larger")))
-    cases.append(Case("som_file", "missing", lambda: StateEncoder.load(sdir / "nope.npz"), (SomFileError,), ("nope.npz",)))
+    cases.append(
+        Case("som_file", "sparse-1GB", lambda: StateEncoder.load(sp), (SomFileError,), ("sparse-1GB.npz", "larger"))
+    )
+    cases.append(
+        Case("som_file", "missing", lambda: StateEncoder.load(sdir / "nope.npz"), (SomFileError,), ("nope.npz",))
+    )
 
     # --- policy.npz and meta.json: copies of a good artefact, one thing broken in each
     src_meta = json.loads((good_policy / "meta.json").read_text())
     src_arrays = dict(np.load(good_policy / "policy.npz", allow_pickle=False))
     ns, na = src_meta["n_states"], src_meta["n_actions"]
 
-    def artefact(kind: str, name: str, meta_obj: Any = None, arrays: dict | None = None, raw_meta: bytes | None = None,
-                 raw_policy: bytes | None = None, *needles: str) -> None:
+    def artefact(
+        kind: str,
+        name: str,
+        meta_obj: Any = None,
+        arrays: dict | None = None,
+        raw_meta: bytes | None = None,
+        raw_policy: bytes | None = None,
+        *needles: str,
+    ) -> None:
         d = work / kind / name
         d.mkdir(parents=True, exist_ok=True)
         _write(d / "som.npz", (good_policy / "som.npz").read_bytes())
@@ -676,8 +867,12 @@ def file_format_cases(work: Path, som_path: Path, good_policy: Path) -> list[Cas
     good_pol = (good_policy / "policy.npz").read_bytes()
     pol("truncated", None, good_pol[: len(good_pol) // 2], "policy.npz")
     pol("object-pickle", None, _zip({"q.npy": _npy(q), "policy.npy": _npy(np.array([print], dtype=object))}), "dtype")
-    pol("header-6GiB", None, _zip({"q.npy": _forged_npy((1 << 19, 1 << 11), payload=bytes(6 << 20)), "policy.npy": _npy(p)}),
-        "cap")
+    pol(
+        "header-6GiB",
+        None,
+        _zip({"q.npy": _forged_npy((1 << 19, 1 << 11), payload=bytes(6 << 20)), "policy.npy": _npy(p)}),
+        "cap",
+    )
     pol("header-lies", None, _zip({"q.npy": _forged_npy((ns, na), payload=bytes(8)), "policy.npy": _npy(p)}), "forged")
     pol("zip-bomb-256MiB", None, _zip_stream("q.npy", _forged_npy((1 << 25,)), 1 << 28), "q")
     pol("members-65", None, _zip({f"a{i}.npy": _npy(np.zeros(1)) for i in range(65)}), "members")
@@ -688,7 +883,15 @@ def file_format_cases(work: Path, som_path: Path, good_policy: Path) -> list[Cas
     d_sp.mkdir(parents=True, exist_ok=True)
     _write(d_sp / "meta.json", json.dumps(src_meta))
     _sparse(d_sp / "policy.npz", 1 << 30)
-    cases.append(Case("policy_file", "sparse-1GB", lambda: artifacts.load(d_sp), (artifacts.ArtifactError,), ("policy.npz", "larger")))
+    cases.append(
+        Case(
+            "policy_file",
+            "sparse-1GB",
+            lambda: artifacts.load(d_sp),
+            (artifacts.ArtifactError,),
+            ("policy.npz", "larger"),
+        )
+    )
 
     def meta_case(name: str, meta_obj: Any = None, raw: bytes | None = None, *needles: str) -> None:
         artefact("meta_json", name, meta_obj, None, raw, None, "meta.json", *needles)
@@ -699,10 +902,10 @@ def file_format_cases(work: Path, som_path: Path, good_policy: Path) -> list[Cas
     meta_case("number", 42, None, "object")
     meta_case("null", None, b"null", "object")
     meta_case("true", None, b"true", "object")
-    meta_case("invalid", None, b"{\"format\": ", "JSON")
-    meta_case("not-utf8", None, b"{\"format\": \"\xff\"}", "UTF-8")
+    meta_case("invalid", None, b'{"format": ', "JSON")
+    meta_case("not-utf8", None, b'{"format": "\xff"}', "UTF-8")
     meta_case("deep", None, b"[" * 100000 + b"]" * 100000, "nested")
-    meta_case("bigint-5000-digits", None, b"{\"n_states\": " + b"9" * 5000 + b"}", "meta.json")
+    meta_case("bigint-5000-digits", None, b'{"n_states": ' + b"9" * 5000 + b"}", "meta.json")
     meta_case("format-missing", {k: v for k, v in m.items() if k != "format"}, None, "format")
     meta_case("format-other", {**m, "format": "other"}, None, "format")
     meta_case("version-2", {**m, "version": 2}, None, "version")
@@ -716,14 +919,28 @@ def file_format_cases(work: Path, som_path: Path, good_policy: Path) -> list[Cas
     meta_case("n_actions-1", {**m, "n_actions": 1}, None, "n_actions")
     meta_case("n_actions-bool", {**m, "n_actions": True}, None, "n_actions")
     meta_case("actions-list", {**m, "actions": [1, 2]}, None, "actions")
-    meta_case("actions-short", {**m, "actions": {**m["actions"], "angular_speeds": m["actions"]["angular_speeds"][:-1]}},
-              None, "angular_speeds")
-    meta_case("actions-nan", None, json.dumps({**m, "actions": {**m["actions"], "angular_speeds":
-                                                                [float("nan")] * na}}).encode(), "angular_speeds")
-    meta_case("actions-text", {**m, "actions": {**m["actions"], "angular_speeds": ["left"] * na}}, None, "angular_speeds")
+    meta_case(
+        "actions-short",
+        {**m, "actions": {**m["actions"], "angular_speeds": m["actions"]["angular_speeds"][:-1]}},
+        None,
+        "angular_speeds",
+    )
+    meta_case(
+        "actions-nan",
+        None,
+        json.dumps({**m, "actions": {**m["actions"], "angular_speeds": [float("nan")] * na}}).encode(),
+        "angular_speeds",
+    )
+    meta_case(
+        "actions-text", {**m, "actions": {**m["actions"], "angular_speeds": ["left"] * na}}, None, "angular_speeds"
+    )
     meta_case("linear-speed-0", {**m, "actions": {**m["actions"], "linear_speed": 0}}, None, "linear_speed")
-    meta_case("linear-speed-missing", {**m, "actions": {"angular_speeds": m["actions"]["angular_speeds"]}}, None,
-              "linear_speed")
+    meta_case(
+        "linear-speed-missing",
+        {**m, "actions": {"angular_speeds": m["actions"]["angular_speeds"]}},
+        None,
+        "linear_speed",
+    )
     meta_case("config-list", {**m, "config": [1]}, None, "config")
     meta_case("seed-negative", {**m, "seed": -1}, None, "seed")
     meta_case("seed-float", {**m, "seed": 1.5}, None, "seed")
@@ -734,8 +951,15 @@ def file_format_cases(work: Path, som_path: Path, good_policy: Path) -> list[Cas
     d_big = work / "meta_json" / "sparse-17MB"
     d_big.mkdir(parents=True, exist_ok=True)
     _sparse(d_big / "meta.json", 17 << 20)
-    cases.append(Case("meta_json", "sparse-17MB", lambda: artifacts.load(d_big), (artifacts.ArtifactError,),
-                      ("meta.json", "larger")))
+    cases.append(
+        Case(
+            "meta_json",
+            "sparse-17MB",
+            lambda: artifacts.load(d_big),
+            (artifacts.ArtifactError,),
+            ("meta.json", "larger"),
+        )
+    )
     # meta.json whose stored config is bad: refused when the policy is evaluated (the config loader names the file)
     for key, val in [("ttd", {"beta": 7}), ("robot", {"control_period": 1e-9}), ("task", "juggling"), ("ttd", 5)]:
         name = f"config-{key}-{str(val)[:20]}"
@@ -746,13 +970,21 @@ def file_format_cases(work: Path, som_path: Path, good_policy: Path) -> list[Cas
         cfg = dict(m["config"])
         cfg[key] = {**cfg[key], **val} if isinstance(val, dict) and isinstance(cfg.get(key), dict) else val
         _write(d / "meta.json", json.dumps({**m, "config": cfg}))
-        cases.append(Case("meta_json", name, lambda d=d: _cli(["evaluate", str(d), "--steps", "10"]), (CliError,),
-                          ("meta.json", key)))
+        cases.append(
+            Case(
+                "meta_json",
+                name,
+                lambda d=d: _cli(["evaluate", str(d), "--steps", "10"]),
+                (CliError,),
+                ("meta.json", key),
+            )
+        )
     return cases
 
 
 # ================================================================================================
 # Bags
+
 
 def bag_cases(work: Path, repo: Path) -> list[Case]:
     from rlga_ros.bags import BagError, bag_info
@@ -767,6 +999,7 @@ def bag_cases(work: Path, repo: Path) -> list[Case]:
         build(d)
         if offline:
             from rlga_ros.core.config import LearningConfig
+
             fn = lambda d=d: learn_offline(LearningConfig(), [d], work / "bags-out" / name, seed=1)  # noqa: E731
         else:
             fn = lambda d=d: bag_info(d)  # noqa: E731
@@ -780,6 +1013,7 @@ def bag_cases(work: Path, repo: Path) -> list[Case]:
             _write(d / "metadata.yaml", meta)
             if data is not None:
                 _write(d / "learn_lockstep.mcap", data)
+
         return b
 
     bag("no-metadata", lambda d: _write(d / "learn_lockstep.mcap", mcap), "metadata")
@@ -803,84 +1037,109 @@ def bag_cases(work: Path, repo: Path) -> list[Case]:
 # ================================================================================================
 # ROS node parameters (start-up and runtime) and malformed messages: rclpy in this process
 
+
 def ros_param_specs(bad_map: Path, bad_som: Path, bad_policy: Path) -> dict[str, list[tuple[str, dict[str, Any], str]]]:
     """Per node: (case name, parameter overrides, the parameter the error must name)."""
-    big = int(BIG_INT[:30])       # beyond int64: the ROS layer itself refuses it
-    sim = [("robot.control_period-1e-9", {"robot.control_period": 1e-9}, "robot.control_period"),
-           ("robot.control_period-0", {"robot.control_period": 0.0}, "robot.control_period"),
-           ("robot.control_period-100", {"robot.control_period": 100.0}, "robot.control_period"),
-           ("robot.control_period-text", {"robot.control_period": "fast"}, "robot.control_period"),
-           ("control_period-renamed", {"control_period": 0.2}, "renamed robot.control_period"),
-           ("map-nope", {"map": "nope"}, "map"), ("map-bowtie", {"map": str(bad_map)}, "map"),
-           ("map-empty", {"map": ""}, "map"), ("start_index-99", {"start_index": 99}, "start_index"),
-           ("start_index--1", {"start_index": -1}, "start_index"), ("seed--1", {"seed": -1}, "seed"),
-           ("seed-float", {"seed": 1.5}, "seed"), ("mode-x", {"mode": "turbo"}, "mode"),
-           ("layout-x", {"sonar_layout": "ring"}, "sonar_layout"), ("qos-x", {"sensor_qos": "fast"}, "sensor_qos"),
-           ("republish--1", {"republish_s": -1.0}, "republish_s"),
-           ("robot.radius-0", {"robot.radius": 0.0}, "robot.radius"),
-           ("robot.radius-100", {"robot.radius": 100.0}, "robot.radius"),
-           ("robot.radius-int", {"robot.radius": 1}, "robot.radius"),
-           ("robot.substeps-0", {"robot.substeps": 0}, "robot.substeps"),
-           ("robot.linear_speed-100", {"robot.linear_speed": 100.0}, "robot.linear_speed"),
-           ("sonar.max_range-0.1", {"sonar.max_range": 0.1}, "sonar.max_range"),
-           ("sonar.max_range-1e12", {"sonar.max_range": 1e12}, "sonar.max_range"),
-           ("sonar.rays-0", {"sonar.rays_per_cone": 0}, "sonar.rays_per_cone"),
-           ("sonar.rays-1e6", {"sonar.rays_per_cone": 10**6}, "sonar.rays_per_cone"),
-           ("sonar.n-8", {"sonar.n_transducers": 8}, "sonar.n_transducers"),
-           ("sonar.fov-200", {"sonar.field_of_view_deg": 200.0}, "sonar.field_of_view_deg"),
-           ("sonar.noise--1", {"sonar.noise_sigma_m": -1.0}, "sonar.noise_sigma_m"),
-           ("sonar.p_miss-2", {"sonar.p_specular_miss": 2.0}, "sonar.p_specular_miss")]
-    enc = [("som-nope", {"som": "nope"}, "som"), ("som-garbage", {"som": str(bad_som)}, "som"),
-           ("som-empty", {"som": ""}, "som"),
-           ("robot.control_period-1e-9", {"robot.control_period": 1e-9}, "robot.control_period"),
-           ("control_period-renamed", {"control_period": 0.3}, "renamed robot.control_period"),
-           ("frame_ids-3", {"sonar_frame_ids": ["a", "b", "c"]}, "sonar_frame_ids"),
-           ("frame_ids-dup", {"sonar_frame_ids": ["a"] * 16}, "sonar_frame_ids"),
-           ("frame_format-%d%d", {"sonar_frame_format": "%d%d"}, "sonar_frame_format"),
-           ("frame_format-%s-x", {"sonar_frame_format": "sonar"}, "sonar_frame_format"),
-           ("topic-space", {"sonar_topic": "bad topic"}, "sonar_topic"),
-           ("topic-digit", {"sonar_topic": "1sonar"}, "sonar_topic"),
-           ("report--1", {"report_every_s": -1.0}, "report_every_s"),
-           ("mode-x", {"mode": "x"}, "mode")]
-    ex = [("policy_dir-empty", {"policy_dir": ""}, "policy_dir"), ("policy_dir-nope", {"policy_dir": "/nonexistent"}, "policy_dir"),
-          ("policy_dir-bad-meta", {"policy_dir": str(bad_policy)}, "policy_dir"),
-          ("robot.control_period-1e-9", {"robot.control_period": 1e-9}, "robot.control_period"),
-          ("robot.control_period-1000", {"robot.control_period": 1000.0}, "robot.control_period"),
-          ("control_period-renamed", {"control_period": 0.3}, "renamed robot.control_period"),
-          ("max_linear--1", {"max_linear_speed": -1.0}, "max_linear_speed"),
-          ("max_angular-1e9", {"max_angular_speed": 1e9}, "max_angular_speed"),
-          ("stale--1", {"stale_after_s": -1.0}, "stale_after_s"),
-          ("bumper-bool-stamp", {"bumper_type": "bool", "bumper_sync": "stamp"}, "bumper_sync"),
-          ("bumper_type-x", {"bumper_type": "laser"}, "bumper_type"),
-          ("bumper_topic-bad", {"bumper_topic": "bump er"}, "bumper_topic"),
-          ("sonar_topic-bad", {"sonar_topic": "~~"}, "sonar_topic"),
-          ("frame_ids-dup", {"sonar_frame_ids": ["s"] * 16}, "sonar_frame_ids"),
-          ("frame_format-bad", {"sonar_frame_format": "%q"}, "sonar_frame_format")]
-    le = [("ttd.beta-7", {"ttd.beta": 7.0}, "ttd.beta"), ("ttd.beta-0", {"ttd.beta": 0.0}, "ttd.beta"),
-          ("ttd.m-0", {"ttd.m": 0}, "ttd.m"), ("ttd.m-1e6", {"ttd.m": 10**6}, "ttd.m"),
-          ("ttd.m-float", {"ttd.m": 3.5}, "ttd.m"), ("algo-sarsa", {"algo": "sarsa"}, "algo"),
-          ("task-x", {"task": "juggling"}, "task"), ("train_map-nope", {"train_map": "nope"}, "train_map"),
-          ("train_map-bowtie", {"train_map": str(bad_map)}, "train_map"),
-          ("test_map-nope", {"convergence.test_map": "nope"}, "convergence.test_map"),
-          ("test_start-99", {"convergence.test_start": 99}, "convergence.test_start"),
-          ("som-nope", {"som": "nope"}, "som"), ("som-garbage", {"som": str(bad_som)}, "som"),
-          ("task-door-in-training", {"task": "door_traversal"}, "door"),
-          ("robot.control_period-1e-9", {"robot.control_period": 1e-9}, "robot.control_period"),
-          ("close_sonars-99", {"wall_following.close_sonars": [99]}, "close_sonars"),
-          ("d_min-above-d_max", {"wall_following.d_min": 0.9}, "d_min"),
-          ("population_min-50", {"rlga.population_min": 50}, "population_min"),
-          ("steps-0", {"convergence.steps": 0}, "convergence.steps"),
-          ("budget-0", {"convergence.budget_minutes": 0.0}, "convergence.budget_minutes"),
-          ("budget-inf", {"convergence.budget_minutes": float("inf")}, "convergence.budget_minutes"),
-          ("budget-nan", {"convergence.budget_minutes": float("nan")}, "convergence.budget_minutes"),
-          ("seed--1", {"seed": -1}, "seed"), ("seed-big", {"seed": big}, "seed"),
-          ("status-0", {"status_every_s": 0.0}, "status_every_s"),
-          ("frame_format-bad", {"sonar_frame_format": "%d%d"}, "sonar_frame_format"),
-          ("sonar_topic-bad", {"sonar_topic": "a b"}, "sonar_topic"),
-          ("offline_passes-moved", {"offline_passes": 0},
-           "offline_passes: offline learning from bags is the offline_learner"),
-          ("mutation-x", {"rlga.mutation_rule": "random"}, "mutation_rule"),
-          ("sonar.max_range-1e12", {"sonar.max_range": 1e12}, "sonar.max_range")]
+    big = int(BIG_INT[:30])  # beyond int64: the ROS layer itself refuses it
+    sim = [
+        ("robot.control_period-1e-9", {"robot.control_period": 1e-9}, "robot.control_period"),
+        ("robot.control_period-0", {"robot.control_period": 0.0}, "robot.control_period"),
+        ("robot.control_period-100", {"robot.control_period": 100.0}, "robot.control_period"),
+        ("robot.control_period-text", {"robot.control_period": "fast"}, "robot.control_period"),
+        ("control_period-renamed", {"control_period": 0.2}, "renamed robot.control_period"),
+        ("map-nope", {"map": "nope"}, "map"),
+        ("map-bowtie", {"map": str(bad_map)}, "map"),
+        ("map-empty", {"map": ""}, "map"),
+        ("start_index-99", {"start_index": 99}, "start_index"),
+        ("start_index--1", {"start_index": -1}, "start_index"),
+        ("seed--1", {"seed": -1}, "seed"),
+        ("seed-float", {"seed": 1.5}, "seed"),
+        ("mode-x", {"mode": "turbo"}, "mode"),
+        ("layout-x", {"sonar_layout": "ring"}, "sonar_layout"),
+        ("qos-x", {"sensor_qos": "fast"}, "sensor_qos"),
+        ("republish--1", {"republish_s": -1.0}, "republish_s"),
+        ("robot.radius-0", {"robot.radius": 0.0}, "robot.radius"),
+        ("robot.radius-100", {"robot.radius": 100.0}, "robot.radius"),
+        ("robot.radius-int", {"robot.radius": 1}, "robot.radius"),
+        ("robot.substeps-0", {"robot.substeps": 0}, "robot.substeps"),
+        ("robot.linear_speed-100", {"robot.linear_speed": 100.0}, "robot.linear_speed"),
+        ("sonar.max_range-0.1", {"sonar.max_range": 0.1}, "sonar.max_range"),
+        ("sonar.max_range-1e12", {"sonar.max_range": 1e12}, "sonar.max_range"),
+        ("sonar.rays-0", {"sonar.rays_per_cone": 0}, "sonar.rays_per_cone"),
+        ("sonar.rays-1e6", {"sonar.rays_per_cone": 10**6}, "sonar.rays_per_cone"),
+        ("sonar.n-8", {"sonar.n_transducers": 8}, "sonar.n_transducers"),
+        ("sonar.fov-200", {"sonar.field_of_view_deg": 200.0}, "sonar.field_of_view_deg"),
+        ("sonar.noise--1", {"sonar.noise_sigma_m": -1.0}, "sonar.noise_sigma_m"),
+        ("sonar.p_miss-2", {"sonar.p_specular_miss": 2.0}, "sonar.p_specular_miss"),
+    ]
+    enc = [
+        ("som-nope", {"som": "nope"}, "som"),
+        ("som-garbage", {"som": str(bad_som)}, "som"),
+        ("som-empty", {"som": ""}, "som"),
+        ("robot.control_period-1e-9", {"robot.control_period": 1e-9}, "robot.control_period"),
+        ("control_period-renamed", {"control_period": 0.3}, "renamed robot.control_period"),
+        ("frame_ids-3", {"sonar_frame_ids": ["a", "b", "c"]}, "sonar_frame_ids"),
+        ("frame_ids-dup", {"sonar_frame_ids": ["a"] * 16}, "sonar_frame_ids"),
+        ("frame_format-%d%d", {"sonar_frame_format": "%d%d"}, "sonar_frame_format"),
+        ("frame_format-%s-x", {"sonar_frame_format": "sonar"}, "sonar_frame_format"),
+        ("topic-space", {"sonar_topic": "bad topic"}, "sonar_topic"),
+        ("topic-digit", {"sonar_topic": "1sonar"}, "sonar_topic"),
+        ("report--1", {"report_every_s": -1.0}, "report_every_s"),
+        ("mode-x", {"mode": "x"}, "mode"),
+    ]
+    ex = [
+        ("policy_dir-empty", {"policy_dir": ""}, "policy_dir"),
+        ("policy_dir-nope", {"policy_dir": "/nonexistent"}, "policy_dir"),
+        ("policy_dir-bad-meta", {"policy_dir": str(bad_policy)}, "policy_dir"),
+        ("robot.control_period-1e-9", {"robot.control_period": 1e-9}, "robot.control_period"),
+        ("robot.control_period-1000", {"robot.control_period": 1000.0}, "robot.control_period"),
+        ("control_period-renamed", {"control_period": 0.3}, "renamed robot.control_period"),
+        ("max_linear--1", {"max_linear_speed": -1.0}, "max_linear_speed"),
+        ("max_angular-1e9", {"max_angular_speed": 1e9}, "max_angular_speed"),
+        ("stale--1", {"stale_after_s": -1.0}, "stale_after_s"),
+        ("bumper-bool-stamp", {"bumper_type": "bool", "bumper_sync": "stamp"}, "bumper_sync"),
+        ("bumper_type-x", {"bumper_type": "laser"}, "bumper_type"),
+        ("bumper_topic-bad", {"bumper_topic": "bump er"}, "bumper_topic"),
+        ("sonar_topic-bad", {"sonar_topic": "~~"}, "sonar_topic"),
+        ("frame_ids-dup", {"sonar_frame_ids": ["s"] * 16}, "sonar_frame_ids"),
+        ("frame_format-bad", {"sonar_frame_format": "%q"}, "sonar_frame_format"),
+    ]
+    le = [
+        ("ttd.beta-7", {"ttd.beta": 7.0}, "ttd.beta"),
+        ("ttd.beta-0", {"ttd.beta": 0.0}, "ttd.beta"),
+        ("ttd.m-0", {"ttd.m": 0}, "ttd.m"),
+        ("ttd.m-1e6", {"ttd.m": 10**6}, "ttd.m"),
+        ("ttd.m-float", {"ttd.m": 3.5}, "ttd.m"),
+        ("algo-sarsa", {"algo": "sarsa"}, "algo"),
+        ("task-x", {"task": "juggling"}, "task"),
+        ("train_map-nope", {"train_map": "nope"}, "train_map"),
+        ("train_map-bowtie", {"train_map": str(bad_map)}, "train_map"),
+        ("test_map-nope", {"convergence.test_map": "nope"}, "convergence.test_map"),
+        ("test_start-99", {"convergence.test_start": 99}, "convergence.test_start"),
+        ("som-nope", {"som": "nope"}, "som"),
+        ("som-garbage", {"som": str(bad_som)}, "som"),
+        ("task-door-in-training", {"task": "door_traversal"}, "door"),
+        ("robot.control_period-1e-9", {"robot.control_period": 1e-9}, "robot.control_period"),
+        ("close_sonars-99", {"wall_following.close_sonars": [99]}, "close_sonars"),
+        ("d_min-above-d_max", {"wall_following.d_min": 0.9}, "d_min"),
+        ("population_min-50", {"rlga.population_min": 50}, "population_min"),
+        ("steps-0", {"convergence.steps": 0}, "convergence.steps"),
+        ("budget-0", {"convergence.budget_minutes": 0.0}, "convergence.budget_minutes"),
+        ("budget-inf", {"convergence.budget_minutes": float("inf")}, "convergence.budget_minutes"),
+        ("budget-nan", {"convergence.budget_minutes": float("nan")}, "convergence.budget_minutes"),
+        ("seed--1", {"seed": -1}, "seed"),
+        ("seed-big", {"seed": big}, "seed"),
+        ("status-0", {"status_every_s": 0.0}, "status_every_s"),
+        ("frame_format-bad", {"sonar_frame_format": "%d%d"}, "sonar_frame_format"),
+        ("sonar_topic-bad", {"sonar_topic": "a b"}, "sonar_topic"),
+        (
+            "offline_passes-moved",
+            {"offline_passes": 0},
+            "offline_passes: offline learning from bags is the offline_learner",
+        ),
+        ("mutation-x", {"rlga.mutation_rule": "random"}, "mutation_rule"),
+        ("sonar.max_range-1e12", {"sonar.max_range": 1e12}, "sonar.max_range"),
+    ]
     return {"sim": sim, "encoder": enc, "executor": ex, "learner": le}
 
 
@@ -907,8 +1166,10 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
 
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
-    bad_map = _write(work / "ros" / "bowtie.yaml", GOOD_MAP.replace("[[0, 0], [8, 0], [8, 6], [0, 6]]",
-                                                                     "[[0, 0], [8, 6], [8, 0], [0, 6]]"))
+    bad_map = _write(
+        work / "ros" / "bowtie.yaml",
+        GOOD_MAP.replace("[[0, 0], [8, 0], [8, 6], [0, 6]]", "[[0, 0], [8, 6], [8, 0], [0, 6]]"),
+    )
     bad_som = _write(work / "ros" / "garbage.npz", b"not a zip" * 10)
     bad_policy = work / "ros" / "bad_policy"
     bad_policy.mkdir(parents=True, exist_ok=True)
@@ -916,8 +1177,12 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
         _write(bad_policy / f, (good_policy / f).read_bytes())
     _write(bad_policy / "meta.json", "[1, 2]")
     classes = {"sim": SimNode, "encoder": EncoderNode, "executor": ExecutorNode, "learner": LearnerNode}
-    base = {"sim": {}, "encoder": {"som": str(som_path)}, "executor": {"policy_dir": str(good_policy)},
-            "learner": {"som": str(som_path)}}
+    base = {
+        "sim": {},
+        "encoder": {"som": str(som_path)},
+        "executor": {"policy_dir": str(good_policy)},
+        "learner": {"som": str(som_path)},
+    }
     nodes: dict[str, Any] = {}
 
     def params(d: dict[str, Any]) -> list:
@@ -935,6 +1200,7 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
             res = n.set_parameters_atomically(params(overrides))
         except Exception as e:  # rclpy refuses some values itself (type, range): that is a refusal too
             from rclpy.exceptions import ParameterException
+
             if isinstance(e, (ParameterException, TypeError)):
                 raise Rejected(f"{' '.join(str(e).split())}") from None
             raise
@@ -945,15 +1211,29 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
     cases: list[Case] = []
     for node, specs in ros_param_specs(bad_map, bad_som, bad_policy).items():
         for name, ov, needle in specs:
-            cases.append(Case("ros_start", f"{node}:{name}", lambda node=node, ov=ov: start(node, ov),
-                              (parameters.ParamError,), (needle,)))
+            cases.append(
+                Case(
+                    "ros_start",
+                    f"{node}:{name}",
+                    lambda node=node, ov=ov: start(node, ov),
+                    (parameters.ParamError,),
+                    (needle,),
+                )
+            )
             # a value of the wrong ROS type is refused by rclpy itself, whose reason does not name the
             # parameter (the caller of set_parameters knows it): that reason is what must appear then;
             # a parameter that only takes effect at start-up is read-only (rclpy names it)
             first = "Wrong parameter type" if name in WRONG_TYPE_CASES else needle
             alternatives = (first,) + tuple(f"read-only parameter: {k}" for k in ov)
-            cases.append(Case("ros_runtime", f"{node}:{name}", lambda node=node, ov=ov: runtime(node, ov),
-                              (Rejected,), (alternatives,)))
+            cases.append(
+                Case(
+                    "ros_runtime",
+                    f"{node}:{name}",
+                    lambda node=node, ov=ov: runtime(node, ov),
+                    (Rejected,),
+                    (alternatives,),
+                )
+            )
 
     # malformed messages, fed to the callbacks of live nodes (what a bad publisher can send)
     def sim() -> Any:
@@ -972,13 +1252,26 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
             raise Rejected(f"initialpose ({x}, {y}) rejected")
         raise Accepted(f"initialpose ({x}, {y}) accepted: robot at {s.sim.sense().pose}")
 
-    for name, pose in [("teleport-100-100", (100.0, 100.0)), ("teleport-negative", (-5.0, 2.0)),
-                       ("teleport-1e308", (1e308, 1e308)), ("teleport-nan", (float("nan"), 1.0)),
-                       ("teleport-inf", (float("inf"), 1.0)), ("teleport-in-wall", (0.05, 2.0)),
-                       ("teleport-just-outside", (12.01, 4.0)), ("teleport-room-wall", (9.1, 6.0))]:
+    for name, pose in [
+        ("teleport-100-100", (100.0, 100.0)),
+        ("teleport-negative", (-5.0, 2.0)),
+        ("teleport-1e308", (1e308, 1e308)),
+        ("teleport-nan", (float("nan"), 1.0)),
+        ("teleport-inf", (float("inf"), 1.0)),
+        ("teleport-in-wall", (0.05, 2.0)),
+        ("teleport-just-outside", (12.01, 4.0)),
+        ("teleport-room-wall", (9.1, 6.0)),
+    ]:
         cases.append(Case("message", name, lambda pose=pose: teleport(*pose), (Rejected,), ("rejected",)))
-    cases.append(Case("message", "teleport-nan-quaternion", lambda: teleport(1.5, 2.24, float("nan"), float("nan")),
-                      (Rejected,), ("rejected",)))
+    cases.append(
+        Case(
+            "message",
+            "teleport-nan-quaternion",
+            lambda: teleport(1.5, 2.24, float("nan"), float("nan")),
+            (Rejected,),
+            ("rejected",),
+        )
+    )
 
     def cmd(v: float, w: float) -> None:
         s = sim()
@@ -990,8 +1283,11 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
             raise Rejected("cmd_vel rejected")
         raise Accepted(f"cmd_vel ({v}, {w}) accepted")
 
-    for name, vw in [("cmd_vel-nan", (float("nan"), 0.0)), ("cmd_vel-inf", (0.0, float("inf"))),
-                     ("cmd_vel--inf", (float("-inf"), 0.0))]:
+    for name, vw in [
+        ("cmd_vel-nan", (float("nan"), 0.0)),
+        ("cmd_vel-inf", (0.0, float("inf"))),
+        ("cmd_vel--inf", (float("-inf"), 0.0)),
+    ]:
         cases.append(Case("message", name, lambda vw=vw: cmd(*vw), (Rejected,), ("rejected",)))
 
     def encoder() -> Any:
@@ -1008,7 +1304,7 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
             m.header.frame_id = f"sonar_{i:02d}"
             m.min_range, m.max_range = 0.15, 6.5
             m.range = value if i == 3 else 1.0
-            e.on_reading(contract.stamp_ns(m.header.stamp), i, contract.reading(m))   # as subscribe_sonars does
+            e.on_reading(contract.stamp_ns(m.header.stamp), i, contract.reading(m))  # as subscribe_sonars does
         if e.invalid == before[0] + 1:
             raise Rejected(f"cycle with range {value} dropped")
         raise Accepted(f"cycle with range {value} encoded")
@@ -1022,10 +1318,15 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
             raise Rejected("state rejected")
         raise Accepted(f"state {positions} {names} accepted as {contract.state_of(m)}")
 
-    for name, pn in [("state-nan", ([float("nan")], ["som_state"])), ("state-negative", ([-1.0], ["som_state"])),
-                     ("state-fraction", ([2.5], ["som_state"])), ("state-two", ([1.0, 2.0], ["som_state"])),
-                     ("state-empty", ([], [])), ("state-wrong-name", ([1.0], ["elbow"])),
-                     ("state-inf", ([float("inf")], ["som_state"]))]:
+    for name, pn in [
+        ("state-nan", ([float("nan")], ["som_state"])),
+        ("state-negative", ([-1.0], ["som_state"])),
+        ("state-fraction", ([2.5], ["som_state"])),
+        ("state-two", ([1.0, 2.0], ["som_state"])),
+        ("state-empty", ([], [])),
+        ("state-wrong-name", ([1.0], ["elbow"])),
+        ("state-inf", ([float("inf")], ["som_state"])),
+    ]:
         cases.append(Case("message", name, lambda pn=pn: state(*pn), (Rejected,), ("rejected",)))
 
     def cleanup() -> None:
@@ -1039,18 +1340,27 @@ def ros_cases(work: Path, som_path: Path, good_policy: Path, domain_id: int) -> 
 # ================================================================================================
 # Assets and the script entry point
 
+
 def make_good_policy(work: Path, som_path: Path) -> Path:
     """A structurally valid artefact (untrained Q-table) on the given encoder: what the bad copies start from."""
     from rlga_ros.core import artifacts
     from rlga_ros.core.actions import ActionSet
     from rlga_ros.core.config import LearningConfig, to_mapping
     from rlga_ros.core.som import StateEncoder
+
     enc = StateEncoder.load(som_path)
     acts = ActionSet()
     q = -np.random.default_rng(0).random((enc.n_states, acts.n))
-    meta = {"algo": "ttd", "task": "wall_following", "seed": 1, "n_states": enc.n_states, "n_actions": acts.n,
-            "actions": {"angular_speeds": list(acts.angular_speeds), "linear_speed": acts.linear_speed},
-            "config": to_mapping(LearningConfig()), "result": {"checks": []}}
+    meta = {
+        "algo": "ttd",
+        "task": "wall_following",
+        "seed": 1,
+        "n_states": enc.n_states,
+        "n_actions": acts.n,
+        "actions": {"angular_speeds": list(acts.angular_speeds), "linear_speed": acts.linear_speed},
+        "config": to_mapping(LearningConfig()),
+        "result": {"checks": []},
+    }
     out = work / "good_policy"
     artifacts.save(out, {"q": q, "policy": q.argmax(1)}, meta, som_file=som_path)
     artifacts.load(out)
@@ -1059,8 +1369,13 @@ def make_good_policy(work: Path, som_path: Path) -> Path:
 
 def core_cases(work: Path, repo: Path, som_path: Path) -> list[Case]:
     good = make_good_policy(work, som_path)
-    return (map_cases(work) + params_cases(work) + cli_cases(work, good) + file_format_cases(work, som_path, good)
-            + bag_cases(work, repo))
+    return (
+        map_cases(work)
+        + params_cases(work)
+        + cli_cases(work, good)
+        + file_format_cases(work, som_path, good)
+        + bag_cases(work, repo)
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -1075,6 +1390,7 @@ def main(argv: list[str] | None = None) -> int:
     work.mkdir(parents=True, exist_ok=True)
     repo = Path(__file__).resolve().parents[1]
     from rlga_ros.core.learning import resolve_som
+
     som_path = Path(args.som) if args.som else resolve_som("wall_following")
     t0, c0 = time.monotonic(), time.process_time()
     cleanup = None
@@ -1088,10 +1404,20 @@ def main(argv: list[str] | None = None) -> int:
     if cleanup is not None:
         cleanup()
     usage = resource.getrusage(resource.RUSAGE_SELF)
-    Path(args.json).write_text(json.dumps({
-        "group": args.group, "generate_wall_s": gen_wall, "generate_cpu_s": gen_cpu,
-        "wall_s": time.monotonic() - t0, "cpu_s": time.process_time() - c0, "max_rss_kb": usage.ru_maxrss,
-        "outcomes": [dataclasses.asdict(o) for o in outcomes]}, indent=1))
+    Path(args.json).write_text(
+        json.dumps(
+            {
+                "group": args.group,
+                "generate_wall_s": gen_wall,
+                "generate_cpu_s": gen_cpu,
+                "wall_s": time.monotonic() - t0,
+                "cpu_s": time.process_time() - c0,
+                "max_rss_kb": usage.ru_maxrss,
+                "outcomes": [dataclasses.asdict(o) for o in outcomes],
+            },
+            indent=1,
+        )
+    )
     return 0
 
 

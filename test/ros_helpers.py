@@ -7,6 +7,7 @@ Everything stays on this machine: subprocess environments get the loopback-only 
 Started processes run in their own process group, die with the test process even if it is killed
 (:func:`rlga_ros.procs.popen_kwargs`) and are stopped with SIGINT, then SIGKILL after a grace period.
 """
+
 from __future__ import annotations
 
 import itertools
@@ -24,11 +25,11 @@ from rlga_ros import dds_env, procs
 # Domain ids 1..101: on Linux higher ids can collide with the ephemeral port range.
 DOMAIN_MIN, DOMAIN_MAX = 1, 101
 _SPAN = DOMAIN_MAX - DOMAIN_MIN + 1
-TEST_DOMAINS_ENV = 'RLGA_TEST_DOMAINS'
+TEST_DOMAINS_ENV = "RLGA_TEST_DOMAINS"
 DEFAULT_SPAN = 4
 
 
-def force_localhost_env(env: 'os._Environ[str] | dict[str, str]') -> None:
+def force_localhost_env(env: "os._Environ[str] | dict[str, str]") -> None:
     """Keep DDS on loopback (profile + discovery range), in place (works on ``os.environ`` too)."""
     dds_env.localhost_env(env)
 
@@ -36,15 +37,17 @@ def force_localhost_env(env: 'os._Environ[str] | dict[str, str]') -> None:
 def suite_domains(environ: Mapping[str, str] = os.environ) -> range:
     """The one range of domain ids the suite uses: ``RLGA_TEST_DOMAINS=A..B`` (or ``A``), else the
     session id (``ROS_DOMAIN_ID``, else random) and the 3 after it, inside 1..101."""
-    spec = environ.get(TEST_DOMAINS_ENV, '').strip()
+    spec = environ.get(TEST_DOMAINS_ENV, "").strip()
     if spec:
-        lo, _, hi = spec.partition('..')
+        lo, _, hi = spec.partition("..")
         try:
             lo_i, hi_i = int(lo), int(hi or lo)
         except ValueError:
-            raise ValueError(f'{TEST_DOMAINS_ENV}={spec!r}: expected A..B or A (ids in {DOMAIN_MIN}..{DOMAIN_MAX})') from None
+            raise ValueError(
+                f"{TEST_DOMAINS_ENV}={spec!r}: expected A..B or A (ids in {DOMAIN_MIN}..{DOMAIN_MAX})"
+            ) from None
         if not DOMAIN_MIN <= lo_i <= hi_i <= DOMAIN_MAX:
-            raise ValueError(f'{TEST_DOMAINS_ENV}={spec!r}: expected {DOMAIN_MIN} <= A <= B <= {DOMAIN_MAX}')
+            raise ValueError(f"{TEST_DOMAINS_ENV}={spec!r}: expected {DOMAIN_MIN} <= A <= B <= {DOMAIN_MAX}")
         return range(lo_i, hi_i + 1)
     base = min(session_domain_id(environ), DOMAIN_MAX - DEFAULT_SPAN + 1)
     return range(base, base + DEFAULT_SPAN)
@@ -52,7 +55,7 @@ def suite_domains(environ: Mapping[str, str] = os.environ) -> range:
 
 def session_domain_id(environ: Mapping[str, str] = os.environ) -> int:
     """The ROS_DOMAIN_ID already set (by scripts/ros_env.sh or CI), else a random one."""
-    value = environ.get('ROS_DOMAIN_ID', '').strip()
+    value = environ.get("ROS_DOMAIN_ID", "").strip()
     if value:
         return int(value)
     return random.SystemRandom().randint(DOMAIN_MIN, DOMAIN_MAX)
@@ -66,11 +69,11 @@ class DomainAllocator:
     every n-th id of the range (the range needs at least n ids).
     """
 
-    def __init__(self, domains: range, worker: str = '', workers: int = 1) -> None:
-        k = int(worker[2:]) if worker.startswith('gw') and worker[2:].isdigit() else 0
-        mine = list(domains)[k::max(1, workers)]
+    def __init__(self, domains: range, worker: str = "", workers: int = 1) -> None:
+        k = int(worker[2:]) if worker.startswith("gw") and worker[2:].isdigit() else 0
+        mine = list(domains)[k :: max(1, workers)]
         if not mine:
-            raise ValueError(f'{TEST_DOMAINS_ENV}: {len(domains)} domain ids for {workers} xdist workers')
+            raise ValueError(f"{TEST_DOMAINS_ENV}: {len(domains)} domain ids for {workers} xdist workers")
         self.domains = mine
         self._cycle = itertools.cycle(mine)
 
@@ -82,13 +85,12 @@ class DomainAllocator:
         return next((d for d in self.domains if d != domain), None)
 
 
-def subprocess_env(domain_id: int, base: Optional[Mapping[str, str]] = None,
-                   **extra: str) -> dict[str, str]:
+def subprocess_env(domain_id: int, base: Optional[Mapping[str, str]] = None, **extra: str) -> dict[str, str]:
     """A copy of ``base`` (default ``os.environ``) for a ROS subprocess on ``domain_id``."""
     env = dict(os.environ if base is None else base)
     force_localhost_env(env)
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    env['PYTHONUNBUFFERED'] = '1'
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["PYTHONUNBUFFERED"] = "1"
     env.update(extra)
     return env
 
@@ -118,28 +120,34 @@ def _signal_group(proc: subprocess.Popen, sig: int) -> None:
             pass
 
 
-def start_process(args: Sequence[str], env: Mapping[str, str], log_path: Path,
-                  cwd: Optional[str] = None) -> subprocess.Popen:
+def start_process(
+    args: Sequence[str], env: Mapping[str, str], log_path: Path, cwd: Optional[str] = None
+) -> subprocess.Popen:
     """Popen ``args`` in its own session, stdout+stderr to ``log_path`` (no pipe to fill up); the
     process gets SIGHUP when the test process dies (:func:`rlga_ros.procs.popen_kwargs`).
 
     The returned Popen has ``log_path`` set and a ``read_log()`` method.
     """
-    log_file = open(log_path, 'wb')
+    log_file = open(log_path, "wb")
     try:
-        proc = subprocess.Popen(list(args), cwd=cwd, stdin=subprocess.DEVNULL,
-                                stdout=log_file, stderr=subprocess.STDOUT,
-                                **procs.popen_kwargs(dict(env)))
+        proc = subprocess.Popen(
+            list(args),
+            cwd=cwd,
+            stdin=subprocess.DEVNULL,
+            stdout=log_file,
+            stderr=subprocess.STDOUT,
+            **procs.popen_kwargs(dict(env)),
+        )
     finally:
         log_file.close()
     proc.log_path = log_path  # type: ignore[attr-defined]
-    proc.read_log = lambda: Path(log_path).read_text(errors='replace')  # type: ignore[attr-defined]
+    proc.read_log = lambda: Path(log_path).read_text(errors="replace")  # type: ignore[attr-defined]
     return proc
 
 
 def python_args(code: str, *args: str) -> list[str]:
     """argv to run ``code`` with this interpreter (the venv's python)."""
-    return [sys.executable, '-c', code, *args]
+    return [sys.executable, "-c", code, *args]
 
 
 def wait_for_log(proc: subprocess.Popen, text: str, timeout: float) -> bool:
@@ -156,12 +164,13 @@ def wait_for_log(proc: subprocess.Popen, text: str, timeout: float) -> bool:
 
 def node_args(node: str, *ros_args: str) -> list[str]:
     """argv to run an rlga_ros node module with ``--ros-args ros_args``."""
-    return [sys.executable, '-m', f'rlga_ros.nodes.{node}_node', '--ros-args', *ros_args]
+    return [sys.executable, "-m", f"rlga_ros.nodes.{node}_node", "--ros-args", *ros_args]
 
 
 def spin_until(node, predicate, timeout: float) -> bool:
     """Spin ``node`` (its own context) until ``predicate()`` or ``timeout`` s; return predicate()."""
     from rclpy.executors import SingleThreadedExecutor
+
     ex = SingleThreadedExecutor(context=node.context)
     ex.add_node(node)
     try:
@@ -175,21 +184,21 @@ def spin_until(node, predicate, timeout: float) -> bool:
         ex.remove_node(node)
 
 
-def processes_on_domain(domain_id: int, needle: str = 'rlga_ros') -> list[tuple[int, str]]:
+def processes_on_domain(domain_id: int, needle: str = "rlga_ros") -> list[tuple[int, str]]:
     """(pid, command line) of this user's live processes with ``ROS_DOMAIN_ID=domain_id`` in their
     environment and ``needle`` in their command line: what a launcher may have left behind."""
     found = []
-    want = f'ROS_DOMAIN_ID={domain_id}'.encode()
-    for d in Path('/proc').iterdir():
+    want = f"ROS_DOMAIN_ID={domain_id}".encode()
+    for d in Path("/proc").iterdir():
         if not d.name.isdigit() or int(d.name) == os.getpid():
             continue
         try:
-            env = (d / 'environ').read_bytes().split(b'\0')
-            cmd = (d / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
-            state = next((ln for ln in (d / 'status').read_text().splitlines() if ln.startswith('State:')), '')
-        except OSError:          # gone meanwhile, or not ours
+            env = (d / "environ").read_bytes().split(b"\0")
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            state = next((ln for ln in (d / "status").read_text().splitlines() if ln.startswith("State:")), "")
+        except OSError:  # gone meanwhile, or not ours
             continue
-        if want in env and needle in cmd and 'zombie' not in state:
+        if want in env and needle in cmd and "zombie" not in state:
             found.append((int(d.name), cmd))
     return found
 
@@ -197,14 +206,14 @@ def processes_on_domain(domain_id: int, needle: str = 'rlga_ros') -> list[tuple[
 def descendants(pid: int) -> list[int]:
     """Live (non-zombie) descendants of ``pid`` as far as /proc shows them now."""
     children: dict[int, list[int]] = {}
-    for d in Path('/proc').iterdir():
+    for d in Path("/proc").iterdir():
         if not d.name.isdigit():
             continue
         try:
-            stat = (d / 'stat').read_text().rsplit(')', 1)[1].split()
+            stat = (d / "stat").read_text().rsplit(")", 1)[1].split()
         except (OSError, IndexError):
             continue
-        if stat[0] != 'Z':
+        if stat[0] != "Z":
             children.setdefault(int(stat[1]), []).append(int(d.name))
     out, todo = [], [pid]
     while todo:
@@ -228,28 +237,29 @@ def inet_sockets(pid: int) -> list[tuple[str, str, int]]:
     """(protocol, local address, port) of every IPv4/IPv6 socket process ``pid`` holds (from
     /proc/PID/fd and /proc/net/{udp,udp6,tcp,tcp6,raw,raw6})."""
     import ipaddress
+
     inodes = set()
-    fd_dir = Path(f'/proc/{pid}/fd')
+    fd_dir = Path(f"/proc/{pid}/fd")
     for fd in list(fd_dir.iterdir()):
         try:
             link = os.readlink(fd)
         except OSError:
             continue
-        if link.startswith('socket:['):
+        if link.startswith("socket:["):
             inodes.add(link[8:-1])
     out = []
-    for proto in ('udp', 'udp6', 'tcp', 'tcp6', 'raw', 'raw6'):
+    for proto in ("udp", "udp6", "tcp", "tcp6", "raw", "raw6"):
         try:
-            lines = Path(f'/proc/{pid}/net/{proto}').read_text().splitlines()[1:]
+            lines = Path(f"/proc/{pid}/net/{proto}").read_text().splitlines()[1:]
         except OSError:
             continue
         for line in lines:
             f = line.split()
             if f[9] not in inodes:
                 continue
-            hexaddr, hexport = f[1].split(':')
+            hexaddr, hexport = f[1].split(":")
             raw = bytes.fromhex(hexaddr)
             # /proc/net stores the address as host-order 32-bit words
-            raw = b''.join(raw[i:i + 4][::-1] for i in range(0, len(raw), 4))
+            raw = b"".join(raw[i : i + 4][::-1] for i in range(0, len(raw), 4))
             out.append((proto, str(ipaddress.ip_address(raw)), int(hexport, 16)))
     return out

@@ -1,4 +1,5 @@
 """Artefacts are versioned and atomic; parameter files fail loudly with the file and key."""
+
 import json
 
 import numpy as np
@@ -20,14 +21,17 @@ def test_round_trip(tmp_path):
     assert art.q.shape == (4, 3) and art.meta["version"] == artifacts.VERSION
 
 
-@pytest.mark.parametrize("damage,message", [
-    (lambda d: (d / "meta.json").unlink(), "meta.json missing"),
-    (lambda d: (d / "meta.json").write_text("{"), "corrupt JSON"),
-    (lambda d: (d / "policy.npz").write_bytes(b"PK\x03\x04garbage"), "unreadable"),
-    (lambda d: (d / "policy.npz").write_bytes((d / "policy.npz").read_bytes()[:40]), "unreadable"),
-    (lambda d: (d / "meta.json").write_text(json.dumps({"format": "rlga_policy", "version": 99})), "version 99"),
-    (lambda d: (d / "meta.json").write_text(json.dumps({"format": "other", "version": 1})), "format 'other'"),
-])
+@pytest.mark.parametrize(
+    "damage,message",
+    [
+        (lambda d: (d / "meta.json").unlink(), "meta.json missing"),
+        (lambda d: (d / "meta.json").write_text("{"), "corrupt JSON"),
+        (lambda d: (d / "policy.npz").write_bytes(b"PK\x03\x04garbage"), "unreadable"),
+        (lambda d: (d / "policy.npz").write_bytes((d / "policy.npz").read_bytes()[:40]), "unreadable"),
+        (lambda d: (d / "meta.json").write_text(json.dumps({"format": "rlga_policy", "version": 99})), "version 99"),
+        (lambda d: (d / "meta.json").write_text(json.dumps({"format": "other", "version": 1})), "format 'other'"),
+    ],
+)
 def test_damaged_artefacts_name_the_problem(tmp_path, damage, message):
     d = _save(tmp_path / "a")
     damage(d)
@@ -37,8 +41,9 @@ def test_damaged_artefacts_name_the_problem(tmp_path, damage, message):
 
 
 def test_shape_mismatch_and_nan_refused(tmp_path):
-    d = artifacts.save(tmp_path / "b", {"q": np.zeros((4, 3)), "policy": np.zeros(4, int)},
-                       {"n_states": 5, "n_actions": 3})
+    d = artifacts.save(
+        tmp_path / "b", {"q": np.zeros((4, 3)), "policy": np.zeros(4, int)}, {"n_states": 5, "n_actions": 3}
+    )
     with pytest.raises(ArtifactError, match="does not match"):
         artifacts.load(d)
     with pytest.raises(ArtifactError, match="NaN"):
@@ -52,11 +57,12 @@ def test_failed_save_keeps_the_previous_artefact(tmp_path, monkeypatch):
 
     def boom(*a, **k):
         raise OSError("disk full")
+
     monkeypatch.setattr(artifacts.os, "replace", boom)
     with pytest.raises(OSError):
         _save(d, np.full((4, 3), -0.75))
     monkeypatch.undo()
-    assert {p.name: p.read_bytes() for p in d.iterdir()} == before      # no temp files, nothing changed
+    assert {p.name: p.read_bytes() for p in d.iterdir()} == before  # no temp files, nothing changed
     assert artifacts.load(d).q[0, 0] == -0.25
 
 
@@ -82,6 +88,7 @@ def test_param_files_merge_and_validate(tmp_path):
 
 def test_robot_and_sonar_are_part_of_the_learning_config(tmp_path):
     from rlga_ros.core.learning import build_run
+
     cfg = load_learning_config([], {"sonar.p_specular_miss": 0.0, "robot.substeps": 8})
     assert cfg.sonar.p_specular_miss == 0.0 and cfg.robot.substeps == 8
     run = build_run(cfg, 1)
@@ -92,6 +99,6 @@ def test_robot_and_sonar_are_part_of_the_learning_config(tmp_path):
     with pytest.raises(ConfigError, match="robot.substeps: must be >= 1"):
         load_learning_config([], {"robot.substeps": 0})
     with pytest.raises(ConfigError, match="robot.substeps: 2 is too few"):
-        load_learning_config([], {"robot.linear_speed": 0.5, "robot.substeps": 2})   # 7.5 cm per sub-step
+        load_learning_config([], {"robot.linear_speed": 0.5, "robot.substeps": 2})  # 7.5 cm per sub-step
     with pytest.raises(ConfigError, match="expected a number"):
         load_learning_config([], {"robot.radius": "big"})

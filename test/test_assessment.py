@@ -1,4 +1,5 @@
 """Evaluation-only maps, the reactive wall follower, and the many-run assessment (issue 8, items 1, 3, 4)."""
+
 from __future__ import annotations
 
 import json
@@ -7,8 +8,16 @@ import numpy as np
 import pytest
 
 from rlga_ros import cli
-from rlga_ros.core.assessment import (Proportion, assess, assess_reactive, expand_maps, parse_starts,
-                                      reactive_config, run_seed, wilson)
+from rlga_ros.core.assessment import (
+    Proportion,
+    assess,
+    assess_reactive,
+    expand_maps,
+    parse_starts,
+    reactive_config,
+    run_seed,
+    wilson,
+)
 from rlga_ros.core.config import ConfigError, load_learning_config
 from rlga_ros.core.eval_maps import evaluation_maps, is_evaluation_only
 from rlga_ros.core.geometry import point_segment_distance
@@ -57,7 +66,9 @@ def test_learning_refuses_eval_maps(key):
 
 
 def test_cli_learn_refuses_eval_map(capsys, tmp_path):
-    code = cli.main(["learn", "--seed", "1", "--set", "train_map=eval_curved", "--out", str(tmp_path / "x"), "--no-plot"])
+    code = cli.main(
+        ["learn", "--seed", "1", "--set", "train_map=eval_curved", "--out", str(tmp_path / "x"), "--no-plot"]
+    )
     assert code == 2
     assert "evaluation-only" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
@@ -65,11 +76,16 @@ def test_cli_learn_refuses_eval_map(capsys, tmp_path):
 
 def test_wilson_against_published_values():
     """Newcombe (1998), Stat. Med. 17:857, Table II, method 3 (score interval without continuity correction)."""
-    for (k, n), (lo, hi) in {(81, 263): (0.2553, 0.3662), (15, 148): (0.0624, 0.1605), (0, 20): (0.0, 0.1611),
-                             (1, 29): (0.0061, 0.1718), (29, 29): (0.8830, 1.0)}.items():
+    for (k, n), (lo, hi) in {
+        (81, 263): (0.2553, 0.3662),
+        (15, 148): (0.0624, 0.1605),
+        (0, 20): (0.0, 0.1611),
+        (1, 29): (0.0061, 0.1718),
+        (29, 29): (0.8830, 1.0),
+    }.items():
         got = wilson(k, n)
         assert got[0] == pytest.approx(lo, abs=5e-5) and got[1] == pytest.approx(hi, abs=5e-5), (k, n, got)
-    assert wilson(5, 10) == pytest.approx((1 - wilson(5, 10)[1], 1 - wilson(5, 10)[0]))   # symmetric at 1/2
+    assert wilson(5, 10) == pytest.approx((1 - wilson(5, 10)[1], 1 - wilson(5, 10)[0]))  # symmetric at 1/2
     assert str(Proportion(9, 10)).split()[0] == "9/10"
     with pytest.raises(ValueError):
         wilson(11, 10)
@@ -77,10 +93,10 @@ def test_wilson_against_published_values():
 
 def test_run_seeds_fresh_and_disjoint_from_learning():
     s = {run_seed(m, i, k) for m in EVAL_MAPS + ["test"] for i in range(7) for k in range(20)}
-    assert len(s) == 5 * 7 * 20 and min(s) >= 2 ** 63 and max(s) < 2 ** 64
+    assert len(s) == 5 * 7 * 20 and min(s) >= 2**63 and max(s) < 2**64
     assert run_seed("test", 0, 0) == run_seed("test", 0, 0) != run_seed("test", 0, 0, salt=1)
     # learning's streams (learner, simulator, checks) come from 32-bit states, far below 2**63
-    assert max(max(seeds(k)) for k in range(1, 200)) < 2 ** 32
+    assert max(max(seeds(k)) for k in range(1, 200)) < 2**32
 
 
 def test_reactive_follows_the_test_map_and_a_mirrored_one_fails():
@@ -95,10 +111,10 @@ def test_reactive_follows_the_test_map_and_a_mirrored_one_fails():
 def test_reactive_policy_is_a_run_policy_callable():
     pol = reactive_policy()
     assert isinstance(pol, ReactiveWallFollower) and pol.p.target == ReactiveParams().target
-    w = pol.angular_speed(np.full(16, 6.5))         # nothing seen: turn right to find a wall
+    w = pol.angular_speed(np.full(16, 6.5))  # nothing seen: turn right to find a wall
     assert w < 0
     r = np.full(16, 6.5)
-    r[0] = 0.3                                       # a wall ahead: turn left hard
+    r[0] = 0.3  # a wall ahead: turn left hard
     assert pol.angular_speed(r) == pytest.approx(0.6)
     with pytest.raises(ValueError, match="16-sonar"):
         ReactiveWallFollower(n_sonars=8)
@@ -118,6 +134,7 @@ def test_assess_resets_callables_and_checks_inputs():
     cfg = reactive_config()
     from rlga_ros.core.learning import resolve_som
     from rlga_ros.core.som import StateEncoder
+
     enc = StateEncoder.load(resolve_som(cfg.som))
     res = assess(pol, ["test"], encoder=enc, cfg=cfg, starts=[0, 1], seeds=3, steps=20)
     assert pol.resets == 6 and len(res.runs) == 6
@@ -135,8 +152,22 @@ def test_cli_evaluate_maps_starts_seeds_prints_the_table(tmp_path, capsys):
     cfg = load_learning_config([config_dir() / "tasks" / "wall_following.yaml", "manual"], {})
     art = build_run(cfg, 3).save(tmp_path / "art")
     out = tmp_path / "a.json"
-    code = cli.main(["evaluate", str(art), "--maps", "test,eval_corridors", "--starts", "all", "--seeds", "2",
-                     "--steps", "30", "--json", str(out)])
+    code = cli.main(
+        [
+            "evaluate",
+            str(art),
+            "--maps",
+            "test,eval_corridors",
+            "--starts",
+            "all",
+            "--seeds",
+            "2",
+            "--steps",
+            "30",
+            "--json",
+            str(out),
+        ]
+    )
     text = capsys.readouterr().out
     assert code == 0
     lines = text.splitlines()
@@ -164,6 +195,7 @@ def test_office_columns_are_followable():
     map's: a constant turn of radius 1.0 m round the column is proper for 10 minutes; 0.9 m is not."""
     import importlib.util
     from pathlib import Path
+
     path = Path(__file__).resolve().parents[1] / "scripts" / "eval_columns_circle.py"
     spec = importlib.util.spec_from_file_location("eval_columns_circle", path)
     mod = importlib.util.module_from_spec(spec)
@@ -171,6 +203,7 @@ def test_office_columns_are_followable():
     cfg = reactive_config()
     from rlga_ros.core.learning import resolve_som
     from rlga_ros.core.som import StateEncoder
+
     enc = StateEncoder.load(resolve_som(cfg.som))
     ok = assess(mod.ConstantTurn(-0.1524 / 1.0), ["eval_office"], encoder=enc, cfg=cfg, starts=[5], seeds=1)
     tight = assess(mod.ConstantTurn(-0.1524 / 0.9), ["eval_office"], encoder=enc, cfg=cfg, starts=[5], seeds=1)
@@ -182,4 +215,4 @@ def test_cli_evaluate_assessment_refuses_single_run_options(tmp_path, capsys):
     art = build_run(cfg, 3).save(tmp_path / "art")
     assert cli.main(["evaluate", str(art), "--maps", "test", "--start", "1"]) == 2
     assert "--start: for a single run" in capsys.readouterr().err
-    assert cli.main(["evaluate", str(art), "--map", "test", "--start", "1", "--steps", "5"]) in (0, 1)   # single run
+    assert cli.main(["evaluate", str(art), "--map", "test", "--start", "1", "--steps", "5"]) in (0, 1)  # single run

@@ -1,4 +1,5 @@
 """Run backends (``--backend local|ray``): the same rows wherever the runs execute; clear usage errors."""
+
 from __future__ import annotations
 
 import json
@@ -47,7 +48,7 @@ def test_seeds_on_a_local_ray_instance_give_the_rows_of_the_process_pool(tmp_pat
     a, b = tmp_path / "local", tmp_path / "ray"
     assert rlga(["seeds", "--algo", "ttd", *TINY, "--out", str(a)]) == 0
     assert rlga(["seeds", "--algo", "ttd", *TINY, "--backend", "ray", "--out", str(b)]) == 0
-    assert not ray.is_initialized()                        # its own instance, shut down afterwards
+    assert not ray.is_initialized()  # its own instance, shut down afterwards
     ra, rb = _rows(a), _rows(b)
     assert list(ra) == ["ttd-seed1.json", "ttd-seed2.json"] and ra == rb
     sa, sb = (json.loads((d / "summary.json").read_text()) for d in (a, b))

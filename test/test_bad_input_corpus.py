@@ -7,6 +7,7 @@ case must end ``clean``: the expected error type, one line naming the file / key
 memory < 500 MB — no traceback, no hang, no silently accepted input. A handful of cases also run as
 real node and ``rlga`` processes, for the exit code 2 and the one-line stderr of the real entry points.
 """
+
 from __future__ import annotations
 
 import collections
@@ -21,14 +22,15 @@ import ros_helpers
 
 HERE = Path(__file__).resolve().parent
 WORKER = HERE / "bad_inputs.py"
-ADDRESS_SPACE = {"core": 3 << 30, "ros": 6 << 30}    # RLIMIT_AS per worker (rclpy maps a lot of virtual memory)
-HANG_GUARD_S = 1800          # only ends a hung worker; no speed is asserted (CPU-time alarms do per case)
+ADDRESS_SPACE = {"core": 3 << 30, "ros": 6 << 30}  # RLIMIT_AS per worker (rclpy maps a lot of virtual memory)
+HANG_GUARD_S = 1800  # only ends a hung worker; no speed is asserted (CPU-time alarms do per case)
 MIN_CASES = 400
 
 
 def _limit(group: str):
     def set_limit() -> None:
         resource.setrlimit(resource.RLIMIT_AS, (ADDRESS_SPACE[group], ADDRESS_SPACE[group]))
+
     return set_limit
 
 
@@ -41,9 +43,23 @@ def corpus(tmp_path_factory, domain_allocator) -> dict[str, dict]:
     for group in ("core", "ros"):
         log = open(tmp / f"{group}.log", "wb")
         procs[group] = subprocess.Popen(
-            [sys.executable, str(WORKER), group, "--work", str(tmp / group), "--json", str(tmp / f"{group}.json"),
-             "--domain-id", env["ROS_DOMAIN_ID"]],
-            env=env, stdout=log, stderr=subprocess.STDOUT, preexec_fn=_limit(group), cwd=str(tmp))
+            [
+                sys.executable,
+                str(WORKER),
+                group,
+                "--work",
+                str(tmp / group),
+                "--json",
+                str(tmp / f"{group}.json"),
+                "--domain-id",
+                env["ROS_DOMAIN_ID"],
+            ],
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            preexec_fn=_limit(group),
+            cwd=str(tmp),
+        )
         log.close()
     out = {}
     for group, p in procs.items():
@@ -69,14 +85,20 @@ def _print_table(out: dict) -> None:
         peak = max(o["peak_bytes"] for r in out.values() for o in r["outcomes"] if o["kind"] == k) / 2**20
         lines.append(" | ".join([k] + [str(counts[(k, r)]) for r in results] + [f"{peak:.0f}"]))
     total = sum(counts.values())
-    lines.append(f"total {total} cases; " + "; ".join(
-        f"{g}: {r['wall_s']:.1f} s wall, {r['cpu_s']:.1f} s CPU, max RSS {r['max_rss_kb'] / 1024:.0f} MB"
-        for g, r in out.items()))
+    lines.append(
+        f"total {total} cases; "
+        + "; ".join(
+            f"{g}: {r['wall_s']:.1f} s wall, {r['cpu_s']:.1f} s CPU, max RSS {r['max_rss_kb'] / 1024:.0f} MB"
+            for g, r in out.items()
+        )
+    )
     print("\n".join(lines))
 
 
 def _failures(result: dict) -> list[str]:
-    return [f"{o['kind']}/{o['name']}: {o['result']}: {o['detail']}" for o in result["outcomes"] if o["result"] != "clean"]
+    return [
+        f"{o['kind']}/{o['name']}: {o['result']}: {o['detail']}" for o in result["outcomes"] if o["result"] != "clean"
+    ]
 
 
 def test_core_corpus_all_clean(corpus):
@@ -131,12 +153,23 @@ def test_every_numeric_parameter_has_a_declared_range():
                 if md.get("lo") is None or md.get("hi") is None:
                     yield prefix + f.name
 
-    missing = [n for obj in (LearningConfig(), SimParams(), RobotConfig(), EncoderParams(), ExecutorParams(),
-                             LearnerNodeParams()) for n in walk(obj)]
+    missing = [
+        n
+        for obj in (
+            LearningConfig(),
+            SimParams(),
+            RobotConfig(),
+            EncoderParams(),
+            ExecutorParams(),
+            LearnerNodeParams(),
+        )
+        for n in walk(obj)
+    ]
     assert not missing, f"declare lo/hi (param(...)) for: {missing}"
 
 
 # --- the real entry points, as processes: exit code 2, one line on stderr, no traceback --------------
+
 
 def _params_file(tmp_path: Path, name: str, text: str) -> str:
     p = tmp_path / name
@@ -145,23 +178,35 @@ def _params_file(tmp_path: Path, name: str, text: str) -> str:
 
 
 BOMB = "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
-    f"{c}: &{c} [{', '.join(['*' + p] * 9)}]\n" for p, c in zip("abcdefg", "bcdefgh"))
+    f"{c}: &{c} [{', '.join(['*' + p] * 9)}]\n" for p, c in zip("abcdefg", "bcdefgh")
+)
 
 
-@pytest.mark.parametrize("node, make_args, needle", [
-    ("sim", lambda t: ["--params-file", _params_file(t, "bad.yaml", "/**:\n  ros__parameters:\n    seed: [1, 2\n")],
-     "bad.yaml"),
-    ("sim", lambda t: ["--params-file", _params_file(t, "bomb.yaml", BOMB)], "expands to more than"),
-    ("sim", lambda t: ["--params-file", _params_file(t, "list.yaml", "- 1\n")], "mapping"),
-    ("sim", lambda t: ["-p", "map:="], "bad ROS arguments"),
-    ("sim", lambda t: ["-p", "sonar.max_range:=[]"], "sonar.max_range"),
-    ("sim", lambda t: ["-p", "seed:=" + "9" * 400], "seed"),
-    ("sim", lambda t: ["-p", "robot.control_period:=0.000000001"], "robot.control_period"),
-    ("sim", lambda t: ["--params-file",
-                       _params_file(t, "old.yaml", "/**:\n  ros__parameters:\n    control_period: 0.2\n")],
-     "parameter control_period: renamed robot.control_period"),
-    ("learner", lambda t: ["-p", "wall_following.close_sonars:=[]"], "close_sonars"),
-])
+@pytest.mark.parametrize(
+    "node, make_args, needle",
+    [
+        (
+            "sim",
+            lambda t: ["--params-file", _params_file(t, "bad.yaml", "/**:\n  ros__parameters:\n    seed: [1, 2\n")],
+            "bad.yaml",
+        ),
+        ("sim", lambda t: ["--params-file", _params_file(t, "bomb.yaml", BOMB)], "expands to more than"),
+        ("sim", lambda t: ["--params-file", _params_file(t, "list.yaml", "- 1\n")], "mapping"),
+        ("sim", lambda t: ["-p", "map:="], "bad ROS arguments"),
+        ("sim", lambda t: ["-p", "sonar.max_range:=[]"], "sonar.max_range"),
+        ("sim", lambda t: ["-p", "seed:=" + "9" * 400], "seed"),
+        ("sim", lambda t: ["-p", "robot.control_period:=0.000000001"], "robot.control_period"),
+        (
+            "sim",
+            lambda t: [
+                "--params-file",
+                _params_file(t, "old.yaml", "/**:\n  ros__parameters:\n    control_period: 0.2\n"),
+            ],
+            "parameter control_period: renamed robot.control_period",
+        ),
+        ("learner", lambda t: ["-p", "wall_following.close_sonars:=[]"], "close_sonars"),
+    ],
+)
 def test_node_processes_refuse_bad_input(run_node, tmp_path, node, make_args, needle):
     proc = run_node(ros_helpers.node_args(node, *make_args(tmp_path)))
     assert proc.wait(timeout=60) == 2, proc.read_log()
@@ -172,8 +217,10 @@ def test_node_processes_refuse_bad_input(run_node, tmp_path, node, make_args, ne
 
 
 def test_rlga_process_bad_input_exit_2(tmp_path):
-    for argv, needle in [(["evaluate", str(tmp_path), "--steps", "-5"], "--steps"),
-                         (["learn", "--set", "robot.control_period=1e-9"], "robot.control_period")]:
+    for argv, needle in [
+        (["evaluate", str(tmp_path), "--steps", "-5"], "--steps"),
+        (["learn", "--set", "robot.control_period=1e-9"], "robot.control_period"),
+    ]:
         p = subprocess.run([sys.executable, "-m", "rlga_ros.cli", *argv], capture_output=True, text=True, timeout=300)
         assert p.returncode == 2, p.stderr
         lines = p.stderr.strip().splitlines()
@@ -187,6 +234,7 @@ def test_a_programming_valueerror_keeps_its_traceback(monkeypatch):
 
     def broken(_args):
         raise ValueError("a bug, not bad input")
+
     monkeypatch.setattr(evaluate, "main", broken)
     with pytest.raises(ValueError, match="a bug"):
         cli.main(["evaluate", "somewhere"])

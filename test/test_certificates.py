@@ -1,10 +1,11 @@
 """The convergence certificate's options: more than one map (``also_maps``), and counted attempts for
 episodic tasks (rule ``attempts``)."""
+
 import numpy as np
 import pytest
 
 from rlga_ros.core.config import ConfigError, load_learning_config
-from rlga_ros.core.evaluation import ConvergenceCheck, EvalResult, run_attempt
+from rlga_ros.core.evaluation import ConvergenceCheck, EvalResult
 from rlga_ros.core.maps import load_map
 from rlga_ros.core.paths import config_dir
 from rlga_ros.core.tasks import make_task
@@ -12,14 +13,13 @@ from rlga_ros.core.tasks import make_task
 
 def test_training_map_starts_join_the_certificate_with_seeds_of_their_own():
     world, train = load_map("test"), load_map("training")
-    chk = ConvergenceCheck(world, None, None, None, 2000, 0, seed=5, rule="certified", rounds=2,
-                           also=[(train, None)])
+    chk = ConvergenceCheck(world, None, None, None, 2000, 0, seed=5, rule="certified", rounds=2, also=[(train, None)])
     assert chk.certificate_runs == 2 * len(world.starts) + 2 * len(train.starts)
     extra = chk.also_plan(3)
     assert sorted(i for _, i, _ in extra) == sorted(list(range(len(train.starts))) * 2)
     seeds = {s for _, s in chk.plan(3)} | {s for _, _, s in extra}
-    assert len(seeds) == 2 * len(world.starts) + 2 * len(train.starts)      # no noise stream used twice
-    assert not seeds & {s for _, _, s in chk.also_plan(4)}                   # nor by the next call
+    assert len(seeds) == 2 * len(world.starts) + 2 * len(train.starts)  # no noise stream used twice
+    assert not seeds & {s for _, _, s in chk.also_plan(4)}  # nor by the next call
     # a rounds-3 certificate is the rounds-2 one plus more runs (the calibration script relies on it)
     chk3 = ConvergenceCheck(world, None, None, None, 2000, 0, seed=5, rule="certified", rounds=3)
     assert chk3.plan(3)[:12] == chk.plan(3)
@@ -27,9 +27,11 @@ def test_training_map_starts_join_the_certificate_with_seeds_of_their_own():
 
 def test_also_maps_is_refused_with_the_paper_rule_and_for_evaluation_maps():
     with pytest.raises(ValueError, match="also_maps needs convergence.rule 'certified'"):
-        ConvergenceCheck(load_map("test"), None, None, None, 2000, 0, seed=1, rule="paper",
-                         also=[(load_map("training"), None)])
+        ConvergenceCheck(
+            load_map("test"), None, None, None, 2000, 0, seed=1, rule="paper", also=[(load_map("training"), None)]
+        )
     from rlga_ros.core.learning import build_run
+
     cfg = load_learning_config([], {"convergence.also_maps": "training,eval_office"})
     with pytest.raises(ConfigError, match="convergence.also_maps: map 'eval_office'"):
         build_run(cfg, 1)
@@ -44,6 +46,7 @@ def test_also_maps_is_refused_with_the_paper_rule_and_for_evaluation_maps():
 
 class Toy(ConvergenceCheck):
     """Attempts succeed or fail by their noise seed: one in ``every`` fails."""
+
     every = 10
 
     def attempt(self, policy, seed):
@@ -79,14 +82,15 @@ def test_attempts_rule_needs_an_episodic_task():
     world = load_map("test")
     cfg = load_learning_config([])
     with pytest.raises(ValueError, match="needs an episodic task"):
-        ConvergenceCheck(world, None, make_task("wall_following", world, cfg), None, 2000, 0, seed=1,
-                         rule="attempts")
+        ConvergenceCheck(world, None, make_task("wall_following", world, cfg), None, 2000, 0, seed=1, rule="attempts")
 
 
 def test_run_attempt_is_one_episode_in_the_real_door_map():
     from rlga_ros.core.learning import build_run
-    cfg = load_learning_config([config_dir() / "tasks" / "door_traversal.yaml"],
-                               {"convergence.rule": "attempts", "convergence.attempts": 8})
+
+    cfg = load_learning_config(
+        [config_dir() / "tasks" / "door_traversal.yaml"], {"convergence.rule": "attempts", "convergence.attempts": 8}
+    )
     run = build_run(cfg, 2)
     check = run.check
     assert check.rule == "attempts" and check.task.episode_steps
@@ -114,6 +118,7 @@ def test_revisit_resumes_greedy_on_the_approach_to_a_solved_problem():
             if res is not None:
                 flag.append(list(lrn._approach))
             return res
+
         lrn.explore = explore
         loop = lrn.run()
         cmd = next(loop)
@@ -122,16 +127,18 @@ def test_revisit_resumes_greedy_on_the_approach_to_a_solved_problem():
                 out.append((cmd, flag.pop()))
             cmd = loop.send(env.apply(cmd))
         return out
+
     off = after_solved({})
     on = after_solved({"rlga.revisit_steps": 30})
     assert off and on, "no solved local problem in 8000 commands"
-    assert all(isinstance(c, Act) for c, _ in off)              # the greedy policy carries on
+    assert all(isinstance(c, Act) for c, _ in off)  # the greedy policy carries on
     assert all(isinstance(c, Teleport) and c.pose in a and 1 <= len(a) <= 31 for c, a in on)
-    assert len({c.pose for c, a in on if len(a) > 1}) > len(on) // 2        # varied poses
+    assert len({c.pose for c, a in on if len(a) > 1}) > len(on) // 2  # varied poses
 
 
 def test_a_recorded_attempts_check_holds_every_attempt_for_the_plot():
     from rlga_ros.core.learning import build_run
+
     cfg = load_learning_config([config_dir() / "tasks" / "door_traversal.yaml"], {"convergence.rule": "attempts"})
     run = build_run(cfg, 2)
     spin = np.zeros(run.encoder.n_states, dtype=np.int64)
@@ -142,6 +149,7 @@ def test_a_recorded_attempts_check_holds_every_attempt_for_the_plot():
 def test_compare_retests_door_policies_in_single_attempts():
     from rlga_ros.compare import _job_key, fresh_retest
     from rlga_ros.core.learning import build_run
+
     cfg = load_learning_config([config_dir() / "tasks" / "door_traversal.yaml"], {})
     run = build_run(cfg, 2)
     spin = np.zeros(run.encoder.n_states, dtype=np.int64)
@@ -150,8 +158,17 @@ def test_compare_retests_door_policies_in_single_attempts():
     wf = load_learning_config([], {})
     wrun = build_run(wf, 2)
     with pytest.raises(SystemExit, match="needs an episodic task"):
-        fresh_retest(spin[:wrun.encoder.n_states], wrun.test_world, wrun.encoder, wrun.check.task, wrun.actions, wf,
-                     1, 2, unit="attempt")
+        fresh_retest(
+            spin[: wrun.encoder.n_states],
+            wrun.test_world,
+            wrun.encoder,
+            wrun.check.task,
+            wrun.actions,
+            wf,
+            1,
+            2,
+            unit="attempt",
+        )
     job = ("a", "rlga", 1, ["p"], {}, 3, ["test"])
-    assert _job_key(job + ("run",)) == _job_key(job)          # earlier cached rows stay valid
+    assert _job_key(job + ("run",)) == _job_key(job)  # earlier cached rows stay valid
     assert _job_key(job + ("attempt",)) != _job_key(job)

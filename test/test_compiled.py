@@ -12,6 +12,7 @@ Stated tolerances (docs/PERFORMANCE.md):
 - with noise (different streams): reading mean and spread per transducer, and the proper-step
   statistics of fresh runs, agree within a few standard errors.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -93,8 +94,9 @@ def test_noiseless_sonar_and_states_match_the_reference(map_name, enc):
         ref = ring.measure(p, None)
         K.sonar_ring(j.seg, j.rays, j.fp, j.ip, p.x, p.y, p.theta, False, out)
         far += int(np.sum(np.abs(ref - out) > 1e-4))
-        states_differ += enc.encode(wire_ranges(ref)) != K.som_state(wire_ranges(out), j.sel, j.m1, j.c1, j.table,
-                                                                       j.fp, j.ip)
+        states_differ += enc.encode(wire_ranges(ref)) != K.som_state(
+            wire_ranges(out), j.sel, j.m1, j.c1, j.table, j.fp, j.ip
+        )
     assert far <= 0.005 * 16 * len(poses), far
     assert states_differ <= 0.005 * len(poses), states_differ
 
@@ -125,7 +127,7 @@ def test_motion_with_wall_contact_matches_pymunk(enc):
             bump_same += bump == f.bumper
             contacts += f.bumper
         worst_per_run.append(worst)
-    assert contacts > 200                       # the walls were really touched
+    assert contacts > 200  # the walls were really touched
     assert sum(w <= 1e-9 for w in worst_per_run) >= 6, worst_per_run
     assert max(worst_per_run) <= 0.01, worst_per_run
     assert bump_same >= 0.99 * steps
@@ -138,8 +140,12 @@ def test_noiseless_rollout_equals_the_reference_run(enc, table):
         env = ControlEnv(Simulator(world, CFG.robot, QUIET, seed=0), enc, task, ACTS)
         ref = run_policy(table, env, task, 2000, start, np.random.default_rng(0), record=True)
         out = j.run(table, start, None, 2000, record=True)
-        assert (out.steps, out.proper_steps, out.failed, out.negatives) == \
-            (ref.steps, ref.proper_steps, ref.failed, ref.negatives), i
+        assert (out.steps, out.proper_steps, out.failed, out.negatives) == (
+            ref.steps,
+            ref.proper_steps,
+            ref.failed,
+            ref.negatives,
+        ), i
         assert np.array_equal(out.states, ref.states), i
         assert np.abs(out.poses[:, :2] - ref.poses[:, :2]).max() <= 1e-6
         dth = np.remainder(out.poses[:, 2] - ref.poses[:, 2] + math.pi, 2 * math.pi) - math.pi
@@ -194,8 +200,9 @@ def test_noisy_rollouts_statistically_agree(enc, table):
     se = math.sqrt(a.var() / len(a) + b.var() / len(b))
     assert abs(a.mean() - b.mean()) <= 4 * se, (a.mean(), b.mean(), se)
     # a rollout is a pure function of (policy, start, seed)
-    assert comp.run(table, world.starts[2], 77, 400).proper_steps == comp.run(table, world.starts[2], 77,
-                                                                               400).proper_steps
+    assert (
+        comp.run(table, world.starts[2], 77, 400).proper_steps == comp.run(table, world.starts[2], 77, 400).proper_steps
+    )
 
 
 def test_convergence_check_backend_switch(enc, table):
@@ -203,12 +210,18 @@ def test_convergence_check_backend_switch(enc, table):
     world = load_map("test")
     task = make_task("wall_following", world, cfg)
     chk = ConvergenceCheck.from_config(world, enc, task, ACTS, cfg, seed=5)
-    ref = ConvergenceCheck.from_config(world, enc, task, ACTS, dataclasses.replace(
-        cfg, convergence=dataclasses.replace(cfg.convergence, rollouts="pymunk")), seed=5)
+    ref = ConvergenceCheck.from_config(
+        world,
+        enc,
+        task,
+        ACTS,
+        dataclasses.replace(cfg, convergence=dataclasses.replace(cfg.convergence, rollouts="pymunk")),
+        seed=5,
+    )
     assert chk.plan(0) == ref.plan(0)
     res = chk(table)
     assert res.extra["backend"] == "compiled" and res.extra["required"] == 12 and res.failed
-    rec = chk.replay_last(table)                      # the same judged run again, recorded
+    rec = chk.replay_last(table)  # the same judged run again, recorded
     assert rec.steps == res.steps and rec.proper_steps == res.proper_steps and len(rec.poses) == rec.steps + 1
     assert ref(table).extra["backend"] == "pymunk"
     # door traversal and callable policies fall back to the reference
@@ -231,9 +244,9 @@ def test_bad_policies_are_refused_before_the_kernel(enc):
 
 
 def test_kernel_seed_is_32_bit_for_any_run_seed():
-    for s in (0, 1, 2 ** 32 + 5, (1 << 63) | 12345):
+    for s in (0, 1, 2**32 + 5, (1 << 63) | 12345):
         k = C.kernel_seed(s)
-        assert 0 <= k < 2 ** 32 and k == C.kernel_seed(s)
+        assert 0 <= k < 2**32 and k == C.kernel_seed(s)
     assert C.kernel_seed(1) != C.kernel_seed(2)
 
 
@@ -242,6 +255,7 @@ def test_bench_reports_both_backends_and_the_loop_with_checks(capsys):
     backends is there, with CPU and wall rates; the checks' simulator steps are counted."""
     from rlga_ros.bench import measure
     from rlga_ros.cli import main as rlga
+
     res = measure(steps=300, loop_steps=400, jit=False)
     assert set(res["stages"]) == {"pymunk", "compiled"} and set(res["rollouts"]) == {"pymunk", "compiled"}
     for st in res["stages"].values():
@@ -250,7 +264,12 @@ def test_bench_reports_both_backends_and_the_loop_with_checks(capsys):
     for key in ("rlga/pymunk", "rlga/compiled", "ttd/pymunk", "ttd/compiled"):
         d = res["loops"][key]
         assert d["robot_steps"] == 400 and d["checks"] == 2 and d["check_steps"] >= 2
-        assert set(d["split"]["stage_us_per_robot_step"]) == {"simulator (physics, bumper)", "sonar", "som",
-                                                               "checks", "learner + glue"}
+        assert set(d["split"]["stage_us_per_robot_step"]) == {
+            "simulator (physics, bumper)",
+            "sonar",
+            "som",
+            "checks",
+            "learner + glue",
+        }
     assert rlga(["bench", "--backends", "pymunk,numba"]) == 2
     assert "--backends: 'numba' is not one of pymunk, compiled" in capsys.readouterr().err

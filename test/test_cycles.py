@@ -1,4 +1,5 @@
 """Cycle assembly (core, no ROS): one stamp per ring (the sim) and per-transducer stamps (real drivers)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,7 +14,7 @@ P = 300 * MS
 def ring(t0, drop=(), jitter=None, order=None, rng=None):
     """(stamp, index, value) of one driver ring: transducer i fires at t0 + 4 ms * i (± jitter)."""
     out = []
-    for i in (order if order is not None else range(16)):
+    for i in order if order is not None else range(16):
         if i in drop:
             continue
         j = int(rng.integers(-jitter, jitter + 1)) if jitter else 0
@@ -26,13 +27,13 @@ def feed(asm, msgs):
 
 
 def test_stamp_rule_as_before():
-    a = StampAssembler(extras=('bumper',))
+    a = StampAssembler(extras=("bumper",))
     for k in range(3):
         for i in range(16):
             assert a.add_range(k * P, i, 1.0) is None
-        c = a.add(k * P, 'bumper', False)
+        c = a.add(k * P, "bumper", False)
         assert c is not None and c.ns == k * P
-    assert a.add_range(2 * P, 0, 1.0) is None and a.late == 1          # the lock-step republish
+    assert a.add_range(2 * P, 0, 1.0) is None and a.late == 1  # the lock-step republish
     assert (a.complete, a.dropped, a.resyncs) == (3, 0, 0)
 
 
@@ -40,10 +41,10 @@ def test_stamp_rule_resyncs_after_restart_and_future_stamp():
     warned = []
     a = StampAssembler(warn=warned.append)
     done = [a.add_range(ns, i, 1.0) for ns in (100 * P, 5000 * P, 101 * P) for i in range(16)]
-    assert [c.ns for c in done if c] == [100 * P, 5000 * P, 101 * P]   # future cycle, then back: resync
-    done = [a.add_range(ns, i, 1.0) for ns in (0, P) for i in range(16)]   # driver restart
+    assert [c.ns for c in done if c] == [100 * P, 5000 * P, 101 * P]  # future cycle, then back: resync
+    done = [a.add_range(ns, i, 1.0) for ns in (0, P) for i in range(16)]  # driver restart
     assert [c.ns for c in done if c] == [0, P]
-    assert a.resyncs == 2 and 'jumped back' in warned[0]
+    assert a.resyncs == 2 and "jumped back" in warned[0]
 
 
 def test_window_rule_per_transducer_stamps_with_jitter_and_shuffle():
@@ -60,17 +61,17 @@ def test_window_rule_per_transducer_stamps_with_jitter_and_shuffle():
 
 
 def test_window_rule_missing_hold_and_last():
-    hold, last = WindowAssembler(P, 'hold'), WindowAssembler(P, 'last')
+    hold, last = WindowAssembler(P, "hold"), WindowAssembler(P, "last")
     out = {}
     for a in (hold, last):
         msgs = ring(0) + ring(P, drop=(5,)) + ring(2 * P) + ring(3 * P)
         out[a.missing] = feed(a, msgs)
-    assert [c.ns for c in out['hold']] == [60 * MS, 2 * P + 60 * MS, 3 * P + 60 * MS] and hold.dropped == 1
-    got = out['last']
+    assert [c.ns for c in out["hold"]] == [60 * MS, 2 * P + 60 * MS, 3 * P + 60 * MS] and hold.dropped == 1
+    got = out["last"]
     assert len(got) == 4 and last.filled == 1 and got[1].filled == 1
-    assert got[1].ranges[5] == pytest.approx(6.0)                      # ring 0's reading of transducer 5
+    assert got[1].ranges[5] == pytest.approx(6.0)  # ring 0's reading of transducer 5
     # too old to fill: a transducer silent for longer than max_age drops the cycle
-    a = WindowAssembler(P, 'last', max_age_ns=P // 2)
+    a = WindowAssembler(P, "last", max_age_ns=P // 2)
     assert len(feed(a, ring(0) + ring(P, drop=(5,)) + ring(2 * P))) == 2 and a.dropped == 1
 
 
@@ -78,14 +79,17 @@ def test_window_rule_late_duplicate_and_driver_restart():
     warned = []
     a = WindowAssembler(P, warn=warned.append)
     assert len(feed(a, ring(10 * P))) == 1
-    assert a.add_range(10 * P, 3, 9.0) is None and a.late == 1          # late (at/before the last cycle)
+    assert a.add_range(10 * P, 3, 9.0) is None and a.late == 1  # late (at/before the last cycle)
     a.add_range(11 * P, 0, 1.0)
     assert a.add_range(11 * P, 0, 1.0) is None and a.duplicates == 1
-    assert len(feed(a, ring(0) + ring(P))) == 2 and a.resyncs == 1      # restart: stamps from 0 again
-    assert 'resynchronising' in warned[0]
+    assert len(feed(a, ring(0) + ring(P))) == 2 and a.resyncs == 1  # restart: stamps from 0 again
+    assert "resynchronising" in warned[0]
     # one future-stamped ring, then the normal stream resumes
-    assert [c.ns for c in feed(a, ring(1000 * P) + ring(2 * P) + ring(3 * P))] == \
-        [1000 * P + 60 * MS, 2 * P + 60 * MS, 3 * P + 60 * MS]
+    assert [c.ns for c in feed(a, ring(1000 * P) + ring(2 * P) + ring(3 * P))] == [
+        1000 * P + 60 * MS,
+        2 * P + 60 * MS,
+        3 * P + 60 * MS,
+    ]
 
 
 def test_window_rule_single_stamp_rings_as_the_sim():
@@ -95,111 +99,115 @@ def test_window_rule_single_stamp_rings_as_the_sim():
 
 
 def test_make_assembler():
-    assert isinstance(make_assembler(CycleConfig(), 0.3, ('bumper',)), StampAssembler)
-    w = make_assembler(CycleConfig(assembly='window', missing='last'), 0.3)
+    assert isinstance(make_assembler(CycleConfig(), 0.3, ("bumper",)), StampAssembler)
+    w = make_assembler(CycleConfig(assembly="window", missing="last"), 0.3)
     assert w.window_ns == P and w.max_age_ns == int(1.5 * P)
-    with pytest.raises(ValueError, match='window assembles sonar only'):
-        make_assembler(CycleConfig(assembly='window'), 0.3, ('bumper',))
+    with pytest.raises(ValueError, match="window assembles sonar only"):
+        make_assembler(CycleConfig(assembly="window"), 0.3, ("bumper",))
 
 
 def test_window_rule_poll_closes_a_ring_whose_last_reading_was_dropped():
-    a = WindowAssembler(P, 'last', settle_s=0.15)
+    a = WindowAssembler(P, "last", settle_s=0.15)
     assert len(feed(a, ring(0))) == 1
     got = [a.add_range(ns, i, v, now=1.0 + (ns - P) * 1e-9) for ns, i, v in ring(P, drop=(15,))]
-    assert not any(got) and a.poll(1.1) is None             # 0.1 s after the first reading: still open
+    assert not any(got) and a.poll(1.1) is None  # 0.1 s after the first reading: still open
     c = a.poll(1.2)
     assert c is not None and c.filled == 1 and c.ranges[15] == pytest.approx(16.0)
-    assert c.arrived == pytest.approx(1.0 + 56e-3)                      # its newest reading, not the poll
+    assert c.arrived == pytest.approx(1.0 + 56e-3)  # its newest reading, not the poll
     assert len(feed(a, ring(2 * P))) == 1 and a.dropped == 0
 
 
 def test_stamp_rule_for_bags_keeps_older_incomplete_cycles():
     """A recorder may receive a cycle's odometry after the next cycle: reading a bag, both complete."""
-    a = StampAssembler(extras=('odom',), max_pending=64, drop_older=False)
+    a = StampAssembler(extras=("odom",), max_pending=64, drop_older=False)
     done = [a.add_range(ns, i, 1.0) for ns in (0, P) for i in range(16)]
-    done += [a.add(P, 'odom', 1), a.add(0, 'odom', 0)]
+    done += [a.add(P, "odom", 1), a.add(0, "odom", 0)]
     assert [c.ns for c in done if c] == [P, 0] and a.dropped == 0
-    live = StampAssembler(extras=('odom',))
+    live = StampAssembler(extras=("odom",))
     done = [live.add_range(ns, i, 1.0) for ns in (0, P) for i in range(16)]
-    done += [live.add(P, 'odom', 1), live.add(0, 'odom', 0)]
+    done += [live.add(P, "odom", 1), live.add(0, "odom", 0)]
     assert [c.ns for c in done if c] == [P] and live.dropped == 1 and live.late == 1
 
 
 def test_watchdog_on_wall_time():
     from rlga_ros.core.execution import Watchdog
+
     w = Watchdog(0.315, 0.3)
-    assert w.check(0.0) == 'no complete sonar cycle yet' and w.check(0.1) is None and w.check(0.31)
+    assert w.check(0.0) == "no complete sonar cycle yet" and w.check(0.1) is None and w.check(0.31)
     w.cycle(1.0)
     assert w.check(1.3) is None
     why = w.check(1.32)
-    assert why.startswith('sonar data stale') and w.tripped_after == pytest.approx(0.32)
-    assert w.check(1.4) is None and w.check(1.63) == why                # repeated every 0.3 s while holding
+    assert why.startswith("sonar data stale") and w.tripped_after == pytest.approx(0.32)
+    assert w.check(1.4) is None and w.check(1.63) == why  # repeated every 0.3 s while holding
     w.cycle(2.0)
     assert w.check(2.1) is None and w.tripped_after is None
 
 
 def test_check_policy():
     from rlga_ros.core.execution import check_policy
+
     q = np.zeros((4, 5))
     check_policy(np.array([0, 1, 4, 2]), q, 4, 5)
-    with pytest.raises(ValueError, match=r'Q-table has shape \(4, 5\), expected \(4 states, 3 actions'):
+    with pytest.raises(ValueError, match=r"Q-table has shape \(4, 5\), expected \(4 states, 3 actions"):
         check_policy(np.array([0, 1, 2, 2]), q, 4, 3)
-    with pytest.raises(ValueError, match='the policy has 3 states, the state encoder'):
+    with pytest.raises(ValueError, match="the policy has 3 states, the state encoder"):
         check_policy(np.array([0, 1, 2]), q, 4, 5)
-    with pytest.raises(ValueError, match='policy uses action 5'):
+    with pytest.raises(ValueError, match="policy uses action 5"):
         check_policy(np.array([0, 1, 5, 2]), q, 4, 5)
 
 
 def test_window_rule_reading_delayed_past_settle():
     """Transducer 15 of ring 1 arrives after the settle time closed its ring: with a window of ring span +
     margin (executor_nomad.yaml: 0.15 s) the next ring gets its own reading again (self-healing)."""
-    a = WindowAssembler(150 * MS, 'last', max_age_ns=450 * MS, settle_s=0.1)
+    a = WindowAssembler(150 * MS, "last", max_age_ns=450 * MS, settle_s=0.1)
     out = feed(a, ring(0))
     msgs = ring(P)
     out += [c for ns, i, v in msgs[:15] if (c := a.add_range(ns, i, v, now=(ns - P) * 1e-9)) is not None]
-    out += [a.poll(0.2)]                                    # ring 1 closed, 15 filled from ring 0
-    out += [a.add_range(*msgs[15], now=0.25)]               # the delayed reading
+    out += [a.poll(0.2)]  # ring 1 closed, 15 filled from ring 0
+    out += [a.add_range(*msgs[15], now=0.25)]  # the delayed reading
     out += feed(a, ring(2 * P) + ring(3 * P))
     got = [c for c in out if c is not None]
     assert got[1].filled == 1
     assert got[-1].ns == 3 * P + 60 * MS and got[-1].filled == 0
-    assert got[-1].ranges[15] == pytest.approx(16.0 + 3 * P * 1e-9)   # its own reading, not a ring old
+    assert got[-1].ranges[15] == pytest.approx(16.0 + 3 * P * 1e-9)  # its own reading, not a ring old
     assert got[-2].ranges[15] == pytest.approx(16.0 + 2 * P * 1e-9)
 
 
 def test_small_jump_back_is_recognised_by_a_run_of_late_readings():
     warned = []
-    for a in (StampAssembler(extras=('bumper',), warn=warned.append), WindowAssembler(P, warn=warned.append)):
+    for a in (StampAssembler(extras=("bumper",), warn=warned.append), WindowAssembler(P, warn=warned.append)):
+
         def cycle(ns):
             out = [a.add_range(ns + (4 * MS * i if isinstance(a, WindowAssembler) else 0), i, 1.0) for i in range(16)]
             if a.extras:
-                out.append(a.add(ns, 'bumper', False))
+                out.append(a.add(ns, "bumper", False))
             return [c for c in out if c]
-        assert all(len(cycle(k * P)) == 1 for k in range(4))          # stamps up to 0.9 s
-        got = [cycle(k * P + P // 2) for k in range(3)]             # restart: 0.15 s, 0.45 s, ... (< resync)
+
+        assert all(len(cycle(k * P)) == 1 for k in range(4))  # stamps up to 0.9 s
+        got = [cycle(k * P + P // 2) for k in range(3)]  # restart: 0.15 s, 0.45 s, ... (< resync)
         assert a.resyncs == 1 and sum(map(len, got)) >= 1, (a.resyncs, got)
-        if a.extras:                                                # a republished cycle is no jump
+        if a.extras:  # a republished cycle is no jump
             for _ in range(4):
                 cycle(5 * P)
             assert a.resyncs == 1 and a.complete == 4 + sum(map(len, got)) + 1
-    assert len(warned) == 2 and 'jumped back' in warned[0]
+    assert len(warned) == 2 and "jumped back" in warned[0]
 
 
 def test_stamp_rule_forgets_cycles_below_the_callers_floor_uncounted():
     """A listener that joined during the start-up cycle holds half of it: not a dropped cycle once forgotten."""
-    a = StampAssembler(extras=('state',))
-    for i in range(8):                                   # the second half of cycle 0 (joined late)
+    a = StampAssembler(extras=("state",))
+    for i in range(8):  # the second half of cycle 0 (joined late)
         a.add_range(0, 15 - i, 1.0)
     assert a.forget_through(0) == 1 and not a.pending
-    assert a.add(0, 'state', 3) is None                  # late: ignored
+    assert a.add(0, "state", 3) is None  # late: ignored
     for i in range(16):
         a.add_range(P, i, 1.0)
-    c = a.add(P, 'state', 4)
+    c = a.add(P, "state", 4)
     assert c is not None and c.ns == P
     assert (a.complete, a.dropped, a.late) == (1, 0, 1)
-    b = StampAssembler(extras=('state',))               # without forgetting it is counted, as before
+    b = StampAssembler(extras=("state",))  # without forgetting it is counted, as before
     for i in range(8):
         b.add_range(0, 15 - i, 1.0)
     for i in range(16):
         b.add_range(P, i, 1.0)
-    assert b.add(P, 'state', 4) is not None and b.dropped == 1
+    assert b.add(P, "state", 4) is not None and b.dropped == 1

@@ -1,5 +1,6 @@
 """`rlga demo` learns through the node graph (sim, encoder, learner over real DDS) and leaves the
 artefacts, the negatives and a test-map plot; the executor then drives the saved policy in the test map."""
+
 from __future__ import annotations
 
 import math
@@ -7,28 +8,43 @@ import os
 import re
 import signal
 import sys
-from pathlib import Path
 
 import pytest
-
 import ros_helpers
 
-pytest.importorskip('rclpy')
+pytest.importorskip("rclpy")
 
-PROGRESS = re.compile(r'^\[learner\] \[[# ]{24}\]\s+[\d.]+/2 robot-min \| phase \w+, negatives \d+, .*'
-                      r'(last check \d+/\d+ proper(, \d+/\d+ runs \(best \d+\))?|no check yet) \|', re.M)
+PROGRESS = re.compile(
+    r"^\[learner\] \[[# ]{24}\]\s+[\d.]+/2 robot-min \| phase \w+, negatives \d+, .*"
+    r"(last check \d+/\d+ proper(, \d+/\d+ runs \(best \d+\))?|no check yet) \|",
+    re.M,
+)
 
 
-@pytest.fixture(scope='module')
+@pytest.fixture(scope="module")
 def demo(tmp_path_factory, domain_allocator, som_file):
     """One short graph demo (2 robot-minutes: cannot converge) shared by the tests of this module."""
-    tmp = tmp_path_factory.mktemp('demo')
-    out = tmp / 'out'
+    tmp = tmp_path_factory.mktemp("demo")
+    out = tmp / "out"
     domain = domain_allocator.next()
     proc = ros_helpers.start_process(
-        [sys.executable, '-m', 'rlga_ros.cli', 'demo', '--budget-minutes', '2', '--out', str(out),
-         '--domain-id', str(domain), '--set', f'som={som_file}'],
-        ros_helpers.subprocess_env(domain), tmp / 'demo.log')
+        [
+            sys.executable,
+            "-m",
+            "rlga_ros.cli",
+            "demo",
+            "--budget-minutes",
+            "2",
+            "--out",
+            str(out),
+            "--domain-id",
+            str(domain),
+            "--set",
+            f"som={som_file}",
+        ],
+        ros_helpers.subprocess_env(domain),
+        tmp / "demo.log",
+    )
     try:
         rc = proc.wait(timeout=180)
     finally:
@@ -38,20 +54,28 @@ def demo(tmp_path_factory, domain_allocator, som_file):
 
 def test_demo_learns_through_the_graph(demo):
     rc, log, out, domain = demo
-    assert rc == 3, log                               # mirrors `rlga learn`: 3 = budget ended, not converged
-    for f in ('policy.npz', 'meta.json', 'som.npz', 'metrics.json', 'negatives.csv', 'trajectory_test.png',
-              'learning_curve.png'):
+    assert rc == 3, log  # mirrors `rlga learn`: 3 = budget ended, not converged
+    for f in (
+        "policy.npz",
+        "meta.json",
+        "som.npz",
+        "metrics.json",
+        "negatives.csv",
+        "trajectory_test.png",
+        "learning_curve.png",
+    ):
         assert (out / f).is_file() and (out / f).stat().st_size > 0, (f, log)
-    assert 'rlga launch learn --mode lockstep' in log, log
-    assert '[launch] all nodes ready' in log, log
-    assert len(PROGRESS.findall(log)) >= 2, log     # first and final progress line at least
-    assert '[INFO]' not in log and 'RLGA_READY' not in log, log   # node INFO logs are filtered by default
-    assert 'did NOT converge within the budget: 2.0 robot-minutes' in log, log
-    assert f'rlga launch execute --policy {out} --map test' in log, log
-    assert (out / 'negatives.csv').read_text().startswith('window_end_min,negatives\n4.7,')
+    assert "rlga launch learn --mode lockstep" in log, log
+    assert "[launch] all nodes ready" in log, log
+    assert len(PROGRESS.findall(log)) >= 2, log  # first and final progress line at least
+    assert "[INFO]" not in log and "RLGA_READY" not in log, log  # node INFO logs are filtered by default
+    assert "did NOT converge within the budget: 2.0 robot-minutes" in log, log
+    assert f"rlga launch execute --policy {out} --map test" in log, log
+    assert (out / "negatives.csv").read_text().startswith("window_end_min,negatives\n4.7,")
     import json
-    metrics = json.loads((out / 'metrics.json').read_text())
-    assert metrics['learning_steps'] == 400 and not metrics['converged'] and metrics['ros']['mode'] == 'lockstep'
+
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["learning_steps"] == 400 and not metrics["converged"] and metrics["ros"]["mode"] == "lockstep"
     assert ros_helpers.processes_on_domain(domain) == [], log
 
 
@@ -62,23 +86,47 @@ def test_execute_demo_policy_in_test_map(demo, run_node, rclpy_context, ros_doma
     from rclpy.qos import qos_profile_sensor_data
 
     _, _, out, _ = demo
-    proc = run_node([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'execute', '--policy', str(out),
-                     '--map', 'test', '--mode', 'realtime', '--domain-id', str(ros_domain_id)], grace=20)
-    node = Node('execute_probe', context=rclpy_context)
+    proc = run_node(
+        [
+            sys.executable,
+            "-m",
+            "rlga_ros.cli",
+            "launch",
+            "execute",
+            "--policy",
+            str(out),
+            "--map",
+            "test",
+            "--mode",
+            "realtime",
+            "--domain-id",
+            str(ros_domain_id),
+        ],
+        grace=20,
+    )
+    node = Node("execute_probe", context=rclpy_context)
     cmds, poses = [], []
-    node.create_subscription(Twist, 'cmd_vel', cmds.append, 10)
-    node.create_subscription(Odometry, 'odom', lambda m: poses.append((m.pose.pose.position.x,
-                                                                        m.pose.pose.position.y)),
-                             qos_profile_sensor_data)
+    node.create_subscription(Twist, "cmd_vel", cmds.append, 10)
+    node.create_subscription(
+        Odometry,
+        "odom",
+        lambda m: poses.append((m.pose.pose.position.x, m.pose.pose.position.y)),
+        qos_profile_sensor_data,
+    )
     try:
-        assert ros_helpers.wait_for_log(proc, '[launch] all nodes ready', timeout=40), proc.read_log()
-        assert ros_helpers.spin_until(node, lambda: cmds and poses, 20), proc.read_log()   # probe discovered
+        assert ros_helpers.wait_for_log(proc, "[launch] all nodes ready", timeout=40), proc.read_log()
+        assert ros_helpers.spin_until(node, lambda: cmds and poses, 20), proc.read_log()  # probe discovered
         cmds.clear(), poses.clear()
 
-        def driving():   # the robot drives: commands, most of them forward, and it moved (no speed bound)
-            return (len(cmds) >= 10 and len([c for c in cmds if c.linear.x > 0.0]) >= 5 and len(poses) >= 10
-                    and math.dist(poses[0], poses[-1]) > 0.3)
-        ok = ros_helpers.spin_until(node, driving, 120)      # generous: a hang, not a speed check
+        def driving():  # the robot drives: commands, most of them forward, and it moved (no speed bound)
+            return (
+                len(cmds) >= 10
+                and len([c for c in cmds if c.linear.x > 0.0]) >= 5
+                and len(poses) >= 10
+                and math.dist(poses[0], poses[-1]) > 0.3
+            )
+
+        ok = ros_helpers.spin_until(node, driving, 120)  # generous: a hang, not a speed check
     finally:
         node.destroy_node()
     moving = [c for c in cmds if c.linear.x > 0.0]
@@ -86,6 +134,6 @@ def test_execute_demo_policy_in_test_map(demo, run_node, rclpy_context, ros_doma
     os.killpg(proc.pid, signal.SIGINT)
     assert proc.wait(timeout=30) == 0, proc.read_log()
     log = proc.read_log()
-    assert "map 'test'" in log and 'mode realtime' in log, log
-    assert re.search(r'\[executor\] \[executor\] [1-9]\d* commands', log), log
+    assert "map 'test'" in log and "mode realtime" in log, log
+    assert re.search(r"\[executor\] \[executor\] [1-9]\d* commands", log), log
     assert ros_helpers.processes_on_domain(ros_domain_id) == [], log

@@ -1,4 +1,5 @@
 """``rlga experiment``: files written, aggregation, censoring, statistics, sphere radius, determinism."""
+
 import json
 import math
 import statistics
@@ -13,23 +14,34 @@ TINY = ["--seeds", "1..1", "--budget-minutes", "1.5", "--rejudge", "1", "--chi-s
 
 
 def _row(label, seed, minutes, converged, proper=1, judged=2):
-    return {"label": label, "seed": seed, "minutes": minutes, "converged": converged,
-            "rejudged_proper": proper, "rejudged": judged}
+    return {
+        "label": label,
+        "seed": seed,
+        "minutes": minutes,
+        "converged": converged,
+        "rejudged_proper": proper,
+        "rejudged": judged,
+    }
 
 
 def test_summary_of_hand_made_rows_mean_sd_median_censoring():
-    rows = [_row("a", 1, 10.0, True), _row("a", 2, 20.0, True), _row("a", 3, 60.0, True),
-            _row("a", 4, 120.0, False, 0), _row("a", 5, 120.0, False, 0)]
+    rows = [
+        _row("a", 1, 10.0, True),
+        _row("a", 2, 20.0, True),
+        _row("a", 3, 60.0, True),
+        _row("a", 4, 120.0, False, 0),
+        _row("a", 5, 120.0, False, 0),
+    ]
     s = ex.summarise_strategy(rows, 120.0)
     assert (s["n"], s["converged"], s["not_converged"]) == (5, 3, 2)
     assert s["mean_min"] == pytest.approx(30.0)
-    assert s["sd_min"] == pytest.approx(statistics.stdev([10, 20, 60]))       # sample σ (n − 1)
+    assert s["sd_min"] == pytest.approx(statistics.stdev([10, 20, 60]))  # sample σ (n − 1)
     assert s["median_min"] == 20.0
-    assert s["median_censored_min"] == 60.0               # 10, 20, 60, >120, >120
+    assert s["median_censored_min"] == 60.0  # 10, 20, 60, >120, >120
     assert (s["rejudged_proper"], s["rejudged"]) == (3, 6)  # converged policies only
     rows.append(_row("a", 6, 120.0, False))
     rows.append(_row("a", 7, 120.0, False))
-    assert ex.summarise_strategy(rows, 120.0)["median_censored_min"] is None    # the median itself is censored
+    assert ex.summarise_strategy(rows, 120.0)["median_censored_min"] is None  # the median itself is censored
     assert ex.censored_times([_row("a", 1, 77.0, False)], 50.0) == [50.0]
 
 
@@ -102,10 +114,10 @@ def test_fig7_and_stability_reuse_the_cached_runs(tiny_runs):
     assert json.loads((a / "stability_timing.json").read_text())["learnt"] == 0
     st = json.loads((a / "stability.json").read_text())
     assert set(ex.STRATEGIES) <= set(st["strategies"])
-    for name, v in st["strategies"].items():     # both readings of "steady vector of a solution"
+    for name, v in st["strategies"].items():  # both readings of "steady vector of a solution"
         assert "radius" in v and "radius_learning_chain" in v, name
         if v["converged"]:
-            assert 0.0 <= v["radius_learning_chain"] <= 2 ** 0.5, (name, v)
+            assert 0.0 <= v["radius_learning_chain"] <= 2**0.5, (name, v)
     row = json.loads(next((a / "runs").glob("*.json")).read_text())
     assert abs(sum(row["chi_learning"]) - 1.0) < 1e-9 and min(row["chi_learning"]) >= 0.0
     assert (a / "stability_chi.png").stat().st_size > 0
@@ -118,10 +130,11 @@ def test_fig7_and_stability_reuse_the_cached_runs(tiny_runs):
 def test_cached_runs_are_keyed_on_the_preset_params_and_encoder():
     """A cached run is reused only when the task preset, the parameter file and the encoder are the same."""
     from rlga_ros.experiments import config_fingerprint, make_specs
-    door = config_fingerprint('door_traversal', 'manual')
-    assert door == config_fingerprint('door_traversal', 'manual')
-    assert door != config_fingerprint('door_traversal', 'manual', {'som': 'wall_following'})
-    assert door != config_fingerprint('door_traversal', 'optimised')
-    assert door != config_fingerprint('wall_following', 'manual')
-    a, b = make_specs(['ttd-manual', 'ttd-optimised'], [1], 60, 0, 0)
-    assert a['config'] != b['config']
+
+    door = config_fingerprint("door_traversal", "manual")
+    assert door == config_fingerprint("door_traversal", "manual")
+    assert door != config_fingerprint("door_traversal", "manual", {"som": "wall_following"})
+    assert door != config_fingerprint("door_traversal", "optimised")
+    assert door != config_fingerprint("wall_following", "manual")
+    a, b = make_specs(["ttd-manual", "ttd-optimised"], [1], 60, 0, 0)
+    assert a["config"] != b["config"]

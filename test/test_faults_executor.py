@@ -6,6 +6,7 @@ encoder keeps producing states through clock jumps; offline learning from a bag 
 Timings are recorded in the log, not asserted (the suite must pass on a loaded machine): the tests assert
 what arrives and in which order.
 """
+
 from __future__ import annotations
 
 import json
@@ -21,20 +22,30 @@ from pathlib import Path
 import pytest
 import ros_helpers
 
-pytest.importorskip('rclpy')
+pytest.importorskip("rclpy")
 
 ROOT = Path(__file__).resolve().parent.parent
-NOMAD_YAML = str(ROOT / 'config' / 'nodes' / 'executor_nomad.yaml')
+NOMAD_YAML = str(ROOT / "config" / "nodes" / "executor_nomad.yaml")
 
 
 def executor_args(policy_dir, *extra):
-    return ros_helpers.node_args('executor', '--params-file', NOMAD_YAML, '-p', f'policy_dir:={policy_dir}',
-                                 '-p', 'report_every_s:=2.0', '-r', 'cmd_vel:=/nomad/cmd_vel', *extra)
+    return ros_helpers.node_args(
+        "executor",
+        "--params-file",
+        NOMAD_YAML,
+        "-p",
+        f"policy_dir:={policy_dir}",
+        "-p",
+        "report_every_s:=2.0",
+        "-r",
+        "cmd_vel:=/nomad/cmd_vel",
+        *extra,
+    )
 
 
 def driver_stats(proc) -> dict:
-    lines = [ln for ln in proc.read_log().splitlines() if ln.startswith('FAKE_NOMAD_STATS ')]
-    return json.loads(lines[-1].split(' ', 1)[1]) if lines else {}
+    lines = [ln for ln in proc.read_log().splitlines() if ln.startswith("FAKE_NOMAD_STATS ")]
+    return json.loads(lines[-1].split(" ", 1)[1]) if lines else {}
 
 
 class Probe:
@@ -46,15 +57,18 @@ class Probe:
         from rclpy.qos import qos_profile_sensor_data
         from sensor_msgs.msg import Range
         from std_msgs.msg import String
-        self.node = Node('probe_' + uuid.uuid4().hex[:6], context=context)
-        self.cmds: list[tuple[float, float, float]] = []        # (monotonic, v, w)
-        self.sonar: list[float] = []                             # monotonic arrival of each reading
-        self.node.create_subscription(Twist, '/nomad/cmd_vel',
-                                      lambda m: self.cmds.append((time.monotonic(), m.linear.x, m.angular.z)), 50)
+
+        self.node = Node("probe_" + uuid.uuid4().hex[:6], context=context)
+        self.cmds: list[tuple[float, float, float]] = []  # (monotonic, v, w)
+        self.sonar: list[float] = []  # monotonic arrival of each reading
+        self.node.create_subscription(
+            Twist, "/nomad/cmd_vel", lambda m: self.cmds.append((time.monotonic(), m.linear.x, m.angular.z)), 50
+        )
         for i in range(16):
-            self.node.create_subscription(Range, f'/nomad/sonar_{i:02d}',
-                                          lambda _m: self.sonar.append(time.monotonic()), qos_profile_sensor_data)
-        self.fault_pub = self.node.create_publisher(String, '/fake_nomad/fault', 10)
+            self.node.create_subscription(
+                Range, f"/nomad/sonar_{i:02d}", lambda _m: self.sonar.append(time.monotonic()), qos_profile_sensor_data
+            )
+        self.fault_pub = self.node.create_publisher(String, "/fake_nomad/fault", 10)
         self.String = String
 
     def spin(self, predicate, timeout):
@@ -76,13 +90,15 @@ class Probe:
 @pytest.fixture
 def nomad(rclpy_context, run_node, policy_dir):
     """(driver process, executor process, probe) with the shipped executor_nomad.yaml, robot driving."""
-    driver = run_node([sys.executable, '-m', 'rlga_ros.nodes.fake_nomad', '--seed', '3'])
-    assert ros_helpers.wait_for_log(driver, 'FAKE_NOMAD_READY', timeout=30), driver.read_log()
+    driver = run_node([sys.executable, "-m", "rlga_ros.nodes.fake_nomad", "--seed", "3"])
+    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_READY", timeout=30), driver.read_log()
     execu = run_node(executor_args(policy_dir))
-    assert ros_helpers.wait_for_log(execu, 'RLGA_READY executor', timeout=30), execu.read_log()
+    assert ros_helpers.wait_for_log(execu, "RLGA_READY executor", timeout=30), execu.read_log()
     probe = Probe(rclpy_context)
-    assert probe.spin(lambda: probe.moving_since(0.0) and len(probe.sonar) > 32, 30), \
-        (execu.read_log(), driver.read_log())
+    assert probe.spin(lambda: probe.moving_since(0.0) and len(probe.sonar) > 32, 30), (
+        execu.read_log(),
+        driver.read_log(),
+    )
     try:
         yield driver, execu, probe
     finally:
@@ -93,21 +109,23 @@ def test_executor_drives_realistic_driver_on_95_percent_of_rings(nomad):
     """Per-transducer stamps 4 ms apart, ± jitter, swapped neighbours, 0.5 % dropped readings: with
     executor_nomad.yaml the executor commands non-zero on ≥ 95 % of the rings, and the robot moves."""
     driver, execu, probe = nomad
-    assert ros_helpers.wait_for_log(driver, 'FAKE_NOMAD_STATS', timeout=10)
-    probe.spin(lambda: False, 2.5)                          # a fresh stats line, after the start-up
+    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_STATS", timeout=10)
+    probe.spin(lambda: False, 2.5)  # a fresh stats line, after the start-up
     s0 = driver_stats(driver)
     n0 = len(probe.cmds)
-    probe.spin(lambda: False, 20.0)                         # ~65 rings
+    probe.spin(lambda: False, 20.0)  # ~65 rings
     s1 = driver_stats(driver)
-    rings = s1['rings'] - s0['rings']
-    driven = s1['rings_driven'] - s0['rings_driven']
+    rings = s1["rings"] - s0["rings"]
+    driven = s1["rings_driven"] - s0["rings_driven"]
     cmds = probe.cmds[n0:]
-    sys.stdout.write(f'\nfake Nomad: {rings} rings, {driven} driven ({driven / max(rings, 1):.1%}), '
-                     f'{sum(1 for c in cmds if c[1] == 0.0)} zero Twists seen; driver {s1}\n')
+    sys.stdout.write(
+        f"\nfake Nomad: {rings} rings, {driven} driven ({driven / max(rings, 1):.1%}), "
+        f"{sum(1 for c in cmds if c[1] == 0.0)} zero Twists seen; driver {s1}\n"
+    )
     assert rings >= 20, (s0, s1)
     assert driven >= 0.95 * rings, (rings, driven, execu.read_log()[-3000:])
-    assert s1['distance_m'] > s0['distance_m'] + 0.5         # the robot moves under the commands
-    assert s1['readings_dropped'] > s0['readings_dropped'] or s1['rings_complete'] < s1['rings']
+    assert s1["distance_m"] > s0["distance_m"] + 0.5  # the robot moves under the commands
+    assert s1["readings_dropped"] > s0["readings_dropped"] or s1["rings_complete"] < s1["rings"]
 
 
 def _zero_then_resume(probe, execu, t0, what, record):
@@ -124,39 +142,40 @@ def test_faults_dropout_future_restart_bumper(nomad):
     record = []
     # sensor dropout for 2 s (odometry and bumper go on): zero Twist, no drive command while blind, resume
     t0 = time.monotonic()
-    probe.fault('dropout 2.0')
-    assert ros_helpers.wait_for_log(driver, 'FAKE_NOMAD_FAULT dropout', timeout=10)
-    tz = _zero_then_resume(probe, execu, t0, 'dropout', record)
+    probe.fault("dropout 2.0")
+    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_FAULT dropout", timeout=10)
+    tz = _zero_then_resume(probe, execu, t0, "dropout", record)
     last_ring = max(t for t in probe.sonar if t < tz)
     drives_blind = [c for c in probe.cmds if tz < c[0] and c[1] > 0 and not any(tz < t < c[0] for t in probe.sonar)]
     assert not drives_blind, drives_blind
-    sys.stdout.write(f'\ndropout: zero Twist {1e3 * (tz - last_ring):.0f} ms (wall) after the last sonar reading '
-                     f'seen by the probe\n')
+    sys.stdout.write(
+        f"\ndropout: zero Twist {1e3 * (tz - last_ring):.0f} ms (wall) after the last sonar reading seen by the probe\n"
+    )
 
     # one ring stamped 1000 s ahead: warned, and the executor keeps driving (no silent stop)
     t0 = time.monotonic()
-    probe.fault('future 1000')
-    assert ros_helpers.wait_for_log(driver, 'FAKE_NOMAD_FAULT future', timeout=10)
-    assert probe.spin(lambda: ros_helpers.wait_for_log(execu, 'ahead of the node clock', 0.1), 15), execu.read_log()
+    probe.fault("future 1000")
+    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_FAULT future", timeout=10)
+    assert probe.spin(lambda: ros_helpers.wait_for_log(execu, "ahead of the node clock", 0.1), 15), execu.read_log()
     t1 = time.monotonic()
     assert probe.spin(lambda: probe.moving_since(t1, 5), 20), execu.read_log()[-3000:]
-    assert 'jumped back' in execu.read_log()                 # the assembler resynchronised after it
+    assert "jumped back" in execu.read_log()  # the assembler resynchronised after it
 
     # driver restart: stamps start again from 0 (far behind the executor's clock): warned, still driving
-    probe.fault('restart')
-    assert ros_helpers.wait_for_log(driver, 'FAKE_NOMAD_FAULT restart', timeout=10)
-    assert probe.spin(lambda: ros_helpers.wait_for_log(execu, 'behind the node clock', 0.1), 15), execu.read_log()
+    probe.fault("restart")
+    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_FAULT restart", timeout=10)
+    assert probe.spin(lambda: ros_helpers.wait_for_log(execu, "behind the node clock", 0.1), 15), execu.read_log()
     t1 = time.monotonic()
     assert probe.spin(lambda: probe.moving_since(t1, 5), 20), execu.read_log()[-3000:]
 
     # bumper for 1 s: zero Twist at once, then driving again
     t0 = time.monotonic()
-    probe.fault('bumper 1.0')
-    _zero_then_resume(probe, execu, t0, 'bumper', record)
+    probe.fault("bumper 1.0")
+    _zero_then_resume(probe, execu, t0, "bumper", record)
     log = execu.read_log()
-    assert 'holding (zero Twist): bumper pressed' in log and 'resuming' in log
-    assert re.search(r'watchdog: zero Twist \d+ ms \(wall\) after the last complete cycle', log), log
-    sys.stdout.write(''.join(f'{ln}\n' for ln in log.splitlines() if 'watchdog: zero Twist' in ln))
+    assert "holding (zero Twist): bumper pressed" in log and "resuming" in log
+    assert re.search(r"watchdog: zero Twist \d+ ms \(wall\) after the last complete cycle", log), log
+    sys.stdout.write("".join(f"{ln}\n" for ln in log.splitlines() if "watchdog: zero Twist" in ln))
 
 
 def test_driver_stopped_sigstop_zero_twist_on_wall_time(nomad):
@@ -177,25 +196,29 @@ def test_driver_stopped_sigstop_zero_twist_on_wall_time(nomad):
     while_stopped = [c for c in probe.cmds if tz <= c[0] <= t_stop + 2.0]
     assert all(c[1] == 0.0 and c[2] == 0.0 for c in while_stopped), while_stopped
     assert probe.spin(lambda: probe.moving_since(t_stop + 2.0), 20), execu.read_log()[-3000:]
-    trip = re.findall(r'watchdog: zero Twist (\d+) ms \(wall\)', execu.read_log())
-    sys.stdout.write(f'\nSIGSTOP: zero Twist {1e3 * (tz - last):.0f} ms (wall) after the last sonar reading at the '
-                     f'probe; executor: {trip[-1] if trip else "?"} ms after its last complete cycle; '
-                     f'{len(while_stopped)} zero Twists while stopped\n')
+    trip = re.findall(r"watchdog: zero Twist (\d+) ms \(wall\)", execu.read_log())
+    sys.stdout.write(
+        f"\nSIGSTOP: zero Twist {1e3 * (tz - last):.0f} ms (wall) after the last sonar reading at the "
+        f"probe; executor: {trip[-1] if trip else '?'} ms after its last complete cycle; "
+        f"{len(while_stopped)} zero Twists while stopped\n"
+    )
     assert trip
 
 
 def test_exception_in_callback_zero_twist_and_exit_1(rclpy_context, run_node, policy_dir):
     """An exception inside a callback (here: the 20th command) publishes a zero Twist and ends the
     executor with exit code 1 (not a robot left driving by a dead node)."""
-    driver = run_node([sys.executable, '-m', 'rlga_ros.nodes.fake_nomad', '--drop', '0'])
-    assert ros_helpers.wait_for_log(driver, 'FAKE_NOMAD_READY', timeout=30), driver.read_log()
-    code = ('import sys; from rlga_ros.nodes import executor_node as e\n'
-            'orig = e.ExecutorNode.command\n'
-            'def boom(self, *a):\n'
-            '    if self.sent >= 20: raise RuntimeError("injected fault")\n'
-            '    return orig(self, *a)\n'
-            'e.ExecutorNode.command = boom\n'
-            'sys.exit(e.main(sys.argv))\n')
+    driver = run_node([sys.executable, "-m", "rlga_ros.nodes.fake_nomad", "--drop", "0"])
+    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_READY", timeout=30), driver.read_log()
+    code = (
+        "import sys; from rlga_ros.nodes import executor_node as e\n"
+        "orig = e.ExecutorNode.command\n"
+        "def boom(self, *a):\n"
+        '    if self.sent >= 20: raise RuntimeError("injected fault")\n'
+        "    return orig(self, *a)\n"
+        "e.ExecutorNode.command = boom\n"
+        "sys.exit(e.main(sys.argv))\n"
+    )
     execu = run_node(ros_helpers.python_args(code, *executor_args(policy_dir)[3:]))
     probe = Probe(rclpy_context)
     try:
@@ -203,7 +226,7 @@ def test_exception_in_callback_zero_twist_and_exit_1(rclpy_context, run_node, po
         probe.spin(lambda: False, 0.5)
         assert execu.returncode == 1, execu.read_log()
         log = execu.read_log()
-        assert re.search(r'RuntimeError in on_\w+: injected fault; zero Twist, exiting', log), log
+        assert re.search(r"RuntimeError in on_\w+: injected fault; zero Twist, exiting", log), log
         assert any(c[1] > 0 for c in probe.cmds) and probe.cmds[-1][1:] == (0.0, 0.0), probe.cmds[-3:]
     finally:
         probe.close()
@@ -211,35 +234,42 @@ def test_exception_in_callback_zero_twist_and_exit_1(rclpy_context, run_node, po
 
 def _rewrite(src: Path, dst: Path, **changes):
     import numpy as np
+
     shutil.copytree(src, dst)
-    if 'angular_speeds' in changes:
-        meta = json.loads((dst / 'meta.json').read_text())
-        meta['actions']['angular_speeds'] = changes['angular_speeds']
-        (dst / 'meta.json').write_text(json.dumps(meta))
-    if 'policy' in changes:
-        with np.load(dst / 'policy.npz') as z:
+    if "angular_speeds" in changes:
+        meta = json.loads((dst / "meta.json").read_text())
+        meta["actions"]["angular_speeds"] = changes["angular_speeds"]
+        (dst / "meta.json").write_text(json.dumps(meta))
+    if "policy" in changes:
+        with np.load(dst / "policy.npz") as z:
             arrays = dict(z)
-        arrays['policy'] = changes['policy'](arrays['policy'])
-        np.savez(dst / 'policy.npz', **arrays)
+        arrays["policy"] = changes["policy"](arrays["policy"])
+        np.savez(dst / "policy.npz", **arrays)
     return dst
 
 
-@pytest.mark.parametrize('change, message', [
-    # the issue's case: an action table shorter than the policy's actions (passed start-up, then died)
-    # (the executor's own check, or the artefact loader's since the hostile-input work)
-    ({'angular_speeds': [-0.3, 0.0, 0.3]}, r'inconsistent artefact: .*the Q-table has shape \(220, 5\), expected '
-                                           r'\(220 states, 3 actions|meta\.json: actions\.angular_speeds must be 5'),
-    # the loader itself refuses these (policy vs Q-table); still a clean error before any command
-    ({'policy': lambda p: p[:-10]}, r'policy\.npz: policy must hold 220 actions|the policy has 210 states'),
-    ({'policy': lambda p: p * 0 + 7}, r'policy\.npz: policy must hold 220 actions in 0\.\.4|policy uses action 7'),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        # the issue's case: an action table shorter than the policy's actions (passed start-up, then died)
+        # (the executor's own check, or the artefact loader's since the hostile-input work)
+        (
+            {"angular_speeds": [-0.3, 0.0, 0.3]},
+            r"inconsistent artefact: .*the Q-table has shape \(220, 5\), expected "
+            r"\(220 states, 3 actions|meta\.json: actions\.angular_speeds must be 5",
+        ),
+        # the loader itself refuses these (policy vs Q-table); still a clean error before any command
+        ({"policy": lambda p: p[:-10]}, r"policy\.npz: policy must hold 220 actions|the policy has 210 states"),
+        ({"policy": lambda p: p * 0 + 7}, r"policy\.npz: policy must hold 220 actions in 0\.\.4|policy uses action 7"),
+    ],
+)
 def test_inconsistent_artefact_refused_before_the_first_command(tmp_path, run_node, policy_dir, change, message):
-    bad = _rewrite(Path(policy_dir), tmp_path / 'bad', **change)
+    bad = _rewrite(Path(policy_dir), tmp_path / "bad", **change)
     proc = run_node(executor_args(bad))
     proc.wait(timeout=60)
     log = proc.read_log()
-    assert proc.returncode == 2 and 'executor: error: parameter policy_dir: ' in log and re.search(message, log), log
-    assert 'Traceback' not in log, log
+    assert proc.returncode == 2 and "executor: error: parameter policy_dir: " in log and re.search(message, log), log
+    assert "Traceback" not in log, log
 
 
 def test_learn_offline_from_a_bag_of_the_realistic_driver(nomad, tmp_path, capsys):
@@ -251,45 +281,68 @@ def test_learn_offline_from_a_bag_of_the_realistic_driver(nomad, tmp_path, capsy
     from rlga_ros import bags
     from rlga_ros.cli import main as cli
     from rlga_ros.core import artifacts
+
     driver, execu, probe = nomad
-    path = tmp_path / 'nomad_bag'
+    path = tmp_path / "nomad_bag"
     writer = bags.open_writer(path)
     ts = bags.typestore()
-    topics = [(f'/nomad/sonar_{i:02d}', bags.RANGE) for i in range(16)] + [
-        ('/nomad/bumper', 'std_msgs/msg/Bool'), ('/nomad/odom', bags.ODOM), ('/nomad/cmd_vel', bags.TWIST)]
+    topics = [(f"/nomad/sonar_{i:02d}", bags.RANGE) for i in range(16)] + [
+        ("/nomad/bumper", "std_msgs/msg/Bool"),
+        ("/nomad/odom", bags.ODOM),
+        ("/nomad/cmd_vel", bags.TWIST),
+    ]
     last = [0]
 
     def rec(conn):
         def cb(data):
             last[0] = max(last[0] + 1, time.time_ns())
             writer.write(conn, last[0], bytes(data))
+
         return cb
 
     from geometry_msgs.msg import Twist
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import Range
     from std_msgs.msg import Bool
-    types = {bags.RANGE: Range, 'std_msgs/msg/Bool': Bool, bags.ODOM: Odometry, bags.TWIST: Twist}
+
+    types = {bags.RANGE: Range, "std_msgs/msg/Bool": Bool, bags.ODOM: Odometry, bags.TWIST: Twist}
     for topic, msgtype in topics:
-        conn = writer.add_connection(topic, msgtype, typestore=ts, serialization_format='cdr')
-        probe.node.create_subscription(types[msgtype], topic, rec(conn),
-                                       10 if topic.endswith('cmd_vel') else qos_profile_sensor_data, raw=True)
+        conn = writer.add_connection(topic, msgtype, typestore=ts, serialization_format="cdr")
+        probe.node.create_subscription(
+            types[msgtype], topic, rec(conn), 10 if topic.endswith("cmd_vel") else qos_profile_sensor_data, raw=True
+        )
     probe.spin(lambda: False, 20.0)
     writer.close()
-    out = tmp_path / 'offline'
-    assert cli(['learn-offline', '--bag', str(path), '--out', str(out)]) == 2     # other topic names
-    assert 'use --remap OLD:=NEW or --topic-prefix' in capsys.readouterr().err
-    assert cli(['learn-offline', '--bag', str(path), '--topic-prefix', '/nomad', '--out', str(out)]) == 2
+    out = tmp_path / "offline"
+    assert cli(["learn-offline", "--bag", str(path), "--out", str(out)]) == 2  # other topic names
+    assert "use --remap OLD:=NEW or --topic-prefix" in capsys.readouterr().err
+    assert cli(["learn-offline", "--bag", str(path), "--topic-prefix", "/nomad", "--out", str(out)]) == 2
 
-    assert '--cycle-assembly window' in capsys.readouterr().err
-    assert cli(['learn-offline', '--bag', str(path), '--topic-prefix', '/nomad', '--cycle-assembly', 'window',
-                '--missing', 'last', '--out', str(out)]) == 0
+    assert "--cycle-assembly window" in capsys.readouterr().err
+    assert (
+        cli(
+            [
+                "learn-offline",
+                "--bag",
+                str(path),
+                "--topic-prefix",
+                "/nomad",
+                "--cycle-assembly",
+                "window",
+                "--missing",
+                "last",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     sys.stdout.write(text)
     art = artifacts.load(out)
-    info = art.meta['offline']['bags'][0]
-    assert info['cycles'] >= 40 and art.meta['result']['learning_steps'] >= 30, info
-    assert cli(['evaluate', str(out), '--steps', '30']) in (0, 1)
+    info = art.meta["offline"]["bags"][0]
+    assert info["cycles"] >= 40 and art.meta["result"]["learning_steps"] >= 30, info
+    assert cli(["evaluate", str(out), "--steps", "30"]) in (0, 1)
 
 
 def test_encoder_keeps_producing_states_through_future_stamps_and_restart(rclpy_context, run_node):
@@ -299,21 +352,39 @@ def test_encoder_keeps_producing_states_through_future_stamps_and_restart(rclpy_
 
     from rlga_ros.core import contract
     from rlga_ros.nodes import messages
-    driver = run_node([sys.executable, '-m', 'rlga_ros.nodes.fake_nomad', '--seed', '5'])
-    enc = run_node(ros_helpers.node_args(
-        'encoder', '-p', 'sonar_layout:=per_topic', '-p', 'sonar_topic:=/nomad/sonar', '-p', 'sensor_qos:=sensor_data',
-        '-p', 'cycle.assembly:=window', '-p', 'cycle.missing:=last', '-p', 'report_every_s:=1.0'))
-    assert ros_helpers.wait_for_log(driver, 'FAKE_NOMAD_READY', timeout=30), driver.read_log()
-    assert ros_helpers.wait_for_log(enc, 'RLGA_READY encoder', timeout=30), enc.read_log()
+
+    driver = run_node([sys.executable, "-m", "rlga_ros.nodes.fake_nomad", "--seed", "5"])
+    enc = run_node(
+        ros_helpers.node_args(
+            "encoder",
+            "-p",
+            "sonar_layout:=per_topic",
+            "-p",
+            "sonar_topic:=/nomad/sonar",
+            "-p",
+            "sensor_qos:=sensor_data",
+            "-p",
+            "cycle.assembly:=window",
+            "-p",
+            "cycle.missing:=last",
+            "-p",
+            "report_every_s:=1.0",
+        )
+    )
+    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_READY", timeout=30), driver.read_log()
+    assert ros_helpers.wait_for_log(enc, "RLGA_READY encoder", timeout=30), enc.read_log()
     probe = Probe(rclpy_context)
     states = []
-    probe.node.create_subscription(JointState, 'state',
-                                   lambda m: states.append((time.monotonic(), contract.state_of(m))),
-                                   messages.command_qos('realtime'))
-    since = lambda t0, n: probe.spin(lambda: sum(1 for t, _s in states if t > t0) >= n, 20)   # noqa: E731
+    probe.node.create_subscription(
+        JointState,
+        "state",
+        lambda m: states.append((time.monotonic(), contract.state_of(m))),
+        messages.command_qos("realtime"),
+    )
+    since = lambda t0, n: probe.spin(lambda: sum(1 for t, _s in states if t > t0) >= n, 20)  # noqa: E731
     try:
         assert since(0.0, 5), enc.read_log()
-        for fault, text in (('future 1000', 'FAKE_NOMAD_FAULT future'), ('restart', 'FAKE_NOMAD_FAULT restart')):
+        for fault, text in (("future 1000", "FAKE_NOMAD_FAULT future"), ("restart", "FAKE_NOMAD_FAULT restart")):
             probe.fault(fault)
             assert ros_helpers.wait_for_log(driver, text, timeout=10)
             t0 = time.monotonic()
@@ -322,8 +393,8 @@ def test_encoder_keeps_producing_states_through_future_stamps_and_restart(rclpy_
     finally:
         probe.close()
     log = enc.read_log()
-    assert log.count('jumped back') >= 2, log                 # after the future ring, and at the restart
-    assert re.search(r'\d+ cycles encoded', log), log
+    assert log.count("jumped back") >= 2, log  # after the future ring, and at the restart
+    assert re.search(r"\d+ cycles encoded", log), log
 
 
 def test_sim_stopped_sigstop_zero_twist(rclpy_context, run_node, policy_dir):
@@ -331,22 +402,27 @@ def test_sim_stopped_sigstop_zero_twist(rclpy_context, run_node, policy_dir):
     2 s. /clock stops, yet the executor's steady-clock watchdog sends a zero Twist; it drives on after SIGCONT."""
     from geometry_msgs.msg import Twist
     from rclpy.node import Node
-    sim = run_node(ros_helpers.node_args('sim', '-p', 'mode:=realtime', '-p', 'map:=test', '-p', 'use_sim_time:=true'))
-    execu = run_node(ros_helpers.node_args('executor', '-p', f'policy_dir:={policy_dir}', '-p', 'mode:=realtime',
-                                           '-p', 'use_sim_time:=true'))
-    for p, name in ((sim, 'sim'), (execu, 'executor')):
-        assert ros_helpers.wait_for_log(p, f'RLGA_READY {name}', timeout=30), p.read_log()
-    node = Node('probe_' + uuid.uuid4().hex[:6], context=rclpy_context)
+
+    sim = run_node(ros_helpers.node_args("sim", "-p", "mode:=realtime", "-p", "map:=test", "-p", "use_sim_time:=true"))
+    execu = run_node(
+        ros_helpers.node_args(
+            "executor", "-p", f"policy_dir:={policy_dir}", "-p", "mode:=realtime", "-p", "use_sim_time:=true"
+        )
+    )
+    for p, name in ((sim, "sim"), (execu, "executor")):
+        assert ros_helpers.wait_for_log(p, f"RLGA_READY {name}", timeout=30), p.read_log()
+    node = Node("probe_" + uuid.uuid4().hex[:6], context=rclpy_context)
     cmds = []
-    node.create_subscription(Twist, 'cmd_vel', lambda m: cmds.append((time.monotonic(), m.linear.x, m.angular.z)), 50)
-    moving = lambda t0: sum(1 for t, v, _w in cmds if t > t0 and v > 0) >= 3   # noqa: E731
+    node.create_subscription(Twist, "cmd_vel", lambda m: cmds.append((time.monotonic(), m.linear.x, m.angular.z)), 50)
+    moving = lambda t0: sum(1 for t, v, _w in cmds if t > t0 and v > 0) >= 3  # noqa: E731
     try:
         assert ros_helpers.spin_until(node, lambda: moving(0.0), 30), execu.read_log()
         t_stop = time.monotonic()
         os.kill(sim.pid, signal.SIGSTOP)
         try:
-            assert ros_helpers.spin_until(node, lambda: any(t > t_stop and v == w == 0.0 for t, v, w in cmds), 10), \
+            assert ros_helpers.spin_until(node, lambda: any(t > t_stop and v == w == 0.0 for t, v, w in cmds), 10), (
                 execu.read_log()[-3000:]
+            )
             ros_helpers.spin_until(node, lambda: False, max(0.0, t_stop + 2.0 - time.monotonic()))
         finally:
             os.kill(sim.pid, signal.SIGCONT)
@@ -356,9 +432,11 @@ def test_sim_stopped_sigstop_zero_twist(rclpy_context, run_node, policy_dir):
         assert ros_helpers.spin_until(node, lambda: moving(t_stop + 2.0), 20), execu.read_log()[-3000:]
     finally:
         node.destroy_node()
-    trip = re.findall(r'watchdog: zero Twist (\d+) ms \(wall\)', execu.read_log())
-    sys.stdout.write(f'\nsim SIGSTOP: executor zero Twist {trip[-1] if trip else "?"} ms (wall) after its last cycle; '
-                     f'{len(stopped) - first_zero} zero Twists while stopped\n')
+    trip = re.findall(r"watchdog: zero Twist (\d+) ms \(wall\)", execu.read_log())
+    sys.stdout.write(
+        f"\nsim SIGSTOP: executor zero Twist {trip[-1] if trip else '?'} ms (wall) after its last cycle; "
+        f"{len(stopped) - first_zero} zero Twists while stopped\n"
+    )
     assert trip
 
 
@@ -367,16 +445,20 @@ def test_sim_restart_stamps_back_executor_drives_on(rclpy_context, run_node, pol
     executor warns, resynchronises and drives on; a zero Twist covers the gap."""
     from geometry_msgs.msg import Twist
     from rclpy.node import Node
-    sim_args = ros_helpers.node_args('sim', '-p', 'mode:=realtime', '-p', 'map:=test', '-p', 'use_sim_time:=true')
+
+    sim_args = ros_helpers.node_args("sim", "-p", "mode:=realtime", "-p", "map:=test", "-p", "use_sim_time:=true")
     sim = run_node(sim_args)
-    execu = run_node(ros_helpers.node_args('executor', '-p', f'policy_dir:={policy_dir}', '-p', 'mode:=realtime',
-                                           '-p', 'use_sim_time:=true'))
-    for p, name in ((sim, 'sim'), (execu, 'executor')):
-        assert ros_helpers.wait_for_log(p, f'RLGA_READY {name}', timeout=30), p.read_log()
-    node = Node('probe_' + uuid.uuid4().hex[:6], context=rclpy_context)
+    execu = run_node(
+        ros_helpers.node_args(
+            "executor", "-p", f"policy_dir:={policy_dir}", "-p", "mode:=realtime", "-p", "use_sim_time:=true"
+        )
+    )
+    for p, name in ((sim, "sim"), (execu, "executor")):
+        assert ros_helpers.wait_for_log(p, f"RLGA_READY {name}", timeout=30), p.read_log()
+    node = Node("probe_" + uuid.uuid4().hex[:6], context=rclpy_context)
     cmds = []
-    node.create_subscription(Twist, 'cmd_vel', lambda m: cmds.append((time.monotonic(), m.linear.x, m.angular.z)), 50)
-    moving = lambda t0: sum(1 for t, v, _w in cmds if t > t0 and v > 0) >= 3   # noqa: E731
+    node.create_subscription(Twist, "cmd_vel", lambda m: cmds.append((time.monotonic(), m.linear.x, m.angular.z)), 50)
+    moving = lambda t0: sum(1 for t, v, _w in cmds if t > t0 and v > 0) >= 3  # noqa: E731
     try:
         assert ros_helpers.spin_until(node, lambda: moving(0.0), 30), execu.read_log()
         # stamps well past what the new sim reaches before the executor discovers it (a jump back of
@@ -385,13 +467,14 @@ def test_sim_restart_stamps_back_executor_drives_on(rclpy_context, run_node, pol
         t0 = time.monotonic()
         assert ros_helpers.stop_process(sim) is not None
         sim2 = run_node(sim_args)
-        assert ros_helpers.wait_for_log(sim2, 'RLGA_READY sim', timeout=30), sim2.read_log()
-        assert ros_helpers.spin_until(node, lambda: moving(time.monotonic() - 0.01) or moving(t0 + 0.5), 30), \
+        assert ros_helpers.wait_for_log(sim2, "RLGA_READY sim", timeout=30), sim2.read_log()
+        assert ros_helpers.spin_until(node, lambda: moving(time.monotonic() - 0.01) or moving(t0 + 0.5), 30), (
             execu.read_log()[-3000:]
+        )
         t1 = time.monotonic()
         assert ros_helpers.spin_until(node, lambda: moving(t1), 20), execu.read_log()[-3000:]
-        assert any(t > t0 and v == w == 0.0 for t, v, w in cmds)     # the gap was covered by a zero Twist
+        assert any(t > t0 and v == w == 0.0 for t, v, w in cmds)  # the gap was covered by a zero Twist
     finally:
         node.destroy_node()
     log = execu.read_log()
-    assert 'jumped back' in log and 'resynchronising' in log, log
+    assert "jumped back" in log and "resynchronising" in log, log

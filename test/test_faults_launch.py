@@ -9,6 +9,7 @@ launcher, each with its promise (README "Exit codes", docs/ARCHITECTURE.md "Faul
 
 Bounds are generous polls (a hang fails the test, slowness does not).
 """
+
 from __future__ import annotations
 
 import json
@@ -17,36 +18,59 @@ import signal
 import sys
 
 import pytest
-
 import ros_helpers
 
-pytest.importorskip('rclpy')
+pytest.importorskip("rclpy")
 
-WAIT = 120.0        # generous: a hang, not a speed check
-NODE_MODULE = {'sim': 'rlga_ros.nodes.sim_node', 'encoder': 'rlga_ros.nodes.encoder_node',
-               'learner': 'rlga_ros.nodes.learner_node', 'executor': 'rlga_ros.nodes.executor_node',
-               'recorder': 'rlga_ros.nodes.recorder_node'}
+WAIT = 120.0  # generous: a hang, not a speed check
+NODE_MODULE = {
+    "sim": "rlga_ros.nodes.sim_node",
+    "encoder": "rlga_ros.nodes.encoder_node",
+    "learner": "rlga_ros.nodes.learner_node",
+    "executor": "rlga_ros.nodes.executor_node",
+    "recorder": "rlga_ros.nodes.recorder_node",
+}
 
 
 def _params(tmp_path, som_file, budget=60.0) -> str:
-    p = tmp_path / 'params.yaml'
-    p.write_text('/**:\n  ros__parameters:\n'
-                 f'    som: {som_file}\n    save_every_s: 0.0\n'
-                 f'    convergence:\n      budget_minutes: {budget}\n')
+    p = tmp_path / "params.yaml"
+    p.write_text(
+        "/**:\n  ros__parameters:\n"
+        f"    som: {som_file}\n    save_every_s: 0.0\n"
+        f"    convergence:\n      budget_minutes: {budget}\n"
+    )
     return str(p)
 
 
 def _launch_learn(run_node, domain, tmp_path, som_file, *extra, budget=60.0, out=None):
-    out = out or tmp_path / 'out'
-    proc = run_node([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'learn', '--seed', '2',
-                     '--params-file', _params(tmp_path, som_file, budget), '--out', str(out),
-                     '--domain-id', str(domain), *extra], grace=30)
+    out = out or tmp_path / "out"
+    proc = run_node(
+        [
+            sys.executable,
+            "-m",
+            "rlga_ros.cli",
+            "launch",
+            "learn",
+            "--seed",
+            "2",
+            "--params-file",
+            _params(tmp_path, som_file, budget),
+            "--out",
+            str(out),
+            "--domain-id",
+            str(domain),
+            *extra,
+        ],
+        grace=30,
+    )
     return proc, out
 
 
 def _launch_execute(run_node, domain, policy_dir):
-    return run_node([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'execute', '--policy', policy_dir,
-                     '--domain-id', str(domain)], grace=30)
+    return run_node(
+        [sys.executable, "-m", "rlga_ros.cli", "launch", "execute", "--policy", policy_dir, "--domain-id", str(domain)],
+        grace=30,
+    )
 
 
 def _node_pid(launcher, name: str) -> int:
@@ -57,38 +81,40 @@ def _node_pid(launcher, name: str) -> int:
     def look() -> bool:
         for pid in ros_helpers.descendants(launcher.pid):
             try:
-                cmd = open(f'/proc/{pid}/cmdline', 'rb').read().split(b'\0')
+                cmd = open(f"/proc/{pid}/cmdline", "rb").read().split(b"\0")
             except OSError:
                 continue
             if want.encode() in cmd:
                 found.append(pid)
                 return True
         return False
+
     assert ros_helpers.wait_until(look, WAIT), launcher.read_log()
     return found[0]
 
 
 def _learning(proc):
-    assert ros_helpers.wait_for_log(proc, 'graph ready: sending the first command', WAIT), proc.read_log()
+    assert ros_helpers.wait_for_log(proc, "graph ready: sending the first command", WAIT), proc.read_log()
 
 
-def _no_orphans(domain, log=''):
+def _no_orphans(domain, log=""):
     ok = ros_helpers.wait_until(lambda: ros_helpers.processes_on_domain(domain) == [], WAIT, every=0.25)
     assert ok, (ros_helpers.processes_on_domain(domain), log)
 
 
 # -- the launcher itself -------------------------------------------------------------------------
 
-@pytest.mark.parametrize('scenario', ['learn', 'execute'])
+
+@pytest.mark.parametrize("scenario", ["learn", "execute"])
 def test_sigkill_of_the_launcher_leaves_no_node(run_node, ros_domain_id, tmp_path, som_file, policy_dir, scenario):
-    if scenario == 'learn':
+    if scenario == "learn":
         proc, _ = _launch_learn(run_node, ros_domain_id, tmp_path, som_file)
         _learning(proc)
     else:
         proc = _launch_execute(run_node, ros_domain_id, policy_dir)
-        assert ros_helpers.wait_for_log(proc, '[launch] all nodes ready', WAIT), proc.read_log()
+        assert ros_helpers.wait_for_log(proc, "[launch] all nodes ready", WAIT), proc.read_log()
     nodes = ros_helpers.processes_on_domain(ros_domain_id)
-    assert len([n for n in nodes if 'rlga_ros.nodes.' in n[1]]) == (3 if scenario == 'learn' else 2), nodes
+    assert len([n for n in nodes if "rlga_ros.nodes." in n[1]]) == (3 if scenario == "learn" else 2), nodes
     proc.kill()
     assert proc.wait(timeout=WAIT) == -signal.SIGKILL
     _no_orphans(ros_domain_id, proc.read_log())
@@ -96,9 +122,24 @@ def test_sigkill_of_the_launcher_leaves_no_node(run_node, ros_domain_id, tmp_pat
 
 def test_sigkill_of_rlga_demo_leaves_no_node(run_node, ros_domain_id, tmp_path, som_file):
     """`rlga demo` runs the launcher in its own process: the same promise."""
-    proc = run_node([sys.executable, '-m', 'rlga_ros.cli', 'demo', '--budget-minutes', '60', '--out', str(tmp_path / 'out'),
-                     '--domain-id', str(ros_domain_id), '--set', f'som={som_file}'], grace=30)
-    assert ros_helpers.wait_for_log(proc, '[launch] all nodes ready', WAIT), proc.read_log()
+    proc = run_node(
+        [
+            sys.executable,
+            "-m",
+            "rlga_ros.cli",
+            "demo",
+            "--budget-minutes",
+            "60",
+            "--out",
+            str(tmp_path / "out"),
+            "--domain-id",
+            str(ros_domain_id),
+            "--set",
+            f"som={som_file}",
+        ],
+        grace=30,
+    )
+    assert ros_helpers.wait_for_log(proc, "[launch] all nodes ready", WAIT), proc.read_log()
     assert ros_helpers.wait_until(lambda: len(ros_helpers.processes_on_domain(ros_domain_id)) >= 3, WAIT)
     proc.kill()
     proc.wait(timeout=WAIT)
@@ -110,8 +151,9 @@ def test_sigkill_of_a_stopped_launcher_leaves_no_node(run_node, ros_domain_id, t
     _learning(proc)
     os.kill(proc.pid, signal.SIGSTOP)
     try:
-        assert ros_helpers.wait_until(lambda: open(f'/proc/{proc.pid}/stat').read().rsplit(')', 1)[1].split()[0] == 'T',
-                                      WAIT)
+        assert ros_helpers.wait_until(
+            lambda: open(f"/proc/{proc.pid}/stat").read().rsplit(")", 1)[1].split()[0] == "T", WAIT
+        )
     finally:
         proc.kill()
     proc.wait(timeout=WAIT)
@@ -122,19 +164,21 @@ def test_recorded_graph_dies_with_the_launcher(run_node, ros_domain_id, tmp_path
     """With --record the recorder too; and it closes its bag on the way (the parent-death signal is SIGHUP:
     a graceful stop, however often it comes; it comes once per dying launcher thread)."""
     from rlga_ros.bags import bag_info
-    bag = tmp_path / 'bag'
-    proc, _ = _launch_learn(run_node, ros_domain_id, tmp_path, som_file, '--record', str(bag))
+
+    bag = tmp_path / "bag"
+    proc, _ = _launch_learn(run_node, ros_domain_id, tmp_path, som_file, "--record", str(bag))
     _learning(proc)
     proc.kill()
     proc.wait(timeout=WAIT)
     _no_orphans(ros_domain_id, proc.read_log())
     info = bag_info(bag)
-    assert info['messages'] > 0 and 'rlga_ros.recorder' in info['custom_data'], info
+    assert info["messages"] > 0 and "rlga_ros.recorder" in info["custom_data"], info
 
 
 # -- one node of the graph -----------------------------------------------------------------------
 
-@pytest.mark.parametrize('name', ['sim', 'encoder', 'learner'])
+
+@pytest.mark.parametrize("name", ["sim", "encoder", "learner"])
 def test_sigkill_of_a_learn_node_stops_the_graph(run_node, ros_domain_id, tmp_path, som_file, name):
     proc, _ = _launch_learn(run_node, ros_domain_id, tmp_path, som_file)
     _learning(proc)
@@ -142,36 +186,36 @@ def test_sigkill_of_a_learn_node_stops_the_graph(run_node, ros_domain_id, tmp_pa
     rc = proc.wait(timeout=WAIT)
     log = proc.read_log()
     assert rc == 1, log
-    assert f'[launch] {name} died (exit killed by SIGKILL): stopping the others' in log, log
-    assert 'still running after' not in log and 'did not stop cleanly' not in log, log
-    if name != 'learner':           # the learner saves what it has learnt when it is stopped
-        assert '(shutdown, ' in log, log
+    assert f"[launch] {name} died (exit killed by SIGKILL): stopping the others" in log, log
+    assert "still running after" not in log and "did not stop cleanly" not in log, log
+    if name != "learner":  # the learner saves what it has learnt when it is stopped
+        assert "(shutdown, " in log, log
     _no_orphans(ros_domain_id, log)
 
 
-@pytest.mark.parametrize('name', ['sim', 'executor'])
+@pytest.mark.parametrize("name", ["sim", "executor"])
 def test_sigkill_of_an_execute_node_stops_the_graph(run_node, ros_domain_id, policy_dir, name):
     proc = _launch_execute(run_node, ros_domain_id, policy_dir)
-    assert ros_helpers.wait_for_log(proc, '[launch] all nodes ready', WAIT), proc.read_log()
+    assert ros_helpers.wait_for_log(proc, "[launch] all nodes ready", WAIT), proc.read_log()
     os.kill(_node_pid(proc, name), signal.SIGKILL)
     rc = proc.wait(timeout=WAIT)
     log = proc.read_log()
     assert rc == 1, log
-    assert f'[launch] {name} died (exit killed by SIGKILL): stopping the others' in log, log
+    assert f"[launch] {name} died (exit killed by SIGKILL): stopping the others" in log, log
     _no_orphans(ros_domain_id, log)
 
 
-@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_interrupting_the_learner_alone_saves_and_exits_130(run_node, ros_domain_id, tmp_path, som_file, sig):
     proc, out = _launch_learn(run_node, ros_domain_id, tmp_path, som_file)
     _learning(proc)
-    os.kill(_node_pid(proc, 'learner'), sig)
+    os.kill(_node_pid(proc, "learner"), sig)
     rc = proc.wait(timeout=WAIT)
     log = proc.read_log()
     assert rc == 130, log
-    assert '[launch] learner was interrupted, exit 130 (interrupted): stopping the others' in log, log
-    assert '(shutdown, ' in log and (out / 'policy.npz').is_file(), log
-    assert 'did not stop cleanly' not in log, log
+    assert "[launch] learner was interrupted, exit 130 (interrupted): stopping the others" in log, log
+    assert "(shutdown, " in log and (out / "policy.npz").is_file(), log
+    assert "did not stop cleanly" not in log, log
     _no_orphans(ros_domain_id, log)
 
 
@@ -179,25 +223,27 @@ def test_sigterm_of_the_sim_alone_is_reported(run_node, ros_domain_id, tmp_path,
     """A node without a goal that ends on its own (exit 0) still breaks the graph: exit 1, named."""
     proc, _ = _launch_learn(run_node, ros_domain_id, tmp_path, som_file)
     _learning(proc)
-    os.kill(_node_pid(proc, 'sim'), signal.SIGTERM)
+    os.kill(_node_pid(proc, "sim"), signal.SIGTERM)
     rc = proc.wait(timeout=WAIT)
     log = proc.read_log()
-    assert rc == 1 and '[launch] sim died (exit 0 (ok)): stopping the others' in log, log
+    assert rc == 1 and "[launch] sim died (exit 0 (ok)): stopping the others" in log, log
     _no_orphans(ros_domain_id, log)
 
 
 def test_stopped_node_is_killed_and_reported_when_the_launcher_stops(run_node, ros_domain_id, tmp_path, som_file):
     """SIGSTOP of the encoder, then Ctrl-C of the launcher: the encoder cannot answer SIGINT/SIGTERM, is
     SIGKILLed and reported; exit 1 (not 130: the graph did not stop cleanly); nothing left behind."""
-    proc, out = _launch_learn(run_node, ros_domain_id, tmp_path, som_file, '--stop-timeout', '3')
+    proc, out = _launch_learn(run_node, ros_domain_id, tmp_path, som_file, "--stop-timeout", "3")
     _learning(proc)
-    os.kill(_node_pid(proc, 'encoder'), signal.SIGSTOP)
+    os.kill(_node_pid(proc, "encoder"), signal.SIGSTOP)
     os.kill(proc.pid, signal.SIGINT)
     rc = proc.wait(timeout=WAIT)
     log = proc.read_log()
     assert rc == 1, log
-    assert 'encoder still running after SIGINT' in log and 'did not stop cleanly: encoder (killed by SIGKILL)' in log, log
-    assert (out / 'policy.npz').is_file(), log           # the learner still saved
+    assert "encoder still running after SIGINT" in log and "did not stop cleanly: encoder (killed by SIGKILL)" in log, (
+        log
+    )
+    assert (out / "policy.npz").is_file(), log  # the learner still saved
     _no_orphans(ros_domain_id, log)
 
 
@@ -205,37 +251,40 @@ def test_sigstop_of_the_sim_only_pauses_lockstep_learning(run_node, ros_domain_i
     """Lock-step: a stalled sim (SIGSTOP, then SIGCONT) delays the learner but loses nothing: the run
     ends by its budget, exit 3, every step learnt."""
     import time
+
     proc, out = _launch_learn(run_node, ros_domain_id, tmp_path, som_file, budget=2.0)
     _learning(proc)
-    sim = _node_pid(proc, 'sim')
+    sim = _node_pid(proc, "sim")
     os.kill(sim, signal.SIGSTOP)
     time.sleep(1.5)
     os.kill(sim, signal.SIGCONT)
     rc = proc.wait(timeout=WAIT)
     log = proc.read_log()
     assert rc == 3, log
-    m = json.loads((out / 'metrics.json').read_text())
-    assert m['converged'] is False and m['learning_steps'] == 400, m
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["converged"] is False and m["learning_steps"] == 400, m
     _no_orphans(ros_domain_id, log)
 
 
 # -- saves ---------------------------------------------------------------------------------------
 
+
 def test_failed_final_save_is_a_failure(run_node, ros_domain_id, tmp_path, som_file):
     """--out below a regular file cannot be created: the learner says so and the launch exits 1 (was 0)."""
-    blocker = tmp_path / 'file'
-    blocker.write_text('not a directory')
-    proc, _ = _launch_learn(run_node, ros_domain_id, tmp_path, som_file, budget=1.0, out=blocker / 'out')
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    proc, _ = _launch_learn(run_node, ros_domain_id, tmp_path, som_file, budget=1.0, out=blocker / "out")
     rc = proc.wait(timeout=WAIT)
     log = proc.read_log()
     assert rc == 1, log
-    assert 'could not save artefacts' in log and '[launch] learner died (exit 1 (failure))' in log, log
+    assert "could not save artefacts" in log and "[launch] learner died (exit 1 (failure))" in log, log
     _no_orphans(ros_domain_id, log)
 
 
 def test_rlga_learn_failed_save_is_a_failure(tmp_path, capsys):
     from rlga_ros.cli import main
-    blocker = tmp_path / 'file'
-    blocker.write_text('not a directory')
-    assert main(['learn', '--budget-minutes', '0.5', '--no-plot', '--out', str(blocker / 'out')]) == 1
-    assert 'could not save the artefacts' in capsys.readouterr().err
+
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    assert main(["learn", "--budget-minutes", "0.5", "--no-plot", "--out", str(blocker / "out")]) == 1
+    assert "could not save the artefacts" in capsys.readouterr().err

@@ -1,4 +1,5 @@
 """The Gymnasium interface: env_checker, spaces, determinism from reset(seed=…), local-problem ends."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -43,7 +44,7 @@ def test_reset_seed_is_deterministic(obs):
     env = RlgaWallFollowingEnv(obs=obs)
     a, ends = _rollout(env, 7)
     b, _ = _rollout(RlgaWallFollowingEnv(obs=obs), 7)
-    assert ends > 0                                       # random actions hit local problems
+    assert ends > 0  # random actions hit local problems
     assert len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b))
     c, _ = _rollout(env, 8)
     assert len(a) != len(c) or not all(np.array_equal(x, y) for x, y in zip(a, c))

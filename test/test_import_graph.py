@@ -5,28 +5,29 @@ anywhere in a module counts, the deferred ones inside functions too. A circle th
 because one side imports late is still a circle: neither module can be read, tested or moved
 without the other.
 """
+
 from __future__ import annotations
 
 import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PKG = 'rlga_ros'
+PKG = "rlga_ros"
 
 
 def _modules(root: Path = ROOT) -> dict[str, Path]:
     """Dotted module name -> file, for every .py file of the package (a package is its __init__)."""
     out = {}
-    for f in sorted((root / PKG).rglob('*.py')):
-        parts = list(f.relative_to(root).with_suffix('').parts)
-        if parts[-1] == '__init__':
+    for f in sorted((root / PKG).rglob("*.py")):
+        parts = list(f.relative_to(root).with_suffix("").parts)
+        if parts[-1] == "__init__":
             parts = parts[:-1]
-        out['.'.join(parts)] = f
+        out[".".join(parts)] = f
     return out
 
 
 def _is_package(name: str, mods: dict[str, Path]) -> bool:
-    return mods[name].name == '__init__.py'
+    return mods[name].name == "__init__.py"
 
 
 def import_edges(root: Path = ROOT) -> dict[str, dict[str, int]]:
@@ -36,30 +37,30 @@ def import_edges(root: Path = ROOT) -> dict[str, dict[str, int]]:
     edges: dict[str, dict[str, int]] = {m: {} for m in mods}
 
     def add(src, dst, line):
-        while dst and dst not in mods:          # ``from .x import name``: name is an attribute of x
-            dst = dst.rpartition('.')[0]
+        while dst and dst not in mods:  # ``from .x import name``: name is an attribute of x
+            dst = dst.rpartition(".")[0]
         if dst and dst != src:
             edges[src].setdefault(dst, line)
 
     for name, path in mods.items():
-        base = name if _is_package(name, mods) else name.rpartition('.')[0]
+        base = name if _is_package(name, mods) else name.rpartition(".")[0]
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, ast.Import):
                 for a in node.names:
-                    if a.name == PKG or a.name.startswith(PKG + '.'):
+                    if a.name == PKG or a.name.startswith(PKG + "."):
                         add(name, a.name, node.lineno)
             elif isinstance(node, ast.ImportFrom):
                 if node.level:
                     pkg = base
                     for _ in range(node.level - 1):
-                        pkg = pkg.rpartition('.')[0]
-                    target = f'{pkg}.{node.module}' if node.module else pkg
-                elif node.module and (node.module == PKG or node.module.startswith(PKG + '.')):
+                        pkg = pkg.rpartition(".")[0]
+                    target = f"{pkg}.{node.module}" if node.module else pkg
+                elif node.module and (node.module == PKG or node.module.startswith(PKG + ".")):
                     target = node.module
                 else:
                     continue
-                for a in node.names:            # ``from . import launcher``: the submodule
-                    sub = f'{target}.{a.name}'
+                for a in node.names:  # ``from . import launcher``: the submodule
+                    sub = f"{target}.{a.name}"
                     add(name, sub if sub in mods else target, node.lineno)
     return edges
 
@@ -109,30 +110,30 @@ def _describe(comp, edges, mods):
     for m in comp:
         for d, line in sorted(edges[m].items()):
             if d in comp:
-                lines.append(f'  {mods[m].relative_to(ROOT)}:{line} imports {d}')
-    return f'circle of {len(comp)} modules:\n' + '\n'.join(lines)
+                lines.append(f"  {mods[m].relative_to(ROOT)}:{line} imports {d}")
+    return f"circle of {len(comp)} modules:\n" + "\n".join(lines)
 
 
 def test_no_import_cycles():
     edges, mods = import_edges(), _modules()
     found = cycles(edges)
-    assert not found, '\n'.join(_describe(c, edges, mods) for c in found)
+    assert not found, "\n".join(_describe(c, edges, mods) for c in found)
 
 
 def test_the_command_line_is_imported_by_nothing():
     """cli.py is parser + dispatch: a helper another module needs lives with its concept."""
-    users = {m: line for m, e in import_edges().items() for d, line in e.items() if d == f'{PKG}.cli'}
-    assert not users, f'modules importing {PKG}.cli: {users}'
+    users = {m: line for m, e in import_edges().items() for d, line in e.items() if d == f"{PKG}.cli"}
+    assert not users, f"modules importing {PKG}.cli: {users}"
 
 
 def test_the_cycle_finder_sees_a_deferred_circle(tmp_path):
     """The checker itself: a circle closed by an import inside a function is found."""
     pkg = tmp_path / PKG
-    (pkg / 'sub').mkdir(parents=True)
-    (pkg / '__init__.py').write_text('')
-    (pkg / 'sub' / '__init__.py').write_text('')
-    (pkg / 'a.py').write_text('from .sub import b\n')
-    (pkg / 'sub' / 'b.py').write_text('def f():\n    from ..a import g\n')
-    (pkg / 'c.py').write_text('from . import a\n')
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "sub" / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("from .sub import b\n")
+    (pkg / "sub" / "b.py").write_text("def f():\n    from ..a import g\n")
+    (pkg / "c.py").write_text("from . import a\n")
     edges = import_edges(tmp_path)
-    assert cycles(edges) == [[f'{PKG}.a', f'{PKG}.sub.b']]
+    assert cycles(edges) == [[f"{PKG}.a", f"{PKG}.sub.b"]]

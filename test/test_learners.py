@@ -1,4 +1,5 @@
 """RL-GA and TTD learners on a tiny deterministic toy world (no simulator): protocol and learning."""
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,8 +73,14 @@ def check(policy):
 
 def test_rlga_protocol_backtracks_and_explores():
     env = Lane()
-    learner = RLGALearner(20, 4, env, TTDParams(m=5), RLGAParams(backtrack_steps=2, solve_margin=5,
-                                                                  population_initial=4), np.random.default_rng(0))
+    learner = RLGALearner(
+        20,
+        4,
+        env,
+        TTDParams(m=5),
+        RLGAParams(backtrack_steps=2, solve_margin=5, population_initial=4),
+        np.random.default_rng(0),
+    )
     loop = learner.run()
     cmd = next(loop)
     assert isinstance(cmd, Teleport)
@@ -83,7 +90,7 @@ def test_rlga_protocol_backtracks_and_explores():
         cmd = loop.send(env.apply(cmd))
     teleports = [c for c in cmds if isinstance(c, Teleport)]
     assert learner.stats.local_problems >= 1 and learner.stats.generations >= 1
-    assert len(teleports) > 3                       # chromosome evaluations restart from the same pose
+    assert len(teleports) > 3  # chromosome evaluations restart from the same pose
     assert learner.stats.robot_steps == sum(isinstance(c, Act) for c in cmds)
     assert learner.population is not None and 3 <= len(learner.population) <= 20
 
@@ -101,7 +108,7 @@ def test_learners_solve_the_lane(algo):
     res = session.run(env)
     assert res.converged, res
     assert proper_steps(learner.greedy(), 7) == 300
-    assert res.learning_steps == env.acts          # robot time = executed actions, nothing else
+    assert res.learning_steps == env.acts  # robot time = executed actions, nothing else
 
 
 def test_rlga_is_deterministic_for_a_seed():
@@ -111,6 +118,7 @@ def test_rlga_is_deterministic_for_a_seed():
         s = LearningSession(learner, check, ConvergenceParams(steps=300, check_every_steps=50, budget_minutes=3))
         s.run(env)
         return learner.q.copy()
+
     np.testing.assert_array_equal(q_after(5), q_after(5))
     assert not np.array_equal(q_after(5), q_after(6))
 
@@ -131,12 +139,17 @@ def test_last_k_scope_lets_the_ga_change_only_the_states_of_the_last_k_steps():
     env = Lane(gusts=0.0)
     k = 2
     for scope in ("last_k", "unlocked"):
-        learner = RLGALearner(20, 4, env, TTDParams(m=5), RLGAParams(learnt_margin=k, mutable_scope=scope,
-                                                                      markov_filter=False),
-                              np.random.default_rng(0))
+        learner = RLGALearner(
+            20,
+            4,
+            env,
+            TTDParams(m=5),
+            RLGAParams(learnt_margin=k, mutable_scope=scope, markov_filter=False),
+            np.random.default_rng(0),
+        )
         # a greedy policy that drifts right: states 6, 7, ... until out of the band (3 negatives)
         learner.q[:] = -1.0
-        learner.q[:, 2] = 0.0                             # action 2 = stay (+1 drift per step)
+        learner.q[:, 2] = 0.0  # action 2 = stay (+1 drift per step)
         env.p = 6
         loop = learner.greedy_until_problem(env.obs())
         cmd = next(loop)
@@ -149,13 +162,13 @@ def test_last_k_scope_lets_the_ga_change_only_the_states_of_the_last_k_steps():
         except StopIteration:
             pass
         mask = learner.mutable_mask()
-        proper = len(visited) - 3 - 1                     # steps before the first negative
-        recent = set(visited[proper - k:])
+        proper = len(visited) - 3 - 1  # steps before the first negative
+        recent = set(visited[proper - k :])
         if scope == "last_k":
             assert set(np.flatnonzero(mask)) == recent
         else:
-            assert set(np.flatnonzero(mask)) == set(range(20)) - set(visited[:proper - k])
-        assert learner.locked[visited[:proper - k]].all()
+            assert set(np.flatnonzero(mask)) == set(range(20)) - set(visited[: proper - k])
+        assert learner.locked[visited[: proper - k]].all()
 
 
 def test_certified_judge_refuses_a_policy_that_fails_one_run_in_three():
@@ -168,13 +181,13 @@ def test_certified_judge_refuses_a_policy_that_fails_one_run_in_three():
     calls = {"n": 0}
 
     class Flaky(ConvergenceCheck):
-        def __call__(self, policy, record=False):       # same plan/bookkeeping, toy runs instead of the sim
+        def __call__(self, policy, record=False):  # same plan/bookkeeping, toy runs instead of the sim
             call = self.calls
             self.calls += 1
             passed = 0
             for start, seed in self.plan(call):
                 calls["n"] += 1
-                if seed % 3 == 0:                         # one run in three fails
+                if seed % 3 == 0:  # one run in three fails
                     return EvalResult(2000, 100, True, 3, 0, extra={"passed": passed})
                 passed += 1
             return EvalResult(2000, 2000, False, 0, 0, extra={"passed": passed})
@@ -184,10 +197,10 @@ def test_certified_judge_refuses_a_policy_that_fails_one_run_in_three():
     assert cert.certificate_runs == 12
     paper_pass = sum(paper(None).converged for _ in range(300))
     cert_pass = sum(cert(None).converged for _ in range(300))
-    assert 150 < paper_pass < 250                         # ≈ 2/3 of single runs pass
-    assert cert_pass <= 6                                  # (2/3)^12 ≈ 0.8 %: ~2 of 300
+    assert 150 < paper_pass < 250  # ≈ 2/3 of single runs pass
+    assert cert_pass <= 6  # (2/3)^12 ≈ 0.8 %: ~2 of 300
     # every start pose is screened in turn, and every certificate covers all starts twice
     plan = cert.plan(4)
     assert plan[0][0] == world.starts[4 % len(world.starts)]
     assert sorted(world.starts.index(p) for p, _ in plan) == sorted(list(range(6)) * 2)
-    assert len({s for _, s in plan}) == 12                 # fresh noise seed for every run
+    assert len({s for _, s in plan}) == 12  # fresh noise seed for every run

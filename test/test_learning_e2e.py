@@ -1,4 +1,5 @@
 """A seeded learning run in the real simulator whose greedy policy then follows the wall in the test map."""
+
 import json
 
 import numpy as np
@@ -9,7 +10,7 @@ from rlga_ros.core import artifacts
 from rlga_ros.core.config import load_learning_config
 from rlga_ros.core.learning import build_run
 
-SEED = 22    # certified after 59 robot-minutes (58 with convergence.rollouts=pymunk); most seeds take longer
+SEED = 22  # certified after 59 robot-minutes (58 with convergence.rollouts=pymunk); most seeds take longer
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +33,7 @@ def test_rlga_converges_and_follows_the_wall_in_the_test_map(learnt):
     assert ev.proper_steps == 2000 and not ev.failed
     xy = ev.poses[:, :2]
     assert np.ptp(xy[:, 0]) > 3.0 and np.ptp(xy[:, 1]) > 3.0
-    right = ev.ranges[:, [11, 12, 13]].min(axis=1)          # the right-side sonars keep the wall in the band
+    right = ev.ranges[:, [11, 12, 13]].min(axis=1)  # the right-side sonars keep the wall in the band
     assert np.mean((right > 0.25) & (right < 0.75)) > 0.9
 
 
@@ -60,13 +61,20 @@ def test_artefact_round_trip_and_rlga_evaluate(learnt, capsys):
 def test_cli_learn_writes_artefacts_and_plot(tmp_path, capsys):
     out = tmp_path / "ttd"
     rc = rlga(["learn", "--algo", "ttd", "--seed", "1", "--budget-minutes", "2", "--out", str(out)])
-    assert rc == 3                                            # 2 robot-minutes is too short to converge: 3
-    for f in ("policy.npz", "meta.json", "som.npz", "metrics.json", "negatives.csv", "trajectory_test.png",
-              "learning_curve.png"):
+    assert rc == 3  # 2 robot-minutes is too short to converge: 3
+    for f in (
+        "policy.npz",
+        "meta.json",
+        "som.npz",
+        "metrics.json",
+        "negatives.csv",
+        "trajectory_test.png",
+        "learning_curve.png",
+    ):
         assert (out / f).exists(), f
     m = json.loads((out / "metrics.json").read_text())
     assert m["learning_steps"] == 400 and m["converged"] is False
-    assert m["timeline"] == []                                # TTD: no local problems, no GA generations
+    assert m["timeline"] == []  # TTD: no local problems, no GA generations
     assert "did NOT converge" in capsys.readouterr().err
 
 
@@ -74,7 +82,7 @@ def test_session_timeline_follows_the_rlga_counters(tmp_path):
     """metrics.json's timeline (the learning curve's third panel) ends at the learner's final counters and
     only grows; the figure is written."""
     out = tmp_path / "rlga"
-    assert rlga(["learn", "--seed", "1", "--budget-minutes", "3", "--out", str(out)]) == 3      # not converged
+    assert rlga(["learn", "--seed", "1", "--budget-minutes", "3", "--out", str(out)]) == 3  # not converged
     m = json.loads((out / "metrics.json").read_text())
     tl = m["timeline"]
     assert tl and tl[-1][1:] == [m["stats"]["local_problems"], m["stats"]["generations"]]
@@ -94,15 +102,32 @@ def test_cli_rejects_bad_parameters(capsys):
 
 def test_rlga_seeds_runs_in_parallel_and_summarises(tmp_path, capsys):
     from rlga_ros.seeds import parse_range
+
     assert parse_range("3..5") == [3, 4, 5] and parse_range("1,7") == [1, 7]
     out = tmp_path / "seeds"
-    assert rlga(["seeds", "--algo", "rlga,ttd", "--seeds", "1..2", "--budget-minutes", "1", "--rejudge", "1",
-                 "--out", str(out)]) == 0
+    assert (
+        rlga(
+            [
+                "seeds",
+                "--algo",
+                "rlga,ttd",
+                "--seeds",
+                "1..2",
+                "--budget-minutes",
+                "1",
+                "--rejudge",
+                "1",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert summary["rlga"]["runs"] == 2 and summary["ttd"]["runs"] == 2
-    assert summary["rlga"]["converged"] == 0                 # 1 robot-minute cannot converge
+    assert summary["rlga"]["converged"] == 0  # 1 robot-minute cannot converge
     row = json.loads((out / "ttd-seed2.json").read_text())
     assert row["minutes"] == 1.0 and row["converged"] is False
     assert "| rlga | 0/2 |" in capsys.readouterr().out
-    assert (out / "learning_curves.png").stat().st_size > 10_000         # all four runs in one figure
+    assert (out / "learning_curves.png").stat().st_size > 10_000  # all four runs in one figure
     assert row["curve"]["label"] == "ttd 2" and len(row["curve"]["negatives"]) == 1

@@ -1,4 +1,5 @@
 """Map format: shipped maps load; every invalid map fails with file, line and problem."""
+
 from __future__ import annotations
 
 import math
@@ -55,7 +56,7 @@ def test_sample_start_door_region_and_starts():
     poses = [m.sample_start(rng) for _ in range(200)]
     n = m.door.normal
     for p in poses:
-        dist_before = (m.door.center[1] - p.y)  # door normal is +y
+        dist_before = m.door.center[1] - p.y  # door normal is +y
         assert 1.4 <= dist_before <= 3.1
         assert abs(math.remainder(p.theta - n, 2 * math.pi)) <= math.radians(30) + 1e-9
     assert len({(p.x, p.y) for p in poses}) == 200

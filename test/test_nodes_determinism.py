@@ -3,6 +3,7 @@
 `rlga launch learn` (sim + encoder + learner as three processes over real DDS) against
 ``build_run(cfg, seed).run()`` with the same config and seed; also reports the graph's cycles/s.
 """
+
 from __future__ import annotations
 
 import re
@@ -11,43 +12,60 @@ import sys
 import numpy as np
 import pytest
 
-import ros_helpers
-
-pytest.importorskip('rclpy')
+pytest.importorskip("rclpy")
 
 SEED = 4
-BUDGET_MIN = 3.0          # 600 robot steps (plus teleports)
+BUDGET_MIN = 3.0  # 600 robot steps (plus teleports)
 
 
-@pytest.mark.parametrize('layout', ['single_topic', 'scan'])
+@pytest.mark.parametrize("layout", ["single_topic", "scan"])
 def test_lockstep_graph_matches_headless(tmp_path, run_node, som_file, layout):
     """Also with the ring as one LaserScan per cycle (sonar_layout scan): the same Q-table."""
     from rlga_ros.core import artifacts
     from rlga_ros.core.config import load_learning_config
     from rlga_ros.core.learning import build_run
 
-    params = tmp_path / 'params.yaml'
-    params.write_text('/**:\n  ros__parameters:\n'
-                      f'    som: {som_file}\n    sonar_layout: {layout}\n'
-                      f'    convergence:\n      budget_minutes: {BUDGET_MIN}\n      check_every_steps: 200\n')
-    out = tmp_path / 'out'
-    proc = run_node([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'learn', '--mode', 'lockstep',
-                     '--seed', str(SEED), '--params-file', str(params), '--out', str(out)], grace=20)
-    assert proc.wait(timeout=120) == 3, proc.read_log()     # the budget ends it: not converged
+    params = tmp_path / "params.yaml"
+    params.write_text(
+        "/**:\n  ros__parameters:\n"
+        f"    som: {som_file}\n    sonar_layout: {layout}\n"
+        f"    convergence:\n      budget_minutes: {BUDGET_MIN}\n      check_every_steps: 200\n"
+    )
+    out = tmp_path / "out"
+    proc = run_node(
+        [
+            sys.executable,
+            "-m",
+            "rlga_ros.cli",
+            "launch",
+            "learn",
+            "--mode",
+            "lockstep",
+            "--seed",
+            str(SEED),
+            "--params-file",
+            str(params),
+            "--out",
+            str(out),
+        ],
+        grace=20,
+    )
+    assert proc.wait(timeout=120) == 3, proc.read_log()  # the budget ends it: not converged
     log = proc.read_log()
-    rate = re.search(r'(\d+) cycles at (\d+) cycles/s', log)
+    rate = re.search(r"(\d+) cycles at (\d+) cycles/s", log)
     assert rate, log
-    sys.stdout.write(f'\nlock-step graph ({layout}): {rate.group(1)} cycles at {rate.group(2)} cycles/s\n')
+    sys.stdout.write(f"\nlock-step graph ({layout}): {rate.group(1)} cycles at {rate.group(2)} cycles/s\n")
 
-    cfg = load_learning_config([], {'som': som_file, 'convergence.budget_minutes': BUDGET_MIN,
-                                    'convergence.check_every_steps': 200})
+    cfg = load_learning_config(
+        [], {"som": som_file, "convergence.budget_minutes": BUDGET_MIN, "convergence.check_every_steps": 200}
+    )
     run = build_run(cfg, SEED)
     res = run.run()
     art = artifacts.load(out)
-    assert art.meta['result']['learning_steps'] == res.learning_steps == 600
-    assert np.array_equal(art.q, run.learner.q), f'max |dQ| = {np.abs(art.q - run.learner.q).max()}'
-    assert np.array_equal(art.arrays['transition_counts'], run.learner.transitions.counts)
-    assert art.arrays['negative_flags'].tolist() == list(run.session.negative_flags)
+    assert art.meta["result"]["learning_steps"] == res.learning_steps == 600
+    assert np.array_equal(art.q, run.learner.q), f"max |dQ| = {np.abs(art.q - run.learner.q).max()}"
+    assert np.array_equal(art.arrays["transition_counts"], run.learner.transitions.counts)
+    assert art.arrays["negative_flags"].tolist() == list(run.session.negative_flags)
 
 
 def test_door_task_through_the_graph_matches_headless(tmp_path, run_node):
@@ -58,24 +76,43 @@ def test_door_task_through_the_graph_matches_headless(tmp_path, run_node):
     from rlga_ros.core.learning import build_run
     from rlga_ros.core.paths import config_dir
 
-    budget = tmp_path / 'budget.yaml'
-    budget.write_text(f'/**:\n  ros__parameters:\n    convergence:\n      budget_minutes: {BUDGET_MIN}\n')
-    out = tmp_path / 'out'
-    proc = run_node([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'learn', '--mode', 'lockstep', '--seed', str(SEED),
-                     '--params-file', str(config_dir() / 'nodes' / 'door_traversal.yaml'), '--params-file', str(budget),
-                     '--out', str(out)], grace=20)
-    assert proc.wait(timeout=120) == 3, proc.read_log()     # the budget ends it: not converged
+    budget = tmp_path / "budget.yaml"
+    budget.write_text(f"/**:\n  ros__parameters:\n    convergence:\n      budget_minutes: {BUDGET_MIN}\n")
+    out = tmp_path / "out"
+    proc = run_node(
+        [
+            sys.executable,
+            "-m",
+            "rlga_ros.cli",
+            "launch",
+            "learn",
+            "--mode",
+            "lockstep",
+            "--seed",
+            str(SEED),
+            "--params-file",
+            str(config_dir() / "nodes" / "door_traversal.yaml"),
+            "--params-file",
+            str(budget),
+            "--out",
+            str(out),
+        ],
+        grace=20,
+    )
+    assert proc.wait(timeout=120) == 3, proc.read_log()  # the budget ends it: not converged
     log = proc.read_log()
-    assert 'door_traversal.npz' in log and 'door_100' in log, log
+    assert "door_traversal.npz" in log and "door_100" in log, log
 
-    cfg = load_learning_config([str(config_dir() / 'tasks' / 'door_traversal.yaml')],
-                               {'convergence.budget_minutes': BUDGET_MIN, 'convergence.test_map': 'door_90'})
+    cfg = load_learning_config(
+        [str(config_dir() / "tasks" / "door_traversal.yaml")],
+        {"convergence.budget_minutes": BUDGET_MIN, "convergence.test_map": "door_90"},
+    )
     run = build_run(cfg, SEED)
     res = run.run()
     art = artifacts.load(out)
-    assert art.meta['config']['task'] == 'door_traversal' and art.meta['config']['som'] == 'door_traversal'
-    assert art.meta['result']['learning_steps'] == res.learning_steps == 600
-    assert np.array_equal(art.q, run.learner.q), f'max |dQ| = {np.abs(art.q - run.learner.q).max()}'
+    assert art.meta["config"]["task"] == "door_traversal" and art.meta["config"]["som"] == "door_traversal"
+    assert art.meta["result"]["learning_steps"] == res.learning_steps == 600
+    assert np.array_equal(art.q, run.learner.q), f"max |dQ| = {np.abs(art.q - run.learner.q).max()}"
 
 
 def test_a_non_default_control_period_reaches_sim_and_learner(tmp_path, run_node, som_file):
@@ -86,24 +123,49 @@ def test_a_non_default_control_period_reaches_sim_and_learner(tmp_path, run_node
     from rlga_ros.core.config import load_learning_config
     from rlga_ros.core.learning import build_run
 
-    budget = 2.0                          # 600 steps of 0.2 s
-    params = tmp_path / 'params.yaml'
-    params.write_text('/**:\n  ros__parameters:\n'
-                      f'    som: {som_file}\n    robot:\n      control_period: 0.2\n'
-                      f'    convergence:\n      budget_minutes: {budget}\n      check_every_steps: 200\n')
-    out = tmp_path / 'out'
-    proc = run_node([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'learn', '--mode', 'lockstep',
-                     '--seed', str(SEED), '--params-file', str(params), '--out', str(out)], grace=20)
+    budget = 2.0  # 600 steps of 0.2 s
+    params = tmp_path / "params.yaml"
+    params.write_text(
+        "/**:\n  ros__parameters:\n"
+        f"    som: {som_file}\n    robot:\n      control_period: 0.2\n"
+        f"    convergence:\n      budget_minutes: {budget}\n      check_every_steps: 200\n"
+    )
+    out = tmp_path / "out"
+    proc = run_node(
+        [
+            sys.executable,
+            "-m",
+            "rlga_ros.cli",
+            "launch",
+            "learn",
+            "--mode",
+            "lockstep",
+            "--seed",
+            str(SEED),
+            "--params-file",
+            str(params),
+            "--out",
+            str(out),
+        ],
+        grace=20,
+    )
     assert proc.wait(timeout=120) == 3, proc.read_log()
     log = proc.read_log()
-    assert 'period 0.2 s' in log, log                      # the sim's start-up line
+    assert "period 0.2 s" in log, log  # the sim's start-up line
 
-    cfg = load_learning_config([], {'som': som_file, 'robot.control_period': 0.2,
-                                    'convergence.budget_minutes': budget, 'convergence.check_every_steps': 200})
+    cfg = load_learning_config(
+        [],
+        {
+            "som": som_file,
+            "robot.control_period": 0.2,
+            "convergence.budget_minutes": budget,
+            "convergence.check_every_steps": 200,
+        },
+    )
     run = build_run(cfg, SEED)
     res = run.run()
     art = artifacts.load(out)
-    assert art.meta['config']['robot']['control_period'] == 0.2
-    assert art.meta['result']['learning_steps'] == res.learning_steps == 600
-    assert np.array_equal(art.q, run.learner.q), f'max |dQ| = {np.abs(art.q - run.learner.q).max()}'
-    assert art.arrays['negative_flags'].tolist() == list(run.session.negative_flags)
+    assert art.meta["config"]["robot"]["control_period"] == 0.2
+    assert art.meta["result"]["learning_steps"] == res.learning_steps == 600
+    assert np.array_equal(art.q, run.learner.q), f"max |dQ| = {np.abs(art.q - run.learner.q).max()}"
+    assert art.arrays["negative_flags"].tolist() == list(run.session.negative_flags)

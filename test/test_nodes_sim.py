@@ -1,14 +1,14 @@
 """The sim node: one well-formed cycle per command in lock-step mode (16 Range + bumper + odom + clock)."""
+
 from __future__ import annotations
 
 import math
 import uuid
 
 import pytest
-
 import ros_helpers
 
-pytest.importorskip('rclpy')
+pytest.importorskip("rclpy")
 
 PERIOD_NS = 300_000_000
 
@@ -22,14 +22,14 @@ def _graph(rclpy_context):
 
     from rlga_ros.nodes.messages import command_qos, sensor_qos
 
-    node = Node('sim_probe_' + uuid.uuid4().hex[:6], context=rclpy_context)
-    got = {'sonar': [], 'bumper': [], 'odom': [], 'clock': []}
-    q = sensor_qos('reliable', 'lockstep')
-    node.create_subscription(Range, 'sonar', got['sonar'].append, q)
-    node.create_subscription(Range, 'bumper', got['bumper'].append, q)
-    node.create_subscription(Odometry, 'odom', got['odom'].append, q)
-    node.create_subscription(Clock, '/clock', got['clock'].append, command_qos('lockstep'))
-    pub = node.create_publisher(Twist, 'cmd_vel', command_qos('lockstep'))
+    node = Node("sim_probe_" + uuid.uuid4().hex[:6], context=rclpy_context)
+    got = {"sonar": [], "bumper": [], "odom": [], "clock": []}
+    q = sensor_qos("reliable", "lockstep")
+    node.create_subscription(Range, "sonar", got["sonar"].append, q)
+    node.create_subscription(Range, "bumper", got["bumper"].append, q)
+    node.create_subscription(Odometry, "odom", got["odom"].append, q)
+    node.create_subscription(Clock, "/clock", got["clock"].append, command_qos("lockstep"))
+    pub = node.create_publisher(Twist, "cmd_vel", command_qos("lockstep"))
     return node, got, pub
 
 
@@ -40,13 +40,13 @@ def _stamp(msg):
 def test_lockstep_cycle_per_command(rclpy_context, run_node):
     from geometry_msgs.msg import Twist
 
-    proc = run_node(ros_helpers.node_args('sim', '-p', 'mode:=lockstep', '-p', 'republish_s:=0.5'))
-    assert ros_helpers.wait_for_log(proc, 'RLGA_READY sim', timeout=30), proc.read_log()
+    proc = run_node(ros_helpers.node_args("sim", "-p", "mode:=lockstep", "-p", "republish_s:=0.5"))
+    assert ros_helpers.wait_for_log(proc, "RLGA_READY sim", timeout=30), proc.read_log()
     node, got, pub = _graph(rclpy_context)
     try:
         # the start-up cycle (stamp 0) comes again while the sim is idle
-        assert ros_helpers.spin_until(node, lambda: len(got['sonar']) >= 16 and got['odom'], 10), proc.read_log()
-        assert _stamp(got['odom'][0]) == 0
+        assert ros_helpers.spin_until(node, lambda: len(got["sonar"]) >= 16 and got["odom"], 10), proc.read_log()
+        assert _stamp(got["odom"][0]) == 0
         assert ros_helpers.spin_until(node, lambda: pub.get_subscription_count() > 0, 10)
         for k in range(1, 4):
             for v in got.values():
@@ -54,54 +54,67 @@ def test_lockstep_cycle_per_command(rclpy_context, run_node):
             cmd = Twist()
             cmd.linear.x, cmd.angular.z = 0.1524, 0.3
             pub.publish(cmd)
-            assert ros_helpers.spin_until(node, lambda: len(got['sonar']) >= 16 and got['odom'] and got['bumper']
-                                          and got['clock'], 10), proc.read_log()
+            assert ros_helpers.spin_until(
+                node, lambda: len(got["sonar"]) >= 16 and got["odom"] and got["bumper"] and got["clock"], 10
+            ), proc.read_log()
             ros_helpers.spin_until(node, lambda: False, 0.1)
-            stamps = {_stamp(m) for m in got['sonar'][:16]} | {_stamp(got['odom'][0]), _stamp(got['bumper'][0])}
-            assert stamps == {k * PERIOD_NS}, stamps          # clock advanced exactly one period
-            c = got['clock'][0].clock
+            stamps = {_stamp(m) for m in got["sonar"][:16]} | {_stamp(got["odom"][0]), _stamp(got["bumper"][0])}
+            assert stamps == {k * PERIOD_NS}, stamps  # clock advanced exactly one period
+            c = got["clock"][0].clock
             assert c.sec * 10**9 + c.nanosec == k * PERIOD_NS
-            sonar = got['sonar'][:16]
-            assert [m.header.frame_id for m in sonar] == [f'sonar_{i:02d}' for i in range(16)]
+            sonar = got["sonar"][:16]
+            assert [m.header.frame_id for m in sonar] == [f"sonar_{i:02d}" for i in range(16)]
             for m in sonar:
                 assert m.radiation_type == m.ULTRASOUND
                 assert m.min_range == pytest.approx(0.15) and m.max_range == pytest.approx(6.5)
                 assert m.field_of_view == pytest.approx(math.radians(25.0))
-                assert m.min_range <= m.range < m.max_range or m.range == math.inf     # REP 117: +inf = no echo
-            b = got['bumper'][0]
-            assert b.header.frame_id == 'bumper' and b.min_range == b.max_range == 0.0 and math.isinf(b.range)
-            o = got['odom'][0]
-            assert o.header.frame_id == 'odom' and o.child_frame_id == 'base_link'
+                assert m.min_range <= m.range < m.max_range or m.range == math.inf  # REP 117: +inf = no echo
+            b = got["bumper"][0]
+            assert b.header.frame_id == "bumper" and b.min_range == b.max_range == 0.0 and math.isinf(b.range)
+            o = got["odom"][0]
+            assert o.header.frame_id == "odom" and o.child_frame_id == "base_link"
             assert o.twist.twist.linear.x == pytest.approx(0.1524)
         # a non-finite command is rejected and does not step
         for v in got.values():
             v.clear()
         bad = Twist()
-        bad.linear.x = float('nan')
+        bad.linear.x = float("nan")
         pub.publish(bad)
         ros_helpers.spin_until(node, lambda: False, 1.2)
-        assert all(_stamp(m) == 3 * PERIOD_NS for m in got['odom']), [_stamp(m) for m in got['odom']]
-        assert ros_helpers.wait_for_log(proc, 'rejected non-finite cmd_vel', timeout=5)
+        assert all(_stamp(m) == 3 * PERIOD_NS for m in got["odom"]), [_stamp(m) for m in got["odom"]]
+        assert ros_helpers.wait_for_log(proc, "rejected non-finite cmd_vel", timeout=5)
     finally:
         node.destroy_node()
 
 
-@pytest.mark.parametrize('no_echo', ['rep117', 'max_range'])
+@pytest.mark.parametrize("no_echo", ["rep117", "max_range"])
 def test_no_echo_is_inf_by_rep117_or_max_range_on_request(rclpy_context, run_node, no_echo):
     """With a 1 m sonar most transducers get no echo: published as +inf (REP 117) or, with
     no_echo:=max_range, as max_range (what such drivers send); the consumers read both as max_range."""
 
     from rlga_ros.core import contract
-    proc = run_node(ros_helpers.node_args('sim', '-p', 'mode:=lockstep', '-p', 'republish_s:=0.3',
-                                          '-p', 'sonar.max_range:=1.0', '-p', f'no_echo:={no_echo}'))
-    assert ros_helpers.wait_for_log(proc, 'RLGA_READY sim', timeout=30), proc.read_log()
+
+    proc = run_node(
+        ros_helpers.node_args(
+            "sim",
+            "-p",
+            "mode:=lockstep",
+            "-p",
+            "republish_s:=0.3",
+            "-p",
+            "sonar.max_range:=1.0",
+            "-p",
+            f"no_echo:={no_echo}",
+        )
+    )
+    assert ros_helpers.wait_for_log(proc, "RLGA_READY sim", timeout=30), proc.read_log()
     node, got, _pub = _graph(rclpy_context)
     try:
-        assert ros_helpers.spin_until(node, lambda: len(got['sonar']) >= 16, 10), proc.read_log()
-        ranges = [m.range for m in got['sonar'][:16]]
+        assert ros_helpers.spin_until(node, lambda: len(got["sonar"]) >= 16, 10), proc.read_log()
+        ranges = [m.range for m in got["sonar"][:16]]
         far = [r for r in ranges if not r < 1.0]
         assert len(far) >= 4, ranges
-        assert all(r == (math.inf if no_echo == 'rep117' else 1.0) for r in far), ranges
-        assert all(contract.reading(m) == (1.0 if not m.range < 1.0 else m.range) for m in got['sonar'][:16])
+        assert all(r == (math.inf if no_echo == "rep117" else 1.0) for r in far), ranges
+        assert all(contract.reading(m) == (1.0 if not m.range < 1.0 else m.range) for m in got["sonar"][:16])
     finally:
         node.destroy_node()

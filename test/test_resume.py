@@ -4,6 +4,7 @@ kills during saves leave one consistent artefact; no worse policy replaces a bet
 Kill moments are random (seeded per test run and printed); a kill is only sent once the process has
 written a checkpoint beyond the last one, so it lands while learning, not during interpreter start-up.
 """
+
 from __future__ import annotations
 
 import json
@@ -20,36 +21,36 @@ import pytest
 
 from rlga_ros.core import artifacts, checkpoint
 
-LEARN = [sys.executable, '-m', 'rlga_ros.cli', 'learn']
-RUN = ['--seed', '3', '--budget-minutes', '8', '--checkpoint-every', '100', '--no-plot']   # 1600 steps
+LEARN = [sys.executable, "-m", "rlga_ros.cli", "learn"]
+RUN = ["--seed", "3", "--budget-minutes", "8", "--checkpoint-every", "100", "--no-plot"]  # 1600 steps
 
 
 def _rng(request) -> random.Random:
     seed = random.SystemRandom().randrange(2**32)
-    sys.stdout.write(f'\n{request.node.name}: kill-moment seed {seed}\n')
+    sys.stdout.write(f"\n{request.node.name}: kill-moment seed {seed}\n")
     return random.Random(seed)
 
 
 def _commands(out: Path) -> int:
     try:
-        return json.loads((out / checkpoint.NAME).read_text())['commands']
+        return json.loads((out / checkpoint.NAME).read_text())["commands"]
     except (OSError, ValueError, KeyError):
         return -1
 
 
-HANG_GUARD_S = 600       # not a speed bound: only ends a test that would otherwise hang
+HANG_GUARD_S = 600  # not a speed bound: only ends a test that would otherwise hang
 
 
 def _kill_while_learning(cmd, out: Path, rng: random.Random, env=None, max_delay=0.4, kill=None) -> bool:
     """Start ``cmd``; once it has written a new checkpoint, SIGKILL it after a random delay. True if it was
     killed (it had not finished)."""
     before = _commands(out)
-    log = out.parent / f'{out.name}.log'
-    with open(log, 'ab') as f:
+    log = out.parent / f"{out.name}.log"
+    with open(log, "ab") as f:
         p = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env)
     t0 = time.monotonic()
     while p.poll() is None and _commands(out) <= before:
-        assert time.monotonic() - t0 < HANG_GUARD_S, f'no checkpoint written: {log.read_text()[-3000:]}'
+        assert time.monotonic() - t0 < HANG_GUARD_S, f"no checkpoint written: {log.read_text()[-3000:]}"
         time.sleep(0.005)
     time.sleep(rng.uniform(0.0, max_delay))
     alive = p.poll() is None
@@ -61,53 +62,59 @@ def _kill_while_learning(cmd, out: Path, rng: random.Random, env=None, max_delay
 
 def test_sigkill_at_random_moments_then_resume_is_bit_identical(tmp_path, request):
     rng = _rng(request)
-    ref = tmp_path / 'ref'
-    subprocess.run(LEARN + RUN + ['--out', str(ref)], check=False, capture_output=True)
+    ref = tmp_path / "ref"
+    subprocess.run(LEARN + RUN + ["--out", str(ref)], check=False, capture_output=True)
     q_ref = artifacts.load(ref).q
-    out = tmp_path / 'killed'
+    out = tmp_path / "killed"
     kills = 0
-    cmd = LEARN + RUN + ['--out', str(out)]
+    cmd = LEARN + RUN + ["--out", str(out)]
     for _ in range(4):
         kills += _kill_while_learning(cmd, out, rng)
         if _commands(out) >= 0:
-            cmd = LEARN + ['--resume', str(out)]
+            cmd = LEARN + ["--resume", str(out)]
     assert kills >= 1
-    done = subprocess.run(LEARN + ['--resume', str(out)], capture_output=True, text=True, timeout=HANG_GUARD_S)
+    done = subprocess.run(LEARN + ["--resume", str(out)], capture_output=True, text=True, timeout=HANG_GUARD_S)
     assert done.returncode in (0, 3), done.stderr
     art = artifacts.load(out)
-    assert np.array_equal(art.q, q_ref), f'max |dQ| = {np.abs(art.q - q_ref).max()}'
-    assert art.meta['result'] == {**artifacts.load(ref).meta['result'], 'wall_seconds': art.meta['result']['wall_seconds']}
-    assert json.loads((out / checkpoint.NAME).read_text())['finished']
-    again = subprocess.run(LEARN + ['--resume', str(out)], capture_output=True, text=True)
-    assert 'already finished' in again.stdout and again.returncode == done.returncode
+    assert np.array_equal(art.q, q_ref), f"max |dQ| = {np.abs(art.q - q_ref).max()}"
+    assert art.meta["result"] == {
+        **artifacts.load(ref).meta["result"],
+        "wall_seconds": art.meta["result"]["wall_seconds"],
+    }
+    assert json.loads((out / checkpoint.NAME).read_text())["finished"]
+    again = subprocess.run(LEARN + ["--resume", str(out)], capture_output=True, text=True)
+    assert "already finished" in again.stdout and again.returncode == done.returncode
 
 
 def test_resume_refuses_a_changed_run(tmp_path):
-    out = tmp_path / 'run'
-    p = subprocess.run(LEARN + ['--seed', '3', '--budget-minutes', '2', '--checkpoint-every', '150', '--no-plot',
-                                '--out', str(out)], capture_output=True, text=True)
+    out = tmp_path / "run"
+    p = subprocess.run(
+        LEARN + ["--seed", "3", "--budget-minutes", "2", "--checkpoint-every", "150", "--no-plot", "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 3, p.stderr
     doc = json.loads((out / checkpoint.NAME).read_text())
-    doc['finished'] = False
-    doc['commands'] = 150
-    doc['digest'] = checkpoint.read(out)['digest']          # the finished state's digests at command 150: wrong
+    doc["finished"] = False
+    doc["commands"] = 150
+    doc["digest"] = checkpoint.read(out)["digest"]  # the finished state's digests at command 150: wrong
     (out / checkpoint.NAME).write_text(json.dumps(doc))
-    bad = subprocess.run(LEARN + ['--resume', str(out)], capture_output=True, text=True)
+    bad = subprocess.run(LEARN + ["--resume", str(out)], capture_output=True, text=True)
     assert bad.returncode == 2
-    assert 'differs from the checkpoint at command 150' in bad.stderr and 'learner.q' in bad.stderr, bad.stderr
-    doc['config']['ttd']['beta'] = 'x'
+    assert "differs from the checkpoint at command 150" in bad.stderr and "learner.q" in bad.stderr, bad.stderr
+    doc["config"]["ttd"]["beta"] = "x"
     (out / checkpoint.NAME).write_text(json.dumps(doc))
-    bad = subprocess.run(LEARN + ['--resume', str(out)], capture_output=True, text=True)
-    assert bad.returncode == 2 and 'checkpoint.json' in bad.stderr and 'ttd.beta' in bad.stderr, bad.stderr
-    none = subprocess.run(LEARN + ['--resume', str(tmp_path / 'nothing')], capture_output=True, text=True)
-    assert none.returncode == 2 and 'no checkpoint' in none.stderr
-    mixed = subprocess.run(LEARN + ['--resume', str(out), '--seed', '5'], capture_output=True, text=True)
-    assert mixed.returncode == 2 and '--seed' in mixed.stderr
+    bad = subprocess.run(LEARN + ["--resume", str(out)], capture_output=True, text=True)
+    assert bad.returncode == 2 and "checkpoint.json" in bad.stderr and "ttd.beta" in bad.stderr, bad.stderr
+    none = subprocess.run(LEARN + ["--resume", str(tmp_path / "nothing")], capture_output=True, text=True)
+    assert none.returncode == 2 and "no checkpoint" in none.stderr
+    mixed = subprocess.run(LEARN + ["--resume", str(out), "--seed", "5"], capture_output=True, text=True)
+    assert mixed.returncode == 2 and "--seed" in mixed.stderr
 
 
 # -- saves -------------------------------------------------------------------------------------------
 
-_SAVER = r'''
+_SAVER = r"""
 import sys, numpy as np
 from rlga_ros.core import artifacts
 out, k = sys.argv[1], 0
@@ -119,99 +126,127 @@ while True:
     artifacts.save(out, {"q": q, "policy": np.argmax(q, axis=1), "marker": np.array([k])}, meta, som_file=som,
                    extra_files={"metrics.json": (str(k) + "\n").encode()})
     print(k, flush=True)
-'''
+"""
 
 
 def test_kills_during_saves_never_leave_a_mix(tmp_path, request, som_file):
     """A process saving in a loop, SIGKILLed at random moments: every time the directory loads, as one save."""
     rng = _rng(request)
-    out = tmp_path / 'art'
-    script = tmp_path / 'saver.py'
+    out = tmp_path / "art"
+    script = tmp_path / "saver.py"
     script.write_text(_SAVER)
     seen_temps = 0
     for _ in range(25):
-        p = subprocess.Popen([sys.executable, str(script), str(out), som_file], stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, text=True)
-        p.stdout.readline()                              # one save done: the next ones are under way
+        p = subprocess.Popen(
+            [sys.executable, str(script), str(out), som_file], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        p.stdout.readline()  # one save done: the next ones are under way
         time.sleep(rng.uniform(0.0, 0.05))
         p.send_signal(signal.SIGKILL)
         p.communicate()
-        seen_temps += sum(1 for f in out.iterdir() if f.name.endswith('.tmp'))
+        seen_temps += sum(1 for f in out.iterdir() if f.name.endswith(".tmp"))
         art = artifacts.load(out)
-        k = int(art.meta['marker'])
-        assert int(art.arrays['marker'][0]) == k and art.q[0, k % 9] == 0.0 and art.q[0, (k + 1) % 9] == -k
+        k = int(art.meta["marker"])
+        assert int(art.arrays["marker"][0]) == k and art.q[0, k % 9] == 0.0 and art.q[0, (k + 1) % 9] == -k
         files = artifacts.committed_files(out)
-        assert files['metrics.json'].read_text() == f'{k}\n'
-    sys.stdout.write(f'\ntemporaries seen after kills: {seen_temps}\n')
-    artifacts.save(out, {'q': np.zeros((220, 9)), 'policy': np.zeros(220, dtype=np.int64)},
-                   {'n_states': 220, 'n_actions': 9, 'result': {'converged': False, 'checks': []}}, som_file=som_file)
-    assert not [f.name for f in out.iterdir() if f.name.startswith('.')]
-    assert not (out / 'metrics.json').exists()        # it belonged to the replaced save
+        assert files["metrics.json"].read_text() == f"{k}\n"
+    sys.stdout.write(f"\ntemporaries seen after kills: {seen_temps}\n")
+    artifacts.save(
+        out,
+        {"q": np.zeros((220, 9)), "policy": np.zeros(220, dtype=np.int64)},
+        {"n_states": 220, "n_actions": 9, "result": {"converged": False, "checks": []}},
+        som_file=som_file,
+    )
+    assert not [f.name for f in out.iterdir() if f.name.startswith(".")]
+    assert not (out / "metrics.json").exists()  # it belonged to the replaced save
 
 
 def test_a_mix_of_two_saves_is_detected(tmp_path, policy_dir):
     import shutil
-    a, b = tmp_path / 'a', tmp_path / 'b'
+
+    a, b = tmp_path / "a", tmp_path / "b"
     shutil.copytree(policy_dir, a)
     shutil.copytree(policy_dir, b)
     art = artifacts.load(a)
     q = art.q.copy()
     q[0, 0] -= 1.0
-    artifacts.save(b, {**art.arrays, 'q': q}, art.meta, som_file=art.som_path, overwrite=True)
-    shutil.copy(b / 'policy.npz', a / 'policy.npz')       # a's meta, b's policy
-    with pytest.raises(artifacts.ArtifactError, match='policy.npz: does not match manifest.json'):
+    artifacts.save(b, {**art.arrays, "q": q}, art.meta, som_file=art.som_path, overwrite=True)
+    shutil.copy(b / "policy.npz", a / "policy.npz")  # a's meta, b's policy
+    with pytest.raises(artifacts.ArtifactError, match="policy.npz: does not match manifest.json"):
         artifacts.load(a)
 
 
 def _converged_meta(meta: dict) -> dict:
-    return {**meta, 'result': {**meta['result'], 'converged': True,
-                               'checks': [{'robot_steps': 1, 'minutes': 0.0, 'proper_steps': 2000, 'converged': True}]}}
+    return {
+        **meta,
+        "result": {
+            **meta["result"],
+            "converged": True,
+            "checks": [{"robot_steps": 1, "minutes": 0.0, "proper_steps": 2000, "converged": True}],
+        },
+    }
 
 
 def test_no_worse_policy_replaces_a_converged_one(tmp_path, policy_dir):
     import shutil
-    out = tmp_path / 'conv'
+
+    out = tmp_path / "conv"
     shutil.copytree(policy_dir, out)
     art = artifacts.load(out)
     artifacts.save(out, art.arrays, _converged_meta(art.meta), som_file=art.som_path, overwrite=True)
-    before = (out / 'policy.npz').read_bytes()
+    before = (out / "policy.npz").read_bytes()
     # a fresh learner in that directory: refused before it learns anything, the policy untouched
-    p = subprocess.run(LEARN + ['--seed', '3', '--budget-minutes', '1', '--no-plot', '--out', str(out)],
-                       capture_output=True, text=True)
-    assert p.returncode == 2 and 'holds a converged policy' in p.stderr and '--overwrite' in p.stderr, p.stderr
-    assert (out / 'policy.npz').read_bytes() == before
-    with pytest.raises(artifacts.ArtifactRefused, match='holds a converged policy'):
-        artifacts.save(out, art.arrays, {**art.meta, 'run_id': 'another run'}, som_file=art.som_path)
-    assert artifacts.load(out).meta['result']['converged']
+    p = subprocess.run(
+        LEARN + ["--seed", "3", "--budget-minutes", "1", "--no-plot", "--out", str(out)], capture_output=True, text=True
+    )
+    assert p.returncode == 2 and "holds a converged policy" in p.stderr and "--overwrite" in p.stderr, p.stderr
+    assert (out / "policy.npz").read_bytes() == before
+    with pytest.raises(artifacts.ArtifactRefused, match="holds a converged policy"):
+        artifacts.save(out, art.arrays, {**art.meta, "run_id": "another run"}, som_file=art.som_path)
+    assert artifacts.load(out).meta["result"]["converged"]
     # a later state of the same run, or a converged one, or asked for: allowed
-    later = {**art.meta, 'result': {**art.meta['result'], 'learning_steps': 10**6}}
+    later = {**art.meta, "result": {**art.meta["result"], "learning_steps": 10**6}}
     artifacts.save(out, art.arrays, later, som_file=art.som_path)
-    p = subprocess.run(LEARN + ['--seed', '3', '--budget-minutes', '1', '--no-plot', '--out', str(out), '--overwrite'],
-                       capture_output=True, text=True)
-    assert p.returncode == 3 and 'did NOT converge' in p.stderr, p.stderr
-    assert not artifacts.load(out).meta['result']['converged']
+    p = subprocess.run(
+        LEARN + ["--seed", "3", "--budget-minutes", "1", "--no-plot", "--out", str(out), "--overwrite"],
+        capture_output=True,
+        text=True,
+    )
+    assert p.returncode == 3 and "did NOT converge" in p.stderr, p.stderr
+    assert not artifacts.load(out).meta["result"]["converged"]
 
 
-@pytest.mark.parametrize('umask,mode', [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
+@pytest.mark.parametrize("umask,mode", [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
 def test_file_modes_follow_the_umask(tmp_path, umask, mode):
-    out = tmp_path / 'run'
-    code = ("import os, sys; os.umask(%d); from rlga_ros.cli import main; "
-            "sys.exit(main(['learn', '--seed', '3', '--budget-minutes', '0.5', '--out', %r]))" % (umask, str(out)))
-    p = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)
+    out = tmp_path / "run"
+    code = (
+        "import os, sys; os.umask(%d); from rlga_ros.cli import main; "
+        "sys.exit(main(['learn', '--seed', '3', '--budget-minutes', '0.5', '--out', %r]))" % (umask, str(out))
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert p.returncode == 3, p.stderr
-    names = ['policy.npz', 'meta.json', 'som.npz', 'metrics.json', 'negatives.csv', 'manifest.json',
-             'checkpoint.json', 'trajectory_test.png']
+    names = [
+        "policy.npz",
+        "meta.json",
+        "som.npz",
+        "metrics.json",
+        "negatives.csv",
+        "manifest.json",
+        "checkpoint.json",
+        "trajectory_test.png",
+    ]
     assert {n: oct(os.stat(out / n).st_mode & 0o777) for n in names} == {n: oct(mode) for n in names}
 
 
 # -- through the node graph ----------------------------------------------------------------------------
 
+
 def _children(pid: int) -> list[int]:
     kids = []
-    for d in Path('/proc').iterdir():
+    for d in Path("/proc").iterdir():
         if d.name.isdigit():
             try:
-                if int((d / 'stat').read_text().rsplit(')', 1)[1].split()[1]) == pid:
+                if int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
                     kids.append(int(d.name))
             except (OSError, IndexError, ValueError):
                 pass
@@ -224,19 +259,32 @@ def test_graph_killed_and_resumed_matches_headless(tmp_path, request, domain_all
 
     Each graph gets its own ROS domain: DDS keeps a SIGKILLed participant's endpoints until its lease runs
     out, and a lock-step command sent to the dead sim's reader is lost (docs/LEARNING.md)."""
-    pytest.importorskip('rclpy')
+    pytest.importorskip("rclpy")
     import ros_helpers
+
     from rlga_ros.core.config import load_learning_config
     from rlga_ros.core.learning import build_run
+
     rng = _rng(request)
-    params = tmp_path / 'params.yaml'
-    params.write_text('/**:\n  ros__parameters:\n'
-                      f'    som: {som_file}\n'
-                      '    checkpoint_every: 150\n'
-                      '    convergence:\n      budget_minutes: 4.0\n      check_every_steps: 200\n')
-    out = tmp_path / 'out'
-    launch = [sys.executable, '-m', 'rlga_ros.cli', 'launch', 'learn', '--mode', 'lockstep', '--params-file',
-              str(params)]
+    params = tmp_path / "params.yaml"
+    params.write_text(
+        "/**:\n  ros__parameters:\n"
+        f"    som: {som_file}\n"
+        "    checkpoint_every: 150\n"
+        "    convergence:\n      budget_minutes: 4.0\n      check_every_steps: 200\n"
+    )
+    out = tmp_path / "out"
+    launch = [
+        sys.executable,
+        "-m",
+        "rlga_ros.cli",
+        "launch",
+        "learn",
+        "--mode",
+        "lockstep",
+        "--params-file",
+        str(params),
+    ]
 
     def kill_all(p):
         victims = [p.pid, *_children(p.pid)]
@@ -246,68 +294,88 @@ def test_graph_killed_and_resumed_matches_headless(tmp_path, request, domain_all
             except ProcessLookupError:
                 pass
 
-    cmd = launch + ['--seed', '4', '--out', str(out)]
+    cmd = launch + ["--seed", "4", "--out", str(out)]
     kills = 0
     for _ in range(2):
         env = ros_helpers.subprocess_env(domain_allocator.next())
         kills += _kill_while_learning(cmd, out, rng, env=env, max_delay=1.0, kill=kill_all)
-        cmd = launch + ['--resume', str(out)]
+        cmd = launch + ["--resume", str(out)]
     assert kills >= 1
-    done = subprocess.run(cmd, env=ros_helpers.subprocess_env(domain_allocator.next()), capture_output=True,
-                          text=True, timeout=HANG_GUARD_S)
+    done = subprocess.run(
+        cmd,
+        env=ros_helpers.subprocess_env(domain_allocator.next()),
+        capture_output=True,
+        text=True,
+        timeout=HANG_GUARD_S,
+    )
     assert done.returncode in (0, 3), done.stdout[-4000:] + done.stderr[-2000:]
-    sys.stdout.write('\n'.join(ln[:220] for ln in done.stdout.splitlines()
-                                if 'resumed' in ln or 'bit for bit' in ln or 'saved' in ln) + '\n')
-    if kills and 'resumed from' in done.stdout:
-        assert 'continuing bit for bit' in done.stdout, done.stdout[-4000:]
+    sys.stdout.write(
+        "\n".join(
+            ln[:220] for ln in done.stdout.splitlines() if "resumed" in ln or "bit for bit" in ln or "saved" in ln
+        )
+        + "\n"
+    )
+    if kills and "resumed from" in done.stdout:
+        assert "continuing bit for bit" in done.stdout, done.stdout[-4000:]
 
-    cfg = load_learning_config([], {'som': som_file, 'convergence.budget_minutes': 4.0,
-                                    'convergence.check_every_steps': 200})
+    cfg = load_learning_config(
+        [], {"som": som_file, "convergence.budget_minutes": 4.0, "convergence.check_every_steps": 200}
+    )
     run = build_run(cfg, 4)
     run.run()
     art = artifacts.load(out)
-    assert art.meta['result']['learning_steps'] == run.session.robot_steps == 800
-    assert np.array_equal(art.q, run.learner.q), f'max |dQ| = {np.abs(art.q - run.learner.q).max()}'
-    assert art.arrays['negative_flags'].tolist() == list(run.session.negative_flags)
+    assert art.meta["result"]["learning_steps"] == run.session.robot_steps == 800
+    assert np.array_equal(art.q, run.learner.q), f"max |dQ| = {np.abs(art.q - run.learner.q).max()}"
+    assert art.arrays["negative_flags"].tolist() == list(run.session.negative_flags)
 
 
 def test_a_stopped_fresh_learner_node_keeps_the_converged_policy(tmp_path, run_node, som_file):
     """The issue's case: a fresh learner in a directory holding a converged policy, stopped: the policy stays.
     The same run may start (its saves are refused until it catches up); another run is refused at start."""
-    pytest.importorskip('rclpy')
+    pytest.importorskip("rclpy")
     import ros_helpers
+
     from rlga_ros.core.config import load_learning_config
     from rlga_ros.core.learning import build_run
-    out = tmp_path / 'out'
-    run = build_run(load_learning_config([], {'som': som_file}), 3)
-    meta = _converged_meta(run.meta())                     # as if this run had converged after 4000 steps
-    meta['result']['learning_steps'] = 4000
+
+    out = tmp_path / "out"
+    run = build_run(load_learning_config([], {"som": som_file}), 3)
+    meta = _converged_meta(run.meta())  # as if this run had converged after 4000 steps
+    meta["result"]["learning_steps"] = 4000
     artifacts.save(out, run.arrays(), meta, som_file=run.som_path)
-    before = (out / 'policy.npz').read_bytes()
-    same = run_node(ros_helpers.node_args('learner', '-p', f'som:={som_file}', '-p', 'seed:=3',
-                                          '-p', f'out_dir:={out}', '-p', 'save_every_s:=0.0'), grace=20)
-    assert ros_helpers.wait_for_log(same, 'RLGA_READY', timeout=30), same.read_log()
+    before = (out / "policy.npz").read_bytes()
+    same = run_node(
+        ros_helpers.node_args(
+            "learner", "-p", f"som:={som_file}", "-p", "seed:=3", "-p", f"out_dir:={out}", "-p", "save_every_s:=0.0"
+        ),
+        grace=20,
+    )
+    assert ros_helpers.wait_for_log(same, "RLGA_READY", timeout=30), same.read_log()
     ros_helpers.stop_process(same, grace=20)
-    assert 'holds a converged policy' in same.read_log() and 'of this same run; refusing' in same.read_log(), same.read_log()
-    assert (out / 'policy.npz').read_bytes() == before and artifacts.load(out).meta['result']['converged']
-    other = run_node(ros_helpers.node_args('learner', '-p', f'som:={som_file}', '-p', 'seed:=5',
-                                           '-p', f'out_dir:={out}'))
+    assert "holds a converged policy" in same.read_log() and "of this same run; refusing" in same.read_log(), (
+        same.read_log()
+    )
+    assert (out / "policy.npz").read_bytes() == before and artifacts.load(out).meta["result"]["converged"]
+    other = run_node(
+        ros_helpers.node_args("learner", "-p", f"som:={som_file}", "-p", "seed:=5", "-p", f"out_dir:={out}")
+    )
     assert other.wait(timeout=60) == 2
-    assert 'out_dir:' in other.read_log() and 'holds a converged policy' in other.read_log(), other.read_log()
-    assert (out / 'policy.npz').read_bytes() == before
+    assert "out_dir:" in other.read_log() and "holds a converged policy" in other.read_log(), other.read_log()
+    assert (out / "policy.npz").read_bytes() == before
 
 
 def test_a_manifest_cannot_point_outside_its_directory(tmp_path, policy_dir):
     import shutil
-    d = tmp_path / 'a'
+
+    d = tmp_path / "a"
     shutil.copytree(policy_dir, d)
-    m = json.loads((d / 'manifest.json').read_text())
-    outside = tmp_path / 'outside.npz'
-    shutil.copy(d / 'policy.npz', outside)
-    (d / 'policy.npz').write_bytes(b'x')
-    m['pending'] = {'policy.npz': '../outside.npz'}
-    (d / 'manifest.json').write_text(json.dumps(m))
-    with pytest.raises(artifacts.ArtifactError, match='plain names'):
+    m = json.loads((d / "manifest.json").read_text())
+    outside = tmp_path / "outside.npz"
+    shutil.copy(d / "policy.npz", outside)
+    (d / "policy.npz").write_bytes(b"x")
+    m["pending"] = {"policy.npz": "../outside.npz"}
+    (d / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(artifacts.ArtifactError, match="plain names"):
         artifacts.load(d)
-    artifacts.recover(d)                                   # a save's recovery moves nothing in from outside
-    assert outside.exists() and (d / 'policy.npz').read_bytes() == b'x'
+    artifacts.recover(d)  # a save's recovery moves nothing in from outside
+    assert outside.exists() and (d / "policy.npz").read_bytes() == b"x"

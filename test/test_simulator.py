@@ -1,4 +1,5 @@
 """Simulator: kinematics per control period, walls are solid, bumper, teleport, determinism."""
+
 from __future__ import annotations
 
 import math
@@ -10,7 +11,8 @@ from rlga_ros.core.geometry import point_segment_distance
 from rlga_ros.core.maps import Pose, load_map, parse_map
 from rlga_ros.core.simulator import RobotConfig, SensorFrame, Simulator
 
-BOX = parse_map("""\
+BOX = parse_map(
+    """\
 format: rlga_map/1
 name: box
 walls:
@@ -18,7 +20,9 @@ walls:
     closed: true
 starts:
   - [1.0, 2.0, 0]
-""", "box.yaml")
+""",
+    "box.yaml",
+)
 
 V = 0.1524
 
@@ -129,8 +133,7 @@ def test_determinism():
         return frames
 
     a, b, c = run(7), run(7), run(8)
-    assert all(x.pose == y.pose and np.array_equal(x.ranges, y.ranges) and x.bumper == y.bumper
-               for x, y in zip(a, b))
+    assert all(x.pose == y.pose and np.array_equal(x.ranges, y.ranges) and x.bumper == y.bumper for x, y in zip(a, b))
     assert any(not np.array_equal(x.ranges, y.ranges) for x, y in zip(a, c))
     # reset with the same seed reproduces a fresh simulator exactly
     sim = Simulator(world, seed=7)
@@ -162,12 +165,12 @@ def test_shipped_starts_sense_right_wall(name):
 def test_fast_physics_path_is_bit_identical_to_pymunk_public_api(monkeypatch):
     """The hot loop calls chipmunk directly; pymunk's public API must give the very same frames
     (2,000 random commands in the training map, wall contacts and teleports included)."""
-    world = load_map('training')
+    world = load_map("training")
     rng = np.random.default_rng(5)
     cmds = rng.choice([-0.6, -0.3, 0.0, 0.3, 0.6], 2000)
 
     def run(fast):
-        monkeypatch.setattr(Simulator, 'fast_physics', fast)
+        monkeypatch.setattr(Simulator, "fast_physics", fast)
         sim = Simulator(world, seed=3)
         frames = []
         for i, w in enumerate(cmds):
@@ -178,13 +181,13 @@ def test_fast_physics_path_is_bit_identical_to_pymunk_public_api(monkeypatch):
         return frames
 
     fast, public = run(True), run(False)
-    assert sum(f[2] for f in fast) > 20          # the run does push into walls
+    assert sum(f[2] for f in fast) > 20  # the run does push into walls
     for a, b in zip(fast, public):
         assert a[0] == b[0] and a[2] == b[2] and np.array_equal(a[1], b[1])
 
 
 def test_segment_clearance_matches_point_segment_distance():
-    world = load_map('training')
+    world = load_map("training")
     sim = Simulator(world)
     pts = np.random.default_rng(0).uniform(-1.0, 13.0, (500, 2))
     ref = point_segment_distance(pts, world.segments)

@@ -1,4 +1,5 @@
 """Sonar ring: geometry of the cone, range limits, specular cut-off, noise statistics."""
+
 from __future__ import annotations
 
 import math
@@ -6,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from rlga_ros.core.geometry import SegmentSet, point_segment_distance, ray_segment_intersections
+from rlga_ros.core.geometry import point_segment_distance, ray_segment_intersections
 from rlga_ros.core.maps import Pose
 from rlga_ros.core.sonar import SonarConfig, SonarRing
 
@@ -95,8 +96,9 @@ def test_critical_incidence_no_echo():
     # front cone hits the wall only at >= 77.5° incidence: no echo
     assert r[0] == QUIET.max_range
     assert r[4] == pytest.approx(0.76, abs=0.01)
-    lax = SonarRing(wall, SonarConfig(noise_sigma_m=0, noise_sigma_rel=0, p_specular_miss=0,
-                                      critical_incidence_deg=80.0))
+    lax = SonarRing(
+        wall, SonarConfig(noise_sigma_m=0, noise_sigma_rel=0, p_specular_miss=0, critical_incidence_deg=80.0)
+    )
     assert lax.measure(pose, None)[0] == pytest.approx((1.0) / math.sin(math.radians(12.5)), abs=0.01)
 
 
@@ -126,9 +128,18 @@ def test_seeded_noise_reproducible():
     assert np.array_equal(a, b)
 
 
-@pytest.mark.parametrize("field,value", [("n_transducers", 0), ("max_range", 0.1), ("p_specular_miss", 1.5),
-                                         ("critical_incidence_deg", 0.0), ("noise_sigma_m", -1.0),
-                                         ("rays_per_cone", 2.5), ("field_of_view_deg", float("nan"))])
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("n_transducers", 0),
+        ("max_range", 0.1),
+        ("p_specular_miss", 1.5),
+        ("critical_incidence_deg", 0.0),
+        ("noise_sigma_m", -1.0),
+        ("rays_per_cone", 2.5),
+        ("field_of_view_deg", float("nan")),
+    ],
+)
 def test_config_validate_names_field(field, value):
     with pytest.raises(ValueError, match=field):
         SonarConfig(**{field: value}).validate()
@@ -143,7 +154,7 @@ def test_specular_misses_depend_on_incidence(incidence, expected):
     assert cfg.p_specular_miss == 0.0 and cfg.critical_incidence_deg == 65.0 and cfg.incidence_soft_deg == 10.0
     # transducer 0 looks along +x; a long wall through (2, 0) whose normal is `incidence` away from -x
     a = math.radians(incidence)
-    tx, ty = math.sin(a), math.cos(a)                       # wall direction
+    tx, ty = math.sin(a), math.cos(a)  # wall direction
     wall = np.array([[2.0 - 50 * tx, -50 * ty, 2.0 + 50 * tx, 50 * ty]])
     ring = SonarRing(wall, cfg)
     rng = np.random.default_rng(3)

@@ -2,6 +2,7 @@
 
 (That the lock-step graph learns the headless Q-table with it is in test_nodes_determinism.py.)
 """
+
 from __future__ import annotations
 
 import math
@@ -11,11 +12,12 @@ import time
 import pytest
 import ros_helpers
 
-pytest.importorskip('rclpy')
+pytest.importorskip("rclpy")
 
 
 def _cli(*args) -> int:
     from rlga_ros.cli import main
+
     return main([str(a) for a in args])
 
 
@@ -24,7 +26,8 @@ def test_scan_readings_apply_rep117_like_range():
 
     from rlga_ros.core import contract
     from rlga_ros.nodes.sonar_scan import scan_msg, scan_readings
-    m = scan_msg(7, 'base_link', 0.15, 6.5, 0.3)
+
+    m = scan_msg(7, "base_link", 0.15, 6.5, 0.3)
     vals = [1.0 + i * 0.25 for i in range(16)]
     vals[3], vals[5], vals[9] = math.inf, -math.inf, math.nan
     m.ranges = vals
@@ -44,25 +47,44 @@ def test_recorded_scan_run_learns_offline_as_online(tmp_path, ros_domain_id, som
     sonar topic, and `rlga learn-offline` rebuilds the online run's reinforcements from it."""
     from rlga_ros import bags
     from rlga_ros.core import artifacts
-    params = tmp_path / 'params.yaml'
-    params.write_text(f'/**:\n  ros__parameters:\n    som: {som_file}\n    sonar_layout: scan\n'
-                      '    convergence:\n      budget_minutes: 2.0\n')
+
+    params = tmp_path / "params.yaml"
+    params.write_text(
+        f"/**:\n  ros__parameters:\n    som: {som_file}\n    sonar_layout: scan\n"
+        "    convergence:\n      budget_minutes: 2.0\n"
+    )
     env = ros_helpers.subprocess_env(ros_domain_id)
-    proc = ros_helpers.start_process([sys.executable, '-m', 'rlga_ros.cli', 'launch', 'learn', '--seed', '3',
-                                      '--params-file', str(params), '--out', str(tmp_path / 'out'),
-                                      '--record', str(tmp_path / 'bag')], env, tmp_path / 'launch.log')
+    proc = ros_helpers.start_process(
+        [
+            sys.executable,
+            "-m",
+            "rlga_ros.cli",
+            "launch",
+            "learn",
+            "--seed",
+            "3",
+            "--params-file",
+            str(params),
+            "--out",
+            str(tmp_path / "out"),
+            "--record",
+            str(tmp_path / "bag"),
+        ],
+        env,
+        tmp_path / "launch.log",
+    )
     try:
         assert proc.wait(timeout=280) == 3, proc.read_log()
     finally:
         ros_helpers.stop_process(proc, grace=20)
-    info = {t['topic']: t for t in bags.bag_info(tmp_path / 'bag')['topics']}
-    assert info['/sonar_scan']['type'] == 'sensor_msgs/msg/LaserScan' and '/sonar' not in info
-    assert info['/sonar_scan']['count'] >= 400 and info['/sonar_scan']['count'] == info['/odom']['count']
-    out = tmp_path / 'offline'
-    assert _cli('learn-offline', '--bag', tmp_path / 'bag', '--out', out) == 0
-    art, ref = artifacts.load(out), artifacts.load(tmp_path / 'out')
-    assert art.arrays['negative_flags'].tolist() == ref.arrays['negative_flags'].tolist()
-    assert art.meta['offline']['recorded_states_equal'] == art.meta['offline']['recorded_states_checked'] > 400
+    info = {t["topic"]: t for t in bags.bag_info(tmp_path / "bag")["topics"]}
+    assert info["/sonar_scan"]["type"] == "sensor_msgs/msg/LaserScan" and "/sonar" not in info
+    assert info["/sonar_scan"]["count"] >= 400 and info["/sonar_scan"]["count"] == info["/odom"]["count"]
+    out = tmp_path / "offline"
+    assert _cli("learn-offline", "--bag", tmp_path / "bag", "--out", out) == 0
+    art, ref = artifacts.load(out), artifacts.load(tmp_path / "out")
+    assert art.arrays["negative_flags"].tolist() == ref.arrays["negative_flags"].tolist()
+    assert art.meta["offline"]["recorded_states_equal"] == art.meta["offline"]["recorded_states_checked"] > 400
 
 
 def test_encoder_refuses_a_scan_that_is_not_a_16_transducer_ring(run_node, rclpy_context, som_file):
@@ -71,19 +93,34 @@ def test_encoder_refuses_a_scan_that_is_not_a_16_transducer_ring(run_node, rclpy
     from sensor_msgs.msg import JointState
 
     from rlga_ros.nodes.sonar_scan import scan_msg
-    proc = run_node([sys.executable, '-m', 'rlga_ros.nodes.encoder_node', '--ros-args', '-p', f'som:={som_file}',
-                     '-p', 'sonar_layout:=scan', '-p', 'mode:=lockstep'])
-    node = Node('scan_probe', context=rclpy_context)
+
+    proc = run_node(
+        [
+            sys.executable,
+            "-m",
+            "rlga_ros.nodes.encoder_node",
+            "--ros-args",
+            "-p",
+            f"som:={som_file}",
+            "-p",
+            "sonar_layout:=scan",
+            "-p",
+            "mode:=lockstep",
+        ]
+    )
+    node = Node("scan_probe", context=rclpy_context)
     from rlga_ros.core import contract
     from rlga_ros.nodes import messages
+
     states = []
-    node.create_subscription(JointState, 'state', states.append, messages.command_qos('lockstep'))
+    node.create_subscription(JointState, "state", states.append, messages.command_qos("lockstep"))
     from sensor_msgs.msg import LaserScan
-    pub = node.create_publisher(LaserScan, 'sonar_scan', messages.sensor_qos('auto', 'lockstep'))
+
+    pub = node.create_publisher(LaserScan, "sonar_scan", messages.sensor_qos("auto", "lockstep"))
     assert ros_helpers.spin_until(node, lambda: pub.get_subscription_count() > 0, 60)
-    bad = scan_msg(300_000_000, 'base_link', 0.15, 6.5, 0.3)
+    bad = scan_msg(300_000_000, "base_link", 0.15, 6.5, 0.3)
     bad.ranges = [1.0] * 15
-    good = scan_msg(600_000_000, 'base_link', 0.15, 6.5, 0.3)
+    good = scan_msg(600_000_000, "base_link", 0.15, 6.5, 0.3)
     good.ranges = [1.0 + 0.1 * i for i in range(16)]
     for m in (bad, bad, good):
         pub.publish(m)
@@ -92,4 +129,4 @@ def test_encoder_refuses_a_scan_that_is_not_a_16_transducer_ring(run_node, rclpy
     assert [contract.stamp_ns(s.header.stamp) for s in states] == [600_000_000]
     node.destroy_node()
     log = proc.read_log()
-    assert log.count('ignoring LaserScan') == 1 and 'with 15 ranges' in log, log
+    assert log.count("ignoring LaserScan") == 1 and "with 15 ranges" in log, log

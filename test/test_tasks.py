@@ -1,4 +1,5 @@
 """Reinforcement and proper-control rules of both tasks, on hand-made frames."""
+
 import math
 
 import numpy as np
@@ -29,12 +30,12 @@ def wall():
 
 def test_wall_following_band(wall):
     assert wall.reinforcement(frame(with_right(0.5))) == 0.0
-    assert wall.reinforcement(frame(with_right(0.9))) == -1.0          # too far: no wall on the right
-    assert wall.reinforcement(frame(with_right(0.2))) == -1.0          # too close
-    assert wall.reinforcement(frame(with_right(0.5, front=0.2))) == -1.0   # about to hit a wall ahead
+    assert wall.reinforcement(frame(with_right(0.9))) == -1.0  # too far: no wall on the right
+    assert wall.reinforcement(frame(with_right(0.2))) == -1.0  # too close
+    assert wall.reinforcement(frame(with_right(0.5, front=0.2))) == -1.0  # about to hit a wall ahead
     assert wall.reinforcement(frame(with_right(0.5), bumper=True)) == -1.0
     r = with_right(3.0)
-    r[12] = 0.6                                                         # one side sonar sees the wall: fine
+    r[12] = 0.6  # one side sonar sees the wall: fine
     assert wall.reinforcement(frame(r)) == 0.0
     assert not wall.done(frame(with_right(0.5)))
 
@@ -53,10 +54,10 @@ def test_door_rewards_and_success(door):
     d = door.world.door
     cx, cy = d.center
     n = d.normal
-    before = Pose(cx - 1.5 * math.cos(n), cy - 1.5 * math.sin(n), n)      # 1.5 m in front, facing it
+    before = Pose(cx - 1.5 * math.cos(n), cy - 1.5 * math.sin(n), n)  # 1.5 m in front, facing it
     assert door.reinforcement(frame(pose=before)) == 0.0
     assert door.reinforcement(frame(pose=before, bumper=True)) == -1.0
-    away = Pose(before.x, before.y, n + math.pi)                          # facing away from the door
+    away = Pose(before.x, before.y, n + math.pi)  # facing away from the door
     assert door.reinforcement(frame(pose=away)) == -1.0
     far = Pose(cx - 4.0 * math.cos(n), cy - 4.0 * math.sin(n), n)
     assert door.reinforcement(frame(pose=far)) == -1.0

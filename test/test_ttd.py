@@ -1,4 +1,5 @@
 """TTD(λ,m) against hand-computed returns and the paper's recursion written literally."""
+
 import numpy as np
 import pytest
 
@@ -33,8 +34,10 @@ def test_hand_computed_m3():
     assert t.updates == 1
 
 
-@pytest.mark.parametrize("m,lam,gamma", [(1, 0.8, 0.95), (5, 0.8, 0.95), (30, 0.8, 0.95), (53, 0.869965, 0.796462),
-                                         (7, 0.0, 0.9), (7, 1.0, 0.9)])
+@pytest.mark.parametrize(
+    "m,lam,gamma",
+    [(1, 0.8, 0.95), (5, 0.8, 0.95), (30, 0.8, 0.95), (53, 0.869965, 0.796462), (7, 0.0, 0.9), (7, 1.0, 0.9)],
+)
 def test_vectorised_return_equals_recursion(m, lam, gamma):
     rng = np.random.default_rng(m)
     q = rng.uniform(-1, 0, (20, 5))
@@ -64,7 +67,7 @@ def test_ring_buffer_over_long_trajectory_matches_literal():
         t.observe(int(traj_s[k]), int(traj_a[k]), float(traj_r[k]), int(traj_s[k + 1]))
         if k + 1 >= p.m:
             i = k + 1 - p.m
-            z = literal_z(ref, traj_s[i:i + p.m], traj_r[i:i + p.m], traj_s[i + p.m], p.gamma, p.lam)
+            z = literal_z(ref, traj_s[i : i + p.m], traj_r[i : i + p.m], traj_s[i + p.m], p.gamma, p.lam)
             ref[traj_s[i], traj_a[i]] += p.beta * (z - ref[traj_s[i], traj_a[i]])
         np.testing.assert_allclose(q, ref, atol=1e-12)
 
@@ -91,25 +94,29 @@ def test_init_q_random_non_positive_and_greedy_ties():
 def test_replay_moves_q_towards_the_replayed_return():
     p = TTDParams(beta=0.35, lam=0.8, gamma=0.95, m=30)
     q = np.full((4, 2), -1.0)
-    s = np.array([0, 1, 2]); a = np.array([1, 1, 1]); r = np.zeros(3)
+    s = np.array([0, 1, 2])
+    a = np.array([1, 1, 1])
+    r = np.zeros(3)
     replay(q, p, s, a, r, 3, terminal=True, times=5)
     # 5 replays at β = 0.35 close 1 - 0.65^5 ≈ 88 % of the gap; the pair next to the terminal moves most
     assert (q[[0, 1, 2], 1] > -0.3).all() and (q[:, 0] == -1.0).all()
-    assert q[0, 1] < q[1, 1] < q[2, 1] == pytest.approx(-(0.65 ** 5))
+    assert q[0, 1] < q[1, 1] < q[2, 1] == pytest.approx(-(0.65**5))
 
 
 @pytest.mark.parametrize("terminal", [False, True])
 def test_end_equals_one_by_one_literal_updates_with_repeated_states(terminal):
     rng = np.random.default_rng(11)
     p = TTDParams(beta=0.4, lam=0.7, gamma=0.9, m=12)
-    q = rng.uniform(-1, 0, (4, 3))                 # 4 states: the chain revisits them
+    q = rng.uniform(-1, 0, (4, 3))  # 4 states: the chain revisits them
     ref = q.copy()
-    s = rng.integers(0, 4, 9); a = rng.integers(0, 3, 8); r = rng.choice([0.0, -1.0], 8)
+    s = rng.integers(0, 4, 9)
+    a = rng.integers(0, 3, 8)
+    r = rng.choice([0.0, -1.0], 8)
     t = TTD(q, p)
     for k in range(8):
         t.observe(int(s[k]), int(a[k]), float(r[k]), int(s[k + 1]))
     t.end(int(s[8]), terminal)
-    for i in range(8):                             # literal: oldest first, each on the updated table
+    for i in range(8):  # literal: oldest first, each on the updated table
         chain = list(s[i:9])
         boot = 0.0 if terminal else ref[chain[-1]].max()
         z = r[7] + p.gamma * boot

@@ -5,6 +5,7 @@ shells; ``rlga bag info`` and ``rlga learn-offline`` (:mod:`rlga_ros.offline`) n
 See docs/BAGS.md. Beside this module: :mod:`.tf` (TF written into a bag), :mod:`.view` (the TF check,
 ``rlga bag render``), :mod:`.command` (``rlga bag``).
 """
+
 from __future__ import annotations
 
 import json
@@ -33,24 +34,28 @@ class BagError(RlgaError, ValueError):
 
 @dataclass(frozen=True)
 class TopicSpec:
-    name: str        # as the nodes name it (relative, except /clock)
+    name: str  # as the nodes name it (relative, except /clock)
     msgtype: str
-    kind: str        # 'sensor' | 'command' | 'status' | 'latched' (transient local, depth 1) | 'tf'
-    required: bool = True   # the recorder's "all topics" handshake waits for a publisher (not for optional ones)
+    kind: str  # 'sensor' | 'command' | 'status' | 'latched' (transient local, depth 1) | 'tf'
+    required: bool = True  # the recorder's "all topics" handshake waits for a publisher (not for optional ones)
 
 
 def graph_topics(sonar_layout: str = "single_topic", sonar_topic: str = "sonar") -> list[TopicSpec]:
     """Every topic of docs/TOPICS.md, sonar per ``sonar_layout``."""
     sonar_type = SCAN if sonar_layout == "scan" else RANGE
     sonar = dict.fromkeys(contract.sonar_topics(sonar_layout, sonar_topic))
-    return ([TopicSpec(t, sonar_type, "sensor") for t in sonar] +
-            [TopicSpec("bumper", RANGE, "sensor"), TopicSpec("odom", ODOM, "sensor"),
-             TopicSpec("cmd_vel", TWIST, "command"), TopicSpec("initialpose", POSE, "command"),
-             TopicSpec("state", JOINT, "command"), TopicSpec("/clock", CLOCK, "command"),
-             TopicSpec("learner/status", DIAG, "status"),
-             TopicSpec("/diagnostics", DIAG, "status", required=False),
-             TopicSpec("markers", MARKERS, "sensor", required=False),
-             TopicSpec("map_markers", MARKERS, "latched", required=False)])
+    return [TopicSpec(t, sonar_type, "sensor") for t in sonar] + [
+        TopicSpec("bumper", RANGE, "sensor"),
+        TopicSpec("odom", ODOM, "sensor"),
+        TopicSpec("cmd_vel", TWIST, "command"),
+        TopicSpec("initialpose", POSE, "command"),
+        TopicSpec("state", JOINT, "command"),
+        TopicSpec("/clock", CLOCK, "command"),
+        TopicSpec("learner/status", DIAG, "status"),
+        TopicSpec("/diagnostics", DIAG, "status", required=False),
+        TopicSpec("markers", MARKERS, "sensor", required=False),
+        TopicSpec("map_markers", MARKERS, "latched", required=False),
+    ]
 
 
 TF_TOPICS = (TopicSpec("/tf_static", TF, "latched", required=False), TopicSpec("/tf", TF, "tf", required=False))
@@ -65,7 +70,7 @@ def offered_qos(spec: TopicSpec, mode: str, sensor_qos: str = "auto") -> QosSpec
     if spec.kind == "latched":
         return QosSpec(True, 1, transient_local=True)
     if spec.kind == "tf":
-        return QosSpec(True, 100)        # tf2_ros' TransformBroadcaster
+        return QosSpec(True, 100)  # tf2_ros' TransformBroadcaster
     if spec.kind == "command":
         return contract.command_qos(mode)
     return contract.sensor_qos(sensor_qos, mode)
@@ -73,19 +78,31 @@ def offered_qos(spec: TopicSpec, mode: str, sensor_qos: str = "auto") -> QosSpec
 
 def _rosbags_qos(q: QosSpec):
     from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
     zero = QosTime(0, 0)
-    return Qos(QosHistory.KEEP_LAST, q.depth, QosReliability.RELIABLE if q.reliable else QosReliability.BEST_EFFORT,
-               QosDurability.TRANSIENT_LOCAL if q.transient_local else QosDurability.VOLATILE, zero, zero, QosLiveliness.AUTOMATIC, zero, False)
+    return Qos(
+        QosHistory.KEEP_LAST,
+        q.depth,
+        QosReliability.RELIABLE if q.reliable else QosReliability.BEST_EFFORT,
+        QosDurability.TRANSIENT_LOCAL if q.transient_local else QosDurability.VOLATILE,
+        zero,
+        zero,
+        QosLiveliness.AUTOMATIC,
+        zero,
+        False,
+    )
 
 
 def typestore():
     from rosbags.typesys import Stores, get_typestore
+
     return get_typestore(Stores.ROS2_JAZZY)
 
 
 def open_writer(path, storage: str = "mcap", compress: bool = False):
     """An open rosbags ``Writer`` (version 9) for a new bag directory ``path``."""
     from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer, WriterError
+
     plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}.get(storage)
     if plugin is None:
         raise BagError(f"{path}: unknown storage {storage!r} (mcap or sqlite3)")
@@ -101,12 +118,14 @@ def open_writer(path, storage: str = "mcap", compress: bool = False):
     return w
 
 
-def add_connection(writer, topic: str, spec: TopicSpec, mode: str, sensor_qos: str = "auto",
-                   offered: QosSpec | None = None):
+def add_connection(
+    writer, topic: str, spec: TopicSpec, mode: str, sensor_qos: str = "auto", offered: QosSpec | None = None
+):
     """A connection with the QoS the project's publishers offer on ``spec`` (or ``offered``: discovered)."""
     q = offered if offered is not None else offered_qos(spec, mode, sensor_qos)
-    return writer.add_connection(topic, spec.msgtype, typestore=typestore(), serialization_format="cdr",
-                                 offered_qos_profiles=[_rosbags_qos(q)])
+    return writer.add_connection(
+        topic, spec.msgtype, typestore=typestore(), serialization_format="cdr", offered_qos_profiles=[_rosbags_qos(q)]
+    )
 
 
 ROS_DISTRO = "jazzy"
@@ -127,17 +146,21 @@ def set_ros_distro(path, distro: str = ROS_DISTRO) -> None:
 # --------------------------------------------------------------------------------------------------
 # Opening and inspecting
 
+
 def _check_path(path) -> Path:
     p = Path(path)
     if not p.exists():
         raise BagError(f"{p}: no such bag (expected a rosbag2 directory with metadata.yaml)")
     if p.is_dir() and not (p / "metadata.yaml").exists():
         if _storage_file(p) is not None:
-            raise BagError(f"{p}: unfinished bag (metadata.yaml missing: the recorder was killed?); "
-                           f"`rlga bag repair {p}` rebuilds it from what was written")
+            raise BagError(
+                f"{p}: unfinished bag (metadata.yaml missing: the recorder was killed?); "
+                f"`rlga bag repair {p}` rebuilds it from what was written"
+            )
         raise BagError(f"{p}: not a rosbag2 bag (metadata.yaml missing)")
-    if p.is_dir():       # checked with the core's caps (size, aliases, depth) before rosbags parses it
+    if p.is_dir():  # checked with the core's caps (size, aliases, depth) before rosbags parses it
         from ..core.safe_load import load_yaml_file
+
         try:
             md = load_yaml_file(p / "metadata.yaml", what="bag metadata", expect=dict, error=BagError)
             if not isinstance(md.get("rosbag2_bagfile_information"), dict):
@@ -150,6 +173,7 @@ def _check_path(path) -> Path:
 def open_reader(path):
     """An open ``rosbags.highlevel.AnyReader`` on one bag, or BagError naming the bag and the problem."""
     from rosbags.highlevel import AnyReader
+
     p = _check_path(path)
     try:
         r = AnyReader([p], default_typestore=typestore())
@@ -174,28 +198,53 @@ def _human(n: float) -> str:
 def bag_info(path) -> dict:
     """What ``rlga bag info`` prints, as a dict (topics with type, count, QoS; storage; duration)."""
     from rosbags.rosbag2 import Reader
+
     p = _check_path(path)
     try:
         with Reader(p) as r:
             topics = []
             for c in sorted(r.connections, key=lambda c: c.topic):
                 q = c.ext.offered_qos_profiles
-                topics.append({"topic": c.topic, "type": c.msgtype, "count": c.msgcount,
-                               "serialization_format": c.ext.serialization_format,
-                               "qos": [{"reliability": x.reliability.name, "history": x.history.name,
-                                        "depth": x.depth, "durability": x.durability.name} for x in q]})
+                topics.append(
+                    {
+                        "topic": c.topic,
+                        "type": c.msgtype,
+                        "count": c.msgcount,
+                        "serialization_format": c.ext.serialization_format,
+                        "qos": [
+                            {
+                                "reliability": x.reliability.name,
+                                "history": x.history.name,
+                                "depth": x.depth,
+                                "durability": x.durability.name,
+                            }
+                            for x in q
+                        ],
+                    }
+                )
             from ..core.safe_load import load_yaml_file
-            md = load_yaml_file(p / "metadata.yaml", what="bag metadata", expect=dict,
-                                error=BagError).get("rosbag2_bagfile_information", {})
+
+            md = load_yaml_file(p / "metadata.yaml", what="bag metadata", expect=dict, error=BagError).get(
+                "rosbag2_bagfile_information", {}
+            )
             if not isinstance(md, dict):
                 raise BagError(f"{p / 'metadata.yaml'}: rosbag2_bagfile_information must be a mapping")
             n = r.message_count
-            info = {"path": str(p), "files": [f.get("path", "?") for f in md.get("files", [])] or
-                    [str(x) for x in md.get("relative_file_paths", [])], "size": _size(p),
-                    "storage": md.get("storage_identifier", "?"), "version": md.get("version"),
-                    "duration_ns": r.duration if n else 0, "start_ns": r.start_time if n else 0,
-                    "end_ns": r.end_time if n else 0, "messages": n, "topics": topics,
-                    "custom_data": dict(md.get("custom_data") or {}), "ros_distro": md.get("ros_distro")}
+            info = {
+                "path": str(p),
+                "files": [f.get("path", "?") for f in md.get("files", [])]
+                or [str(x) for x in md.get("relative_file_paths", [])],
+                "size": _size(p),
+                "storage": md.get("storage_identifier", "?"),
+                "version": md.get("version"),
+                "duration_ns": r.duration if n else 0,
+                "start_ns": r.start_time if n else 0,
+                "end_ns": r.end_time if n else 0,
+                "messages": n,
+                "topics": topics,
+                "custom_data": dict(md.get("custom_data") or {}),
+                "ros_distro": md.get("ros_distro"),
+            }
     except BagError:
         raise
     except Exception as e:
@@ -211,8 +260,9 @@ def bag_info(path) -> dict:
 
 def _when(ns: int) -> str:
     """Seconds, and the UTC date when the time is a wall-clock one (sim-time bags start at 0)."""
-    if ns > 10**18:     # after 2001: system time
+    if ns > 10**18:  # after 2001: system time
         import datetime
+
         d = datetime.datetime.fromtimestamp(ns * 1e-9, datetime.timezone.utc)
         return f"{ns * 1e-9:.3f} s ({d.isoformat(timespec='milliseconds')})"
     return f"{ns * 1e-9:.3f} s"
@@ -221,20 +271,24 @@ def _when(ns: int) -> str:
 def format_info(info: dict) -> str:
     """``ros2 bag info``-like text."""
     dur = info["duration_ns"] * 1e-9
-    lines = [f"Files:             {', '.join(info['files'])}",
-             f"Bag size:          {_human(info['size'])}",
-             f"Storage id:        {info['storage']} (rosbag2 version {info['version']})",
-             f"Duration:          {dur:.3f}s",
-             f"Start:             {_when(info['start_ns'])}",
-             f"End:               {_when(info['end_ns'])}",
-             f"Messages:          {info['messages']}"]
+    lines = [
+        f"Files:             {', '.join(info['files'])}",
+        f"Bag size:          {_human(info['size'])}",
+        f"Storage id:        {info['storage']} (rosbag2 version {info['version']})",
+        f"Duration:          {dur:.3f}s",
+        f"Start:             {_when(info['start_ns'])}",
+        f"End:               {_when(info['end_ns'])}",
+        f"Messages:          {info['messages']}",
+    ]
     cd = info.get("custom_data") or {}
     if info.get("ros_distro"):
         lines.insert(3, f"ROS distro:        {info['ros_distro']}")
     if cd.get("rlga_ros.recorded_at"):
         src = cd.get("rlga_ros.time_source", "?")
-        lines.append(f"Recorded at:       {cd['rlga_ros.recorded_at']} (wall clock; message times: "
-                     f"{'sim time from 0' if src == 'sim' else 'system time'})")
+        lines.append(
+            f"Recorded at:       {cd['rlga_ros.recorded_at']} (wall clock; message times: "
+            f"{'sim time from 0' if src == 'sim' else 'system time'})"
+        )
     counts = info.get("recorder_counts") or {}
     for i, t in enumerate(info["topics"]):
         q = t["qos"][0] if t["qos"] else None
@@ -242,13 +296,16 @@ def format_info(info: dict) -> str:
         rec = counts.get(t["topic"])
         lost = f" | Lost: {rec['received'] - rec['written']}" if rec else ""
         head = "Topic information: " if i == 0 else "                   "
-        lines.append(f"{head}Topic: {t['topic']} | Type: {t['type']} | Count: {t['count']} | "
-                     f"Serialization Format: {t['serialization_format']}{qos}{lost}")
+        lines.append(
+            f"{head}Topic: {t['topic']} | Type: {t['type']} | Count: {t['count']} | "
+            f"Serialization Format: {t['serialization_format']}{qos}{lost}"
+        )
     return "\n".join(lines)
 
 
 # --------------------------------------------------------------------------------------------------
 # Completeness of a recorded lock-step run
+
 
 def recorded_keys(path) -> tuple[dict[str, set], dict[str, int]]:
     """(unique keys per topic, message count per topic) of a bag: ``(stamp, frame_id)`` for ``/sonar``,
@@ -300,13 +357,13 @@ def flush(writer) -> bool:
     storage = getattr(writer, "storage", None)
     if storage is None:
         return False
-    if hasattr(storage, "close_chunk"):                 # McapWriter
+    if hasattr(storage, "close_chunk"):  # McapWriter
         if not storage.chunk.msgs:
             return False
         storage.close_chunk()
         storage.bio.flush()
         return True
-    conn = getattr(storage, "conn", None)               # Sqlite3Writer
+    conn = getattr(storage, "conn", None)  # Sqlite3Writer
     if conn is not None and conn.in_transaction:
         conn.commit()
         return True
@@ -329,9 +386,9 @@ def mcap_complete_prefix(path: Path) -> tuple[int, bool]:
         while pos + 9 <= size:
             head = f.read(9)
             op, length = head[0], int.from_bytes(head[1:], "little")
-            if op in (0x0F, 0x02):          # data end / footer: everything before it is complete
+            if op in (0x0F, 0x02):  # data end / footer: everything before it is complete
                 return pos, op == 0x02 or size >= pos + 9 + length
-            if pos + 9 + length > size:     # cut off by the kill
+            if pos + 9 + length > size:  # cut off by the kill
                 break
             f.seek(length, 1)
             pos += 9 + length
@@ -357,6 +414,7 @@ def _salvage_mcap(store: Path, work: Path):
     """(connections, message iterator) of the complete part of a damaged mcap, via a copy of that part
     with a footer (rosbags' McapReader then scans it without an index)."""
     from rosbags.rosbag2.storage_mcap import McapReader
+
     end, _ = mcap_complete_prefix(store)
     copy = work / "salvage.mcap"
     with open(store, "rb") as src, open(copy, "wb") as dst:
@@ -370,8 +428,10 @@ def _salvage_mcap(store: Path, work: Path):
         dst.write(b"\x02" + (20).to_bytes(8, "little") + bytes(20) + MCAP_MAGIC)
     r = McapReader(copy)
     r.open()
-    conns = [(c.topic, c.msgtype, c.ext.serialization_format, list(c.ext.offered_qos_profiles), c.id,
-              c.msgdef.data) for c in r.connections]
+    conns = [
+        (c.topic, c.msgtype, c.ext.serialization_format, list(c.ext.offered_qos_profiles), c.id, c.msgdef.data)
+        for c in r.connections
+    ]
     return conns, ((c.id, t, d) for c, t, d in r.messages(r.connections)), r.close, store.stat().st_size - end
 
 
@@ -381,12 +441,14 @@ def _salvage_sqlite(store: Path, work: Path):
     import sqlite3
 
     from rosbags.rosbag2.metadata import parse_qos
-    for f in store.parent.glob(store.name + "*"):              # .db3 and a -journal / -wal beside it
+
+    for f in store.parent.glob(store.name + "*"):  # .db3 and a -journal / -wal beside it
         shutil.copy2(f, work / f.name)
     conn = sqlite3.connect(work / store.name)
     try:
-        rows = conn.execute("SELECT id, name, type, serialization_format, offered_qos_profiles FROM topics "
-                            "ORDER BY id").fetchall()
+        rows = conn.execute(
+            "SELECT id, name, type, serialization_format, offered_qos_profiles FROM topics ORDER BY id"
+        ).fetchall()
     except sqlite3.DatabaseError as e:
         conn.close()
         raise BagError(f"{store}: unreadable sqlite3 storage ({e})") from None
@@ -403,6 +465,7 @@ def repair(path) -> dict:
     import shutil
 
     from rosbags.rosbag2 import StoragePlugin, Writer
+
     p = Path(path)
     if not p.is_dir():
         raise BagError(f"{p}: no such bag directory")
@@ -428,13 +491,20 @@ def repair(path) -> dict:
         try:
             for topic, msgtype, fmt, qos, cid, msgdef in conns:
                 try:
-                    new[cid] = w.add_connection(topic, msgtype, typestore=ts, serialization_format=fmt,
-                                                offered_qos_profiles=qos)
+                    new[cid] = w.add_connection(
+                        topic, msgtype, typestore=ts, serialization_format=fmt, offered_qos_profiles=qos
+                    )
                 except Exception:
-                    if not msgdef:          # a type the Jazzy store does not know, and no definition kept
+                    if not msgdef:  # a type the Jazzy store does not know, and no definition kept
                         raise
-                    new[cid] = w.add_connection(topic, msgtype, msgdef=msgdef, rihs01="RIHS01_" + "0" * 64,
-                                                serialization_format=fmt, offered_qos_profiles=qos)
+                    new[cid] = w.add_connection(
+                        topic,
+                        msgtype,
+                        msgdef=msgdef,
+                        rihs01="RIHS01_" + "0" * 64,
+                        serialization_format=fmt,
+                        offered_qos_profiles=qos,
+                    )
             n = 0
             first = last = None
             for cid, t, data in msgs:
@@ -445,8 +515,14 @@ def repair(path) -> dict:
                     last = t
         finally:
             close()
-        summary = {"source": store.name, "storage": "mcap" if mcap else "sqlite3", "messages": n,
-                   "unreadable_tail_bytes": dropped, "first_ns": first, "last_ns": last}
+        summary = {
+            "source": store.name,
+            "storage": "mcap" if mcap else "sqlite3",
+            "messages": n,
+            "unreadable_tail_bytes": dropped,
+            "first_ns": first,
+            "last_ns": last,
+        }
         w.set_custom_data("rlga_ros.repair", json.dumps(summary, sort_keys=True))
         w.close()
         p.rename(damaged)

@@ -9,6 +9,7 @@ The transforms are exactly what a TF broadcaster would have sent:
 - ``/tf`` for every ``odom`` message, at its log time: ``header.frame_id → child_frame_id`` with the
   message's stamp and pose (so a namespaced or remapped odometry keeps its own frame names).
 """
+
 from __future__ import annotations
 
 import sys
@@ -25,17 +26,21 @@ def transform(ts, stamp, parent: str, child: str, x: float, y: float, z: float, 
     """A rosbags ``geometry_msgs/msg/TransformStamped``."""
     T = ts.types
     return T["geometry_msgs/msg/TransformStamped"](
-        header=T["std_msgs/msg/Header"](stamp=stamp, frame_id=parent), child_frame_id=child,
+        header=T["std_msgs/msg/Header"](stamp=stamp, frame_id=parent),
+        child_frame_id=child,
         transform=T["geometry_msgs/msg/Transform"](
             translation=T["geometry_msgs/msg/Vector3"](x=float(x), y=float(y), z=float(z)),
-            rotation=T["geometry_msgs/msg/Quaternion"](x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))))
+            rotation=T["geometry_msgs/msg/Quaternion"](x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])),
+        ),
+    )
 
 
 def static_message(ts, mounts: list[frames.Mount], ns: int) -> bytes:
     """CDR of a ``tf2_msgs/msg/TFMessage`` with every mount."""
     st = _stamp(ts, ns)
-    msg = ts.types[bags.TF](transforms=[transform(ts, st, m.parent, m.child, m.x, m.y, 0.0, frames.yaw_quaternion(m.yaw))
-                                        for m in mounts])
+    msg = ts.types[bags.TF](
+        transforms=[transform(ts, st, m.parent, m.child, m.x, m.y, 0.0, frames.yaw_quaternion(m.yaw)) for m in mounts]
+    )
     return bytes(ts.serialize_cdr(msg, bags.TF))
 
 
@@ -43,8 +48,11 @@ def odom_message(ts, odom_cdr: bytes) -> bytes:
     """CDR of the ``TFMessage`` that an odometry message (CDR) implies: its frame → its child frame."""
     o = ts.deserialize_cdr(odom_cdr, bags.ODOM)
     p, q = o.pose.pose.position, o.pose.pose.orientation
-    msg = ts.types[bags.TF](transforms=[transform(ts, o.header.stamp, o.header.frame_id, o.child_frame_id,
-                                                  p.x, p.y, p.z, (q.x, q.y, q.z, q.w))])
+    msg = ts.types[bags.TF](
+        transforms=[
+            transform(ts, o.header.stamp, o.header.frame_id, o.child_frame_id, p.x, p.y, p.z, (q.x, q.y, q.z, q.w))
+        ]
+    )
     return bytes(ts.serialize_cdr(msg, bags.TF))
 
 

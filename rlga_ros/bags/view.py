@@ -8,6 +8,7 @@
   16 ranges per cycle and the commands; :func:`render` animates them with matplotlib (GIF with Pillow,
   MP4 with ffmpeg when it is on PATH).
 """
+
 from __future__ import annotations
 
 import math
@@ -31,11 +32,12 @@ def _yaw(q) -> float:
 # --------------------------------------------------------------------------------------------------
 # TF
 
+
 def tf_report(path, root: str = frames.ODOM) -> dict:
     """Counts of placed / unplaced Range messages and markers, and the first few problems."""
-    static: dict[str, str] = {}               # child -> parent
-    dynamic: dict[tuple[str, int], str] = {}   # (child, stamp) -> parent
-    stamped: list[tuple[str, str, int]] = []   # (what, frame, stamp)
+    static: dict[str, str] = {}  # child -> parent
+    dynamic: dict[tuple[str, int], str] = {}  # (child, stamp) -> parent
+    stamped: list[tuple[str, str, int]] = []  # (what, frame, stamp)
     counts = {"ranges": 0, "markers": 0, "map_markers": 0, "tf": 0, "tf_static": 0}
     r = bags.open_reader(path)
     try:
@@ -58,8 +60,13 @@ def tf_report(path, root: str = frames.ODOM) -> dict:
                 counts["map_markers" if c.topic.endswith("map_markers") else "markers"] += 1
                 for mk in m.markers:
                     # latched map markers have no meaningful stamp: frame only
-                    stamped.append((c.topic, mk.header.frame_id, -1 if c.topic.endswith("map_markers")
-                                    else contract.stamp_ns(mk.header.stamp)))
+                    stamped.append(
+                        (
+                            c.topic,
+                            mk.header.frame_id,
+                            -1 if c.topic.endswith("map_markers") else contract.stamp_ns(mk.header.stamp),
+                        )
+                    )
     finally:
         r.close()
 
@@ -78,20 +85,26 @@ def tf_report(path, root: str = frames.ODOM) -> dict:
         return True
 
     bad = [(w, f, ns) for w, f, ns in stamped if not placed(f, ns)]
-    return {**counts, "checked": len(stamped), "unplaced": len(bad), "examples": bad[:5],
-            "frames": sorted(set(static) | {k[0] for k in dynamic} | {root})}
+    return {
+        **counts,
+        "checked": len(stamped),
+        "unplaced": len(bad),
+        "examples": bad[:5],
+        "frames": sorted(set(static) | {k[0] for k in dynamic} | {root}),
+    }
 
 
 # --------------------------------------------------------------------------------------------------
 # Reading a run
 
+
 @dataclass
 class Run:
-    walls: np.ndarray                           # (S, 4) x1 y1 x2 y2 in odom
-    stamps: np.ndarray                          # (N,) ns, one per odometry message
-    poses: np.ndarray                           # (N, 3) x y yaw
-    twist: np.ndarray                           # (N, 2) v w (the command the period was driven with)
-    ranges: np.ndarray                          # (N, 16) [m], NaN where missing
+    walls: np.ndarray  # (S, 4) x1 y1 x2 y2 in odom
+    stamps: np.ndarray  # (N,) ns, one per odometry message
+    poses: np.ndarray  # (N, 3) x y yaw
+    twist: np.ndarray  # (N, 2) v w (the command the period was driven with)
+    ranges: np.ndarray  # (N, 16) [m], NaN where missing
     max_range: float = 6.5
     fov: float = math.radians(25.0)
     mounts: list = field(default_factory=list)  # frames.Mount per transducer
@@ -145,12 +158,15 @@ def read_run(path, map_name: str | None = None) -> Run:
         if map_name is None:
             raise bags.BagError(f"{path}: no /map_markers in the bag (recorded before they existed): pass --map NAME")
         from ..core.maps import load_map
+
         walls = load_map(map_name).segments
     stamps = np.array(sorted(odom), dtype=np.int64)
     arr = np.array([odom[s] for s in stamps], dtype=float)
     rng = np.array([ranges.get(s, np.full(contract.N_SONARS, np.nan)) for s in stamps])
-    order = sorted((m for m in mounts.values() if _index(m.child, {}) is not None and "sonar" in m.child),
-                   key=lambda m: _index(m.child, {}))
+    order = sorted(
+        (m for m in mounts.values() if _index(m.child, {}) is not None and "sonar" in m.child),
+        key=lambda m: _index(m.child, {}),
+    )
     if len(order) != contract.N_SONARS:
         order = frames.sonar_mounts(frames_default_sonar(), contract.sonar_frame_ids())
     return Run(np.asarray(walls, float), stamps, arr[:, :3], arr[:, 3:5], rng, max_range, fov, order)
@@ -158,11 +174,13 @@ def read_run(path, map_name: str | None = None) -> Run:
 
 def frames_default_sonar():
     from ..core.sonar import SonarConfig
+
     return SonarConfig()
 
 
 # --------------------------------------------------------------------------------------------------
 # Rendering
+
 
 def _cone_polygon(mount: frames.Mount, pose, r: float, fov: float, n: int = 6) -> np.ndarray:
     x, y, th = pose
@@ -182,6 +200,7 @@ class _GifSink:
 
     def add(self, rgba: np.ndarray) -> None:
         from PIL import Image
+
         im = Image.fromarray(rgba[..., :3].copy())
         if self.palette is None:
             self.palette = im.quantize(colors=64, method=Image.Quantize.MEDIANCUT)
@@ -200,9 +219,31 @@ class _FfmpegSink:
 
     def __init__(self, path: Path, fps: float, width: int, height: int):
         self.proc = subprocess.Popen(
-            ["ffmpeg", "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgba", "-s", f"{width}x{height}",
-             "-r", str(fps), "-i", "-", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", "-pix_fmt", "yuv420p",
-             "-f", "mp4", str(path)], stdin=subprocess.PIPE)
+            [
+                "ffmpeg",
+                "-y",
+                "-loglevel",
+                "error",
+                "-f",
+                "rawvideo",
+                "-pix_fmt",
+                "rgba",
+                "-s",
+                f"{width}x{height}",
+                "-r",
+                str(fps),
+                "-i",
+                "-",
+                "-vf",
+                "pad=ceil(iw/2)*2:ceil(ih/2)*2",
+                "-pix_fmt",
+                "yuv420p",
+                "-f",
+                "mp4",
+                str(path),
+            ],
+            stdin=subprocess.PIPE,
+        )
 
     def add(self, rgba: np.ndarray) -> None:
         self.proc.stdin.write(np.ascontiguousarray(rgba).tobytes())
@@ -217,17 +258,27 @@ class _FfmpegSink:
         self.proc.wait()
 
 
-def render(path, out, map_name: str | None = None, fps: float = 10.0, every: int = 1, dpi: int = 80,
-           radius: float = 0.24, stream=None) -> dict:
+def render(
+    path,
+    out,
+    map_name: str | None = None,
+    fps: float = 10.0,
+    every: int = 1,
+    dpi: int = 80,
+    radius: float = 0.24,
+    stream=None,
+) -> dict:
     """Animate the bag into ``out`` (.gif or .mp4); returns frames, size. Progress on ``stream``."""
     from ..plotting import _plt
     from ..progress import ProgressLine
+
     out = Path(out)
     suffix = out.suffix.lower()
     if suffix not in (".gif", ".mp4"):
         raise bags.BagError(f"--out {out}: expected a .gif or .mp4 file name")
     plt = _plt()
     from matplotlib.patches import Circle, Polygon
+
     if suffix == ".mp4" and shutil.which("ffmpeg") is None:
         raise bags.BagError(f"--out {out}: .mp4 needs ffmpeg on PATH (not found); write a .gif instead")
     run = read_run(path, map_name)
@@ -243,12 +294,12 @@ def render(path, out, map_name: str | None = None, fps: float = 10.0, every: int
     ax.set_ylabel("y [m]")
     cones = [ax.add_patch(Polygon(np.zeros((3, 2)), closed=True, alpha=0.25, lw=0)) for _ in range(16)]
     body = ax.add_patch(Circle((0, 0), radius, fill=False, color="tab:blue", lw=1.5))
-    heading, = ax.plot([], [], color="tab:blue", lw=1.5)
-    trail, = ax.plot([], [], color="tab:blue", lw=0.8, alpha=0.6)
+    (heading,) = ax.plot([], [], color="tab:blue", lw=1.5)
+    (trail,) = ax.plot([], [], color="tab:blue", lw=0.8, alpha=0.6)
     title = ax.set_title("")
     xy = run.poses[:, :2]
     step = np.r_[0.0, np.hypot(*np.diff(xy, axis=0).T)]
-    jump = (step > 0.5) | ((run.twist[:, 0] == 0.0) & (step > 0.01))   # teleports (not driven): break the trail
+    jump = (step > 0.5) | ((run.twist[:, 0] == 0.0) & (step > 0.01))  # teleports (not driven): break the trail
     progress = ProgressLine(len(idx), "frames", stream=stream or sys.stderr)
 
     def draw(k: int):
@@ -259,16 +310,19 @@ def render(path, out, map_name: str | None = None, fps: float = 10.0, every: int
             echo = math.isfinite(r) and r < run.max_range - 1e-6
             rr = r if echo else run.max_range
             patch.set_xy(_cone_polygon(m, (x, y, th), rr, run.fov))
-            patch.set_color("tab:red" if echo and r < 0.5 else "tab:orange" if echo and r < 1.5
-                            else "tab:green" if echo else "0.85")
+            patch.set_color(
+                "tab:red" if echo and r < 0.5 else "tab:orange" if echo and r < 1.5 else "tab:green" if echo else "0.85"
+            )
             patch.set_alpha(0.35 if echo else 0.12)
         body.center = (x, y)
         heading.set_data([x, x + radius * math.cos(th)], [y, y + radius * math.sin(th)])
         start = int(np.flatnonzero(jump[: i + 1])[-1]) if jump[: i + 1].any() else 0
-        trail.set_data(xy[start: i + 1, 0], xy[start: i + 1, 1])
+        trail.set_data(xy[start : i + 1, 0], xy[start : i + 1, 1])
         v, w = run.twist[i]
-        title.set_text(f"t = {run.stamps[i] * 1e-9:7.1f} s   v = {v:.3f} m/s   w = {w:+.2f} rad/s"
-                       + ("   (teleport)" if jump[i] else ""))
+        title.set_text(
+            f"t = {run.stamps[i] * 1e-9:7.1f} s   v = {v:.3f} m/s   w = {w:+.2f} rad/s"
+            + ("   (teleport)" if jump[i] else "")
+        )
         return [*cones, body, heading, trail, title]
 
     # blitting by hand: the walls and axes are drawn once, each frame only restores that background and
@@ -297,5 +351,7 @@ def render(path, out, map_name: str | None = None, fps: float = 10.0, every: int
     finally:
         plt.close(fig)
     tmp.replace(out)
-    progress.close(f"wrote {out} ({len(idx)} frames, {out.stat().st_size / 1024:.0f} KiB)", )
+    progress.close(
+        f"wrote {out} ({len(idx)} frames, {out.stat().st_size / 1024:.0f} KiB)",
+    )
     return {"frames": int(len(idx)), "bytes": out.stat().st_size}

@@ -1,5 +1,6 @@
 """``rlga evaluate`` (one greedy run of a saved policy, or an assessment over maps × starts × seeds) and
 ``rlga baseline-reactive`` (the hand-coded wall follower under the same judge)."""
+
 from __future__ import annotations
 
 import json
@@ -39,6 +40,7 @@ def baseline_reactive(args) -> int:
 
     from ..core.assessment import assess_reactive
     from ..core.reactive import ReactiveParams
+
     fields = {f.name for f in dataclasses.fields(ReactiveParams)}
     over = parse_overrides(args.set)
     for k, v in over.items():
@@ -63,11 +65,16 @@ def main(args) -> int:
 
     if args.maps is not None or args.seeds is not None or args.json:
         from ..core.assessment import assess_artifact
-        single = [o for o, v in (("--start", args.start is not None), ("--plot", args.plot), ("--full", args.full)) if v]
+
+        single = [
+            o for o, v in (("--start", args.start is not None), ("--plot", args.plot), ("--full", args.full)) if v
+        ]
         if single:
-            raise ConfigError(f"{', '.join(single)}: for a single run; the assessment (--maps/--seeds/--json) "
-                              f"takes --starts all|0,2,…")
-        if args.maps is None:      # --seeds/--json alone: the assessment in --map (default: the test map)
+            raise ConfigError(
+                f"{', '.join(single)}: for a single run; the assessment (--maps/--seeds/--json) "
+                f"takes --starts all|0,2,…"
+            )
+        if args.maps is None:  # --seeds/--json alone: the assessment in --map (default: the test map)
             args.maps = args.map or SavedPolicy.load(args.artifact).cfg.convergence.test_map
         return report_assessment(args, lambda maps, **kw: assess_artifact(args.artifact, maps, **kw))
     ps = SavedPolicy.load(args.artifact)
@@ -76,21 +83,39 @@ def main(args) -> int:
         task = ps.task(world)
     except RlgaError:
         raise
-    except ValueError as e:          # e.g. door traversal in a map without a door
+    except ValueError as e:  # e.g. door traversal in a map without a door
         raise UsageError(f"--map {world.source}: {e}") from None
     sim = Simulator(world, ps.cfg.robot, ps.cfg.sonar, seed=args.seed)
     if args.start is not None and args.start >= len(world.starts):
-        raise UsageError(f"--start {args.start}: map {world.name!r} has {len(world.starts)} start poses "
-                         f"(0..{len(world.starts) - 1})")
+        raise UsageError(
+            f"--start {args.start}: map {world.name!r} has {len(world.starts)} start poses (0..{len(world.starts) - 1})"
+        )
     start = world.starts[args.start] if args.start is not None else world.starts[0]
-    res = run_policy(ps.art.policy, ControlEnv(sim, ps.encoder, task, ps.actions), task, args.steps, start,
-                     np.random.default_rng(args.seed), record=bool(args.plot), stop_on_failure=not args.full)
+    res = run_policy(
+        ps.art.policy,
+        ControlEnv(sim, ps.encoder, task, ps.actions),
+        task,
+        args.steps,
+        start,
+        np.random.default_rng(args.seed),
+        record=bool(args.plot),
+        stop_on_failure=not args.full,
+    )
     verdict = "PROPER" if not res.failed else f"FAILED ({res.failure_reason})"
-    print(f"{world.name}: {res.proper_steps}/{args.steps} proper steps, {res.negatives} negative "
-          f"reinforcements, {res.episodes} episodes: {verdict}")
+    print(
+        f"{world.name}: {res.proper_steps}/{args.steps} proper steps, {res.negatives} negative "
+        f"reinforcements, {res.episodes} episodes: {verdict}"
+    )
     if args.plot:
         from ..plotting import plot_trajectory
-        plot_trajectory(world, res.poses, args.plot, res.ranges, title=f"{args.artifact} in {world.name}",
-                        failed_at=res.proper_steps if res.failed else None)
+
+        plot_trajectory(
+            world,
+            res.poses,
+            args.plot,
+            res.ranges,
+            title=f"{args.artifact} in {world.name}",
+            failed_at=res.proper_steps if res.failed else None,
+        )
         print(f"plot: {args.plot}")
     return 0 if not res.failed else 1

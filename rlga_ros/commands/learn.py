@@ -1,4 +1,5 @@
 """``rlga learn`` (headless learning on the core, with checkpoints and ``--resume``) and ``rlga train-som``."""
+
 from __future__ import annotations
 
 import json
@@ -29,25 +30,33 @@ def main(args, default_out: str | None = None) -> int:
         out = Path(args.resume)
         doc = checkpoint.read(out)
         if doc.get("finished"):
-            print(f"{out}: this run already finished ({'converged' if doc.get('converged') else 'did NOT converge'} "
-                  f"after {doc.get('robot_minutes', 0):.1f} robot-minutes); nothing to resume")
+            print(
+                f"{out}: this run already finished ({'converged' if doc.get('converged') else 'did NOT converge'} "
+                f"after {doc.get('robot_minutes', 0):.1f} robot-minutes); nothing to resume"
+            )
             return ec.learning(bool(doc.get("converged")))
-        print(f"resuming {out}: re-executing {doc['commands']} commands ({doc.get('robot_steps')} robot steps) "
-              f"headless and checking them against the checkpoint ...", flush=True)
+        print(
+            f"resuming {out}: re-executing {doc['commands']} commands ({doc.get('robot_steps')} robot steps) "
+            f"headless and checking them against the checkpoint ...",
+            flush=True,
+        )
         r = checkpoint.resume(out)
         run, env, cfg = r.run, r.env, r.run.cfg
         args.seed = run.seed
         rate = doc["commands"] / max(r.replay_seconds, 1e-9)
-        print(f"resumed at {run.session.minutes:.1f} robot-minutes: identical to the checkpoint bit for bit "
-              f"(re-executed in {r.replay_seconds:.1f} s wall, {r.replay_cpu_seconds:.1f} s CPU, "
-              f"{rate:.0f} commands/s)", flush=True)
+        print(
+            f"resumed at {run.session.minutes:.1f} robot-minutes: identical to the checkpoint bit for bit "
+            f"(re-executed in {r.replay_seconds:.1f} s wall, {r.replay_cpu_seconds:.1f} s CPU, "
+            f"{rate:.0f} commands/s)",
+            flush=True,
+        )
         ckpt = checkpoint.Checkpointer(run, out, every, sim=env.sim, commands=doc["commands"])
         ckpt.last_obs = r.last_obs
     else:
         cfg = learning_config(args)
         out = Path(args.out or default_out or f"runs/{cfg.task}-{cfg.algo}-seed{args.seed}")
         run = _build_run(build_run, cfg, args.seed)
-        artifacts.check_replace(out, run.meta(), overwrite, starting=True)   # refuse now, not after learning
+        artifacts.check_replace(out, run.meta(), overwrite, starting=True)  # refuse now, not after learning
         env = run.make_env()
         ckpt = checkpoint.Checkpointer(run, out, every, sim=env.sim)
         if every:
@@ -58,8 +67,11 @@ def main(args, default_out: str | None = None) -> int:
                 print(f"rlga: error: could not save the artefacts to {out}: {e}", file=sys.stderr)
                 return ec.FAILURE
     bar = ProgressLine(cfg.convergence.budget_minutes, "robot-min", every_s=0.0 if args.verbose else 2.0)
-    print(f"learning {cfg.task} with {cfg.algo} (seed {args.seed}) in map {run.world.name!r}; "
-          f"convergence: {cfg.convergence.steps} proper steps in {run.test_world.name!r}", flush=True)
+    print(
+        f"learning {cfg.task} with {cfg.algo} (seed {args.seed}) in map {run.world.name!r}; "
+        f"convergence: {cfg.convergence.steps} proper steps in {run.test_world.name!r}",
+        flush=True,
+    )
 
     def progress(session):
         bar.update(session.minutes, describe(session))
@@ -70,27 +82,48 @@ def main(args, default_out: str | None = None) -> int:
         bar.close("interrupted: saving what was learnt so far")
         if not _save(run, out, overwrite=overwrite):
             return ec.FAILURE
-        print(f"saved {out}" + (f"; `rlga learn --resume {out}` continues from command {ckpt.commands // every * every}"
-                                if every else ""))
+        print(
+            f"saved {out}"
+            + (
+                f"; `rlga learn --resume {out}` continues from command {ckpt.commands // every * every}"
+                if every
+                else ""
+            )
+        )
         return ec.INTERRUPTED
     bar.update(res.learning_minutes, describe(run.session), force=True)
     verdict = "converged" if res.converged else "did NOT converge"
-    bar.close(f"{verdict} after {res.learning_minutes:.1f} robot-minutes ({res.learning_steps} steps) "
-              f"in {res.wall_seconds:.1f} s wall")
-    extra = {"metrics.json": (json.dumps(res.to_dict(), indent=2) + "\n").encode(),
-             "negatives.csv": negatives_csv(run.session.negative_flags, run.session.period).encode()}
+    bar.close(
+        f"{verdict} after {res.learning_minutes:.1f} robot-minutes ({res.learning_steps} steps) "
+        f"in {res.wall_seconds:.1f} s wall"
+    )
+    extra = {
+        "metrics.json": (json.dumps(res.to_dict(), indent=2) + "\n").encode(),
+        "negatives.csv": negatives_csv(run.session.negative_flags, run.session.period).encode(),
+    }
     if not _save(run, out, extra, overwrite):
         return ec.FAILURE
     if not args.no_plot:
         from ..plotting import plot_eval_run, plot_run_curve
-        ev = run.check.replay_last(run.learner.greedy())      # the check that ended learning, recorded
-        plot_eval_run(out, run.test_world, ev, title=f"{cfg.algo} seed {args.seed}: greedy policy in {run.test_world.name}")
-        plot_run_curve(out, res.to_dict(), run.session.negative_flags, run.session.period, cfg.convergence.steps,
-                       f"{cfg.task}, {cfg.algo} seed {args.seed}")
+
+        ev = run.check.replay_last(run.learner.greedy())  # the check that ended learning, recorded
+        plot_eval_run(
+            out, run.test_world, ev, title=f"{cfg.algo} seed {args.seed}: greedy policy in {run.test_world.name}"
+        )
+        plot_run_curve(
+            out,
+            res.to_dict(),
+            run.session.negative_flags,
+            run.session.period,
+            cfg.convergence.steps,
+            f"{cfg.task}, {cfg.algo} seed {args.seed}",
+        )
     if every:
         ckpt.write(finished=True)
-    print(f"artefacts in {out}/ (policy.npz, meta.json, som.npz, metrics.json, negatives.csv"
-          f"{'' if args.no_plot else ', trajectory_test.png, learning_curve.png'})")
+    print(
+        f"artefacts in {out}/ (policy.npz, meta.json, som.npz, metrics.json, negatives.csv"
+        f"{'' if args.no_plot else ', trajectory_test.png, learning_curve.png'})"
+    )
     return ec.learning(res.converged)
 
 
@@ -98,6 +131,7 @@ def _save(run, out: Path, extra: dict | None = None, overwrite: bool = False) ->
     """Save the artefacts (one atomic unit with ``extra`` files); a failure (unwritable ``--out``, disk full,
     a better policy there) is reported, never silent."""
     from ..core.artifacts import ArtifactError
+
     try:
         run.save(out, extra_files=extra, overwrite=overwrite)
         return True
@@ -124,6 +158,7 @@ def train_som(args) -> int:
     from ..core.maps import load_map
     from ..core.som import train_encoder
     from ..core.sonar_dataset import ENCODER_PRESETS, TRAINING_MAPS, task_readings
+
     t0 = time.perf_counter()
     world = load_map(args.map or TRAINING_MAPS[args.task])
     out = args.out or f"config/som/{args.task}.npz"
@@ -131,6 +166,8 @@ def train_som(args) -> int:
     enc = train_encoder(data, dataclasses.replace(ENCODER_PRESETS[args.task], n_states=args.states, seed=args.seed))
     enc.save(out)
     md = enc.metadata
-    print(f"trained {enc.n_states}-state {args.task} encoder on {len(data)} readings from {world.name!r} "
-          f"({md.get('states_used')} states used) in {time.perf_counter() - t0:.1f} s -> {out}")
+    print(
+        f"trained {enc.n_states}-state {args.task} encoder on {len(data)} readings from {world.name!r} "
+        f"({md.get('states_used')} states used) in {time.perf_counter() - t0:.1f} s -> {out}"
+    )
     return 0

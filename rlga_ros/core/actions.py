@@ -6,6 +6,7 @@ sharpest turn (0.6 rad/s, radius 0.25 m at 0.1524 m/s) is what a convex corner n
 0.25–0.75 m distance band; the gentle ones (0.3 rad/s) correct drift without oscillating. Fewer actions
 mean fewer Q-values to learn (220 states × 5 actions), which matters more than fine steering here.
 """
+
 from __future__ import annotations
 
 import math

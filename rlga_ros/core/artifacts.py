@@ -20,6 +20,7 @@ Saves take an exclusive ``flock`` on the directory, loads a shared one. Files ar
 better policy with a worse one unless asked (``overwrite``). Artefacts without a manifest (older
 versions) still load, unverified.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -49,7 +50,7 @@ MANIFEST_FORMAT = "rlga_manifest"
 #: a temporary of this module (or of the mkstemp-based saves before it): ``.NAME.XXXXXXXX.tmp``
 _TEMP = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.tmp(\.png)?$")
 _NAME = re.compile(r"^(?!\.\.?$)[^/\\\x00]{1,255}$")
-_MAX_HASHED = 1 << 30      # larger files are not hashed; the loader's own size caps refuse them
+_MAX_HASHED = 1 << 30  # larger files are not hashed; the loader's own size caps refuse them
 
 
 class ArtifactError(RlgaError, ValueError):
@@ -116,7 +117,7 @@ def _locked(directory: Path, shared: bool):
     """flock on the directory itself: one saver at a time, no load while a save renames files."""
     try:
         fd = os.open(directory, os.O_RDONLY)
-    except OSError:        # not a directory / not readable: the caller reports it
+    except OSError:  # not a directory / not readable: the caller reports it
         yield
         return
     try:
@@ -140,8 +141,11 @@ def _read_manifest(d: Path) -> dict | None:
         raise ArtifactError(f"{mp}: not an rlga_ros manifest")
     pending = m.get("pending") or {}
     plain = lambda n: isinstance(n, str) and _NAME.match(n) is not None  # noqa: E731
-    if (not all(plain(n) and isinstance(h, str) for n, h in m["files"].items()) or not isinstance(pending, dict)
-            or not all(plain(n) and plain(t) and _TEMP.match(t) for n, t in pending.items())):
+    if (
+        not all(plain(n) and isinstance(h, str) for n, h in m["files"].items())
+        or not isinstance(pending, dict)
+        or not all(plain(n) and plain(t) and _TEMP.match(t) for n, t in pending.items())
+    ):
         raise ArtifactError(f"{mp}: file names must be plain names in the directory, with SHA-256 strings")
     return m
 
@@ -152,8 +156,9 @@ def _resolve(d: Path, m: dict) -> tuple[dict[str, Path], list[str]]:
     out, bad, pending = {}, [], m.get("pending") or {}
     for name, digest in m["files"].items():
         cands = [d / name] + ([d / pending[name]] if isinstance(pending.get(name), str) else [])
-        out[name] = next((p for p in cands if p.is_file() and p.stat().st_size <= _MAX_HASHED
-                          and sha256(p) == digest), None)
+        out[name] = next(
+            (p for p in cands if p.is_file() and p.stat().st_size <= _MAX_HASHED and sha256(p) == digest), None
+        )
         if out[name] is None:
             out[name] = d / name
             bad.append(name)
@@ -161,8 +166,10 @@ def _resolve(d: Path, m: dict) -> tuple[dict[str, Path], list[str]]:
 
 
 def _mismatch(d: Path, bad: list[str]) -> ArtifactError:
-    return ArtifactError(f"{d / bad[0]}: does not match {MANIFEST} (SHA-256): the directory mixes two saves, or "
-                         f"the file was changed after it was saved")
+    return ArtifactError(
+        f"{d / bad[0]}: does not match {MANIFEST} (SHA-256): the directory mixes two saves, or "
+        f"the file was changed after it was saved"
+    )
 
 
 def committed_files(directory: str | Path) -> dict[str, Path] | None:
@@ -228,7 +235,7 @@ def _saved_meta(d: Path) -> dict | None:
         mp = files.get("meta.json") if files is not None else d / "meta.json"
         meta = json.loads(mp.read_text()) if mp is not None else None
     except (OSError, ValueError):
-        return None      # nothing loadable there: nothing to protect
+        return None  # nothing loadable there: nothing to protect
     return meta if isinstance(meta, dict) and meta.get("format") == FORMAT else None
 
 
@@ -248,9 +255,11 @@ def check_replace(directory: str | Path, meta: dict, overwrite: bool = False, st
     same_run = old.get("run_id") is not None and old.get("run_id") == meta.get("run_id")
     if _score(meta) >= _score(old) or (same_run and (starting or _steps(meta) >= _steps(old))):
         return
-    raise ArtifactRefused(f"{d}: holds {_describe(old)}{' of this same run' if same_run else ''}; refusing to "
-                          f"replace it with {_describe(meta)} (use --resume to continue that run, "
-                          f"--overwrite / overwrite:=true to replace it, or another output directory)")
+    raise ArtifactRefused(
+        f"{d}: holds {_describe(old)}{' of this same run' if same_run else ''}; refusing to "
+        f"replace it with {_describe(meta)} (use --resume to continue that run, "
+        f"--overwrite / overwrite:=true to replace it, or another output directory)"
+    )
 
 
 @dataclass
@@ -258,7 +267,7 @@ class Artifact:
     arrays: dict[str, np.ndarray]
     meta: dict[str, Any]
     directory: Path
-    files: dict[str, Path] | None = None     # committed paths from the manifest (None: no manifest)
+    files: dict[str, Path] | None = None  # committed paths from the manifest (None: no manifest)
 
     @property
     def policy(self) -> np.ndarray:
@@ -273,9 +282,14 @@ class Artifact:
         return (self.files or {}).get("som.npz", self.directory / "som.npz")
 
 
-def save(directory: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, Any],
-         som_file: str | Path | None = None, extra_files: dict[str, bytes] | None = None,
-         overwrite: bool = False) -> Path:
+def save(
+    directory: str | Path,
+    arrays: dict[str, np.ndarray],
+    meta: dict[str, Any],
+    som_file: str | Path | None = None,
+    extra_files: dict[str, bytes] | None = None,
+    overwrite: bool = False,
+) -> Path:
     """Write an artefact directory as one atomic unit (see the module docstring); ``extra_files``
     (e.g. ``metrics.json``) are part of it. Raises :class:`ArtifactRefused` (nothing written) if it
     would replace a better policy, unless ``overwrite``."""
@@ -311,16 +325,20 @@ def save(directory: str | Path, arrays: dict[str, np.ndarray], meta: dict[str, A
             for name, data in files.items():
                 temps[name] = _write_temp(d, name, data)
             digests = {name: hashlib.sha256(data).hexdigest() for name, data in files.items()}
-            manifest = {"format": MANIFEST_FORMAT, "version": 1, "files": digests,
-                        "pending": {name: t.name for name, t in temps.items()}}
-            atomic_write_bytes(d / MANIFEST, (json.dumps(manifest, indent=2) + "\n").encode())   # commit
+            manifest = {
+                "format": MANIFEST_FORMAT,
+                "version": 1,
+                "files": digests,
+                "pending": {name: t.name for name, t in temps.items()},
+            }
+            atomic_write_bytes(d / MANIFEST, (json.dumps(manifest, indent=2) + "\n").encode())  # commit
         except BaseException:
             for t in temps.values():
                 t.unlink(missing_ok=True)
             raise
         for name, t in temps.items():
             os.replace(t, d / name)
-        for name in previous - set(files):         # files of the replaced unit that this one does not have
+        for name in previous - set(files):  # files of the replaced unit that this one does not have
             if "/" not in name and name != MANIFEST:
                 (d / name).unlink(missing_ok=True)
         _fsync_dir(d)
@@ -362,7 +380,7 @@ def load(directory: str | Path) -> Artifact:
 
 
 def _load(d: Path) -> Artifact:
-    m = _read_manifest(d)                    # None: an artefact from before manifests, read unverified
+    m = _read_manifest(d)  # None: an artefact from before manifests, read unverified
     files, bad = _resolve(d, m) if m is not None else (None, [])
     path = lambda name: (files or {}).get(name, d / name)  # noqa: E731
     mp = path("meta.json")
@@ -396,11 +414,12 @@ def _load(d: Path) -> Artifact:
     som = path("som.npz")
     if "som_sha256" in meta and som.exists():
         from .som import MAX_FILE_BYTES as som_cap
+
         if som.stat().st_size > som_cap:
             raise ArtifactError(f"{som}: larger than {som_cap >> 20} MiB (refused)")
         if sha256(som) != meta["som_sha256"]:
             raise ArtifactError(f"{som}: SHA-256 differs from meta.json: the encoder does not belong to this policy")
-    if bad:                                  # readable, but not what was saved together
+    if bad:  # readable, but not what was saved together
         raise _mismatch(d, bad)
     return Artifact(arrays=arrays, meta=meta, directory=d, files=files)
 
@@ -409,7 +428,9 @@ def require_meta(art: Artifact, *keys: str) -> None:
     """ArtifactError unless meta.json has every key (checked by ``load`` when present)."""
     missing = [k for k in keys if k not in art.meta]
     if missing:
-        raise ArtifactError(f"{art.directory / 'meta.json'}: missing {', '.join(missing)} (not a policy a robot can run)")
+        raise ArtifactError(
+            f"{art.directory / 'meta.json'}: missing {', '.join(missing)} (not a policy a robot can run)"
+        )
 
 
 def _short(v: Any, n: int = 60) -> str:
@@ -435,15 +456,18 @@ def _check_meta(meta: dict, mp: Path) -> None:
     if "actions" in meta:
         acts = meta["actions"]
         if not isinstance(acts, dict):
-            raise ArtifactError(f"{mp}: actions must be an object {{angular_speeds: [...], linear_speed: v}}, "
-                                f"got {_short(acts)}")
+            raise ArtifactError(
+                f"{mp}: actions must be an object {{angular_speeds: [...], linear_speed: v}}, got {_short(acts)}"
+            )
         w = acts.get("angular_speeds")
         if not isinstance(w, list) or len(w) != na or not all(_is_num(x) for x in w):
-            raise ArtifactError(f"{mp}: actions.angular_speeds must be {na} finite numbers (n_actions), "
-                                f"got {_short(w)}")
+            raise ArtifactError(
+                f"{mp}: actions.angular_speeds must be {na} finite numbers (n_actions), got {_short(w)}"
+            )
         if not _is_num(acts.get("linear_speed")) or not acts["linear_speed"] > 0:
-            raise ArtifactError(f"{mp}: actions.linear_speed must be a finite number > 0, got "
-                                f"{_short(acts.get('linear_speed'))}")
+            raise ArtifactError(
+                f"{mp}: actions.linear_speed must be a finite number > 0, got {_short(acts.get('linear_speed'))}"
+            )
     if "config" in meta and not isinstance(meta["config"], dict):
         raise ArtifactError(f"{mp}: config must be an object (the learning parameters), got {_short(meta['config'])}")
     seed = meta.get("seed")

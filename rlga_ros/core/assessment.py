@@ -18,6 +18,7 @@ checks: a 32-bit state × 1,000,003 + the check count, or 32-bit states), so an 
 repeats a noise stream a learning run (or its checks) used. The simulator seeds its sonar noise with
 it; the episodic tasks' start sampler gets an independent stream spawned from the same sequence.
 """
+
 from __future__ import annotations
 
 import math
@@ -39,6 +40,7 @@ from .tasks import make_task
 SEED_TAG = 0x65766D70
 #: two-sided 95 % normal quantile
 Z95 = 1.959963984540054
+
 
 def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     """Wilson score interval (no continuity correction) of ``k`` successes in ``n`` trials."""
@@ -138,9 +140,11 @@ class Assessment:
 
     def table(self, per_start: bool = True) -> str:
         """The printed report: one row per map (and per start), proper/runs, fraction, Wilson 95 %."""
-        lines = [f"{self.label}: {self.steps}-step runs ({self.steps * 0.3 / 60:g} robot-min at 0.3 s), "
-                 f"{self.seeds} fresh noise seeds per start",
-                 f"{'map':<22} {'proper/runs':^11} {'fraction':>8}  95% Wilson interval"]
+        lines = [
+            f"{self.label}: {self.steps}-step runs ({self.steps * 0.3 / 60:g} robot-min at 0.3 s), "
+            f"{self.seeds} fresh noise seeds per start",
+            f"{'map':<22} {'proper/runs':^11} {'fraction':>8}  95% Wilson interval",
+        ]
         for m, prop in self.per_map().items():
             lines.append(f"{m:<22} {prop}")
             if per_start:
@@ -148,8 +152,11 @@ class Assessment:
                     lines.append(f"{'  start ' + str(i):<22} {sp}")
             places = self.failure_places(m)
             if places:
-                lines.append("  failed near (1 m cells): " + ", ".join(
-                    f"({x:g}, {y:g}) x{c}" for (x, y), c in places[:4]) + (", ..." if len(places) > 4 else ""))
+                lines.append(
+                    "  failed near (1 m cells): "
+                    + ", ".join(f"({x:g}, {y:g}) x{c}" for (x, y), c in places[:4])
+                    + (", ..." if len(places) > 4 else "")
+                )
         if len(self.maps) > 1:
             lines.append(f"{'all maps':<22} {self.total()}")
         lines.append(f"{len(self.runs)} runs in {self.wall_seconds:.1f} s wall, {self.cpu_seconds:.1f} s CPU")
@@ -158,12 +165,23 @@ class Assessment:
     def to_dict(self) -> dict:
         maps = {}
         for m, prop in self.per_map().items():
-            maps[m] = dict(prop.to_dict(), starts={str(i): sp.to_dict() for i, sp in self.per_start(m).items()},
-                           failed_near=[{"cell_centre": list(xy), "failures": c} for xy, c in self.failure_places(m)])
-        return {"label": self.label, "steps": self.steps, "seeds_per_start": self.seeds, "salt": self.salt,
-                "seed_rule": "SeedSequence([0x65766D70, salt, crc32(map), start, k]).generate_state(2) | 2**63",
-                "total": self.total().to_dict(), "maps": maps, "wall_seconds": self.wall_seconds,
-                "cpu_seconds": self.cpu_seconds, "runs": [asdict(r) for r in self.runs]}
+            maps[m] = dict(
+                prop.to_dict(),
+                starts={str(i): sp.to_dict() for i, sp in self.per_start(m).items()},
+                failed_near=[{"cell_centre": list(xy), "failures": c} for xy, c in self.failure_places(m)],
+            )
+        return {
+            "label": self.label,
+            "steps": self.steps,
+            "seeds_per_start": self.seeds,
+            "salt": self.salt,
+            "seed_rule": "SeedSequence([0x65766D70, salt, crc32(map), start, k]).generate_state(2) | 2**63",
+            "total": self.total().to_dict(),
+            "maps": maps,
+            "wall_seconds": self.wall_seconds,
+            "cpu_seconds": self.cpu_seconds,
+            "runs": [asdict(r) for r in self.runs],
+        }
 
 
 def _start_indices(world: WorldMap, starts: str | Sequence[int]) -> list[int]:
@@ -174,15 +192,27 @@ def _start_indices(world: WorldMap, starts: str | Sequence[int]) -> list[int]:
     out = [int(i) for i in starts]
     bad = [i for i in out if not 0 <= i < len(world.starts)]
     if bad:
-        raise UsageError(f"starts: {bad} outside the {len(world.starts)} starts (0..{len(world.starts) - 1}) of "
-                         f"map {world.name!r}")
+        raise UsageError(
+            f"starts: {bad} outside the {len(world.starts)} starts (0..{len(world.starts) - 1}) of map {world.name!r}"
+        )
     return out
 
 
-def assess(policy, maps: Iterable[str | WorldMap], *, encoder, cfg, actions: ActionSet | None = None,
-           starts: str | Sequence[int] = "all", seeds: int = 10, steps: int = 2000, salt: int = 0,
-           label: str = "policy", progress: Callable[[int, int, RunRecord], None] | None = None,
-           rollouts: str | None = None) -> Assessment:
+def assess(
+    policy,
+    maps: Iterable[str | WorldMap],
+    *,
+    encoder,
+    cfg,
+    actions: ActionSet | None = None,
+    starts: str | Sequence[int] = "all",
+    seeds: int = 10,
+    steps: int = 2000,
+    salt: int = 0,
+    label: str = "policy",
+    progress: Callable[[int, int, RunRecord], None] | None = None,
+    rollouts: str | None = None,
+) -> Assessment:
     """Run ``policy`` greedily for ``steps`` control steps from each start of each map, ``seeds`` times.
 
     ``policy``: a state → action table, or a callable on the :class:`Observation` (a ``reset()``
@@ -220,8 +250,18 @@ def assess(policy, maps: Iterable[str | WorldMap], *, encoder, cfg, actions: Act
             sampler = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
             res = runner.run(policy, w.starts[i], seed, steps, sampler)
             x, y, _ = res.extra["end"]
-            rec = RunRecord(w.name, i, k, seed, not res.failed, res.proper_steps, res.steps, res.negatives,
-                            res.failure_reason, (round(x, 3), round(y, 3)))
+            rec = RunRecord(
+                w.name,
+                i,
+                k,
+                seed,
+                not res.failed,
+                res.proper_steps,
+                res.steps,
+                res.negatives,
+                res.failure_reason,
+                (round(x, 3), round(y, 3)),
+            )
             out.runs.append(rec)
             if progress is not None:
                 progress(len(out.runs), total, rec)
@@ -232,6 +272,7 @@ def assess(policy, maps: Iterable[str | WorldMap], *, encoder, cfg, actions: Act
 def expand_maps(spec: str) -> list[str]:
     """``"training,test,eval"`` → map names; ``eval`` stands for every shipped evaluation-only map."""
     from .eval_maps import evaluation_maps
+
     out: list[str] = []
     for item in (s.strip() for s in spec.split(",")):
         if not item:
@@ -256,6 +297,7 @@ def parse_starts(spec: str) -> str | list[int]:
 def assess_artifact(directory: str | Path, maps: Iterable[str | WorldMap], **kw) -> Assessment:
     """:func:`assess` a saved greedy policy with its own encoder, task, robot and sonar models."""
     from .policy import SavedPolicy
+
     sp = SavedPolicy.load(directory)
     kw.setdefault("label", f"{directory} ({sp.label})")
     return assess(sp.policy, maps, encoder=sp.encoder, cfg=sp.cfg, actions=sp.actions, **kw)
@@ -264,6 +306,7 @@ def assess_artifact(directory: str | Path, maps: Iterable[str | WorldMap], **kw)
 def reactive_config():
     """The LearningConfig the reactive baseline is judged under: the wall-following preset, manual params."""
     from .config import load_task_config
+
     return load_task_config("wall_following", ["manual"], {})
 
 
@@ -272,6 +315,7 @@ def assess_reactive(maps: Iterable[str | WorldMap], params=None, cfg=None, **kw)
     from .learning import resolve_som
     from .reactive import ReactiveParams, ReactiveWallFollower
     from .som import StateEncoder
+
     cfg = cfg or reactive_config()
     actions = ActionSet(linear_speed=cfg.robot.linear_speed)
     policy = ReactiveWallFollower(actions, params or ReactiveParams())

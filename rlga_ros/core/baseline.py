@@ -7,6 +7,7 @@ for tabular TTD/Q-learning and needs no schedule tuned per run. When the robot i
 ``reset_after_negatives`` negative reinforcements) or an episode ends, the trajectory is cut and the robot
 is put at a random start pose of the training map — what an operator would do with a real robot.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -20,8 +21,15 @@ from .tasks import ProperControl, Task
 class TTDLearner(Learner):
     algo = "ttd"
 
-    def __init__(self, n_states: int, n_actions: int, task: Task, ttd: TTDParams, params: BaselineParams,
-                 rng: np.random.Generator):
+    def __init__(
+        self,
+        n_states: int,
+        n_actions: int,
+        task: Task,
+        ttd: TTDParams,
+        params: BaselineParams,
+        rng: np.random.Generator,
+    ):
         super().__init__(n_states, n_actions, task, ttd, rng)
         self.params = params
 

@@ -15,6 +15,7 @@ changed); then learning continues exactly where it was, so a run killed at any m
 with the same Q-table as a run never killed. ``checkpoint.json`` is a single small file replaced
 atomically; it is independent of the artefact files (:mod:`.artifacts`).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -29,8 +30,8 @@ from typing import Any
 import numpy as np
 
 from . import artifacts
-from .errors import RlgaError
 from .env import ControlEnv
+from .errors import RlgaError
 from .protocol import Observation
 
 FORMAT = "rlga_checkpoint"
@@ -62,8 +63,17 @@ def _json_digest(obj) -> str:
 def observation_digest(obs: Observation) -> str:
     """What the learner saw last (frame step/time excluded: the graph counts them from stamps)."""
     f = obs.frame
-    head = repr((int(obs.state), float(obs.reward), bool(obs.done), float(f.pose.x), float(f.pose.y),
-                 float(f.pose.theta), bool(f.bumper))).encode()
+    head = repr(
+        (
+            int(obs.state),
+            float(obs.reward),
+            bool(obs.done),
+            float(f.pose.x),
+            float(f.pose.y),
+            float(f.pose.theta),
+            bool(f.bumper),
+        )
+    ).encode()
     return _h(head + np.ascontiguousarray(f.ranges, dtype=np.float64).tobytes())
 
 
@@ -93,8 +103,9 @@ def state_digest(run, last_obs: Observation | None = None, sim=None) -> dict[str
 class Checkpointer:
     """Writes ``checkpoint.json`` every ``every`` answered commands (0: only when asked) and on :meth:`write`."""
 
-    def __init__(self, run, directory: str | Path, every: int = 1000, sim=None, commands: int = 0,
-                 written_by: str = "headless"):
+    def __init__(
+        self, run, directory: str | Path, every: int = 1000, sim=None, commands: int = 0, written_by: str = "headless"
+    ):
         self.run, self.dir, self.every, self.sim = run, Path(directory), int(every), sim
         self.commands = commands
         self.last_obs: Observation | None = None
@@ -107,25 +118,41 @@ class Checkpointer:
         if self.every and self.commands % self.every == 0:
             try:
                 self.write()
-            except OSError as e:          # a checkpoint that cannot be written must not stop learning
+            except OSError as e:  # a checkpoint that cannot be written must not stop learning
                 self.every = 0
-                print(f"error: could not write {self.dir / NAME} ({e}): no more checkpoints in this run",
-                      file=sys.stderr, flush=True)
+                print(
+                    f"error: could not write {self.dir / NAME} ({e}): no more checkpoints in this run",
+                    file=sys.stderr,
+                    flush=True,
+                )
 
     def document(self, finished: bool = False) -> dict:
         from .fields import to_mapping
+
         s = self.run.session
-        return {"format": FORMAT, "version": VERSION, "run_id": self.run.run_id, "seed": self.run.seed,
-                "config": to_mapping(self.run.cfg), "som": str(self.run.som_path),
-                "som_sha256": artifacts.sha256(self.run.som_path), "commands": self.commands,
-                "robot_steps": s.robot_steps, "robot_minutes": s.minutes, "finished": bool(finished),
-                "converged": bool(s.converged), "written_by": self.written_by, "unix_time": time.time(),
-                "digest": state_digest(self.run, self.last_obs, self.sim)}
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "run_id": self.run.run_id,
+            "seed": self.run.seed,
+            "config": to_mapping(self.run.cfg),
+            "som": str(self.run.som_path),
+            "som_sha256": artifacts.sha256(self.run.som_path),
+            "commands": self.commands,
+            "robot_steps": s.robot_steps,
+            "robot_minutes": s.minutes,
+            "finished": bool(finished),
+            "converged": bool(s.converged),
+            "written_by": self.written_by,
+            "unix_time": time.time(),
+            "digest": state_digest(self.run, self.last_obs, self.sim),
+        }
 
     def write(self, finished: bool = False) -> Path:
         path = self.dir / NAME
-        artifacts.atomic_write_bytes(path, (json.dumps(self.document(finished), indent=1, sort_keys=True)
-                                            + "\n").encode())
+        artifacts.atomic_write_bytes(
+            path, (json.dumps(self.document(finished), indent=1, sort_keys=True) + "\n").encode()
+        )
         return path
 
 
@@ -135,8 +162,10 @@ def read(directory: str | Path) -> dict:
     try:
         doc = json.loads(path.read_text())
     except FileNotFoundError:
-        raise CheckpointError(f"{path}: no checkpoint (was the run started with `rlga learn --out "
-                              f"{directory}` or the learner node's out_dir?)") from None
+        raise CheckpointError(
+            f"{path}: no checkpoint (was the run started with `rlga learn --out "
+            f"{directory}` or the learner node's out_dir?)"
+        ) from None
     except (OSError, ValueError) as e:
         raise CheckpointError(f"{path}: unreadable ({type(e).__name__}: {e})") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
@@ -153,11 +182,11 @@ def read(directory: str | Path) -> dict:
 
 @dataclass
 class Resumed:
-    run: Any                  # core.learning.LearningRun, at the checkpoint
-    env: ControlEnv           # its headless environment, at the checkpoint
-    doc: dict                 # the checkpoint document
+    run: Any  # core.learning.LearningRun, at the checkpoint
+    env: ControlEnv  # its headless environment, at the checkpoint
+    doc: dict  # the checkpoint document
     last_obs: Observation | None
-    replay_seconds: float     # wall time of the re-execution
+    replay_seconds: float  # wall time of the re-execution
     replay_cpu_seconds: float
 
 
@@ -165,6 +194,7 @@ def rebuild(doc: dict, where: str = NAME):
     """The LearningRun of a checkpoint document (its config and seed), its SOM checked."""
     from .config import ConfigError, learning_config_from_mapping
     from .learning import build_run
+
     try:
         cfg = learning_config_from_mapping(doc["config"], f"{where}: ")
         run = build_run(cfg, doc["seed"])
@@ -172,8 +202,10 @@ def rebuild(doc: dict, where: str = NAME):
         raise CheckpointError(f"{where}: cannot rebuild the run: {e}") from None
     sha = artifacts.sha256(run.som_path)
     if sha != doc["som_sha256"]:
-        raise CheckpointError(f"{where}: the state encoder {run.som_path} changed since the checkpoint "
-                              f"(SHA-256 {sha[:12]}…, checkpoint {doc['som_sha256'][:12]}…): cannot resume bit for bit")
+        raise CheckpointError(
+            f"{where}: the state encoder {run.som_path} changed since the checkpoint "
+            f"(SHA-256 {sha[:12]}…, checkpoint {doc['som_sha256'][:12]}…): cannot resume bit for bit"
+        )
     return run
 
 
@@ -182,8 +214,10 @@ def replay(run, env: ControlEnv, commands: int, where: str = NAME) -> Observatio
     session, last = run.session, None
     for i in range(commands):
         if session.pending is None or session.finished:
-            raise CheckpointError(f"{where}: the rebuilt run ended after {i} commands, the checkpoint has "
-                                  f"{commands}: the code or the configuration changed")
+            raise CheckpointError(
+                f"{where}: the rebuilt run ended after {i} commands, the checkpoint has "
+                f"{commands}: the code or the configuration changed"
+            )
         last = env.apply(session.pending)
         session.observe(last)
     return last
@@ -193,9 +227,11 @@ def verify(doc: dict, now: dict, where: str = NAME) -> None:
     """Every digest both sides have must be equal; else CheckpointError naming the differing ones."""
     diff = sorted(k for k, v in doc["digest"].items() if k in now and now[k] != v)
     if diff:
-        raise CheckpointError(f"{where}: the re-executed run differs from the checkpoint at command "
-                              f"{doc['commands']} in {', '.join(diff)}: the code, a map or the configuration "
-                              f"changed since it was written; cannot resume bit for bit")
+        raise CheckpointError(
+            f"{where}: the re-executed run differs from the checkpoint at command "
+            f"{doc['commands']} in {', '.join(diff)}: the code, a map or the configuration "
+            f"changed since it was written; cannot resume bit for bit"
+        )
 
 
 def resume(directory: str | Path) -> Resumed:
@@ -223,6 +259,7 @@ def _flat(d, prefix: str = "") -> dict:
 def differences(doc: dict, cfg, seed: int) -> list[str]:
     """Parameters (dotted) and ``seed`` in which ``cfg``/``seed`` differ from the checkpoint's run."""
     from .fields import to_mapping
+
     mine = _flat(json.loads(json.dumps(to_mapping(cfg), default=str)))
     theirs = _flat(doc["config"])
     diff = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))

@@ -26,6 +26,7 @@ the same distributions, checked statistically (test/test_compiled.py; docs/PERFO
 This module is the Python side (packing a map, encoder and task into arrays; :class:`CompiledJudge`);
 the kernels are in :mod:`.kernels`, imported (with numba) only when a compiled rollout is built.
 """
+
 from __future__ import annotations
 
 import importlib.util
@@ -82,8 +83,11 @@ def require_numba(key: str = "convergence.rollouts") -> None:
     """One-line error when the compiled backend is asked for on a machine without numba."""
     if not HAVE_NUMBA:
         from .config import ConfigError
-        raise ConfigError(f"{key}: 'compiled' needs numba (pip install numba, pinned in "
-                          f"requirements/constraints.txt); or set {key}=pymunk")
+
+        raise ConfigError(
+            f"{key}: 'compiled' needs numba (pip install numba, pinned in "
+            f"requirements/constraints.txt); or set {key}=pymunk"
+        )
 
 
 def kernel_seed(seed: int) -> int:
@@ -117,15 +121,21 @@ def pack_rays(sonar_cfg) -> np.ndarray:
     for i in range(n):
         for j in range(k):
             a = angles[i] + offs[j]
-            out[i * k + j] = (sonar_cfg.mount_radius * math.cos(angles[i]),
-                              sonar_cfg.mount_radius * math.sin(angles[i]), math.cos(a), math.sin(a))
+            out[i * k + j] = (
+                sonar_cfg.mount_radius * math.cos(angles[i]),
+                sonar_cfg.mount_radius * math.sin(angles[i]),
+                math.cos(a),
+                math.sin(a),
+            )
     return out
 
 
-def pack_params(sonar_cfg, robot_cfg, encoder=None, task_params=None, linear_speed: float = 0.1524,
-                failure_negatives: int = 3) -> tuple[np.ndarray, np.ndarray]:
+def pack_params(
+    sonar_cfg, robot_cfg, encoder=None, task_params=None, linear_speed: float = 0.1524, failure_negatives: int = 3
+) -> tuple[np.ndarray, np.ndarray]:
     """The float (``fp``) and int (``ip``) parameter vectors of the kernels."""
     from .simulator import COLLISION_BIAS, COLLISION_SLOP, WALL_RADIUS
+
     c, rc = sonar_cfg, robot_cfg
     fp = np.zeros(N_FP)
     ip = np.zeros(N_IP, dtype=np.int64)
@@ -138,7 +148,7 @@ def pack_params(sonar_cfg, robot_cfg, encoder=None, task_params=None, linear_spe
     fp[F_INC_W] = math.radians(2.0 * c.incidence_soft_deg) if soft else 1.0
     fp[F_COS_CRIT] = math.cos(math.radians(c.critical_incidence_deg)) - 1e-6
     fp[F_RADIUS], fp[F_WALL_R], fp[F_SLOP] = rc.radius, WALL_RADIUS, COLLISION_SLOP
-    fp[F_BIASC] = 1.0 - COLLISION_BIAS ** dt
+    fp[F_BIASC] = 1.0 - COLLISION_BIAS**dt
     fp[F_DT], fp[F_VMAX], fp[F_WMAX] = dt, rc.linear_speed, rc.max_angular_speed
     fp[F_LIN] = linear_speed
     ip[I_N], ip[I_K], ip[I_SUB], ip[I_ITER] = c.n_transducers, c.rays_per_cone, rc.substeps, 10
@@ -156,8 +166,12 @@ def pack_params(sonar_cfg, robot_cfg, encoder=None, task_params=None, linear_spe
 
 def encoder_arrays(encoder) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(sel, m1, c1, table) of a :class:`~rlga_ros.core.som.StateEncoder` (its precomputed terms)."""
-    return (np.ascontiguousarray(encoder._sel, dtype=np.int64), np.ascontiguousarray(encoder._m1),
-            np.ascontiguousarray(encoder._c1), np.ascontiguousarray(encoder._table, dtype=np.int64))
+    return (
+        np.ascontiguousarray(encoder._sel, dtype=np.int64),
+        np.ascontiguousarray(encoder._m1),
+        np.ascontiguousarray(encoder._c1),
+        np.ascontiguousarray(encoder._table, dtype=np.int64),
+    )
 
 
 @dataclass
@@ -182,14 +196,16 @@ class CompiledJudge:
     def __init__(self, world, encoder, task, actions, robot_cfg, sonar_cfg):
         require_numba()
         from . import kernels
+
         self._kernels = kernels
         if getattr(task, "name", None) != "wall_following":
             raise ValueError(f"compiled rollouts cover wall_following only, not {getattr(task, 'name', task)!r}")
         self.world = world
         self.seg = pack_segments(world.segments)
         self.rays = pack_rays(sonar_cfg)
-        self.fp, self.ip = pack_params(sonar_cfg, robot_cfg, encoder, task.p, actions.linear_speed,
-                                       task.failure_negatives)
+        self.fp, self.ip = pack_params(
+            sonar_cfg, robot_cfg, encoder, task.p, actions.linear_speed, task.failure_negatives
+        )
         self.sel, self.m1, self.c1, self.table = encoder_arrays(encoder)
         if self.m1.shape[0] != 2 * self.ip[I_P]:
             raise ValueError("compiled rollouts need a two-group encoder")
@@ -198,13 +214,19 @@ class CompiledJudge:
         self.angular = np.asarray(actions.angular_speeds, dtype=np.float64)
         self.n = sonar_cfg.n_transducers
         self.n_states = max(int(encoder.n_states), int(self.table.max()) + 1)
-        self._empty = (np.zeros((1, 3)), np.zeros((1, self.n)), np.zeros(1, np.int64), np.zeros(1),
-                       np.zeros(1, np.bool_))
+        self._empty = (
+            np.zeros((1, 3)),
+            np.zeros((1, self.n)),
+            np.zeros(1, np.int64),
+            np.zeros(1),
+            np.zeros(1, np.bool_),
+        )
 
     def run(self, policy, start, seed: int | None, steps: int, record: bool = False) -> Rollout:
         """One greedy run from ``start`` (a Pose, passed through the wire as the env does) with noise
         seeded by ``seed`` (None: noiseless)."""
         from .wire import wire_pose
+
         p = wire_pose(start)
         th0 = math.remainder(float(p.theta), _TWO_PI)
         pol = np.ascontiguousarray(policy, dtype=np.int64)
@@ -215,18 +237,47 @@ class CompiledJudge:
             bad = int(pol[(pol < 0) | (pol >= self.angular.shape[0])][0])
             raise ValueError(f"action {bad} outside 0..{self.angular.shape[0] - 1}")
         if record:
-            bufs = (np.zeros((steps + 1, 3)), np.zeros((steps + 1, self.n)), np.zeros(steps + 1, np.int64),
-                    np.zeros(steps + 1), np.zeros(steps + 1, np.bool_))
+            bufs = (
+                np.zeros((steps + 1, 3)),
+                np.zeros((steps + 1, self.n)),
+                np.zeros(steps + 1, np.int64),
+                np.zeros(steps + 1),
+                np.zeros(steps + 1, np.bool_),
+            )
         else:
             bufs = self._empty
         end = np.zeros(3)
         noise = seed is not None
         done, proper, failed, neg = self._kernels.rollout(
-            pol, self.angular, self.seg, self.rays, self.fp, self.ip, self.sel, self.m1, self.c1, self.table,
-            self.close, self.side, float(p.x), float(p.y), th0, int(steps),
-            kernel_seed(seed) if noise else 0, noise, record, *bufs, end)
-        out = Rollout(int(done), int(proper), bool(failed), int(neg), (float(end[0]), float(end[1]),
-                                                                          math.remainder(float(end[2]), _TWO_PI)))
+            pol,
+            self.angular,
+            self.seg,
+            self.rays,
+            self.fp,
+            self.ip,
+            self.sel,
+            self.m1,
+            self.c1,
+            self.table,
+            self.close,
+            self.side,
+            float(p.x),
+            float(p.y),
+            th0,
+            int(steps),
+            kernel_seed(seed) if noise else 0,
+            noise,
+            record,
+            *bufs,
+            end,
+        )
+        out = Rollout(
+            int(done),
+            int(proper),
+            bool(failed),
+            int(neg),
+            (float(end[0]), float(end[1]), math.remainder(float(end[2]), _TWO_PI)),
+        )
         if record:
             k = int(done) + 1
             out.poses, out.ranges, out.states, out.rewards, out.bumpers = (b[:k] for b in bufs)
@@ -244,6 +295,7 @@ def warm_up() -> float:
     from .paths import config_dir
     from .som import StateEncoder
     from .tasks import make_task
+
     t0 = time.perf_counter()
     cfg = LearningConfig()
     world = load_map(cfg.convergence.test_map)

@@ -9,6 +9,7 @@ the messages of one ring become a cycle. Written once here, they cannot drift ap
 The readers take anything shaped like the message (an rclpy message or a ``rosbags`` one): they use
 attributes only (``msg.header.stamp.sec``, ``msg.range``, ``msg.max_range`` ...).
 """
+
 from __future__ import annotations
 
 import math
@@ -20,12 +21,39 @@ from .fields import ParamError
 from .maps import Pose
 from .wire import quaternion_to_yaw
 
-__all__ = ["N_SONARS", "SONAR_FRAME_FORMAT", "STATE_JOINT", "READY_PREFIX", "LOCKSTEP_DEPTH", "SENSOR_DATA_DEPTH",
-           "RECORDER_NODE", "RECORDER_MATCHED", "QosSpec", "command_qos", "sensor_qos", "stamp_ns",
-           "sonar_frame_ids", "unprefixed", "scan_topic", "sonar_topics", "scan_readings", "FrameIndex", "reading",
-           "bumper_pressed", "pose_of",
-           "odom_value", "state_of", "add_reading", "add_extra", "Cycle", "CycleConfig", "StampAssembler",
-           "WindowAssembler", "make_assembler", "ParamError"]
+__all__ = [
+    "N_SONARS",
+    "SONAR_FRAME_FORMAT",
+    "STATE_JOINT",
+    "READY_PREFIX",
+    "LOCKSTEP_DEPTH",
+    "SENSOR_DATA_DEPTH",
+    "RECORDER_NODE",
+    "RECORDER_MATCHED",
+    "QosSpec",
+    "command_qos",
+    "sensor_qos",
+    "stamp_ns",
+    "sonar_frame_ids",
+    "unprefixed",
+    "scan_topic",
+    "sonar_topics",
+    "scan_readings",
+    "FrameIndex",
+    "reading",
+    "bumper_pressed",
+    "pose_of",
+    "odom_value",
+    "state_of",
+    "add_reading",
+    "add_extra",
+    "Cycle",
+    "CycleConfig",
+    "StampAssembler",
+    "WindowAssembler",
+    "make_assembler",
+    "ParamError",
+]
 
 SONAR_FRAME_FORMAT = "sonar_%02d"
 """frame_id of transducer i (``SONAR_FRAME_FORMAT % i``), also its frame in ``/tf_static``."""
@@ -49,6 +77,7 @@ RECORDER_MATCHED = "recorder/matched"
 
 # --------------------------------------------------------------------------------------------------
 # QoS
+
 
 @dataclass(frozen=True)
 class QosSpec:
@@ -77,6 +106,7 @@ def sensor_qos(choice: str, mode: str) -> QosSpec:
 
 # --------------------------------------------------------------------------------------------------
 # Names
+
 
 def stamp_ns(stamp: Any) -> int:
     """``builtin_interfaces/Time`` → integer nanoseconds (the key cycles are assembled by)."""
@@ -130,6 +160,7 @@ class FrameIndex:
 
 # --------------------------------------------------------------------------------------------------
 # Reading messages
+
 
 def reading(msg: Any) -> float:
     """One sonar reading in metres (float32 → float64), REP 117: +inf → max_range, −inf → min_range.
@@ -185,6 +216,7 @@ def state_of(msg: Any) -> int | None:
 
 # --------------------------------------------------------------------------------------------------
 # Cycle assembly from messages (the assemblers themselves: rlga_ros.core.cycles)
+
 
 def add_reading(assembler: Any, msg: Any, index: int, now: float | None = None) -> Cycle | None:
     """Feed one ``Range`` of transducer ``index`` to ``assembler``; the cycle it completes, if any."""

@@ -33,6 +33,7 @@ of readings in a row that are all older than the newest cycle (a republished cyc
 stamp itself, does not count). Both are large against the usual lateness (1 s vs. a few ms, and two
 whole cycles vs. a stray reading), so runs without jumps behave exactly as without the rule.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -51,20 +52,36 @@ __all__ = ["N_SONARS", "Cycle", "CycleConfig", "StampAssembler", "WindowAssemble
 class CycleConfig:
     """How readings become ring cycles (node parameters ``cycle.*``; docs/TOPICS.md, "Cycle assembly")."""
 
-    assembly: str = param("stamp", "stamp: a cycle is one header.stamp (the simulator); window: the newest "
-                                   "reading of each transducer within `window_s` (real drivers stamp each "
-                                   "transducer when it fires)", choices=("stamp", "window"))
-    window_s: float = param(0.0, "window: the longest span of one cycle's stamps [s]; 0 = one control period",
-                            0.0, 3600.0)
-    missing: str = param("hold", "window: a transducer missing when a cycle closes: hold (drop the cycle) or "
-                                 "last (use its last reading if not older than `max_age_s`)",
-                         choices=("hold", "last"))
-    max_age_s: float = param(0.0, "missing: last: oldest reading that may fill a gap [s]; 0 = 1.5 windows",
-                             0.0, 3600.0)
-    settle_s: float = param(0.0, "window: close an incomplete cycle this long (wall) after its first reading "
-                                 "arrived [s]; 0 = half a window", 0.0, 3600.0)
-    resync_s: float = param(1.0, "a stamp this far behind the newest cycle is a clock jump (driver restart): "
-                                 "warn and start over [s]", 0.0, 3600.0, lo_open=True)
+    assembly: str = param(
+        "stamp",
+        "stamp: a cycle is one header.stamp (the simulator); window: the newest "
+        "reading of each transducer within `window_s` (real drivers stamp each "
+        "transducer when it fires)",
+        choices=("stamp", "window"),
+    )
+    window_s: float = param(
+        0.0, "window: the longest span of one cycle's stamps [s]; 0 = one control period", 0.0, 3600.0
+    )
+    missing: str = param(
+        "hold",
+        "window: a transducer missing when a cycle closes: hold (drop the cycle) or "
+        "last (use its last reading if not older than `max_age_s`)",
+        choices=("hold", "last"),
+    )
+    max_age_s: float = param(0.0, "missing: last: oldest reading that may fill a gap [s]; 0 = 1.5 windows", 0.0, 3600.0)
+    settle_s: float = param(
+        0.0,
+        "window: close an incomplete cycle this long (wall) after its first reading arrived [s]; 0 = half a window",
+        0.0,
+        3600.0,
+    )
+    resync_s: float = param(
+        1.0,
+        "a stamp this far behind the newest cycle is a clock jump (driver restart): warn and start over [s]",
+        0.0,
+        3600.0,
+        lo_open=True,
+    )
 
 
 class Cycle:
@@ -77,14 +94,14 @@ class Cycle:
         self.ranges = np.full(N_SONARS, np.nan)
         self.have = np.zeros(N_SONARS, dtype=bool)
         self.extras: dict[str, Any] = {}
-        self.filled = 0             # transducers filled with their last reading (missing: last)
-        self.oldest_ns = ns         # oldest reading used
-        self.arrived: float | None = None   # caller's clock when its newest reading arrived (window rule)
+        self.filled = 0  # transducers filled with their last reading (missing: last)
+        self.oldest_ns = ns  # oldest reading used
+        self.arrived: float | None = None  # caller's clock when its newest reading arrived (window rule)
 
 
 class _Counts:
     complete = dropped = late = duplicates = resyncs = filled = 0
-    _late_run = 0                   # readings in a row older than the newest cycle
+    _late_run = 0  # readings in a row older than the newest cycle
     _late_limit = 2 * N_SONARS
 
     def _warn(self, text: str) -> None:
@@ -108,8 +125,14 @@ class StampAssembler(_Counts):
     cycles pending until they complete or ``max_pending`` pushes them out.
     """
 
-    def __init__(self, extras: Iterable[str] = (), max_pending: int = 16, resync_ns: int = 1_000_000_000,
-                 warn: Callable[[str], None] | None = None, drop_older: bool = True):
+    def __init__(
+        self,
+        extras: Iterable[str] = (),
+        max_pending: int = 16,
+        resync_ns: int = 1_000_000_000,
+        warn: Callable[[str], None] | None = None,
+        drop_older: bool = True,
+    ):
         self.extras = tuple(extras)
         self._late_limit = 2 * (N_SONARS + len(self.extras))
         self.drop_older = drop_older
@@ -122,8 +145,10 @@ class StampAssembler(_Counts):
     def _resync(self, ns: int) -> None:
         self.resyncs += 1
         self._late_run = 0
-        self._warn(f"sonar stamps jumped back {(self.last_ns - ns) * 1e-9:.3f} s (from {self.last_ns * 1e-9:.3f} "
-                   f"to {ns * 1e-9:.3f} s: driver restart or clock jump): resynchronising")
+        self._warn(
+            f"sonar stamps jumped back {(self.last_ns - ns) * 1e-9:.3f} s (from {self.last_ns * 1e-9:.3f} "
+            f"to {ns * 1e-9:.3f} s: driver restart or clock jump): resynchronising"
+        )
         self.dropped += len(self.pending)
         self.pending.clear()
         self.last_ns = -1
@@ -187,7 +212,7 @@ class StampAssembler(_Counts):
             return None
         del self.pending[c.ns]
         for ns in [k for k in self.pending if (k < c.ns and self.drop_older) or k - c.ns > self.resync_ns]:
-            del self.pending[ns]          # older incomplete ones, and far-future garbage
+            del self.pending[ns]  # older incomplete ones, and far-future garbage
             self.dropped += 1
         self.last_ns = max(self.last_ns, c.ns)
         self.complete += 1
@@ -199,9 +224,15 @@ class WindowAssembler(_Counts):
 
     extras: tuple = ()
 
-    def __init__(self, window_ns: int, missing: str = "hold", max_age_ns: int | None = None,
-                 resync_ns: int = 1_000_000_000, warn: Callable[[str], None] | None = None,
-                 settle_s: float | None = None):
+    def __init__(
+        self,
+        window_ns: int,
+        missing: str = "hold",
+        max_age_ns: int | None = None,
+        resync_ns: int = 1_000_000_000,
+        warn: Callable[[str], None] | None = None,
+        settle_s: float | None = None,
+    ):
         if missing not in ("hold", "last"):
             raise ValueError(f"missing: must be hold or last, got {missing!r}")
         self.window_ns = int(window_ns)
@@ -210,17 +241,17 @@ class WindowAssembler(_Counts):
         self.resync_ns = int(resync_ns)
         self.warn = warn
         self.settle_s = 0.5 * window_ns * 1e-9 if settle_s is None else float(settle_s)
-        self.opened_at: float | None = None       # caller's clock when the open cycle got its first reading
+        self.opened_at: float | None = None  # caller's clock when the open cycle got its first reading
         self._reset()
 
     def _reset(self) -> None:
         self.open = np.zeros(N_SONARS, dtype=bool)
         self.open_ns = np.zeros(N_SONARS, dtype=np.int64)
         self.open_val = np.full(N_SONARS, np.nan)
-        self.open_at = np.full(N_SONARS, np.nan)                     # arrival (caller's clock) of open readings
-        self.last_ns_of = np.full(N_SONARS, -1, dtype=np.int64)     # newest reading per transducer
+        self.open_at = np.full(N_SONARS, np.nan)  # arrival (caller's clock) of open readings
+        self.last_ns_of = np.full(N_SONARS, -1, dtype=np.int64)  # newest reading per transducer
         self.last_val = np.full(N_SONARS, np.nan)
-        self.last_ns = -1                                           # stamp of the last emitted cycle
+        self.last_ns = -1  # stamp of the last emitted cycle
 
     @property
     def pending(self) -> dict:
@@ -230,8 +261,10 @@ class WindowAssembler(_Counts):
     def _resync(self, ns: int, ref: int) -> None:
         self.resyncs += 1
         self._late_run = 0
-        self._warn(f"sonar stamps jumped back {(ref - ns) * 1e-9:.3f} s (from {ref * 1e-9:.3f} to {ns * 1e-9:.3f} s: "
-                   f"driver restart or clock jump): resynchronising")
+        self._warn(
+            f"sonar stamps jumped back {(ref - ns) * 1e-9:.3f} s (from {ref * 1e-9:.3f} to {ns * 1e-9:.3f} s: "
+            f"driver restart or clock jump): resynchronising"
+        )
         if self.open.any():
             self.dropped += 1
         self._reset()
@@ -261,14 +294,14 @@ class WindowAssembler(_Counts):
         if self.open.any():
             lo, hi = int(self.open_ns[self.open].min()), int(self.open_ns[self.open].max())
             if self.open[index] and ns <= self.open_ns[index]:
-                self.duplicates += 1                 # an older or repeated reading of an open transducer
+                self.duplicates += 1  # an older or repeated reading of an open transducer
                 return None
-            if hi - ns > self.window_ns:             # too old for the open cycle
+            if hi - ns > self.window_ns:  # too old for the open cycle
                 self.late += 1
                 self._remember(ns, index, value)
                 return None
             if self.open[index] or ns - lo > self.window_ns:
-                out = self._close()                  # the next ring began / the window is full
+                out = self._close()  # the next ring began / the window is full
                 if ns <= self.last_ns:
                     self.late += 1
                     self._remember(ns, index, value)
@@ -314,8 +347,13 @@ class WindowAssembler(_Counts):
         raise ValueError("the window rule assembles sonar only (bumper and odometry: their newest value)")
 
 
-def make_assembler(cfg: CycleConfig, control_period: float, extras: Iterable[str] = (),
-                   warn: Callable[[str], None] | None = None, bag: bool = False):
+def make_assembler(
+    cfg: CycleConfig,
+    control_period: float,
+    extras: Iterable[str] = (),
+    warn: Callable[[str], None] | None = None,
+    bag: bool = False,
+):
     """The assembler ``cfg`` asks for; ``extras`` (keys completed by stamp) only with ``assembly: stamp``;
     ``bag``: reading a recording (older incomplete cycles stay pending, see :class:`StampAssembler`)."""
     resync = int(round(cfg.resync_s * 1e9))
@@ -325,9 +363,12 @@ def make_assembler(cfg: CycleConfig, control_period: float, extras: Iterable[str
         return StampAssembler(extras, resync_ns=resync, warn=warn)
     extras = tuple(extras)
     if extras:
-        raise ValueError(f"cycle.assembly: window assembles sonar only; {', '.join(extras)} cannot be part of "
-                         f"the cycle by stamp (use their newest value)")
+        raise ValueError(
+            f"cycle.assembly: window assembles sonar only; {', '.join(extras)} cannot be part of "
+            f"the cycle by stamp (use their newest value)"
+        )
     window = cfg.window_s or control_period
     max_age = cfg.max_age_s or 1.5 * window
-    return WindowAssembler(int(round(window * 1e9)), cfg.missing, int(round(max_age * 1e9)), resync, warn,
-                           cfg.settle_s or 0.5 * window)
+    return WindowAssembler(
+        int(round(window * 1e9)), cfg.missing, int(round(max_age * 1e9)), resync, warn, cfg.settle_s or 0.5 * window
+    )

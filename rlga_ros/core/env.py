@@ -3,6 +3,7 @@
 This is the in-process stand-in for the node graph (sim → encoder → learner). Observations are made
 by :func:`make_observation`, which the learner node calls too, so both see the same values.
 """
+
 from __future__ import annotations
 
 from .actions import ActionSet
@@ -20,8 +21,9 @@ def make_observation(frame: SensorFrame, state: int, task: Task) -> Observation:
 
 def as_received(frame: SensorFrame) -> SensorFrame:
     """The frame as a node receives it from the simulator node's messages (see :mod:`.wire`)."""
-    return SensorFrame(frame.step, frame.time, wire_pose(frame.pose), wire_ranges(frame.ranges), frame.bumper,
-                       frame.velocity)
+    return SensorFrame(
+        frame.step, frame.time, wire_pose(frame.pose), wire_ranges(frame.ranges), frame.bumper, frame.velocity
+    )
 
 
 class ControlEnv:
@@ -29,7 +31,7 @@ class ControlEnv:
 
     def __init__(self, sim: Simulator, encoder, task: Task, actions: ActionSet):
         self.sim, self.encoder, self.task, self.actions = sim, encoder, task, actions
-        self.last_frame: SensorFrame | None = None     # the simulator's last frame, before the wire
+        self.last_frame: SensorFrame | None = None  # the simulator's last frame, before the wire
 
     def observe(self, frame: SensorFrame) -> Observation:
         self.last_frame = frame

@@ -6,10 +6,10 @@ included — keeps its traceback. The specific types (``MapError``, ``ConfigErro
 ``ArtifactError``, ``BagError``, the nodes' ``ParamError``) derive from it *and* from ``ValueError``,
 so code that already catches ``ValueError`` keeps working.
 """
+
 from __future__ import annotations
 
 #: process exit code for usage errors and bad input (files, parameters, arguments)
-from .exit_codes import USAGE as EXIT_BAD_INPUT  # noqa: E402  (= 2; the one table: core/exit_codes.py)
 
 
 class RlgaError(Exception):

@@ -7,6 +7,7 @@ visible wherever a map is named (CLI, parameter files, artefacts). A map is eval
 (:func:`~rlga_ros.core.learning.build_run`): neither the training map nor the convergence check's map
 may be one, since the check decides when learning stops and so is part of learning.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -32,7 +33,9 @@ def evaluation_maps() -> list[str]:
 def refuse_for_learning(world: WorldMap, key: str) -> WorldMap:
     """Raise :class:`ConfigError` if ``world`` (the map of parameter ``key``) is evaluation-only."""
     if is_evaluation_only(world):
-        raise ConfigError(f"{key}: map {world.name!r} ({world.source}) is evaluation-only (its name starts "
-                          f"with {EVAL_PREFIX!r}); learning never sees it — learn in e.g. 'training', judge "
-                          f"convergence in 'test', and assess on it with `rlga evaluate DIR --maps {world.name}`")
+        raise ConfigError(
+            f"{key}: map {world.name!r} ({world.source}) is evaluation-only (its name starts "
+            f"with {EVAL_PREFIX!r}); learning never sees it — learn in e.g. 'training', judge "
+            f"convergence in 'test', and assess on it with `rlga evaluate DIR --maps {world.name}`"
+        )
     return world

@@ -6,6 +6,7 @@ own rule (:class:`~rlga_ros.core.tasks.ProperControl`): no run of ``failure_nega
 negative reinforcements; in an episodic task (door traversal) every attempt must also succeed within
 ``episode_steps``, after which the robot starts again at a sampled start pose.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -25,13 +26,13 @@ from .tasks import ProperControl, Task
 
 @dataclass
 class EvalResult:
-    steps: int                       # steps run
-    proper_steps: int                # steps before control failed (== steps when it never failed)
+    steps: int  # steps run
+    proper_steps: int  # steps before control failed (== steps when it never failed)
     failed: bool
     negatives: int
-    episodes: int                    # successful episodes (episodic tasks)
+    episodes: int  # successful episodes (episodic tasks)
     poses: np.ndarray | None = None  # (steps+1, 3) x, y, theta when recorded
-    ranges: np.ndarray | None = None # (steps+1, 16) when recorded
+    ranges: np.ndarray | None = None  # (steps+1, 16) when recorded
     states: np.ndarray | None = None
     failure_reason: str = ""
     extra: dict = field(default_factory=dict)
@@ -41,8 +42,16 @@ class EvalResult:
         return not self.failed
 
 
-def run_policy(policy: np.ndarray | Callable[[Observation], int], env: ControlEnv, task: Task, steps: int, start: Pose,
-               rng: np.random.Generator, record: bool = False, stop_on_failure: bool = True) -> EvalResult:
+def run_policy(
+    policy: np.ndarray | Callable[[Observation], int],
+    env: ControlEnv,
+    task: Task,
+    steps: int,
+    start: Pose,
+    rng: np.random.Generator,
+    record: bool = False,
+    stop_on_failure: bool = True,
+) -> EvalResult:
     """Drive ``env`` with ``policy`` from ``start`` for up to ``steps`` control steps.
 
     ``policy`` is a state → action table (indexed by the SOM state), or a callable that takes the
@@ -81,15 +90,22 @@ def run_policy(policy: np.ndarray | Callable[[Observation], int], env: ControlEn
         if failed and stop_on_failure:
             steps = k + 1
             break
-    res = EvalResult(steps=steps, proper_steps=proper, failed=failed, negatives=int(negatives),
-                     episodes=episodes, failure_reason=reason)
+    res = EvalResult(
+        steps=steps,
+        proper_steps=proper,
+        failed=failed,
+        negatives=int(negatives),
+        episodes=episodes,
+        failure_reason=reason,
+    )
     if record:
         res.poses, res.ranges, res.states = np.array(poses), np.array(ranges), np.array(states, dtype=np.int64)
     return res
 
 
-def run_attempt(policy: np.ndarray | Callable[[Observation], int], env: ControlEnv, task: Task, start: Pose,
-                record: bool = False) -> EvalResult:
+def run_attempt(
+    policy: np.ndarray | Callable[[Observation], int], env: ControlEnv, task: Task, start: Pose, record: bool = False
+) -> EvalResult:
     """One attempt of an episodic task from ``start``: success (``failed`` False) when the episode ends
     (``task.done``) within ``task.episode_steps`` without a local problem; nothing after the episode is run."""
     act = policy if callable(policy) else (lambda o: policy[o.state])
@@ -109,8 +125,9 @@ def run_attempt(policy: np.ndarray | Callable[[Observation], int], env: ControlE
             res = EvalResult(k + 1, k + 1, False, int(negatives), 1)
             break
     if res is None:
-        res = EvalResult(task.episode_steps, task.episode_steps, True, int(negatives), 0,
-                         failure_reason="episode timeout")
+        res = EvalResult(
+            task.episode_steps, task.episode_steps, True, int(negatives), 0, failure_reason="episode timeout"
+        )
     if record:
         res.poses = np.array([(o.frame.pose.x, o.frame.pose.y, o.frame.pose.theta) for o in trace])
         res.ranges = np.array([o.frame.ranges for o in trace])
@@ -128,8 +145,16 @@ class Rollouts:
     which falls back to pymunk where the kernels do not apply (door traversal, callable policies).
     """
 
-    def __init__(self, world: WorldMap, encoder, task, actions, robot: RobotConfig | None = None,
-                 sonar: SonarConfig | None = None, backend: str = "pymunk"):
+    def __init__(
+        self,
+        world: WorldMap,
+        encoder,
+        task,
+        actions,
+        robot: RobotConfig | None = None,
+        sonar: SonarConfig | None = None,
+        backend: str = "pymunk",
+    ):
         if backend not in compiled.BACKENDS:
             raise ValueError(f"rollouts backend must be one of {compiled.BACKENDS}, got {backend!r}")
         if backend == "compiled":
@@ -142,26 +167,41 @@ class Rollouts:
     def uses_compiled(self, policy) -> bool:
         return self.backend == "compiled" and compiled.supports(self.task, policy)
 
-    def run(self, policy, start: Pose, seed: int, steps: int, sampler: np.random.Generator | None = None,
-            record: bool = False) -> EvalResult:
+    def run(
+        self,
+        policy,
+        start: Pose,
+        seed: int,
+        steps: int,
+        sampler: np.random.Generator | None = None,
+        record: bool = False,
+    ) -> EvalResult:
         """``steps`` greedy steps from ``start`` with sonar noise seeded by ``seed``, stopped at the first
         failure; ``sampler`` draws episodic restarts (pymunk path; default ``default_rng(seed)``).
         ``extra['end']`` is the final (x, y, theta), ``extra['backend']`` the path taken."""
         if self.uses_compiled(policy):
             if self._judge is None:
-                self._judge = compiled.CompiledJudge(self.world, self.encoder, self.task, self.actions,
-                                                     self.robot, self.sonar)
+                self._judge = compiled.CompiledJudge(
+                    self.world, self.encoder, self.task, self.actions, self.robot, self.sonar
+                )
             r = self._judge.run(policy, start, seed, steps, record)
-            res = EvalResult(steps=r.steps, proper_steps=r.proper_steps, failed=r.failed, negatives=r.negatives,
-                             episodes=0, failure_reason="local problem" if r.failed else "")
+            res = EvalResult(
+                steps=r.steps,
+                proper_steps=r.proper_steps,
+                failed=r.failed,
+                negatives=r.negatives,
+                episodes=0,
+                failure_reason="local problem" if r.failed else "",
+            )
             if record:
                 res.poses, res.ranges, res.states = r.poses, r.ranges, r.states
             res.extra.update(end=r.end, backend="compiled")
             return res
         sim = Simulator(self.world, self.robot, self.sonar, seed=seed)
         env = ControlEnv(sim, self.encoder, self.task, self.actions)
-        res = run_policy(policy, env, self.task, steps, start,
-                         np.random.default_rng(seed) if sampler is None else sampler, record)
+        res = run_policy(
+            policy, env, self.task, steps, start, np.random.default_rng(seed) if sampler is None else sampler, record
+        )
         p = sim.pose
         res.extra.update(end=(p.x, p.y, p.theta), backend="pymunk")
         return res
@@ -191,19 +231,36 @@ class ConvergenceCheck:
       passed with 0.73 at p = 0.97, 0.20 at p = 0.93, 0.05 at p = 0.90, 0.004 at p = 0.85 (docs/LEARNING.md).
     """
 
-    def __init__(self, world: WorldMap, encoder, task: Task, actions: ActionSet, steps: int, start_index: int,
-                 seed: int, runs: int = 1, sim_kwargs: dict | None = None, rule: str = "paper", rounds: int = 2,
-                 also: list | None = None, attempts: int = 60, attempt_failures: int = 2, rollouts: str = "pymunk"):
+    def __init__(
+        self,
+        world: WorldMap,
+        encoder,
+        task: Task,
+        actions: ActionSet,
+        steps: int,
+        start_index: int,
+        seed: int,
+        runs: int = 1,
+        sim_kwargs: dict | None = None,
+        rule: str = "paper",
+        rounds: int = 2,
+        also: list | None = None,
+        attempts: int = 60,
+        attempt_failures: int = 2,
+        rollouts: str = "pymunk",
+    ):
         if not 0 <= start_index < len(world.starts):
-            raise ValueError(f"convergence.test_start {start_index} outside the {len(world.starts)} starts of "
-                             f"map {world.name!r}")
+            raise ValueError(
+                f"convergence.test_start {start_index} outside the {len(world.starts)} starts of map {world.name!r}"
+            )
         if rule not in ("paper", "certified", "attempts"):
             raise ValueError(f"convergence.rule must be 'paper', 'certified' or 'attempts', got {rule!r}")
         if also and rule != "certified":
             raise ValueError(f"convergence.also_maps needs convergence.rule 'certified', not {rule!r}")
         if rule == "attempts" and task is not None and task.episode_steps is None:
-            raise ValueError("convergence.rule 'attempts' needs an episodic task (e.g. door_traversal): "
-                             "this task has no episodes")
+            raise ValueError(
+                "convergence.rule 'attempts' needs an episodic task (e.g. door_traversal): this task has no episodes"
+            )
         self.world, self.encoder, self.task, self.actions = world, encoder, task, actions
         self.steps, self.seed, self.runs, self.rule, self.rounds = steps, seed, runs, rule, rounds
         self.start_index = start_index
@@ -212,20 +269,25 @@ class ConvergenceCheck:
         self.also = list(also or [])
         self.attempts, self.attempt_failures = attempts, attempt_failures
         self.calls = 0
-        self.rollouts = Rollouts(world, encoder, task, actions, self.sim_kwargs.get("robot"),
-                                 self.sim_kwargs.get("sonar"), rollouts)
-        self.also_rollouts = [Rollouts(w, encoder, t, actions, self.sim_kwargs.get("robot"),
-                                       self.sim_kwargs.get("sonar"), rollouts) for w, t in self.also]
+        self.rollouts = Rollouts(
+            world, encoder, task, actions, self.sim_kwargs.get("robot"), self.sim_kwargs.get("sonar"), rollouts
+        )
+        self.also_rollouts = [
+            Rollouts(w, encoder, t, actions, self.sim_kwargs.get("robot"), self.sim_kwargs.get("sonar"), rollouts)
+            for w, t in self.also
+        ]
 
     @classmethod
-    def from_config(cls, world: WorldMap, encoder, task: Task, actions: ActionSet, cfg, seed: int
-                    ) -> "ConvergenceCheck":
+    def from_config(
+        cls, world: WorldMap, encoder, task: Task, actions: ActionSet, cfg, seed: int
+    ) -> "ConvergenceCheck":
         """The judge a LearningConfig describes (``cfg.convergence``, robot and sonar models)."""
         from .config import ConfigError
         from .errors import RlgaError
         from .eval_maps import refuse_for_learning
         from .maps import load_map
         from .tasks import make_task
+
         c = cfg.convergence
         also = []
         for name in (m.strip() for m in c.also_maps.split(",")):
@@ -236,9 +298,23 @@ class ConvergenceCheck:
                     raise ConfigError(f"convergence.also_maps: {e}") from None
                 w = refuse_for_learning(w, "convergence.also_maps")
                 also.append((w, make_task(cfg.task, w, cfg)))
-        return cls(world, encoder, task, actions, c.steps, c.test_start, seed, c.runs,
-                   sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar}, rule=c.rule, rounds=c.rounds, also=also,
-                   attempts=c.attempts, attempt_failures=c.attempt_failures, rollouts=c.rollouts)
+        return cls(
+            world,
+            encoder,
+            task,
+            actions,
+            c.steps,
+            c.test_start,
+            seed,
+            c.runs,
+            sim_kwargs={"robot": cfg.robot, "sonar": cfg.sonar},
+            rule=c.rule,
+            rounds=c.rounds,
+            also=also,
+            attempts=c.attempts,
+            attempt_failures=c.attempt_failures,
+            rollouts=c.rollouts,
+        )
 
     @property
     def certificate_runs(self) -> int:
@@ -254,20 +330,29 @@ class ConvergenceCheck:
         if self.rule == "paper":
             out = []
             for i, start in enumerate(self.starts):
-                seed = self.seed * 1_000_003 + call if i == 0 else \
-                    int(np.random.SeedSequence([self.seed, call, i]).generate_state(1)[0])
+                seed = (
+                    self.seed * 1_000_003 + call
+                    if i == 0
+                    else int(np.random.SeedSequence([self.seed, call, i]).generate_state(1)[0])
+                )
                 out.append((start, seed))
             return out
         n = len(self.world.starts)
         first = (self.start_index + call) % n
         order = [(first, 0)] + [(i, r) for r in range(self.rounds) for i in range(n) if (i, r) != (first, 0)]
-        return [(self.world.starts[i], int(np.random.SeedSequence([self.seed, 7, call, j]).generate_state(1)[0]))
-                for j, (i, r) in enumerate(order)]
+        return [
+            (self.world.starts[i], int(np.random.SeedSequence([self.seed, 7, call, j]).generate_state(1)[0]))
+            for j, (i, r) in enumerate(order)
+        ]
 
     def also_plan(self, call: int) -> list[tuple[int, int, int]]:
         """(map index in ``also``, start index, noise seed) of the further maps' runs of call ``call``."""
-        return [(k, i, int(np.random.SeedSequence([self.seed, 8, call, k, i, r]).generate_state(1)[0]))
-                for k, (w, _) in enumerate(self.also) for r in range(self.rounds) for i in range(len(w.starts))]
+        return [
+            (k, i, int(np.random.SeedSequence([self.seed, 8, call, k, i, r]).generate_state(1)[0]))
+            for k, (w, _) in enumerate(self.also)
+            for r in range(self.rounds)
+            for i in range(len(w.starts))
+        ]
 
     def attempt_seeds(self, call: int) -> list[int]:
         """Noise (and start-sampling) seed of every attempt of call ``call`` (rule 'attempts')."""
@@ -291,12 +376,16 @@ class ConvergenceCheck:
             if failures > self.attempt_failures:
                 break
         ok = failures <= self.attempt_failures
-        out = EvalResult(steps=steps, proper_steps=steps if ok else steps - res.steps + res.proper_steps,
-                         failed=not ok, negatives=0, episodes=episodes,
-                         failure_reason="" if ok else f"{failures} failed attempts")
-        out.extra.update(runs=episodes + failures, passed=episodes, required=self.certificate_runs,
-                         failures=failures)
-        if record:                       # the attempts one after another, as the paper-rule run shows them
+        out = EvalResult(
+            steps=steps,
+            proper_steps=steps if ok else steps - res.steps + res.proper_steps,
+            failed=not ok,
+            negatives=0,
+            episodes=episodes,
+            failure_reason="" if ok else f"{failures} failed attempts",
+        )
+        out.extra.update(runs=episodes + failures, passed=episodes, required=self.certificate_runs, failures=failures)
+        if record:  # the attempts one after another, as the paper-rule run shows them
             out.poses = np.concatenate([t.poses for t in traces])
             out.ranges = np.concatenate([t.ranges for t in traces])
             out.states = np.concatenate([t.states for t in traces])

@@ -3,6 +3,7 @@
 Why here and not in the executor node: both are decisions (is this artefact usable? must the robot
 stop now?) that a test can check without DDS, and the node only wires them to timers and topics.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -23,14 +24,19 @@ def check_policy(policy, q, n_states: int, n_actions: int, where: str = "policy"
     if len(policy) != n_states:
         raise ValueError(f"{where}: the policy has {len(policy)} states, the state encoder (som.npz) {n_states}")
     if q.ndim != 2 or q.shape != (n_states, n_actions):
-        raise ValueError(f"{where}: the Q-table has shape {q.shape}, expected ({n_states} states, "
-                         f"{n_actions} actions of the action table)")
-    if not np.issubdtype(policy.dtype, np.integer) and not (np.isfinite(policy).all() and
-                                                             (policy == np.round(policy)).all()):
+        raise ValueError(
+            f"{where}: the Q-table has shape {q.shape}, expected ({n_states} states, "
+            f"{n_actions} actions of the action table)"
+        )
+    if not np.issubdtype(policy.dtype, np.integer) and not (
+        np.isfinite(policy).all() and (policy == np.round(policy)).all()
+    ):
         raise ValueError(f"{where}: policy entries must be integer action indices")
     if len(policy) and (policy.min() < 0 or policy.max() >= n_actions):
-        raise ValueError(f"{where}: policy uses action {int(policy.max() if policy.max() >= n_actions else policy.min())}"
-                         f", the action table has {n_actions} (0..{n_actions - 1})")
+        raise ValueError(
+            f"{where}: policy uses action {int(policy.max() if policy.max() >= n_actions else policy.min())}"
+            f", the action table has {n_actions} (0..{n_actions - 1})"
+        )
 
 
 class Watchdog:
@@ -46,7 +52,7 @@ class Watchdog:
         self.repeat_s = float(repeat_s)
         self.last_cycle: float | None = None
         self.last_zero: float | None = None
-        self.tripped_after: float | None = None     # wall seconds from the last cycle to the first zero
+        self.tripped_after: float | None = None  # wall seconds from the last cycle to the first zero
 
     def cycle(self, now: float) -> None:
         self.last_cycle = now

@@ -2,6 +2,7 @@
 
 Shells and CI tell the outcomes apart by these numbers; README.md ("Exit codes") documents them.
 """
+
 from __future__ import annotations
 
 OK = 0
@@ -17,14 +18,20 @@ INTERRUPTED = 130
 """A run with a goal (learning) was stopped by SIGINT/SIGTERM before reaching it (128 + SIGINT);
 what was learnt is saved."""
 
-NAMES = {OK: "ok", FAILURE: "failure", USAGE: "usage or bad input", NOT_CONVERGED: "not converged",
-         INTERRUPTED: "interrupted"}
+NAMES = {
+    OK: "ok",
+    FAILURE: "failure",
+    USAGE: "usage or bad input",
+    NOT_CONVERGED: "not converged",
+    INTERRUPTED: "interrupted",
+}
 
 
 def describe(code: int) -> str:
     """``'3 (not converged)'``; a negative ``Popen.returncode`` -N is 'killed by signal N'."""
     if code < 0:
         import signal
+
         try:
             return f"killed by {signal.Signals(-code).name}"
         except ValueError:

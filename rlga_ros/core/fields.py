@@ -7,6 +7,7 @@ same metadata validates YAML files and ``--set``, checks a dataclass built in co
 behind ``RobotConfig.validate()``), and becomes the ROS 2 parameter descriptors in the node shells: a
 range is written once.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -41,11 +42,16 @@ def field_meta(cls: type, f: dataclasses.Field) -> dict[str, Any]:
     return dict(f.metadata or {})
 
 
-def param(default: Any, doc: str, lo: float | None = None, hi: float | None = None,
-          choices: tuple | None = None, lo_open: bool = False) -> Any:
+def param(
+    default: Any,
+    doc: str,
+    lo: float | None = None,
+    hi: float | None = None,
+    choices: tuple | None = None,
+    lo_open: bool = False,
+) -> Any:
     """A dataclass field carrying its description and valid range (inclusive unless ``lo_open``)."""
-    return field(default=default, metadata={"doc": doc, "lo": lo, "hi": hi, "choices": choices,
-                                            "lo_open": lo_open})
+    return field(default=default, metadata={"doc": doc, "lo": lo, "hi": hi, "choices": choices, "lo_open": lo_open})
 
 
 @functools.lru_cache(maxsize=None)
@@ -61,8 +67,11 @@ def _type_of(cls: type, f: dataclasses.Field) -> Any:
 def _number(name: str, v: Any, integer: bool) -> int | float:
     """An int (``integer``) or finite float from ``v``; ints beyond 64 bits and non-finite floats refused."""
     if integer:
-        if isinstance(v, bool) or not isinstance(v, numbers.Real) or (
-                not isinstance(v, numbers.Integral) and not float(v).is_integer()):
+        if (
+            isinstance(v, bool)
+            or not isinstance(v, numbers.Real)
+            or (not isinstance(v, numbers.Integral) and not float(v).is_integer())
+        ):
             raise ConfigError(f"{name}: expected an integer, got {_short(v)}")
         if abs(v) > INT64_MAX:
             raise ConfigError(f"{name}: integer out of range (more than 64 bits), got {_short(v)}")
@@ -107,8 +116,9 @@ def check_value(cls: type, f: dataclasses.Field, value: Any, where: str) -> Any:
         if not isinstance(value, str):
             raise ConfigError(f"{name}: expected a string, got {_short(value)}")
         if len(value) > MAX_STR_LEN or "\0" in value:
-            raise ConfigError(f"{name}: string longer than {MAX_STR_LEN} characters or with a NUL byte, "
-                              f"got {_short(value)}")
+            raise ConfigError(
+                f"{name}: string longer than {MAX_STR_LEN} characters or with a NUL byte, got {_short(value)}"
+            )
     elif origin is tuple:
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"{name}: expected a list, got {_short(value)}")
@@ -162,9 +172,11 @@ def from_mapping(cls: type, data: Mapping[str, Any] | None, where: str = "", bas
     unknown = sorted(set(data) - set(fields), key=str)
     if unknown:
         shown = [_short(k, 40) if not isinstance(k, str) or len(k) > 40 else k for k in unknown[:10]]
-        raise ConfigError(f"{(where[:-1] if where.endswith('.') else where.rstrip(': ')) or cls.__name__}: "
-                          f"unknown key(s) {shown}{' ...' if len(unknown) > 10 else ''}; "
-                          f"known: {sorted(fields)}")
+        raise ConfigError(
+            f"{(where[:-1] if where.endswith('.') else where.rstrip(': ')) or cls.__name__}: "
+            f"unknown key(s) {shown}{' ...' if len(unknown) > 10 else ''}; "
+            f"known: {sorted(fields)}"
+        )
     values = {}
     for name, f in fields.items():
         if name in data:

@@ -10,6 +10,7 @@ Frames: ``odom`` (the sim's world frame: ground truth, so it never drifts, and a
 ``bumper`` (= ``base_link``: a ring round the whole body). With a namespace every name gets the prefix
 ``ns/`` (``robot1/base_link``; :func:`prefixed`).
 """
+
 from __future__ import annotations
 
 import math
@@ -62,8 +63,10 @@ def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
 def cone_points(fov: float, r: float, segments: int = 4) -> list[tuple[float, float]]:
     """A sonar cone of range ``r`` in its own frame as a triangle fan: 3 points per triangle."""
     r = max(float(r), 0.0)
-    edge = [(r * math.cos(-fov / 2 + fov * k / segments), r * math.sin(-fov / 2 + fov * k / segments))
-            for k in range(segments + 1)]
+    edge = [
+        (r * math.cos(-fov / 2 + fov * k / segments), r * math.sin(-fov / 2 + fov * k / segments))
+        for k in range(segments + 1)
+    ]
     pts: list[tuple[float, float]] = []
     for a, b in zip(edge, edge[1:]):
         pts += [(0.0, 0.0), a, b]

@@ -13,6 +13,7 @@ A chromosome π is one action per state. Mutation and replacement are biased by 
   Q-values are clamped to ≤ −1e-9 so the ratio is finite when some Q is 0, and the exponent is shifted
   by its maximum (a softmax) so it never overflows.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -48,8 +49,9 @@ def replacement_probabilities(q_row: np.ndarray, current: int, exclude_current: 
     return w / w.sum()
 
 
-def mutate(chrom: np.ndarray, q: np.ndarray, mutable: np.ndarray, rng: np.random.Generator,
-           rule: str = "paper") -> np.ndarray:
+def mutate(
+    chrom: np.ndarray, q: np.ndarray, mutable: np.ndarray, rng: np.random.Generator, rule: str = "paper"
+) -> np.ndarray:
     """Q-biased mutation of every mutable gene of ``chrom`` (vectorised over states); returns a copy."""
     n_states, n_actions = q.shape
     idx = np.arange(n_states)
@@ -67,7 +69,7 @@ def mutate(chrom: np.ndarray, q: np.ndarray, mutable: np.ndarray, rng: np.random
     e -= e.max(axis=1, keepdims=True)
     w = np.exp(e)
     cdf = np.cumsum(w, axis=1)
-    u = (1.0 - rng.random(len(cur))) * cdf[:, -1]   # in (0, total]: never picks a zero-weight action
+    u = (1.0 - rng.random(len(cur))) * cdf[:, -1]  # in (0, total]: never picks a zero-weight action
     out[hit] = np.minimum((cdf < u[:, None]).sum(axis=1), n_actions - 1)
     return out
 
@@ -78,8 +80,9 @@ def crossover(a: np.ndarray, b: np.ndarray, mutable: np.ndarray, rng: np.random.
     return np.where(take_b, b, a)
 
 
-def q_crossover(a: np.ndarray, b: np.ndarray, q: np.ndarray, mutable: np.ndarray,
-                rng: np.random.Generator) -> np.ndarray:
+def q_crossover(
+    a: np.ndarray, b: np.ndarray, q: np.ndarray, mutable: np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
     """Q-biased crossover (paper II.C: 'the way ... crossover work[s] depend[s] on the Q-values'): a mutable
     gene where the parents differ comes from ``b`` with probability w_b / (w_a + w_b), w(a) = exp(Q*/Q(s,a))
     (the Eq. 7 kernel against the state's best value Q*), so the parent whose action RL rates higher is
@@ -95,12 +98,11 @@ def q_crossover(a: np.ndarray, b: np.ndarray, q: np.ndarray, mutable: np.ndarray
 
 def q_score(population: np.ndarray, q: np.ndarray, mutable: np.ndarray) -> np.ndarray:
     """Σ over mutable states of Q(s, π(s)) per chromosome: how much RL agrees with its genes."""
-    vals = q[np.arange(q.shape[0])[None, :], population]          # (chromosomes, states): Q(s, π(s))
+    vals = q[np.arange(q.shape[0])[None, :], population]  # (chromosomes, states): Q(s, π(s))
     return (vals * mutable[None, :]).sum(axis=1)
 
 
-def tournament(fitness: np.ndarray, size: int, rng: np.random.Generator,
-               tiebreak: np.ndarray | None = None) -> int:
+def tournament(fitness: np.ndarray, size: int, rng: np.random.Generator, tiebreak: np.ndarray | None = None) -> int:
     """Index of the fittest of ``size`` chromosomes drawn uniformly. Ties: the higher ``tiebreak`` (Q-biased
     selection; fitness is a step count, so ties are common), else the earlier draw."""
     picks = rng.integers(0, len(fitness), size=size)
@@ -117,10 +119,19 @@ def population_size(closeness: float, lo: int, hi: int) -> int:
     return int(round(hi - (hi - lo) * closeness))
 
 
-def next_generation(population: np.ndarray, fitness: np.ndarray, q: np.ndarray, mutable: np.ndarray,
-                    size: int, rng: np.random.Generator, rule: str = "paper", tournament_size: int = 2,
-                    crossover_rate: float = 0.5, selection: str = "tournament",
-                    crossover_kind: str = "uniform") -> np.ndarray:
+def next_generation(
+    population: np.ndarray,
+    fitness: np.ndarray,
+    q: np.ndarray,
+    mutable: np.ndarray,
+    size: int,
+    rng: np.random.Generator,
+    rule: str = "paper",
+    tournament_size: int = 2,
+    crossover_rate: float = 0.5,
+    selection: str = "tournament",
+    crossover_kind: str = "uniform",
+) -> np.ndarray:
     """New population: the greedy policy first, the best evaluated chromosome second (elitism), then
     children by tournament selection, crossover and Q-biased mutation. Genes of states that are not
     mutable (locked as learnt, or filtered out by the steady vector) take the greedy action.
@@ -140,15 +151,19 @@ def next_generation(population: np.ndarray, fitness: np.ndarray, q: np.ndarray, 
         child = population[i]
         if rng.random() < crossover_rate and len(population) > 1:
             j = tournament(fitness, tournament_size, rng, tiebreak)
-            child = (q_crossover(child, population[j], q, mutable, rng) if crossover_kind == "q_biased" else
-                     crossover(child, population[j], mutable, rng))
+            child = (
+                q_crossover(child, population[j], q, mutable, rng)
+                if crossover_kind == "q_biased"
+                else crossover(child, population[j], mutable, rng)
+            )
         child = np.where(fixed, greedy, child)
         children.append(mutate(child, q, mutable, rng, rule))
     return np.stack(children[:size]).astype(np.int64)
 
 
-def initial_population(q: np.ndarray, mutable: np.ndarray, size: int, rng: np.random.Generator,
-                       rule: str = "paper") -> np.ndarray:
+def initial_population(
+    q: np.ndarray, mutable: np.ndarray, size: int, rng: np.random.Generator, rule: str = "paper"
+) -> np.ndarray:
     """The greedy policy plus Q-biased mutants of it; under rule 'shifted' greedy genes never mutate, so
     mutants start from a policy drawn per state with Eq. 7 around the greedy action instead."""
     greedy = np.argmax(q, axis=1)

@@ -11,6 +11,7 @@ Conventions: a segment is ``(x1, y1, x2, y2)`` [m]; directions are unit vectors;
 segment at distance ``s >= 0`` along the ray with segment parameter ``t`` in ``[0, 1]`` (both
 endpoints included, so rays through a corner are never lost between two walls).
 """
+
 from __future__ import annotations
 
 import math
@@ -123,8 +124,8 @@ class SegmentSet:
         px, py = self.p1[:, 0], self.p1[:, 1]
         k, big, tiny = 2.0 / self.length, self._big, self._tiny
         W = np.zeros((6, 3, S))
-        W[0, 0], W[1, 0], W[5, 0] = uy, -ux, tiny                       # den = rx*uy - ry*ux + tiny
-        W[2, 1], W[3, 1], W[5, 1] = -uy, ux, px * uy - py * ux          # p×u - o×u
+        W[0, 0], W[1, 0], W[5, 0] = uy, -ux, tiny  # den = rx*uy - ry*ux + tiny
+        W[2, 1], W[3, 1], W[5, 1] = -uy, ux, px * uy - py * ux  # p×u - o×u
         # t' = BIG * (k * (p×r - o×r) - den),  p×r = px*ry - py*rx
         W[0, 2], W[1, 2], W[4, 2], W[5, 2] = big * (-k * py - uy), big * (k * px + ux), -big * k, -big * tiny
         return W.reshape(6, 3 * S)
@@ -136,7 +137,7 @@ class SegmentSet:
         incidence cosine of the hit. (The sonar uses this directly; :meth:`_solve` tidies it up.)
         """
         S, big = self._nseg, self._big
-        np.matmul(self._Wt, F, out=w.M)                       # (3S, R): den | num_s | num_t'
+        np.matmul(self._Wt, F, out=w.M)  # (3S, R): den | num_s | num_t'
         np.divide(1.0, w.M[:S], out=w.inv)
         np.multiply(w.M[S:].reshape(2, S, -1), w.inv, out=w.st)  # s | t'
         s, tt = w.st[0], w.st[1]
@@ -214,23 +215,22 @@ class RayFan:
         self.n_rays = o.shape[0]
         self.dtype = np.dtype(dtype)
         self._F0 = _features(o, r).astype(self.dtype)
-        self._T = np.zeros((6, 6), dtype=self.dtype)   # features(pose) = _T @ _F0
+        self._T = np.zeros((6, 6), dtype=self.dtype)  # features(pose) = _T @ _F0
         self._T[4, 4] = self._T[5, 5] = 1.0
 
     def features(self, x: float, y: float, theta: float, out: np.ndarray | None = None) -> np.ndarray:
         """``(6, R)`` world-frame ray features at pose ``(x, y, theta)``."""
         c, s = math.cos(theta), math.sin(theta)
         T = self._T
-        T[0, 0], T[0, 1] = c, -s                      # rx = c r0x - s r0y
-        T[1, 0], T[1, 1] = s, c                       # ry = s r0x + c r0y
-        T[2, 2], T[2, 3], T[2, 5] = c, -s, x          # ox = c o0x - s o0y + x
-        T[3, 2], T[3, 3], T[3, 5] = s, c, y           # oy = s o0x + c o0y + y
-        T[4, 0], T[4, 1] = x * s - y * c, x * c + y * s   # o×r = p×(R r0) + o0×r0
+        T[0, 0], T[0, 1] = c, -s  # rx = c r0x - s r0y
+        T[1, 0], T[1, 1] = s, c  # ry = s r0x + c r0y
+        T[2, 2], T[2, 3], T[2, 5] = c, -s, x  # ox = c o0x - s o0y + x
+        T[3, 2], T[3, 3], T[3, 5] = s, c, y  # oy = s o0x + c o0y + y
+        T[4, 0], T[4, 1] = x * s - y * c, x * c + y * s  # o×r = p×(R r0) + o0×r0
         return np.matmul(T, self._F0, out=out)
 
 
-def ray_segment_intersections(origins: ArrayLike, directions: ArrayLike,
-                              segments: ArrayLike | SegmentSet) -> RayHits:
+def ray_segment_intersections(origins: ArrayLike, directions: ArrayLike, segments: ArrayLike | SegmentSet) -> RayHits:
     """Nearest hit of each ray against ``segments`` (array ``(S, 4)`` or a prebuilt :class:`SegmentSet`).
 
     Returns ``(dist (R,), seg_index (R,), cos_incidence (R,))``; build the :class:`SegmentSet` once per

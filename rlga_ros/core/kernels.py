@@ -5,6 +5,7 @@ own import costs ~0.4 s CPU, which no process on the pymunk path should pay).
 or ``NUMBA_CACHE_DIR``), then loaded in well under a second. What each kernel models and why: the
 docstring of :mod:`.compiled`.
 """
+
 from __future__ import annotations
 
 import math
@@ -45,7 +46,7 @@ from .kernel_layout import (
     I_SUB,
 )
 
-_MISS = 1e30          # distance of a ray that returns no echo
+_MISS = 1e30  # distance of a ray that returns no echo
 _TWO_PI = 2.0 * math.pi
 
 
@@ -86,11 +87,11 @@ def sonar_ring(seg, rays, fp, ip, x, y, th, noise, out):
             ax, ay = seg[m, 0] - ox, seg[m, 1] - oy
             bx, by = seg[m, 5] - ox, seg[m, 6] - oy
             if rx[0] * ay - ry[0] * ax < 0.0 and rx[0] * by - ry[0] * bx < 0.0:
-                continue      # right of the right edge
+                continue  # right of the right edge
             if rx[k - 1] * ay - ry[k - 1] * ax > 0.0 and rx[k - 1] * by - ry[k - 1] * bx > 0.0:
-                continue      # left of the left edge
+                continue  # left of the left edge
             if cx * ax + cy * ay < 0.0 and cx * bx + cy * by < 0.0:
-                continue      # behind the mount
+                continue  # behind the mount
             ux, uy, L = seg[m, 2], seg[m, 3], seg[m, 4]
             for j in range(k):
                 den = rx[j] * uy - ry[j] * ux
@@ -257,8 +258,33 @@ def _wall_reward(r, bumper, close, side, fp):
 
 
 @njit(cache=True)
-def rollout(policy, angular, seg, rays, fp, ip, sel, m1, c1, table, close, side,
-            x0, y0, th0, steps, seed, noise, record, rec_pose, rec_r, rec_state, rec_reward, rec_bump, end):
+def rollout(
+    policy,
+    angular,
+    seg,
+    rays,
+    fp,
+    ip,
+    sel,
+    m1,
+    c1,
+    table,
+    close,
+    side,
+    x0,
+    y0,
+    th0,
+    steps,
+    seed,
+    noise,
+    record,
+    rec_pose,
+    rec_r,
+    rec_state,
+    rec_reward,
+    rec_bump,
+    end,
+):
     """A greedy wall-following run from (x0, y0, th0): :func:`run_policy` with ``stop_on_failure``.
 
     Returns (steps run, proper steps, failed, negatives); ``end`` gets the final pose. With ``record``,

@@ -1,4 +1,5 @@
 """What every learner shares: the Q-table, the transition model, step bookkeeping, artefact state."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -44,7 +45,7 @@ class Learner:
         self.q = init_q(n_states, n_actions, rng, ttd.q_init_low)
         self.transitions = TransitionModel(n_states)
         self.stats = LearnerStats()
-        self._last_state: int | None = None     # where the current trajectory is (for the Markov model)
+        self._last_state: int | None = None  # where the current trajectory is (for the Markov model)
 
     def greedy(self) -> np.ndarray:
         return greedy_policy(self.q)
@@ -81,9 +82,14 @@ class Learner:
 
     def state_dict(self) -> dict[str, np.ndarray]:
         """Arrays saved as artefacts (Q-table, greedy policy, transition counts)."""
-        return {"q": self.q.copy(), "policy": self.greedy(), "transition_counts": self.transitions.counts.copy(),
-                "visits": self.transitions.visits.copy(), "trajectory_starts": self.transitions.starts.copy(),
-                "trajectory_ends": self.transitions.ends.copy()}
+        return {
+            "q": self.q.copy(),
+            "policy": self.greedy(),
+            "transition_counts": self.transitions.counts.copy(),
+            "visits": self.transitions.visits.copy(),
+            "trajectory_starts": self.transitions.starts.copy(),
+            "trajectory_ends": self.transitions.ends.copy(),
+        }
 
     def load_state(self, arrays: dict[str, np.ndarray]) -> None:
         """Resume from saved arrays (shapes are checked by the artefact loader)."""

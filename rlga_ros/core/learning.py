@@ -5,6 +5,7 @@ the same thing everywhere. Random streams are split from one seed (numpy SeedSeq
 training simulator and convergence checks each get their own, so e.g. changing the check interval
 does not change what the learner does.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -80,34 +81,47 @@ class LearningRun:
     def run_id(self) -> str:
         """Names this deterministic run (configuration, seed, encoder): saves of one run share it."""
         if not hasattr(self, "_run_id"):
-            doc = json.dumps({"config": to_mapping(self.cfg), "seed": self.seed,
-                              "som_sha256": artifacts.sha256(self.som_path)}, sort_keys=True, default=str)
+            doc = json.dumps(
+                {"config": to_mapping(self.cfg), "seed": self.seed, "som_sha256": artifacts.sha256(self.som_path)},
+                sort_keys=True,
+                default=str,
+            )
             self._run_id = hashlib.sha256(doc.encode()).hexdigest()[:16]
         return self._run_id
 
     def meta(self) -> dict:
         res = self.session.result()
-        return {"algo": self.cfg.algo, "task": self.cfg.task, "seed": self.seed, "run_id": self.run_id,
-                "n_states": self.encoder.n_states, "n_actions": self.actions.n,
-                "actions": {"angular_speeds": list(self.actions.angular_speeds),
-                            "linear_speed": self.actions.linear_speed},
-                "config": to_mapping(self.cfg), "som": str(self.som_path),
-                "train_map": self.world.name, "test_map": self.test_world.name,
-                "result": res.to_dict()}
+        return {
+            "algo": self.cfg.algo,
+            "task": self.cfg.task,
+            "seed": self.seed,
+            "run_id": self.run_id,
+            "n_states": self.encoder.n_states,
+            "n_actions": self.actions.n,
+            "actions": {"angular_speeds": list(self.actions.angular_speeds), "linear_speed": self.actions.linear_speed},
+            "config": to_mapping(self.cfg),
+            "som": str(self.som_path),
+            "train_map": self.world.name,
+            "test_map": self.test_world.name,
+            "result": res.to_dict(),
+        }
 
     def arrays(self) -> dict[str, np.ndarray]:
         d = self.learner.state_dict()
-        d["steady_vector"] = self.learner.transitions.steady_vector() if self.learner.transitions.visits.sum() else \
-            np.zeros(self.encoder.n_states)
+        d["steady_vector"] = (
+            self.learner.transitions.steady_vector()
+            if self.learner.transitions.visits.sum()
+            else np.zeros(self.encoder.n_states)
+        )
         d["negative_flags"] = np.frombuffer(bytes(self.session.negative_flags), dtype=np.uint8).copy()
         return d
 
-    def save(self, out_dir: str | Path, extra_files: dict[str, bytes] | None = None,
-             overwrite: bool = False) -> Path:
+    def save(self, out_dir: str | Path, extra_files: dict[str, bytes] | None = None, overwrite: bool = False) -> Path:
         """One atomic artefact unit (``extra_files`` e.g. metrics.json included); refuses to replace a
         better policy unless ``overwrite`` (:func:`.artifacts.check_replace`)."""
-        return artifacts.save(out_dir, self.arrays(), self.meta(), som_file=self.som_path, extra_files=extra_files,
-                              overwrite=overwrite)
+        return artifacts.save(
+            out_dir, self.arrays(), self.meta(), som_file=self.som_path, extra_files=extra_files, overwrite=overwrite
+        )
 
 
 def build_run(cfg: LearningConfig, seed: int, on_check=None) -> LearningRun:
@@ -121,6 +135,7 @@ def build_run(cfg: LearningConfig, seed: int, on_check=None) -> LearningRun:
     s_learn, _s_sim, s_check = seeds(seed)
     learner = make_learner(cfg, encoder.n_states, actions.n, task, np.random.default_rng(s_learn))
     check = ConvergenceCheck.from_config(test_world, encoder, test_task, actions, cfg, s_check)
-    session = LearningSession(learner, check, cfg.convergence, control_period=cfg.robot.control_period,
-                              on_check=on_check)
+    session = LearningSession(
+        learner, check, cfg.convergence, control_period=cfg.robot.control_period, on_check=on_check
+    )
     return LearningRun(cfg, seed, world, test_world, encoder, som_path, actions, task, learner, check, session)

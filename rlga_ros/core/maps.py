@@ -28,6 +28,7 @@ boundary that crosses itself, would learn nothing useful and sonar rays would es
 Size caps (``MAX_*`` below) keep a hostile map from taking the machine: why these numbers is in
 ``config/maps/README.md``.
 """
+
 from __future__ import annotations
 
 import math
@@ -64,8 +65,17 @@ MAX_COORD = 1_000.0
 #: a point this close to the outer boundary counts as on it (inner walls may end on the boundary) [m]
 ON_BOUNDARY = 1e-6
 
-_TOP_KEYS = {"format", "name", "description", "walls", "starts", "wall_side", "door", "start_region",
-             "start_heading_spread_deg"}
+_TOP_KEYS = {
+    "format",
+    "name",
+    "description",
+    "walls",
+    "starts",
+    "wall_side",
+    "door",
+    "start_region",
+    "start_heading_spread_deg",
+}
 _REQUIRED = ("format", "name", "walls", "starts")
 
 
@@ -173,14 +183,22 @@ def _crossing_mask(a: np.ndarray, b: np.ndarray, seg: np.ndarray, eps: float = 1
         return (v[..., 0] - u[..., 0]) * (w[..., 1] - u[..., 1]) - (v[..., 1] - u[..., 1]) * (w[..., 0] - u[..., 0])
 
     def on_seg(u, v, w):  # w within the bounding box of u-v (used when collinear)
-        return ((np.minimum(u[..., 0], v[..., 0]) - eps <= w[..., 0]) & (w[..., 0] <= np.maximum(u[..., 0], v[..., 0]) + eps)
-                & (np.minimum(u[..., 1], v[..., 1]) - eps <= w[..., 1]) & (w[..., 1] <= np.maximum(u[..., 1], v[..., 1]) + eps))
+        return (
+            (np.minimum(u[..., 0], v[..., 0]) - eps <= w[..., 0])
+            & (w[..., 0] <= np.maximum(u[..., 0], v[..., 0]) + eps)
+            & (np.minimum(u[..., 1], v[..., 1]) - eps <= w[..., 1])
+            & (w[..., 1] <= np.maximum(u[..., 1], v[..., 1]) + eps)
+        )
 
     A, B = np.broadcast_to(a, p.shape), np.broadcast_to(b, p.shape)
     o1, o2, o3, o4 = orient(A, B, p), orient(A, B, q), orient(p, q, A), orient(p, q, B)
     proper = (o1 * o2 < 0) & (o3 * o4 < 0)
-    touch = ((np.abs(o1) <= eps) & on_seg(A, B, p)) | ((np.abs(o2) <= eps) & on_seg(A, B, q)) \
-        | ((np.abs(o3) <= eps) & on_seg(p, q, A)) | ((np.abs(o4) <= eps) & on_seg(p, q, B))
+    touch = (
+        ((np.abs(o1) <= eps) & on_seg(A, B, p))
+        | ((np.abs(o2) <= eps) & on_seg(A, B, q))
+        | ((np.abs(o3) <= eps) & on_seg(p, q, A))
+        | ((np.abs(o4) <= eps) & on_seg(p, q, B))
+    )
     return proper | touch
 
 
@@ -195,13 +213,15 @@ def load_map(name_or_path: str | Path, robot_radius: float = ROBOT_RADIUS) -> Wo
     path = resolve_map(name_or_path)
     if not path.exists():
         names = ", ".join(available_maps()) or "(none)"
-        raise MapError(f"{path}: map file not found (from {str(name_or_path)!r}); "
-                       f"available maps in {maps_dir()}: {names}")
+        raise MapError(
+            f"{path}: map file not found (from {str(name_or_path)!r}); available maps in {maps_dir()}: {names}"
+        )
     data = read_capped(path, MAX_MAP_BYTES, "map file", MapError)
     return parse_map(decode_utf8(data, str(path), MapError), str(path), robot_radius=robot_radius)
 
 
 # -- parsing -------------------------------------------------------------------------------------
+
 
 class _Doc:
     """YAML data plus the source line of every key and item (from the composed node tree)."""
@@ -237,7 +257,7 @@ class _Doc:
 
     def error(self, path: tuple, problem: str, key: bool = False) -> MapError:
         where = ".".join(str(p) for p in path) or "document"
-        if len(problem) > 400:              # a huge value quoted in the message stays one readable line
+        if len(problem) > 400:  # a huge value quoted in the message stays one readable line
             problem = problem[:400] + f"... ({len(problem)} characters)"
         return MapError(f"{self.source}:{self.line(path, key)}: {where}: {problem}")
 
@@ -256,11 +276,14 @@ def _check_counts(node: yaml.Node | None, source: str) -> None:
                     if isinstance(k, yaml.ScalarNode) and k.value == "points" and isinstance(v, yaml.SequenceNode):
                         points += len(v.value)
         if len(walls.value) > MAX_SEGMENTS or points > MAX_SEGMENTS + len(walls.value):
-            raise MapError(f"{source}:{walls.start_mark.line + 1}: walls: {len(walls.value)} walls with {points} "
-                           f"points: more than the {MAX_SEGMENTS} segments a map may have")
+            raise MapError(
+                f"{source}:{walls.start_mark.line + 1}: walls: {len(walls.value)} walls with {points} "
+                f"points: more than the {MAX_SEGMENTS} segments a map may have"
+            )
     if isinstance(starts, yaml.SequenceNode) and len(starts.value) > MAX_STARTS:
-        raise MapError(f"{source}:{starts.start_mark.line + 1}: starts: {len(starts.value)} start poses, "
-                       f"more than {MAX_STARTS}")
+        raise MapError(
+            f"{source}:{starts.start_mark.line + 1}: starts: {len(starts.value)} start poses, more than {MAX_STARTS}"
+        )
 
 
 def _number(doc: _Doc, value: Any, path: tuple) -> float:
@@ -278,8 +301,11 @@ def _number(doc: _Doc, value: Any, path: tuple) -> float:
 def _coord(doc: _Doc, value: Any, path: tuple) -> float:
     x = _number(doc, value, path)
     if abs(x) > MAX_COORD:
-        raise doc.error(path, f"coordinate {x:g} m is beyond the ±{MAX_COORD:g} m limit (sonar and physics "
-                              f"lose precision far from the origin)")
+        raise doc.error(
+            path,
+            f"coordinate {x:g} m is beyond the ±{MAX_COORD:g} m limit (sonar and physics "
+            f"lose precision far from the origin)",
+        )
     return x
 
 
@@ -303,8 +329,10 @@ def parse_map(text: str, source: str = "<string>", robot_radius: float = ROBOT_R
     doc = _Doc(text, source)
     data = doc.data
     if not isinstance(data, dict):
-        raise MapError(f"{source}:{doc.line(())}: document: expected a mapping with keys "
-                       f"{', '.join(_REQUIRED)}, got {type(data).__name__}")
+        raise MapError(
+            f"{source}:{doc.line(())}: document: expected a mapping with keys "
+            f"{', '.join(_REQUIRED)}, got {type(data).__name__}"
+        )
     _check_keys(doc, data, (), _TOP_KEYS, ())
     if "format" not in data:
         raise doc.error((), f"missing required key 'format' (expected {FORMAT!r})")
@@ -341,8 +369,9 @@ def parse_map(text: str, source: str = "<string>", robot_radius: float = ROBOT_R
         out = ~_inside(region, outer)
         if out.any():
             i = int(np.flatnonzero(out)[0])
-            raise doc.error(("start_region", i), f"start_region point {region[i].tolist()} is outside the "
-                                                 f"outer wall (walls.0)")
+            raise doc.error(
+                ("start_region", i), f"start_region point {region[i].tolist()} is outside the outer wall (walls.0)"
+            )
     spread = 30.0
     if "start_heading_spread_deg" in data:
         spread = _number(doc, data["start_heading_spread_deg"], ("start_heading_spread_deg",))
@@ -355,9 +384,20 @@ def parse_map(text: str, source: str = "<string>", robot_radius: float = ROBOT_R
     outer.setflags(write=False)
     if region is not None:
         region.setflags(write=False)
-    return WorldMap(name=name, source=source, segments=seg, starts=starts, start_region=region, door=door,
-                    wall_side=wall_side, bounds=bounds, description=description,
-                    start_heading_spread_deg=spread, robot_radius=robot_radius, outer=outer)
+    return WorldMap(
+        name=name,
+        source=source,
+        segments=seg,
+        starts=starts,
+        start_region=region,
+        door=door,
+        wall_side=wall_side,
+        bounds=bounds,
+        description=description,
+        start_heading_spread_deg=spread,
+        robot_radius=robot_radius,
+        outer=outer,
+    )
 
 
 def _parse_walls(doc: _Doc, walls: Any) -> tuple[list[tuple[float, ...]], list[tuple]]:
@@ -365,8 +405,10 @@ def _parse_walls(doc: _Doc, walls: Any) -> tuple[list[tuple[float, ...]], list[t
         raise doc.error(("walls",), "expected a non-empty list of polylines {points: [[x, y], ...], closed: bool}")
     n_points = sum(len(w["points"]) for w in walls if isinstance(w, dict) and isinstance(w.get("points"), list))
     if n_points > MAX_SEGMENTS + len(walls) or len(walls) > MAX_SEGMENTS:
-        raise doc.error(("walls",), f"{len(walls)} walls with {n_points} points: more than the {MAX_SEGMENTS} "
-                                    f"segments a map may have")
+        raise doc.error(
+            ("walls",),
+            f"{len(walls)} walls with {n_points} points: more than the {MAX_SEGMENTS} segments a map may have",
+        )
     segments, paths = [], []
     outer = None
     for i, wall in enumerate(walls):
@@ -388,8 +430,11 @@ def _parse_walls(doc: _Doc, walls: Any) -> tuple[list[tuple[float, ...]], list[t
         n = len(pts)
         pairs = [(j, j + 1) for j in range(n - 1)]
         if i == 0 and not closed:
-            raise doc.error(wp, "the first wall is the outer boundary and must be closed (closed: true); "
-                                "an open boundary lets the robot and the sonar out of the map")
+            raise doc.error(
+                wp,
+                "the first wall is the outer boundary and must be closed (closed: true); "
+                "an open boundary lets the robot and the sonar out of the map",
+            )
         if closed:
             if n < 3:
                 raise doc.error(wp + ("points",), f"a closed polyline needs at least 3 points, got {n}")
@@ -413,13 +458,16 @@ def _check_outer(doc: _Doc, outer: np.ndarray, seg: np.ndarray, seg_paths: list[
     if crossing is not None:
         i, j = crossing
         n = len(outer)
-        raise doc.error(("walls", 0), f"the outer wall crosses itself: segment {i}-{(i + 1) % n} "
-                                      f"{outer[i].tolist()}->{outer[(i + 1) % n].tolist()} meets segment "
-                                      f"{j}-{(j + 1) % n} {outer[j].tolist()}->{outer[(j + 1) % n].tolist()}")
+        raise doc.error(
+            ("walls", 0),
+            f"the outer wall crosses itself: segment {i}-{(i + 1) % n} "
+            f"{outer[i].tolist()}->{outer[(i + 1) % n].tolist()} meets segment "
+            f"{j}-{(j + 1) % n} {outer[j].tolist()}->{outer[(j + 1) % n].tolist()}",
+        )
     x, y = outer[:, 0], outer[:, 1]
     if abs(0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))) < 1e-6:
         raise doc.error(("walls", 0), "the outer wall encloses no area")
-    inner = seg[len(outer):].reshape(-1, 2)
+    inner = seg[len(outer) :].reshape(-1, 2)
     if len(inner):
         out = ~_inside(inner, outer)
         if out.any():
@@ -435,10 +483,10 @@ def _inside(points: np.ndarray, poly: np.ndarray, chunk: int = 256) -> np.ndarra
     out = np.zeros(len(points), dtype=bool)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         for s in range(0, len(points), chunk):
-            px, py = points[s:s + chunk, 0:1], points[s:s + chunk, 1:2]
+            px, py = points[s : s + chunk, 0:1], points[s : s + chunk, 1:2]
             straddle = (a[:, 1] > py) != (b[:, 1] > py)
             xcross = a[:, 0] + (py - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
-            out[s:s + chunk] = (np.count_nonzero(straddle & (px < xcross), axis=1) % 2) == 1
+            out[s : s + chunk] = (np.count_nonzero(straddle & (px < xcross), axis=1) % 2) == 1
     rest = np.flatnonzero(~out)
     if len(rest):
         edges = np.concatenate([a, b], axis=1)
@@ -459,12 +507,16 @@ def _self_crossing(poly: np.ndarray, eps: float = 1e-9) -> tuple[int, int] | Non
     for i in range(n):
         k = int(np.searchsorted(lo_x_sorted, hi[i, 0] + eps, side="right"))
         cand = order[:k]
-        cand = cand[(cand > i) & (hi[cand, 0] >= lo[i, 0] - eps) & (hi[cand, 1] >= lo[i, 1] - eps)
-                    & (lo[cand, 1] <= hi[i, 1] + eps)]
+        cand = cand[
+            (cand > i)
+            & (hi[cand, 0] >= lo[i, 0] - eps)
+            & (hi[cand, 1] >= lo[i, 1] - eps)
+            & (lo[cand, 1] <= hi[i, 1] + eps)
+        ]
         if not len(cand):
             continue
         nb = (cand == i + 1) | ((i == 0) & (cand == n - 1))
-        for j in cand[nb]:              # neighbours: only a fold-back (collinear, opposite) is a crossing
+        for j in cand[nb]:  # neighbours: only a fold-back (collinear, opposite) is a crossing
             cross = d[i, 0] * d[j, 1] - d[i, 1] * d[j, 0]
             if abs(cross) <= eps * max(1.0, float(np.hypot(*d[i]) * np.hypot(*d[j]))) and float(d[i] @ d[j]) < 0:
                 return i, int(j)
@@ -476,8 +528,7 @@ def _self_crossing(poly: np.ndarray, eps: float = 1e-9) -> tuple[int, int] | Non
     return None
 
 
-def _parse_starts(doc: _Doc, starts: Any, seg: np.ndarray, robot_radius: float, outer: np.ndarray
-                  ) -> tuple[Pose, ...]:
+def _parse_starts(doc: _Doc, starts: Any, seg: np.ndarray, robot_radius: float, outer: np.ndarray) -> tuple[Pose, ...]:
     if not isinstance(starts, list) or not starts:
         raise doc.error(("starts",), "expected a non-empty list of [x, y, theta_deg]")
     if len(starts) > MAX_STARTS:
@@ -495,8 +546,11 @@ def _parse_starts(doc: _Doc, starts: Any, seg: np.ndarray, robot_radius: float, 
             raise doc.error(sp, f"start pose ({x}, {y}) is outside the outer wall (walls.0)")
         dist = float(point_segment_distance([[x, y]], seg)[0])
         if dist < robot_radius + START_CLEARANCE:
-            raise doc.error(sp, f"start pose ({x}, {y}) is inside a wall: its centre is {dist:.3f} m from the "
-                                f"nearest wall, needs >= robot radius {robot_radius} + {START_CLEARANCE} m")
+            raise doc.error(
+                sp,
+                f"start pose ({x}, {y}) is inside a wall: its centre is {dist:.3f} m from the "
+                f"nearest wall, needs >= robot radius {robot_radius} + {START_CLEARANCE} m",
+            )
         poses.append(Pose(x, y, math.remainder(math.radians(th), 2 * math.pi)))
     return tuple(poses)
 
@@ -517,14 +571,18 @@ def _parse_door(doc: _Doc, door: Any, seg: np.ndarray) -> Door:
     ends = d.frame_points()
     gap = point_segment_distance(ends, seg)
     if np.any(gap > DOOR_TOLERANCE):
-        raise doc.error(dp, f"door is not on a wall gap: frame end(s) {np.round(ends[gap > DOOR_TOLERANCE], 3).tolist()} "
-                            f"are {np.round(gap.max(), 3)} m from the nearest wall (center {list(center)}, "
-                            f"width {width}, normal_deg {math.degrees(normal):.1f})")
+        raise doc.error(
+            dp,
+            f"door is not on a wall gap: frame end(s) {np.round(ends[gap > DOOR_TOLERANCE], 3).tolist()} "
+            f"are {np.round(gap.max(), 3)} m from the nearest wall (center {list(center)}, "
+            f"width {width}, normal_deg {math.degrees(normal):.1f})",
+        )
     a, b = ends[0], ends[1]
     shrink = (b - a) / width * DOOR_TOLERANCE
     if _crosses(a + shrink, b - shrink, seg):
-        raise doc.error(dp, f"door is not on a wall gap: a wall crosses the opening between "
-                            f"{np.round(ends, 3).tolist()}")
+        raise doc.error(
+            dp, f"door is not on a wall gap: a wall crosses the opening between {np.round(ends, 3).tolist()}"
+        )
     return d
 
 

@@ -17,6 +17,7 @@ Estimation choices (why):
   the same stationary vectors as P but is aperiodic. For a reducible chain this picks the stationary
   vector the robot's own history converges to; transient states decay to exactly 0.
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -1,4 +1,5 @@
 """Where ``config/`` lives: the source tree when running from a checkout, else the installed share dir."""
+
 from __future__ import annotations
 
 import os

@@ -4,6 +4,7 @@ Why one type: ``rlga evaluate``, the assessment, the demo's plots and the experi
 four things from ``meta.json`` + ``som.npz`` (greedy table, configuration, encoder, action set), and the
 same task and convergence check rebuilt from them.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -18,9 +19,9 @@ from .actions import ActionSet
 class SavedPolicy:
     """An artefact directory (``policy.npz``, ``meta.json``, ``som.npz``) loaded and checked."""
 
-    art: object          # core.artifacts.Artifact
-    cfg: object          # core.config.LearningConfig the policy was learnt under
-    encoder: object      # core.som.StateEncoder
+    art: object  # core.artifacts.Artifact
+    cfg: object  # core.config.LearningConfig the policy was learnt under
+    encoder: object  # core.som.StateEncoder
     actions: ActionSet
 
     @classmethod
@@ -28,6 +29,7 @@ class SavedPolicy:
         from . import artifacts
         from .config import learning_config_from_mapping
         from .som import StateEncoder
+
         art = artifacts.load(directory)
         artifacts.require_meta(art, "config", "actions", "seed")
         cfg = learning_config_from_mapping(art.meta["config"], f"{directory}/meta.json: ")
@@ -49,6 +51,7 @@ class SavedPolicy:
 
     def task(self, world):
         from .tasks import make_task
+
         return make_task(self.cfg.task, world, self.cfg)
 
     def convergence_check(self, record: bool = True):
@@ -57,8 +60,10 @@ class SavedPolicy:
         from .evaluation import ConvergenceCheck
         from .learning import seeds
         from .maps import load_map
+
         world = load_map(self.cfg.convergence.test_map)
-        check = ConvergenceCheck.from_config(world, self.encoder, self.task(world), self.actions, self.cfg,
-                                             seeds(int(self.art.meta["seed"]))[2])
+        check = ConvergenceCheck.from_config(
+            world, self.encoder, self.task(world), self.actions, self.cfg, seeds(int(self.art.meta["seed"]))[2]
+        )
         check.calls = len(self.art.meta.get("result", {}).get("checks", []))
         return world, check.replay_last(self.art.policy, record=record)

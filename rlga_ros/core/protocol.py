@@ -5,6 +5,7 @@ A learner is a generator that yields :class:`Act` or :class:`Teleport` commands 
 headless simulator; the learner node fulfils the same commands over ROS topics. Because the learner
 sees identical observations either way, it learns identical Q-values.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

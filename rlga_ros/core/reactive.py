@@ -32,6 +32,7 @@ The task's band (``wall_following``: any front/right sonar < 0.25 m is too close
 too far) fixed ``target`` = 0.45 m; the gains were chosen on the training and test maps only
 (docs/LEARNING.md, "Evaluation maps and the reactive baseline").
 """
+
 from __future__ import annotations
 
 import math
@@ -47,28 +48,27 @@ from .protocol import Observation
 class ReactiveParams:
     """Gains and thresholds of :class:`ReactiveWallFollower` (SI units, radians)."""
 
-    target: float = 0.45            # body-to-wall distance aimed at [m], the middle of the 0.25–0.75 m band
-    k_dist: float = 2.0             # desired approach angle per metre of distance error [rad/m]
-    max_approach: float = 0.6       # steepest approach/departure angle to the wall [rad]
-    k_heading: float = 1.0          # angular speed per radian of heading error [1/s]
-    front_turn: float = 0.65        # sonars 15 and 0 closer than this: turn left hard [m]
-    front_left_turn: float = 0.35   # sonar 1 (+22.5°) closer than this: turn left hard [m] (lower: a wall end
-                                    # passed on the left, e.g. a 1.2 m opening, is not a wall ahead)
+    target: float = 0.45  # body-to-wall distance aimed at [m], the middle of the 0.25–0.75 m band
+    k_dist: float = 2.0  # desired approach angle per metre of distance error [rad/m]
+    max_approach: float = 0.6  # steepest approach/departure angle to the wall [rad]
+    k_heading: float = 1.0  # angular speed per radian of heading error [1/s]
+    front_turn: float = 0.65  # sonars 15 and 0 closer than this: turn left hard [m]
+    front_left_turn: float = 0.35  # sonar 1 (+22.5°) closer than this: turn left hard [m] (lower: a wall end
+    # passed on the left, e.g. a 1.2 m opening, is not a wall ahead)
     front_right_turn: float = 0.45  # sonar 14 (-45°) closer than this: turn left hard [m]
-    min_wall_span: float = 0.3      # two hit points closer than this are one point (a wall end) [m]
-    corner_target: float = 0.35     # body distance kept while circling a wall end [m]
-    corner_radius: float = 0.6      # arc radius around a lost wall (convex corner) [m]
-    clip: float = 1.2               # readings beyond this are "no wall" [m]
-    mount_radius: float = 0.24      # transducers sit on the body circle [m]
-    side: float = 1.0               # +1 follows the wall on the right; -1 mirrors every turn (a broken
-                                    # controller, for the test that the judge can fail it)
+    min_wall_span: float = 0.3  # two hit points closer than this are one point (a wall end) [m]
+    corner_target: float = 0.35  # body distance kept while circling a wall end [m]
+    corner_radius: float = 0.6  # arc radius around a lost wall (convex corner) [m]
+    clip: float = 1.2  # readings beyond this are "no wall" [m]
+    mount_radius: float = 0.24  # transducers sit on the body circle [m]
+    side: float = 1.0  # +1 follows the wall on the right; -1 mirrors every turn (a broken
+    # controller, for the test that the judge can fail it)
 
 
 class ReactiveWallFollower:
     """``policy(observation) -> action index``: a callable policy for :func:`~.evaluation.run_policy`."""
 
-    def __init__(self, actions: ActionSet = ActionSet(), params: ReactiveParams = ReactiveParams(),
-                 n_sonars: int = 16):
+    def __init__(self, actions: ActionSet = ActionSet(), params: ReactiveParams = ReactiveParams(), n_sonars: int = 16):
         if n_sonars != 16:
             raise ValueError(f"the reactive wall follower needs the 16-sonar ring, got {n_sonars} sonars")
         self.actions, self.p = actions, params
@@ -92,19 +92,19 @@ class ReactiveWallFollower:
         the corner latch, so call it once per control period)."""
         p, v = self.p, self.actions.linear_speed
         r = np.minimum(np.asarray(ranges, dtype=np.float64), p.clip)
-        if p.side < 0:                           # mirrored: sonar i reads what sonar -i would
+        if p.side < 0:  # mirrored: sonar i reads what sonar -i would
             r = r[(-np.arange(16)) % 16]
         if min(r[15], r[0]) < p.front_turn or r[1] < p.front_left_turn or r[14] < p.front_right_turn:
             return self._w_max
         if self._corner and r[13] < p.clip and r[14] < p.clip:
-            self._corner = False                 # a wall ahead-right again: the corner is rounded
+            self._corner = False  # a wall ahead-right again: the corner is rounded
         elif r[13] >= p.clip and r[12] < p.clip:
-            self._corner = True                  # the wall ends ahead-right: round its end
+            self._corner = True  # the wall ends ahead-right: round its end
         if not self._corner and r[11] < p.clip and r[13] < p.clip:
             (x1, y1), (x2, y2) = self._point(r, 11), self._point(r, 13)
             span = math.hypot(x2 - x1, y2 - y1)
             if span >= p.min_wall_span:
-                phi = math.atan2(y2 - y1, x2 - x1)   # wall direction in the robot frame (0 = parallel)
+                phi = math.atan2(y2 - y1, x2 - x1)  # wall direction in the robot frame (0 = parallel)
                 # distance from the robot centre to the wall line, minus the body radius
                 d = abs(x1 * y2 - x2 * y1) / span - p.mount_radius
                 want = -max(-p.max_approach, min(p.max_approach, p.k_dist * (d - p.target)))

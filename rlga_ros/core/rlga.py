@@ -17,14 +17,15 @@ Three cyclic stages, written as one sequential generator (see :mod:`.protocol`):
     χ of the estimated Markov chain (:mod:`.markov`). The size follows how close the best fitness came
     to the horizon, between ``population_min`` and ``population_max`` (3…20 in the paper).
 
-Then stage (a) resumes. If the problem was solved, the greedy policy takes over where the solving
-chromosome left the robot (Fig. 3c: the robot carries on past the problem), or, with
-``revisit_steps``, from a pose drawn among the greedy steps that led to the problem (docs/LEARNING.md). If it was not solved within
-``max_generations``, or the best fitness stopped improving for ``stall_generations``, the robot is put at
-a random start pose: a problem the GA cannot solve from there (measured: a sonar-invisible thin wall
-end) must not trap learning in an endless loop of identical explorations; TTD keeps the negative
-experience and later, better Q-values may solve it on another pass.
+Then stage (a) resumes. If the problem was solved, the greedy policy takes over where the solving chromosome
+left the robot (Fig. 3c: the robot carries on past the problem), or, with ``revisit_steps``, from a pose drawn
+among the greedy steps that led to the problem (docs/LEARNING.md). If it was not solved within
+``max_generations``, or the best fitness stopped improving for ``stall_generations``, the robot is put at a
+random start pose: a problem the GA cannot solve from there (measured: a sonar-invisible thin wall end) must
+not trap learning in an endless loop of identical explorations; TTD keeps the negative experience and later,
+better Q-values may solve it on another pass.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -41,16 +42,19 @@ from .ttd import replay
 class RLGALearner(Learner):
     algo = "rlga"
 
-    def __init__(self, n_states: int, n_actions: int, task: Task, ttd: TTDParams, params: RLGAParams,
-                 rng: np.random.Generator):
+    def __init__(
+        self, n_states: int, n_actions: int, task: Task, ttd: TTDParams, params: RLGAParams, rng: np.random.Generator
+    ):
         super().__init__(n_states, n_actions, task, ttd, rng)
         if params.population_min > params.population_max:
-            raise ValueError(f"rlga.population_min ({params.population_min}) > population_max ({params.population_max})")
+            raise ValueError(
+                f"rlga.population_min ({params.population_min}) > population_max ({params.population_max})"
+            )
         self.params = params
         self.locked = np.zeros(n_states, dtype=bool)
-        self.focus = np.ones(n_states, dtype=bool)    # states of the last K greedy steps (mutable_scope last_k)
+        self.focus = np.ones(n_states, dtype=bool)  # states of the last K greedy steps (mutable_scope last_k)
         self.population: np.ndarray | None = None
-        self._approach: list[Pose] = []               # greedy poses before the last exploration start
+        self._approach: list[Pose] = []  # greedy poses before the last exploration start
 
     # -- helpers -----------------------------------------------------------------------------------
     @property
@@ -105,19 +109,19 @@ class RLGALearner(Learner):
                 ttd, poses, states, steps = self.new_ttd(), [obs.frame.pose], [obs.state], 0
                 pc.reset()
         # observation k carries the reinforcement of action k-1; the failing run is the last L of them
-        first_bad = len(poses) - limit_neg                           # index of the first negative observation
-        proper = first_bad - 1                                       # M: steps moved properly before it
+        first_bad = len(poses) - limit_neg  # index of the first negative observation
+        proper = first_bad - 1  # M: steps moved properly before it
         k = p.learnt_margin
         if proper > k:
             early = np.asarray(states[: proper - k], dtype=np.int64)
             self.locked[early] = True
-        recent = np.asarray(states[max(0, proper - k):], dtype=np.int64)
+        recent = np.asarray(states[max(0, proper - k) :], dtype=np.int64)
         self.locked[recent] = False
         self.focus[...] = False
         self.focus[recent] = True
         self.stats.locked_states = int(self.locked.sum())
         start = max(0, first_bad - p.backtrack_steps)
-        self._approach = poses[max(0, start - p.revisit_steps):start + 1] if p.revisit_steps else []
+        self._approach = poses[max(0, start - p.revisit_steps) : start + 1] if p.revisit_steps else []
         return poses[start], first_bad - start
 
     # -- stage (b) ---------------------------------------------------------------------------------
@@ -189,9 +193,19 @@ class RLGALearner(Learner):
             self.stats.generations += 1
             size = population_size(max(best, 0.0) / horizon, p.population_min, p.population_max)
             mutable = self.mutable_mask()
-            self.population = next_generation(self.population[:n_eval], fitness[:n_eval], self.q, mutable, size,
-                                              self.rng, p.mutation_rule, p.tournament_size, p.crossover_rate,
-                                              p.selection, p.crossover)
+            self.population = next_generation(
+                self.population[:n_eval],
+                fitness[:n_eval],
+                self.q,
+                mutable,
+                size,
+                self.rng,
+                p.mutation_rule,
+                p.tournament_size,
+                p.crossover_rate,
+                p.selection,
+                p.crossover,
+            )
             self.stats.population = len(self.population)
             if best >= horizon:
                 if p.imprint_replays:
@@ -213,7 +227,7 @@ class RLGALearner(Learner):
         want = {}
         for si, ai in zip(s.tolist(), a.tolist()):
             if mutable[si]:
-                want[si] = ai          # the last action the solver took in each state
+                want[si] = ai  # the last action the solver took in each state
         if not want:
             return
         st = np.fromiter(want.keys(), dtype=np.int64)

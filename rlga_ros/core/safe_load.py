@@ -19,6 +19,7 @@ of the caps below:
 Errors are :class:`~rlga_ros.core.errors.InputError` unless the caller passes its own type (``error=``,
 e.g. ``MapError``), so each loader keeps its error class. Pure core: no ROS.
 """
+
 from __future__ import annotations
 
 import json
@@ -33,17 +34,17 @@ import yaml
 from .errors import InputError
 
 #: defaults, sized for this package's files (the largest shipped YAML is 3 KB, JSON 20 KB, .npz 200 KB)
-MAX_YAML_BYTES = 1 << 20           # 1 MiB
-MAX_YAML_NODES = 200_000           # after alias expansion; a 10,000-segment map has ~31,000
+MAX_YAML_BYTES = 1 << 20  # 1 MiB
+MAX_YAML_NODES = 200_000  # after alias expansion; a 10,000-segment map has ~31,000
 MAX_YAML_ALIASES = 100
 MAX_YAML_DEPTH = 64
-MAX_JSON_BYTES = 16 << 20          # 16 MiB (meta.json holds the full config and every convergence check)
+MAX_JSON_BYTES = 16 << 20  # 16 MiB (meta.json holds the full config and every convergence check)
 MAX_JSON_DEPTH = 64
-MAX_NPZ_FILE_BYTES = 256 << 20     # the .npz on disk
-MAX_NPZ_ARRAY_BYTES = 128 << 20    # one array in memory (negative_flags of 10^8 steps would be 100 MB)
-MAX_NPZ_TOTAL_BYTES = 256 << 20    # all arrays of one file in memory
+MAX_NPZ_FILE_BYTES = 256 << 20  # the .npz on disk
+MAX_NPZ_ARRAY_BYTES = 128 << 20  # one array in memory (negative_flags of 10^8 steps would be 100 MB)
+MAX_NPZ_TOTAL_BYTES = 256 << 20  # all arrays of one file in memory
 MAX_NPZ_MEMBERS = 64
-NPZ_KINDS = "biufU"                # bool, int, uint, float, unicode string (the SOM's JSON meta)
+NPZ_KINDS = "biufU"  # bool, int, uint, float, unicode string (the SOM's JSON meta)
 
 ErrorType = Callable[[str], Exception]
 
@@ -80,10 +81,18 @@ def decode_utf8(data: bytes, source: str, error: ErrorType = InputError) -> str:
 
 # -- YAML ---------------------------------------------------------------------------------------------
 
-def compose_yaml(text: str, source: str, *, max_bytes: int = MAX_YAML_BYTES, max_nodes: int = MAX_YAML_NODES,
-                 max_aliases: int = MAX_YAML_ALIASES, max_depth: int = MAX_YAML_DEPTH,
-                 error: ErrorType = InputError,
-                 precheck: Callable[[yaml.Node, str], None] | None = None) -> yaml.Node | None:
+
+def compose_yaml(
+    text: str,
+    source: str,
+    *,
+    max_bytes: int = MAX_YAML_BYTES,
+    max_nodes: int = MAX_YAML_NODES,
+    max_aliases: int = MAX_YAML_ALIASES,
+    max_depth: int = MAX_YAML_DEPTH,
+    error: ErrorType = InputError,
+    precheck: Callable[[yaml.Node, str], None] | None = None,
+) -> yaml.Node | None:
     """The checked node graph of one YAML document (``None`` for an empty one).
 
     Syntax errors become ``error("source:line: YAML syntax error: ...")``. ``precheck(node, source)``
@@ -108,8 +117,7 @@ def compose_yaml(text: str, source: str, *, max_bytes: int = MAX_YAML_BYTES, max
     if node is not None:
         if precheck is not None:
             precheck(node, source)
-        check_node_graph(node, source, max_nodes=max_nodes, max_aliases=max_aliases, max_depth=max_depth,
-                         error=error)
+        check_node_graph(node, source, max_nodes=max_nodes, max_aliases=max_aliases, max_depth=max_depth, error=error)
     return node
 
 
@@ -117,12 +125,13 @@ def _one_line(x: Any) -> str:
     return " ".join(str(x).split())
 
 
-def check_node_graph(root: yaml.Node, source: str, *, max_nodes: int, max_aliases: int, max_depth: int,
-                     error: ErrorType = InputError) -> int:
+def check_node_graph(
+    root: yaml.Node, source: str, *, max_nodes: int, max_aliases: int, max_depth: int, error: ErrorType = InputError
+) -> int:
     """Refuse alias bombs: count aliases (nodes reached more than once), depth, recursion and the number
     of nodes with every alias expanded (memoised, so this costs one pass over the *composed* graph).
     Returns the expanded node count."""
-    expanded: dict[int, int] = {}        # id(node) -> expanded size, once finished
+    expanded: dict[int, int] = {}  # id(node) -> expanded size, once finished
     on_path: set[int] = set()
     seen: set[int] = set()
     aliases = 0
@@ -133,7 +142,7 @@ def check_node_graph(root: yaml.Node, source: str, *, max_nodes: int, max_aliase
         node, depth, kids = stack.pop()
         nid = id(node)
         if kids is None:
-            if nid in expanded:                # an alias of a finished node
+            if nid in expanded:  # an alias of a finished node
                 continue
             if nid in on_path:
                 line = node.start_mark.line + 1
@@ -149,20 +158,26 @@ def check_node_graph(root: yaml.Node, source: str, *, max_nodes: int, max_aliase
                 keys = [k.value for k, _v in node.value if isinstance(k, yaml.ScalarNode) and k.value != "<<"]
                 if len(set(keys)) != len(keys):
                     dup = next(k for i, k in enumerate(keys) if k in keys[:i])
-                    line = next(k.start_mark.line + 1 for k, _v in reversed(node.value)
-                                if isinstance(k, yaml.ScalarNode) and k.value == dup)
-                    raise error(f"{source}:{line}: duplicate key {dup[:80]!r} (the first value would be "
-                                f"silently replaced)")
+                    line = next(
+                        k.start_mark.line + 1
+                        for k, _v in reversed(node.value)
+                        if isinstance(k, yaml.ScalarNode) and k.value == dup
+                    )
+                    raise error(
+                        f"{source}:{line}: duplicate key {dup[:80]!r} (the first value would be silently replaced)"
+                    )
             else:
                 children = []
             stack.append((node, depth, children))
             for ch in children:
-                if id(ch) in seen:              # reached before: an alias (or a recursion, caught on pop)
+                if id(ch) in seen:  # reached before: an alias (or a recursion, caught on pop)
                     aliases += 1
                     if aliases > max_aliases:
                         line = ch.start_mark.line + 1
-                        raise error(f"{source}:{line}: more than {max_aliases} YAML aliases (refused: "
-                                    f"alias expansion can blow up memory)")
+                        raise error(
+                            f"{source}:{line}: more than {max_aliases} YAML aliases (refused: "
+                            f"alias expansion can blow up memory)"
+                        )
                 seen.add(id(ch))
                 stack.append((ch, depth + 1, None))
             continue
@@ -188,7 +203,7 @@ def construct_yaml(node: yaml.Node | None, source: str, error: ErrorType = Input
         raise error(f"{source}:{line}: YAML error: {_one_line(exc.problem or exc)}") from None
     except yaml.YAMLError as exc:
         raise error(f"{source}: YAML error: {_one_line(exc)}") from None
-    except (ValueError, OverflowError) as exc:     # e.g. an integer of more than 4300 digits
+    except (ValueError, OverflowError) as exc:  # e.g. an integer of more than 4300 digits
         raise error(f"{source}: YAML value refused: {_one_line(exc)}") from None
     finally:
         constructor.dispose()
@@ -199,8 +214,15 @@ def load_yaml_text(text: str, source: str = "<string>", *, error: ErrorType = In
     return construct_yaml(compose_yaml(text, source, error=error, **limits), source, error=error)
 
 
-def load_yaml_file(path: str | Path, *, what: str = "YAML file", expect: type | None = None,
-                   error: ErrorType = InputError, max_bytes: int = MAX_YAML_BYTES, **limits) -> Any:
+def load_yaml_file(
+    path: str | Path,
+    *,
+    what: str = "YAML file",
+    expect: type | None = None,
+    error: ErrorType = InputError,
+    max_bytes: int = MAX_YAML_BYTES,
+    **limits,
+) -> Any:
     """A capped YAML file; ``expect=dict`` also requires a mapping at top level (empty file -> ``{}``)."""
     data = read_capped(path, max_bytes, what, error)
     text = decode_utf8(data, str(path), error)
@@ -213,14 +235,27 @@ def load_yaml_file(path: str | Path, *, what: str = "YAML file", expect: type | 
 
 
 def _type_name(t: type) -> str:
-    return {dict: "mapping", list: "list", str: "string", int: "integer", float: "number",
-            type(None): "empty document"}.get(t, t.__name__)
+    return {
+        dict: "mapping",
+        list: "list",
+        str: "string",
+        int: "integer",
+        float: "number",
+        type(None): "empty document",
+    }.get(t, t.__name__)
 
 
 # -- JSON ---------------------------------------------------------------------------------------------
 
-def load_json_text(text: str, source: str, *, expect: type | None = dict, max_depth: int = MAX_JSON_DEPTH,
-                   error: ErrorType = InputError) -> Any:
+
+def load_json_text(
+    text: str,
+    source: str,
+    *,
+    expect: type | None = dict,
+    max_depth: int = MAX_JSON_DEPTH,
+    error: ErrorType = InputError,
+) -> Any:
     """``json.loads`` that names ``source``, limits nesting and checks the top-level type."""
     if text.count("[") + text.count("{") > max_depth and _json_depth(text) > max_depth:
         raise error(f"{source}: JSON nested deeper than {max_depth} levels (refused)")
@@ -231,14 +266,23 @@ def load_json_text(text: str, source: str, *, expect: type | None = dict, max_de
     except (ValueError, RecursionError) as e:
         raise error(f"{source}: JSON refused: {_one_line(e)}") from None
     if expect is not None and not isinstance(value, expect):
-        raise error(f"{source}: expected a JSON {'object' if expect is dict else _type_name(expect)} "
-                    f"at top level, got {_json_name(value)}")
+        raise error(
+            f"{source}: expected a JSON {'object' if expect is dict else _type_name(expect)} "
+            f"at top level, got {_json_name(value)}"
+        )
     return value
 
 
 def _json_name(v: Any) -> str:
-    return {dict: "an object", list: "an array", str: "a string", int: "a number", float: "a number",
-            bool: "a boolean", type(None): "null"}.get(type(v), type(v).__name__)
+    return {
+        dict: "an object",
+        list: "an array",
+        str: "a string",
+        int: "a number",
+        float: "a number",
+        bool: "a boolean",
+        type(None): "null",
+    }.get(type(v), type(v).__name__)
 
 
 def _json_depth(text: str) -> int:
@@ -254,17 +298,30 @@ def _json_depth(text: str) -> int:
     return best
 
 
-def load_json_file(path: str | Path, *, what: str = "JSON file", expect: type | None = dict,
-                   max_bytes: int = MAX_JSON_BYTES, error: ErrorType = InputError) -> Any:
+def load_json_file(
+    path: str | Path,
+    *,
+    what: str = "JSON file",
+    expect: type | None = dict,
+    max_bytes: int = MAX_JSON_BYTES,
+    error: ErrorType = InputError,
+) -> Any:
     data = read_capped(path, max_bytes, what, error)
     return load_json_text(decode_utf8(data, str(path), error), str(path), expect=expect, error=error)
 
 
 # -- .npz ---------------------------------------------------------------------------------------------
 
-def npz_headers(path: str | Path, *, max_members: int = MAX_NPZ_MEMBERS, max_array_bytes: int = MAX_NPZ_ARRAY_BYTES,
-                max_total_bytes: int = MAX_NPZ_TOTAL_BYTES, kinds: str = NPZ_KINDS,
-                error: ErrorType = InputError) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+
+def npz_headers(
+    path: str | Path,
+    *,
+    max_members: int = MAX_NPZ_MEMBERS,
+    max_array_bytes: int = MAX_NPZ_ARRAY_BYTES,
+    max_total_bytes: int = MAX_NPZ_TOTAL_BYTES,
+    kinds: str = NPZ_KINDS,
+    error: ErrorType = InputError,
+) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
     """``{name: (shape, dtype)}`` of every array of an ``.npz``, checked without reading any array."""
     out: dict[str, tuple[tuple[int, ...], np.dtype]] = {}
     with _open_zip(path, error) as zf:
@@ -279,9 +336,17 @@ def npz_headers(path: str | Path, *, max_members: int = MAX_NPZ_MEMBERS, max_arr
     return out
 
 
-def load_npz(path: str | Path, *, max_file_bytes: int = MAX_NPZ_FILE_BYTES, max_members: int = MAX_NPZ_MEMBERS,
-             max_array_bytes: int = MAX_NPZ_ARRAY_BYTES, max_total_bytes: int = MAX_NPZ_TOTAL_BYTES,
-             kinds: str = NPZ_KINDS, what: str = ".npz file", error: ErrorType = InputError) -> dict[str, np.ndarray]:
+def load_npz(
+    path: str | Path,
+    *,
+    max_file_bytes: int = MAX_NPZ_FILE_BYTES,
+    max_members: int = MAX_NPZ_MEMBERS,
+    max_array_bytes: int = MAX_NPZ_ARRAY_BYTES,
+    max_total_bytes: int = MAX_NPZ_TOTAL_BYTES,
+    kinds: str = NPZ_KINDS,
+    what: str = ".npz file",
+    error: ErrorType = InputError,
+) -> dict[str, np.ndarray]:
     """Every array of an ``.npz`` (``np.savez``/``savez_compressed``), each header checked before it is read."""
     path = Path(path)
     try:
@@ -299,7 +364,7 @@ def load_npz(path: str | Path, *, max_file_bytes: int = MAX_NPZ_FILE_BYTES, max_
         _check_members(zf, path, max_members, error)
         total = 0
         checked = []
-        for info in zf.infolist():         # all headers first: nothing is allocated for a refused file
+        for info in zf.infolist():  # all headers first: nothing is allocated for a refused file
             name, shape, dtype, nbytes = _member_header(zf, info, path, max_array_bytes, kinds, error)
             total += nbytes
             if total > max_total_bytes:
@@ -320,7 +385,9 @@ def _open_zip(path: str | Path, error: ErrorType) -> zipfile.ZipFile:
     except FileNotFoundError:
         raise error(f"{path}: not found") from None
     except (zipfile.BadZipFile, OSError, ValueError, EOFError) as e:
-        raise error(f"{path}: unreadable: not a readable .npz (zip) file ({type(e).__name__}: {_one_line(e)})") from None
+        raise error(
+            f"{path}: unreadable: not a readable .npz (zip) file ({type(e).__name__}: {_one_line(e)})"
+        ) from None
 
 
 def _check_members(zf: zipfile.ZipFile, path, max_members: int, error: ErrorType) -> None:
@@ -335,8 +402,9 @@ def _check_members(zf: zipfile.ZipFile, path, max_members: int, error: ErrorType
             raise error(f"{path}: member {i.filename!r} is not a .npy array")
 
 
-def _member_header(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path, max_array_bytes: int, kinds: str,
-                   error: ErrorType) -> tuple[str, tuple[int, ...], np.dtype, int]:
+def _member_header(
+    zf: zipfile.ZipFile, info: zipfile.ZipInfo, path, max_array_bytes: int, kinds: str, error: ErrorType
+) -> tuple[str, tuple[int, ...], np.dtype, int]:
     name = info.filename[:-4]
     fmt = np.lib.format
     try:
@@ -349,20 +417,25 @@ def _member_header(zf: zipfile.ZipFile, info: zipfile.ZipInfo, path, max_array_b
             else:
                 raise ValueError(f"unsupported .npy version {version}")
             header_len = fh.tell()
-    except (ValueError, OSError, EOFError, SyntaxError, TypeError, zipfile.BadZipFile,
-            NotImplementedError) as e:
+    except (ValueError, OSError, EOFError, SyntaxError, TypeError, zipfile.BadZipFile, NotImplementedError) as e:
         raise error(f"{path}: array {name!r} has a bad header ({type(e).__name__}: {_one_line(e)})") from None
     if dtype.hasobject or dtype.kind not in kinds or dtype.fields is not None or dtype.subdtype is not None:
-        raise error(f"{path}: array {name!r} has dtype {dtype.str!r}; only plain "
-                    f"bool/int/float/str arrays are read (no objects, no pickles)")
+        raise error(
+            f"{path}: array {name!r} has dtype {dtype.str!r}; only plain "
+            f"bool/int/float/str arrays are read (no objects, no pickles)"
+        )
     if not all(isinstance(n, int) and n >= 0 for n in shape) or len(shape) > 8:
         raise error(f"{path}: array {name!r} has an invalid shape {shape!r}")
     count = math.prod(shape)
     nbytes = count * dtype.itemsize
     if nbytes > max_array_bytes:
-        raise error(f"{path}: array {name!r} of shape {shape} {dtype} needs {nbytes:,} bytes, more than the "
-                    f"{_size(max_array_bytes)} cap (refused before reading)")
+        raise error(
+            f"{path}: array {name!r} of shape {shape} {dtype} needs {nbytes:,} bytes, more than the "
+            f"{_size(max_array_bytes)} cap (refused before reading)"
+        )
     if header_len + nbytes != info.file_size:
-        raise error(f"{path}: array {name!r}: header says shape {shape} {dtype} ({nbytes:,} bytes), the file holds "
-                    f"{info.file_size - header_len:,} (truncated or forged)")
+        raise error(
+            f"{path}: array {name!r}: header says shape {shape} {dtype} ({nbytes:,} bytes), the file holds "
+            f"{info.file_size - header_len:,} (truncated or forged)"
+        )
     return name, tuple(shape), dtype, nbytes

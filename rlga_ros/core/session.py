@@ -7,6 +7,7 @@ the convergence checks in the test map cost nothing. Every ``check_every_steps``
 is judged in the test map; the first success ends learning with that learning time. The same class
 drives the headless run (:meth:`run`) and the learner node (:meth:`observe`), so both stop at the same step.
 """
+
 from __future__ import annotations
 
 import time
@@ -28,7 +29,7 @@ class CheckRecord:
     minutes: float
     proper_steps: int
     converged: bool
-    runs_passed: int = 0            # runs of the check that were proper (rule 'certified': screen + certificate)
+    runs_passed: int = 0  # runs of the check that were proper (rule 'certified': screen + certificate)
 
 
 @dataclass
@@ -49,14 +50,19 @@ class SessionResult:
 
 
 class LearningSession:
-    def __init__(self, learner: Learner, check: Callable[[np.ndarray], EvalResult], params: ConvergenceParams,
-                 control_period: float = RobotConfig.control_period,
-                 on_check: Callable[[CheckRecord], None] | None = None):
+    def __init__(
+        self,
+        learner: Learner,
+        check: Callable[[np.ndarray], EvalResult],
+        params: ConvergenceParams,
+        control_period: float = RobotConfig.control_period,
+        on_check: Callable[[CheckRecord], None] | None = None,
+    ):
         self.learner, self.check, self.p = learner, check, params
         self.period = control_period
         self.on_check = on_check
         self.robot_steps = 0
-        self.negative_flags = bytearray()          # one per robot step: 1 if the reinforcement was negative
+        self.negative_flags = bytearray()  # one per robot step: 1 if the reinforcement was negative
         self.checks: list[CheckRecord] = []
         self.timeline: list[list[int]] = []
         self._counters = (0, 0)
@@ -86,8 +92,13 @@ class LearningSession:
                 self.timeline.append([self.robot_steps, *self._counters])
             if self.robot_steps % self.p.check_every_steps == 0:
                 res = self.check(self.learner.greedy())
-                rec = CheckRecord(self.robot_steps, self.minutes, res.proper_steps, res.converged,
-                                  int(res.extra.get("passed", int(res.converged))))
+                rec = CheckRecord(
+                    self.robot_steps,
+                    self.minutes,
+                    res.proper_steps,
+                    res.converged,
+                    int(res.extra.get("passed", int(res.converged))),
+                )
                 self.checks.append(rec)
                 if self.on_check:
                     self.on_check(rec)
@@ -99,8 +110,13 @@ class LearningSession:
                 return None
         return self.pending
 
-    def run(self, env, progress: Callable[["LearningSession"], None] | None = None,
-            progress_every: int = 200, on_observe: Callable[[Observation], None] | None = None) -> SessionResult:
+    def run(
+        self,
+        env,
+        progress: Callable[["LearningSession"], None] | None = None,
+        progress_every: int = 200,
+        on_observe: Callable[[Observation], None] | None = None,
+    ) -> SessionResult:
         """Drive the session headless with ``env.apply`` until convergence or the budget (from wherever it
         is: a resumed session continues); ``on_observe(obs)`` after every observation (checkpoints)."""
         cmd = self.pending
@@ -115,10 +131,16 @@ class LearningSession:
 
     def result(self) -> SessionResult:
         st = asdict(self.learner.stats)
-        return SessionResult(algo=self.learner.algo, converged=self.converged, learning_steps=self.robot_steps,
-                             learning_minutes=self.minutes, checks=list(self.checks),
-                             wall_seconds=time.perf_counter() - self._t0, stats=st,
-                             timeline=[list(x) for x in self.timeline])
+        return SessionResult(
+            algo=self.learner.algo,
+            converged=self.converged,
+            learning_steps=self.robot_steps,
+            learning_minutes=self.minutes,
+            checks=list(self.checks),
+            wall_seconds=time.perf_counter() - self._t0,
+            stats=st,
+            timeline=[list(x) for x in self.timeline],
+        )
 
     def negatives_per_window(self, window_minutes: float = 4.7) -> np.ndarray:
         """Negative reinforcements per window of robot time (paper Fig. 7 uses 4.7 min)."""
@@ -128,11 +150,14 @@ class LearningSession:
 def negatives_per_window(flags, period: float, window_minutes: float = 4.7) -> np.ndarray:
     """Counts of negative reinforcements per ``window_minutes`` of robot time from per-step 0/1 flags
     (a session's ``negative_flags`` or an artefact's ``negative_flags`` array); the last window may be short."""
-    f = np.frombuffer(bytes(flags), dtype=np.uint8) if isinstance(flags, (bytes, bytearray)) else \
-        np.asarray(flags, dtype=np.uint8)
+    f = (
+        np.frombuffer(bytes(flags), dtype=np.uint8)
+        if isinstance(flags, (bytes, bytearray))
+        else np.asarray(flags, dtype=np.uint8)
+    )
     w = max(1, int(round(window_minutes * 60.0 / period)))
     n = (len(f) + w - 1) // w
-    return np.array([int(f[i * w:(i + 1) * w].sum()) for i in range(n)], dtype=np.int64)
+    return np.array([int(f[i * w : (i + 1) * w].sum()) for i in range(n)], dtype=np.int64)
 
 
 def negatives_csv(flags, period: float, window_minutes: float = 4.7) -> str:
@@ -147,4 +172,5 @@ def write_negatives_csv(flags, period: float, path, window_minutes: float = 4.7)
     from pathlib import Path
 
     from .artifacts import atomic_write_bytes
+
     atomic_write_bytes(Path(path), negatives_csv(flags, period, window_minutes).encode())

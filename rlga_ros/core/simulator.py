@@ -8,6 +8,7 @@ zero friction and zero elasticity, and pymunk's contact solver removes only the 
 into the wall. Time advances only in :meth:`Simulator.step` - exactly one control period per call -
 so learning runs as fast as the CPU allows and is deterministic from the seed.
 """
+
 from __future__ import annotations
 
 import math
@@ -45,8 +46,12 @@ class RobotConfig:
     radius: float = param(0.24, "robot body radius [m]", 0.05, 2.0)
     linear_speed: float = param(0.1524, "forward speed [m/s]", 0.01, 2.0)
     max_angular_speed: float = param(0.8, "largest |angular velocity| [rad/s]", 0.01, 10.0)
-    control_period: float = param(0.3, "robot time per control step [s]: the one control period of every node "
-                                       "and of the learning session", 0.01, 10.0)
+    control_period: float = param(
+        0.3,
+        "robot time per control step [s]: the one control period of every node and of the learning session",
+        0.01,
+        10.0,
+    )
     substeps: int = param(6, "physics sub-steps per control period", 1, 100)
 
     def validate(self, where: str = "") -> "RobotConfig":
@@ -56,8 +61,10 @@ class RobotConfig:
         # keep a substep's travel well below the body radius: pymunk must see every contact
         if self.linear_speed * self.control_period / self.substeps > 0.25 * self.radius:
             step = self.linear_speed * self.control_period / self.substeps
-            raise ConfigError(f"{where}substeps: {self.substeps} is too few; each substep would move more than a "
-                              f"quarter of the radius ({step:.3f} m)")
+            raise ConfigError(
+                f"{where}substeps: {self.substeps} is too few; each substep would move more than a "
+                f"quarter of the radius ({step:.3f} m)"
+            )
         return self
 
 
@@ -83,8 +90,13 @@ class Simulator:
     #: step physics with direct chipmunk calls (False: pymunk's public API; same results, slower)
     fast_physics: bool = True
 
-    def __init__(self, world: WorldMap, robot: RobotConfig = RobotConfig(), sonar: SonarConfig = SonarConfig(),
-                 seed: int | None = 0) -> None:
+    def __init__(
+        self,
+        world: WorldMap,
+        robot: RobotConfig = RobotConfig(),
+        sonar: SonarConfig = SonarConfig(),
+        seed: int | None = 0,
+    ) -> None:
         self.world = world
         self.robot = robot.validate()
         self.sonar_config = sonar
@@ -139,12 +151,13 @@ class Simulator:
 
         def substep(vx: float, vy: float, dt: float) -> float:
             set_velocity(cp_body, (vx, vy))
-            space._locked = True        # as Space.step does: collision callbacks see a locked space
+            space._locked = True  # as Space.step does: collision callbacks see a locked space
             try:
                 step(cp_space, dt)
             finally:
                 space._locked = False
             return get_angle(cp_body)
+
         return substep
 
     def _on_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
@@ -158,8 +171,10 @@ class Simulator:
                 raise ValueError(f"pose: coordinates must be finite numbers, got {pose!r}")
         clearance = self.segments.distance_to(pose.x, pose.y)
         if clearance < self.robot.radius - 0.01:
-            raise ValueError(f"pose {pose!r} puts the robot inside a wall of map {self.world.name!r}: centre "
-                             f"{clearance:.3f} m from a wall, radius {self.robot.radius} m")
+            raise ValueError(
+                f"pose {pose!r} puts the robot inside a wall of map {self.world.name!r}: centre "
+                f"{clearance:.3f} m from a wall, radius {self.robot.radius} m"
+            )
         b = self._body
         self._space.remove(b, self._shape)  # drops cached contacts (no stale impulses after a jump)
         b.position = (float(pose.x), float(pose.y))
@@ -215,8 +230,9 @@ class Simulator:
         x, y = b.position
         th = math.remainder(b.angle, _TWO_PI)
         ranges = self.sonar.measure_xyt(x, y, th, self._rng)
-        return SensorFrame(self._steps, self._steps * self.robot.control_period, Pose(x, y, th), ranges,
-                           self._touched, self._cmd)
+        return SensorFrame(
+            self._steps, self._steps * self.robot.control_period, Pose(x, y, th), ranges, self._touched, self._cmd
+        )
 
     def step(self, v: float, w: float) -> SensorFrame:
         """Drive with linear ``v`` [m/s] and angular ``w`` [rad/s] for one control period.

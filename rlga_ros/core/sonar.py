@@ -14,6 +14,7 @@ the transducer, else ``max_range``. Then Gaussian noise with
 ``p_specular_miss`` a reading jumps to ``max_range``, and everything is clipped to
 ``[min_range, max_range]``.
 """
+
 from __future__ import annotations
 
 import math
@@ -115,7 +116,7 @@ class SonarRing:
         r = d.reshape(self._k, self._n).min(axis=0).astype(np.float64)
         echo = r <= self._max
         if rng is not None:
-            sigma = np.sqrt(c.noise_sigma_m ** 2 + (c.noise_sigma_rel * np.minimum(r, self._max)) ** 2)
+            sigma = np.sqrt(c.noise_sigma_m**2 + (c.noise_sigma_rel * np.minimum(r, self._max)) ** 2)
             r += sigma * rng.standard_normal(self._n)
             if c.p_specular_miss > 0.0:
                 echo &= rng.random(self._n) >= c.p_specular_miss

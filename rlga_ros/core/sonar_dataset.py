@@ -12,6 +12,7 @@ robot starts 1.5-3 m from the door blind to it and cannot tell the left post fro
 runs converged in 480 robot-minutes. Front and both sides, clipped at 4 m, see the door from every start
 (docs/RESULTS.md, section 5, has both results).
 """
+
 from __future__ import annotations
 
 import math
@@ -21,14 +22,13 @@ import numpy as np
 from .actions import ActionSet
 from .maps import WorldMap
 from .simulator import Simulator
-from .sonar import SonarConfig
 from .som import EncoderConfig
+from .sonar import SonarConfig
 
 #: encoder layout per task (the second group is the right side for wall following, both sides for doors)
 ENCODER_PRESETS: dict[str, EncoderConfig] = {
     "wall_following": EncoderConfig(),
-    "door_traversal": EncoderConfig(front_sonars=(13, 14, 15, 0, 1, 2, 3), right_sonars=(4, 5, 11, 12),
-                                    clip_range=4.0),
+    "door_traversal": EncoderConfig(front_sonars=(13, 14, 15, 0, 1, 2, 3), right_sonars=(4, 5, 11, 12), clip_range=4.0),
 }
 #: map each task's encoder is trained in (its training map)
 TRAINING_MAPS: dict[str, str] = {"wall_following": "training", "door_traversal": "door_100"}
@@ -59,8 +59,14 @@ class _RandomRuns:
         return controller()
 
 
-def wander_readings(world: WorldMap, steps: int, seed: int, actions: ActionSet = ActionSet(),
-                    random_prob: float = 0.35, sim_kwargs: dict | None = None) -> np.ndarray:
+def wander_readings(
+    world: WorldMap,
+    steps: int,
+    seed: int,
+    actions: ActionSet = ActionSet(),
+    random_prob: float = 0.35,
+    sim_kwargs: dict | None = None,
+) -> np.ndarray:
     """(steps, 16) sonar readings from a noisy wall-following wanderer in ``world``."""
     if steps < 1:
         raise ValueError(f"steps must be >= 1, got {steps}")
@@ -76,9 +82,9 @@ def wander_readings(world: WorldMap, steps: int, seed: int, actions: ActionSet =
         r = frame.ranges
         right, front = min(r[11], r[12], r[13]), min(r[15], r[0], r[1])
         if front < 0.6:
-            w = ws.max()                      # wall ahead: turn left hard
+            w = ws.max()  # wall ahead: turn left hard
         elif right > 1.2:
-            w = ws.min() / 2                  # no wall: drift right to find one
+            w = ws.min() / 2  # no wall: drift right to find one
         else:
             w = float(np.clip(-1.2 * (right - 0.5), ws.min(), ws.max()))
         return int(np.argmin(np.abs(ws - w)))
@@ -96,8 +102,14 @@ def wander_readings(world: WorldMap, steps: int, seed: int, actions: ActionSet =
     return out
 
 
-def door_readings(world: WorldMap, steps: int, seed: int, actions: ActionSet = ActionSet(),
-                  random_prob: float = 0.4, max_attempt: int = 150) -> np.ndarray:
+def door_readings(
+    world: WorldMap,
+    steps: int,
+    seed: int,
+    actions: ActionSet = ActionSet(),
+    random_prob: float = 0.4,
+    max_attempt: int = 150,
+) -> np.ndarray:
     """(steps, 16) sonar readings from a noisy door seeker in a door map: it steers towards a point
     just past the door centre, with runs of random actions; a new start after passing the door, after
     ``max_attempt`` steps, or (sometimes) on contact, so contacts with the posts are in the data too."""
@@ -110,7 +122,7 @@ def door_readings(world: WorldMap, steps: int, seed: int, actions: ActionSet = A
     ws = np.array(actions.angular_speeds)
     d = world.door
     nx, ny = math.cos(d.normal), math.sin(d.normal)
-    gx, gy = d.center[0] + 0.5 * nx, d.center[1] + 0.5 * ny      # aim just past the door line
+    gx, gy = d.center[0] + 0.5 * nx, d.center[1] + 0.5 * ny  # aim just past the door line
     frame = sim.reset(world.sample_start(rng))
     out = np.empty((steps, 16), dtype=np.float64)
     n = 0

@@ -15,6 +15,7 @@ with i counting from the oldest remembered step. When a trajectory is cut (telep
 pairs still remembered are updated with the returns available, bootstrapping from the last state, or
 from 0 if that state is terminal.
 """
+
 from __future__ import annotations
 
 import functools
@@ -50,7 +51,7 @@ def _ring_tables(m: int, gamma: float, lam: float) -> tuple[np.ndarray, np.ndarr
     (the RL-GA starts one per chromosome evaluation)."""
     order = (np.arange(m)[None, :] + np.arange(m)[:, None]) % m
     gl = gamma * lam
-    return order, gl ** np.arange(m), gl ** m
+    return order, gl ** np.arange(m), gl**m
 
 
 class TTD:
@@ -67,8 +68,8 @@ class TTD:
         self._s = np.zeros(m, dtype=np.int64)
         self._a = np.zeros(m, dtype=np.int64)
         self._r = np.zeros(m, dtype=np.float64)
-        self._n = 0          # triples remembered
-        self._head = 0       # ring index of the oldest
+        self._n = 0  # triples remembered
+        self._head = 0  # ring index of the oldest
         self._order, self._w, self._wm = _ring_tables(m, params.gamma, params.lam)
         self._c = params.gamma * (1.0 - params.lam)
         self.updates = 0
@@ -121,7 +122,7 @@ class TTD:
             s, a = states[i], actions[i]
             q[s, a] += beta * (z - q[s, a])
             self.updates += 1
-            new_max = max(q[s].tolist())     # a 5-element row: the builtin is 4x faster than ndarray.max
+            new_max = max(q[s].tolist())  # a 5-element row: the builtin is 4x faster than ndarray.max
             for k in range(i + 1, n):
                 if nxt[k] == s and not (terminal and k == n - 1):
                     mx[k] = new_max
@@ -133,8 +134,16 @@ class TTD:
         self.updates += 1
 
 
-def replay(q: np.ndarray, params: TTDParams, states: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
-           s_last: int, terminal: bool = False, times: int = 1) -> None:
+def replay(
+    q: np.ndarray,
+    params: TTDParams,
+    states: np.ndarray,
+    actions: np.ndarray,
+    rewards: np.ndarray,
+    s_last: int,
+    terminal: bool = False,
+    times: int = 1,
+) -> None:
     """Replay a recorded sequence off-line ``times`` times through TTD(λ,m) (paper II.B)."""
     for _ in range(times):
         t = TTD(q, params)

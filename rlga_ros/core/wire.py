@@ -6,6 +6,7 @@ state changes everything after it. The headless loop therefore passes its values
 conversions the messages impose (:func:`wire_ranges`, :func:`wire_pose`); then a lock-step graph and a
 headless run with one seed learn the *same* Q-table, which a test checks.
 """
+
 from __future__ import annotations
 
 import math

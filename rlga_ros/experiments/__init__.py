@@ -17,20 +17,65 @@ apart in ``OUT/<name>_timing.json`` and the rows' ``wall_seconds``, excepted).
 Modules: :mod:`.runs` (the runs cache, one learning run per job), :mod:`.stats` (pure statistics),
 :mod:`.figures` (tables, figures), :mod:`.paper` (the experiments), :mod:`.command` (``rlga experiment``).
 """
+
 from .command import add_arguments, main
 from .figures import plot_chi, plot_fig4, table1_markdown
-from .paper import (DEFAULT_BUDGET, DEFAULT_SEEDS, EXPERIMENTS, TRAJ_SEED, door_attempts, exp_door, exp_fig7,
-                    exp_stability, exp_table1, exp_trajectories, reactive_row)
-from .runs import (CHI_SEED, ROW_FORMAT, STRATEGIES, WINDOW_MIN, config_fingerprint, greedy_chain_chi, make_specs,
-                   run_job, run_specs)
+from .paper import (
+    DEFAULT_BUDGET,
+    DEFAULT_SEEDS,
+    EXPERIMENTS,
+    TRAJ_SEED,
+    door_attempts,
+    exp_door,
+    exp_fig7,
+    exp_stability,
+    exp_table1,
+    exp_trajectories,
+    reactive_row,
+)
+from .runs import (
+    CHI_SEED,
+    ROW_FORMAT,
+    STRATEGIES,
+    WINDOW_MIN,
+    config_fingerprint,
+    greedy_chain_chi,
+    make_specs,
+    run_job,
+    run_specs,
+)
 from .stats import aggregate_table1, censored_times, log_rank, mann_whitney, sphere_radius, summarise_strategy
 
 __all__ = [
-    "add_arguments", "main",
-    "plot_chi", "plot_fig4", "table1_markdown",
-    "DEFAULT_BUDGET", "DEFAULT_SEEDS", "EXPERIMENTS", "TRAJ_SEED", "door_attempts", "exp_door", "exp_fig7",
-    "exp_stability", "exp_table1", "exp_trajectories", "reactive_row",
-    "CHI_SEED", "ROW_FORMAT", "STRATEGIES", "WINDOW_MIN", "config_fingerprint", "greedy_chain_chi", "make_specs",
-    "run_job", "run_specs",
-    "aggregate_table1", "censored_times", "log_rank", "mann_whitney", "sphere_radius", "summarise_strategy",
+    "add_arguments",
+    "main",
+    "plot_chi",
+    "plot_fig4",
+    "table1_markdown",
+    "DEFAULT_BUDGET",
+    "DEFAULT_SEEDS",
+    "EXPERIMENTS",
+    "TRAJ_SEED",
+    "door_attempts",
+    "exp_door",
+    "exp_fig7",
+    "exp_stability",
+    "exp_table1",
+    "exp_trajectories",
+    "reactive_row",
+    "CHI_SEED",
+    "ROW_FORMAT",
+    "STRATEGIES",
+    "WINDOW_MIN",
+    "config_fingerprint",
+    "greedy_chain_chi",
+    "make_specs",
+    "run_job",
+    "run_specs",
+    "aggregate_table1",
+    "censored_times",
+    "log_rank",
+    "mann_whitney",
+    "sphere_radius",
+    "summarise_strategy",
 ]

@@ -1,4 +1,5 @@
 """Tables and figures of the experiments: Table I in Markdown, Fig. 4 (learning times), the χ plot."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -14,28 +15,37 @@ def _f(x, fmt="{:.1f}"):
 
 def table1_markdown(agg: dict) -> str:
     b = agg["budget_minutes"]
-    lines = [f"| strategy | n | converged ≤ {b:g} min | mean ± σ (min, converged) | median (converged) | "
-             f"median (all, censored at {b:g}) | not converged | converged policies proper in fresh runs |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"| strategy | n | converged ≤ {b:g} min | mean ± σ (min, converged) | median (converged) | "
+        f"median (all, censored at {b:g}) | not converged | converged policies proper in fresh runs |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for k, s in agg["strategies"].items():
         ms = f"{s['mean_min']:.1f} ± {s['sd_min']:.1f}" if s["sd_min"] is not None else _f(s["mean_min"])
         med_all = _f(s["median_censored_min"]) if s["median_censored_min"] is not None else f"> {b:g}"
-        lines.append(f"| {k} | {s['n']} | {s['converged']}/{s['n']} | {ms} | {_f(s['median_min'])} | {med_all} | "
-                     f"{s['not_converged']} | {s['rejudged_proper']}/{s['rejudged']} |")
+        lines.append(
+            f"| {k} | {s['n']} | {s['converged']}/{s['n']} | {ms} | {_f(s['median_min'])} | {med_all} | "
+            f"{s['not_converged']} | {s['rejudged_proper']}/{s['rejudged']} |"
+        )
     if "reactive" in agg:
         r = agg["reactive"]
-        lines.append(f"| reactive wall follower (hand-coded, nothing learnt) | {r['n']} | passes the check in "
-                     f"{r['certified']}/{r['n']} | – | – | – | – | {r['fresh_proper']}/{r['fresh_runs']} |")
+        lines.append(
+            f"| reactive wall follower (hand-coded, nothing learnt) | {r['n']} | passes the check in "
+            f"{r['certified']}/{r['n']} | – | – | – | – | {r['fresh_proper']}/{r['fresh_runs']} |"
+        )
     lines += ["", "| a | b | Mann–Whitney U | z | p (two-sided) | log-rank χ² | p |", "|---|---|---|---|---|---|---|"]
     for t in agg["tests"]:
         mw, lr = t["mann_whitney"], t["log_rank"]
-        lines.append(f"| {t['a']} | {t['b']} | {_f(mw['U'])} | {_f(mw['z'], '{:.2f}')} | {_f(mw['p'], '{:.3f}')} | "
-                     f"{lr['chi2']:.2f} | {lr['p']:.3f} |")
+        lines.append(
+            f"| {t['a']} | {t['b']} | {_f(mw['U'])} | {_f(mw['z'], '{:.2f}')} | {_f(mw['p'], '{:.3f}')} | "
+            f"{lr['chi2']:.2f} | {lr['p']:.3f} |"
+        )
     return "\n".join(lines) + "\n"
 
 
 def _plt():
     from ..plotting import _plt as p
+
     return p()
 
 

@@ -1,5 +1,6 @@
 """The runs cache: one learning run per (strategy, seed) job, its row saved as ``OUT/runs/<label>-seed<N>.json``
 beside the job that produced it and reused while the job (and the files it reads) is unchanged."""
+
 from __future__ import annotations
 
 import json
@@ -9,15 +10,15 @@ from pathlib import Path
 
 import numpy as np
 
-WINDOW_MIN = 4.7                  # paper Fig. 7
-CHI_SEED = 7_777                  # simulator seed of the greedy runs that estimate χ (the same for every policy)
-STRATEGIES = {                    # label: (algo, parameter file in config/params) — the rows of Table I
+WINDOW_MIN = 4.7  # paper Fig. 7
+CHI_SEED = 7_777  # simulator seed of the greedy runs that estimate χ (the same for every policy)
+STRATEGIES = {  # label: (algo, parameter file in config/params) — the rows of Table I
     "ttd-manual": ("ttd", "manual"),
     "ttd-optimised": ("ttd", "optimised"),
     "rlga-manual": ("rlga", "manual"),
     "rlga-optimised": ("rlga", "optimised"),
 }
-ROW_FORMAT = 3          # bump when run_job's row gains fields: cached rows of older formats are learnt again
+ROW_FORMAT = 3  # bump when run_job's row gains fields: cached rows of older formats are learnt again
 
 
 def greedy_chain_chi(policy: np.ndarray, world, encoder, task, actions, cfg, steps: int, seed: int = CHI_SEED):
@@ -27,9 +28,18 @@ def greedy_chain_chi(policy: np.ndarray, world, encoder, task, actions, cfg, ste
     from ..core.evaluation import run_policy
     from ..core.markov import TransitionModel
     from ..core.simulator import Simulator
+
     sim = Simulator(world, cfg.robot, cfg.sonar, seed=seed)
-    res = run_policy(policy, ControlEnv(sim, encoder, task, actions), task, steps, world.starts[0],
-                     np.random.default_rng(seed), record=True, stop_on_failure=False)
+    res = run_policy(
+        policy,
+        ControlEnv(sim, encoder, task, actions),
+        task,
+        steps,
+        world.starts[0],
+        np.random.default_rng(seed),
+        record=True,
+        stop_on_failure=False,
+    )
     tm = TransitionModel(encoder.n_states)
     tm.add_sequence(res.states)
     return tm.steady_vector(), res
@@ -40,21 +50,28 @@ def run_job(spec: dict) -> dict:
     from ..core.config import task_preset
     from ..core.session import negatives_per_window
     from ..seeds import execute
+
     params = [str(task_preset(spec["task"])), *spec["params"]]
     sets = dict(spec["sets"], **{"convergence.budget_minutes": spec["budget"]})
     row, run = execute((spec["algo"], spec["seed"], params, sets, spec["rejudge"]))
     policy = run.learner.greedy()
-    row.update(label=spec["label"], task=spec["task"], spec=spec, policy=[int(a) for a in policy],
-               negatives_per_window=[int(c) for c in negatives_per_window(run.session.negative_flags,
-                                                                          run.session.period, WINDOW_MIN)])
+    row.update(
+        label=spec["label"],
+        task=spec["task"],
+        spec=spec,
+        policy=[int(a) for a in policy],
+        negatives_per_window=[
+            int(c) for c in negatives_per_window(run.session.negative_flags, run.session.period, WINDOW_MIN)
+        ],
+    )
     # χ of the chain the learner estimated while learning (training map), the other reading of "the
     # steady vector of a solution"; stability reports a radius for both
     row["chi_learning"] = [float(x) for x in run.learner.transitions.steady_vector()]
     if spec["chi_steps"]:
-        chi, res = greedy_chain_chi(policy, run.test_world, run.encoder, run.check.task, run.actions, run.cfg,
-                                    spec["chi_steps"])
-        row.update(chi=[float(x) for x in chi], chi_run_proper_steps=res.proper_steps,
-                   chi_run_negatives=res.negatives)
+        chi, res = greedy_chain_chi(
+            policy, run.test_world, run.encoder, run.check.task, run.actions, run.cfg, spec["chi_steps"]
+        )
+        row.update(chi=[float(x) for x in chi], chi_run_proper_steps=res.proper_steps, chi_run_negatives=res.negatives)
     return row
 
 
@@ -67,6 +84,7 @@ def config_fingerprint(task: str, params: str, sets: dict | None = None) -> str:
 
     from ..core.config import resolve_params, task_preset
     from ..core.learning import resolve_som
+
     preset = task_preset(task)
     h = hashlib.sha256(preset.read_bytes())
     h.update(resolve_params(params).read_bytes())
@@ -77,25 +95,46 @@ def config_fingerprint(task: str, params: str, sets: dict | None = None) -> str:
     return h.hexdigest()[:16]
 
 
-def make_specs(labels: list[str], seeds: list[int], budget: float, rejudge: int, chi_steps: int,
-               sets: dict | None = None, task: str = "wall_following") -> list[dict]:
+def make_specs(
+    labels: list[str],
+    seeds: list[int],
+    budget: float,
+    rejudge: int,
+    chi_steps: int,
+    sets: dict | None = None,
+    task: str = "wall_following",
+) -> list[dict]:
     out = []
     for label in labels:
         algo, params = STRATEGIES[label.removeprefix("door-")]
         fingerprint = config_fingerprint(task, params, sets)
         for s in seeds:
-            out.append({"label": label, "algo": algo, "params": [params], "task": task, "seed": s,
-                        "budget": float(budget), "rejudge": rejudge, "chi_steps": chi_steps,
-                        "sets": dict(sets or {}), "config": fingerprint, "row_format": ROW_FORMAT})
+            out.append(
+                {
+                    "label": label,
+                    "algo": algo,
+                    "params": [params],
+                    "task": task,
+                    "seed": s,
+                    "budget": float(budget),
+                    "rejudge": rejudge,
+                    "chi_steps": chi_steps,
+                    "sets": dict(sets or {}),
+                    "config": fingerprint,
+                    "row_format": ROW_FORMAT,
+                }
+            )
     return out
 
 
-def run_specs(specs: list[dict], out: Path, jobs: int, log=print, backend: str = "local",
-              address: str | None = None) -> tuple[list[dict], dict]:
+def run_specs(
+    specs: list[dict], out: Path, jobs: int, log=print, backend: str = "local", address: str | None = None
+) -> tuple[list[dict], dict]:
     """Rows for ``specs`` (cached ones from ``out/runs``, the rest learnt on ``backend``: a process pool
     of ``jobs`` or Ray, :mod:`rlga_ros.backends`), sorted by (label, seed); and timing (wall seconds, how
     many were learnt)."""
     from ..backends import make_backend
+
     rdir = out / "runs"
     rdir.mkdir(parents=True, exist_ok=True)
     rows, todo = [], []
@@ -110,17 +149,23 @@ def run_specs(specs: list[dict], out: Path, jobs: int, log=print, backend: str =
     t0 = time.perf_counter()
     if todo:
         with make_backend(backend, jobs, address) as ex:
-            log(f"{len(todo)} runs to learn ({len(specs) - len(todo)} cached in {rdir}/), backend {backend}, "
-                f"{ex.workers} workers", flush=True)
+            log(
+                f"{len(todo)} runs to learn ({len(specs) - len(todo)} cached in {rdir}/), backend {backend}, "
+                f"{ex.workers} workers",
+                flush=True,
+            )
             futs = [ex.submit(run_job, sp) for sp in todo]
             for k, fu in enumerate(as_completed(futs), 1):
                 r = fu.result()
                 (rdir / f"{r['label']}-seed{r['seed']}.json").write_text(json.dumps(r, indent=1) + "\n")
                 rows.append(r)
                 verdict = f"converged in {r['minutes']:.1f} min" if r["converged"] else "not converged"
-                log(f"[{k}/{len(todo)}] {r['label']} seed {r['seed']}: {verdict}, re-judged proper "
+                log(
+                    f"[{k}/{len(todo)}] {r['label']} seed {r['seed']}: {verdict}, re-judged proper "
                     f"{r['rejudged_proper']}/{r['rejudged']} ({r['wall_seconds']:.0f} s, "
-                    f"{time.perf_counter() - t0:.0f} s elapsed)", flush=True)
+                    f"{time.perf_counter() - t0:.0f} s elapsed)",
+                    flush=True,
+                )
     rows.sort(key=lambda r: (list(STRATEGIES).index(r["label"].removeprefix("door-")), r["seed"]))
     return rows, {"wall_seconds": time.perf_counter() - t0, "learnt": len(todo), "cached": len(specs) - len(todo)}
 

@@ -1,5 +1,6 @@
 """Statistics of the experiments (pure functions): censored learning times, per-strategy summaries,
 Mann–Whitney U, log-rank, the sphere radius of steady vectors, Table I's aggregate."""
+
 from __future__ import annotations
 
 import math
@@ -25,14 +26,18 @@ def summarise_strategy(rows: list[dict], budget: float) -> dict:
     med_all = statistics.median(allt) if allt else None
     if med_all is not None and n_cens and med_all >= budget:
         med_all = None
-    return {"n": len(rows), "converged": len(conv), "not_converged": n_cens,
-            "mean_min": statistics.fmean(conv) if conv else None,
-            "sd_min": statistics.stdev(conv) if len(conv) > 1 else None,
-            "median_min": statistics.median(conv) if conv else None,
-            "median_censored_min": med_all,
-            "rejudged_proper": sum(r["rejudged_proper"] for r in rows if r["converged"]),
-            "rejudged": sum(r["rejudged"] for r in rows if r["converged"]),
-            "seeds": [r["seed"] for r in rows]}
+    return {
+        "n": len(rows),
+        "converged": len(conv),
+        "not_converged": n_cens,
+        "mean_min": statistics.fmean(conv) if conv else None,
+        "sd_min": statistics.stdev(conv) if len(conv) > 1 else None,
+        "median_min": statistics.median(conv) if conv else None,
+        "median_censored_min": med_all,
+        "rejudged_proper": sum(r["rejudged_proper"] for r in rows if r["converged"]),
+        "rejudged": sum(r["rejudged"] for r in rows if r["converged"]),
+        "seeds": [r["seed"] for r in rows],
+    }
 
 
 def _ranks(values: list[float]) -> list[float]:
@@ -62,7 +67,7 @@ def mann_whitney(x: list[float], y: list[float]) -> dict:
     counts = {}
     for v in vals:
         counts[v] = counts.get(v, 0) + 1
-    tie = sum(t ** 3 - t for t in counts.values())
+    tie = sum(t**3 - t for t in counts.values())
     var = n1 * n2 / 12 * ((n + 1) - tie / (n * (n - 1))) if n > 1 else 0.0
     mu = n1 * n2 / 2
     if var <= 0:
@@ -89,7 +94,7 @@ def log_rank(a: list[tuple[float, bool]], b: list[tuple[float, bool]]) -> dict:
         var += d * (n1 / n) * (n2 / n) * (n - d) / (n - 1)
     if var <= 0:
         return {"chi2": 0.0, "p": 1.0}
-    chi2 = o_e ** 2 / var
+    chi2 = o_e**2 / var
     return {"chi2": chi2, "p": math.erfc(math.sqrt(chi2 / 2))}
 
 
@@ -104,12 +109,13 @@ def sphere_radius(vectors) -> tuple[float, np.ndarray]:
 def aggregate_table1(rows: list[dict], budget: float) -> dict:
     labels = [k for k in STRATEGIES if any(r["label"] == k for r in rows)]
     by = {k: [r for r in rows if r["label"] == k] for k in labels}
-    out = {"budget_minutes": budget, "strategies": {k: summarise_strategy(by[k], budget) for k in labels},
-           "tests": []}
+    out = {"budget_minutes": budget, "strategies": {k: summarise_strategy(by[k], budget) for k in labels}, "tests": []}
     for i, a in enumerate(labels):
-        for b in labels[i + 1:]:
+        for b in labels[i + 1 :]:
             mw = mann_whitney(censored_times(by[a], budget), censored_times(by[b], budget))
-            lr = log_rank([(r["minutes"] if r["converged"] else budget, bool(r["converged"])) for r in by[a]],
-                          [(r["minutes"] if r["converged"] else budget, bool(r["converged"])) for r in by[b]])
+            lr = log_rank(
+                [(r["minutes"] if r["converged"] else budget, bool(r["converged"])) for r in by[a]],
+                [(r["minutes"] if r["converged"] else budget, bool(r["converged"])) for r in by[b]],
+            )
             out["tests"].append({"a": a, "b": b, "mann_whitney": mw, "log_rank": lr})
     return out

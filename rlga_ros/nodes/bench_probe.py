@@ -3,6 +3,7 @@
 Why apart from :mod:`rlga_ros.bench_graph`: that module starts graphs and computes figures without ROS;
 every rclpy object of the benchmark is here, under ``nodes/`` with the other rclpy modules.
 """
+
 from __future__ import annotations
 
 import os
@@ -37,9 +38,9 @@ class Probe:
     def __init__(self, mode: str, sonar: bool = True, cmd_vel: bool = True):
         Probe.count += 1
         self.node = Node(f"bench_probe_{os.getpid()}_{Probe.count}")
-        self.clock: list[tuple[int, int]] = []        # (stamp ns, receipt ns), new stamps only
-        self.cycles: list[tuple[int, int]] = []       # (stamp ns, receipt ns of the 16th Range)
-        self.cmds: list[int] = []                     # receipt ns
+        self.clock: list[tuple[int, int]] = []  # (stamp ns, receipt ns), new stamps only
+        self.cycles: list[tuple[int, int]] = []  # (stamp ns, receipt ns of the 16th Range)
+        self.cmds: list[int] = []  # receipt ns
         self._seen: dict[int, set] = {}
         self._last_clock = -1
         self.node.create_subscription(Clock, "/clock", self.on_clock, messages.command_qos(mode))
@@ -62,7 +63,7 @@ class Probe:
         ns = contract.stamp_ns(msg.header.stamp)
         seen = self._seen.setdefault(ns, set())
         if len(seen) == contract.N_SONARS:
-            return                       # a lock-step republish of a complete cycle
+            return  # a lock-step republish of a complete cycle
         seen.add(msg.header.frame_id)
         if len(seen) == contract.N_SONARS:
             self.cycles.append((ns, t))
@@ -91,14 +92,18 @@ class NomadProbe:
 
     def __init__(self):
         self.node = Node(f"bench_nomad_probe_{os.getpid()}")
-        self.cmds: list[tuple[float, bool]] = []          # (monotonic, non-zero)
+        self.cmds: list[tuple[float, bool]] = []  # (monotonic, non-zero)
         self.sonar: list[float] = []
         self.node.create_subscription(
-            Twist, "/nomad/cmd_vel",
-            lambda m: self.cmds.append((time.monotonic(), m.linear.x != 0.0 or m.angular.z != 0.0)), 50)
+            Twist,
+            "/nomad/cmd_vel",
+            lambda m: self.cmds.append((time.monotonic(), m.linear.x != 0.0 or m.angular.z != 0.0)),
+            50,
+        )
         for i in range(contract.N_SONARS):
-            self.node.create_subscription(Range, f"/nomad/sonar_{i:02d}",
-                                          lambda _m: self.sonar.append(time.monotonic()), qos_profile_sensor_data)
+            self.node.create_subscription(
+                Range, f"/nomad/sonar_{i:02d}", lambda _m: self.sonar.append(time.monotonic()), qos_profile_sensor_data
+            )
         self.faults = self.node.create_publisher(String, "/fake_nomad/fault", 10)
         self.executor = spinning.make_executor()
         self.executor.add_node(self.node)

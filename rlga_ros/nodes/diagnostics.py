@@ -17,6 +17,7 @@ A node calls :func:`attach` with a ``diagnose()`` callback returning :class:`Rep
 declares its own parameter ``diagnostics_period`` (wall seconds, 0 = off), so a node's parameter
 dataclass does not change.
 """
+
 from __future__ import annotations
 
 import time
@@ -54,8 +55,13 @@ def value(v) -> str:
 
 
 def status_msg(name: str, report: Report, hardware_id: str = "rlga_ros") -> DiagnosticStatus:
-    return DiagnosticStatus(level=report.level, name=name, message=report.message, hardware_id=hardware_id,
-                            values=[KeyValue(key=k, value=value(v)) for k, v in report.values.items()])
+    return DiagnosticStatus(
+        level=report.level,
+        name=name,
+        message=report.message,
+        hardware_id=hardware_id,
+        values=[KeyValue(key=k, value=value(v)) for k, v in report.values.items()],
+    )
 
 
 STALL_WARN_S = 3.0
@@ -98,9 +104,12 @@ def stall(report: Report, idle: float, what: str, ever: bool) -> None:
 class Diagnostics:
     def __init__(self, node, diagnose: Callable[[], Report], hardware_id: str = "rlga_ros"):
         self.node, self.diagnose, self.hardware_id = node, diagnose, hardware_id
-        d = ParameterDescriptor(description="publish a status on /diagnostics every this many wall seconds "
-                                            "(0 = never); takes effect at restart", read_only=True,
-                                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0, step=0.0)])
+        d = ParameterDescriptor(
+            description="publish a status on /diagnostics every this many wall seconds "
+            "(0 = never); takes effect at restart",
+            read_only=True,
+            floating_point_range=[FloatingPointRange(from_value=0.0, to_value=3600.0, step=0.0)],
+        )
         self.period = float(node.declare_parameter("diagnostics_period", 1.0, d).value)
         self.name = node.get_fully_qualified_name()
         self.pub = node.create_publisher(DiagnosticArray, TOPIC, 10) if self.period > 0 else None

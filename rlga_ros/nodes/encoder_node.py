@@ -11,6 +11,7 @@ drops its cycle with a warning. ``state`` is a ``sensor_msgs/JointState`` stampe
 stamp: ``name=['som_state']``, ``position=[float(state)]``. Encoding is the core's
 :meth:`~rlga_ros.core.som.StateEncoder.encode`.
 """
+
 from __future__ import annotations
 
 import sys
@@ -35,17 +36,24 @@ from .sonar_scan import subscribe_scan
 class EncoderParams:
     som: str = param("wall_following", "trained state encoder: a name in config/som or a path to a .npz")
     mode: str = param("realtime", "realtime or lockstep (selects the default QoS)", choices=("realtime", "lockstep"))
-    sonar_layout: str = param("single_topic", "single_topic: all transducers on `sonar_topic`, index from "
-                                              "frame_id; per_topic: `<sonar_topic>_00` .. `_15`; scan: one "
-                                              "LaserScan of 16 ranges on `<sonar_topic>_scan`",
-                              choices=("single_topic", "per_topic", "scan"))
+    sonar_layout: str = param(
+        "single_topic",
+        "single_topic: all transducers on `sonar_topic`, index from "
+        "frame_id; per_topic: `<sonar_topic>_00` .. `_15`; scan: one "
+        "LaserScan of 16 ranges on `<sonar_topic>_scan`",
+        choices=("single_topic", "per_topic", "scan"),
+    )
     sonar_topic: str = param("sonar", "sonar topic (single_topic) or topic prefix (per_topic)")
     sonar_frame_format: str = param(contract.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
-    sonar_frame_ids: tuple[str, ...] = param(("",), "explicit 16 frame_ids in transducer order (overrides "
-                                                     "sonar_frame_format; [''] = unused)")
-    sensor_qos: str = param("auto", "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
-                            choices=("auto", "sensor_data", "reliable"))
-    robot: parameters.RobotPeriod = parameters.RobotPeriod()     # robot.control_period: the default cycle window
+    sonar_frame_ids: tuple[str, ...] = param(
+        ("",), "explicit 16 frame_ids in transducer order (overrides sonar_frame_format; [''] = unused)"
+    )
+    sensor_qos: str = param(
+        "auto",
+        "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
+        choices=("auto", "sensor_data", "reliable"),
+    )
+    robot: parameters.RobotPeriod = parameters.RobotPeriod()  # robot.control_period: the default cycle window
     cycle: CycleConfig = CycleConfig()
     report_every_s: float = param(10.0, "log cycle counts every this many wall seconds (0 = never)", 0.0, 3600.0)
 
@@ -58,8 +66,9 @@ def check_sonar_params(p) -> None:
 
 def sonar_input_topic(p) -> str:
     """The (first) topic the sonar subscriptions read: ``sonar``, ``sonar_00`` or ``sonar_scan``."""
-    return {"single_topic": p.sonar_topic, "scan": contract.scan_topic(p.sonar_topic)}.get(p.sonar_layout,
-                                                                                             f"{p.sonar_topic}_00")
+    return {"single_topic": p.sonar_topic, "scan": contract.scan_topic(p.sonar_topic)}.get(
+        p.sonar_layout, f"{p.sonar_topic}_00"
+    )
 
 
 def _build(nested: dict) -> EncoderParams:
@@ -78,6 +87,7 @@ def load_encoder(som: str) -> StateEncoder:
             return StateEncoder.load(path)
         except (SomFileError, OSError) as e:
             raise parameters.ParamError(f"parameter som: cannot load {path}: {e}") from None
+
     return parameters.load_cached(path, load)
 
 
@@ -100,16 +110,22 @@ def subscribe_sonars(node, p, qos, on_reading) -> None:
             if i is None:
                 if msg.header.frame_id not in unknown:
                     unknown.add(msg.header.frame_id)
-                    node.get_logger().warn(f"ignoring Range with unknown frame_id {msg.header.frame_id!r} "
-                                           f"(expected {sorted(index.index)[:2]}..., see sonar_frame_format)")
+                    node.get_logger().warn(
+                        f"ignoring Range with unknown frame_id {msg.header.frame_id!r} "
+                        f"(expected {sorted(index.index)[:2]}..., see sonar_frame_format)"
+                    )
                 return
             on_reading(contract.stamp_ns(msg.header.stamp), i, contract.reading(msg))
 
         node.create_subscription(Range, p.sonar_topic, cb, qos)
     else:
         for i, topic in enumerate(contract.sonar_topics("per_topic", p.sonar_topic)):
-            node.create_subscription(Range, topic, lambda msg, i=i: on_reading(
-                contract.stamp_ns(msg.header.stamp), i, contract.reading(msg)), qos)
+            node.create_subscription(
+                Range,
+                topic,
+                lambda msg, i=i: on_reading(contract.stamp_ns(msg.header.stamp), i, contract.reading(msg)),
+                qos,
+            )
 
 
 class EncoderNode(spinning.ShellNode):
@@ -117,9 +133,13 @@ class EncoderNode(spinning.ShellNode):
         super().__init__("encoder", **kwargs)
         parameters.refuse_moved(self)
         specs = parameters.declare_config(self, EncoderParams(), runtime=())
-        self.p = parameters.read_config(self, specs, _build)       # validates frame ids, topics, the SOM file
-        parameters.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
-            "encoder parameters changed: they take effect when the node restarts"))
+        self.p = parameters.read_config(self, specs, _build)  # validates frame ids, topics, the SOM file
+        parameters.install_validator(
+            self,
+            specs,
+            _build,
+            lambda _cfg: self.get_logger().warn("encoder parameters changed: they take effect when the node restarts"),
+        )
         path = resolve_som(self.p.som)
         self.encoder = load_encoder(self.p.som)
         self.cycles = make_assembler(self.p.cycle, self.p.robot.control_period, warn=self.get_logger().warn)
@@ -127,14 +147,16 @@ class EncoderNode(spinning.ShellNode):
         self.state_pub = self.create_publisher(JointState, "state", messages.command_qos(self.p.mode))
         subscribe_sonars(self, self.p, messages.sensor_qos(self.p.sensor_qos, self.p.mode), self.on_reading)
         self._reported = (0, 0)
-        if self.p.cycle.assembly == "window":         # close rings whose last readings were dropped
+        if self.p.cycle.assembly == "window":  # close rings whose last readings were dropped
             self.create_timer(self.cycles.settle_s / 4, self.on_poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
         if self.p.report_every_s > 0:
             self.create_timer(self.p.report_every_s, self.report, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._window = diag.Window()
         self.diagnostics = diag.attach(self, self.diagnose)
-        self.get_logger().info(f"encoder {path} ({self.encoder.n_states} states), sonar {self.p.sonar_layout} "
-                               f"on {self.p.sonar_topic!r}, cycles by {self.p.cycle.assembly}")
+        self.get_logger().info(
+            f"encoder {path} ({self.encoder.n_states} states), sonar {self.p.sonar_layout} "
+            f"on {self.p.sonar_topic!r}, cycles by {self.p.cycle.assembly}"
+        )
         self.announce_ready(f"{self.encoder.n_states} states")
 
     def on_reading(self, ns: int, index: int, value: float) -> None:
@@ -155,10 +177,15 @@ class EncoderNode(spinning.ShellNode):
 
     def counts(self) -> str:
         a = self.cycles
-        extra = "".join(f", {n} {what}" for n, what in ((a.filled, "readings filled with their last value"),
-                                                        (a.resyncs, "clock resyncs")) if n)
-        return (f"{a.complete - self.invalid} cycles encoded, {a.dropped} incomplete dropped, "
-                f"{self.invalid} with NaN dropped, {a.late} late messages{extra}")
+        extra = "".join(
+            f", {n} {what}"
+            for n, what in ((a.filled, "readings filled with their last value"), (a.resyncs, "clock resyncs"))
+            if n
+        )
+        return (
+            f"{a.complete - self.invalid} cycles encoded, {a.dropped} incomplete dropped, "
+            f"{self.invalid} with NaN dropped, {a.late} late messages{extra}"
+        )
 
     def report(self) -> None:
         now = (self.cycles.complete, self.cycles.dropped)
@@ -173,10 +200,19 @@ class EncoderNode(spinning.ShellNode):
         """WARN on incomplete, NaN or (real time) late cycles in the window and on a stall; ERROR when no
         sonar cycle came for 10 s. Lock-step duplicates (the sim's idle republish) are not late."""
         a, w = self.cycles, self._window
-        r = diag.Report(values={"cycles_encoded": a.complete - self.invalid, "incomplete_dropped": a.dropped,
-                                "nan_dropped": self.invalid, "late_messages": a.late, "states": self.encoder.n_states})
-        new = {k: int(w.delta(k, v)) for k, v in (("cycles", a.complete), ("dropped", a.dropped),
-                                                    ("nan", self.invalid), ("late", a.late))}
+        r = diag.Report(
+            values={
+                "cycles_encoded": a.complete - self.invalid,
+                "incomplete_dropped": a.dropped,
+                "nan_dropped": self.invalid,
+                "late_messages": a.late,
+                "states": self.encoder.n_states,
+            }
+        )
+        new = {
+            k: int(w.delta(k, v))
+            for k, v in (("cycles", a.complete), ("dropped", a.dropped), ("nan", self.invalid), ("late", a.late))
+        }
         r.values["cycles_in_window"] = new["cycles"]
         if new["dropped"]:
             r.worse(diag.WARN, f"{new['dropped']} incomplete sonar cycles dropped")

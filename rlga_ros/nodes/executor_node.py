@@ -33,6 +33,7 @@ vs Q-table vs action table vs SOM) is checked before the first command (exit cod
 Every ``report_every_s`` wall seconds a status line: cycles, commands, current state/action or hold,
 zero Twists by cause (watchdog, bumper), incomplete cycles.
 """
+
 from __future__ import annotations
 
 import sys
@@ -60,30 +61,52 @@ from .encoder_node import check_sonar_params, subscribe_sonars
 @dataclass(frozen=True)
 class ExecutorParams:
     policy_dir: str = param("", "artefact directory written by a learner (policy.npz, meta.json, som.npz)")
-    mode: str = param("realtime", "realtime: publish on a timer with a watchdog; lockstep: one command per cycle",
-                      choices=("realtime", "lockstep"))
-    robot: parameters.RobotPeriod = parameters.RobotPeriod()     # robot.control_period: the command period
-    stale_after_s: float = param(0.0, "do not act on a cycle whose stamp is older than this by the node clock "
-                                      "[s]; 0 = 1.5 control periods", 0.0, 3600.0)
-    watchdog_s: float = param(0.0, "realtime: zero Twist when no complete cycle arrived for this long (steady "
-                                   "wall clock) [s]; 0 = 1.05 control periods", 0.0, 3600.0)
+    mode: str = param(
+        "realtime",
+        "realtime: publish on a timer with a watchdog; lockstep: one command per cycle",
+        choices=("realtime", "lockstep"),
+    )
+    robot: parameters.RobotPeriod = parameters.RobotPeriod()  # robot.control_period: the command period
+    stale_after_s: float = param(
+        0.0,
+        "do not act on a cycle whose stamp is older than this by the node clock [s]; 0 = 1.5 control periods",
+        0.0,
+        3600.0,
+    )
+    watchdog_s: float = param(
+        0.0,
+        "realtime: zero Twist when no complete cycle arrived for this long (steady "
+        "wall clock) [s]; 0 = 1.05 control periods",
+        0.0,
+        3600.0,
+    )
     cycle: CycleConfig = CycleConfig()
-    sonar_layout: str = param("single_topic", "single_topic: all transducers on `sonar_topic`, index from "
-                                              "frame_id; per_topic: `<sonar_topic>_00` .. `_15`; scan: one "
-                                              "LaserScan of 16 ranges on `<sonar_topic>_scan`",
-                              choices=("single_topic", "per_topic", "scan"))
+    sonar_layout: str = param(
+        "single_topic",
+        "single_topic: all transducers on `sonar_topic`, index from "
+        "frame_id; per_topic: `<sonar_topic>_00` .. `_15`; scan: one "
+        "LaserScan of 16 ranges on `<sonar_topic>_scan`",
+        choices=("single_topic", "per_topic", "scan"),
+    )
     sonar_topic: str = param("sonar", "sonar topic (single_topic) or topic prefix (per_topic, scan)")
     sonar_frame_format: str = param(contract.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
     sonar_frame_ids: tuple[str, ...] = param(("",), "explicit 16 frame_ids ([''] = use sonar_frame_format)")
     bumper_topic: str = param("bumper", "bumper topic")
-    bumper_type: str = param("range", "range: sensor_msgs/Range (REP 117, -inf = contact); bool: std_msgs/Bool",
-                             choices=("range", "bool"))
-    bumper_sync: str = param("auto", "stamp: a cycle is complete with the bumper reading of the sonar stamp; "
-                                     "latest: use the newest bumper state; auto: stamp for range with "
-                                     "cycle.assembly stamp, else latest",
-                             choices=("auto", "stamp", "latest"))
-    sensor_qos: str = param("auto", "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
-                            choices=("auto", "sensor_data", "reliable"))
+    bumper_type: str = param(
+        "range", "range: sensor_msgs/Range (REP 117, -inf = contact); bool: std_msgs/Bool", choices=("range", "bool")
+    )
+    bumper_sync: str = param(
+        "auto",
+        "stamp: a cycle is complete with the bumper reading of the sonar stamp; "
+        "latest: use the newest bumper state; auto: stamp for range with "
+        "cycle.assembly stamp, else latest",
+        choices=("auto", "stamp", "latest"),
+    )
+    sensor_qos: str = param(
+        "auto",
+        "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
+        choices=("auto", "sensor_data", "reliable"),
+    )
     max_linear_speed: float = param(0.3, "clamp |linear.x| [m/s]", 0.0, 10.0)
     max_angular_speed: float = param(0.8, "clamp |angular.z| [rad/s]", 0.0, 10.0)
     report_every_s: float = param(5.0, "log a status line every this many wall seconds (0 = never)", 0.0, 3600.0)
@@ -95,11 +118,14 @@ def _build(nested: dict) -> ExecutorParams:
     check_sonar_params(p)
     parameters.check_topic(p.bumper_topic, "bumper_topic")
     if p.bumper_type == "bool" and p.bumper_sync == "stamp":
-        raise parameters.ParamError("parameter bumper_sync: 'stamp' needs bumper_type range "
-                                    "(std_msgs/Bool has no stamp)")
+        raise parameters.ParamError(
+            "parameter bumper_sync: 'stamp' needs bumper_type range (std_msgs/Bool has no stamp)"
+        )
     if p.cycle.assembly == "window" and p.bumper_sync == "stamp":
-        raise parameters.ParamError("parameter bumper_sync: 'stamp' needs cycle.assembly stamp (a driver's bumper has "
-                           "its own stamps): use latest")
+        raise parameters.ParamError(
+            "parameter bumper_sync: 'stamp' needs cycle.assembly stamp (a driver's bumper has "
+            "its own stamps): use latest"
+        )
     load_policy(p.policy_dir)
     return p
 
@@ -119,13 +145,15 @@ def load_policy(policy_dir: str):
         except (artifacts.ArtifactError, SomFileError, OSError, KeyError, ValueError) as e:
             raise parameters.ParamError(f"parameter policy_dir: {e}") from None
         if encoder.n_states != art.q.shape[0]:
-            raise parameters.ParamError(f"parameter policy_dir: som.npz has {encoder.n_states} states, the policy "
-                               f"{art.q.shape[0]}")
-        try:   # before the first command: never an index error in a callback
+            raise parameters.ParamError(
+                f"parameter policy_dir: som.npz has {encoder.n_states} states, the policy {art.q.shape[0]}"
+            )
+        try:  # before the first command: never an index error in a callback
             check_policy(art.policy, art.q, encoder.n_states, actions.n, policy_dir)
         except ValueError as e:
             raise parameters.ParamError(f"parameter policy_dir: inconsistent artefact: {e}") from None
         return art, encoder, actions
+
     return parameters.load_cached(f"{policy_dir}/meta.json", load)
 
 
@@ -138,32 +166,38 @@ class ExecutorNode(spinning.ShellNode):
         super().__init__("executor", **kwargs)
         parameters.refuse_moved(self)
         specs = parameters.declare_config(self, ExecutorParams(), runtime=RUNTIME)
-        self.p = parameters.read_config(self, specs, _build)       # every check, also the policy files
+        self.p = parameters.read_config(self, specs, _build)  # every check, also the policy files
         parameters.install_validator(self, specs, _build, self._apply)
         self.art, self.encoder, self.actions = load_policy(self.p.policy_dir)
         learnt = ((self.art.meta.get("config") or {}).get("robot") or {}).get("control_period")
         if learnt is not None and learnt != self.p.robot.control_period:
-            self.get_logger().warn(f"robot.control_period {self.p.robot.control_period} s, but the policy learnt "
-                                   f"with {learnt} s: each action now lasts a different time")
+            self.get_logger().warn(
+                f"robot.control_period {self.p.robot.control_period} s, but the policy learnt "
+                f"with {learnt} s: each action now lasts a different time"
+            )
         self.policy = np.asarray(self.art.policy, dtype=np.int64)
         self.lockstep = self.p.mode == "lockstep"
         window = self.p.cycle.assembly == "window"
         self.sync_bumper = self.p.bumper_type == "range" and self.p.bumper_sync != "latest" and not window
-        self.cycles = make_assembler(self.p.cycle, self.p.robot.control_period,
-                                     extras=("bumper",) if self.sync_bumper else (), warn=self.get_logger().warn)
+        self.cycles = make_assembler(
+            self.p.cycle,
+            self.p.robot.control_period,
+            extras=("bumper",) if self.sync_bumper else (),
+            warn=self.get_logger().warn,
+        )
         self.resync_ns = int(round(self.p.cycle.resync_s * 1e9))
         self.clock_warnings = 0
-        self._clock_state = ""                          # '', 'future', 'behind': current stamp/clock mismatch
-        self.latest: tuple[int, int] | None = None      # (stamp ns, state) of the newest complete cycle
-        self.pressed = False                            # newest bumper state
+        self._clock_state = ""  # '', 'future', 'behind': current stamp/clock mismatch
+        self.latest: tuple[int, int] | None = None  # (stamp ns, state) of the newest complete cycle
+        self.pressed = False  # newest bumper state
         self._bumper_ns = -1
         self.holding = ""
-        self.action: int | None = None                  # last action commanded
+        self.action: int | None = None  # last action commanded
         self.sent = self.nan_cycles = self.stale_cycles = 0
         self.zeros = {"watchdog": 0, "bumper": 0}
-        self.trips: list[float] = []                    # wall s from the last cycle to the watchdog's zero
+        self.trips: list[float] = []  # wall s from the last cycle to the watchdog's zero
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._bumper_zero = 0.0                         # monotonic time of the last bumper zero Twist
+        self._bumper_zero = 0.0  # monotonic time of the last bumper zero Twist
         qs = messages.sensor_qos(self.p.sensor_qos, self.p.mode)
         self.cmd_pub = self.create_publisher(Twist, "cmd_vel", messages.command_qos(self.p.mode))
         subscribe_sonars(self, self.p, qs, self._guard(self.on_reading))
@@ -178,10 +212,12 @@ class ExecutorNode(spinning.ShellNode):
             self.create_timer(self.p.report_every_s, self._guard(self.report), clock=self.steady)
         self._window = diag.Window()
         self.diagnostics = diag.attach(self, self.diagnose)
-        self.get_logger().info(f"policy {self.p.policy_dir} ({self.art.meta.get('algo')}, "
-                               f"{len(self.policy)} states), mode {self.p.mode}, sonar {self.p.sonar_layout} "
-                               f"on {self.p.sonar_topic!r}, bumper {self.p.bumper_type} on {self.p.bumper_topic!r} "
-                               f"({'in the cycle by stamp' if self.sync_bumper else 'newest state'})")
+        self.get_logger().info(
+            f"policy {self.p.policy_dir} ({self.art.meta.get('algo')}, "
+            f"{len(self.policy)} states), mode {self.p.mode}, sonar {self.p.sonar_layout} "
+            f"on {self.p.sonar_topic!r}, bumper {self.p.bumper_type} on {self.p.bumper_topic!r} "
+            f"({'in the cycle by stamp' if self.sync_bumper else 'newest state'})"
+        )
         self.announce_ready(self.p.mode)
 
     def _apply(self, p: ExecutorParams) -> None:
@@ -197,18 +233,21 @@ class ExecutorNode(spinning.ShellNode):
     def _guard(self, fn):
         """Any exception in a callback: zero Twist, the traceback on stderr, exit code 1 (never a robot
         left driving on its last command by a dead executor)."""
+
         def run(*args):
             if self.finished.done():
                 return
             try:
                 fn(*args)
             except Exception as e:
-                self.get_logger().error(f"{type(e).__name__} in {fn.__name__}: {e}; zero Twist, exiting\n"
-                                        f"{traceback.format_exc()}")
+                self.get_logger().error(
+                    f"{type(e).__name__} in {fn.__name__}: {e}; zero Twist, exiting\n{traceback.format_exc()}"
+                )
                 try:
                     self.stop_robot()
                 finally:
                     self.finish(1)
+
         run.__name__ = fn.__name__
         return run
 
@@ -222,7 +261,7 @@ class ExecutorNode(spinning.ShellNode):
         cyc = None
         if isinstance(msg, Range):
             ns = contract.stamp_ns(msg.header.stamp)
-            if ns >= self._bumper_ns:                  # the newest state, not a late message
+            if ns >= self._bumper_ns:  # the newest state, not a late message
                 self._bumper_ns, self.pressed = ns, pressed
             if self.sync_bumper:
                 cyc = self.cycles.add(ns, "bumper", pressed)
@@ -231,7 +270,7 @@ class ExecutorNode(spinning.ShellNode):
         if cyc is not None:
             self.on_cycle(cyc)
         elif self.pressed and not was and not self.lockstep:
-            self.command()                             # contact: zero Twist now, not at the next cycle
+            self.command()  # contact: zero Twist now, not at the next cycle
 
     def on_cycle(self, cyc) -> None:
         if cyc is None:
@@ -242,9 +281,9 @@ class ExecutorNode(spinning.ShellNode):
             return
         self.latest = (cyc.ns, self.encoder.encode(cyc.ranges))
         if not self.lockstep and not self._check_stamp(cyc.ns):
-            self.stale_cycles += 1                     # arrived too late to act on: the watchdog holds
+            self.stale_cycles += 1  # arrived too late to act on: the watchdog holds
             return
-        if not self.lockstep:      # the cycle's time: when its newest reading arrived (window rule), else now
+        if not self.lockstep:  # the cycle's time: when its newest reading arrived (window rule), else now
             self.watchdog.cycle(cyc.arrived if cyc.arrived is not None else time.monotonic())
         self.command()
 
@@ -253,7 +292,7 @@ class ExecutorNode(spinning.ShellNode):
         future, or more than cycle.resync_s behind it) are warned about once per episode and acted on by
         their arrival time: the wall watchdog, not the stamps, keeps the robot safe."""
         now = self.get_clock().now().nanoseconds
-        if now == 0:                                   # use_sim_time before the first /clock: nothing to compare
+        if now == 0:  # use_sim_time before the first /clock: nothing to compare
             return True
         lag = now - ns
         state = "future" if lag < -self.resync_ns else "behind" if lag > self.resync_ns else ""
@@ -262,7 +301,8 @@ class ExecutorNode(spinning.ShellNode):
                 self.clock_warnings += 1
                 self.get_logger().warn(
                     f"sonar stamps are {abs(lag) * 1e-9:.3f} s {'ahead of' if state == 'future' else 'behind'} the "
-                    f"node clock (driver restart or unsynchronised clock?): resynchronising, acting on arrival time")
+                    f"node clock (driver restart or unsynchronised clock?): resynchronising, acting on arrival time"
+                )
             else:
                 self.get_logger().info("sonar stamps agree with the node clock again")
             self._clock_state = state
@@ -272,16 +312,17 @@ class ExecutorNode(spinning.ShellNode):
         """Real time, steady clock: zero Twist when no complete cycle came for watchdog_s, or the bumper is
         pressed (repeated every control period while holding)."""
         now = time.monotonic()
-        self.on_cycle(self.cycles.poll(now))           # window rule: a ring whose last reading was dropped
+        self.on_cycle(self.cycles.poll(now))  # window rule: a ring whose last reading was dropped
         why = self.watchdog.check(now)
         if why is None and self.pressed and now - self._bumper_zero >= self.p.robot.control_period:
-            why = "bumper pressed"                     # repeat the bumper's zero every control period
+            why = "bumper pressed"  # repeat the bumper's zero every control period
         if why is None:
             return
         if self.watchdog.tripped_after is not None:
             self.trips.append(self.watchdog.tripped_after)
-            self.get_logger().warn(f"watchdog: zero Twist {1e3 * self.watchdog.tripped_after:.0f} ms (wall) after "
-                                   f"the last complete cycle")
+            self.get_logger().warn(
+                f"watchdog: zero Twist {1e3 * self.watchdog.tripped_after:.0f} ms (wall) after the last complete cycle"
+            )
             self.watchdog.tripped_after = None
         self.command(why if not self.pressed else None)
 
@@ -320,13 +361,22 @@ class ExecutorNode(spinning.ShellNode):
     def counts(self) -> str:
         z = self.zeros
         a = self.cycles
-        bad = "".join(f", {n} {what}" for n, what in ((self.nan_cycles, "with NaN"),
-                                                      (self.stale_cycles, "stale on arrival"),
-                                                      (a.filled, "readings filled"), (a.late, "late readings"),
-                                                      (a.resyncs, "resyncs"),
-                                                      (self.clock_warnings, "clock warnings")) if n)
-        return (f"{self.sent} commands ({z['watchdog']} watchdog + {z['bumper']} bumper zero), "
-                f"{self.cycles.complete} cycles{bad}, {self.cycles.dropped} incomplete")
+        bad = "".join(
+            f", {n} {what}"
+            for n, what in (
+                (self.nan_cycles, "with NaN"),
+                (self.stale_cycles, "stale on arrival"),
+                (a.filled, "readings filled"),
+                (a.late, "late readings"),
+                (a.resyncs, "resyncs"),
+                (self.clock_warnings, "clock warnings"),
+            )
+            if n
+        )
+        return (
+            f"{self.sent} commands ({z['watchdog']} watchdog + {z['bumper']} bumper zero), "
+            f"{self.cycles.complete} cycles{bad}, {self.cycles.dropped} incomplete"
+        )
 
     def report(self) -> None:
         if self.holding:
@@ -343,6 +393,7 @@ class ExecutorNode(spinning.ShellNode):
     def stop_robot(self) -> None:
         """A zero Twist that reaches the subscribers before this process ends (reliable: wait for the acks)."""
         from rclpy.duration import Duration
+
         self.cmd_pub.publish(Twist())
         self.cmd_pub.wait_for_all_acked(Duration(seconds=1.0))
 
@@ -350,12 +401,23 @@ class ExecutorNode(spinning.ShellNode):
         """WARN while holding (zero Twist) and on incomplete/NaN/stale cycles in the window; ERROR when no
         complete sonar cycle came for 10 s (the robot is held, the sensor path is broken)."""
         a, w, z = self.cycles, self._window, self.zeros
-        r = diag.Report(values={"commands": self.sent, "zero_watchdog": z["watchdog"], "zero_bumper": z["bumper"],
-                                "cycles": a.complete, "incomplete": a.dropped, "nan_cycles": self.nan_cycles,
-                                "stale_cycles": self.stale_cycles, "filled_readings": a.filled,
-                                "resyncs": a.resyncs, "clock_warnings": self.clock_warnings,
-                                "watchdog_trips": len(self.trips), "holding": bool(self.holding),
-                                "bumper_pressed": self.pressed})
+        r = diag.Report(
+            values={
+                "commands": self.sent,
+                "zero_watchdog": z["watchdog"],
+                "zero_bumper": z["bumper"],
+                "cycles": a.complete,
+                "incomplete": a.dropped,
+                "nan_cycles": self.nan_cycles,
+                "stale_cycles": self.stale_cycles,
+                "filled_readings": a.filled,
+                "resyncs": a.resyncs,
+                "clock_warnings": self.clock_warnings,
+                "watchdog_trips": len(self.trips),
+                "holding": bool(self.holding),
+                "bumper_pressed": self.pressed,
+            }
+        )
         if self.latest is not None:
             r.values["state"] = self.latest[1]
         if self.action is not None and not self.holding:
@@ -363,9 +425,11 @@ class ExecutorNode(spinning.ShellNode):
         if self.holding:
             r.values["reason"] = self.holding
             r.worse(diag.WARN, f"holding: {self.holding}")
-        for key, n, what in (("incomplete", a.dropped, "incomplete sonar cycles"),
-                             ("nan", self.nan_cycles, "cycles with NaN readings"),
-                             ("stale", self.stale_cycles, "cycles stale on arrival")):
+        for key, n, what in (
+            ("incomplete", a.dropped, "incomplete sonar cycles"),
+            ("nan", self.nan_cycles, "cycles with NaN readings"),
+            ("stale", self.stale_cycles, "cycles stale on arrival"),
+        ):
             d = int(w.delta(key, n))
             if d:
                 r.worse(diag.WARN, f"{d} {what}")
@@ -375,13 +439,16 @@ class ExecutorNode(spinning.ShellNode):
     def close(self) -> None:
         if not self.lockstep and self.sent:
             try:
-                self.stop_robot()                      # leaving: the robot must not keep the last command
-            except Exception as e:                     # ROS already shut down (second signal)
+                self.stop_robot()  # leaving: the robot must not keep the last command
+            except Exception as e:  # ROS already shut down (second signal)
                 sys.stderr.write(f"executor: final zero Twist not sent: {e}\n")
         if self.trips:
             t = np.asarray(self.trips) * 1e3
-            print(f"[executor] watchdog: {len(t)} zero Twists after sensor loss, {np.median(t):.0f} ms median, "
-                  f"{t.max():.0f} ms max (wall, from the last complete cycle)", flush=True)
+            print(
+                f"[executor] watchdog: {len(t)} zero Twists after sensor loss, {np.median(t):.0f} ms median, "
+                f"{t.max():.0f} ms max (wall, from the last complete cycle)",
+                flush=True,
+            )
         print(f"[executor] {self.counts()}", flush=True)
 
 

@@ -13,7 +13,8 @@ driver does, driven by the core simulator so that the robot really moves under t
   (``std_msgs/Bool``), then fires the ring: transducer i
   on ``/nomad/sonar_%02d`` (``sensor_msgs/Range``, frame ``sonar_%02d``) ``--spacing-ms`` (4) after
   transducer i-1, each stamped with its own firing time ± ``--jitter-ms``, an occasional neighbour pair
-  published out of order (``--swap``), each message dropped with probability ``--drop``. Stamps are the system clock (as a driver on the robot's PC).
+  published out of order (``--swap``), each message dropped with probability ``--drop``. Stamps are the
+  system clock (as a driver on the robot's PC).
 - faults on ``/fake_nomad/fault`` (``std_msgs/String``): ``dropout S`` (no sonar for S s, odometry and
   bumper go on), ``future S`` (the next ring stamped S s ahead), ``restart`` (stamps start again from
   0, as a restarted driver with its own clock), ``bumper S`` (bumper pressed for S s).
@@ -21,6 +22,7 @@ driver does, driven by the core simulator so that the robot really moves under t
   begins; ``FAKE_NOMAD_STATS {json}`` every 2 s and at exit (rings, rings driven = rings followed by a
   non-zero command before the next ring, readings dropped, commands received, distance driven).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -56,20 +58,30 @@ class FakeNomad(Node):
         world = load_map(a.map)
         self.sim = Simulator(world, seed=a.seed)
         self.frame = self.sim.reset(world.starts[a.start])
-        self.sonar = [self.create_publisher(Range, f"{a.prefix}/sonar_{i:02d}", qos_profile_sensor_data)
-                      for i in range(16)]
+        self.sonar = [
+            self.create_publisher(Range, f"{a.prefix}/sonar_{i:02d}", qos_profile_sensor_data) for i in range(16)
+        ]
         self.bumper = self.create_publisher(Bool, f"{a.prefix}/bumper", qos_profile_sensor_data)
         self.odom = self.create_publisher(Odometry, f"{a.prefix}/odom", qos_profile_sensor_data)
         self.create_subscription(Twist, f"{a.prefix}/cmd_vel", self.on_cmd, 10)
         self.create_subscription(String, "/fake_nomad/fault", self.on_fault, 10)
         self.cmd = (0.0, 0.0)
         self.cmd_t = -math.inf
-        self.offset_ns = 0                  # added to the system clock: 'restart' makes stamps start again
-        self.future_ns = 0                  # added to the next ring only
+        self.offset_ns = 0  # added to the system clock: 'restart' makes stamps start again
+        self.future_ns = 0  # added to the next ring only
         self.dropout_until = self.bumper_until = -math.inf
-        self.driven = False                 # a non-zero command arrived since the last ring
-        self.stats = {"rings": 0, "rings_driven": 0, "rings_complete": 0, "rings_muted": 0, "readings_dropped": 0, "commands": 0,
-                      "nonzero_commands": 0, "distance_m": 0.0, "bumps": 0}
+        self.driven = False  # a non-zero command arrived since the last ring
+        self.stats = {
+            "rings": 0,
+            "rings_driven": 0,
+            "rings_complete": 0,
+            "rings_muted": 0,
+            "readings_dropped": 0,
+            "commands": 0,
+            "nonzero_commands": 0,
+            "distance_m": 0.0,
+            "bumps": 0,
+        }
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(a.period, self.tick, clock=steady)
         self.create_timer(2.0, self.print_stats, clock=steady)
@@ -102,7 +114,7 @@ class FakeNomad(Node):
         elif name == "future":
             self.future_ns = int(float(arg) * 1e9)
         elif name == "restart":
-            self.offset_ns = -time.time_ns() + 1_000_000   # stamps from ~0 again
+            self.offset_ns = -time.time_ns() + 1_000_000  # stamps from ~0 again
         elif name == "bumper":
             self.bumper_until = now + float(arg)
         else:
@@ -114,7 +126,7 @@ class FakeNomad(Node):
         a = self.a
         now = time.monotonic()
         v, w = self.cmd if now - self.cmd_t < 2 * a.period else (0.0, 0.0)
-        self.stats["rings_driven"] += int(self.driven)      # the previous ring got a non-zero command
+        self.stats["rings_driven"] += int(self.driven)  # the previous ring got a non-zero command
         self.driven = False
         before = self.sim.pose
         self.frame = self.sim.step(v, w)
@@ -168,8 +180,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--map", default="test")
     ap.add_argument("--start", type=int, default=0, help="start pose index in the map")
-    ap.add_argument("--period", type=float, default=RobotConfig.control_period,
-                    help="ring period [s] (steady wall clock; the simulated robot keeps RobotConfig's)")
+    ap.add_argument(
+        "--period",
+        type=float,
+        default=RobotConfig.control_period,
+        help="ring period [s] (steady wall clock; the simulated robot keeps RobotConfig's)",
+    )
     ap.add_argument("--spacing-ms", type=float, default=4.0, help="time between transducers [ms]")
     ap.add_argument("--jitter-ms", type=float, default=1.5, help="± stamp jitter per reading [ms]")
     ap.add_argument("--swap", type=float, default=0.02, help="probability that a neighbour pair is published swapped")
@@ -178,7 +194,8 @@ def main(argv=None) -> int:
     ap.add_argument("--prefix", default="/nomad", help="topic prefix")
     args, ros_args = ap.parse_known_args(argv)
     from rclpy.signals import SignalHandlerOptions
-    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)   # SIGINT: KeyboardInterrupt
+
+    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)  # SIGINT: KeyboardInterrupt
     node = FakeNomad(args)
     try:
         rclpy.spin(node)

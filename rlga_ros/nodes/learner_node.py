@@ -21,6 +21,7 @@ is written every ``checkpoint_every`` answered commands and with each save; ``re
 that run, re-executes it headless to the checkpoint, verifies it (``core.checkpoint``) and continues
 from the sim's current cycle (a sim started with ``resume:=out_dir`` continues bit for bit).
 """
+
 from __future__ import annotations
 
 import json
@@ -54,49 +55,64 @@ from .encoder_node import check_sonar_params, load_encoder, sonar_input_topic, s
 class LearnerNodeParams:
     """The learner node's own parameters (the learning ones are every LearningConfig field, dotted)."""
 
-    seed: int = param(1, "run seed, as `rlga learn --seed` (the sim needs seed core.learning.seeds(seed)[1])",
-                      0, 2**63 - 1)
+    seed: int = param(
+        1, "run seed, as `rlga learn --seed` (the sim needs seed core.learning.seeds(seed)[1])", 0, 2**63 - 1
+    )
     out_dir: str = param("runs/ros-learn", "artefact directory (policy.npz, meta.json, som.npz, metrics.json)")
     save_every_s: float = param(60.0, "also save every this many wall seconds (0 = only at the end)", 0.0, 1e6)
-    mode: str = param("lockstep", "lockstep (deterministic, one cycle per command) or realtime",
-                      choices=("realtime", "lockstep"))
+    mode: str = param(
+        "lockstep", "lockstep (deterministic, one cycle per command) or realtime", choices=("realtime", "lockstep")
+    )
     exit_on_done: bool = param(True, "exit (code 0) once learning has ended (converged or budget)")
-    sensor_qos: str = param("auto", "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
-                            choices=("auto", "sensor_data", "reliable"))
-    sonar_layout: str = param("single_topic", "single_topic, per_topic or scan (as the sim's)",
-                              choices=("single_topic", "per_topic", "scan"))
+    sensor_qos: str = param(
+        "auto",
+        "auto (reliable in lockstep, sensor_data in realtime), sensor_data or reliable",
+        choices=("auto", "sensor_data", "reliable"),
+    )
+    sonar_layout: str = param(
+        "single_topic", "single_topic, per_topic or scan (as the sim's)", choices=("single_topic", "per_topic", "scan")
+    )
     sonar_topic: str = param("sonar", "sonar topic (single_topic) or prefix (per_topic, scan)")
     sonar_frame_format: str = param(contract.SONAR_FRAME_FORMAT, "frame_id of transducer i, as a %-format of i")
     sonar_frame_ids: tuple[str, ...] = param(("",), "explicit 16 frame_ids ([''] = use sonar_frame_format)")
     status_every_s: float = param(1.0, "publish learner/status every this many wall seconds", 0.01, 3600.0)
-    settle_s: float = param(0.3, "after all endpoints matched, wait this long before the first command",
-                            0.0, 60.0)
-    answer_timeout_s: float = param(10.0, "warn when a command has no answer after this many wall seconds",
-                                    0.1, 3600.0)
-    wait_for_recorder: bool = param(False, "also wait until a recorder (nodes/recorder_node.py) has matched every "
-                                           "topic and our commands (`rlga launch --record` sets it)")
-    resume: bool = param(False, "continue the run checkpointed in out_dir (re-executed headless, verified bit for "
-                                "bit; the sim needs resume:=out_dir for a bit-identical continuation)")
-    checkpoint_every: int = param(1000, "write out_dir/checkpoint.json every this many answered commands "
-                                        "(0 = only with each save)", 0, 10**9)
+    settle_s: float = param(0.3, "after all endpoints matched, wait this long before the first command", 0.0, 60.0)
+    answer_timeout_s: float = param(10.0, "warn when a command has no answer after this many wall seconds", 0.1, 3600.0)
+    wait_for_recorder: bool = param(
+        False,
+        "also wait until a recorder (nodes/recorder_node.py) has matched every "
+        "topic and our commands (`rlga launch --record` sets it)",
+    )
+    resume: bool = param(
+        False,
+        "continue the run checkpointed in out_dir (re-executed headless, verified bit for "
+        "bit; the sim needs resume:=out_dir for a bit-identical continuation)",
+    )
+    checkpoint_every: int = param(
+        1000, "write out_dir/checkpoint.json every this many answered commands (0 = only with each save)", 0, 10**9
+    )
     overwrite: bool = param(False, "let saves replace a converged or better policy in out_dir")
 
 
-OFFLINE_MOVED = {k: "offline learning from bags is the offline_learner node (ros2 run rlga_ros offline_learner "
-                    "--ros-args -p \"bag:=[...]\" ...) or `rlga learn-offline`"
-                 for k in ("bag", "offline_passes", "offline_train_som")}
+OFFLINE_MOVED = {
+    k: "offline learning from bags is the offline_learner node (ros2 run rlga_ros offline_learner "
+    '--ros-args -p "bag:=[...]" ...) or `rlga learn-offline`'
+    for k in ("bag", "offline_passes", "offline_train_som")
+}
 """The offline mode's parameters of earlier versions: refused with a pointer instead of being ignored."""
 
 
 def _build_learning(nested: dict) -> LearningConfig:
     """The learning parameters plus the files they name: start-up and runtime refuse the same values."""
     cfg = learning_config_from_mapping(nested)
-    load_encoder(cfg.som)                      # the SOM file must load (ParamError "parameter som: ...")
+    load_encoder(cfg.som)  # the SOM file must load (ParamError "parameter som: ...")
     world = parameters.load_map_param(cfg.train_map, "train_map")
     test = parameters.load_map_param(cfg.convergence.test_map, "convergence.test_map")
     if cfg.convergence.test_start >= len(test.starts):
-        raise parameters.ParamError(f"parameter convergence.test_start: {cfg.convergence.test_start} outside the "
-                           f"{len(test.starts)} start poses of map {test.name!r}")
+        raise parameters.ParamError(
+            f"parameter convergence.test_start: {cfg.convergence.test_start} outside the "
+            f"{len(test.starts)} start poses of map {test.name!r}"
+        )
     if cfg.task == "door_traversal":
         for key, w in (("train_map", world), ("convergence.test_map", test)):
             if w.door is None:
@@ -104,8 +120,9 @@ def _build_learning(nested: dict) -> LearningConfig:
     for key in ("close_sonars", "side_sonars"):
         bad = [i for i in getattr(cfg.wall_following, key) if i >= cfg.sonar.n_transducers]
         if bad:
-            raise parameters.ParamError(f"parameter wall_following.{key}: sonar {bad[0]} beyond the "
-                               f"{cfg.sonar.n_transducers} transducers")
+            raise parameters.ParamError(
+                f"parameter wall_following.{key}: sonar {bad[0]} beyond the {cfg.sonar.n_transducers} transducers"
+            )
     return cfg
 
 
@@ -126,7 +143,8 @@ class LearnerNode(spinning.ShellNode):
         self.cfg = parameters.read_config(self, lspecs, build_l)
         warn_restart = lambda _cfg: self.get_logger().warn(  # noqa: E731
             "learner parameters changed: the running learning run keeps its configuration; "
-            "they take effect when the node restarts")
+            "they take effect when the node restarts"
+        )
         parameters.install_validator(self, lspecs, build_l, warn_restart)
         parameters.install_validator(self, nspecs, build_n, warn_restart)
         self.done = False
@@ -138,22 +156,26 @@ class LearnerNode(spinning.ShellNode):
                 artifacts.check_replace(self.out, self.run.meta(), self.p.overwrite, starting=True)
             except artifacts.ArtifactRefused as e:
                 raise parameters.ParamError(f"out_dir: {e}") from None
-            except (ValueError, OSError) as e:   # MapError, SomFileError, ConfigError are ValueErrors
+            except (ValueError, OSError) as e:  # MapError, SomFileError, ConfigError are ValueErrors
                 raise parameters.ParamError(f"cannot build the learning run: {e}") from None
         self.session = self.run.session
         n0 = self.resumed.doc["commands"] if self.resumed else 0
-        self.ckpt = checkpoint.Checkpointer(self.run, self.out, self.p.checkpoint_every, commands=n0,
-                                            written_by="learner node")
+        self.ckpt = checkpoint.Checkpointer(
+            self.run, self.out, self.p.checkpoint_every, commands=n0, written_by="learner node"
+        )
         if self.resumed:
             self.ckpt.last_obs = self.resumed.last_obs
         elif self.p.checkpoint_every:
             try:
                 self.ckpt.write()
-            except OSError as e:            # reported like a failed save; learning goes on (and its saves fail)
-                print(f"[learner] ERROR: could not save artefacts to {self.out} (checkpoint): {e}", file=sys.stderr,
-                      flush=True)
+            except OSError as e:  # reported like a failed save; learning goes on (and its saves fail)
+                print(
+                    f"[learner] ERROR: could not save artefacts to {self.out} (checkpoint): {e}",
+                    file=sys.stderr,
+                    flush=True,
+                )
                 self.ckpt.every = 0
-        self._saved_steps: int | None = None       # robot steps at the last successful save
+        self._saved_steps: int | None = None  # robot steps at the last successful save
         self.period_ns = int(round(self.session.period * 1e9))
 
         qs = messages.sensor_qos(self.p.sensor_qos, self.p.mode)
@@ -170,7 +192,7 @@ class LearnerNode(spinning.ShellNode):
         ]
         self.create_service(Trigger, "~/save", self.on_save)
         self._recorder_matched = False
-        if self.p.wait_for_recorder:     # rlga_ros.nodes.recorder_node: latched True once it has matched every topic
+        if self.p.wait_for_recorder:  # rlga_ros.nodes.recorder_node: latched True once it has matched every topic
             messages.subscribe_recorder_matched(self, self._on_recorder)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(self.p.status_every_s, self.publish_status, clock=steady)
@@ -180,27 +202,28 @@ class LearnerNode(spinning.ShellNode):
         self.create_timer(1.0, self.check_stall, clock=steady)
 
         self.phase = "waiting for the graph"
-        self.waiting = False        # a command is out and unanswered
-        self.floor = 0              # stamps <= floor never answer (0: the sim's start-up cycle)
-        self.answered = n0         # commands answered (a resumed run counts from its checkpoint)
+        self.waiting = False  # a command is out and unanswered
+        self.floor = 0  # stamps <= floor never answer (0: the sim's start-up cycle)
+        self.answered = n0  # commands answered (a resumed run counts from its checkpoint)
         self.invalid = 0
-        self.core_s = 0.0           # wall time inside session.observe (learner + convergence checks)
+        self.core_s = 0.0  # wall time inside session.observe (learner + convergence checks)
         self._matched_at = None
         self._issued_at = time.monotonic()
         self._stall_warned = False
         self._t_first = None
-        self._first = None          # resume: (stamp, pose) of the sim's current cycle before the first command
+        self._first = None  # resume: (stamp, pose) of the sim's current cycle before the first command
         self.done = False
         self.bar = ProgressLine(self.cfg.convergence.budget_minutes, "robot-min")
         self._save_error = ""
-        self._level = diag.OK          # of the last /diagnostics status; learner/status carries it too
+        self._level = diag.OK  # of the last /diagnostics status; learner/status carries it too
         self._window = diag.Window()
         self._started_at = time.monotonic()
         self.diagnostics = diag.attach(self, self.diagnose)
         self.get_logger().info(
             f"learning {self.cfg.task} with {self.cfg.algo} (seed {self.p.seed}) in map {self.run.world.name!r}; "
             f"mode {self.p.mode}; a run identical to `rlga learn` needs sim map:={self.cfg.train_map} "
-            f"seed:={seeds(self.p.seed)[1]} mode:=lockstep; artefacts -> {self.out}")
+            f"seed:={seeds(self.p.seed)[1]} mode:=lockstep; artefacts -> {self.out}"
+        )
         self.announce_ready(self.cfg.algo)
 
     def _resume(self):
@@ -209,12 +232,15 @@ class LearnerNode(spinning.ShellNode):
             doc = checkpoint.read(self.out)
             diff = checkpoint.differences(doc, self.cfg, self.p.seed)
             if diff:
-                raise checkpoint.CheckpointError(f"{self.out / checkpoint.NAME} was written by a run with other "
-                                                 f"parameters ({', '.join(diff[:8])}): start the learner with the "
-                                                 f"same parameters (and --params-file) as that run")
+                raise checkpoint.CheckpointError(
+                    f"{self.out / checkpoint.NAME} was written by a run with other "
+                    f"parameters ({', '.join(diff[:8])}): start the learner with the "
+                    f"same parameters (and --params-file) as that run"
+                )
             if doc.get("finished"):
-                raise checkpoint.CheckpointError(f"{self.out / checkpoint.NAME}: that run already finished; "
-                                                 f"nothing to resume")
+                raise checkpoint.CheckpointError(
+                    f"{self.out / checkpoint.NAME}: that run already finished; nothing to resume"
+                )
             r = checkpoint.resume(self.out)
         except checkpoint.CheckpointError as e:
             raise parameters.ParamError(f"resume: {e}") from None
@@ -222,7 +248,8 @@ class LearnerNode(spinning.ShellNode):
         self.get_logger().info(
             f"resumed from {self.out / checkpoint.NAME}: re-executed {doc['commands']} commands headless in "
             f"{r.replay_seconds:.1f} s wall ({r.replay_cpu_seconds:.1f} s CPU), identical to the checkpoint; "
-            f"continuing at {r.run.session.minutes:.1f} robot-minutes")
+            f"continuing at {r.run.session.minutes:.1f} robot-minutes"
+        )
         return r
 
     # -- start-up --------------------------------------------------------------------------------
@@ -239,10 +266,13 @@ class LearnerNode(spinning.ShellNode):
         topic = self.resolve_topic_name(sonar_input_topic(self.p))
         if self.count_publishers(topic) < 1:
             missing.append(f"{topic} publisher")
-        if self.count_subscribers(topic) < 2:     # us and the encoder
+        if self.count_subscribers(topic) < 2:  # us and the encoder
             missing.append(f"{topic} subscriber (encoder)")
-        if self.p.wait_for_recorder and not (self._recorder_matched and self.cmd_pub.get_subscription_count() >= 2
-                                             and self.pose_pub.get_subscription_count() >= 2):
+        if self.p.wait_for_recorder and not (
+            self._recorder_matched
+            and self.cmd_pub.get_subscription_count() >= 2
+            and self.pose_pub.get_subscription_count() >= 2
+        ):
             missing.append("recorder (recorder/matched, cmd_vel and initialpose subscriptions)")
         return missing
 
@@ -264,15 +294,17 @@ class LearnerNode(spinning.ShellNode):
         self.get_logger().info("graph ready: sending the first command")
         if self.resumed and self.resumed.last_obs is not None and self._first is not None:
             ns, pose = self._first
-            self.floor = max(self.floor, ns)      # the sim's current cycle never answers
+            self.floor = max(self.floor, ns)  # the sim's current cycle never answers
             if pose == self.resumed.last_obs.frame.pose and ns == self.answered * self.period_ns:
-                self.get_logger().info("the sim is at the checkpoint (same cycle as the re-executed run): "
-                                       "continuing bit for bit")
+                self.get_logger().info(
+                    "the sim is at the checkpoint (same cycle as the re-executed run): continuing bit for bit"
+                )
             else:
                 self.get_logger().warn(
                     f"the sim's current cycle (stamp {ns * 1e-9:.1f} s) is not the checkpoint's: "
                     f"learning continues from the restored learner, but not bit for bit as the checkpointed run "
-                    f"(a lock-step sim needs resume:={self.out})")
+                    f"(a lock-step sim needs resume:={self.out})"
+                )
         if self.session.pending is None:
             self.on_finished()
             return
@@ -282,7 +314,7 @@ class LearnerNode(spinning.ShellNode):
     def issue(self, cmd) -> None:
         newest = max(self.cycles.pending, default=-1)
         self.floor = max(self.floor, self.cycles.last_ns, newest)
-        self.cycles.forget_through(self.floor)      # cycles it never waits for are not "dropped"
+        self.cycles.forget_through(self.floor)  # cycles it never waits for are not "dropped"
         self.waiting = True
         self._issued_at = time.monotonic()
         self._stall_warned = False
@@ -301,7 +333,7 @@ class LearnerNode(spinning.ShellNode):
 
     def on_odom(self, msg: Odometry) -> None:
         value = contract.odom_value(msg)
-        if self.resumed and self.phase == "waiting for the graph":    # resume: the sim's current cycle
+        if self.resumed and self.phase == "waiting for the graph":  # resume: the sim's current cycle
             self._first = (contract.stamp_ns(msg.header.stamp), value[0])
         self.consume(contract.add_extra(self.cycles, msg, "odom", value))
 
@@ -335,8 +367,14 @@ class LearnerNode(spinning.ShellNode):
 
     def _observation(self, cyc):
         pose, velocity = cyc.extras["odom"]
-        frame = SensorFrame(step=cyc.ns // self.period_ns, time=cyc.ns * 1e-9, pose=pose, ranges=cyc.ranges,
-                            bumper=bool(cyc.extras["bumper"]), velocity=velocity)
+        frame = SensorFrame(
+            step=cyc.ns // self.period_ns,
+            time=cyc.ns * 1e-9,
+            pose=pose,
+            ranges=cyc.ranges,
+            bumper=bool(cyc.extras["bumper"]),
+            velocity=velocity,
+        )
         return make_observation(frame, int(cyc.extras["state"]), self.run.task)
 
     # -- the end ---------------------------------------------------------------------------------
@@ -347,12 +385,14 @@ class LearnerNode(spinning.ShellNode):
         wall = max(1e-9, time.monotonic() - (self._t_first or time.monotonic()))
         rate, graph_rate = self.answered / wall, self.answered / max(1e-9, wall - self.core_s)
         self.bar.update(res.learning_minutes, describe(self.session), force=True)
-        self.bar.close(f"{'converged' if res.converged else 'did NOT converge'} after "
-                       f"{res.learning_minutes:.1f} robot-minutes ({res.learning_steps} steps); "
-                       f"{self.answered} cycles at {rate:.0f} cycles/s ({graph_rate:.0f} cycles/s without the "
-                       f"{self.core_s:.1f} s spent in the learner and its convergence checks)")
+        self.bar.close(
+            f"{'converged' if res.converged else 'did NOT converge'} after "
+            f"{res.learning_minutes:.1f} robot-minutes ({res.learning_steps} steps); "
+            f"{self.answered} cycles at {rate:.0f} cycles/s ({graph_rate:.0f} cycles/s without the "
+            f"{self.core_s:.1f} s spent in the learner and its convergence checks)"
+        )
         saved = self.save("finished")
-        self.result_code = ec.FAILURE if saved is None else ec.learning(res.converged)   # a lost result is a failure
+        self.result_code = ec.FAILURE if saved is None else ec.learning(res.converged)  # a lost result is a failure
         if saved is not None:
             self.plot_curve()
         self.diagnostics.publish()
@@ -368,12 +408,14 @@ class LearnerNode(spinning.ShellNode):
         try:
             res = self.session.result().to_dict()
             res["ros"] = {"cycles": self.answered, "dropped_cycles": self.cycles.dropped, "mode": self.p.mode}
-            self.run.save(self.out, extra_files={"metrics.json": (json.dumps(res, indent=2) + "\n").encode()},
-                          overwrite=self.p.overwrite)
+            self.run.save(
+                self.out,
+                extra_files={"metrics.json": (json.dumps(res, indent=2) + "\n").encode()},
+                overwrite=self.p.overwrite,
+            )
             self.ckpt.write(finished=self.done)
         except (OSError, artifacts.ArtifactError) as e:
-            print(f"[learner] ERROR: could not save artefacts to {self.out} ({why}): {e}", file=sys.stderr,
-                  flush=True)
+            print(f"[learner] ERROR: could not save artefacts to {self.out} ({why}): {e}", file=sys.stderr, flush=True)
             self._save_error = f"could not save to {self.out}: {e}"
             return None
         self._save_error = ""
@@ -385,10 +427,17 @@ class LearnerNode(spinning.ShellNode):
         """``learning_curve.png`` beside the artefacts (skipped with a note without matplotlib)."""
         try:
             from ..plotting import plot_run_curve
+
             res = self.session.result().to_dict()
-            path = plot_run_curve(self.out, res, self.session.negative_flags, self.session.period,
-                              self.cfg.convergence.steps, f"{self.cfg.task}, {self.cfg.algo} seed {self.p.seed}")
-        except (ImportError, RuntimeError, OSError) as e:     # matplotlib missing, disk full: the artefacts are saved
+            path = plot_run_curve(
+                self.out,
+                res,
+                self.session.negative_flags,
+                self.session.period,
+                self.cfg.convergence.steps,
+                f"{self.cfg.task}, {self.cfg.algo} seed {self.p.seed}",
+            )
+        except (ImportError, RuntimeError, OSError) as e:  # matplotlib missing, disk full: the artefacts are saved
             print(f"[learner] no learning curve: {e}", flush=True)
             return
         print(f"[learner] wrote {path}", flush=True)
@@ -405,22 +454,34 @@ class LearnerNode(spinning.ShellNode):
             self.get_logger().warn(
                 f"no answer to {self.session.pending!r} after {self.p.answer_timeout_s} s; missing: "
                 f"{self.graph_ready() or 'nothing'}; cycles: {self.cycles.complete} complete, "
-                f"{self.cycles.dropped} dropped, {len(self.cycles.pending)} pending")
+                f"{self.cycles.dropped} dropped, {len(self.cycles.pending)} pending"
+            )
 
     def publish_status(self) -> None:
         s, st = self.session, self.session.learner.stats
         last = s.checks[-1] if s.checks else None
         values = {
             "phase": self.phase if self.phase != "learning" else st.phase,
-            "robot_minutes": f"{s.minutes:.2f}", "robot_steps": s.robot_steps, "negatives": st.negatives,
-            "local_problems": st.local_problems, "generations": st.generations, "population": st.population,
-            "locked": st.locked_states, "active": st.active_states,
+            "robot_minutes": f"{s.minutes:.2f}",
+            "robot_steps": s.robot_steps,
+            "negatives": st.negatives,
+            "local_problems": st.local_problems,
+            "generations": st.generations,
+            "population": st.population,
+            "locked": st.locked_states,
+            "active": st.active_states,
             "last_check": f"{last.proper_steps}/{s.p.steps}" if last else "none",
-            "converged": s.converged, "cycles": self.answered, "dropped_cycles": self.cycles.dropped,
+            "converged": s.converged,
+            "cycles": self.answered,
+            "dropped_cycles": self.cycles.dropped,
         }
-        status = DiagnosticStatus(level=self._level, name=f"{self.get_name()}: {self.cfg.algo}",
-                                  hardware_id="rlga_ros", message=describe(s),
-                                  values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        status = DiagnosticStatus(
+            level=self._level,
+            name=f"{self.get_name()}: {self.cfg.algo}",
+            hardware_id="rlga_ros",
+            message=describe(s),
+            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()],
+        )
         arr = DiagnosticArray(status=[status])
         arr.header.stamp = self.get_clock().now().to_msg()
         self.status_pub.publish(arr)
@@ -430,13 +491,25 @@ class LearnerNode(spinning.ShellNode):
         cycles in the window, and when learning ended without convergence; ERROR when saving failed."""
         s, st = self.session, self.session.learner.stats
         last = s.checks[-1] if s.checks else None
-        r = diag.Report(message=describe(s), values={
-            "phase": self.phase if self.phase != "learning" else st.phase,
-            "robot_minutes": round(s.minutes, 3), "robot_steps": s.robot_steps, "negatives": st.negatives,
-            "local_problems": st.local_problems, "generations": st.generations, "population": st.population,
-            "locked": st.locked_states, "active": st.active_states, "checks": len(s.checks),
-            "converged": bool(s.converged), "cycles": self.answered, "dropped_cycles": self.cycles.dropped,
-            "budget_minutes": self.cfg.convergence.budget_minutes})
+        r = diag.Report(
+            message=describe(s),
+            values={
+                "phase": self.phase if self.phase != "learning" else st.phase,
+                "robot_minutes": round(s.minutes, 3),
+                "robot_steps": s.robot_steps,
+                "negatives": st.negatives,
+                "local_problems": st.local_problems,
+                "generations": st.generations,
+                "population": st.population,
+                "locked": st.locked_states,
+                "active": st.active_states,
+                "checks": len(s.checks),
+                "converged": bool(s.converged),
+                "cycles": self.answered,
+                "dropped_cycles": self.cycles.dropped,
+                "budget_minutes": self.cfg.convergence.budget_minutes,
+            },
+        )
         if last is not None:
             r.values.update(last_check_proper_steps=last.proper_steps, last_check_steps=s.p.steps)
         now = time.monotonic()

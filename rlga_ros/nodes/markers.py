@@ -10,6 +10,7 @@
 Message objects are built once and only their points, colours and stamps change per cycle; cone
 points are cached per centimetre of range.
 """
+
 from __future__ import annotations
 
 import math
@@ -47,8 +48,10 @@ def map_markers(world, odom: str = frames.ODOM) -> MarkerArray:
         a = _marker("starts", i, Marker.ARROW, odom)
         a.scale.x, a.scale.y, a.scale.z = 0.01, 0.04, 0.05
         a.color = _color(0.3, 0.3, 0.9, 0.6)
-        a.points = [Point(x=float(s.x), y=float(s.y)),
-                    Point(x=float(s.x + 0.3 * math.cos(s.theta)), y=float(s.y + 0.3 * math.sin(s.theta)))]
+        a.points = [
+            Point(x=float(s.x), y=float(s.y)),
+            Point(x=float(s.x + 0.3 * math.cos(s.theta)), y=float(s.y + 0.3 * math.sin(s.theta))),
+        ]
         out.append(a)
     return MarkerArray(markers=out)
 
@@ -58,8 +61,15 @@ class RobotMarkers:
 
     NO_ECHO = _color(0.6, 0.6, 0.6, 0.08)
 
-    def __init__(self, radius: float, sonar_frames: list[str], fov: float, max_range: float, period: float,
-                 base: str = frames.BASE):
+    def __init__(
+        self,
+        radius: float,
+        sonar_frames: list[str],
+        fov: float,
+        max_range: float,
+        period: float,
+        base: str = frames.BASE,
+    ):
         self.fov, self.max_range, self.period = float(fov), float(max_range), float(period)
         foot = _marker("footprint", 0, Marker.LINE_STRIP, base)
         foot.scale.x = 0.02

@@ -8,6 +8,7 @@ QoS: the profiles of :func:`rlga_ros.core.contract.sensor_qos` / ``command_qos``
 KEEP_LAST, depth 1000 everywhere (16 Range messages per cycle must never be dropped); real-time mode
 sensors best effort (depth 64), commands reliable.
 """
+
 from __future__ import annotations
 
 import math
@@ -27,6 +28,7 @@ from ..core.wire import yaw_to_quaternion
 # --------------------------------------------------------------------------------------------------
 # QoS
 
+
 def recorder_matched_qos() -> QoSProfile:
     """Reliable, transient local, depth 1: a node that subscribes late still gets the recorder's verdict."""
     return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -40,15 +42,18 @@ def latched_qos() -> QoSProfile:
 def subscribe_recorder_matched(node, on_matched) -> None:
     """``on_matched(bool)`` on every ``recorder/matched`` value (sim and learner wait for True)."""
     from std_msgs.msg import Bool
+
     node.create_subscription(Bool, RECORDER_MATCHED, lambda msg: on_matched(bool(msg.data)), recorder_matched_qos())
 
 
 def qos_profile(spec: QosSpec) -> QoSProfile:
     """The rclpy profile of a contract :class:`~rlga_ros.core.contract.QosSpec` (KEEP_LAST)."""
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=spec.depth,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=spec.depth,
         reliability=ReliabilityPolicy.RELIABLE if spec.reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local else DurabilityPolicy.VOLATILE)
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local else DurabilityPolicy.VOLATILE,
+    )
 
 
 def command_qos(mode: str) -> QoSProfile:
@@ -65,6 +70,7 @@ def sensor_qos(choice: str, mode: str) -> QoSProfile:
 # --------------------------------------------------------------------------------------------------
 # Time stamps
 
+
 def ns_stamp(ns: int):
     """Integer nanoseconds → ``builtin_interfaces/Time``."""
     return RclpyTime(nanoseconds=int(ns)).to_msg()
@@ -72,6 +78,7 @@ def ns_stamp(ns: int):
 
 # --------------------------------------------------------------------------------------------------
 # Messages
+
 
 def frame_prefix(node: Node, choice: str = "auto") -> str:
     """The frame-id prefix of a node: ``auto`` = its namespace (``/robot1`` → ``robot1``; REP 105 with
@@ -81,8 +88,9 @@ def frame_prefix(node: Node, choice: str = "auto") -> str:
     return choice.strip("/")
 
 
-def range_msgs(ns: int, frame_ids: list[str], fov: float, min_range: float, max_range: float,
-               variance: float = 0.0) -> list[Range]:
+def range_msgs(
+    ns: int, frame_ids: list[str], fov: float, min_range: float, max_range: float, variance: float = 0.0
+) -> list[Range]:
     """Reusable Range messages, one per transducer (fill ``.range`` and publish)."""
     out = []
     for fid in frame_ids:
@@ -109,8 +117,9 @@ def bumper_msg(ns: int, pressed: bool, frame_id: str = "bumper") -> Range:
     return m
 
 
-def odom_msg(ns: int, pose: Pose, v: float = 0.0, w: float = 0.0, frame_id: str = "odom",
-             child_frame_id: str = "base_link") -> Odometry:
+def odom_msg(
+    ns: int, pose: Pose, v: float = 0.0, w: float = 0.0, frame_id: str = "odom", child_frame_id: str = "base_link"
+) -> Odometry:
     m = Odometry()
     m.header.stamp = ns_stamp(ns)
     m.header.frame_id = frame_id

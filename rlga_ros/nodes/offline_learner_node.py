@@ -8,6 +8,7 @@ learner node drives a live graph and must not carry the bag tools; this one is a
 parameters (every ``LearningConfig`` field, dotted, as the learner's, so a learner's parameter file works
 here too). It saves to ``out_dir`` and exits 0; a bad bag exits 2 naming the bag, nothing written.
 """
+
 from __future__ import annotations
 
 import sys
@@ -40,13 +41,21 @@ class OfflineLearnerNode(spinning.ShellNode):
         lspecs = parameters.declare_config(self, LearningConfig(), runtime=())
         nspecs = parameters.declare_config(self, OfflineLearnerParams(), runtime=())
         p = parameters.read_config(self, nspecs, lambda d: parameters.config_from_nested(OfflineLearnerParams, d))
-        cfg = parameters.read_config(self, lspecs, learning_config_from_mapping)   # maps/SOM: checked when used
+        cfg = parameters.read_config(self, lspecs, learning_config_from_mapping)  # maps/SOM: checked when used
         bags = [b for b in p.bag if b]
         if not bags:
             raise parameters.ParamError("parameter bag: required (the recorded bags to learn from)")
         try:
-            res = learn_offline(cfg, bags, Path(p.out_dir), seed=p.seed, passes=p.passes, train_som=p.train_som,
-                                frame_format=p.sonar_frame_format, overwrite=p.overwrite)
+            res = learn_offline(
+                cfg,
+                bags,
+                Path(p.out_dir),
+                seed=p.seed,
+                passes=p.passes,
+                train_som=p.train_som,
+                frame_format=p.sonar_frame_format,
+                overwrite=p.overwrite,
+            )
         except (BagError, ValueError, OSError) as e:
             raise parameters.ParamError(f"bag: offline learning failed: {e}") from None
         self.get_logger().info(f"learnt from {res['learning_steps']} recorded transitions -> {p.out_dir}")

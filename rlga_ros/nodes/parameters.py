@@ -8,6 +8,7 @@ The values are validated by the core (``from_mapping`` / ``learning_config_from_
 (:class:`ParamError` → message on stderr, exit code 2) and on every runtime change
 (:func:`install_validator`). A range is written once, in the core.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -28,14 +29,36 @@ from rclpy.parameter import Parameter
 from ..core.fields import ConfigError, ParamError, field_meta, from_mapping
 from ..core.simulator import RobotConfig
 
-__all__ = ["ParamError", "ParamSpec", "RobotPeriod", "MOVED", "refuse_moved", "config_specs", "nest",
-           "config_from_nested", "declare_config", "read_config", "load_cached", "load_map_param", "check_topic",
-           "install_validator", "one_line"]
+__all__ = [
+    "ParamError",
+    "ParamSpec",
+    "RobotPeriod",
+    "MOVED",
+    "refuse_moved",
+    "config_specs",
+    "nest",
+    "config_from_nested",
+    "declare_config",
+    "read_config",
+    "load_cached",
+    "load_map_param",
+    "check_topic",
+    "install_validator",
+    "one_line",
+]
 
-_SCALAR_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
-                 float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
-_ARRAY_TYPES = {bool: ParameterType.PARAMETER_BOOL_ARRAY, int: ParameterType.PARAMETER_INTEGER_ARRAY,
-                float: ParameterType.PARAMETER_DOUBLE_ARRAY, str: ParameterType.PARAMETER_STRING_ARRAY}
+_SCALAR_TYPES = {
+    bool: ParameterType.PARAMETER_BOOL,
+    int: ParameterType.PARAMETER_INTEGER,
+    float: ParameterType.PARAMETER_DOUBLE,
+    str: ParameterType.PARAMETER_STRING,
+}
+_ARRAY_TYPES = {
+    bool: ParameterType.PARAMETER_BOOL_ARRAY,
+    int: ParameterType.PARAMETER_INTEGER_ARRAY,
+    float: ParameterType.PARAMETER_DOUBLE_ARRAY,
+    str: ParameterType.PARAMETER_STRING_ARRAY,
+}
 _TYPE_NAMES = {v: k for k, v in vars(ParameterType).items() if k.startswith("PARAMETER_")}
 
 
@@ -43,8 +66,8 @@ _TYPE_NAMES = {v: k for k, v in vars(ParameterType).items() if k.startswith("PAR
 class ParamSpec:
     """One ROS parameter generated from a dataclass field."""
 
-    name: str                   # dotted ROS name, e.g. 'ttd.beta'
-    path: tuple[str, ...]       # ('ttd', 'beta')
+    name: str  # dotted ROS name, e.g. 'ttd.beta'
+    path: tuple[str, ...]  # ('ttd', 'beta')
     default: Any
     descriptor: ParameterDescriptor
 
@@ -125,12 +148,15 @@ class RobotPeriod:
     ROS parameter ``robot.control_period`` as the sim's and the learner's, so one parameter file entry
     reaches all four (the default, range and doc are :class:`~rlga_ros.core.simulator.RobotConfig`'s)."""
 
-    control_period: float = dataclasses.field(default=RobotConfig.control_period,
-                                              metadata=RobotConfig.__dataclass_fields__["control_period"].metadata)
+    control_period: float = dataclasses.field(
+        default=RobotConfig.control_period, metadata=RobotConfig.__dataclass_fields__["control_period"].metadata
+    )
 
 
-MOVED = {"control_period": "renamed robot.control_period (one value for the sim, encoder, learner and "
-                             "executor); set robot.control_period instead"}
+MOVED = {
+    "control_period": "renamed robot.control_period (one value for the sim, encoder, learner and "
+    "executor); set robot.control_period instead"
+}
 """Old parameter name → where it went. Still declared (untyped, read-only) so that a value for it is refused
 at start-up with that hint instead of being ignored as an undeclared parameter."""
 
@@ -144,8 +170,9 @@ def refuse_moved(node: Node, moved: Mapping[str, str] = MOVED) -> None:
             raise ParamError(f"parameter {old}: {hint}")
 
 
-def declare_config(node: Node, defaults: Any, prefix: str = "",
-                   runtime: Iterable[str] | None = None) -> list[ParamSpec]:
+def declare_config(
+    node: Node, defaults: Any, prefix: str = "", runtime: Iterable[str] | None = None
+) -> list[ParamSpec]:
     """Declare one ROS parameter per leaf of ``defaults``; type/range errors become :class:`ParamError`.
 
     ``runtime``: the names that take effect while the node runs; every other one is declared
@@ -168,8 +195,9 @@ def declare_config(node: Node, defaults: Any, prefix: str = "",
     return specs
 
 
-def read_config(node: Node, specs: Iterable[ParamSpec], build: Callable[[dict], Any],
-                overrides: Mapping[str, Any] | None = None) -> Any:
+def read_config(
+    node: Node, specs: Iterable[ParamSpec], build: Callable[[dict], Any], overrides: Mapping[str, Any] | None = None
+) -> Any:
     """Current values of ``specs`` (with ``overrides`` by ROS name) → ``build(nested)``, or ParamError."""
     overrides = overrides or {}
     flat = {}
@@ -180,11 +208,13 @@ def read_config(node: Node, specs: Iterable[ParamSpec], build: Callable[[dict], 
             try:
                 v = node.get_parameter(s.name).value
             except ParameterUninitializedException:
-                raise ParamError(f"parameter {s.name}: no value (an empty array [] has no type in ROS 2; "
-                                 f"give at least one element)") from None
+                raise ParamError(
+                    f"parameter {s.name}: no value (an empty array [] has no type in ROS 2; give at least one element)"
+                ) from None
         if v is None:
-            raise ParamError(f"parameter {s.name}: no value (an empty array [] has no type in ROS 2; "
-                             f"give at least one element)")
+            raise ParamError(
+                f"parameter {s.name}: no value (an empty array [] has no type in ROS 2; give at least one element)"
+            )
         flat[s.path] = _plain(v)
     try:
         return build(nest(flat))
@@ -202,10 +232,11 @@ def load_cached(path, loader: Callable[[], Any]) -> Any:
     """``loader()`` once per (path, mtime, size): a file parameter is loaded at start-up and checked again on
     every runtime parameter change without rereading an unchanged file (failures are never cached)."""
     import pathlib
+
     try:
         st = pathlib.Path(path).stat()
     except OSError:
-        return loader()                 # raises the loader's own "not found" error
+        return loader()  # raises the loader's own "not found" error
     key = (str(path), st.st_mtime_ns, st.st_size, loader.__qualname__)
     if key not in _FILE_CACHE:
         value = loader()
@@ -225,6 +256,7 @@ def load_map_param(name: str, parameter: str = "map"):
             return load_map(name)
         except MapError as e:
             raise ParamError(f"parameter {parameter}: {e}") from None
+
     return load_cached(resolve_map(name), load)
 
 
@@ -232,14 +264,16 @@ def check_topic(name: str, parameter: str) -> None:
     """ParamError unless ``name`` is a valid ROS 2 topic name (else create_subscription would raise)."""
     from rclpy.exceptions import InvalidTopicNameException
     from rclpy.validate_topic_name import validate_topic_name
+
     try:
         validate_topic_name(name)
     except InvalidTopicNameException as e:
         raise ParamError(f"parameter {parameter}: {name!r} is not a valid topic name ({one_line(e, 200)})") from None
 
 
-def install_validator(node: Node, specs: list[ParamSpec], build: Callable[[dict], Any],
-                      on_accept: Callable[[Any], None] | None = None) -> None:
+def install_validator(
+    node: Node, specs: list[ParamSpec], build: Callable[[dict], Any], on_accept: Callable[[Any], None] | None = None
+) -> None:
     """Reject runtime parameter changes that the core's validation refuses (reason names the parameter)."""
     names = {s.name for s in specs}
 
@@ -249,8 +283,9 @@ def install_validator(node: Node, specs: list[ParamSpec], build: Callable[[dict]
             return SetParametersResult(successful=True)
         empty = [n for n, v in mine.items() if v is None]
         if empty:
-            return SetParametersResult(successful=False, reason=f"parameter {empty[0]}: no value (an empty array "
-                                                                f"[] has no type in ROS 2)")
+            return SetParametersResult(
+                successful=False, reason=f"parameter {empty[0]}: no value (an empty array [] has no type in ROS 2)"
+            )
         try:
             cfg = read_config(node, specs, build, mine)
         except ParamError as e:
@@ -260,6 +295,7 @@ def install_validator(node: Node, specs: list[ParamSpec], build: Callable[[dict]
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(callback)
+
 
 def one_line(e: BaseException | str, limit: int = 500) -> str:
     """An error message as one line of at most ``limit`` characters (rclpy quotes whole values)."""

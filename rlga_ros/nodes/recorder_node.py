@@ -5,7 +5,8 @@
     rlga launch learn --record bags/run1 ...        # the same, as one more process of the graph
 
 Topics (names resolved in the node's namespace, written under their full names, e.g. ``/sonar``):
-``sonar`` (or ``sonar_00`` … ``sonar_15`` with ``sonar_layout:=per_topic``, ``sonar_scan`` with ``scan``), ``bumper``, ``odom``,
+``sonar`` (or ``sonar_00`` … ``sonar_15`` with ``sonar_layout:=per_topic``, ``sonar_scan`` with ``scan``),
+``bumper``, ``odom``,
 ``cmd_vel``, ``initialpose``, ``state``, ``/clock``, ``learner/status``, ``/diagnostics``, ``markers``,
 ``map_markers`` (docs/TOPICS.md), and, written by the recorder itself (``tf``, :mod:`rlga_ros.bags.tf`),
 ``/tf_static`` and ``/tf`` (one ``odom → base_link`` per ``odom`` message, at its stamp).
@@ -35,6 +36,7 @@ Topics (names resolved in the node's namespace, written under their full names, 
   (key ``rlga_ros.recorder``, the module's former name: old and new bags read alike). ``out`` must not
   exist (rosbags never overwrites).
 """
+
 from __future__ import annotations
 
 import json
@@ -61,43 +63,63 @@ class RecorderParams:
     storage: str = param("mcap", "rosbag2 storage plugin", choices=("mcap", "sqlite3"))
     compress: bool = param(False, "mcap only: zstd-compress the chunks (ros2 bag reads it)")
     mode: str = param("lockstep", "the graph's mode (selects the QoS table)", choices=("lockstep", "realtime"))
-    sensor_qos: str = param("auto", "auto, sensor_data or reliable (as the sim's)",
-                            choices=("auto", "sensor_data", "reliable"))
-    sonar_layout: str = param("single_topic", "single_topic, per_topic or scan (as the sim's)",
-                              choices=("single_topic", "per_topic", "scan"))
+    sensor_qos: str = param(
+        "auto", "auto, sensor_data or reliable (as the sim's)", choices=("auto", "sensor_data", "reliable")
+    )
+    sonar_layout: str = param(
+        "single_topic", "single_topic, per_topic or scan (as the sim's)", choices=("single_topic", "per_topic", "scan")
+    )
     sonar_topic: str = param("sonar", "sonar topic (single_topic) or prefix (per_topic, scan)")
     depth: int = param(contract.LOCKSTEP_DEPTH, "reader queue depth per topic", 1, 1_000_000)
-    flush_every_s: float = param(0.25, "seconds between flushes of the bag (chunk closed / sqlite3 commit): "
-                                      "what a SIGKILL can lose", 0.01, 10.0)
-    wait_topics: tuple[str, ...] = param(("",), "topics (as named above) whose publishers must be matched "
-                                               "before recorder/matched is published ([''] = all but the "
-                                               "optional markers, map_markers, /diagnostics)")
-    topics: tuple[str, ...] = param(("",), "record these topics instead of the graph's table ([''] = the "
-                                          "table); each with the type and QoS its publishers offer, subscribed "
-                                          "once discovered (recorder/matched waits for all of them)")
-    all_topics: bool = param(False, "also record every other topic discovered in the graph (checked every "
-                                    "0.5 s), each with its own type and QoS")
-    tf: bool = param(True, "write /tf_static (base_link -> sonar frames, bumper; from sonar.*) at the start and "
-                           "/tf (odom -> base_link) for every odom message (no tf2_msgs for rclpy here)")
-    sonar_frame_format: str = param(contract.SONAR_FRAME_FORMAT,
-                                    "frame id of transducer i in /tf_static (as the sim's)")
-    frame_prefix: str = param("auto", "prefix of the /tf_static frame ids: auto = the node's namespace "
-                                      "(as the sim's), '' = none, or a name")
+    flush_every_s: float = param(
+        0.25, "seconds between flushes of the bag (chunk closed / sqlite3 commit): what a SIGKILL can lose", 0.01, 10.0
+    )
+    wait_topics: tuple[str, ...] = param(
+        ("",),
+        "topics (as named above) whose publishers must be matched "
+        "before recorder/matched is published ([''] = all but the "
+        "optional markers, map_markers, /diagnostics)",
+    )
+    topics: tuple[str, ...] = param(
+        ("",),
+        "record these topics instead of the graph's table ([''] = the "
+        "table); each with the type and QoS its publishers offer, subscribed "
+        "once discovered (recorder/matched waits for all of them)",
+    )
+    all_topics: bool = param(
+        False,
+        "also record every other topic discovered in the graph (checked every 0.5 s), each with its own type and QoS",
+    )
+    tf: bool = param(
+        True,
+        "write /tf_static (base_link -> sonar frames, bumper; from sonar.*) at the start and "
+        "/tf (odom -> base_link) for every odom message (no tf2_msgs for rclpy here)",
+    )
+    sonar_frame_format: str = param(
+        contract.SONAR_FRAME_FORMAT, "frame id of transducer i in /tf_static (as the sim's)"
+    )
+    frame_prefix: str = param(
+        "auto", "prefix of the /tf_static frame ids: auto = the node's namespace (as the sim's), '' = none, or a name"
+    )
     base_frame: str = param("base_link", "robot frame of /tf_static")
     bumper_frame: str = param("bumper", "bumper frame of /tf_static")
 
 
 def _rclpy_type(msgtype: str):
     import importlib
+
     pkg, _, name = msgtype.split("/")
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 
 def reader_qos(spec: bags.TopicSpec, p: RecorderParams) -> QoSProfile:
     offered = bags.offered_qos(spec, p.mode, p.sensor_qos)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=p.depth,
-                      reliability=ReliabilityPolicy.RELIABLE if offered.reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if offered.transient_local else DurabilityPolicy.VOLATILE)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=p.depth,
+        reliability=ReliabilityPolicy.RELIABLE if offered.reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if offered.transient_local else DurabilityPolicy.VOLATILE,
+    )
 
 
 class RecorderNode(spinning.ShellNode):
@@ -108,18 +130,21 @@ class RecorderNode(spinning.ShellNode):
         # the mounts, from the sim's parameters
         sonar_specs = parameters.declare_config(self, SonarConfig(), "sonar.", runtime=())
         self.sonar = parameters.read_config(
-            self, sonar_specs, lambda d: parameters.config_from_nested(SonarConfig, d["sonar"], "sonar."))
+            self, sonar_specs, lambda d: parameters.config_from_nested(SonarConfig, d["sonar"], "sonar.")
+        )
         pre = messages.frame_prefix(self, self.p.frame_prefix)
-        self.static_tf = frames.static_mounts(self.sonar, [frames.prefixed(f, pre) for f in
-                                                           contract.sonar_frame_ids(self.p.sonar_frame_format)],
-                                              frames.prefixed(self.p.base_frame, pre),
-                                              frames.prefixed(self.p.bumper_frame, pre))
+        self.static_tf = frames.static_mounts(
+            self.sonar,
+            [frames.prefixed(f, pre) for f in contract.sonar_frame_ids(self.p.sonar_frame_format)],
+            frames.prefixed(self.p.base_frame, pre),
+            frames.prefixed(self.p.bumper_frame, pre),
+        )
         if not self.p.out:
             raise parameters.ParamError("parameter out: the bag directory to create is required")
         explicit = [t for t in self.p.topics if t]
         self.topics = [] if explicit else bags.graph_topics(self.p.sonar_layout, self.p.sonar_topic)
         self.names = [self.resolve_topic_name(t.name) for t in self.topics]
-        self._wanted = [self.resolve_topic_name(t) for t in explicit]     # discovered by _discover
+        self._wanted = [self.resolve_topic_name(t) for t in explicit]  # discovered by _discover
         self._skipped: set[str] = set()
         self.received = [0] * len(self.topics)
         self.written = [0] * len(self.topics)
@@ -129,9 +154,10 @@ class RecorderNode(spinning.ShellNode):
         wait = [x for x in self.p.wait_topics if x] if not explicit else []
         unknown = set(wait) - {t.name for t in self.topics}
         if unknown:
-            raise parameters.ParamError(f"parameter wait_topics: unknown topics {sorted(unknown)} "
-                               f"(recorded: {[t.name for t in self.topics]})")
-        self.queue: queue.SimpleQueue = queue.SimpleQueue()     # (topic index, log time, bytes) | None
+            raise parameters.ParamError(
+                f"parameter wait_topics: unknown topics {sorted(unknown)} (recorded: {[t.name for t in self.topics]})"
+            )
+        self.queue: queue.SimpleQueue = queue.SimpleQueue()  # (topic index, log time, bytes) | None
         self.max_backlog = 0
         # the writer lives in its own thread from open to close (sqlite3 objects are bound to their thread)
         self._opened = threading.Event()
@@ -142,22 +168,27 @@ class RecorderNode(spinning.ShellNode):
         self._opened.wait()
         if self._open_error is not None:
             raise parameters.ParamError(str(self._open_error))
-        self.subs = [self.create_subscription(_rclpy_type(t.msgtype), t.name, self._callback(i),
-                                              reader_qos(t, self.p), raw=True)
-                     for i, t in enumerate(self.topics)]
+        self.subs = [
+            self.create_subscription(_rclpy_type(t.msgtype), t.name, self._callback(i), reader_qos(t, self.p), raw=True)
+            for i, t in enumerate(self.topics)
+        ]
         self.wait = [s for s, t in zip(self.subs, self.topics) if (t.name in wait if wait else t.required)]
         # latched True once every awaited topic has a matched publisher: `rlga launch --record` makes the
         # learner wait for it (learner parameter wait_for_recorder), so no command goes unrecorded
         from std_msgs.msg import Bool
+
         self.matched_pub = self.create_publisher(Bool, contract.RECORDER_MATCHED, messages.recorder_matched_qos())
         self.matched_pub.publish(Bool(data=False))
         from rclpy.clock import Clock, ClockType
+
         self._match_timer = self.create_timer(0.05, self._check_matched, clock=Clock(clock_type=ClockType.STEADY_TIME))
         if self._wanted or self.p.all_topics:
             self._discover()
             self.create_timer(0.5, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f"recording {len(self.topics)} topics to {self.p.out} ({self.p.storage}, "
-                               f"{self.p.mode} QoS, use_sim_time={self.get_parameter('use_sim_time').value})")
+        self.get_logger().info(
+            f"recording {len(self.topics)} topics to {self.p.out} ({self.p.storage}, "
+            f"{self.p.mode} QoS, use_sim_time={self.get_parameter('use_sim_time').value})"
+        )
         self.announce_ready(self.p.out)
 
     def _discover(self) -> None:
@@ -184,26 +215,32 @@ class RecorderNode(spinning.ShellNode):
                 self.get_logger().warn(f"not recording {name}: type {msgtype} unknown to rclpy or rosbags here")
                 continue
             q = [p.qos_profile for p in pubs]
-            offered = contract.QosSpec(reliable=all(x.reliability == ReliabilityPolicy.RELIABLE for x in q),
-                                       depth=max(1, max(int(x.depth) for x in q)),
-                                       transient_local=all(x.durability == DurabilityPolicy.TRANSIENT_LOCAL for x in q))
+            offered = contract.QosSpec(
+                reliable=all(x.reliability == ReliabilityPolicy.RELIABLE for x in q),
+                depth=max(1, max(int(x.depth) for x in q)),
+                transient_local=all(x.durability == DurabilityPolicy.TRANSIENT_LOCAL for x in q),
+            )
             spec = bags.TopicSpec(name, msgtype, "discovered")
             i = len(self.topics)
             self.topics.append(spec)
             self.names.append(name)
             self.received.append(0)
             self.written.append(0)
-            self.queue.put(("add", i, name, spec, offered))      # the writer thread adds the connection
-            rq = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.p.depth,
-                            reliability=ReliabilityPolicy.RELIABLE if offered.reliable else ReliabilityPolicy.BEST_EFFORT,
-                            durability=(DurabilityPolicy.TRANSIENT_LOCAL if offered.transient_local
-                                        else DurabilityPolicy.VOLATILE))
+            self.queue.put(("add", i, name, spec, offered))  # the writer thread adds the connection
+            rq = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST,
+                depth=self.p.depth,
+                reliability=ReliabilityPolicy.RELIABLE if offered.reliable else ReliabilityPolicy.BEST_EFFORT,
+                durability=(DurabilityPolicy.TRANSIENT_LOCAL if offered.transient_local else DurabilityPolicy.VOLATILE),
+            )
             sub = self.create_subscription(cls, name, self._callback(i), rq, raw=True)
             self.subs.append(sub)
             if name in self._wanted:
                 self.wait.append(sub)
-            self.get_logger().info(f"recording {name} ({msgtype}, {'reliable' if offered.reliable else 'best effort'}"
-                                   f"{', transient local' if offered.transient_local else ''})")
+            self.get_logger().info(
+                f"recording {name} ({msgtype}, {'reliable' if offered.reliable else 'best effort'}"
+                f"{', transient local' if offered.transient_local else ''})"
+            )
 
     def _check_matched(self) -> None:
         if any(n not in self.names for n in self._wanted):
@@ -211,6 +248,7 @@ class RecorderNode(spinning.ShellNode):
         if all(s.get_publisher_count() >= 1 for s in self.wait):
             self._match_timer.cancel()
             from std_msgs.msg import Bool
+
             self.matched_pub.publish(Bool(data=True))
             self.get_logger().info(f"matched the publishers of {len(self.wait)} topics")
 
@@ -224,20 +262,26 @@ class RecorderNode(spinning.ShellNode):
                 t = self.last_t + 1
             self.last_t = t
             put((i, t, data))
+
         return cb
 
     def _writer_main(self) -> None:
         """The writer thread: open the bag, queue → bag until the ``None`` that :meth:`close` puts, close."""
         try:
             self.writer = bags.open_writer(self.p.out, self.p.storage, self.p.compress)
-            self.conns = [bags.add_connection(self.writer, name, t, self.p.mode, self.p.sensor_qos)
-                          for name, t in zip(self.names, self.topics)]
+            self.conns = [
+                bags.add_connection(self.writer, name, t, self.p.mode, self.p.sensor_qos)
+                for name, t in zip(self.names, self.topics)
+            ]
             tf = tf_bag.TfWriter(self.writer, self.static_tf, self.p.mode) if self.p.tf else None
             import datetime
-            self.writer.set_custom_data("rlga_ros.recorded_at", datetime.datetime.now(datetime.timezone.utc)
-                                        .isoformat(timespec="milliseconds"))
-            self.writer.set_custom_data("rlga_ros.time_source",
-                                        "sim" if self.get_parameter("use_sim_time").value else "system")
+
+            self.writer.set_custom_data(
+                "rlga_ros.recorded_at", datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="milliseconds")
+            )
+            self.writer.set_custom_data(
+                "rlga_ros.time_source", "sim" if self.get_parameter("use_sim_time").value else "system"
+            )
         except Exception as e:  # BagError: exists already, unknown storage, ...
             self._open_error = e
             self._opened.set()
@@ -251,21 +295,24 @@ class RecorderNode(spinning.ShellNode):
                 item = get(timeout=every)
             except queue.Empty:
                 item = ()
-            if time.monotonic() >= next_flush:      # at most `every` of data only in memory
+            if time.monotonic() >= next_flush:  # at most `every` of data only in memory
                 self._flush()
                 next_flush = time.monotonic() + every
             if item is None:
                 break
             if not item:
                 continue
-            if item[0] == "add":            # a discovered topic: its connection, before its first message
+            if item[0] == "add":  # a discovered topic: its connection, before its first message
                 _, i, name, spec, offered = item
                 try:
                     conns.append(bags.add_connection(self.writer, name, spec, self.p.mode, offered=offered))
                 except Exception as e:
                     conns.append(None)
-                    print(f"[recorder] ERROR: cannot add {name} to the bag: {type(e).__name__}: {e}",
-                          file=sys.stderr, flush=True)
+                    print(
+                        f"[recorder] ERROR: cannot add {name} to the bag: {type(e).__name__}: {e}",
+                        file=sys.stderr,
+                        flush=True,
+                    )
                 continue
             i, t, data = item
             try:
@@ -275,8 +322,11 @@ class RecorderNode(spinning.ShellNode):
             except Exception as e:  # disk full, ...: count it, say it once
                 self.errors += 1
                 if self.errors == 1:
-                    print(f"[recorder] ERROR: could not write to {self.p.out}: {type(e).__name__}: {e}",
-                          file=sys.stderr, flush=True)
+                    print(
+                        f"[recorder] ERROR: could not write to {self.p.out}: {type(e).__name__}: {e}",
+                        file=sys.stderr,
+                        flush=True,
+                    )
                 continue
             self.written[i] += 1
             backlog = self.queue.qsize()
@@ -294,8 +344,9 @@ class RecorderNode(spinning.ShellNode):
             bags.flush(self.writer)
         except Exception as e:  # disk full, ...: the next flush or close tries again
             self.errors += 1
-            print(f"[recorder] ERROR: could not flush {self.p.out}: {type(e).__name__}: {e}", file=sys.stderr,
-                  flush=True)
+            print(
+                f"[recorder] ERROR: could not flush {self.p.out}: {type(e).__name__}: {e}", file=sys.stderr, flush=True
+            )
 
     def counts(self) -> dict:
         return {name: {"received": r, "written": w} for name, r, w in zip(self.names, self.received, self.written)}
@@ -317,18 +368,22 @@ class RecorderNode(spinning.ShellNode):
             return
         self.closed = True
         self._take_pending()
-        self.queue.put(None)            # after everything received: drain, then close
+        self.queue.put(None)  # after everything received: drain, then close
         self.thread.join()
         counts = self.counts()
         if self._close_error is not None:
             e = self._close_error
-            print(f"[recorder] ERROR: closing {self.p.out} failed: {type(e).__name__}: {e}", file=sys.stderr,
-                  flush=True)
+            print(
+                f"[recorder] ERROR: closing {self.p.out} failed: {type(e).__name__}: {e}", file=sys.stderr, flush=True
+            )
             raise e
         total_r, total_w = sum(self.received), sum(self.written)
         lines = [f"  {n}: {v['written']}/{v['received']}" for n, v in counts.items()]
-        print(f"[recorder] closed {Path(self.p.out)}: {total_w} of {total_r} received messages written "
-              f"({total_r - total_w} lost), writer backlog max {self.max_backlog}\n" + "\n".join(lines), flush=True)
+        print(
+            f"[recorder] closed {Path(self.p.out)}: {total_w} of {total_r} received messages written "
+            f"({total_r - total_w} lost), writer backlog max {self.max_backlog}\n" + "\n".join(lines),
+            flush=True,
+        )
 
 
 def main(args=None) -> int:

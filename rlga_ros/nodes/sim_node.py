@@ -19,6 +19,7 @@ fresh simulator exactly as in the headless :class:`~rlga_ros.core.env.ControlEnv
 With ``resume:=DIR`` (lock-step) the simulator is instead the one of the learner's checkpointed run,
 re-executed headless to the checkpoint, and its current cycle is published again with the stamp it had there.
 """
+
 from __future__ import annotations
 
 import math
@@ -54,38 +55,69 @@ class SimParams:
     period is ``robot.control_period``, as the learner's)."""
 
     map: str = param("training", "map to simulate: a name in config/maps or a path to a map file")
-    seed: int = param(0, "seed of the sonar noise; `rlga launch learn` passes core.learning.seeds(run seed)[1] "
-                         "so the graph matches the headless run", 0, 2**63 - 1)
-    mode: str = param("realtime", "realtime: step every control period of wall time with the last cmd_vel; "
-                                  "lockstep: step exactly once per cmd_vel", choices=("realtime", "lockstep"))
+    seed: int = param(
+        0,
+        "seed of the sonar noise; `rlga launch learn` passes core.learning.seeds(run seed)[1] "
+        "so the graph matches the headless run",
+        0,
+        2**63 - 1,
+    )
+    mode: str = param(
+        "realtime",
+        "realtime: step every control period of wall time with the last cmd_vel; "
+        "lockstep: step exactly once per cmd_vel",
+        choices=("realtime", "lockstep"),
+    )
     start_index: int = param(0, "index of the map start pose used at start-up", 0, 10000)
-    sonar_layout: str = param("single_topic", "single_topic: all 16 transducers on `sonar`; "
-                                              "per_topic: `sonar_00` .. `sonar_15`; scan: one LaserScan of "
-                                              "16 ranges on `sonar_scan` (one message per ring)",
-                              choices=("single_topic", "per_topic", "scan"))
-    sensor_qos: str = param("auto", "sensor QoS: auto (reliable in lockstep, sensor_data in realtime), "
-                                    "sensor_data (best effort) or reliable",
-                            choices=("auto", "sensor_data", "reliable"))
-    republish_s: float = param(1.0, "lockstep: publish the newest cycle again after this many idle wall "
-                                    "seconds (0 = never)", 0.0, 3600.0)
-    wait_for_recorder: bool = param(False, "publish the start-up cycle (and, in real time, start ticking) only once a "
-                                           "recorder (nodes/recorder_node.py) has matched every topic and this node's "
-                                           "writers have matched the recorder's readers: `rlga launch ... --record` "
-                                           "sets it, so the bag starts at cycle 0")
-    no_echo: str = param("rep117", "range published when a transducer got no echo: rep117 (+inf, as REP 117 "
-                                   "says) or max_range (what drivers that report max_range send; the old behaviour)",
-                         choices=("rep117", "max_range"))
-    frame_prefix: str = param("auto", "prefix of every frame id: auto = the node's namespace (--ns robot1: "
-                                      "robot1/base_link, robot1/sonar_00, ...), '' = none, or a name")
-    markers: bool = param(True, "publish `markers` (footprint, 16 sonar cones, action; every cycle) and the "
-                                "latched `map_markers` (walls) for RViz / Foxglove")
-    publish_tf: bool = param(True, "publish /tf (odom -> base_link per cycle) and /tf_static (base_link -> "
-                                   "sonar_XX, bumper) when tf2_msgs is importable (a ROS install; not in the venv)")
-    resume: str = param("", "lockstep: a learner's checkpoint directory: re-execute that run headless (verified "
-                            "against the checkpoint) and continue from its simulator - pose, physics, noise RNG, "
-                            "cycle count - so a resumed learner continues bit for bit ('' = a fresh start)")
-
-
+    sonar_layout: str = param(
+        "single_topic",
+        "single_topic: all 16 transducers on `sonar`; "
+        "per_topic: `sonar_00` .. `sonar_15`; scan: one LaserScan of "
+        "16 ranges on `sonar_scan` (one message per ring)",
+        choices=("single_topic", "per_topic", "scan"),
+    )
+    sensor_qos: str = param(
+        "auto",
+        "sensor QoS: auto (reliable in lockstep, sensor_data in realtime), sensor_data (best effort) or reliable",
+        choices=("auto", "sensor_data", "reliable"),
+    )
+    republish_s: float = param(
+        1.0, "lockstep: publish the newest cycle again after this many idle wall seconds (0 = never)", 0.0, 3600.0
+    )
+    wait_for_recorder: bool = param(
+        False,
+        "publish the start-up cycle (and, in real time, start ticking) only once a "
+        "recorder (nodes/recorder_node.py) has matched every topic and this node's "
+        "writers have matched the recorder's readers: `rlga launch ... --record` "
+        "sets it, so the bag starts at cycle 0",
+    )
+    no_echo: str = param(
+        "rep117",
+        "range published when a transducer got no echo: rep117 (+inf, as REP 117 "
+        "says) or max_range (what drivers that report max_range send; the old behaviour)",
+        choices=("rep117", "max_range"),
+    )
+    frame_prefix: str = param(
+        "auto",
+        "prefix of every frame id: auto = the node's namespace (--ns robot1: "
+        "robot1/base_link, robot1/sonar_00, ...), '' = none, or a name",
+    )
+    markers: bool = param(
+        True,
+        "publish `markers` (footprint, 16 sonar cones, action; every cycle) and the "
+        "latched `map_markers` (walls) for RViz / Foxglove",
+    )
+    publish_tf: bool = param(
+        True,
+        "publish /tf (odom -> base_link per cycle) and /tf_static (base_link -> "
+        "sonar_XX, bumper) when tf2_msgs is importable (a ROS install; not in the venv)",
+    )
+    resume: str = param(
+        "",
+        "lockstep: a learner's checkpoint directory: re-execute that run headless (verified "
+        "against the checkpoint) and continue from its simulator - pose, physics, noise RNG, "
+        "cycle count - so a resumed learner continues bit for bit ('' = a fresh start)",
+    )
 
 
 def _build(nested: dict):
@@ -98,12 +130,15 @@ def _build(nested: dict):
         except ValueError as e:
             raise parameters.ParamError(f"{where}{e}") from None
     if sonar.n_transducers != contract.N_SONARS:
-        raise parameters.ParamError(f"sonar.n_transducers: the topic contract has {contract.N_SONARS} transducers, "
-                           f"got {sonar.n_transducers}")
+        raise parameters.ParamError(
+            f"sonar.n_transducers: the topic contract has {contract.N_SONARS} transducers, got {sonar.n_transducers}"
+        )
     world = _world(params.map)
     if params.start_index >= len(world.starts):
-        raise parameters.ParamError(f"parameter start_index: {params.start_index} outside the {len(world.starts)} "
-                           f"start poses of map {world.name!r}")
+        raise parameters.ParamError(
+            f"parameter start_index: {params.start_index} outside the {len(world.starts)} "
+            f"start poses of map {world.name!r}"
+        )
     return params, robot, sonar, world
 
 
@@ -116,12 +151,18 @@ class SimNode(spinning.ShellNode):
     def __init__(self, **kwargs):
         super().__init__("sim", **kwargs)
         parameters.refuse_moved(self)
-        specs = (parameters.declare_config(self, SimParams(), runtime=())
-                 + parameters.declare_config(self, RobotConfig(), "robot.", runtime=())
-                 + parameters.declare_config(self, SonarConfig(), "sonar.", runtime=()))
+        specs = (
+            parameters.declare_config(self, SimParams(), runtime=())
+            + parameters.declare_config(self, RobotConfig(), "robot.", runtime=())
+            + parameters.declare_config(self, SonarConfig(), "sonar.", runtime=())
+        )
         self.p, robot, sonar, world = parameters.read_config(self, specs, _build)
-        parameters.install_validator(self, specs, _build, lambda _cfg: self.get_logger().warn(
-            "sim parameters changed: they take effect when the node restarts"))
+        parameters.install_validator(
+            self,
+            specs,
+            _build,
+            lambda _cfg: self.get_logger().warn("sim parameters changed: they take effect when the node restarts"),
+        )
         self.world, self.robot_cfg, self.sonar_cfg = world, robot, sonar
         self.start = world.starts[self.p.start_index]
         self.sim = Simulator(world, robot, sonar, seed=self.p.seed)
@@ -154,8 +195,14 @@ class SimNode(spinning.ShellNode):
         self.create_subscription(Twist, "cmd_vel", self.on_cmd_vel, cq)
         self.markers = None
         if self.p.markers:
-            self.markers = mk.RobotMarkers(robot.radius, self.frame_ids, math.radians(sonar.field_of_view_deg),
-                                           sonar.max_range, robot.control_period, base=self.frames[frames.BASE])
+            self.markers = mk.RobotMarkers(
+                robot.radius,
+                self.frame_ids,
+                math.radians(sonar.field_of_view_deg),
+                sonar.max_range,
+                robot.control_period,
+                base=self.frames[frames.BASE],
+            )
             self.markers_pub = self.create_publisher(mk.MarkerArray, "markers", sq)
             self.map_markers_pub = self.create_publisher(mk.MarkerArray, "map_markers", messages.latched_qos())
             self.map_markers_pub.publish(mk.map_markers(world, odom=self.frames[frames.ODOM]))
@@ -163,17 +210,25 @@ class SimNode(spinning.ShellNode):
         if self.p.publish_tf and TFMessage is not None:
             self.tf_pub = self.create_publisher(TFMessage, "/tf", sq)
             static = self.create_publisher(TFMessage, "/tf_static", messages.latched_qos())
-            static.publish(TFMessage(transforms=[_transform(m, 0) for m in frames.static_mounts(
-                sonar, self.frame_ids, self.frames[frames.BASE], self.frames[frames.BUMPER])]))
+            static.publish(
+                TFMessage(
+                    transforms=[
+                        _transform(m, 0)
+                        for m in frames.static_mounts(
+                            sonar, self.frame_ids, self.frames[frames.BASE], self.frames[frames.BUMPER]
+                        )
+                    ]
+                )
+            )
         self.create_subscription(PoseWithCovarianceStamped, "initialpose", self.on_initialpose, cq)
 
         self._window = diag.Window()
         self._tick_t = None
-        self._tick_max = 0.0          # longest wall interval between real-time ticks since the last diagnostics
+        self._tick_max = 0.0  # longest wall interval between real-time ticks since the last diagnostics
         self._frame = None
         self.diagnostics = diag.attach(self, self.diagnose, hardware_id=f"rlga_ros sim map {world.name}")
         self._recorder_matched = False
-        if self.p.wait_for_recorder:     # rlga_ros.nodes.recorder_node: latched True once it has matched every topic
+        if self.p.wait_for_recorder:  # rlga_ros.nodes.recorder_node: latched True once it has matched every topic
             messages.subscribe_recorder_matched(self, self._on_recorder)
             self._start_timer = self.create_timer(0.05, self._try_start, clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
@@ -181,51 +236,67 @@ class SimNode(spinning.ShellNode):
         self.get_logger().info(
             f"map {world.name!r} ({world.source}), start {self.start}, mode {self.p.mode}, "
             f"period {self.robot_cfg.control_period} s, seed {self.p.seed}, sonar {self.p.sonar_layout}"
-            f"{', waiting for the recorder' if self.p.wait_for_recorder else ''}")
+            f"{', waiting for the recorder' if self.p.wait_for_recorder else ''}"
+        )
         self.announce_ready(self.p.mode)
 
     def _resume(self):
         """``resume:=DIR``: the simulator of the checkpointed run, re-executed headless to the checkpoint."""
         from ..core import checkpoint
         from ..core.learning import seeds
+
         try:
             r = checkpoint.resume(self.p.resume)
         except checkpoint.CheckpointError as e:
             raise parameters.ParamError(f"resume: {e}") from None
         cfg, commands = r.run.cfg, r.doc["commands"]
-        wrong = [name for name, mine, theirs in (
-            ("map", self.world.name, r.run.world.name), ("seed", self.p.seed, seeds(r.run.seed)[1]),
-            ("mode", self.p.mode, "lockstep"), ("robot.*", self.robot_cfg, cfg.robot),
-            ("sonar.*", self.sonar_cfg, cfg.sonar)) if mine != theirs]
+        wrong = [
+            name
+            for name, mine, theirs in (
+                ("map", self.world.name, r.run.world.name),
+                ("seed", self.p.seed, seeds(r.run.seed)[1]),
+                ("mode", self.p.mode, "lockstep"),
+                ("robot.*", self.robot_cfg, cfg.robot),
+                ("sonar.*", self.sonar_cfg, cfg.sonar),
+            )
+            if mine != theirs
+        ]
         if wrong:
-            raise parameters.ParamError(f"resume: parameters {', '.join(wrong)} differ from the run checkpointed in "
-                               f"{self.p.resume} (it needs map:={r.run.world.name} seed:={seeds(r.run.seed)[1]} "
-                               f"mode:=lockstep and its robot/sonar parameters)")
+            raise parameters.ParamError(
+                f"resume: parameters {', '.join(wrong)} differ from the run checkpointed in "
+                f"{self.p.resume} (it needs map:={r.run.world.name} seed:={seeds(r.run.seed)[1]} "
+                f"mode:=lockstep and its robot/sonar parameters)"
+            )
         self.sim = r.env.sim
-        self.k = commands           # the checkpointed graph had published cycles 0..commands
-        self.get_logger().info(f"resumed the simulator of {self.p.resume} at command {commands} "
-                               f"(re-executed in {r.replay_seconds:.1f} s wall, {r.replay_cpu_seconds:.1f} s CPU)")
+        self.k = commands  # the checkpointed graph had published cycles 0..commands
+        self.get_logger().info(
+            f"resumed the simulator of {self.p.resume} at command {commands} "
+            f"(re-executed in {r.replay_seconds:.1f} s wall, {r.replay_cpu_seconds:.1f} s CPU)"
+        )
         return r.env.last_frame
 
     def _start(self) -> None:
         """Publish the start-up cycle and, in real time, start the control-period timer."""
-        if self._resumed_frame is not None:        # lock-step resume: the current cycle again
+        if self._resumed_frame is not None:  # lock-step resume: the current cycle again
             self.publish(self._resumed_frame)
             if self.p.republish_s > 0:
-                self.create_timer(min(self.p.republish_s, 0.5), self.on_idle,
-                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
+                self.create_timer(
+                    min(self.p.republish_s, 0.5), self.on_idle, clock=Clock(clock_type=ClockType.STEADY_TIME)
+                )
             return
         if self.lockstep:
             preview = Simulator(self.world, self.robot_cfg, self.sonar_cfg, seed=self.p.seed)
             self.publish(preview.reset(self.start))
             self._needs_reset = True
             if self.p.republish_s > 0:
-                self.create_timer(min(self.p.republish_s, 0.5), self.on_idle,
-                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
+                self.create_timer(
+                    min(self.p.republish_s, 0.5), self.on_idle, clock=Clock(clock_type=ClockType.STEADY_TIME)
+                )
         else:
             self.publish(self.sim.reset(self.start))
-            self.create_timer(self.robot_cfg.control_period, self.on_tick,
-                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.create_timer(
+                self.robot_cfg.control_period, self.on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME)
+            )
 
     def _on_recorder(self, matched: bool) -> None:
         self._recorder_matched = matched
@@ -234,8 +305,7 @@ class SimNode(spinning.ShellNode):
         """The recorder's reader of ``pub``'s topic is discovered, and every discovered reader is matched
         by ``pub`` (the recorder seeing this publisher does not mean this writer has matched it yet)."""
         infos = self.get_subscriptions_info_by_topic(pub.topic_name)
-        return (any(i.node_name == contract.RECORDER_NODE for i in infos)
-                and pub.get_subscription_count() >= len(infos))
+        return any(i.node_name == contract.RECORDER_NODE for i in infos) and pub.get_subscription_count() >= len(infos)
 
     def _try_start(self) -> None:
         pubs = {*self.sonar_pubs, self.bumper_pub, self.odom_pub, self.clock_pub}
@@ -255,28 +325,43 @@ class SimNode(spinning.ShellNode):
         no_echo = math.inf if self.p.no_echo == "rep117" else None
         # the core clips to [min_range, max_range]; max_range = no echo (consumers map +inf back to it)
         values = [no_echo if no_echo is not None and r >= s.max_range else float(r) for r in frame.ranges]
-        if self.scan_pub is not None:            # one LaserScan per ring (nodes/sonar_scan.py)
+        if self.scan_pub is not None:  # one LaserScan per ring (nodes/sonar_scan.py)
             scan = scan_msg(ns, self.frames[frames.BASE], s.min_range, s.max_range, self.period_ns * 1e-9)
             scan.ranges = values
             sonar = [(self.scan_pub, scan)]
         else:
-            msgs = messages.range_msgs(ns, self.frame_ids, math.radians(s.field_of_view_deg), s.min_range, s.max_range,
-                                s.noise_sigma_m ** 2)
+            msgs = messages.range_msgs(
+                ns, self.frame_ids, math.radians(s.field_of_view_deg), s.min_range, s.max_range, s.noise_sigma_m**2
+            )
             for m, v in zip(msgs, values):
                 m.range = v
             sonar = list(zip(self.sonar_pubs, msgs))
         clock = ClockMsg()
         clock.clock = messages.ns_stamp(ns)
         # /clock last: the cycle's data is out before sim time reaches its stamp
-        self._last = [*sonar,
-                      (self.bumper_pub, messages.bumper_msg(ns, bool(frame.bumper), self.frames[frames.BUMPER])),
-                      (self.odom_pub, messages.odom_msg(ns, frame.pose, *frame.velocity, self.frames[frames.ODOM],
-                                                 self.frames[frames.BASE]))]
+        self._last = [
+            *sonar,
+            (self.bumper_pub, messages.bumper_msg(ns, bool(frame.bumper), self.frames[frames.BUMPER])),
+            (
+                self.odom_pub,
+                messages.odom_msg(ns, frame.pose, *frame.velocity, self.frames[frames.ODOM], self.frames[frames.BASE]),
+            ),
+        ]
         if self.tf_pub is not None:
             p = frame.pose
-            self._last.append((self.tf_pub, TFMessage(transforms=[_transform(
-                frames.Mount(self.frames[frames.ODOM], self.frames[frames.BASE], p.x, p.y, p.theta), ns)])))
-        if self.markers is not None and self.markers_pub.get_subscription_count():   # no viewer, no cost
+            self._last.append(
+                (
+                    self.tf_pub,
+                    TFMessage(
+                        transforms=[
+                            _transform(
+                                frames.Mount(self.frames[frames.ODOM], self.frames[frames.BASE], p.x, p.y, p.theta), ns
+                            )
+                        ]
+                    ),
+                )
+            )
+        if self.markers is not None and self.markers_pub.get_subscription_count():  # no viewer, no cost
             markers = self.markers.update(messages.ns_stamp(ns), frame.ranges, *frame.velocity)
             self._last.append((self.markers_pub, markers))
         self._last.append((self.clock_pub, clock))
@@ -307,8 +392,10 @@ class SimNode(spinning.ShellNode):
         pose = contract.pose_of(msg.pose.pose)
         if not self.world.contains(pose.x, pose.y) or not math.isfinite(pose.theta):
             self.rejected += 1
-            self.get_logger().warn(f"rejected initialpose ({pose.x:.6g}, {pose.y:.6g}, {pose.theta:.6g}): outside "
-                                   f"the outer wall of map {self.world.name!r} or not finite; not teleporting")
+            self.get_logger().warn(
+                f"rejected initialpose ({pose.x:.6g}, {pose.y:.6g}, {pose.theta:.6g}): outside "
+                f"the outer wall of map {self.world.name!r} or not finite; not teleporting"
+            )
             return
         try:
             frame = self.sim.teleport(pose)
@@ -334,8 +421,15 @@ class SimNode(spinning.ShellNode):
 
     def diagnose(self) -> diag.Report:
         """WARN on rejected commands and (real time) on a control period overrun by > 50 % in the window."""
-        r = diag.Report(values={"cycles": self.k, "steps": self.steps, "teleports": self.teleports,
-                                "rejected_commands": self.rejected, "control_period_s": self.robot_cfg.control_period})
+        r = diag.Report(
+            values={
+                "cycles": self.k,
+                "steps": self.steps,
+                "teleports": self.teleports,
+                "rejected_commands": self.rejected,
+                "control_period_s": self.robot_cfg.control_period,
+            }
+        )
         if self._frame is not None:
             p = self._frame.pose
             r.values.update(x=round(p.x, 4), y=round(p.y, 4), theta=round(p.theta, 4), bumper=bool(self._frame.bumper))
@@ -347,14 +441,20 @@ class SimNode(spinning.ShellNode):
         if not self.lockstep and self._tick_max:
             r.values["max_tick_interval_s"] = round(self._tick_max, 4)
             if self._tick_max > 1.5 * self.robot_cfg.control_period:
-                r.worse(diag.WARN, f"control period overrun: {self._tick_max * 1e3:.0f} ms between ticks "
-                                   f"(period {self.robot_cfg.control_period * 1e3:.0f} ms)")
+                r.worse(
+                    diag.WARN,
+                    f"control period overrun: {self._tick_max * 1e3:.0f} ms between ticks "
+                    f"(period {self.robot_cfg.control_period * 1e3:.0f} ms)",
+                )
             self._tick_max = 0.0
         return r
 
     def close(self) -> None:
-        print(f"[sim] published {self.k} cycles ({self.steps} steps, {self.teleports} teleports, "
-              f"{self.rejected} rejected commands)", flush=True)
+        print(
+            f"[sim] published {self.k} cycles ({self.steps} steps, {self.teleports} teleports, "
+            f"{self.rejected} rejected commands)",
+            flush=True,
+        )
 
 
 def _transform(m: frames.Mount, ns: int):

@@ -20,6 +20,7 @@ A scan with another number of ranges is refused with a warning (once per distinc
 Its topic and how it is read (:func:`~rlga_ros.core.contract.scan_topic`, ``scan_readings``) are the
 ROS-free contract's, shared with ``rlga learn-offline``; this module builds and subscribes the message.
 """
+
 from __future__ import annotations
 
 import math
@@ -56,8 +57,10 @@ def subscribe_scan(node, topic: str, qos, on_reading: Callable[[int, int, float]
         if n != N_SONARS:
             if n not in refused:
                 refused.add(n)
-                node.get_logger().warn(f"ignoring LaserScan on {topic!r} with {n} ranges (a sonar ring scan has "
-                                       f"{N_SONARS}: sonar_layout scan, docs/TOPICS.md)")
+                node.get_logger().warn(
+                    f"ignoring LaserScan on {topic!r} with {n} ranges (a sonar ring scan has "
+                    f"{N_SONARS}: sonar_layout scan, docs/TOPICS.md)"
+                )
             return
         ns = stamp_ns(msg.header.stamp)
         for i, v in enumerate(scan_readings(msg)):

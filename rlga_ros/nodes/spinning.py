@@ -6,6 +6,7 @@ with its own SIGINT/SIGTERM handling: a signal only sets a stop flag, the spin l
 callbacks and ROS is shut down after ``close()``. (rclpy's default handler shuts the context down at
 once, so a callback that is publishing at that moment fails: FATAL "Exception in '...' callback".)
 """
+
 from __future__ import annotations
 
 import os
@@ -59,6 +60,7 @@ def make_executor():
     if os.environ.get("RLGA_EXECUTOR", "events") != "single":
         try:
             from rclpy.experimental import EventsExecutor
+
             return EventsExecutor()
         except ImportError:  # pragma: no cover - older rclpy
             pass
@@ -105,14 +107,14 @@ def spin_main(factory: Callable[[], ShellNode], args: list[str] | None = None, p
     and ROS shuts down: no callback ever publishes on a context that is already shut down.
     """
     with StopOnSignal() as signals:
-        procs.watch_parent(signals.request)     # started by rlga launch: never outlive it
+        procs.watch_parent(signals.request)  # started by rlga launch: never outlive it
         try:
             check_params_files(sys.argv if args is None else args)
             rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         except ParamError as e:
             sys.stderr.write(f"{prog}: error: {one_line(e)}\n")
             return EXIT_BAD_INPUT
-        except RuntimeError as e:     # rclpy's RCLError: an unparsable -p rule or --params-file
+        except RuntimeError as e:  # rclpy's RCLError: an unparsable -p rule or --params-file
             if not any(w in str(e) for w in ("arguments", "params file", "parameter override", "parse")):
                 raise
             sys.stderr.write(f"{prog}: error: bad ROS arguments: {one_line(e)}\n")
@@ -120,14 +122,12 @@ def spin_main(factory: Callable[[], ShellNode], args: list[str] | None = None, p
         return _spin(factory, prog, signals)
 
 
-
-
 def check_params_files(argv: list[str]) -> None:
     """Every ``--params-file F`` after ``--ros-args`` read with the core's caps (size, aliases, depth)
     and required to be a mapping, before rcl parses it: rcl's own parser has no such limits."""
     if "--ros-args" not in argv:
         return
-    rest = argv[argv.index("--ros-args") + 1:]
+    rest = argv[argv.index("--ros-args") + 1 :]
     for i, a in enumerate(rest):
         if a == "--params-file" and i + 1 < len(rest):
             load_yaml_file(rest[i + 1], what="--params-file", expect=dict, error=ParamError)

@@ -3,6 +3,7 @@
 A task turns a :class:`~rlga_ros.core.simulator.SensorFrame` into a reinforcement, says when an episode
 ends in success, where attempts start, and (through :class:`ProperControl`) when control has failed.
 """
+
 from __future__ import annotations
 
 from typing import Protocol
@@ -57,8 +58,10 @@ def make_task(name: str, world: WorldMap, config) -> Task:
     """The task ``name`` bound to ``world`` with its parameters from a LearningConfig."""
     if name == "wall_following":
         from .wall_following import WallFollowing
+
         return WallFollowing(world, config.wall_following)
     if name == "door_traversal":
         from .door_traversal import DoorTraversal
+
         return DoorTraversal(world, config.door_traversal)
     raise ValueError(f"unknown task {name!r} (expected wall_following or door_traversal)")

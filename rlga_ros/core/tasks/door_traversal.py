@@ -6,6 +6,7 @@ Reinforcement is negative on contact with the door frame (bumper), when the robo
 centre is ``passed_margin`` beyond the door line within the door's width. It needs the robot pose
 relative to the door (odometry on the real robot), which the frame carries.
 """
+
 from __future__ import annotations
 
 import math

@@ -6,6 +6,7 @@ every right-side sonar reads farther than ``d_max`` (too far: no wall on the rig
 contact; 0 otherwise. Spinning in place is punished by itself: while the robot faces away from the wall
 its right sonars see nothing near.
 """
+
 from __future__ import annotations
 
 import numpy as np
