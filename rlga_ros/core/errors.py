@@ -10,6 +10,7 @@ so code that already catches ``ValueError`` keeps working.
 from __future__ import annotations
 
 #: process exit code for usage errors and bad input (files, parameters, arguments)
+from .exit_codes import USAGE as EXIT_BAD_INPUT  # noqa: F401  (re-exported: = 2; the one table: core/exit_codes.py)
 
 
 class RlgaError(Exception):
