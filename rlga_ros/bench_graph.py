@@ -139,12 +139,11 @@ def _launch_args(argv: list[str]):
 def _policy(args, tmp: Path) -> Path:
     if args.policy:
         return Path(args.policy)
-    from .core.config import load_learning_config
+    from .core.config import load_learning_config, task_preset
     from .core.learning import build_run
-    from .core.paths import config_dir
 
     print("[bench-graph] learning a policy for the execute graphs (headless, as `rlga learn`) ...", flush=True)
-    run = build_run(load_learning_config([config_dir() / "tasks" / "wall_following.yaml", "manual"], {}), args.seed)
+    run = build_run(load_learning_config([task_preset("wall_following"), "manual"], {}), args.seed)
     run.run()
     return run.save(tmp / "policy")
 

@@ -205,7 +205,7 @@ def parse_variant(text: str) -> tuple[str, dict]:
 
 
 def main(args) -> int:
-    from .core.paths import config_dir
+    from .core.config import task_preset
     from .seeds import parse_range
 
     seeds = parse_range(args.seeds)
@@ -214,7 +214,7 @@ def main(args) -> int:
     if len(set(labels)) != len(labels):
         raise SystemExit("rlga compare: variant names must differ")
     maps = args.maps.split(",")
-    params = [str(config_dir() / "tasks" / f"{args.task}.yaml"), *(args.params or ["manual"])]
+    params = [str(task_preset(args.task)), *(args.params or ["manual"])]
     jobs = []
     for s in seeds:  # seed-major: every variant advances together (partial results compare)
         for lab, sets in variants:

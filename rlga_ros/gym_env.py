@@ -28,7 +28,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .core.actions import ActionSet
-from .core.config import LearningConfig, load_learning_config
+from .core.config import LearningConfig, load_learning_config, task_preset
 from .core.env import ControlEnv
 from .core.maps import Pose, load_map
 from .core.protocol import Act
@@ -42,9 +42,8 @@ OBS_TYPES = ("state", "sonar")
 
 def default_config(params: tuple[str, ...] = ("manual",), sets: dict | None = None) -> LearningConfig:
     """The wall-following task preset + parameter files + dotted overrides, as ``rlga learn`` builds it."""
-    from .core.paths import config_dir
 
-    return load_learning_config([config_dir() / "tasks" / "wall_following.yaml", *params], sets or {})
+    return load_learning_config([task_preset("wall_following"), *params], sets or {})
 
 
 class RlgaWallFollowingEnv(gym.Env):

@@ -196,14 +196,13 @@ def add_arguments(sp) -> None:
 
 
 def main(args) -> int:
-    from .core.config import parse_overrides
-    from .core.paths import config_dir
+    from .core.config import parse_overrides, task_preset
     from .seeds import parse_range, run_jobs
 
     seeds = parse_range(args.seeds)
     sets = dict(parse_overrides(args.set), **{"convergence.budget_minutes": args.budget_minutes})
     dqn_over = parse_overrides(args.dqn)
-    params = [str(config_dir() / "tasks" / "wall_following.yaml"), *(args.params or ["manual"])]
+    params = [str(task_preset("wall_following")), *(args.params or ["manual"])]
     obs_types = args.obs.split(",")
     if args.tensorboard:
         import importlib.util

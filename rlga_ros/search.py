@@ -212,14 +212,13 @@ def add_arguments(sp) -> None:
 
 
 def main(args) -> int:
-    from .core.config import parse_overrides
-    from .core.paths import config_dir
+    from .core.config import parse_overrides, task_preset
     from .seeds import parse_range
 
     seeds = parse_range(args.seeds)
     if args.trials < 1 or not seeds:
         raise UsageError("need --trials >= 1 and at least one seed")
-    params = [str(config_dir() / "tasks" / "wall_following.yaml"), *(args.params or ["manual"])]
+    params = [str(task_preset("wall_following")), *(args.params or ["manual"])]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     backend = make_backend(args.backend, args.jobs, args.address)

@@ -149,9 +149,9 @@ def main(args) -> int:
 
     sets.update(parse_overrides(args.set))
     sets["convergence.budget_minutes"] = args.budget_minutes
-    from .core.paths import config_dir
+    from .core.config import task_preset
 
-    params = [str(config_dir() / "tasks" / "wall_following.yaml"), *(args.params or ["manual"])]
+    params = [str(task_preset("wall_following")), *(args.params or ["manual"])]
     jobs = [(a, s, params, sets, args.rejudge) for a in algos for s in seeds]
     print(
         f"rlga seeds --algo {args.algo} --seeds {args.seeds} --budget-minutes {args.budget_minutes} "

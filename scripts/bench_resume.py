@@ -75,12 +75,11 @@ def run_and_kill(cmd: list[str], delay: float) -> bool:
 
 
 def replay_cost(args) -> int:
-    from rlga_ros.core.config import load_learning_config
+    from rlga_ros.core.config import load_learning_config, task_preset
     from rlga_ros.core.learning import build_run
-    from rlga_ros.core.paths import config_dir
 
     cfg = load_learning_config(
-        [config_dir() / "tasks" / "wall_following.yaml", "manual"],
+        [task_preset("wall_following"), "manual"],
         {"algo": "rlga", "convergence.budget_minutes": args.budget_minutes},
     )
     with tempfile.TemporaryDirectory(prefix="bench-resume-") as tmp:

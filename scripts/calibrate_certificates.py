@@ -29,11 +29,10 @@ import numpy as np  # noqa: E402                      # per GA call, threads onl
 
 from rlga_ros.compare import fresh_retest  # noqa: E402
 from rlga_ros.core.assessment import wilson  # noqa: E402
-from rlga_ros.core.config import load_learning_config  # noqa: E402
+from rlga_ros.core.config import load_learning_config, task_preset  # noqa: E402
 from rlga_ros.core.evaluation import ConvergenceCheck, EvalResult  # noqa: E402
 from rlga_ros.core.learning import build_run  # noqa: E402
 from rlga_ros.core.maps import load_map  # noqa: E402
-from rlga_ros.core.paths import config_dir  # noqa: E402
 from rlga_ros.core.tasks import make_task  # noqa: E402
 from rlga_ros.seeds import parse_range  # noqa: E402
 
@@ -116,7 +115,7 @@ class Tracker:
 
 def one_seed(seed: int, budget: float, fresh_rounds: int, train_rounds: int, sets: dict) -> dict:
     cfg = load_learning_config(
-        [config_dir() / "tasks" / "wall_following.yaml", "manual"], dict(sets, **{"convergence.budget_minutes": budget})
+        [task_preset("wall_following"), "manual"], dict(sets, **{"convergence.budget_minutes": budget})
     )
     run = build_run(cfg, seed)
     tracker = Tracker(run, cfg)
@@ -170,7 +169,7 @@ def compare_row(row: dict, label: str) -> dict:
     for this seed: the same deterministic run, stopped at the default rule's certificate or at 120 min."""
     from rlga_ros.compare import _job_key
 
-    params = [str(config_dir() / "tasks" / "wall_following.yaml"), "manual"]
+    params = [str(task_preset("wall_following")), "manual"]
     sets = dict(row["sets"], **{"convergence.budget_minutes": 120.0})
     r2 = row["rules"].get("rounds2")
     conv = r2 is not None and r2["minutes"] <= 120
@@ -269,7 +268,7 @@ def filter_rounds(rows: list[dict], rounds: int, sets: dict) -> str:
     runs. The others would certify later or never (not measured): a filter, not the rule's calibration."""
     from rlga_ros.core.learning import seeds as run_seeds
 
-    cfg = load_learning_config([config_dir() / "tasks" / "wall_following.yaml", "manual"], sets)
+    cfg = load_learning_config([task_preset("wall_following"), "manual"], sets)
     kept = []
     for row in rows:
         g = row["rules"].get("rounds3")

@@ -11,12 +11,11 @@ import sys
 import numpy as np
 import yaml
 
-from rlga_ros.core.config import load_learning_config
+from rlga_ros.core.config import load_learning_config, task_preset
 from rlga_ros.core.env import ControlEnv
 from rlga_ros.core.evaluation import run_policy
 from rlga_ros.core.learning import build_run
 from rlga_ros.core.maps import load_map
-from rlga_ros.core.paths import config_dir
 from rlga_ros.core.simulator import Simulator
 from rlga_ros.core.tasks import make_task
 
@@ -24,7 +23,7 @@ sets = dict(x.split("=", 1) for x in sys.argv[2].split(",")) if len(sys.argv) > 
 sets = {k: yaml.safe_load(v) for k, v in sets.items()}
 budget = float(sys.argv[3]) if len(sys.argv) > 3 else 120
 sets["convergence.budget_minutes"] = budget
-cfg = load_learning_config([str(config_dir() / "tasks" / "wall_following.yaml"), "manual"], sets)
+cfg = load_learning_config([str(task_preset("wall_following")), "manual"], sets)
 run = build_run(cfg, int(sys.argv[1]))
 res = run.run()
 pol = run.learner.greedy()

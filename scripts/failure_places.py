@@ -20,9 +20,8 @@ import time
 import numpy as np
 
 from rlga_ros.core.assessment import assess
-from rlga_ros.core.config import load_learning_config
+from rlga_ros.core.config import load_learning_config, task_preset
 from rlga_ros.core.learning import resolve_som
-from rlga_ros.core.paths import config_dir
 from rlga_ros.core.som import StateEncoder
 
 
@@ -44,9 +43,7 @@ def main() -> None:
     for r in rows:
         sets = r.get("sets", r.get("config", {}))
         params = (r.get("spec") or {}).get("params", ["manual"])
-        cfg = load_learning_config(
-            [config_dir() / "tasks" / "wall_following.yaml", *params], dict(sets, algo=r["algo"])
-        )
+        cfg = load_learning_config([task_preset("wall_following"), *params], dict(sets, algo=r["algo"]))
         enc = StateEncoder.load(resolve_som(cfg.som))
         a = assess(np.array(r["policy"]), maps, encoder=enc, cfg=cfg, seeds=args.seeds, salt=r["seed"])
         for m in maps:
