@@ -93,6 +93,6 @@ def test_launch_files_name_console_scripts_and_are_installed():
     for f, scenario in (("learn.launch.py", "learn"), ("execute.launch.py", "execute")):
         nodes = set(_load(f)["NODES"])
         assert nodes == set(launcher.SCENARIOS[scenario]) and nodes <= set(_console_scripts())
-    src = (ROOT / "setup.py").read_text()
-    assert "tree_data_files('launch'" in src, "setup.py must install launch/ into share/rlga_ros/launch"
+    src = (ROOT / "setup.py").read_text().replace("'", '"')  # either quote style
+    assert 'tree_data_files("launch"' in src, "setup.py must install launch/ into share/rlga_ros/launch"
     assert _setup_call()

@@ -185,9 +185,9 @@ def test_setup_cfg_script_dirs():
 
 def test_resource_marker_and_data_files():
     assert (ROOT / "resource" / PKG).is_file()
-    text = (ROOT / "setup.py").read_text()
+    text = (ROOT / "setup.py").read_text().replace("'", '"')  # either quote style
     assert "share/ament_index/resource_index/packages" in text
-    assert "'resource/' + package_name" in text
+    assert '"resource/" + package_name' in text
 
 
 def test_console_scripts_declared():

@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import threading
 from typing import Callable
 
 import rclpy
@@ -164,6 +165,30 @@ def _spin(factory: Callable[[], ShellNode], prog: str, signals: StopOnSignal) ->
             except Exception as e:  # closing must not hide the exit path
                 sys.stderr.write(f"{prog}: error while closing: {type(e).__name__}: {e}\n")
                 code = code or ec.FAILURE
+            _guard_teardown(prog, code)
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+#: after ``close()``, the longest the ROS teardown (destroy_node, rclpy shutdown, interpreter exit) may take
+TEARDOWN_S = 5.0
+
+
+def _guard_teardown(prog: str, code: int) -> None:
+    """Exit hard with ``code`` if the ROS teardown hangs.
+
+    Why: ``close()`` has already saved or closed what the node owns. Very rarely the DDS teardown that
+    follows never returns (seen once in the test suite: a realtime sim that had printed its summary was
+    still alive 15 s after SIGINT and 3 s after SIGTERM, and was SIGKILLed). With this guard such a node
+    ends on its own, with its own exit code, and loses nothing.
+    """
+
+    def hung() -> None:
+        sys.stderr.write(f"[{prog}] ROS teardown still running {TEARDOWN_S:g} s after close(): exiting\n")
+        sys.stderr.flush()
+        os._exit(code)
+
+    t = threading.Timer(TEARDOWN_S, hung)
+    t.daemon = True
+    t.start()
