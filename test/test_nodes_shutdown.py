@@ -61,3 +61,20 @@ def test_sigint_of_learn_graph_is_clean(run_node, ros_domain_id, tmp_path, som_f
     assert re.search(r"\[encoder\] \[encoder\] \d+ cycles encoded", log), log
     assert (out / "policy.npz").is_file(), log
     assert ros_helpers.processes_on_domain(ros_domain_id) == [], log
+
+
+def test_a_hung_ros_teardown_ends_the_node_with_its_own_code():
+    """After close() a node's data is safe; if destroy_node/rclpy shutdown then never returns, the
+    teardown guard exits the process with the node's code and says so (no SIGKILL needed)."""
+    import subprocess
+
+    code = (
+        "import time\n"
+        "from rlga_ros.nodes import spinning\n"
+        "spinning.TEARDOWN_S = 0.5\n"
+        "spinning._guard_teardown('sim', 7)\n"
+        "time.sleep(120)  # a teardown that never returns\n"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=100)
+    assert p.returncode == 7, p.stderr
+    assert "[sim] ROS teardown still running 0.5 s after close(): exiting" in p.stderr
