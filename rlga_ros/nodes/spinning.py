@@ -186,7 +186,8 @@ def _guard_teardown(prog: str, code: int) -> None:
 
     def hung() -> None:
         sys.stderr.write(f"[{prog}] ROS teardown still running {TEARDOWN_S:g} s after close(): exiting\n")
-        sys.stderr.flush()
+        for f in (sys.stdout, sys.stderr):  # os._exit does not flush
+            f.flush()
         os._exit(code)
 
     t = threading.Timer(TEARDOWN_S, hung)
