@@ -18,13 +18,33 @@ SEED = 4
 BUDGET_MIN = 3.0  # 600 robot steps (plus teleports)
 
 
-@pytest.mark.parametrize("layout", ["single_topic", "scan"])
-def test_lockstep_graph_matches_headless(tmp_path, run_node, som_file, layout):
-    """Also with the ring as one LaserScan per cycle (sonar_layout scan): the same Q-table."""
+def _launch_learn(run_node, out, *params_files) -> str:
+    """`rlga launch learn --mode lockstep` with ``params_files``; the budget must end it (exit 3). Its log."""
+    args = [sys.executable, "-m", "rlga_ros.cli", "launch", "learn", "--mode", "lockstep", "--seed", str(SEED)]
+    for f in params_files:
+        args += ["--params-file", str(f)]
+    proc = run_node([*args, "--out", str(out)], grace=20)
+    assert proc.wait(timeout=120) == 3, proc.read_log()  # the budget ends it: not converged
+    return proc.read_log()
+
+
+def _headless_twin(out, files, overrides):
+    """The headless run of the same config and seed, and the graph's artefact: same steps, same Q."""
     from rlga_ros.core import artifacts
     from rlga_ros.core.config import load_learning_config
     from rlga_ros.core.learning import build_run
 
+    run = build_run(load_learning_config(files, overrides), SEED)
+    res = run.run()
+    art = artifacts.load(out)
+    assert art.meta["result"]["learning_steps"] == res.learning_steps == 600
+    assert np.array_equal(art.q, run.learner.q), f"max |dQ| = {np.abs(art.q - run.learner.q).max()}"
+    return art, run
+
+
+@pytest.mark.parametrize("layout", ["single_topic", "scan"])
+def test_lockstep_graph_matches_headless(tmp_path, run_node, som_file, layout):
+    """Also with the ring as one LaserScan per cycle (sonar_layout scan): the same Q-table."""
     params = tmp_path / "params.yaml"
     params.write_text(
         "/**:\n  ros__parameters:\n"
@@ -32,38 +52,14 @@ def test_lockstep_graph_matches_headless(tmp_path, run_node, som_file, layout):
         f"    convergence:\n      budget_minutes: {BUDGET_MIN}\n      check_every_steps: 200\n"
     )
     out = tmp_path / "out"
-    proc = run_node(
-        [
-            sys.executable,
-            "-m",
-            "rlga_ros.cli",
-            "launch",
-            "learn",
-            "--mode",
-            "lockstep",
-            "--seed",
-            str(SEED),
-            "--params-file",
-            str(params),
-            "--out",
-            str(out),
-        ],
-        grace=20,
-    )
-    assert proc.wait(timeout=120) == 3, proc.read_log()  # the budget ends it: not converged
-    log = proc.read_log()
+    log = _launch_learn(run_node, out, params)
     rate = re.search(r"(\d+) cycles at (\d+) cycles/s", log)
     assert rate, log
     sys.stdout.write(f"\nlock-step graph ({layout}): {rate.group(1)} cycles at {rate.group(2)} cycles/s\n")
 
-    cfg = load_learning_config(
-        [], {"som": som_file, "convergence.budget_minutes": BUDGET_MIN, "convergence.check_every_steps": 200}
+    art, run = _headless_twin(
+        out, [], {"som": som_file, "convergence.budget_minutes": BUDGET_MIN, "convergence.check_every_steps": 200}
     )
-    run = build_run(cfg, SEED)
-    res = run.run()
-    art = artifacts.load(out)
-    assert art.meta["result"]["learning_steps"] == res.learning_steps == 600
-    assert np.array_equal(art.q, run.learner.q), f"max |dQ| = {np.abs(art.q - run.learner.q).max()}"
     assert np.array_equal(art.arrays["transition_counts"], run.learner.transitions.counts)
     assert art.arrays["negative_flags"].tolist() == list(run.session.negative_flags)
 
@@ -71,58 +67,27 @@ def test_lockstep_graph_matches_headless(tmp_path, run_node, som_file, layout):
 def test_door_task_through_the_graph_matches_headless(tmp_path, run_node):
     """The shipped config/nodes/door_traversal.yaml drives the door task through the graph: the sim in
     door_100, encoder and learner on the door encoder, and the same Q-table as the headless door run."""
-    from rlga_ros.core import artifacts
-    from rlga_ros.core.config import load_learning_config
-    from rlga_ros.core.learning import build_run
+    from rlga_ros.core.config import task_preset
     from rlga_ros.core.paths import config_dir
 
     budget = tmp_path / "budget.yaml"
     budget.write_text(f"/**:\n  ros__parameters:\n    convergence:\n      budget_minutes: {BUDGET_MIN}\n")
     out = tmp_path / "out"
-    proc = run_node(
-        [
-            sys.executable,
-            "-m",
-            "rlga_ros.cli",
-            "launch",
-            "learn",
-            "--mode",
-            "lockstep",
-            "--seed",
-            str(SEED),
-            "--params-file",
-            str(config_dir() / "nodes" / "door_traversal.yaml"),
-            "--params-file",
-            str(budget),
-            "--out",
-            str(out),
-        ],
-        grace=20,
-    )
-    assert proc.wait(timeout=120) == 3, proc.read_log()  # the budget ends it: not converged
-    log = proc.read_log()
+    log = _launch_learn(run_node, out, config_dir() / "nodes" / "door_traversal.yaml", budget)
     assert "door_traversal.npz" in log and "door_100" in log, log
 
-    cfg = load_learning_config(
-        [str(config_dir() / "tasks" / "door_traversal.yaml")],
+    art, _ = _headless_twin(
+        out,
+        [str(task_preset("door_traversal"))],
         {"convergence.budget_minutes": BUDGET_MIN, "convergence.test_map": "door_90"},
     )
-    run = build_run(cfg, SEED)
-    res = run.run()
-    art = artifacts.load(out)
     assert art.meta["config"]["task"] == "door_traversal" and art.meta["config"]["som"] == "door_traversal"
-    assert art.meta["result"]["learning_steps"] == res.learning_steps == 600
-    assert np.array_equal(art.q, run.learner.q), f"max |dQ| = {np.abs(art.q - run.learner.q).max()}"
 
 
 def test_a_non_default_control_period_reaches_sim_and_learner(tmp_path, run_node, som_file):
     """``robot.control_period: 0.2`` in the parameter file: the sim steps 0.2 s per command, the learner counts
     0.2 s per step, and the graph still learns the headless run's Q-table at 0.2 s (before, the sim had its
     own top-level ``control_period`` and stayed at 0.3 s while the learner counted 0.2 s)."""
-    from rlga_ros.core import artifacts
-    from rlga_ros.core.config import load_learning_config
-    from rlga_ros.core.learning import build_run
-
     budget = 2.0  # 600 steps of 0.2 s
     params = tmp_path / "params.yaml"
     params.write_text(
@@ -131,29 +96,11 @@ def test_a_non_default_control_period_reaches_sim_and_learner(tmp_path, run_node
         f"    convergence:\n      budget_minutes: {budget}\n      check_every_steps: 200\n"
     )
     out = tmp_path / "out"
-    proc = run_node(
-        [
-            sys.executable,
-            "-m",
-            "rlga_ros.cli",
-            "launch",
-            "learn",
-            "--mode",
-            "lockstep",
-            "--seed",
-            str(SEED),
-            "--params-file",
-            str(params),
-            "--out",
-            str(out),
-        ],
-        grace=20,
-    )
-    assert proc.wait(timeout=120) == 3, proc.read_log()
-    log = proc.read_log()
+    log = _launch_learn(run_node, out, params)
     assert "period 0.2 s" in log, log  # the sim's start-up line
 
-    cfg = load_learning_config(
+    art, run = _headless_twin(
+        out,
         [],
         {
             "som": som_file,
@@ -162,10 +109,5 @@ def test_a_non_default_control_period_reaches_sim_and_learner(tmp_path, run_node
             "convergence.check_every_steps": 200,
         },
     )
-    run = build_run(cfg, SEED)
-    res = run.run()
-    art = artifacts.load(out)
     assert art.meta["config"]["robot"]["control_period"] == 0.2
-    assert art.meta["result"]["learning_steps"] == res.learning_steps == 600
-    assert np.array_equal(art.q, run.learner.q), f"max |dQ| = {np.abs(art.q - run.learner.q).max()}"
     assert art.arrays["negative_flags"].tolist() == list(run.session.negative_flags)
