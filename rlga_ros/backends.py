@@ -20,7 +20,7 @@ from .core.errors import UsageError
 
 BACKENDS = ("local", "ray")
 
-__all__ = ["BACKENDS", "LocalBackend", "RayBackend", "add_arguments", "make_backend"]
+__all__ = ["BACKENDS", "LocalBackend", "RayBackend", "add_arguments", "from_args", "make_backend"]
 
 
 class LocalBackend:
@@ -101,6 +101,11 @@ def make_backend(name: str, jobs: int, address: str | None = None):
     if name == "ray":
         return RayBackend(jobs, address)
     raise UsageError(f"--backend: must be one of {', '.join(BACKENDS)}, got {name!r}")
+
+
+def from_args(args) -> tuple[str, str | None]:
+    """(``--backend``, ``--address``) of a command's arguments; a script's Namespace may lack them (local)."""
+    return getattr(args, "backend", "local"), getattr(args, "address", None)
 
 
 def add_arguments(sp) -> None:

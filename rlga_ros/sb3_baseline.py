@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .backends import from_args
+
 #: DQN settings for a 24,000-step budget (SB3's defaults are Atari-sized: 10,000-step target updates,
 #: a 1M buffer); override any of them with ``--dqn key=value``.
 DQN_DEFAULTS = {
@@ -220,13 +222,14 @@ def main(args) -> int:
         f"--jobs {args.jobs}: {len(jobs)} runs",
         flush=True,
     )
+    backend, address = from_args(args)
     run_jobs(
         one_run,
         jobs,
         args.jobs,
         Path(args.out),
         args.budget_minutes,
-        backend=getattr(args, "backend", "local"),
-        address=getattr(args, "address", None),
+        backend=backend,
+        address=address,
     )
     return 0

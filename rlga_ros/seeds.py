@@ -14,6 +14,8 @@ import time
 from concurrent.futures import as_completed
 from pathlib import Path
 
+from .backends import from_args
+
 
 def parse_range(text: str) -> list[int]:
     """'1..12' or '1,4,7' → list of seeds (UsageError for anything else, or more than 100,000 seeds)."""
@@ -153,9 +155,10 @@ def main(args) -> int:
 
     params = [str(task_preset("wall_following")), *(args.params or ["manual"])]
     jobs = [(a, s, params, sets, args.rejudge) for a in algos for s in seeds]
+    backend, address = from_args(args)
     print(
         f"rlga seeds --algo {args.algo} --seeds {args.seeds} --budget-minutes {args.budget_minutes} "
-        f"--jobs {args.jobs} --backend {getattr(args, 'backend', 'local')}: {len(jobs)} runs",
+        f"--jobs {args.jobs} --backend {backend}: {len(jobs)} runs",
         flush=True,
     )
     run_jobs(
@@ -165,8 +168,8 @@ def main(args) -> int:
         Path(args.out),
         args.budget_minutes,
         figure=plot_seeds,
-        backend=getattr(args, "backend", "local"),
-        address=getattr(args, "address", None),
+        backend=backend,
+        address=address,
     )
     return 0
 

@@ -6,8 +6,8 @@ import json
 import time
 from pathlib import Path
 
+from ..backends import from_args as _backend
 from .paper import DEFAULT_BUDGET, DEFAULT_SEEDS, EXPERIMENTS
-from .runs import _backend
 
 
 def add_arguments(sp) -> None:

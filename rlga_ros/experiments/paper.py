@@ -10,9 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..backends import from_args as _backend
 from ..seeds import parse_range
 from .figures import _f, _plt, plot_chi, plot_fig4, table1_markdown
-from .runs import STRATEGIES, WINDOW_MIN, _backend, make_specs, run_specs
+from .runs import STRATEGIES, WINDOW_MIN, make_specs, run_specs
 from .stats import aggregate_table1, sphere_radius, summarise_strategy
 
 TRAJ_SEED = 5_555

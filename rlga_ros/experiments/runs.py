@@ -168,8 +168,3 @@ def run_specs(
                 )
     rows.sort(key=lambda r: (list(STRATEGIES).index(r["label"].removeprefix("door-")), r["seed"]))
     return rows, {"wall_seconds": time.perf_counter() - t0, "learnt": len(todo), "cached": len(specs) - len(todo)}
-
-
-def _backend(args) -> tuple[str, str | None]:
-    """(``--backend``, ``--address``) of an experiment's arguments (a script's Namespace may lack them)."""
-    return getattr(args, "backend", "local"), getattr(args, "address", None)
