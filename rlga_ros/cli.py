@@ -155,9 +155,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument(
         "--checkpoint-every",
         type=int,
-        default=1000,
+        default=None,
         metavar="N",
-        help="write DIR/checkpoint.json every N answered commands (0 = never; default 1000)",
+        help="write DIR/checkpoint.json every N answered commands (0 = never; default 1000; "
+        "learning.backend=compiled keeps none)",
     )
     sp.add_argument(
         "--overwrite", action="store_true", help="replace a converged or better policy in --out (refused otherwise)"

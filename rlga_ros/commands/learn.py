@@ -24,10 +24,12 @@ def main(args, default_out: str | None = None) -> int:
     from ..core.session import negatives_csv
     from ..progress import ProgressLine, describe
 
-    every = getattr(args, "checkpoint_every", 0) or 0
+    asked = getattr(args, "checkpoint_every", 0)
+    every = 1000 if asked is None else (asked or 0)
     overwrite = bool(getattr(args, "overwrite", False))
     if getattr(args, "resume", None):
         out = Path(args.resume)
+        _refuse_compiled_resume(out)
         doc = checkpoint.read(out)
         if doc.get("finished"):
             print(
@@ -55,10 +57,17 @@ def main(args, default_out: str | None = None) -> int:
     else:
         cfg = learning_config(args)
         out = Path(args.out or default_out or f"runs/{cfg.task}-{cfg.algo}-seed{args.seed}")
+        if cfg.learning.backend == "compiled" and asked is None:
+            every = 0  # the default: no checkpoints of a compiled run, nothing to refuse
+        if every and cfg.learning.backend == "compiled":
+            raise ConfigError(
+                "--checkpoint-every: learning.backend=compiled keeps no checkpoints (its loop state lives in "
+                "the kernels); drop --checkpoint-every or set learning.backend=reference"
+            )
         run = _build_run(build_run, cfg, args.seed)
         artifacts.check_replace(out, run.meta(), overwrite, starting=True)  # refuse now, not after learning
-        env = run.make_env()
-        ckpt = checkpoint.Checkpointer(run, out, every, sim=env.sim)
+        env = None if run.compiled else run.make_env()
+        ckpt = None if run.compiled else checkpoint.Checkpointer(run, out, every, sim=env.sim)
         if every:
             try:
                 out.mkdir(parents=True, exist_ok=True)
@@ -138,6 +147,21 @@ def _save(run, out: Path, extra: dict | None = None, overwrite: bool = False) ->
     except (OSError, ArtifactError) as e:
         print(f"rlga: error: could not save the artefacts to {out}: {e}", file=sys.stderr)
         return False
+
+
+def _refuse_compiled_resume(out: Path) -> None:
+    """``--resume`` re-executes the reference loop command by command; the compiled loop keeps no
+    checkpoints (``--set`` with ``--resume`` is refused anyway): a compiled run's directory cannot resume."""
+    try:
+        meta = json.loads((out / "meta.json").read_text())
+    except (OSError, ValueError):
+        return
+    backend = ((meta.get("config") or {}).get("learning") or {}).get("backend") if isinstance(meta, dict) else None
+    if backend == "compiled":
+        raise ConfigError(
+            f"--resume {out}: this run was learnt with learning.backend=compiled, which keeps no checkpoints; "
+            f"start a new run instead"
+        )
 
 
 def _build_run(build_run, cfg, seed):

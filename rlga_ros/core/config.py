@@ -229,6 +229,19 @@ class DoorTraversalParams:
 
 
 @dataclass(frozen=True)
+class LearningLoopParams:
+    """How the training loop itself is executed (docs/PERFORMANCE.md, "The compiled learning loop")."""
+
+    backend: str = param(
+        "reference",
+        "'reference': pymunk + the Python learners (the node graph's twin bit for bit, checkpoints and "
+        "--resume); 'compiled': the whole training loop in numba kernels (wall following only, no "
+        "checkpoints; a run is a pure function of (config, seed) but not the reference's frames)",
+        choices=("reference", "compiled"),
+    )
+
+
+@dataclass(frozen=True)
 class LearningConfig:
     """Everything one learning run needs; ``config/params/*.yaml`` override parts of it."""
 
@@ -244,6 +257,7 @@ class LearningConfig:
     door_traversal: DoorTraversalParams = DoorTraversalParams()
     robot: RobotConfig = RobotConfig()
     sonar: SonarConfig = SonarConfig()
+    learning: LearningLoopParams = LearningLoopParams()
 
 
 _SECTIONS = {f.name: f for f in dataclasses.fields(LearningConfig) if dataclasses.is_dataclass(f.default)}

@@ -74,15 +74,23 @@ class LearningRun:
         sim = Simulator(self.world, self.cfg.robot, self.cfg.sonar, seed=seeds(self.seed)[1])
         return ControlEnv(sim, self.encoder, self.task, self.actions)
 
+    @property
+    def compiled(self) -> bool:
+        """The training loop runs in the kernels (``learning.backend: compiled``): no pymunk environment."""
+        return self.cfg.learning.backend == "compiled"
+
     def run(self, progress: Callable[[LearningSession], None] | None = None) -> SessionResult:
-        return self.session.run(self.make_env(), progress)
+        return self.session.run(None if self.compiled else self.make_env(), progress)
 
     @property
     def run_id(self) -> str:
         """Names this deterministic run (configuration, seed, encoder): saves of one run share it."""
         if not hasattr(self, "_run_id"):
+            config = to_mapping(self.cfg)
+            if self.cfg.learning.backend == "reference":
+                config.pop("learning", None)  # the default loop: run ids from before the switch still hold
             doc = json.dumps(
-                {"config": to_mapping(self.cfg), "seed": self.seed, "som_sha256": artifacts.sha256(self.som_path)},
+                {"config": config, "seed": self.seed, "som_sha256": artifacts.sha256(self.som_path)},
                 sort_keys=True,
                 default=str,
             )
@@ -135,6 +143,13 @@ def build_run(cfg: LearningConfig, seed: int, on_check=None) -> LearningRun:
     s_learn, _s_sim, s_check = seeds(seed)
     learner = make_learner(cfg, encoder.n_states, actions.n, task, np.random.default_rng(s_learn))
     check = ConvergenceCheck.from_config(test_world, encoder, test_task, actions, cfg, s_check)
+    if cfg.learning.backend == "compiled":
+        from .compiled_learning import CompiledSession, refuse_unsupported
+
+        refuse_unsupported(cfg)  # before anything is built
+        run = LearningRun(cfg, seed, world, test_world, encoder, som_path, actions, task, learner, check, None)
+        run.session = CompiledSession(run, on_check=on_check)
+        return run
     session = LearningSession(
         learner, check, cfg.convergence, control_period=cfg.robot.control_period, on_check=on_check
     )

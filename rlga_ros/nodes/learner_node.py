@@ -105,6 +105,11 @@ OFFLINE_MOVED = {
 def _build_learning(nested: dict) -> LearningConfig:
     """The learning parameters plus the files they name: start-up and runtime refuse the same values."""
     cfg = learning_config_from_mapping(nested)
+    if cfg.learning.backend != "reference":
+        raise parameters.ParamError(
+            f"parameter learning.backend: {cfg.learning.backend!r} runs the simulator inside the learner; "
+            f"the node graph learns over topics with 'reference' only"
+        )
     load_encoder(cfg.som)  # the SOM file must load (ParamError "parameter som: ...")
     world = parameters.load_map_param(cfg.train_map, "train_map")
     test = parameters.load_map_param(cfg.convergence.test_map, "convergence.test_map")

@@ -1,0 +1,415 @@
+"""The numba kernels of the compiled learning loop (:mod:`.compiled_learning` drives them).
+
+They reuse the judge's kernels (:mod:`.kernels`: ``motion_step``, ``sonar_ring`` with noise, the wire,
+``som_state``, the wall-following reinforcement) for the training simulator, and add what a learner does
+per robot step: TTD(λ,m) (:mod:`.ttd`, the ring update and the end-of-trajectory flush), the Markov
+counts (:mod:`.markov`), ε-greedy + reset for the baseline (:mod:`.baseline`) and the RL-GA's stages
+(:mod:`.rlga`) as a resumable state machine. Per-generation work on whole tables (the mutable mask with
+the steady vector χ, the genetic operators) stays in Python with :mod:`.genetic` itself: the kernel
+returns to its driver once per local problem and once per generation (``R_EXPLORE``, ``R_GENERATION``),
+at every convergence check (``R_CHECK``), at the budget and when a buffer is full; all loop state lives
+in the arrays it is given, so the next call carries on exactly where it stopped.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .kernel_layout import F_LIN
+from .kernels import _wall_reward, _wire, motion_step, som_state, sonar_ring
+from .learning_layout import (
+    F_START,
+    G_FLAGS,
+    G_GREEDY,
+    G_TIMELINE,
+    J_ALGO,
+    J_BACKTRACK,
+    J_BUDGET,
+    J_CHECK_EVERY,
+    J_CLOSE_TRAJ,
+    J_LEARNT_MARGIN,
+    J_M,
+    J_NSTARTS,
+    J_PROBLEM_NEG,
+    J_REPLAYS,
+    J_RESET_AFTER,
+    J_SOLVE_MARGIN,
+    L_BETA,
+    L_EPS,
+    L_GAMMA,
+    L_LAM,
+    M_EVAL,
+    M_EVAL_BEGIN,
+    M_GREEDY,
+    M_GREEDY_BEGIN,
+    M_RESTART,
+    M_TTD,
+    R_BUDGET,
+    R_CHECK,
+    R_EXPLORE,
+    R_GENERATION,
+    R_GROW,
+    S_BEST_N,
+    S_CHECKED,
+    S_CHROM,
+    S_EK,
+    S_GEN,
+    S_GN,
+    S_GROW,
+    S_HORIZON,
+    S_LAST,
+    S_LOCKED,
+    S_LP,
+    S_MODE,
+    S_NEG,
+    S_NPOP,
+    S_REPLAYS,
+    S_RUN,
+    S_STATE,
+    S_STEPS,
+    S_TELEPORTS,
+    S_TL_GEN,
+    S_TL_LP,
+    S_TL_N,
+    S_TO_FAIL,
+)
+
+_TWO_PI = 2.0 * math.pi
+
+
+@njit(cache=True)
+def _rowmax(q, s):
+    m = q[s, 0]
+    for a in range(1, q.shape[1]):
+        if q[s, a] > m:
+            m = q[s, a]
+    return m
+
+
+@njit(cache=True)
+def _argmax(q, s):
+    best, arg = q[s, 0], 0
+    for a in range(1, q.shape[1]):
+        if q[s, a] > best:
+            best, arg = q[s, a], a
+    return arg
+
+
+@njit(cache=True)
+def ttd_observe(q, lp, m, rs, ra, rr, rc, s, a, rew, s_next):
+    """:meth:`TTD.observe`: ring of the last m (s, a, r) in ``rs/ra/rr``, ``rc`` = [remembered, head]."""
+    n, head = rc[0], rc[1]
+    i = (head + n) % m
+    rs[i], ra[i], rr[i] = s, a, rew
+    n += 1
+    if n == m:
+        g, lam = lp[L_GAMMA], lp[L_LAM]
+        gl, c = g * lam, g * (1.0 - lam)
+        z, mx = 0.0, 0.0
+        for j in range(m):
+            nx = rs[(head + j + 1) % m] if j < m - 1 else s_next
+            mx = _rowmax(q, nx)
+            z += gl**j * (rr[(head + j) % m] + c * mx)
+        z += gl**m * mx
+        s0, a0 = rs[head], ra[head]
+        q[s0, a0] += lp[L_BETA] * (z - q[s0, a0])
+        head = (head + 1) % m
+        n -= 1
+    rc[0], rc[1] = n, head
+
+
+@njit(cache=True)
+def ttd_end(q, lp, m, rs, ra, rr, rc, s_last, terminal):
+    """:meth:`TTD.end`: every remembered pair, oldest first, towards its truncated return (each update sees
+    the ones before it)."""
+    n, head = rc[0], rc[1]
+    rc[0], rc[1] = 0, 0
+    if n == 0:
+        return
+    st = np.empty(n, np.int64)
+    ac = np.empty(n, np.int64)
+    rw = np.empty(n)
+    nxt = np.empty(n, np.int64)
+    mx = np.empty(n)
+    for i in range(n):
+        idx = (head + i) % m
+        st[i], ac[i], rw[i] = rs[idx], ra[idx], rr[idx]
+    for i in range(n - 1):
+        nxt[i] = st[i + 1]
+    nxt[n - 1] = s_last
+    for i in range(n):
+        mx[i] = _rowmax(q, nxt[i])
+    if terminal:
+        mx[n - 1] = 0.0
+    g, lam, beta = lp[L_GAMMA], lp[L_LAM], lp[L_BETA]
+    gl, gml = g * lam, g * (1.0 - lam)
+    for i in range(n):
+        z = mx[n - 1]
+        for k in range(n - 1, i - 1, -1):
+            z = rw[k] + gml * mx[k] + gl * z
+        s, a = st[i], ac[i]
+        q[s, a] += beta * (z - q[s, a])
+        new_max = _rowmax(q, s)
+        for k in range(i + 1, n):
+            if nxt[k] == s and not (terminal and k == n - 1):
+                mx[k] = new_max
+
+
+@njit(cache=True)
+def ttd_sequence(q, lp, m, states, actions, rewards, s_last, terminal, cut, rs, ra, rr, rc):
+    """Test helper: one TTD over a sequence (``states[k+1]`` follows ``actions[k]``), ended at ``s_last``
+    unless ``cut`` is False."""
+    for k in range(actions.shape[0]):
+        nx = states[k + 1] if k + 1 < states.shape[0] else s_last
+        ttd_observe(q, lp, m, rs, ra, rr, rc, states[k], actions[k], rewards[k], nx)
+    if cut:
+        ttd_end(q, lp, m, rs, ra, rr, rc, s_last, terminal)
+
+
+@njit(cache=True)
+def _remainder(th):
+    return th - _TWO_PI * np.rint(th / _TWO_PI)
+
+
+@njit(cache=True)
+def _wire_yaw(th):
+    """The yaw after a quaternion message (:func:`.wire.wire_pose`)."""
+    h = 0.5 * th
+    z, w = math.sin(h), math.cos(h)
+    return math.atan2(2.0 * (w * z), 1.0 - 2.0 * (z * z))
+
+
+@njit(cache=True)
+def _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table):
+    sonar_ring(seg, rays, fp, ip, lf[0], lf[1], lf[2], True, raw)
+    _wire(raw, r)
+    return som_state(r, sel, m1, c1, table, fp, ip)
+
+
+@njit(cache=True)
+def train_replay(
+    actions,
+    x0,
+    y0,
+    th0,
+    angular,
+    seg,
+    rays,
+    fp,
+    ip,
+    sel,
+    m1,
+    c1,
+    table,
+    close,
+    side,
+    out_pose,
+    out_state,
+    out_reward,
+    out_bump,
+    seed,
+):
+    """Test helper: the training simulator on recorded actions from a teleport to (x0, y0, th0); row t of the
+    outputs = the frame after t actions (poses as the wire delivers them)."""
+    np.random.seed(seed)
+    n = ip[0]
+    raw, r = np.empty(n), np.empty(n)
+    nrm, pen = np.zeros((8, 2)), np.zeros(8)
+    lf = np.zeros(6)
+    lf[0], lf[1], lf[2] = x0, y0, _remainder(th0)
+    out_state[0] = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table)
+    out_pose[0, 0], out_pose[0, 1], out_pose[0, 2] = lf[0], lf[1], _wire_yaw(_remainder(lf[2]))
+    out_reward[0], out_bump[0] = 0.0, False
+    for t in range(actions.shape[0]):
+        bump = motion_step(seg, fp, ip, lf, nrm, pen, fp[F_LIN], angular[actions[t]])
+        out_state[t + 1] = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table)
+        out_reward[t + 1] = _wall_reward(r, bump, close, side, fp)
+        out_bump[t + 1] = bump
+        out_pose[t + 1, 0], out_pose[t + 1, 1], out_pose[t + 1, 2] = lf[0], lf[1], _wire_yaw(_remainder(lf[2]))
+
+
+@njit(cache=True)
+def _pre_act(ls, li, flags, tl):
+    """Before each robot step, the points where the reference session looks at a finished step: the
+    timeline row, the convergence check, the budget; then room for one more step."""
+    if ls[S_LP] != ls[S_TL_LP] or ls[S_GEN] != ls[S_TL_GEN]:
+        n = ls[S_TL_N]
+        if n >= tl.shape[0]:
+            ls[S_GROW] = G_TIMELINE
+            return R_GROW
+        tl[n, 0], tl[n, 1], tl[n, 2] = ls[S_STEPS], ls[S_LP], ls[S_GEN]
+        ls[S_TL_N] = n + 1
+        ls[S_TL_LP], ls[S_TL_GEN] = ls[S_LP], ls[S_GEN]
+    steps = ls[S_STEPS]
+    if steps > 0 and steps % li[J_CHECK_EVERY] == 0 and ls[S_CHECKED] != steps:
+        ls[S_CHECKED] = steps
+        return R_CHECK
+    if steps >= li[J_BUDGET]:
+        return R_BUDGET
+    if steps >= flags.shape[0]:
+        ls[S_GROW] = G_FLAGS
+        return R_GROW
+    return 0
+
+
+@njit(cache=True)
+def learn_loop(
+    ls, li, lp, lf,
+    q, counts, visits, t_starts, t_ends, locked, focus,
+    rs, ra, rr, rc,
+    flags, tl, gs, gp,
+    pop, mutable, fitness, es, ea, er, bs, ba, br,
+    starts,
+    angular, seg, rays, fp, ip, sel, m1, c1, table, close, side,
+    raw, r, nrm, pen,
+):  # fmt: skip
+    """Run the learning loop from the state in ``ls``/``lf`` until it needs its driver; returns why (R_*)."""
+    m = li[J_M]
+    n_actions = q.shape[1]
+    body = lf[0:6]
+    lin = fp[F_LIN]
+    while True:
+        mode = ls[S_MODE]
+        if mode == M_RESTART or mode == M_EVAL_BEGIN:
+            # a teleport: the Markov trajectory ends, a new one starts where the robot is put
+            if mode == M_RESTART:
+                k = np.random.randint(0, li[J_NSTARTS])
+                x, y, th = starts[k, 0], starts[k, 1], starts[k, 2]
+            else:
+                x, y, th = lf[F_START], lf[F_START + 1], _wire_yaw(lf[F_START + 2])
+            if ls[S_LAST] >= 0:
+                t_ends[ls[S_LAST]] += 1.0
+            lf[0], lf[1], lf[2], lf[3], lf[4], lf[5] = x, y, _remainder(th), 0.0, 0.0, 0.0
+            s = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table)
+            t_starts[s] += 1.0
+            visits[s] += 1.0
+            ls[S_LAST], ls[S_STATE] = s, s
+            ls[S_TELEPORTS] += 1
+            rc[0], rc[1] = 0, 0
+            ls[S_RUN] = 0
+            if mode == M_EVAL_BEGIN:
+                es[0] = s
+                ls[S_EK] = 0
+                ls[S_MODE] = M_EVAL
+            else:
+                ls[S_MODE] = M_TTD if li[J_ALGO] == 0 else M_GREEDY_BEGIN
+            continue
+        if mode == M_GREEDY_BEGIN:
+            rc[0], rc[1] = 0, 0
+            ls[S_RUN] = 0
+            gp[0, 0], gp[0, 1], gp[0, 2] = lf[0], lf[1], _wire_yaw(_remainder(lf[2]))
+            gs[0] = ls[S_STATE]
+            ls[S_GN] = 1
+            ls[S_MODE] = M_GREEDY
+            continue
+        code = _pre_act(ls, li, flags, tl)
+        if code:
+            return code
+        if mode == M_GREEDY and ls[S_GN] >= gs.shape[0]:
+            ls[S_GROW] = G_GREEDY
+            return R_GROW
+        # -- the action of this mode ------------------------------------------------------------------
+        s = ls[S_STATE]
+        if mode == M_TTD:
+            if np.random.random() < lp[L_EPS]:
+                a = np.random.randint(0, n_actions)
+            else:
+                a = _argmax(q, s)
+        elif mode == M_GREEDY:
+            a = _argmax(q, s)
+        else:  # M_EVAL
+            a = pop[ls[S_CHROM], s] if mutable[s] else _argmax(q, s)
+        # -- one robot step: simulator, wire, encoder, reinforcement, TTD, Markov counts ----------------
+        bump = motion_step(seg, fp, ip, body, nrm, pen, lin, angular[a])
+        s2 = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table)
+        rew = _wall_reward(r, bump, close, side, fp)
+        ttd_observe(q, lp, m, rs, ra, rr, rc, s, a, rew, s2)
+        counts[s, s2] += 1.0
+        visits[s2] += 1.0
+        ls[S_LAST], ls[S_STATE] = s2, s2
+        t = ls[S_STEPS]
+        flags[t] = 1 if rew < 0.0 else 0
+        ls[S_STEPS] = t + 1
+        if rew < 0.0:
+            ls[S_NEG] += 1
+            ls[S_RUN] += 1
+        else:
+            ls[S_RUN] = 0
+        # -- what the learner does with it -------------------------------------------------------------
+        if mode == M_TTD:
+            if ls[S_RUN] >= li[J_RESET_AFTER]:
+                ttd_end(q, lp, m, rs, ra, rr, rc, s2, False)
+                ls[S_MODE] = M_RESTART
+        elif mode == M_GREEDY:
+            gn = ls[S_GN]
+            gp[gn, 0], gp[gn, 1], gp[gn, 2] = lf[0], lf[1], _wire_yaw(_remainder(lf[2]))
+            gs[gn] = s2
+            gn += 1
+            ls[S_GN] = gn
+            limit = li[J_PROBLEM_NEG]
+            if ls[S_RUN] >= limit:
+                ttd_end(q, lp, m, rs, ra, rr, rc, s2, False)
+                first_bad = gn - limit  # frame index of the first negative reinforcement
+                proper = first_bad - 1
+                k = li[J_LEARNT_MARGIN]
+                if proper > k:
+                    for i in range(proper - k):
+                        locked[gs[i]] = True
+                lo = max(0, proper - k)
+                focus[:] = False
+                for i in range(lo, gn):
+                    locked[gs[i]] = False
+                    focus[gs[i]] = True
+                ls[S_LOCKED] = int(locked.sum())
+                start = max(0, first_bad - li[J_BACKTRACK])
+                lf[F_START], lf[F_START + 1], lf[F_START + 2] = gp[start, 0], gp[start, 1], gp[start, 2]
+                ls[S_TO_FAIL] = first_bad - start
+                ls[S_HORIZON] = ls[S_TO_FAIL] + li[J_SOLVE_MARGIN]
+                ls[S_LP] += 1
+                if li[J_CLOSE_TRAJ] and ls[S_LAST] >= 0:
+                    t_ends[ls[S_LAST]] += 1.0
+                    ls[S_LAST] = -1
+                ls[S_CHROM] = 0
+                ls[S_MODE] = M_EVAL_BEGIN
+                return R_EXPLORE
+        else:  # M_EVAL
+            k = ls[S_EK]
+            ea[k], er[k], es[k + 1] = a, rew, s2
+            k += 1
+            ls[S_EK] = k
+            horizon = ls[S_HORIZON]
+            limit = li[J_PROBLEM_NEG]
+            fit = -1
+            if ls[S_RUN] >= limit:
+                fit = k - limit
+            elif k >= horizon:
+                fit = horizon
+            if fit >= 0:
+                ttd_end(q, lp, m, rs, ra, rr, rc, s2, False)
+                i = ls[S_CHROM]
+                better = True
+                for j in range(i):
+                    if fitness[j] >= fit:
+                        better = False
+                fitness[i] = fit
+                if better:
+                    for j in range(k):
+                        bs[j], ba[j], br[j] = es[j], ea[j], er[j]
+                    bs[k] = es[k]
+                    ls[S_BEST_N] = k
+                i += 1
+                ls[S_CHROM] = i
+                if fit >= horizon or i >= ls[S_NPOP]:
+                    nb = ls[S_BEST_N]
+                    for _rep in range(li[J_REPLAYS]):  # paper II.B: the best sequence off-line
+                        for j in range(nb):
+                            ttd_observe(q, lp, m, rs, ra, rr, rc, bs[j], ba[j], br[j], bs[j + 1])
+                        ttd_end(q, lp, m, rs, ra, rr, rc, bs[nb], False)
+                    ls[S_REPLAYS] += li[J_REPLAYS]
+                    ls[S_GEN] += 1
+                    ls[S_MODE] = -1  # the driver decides: next generation, carry on greedy, or restart
+                    return R_GENERATION
+                ls[S_MODE] = M_EVAL_BEGIN
