@@ -33,6 +33,7 @@ from . import compiled
 from .config import ConfigError
 from .genetic import initial_population, next_generation, population_size
 from .learning_layout import (
+    F_START,
     G_FLAGS,
     G_GREEDY,
     G_TIMELINE,
@@ -43,7 +44,6 @@ from .learning_layout import (
     J_CLOSE_TRAJ,
     J_LEARNT_MARGIN,
     J_M,
-    J_NSTARTS,
     J_PROBLEM_NEG,
     J_REPLAYS,
     J_RESET_AFTER,
@@ -65,6 +65,7 @@ from .learning_layout import (
     R_EXPLORE,
     R_GENERATION,
     R_GROW,
+    R_RESTART,
     S_CHROM,
     S_EPISODES,
     S_GEN,
@@ -77,6 +78,7 @@ from .learning_layout import (
     S_NEG,
     S_NPOP,
     S_REPLAYS,
+    S_RESTART_READY,
     S_STEPS,
     S_TELEPORTS,
     S_TL_N,
@@ -112,7 +114,6 @@ class CompiledSession:
     def __init__(self, run, on_check: Callable[[CheckRecord], None] | None = None):
         from . import learning_kernels
         from .learning import seeds
-        from .wire import wire_pose
 
         cfg = run.cfg
         refuse_unsupported(cfg)
@@ -136,16 +137,6 @@ class CompiledSession:
             judge.table, judge.close, judge.side,
         )  # fmt: skip
         n = judge.n
-        if run.world.start_region is not None:
-            raise ConfigError(
-                f"learning.backend: 'compiled' samples restarts from a map's start poses; map "
-                f"{run.world.name!r} has a start_region (set learning.backend=reference)"
-            )
-        st = []
-        for pose in run.world.starts:
-            w = wire_pose(pose)
-            st.append((float(w.x), float(w.y), float(w.theta)))
-        self._starts = np.ascontiguousarray(st, dtype=np.float64)
         self._scratch = (np.empty(n), np.empty(n), np.zeros((8, 2)), np.zeros(8))
 
         lr = self.learner
@@ -156,7 +147,6 @@ class CompiledSession:
         self.li = np.zeros(N_LI, np.int64)
         self.li[J_ALGO], self.li[J_M] = algo, t.m
         self.li[J_CHECK_EVERY], self.li[J_BUDGET] = self.p.check_every_steps, self._budget_steps
-        self.li[J_NSTARTS] = len(self._starts)
         if algo == 0:
             self.lp[L_EPS] = cfg.baseline.epsilon
             self.li[J_RESET_AFTER] = cfg.baseline.reset_after_negatives
@@ -244,6 +234,8 @@ class CompiledSession:
                 self.finished = True
             elif code == R_GROW:
                 self._grow(int(self.ls[S_GROW]))
+            elif code == R_RESTART:
+                self._restart()
             elif code == R_EXPLORE:
                 self._explore_begin()
             elif code == R_GENERATION:
@@ -267,7 +259,6 @@ class CompiledSession:
             rs, ra, rr, rc,
             self._flags, self._tl, self._gs, self._gp,
             self._pop, self._mutable, self._fitness, es, ea, er, bs, ba, br,
-            self._starts,
             *self._world,
             raw, r, nrm, pen,
         )  # fmt: skip
@@ -299,6 +290,13 @@ class CompiledSession:
             self.on_check(rec)
         if res.converged:
             self.finished = self.converged = True
+
+    def _restart(self) -> None:
+        """A restart pose from the task's own sampler with the learner's generator (as the reference does:
+        the GA and the restarts share that stream)."""
+        w = self.learner.task.sample_start(self.learner.rng)  # the kernel passes it through the wire
+        self.lf[F_START], self.lf[F_START + 1], self.lf[F_START + 2] = float(w.x), float(w.y), float(w.theta)
+        self.ls[S_RESTART_READY] = 1
 
     def _explore_begin(self) -> None:
         """:meth:`RLGALearner.explore`'s prologue: the mutable mask, the population."""

@@ -32,7 +32,6 @@ from .learning_layout import (
     J_CLOSE_TRAJ,
     J_LEARNT_MARGIN,
     J_M,
-    J_NSTARTS,
     J_PROBLEM_NEG,
     J_REPLAYS,
     J_RESET_AFTER,
@@ -52,6 +51,7 @@ from .learning_layout import (
     R_EXPLORE,
     R_GENERATION,
     R_GROW,
+    R_RESTART,
     S_BEST_N,
     S_CHECKED,
     S_CHROM,
@@ -67,6 +67,7 @@ from .learning_layout import (
     S_NEG,
     S_NPOP,
     S_REPLAYS,
+    S_RESTART_READY,
     S_RUN,
     S_STATE,
     S_STEPS,
@@ -262,7 +263,6 @@ def learn_loop(
     rs, ra, rr, rc,
     flags, tl, gs, gp,
     pop, mutable, fitness, es, ea, er, bs, ba, br,
-    starts,
     angular, seg, rays, fp, ip, sel, m1, c1, table, close, side,
     raw, r, nrm, pen,
 ):  # fmt: skip
@@ -275,11 +275,10 @@ def learn_loop(
         mode = ls[S_MODE]
         if mode == M_RESTART or mode == M_EVAL_BEGIN:
             # a teleport: the Markov trajectory ends, a new one starts where the robot is put
-            if mode == M_RESTART:
-                k = np.random.randint(0, li[J_NSTARTS])
-                x, y, th = starts[k, 0], starts[k, 1], starts[k, 2]
-            else:
-                x, y, th = lf[F_START], lf[F_START + 1], _wire_yaw(lf[F_START + 2])
+            if mode == M_RESTART and ls[S_RESTART_READY] == 0:
+                return R_RESTART  # the driver draws the pose with the task's sampler and the learner's rng
+            ls[S_RESTART_READY] = 0
+            x, y, th = lf[F_START], lf[F_START + 1], _wire_yaw(lf[F_START + 2])
             if ls[S_LAST] >= 0:
                 t_ends[ls[S_LAST]] += 1.0
             lf[0], lf[1], lf[2], lf[3], lf[4], lf[5] = x, y, _remainder(th), 0.0, 0.0, 0.0

@@ -22,9 +22,8 @@ N_LP = 4
     J_LEARNT_MARGIN,
     J_REPLAYS,
     J_CLOSE_TRAJ,  # markov_close_trajectory
-    J_NSTARTS,
-) = range(12)
-N_LI = 12
+) = range(11)
+N_LI = 11
 
 # the resumable state ``ls`` (int64)
 (
@@ -55,8 +54,9 @@ N_LI = 12
     S_CHECKED,  # robot steps at the last convergence check
     S_GROW,  # which buffer to grow (R_GROW)
     S_EPISODES,
-) = range(27)
-N_LS = 27
+    S_RESTART_READY,  # the driver has put a restart pose (drawn by the task's sampler) in F_START
+) = range(28)
+N_LS = 28
 
 # float state ``lf``: the body (x, y, theta, bias vx, bias vy, contacts) and the exploration start pose
 F_BODY = 0  # 6 slots
@@ -67,6 +67,6 @@ N_LF = 9
 M_RESTART, M_TTD, M_GREEDY_BEGIN, M_GREEDY, M_EVAL_BEGIN, M_EVAL = range(6)
 
 # why the kernel returned
-R_CHECK, R_BUDGET, R_GROW, R_EXPLORE, R_GENERATION = 1, 2, 3, 4, 5
+R_CHECK, R_BUDGET, R_GROW, R_EXPLORE, R_GENERATION, R_RESTART = 1, 2, 3, 4, 5, 6
 # which buffer R_GROW asks for
 G_FLAGS, G_GREEDY, G_TIMELINE = 1, 2, 3
