@@ -1,0 +1,206 @@
+"""The compiled learning loop (``learning.backend: compiled``, core/compiled_learning.py) against the
+reference (pymunk + the Python learners).
+
+What must agree, and how (docs/PERFORMANCE.md, "The compiled learning loop"):
+- the TTD(λ,m) kernel (ring update and end-of-trajectory flush, terminal or not) against core/ttd.TTD on
+  random sequences with many repeated states: Q within 1e-12;
+- the training simulator on recorded actions, noiseless sonar: the states and reinforcements of the
+  pymunk ControlEnv (poses within 1e-9 m while one wall at a time is touched);
+- a whole noiseless RL-GA run (greedy stages, locking, exploration from the backtracked start, fitness,
+  replays, the GA in Python on the same generator, restarts): the reference run step for step —
+  negatives, timeline, stats, locked states, population, Q within 1e-9; TTD the same up to its first
+  restart (the reference's ε-draws then move the restart stream apart);
+- determinism: a run is a function of (config, seed), and the convergence checks do not change what
+  is learnt (the driver keeps the training noise stream out of the checks' seeding);
+- what the kernel does not implement is refused in one line naming the key.
+
+The GA's operators are :mod:`rlga_ros.core.genetic` itself (called once per generation), so they need
+no agreement test of their own; the noiseless whole run covers how the kernel feeds them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from rlga_ros.core import compiled as C
+
+pytestmark = pytest.mark.skipif(not C.HAVE_NUMBA, reason="numba not installed")
+
+from rlga_ros.core.config import ConfigError, TTDParams, load_task_config  # noqa: E402
+from rlga_ros.core.learning import build_run  # noqa: E402
+from rlga_ros.core.learner import LearnerStats  # noqa: E402
+from rlga_ros.core.session import SessionResult  # noqa: E402
+from rlga_ros.core.ttd import TTD  # noqa: E402
+
+QUIET = {
+    "sonar.noise_sigma_m": 0.0,
+    "sonar.noise_sigma_rel": 0.0,
+    "sonar.p_specular_miss": 0.0,
+    "sonar.incidence_soft_deg": 0.0,
+}
+
+
+def _cfg(backend: str, algo: str = "rlga", steps: int = 600, every: int = 10**7, **extra):
+    over = {
+        "algo": algo,
+        "learning.backend": backend,
+        "convergence.budget_minutes": steps * 0.3 / 60.0,
+        "convergence.check_every_steps": every,
+        **extra,
+    }
+    return load_task_config("wall_following", ["manual"], over)
+
+
+def _learn(cfg, seed: int):
+    run = build_run(cfg, seed)
+    return run, run.run()
+
+
+def test_ttd_kernel_equals_the_reference_on_random_sequences():
+    from rlga_ros.core.learning_kernels import ttd_sequence
+
+    rng = np.random.default_rng(12)
+    worst = 0.0
+    for _ in range(200):
+        m = int(rng.integers(1, 12))
+        n_states, n_actions, length = int(rng.integers(1, 5)), int(rng.integers(1, 6)), int(rng.integers(0, 40))
+        p = TTDParams(beta=float(rng.uniform(0.05, 1.0)), lam=float(rng.uniform()), gamma=float(rng.uniform()), m=m)
+        q0 = rng.uniform(-1.0, 0.0, (n_states, n_actions))
+        states = rng.integers(0, n_states, length + 1)
+        actions = rng.integers(0, n_actions, length)
+        rewards = np.where(rng.random(length) < 0.4, -1.0, 0.0)
+        terminal, cut = bool(rng.random() < 0.3), bool(rng.random() < 0.8)
+        qa = q0.copy()
+        t = TTD(qa, p)
+        for k in range(length):
+            t.observe(int(states[k]), int(actions[k]), float(rewards[k]), int(states[k + 1]))
+        if cut:
+            t.end(int(states[length]), terminal)
+        qb = q0.copy()
+        lp = np.array([p.beta, p.gamma, p.lam, 0.0])
+        ring = (np.zeros(m, np.int64), np.zeros(m, np.int64), np.zeros(m), np.zeros(2, np.int64))
+        ttd_sequence(qb, lp, m, states, actions, rewards, int(states[length]), terminal, cut, *ring)
+        worst = max(worst, float(np.abs(qa - qb).max()))
+        assert ring[3][0] == (0 if cut else len(t)), "remembered pairs"
+    assert worst <= 1e-12, worst
+
+
+def test_training_simulator_on_recorded_actions_equals_control_env():
+    from rlga_ros.core.env import ControlEnv
+    from rlga_ros.core.learning_kernels import train_replay
+    from rlga_ros.core.protocol import Act, Teleport
+    from rlga_ros.core.simulator import Simulator
+
+    cfg = _cfg("reference", **QUIET)
+    run = build_run(cfg, 1)
+    world, enc, task, acts = run.world, run.encoder, run.task, run.actions
+    judge = C.CompiledJudge(world, enc, task, acts, cfg.robot, cfg.sonar)
+    rng = np.random.default_rng(3)
+    steps = contact = 0
+    for i, start in enumerate(world.starts[:4]):
+        actions = rng.integers(0, acts.n, 150)
+        env = ControlEnv(Simulator(world, cfg.robot, cfg.sonar, seed=i), enc, task, acts)
+        ref = [env.apply(Teleport(start))] + [env.apply(Act(int(a))) for a in actions]
+        n = len(actions) + 1
+        pose, state, reward, bump = np.zeros((n, 3)), np.zeros(n, np.int64), np.zeros(n), np.zeros(n, np.bool_)
+        train_replay(
+            actions, float(start.x), float(start.y), float(start.theta), judge.angular, judge.seg, judge.rays,
+            judge.fp, judge.ip, judge.sel, judge.m1, judge.c1, judge.table, judge.close, judge.side,
+            pose, state, reward, bump, 0,
+        )  # fmt: skip
+        want_state = np.array([o.state for o in ref])
+        want_reward = np.array([o.reward for o in ref])
+        want_pose = np.array([[o.frame.pose.x, o.frame.pose.y, o.frame.pose.theta] for o in ref])
+        assert np.array_equal(state, want_state)
+        assert np.array_equal(reward, want_reward)
+        assert np.array_equal(bump, np.array([o.frame.bumper for o in ref]))
+        assert np.abs(pose - want_pose).max() <= 1e-9
+        steps += n
+        contact += int(bump.sum())
+    assert contact > 0, "the recorded actions must touch walls"
+
+
+def test_noiseless_rlga_run_equals_the_reference_step_for_step():
+    out = {}
+    for b in ("reference", "compiled"):
+        run, res = _learn(_cfg(b, steps=3000, **QUIET), 3)
+        out[b] = run, res
+    (ra, a), (rb, b) = out["reference"], out["compiled"]
+    assert a.stats["generations"] > 5 and a.stats["unsolved"] > 0  # exercised: the GA, its give-up
+    assert bytes(ra.session.negative_flags) == bytes(rb.session.negative_flags)
+    assert a.timeline == b.timeline
+    assert {k: v for k, v in a.stats.items()} == {k: v for k, v in b.stats.items()}
+    assert np.array_equal(ra.learner.locked, rb.learner.locked)
+    assert np.array_equal(ra.learner.population, rb.learner.population)
+    for key in ("transition_counts", "visits", "trajectory_starts", "trajectory_ends"):
+        assert np.array_equal(ra.learner.state_dict()[key], rb.learner.state_dict()[key]), key
+    assert np.abs(ra.learner.q - rb.learner.q).max() <= 1e-9
+
+
+def test_noiseless_ttd_run_equals_the_reference_up_to_its_first_restart():
+    over = dict(QUIET, **{"baseline.epsilon": 0.0})
+    (ra, a), (rb, b) = (_learn(_cfg(x, algo="ttd", steps=250, **over), 1) for x in ("reference", "compiled"))
+    assert bytes(ra.session.negative_flags) == bytes(rb.session.negative_flags)
+    assert a.stats == b.stats and a.stats["negatives"] > 20
+    assert np.abs(ra.learner.q - rb.learner.q).max() <= 1e-12
+
+
+@pytest.mark.parametrize("algo", ["rlga", "ttd"])
+def test_a_run_is_a_function_of_config_and_seed_and_checks_do_not_change_it(algo):
+    (r1, a), (r2, b), (r3, c) = (
+        _learn(_cfg("compiled", algo=algo, steps=1500, every=e), s) for e, s in ((100, 4), (100, 4), (10**7, 4))
+    )
+    assert not a.converged
+    assert np.array_equal(r1.learner.q, r2.learner.q) and a.checks == b.checks and a.timeline == b.timeline
+    assert len(a.checks) == 15 and [x.robot_steps for x in a.checks] == list(range(100, 1501, 100))
+    assert np.array_equal(r1.learner.q, r3.learner.q), "the checks' rollouts changed the training noise stream"
+    r4, _ = _learn(_cfg("compiled", algo=algo, steps=1500), 5)
+    assert not np.array_equal(r1.learner.q, r4.learner.q)
+
+
+def test_result_and_artefacts_have_the_reference_shape(tmp_path):
+    from rlga_ros.core import artifacts
+
+    run, res = _learn(_cfg("compiled", steps=1200, every=400), 2)
+    ref_run, ref = _learn(_cfg("reference", steps=400, every=400), 2)
+    assert isinstance(res, SessionResult) and set(res.to_dict()) == set(ref.to_dict())
+    assert set(res.stats) == {f.name for f in dataclasses.fields(LearnerStats)}
+    assert res.learning_steps == 1200 and len(run.session.negative_flags) == 1200
+    assert sum(run.session.negative_flags) == res.stats["negatives"] == run.learner.stats.negatives
+    rows = res.timeline
+    assert rows and all(x[0] <= y[0] for x, y in zip(rows, rows[1:])) and rows[-1][1:] == [
+        res.stats["local_problems"],
+        res.stats["generations"],
+    ]
+    run.save(tmp_path / "c")
+    got, want = artifacts.load(tmp_path / "c"), artifacts.load(ref_run.save(tmp_path / "r"))
+    assert set(got.arrays) == set(want.arrays)
+    assert got.meta["config"]["learning"]["backend"] == "compiled"
+    assert run.run_id != build_run(_cfg("reference", steps=1200, every=400), 2).run_id
+
+
+@pytest.mark.parametrize(
+    "over, key",
+    [
+        ({"task": "door_traversal"}, "learning.backend"),
+        ({"rlga.revisit_steps": 5}, "rlga.revisit_steps"),
+        ({"rlga.confirm_solution": True}, "rlga.confirm_solution"),
+        ({"rlga.imprint_replays": 2}, "rlga.imprint_replays"),
+    ],
+)
+def test_what_the_kernel_does_not_implement_is_refused(over, key):
+    from rlga_ros.core.compiled_learning import refuse_unsupported
+
+    cfg = dataclasses.replace(_cfg("compiled"))
+    sec = {k: v for k, v in over.items() if "." in k}
+    if sec:
+        cfg = _cfg("compiled", **sec)
+    if "task" in over:
+        cfg = dataclasses.replace(cfg, task=over["task"])
+    with pytest.raises(ConfigError) as e:
+        refuse_unsupported(cfg)
+    msg = str(e.value)
+    assert msg.startswith(key) and "\n" not in msg and "reference" in msg
