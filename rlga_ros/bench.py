@@ -7,7 +7,9 @@ Three parts, CPU time beside wall time everywhere (this machine's wall time vari
   reference and, where numba is installed, for the compiled kernels (timed inside a compiled loop, as
   the rollout calls them), plus greedy judging rollouts (``convergence.rollouts``) of both backends;
 - the whole learning loop *with* its convergence checks (RL-GA and TTD, ``--loop-steps`` robot steps),
-  split into simulator, sonar, SOM, learner and checks, and end to end, for each judge backend;
+  split into simulator, sonar, SOM, learner and checks, and end to end, for each judge backend; and the
+  compiled learning loop (``learning.backend: compiled``) with its checks, split into kernel,
+  per-generation Python and checks;
 - the numba JIT: compile time in a fresh process with an empty cache, and the load time from the
   cache (``cache=True``) in a second one.
 """
@@ -271,6 +273,68 @@ def _loop(algo: str, backend: str, robot_steps: int, seed: int, split: bool) -> 
     return out
 
 
+def _compiled_loop(algo: str, robot_steps: int, seed: int) -> dict:
+    """The compiled learning loop (``learning.backend: compiled``) with its convergence checks (compiled
+    judge) for ``robot_steps`` robot steps or until it converges; split into the kernel (training
+    simulator + learner), the per-generation Python (mutable mask with χ, genetic operators, restarts)
+    and the checks (each a Python call around the judge's kernels: their wrappers cost nothing measurable)."""
+    import dataclasses
+
+    from .core.config import LearningConfig
+    from .core.learning import build_run
+
+    def make(steps):
+        cfg = LearningConfig(algo=algo)
+        cfg = dataclasses.replace(
+            cfg,
+            learning=dataclasses.replace(cfg.learning, backend="compiled"),
+            convergence=dataclasses.replace(
+                cfg.convergence, rollouts="compiled", budget_minutes=steps * cfg.robot.control_period / 60.0
+            ),
+        )
+        return build_run(cfg, seed)
+
+    make(200).run()  # load the kernels from the cache (or compile them) outside the timing
+    run = make(robot_steps)
+    sess = run.session
+    clocks = {k: _Clock() for k in ("kernel", "per-generation Python", "checks")}
+    for name, clock in (
+        ("_call", "kernel"),
+        ("_do_check", "checks"),
+        ("_explore_begin", "per-generation Python"),
+        ("_generation_end", "per-generation Python"),
+        ("_restart", "per-generation Python"),
+    ):
+        f = getattr(sess, name)
+
+        def timed(*a, _f=f, _c=clocks[clock], **kw):
+            with _c:
+                return _f(*a, **kw)
+
+        setattr(sess, name, timed)
+    total = _Clock()
+    with total:
+        sess.run()
+    n = sess.robot_steps
+    stage = {k: c.cpu for k, c in clocks.items()}
+    stage["driver"] = max(total.cpu - sum(stage.values()), 0.0)
+    learn_cpu = total.cpu - stage["checks"]
+    learn_wall = total.wall - clocks["checks"].wall
+    return {
+        "robot_steps": n,
+        "checks": len(sess.checks),
+        "converged": sess.converged,
+        "generations": run.learner.stats.generations,
+        "cpu_seconds": total.cpu,
+        "wall_seconds": total.wall,
+        "steps_per_second": n / total.cpu,
+        "wall_steps_per_second": n / total.wall,
+        "learning_only": {"steps_per_second": n / learn_cpu, "wall_steps_per_second": n / learn_wall},
+        "stage_cpu_seconds": stage,
+        "stage_us_per_robot_step": {k: 1e6 * v / n for k, v in stage.items()},
+    }
+
+
 def jit_times() -> dict:
     """Seconds (wall, CPU) to compile every kernel with an empty numba cache, then to load them from it,
     each in a fresh process."""
@@ -322,6 +386,8 @@ def measure(
             end_to_end["split"] = _loop(algo, b, loop_steps, seed, split=True)
             loops[f"{algo}/{b}"] = end_to_end
     res["loops"] = loops
+    if "compiled" in backends:
+        res["compiled_loops"] = {algo: _compiled_loop(algo, loop_steps, seed) for algo in ("rlga", "ttd")}
     # the figures of the earlier bench, under their old names (pymunk)
     res["steps_per_second"] = {k: v["steps_per_second"] for k, v in stages["pymunk"].items()}
     return res
@@ -367,6 +433,19 @@ def main(args) -> int:
         )
         s = d["split"]["stage_us_per_robot_step"]
         print("      µs CPU per robot step: " + ", ".join(f"{k} {v:.1f}" for k, v in s.items()))
+    if "compiled_loops" in res:
+        print(
+            "the compiled learning loop (learning.backend=compiled) with its convergence checks (compiled "
+            "judge); learning only = the same run without the checks' time:"
+        )
+        for algo, d in res["compiled_loops"].items():
+            print(
+                f"  {algo + '/loop':<15} {_r(d)}  {d['robot_steps']} robot steps ({d['checks']} checks"
+                f"{', converged' if d['converged'] else ''}, {d['generations']} generations) in "
+                f"{d['cpu_seconds']:.2f} s CPU, {d['wall_seconds']:.2f} s wall; learning only {_r(d['learning_only'])}"
+            )
+            s = d["stage_us_per_robot_step"]
+            print("      µs CPU per robot step: " + ", ".join(f"{k} {v:.2f}" for k, v in s.items()))
     if args.json:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=2)

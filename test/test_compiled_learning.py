@@ -14,8 +14,13 @@ What must agree, and how (docs/PERFORMANCE.md, "The compiled learning loop"):
   is learnt (the driver keeps the training noise stream out of the checks' seeding);
 - what the kernel does not implement is refused in one line naming the key.
 
-The GA's operators are :mod:`rlga_ros.core.genetic` itself (called once per generation), so they need
-no agreement test of their own; the noiseless whole run covers how the kernel feeds them.
+- the per-generation kernels (core/genetic_kernels.py) against core/genetic.py and core/markov.py on
+  hand-made Q tables and count matrices: N1, P_mutation and the Eq. 7 weights to 1e-12, the mutable
+  mask and χ's active states exactly, the greedy/elite/fixed genes of a new population exactly, and the
+  random parts (which gene mutates to what, which parent a child's genes come from) by their
+  frequencies over many draws, within 5 standard errors. The noiseless whole run above runs the GA in
+  Python (``ga='python'``): the kernel's loop is checked against the reference draw for draw, the
+  compiled operators here.
 """
 
 from __future__ import annotations
@@ -29,9 +34,10 @@ from rlga_ros.core import compiled as C
 
 pytestmark = pytest.mark.skipif(not C.HAVE_NUMBA, reason="numba not installed")
 
-from rlga_ros.core.config import ConfigError, TTDParams, load_task_config  # noqa: E402
-from rlga_ros.core.learning import build_run  # noqa: E402
+from rlga_ros.core.config import ConfigError, RLGAParams, TTDParams, load_task_config  # noqa: E402
 from rlga_ros.core.learner import LearnerStats  # noqa: E402
+from rlga_ros.core.learning import build_run  # noqa: E402
+from rlga_ros.core.rlga import RLGALearner  # noqa: E402
 from rlga_ros.core.session import SessionResult  # noqa: E402
 from rlga_ros.core.ttd import TTD  # noqa: E402
 
@@ -126,8 +132,10 @@ def test_training_simulator_on_recorded_actions_equals_control_env():
 def test_noiseless_rlga_run_equals_the_reference_step_for_step():
     out = {}
     for b in ("reference", "compiled"):
-        run, res = _learn(_cfg(b, steps=3000, **QUIET), 3)
-        out[b] = run, res
+        run = build_run(_cfg(b, steps=3000, **QUIET), 3)
+        if b == "compiled":
+            run.session.ga = "python"  # genetic.py on the learner's generator: the reference's draws
+        out[b] = run, run.run()
     (ra, a), (rb, b) = out["reference"], out["compiled"]
     assert a.stats["generations"] > 5 and a.stats["unsolved"] > 0  # exercised: the GA, its give-up
     assert bytes(ra.session.negative_flags) == bytes(rb.session.negative_flags)
@@ -171,10 +179,8 @@ def test_result_and_artefacts_have_the_reference_shape(tmp_path):
     assert res.learning_steps == 1200 and len(run.session.negative_flags) == 1200
     assert sum(run.session.negative_flags) == res.stats["negatives"] == run.learner.stats.negatives
     rows = res.timeline
-    assert rows and all(x[0] <= y[0] for x, y in zip(rows, rows[1:])) and rows[-1][1:] == [
-        res.stats["local_problems"],
-        res.stats["generations"],
-    ]
+    assert rows and all(x[0] <= y[0] for x, y in zip(rows, rows[1:]))
+    assert rows[-1][1:] == [res.stats["local_problems"], res.stats["generations"]]
     run.save(tmp_path / "c")
     got, want = artifacts.load(tmp_path / "c"), artifacts.load(ref_run.save(tmp_path / "r"))
     assert set(got.arrays) == set(want.arrays)
@@ -204,3 +210,127 @@ def test_what_the_kernel_does_not_implement_is_refused(over, key):
         refuse_unsupported(cfg)
     msg = str(e.value)
     assert msg.startswith(key) and "\n" not in msg and "reference" in msg
+
+
+# -- the per-generation kernels against genetic.py / markov.py -------------------------------------------
+Q_HAND = np.array(
+    [
+        [-0.5, -0.2, -0.9, -0.2, -0.7],  # a tie for the best action
+        [0.0, -0.1, -0.3, -1.0, -0.4],  # a zero (clamped to -1e-9)
+        [-0.3, -0.3, -0.3, -0.3, -0.3],  # all equal: N1 = N
+        [-2.0, -0.01, -0.5, -1.5, -0.05],
+    ]
+)
+
+
+def test_mutation_rule_and_eq7_weights_equal_genetic_py():
+    from rlga_ros.core import genetic as G
+    from rlga_ros.core import genetic_kernels as GK
+
+    n_actions = Q_HAND.shape[1]
+    for n1 in range(1, n_actions + 1):
+        assert GK.mutation_probability(n1, n_actions) == pytest.approx(
+            float(G.mutation_probability(n1, n_actions, "paper")), abs=1e-12
+        )
+    w = np.empty(n_actions)
+    for s in range(Q_HAND.shape[0]):
+        for cur in range(n_actions):
+            GK.replacement_weights(Q_HAND, s, cur, w)
+            assert np.abs(w / w.sum() - G.replacement_probabilities(Q_HAND[s], cur)).max() <= 1e-12
+
+
+def _freq(pops, n_actions):
+    """(states, actions) frequencies of gene values over many chromosomes (rows of ``pops``)."""
+    out = np.zeros((pops.shape[1], n_actions))
+    for s in range(pops.shape[1]):
+        out[s] = np.bincount(pops[:, s], minlength=n_actions) / len(pops)
+    return out
+
+
+def _assert_same_distribution(a, b, n):
+    se = np.sqrt(np.maximum(a * (1 - a), b * (1 - b)) * 2.0 / n) + 1e-12
+    assert (np.abs(a - b) <= 5 * se + 1e-9).all(), (a, b)
+
+
+def test_mutation_has_the_distribution_of_genetic_py():
+    from rlga_ros.core import genetic as G
+    from rlga_ros.core import genetic_kernels as GK
+
+    chrom = np.array([1, 3, 2, 0], dtype=np.int64)
+    mutable = np.array([True, True, True, False])
+    n = 20000
+    rng = np.random.default_rng(0)
+    ref = np.stack([G.mutate(chrom, Q_HAND, mutable, rng, "paper") for _ in range(n)])
+    GK.seed(1)
+    out = np.empty((n, 4), np.int64)
+    for i in range(n):
+        GK.mutate(chrom, Q_HAND, mutable, out[i])
+    assert (out[:, 3] == chrom[3]).all()  # a fixed gene never changes
+    _assert_same_distribution(_freq(out, 5), _freq(ref, 5), n)
+
+
+def test_next_generation_equals_genetic_py_in_its_fixed_parts_and_in_distribution():
+    from rlga_ros.core import genetic as G
+    from rlga_ros.core import genetic_kernels as GK
+
+    rng = np.random.default_rng(4)
+    q = -rng.uniform(0.0, 1.0, (12, 5))
+    mutable = rng.random(12) < 0.6
+    pop = rng.integers(0, 5, (6, 12)).astype(np.int64)
+    fitness = np.array([3.0, 7.0, 7.0, 1.0, 0.0, 5.0])
+    greedy = q.argmax(axis=1)
+    GK.seed(2)
+    n, size = 3000, 8
+    got, want = [], []
+    for _ in range(n):
+        a = GK.next_generation(pop, 6, fitness, q, mutable, size, 2, 0.5)
+        b = G.next_generation(pop, fitness, q, mutable, size, rng, "paper", 2, 0.5)
+        assert a.shape == b.shape == (size, 12)
+        assert np.array_equal(a[:2], b[:2])  # the greedy policy, the elite (first best, fixed genes greedy)
+        assert (a[:, ~mutable] == greedy[~mutable]).all()
+        got.append(a[2:])
+        want.append(b[2:])
+    got, want = np.concatenate(got), np.concatenate(want)
+    _assert_same_distribution(_freq(got, 5), _freq(want, 5), len(got))
+    init = GK.initial_population(q, mutable, 10)
+    assert np.array_equal(init[0], greedy) and (init[:, ~mutable] == greedy[~mutable]).all()
+
+
+def test_active_states_and_mutable_mask_equal_markov_py():
+    from rlga_ros.core import genetic_kernels as GK
+    from rlga_ros.core.markov import TransitionModel
+
+    rng = np.random.default_rng(7)
+    for trial in range(30):
+        n = int(rng.integers(3, 40))
+        tm = TransitionModel(n)
+        for _ in range(int(rng.integers(1, 6))):
+            length = int(rng.integers(1, 60))
+            walk = np.cumsum(rng.integers(-1, 2, length)) % max(2, n // 2) + int(rng.integers(0, n // 2))
+            tm.add_sequence(np.minimum(walk, n - 1))
+        if trial % 3 == 0:
+            tm.start(int(rng.integers(0, n)))  # an open trajectory: its last state never left
+        relative = 0.0 if trial % 2 else 0.5
+        out = np.zeros(n, np.bool_)
+        assert GK.active_states(tm.counts, tm.visits, tm.starts, tm.ends, 1e-6, relative, out)
+        assert np.array_equal(out, tm.active_states(1e-6, relative))
+        locked, focus = rng.random(n) < 0.4, rng.random(n) < 0.5
+        for scope in ("last_k", "unlocked"):
+            for markov_filter in (True, False):
+                p = RLGAParams(mutable_scope=scope, markov_filter=markov_filter, markov_relative=relative)
+                learner = RLGALearner(n, 5, None, TTDParams(), p, rng)
+                learner.transitions, learner.locked[:], learner.focus[:] = tm, locked, focus
+                mask = np.empty(n, np.bool_)
+                GK.mutable_mask(locked, focus, out, scope == "last_k", markov_filter, mask)
+                assert np.array_equal(mask, learner.mutable_mask())
+
+
+def test_bench_reports_the_compiled_loop_with_its_checks():
+    from rlga_ros.bench import _compiled_loop
+
+    for algo in ("rlga", "ttd"):
+        d = _compiled_loop(algo, 400, 1)
+        assert d["robot_steps"] == 400 and d["checks"] == 2
+        assert set(d["stage_us_per_robot_step"]) == {"kernel", "per-generation Python", "checks", "driver"}
+        assert d["learning_only"]["steps_per_second"] >= d["steps_per_second"] > 0
+        assert d["wall_steps_per_second"] > 0

@@ -89,7 +89,14 @@ from .session import CheckRecord, SessionResult, negatives_per_window
 BACKENDS = ("reference", "compiled")
 
 #: RL-GA options whose non-default values the kernel does not implement (key → the value it implements)
-_RLGA_DEFAULT_ONLY = {"confirm_solution": False, "revisit_steps": 0, "imprint_replays": 0}
+_RLGA_DEFAULT_ONLY = {
+    "confirm_solution": False,
+    "revisit_steps": 0,
+    "imprint_replays": 0,
+    "mutation_rule": "paper",
+    "selection": "tournament",
+    "crossover": "uniform",
+}
 
 
 def refuse_unsupported(cfg) -> None:
@@ -110,6 +117,11 @@ def refuse_unsupported(cfg) -> None:
 class CompiledSession:
     """A learning run in the kernels with :class:`~.session.LearningSession`'s interface (``run``,
     ``result``, ``robot_steps``, ``negative_flags``, ``checks``, ``timeline``, ``minutes`` ...)."""
+
+    #: where the per-generation work runs: 'compiled' (:mod:`.genetic_kernels`, numba's generator) or
+    #: 'python' (:meth:`RLGALearner.mutable_mask` and :mod:`.genetic` with the learner's generator: with
+    #: noiseless sonar a run is then the reference run step for step; the tests use it)
+    ga = "compiled"
 
     def __init__(self, run, on_check: Callable[[CheckRecord], None] | None = None):
         from . import learning_kernels
@@ -176,6 +188,11 @@ class CompiledSession:
         self._fitness = np.zeros(1)
         self._record, self._stalled, self._gens = -np.inf, 0, 0  # this local problem's generation loop
         self._rng_state = None
+        self._active = np.zeros(lr.n_states, np.bool_)
+        if algo:
+            from . import genetic_kernels
+
+            self._gk = genetic_kernels
 
     # -- LearningSession's interface -------------------------------------------------------------------
     @property
@@ -303,13 +320,32 @@ class CompiledSession:
         lr, p = self.learner, self.learner.params
         lr.stats.local_problems = int(self.ls[S_LP])
         lr._last_state = None if self.ls[S_LAST] < 0 else int(self.ls[S_LAST])
-        mutable = lr.mutable_mask()
+        mutable = self._mutable_mask()
         if lr.population is None:
-            lr.population = initial_population(lr.q, mutable, p.population_initial, lr.rng, p.mutation_rule)
+            if self.ga == "python":
+                lr.population = initial_population(lr.q, mutable, p.population_initial, lr.rng, p.mutation_rule)
+            else:
+                lr.population = self._gk.initial_population(lr.q, mutable, p.population_initial)
         else:
             lr.population[0] = np.argmax(lr.q, axis=1)
         self._record, self._stalled, self._gens = -np.inf, 0, 0
         self._start_generation(mutable)
+
+    def _mutable_mask(self) -> np.ndarray:
+        """:meth:`RLGALearner.mutable_mask` (the reference itself with ``ga='python'``)."""
+        lr = self.learner
+        if self.ga == "python":
+            return lr.mutable_mask()
+        p, tr, gk = lr.params, lr.transitions, self._gk
+        if p.markov_filter:
+            if not gk.active_states(
+                tr.counts, tr.visits, tr.starts, tr.ends, p.markov_threshold, p.markov_relative, self._active
+            ):
+                self._active[:] = tr.active_states(p.markov_threshold, p.markov_relative)  # its fallback
+            lr.stats.active_states = int(self._active.sum())
+        out = np.empty(lr.n_states, np.bool_)
+        gk.mutable_mask(lr.locked, lr.focus, self._active, p.mutable_scope == "last_k", p.markov_filter, out)
+        return out
 
     def _start_generation(self, mutable: np.ndarray) -> None:
         pop = self.learner.population
@@ -330,11 +366,16 @@ class CompiledSession:
         lr.stats.generations = int(self.ls[S_GEN])
         lr.stats.local_problems = int(self.ls[S_LP])
         size = population_size(max(best, 0.0) / horizon, p.population_min, p.population_max)
-        mutable = lr.mutable_mask()
-        lr.population = next_generation(
-            lr.population[:n_eval], fitness, lr.q, mutable, size, lr.rng, p.mutation_rule,
-            p.tournament_size, p.crossover_rate, p.selection, p.crossover,
-        )  # fmt: skip
+        mutable = self._mutable_mask()
+        if self.ga == "python":
+            lr.population = next_generation(
+                lr.population[:n_eval], fitness, lr.q, mutable, size, lr.rng, p.mutation_rule,
+                p.tournament_size, p.crossover_rate, p.selection, p.crossover,
+            )  # fmt: skip
+        else:
+            lr.population = self._gk.next_generation(
+                self._pop, n_eval, self._fitness, lr.q, mutable, size, p.tournament_size, p.crossover_rate
+            )
         lr.stats.population = len(lr.population)
         self._gens += 1
         if best >= horizon:

@@ -1,0 +1,274 @@
+"""The RL-GA's per-generation work compiled (numba): the mutable mask with the steady vector χ
+(:mod:`.markov`), and the genetic operators of the default configuration (:mod:`.genetic`: rule
+'paper' Q-biased mutation with Eq. 7, tournament selection, uniform crossover, elitism).
+
+Why: in Python these cost ~1–3 ms a generation (χ's matrix set-up and solve, vectorised numpy on
+20-chromosome populations), twice the compiled training steps between two generations. Random draws
+come from numba's generator (the learning kernel's stream), so the operators agree with
+:mod:`.genetic` in distribution, not draw for draw (test/test_compiled_learning.py); their deterministic
+parts (N1, P_mutation, the Eq. 7 weights, elitism, the fixed genes) are the same arithmetic.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+Q_CEILING = -1e-9  # genetic.Q_CEILING
+
+
+@njit(cache=True)
+def _argmax_row(q, s):
+    best, arg = q[s, 0], 0
+    for a in range(1, q.shape[1]):
+        if q[s, a] > best:
+            best, arg = q[s, a], a
+    return arg
+
+
+@njit(cache=True)
+def _lu_solve(a, b):
+    """x with a x = b by Gaussian elimination with partial pivoting (``a``, ``b`` overwritten); None-like
+    failure as (False, x) when a pivot is exactly 0 (numpy raises LinAlgError there)."""
+    n = a.shape[0]
+    for k in range(n):
+        p, big = k, abs(a[k, k])
+        for i in range(k + 1, n):
+            if abs(a[i, k]) > big:
+                p, big = i, abs(a[i, k])
+        if big == 0.0:
+            return False, b
+        if p != k:
+            for j in range(n):
+                a[k, j], a[p, j] = a[p, j], a[k, j]
+            b[k], b[p] = b[p], b[k]
+        inv = 1.0 / a[k, k]
+        rowk = a[k, k + 1 :].copy()  # a copy: the update loop below then vectorises (no aliasing)
+        for i in range(k + 1, n):
+            f = a[i, k] * inv
+            if f != 0.0:
+                rowi = a[i, k + 1 :]
+                for j in range(rowk.shape[0]):
+                    rowi[j] -= f * rowk[j]
+                b[i] -= f * b[k]
+    for i in range(n - 1, -1, -1):
+        acc = b[i]
+        for j in range(i + 1, n):
+            acc -= a[i, j] * b[j]
+        b[i] = acc / a[i, i]
+    return True, b
+
+
+@njit(cache=True)
+def active_states(counts, visits, starts, ends, threshold, relative, out):
+    """:meth:`TransitionModel.active_states` by the linear solve of :meth:`TransitionModel.steady_vector`.
+
+    Returns True with ``out`` set, or False when the solve is not acceptable (singular, negative or not
+    stationary: the reference then falls back to repeated squaring, which the driver calls in Python)."""
+    n = counts.shape[0]
+    out[:] = False
+    if visits.sum() == 0.0:
+        return True
+    restart = np.empty(n)
+    if starts.sum() > 0.0:
+        restart[:] = starts
+    else:
+        for i in range(n):
+            restart[i] = 1.0 if visits[i] > 0.0 else 0.0
+    if restart.sum() == 0.0:
+        restart[:] = 1.0
+    restart /= restart.sum()
+    idx = np.flatnonzero((visits > 0.0) | (starts > 0.0))
+    k = idx.shape[0]
+    sub = np.empty((k, k))
+    row = np.empty(n)
+    for r in range(k):
+        i = idx[r]
+        tot = 0.0
+        for j in range(n):
+            row[j] = counts[i, j] + ends[i] * restart[j]
+            tot += row[j]
+        if tot == 0.0:
+            row[:] = restart
+        else:
+            row /= tot
+        rs = 0.0
+        for c in range(k):
+            sub[r, c] = row[idx[c]]
+            rs += sub[r, c]
+        if abs(rs - 1.0) > 1e-9 + 1e-5:  # np.allclose(rows, 1, atol=1e-9)
+            return False
+    a = np.empty((k, k))
+    for r in range(k):
+        for c in range(k):
+            a[r, c] = sub[c, r] - (1.0 if r == c else 0.0)
+    a[k - 1, :] = 1.0
+    b = np.zeros(k)
+    b[k - 1] = 1.0
+    ok, x = _lu_solve(a, b)
+    if not ok:
+        return False
+    lo = np.inf
+    for r in range(k):
+        if not math.isfinite(x[r]):
+            return False
+        lo = min(lo, x[r])
+    if lo <= -1e-9:
+        return False
+    for c in range(k):
+        acc = 0.0
+        for r in range(k):
+            acc += x[r] * sub[r, c]
+        if abs(acc - x[c]) > 1e-9 + 1e-5 * abs(x[c]):  # np.allclose(x @ sub, x, atol=1e-9)
+            return False
+    tot = 0.0
+    for r in range(k):
+        x[r] = max(x[r], 0.0)
+        tot += x[r]
+    floor = relative / max(k, 1) if relative > 0.0 else -np.inf
+    for r in range(k):
+        chi = x[r] / tot
+        out[idx[r]] = chi > threshold and chi >= floor
+    return True
+
+
+@njit(cache=True)
+def mutable_mask(locked, focus, active, last_k, markov_filter, out):
+    """:meth:`RLGALearner.mutable_mask` from the masks (``active``: χ's, when ``markov_filter``)."""
+    n = locked.shape[0]
+    any_f = False
+    for s in range(n):
+        out[s] = not locked[s]
+        any_f = any_f or (out[s] and focus[s])
+    if last_k and any_f:
+        for s in range(n):
+            out[s] = out[s] and focus[s]
+    if markov_filter:
+        any_a = False
+        for s in range(n):
+            any_a = any_a or (out[s] and active[s])
+        if any_a or not last_k:
+            for s in range(n):
+                out[s] = out[s] and active[s]
+
+
+@njit(cache=True)
+def mutation_probability(n1, n_actions):
+    """Rule 'paper': N1/(N − N1) clamped to [0, 1], 1 when N1 = N."""
+    if n1 >= n_actions:
+        return 1.0
+    return min(max(n1 / (n_actions - n1), 0.0), 1.0)
+
+
+@njit(cache=True)
+def replacement_weights(q, s, cur, w):
+    """Eq. 7 over the actions of state ``s`` other than ``cur`` (``w`` unnormalised, w[cur] = 0)."""
+    na = q.shape[1]
+    qc = min(q[s, cur], Q_CEILING)
+    top = -np.inf
+    for a in range(na):
+        if a != cur:
+            top = max(top, qc / min(q[s, a], Q_CEILING))
+    for a in range(na):
+        w[a] = 0.0 if a == cur else math.exp(qc / min(q[s, a], Q_CEILING) - top)
+
+
+@njit(cache=True)
+def mutate(chrom, q, mutable, out):
+    """:func:`genetic.mutate` (rule 'paper') of ``chrom`` into ``out``."""
+    ns, na = q.shape
+    w = np.empty(na)
+    for s in range(ns):
+        cur = chrom[s]
+        out[s] = cur
+        if not mutable[s]:
+            continue
+        qc = q[s, cur]
+        n1 = 0
+        for a in range(na):
+            if q[s, a] >= qc:
+                n1 += 1
+        if np.random.random() >= mutation_probability(n1, na):
+            continue
+        replacement_weights(q, s, cur, w)
+        tot = w.sum()
+        u = (1.0 - np.random.random()) * tot  # in (0, total]: never a zero-weight action
+        acc, pick = 0.0, 0
+        for a in range(na):
+            acc += w[a]
+            if acc < u:
+                pick = a + 1
+        out[s] = min(pick, na - 1)
+
+
+@njit(cache=True)
+def tournament(fitness, n, size):
+    """:func:`genetic.tournament` without a tie-break: the fittest of ``size`` uniform draws (the earlier
+    draw on ties)."""
+    best_i = np.random.randint(0, n)
+    for _ in range(size - 1):
+        i = np.random.randint(0, n)
+        if fitness[i] > fitness[best_i]:
+            best_i = i
+    return best_i
+
+
+@njit(cache=True)
+def next_generation(pop, n_eval, fitness, q, mutable, size, tournament_size, crossover_rate):
+    """:func:`genetic.next_generation` (selection 'tournament', crossover 'uniform', rule 'paper') of the
+    first ``n_eval`` chromosomes: the greedy policy, the best (elitism, unless it is the greedy policy),
+    then children by tournament, uniform crossover on mutable genes and Q-biased mutation."""
+    ns = q.shape[0]
+    out = np.empty((size, ns), np.int64)
+    greedy = np.empty(ns, np.int64)
+    for s in range(ns):
+        greedy[s] = _argmax_row(q, s)
+    out[0, :] = greedy
+    n = 1
+    b = 0
+    for i in range(1, n_eval):
+        if fitness[i] > fitness[b]:
+            b = i
+    same = True
+    best = np.empty(ns, np.int64)
+    for s in range(ns):
+        best[s] = pop[b, s] if mutable[s] else greedy[s]
+        same = same and best[s] == greedy[s]
+    if size > 1 and not same:
+        out[1, :] = best
+        n = 2
+    child = np.empty(ns, np.int64)
+    while n < size:
+        i = tournament(fitness, n_eval, tournament_size)
+        child[:] = pop[i]
+        if np.random.random() < crossover_rate and n_eval > 1:
+            j = tournament(fitness, n_eval, tournament_size)
+            for s in range(ns):
+                if mutable[s] and np.random.random() < 0.5:
+                    child[s] = pop[j, s]
+        for s in range(ns):
+            if not mutable[s]:
+                child[s] = greedy[s]
+        mutate(child, q, mutable, out[n])
+        n += 1
+    return out
+
+
+@njit(cache=True)
+def initial_population(q, mutable, size):
+    """:func:`genetic.initial_population` (rule 'paper'): the greedy policy plus Q-biased mutants of it."""
+    ns = q.shape[0]
+    out = np.empty((size, ns), np.int64)
+    for s in range(ns):
+        out[0, s] = _argmax_row(q, s)
+    for n in range(1, size):
+        mutate(out[0], q, mutable, out[n])
+    return out
+
+
+@njit(cache=True)
+def seed(s):
+    """Seed numba's generator (tests of the operators' distributions)."""
+    np.random.seed(s)
