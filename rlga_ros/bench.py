@@ -336,20 +336,27 @@ def _compiled_loop(algo: str, robot_steps: int, seed: int) -> dict:
 
 
 def jit_times() -> dict:
-    """Seconds (wall, CPU) to compile every kernel with an empty numba cache, then to load them from it,
-    each in a fresh process."""
+    """Seconds (wall, CPU) to compile the kernels with an empty numba cache, then to load them from it, each
+    in a fresh process: the judge's (``compiled.warm_up``), then the learning loop's (``compiled_learning.
+    warm_up``: two short runs, the judge's kernels already loaded), and both together."""
     code = (
         "import time;c=time.process_time();w=time.perf_counter();"
-        "from rlga_ros.core import compiled;compiled.warm_up();"
-        "print(time.perf_counter()-w, time.process_time()-c)"
+        "from rlga_ros.core import compiled, compiled_learning;compiled.warm_up();"
+        "w1=time.perf_counter();c1=time.process_time();compiled_learning.warm_up();"
+        "print(w1-w, c1-c, time.perf_counter()-w1, time.process_time()-c1)"
     )
     out = {}
     with tempfile.TemporaryDirectory(prefix="rlga_numba_") as d:
         env = dict(os.environ, NUMBA_CACHE_DIR=d)
         for label in ("cold_compile", "cached_load"):
             t = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-            wall, cpu = (float(x) for x in t.stdout.split()[-2:])
-            out[label] = {"wall_seconds": wall, "cpu_seconds": cpu}
+            jw, jc, lw, lc = (float(x) for x in t.stdout.split()[-4:])
+            out[label] = {
+                "wall_seconds": jw + lw,
+                "cpu_seconds": jc + lc,
+                "judge": {"wall_seconds": jw, "cpu_seconds": jc},
+                "learning": {"wall_seconds": lw, "cpu_seconds": lc},
+            }
     return out
 
 
@@ -411,7 +418,9 @@ def main(args) -> int:
         j = res["jit"]
         print(
             f"numba JIT: compile {j['cold_compile']['wall_seconds']:.1f} s wall / "
-            f"{j['cold_compile']['cpu_seconds']:.1f} s CPU (empty cache); load from the cache "
+            f"{j['cold_compile']['cpu_seconds']:.1f} s CPU (empty cache; judge "
+            f"{j['cold_compile']['judge']['cpu_seconds']:.1f} s + learning loop "
+            f"{j['cold_compile']['learning']['cpu_seconds']:.1f} s CPU); load from the cache "
             f"{j['cached_load']['wall_seconds']:.2f} s wall / {j['cached_load']['cpu_seconds']:.2f} s CPU"
         )
     print(f"stages ({args.steps} calls each):")

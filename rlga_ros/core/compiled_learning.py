@@ -423,3 +423,23 @@ def _set_rng(state) -> None:
 
 
 __all__ = ["BACKENDS", "CompiledSession", "refuse_unsupported"]
+
+
+def warm_up() -> float:
+    """Compile (or load from the cache) the learning kernels once (a short TTD and RL-GA run); returns the
+    seconds it took."""
+    import dataclasses
+
+    from .config import LearningConfig
+    from .learning import build_run
+
+    t0 = time.perf_counter()
+    for algo in ("ttd", "rlga"):
+        cfg = LearningConfig(algo=algo)
+        cfg = dataclasses.replace(
+            cfg,
+            learning=dataclasses.replace(cfg.learning, backend="compiled"),
+            convergence=dataclasses.replace(cfg.convergence, budget_minutes=1.5, check_every_steps=100),
+        )
+        build_run(cfg, 1).run()
+    return time.perf_counter() - t0
