@@ -337,12 +337,12 @@ def _compiled_loop(algo: str, robot_steps: int, seed: int) -> dict:
 
 def jit_times() -> dict:
     """Seconds (wall, CPU) to compile the kernels with an empty numba cache, then to load them from it, each
-    in a fresh process: the judge's (``compiled.warm_up``), then the learning loop's (``compiled_learning.
-    warm_up``: two short runs, the judge's kernels already loaded), and both together."""
+    in a fresh process: the judge's (``compiled.warm_up``), then the learning loop's (``learning.
+    warm_up_compiled``: two short runs, the judge's kernels already loaded), and both together."""
     code = (
         "import time;c=time.process_time();w=time.perf_counter();"
-        "from rlga_ros.core import compiled, compiled_learning;compiled.warm_up();"
-        "w1=time.perf_counter();c1=time.process_time();compiled_learning.warm_up();"
+        "from rlga_ros.core import compiled, learning;compiled.warm_up();"
+        "w1=time.perf_counter();c1=time.process_time();learning.warm_up_compiled();"
         "print(w1-w, c1-c, time.perf_counter()-w1, time.process_time()-c1)"
     )
     out = {}

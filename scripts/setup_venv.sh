@@ -93,7 +93,7 @@ pip install -q -c "$CONSTRAINTS" --no-build-isolation -e "$ROOT[$extras]"
 # compile the numba kernels of the judge once now (into numba's cache), so the first demo, test or check
 # does not pay for it (docs/PERFORMANCE.md, "JIT"); a failure here only means they compile on first use
 log "compiling the numba kernels of the judge and of the compiled learning loop (first run: ~20 s CPU)"
-"$VENV/bin/python" -c 'from rlga_ros.core import compiled, compiled_learning; compiled.warm_up(); compiled_learning.warm_up()' \
+"$VENV/bin/python" -c 'from rlga_ros.core import compiled, learning; compiled.warm_up(); learning.warm_up_compiled()' \
   || log "warning: numba kernels did not compile now; they will on first use"
 echo "$want" > "$STAMP"
 log "done in $((SECONDS - start)) s ($VENV)"

@@ -123,9 +123,10 @@ class CompiledSession:
     #: noiseless sonar a run is then the reference run step for step; the tests use it)
     ga = "compiled"
 
-    def __init__(self, run, on_check: Callable[[CheckRecord], None] | None = None):
+    def __init__(self, run, noise_seed: int, on_check: Callable[[CheckRecord], None] | None = None):
+        """``run``: the :class:`~.learning.LearningRun` whose learner, check, world and encoder it drives;
+        ``noise_seed``: the training simulator's seed (numba's generator gets ``kernel_seed`` of it)."""
         from . import learning_kernels
-        from .learning import seeds
 
         cfg = run.cfg
         refuse_unsupported(cfg)
@@ -138,7 +139,7 @@ class CompiledSession:
         self.finished = self.converged = False
         self._budget_steps = int(round(self.p.budget_minutes * 60.0 / self.period))
         self._t0 = time.perf_counter()
-        self.seed_noise = compiled.kernel_seed(seeds(run.seed)[1])
+        self.seed_noise = compiled.kernel_seed(noise_seed)
         self._seeded = False
 
         # the world, encoder, task and actions: the judge's packing (one kernel layout for both)
@@ -423,23 +424,3 @@ def _set_rng(state) -> None:
 
 
 __all__ = ["BACKENDS", "CompiledSession", "refuse_unsupported"]
-
-
-def warm_up() -> float:
-    """Compile (or load from the cache) the learning kernels once (a short TTD and RL-GA run); returns the
-    seconds it took."""
-    import dataclasses
-
-    from .config import LearningConfig
-    from .learning import build_run
-
-    t0 = time.perf_counter()
-    for algo in ("ttd", "rlga"):
-        cfg = LearningConfig(algo=algo)
-        cfg = dataclasses.replace(
-            cfg,
-            learning=dataclasses.replace(cfg.learning, backend="compiled"),
-            convergence=dataclasses.replace(cfg.convergence, budget_minutes=1.5, check_every_steps=100),
-        )
-        build_run(cfg, 1).run()
-    return time.perf_counter() - t0

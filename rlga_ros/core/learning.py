@@ -140,7 +140,7 @@ def build_run(cfg: LearningConfig, seed: int, on_check=None) -> LearningRun:
     actions = ActionSet(linear_speed=cfg.robot.linear_speed)
     task = make_task(cfg.task, world, cfg)
     test_task = make_task(cfg.task, test_world, cfg)
-    s_learn, _s_sim, s_check = seeds(seed)
+    s_learn, s_sim, s_check = seeds(seed)
     learner = make_learner(cfg, encoder.n_states, actions.n, task, np.random.default_rng(s_learn))
     check = ConvergenceCheck.from_config(test_world, encoder, test_task, actions, cfg, s_check)
     if cfg.learning.backend == "compiled":
@@ -148,9 +148,27 @@ def build_run(cfg: LearningConfig, seed: int, on_check=None) -> LearningRun:
 
         refuse_unsupported(cfg)  # before anything is built
         run = LearningRun(cfg, seed, world, test_world, encoder, som_path, actions, task, learner, check, None)
-        run.session = CompiledSession(run, on_check=on_check)
+        run.session = CompiledSession(run, s_sim, on_check=on_check)
         return run
     session = LearningSession(
         learner, check, cfg.convergence, control_period=cfg.robot.control_period, on_check=on_check
     )
     return LearningRun(cfg, seed, world, test_world, encoder, som_path, actions, task, learner, check, session)
+
+
+def warm_up_compiled() -> float:
+    """Compile (or load from the cache) the compiled learning loop's kernels once: a short TTD and RL-GA
+    run with ``learning.backend: compiled``; returns the seconds it took."""
+    import dataclasses
+    import time
+
+    t0 = time.perf_counter()
+    for algo in ("ttd", "rlga"):
+        cfg = LearningConfig(algo=algo)
+        cfg = dataclasses.replace(
+            cfg,
+            learning=dataclasses.replace(cfg.learning, backend="compiled"),
+            convergence=dataclasses.replace(cfg.convergence, budget_minutes=1.5, check_every_steps=100),
+        )
+        build_run(cfg, 1).run()
+    return time.perf_counter() - t0
