@@ -14,6 +14,7 @@ pytest.importorskip("rclpy")
         ("learner", ["-p", "ttd.beta:=7.0"], "ttd.beta"),
         ("learner", ["-p", "ttd.beta:=0.0"], "ttd.beta"),  # lo_open: only the core can say "> 0"
         ("learner", ["-p", "algo:=sarsa"], "algo"),
+        ("learner", ["-p", "learning.backend:=compiled"], "learning.backend"),  # the graph learns over topics
         ("sim", ["-p", "map:=nope"], "map"),
         ("sim", ["-p", "sonar.max_range:=0.1"], "sonar.max_range"),
         ("encoder", ["-p", "som:=/nonexistent/som.npz"], "som"),
