@@ -334,3 +334,19 @@ def test_bench_reports_the_compiled_loop_with_its_checks():
         assert set(d["stage_us_per_robot_step"]) == {"kernel", "per-generation Python", "checks", "driver"}
         assert d["learning_only"]["steps_per_second"] >= d["steps_per_second"] > 0
         assert d["wall_steps_per_second"] > 0
+
+
+def test_experiments_chi_run_in_the_kernels_equals_pymunk_without_noise():
+    """``rlga experiment``'s χ run of a final policy (``--chi-steps``), for runs learnt with the compiled
+    loop: the same run as on pymunk (not stopped at a failure), noiseless: states, χ, proper steps, negatives."""
+    from rlga_ros.experiments.runs import greedy_chain_chi, greedy_chain_chi_compiled
+
+    cfg = _cfg("reference", **QUIET)
+    run = build_run(cfg, 1)
+    rng = np.random.default_rng(0)
+    for policy in (rng.integers(0, run.actions.n, run.encoder.n_states), run.learner.greedy()):
+        args = (policy, run.test_world, run.encoder, run.check.task, run.actions, cfg, 600)
+        (a, ra), (b, rb) = greedy_chain_chi(*args), greedy_chain_chi_compiled(*args)
+        assert ra.proper_steps < 600 and ra.negatives > 3  # failed, and carried on
+        assert np.array_equal(np.asarray(ra.states), rb.states) and np.array_equal(a, b)
+        assert (ra.proper_steps, ra.negatives) == (rb.proper_steps, rb.negatives)

@@ -45,6 +45,32 @@ def greedy_chain_chi(policy: np.ndarray, world, encoder, task, actions, cfg, ste
     return tm.steady_vector(), res
 
 
+def greedy_chain_chi_compiled(policy: np.ndarray, world, encoder, task, actions, cfg, steps: int, seed: int = CHI_SEED):
+    """:func:`greedy_chain_chi` in the judge's kernels (runs learnt with ``learning.backend: compiled``): the
+    same run not stopped at a failure (the kernel's failure limit above the run's length), its proper steps
+    and negatives counted from the recorded reinforcements as :func:`run_policy` counts them."""
+    from types import SimpleNamespace
+
+    from ..core.compiled import CompiledJudge
+    from ..core.kernel_layout import I_LIMIT
+    from ..core.markov import TransitionModel
+
+    judge = CompiledJudge(world, encoder, task, actions, cfg.robot, cfg.sonar)
+    judge.ip = judge.ip.copy()
+    judge.ip[I_LIMIT] = steps + 1
+    ro = judge.run(policy, world.starts[0], seed, steps, record=True)
+    neg = ro.rewards[1:] < 0
+    proper, run_ = steps, 0
+    for k, bad in enumerate(neg):
+        run_ = run_ + 1 if bad else 0
+        if run_ >= task.failure_negatives:
+            proper = k + 1 - task.failure_negatives
+            break
+    tm = TransitionModel(encoder.n_states)
+    tm.add_sequence(ro.states)
+    return tm.steady_vector(), SimpleNamespace(proper_steps=proper, negatives=int(neg.sum()), states=ro.states)
+
+
 def run_job(spec: dict) -> dict:
     """Learn one run of ``spec`` and return its row (JSON-serialisable)."""
     from ..core.config import task_preset
@@ -68,9 +94,8 @@ def run_job(spec: dict) -> dict:
     # steady vector of a solution"; stability reports a radius for both
     row["chi_learning"] = [float(x) for x in run.learner.transitions.steady_vector()]
     if spec["chi_steps"]:
-        chi, res = greedy_chain_chi(
-            policy, run.test_world, run.encoder, run.check.task, run.actions, run.cfg, spec["chi_steps"]
-        )
+        chain = greedy_chain_chi_compiled if run.compiled else greedy_chain_chi
+        chi, res = chain(policy, run.test_world, run.encoder, run.check.task, run.actions, run.cfg, spec["chi_steps"])
         row.update(chi=[float(x) for x in chi], chi_run_proper_steps=res.proper_steps, chi_run_negatives=res.negatives)
     return row
 
