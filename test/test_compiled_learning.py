@@ -350,3 +350,33 @@ def test_experiments_chi_run_in_the_kernels_equals_pymunk_without_noise():
         assert ra.proper_steps < 600 and ra.negatives > 3  # failed, and carried on
         assert np.array_equal(np.asarray(ra.states), rb.states) and np.array_equal(a, b)
         assert (ra.proper_steps, ra.negatives) == (rb.proper_steps, rb.negatives)
+
+
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_reactive_follower_in_the_kernels_equals_pymunk_without_noise(side):
+    """The experiments' reactive row under ``learning.backend: compiled`` (``compiled_rollouts``): the same
+    runs as on pymunk, noiseless — steps, proper steps, failure and negatives from every start of both
+    maps, the same corner latch; the end pose and the carry within the float32-sonar difference."""
+    from rlga_ros.core.evaluation import Rollouts
+    from rlga_ros.core.maps import load_map
+    from rlga_ros.core.reactive import reactive_policy
+    from rlga_ros.core.tasks import make_task
+
+    cfg = _cfg("reference", **QUIET)
+    run = build_run(cfg, 1)
+    for name in ("test", "training"):
+        world = load_map(name)
+        task = make_task("wall_following", world, cfg)
+        ref, com = (
+            Rollouts(world, run.encoder, task, run.actions, cfg.robot, cfg.sonar, b) for b in ("pymunk", "compiled")
+        )
+        a_pol, b_pol = reactive_policy(run.actions, side=side), reactive_policy(run.actions, side=side)
+        b_pol.compiled_rollouts = True
+        for start in world.starts:  # one controller over all runs: its latch and carry go from run to run
+            a, b = ref.run(a_pol, start, 5, 300), com.run(b_pol, start, 5, 300)
+            assert b.extra["backend"] == "compiled"
+            assert (a.steps, a.proper_steps, a.failed, a.negatives) == (b.steps, b.proper_steps, b.failed, b.negatives)
+            assert np.abs(np.subtract(a.extra["end"][:2], b.extra["end"][:2])).max() <= 1e-3
+            assert a_pol._corner == b_pol._corner and abs(a_pol._carry - b_pol._carry) <= 1e-3
+    plain = reactive_policy(run.actions)
+    assert com.run(plain, world.starts[0], 5, 50).extra["backend"] == "pymunk"  # only when asked for

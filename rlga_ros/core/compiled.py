@@ -285,6 +285,58 @@ class CompiledJudge:
         return out
 
 
+def reactive_arrays(follower) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rp, cos, sin) of a :class:`~.reactive.ReactiveWallFollower` for :mod:`.reactive_kernels`."""
+    from .reactive_kernels import (
+        N_RP,
+        P_CLIP,
+        P_CORNER_RADIUS,
+        P_CORNER_TARGET,
+        P_FRONT,
+        P_FRONT_LEFT,
+        P_FRONT_RIGHT,
+        P_K_DIST,
+        P_K_HEADING,
+        P_MAX_APPROACH,
+        P_MOUNT,
+        P_SIDE,
+        P_SPAN,
+        P_TARGET,
+        P_W_MAX,
+    )
+
+    p = follower.p
+    rp = np.zeros(N_RP)
+    rp[P_TARGET], rp[P_K_DIST], rp[P_MAX_APPROACH], rp[P_K_HEADING] = p.target, p.k_dist, p.max_approach, p.k_heading
+    rp[P_FRONT], rp[P_FRONT_LEFT], rp[P_FRONT_RIGHT] = p.front_turn, p.front_left_turn, p.front_right_turn
+    rp[P_SPAN], rp[P_CORNER_TARGET], rp[P_CORNER_RADIUS] = p.min_wall_span, p.corner_target, p.corner_radius
+    rp[P_CLIP], rp[P_MOUNT], rp[P_SIDE], rp[P_W_MAX] = p.clip, p.mount_radius, p.side, follower._w_max
+    return rp, np.ascontiguousarray(follower._cos), np.ascontiguousarray(follower._sin)
+
+
+def reactive_rollout(judge: "CompiledJudge", follower, start, seed: int | None, steps: int) -> Rollout:
+    """One run of the reactive wall follower in the kernels (``follower.compiled_rollouts``); its carry and
+    corner latch are read from it and written back, as a pymunk run leaves them."""
+    from . import reactive_kernels
+    from .wire import wire_pose
+
+    if list(follower._speeds) != list(judge.angular):
+        raise ValueError("reactive follower: its action set is not the judge's")
+    p = wire_pose(start)
+    rp, cs, sn = reactive_arrays(follower)
+    ctl = np.array([follower._carry, 1.0 if follower._corner else 0.0])
+    noise = seed is not None
+    end = np.zeros(3)
+    done, proper, failed, neg = reactive_kernels.rollout_reactive(
+        rp, cs, sn, ctl, judge.angular, judge.seg, judge.rays, judge.fp, judge.ip, judge.close, judge.side,
+        float(p.x), float(p.y), math.remainder(float(p.theta), _TWO_PI), int(steps),
+        kernel_seed(seed) if noise else 0, noise, end,
+    )  # fmt: skip
+    follower._carry, follower._corner = float(ctl[0]), bool(ctl[1] != 0.0)
+    th = math.remainder(float(end[2]), _TWO_PI)
+    return Rollout(int(done), int(proper), bool(failed), int(neg), (float(end[0]), float(end[1]), th))
+
+
 def warm_up() -> float:
     """Compile (or load from the cache) every kernel once; returns the seconds it took."""
     import time

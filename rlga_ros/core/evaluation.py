@@ -167,6 +167,15 @@ class Rollouts:
     def uses_compiled(self, policy) -> bool:
         return self.backend == "compiled" and compiled.supports(self.task, policy)
 
+    def uses_compiled_reactive(self, policy, record: bool) -> bool:
+        """The reactive wall follower in the kernels: only when it asks for it (``compiled_rollouts``)."""
+        return (
+            self.backend == "compiled"
+            and not record
+            and getattr(policy, "compiled_rollouts", False)
+            and getattr(self.task, "name", None) == "wall_following"
+        )
+
     def run(
         self,
         policy,
@@ -195,6 +204,18 @@ class Rollouts:
             )
             if record:
                 res.poses, res.ranges, res.states = r.poses, r.ranges, r.states
+            res.extra.update(end=r.end, backend="compiled")
+            return res
+        if self.uses_compiled_reactive(policy, record):
+            if self._judge is None:
+                self._judge = compiled.CompiledJudge(
+                    self.world, self.encoder, self.task, self.actions, self.robot, self.sonar
+                )
+            r = compiled.reactive_rollout(self._judge, policy, start, seed, steps)
+            res = EvalResult(
+                steps=r.steps, proper_steps=r.proper_steps, failed=r.failed, negatives=r.negatives, episodes=0,
+                failure_reason="local problem" if r.failed else "",
+            )  # fmt: skip
             res.extra.update(end=r.end, backend="compiled")
             return res
         sim = Simulator(self.world, self.robot, self.sonar, seed=seed)

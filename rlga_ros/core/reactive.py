@@ -77,6 +77,9 @@ class ReactiveWallFollower:
         a = np.arange(16) * (2.0 * math.pi / 16)
         self._cos, self._sin = np.cos(a), np.sin(a)
         self._carry, self._corner = 0.0, False
+        #: judge it in the kernels (:mod:`.reactive_kernels`) where the rollouts are compiled; off by default
+        #: (its own noise stream): ``rlga experiment`` sets it for ``learning.backend: compiled``
+        self.compiled_rollouts = False
 
     def reset(self) -> None:
         """Forget the quantisation carry and the corner latch (a new run)."""

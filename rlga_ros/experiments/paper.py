@@ -42,6 +42,7 @@ def reactive_row(seeds: list[int], sets: dict, rejudge: int) -> tuple[dict, dict
     actions = ActionSet(linear_speed=cfg.robot.linear_speed)
     encoder = StateEncoder.load(resolve_som(cfg.som))
     policy = ReactiveWallFollower(actions, ReactiveParams())
+    policy.compiled_rollouts = cfg.learning.backend == "compiled"  # the compiled experiment path throughout
     t0, c0 = time.perf_counter(), time.process_time()
     passed = 0
     for s in seeds:
