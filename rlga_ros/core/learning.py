@@ -158,7 +158,8 @@ def build_run(cfg: LearningConfig, seed: int, on_check=None) -> LearningRun:
 
 def warm_up_compiled() -> float:
     """Compile (or load from the cache) the compiled learning loop's kernels once: a short TTD and RL-GA
-    run with ``learning.backend: compiled``; returns the seconds it took."""
+    run with ``learning.backend: compiled``, and the reactive follower's rollout (the experiments' compiled
+    path); returns the seconds it took."""
     import dataclasses
     import time
 
@@ -170,5 +171,14 @@ def warm_up_compiled() -> float:
             learning=dataclasses.replace(cfg.learning, backend="compiled"),
             convergence=dataclasses.replace(cfg.convergence, budget_minutes=1.5, check_every_steps=100),
         )
-        build_run(cfg, 1).run()
+        run = build_run(cfg, 1)
+        run.run()
+    from .evaluation import Rollouts
+    from .reactive import reactive_policy
+
+    follower = reactive_policy(run.actions)
+    follower.compiled_rollouts = True  # the experiments' reactive row on the compiled path
+    Rollouts(run.test_world, run.encoder, run.check.task, run.actions, cfg.robot, cfg.sonar, "compiled").run(
+        follower, run.test_world.starts[0], 1, 5
+    )
     return time.perf_counter() - t0
