@@ -142,7 +142,8 @@ class Rollouts:
     all make their runs here: ``backend='pymunk'`` is :func:`run_policy` in a fresh
     :class:`~rlga_ros.core.simulator.Simulator` (the reference); ``'compiled'`` is
     :class:`~rlga_ros.core.compiled.CompiledJudge` (same model and stop rule, its own noise stream),
-    which falls back to pymunk where the kernels do not apply (door traversal, callable policies).
+    which falls back to pymunk where the kernels do not apply (door traversal, callable policies; the
+    reactive wall follower runs compiled when it asks for it, ``compiled_rollouts``).
     """
 
     def __init__(
