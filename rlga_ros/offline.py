@@ -37,6 +37,7 @@ from .bags import JOINT, ODOM, POSE, RANGE, SCAN, TWIST, BagError, open_reader
 from .core import contract
 from .core.contract import N_SONARS, SONAR_FRAME_FORMAT
 from .core.errors import UsageError
+from .core.fields import ConfigError
 from .core.simulator import RobotConfig
 
 BOOL = "std_msgs/msg/Bool"
@@ -434,6 +435,11 @@ def learn_offline(
 
     t0 = time.perf_counter()
     period = cfg.robot.control_period
+    if cfg.learning.backend != "reference":
+        raise ConfigError(
+            f"learning.backend: {cfg.learning.backend!r} compiles the training loop of a simulated robot; "
+            f"learning from recordings has none (set learning.backend=reference)"
+        )
     if passes < 1:
         raise UsageError("--passes must be >= 1")
     remap = _remaps(list(remap))

@@ -74,6 +74,13 @@ def one_run(job: tuple) -> dict:
 
     torch.set_num_threads(1)
     cfg = load_learning_config(params, sets)
+    if cfg.learning.backend != "reference":
+        from .core.config import ConfigError
+
+        raise ConfigError(
+            f"learning.backend: {cfg.learning.backend!r} compiles the TTD/RL-GA training loop; the DQN "
+            f"baseline learns in its own gymnasium environment (set learning.backend=reference)"
+        )
     run = build_run(cfg, seed)  # maps, encoder, the convergence check with its seeds
     s_learn, s_sim, _ = seeds(seed)
     env = RlgaWallFollowingEnv(obs=obs, config=cfg, encoder=run.encoder)

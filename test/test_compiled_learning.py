@@ -380,3 +380,12 @@ def test_reactive_follower_in_the_kernels_equals_pymunk_without_noise(side):
             assert a_pol._corner == b_pol._corner and abs(a_pol._carry - b_pol._carry) <= 1e-3
     plain = reactive_policy(run.actions)
     assert com.run(plain, world.starts[0], 5, 50).extra["backend"] == "pymunk"  # only when asked for
+
+
+def test_learning_from_recordings_refuses_the_compiled_loop(tmp_path):
+    """``rlga learn-offline`` / the offline learner node have no training loop to compile: refused by name."""
+    from rlga_ros.offline import learn_offline
+
+    with pytest.raises(ConfigError, match=r"^learning\.backend: 'compiled' .*learning\.backend=reference"):
+        learn_offline(_cfg("compiled"), [], tmp_path / "out")
+    assert not (tmp_path / "out").exists()
