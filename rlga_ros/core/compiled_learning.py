@@ -131,7 +131,6 @@ class CompiledSession:
         cfg = run.cfg
         refuse_unsupported(cfg)
         self._k = learning_kernels
-        self.run_ref = run
         self.learner, self.check, self.p = run.learner, run.check, cfg.convergence
         self.period = cfg.robot.control_period
         self.on_check = on_check
@@ -149,6 +148,10 @@ class CompiledSession:
             judge.angular, judge.seg, judge.rays, judge.fp, judge.ip, judge.sel, judge.m1, judge.c1,
             judge.table, judge.close, judge.side,
         )  # fmt: skip
+        if judge.n_states != run.learner.n_states:  # the kernels do not bounds-check a state
+            raise ConfigError(
+                f"som: the encoder's table names {judge.n_states} states but it has {run.learner.n_states}"
+            )
         n = judge.n
         self._scratch = (np.empty(n), np.empty(n), np.zeros((8, 2)), np.zeros(8))
 
@@ -405,10 +408,6 @@ class CompiledSession:
             st.phase = "ttd"
         lr = self.learner
         lr._last_state = None if ls[S_LAST] < 0 else int(ls[S_LAST])
-
-    @property
-    def mode(self) -> int:
-        return int(self.ls[S_MODE])
 
 
 def _get_rng():
