@@ -389,3 +389,39 @@ def test_learning_from_recordings_refuses_the_compiled_loop(tmp_path):
     with pytest.raises(ConfigError, match=r"^learning\.backend: 'compiled' .*learning\.backend=reference"):
         learn_offline(_cfg("compiled"), [], tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+def test_tournament_and_crossover_mix_parents_as_genetic_py():
+    """Two parents that differ in every gene, the first fitter, 20 actions (mutation rare: P = 1/19 for
+    the best action, 2/18 for the second): the shares of children of either line alone (tournament
+    selection) and of mixed children (the crossover rate), and how evenly a mixed child takes its genes
+    (the 1/2 per gene), over many generations, agree with genetic.py within 5 standard errors."""
+    from rlga_ros.core import genetic as G
+    from rlga_ros.core import genetic_kernels as GK
+
+    ns, na = 40, 20
+    q = np.tile(-np.linspace(0.1, 2.0, na), (ns, 1))
+    q[:, [1, na - 1]] = q[:, [na - 1, 1]]  # action na-1 second best: the other parent's genes
+    mutable = np.ones(ns, dtype=bool)
+    pop = np.stack([np.zeros(ns, np.int64), np.full(ns, na - 1, np.int64)])
+    fitness = np.array([5.0, 3.0])
+    rng = np.random.default_rng(9)
+    GK.seed(3)
+    n, size = 2000, 8
+    got = np.concatenate([GK.next_generation(pop, 2, fitness, q, mutable, size, 2, 0.5)[2:] for _ in range(n)])
+    want = np.concatenate(
+        [G.next_generation(pop, fitness, q, mutable, size, rng, "paper", 2, 0.5)[2:] for _ in range(n)]
+    )
+
+    def stats(children):
+        a, b = (children == 0).sum(axis=1), (children == na - 1).sum(axis=1)
+        mixed = (a >= 8) & (b >= 8)
+        share = b[mixed] / (a[mixed] + b[mixed])
+        return np.array([mixed.mean(), ((a >= 8) & (b < 8)).mean(), ((a < 8) & (b >= 8)).mean()]), share
+
+    (ka, sa), (kb, sb) = stats(got), stats(want)
+    se = np.sqrt(kb * (1 - kb) * 2.0 / len(got))
+    assert (np.abs(ka - kb) <= 5 * se).all(), (ka, kb, se)
+    assert 0.12 < kb[0] < 0.25 and kb[1] > 2 * kb[2]  # mixed children; the fitter parent's line dominates
+    da, db = np.abs(sa - 0.5), np.abs(sb - 0.5)
+    assert abs(da.mean() - db.mean()) <= 5 * np.sqrt(da.var() / len(da) + db.var() / len(db))
