@@ -425,3 +425,33 @@ def test_tournament_and_crossover_mix_parents_as_genetic_py():
     assert 0.12 < kb[0] < 0.25 and kb[1] > 2 * kb[2]  # mixed children; the fitter parent's line dominates
     da, db = np.abs(sa - 0.5), np.abs(sb - 0.5)
     assert abs(da.mean() - db.mean()) <= 5 * np.sqrt(da.var() / len(da) + db.var() / len(db))
+
+
+def test_a_kernel_cache_is_flushed_when_a_file_it_was_compiled_from_changes(tmp_path, monkeypatch):
+    """numba's cache checks only a kernel's own file; ``compiled.refresh_cache`` also checks the files of
+    the kernels it calls and the layouts it freezes (kernels.py for the learning loop)."""
+    import importlib
+    import sys
+
+    from rlga_ros.core.compiled import refresh_cache
+
+    (tmp_path / "dep_mod.py").write_text("K = 2\n")
+    (tmp_path / "ker_mod.py").write_text(
+        "from numba import njit\nfrom dep_mod import K\n\n@njit(cache=True)\ndef f(x):\n    return x * K\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    dep, ker = importlib.import_module("dep_mod"), importlib.import_module("ker_mod")
+    try:
+        assert ker.f(3) == 6
+        refresh_cache(ker, (dep,))  # first sight: flushed (its origin unknown), stamp written
+        ker.f.recompile()  # compiled and saved again
+        assert list((tmp_path / "__pycache__").glob("ker_mod.f-*.nbi"))
+        assert ker.f._cache.load_overload(ker.f.signatures[0], ker.f.targetctx) is not None
+        refresh_cache(ker, (dep,))  # unchanged: kept
+        assert ker.f._cache.load_overload(ker.f.signatures[0], ker.f.targetctx) is not None
+        (tmp_path / "dep_mod.py").write_text("K = 5\n")
+        refresh_cache(ker, (dep,))  # a dependency changed: flushed, so the next process compiles afresh
+        assert ker.f._cache.load_overload(ker.f.signatures[0], ker.f.targetctx) is None
+    finally:
+        sys.modules.pop("ker_mod", None)
+        sys.modules.pop("dep_mod", None)

@@ -370,3 +370,15 @@ def bench_som(n, r, sel, m1, c1, table, fp, ip):
         r[i % 16] = 0.15 + 0.001 * (i % 1000)
         acc += som_state(r, sel, m1, c1, table, fp, ip)
     return acc
+
+
+def _refresh_cache() -> None:
+    import sys
+
+    from . import kernel_layout
+    from .compiled import refresh_cache
+
+    refresh_cache(sys.modules[__name__], (kernel_layout,))
+
+
+_refresh_cache()

@@ -412,3 +412,22 @@ def learn_loop(
                     ls[S_MODE] = -1  # the driver decides: next generation, carry on greedy, or restart
                     return R_GENERATION
                 ls[S_MODE] = M_EVAL_BEGIN
+
+
+def _refresh_cache() -> None:
+    import sys
+
+    from . import kernel_layout, kernels, learning_layout
+    from .compiled import refresh_cache
+
+    refresh_cache(
+        sys.modules[__name__],
+        (
+            kernels,
+            kernel_layout,
+            learning_layout,
+        ),
+    )
+
+
+_refresh_cache()

@@ -129,3 +129,21 @@ def rollout_reactive(
             return k + 1, k + 1 - limit, True, negatives
     end[0], end[1], end[2] = st[0], st[1], st[2]
     return steps, steps, False, negatives
+
+
+def _refresh_cache() -> None:
+    import sys
+
+    from . import kernel_layout, kernels
+    from .compiled import refresh_cache
+
+    refresh_cache(
+        sys.modules[__name__],
+        (
+            kernels,
+            kernel_layout,
+        ),
+    )
+
+
+_refresh_cache()
