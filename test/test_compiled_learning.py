@@ -428,12 +428,12 @@ def test_tournament_and_crossover_mix_parents_as_genetic_py():
 
 
 def test_a_kernel_cache_is_flushed_when_a_file_it_was_compiled_from_changes(tmp_path, monkeypatch):
-    """numba's cache checks only a kernel's own file; ``compiled.refresh_cache`` also checks the files of
+    """numba's cache checks only a kernel's own file; ``kernel_cache.refresh_cache`` also checks the files of
     the kernels it calls and the layouts it freezes (kernels.py for the learning loop)."""
     import importlib
     import sys
 
-    from rlga_ros.core.compiled import refresh_cache
+    from rlga_ros.core.kernel_cache import refresh_cache
 
     (tmp_path / "dep_mod.py").write_text("K = 2\n")
     (tmp_path / "ker_mod.py").write_text(

@@ -418,7 +418,7 @@ def _refresh_cache() -> None:
     import sys
 
     from . import kernel_layout, kernels, learning_layout
-    from .compiled import refresh_cache
+    from .kernel_cache import refresh_cache
 
     refresh_cache(
         sys.modules[__name__],
