@@ -147,6 +147,20 @@ def test_assess_resets_callables_and_checks_inputs():
         parse_starts("zero")
 
 
+def test_assessment_reports_the_configured_control_period():
+    """The report's robot-minutes and "at X s" come from ``robot.control_period``, not a fixed 0.3 s."""
+    from rlga_ros.core.config import load_task_config
+    from rlga_ros.core.learning import resolve_som
+    from rlga_ros.core.som import StateEncoder
+
+    cfg = load_task_config("wall_following", ["manual"], {"robot.control_period": 0.5})
+    enc = StateEncoder.load(resolve_som(cfg.som))
+    res = assess(lambda obs: 2, ["test"], encoder=enc, cfg=cfg, starts=[0], seeds=1, steps=120)
+    head = res.table().splitlines()[0]
+    assert "120-step runs (1 robot-min at 0.5 s)" in head, head
+    assert res.to_dict()["control_period"] == 0.5
+
+
 def test_cli_evaluate_maps_starts_seeds_prints_the_table(tmp_path, capsys):
     """A saved (unlearnt) artefact, judged on two maps × all starts × 2 seeds of short runs."""
     cfg = load_learning_config([config_dir() / "tasks" / "wall_following.yaml", "manual"], {})

@@ -109,6 +109,7 @@ class Assessment:
     steps: int
     seeds: int
     salt: int
+    period: float = 0.3  # control period [s] of every run (``robot.control_period``): steps → robot-minutes
     runs: list[RunRecord] = field(default_factory=list)
     maps: list[str] = field(default_factory=list)
     wall_seconds: float = 0.0
@@ -141,7 +142,7 @@ class Assessment:
     def table(self, per_start: bool = True) -> str:
         """The printed report: one row per map (and per start), proper/runs, fraction, Wilson 95 %."""
         lines = [
-            f"{self.label}: {self.steps}-step runs ({self.steps * 0.3 / 60:g} robot-min at 0.3 s), "
+            f"{self.label}: {self.steps}-step runs ({self.steps * self.period / 60:g} robot-min at {self.period:g} s), "
             f"{self.seeds} fresh noise seeds per start",
             f"{'map':<22} {'proper/runs':^11} {'fraction':>8}  95% Wilson interval",
         ]
@@ -173,6 +174,7 @@ class Assessment:
         return {
             "label": self.label,
             "steps": self.steps,
+            "control_period": self.period,
             "seeds_per_start": self.seeds,
             "salt": self.salt,
             "seed_rule": "SeedSequence([0x65766D70, salt, crc32(map), start, k]).generate_state(2) | 2**63",
@@ -233,7 +235,9 @@ def assess(
         raise UsageError("maps: no map to assess on")
     plan = [(w, i) for w in worlds for i in _start_indices(w, starts)]
     total = len(plan) * seeds
-    out = Assessment(label=label, steps=steps, seeds=seeds, salt=salt, maps=[w.name for w in worlds])
+    out = Assessment(
+        label=label, steps=steps, seeds=seeds, salt=salt, period=cfg.robot.control_period, maps=[w.name for w in worlds]
+    )
     t0, c0 = time.perf_counter(), time.process_time()
     reset = getattr(policy, "reset", None)
     backend = rollouts or getattr(cfg.convergence, "rollouts", "pymunk")
