@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import random
 import resource
 import subprocess
@@ -27,9 +28,10 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, as rlga_ros does (CPU figures on shared cores)
+import numpy as np  # noqa: E402
 
-from rlga_ros.core import artifacts, checkpoint
+from rlga_ros.core import artifacts, checkpoint  # noqa: E402
 
 
 def learn(args, out: Path, resume: bool) -> list[str]:

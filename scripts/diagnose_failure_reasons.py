@@ -6,18 +6,20 @@ sonars were too close (or too far) at the first negative of the failing run, and
 """
 
 import collections
+import os
 import sys
 
-import numpy as np
-import yaml
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, as rlga_ros does (CPU figures on shared cores)
+import numpy as np  # noqa: E402
+import yaml  # noqa: E402
 
-from rlga_ros.core.config import load_learning_config, task_preset
-from rlga_ros.core.env import ControlEnv
-from rlga_ros.core.evaluation import run_policy
-from rlga_ros.core.learning import build_run
-from rlga_ros.core.maps import load_map
-from rlga_ros.core.simulator import Simulator
-from rlga_ros.core.tasks import make_task
+from rlga_ros.core.config import load_learning_config, task_preset  # noqa: E402
+from rlga_ros.core.env import ControlEnv  # noqa: E402
+from rlga_ros.core.evaluation import run_policy  # noqa: E402
+from rlga_ros.core.learning import build_run  # noqa: E402
+from rlga_ros.core.maps import load_map  # noqa: E402
+from rlga_ros.core.simulator import Simulator  # noqa: E402
+from rlga_ros.core.tasks import make_task  # noqa: E402
 
 sets = dict(x.split("=", 1) for x in sys.argv[2].split(",")) if len(sys.argv) > 2 and sys.argv[2] else {}
 sets = {k: yaml.safe_load(v) for k, v in sets.items()}

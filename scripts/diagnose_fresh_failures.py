@@ -12,13 +12,15 @@ from __future__ import annotations
 
 import argparse
 import collections
+import os
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, as rlga_ros does (CPU figures on shared cores)
+import numpy as np  # noqa: E402
 
-from rlga_ros.core.config import load_learning_config
-from rlga_ros.core.evaluation import ConvergenceCheck
-from rlga_ros.core.learning import build_run
-from rlga_ros.seeds import parse_range
+from rlga_ros.core.config import load_learning_config  # noqa: E402
+from rlga_ros.core.evaluation import ConvergenceCheck  # noqa: E402
+from rlga_ros.core.learning import build_run  # noqa: E402
+from rlga_ros.seeds import parse_range  # noqa: E402
 
 
 def main() -> int:

@@ -12,12 +12,14 @@ not the map's (docs/LEARNING.md, "Evaluation maps and the reactive baseline").
 from __future__ import annotations
 
 import argparse
+import os
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, as rlga_ros does (CPU figures on shared cores)
+import numpy as np  # noqa: E402
 
-from rlga_ros.core.assessment import assess, reactive_config
-from rlga_ros.core.learning import resolve_som
-from rlga_ros.core.som import StateEncoder
+from rlga_ros.core.assessment import assess, reactive_config  # noqa: E402
+from rlga_ros.core.learning import resolve_som  # noqa: E402
+from rlga_ros.core.som import StateEncoder  # noqa: E402
 
 
 class ConstantTurn:

@@ -15,14 +15,16 @@ import argparse
 import collections
 import glob
 import json
+import os
 import time
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, as rlga_ros does (CPU figures on shared cores)
+import numpy as np  # noqa: E402
 
-from rlga_ros.core.assessment import assess
-from rlga_ros.core.config import load_learning_config, task_preset
-from rlga_ros.core.learning import resolve_som
-from rlga_ros.core.som import StateEncoder
+from rlga_ros.core.assessment import assess  # noqa: E402
+from rlga_ros.core.config import load_learning_config, task_preset  # noqa: E402
+from rlga_ros.core.learning import resolve_som  # noqa: E402
+from rlga_ros.core.som import StateEncoder  # noqa: E402
 
 
 def main() -> None:

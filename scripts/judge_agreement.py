@@ -17,9 +17,11 @@ import argparse
 import glob
 import json
 import math
+import os
 import time
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, as rlga_ros does (CPU figures on shared cores)
+import numpy as np  # noqa: E402
 
 
 def sign_test(pos: int, neg: int) -> float:

@@ -6,12 +6,14 @@
 from __future__ import annotations
 
 import math
+import os
 import time
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, as rlga_ros does (CPU figures on shared cores)
+import numpy as np  # noqa: E402
 
-from rlga_ros.core.maps import MAX_COORD, MAX_SEGMENTS, parse_map
-from rlga_ros.core.sonar import SonarConfig, SonarRing
+from rlga_ros.core.maps import MAX_COORD, MAX_SEGMENTS, parse_map  # noqa: E402
+from rlga_ros.core.sonar import SonarConfig, SonarRing  # noqa: E402
 
 
 def ring_map(n: int, radius: float) -> str:

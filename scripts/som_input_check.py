@@ -18,16 +18,18 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
 import time
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, as rlga_ros does (CPU figures on shared cores)
+import numpy as np  # noqa: E402
 
-from rlga_ros.core.config import WallFollowingParams
-from rlga_ros.core.learning import resolve_som
-from rlga_ros.core.maps import load_map
-from rlga_ros.core.som import StateEncoder, train_encoder
-from rlga_ros.core.sonar import SonarConfig
-from rlga_ros.core.sonar_dataset import ENCODER_PRESETS, wander_readings
+from rlga_ros.core.config import WallFollowingParams  # noqa: E402
+from rlga_ros.core.learning import resolve_som  # noqa: E402
+from rlga_ros.core.maps import load_map  # noqa: E402
+from rlga_ros.core.som import StateEncoder, train_encoder  # noqa: E402
+from rlga_ros.core.sonar import SonarConfig  # noqa: E402
+from rlga_ros.core.sonar_dataset import ENCODER_PRESETS, wander_readings  # noqa: E402
 
 LAYOUTS = {
     "shipped (front 14,15,0,1; right 10-13; clip 1.2 m)": None,
