@@ -172,3 +172,21 @@ def test_compare_retests_door_policies_in_single_attempts():
     job = ("a", "rlga", 1, ["p"], {}, 3, ["test"])
     assert _job_key(job + ("run",)) == _job_key(job)  # earlier cached rows stay valid
     assert _job_key(job + ("attempt",)) != _job_key(job)
+
+
+def test_door_preset_and_the_graphs_door_params_judge_in_attempts():
+    """Door traversal converges by the attempts rule by default — in the task preset (``rlga learn
+    --task door_traversal``, ``rlga experiment door``) and in the node graph's params file, which the
+    learner node reads instead of the preset (graph ≡ headless needs both to agree)."""
+    from rlga_ros.core.config import learning_config_from_mapping
+    from rlga_ros.core.safe_load import load_yaml_file
+
+    preset = load_learning_config([config_dir() / "tasks" / "door_traversal.yaml"], {})
+    assert preset.convergence.rule == "attempts"
+    assert load_learning_config([config_dir() / "tasks" / "wall_following.yaml"], {}).convergence.rule == "certified"
+    nodes = load_yaml_file(config_dir() / "nodes" / "door_traversal.yaml")["/**"]["ros__parameters"]
+    graph = learning_config_from_mapping(nodes)
+    for key in ("task", "train_map", "som"):
+        assert getattr(graph, key) == getattr(preset, key), key
+    for key in ("rule", "test_map"):
+        assert getattr(graph.convergence, key) == getattr(preset.convergence, key), key
