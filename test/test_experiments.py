@@ -138,3 +138,22 @@ def test_cached_runs_are_keyed_on_the_preset_params_and_encoder():
     assert door != config_fingerprint("wall_following", "manual")
     a, b = make_specs(["ttd-manual", "ttd-optimised"], [1], 60, 0, 0)
     assert a["config"] != b["config"]
+
+
+def test_cached_runs_are_keyed_on_the_resolved_defaults(monkeypatch):
+    """A changed default (``convergence.rollouts`` became ``compiled``) is a changed key: rows learnt under
+    the old default must not be reused as if they were the new one's."""
+    import dataclasses
+
+    from rlga_ros.core import config as config_module
+    from rlga_ros.experiments import config_fingerprint
+
+    before = config_fingerprint("wall_following", "manual")
+    real = config_module.load_task_config
+
+    def other_default(*a, **kw):
+        cfg = real(*a, **kw)
+        return dataclasses.replace(cfg, convergence=dataclasses.replace(cfg.convergence, rollouts="pymunk"))
+
+    monkeypatch.setattr(config_module, "load_task_config", other_default)
+    assert config_fingerprint("wall_following", "manual") != before

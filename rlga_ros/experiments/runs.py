@@ -76,18 +76,24 @@ def run_job(spec: dict) -> dict:
 
 
 def config_fingerprint(task: str, params: str, sets: dict | None = None) -> str:
-    """Digest of what a run reads besides its spec: the task preset, the parameter file and the encoder
-    the preset (or ``sets``) names, so cached runs are not reused after any of them changed."""
+    """Digest of what a run reads besides its spec: the task preset, the parameter file, the encoder the
+    preset (or ``sets``) names and the whole resolved configuration, so cached runs are not reused after
+    any of them changed — a new default too (``convergence.rollouts`` became ``compiled``: rows learnt
+    with the pymunk judge must not stand in for it)."""
+    import dataclasses
     import hashlib
 
     import yaml
 
+    from ..core import config as config_module
     from ..core.config import resolve_params, task_preset
     from ..core.learning import resolve_som
 
     preset = task_preset(task)
     h = hashlib.sha256(preset.read_bytes())
     h.update(resolve_params(params).read_bytes())
+    resolved = config_module.load_task_config(task, [params], dict(sets or {}))
+    h.update(json.dumps(dataclasses.asdict(resolved), sort_keys=True, default=str).encode())
     som = (sets or {}).get("som") or (yaml.safe_load(preset.read_text()) or {}).get("som", "wall_following")
     som_path = resolve_som(str(som))
     if som_path.is_file():
