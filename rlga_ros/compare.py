@@ -69,12 +69,31 @@ def fresh_retest(
 
 
 def _job_key(job: tuple) -> list:
-    """What a cached row must have been learnt from (a code change is not detected: use a new --out)."""
+    """What a cached row must have been learnt from: the job and a digest of its whole resolved
+    configuration and encoder, so a changed default or parameter file relearns the row instead of
+    reusing one learnt under the old values (a code change is not detected: use a new --out)."""
     label, algo, seed, params, sets, rounds, maps, *unit = job
     key = [label, algo, seed, [str(p) for p in params], sorted(sets.items()), rounds, list(maps)]
-    if unit and unit[0] != "run":  # rows re-tested in 10-minute runs keep their earlier keys
+    if unit and unit[0] != "run":
         key.append(unit[0])
+    key.append(_config_digest(algo, params, sets))
     return json.loads(json.dumps(key))
+
+
+def _config_digest(algo: str, params, sets: dict) -> str:
+    import dataclasses
+    import hashlib
+
+    from .core import artifacts
+    from .core.config import load_learning_config
+    from .core.learning import resolve_som
+
+    cfg = load_learning_config(params, dict(sets, algo=algo))
+    h = hashlib.sha256(json.dumps(dataclasses.asdict(cfg), sort_keys=True, default=str).encode())
+    som = resolve_som(cfg.som)
+    if som.is_file():
+        h.update(artifacts.sha256(som).encode())
+    return h.hexdigest()[:16]
 
 
 def one_job(job: tuple) -> dict:

@@ -169,9 +169,23 @@ def test_compare_retests_door_policies_in_single_attempts():
             2,
             unit="attempt",
         )
-    job = ("a", "rlga", 1, ["p"], {}, 3, ["test"])
-    assert _job_key(job + ("run",)) == _job_key(job)  # earlier cached rows stay valid
+    job = ("a", "rlga", 1, ["manual"], {}, 3, ["test"])
+    assert _job_key(job + ("run",)) == _job_key(job)
     assert _job_key(job + ("attempt",)) != _job_key(job)
+
+
+def test_compare_cache_key_follows_the_resolved_configuration(tmp_path):
+    """A cached compare row is reused only for the configuration it was learnt under: the same parameter
+    file with another value (as when a default changes) gets another key."""
+    from rlga_ros.compare import _job_key
+
+    params = tmp_path / "p.yaml"
+    params.write_text("convergence:\n  rounds: 2\n")
+    job = ("a", "rlga", 1, [str(params)], {}, 3, ["test"])
+    key = _job_key(job)
+    assert _job_key(job) == key
+    params.write_text("convergence:\n  rounds: 3\n")
+    assert _job_key(job) != key
 
 
 def test_door_preset_and_the_graphs_door_params_judge_in_attempts():
