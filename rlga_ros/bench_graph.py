@@ -93,6 +93,13 @@ def add_arguments(sp: argparse.ArgumentParser) -> None:
         help="lock-step learn graph: sonar layouts measured, each its own graph (single_topic: 16 "
         "Range messages per cycle; scan: one LaserScan; per_topic) (default: %(default)s)",
     )
+    sp.add_argument(
+        "--profile",
+        default=None,
+        metavar="DIR",
+        help="cProfile every node's spin loop (RLGA_PROFILE=DIR, nodes/spinning.py) and print where each "
+        "process's main-thread time goes per cycle (the profiler slows the graph: compare CPU without it)",
+    )
     sp.add_argument("--json", default=None, metavar="FILE", help="also write the figures to this JSON file")
     sp.add_argument("--verbose", action="store_true", help="show every node's output")
 
@@ -155,6 +162,26 @@ def _cpu_s(pid: int) -> float:
         return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
     except (OSError, IndexError, ValueError):
         return float("nan")
+
+
+def _thread_cpu_s(pid: int) -> dict[str, float]:
+    """CPU seconds of a live process per thread kind: ``main`` (the Python thread that spins the
+    executor and runs every callback) and the others by name (FastDDS's receive/event threads, ...)."""
+    out: dict[str, float] = {}
+    tck = os.sysconf("SC_CLK_TCK")
+    try:
+        tids = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return out
+    for tid in tids:
+        try:
+            head, f = Path(f"/proc/{pid}/task/{tid}/stat").read_text().rsplit(")", 1)
+            f = f.split()
+        except (OSError, ValueError):
+            continue
+        name = "main" if int(tid) == pid else head.split("(", 1)[1].rstrip("0123456789.-#") or "thread"
+        out[name] = out.get(name, 0.0) + (int(f[11]) + int(f[12])) / tck
+    return out
 
 
 def _driver_stats(log: Path) -> dict:
@@ -271,12 +298,55 @@ def measure_nomad(args, policy: Path, tmp: Path, dom: list[str], out, env: dict)
     return res
 
 
+#: where a profiled function's own time goes: the first (substring of its file or name, category) that matches
+_CATEGORIES = (
+    ("method 'publish'", "publish (serialise + DDS write)"),
+    ("spin_once", "executor (C++ wait, take, deserialise)"),
+    ("rclpy", "rclpy Python (executor, timers, ...)"),
+    ("/msg/_", "message classes (construct, field setters)"),
+    ("/srv/_", "message classes (construct, field setters)"),
+    ("builtin_interfaces", "message classes (construct, field setters)"),
+    ("rlga_ros/nodes/diagnostics", "diagnostics"),
+    ("rlga_ros/nodes/markers", "markers"),
+    ("rlga_ros/nodes", "node shells (wire, parameters, callbacks)"),
+    ("rlga_ros/core/cycles", "cycle assembly"),
+    ("rlga_ros/core/contract", "cycle assembly"),
+    ("rlga_ros/core/wire", "node shells (wire, parameters, callbacks)"),
+    ("rlga_ros/progress", "progress line"),
+    ("rlga_ros/core", "core (sim, SOM, learner, checks)"),
+    ("pymunk", "core (sim, SOM, learner, checks)"),
+    ("numpy", "numpy"),
+)
+
+
+def profile_summary(files: list[Path], cycles: int, top: int = 12) -> list[tuple[str, float]]:
+    """Own (not cumulative) time of a node's profile in ms per cycle: by category, then the top functions."""
+    import pstats
+
+    st = pstats.Stats(*[str(f) for f in files])
+    cats: dict[str, float] = {}
+    funcs = []
+    for (fn, line, name), (_cc, _nc, tt, _ct, _callers) in st.stats.items():
+        where = f"{fn}:{name}"
+        cat = next((c for key, c in _CATEGORIES if key in where), "other Python / builtins")
+        cats[cat] = cats.get(cat, 0.0) + tt
+        short = fn.split("site-packages/")[-1].split("rlga_ros/", 1)[-1] if fn != "~" else ""
+        funcs.append((tt, f"{short}:{line}({name})" if short else name))
+    total = sum(cats.values())
+    n = max(1, cycles)
+    rows = [(f"total under cProfile", 1e3 * total / n)]
+    rows += [(f"[{c}]", 1e3 * v / n) for c, v in sorted(cats.items(), key=lambda kv: -kv[1])]
+    rows += [(f"  {w}", 1e3 * tt / n) for tt, w in sorted(funcs, reverse=True)[:top]]
+    return rows
+
+
 def _throughput(args, tmp: Path, dom: list[str], out, layout: str, period: float) -> dict:
     """(1) for one sonar layout: cycles/s of the lock-step learn graph, and the graph's CPU seconds."""
     from . import launcher
     from .nodes.bench_probe import Probe
 
     n_total = args.warmup + args.cycles
+    prof_dir = Path(args.profile) / layout if args.profile else None
     budget = n_total * period / 60.0 * 3 + 10.0  # never the end of learning
     params = tmp / f"learn-{layout}.yaml"
     params.write_text(
@@ -289,6 +359,7 @@ def _throughput(args, tmp: Path, dom: list[str], out, layout: str, period: float
     )
     probe = Probe("lockstep", sonar=False, cmd_vel=False)
     cpu: dict[str, float] = {}
+    threads: dict[str, dict[str, float]] = {}
     try:
         la = _launch_args(
             [
@@ -304,12 +375,21 @@ def _throughput(args, tmp: Path, dom: list[str], out, layout: str, period: float
                 *dom,
             ]
         )
+        if prof_dir is not None:
+            os.environ["RLGA_PROFILE"] = str(prof_dir)  # launch_env copies it to the nodes
         with launcher.graph(la, out) as (children, _):
             probe.spin_until(lambda: len(probe.clock) > args.warmup, children, 60 + args.warmup / 20)
             c0 = {ch.name: _cpu_s(ch.proc.pid) for ch in children}
+            t0 = {ch.name: _thread_cpu_s(ch.proc.pid) for ch in children}
             probe.spin_until(lambda: len(probe.clock) > n_total, children, 60 + n_total / 20)
             cpu = {ch.name: _cpu_s(ch.proc.pid) - c0[ch.name] for ch in children}
+            t1 = {ch.name: _thread_cpu_s(ch.proc.pid) for ch in children}
+            threads = {
+                n: {k: round(v - t0[n].get(k, 0.0), 3) for k, v in sorted(t1[n].items(), key=lambda kv: -kv[1])}
+                for n in t1
+            }
     finally:
+        os.environ.pop("RLGA_PROFILE", None)
         probe.close()
     t = [tc for _, tc in probe.clock]
     if len(t) <= n_total:
@@ -317,7 +397,14 @@ def _throughput(args, tmp: Path, dom: list[str], out, layout: str, period: float
     dt = (t[n_total] - t[args.warmup]) * 1e-9
     per = np.diff(t[args.warmup : n_total + 1]) * 1e-9
     total = sum(cpu.values())
+    profile = {}
+    if prof_dir is not None:  # the nodes wrote their profiles when they stopped
+        for name in cpu:
+            files = sorted(prof_dir.glob(f"{name}-*.prof"))
+            if files:
+                profile[name] = profile_summary(files, len(t))
     return {
+        "profile": profile,
         "layout": layout,
         "cycles": args.cycles,
         "seconds": dt,
@@ -325,6 +412,7 @@ def _throughput(args, tmp: Path, dom: list[str], out, layout: str, period: float
         "cycle_ms": _pct_ms(per),
         "cpu_s": cpu,
         "cpu_s_total": total,
+        "cpu_s_threads": threads,
         "cpu_ms_per_cycle": 1e3 * total / args.cycles,
         "cycles_per_cpu_s": args.cycles / total if total else None,
     }
@@ -477,6 +565,16 @@ def report(res: dict) -> str:
                     + f"): {r['cpu_ms_per_cycle']:.2f} ms CPU per cycle, {r['cycles_per_cpu_s']:.0f} "
                     "cycles per CPU-second"
                 )
+            for name, th in r.get("cpu_s_threads", {}).items():
+                per = {k: 1e3 * v / r["cycles"] for k, v in th.items() if v > 0}
+                lines.append(
+                    f"    {name}: "
+                    + ", ".join(f"{k} {v:.3f}" for k, v in per.items())
+                    + " ms CPU per cycle by thread (main = executor + callbacks)"
+                )
+            for name, rows in r.get("profile", {}).items():
+                lines.append(f"    profile {name} (main thread, ms per cycle under cProfile):")
+                lines += [f"      {ms:7.3f}  {what}" for what, ms in rows]
     if "realtime_period" in res:
         r = res["realtime_period"]
         p, d = r["period_ms"], r["abs_dev_ms"]

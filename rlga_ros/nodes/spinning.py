@@ -141,9 +141,14 @@ def _spin(factory: Callable[[], ShellNode], prog: str, signals: StopOnSignal) ->
         node = factory()
         executor = make_executor()
         executor.add_node(node)
-        # spin_once in a loop: EventsExecutor.spin_until_future_complete hangs in Jazzy's rclpy 7.1
-        while not signals.stop and not node.finished.done() and executor.context.ok():
-            executor.spin_once(timeout_sec=0.1)
+        prof = _profiler(prog)
+        try:
+            # spin_once in a loop: EventsExecutor.spin_until_future_complete hangs in Jazzy's rclpy 7.1
+            while not signals.stop and not node.finished.done() and executor.context.ok():
+                executor.spin_once(timeout_sec=0.1)
+        finally:
+            if prof is not None:
+                prof()
         code = node.exit_code if node.finished.done() else node.interrupt_code()
     except ParamError as e:
         sys.stderr.write(f"{prog}: error: {one_line(e)}\n")
@@ -169,6 +174,32 @@ def _spin(factory: Callable[[], ShellNode], prog: str, signals: StopOnSignal) ->
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _profiler(prog: str):
+    """``RLGA_PROFILE=DIR``: cProfile the spin loop (every callback) in thread CPU time, written to ``DIR/<prog>-<pid>.prof``
+    when it ends; returns the function that writes it (None without the variable).
+
+    Why: the graph's CPU per cycle is split over three processes; ``rlga bench-graph --profile DIR``
+    sets the variable for the nodes and prints where each process's time goes (docs/TOPICS.md)."""
+    out = os.environ.get("RLGA_PROFILE", "").strip()
+    if not out:
+        return None
+    import cProfile
+    import time
+
+    prof = cProfile.Profile(time.thread_time_ns, 1e-9)  # CPU of this thread: idle waits cost nothing
+    prof.enable()
+
+    def stop() -> None:
+        prof.disable()
+        try:
+            os.makedirs(out, exist_ok=True)
+            prof.dump_stats(os.path.join(out, f"{prog}-{os.getpid()}.prof"))
+        except OSError as e:
+            sys.stderr.write(f"[{prog}] RLGA_PROFILE: cannot write the profile to {out}: {e}\n")
+
+    return stop
 
 
 #: after ``close()``, the longest the ROS teardown (destroy_node, rclpy shutdown, interpreter exit) may take
