@@ -124,6 +124,11 @@ def odom_msg(
     m.header.stamp = ns_stamp(ns)
     m.header.frame_id = frame_id
     m.child_frame_id = child_frame_id
+    return fill_odom(m, pose, v, w)
+
+
+def fill_odom(m: Odometry, pose: Pose, v: float = 0.0, w: float = 0.0) -> Odometry:
+    """Pose and twist of an Odometry (the sim refills one message every cycle)."""
     m.pose.pose.position.x, m.pose.pose.position.y = float(pose.x), float(pose.y)
     q = m.pose.pose.orientation
     q.x, q.y, q.z, q.w = yaw_to_quaternion(float(pose.theta))

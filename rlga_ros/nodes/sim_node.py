@@ -35,6 +35,7 @@ from sensor_msgs.msg import LaserScan, Range
 
 from ..core import contract, frames
 from ..core.fields import param
+from ..core.maps import Pose
 from ..core.simulator import RobotConfig, SensorFrame, Simulator
 from ..core.sonar import SonarConfig
 from . import diagnostics as diag
@@ -192,6 +193,7 @@ class SimNode(spinning.ShellNode):
         self.bumper_pub = self.create_publisher(Range, "bumper", sq)
         self.odom_pub = self.create_publisher(Odometry, "odom", sq)
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", messages.command_qos(self.p.mode))
+        self._cycle_messages()
         self.create_subscription(Twist, "cmd_vel", self.on_cmd_vel, cq)
         self.markers = None
         if self.p.markers:
@@ -317,6 +319,27 @@ class SimNode(spinning.ShellNode):
             self._start()
 
     # -- publishing ------------------------------------------------------------------------------
+    def _cycle_messages(self) -> None:
+        """The messages of a cycle, built once and refilled every cycle (stamp, readings, pose).
+
+        Why: constructing an Odometry, a LaserScan (or 16 Range), a bumper Range and a Clock costs more
+        Python than filling them (nested message classes, numpy covariances); publish serialises at
+        once, so refilling the same objects sends the same bytes (docs/TOPICS.md, "What a cycle costs")."""
+        s, base = self.sonar_cfg, self.frames[frames.BASE]
+        if self.scan_pub is not None:  # one LaserScan per ring (nodes/sonar_scan.py)
+            self._scan = scan_msg(0, base, s.min_range, s.max_range, self.period_ns * 1e-9)
+            self._sonar_msgs = [self._scan]
+        else:
+            self._scan = None
+            self._sonar_msgs = messages.range_msgs(
+                0, self.frame_ids, math.radians(s.field_of_view_deg), s.min_range, s.max_range, s.noise_sigma_m**2
+            )
+        self._bumper = messages.bumper_msg(0, False, self.frames[frames.BUMPER])
+        self._odom = messages.odom_msg(0, Pose(0.0, 0.0, 0.0), 0.0, 0.0, self.frames[frames.ODOM], base)
+        self._clock_msg = ClockMsg()
+        self._stamps = [m.header.stamp for m in (*self._sonar_msgs, self._bumper, self._odom)] + [self._clock_msg.clock]
+        self._sonar = list(zip(self.sonar_pubs, self._sonar_msgs))
+
     def publish(self, frame: SensorFrame) -> None:
         self._frame = frame
         ns = self.k * self.period_ns
@@ -325,28 +348,18 @@ class SimNode(spinning.ShellNode):
         no_echo = math.inf if self.p.no_echo == "rep117" else None
         # the core clips to [min_range, max_range]; max_range = no echo (consumers map +inf back to it)
         values = [no_echo if no_echo is not None and r >= s.max_range else float(r) for r in frame.ranges]
-        if self.scan_pub is not None:  # one LaserScan per ring (nodes/sonar_scan.py)
-            scan = scan_msg(ns, self.frames[frames.BASE], s.min_range, s.max_range, self.period_ns * 1e-9)
-            scan.ranges = values
-            sonar = [(self.scan_pub, scan)]
+        sec, nanosec = divmod(ns, 1_000_000_000)  # == rclpy Time(nanoseconds=ns).to_msg() for ns >= 0
+        for t in self._stamps:
+            t.sec, t.nanosec = sec, nanosec
+        if self._scan is not None:
+            self._scan.ranges = values
         else:
-            msgs = messages.range_msgs(
-                ns, self.frame_ids, math.radians(s.field_of_view_deg), s.min_range, s.max_range, s.noise_sigma_m**2
-            )
-            for m, v in zip(msgs, values):
+            for m, v in zip(self._sonar_msgs, values):
                 m.range = v
-            sonar = list(zip(self.sonar_pubs, msgs))
-        clock = ClockMsg()
-        clock.clock = messages.ns_stamp(ns)
+        self._bumper.range = -math.inf if frame.bumper else math.inf
+        messages.fill_odom(self._odom, frame.pose, *frame.velocity)
         # /clock last: the cycle's data is out before sim time reaches its stamp
-        self._last = [
-            *sonar,
-            (self.bumper_pub, messages.bumper_msg(ns, bool(frame.bumper), self.frames[frames.BUMPER])),
-            (
-                self.odom_pub,
-                messages.odom_msg(ns, frame.pose, *frame.velocity, self.frames[frames.ODOM], self.frames[frames.BASE]),
-            ),
-        ]
+        self._last = [*self._sonar, (self.bumper_pub, self._bumper), (self.odom_pub, self._odom)]
         if self.tf_pub is not None:
             p = frame.pose
             self._last.append(
@@ -364,7 +377,7 @@ class SimNode(spinning.ShellNode):
         if self.markers is not None and self.markers_pub.get_subscription_count():  # no viewer, no cost
             markers = self.markers.update(messages.ns_stamp(ns), frame.ranges, *frame.velocity)
             self._last.append((self.markers_pub, markers))
-        self._last.append((self.clock_pub, clock))
+        self._last.append((self.clock_pub, self._clock_msg))
         self._send()
 
     def _send(self) -> None:
