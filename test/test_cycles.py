@@ -211,3 +211,59 @@ def test_stamp_rule_forgets_cycles_below_the_callers_floor_uncounted():
     for i in range(16):
         b.add_range(P, i, 1.0)
     assert b.add(P, "state", 4) is not None and b.dropped == 1
+
+
+def _state(a):
+    keys = ("complete", "dropped", "late", "duplicates", "resyncs", "filled", "_late_run", "last_ns")
+    st = [getattr(a, k, None) for k in keys]
+    if isinstance(a, StampAssembler):
+        st.append(sorted((ns, tuple(c.have), tuple(np.nan_to_num(c.ranges, nan=-9)), tuple(c.extras)) for ns, c in a.pending.items()))
+    return st
+
+
+def _cycles(cs):
+    return [(c.ns, tuple(np.nan_to_num(c.ranges, nan=-9)), dict(c.extras), c.filled) for c in cs]
+
+
+@pytest.mark.parametrize("kind", ["stamp", "stamp_bag", "stamp_small", "window"])
+def test_add_ring_is_add_range_for_transducers_0_to_15(kind):
+    """add_ring (one LaserScan) = 16 add_range calls in order: same cycles, same counters, same pending
+    cycles, over random streams with republished, late, jumped-back, NaN, partial and extra-first rings."""
+    rng = np.random.default_rng(7)
+    for _trial in range(40):
+        mk = {
+            "stamp": lambda: StampAssembler(extras=("bumper", "odom")),
+            "stamp_bag": lambda: StampAssembler(extras=("bumper",), drop_older=False, max_pending=3),
+            "stamp_small": lambda: StampAssembler(resync_ns=2 * P),
+            "window": lambda: WindowAssembler(window_ns=P, missing="last", max_age_ns=3 * P),
+        }[kind]
+        ring_a, single_a = mk(), mk()
+        extras = getattr(ring_a, "extras", ())
+        k = 5
+        for _ in range(60):
+            k = int(max(0, k + rng.choice([1, 1, 1, 0, -1, -2, -10, 20])))
+            ns = k * P
+            values = list(rng.uniform(0.15, 6.5, 16))
+            if rng.random() < 0.1:
+                values[int(rng.integers(16))] = float("nan")
+            what = rng.random()
+            if what < 0.15 and extras:  # an extra (or all) before the ring
+                for key in extras[: int(rng.integers(1, len(extras) + 1))]:
+                    assert _cycles([c for c in [ring_a.add(ns, key, 1)] if c]) == _cycles(
+                        [c for c in [single_a.add(ns, key, 1)] if c]
+                    )
+            elif what < 0.25:  # a few single readings of this stamp first
+                for i in rng.choice(16, int(rng.integers(1, 16)), replace=False):
+                    assert _cycles([c for c in [ring_a.add_range(ns, int(i), 2.0, 0.0)] if c]) == _cycles(
+                        [c for c in [single_a.add_range(ns, int(i), 2.0, 0.0)] if c]
+                    )
+            got = ring_a.add_ring(ns, values, 0.0)
+            want = [c for i, v in enumerate(values) if (c := single_a.add_range(ns, i, v, 0.0)) is not None]
+            assert _cycles(got) == _cycles(want)
+            if extras and rng.random() < 0.8:
+                for key in extras:
+                    assert _cycles([c for c in [ring_a.add(ns, key, 0)] if c]) == _cycles(
+                        [c for c in [single_a.add(ns, key, 0)] if c]
+                    )
+            assert _state(ring_a) == _state(single_a)
+        assert ring_a.complete > 0

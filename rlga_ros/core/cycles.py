@@ -198,6 +198,22 @@ class StampAssembler(_Counts):
         c.ranges[index] = value
         return self._check(c)
 
+    def add_ring(self, ns: int, values, now: float | None = None) -> list[Cycle]:
+        """The 16 readings of one stamp (a ring LaserScan) at once: exactly what :meth:`add_range` for
+        transducers 0..15 in order would do, and the cycles those calls would return.
+
+        Why: one call instead of 16 per cycle (the graph's lock-step rate). The fast path is a cycle
+        with no reading yet (a new stamp, or one that has only extras); anything else (late, a clock
+        jump, readings already there) goes reading by reading."""
+        c = self.pending.get(ns)
+        if (c is None and ns <= self.last_ns) or (c is not None and c.have.any()):
+            return _one_by_one(self, ns, values, now)
+        c = self._get(ns)
+        c.have[:] = True
+        c.ranges[:] = values
+        c = self._check(c)
+        return [] if c is None else [c]
+
     def add(self, ns: int, key: str, value: Any) -> Cycle | None:
         c = self._get(ns)
         if c is None:
@@ -343,8 +359,21 @@ class WindowAssembler(_Counts):
         self.complete += 1
         return cyc
 
+    def add_ring(self, ns: int, values, now: float | None = None) -> list[Cycle]:
+        """The 16 readings of one stamp, as :meth:`add_range` for transducers 0..15 in order."""
+        return _one_by_one(self, ns, values, now)
+
     def add(self, ns: int, key: str, value: Any) -> Cycle | None:
         raise ValueError("the window rule assembles sonar only (bumper and odometry: their newest value)")
+
+
+def _one_by_one(assembler, ns: int, values, now: float | None) -> list[Cycle]:
+    out = []
+    for i, v in enumerate(values):
+        c = assembler.add_range(ns, i, v, now)
+        if c is not None:
+            out.append(c)
+    return out
 
 
 def make_assembler(

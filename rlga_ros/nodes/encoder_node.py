@@ -95,11 +95,12 @@ def frame_index(p) -> contract.FrameIndex:
     return contract.FrameIndex(contract.sonar_frame_ids(p.sonar_frame_format, [x for x in p.sonar_frame_ids if x]))
 
 
-def subscribe_sonars(node, p, qos, on_reading) -> None:
+def subscribe_sonars(node, p, qos, on_reading, on_ring=None) -> None:
     """Subscribe the 16 transducers per ``p`` (layout, topic/prefix, frame ids): ``on_reading(ns, index,
-    value)`` per reading, ``value`` in metres with REP 117 applied (NaN = invalid)."""
+    value)`` per reading, ``value`` in metres with REP 117 applied (NaN = invalid); with ``on_ring``, a
+    ring scan's 16 readings go to ``on_ring(ns, values)`` in one call (the assemblers' ``add_ring``)."""
     if p.sonar_layout == "scan":
-        subscribe_scan(node, contract.scan_topic(p.sonar_topic), qos, on_reading)
+        subscribe_scan(node, contract.scan_topic(p.sonar_topic), qos, on_reading, on_ring)
         return
     if p.sonar_layout == "single_topic":
         index = frame_index(p)
@@ -145,7 +146,9 @@ class EncoderNode(spinning.ShellNode):
         self.cycles = make_assembler(self.p.cycle, self.p.robot.control_period, warn=self.get_logger().warn)
         self.invalid = 0
         self.state_pub = self.create_publisher(JointState, "state", messages.command_qos(self.p.mode))
-        subscribe_sonars(self, self.p, messages.sensor_qos(self.p.sensor_qos, self.p.mode), self.on_reading)
+        subscribe_sonars(
+            self, self.p, messages.sensor_qos(self.p.sensor_qos, self.p.mode), self.on_reading, self.on_ring
+        )
         self._reported = (0, 0)
         if self.p.cycle.assembly == "window":  # close rings whose last readings were dropped
             self.create_timer(self.cycles.settle_s / 4, self.on_poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -161,6 +164,10 @@ class EncoderNode(spinning.ShellNode):
 
     def on_reading(self, ns: int, index: int, value: float) -> None:
         self.on_cycle(self.cycles.add_range(ns, index, value, time.monotonic()))
+
+    def on_ring(self, ns: int, values: list[float]) -> None:
+        for cyc in self.cycles.add_ring(ns, values, time.monotonic()):
+            self.on_cycle(cyc)
 
     def on_poll(self) -> None:
         self.on_cycle(self.cycles.poll(time.monotonic()))

@@ -184,7 +184,7 @@ class LearnerNode(spinning.ShellNode):
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, "initialpose", qc)
         self.status_pub = self.create_publisher(DiagnosticArray, "learner/status", 10)
         self.cycles = contract.StampAssembler(extras=("bumper", "odom", "state"))
-        subscribe_sonars(self, self.p, qs, self.on_reading)
+        subscribe_sonars(self, self.p, qs, self.on_reading, self.on_ring)
         self.inputs = [
             self.create_subscription(Range, "bumper", self.on_bumper, qs),
             self.create_subscription(Odometry, "odom", self.on_odom, qs),
@@ -327,6 +327,10 @@ class LearnerNode(spinning.ShellNode):
 
     def on_reading(self, ns: int, index: int, value: float) -> None:
         self.consume(self.cycles.add_range(ns, index, value))
+
+    def on_ring(self, ns: int, values: list[float]) -> None:
+        for cyc in self.cycles.add_ring(ns, values):
+            self.consume(cyc)
 
     def on_bumper(self, msg: Range) -> None:
         self.consume(contract.add_extra(self.cycles, msg, "bumper", contract.bumper_pressed(msg)))

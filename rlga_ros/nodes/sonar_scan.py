@@ -48,8 +48,15 @@ def scan_msg(ns: int, frame_id: str, range_min: float, range_max: float, period:
     return m
 
 
-def subscribe_scan(node, topic: str, qos, on_reading: Callable[[int, int, float], None]) -> None:
-    """One LaserScan subscription that hands each of its 16 readings to ``on_reading(ns, index, value)``."""
+def subscribe_scan(
+    node,
+    topic: str,
+    qos,
+    on_reading: Callable[[int, int, float], None],
+    on_ring: Callable[[int, list[float]], None] | None = None,
+) -> None:
+    """One LaserScan subscription that hands its 16 readings to ``on_ring(ns, values)`` in one call, or
+    without ``on_ring`` each to ``on_reading(ns, index, value)``."""
     refused: set[int] = set()
 
     def cb(msg: LaserScan) -> None:
@@ -63,6 +70,9 @@ def subscribe_scan(node, topic: str, qos, on_reading: Callable[[int, int, float]
                 )
             return
         ns = stamp_ns(msg.header.stamp)
+        if on_ring is not None:
+            on_ring(ns, scan_readings(msg))
+            return
         for i, v in enumerate(scan_readings(msg)):
             on_reading(ns, i, v)
 
