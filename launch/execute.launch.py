@@ -15,7 +15,7 @@ from launch import LaunchDescription
 ARGUMENTS = {"policy": "", "mode": "lockstep", "map": "", "params_file": "", "ns": ""}
 # node -> ROS parameters; "{x}" = a launch argument; an empty value is left out
 NODES = {
-    "sim": {"use_sim_time": True, "mode": "{mode}", "map": "{map}"},
+    "sim": {"mode": "{mode}", "map": "{map}"},
     "executor": {"use_sim_time": True, "policy_dir": "{policy}", "mode": "{mode}"},
 }
 

@@ -16,9 +16,9 @@ from launch import LaunchDescription
 ARGUMENTS = {"seed": "1", "mode": "lockstep", "map": "", "out": "", "params_file": "", "ns": ""}
 # node -> ROS parameters; "{x}" = a launch argument or a derived value; an empty value is left out
 NODES = {
-    "sim": {"use_sim_time": True, "mode": "{mode}", "seed": "{sim_seed}", "map": "{train_map}"},
-    "encoder": {"use_sim_time": True, "mode": "{mode}"},
-    "learner": {"use_sim_time": True, "mode": "{mode}", "seed": "{seed}", "out_dir": "{out}", "train_map": "{map}"},
+    "sim": {"mode": "{mode}", "seed": "{sim_seed}", "map": "{train_map}"},
+    "encoder": {"mode": "{mode}"},
+    "learner": {"mode": "{mode}", "seed": "{seed}", "out_dir": "{out}", "train_map": "{map}"},
 }
 
 

@@ -144,6 +144,19 @@ def _param_from_files(files: list[str], key: str):
     return value
 
 
+SIM_CLOCK_READERS = ("executor", "recorder")
+"""The nodes that read sim time (``use_sim_time:=true`` in lock-step and real-time graphs): the executor
+compares cycle stamps with its clock, the recorder logs by it. The sim (the clock's source), encoder and
+learner time everything on the steady clock and use their ROS clock only for the stamps of
+``/diagnostics``, ``learner/status`` and ``/parameter_events``, which are then wall time: a ``/clock``
+subscription costs each of them a message per cycle (docs/TOPICS.md, "What a cycle costs"). A
+``--params-file`` with ``use_sim_time: true`` puts them on sim time again."""
+
+
+def clock_args(node: str, sim_time: list[str]) -> list[str]:
+    return sim_time if node in SIM_CLOCK_READERS else []
+
+
 def node_commands(args) -> dict[str, list[str]]:
     """argv per node for ``args`` (an argparse namespace from :func:`add_arguments`)."""
     from .core.learning import seeds
@@ -162,8 +175,7 @@ def node_commands(args) -> dict[str, list[str]]:
         common += ["-r", r]
     for f in args.params_file:
         common += ["--params-file", str(Path(f).resolve())]
-    if scenario != "execute-external":
-        common += ["-p", "use_sim_time:=true"]
+    sim_time = ["-p", "use_sim_time:=true"] if scenario != "execute-external" else []
     mode = ["-p", f"mode:={args.mode}"]
     per: dict[str, list[str]] = {}
     train_map = args.map or _param_from_files(args.params_file, "train_map")
@@ -205,7 +217,10 @@ def node_commands(args) -> dict[str, list[str]]:
         per["executor"] = ["-p", f"policy_dir:={Path(args.policy).resolve()}"]
         if scenario == "execute":
             per["executor"] += mode
-    cmds = {n: [sys.executable, "-m", f"rlga_ros.nodes.{n}_node", "--ros-args", *common, *per[n]] for n in names}
+    cmds = {
+        n: [sys.executable, "-m", f"rlga_ros.nodes.{n}_node", "--ros-args", *common, *clock_args(n, sim_time), *per[n]]
+        for n in names
+    }
     if getattr(args, "record", None):
         if Path(args.record).exists():
             raise UsageError(f"--record {args.record}: exists already (a bag is never overwritten)")
@@ -233,7 +248,7 @@ def node_commands(args) -> dict[str, list[str]]:
         if "sim" in cmds:
             cmds["sim"] += ["-p", "wait_for_recorder:=true"]  # the bag starts at the start-up cycle
         # first: it is subscribed before any other node publishes, and it is stopped last
-        cmds = {RECORDER: [sys.executable, "-m", "rlga_ros.nodes.recorder_node", "--ros-args", *common, *rec], **cmds}
+        cmds = {RECORDER: [sys.executable, "-m", "rlga_ros.nodes.recorder_node", "--ros-args", *common, *sim_time, *rec], **cmds}
     return cmds
 
 
