@@ -15,6 +15,10 @@ class ProgressLine:
         self._last = 0.0
         self._t0 = time.perf_counter()
 
+    def due(self) -> bool:
+        """An :meth:`update` now would write (callers skip building the text otherwise)."""
+        return time.perf_counter() - self._last >= self.every_s
+
     def update(self, done: float, text: str, force: bool = False) -> None:
         now = time.perf_counter()
         if not force and now - self._last < self.every_s:

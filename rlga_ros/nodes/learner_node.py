@@ -226,6 +226,19 @@ class LearnerNode(spinning.ShellNode):
         )
         self.announce_ready(self.cfg.algo)
 
+    def _warm_up(self) -> None:
+        """Load the compiled judge's kernels (numba, from its cache) before the first command, not inside
+        the first convergence check, where it stalled one lock-step cycle (~0.5 s of CPU; a first
+        compile without a cache ~8 s). After the readiness line: the launcher's ready wait is not held up."""
+        from ..core import compiled
+
+        if self.cfg.convergence.rollouts == "compiled" and compiled.HAVE_NUMBA and self.cfg.task == "wall_following":
+            t0, c0 = time.perf_counter(), time.process_time()
+            compiled.warm_up()
+            self.get_logger().info(
+                f"compiled judge ready in {time.perf_counter() - t0:.2f} s wall, {time.process_time() - c0:.2f} s CPU"
+            )
+
     def _resume(self):
         """``resume:=true``: rebuild the run of out_dir's checkpoint, re-execute it headless, verify it."""
         try:
@@ -289,8 +302,9 @@ class LearnerNode(spinning.ShellNode):
         if now - self._matched_at < self.p.settle_s:
             return
         self._start_timer.cancel()
+        self._warm_up()
         self.phase = "learning"
-        self._t_first = now
+        self._t_first = now = time.monotonic()
         self.get_logger().info("graph ready: sending the first command")
         if self.resumed and self.resumed.last_obs is not None and self._first is not None:
             ns, pose = self._first
@@ -363,7 +377,8 @@ class LearnerNode(spinning.ShellNode):
         cmd = self.session.observe(obs)
         self.ckpt.observed(obs)
         self.core_s += time.perf_counter() - t0
-        self.bar.update(self.session.minutes, describe(self.session))
+        if self.bar.due():  # the text only when it is written (every 2 s; not every cycle)
+            self.bar.update(self.session.minutes, describe(self.session))
         if cmd is None:
             self.on_finished()
         else:
