@@ -300,8 +300,8 @@ def measure_nomad(args, policy: Path, tmp: Path, dom: list[str], out, env: dict)
 
 #: where a profiled function's own time goes: the first (substring of its file or name, category) that matches
 _CATEGORIES = (
-    ("method 'publish'", "publish (serialise + DDS write)"),
-    ("spin_once", "executor (C++ wait, take, deserialise)"),
+    ("_rclpy_pybind11.publish", "rclpy C: publish (serialise + DDS write)"),
+    ("_rclpy_pybind11.spin_once", "rclpy C: executor (take, convert to Python, DDS)"),
     ("rclpy", "rclpy Python (executor, timers, ...)"),
     ("/msg/_", "message classes (construct, field setters)"),
     ("/srv/_", "message classes (construct, field setters)"),
@@ -334,7 +334,7 @@ def profile_summary(files: list[Path], cycles: int, top: int = 12) -> list[tuple
         funcs.append((tt, f"{short}:{line}({name})" if short else name))
     total = sum(cats.values())
     n = max(1, cycles)
-    rows = [(f"total under cProfile", 1e3 * total / n)]
+    rows = [("total under cProfile", 1e3 * total / n)]
     rows += [(f"[{c}]", 1e3 * v / n) for c, v in sorted(cats.items(), key=lambda kv: -kv[1])]
     rows += [(f"  {w}", 1e3 * tt / n) for tt, w in sorted(funcs, reverse=True)[:top]]
     return rows

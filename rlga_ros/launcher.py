@@ -248,7 +248,10 @@ def node_commands(args) -> dict[str, list[str]]:
         if "sim" in cmds:
             cmds["sim"] += ["-p", "wait_for_recorder:=true"]  # the bag starts at the start-up cycle
         # first: it is subscribed before any other node publishes, and it is stopped last
-        cmds = {RECORDER: [sys.executable, "-m", "rlga_ros.nodes.recorder_node", "--ros-args", *common, *sim_time, *rec], **cmds}
+        cmds = {
+            RECORDER: [sys.executable, "-m", "rlga_ros.nodes.recorder_node", "--ros-args", *common, *sim_time, *rec],
+            **cmds,
+        }
     return cmds
 
 

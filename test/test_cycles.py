@@ -217,7 +217,12 @@ def _state(a):
     keys = ("complete", "dropped", "late", "duplicates", "resyncs", "filled", "_late_run", "last_ns")
     st = [getattr(a, k, None) for k in keys]
     if isinstance(a, StampAssembler):
-        st.append(sorted((ns, tuple(c.have), tuple(np.nan_to_num(c.ranges, nan=-9)), tuple(c.extras)) for ns, c in a.pending.items()))
+        st.append(
+            sorted(
+                (ns, tuple(c.have), tuple(np.nan_to_num(c.ranges, nan=-9)), tuple(c.extras))
+                for ns, c in a.pending.items()
+            )
+        )
     return st
 
 

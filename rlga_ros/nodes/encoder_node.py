@@ -14,6 +14,7 @@ stamp: ``name=['som_state']``, ``position=[float(state)]``. Encoding is the core
 
 from __future__ import annotations
 
+import functools
 import sys
 import time
 from dataclasses import dataclass
@@ -22,7 +23,7 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState, Range
 
-from ..core import contract
+from ..core import cdr, contract
 from ..core.cycles import CycleConfig, make_assembler
 from ..core.fields import param
 from ..core.learning import resolve_som
@@ -95,12 +96,14 @@ def frame_index(p) -> contract.FrameIndex:
     return contract.FrameIndex(contract.sonar_frame_ids(p.sonar_frame_format, [x for x in p.sonar_frame_ids if x]))
 
 
-def subscribe_sonars(node, p, qos, on_reading, on_ring=None) -> None:
+def subscribe_sonars(node, p, qos, on_reading, on_ring=None, raw: bool = False) -> None:
     """Subscribe the 16 transducers per ``p`` (layout, topic/prefix, frame ids): ``on_reading(ns, index,
     value)`` per reading, ``value`` in metres with REP 117 applied (NaN = invalid); with ``on_ring``, a
-    ring scan's 16 readings go to ``on_ring(ns, values)`` in one call (the assemblers' ``add_ring``)."""
+    ring scan's 16 readings go to ``on_ring(ns, values)`` in one call (the assemblers' ``add_ring``);
+    ``raw``: messages read from their bytes (:mod:`rlga_ros.core.cdr`, the same values)."""
+    sub = functools.partial(messages.subscribe_decoded, node, Range) if raw else None
     if p.sonar_layout == "scan":
-        subscribe_scan(node, contract.scan_topic(p.sonar_topic), qos, on_reading, on_ring)
+        subscribe_scan(node, contract.scan_topic(p.sonar_topic), qos, on_reading, on_ring, raw)
         return
     if p.sonar_layout == "single_topic":
         index = frame_index(p)
@@ -118,15 +121,17 @@ def subscribe_sonars(node, p, qos, on_reading, on_ring=None) -> None:
                 return
             on_reading(contract.stamp_ns(msg.header.stamp), i, contract.reading(msg))
 
-        node.create_subscription(Range, p.sonar_topic, cb, qos)
+        if sub is not None:
+            sub(p.sonar_topic, cdr.range_msg, cb, qos)
+        else:
+            node.create_subscription(Range, p.sonar_topic, cb, qos)
     else:
         for i, topic in enumerate(contract.sonar_topics("per_topic", p.sonar_topic)):
-            node.create_subscription(
-                Range,
-                topic,
-                lambda msg, i=i: on_reading(contract.stamp_ns(msg.header.stamp), i, contract.reading(msg)),
-                qos,
-            )
+            cb = lambda msg, i=i: on_reading(contract.stamp_ns(msg.header.stamp), i, contract.reading(msg))  # noqa: E731
+            if sub is not None:
+                sub(topic, cdr.range_msg, cb, qos)
+            else:
+                node.create_subscription(Range, topic, cb, qos)
 
 
 class EncoderNode(spinning.ShellNode):
@@ -147,7 +152,7 @@ class EncoderNode(spinning.ShellNode):
         self.invalid = 0
         self.state_pub = self.create_publisher(JointState, "state", messages.command_qos(self.p.mode))
         subscribe_sonars(
-            self, self.p, messages.sensor_qos(self.p.sensor_qos, self.p.mode), self.on_reading, self.on_ring
+            self, self.p, messages.sensor_qos(self.p.sensor_qos, self.p.mode), self.on_reading, self.on_ring, raw=True
         )
         self._reported = (0, 0)
         if self.p.cycle.assembly == "window":  # close rings whose last readings were dropped

@@ -24,6 +24,7 @@ from the sim's current cycle (a sim started with ``resume:=out_dir`` continues b
 
 from __future__ import annotations
 
+import functools
 import json
 import sys
 import time
@@ -38,7 +39,7 @@ from rclpy.clock import Clock, ClockType
 from sensor_msgs.msg import JointState, Range
 from std_srvs.srv import Trigger
 
-from ..core import artifacts, checkpoint, contract
+from ..core import artifacts, cdr, checkpoint, contract
 from ..core import exit_codes as ec
 from ..core.config import LearningConfig, learning_config_from_mapping, param
 from ..core.env import make_observation
@@ -184,11 +185,12 @@ class LearnerNode(spinning.ShellNode):
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, "initialpose", qc)
         self.status_pub = self.create_publisher(DiagnosticArray, "learner/status", 10)
         self.cycles = contract.StampAssembler(extras=("bumper", "odom", "state"))
-        subscribe_sonars(self, self.p, qs, self.on_reading, self.on_ring)
+        subscribe_sonars(self, self.p, qs, self.on_reading, self.on_ring, raw=True)
+        sub = functools.partial(messages.subscribe_decoded, self)  # read from the bytes: core/cdr.py
         self.inputs = [
-            self.create_subscription(Range, "bumper", self.on_bumper, qs),
-            self.create_subscription(Odometry, "odom", self.on_odom, qs),
-            self.create_subscription(JointState, "state", self.on_state, qc),
+            sub(Range, "bumper", cdr.range_msg, self.on_bumper, qs),
+            sub(Odometry, "odom", cdr.odometry, self.on_odom, qs),
+            sub(JointState, "state", cdr.joint_state, self.on_state, qc),
         ]
         self.create_service(Trigger, "~/save", self.on_save)
         self._recorder_matched = False

@@ -20,7 +20,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.time import Time as RclpyTime
 from sensor_msgs.msg import JointState, Range
 
-from ..core import contract
+from ..core import cdr, contract
 from ..core.contract import RECORDER_MATCHED, STATE_JOINT, QosSpec
 from ..core.maps import Pose
 from ..core.wire import yaw_to_quaternion
@@ -65,6 +65,27 @@ def sensor_qos(choice: str, mode: str) -> QoSProfile:
     """Sensor topics. ``auto``: reliable in lock-step, sensor data (best effort, a queue of 64 instead of
     ``qos_profile_sensor_data``'s 5: one cycle is a burst of 16 Range messages) in real time."""
     return qos_profile(contract.sensor_qos(choice, mode))
+
+
+# --------------------------------------------------------------------------------------------------
+# Raw subscriptions
+
+
+def subscribe_decoded(node, msg_type, topic: str, decode, callback, qos):
+    """A ``raw`` subscription whose callback gets ``decode(bytes)`` (a :mod:`rlga_ros.core.cdr` view with
+    the message's attribute names) instead of an rclpy message object; bytes ``decode`` does not handle
+    are deserialised by rclpy. Why: rclpy builds every nested message object on receipt, several
+    times over, which in the lock-step graph is a large part of a cycle (docs/TOPICS.md)."""
+    from rclpy.serialization import deserialize_message
+
+    def cb(raw: bytes) -> None:
+        try:
+            msg = decode(raw)
+        except cdr.CdrError:
+            msg = deserialize_message(raw, msg_type)
+        callback(msg)
+
+    return node.create_subscription(msg_type, topic, cb, qos, raw=True)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -28,8 +28,9 @@ from typing import Callable
 
 from sensor_msgs.msg import LaserScan
 
+from ..core import cdr
 from ..core.contract import N_SONARS, scan_readings, scan_topic, stamp_ns
-from .messages import ns_stamp
+from .messages import ns_stamp, subscribe_decoded
 
 __all__ = ["scan_msg", "scan_readings", "scan_topic", "subscribe_scan"]
 
@@ -54,9 +55,11 @@ def subscribe_scan(
     qos,
     on_reading: Callable[[int, int, float], None],
     on_ring: Callable[[int, list[float]], None] | None = None,
+    raw: bool = False,
 ) -> None:
     """One LaserScan subscription that hands its 16 readings to ``on_ring(ns, values)`` in one call, or
-    without ``on_ring`` each to ``on_reading(ns, index, value)``."""
+    without ``on_ring`` each to ``on_reading(ns, index, value)``; ``raw``: read from the message's bytes
+    (:func:`rlga_ros.core.cdr.laser_scan`, the same values)."""
     refused: set[int] = set()
 
     def cb(msg: LaserScan) -> None:
@@ -76,4 +79,7 @@ def subscribe_scan(
         for i, v in enumerate(scan_readings(msg)):
             on_reading(ns, i, v)
 
-    node.create_subscription(LaserScan, topic, cb, qos)
+    if raw:
+        subscribe_decoded(node, LaserScan, topic, cdr.laser_scan, cb, qos)
+    else:
+        node.create_subscription(LaserScan, topic, cb, qos)

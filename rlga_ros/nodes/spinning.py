@@ -177,8 +177,8 @@ def _spin(factory: Callable[[], ShellNode], prog: str, signals: StopOnSignal) ->
 
 
 def _profiler(prog: str):
-    """``RLGA_PROFILE=DIR``: cProfile the spin loop (every callback) in thread CPU time, written to ``DIR/<prog>-<pid>.prof``
-    when it ends; returns the function that writes it (None without the variable).
+    """``RLGA_PROFILE=DIR``: cProfile the spin loop (every callback) in thread CPU time, written to
+    ``DIR/<prog>-<pid>.prof`` when it ends; returns the function that writes it (None without the variable).
 
     Why: the graph's CPU per cycle is split over three processes; ``rlga bench-graph --profile DIR``
     sets the variable for the nodes and prints where each process's time goes (docs/TOPICS.md)."""

@@ -1,0 +1,120 @@
+"""core.cdr reads the per-cycle messages from their bytes exactly as rclpy deserialises them."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+
+from rlga_ros.core import cdr, contract  # noqa: E402
+
+
+def _f32(rng, n=None):
+    special = [math.inf, -math.inf, math.nan, 0.0, -0.0, 1e-40]
+    x = rng.uniform(-10, 10, n if n is not None else 1).astype(np.float32).astype(float).tolist()
+    for i in range(len(x)):
+        if rng.random() < 0.15:
+            x[i] = special[int(rng.integers(len(special)))]
+    return x if n is not None else x[0]
+
+
+def _same(a, b):
+    return (math.isnan(a) and math.isnan(b)) or (a == b and math.copysign(1, a) == math.copysign(1, b))
+
+
+def _name(rng):
+    return "".join(rng.choice(list("abc_/01"), int(rng.integers(0, 12))))
+
+
+def _header(m, rng):
+    m.header.stamp.sec = int(rng.integers(0, 2**31))
+    m.header.stamp.nanosec = int(rng.integers(0, 10**9))
+    m.header.frame_id = _name(rng)
+
+
+def _same_header(v, m):
+    assert contract.stamp_ns(v.header.stamp) == contract.stamp_ns(m.header.stamp)
+    assert v.header.frame_id == m.header.frame_id
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_views_equal_rclpy_messages(seed):
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState, LaserScan, Range
+
+    rng = np.random.default_rng(seed)
+    for _ in range(60):
+        s = LaserScan()
+        _header(s, rng)
+        s.range_min, s.range_max, s.angle_increment = _f32(rng), _f32(rng), _f32(rng)
+        s.ranges = _f32(rng, int(rng.integers(0, 20)))
+        s.intensities = _f32(rng, int(rng.integers(0, 3)))
+        m = deserialize_message(serialize_message(s), LaserScan)
+        v = cdr.laser_scan(serialize_message(s))
+        _same_header(v, m)
+        assert all(_same(a, b) for a, b in zip((v.range_min, v.range_max), (m.range_min, m.range_max)))
+        assert len(v.ranges) == len(m.ranges) and all(_same(a, b) for a, b in zip(v.ranges, m.ranges))
+        if len(m.ranges) == 16:
+            assert all(_same(a, b) for a, b in zip(contract.scan_readings(v), contract.scan_readings(m)))
+
+        r = Range()
+        _header(r, rng)
+        r.radiation_type = int(rng.integers(0, 2))
+        r.field_of_view, r.min_range, r.max_range, r.range, r.variance = (_f32(rng) for _ in range(5))
+        m = deserialize_message(serialize_message(r), Range)
+        v = cdr.range_msg(serialize_message(r))
+        _same_header(v, m)
+        assert v.radiation_type == m.radiation_type
+        for k in ("field_of_view", "min_range", "max_range", "range"):
+            assert _same(getattr(v, k), getattr(m, k)), k
+        assert _same(contract.reading(v), contract.reading(m)) and contract.bumper_pressed(
+            v
+        ) == contract.bumper_pressed(m)
+
+        o = Odometry()
+        _header(o, rng)
+        o.child_frame_id = _name(rng)
+        p, t = o.pose.pose, o.twist.twist
+        p.position.x, p.position.y, p.position.z = rng.normal(size=3).tolist()
+        p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = rng.normal(size=4).tolist()
+        t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z = rng.normal(size=6).tolist()
+        o.pose.covariance = rng.normal(size=36)
+        o.twist.covariance = rng.normal(size=36)
+        m = deserialize_message(serialize_message(o), Odometry)
+        v = cdr.odometry(serialize_message(o))
+        _same_header(v, m)
+        assert v.child_frame_id == m.child_frame_id
+        assert contract.odom_value(v) == contract.odom_value(m)
+        assert tuple(v.pose.pose.position) == (m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z)
+        assert v.twist.twist.angular.z == m.twist.twist.angular.z
+
+        j = JointState()
+        _header(j, rng)
+        j.name = [_name(rng) for _ in range(int(rng.integers(0, 3)))] or (["som_state"] if rng.random() < 0.5 else [])
+        j.position = rng.integers(0, 50, int(rng.integers(0, 3))).astype(float).tolist()
+        j.velocity = rng.normal(size=int(rng.integers(0, 2))).tolist()
+        m = deserialize_message(serialize_message(j), JointState)
+        v = cdr.joint_state(serialize_message(j))
+        _same_header(v, m)
+        assert v.name == list(m.name) and list(v.position) == list(m.position)
+        assert contract.state_of(v) == contract.state_of(m)
+
+
+def test_bad_bytes_raise_cdr_error():
+    from sensor_msgs.msg import LaserScan
+
+    good = serialize_message(LaserScan())
+    for bad in (b"", b"\x00\x07\x00\x00" + good[4:], good[:10], good[:-8] if len(good) > 40 else good[:20]):
+        with pytest.raises(cdr.CdrError):
+            cdr.laser_scan(bad)
+    s = LaserScan()
+    s.ranges = [1.0] * 16
+    b = bytearray(serialize_message(s))
+    b[-8 - 64 : -8] = b""  # ranges count says 16, the bytes are gone
+    with pytest.raises(cdr.CdrError):
+        cdr.laser_scan(bytes(b))
