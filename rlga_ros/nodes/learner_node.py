@@ -230,16 +230,22 @@ class LearnerNode(spinning.ShellNode):
 
     def _warm_up(self) -> None:
         """Load the compiled judge's kernels (numba, from its cache) before the first command, not inside
-        the first convergence check, where it stalled one lock-step cycle (~0.5 s of CPU; a first
-        compile without a cache ~8 s). After the readiness line: the launcher's ready wait is not held up."""
+        the first convergence check, where it stalled one lock-step cycle (~0.6 s of CPU; a first compile
+        without a cache ~8 s). A throw-away judge of the run's own maps and arrays (the run's read-only
+        state table is another numba type than a fresh one) runs 5 steps; the run's judge is not touched.
+        After the readiness line: the launcher's ready wait is not held up."""
         from ..core import compiled
 
-        if self.cfg.convergence.rollouts == "compiled" and compiled.HAVE_NUMBA and self.cfg.task == "wall_following":
-            t0, c0 = time.perf_counter(), time.process_time()
-            compiled.warm_up()
-            self.get_logger().info(
-                f"compiled judge ready in {time.perf_counter() - t0:.2f} s wall, {time.process_time() - c0:.2f} s CPU"
-            )
+        ro = getattr(getattr(self.session, "check", None), "rollouts", None)
+        if ro is None or ro.backend != "compiled" or not compiled.supports(ro.task, None):
+            return
+        t0, c0 = time.perf_counter(), time.process_time()
+        judge = compiled.CompiledJudge(ro.world, ro.encoder, ro.task, ro.actions, ro.robot, ro.sonar)
+        for record in (False, True):
+            judge.run(np.zeros(judge.n_states, dtype=np.int64), ro.world.starts[0], 1, 5, record=record)
+        self.get_logger().info(
+            f"compiled judge loaded in {time.perf_counter() - t0:.2f} s wall, {time.process_time() - c0:.2f} s CPU"
+        )
 
     def _resume(self):
         """``resume:=true``: rebuild the run of out_dir's checkpoint, re-execute it headless, verify it."""
