@@ -44,6 +44,7 @@ def _same_header(v, m):
 
 @pytest.mark.parametrize("seed", range(5))
 def test_views_equal_rclpy_messages(seed):
+    from geometry_msgs.msg import Twist
     from nav_msgs.msg import Odometry
     from sensor_msgs.msg import JointState, LaserScan, Range
 
@@ -92,6 +93,12 @@ def test_views_equal_rclpy_messages(seed):
         assert contract.odom_value(v) == contract.odom_value(m)
         assert tuple(v.pose.pose.position) == (m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z)
         assert v.twist.twist.angular.z == m.twist.twist.angular.z
+
+        tw = Twist()
+        tw.linear.x, tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y, tw.angular.z = _f32(rng, 6)
+        m = deserialize_message(serialize_message(tw), Twist)
+        v = cdr.twist(serialize_message(tw))
+        assert _same(v.linear.x, m.linear.x) and _same(v.angular.z, m.angular.z) and _same(v.linear.y, m.linear.y)
 
         j = JointState()
         _header(j, rng)

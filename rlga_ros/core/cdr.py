@@ -19,7 +19,7 @@ from __future__ import annotations
 import struct
 from typing import NamedTuple
 
-__all__ = ["CdrError", "laser_scan", "range_msg", "odometry", "joint_state"]
+__all__ = ["CdrError", "laser_scan", "range_msg", "odometry", "joint_state", "twist"]
 
 
 class CdrError(ValueError):
@@ -102,7 +102,7 @@ class _Reader:
 
     def __init__(self, buf: bytes):
         e = _ENDIAN.get(bytes(buf[:2]))
-        if e is None or len(buf) < 12:
+        if e is None or len(buf) < 8:
             raise CdrError(f"not a CDR message (encapsulation {bytes(buf[:4]).hex()}, {len(buf)} bytes)")
         self.b, self.p, self.e = buf, 4, e
 
@@ -186,3 +186,10 @@ def odometry(buf: bytes) -> OdometryView:
     pose = Pose(Vector3(p[0], p[1], p[2]), Quaternion(p[3], p[4], p[5], p[6]))
     twist = Twist(Vector3(t[0], t[1], t[2]), Vector3(t[3], t[4], t[5]))
     return OdometryView(h, child, _WithCovariance(pose=pose), _WithCovariance(twist=twist))
+
+
+def twist(buf: bytes) -> Twist:
+    """``geometry_msgs/Twist`` (``cmd_vel``): linear and angular."""
+    r = _Reader(buf)
+    t = r.take("6d", 48, 8)
+    return Twist(Vector3(t[0], t[1], t[2]), Vector3(t[3], t[4], t[5]))

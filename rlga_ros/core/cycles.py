@@ -87,12 +87,13 @@ class CycleConfig:
 class Cycle:
     """One assembled ring cycle: 16 ranges (NaN where a reading was NaN), its stamp, extras by key."""
 
-    __slots__ = ("ns", "ranges", "have", "extras", "filled", "oldest_ns", "arrived")
+    __slots__ = ("ns", "ranges", "have", "n_have", "extras", "filled", "oldest_ns", "arrived")
 
     def __init__(self, ns: int):
         self.ns = ns
         self.ranges = np.full(N_SONARS, np.nan)
         self.have = np.zeros(N_SONARS, dtype=bool)
+        self.n_have = 0  # == have.sum(), kept by StampAssembler (a count is cheaper than have.all())
         self.extras: dict[str, Any] = {}
         self.filled = 0  # transducers filled with their last reading (missing: last)
         self.oldest_ns = ns  # oldest reading used
@@ -194,6 +195,8 @@ class StampAssembler(_Counts):
             return None
         if c.have[index]:
             self.duplicates += 1
+        else:
+            c.n_have += 1
         c.have[index] = True
         c.ranges[index] = value
         return self._check(c)
@@ -210,6 +213,7 @@ class StampAssembler(_Counts):
             return _one_by_one(self, ns, values, now)
         c = self._get(ns)
         c.have[:] = True
+        c.n_have = N_SONARS
         c.ranges[:] = values
         c = self._check(c)
         return [] if c is None else [c]
@@ -224,7 +228,7 @@ class StampAssembler(_Counts):
         return self._check(c)
 
     def _check(self, c: Cycle) -> Cycle | None:
-        if not c.have.all() or len(c.extras) < len(self.extras):
+        if c.n_have < N_SONARS or len(c.extras) < len(self.extras):
             return None
         del self.pending[c.ns]
         for ns in [k for k in self.pending if (k < c.ns and self.drop_older) or k - c.ns > self.resync_ns]:
@@ -350,6 +354,7 @@ class WindowAssembler(_Counts):
         cyc = Cycle(int(self.open_ns.max()))
         cyc.ranges[:] = self.open_val
         cyc.have[:] = True
+        cyc.n_have = N_SONARS
         cyc.filled = filled
         cyc.oldest_ns = int(self.open_ns.min())
         at = self.open_at[self.open]

@@ -182,6 +182,7 @@ class LearnerNode(spinning.ShellNode):
         qs = messages.sensor_qos(self.p.sensor_qos, self.p.mode)
         qc = messages.command_qos(self.p.mode)
         self.cmd_pub = self.create_publisher(Twist, "cmd_vel", qc)
+        self._twist = messages.twist_msg(0.0, 0.0)
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, "initialpose", qc)
         self.status_pub = self.create_publisher(DiagnosticArray, "learner/status", 10)
         self.cycles = contract.StampAssembler(extras=("bumper", "odom", "state"))
@@ -341,7 +342,9 @@ class LearnerNode(spinning.ShellNode):
         self._issued_at = time.monotonic()
         self._stall_warned = False
         if isinstance(cmd, Act):
-            self.cmd_pub.publish(messages.twist_msg(*self.run.actions.command(cmd.action)))
+            v, w = self.run.actions.command(cmd.action)
+            self._twist.linear.x, self._twist.angular.z = float(v), float(w)  # one Twist, refilled
+            self.cmd_pub.publish(self._twist)
         elif isinstance(cmd, Teleport):
             self.pose_pub.publish(messages.initialpose_msg(cmd.pose))
         else:

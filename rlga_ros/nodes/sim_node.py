@@ -33,7 +33,7 @@ from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import LaserScan, Range
 
-from ..core import contract, frames
+from ..core import cdr, contract, frames
 from ..core.fields import param
 from ..core.maps import Pose
 from ..core.simulator import RobotConfig, SensorFrame, Simulator
@@ -194,7 +194,7 @@ class SimNode(spinning.ShellNode):
         self.odom_pub = self.create_publisher(Odometry, "odom", sq)
         self.clock_pub = self.create_publisher(ClockMsg, "/clock", messages.command_qos(self.p.mode))
         self._cycle_messages()
-        self.create_subscription(Twist, "cmd_vel", self.on_cmd_vel, cq)
+        messages.subscribe_decoded(self, Twist, "cmd_vel", cdr.twist, self.on_cmd_vel, cq)  # bytes: core/cdr.py
         self.markers = None
         if self.p.markers:
             self.markers = mk.RobotMarkers(
@@ -386,7 +386,7 @@ class SimNode(spinning.ShellNode):
         self._last_pub = time.monotonic()
 
     # -- inputs ----------------------------------------------------------------------------------
-    def on_cmd_vel(self, msg: Twist) -> None:
+    def on_cmd_vel(self, msg) -> None:  # a Twist or its core.cdr view
         v, w = float(msg.linear.x), float(msg.angular.z)
         if not (math.isfinite(v) and math.isfinite(w)):
             self.rejected += 1
