@@ -9,6 +9,7 @@ once, so a callback that is publishing at that moment fails: FATAL "Exception in
 
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
@@ -141,6 +142,9 @@ def _spin(factory: Callable[[], ShellNode], prog: str, signals: StopOnSignal) ->
         node = factory()
         executor = make_executor()
         executor.add_node(node)
+        # start-up's objects (modules, maps, SOM, compiled kernels) out of the collector's way: its full
+        # passes during the run then walk only what the run allocates
+        gc.freeze()
         prof = _profiler(prog)
         try:
             # spin_once in a loop: EventsExecutor.spin_until_future_complete hangs in Jazzy's rclpy 7.1
