@@ -312,6 +312,7 @@ _CATEGORIES = (
     ("rlga_ros/core/cycles", "cycle assembly"),
     ("rlga_ros/core/contract", "cycle assembly"),
     ("rlga_ros/core/wire", "node shells (wire, parameters, callbacks)"),
+    ("rlga_ros/core/cdr", "reading messages from their bytes (core/cdr.py)"),
     ("rlga_ros/progress", "progress line"),
     ("rlga_ros/core", "core (sim, SOM, learner, checks)"),
     ("pymunk", "core (sim, SOM, learner, checks)"),
@@ -335,6 +336,9 @@ def profile_summary(files: list[Path], cycles: int, top: int = 12) -> list[tuple
     total = sum(cats.values())
     n = max(1, cycles)
     rows = [("total under cProfile", 1e3 * total / n)]
+    warm = sum(v[3] for k, v in st.stats.items() if k[2] == "_warm_up")  # the learner's, before cycle 1
+    if warm:
+        rows.append(("  of it once before the first cycle (learner _warm_up: numba import, cache)", 1e3 * warm / n))
     rows += [(f"[{c}]", 1e3 * v / n) for c, v in sorted(cats.items(), key=lambda kv: -kv[1])]
     rows += [(f"  {w}", 1e3 * tt / n) for tt, w in sorted(funcs, reverse=True)[:top]]
     return rows
