@@ -15,7 +15,7 @@ from rlga_ros.core import cdr, contract  # noqa: E402
 
 
 def _f32(rng, n=None):
-    special = [math.inf, -math.inf, math.nan, 0.0, -0.0, 1e-40]
+    special = [math.inf, -math.inf, math.nan, 0.0, -0.0, float(np.float32(1e-40))]
     x = rng.uniform(-10, 10, n if n is not None else 1).astype(np.float32).astype(float).tolist()
     for i in range(len(x)):
         if rng.random() < 0.15:
@@ -125,3 +125,81 @@ def test_bad_bytes_raise_cdr_error():
     b[-8 - 64 : -8] = b""  # ranges count says 16, the bytes are gone
     with pytest.raises(cdr.CdrError):
         cdr.laser_scan(bytes(b))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_templates_give_the_messages_rclpy_serialises(seed):
+    """A Template with its numbers overwritten deserialises (by rclpy) to the message filled with them."""
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState, LaserScan, Range
+
+    from rlga_ros.core.maps import Pose
+    from rlga_ros.core.wire import yaw_to_quaternion
+    from rlga_ros.nodes import messages
+    from rlga_ros.nodes.sonar_scan import scan_msg
+
+    try:  # a bag reader checks the message size exactly (rclpy's serialize_message can pad the end)
+        from rosbags.typesys import Stores, get_typestore
+
+        strict = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr
+    except ImportError:  # pragma: no cover - rosbags is in the test extra
+        strict = None
+    rng = np.random.default_rng(seed)
+    frame = _name(rng) or "base_link"
+    scan = scan_msg(0, frame, 0.15, 6.5, 0.3)
+    scan.ranges = [0.0] * 16
+    ts = cdr.Template("laser_scan", serialize_message(scan))
+    rs = [
+        cdr.Template("range", serialize_message(m))
+        for m in messages.range_msgs(0, [frame, "sonar_03"], 0.4, 0.15, 6.5, 0.01)
+    ]
+    od = cdr.Template("odometry", serialize_message(messages.odom_msg(0, Pose(0, 0, 0), 0, 0, _name(rng), frame)))
+    ck = cdr.Template("clock", serialize_message(Clock()))
+    js = cdr.Template("joint_state", serialize_message(messages.state_msg(0, 0)))
+    tw = cdr.Template("twist", serialize_message(messages.twist_msg(0.0, 0.0)))
+    for _ in range(50):
+        ns = int(rng.integers(0, 2**31)) * 1_000_000_000 + int(rng.integers(0, 10**9))
+        vals = _f32(rng, 16)
+        ts.stamp(ns)
+        ts.floats("ranges", vals)
+        m = deserialize_message(ts.bytes(), LaserScan)
+        assert contract.stamp_ns(m.header.stamp) == ns and m.header.frame_id == frame
+        assert all(_same(a, b) for a, b in zip(m.ranges, vals)) and len(m.ranges) == 16
+        assert (m.range_min, m.range_max, m.scan_time) == (np.float32(0.15), np.float32(6.5), np.float32(0.3))
+
+        for t in rs:
+            v = _f32(rng)
+            t.stamp(ns)
+            t.floats("range", (v,))
+            m = deserialize_message(t.bytes(), Range)
+            assert contract.stamp_ns(m.header.stamp) == ns and _same(m.range, v)
+            assert (m.min_range, m.max_range) == (np.float32(0.15), np.float32(6.5)) and m.variance == np.float32(0.01)
+
+        p = Pose(*rng.normal(size=3).tolist())
+        v, w = rng.normal(size=2).tolist()
+        od.stamp(ns)
+        od.floats("pose", (p.x, p.y, 0.0, *yaw_to_quaternion(p.theta)), "d")
+        od.floats("twist", (v, 0.0, 0.0, 0.0, 0.0, w), "d")
+        want = messages.odom_msg(ns, p, v, w, "x", frame)
+        m = deserialize_message(od.bytes(), Odometry)
+        want.header.frame_id = m.header.frame_id
+        assert m == want and contract.odom_value(m) == contract.odom_value(want)
+
+        ck.stamp(ns)
+        assert contract.stamp_ns(deserialize_message(ck.bytes(), Clock).clock) == ns
+
+        s = int(rng.integers(0, 500))
+        js.stamp(ns)
+        js.floats("position", (float(s),), "d")
+        assert deserialize_message(js.bytes(), JointState) == messages.state_msg(ns, s)
+
+        tw.floats("twist", (v, 0.0, 0.0, 0.0, 0.0, w), "d")
+        assert deserialize_message(tw.bytes(), Twist) == messages.twist_msg(v, w)
+        if strict is not None:
+            for t, typ in ((ts, "LaserScan"), (rs[0], "Range"), (js, "JointState")):
+                strict(t.bytes(), f"sensor_msgs/msg/{typ}")
+            strict(od.bytes(), "nav_msgs/msg/Odometry")
+            strict(ck.bytes(), "rosgraph_msgs/msg/Clock")
+            strict(tw.bytes(), "geometry_msgs/msg/Twist")

@@ -193,3 +193,80 @@ def twist(buf: bytes) -> Twist:
     r = _Reader(buf)
     t = r.take("6d", 48, 8)
     return Twist(Vector3(t[0], t[1], t[2]), Vector3(t[3], t[4], t[5]))
+
+
+# --------------------------------------------------------------------------------------------------
+# Writing: a message serialised once (the template), then only its changing fields overwritten
+
+
+class Template:
+    """The CDR bytes of one message with its variable-length parts (frame ids, names, sequence lengths)
+    fixed, and the offsets of the fields a publisher changes every cycle.
+
+    Why: a node that publishes the same message every cycle with new numbers (the sim's scan, bumper,
+    odometry and ``/clock``; the encoder's state; the learner's ``cmd_vel``) need not turn Python
+    message objects into C structures and serialise them each time: overwriting the numbers in the
+    template's bytes gives what rclpy would serialise (the same fields; padding bytes are not
+    specified by CDR and differ between serialisations: ``test/test_cdr.py``). ``kind`` names the
+    layout: ``laser_scan`` (stamp, ranges), ``range`` (stamp, range), ``odometry`` (stamp, pose, twist),
+    ``clock`` (stamp), ``joint_state`` (stamp, position), ``twist`` (linear, angular)."""
+
+    __slots__ = ("buf", "e", "off", "n")
+
+    def __init__(self, kind: str, template: bytes):
+        r = _Reader(template)
+        self.e, self.off, self.n = r.e, {}, 0
+        if kind == "twist":
+            r.p += -(r.p - 4) % 8
+            self.off["twist"] = r.p
+            r.p += 48
+        elif kind == "clock":
+            self.off["stamp"] = 4
+            r.p += 8
+        else:
+            self.off["stamp"] = 4
+            r.header()
+            if kind == "laser_scan":
+                r.take("7f", 28, 4)
+                self.n = r.u32()
+                self.off["ranges"] = r.p
+                r.p += 4 * self.n
+                r.seq("f", 4)  # intensities
+            elif kind == "range":
+                r.byte()
+                r.take("4f", 16, 4)  # field_of_view, min_range, max_range, range
+                self.off["range"] = r.p - 4
+                r.p += 4  # variance
+            elif kind == "odometry":
+                r.string()
+                r.take("7d", 56, 8)  # pose.pose: position, orientation
+                self.off["pose"] = r.p - 56
+                self.off["twist"] = r.p + 36 * 8  # after pose.covariance
+                r.p = self.off["twist"] + 48 + 36 * 8
+            elif kind == "joint_state":
+                for _ in range(r.u32()):
+                    r.string()
+                self.n = r.u32()
+                r.p += -(r.p - 4) % 8
+                self.off["position"] = r.p
+                r.p += 8 * self.n
+                r.seq("d", 8)  # velocity
+                r.seq("d", 8)  # effort
+            else:
+                raise ValueError(f"no CDR template for {kind!r}")
+        if r.p > len(template):
+            raise CdrError(f"short CDR template for {kind}")
+        # rclpy's serialize_message may return a buffer longer than the message (JointState: 8 bytes);
+        # what a publisher sends, and what a bag reader checks, is the message's own size
+        self.buf = bytearray(template[: r.p])
+
+    def stamp(self, ns: int) -> None:
+        """``header.stamp`` (or a Clock's ``clock``) = ``ns`` nanoseconds (as rclpy's Time.to_msg, ns >= 0)."""
+        struct.pack_into(self.e + "iI", self.buf, 4, *divmod(int(ns), 1_000_000_000))
+
+    def floats(self, key: str, values, fmt: str = "f") -> None:
+        """Overwrite ``len(values)`` float32 (``fmt='f'``) or float64 (``'d'``) at field ``key``."""
+        struct.pack_into(f"{self.e}{len(values)}{fmt}", self.buf, self.off[key], *values)
+
+    def bytes(self) -> bytes:
+        return bytes(self.buf)

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState, Range
 
 from ..core import cdr, contract
@@ -151,7 +152,8 @@ class EncoderNode(spinning.ShellNode):
         self.cycles = make_assembler(self.p.cycle, self.p.robot.control_period, warn=self.get_logger().warn)
         self.invalid = 0
         self.state_pub = self.create_publisher(JointState, "state", messages.command_qos(self.p.mode))
-        self._state = messages.state_msg(0, 0)  # one message, refilled per cycle (publish serialises at once)
+        # the state message serialised once; per cycle its stamp and position are overwritten (core/cdr.py)
+        self._state = cdr.Template("joint_state", serialize_message(messages.state_msg(0, 0)))
         subscribe_sonars(
             self, self.p, messages.sensor_qos(self.p.sensor_qos, self.p.mode), self.on_reading, self.on_ring, raw=True
         )
@@ -186,10 +188,10 @@ class EncoderNode(spinning.ShellNode):
             bad = [i for i in range(contract.N_SONARS) if np.isnan(cyc.ranges[i])]
             self.get_logger().warn(f"dropped cycle at {cyc.ns * 1e-9:.3f} s: NaN reading from sonar(s) {bad}")
             return
-        m = self._state
-        m.header.stamp.sec, m.header.stamp.nanosec = divmod(cyc.ns, 1_000_000_000)  # ns >= 0 (contract.stamp_ns)
-        m.position[0] = float(self.encoder.encode(cyc.ranges))
-        self.state_pub.publish(m)
+        t = self._state
+        t.stamp(cyc.ns)
+        t.floats("position", (float(self.encoder.encode(cyc.ranges)),), "d")
+        self.state_pub.publish(t.bytes())
 
     def counts(self) -> str:
         a = self.cycles

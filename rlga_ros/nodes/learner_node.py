@@ -36,6 +36,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState, Range
 from std_srvs.srv import Trigger
 
@@ -182,7 +183,7 @@ class LearnerNode(spinning.ShellNode):
         qs = messages.sensor_qos(self.p.sensor_qos, self.p.mode)
         qc = messages.command_qos(self.p.mode)
         self.cmd_pub = self.create_publisher(Twist, "cmd_vel", qc)
-        self._twist = messages.twist_msg(0.0, 0.0)
+        self._twist = cdr.Template("twist", serialize_message(messages.twist_msg(0.0, 0.0)))
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, "initialpose", qc)
         self.status_pub = self.create_publisher(DiagnosticArray, "learner/status", 10)
         self.cycles = contract.StampAssembler(extras=("bumper", "odom", "state"))
@@ -343,8 +344,8 @@ class LearnerNode(spinning.ShellNode):
         self._stall_warned = False
         if isinstance(cmd, Act):
             v, w = self.run.actions.command(cmd.action)
-            self._twist.linear.x, self._twist.angular.z = float(v), float(w)  # one Twist, refilled
-            self.cmd_pub.publish(self._twist)
+            self._twist.floats("twist", (float(v), 0.0, 0.0, 0.0, 0.0, float(w)), "d")  # core/cdr.py template
+            self.cmd_pub.publish(self._twist.bytes())
         elif isinstance(cmd, Teleport):
             self.pose_pub.publish(messages.initialpose_msg(cmd.pose))
         else:

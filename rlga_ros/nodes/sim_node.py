@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import LaserScan, Range
 
@@ -38,6 +39,7 @@ from ..core.fields import param
 from ..core.maps import Pose
 from ..core.simulator import RobotConfig, SensorFrame, Simulator
 from ..core.sonar import SonarConfig
+from ..core.wire import yaw_to_quaternion
 from . import diagnostics as diag
 from . import markers as mk
 from . import messages, parameters, spinning
@@ -320,25 +322,29 @@ class SimNode(spinning.ShellNode):
 
     # -- publishing ------------------------------------------------------------------------------
     def _cycle_messages(self) -> None:
-        """The messages of a cycle, built once and refilled every cycle (stamp, readings, pose).
+        """The messages of a cycle, serialised once; every cycle only their stamp, readings, pose and
+        twist are overwritten in the bytes (``core.cdr.Template``), which are published as they are.
 
-        Why: constructing an Odometry, a LaserScan (or 16 Range), a bumper Range and a Clock costs more
-        Python than filling them (nested message classes, numpy covariances); publish serialises at
-        once, so refilling the same objects sends the same bytes (docs/TOPICS.md, "What a cycle costs")."""
+        Why: building an Odometry, a LaserScan (or 16 Range), a bumper Range and a Clock, and rclpy
+        converting and serialising them, cost more than the sim step (docs/TOPICS.md, "What a cycle
+        costs"); subscribers receive the same fields either way (test_cdr, test_nodes_determinism)."""
         s, base = self.sonar_cfg, self.frames[frames.BASE]
         if self.scan_pub is not None:  # one LaserScan per ring (nodes/sonar_scan.py)
-            self._scan = scan_msg(0, base, s.min_range, s.max_range, self.period_ns * 1e-9)
-            self._sonar_msgs = [self._scan]
+            scan = scan_msg(0, base, s.min_range, s.max_range, self.period_ns * 1e-9)
+            scan.ranges = [0.0] * contract.N_SONARS
+            self._sonar_t = [cdr.Template("laser_scan", serialize_message(scan))]
         else:
-            self._scan = None
-            self._sonar_msgs = messages.range_msgs(
+            ranges = messages.range_msgs(
                 0, self.frame_ids, math.radians(s.field_of_view_deg), s.min_range, s.max_range, s.noise_sigma_m**2
             )
-        self._bumper = messages.bumper_msg(0, False, self.frames[frames.BUMPER])
-        self._odom = messages.odom_msg(0, Pose(0.0, 0.0, 0.0), 0.0, 0.0, self.frames[frames.ODOM], base)
-        self._clock_msg = ClockMsg()
-        self._stamps = [m.header.stamp for m in (*self._sonar_msgs, self._bumper, self._odom)] + [self._clock_msg.clock]
-        self._sonar = list(zip(self.sonar_pubs, self._sonar_msgs))
+            self._sonar_t = [cdr.Template("range", serialize_message(m)) for m in ranges]
+        self._bumper_t = cdr.Template(
+            "range", serialize_message(messages.bumper_msg(0, False, self.frames[frames.BUMPER]))
+        )
+        odom = messages.odom_msg(0, Pose(0.0, 0.0, 0.0), 0.0, 0.0, self.frames[frames.ODOM], base)
+        self._odom_t = cdr.Template("odometry", serialize_message(odom))
+        self._clock_t = cdr.Template("clock", serialize_message(ClockMsg()))
+        self._templates = [*self._sonar_t, self._bumper_t, self._odom_t, self._clock_t]
 
     def publish(self, frame: SensorFrame) -> None:
         self._frame = frame
@@ -348,18 +354,23 @@ class SimNode(spinning.ShellNode):
         no_echo = math.inf if self.p.no_echo == "rep117" else None
         # the core clips to [min_range, max_range]; max_range = no echo (consumers map +inf back to it)
         values = [no_echo if no_echo is not None and r >= s.max_range else float(r) for r in frame.ranges]
-        sec, nanosec = divmod(ns, 1_000_000_000)  # == rclpy Time(nanoseconds=ns).to_msg() for ns >= 0
-        for t in self._stamps:
-            t.sec, t.nanosec = sec, nanosec
-        if self._scan is not None:
-            self._scan.ranges = values
+        for t in self._templates:
+            t.stamp(ns)
+        if self.scan_pub is not None:
+            self._sonar_t[0].floats("ranges", values)
         else:
-            for m, v in zip(self._sonar_msgs, values):
-                m.range = v
-        self._bumper.range = -math.inf if frame.bumper else math.inf
-        messages.fill_odom(self._odom, frame.pose, *frame.velocity)
+            for t, v in zip(self._sonar_t, values):
+                t.floats("range", (v,))
+        self._bumper_t.floats("range", (-math.inf if frame.bumper else math.inf,))
+        p, (v, w) = frame.pose, frame.velocity
+        self._odom_t.floats("pose", (float(p.x), float(p.y), 0.0, *yaw_to_quaternion(float(p.theta))), "d")
+        self._odom_t.floats("twist", (float(v), 0.0, 0.0, 0.0, 0.0, float(w)), "d")
         # /clock last: the cycle's data is out before sim time reaches its stamp
-        self._last = [*self._sonar, (self.bumper_pub, self._bumper), (self.odom_pub, self._odom)]
+        self._last = [
+            *zip(self.sonar_pubs, (t.bytes() for t in self._sonar_t)),
+            (self.bumper_pub, self._bumper_t.bytes()),
+            (self.odom_pub, self._odom_t.bytes()),
+        ]
         if self.tf_pub is not None:
             p = frame.pose
             self._last.append(
@@ -377,7 +388,7 @@ class SimNode(spinning.ShellNode):
         if self.markers is not None and self.markers_pub.get_subscription_count():  # no viewer, no cost
             markers = self.markers.update(messages.ns_stamp(ns), frame.ranges, *frame.velocity)
             self._last.append((self.markers_pub, markers))
-        self._last.append((self.clock_pub, self._clock_msg))
+        self._last.append((self.clock_pub, self._clock_t.bytes()))
         self._send()
 
     def _send(self) -> None:
