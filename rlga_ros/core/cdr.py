@@ -94,7 +94,7 @@ class OdometryView(NamedTuple):
 
 
 _ENDIAN = {b"\x00\x01": "<", b"\x00\x00": ">"}
-_S = {(e, f): struct.Struct(e + f) for e in "<>" for f in ("iI", "I", "7f", "4f", "7d", "6d")}
+_S = {(e, f): struct.Struct(e + f) for e in "<>" for f in ("iI", "iII", "I", "7f", "4f", "7d", "6d")}
 
 
 class _Reader:
@@ -144,8 +144,15 @@ class _Reader:
         return v
 
     def header(self) -> Header:
-        sec, nanosec = self.take("iI", 8, 4)
-        return Header(Stamp(sec, nanosec), self.string())
+        """At the body's start (offset 4): stamp and frame_id in one unpack (the per-cycle hot path)."""
+        try:
+            sec, nanosec, n = _S[self.e, "iII"].unpack_from(self.b, 4)
+        except struct.error as err:
+            raise CdrError(f"short CDR message: {err}") from None
+        if n == 0 or 16 + n > len(self.b):
+            raise CdrError("bad CDR string")
+        self.p = 16 + n
+        return Header(Stamp(sec, nanosec), bytes(self.b[16 : 15 + n]).decode("utf-8", errors="replace"))
 
 
 def laser_scan(buf: bytes) -> ScanView:

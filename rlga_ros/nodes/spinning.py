@@ -146,9 +146,11 @@ def _spin(factory: Callable[[], ShellNode], prog: str, signals: StopOnSignal) ->
         # passes during the run then walk only what the run allocates
         gc.freeze()
         prof = _profiler(prog)
+        down: list[bool] = []  # the context was shut down (cheaper per event than context.ok())
+        executor.context.on_shutdown(lambda: down.append(True))
         try:
             # spin_once in a loop: EventsExecutor.spin_until_future_complete hangs in Jazzy's rclpy 7.1
-            while not signals.stop and not node.finished.done() and executor.context.ok():
+            while not signals.stop and not node.finished.done() and not down:
                 executor.spin_once(timeout_sec=0.1)
         finally:
             if prof is not None:
