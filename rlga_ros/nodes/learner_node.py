@@ -242,9 +242,13 @@ class LearnerNode(spinning.ShellNode):
         if ro is None or ro.backend != "compiled" or not compiled.supports(ro.task, None):
             return
         t0, c0 = time.perf_counter(), time.process_time()
-        judge = compiled.CompiledJudge(ro.world, ro.encoder, ro.task, ro.actions, ro.robot, ro.sonar)
-        for record in (False, True):
-            judge.run(np.zeros(judge.n_states, dtype=np.int64), ro.world.starts[0], 1, 5, record=record)
+        try:
+            judge = compiled.CompiledJudge(ro.world, ro.encoder, ro.task, ro.actions, ro.robot, ro.sonar)
+            for record in (False, True):
+                judge.run(np.zeros(judge.n_states, dtype=np.int64), ro.world.starts[0], 1, 5, record=record)
+        except Exception as e:  # only a speed-up: the first check then loads the kernels itself
+            self.get_logger().warn(f"could not load the compiled judge ahead of the first check: {e}")
+            return
         self.get_logger().info(
             f"compiled judge loaded in {time.perf_counter() - t0:.2f} s wall, {time.process_time() - c0:.2f} s CPU"
         )
