@@ -87,12 +87,13 @@ class CycleConfig:
 class Cycle:
     """One assembled ring cycle: 16 ranges (NaN where a reading was NaN), its stamp, extras by key."""
 
-    __slots__ = ("ns", "ranges", "have", "extras", "filled", "oldest_ns", "arrived")
+    __slots__ = ("ns", "ranges", "have", "n_have", "extras", "filled", "oldest_ns", "arrived")
 
     def __init__(self, ns: int):
         self.ns = ns
         self.ranges = np.full(N_SONARS, np.nan)
         self.have = np.zeros(N_SONARS, dtype=bool)
+        self.n_have = 0  # == have.sum(), kept by StampAssembler (a count is cheaper than have.all())
         self.extras: dict[str, Any] = {}
         self.filled = 0  # transducers filled with their last reading (missing: last)
         self.oldest_ns = ns  # oldest reading used
@@ -194,9 +195,28 @@ class StampAssembler(_Counts):
             return None
         if c.have[index]:
             self.duplicates += 1
+        else:
+            c.n_have += 1
         c.have[index] = True
         c.ranges[index] = value
         return self._check(c)
+
+    def add_ring(self, ns: int, values, now: float | None = None) -> list[Cycle]:
+        """The 16 readings of one stamp (a ring LaserScan) at once: exactly what :meth:`add_range` for
+        transducers 0..15 in order would do, and the cycles those calls would return.
+
+        Why: one call instead of 16 per cycle (the graph's lock-step rate). The fast path is a cycle
+        with no reading yet (a new stamp, or one that has only extras); anything else (late, a clock
+        jump, readings already there) goes reading by reading."""
+        c = self.pending.get(ns)
+        if (c is None and ns <= self.last_ns) or (c is not None and c.have.any()):
+            return _one_by_one(self, ns, values, now)
+        c = self._get(ns)
+        c.have[:] = True
+        c.n_have = N_SONARS
+        c.ranges[:] = values
+        c = self._check(c)
+        return [] if c is None else [c]
 
     def add(self, ns: int, key: str, value: Any) -> Cycle | None:
         c = self._get(ns)
@@ -208,7 +228,7 @@ class StampAssembler(_Counts):
         return self._check(c)
 
     def _check(self, c: Cycle) -> Cycle | None:
-        if not c.have.all() or len(c.extras) < len(self.extras):
+        if c.n_have < N_SONARS or len(c.extras) < len(self.extras):
             return None
         del self.pending[c.ns]
         for ns in [k for k in self.pending if (k < c.ns and self.drop_older) or k - c.ns > self.resync_ns]:
@@ -334,6 +354,7 @@ class WindowAssembler(_Counts):
         cyc = Cycle(int(self.open_ns.max()))
         cyc.ranges[:] = self.open_val
         cyc.have[:] = True
+        cyc.n_have = N_SONARS
         cyc.filled = filled
         cyc.oldest_ns = int(self.open_ns.min())
         at = self.open_at[self.open]
@@ -343,8 +364,21 @@ class WindowAssembler(_Counts):
         self.complete += 1
         return cyc
 
+    def add_ring(self, ns: int, values, now: float | None = None) -> list[Cycle]:
+        """The 16 readings of one stamp, as :meth:`add_range` for transducers 0..15 in order."""
+        return _one_by_one(self, ns, values, now)
+
     def add(self, ns: int, key: str, value: Any) -> Cycle | None:
         raise ValueError("the window rule assembles sonar only (bumper and odometry: their newest value)")
+
+
+def _one_by_one(assembler, ns: int, values, now: float | None) -> list[Cycle]:
+    out = []
+    for i, v in enumerate(values):
+        c = assembler.add_range(ns, i, v, now)
+        if c is not None:
+            out.append(c)
+    return out
 
 
 def make_assembler(
