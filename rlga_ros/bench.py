@@ -7,7 +7,9 @@ Three parts, CPU time beside wall time everywhere (this machine's wall time vari
   reference and, where numba is installed, for the compiled kernels (timed inside a compiled loop, as
   the rollout calls them), plus greedy judging rollouts (``convergence.rollouts``) of both backends;
 - the whole learning loop *with* its convergence checks (RL-GA and TTD, ``--loop-steps`` robot steps),
-  split into simulator, sonar, SOM, learner and checks, and end to end, for each judge backend;
+  split into simulator, sonar, SOM, learner and checks, and end to end, for each judge backend; and the
+  compiled learning loop (``learning.backend: compiled``) with its checks, split into kernel,
+  per-generation Python and checks;
 - the numba JIT: compile time in a fresh process with an empty cache, and the load time from the
   cache (``cache=True``) in a second one.
 """
@@ -271,21 +273,90 @@ def _loop(algo: str, backend: str, robot_steps: int, seed: int, split: bool) -> 
     return out
 
 
+def _compiled_loop(algo: str, robot_steps: int, seed: int) -> dict:
+    """The compiled learning loop (``learning.backend: compiled``) with its convergence checks (compiled
+    judge) for ``robot_steps`` robot steps or until it converges; split into the kernel (training
+    simulator + learner), the per-generation Python (mutable mask with χ, genetic operators, restarts)
+    and the checks (each a Python call around the judge's kernels: their wrappers cost nothing measurable)."""
+    import dataclasses
+
+    from .core.config import LearningConfig
+    from .core.learning import build_run
+
+    def make(steps):
+        cfg = LearningConfig(algo=algo)
+        cfg = dataclasses.replace(
+            cfg,
+            learning=dataclasses.replace(cfg.learning, backend="compiled"),
+            convergence=dataclasses.replace(
+                cfg.convergence, rollouts="compiled", budget_minutes=steps * cfg.robot.control_period / 60.0
+            ),
+        )
+        return build_run(cfg, seed)
+
+    make(200).run()  # load the kernels from the cache (or compile them) outside the timing
+    run = make(robot_steps)
+    sess = run.session
+    clocks = {k: _Clock() for k in ("kernel", "per-generation Python", "checks")}
+    for name, clock in (
+        ("_call", "kernel"),
+        ("_do_check", "checks"),
+        ("_explore_begin", "per-generation Python"),
+        ("_generation_end", "per-generation Python"),
+        ("_restart", "per-generation Python"),
+    ):
+        f = getattr(sess, name)
+
+        def timed(*a, _f=f, _c=clocks[clock], **kw):
+            with _c:
+                return _f(*a, **kw)
+
+        setattr(sess, name, timed)
+    total = _Clock()
+    with total:
+        sess.run()
+    n = sess.robot_steps
+    stage = {k: c.cpu for k, c in clocks.items()}
+    stage["driver"] = max(total.cpu - sum(stage.values()), 0.0)
+    learn_cpu = total.cpu - stage["checks"]
+    learn_wall = total.wall - clocks["checks"].wall
+    return {
+        "robot_steps": n,
+        "checks": len(sess.checks),
+        "converged": sess.converged,
+        "generations": run.learner.stats.generations,
+        "cpu_seconds": total.cpu,
+        "wall_seconds": total.wall,
+        "steps_per_second": n / total.cpu,
+        "wall_steps_per_second": n / total.wall,
+        "learning_only": {"steps_per_second": n / learn_cpu, "wall_steps_per_second": n / learn_wall},
+        "stage_cpu_seconds": stage,
+        "stage_us_per_robot_step": {k: 1e6 * v / n for k, v in stage.items()},
+    }
+
+
 def jit_times() -> dict:
-    """Seconds (wall, CPU) to compile every kernel with an empty numba cache, then to load them from it,
-    each in a fresh process."""
+    """Seconds (wall, CPU) to compile the kernels with an empty numba cache, then to load them from it, each
+    in a fresh process: the judge's (``compiled.warm_up``), then the learning loop's (``learning.
+    warm_up_compiled``: two short runs, the judge's kernels already loaded), and both together."""
     code = (
         "import time;c=time.process_time();w=time.perf_counter();"
-        "from rlga_ros.core import compiled;compiled.warm_up();"
-        "print(time.perf_counter()-w, time.process_time()-c)"
+        "from rlga_ros.core import compiled, learning;compiled.warm_up();"
+        "w1=time.perf_counter();c1=time.process_time();learning.warm_up_compiled();"
+        "print(w1-w, c1-c, time.perf_counter()-w1, time.process_time()-c1)"
     )
     out = {}
     with tempfile.TemporaryDirectory(prefix="rlga_numba_") as d:
         env = dict(os.environ, NUMBA_CACHE_DIR=d)
         for label in ("cold_compile", "cached_load"):
             t = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-            wall, cpu = (float(x) for x in t.stdout.split()[-2:])
-            out[label] = {"wall_seconds": wall, "cpu_seconds": cpu}
+            jw, jc, lw, lc = (float(x) for x in t.stdout.split()[-4:])
+            out[label] = {
+                "wall_seconds": jw + lw,
+                "cpu_seconds": jc + lc,
+                "judge": {"wall_seconds": jw, "cpu_seconds": jc},
+                "learning": {"wall_seconds": lw, "cpu_seconds": lc},
+            }
     return out
 
 
@@ -322,6 +393,8 @@ def measure(
             end_to_end["split"] = _loop(algo, b, loop_steps, seed, split=True)
             loops[f"{algo}/{b}"] = end_to_end
     res["loops"] = loops
+    if "compiled" in backends:
+        res["compiled_loops"] = {algo: _compiled_loop(algo, loop_steps, seed) for algo in ("rlga", "ttd")}
     # the figures of the earlier bench, under their old names (pymunk)
     res["steps_per_second"] = {k: v["steps_per_second"] for k, v in stages["pymunk"].items()}
     return res
@@ -345,7 +418,9 @@ def main(args) -> int:
         j = res["jit"]
         print(
             f"numba JIT: compile {j['cold_compile']['wall_seconds']:.1f} s wall / "
-            f"{j['cold_compile']['cpu_seconds']:.1f} s CPU (empty cache); load from the cache "
+            f"{j['cold_compile']['cpu_seconds']:.1f} s CPU (empty cache; judge "
+            f"{j['cold_compile']['judge']['cpu_seconds']:.1f} s + learning loop "
+            f"{j['cold_compile']['learning']['cpu_seconds']:.1f} s CPU); load from the cache "
             f"{j['cached_load']['wall_seconds']:.2f} s wall / {j['cached_load']['cpu_seconds']:.2f} s CPU"
         )
     print(f"stages ({args.steps} calls each):")
@@ -367,6 +442,19 @@ def main(args) -> int:
         )
         s = d["split"]["stage_us_per_robot_step"]
         print("      µs CPU per robot step: " + ", ".join(f"{k} {v:.1f}" for k, v in s.items()))
+    if "compiled_loops" in res:
+        print(
+            "the compiled learning loop (learning.backend=compiled) with its convergence checks (compiled "
+            "judge); learning only = the same run without the checks' time:"
+        )
+        for algo, d in res["compiled_loops"].items():
+            print(
+                f"  {algo + '/loop':<15} {_r(d)}  {d['robot_steps']} robot steps ({d['checks']} checks"
+                f"{', converged' if d['converged'] else ''}, {d['generations']} generations) in "
+                f"{d['cpu_seconds']:.2f} s CPU, {d['wall_seconds']:.2f} s wall; learning only {_r(d['learning_only'])}"
+            )
+            s = d["stage_us_per_robot_step"]
+            print("      µs CPU per robot step: " + ", ".join(f"{k} {v:.2f}" for k, v in s.items()))
     if args.json:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=2)
