@@ -68,20 +68,37 @@ def active_states(counts, visits, starts, ends, threshold, relative, out):
     Returns True with ``out`` set, or False when the solve is not acceptable (singular, negative or not
     stationary: the reference then falls back to repeated squaring, which the driver calls in Python)."""
     n = counts.shape[0]
-    out[:] = False
-    if visits.sum() == 0.0:
+    # plain loops, summed in order as ndarray.sum does (array expressions and np.flatnonzero would each
+    # compile their own ufunc loops: a second or so of first-call JIT for nothing)
+    vsum, ssum, k = 0.0, 0.0, 0
+    for i in range(n):
+        out[i] = False
+        vsum += visits[i]
+        ssum += starts[i]
+        if visits[i] > 0.0 or starts[i] > 0.0:
+            k += 1
+    if vsum == 0.0:
         return True
     restart = np.empty(n)
-    if starts.sum() > 0.0:
-        restart[:] = starts
-    else:
-        for i in range(n):
+    rsum = 0.0
+    for i in range(n):
+        if ssum > 0.0:
+            restart[i] = starts[i]
+        else:
             restart[i] = 1.0 if visits[i] > 0.0 else 0.0
-    if restart.sum() == 0.0:
-        restart[:] = 1.0
-    restart /= restart.sum()
-    idx = np.flatnonzero((visits > 0.0) | (starts > 0.0))
-    k = idx.shape[0]
+        rsum += restart[i]
+    if rsum == 0.0:
+        for i in range(n):
+            restart[i] = 1.0
+        rsum = float(n)
+    for i in range(n):
+        restart[i] /= rsum
+    idx = np.empty(k, np.int64)
+    k = 0
+    for i in range(n):
+        if visits[i] > 0.0 or starts[i] > 0.0:
+            idx[k] = i
+            k += 1
     sub = np.empty((k, k))
     row = np.empty(n)
     for r in range(k):
@@ -90,10 +107,8 @@ def active_states(counts, visits, starts, ends, threshold, relative, out):
         for j in range(n):
             row[j] = counts[i, j] + ends[i] * restart[j]
             tot += row[j]
-        if tot == 0.0:
-            row[:] = restart
-        else:
-            row /= tot
+        for j in range(n):
+            row[j] = restart[j] if tot == 0.0 else row[j] / tot
         rs = 0.0
         for c in range(k):
             sub[r, c] = row[idx[c]]
@@ -104,8 +119,10 @@ def active_states(counts, visits, starts, ends, threshold, relative, out):
     for r in range(k):
         for c in range(k):
             a[r, c] = sub[c, r] - (1.0 if r == c else 0.0)
-    a[k - 1, :] = 1.0
-    b = np.zeros(k)
+    b = np.empty(k)
+    for c in range(k):
+        a[k - 1, c] = 1.0
+        b[c] = 0.0
     b[k - 1] = 1.0
     ok, x = _lu_solve(a, b)
     if not ok:
@@ -225,7 +242,8 @@ def next_generation(pop, n_eval, fitness, q, mutable, size, tournament_size, cro
     greedy = np.empty(ns, np.int64)
     for s in range(ns):
         greedy[s] = _argmax_row(q, s)
-    out[0, :] = greedy
+    for s in range(ns):
+        out[0, s] = greedy[s]
     n = 1
     b = 0
     for i in range(1, n_eval):
@@ -237,12 +255,14 @@ def next_generation(pop, n_eval, fitness, q, mutable, size, tournament_size, cro
         best[s] = pop[b, s] if mutable[s] else greedy[s]
         same = same and best[s] == greedy[s]
     if size > 1 and not same:
-        out[1, :] = best
+        for s in range(ns):
+            out[1, s] = best[s]
         n = 2
     child = np.empty(ns, np.int64)
     while n < size:
         i = tournament(fitness, n_eval, tournament_size)
-        child[:] = pop[i]
+        for s in range(ns):
+            child[s] = pop[i, s]
         if np.random.random() < crossover_rate and n_eval > 1:
             j = tournament(fitness, n_eval, tournament_size)
             for s in range(ns):

@@ -303,7 +303,8 @@ def rollout(
     state = som_state(r, sel, m1, c1, table, fp, ip)
     if record:
         rec_pose[0, 0], rec_pose[0, 1], rec_pose[0, 2] = x0, y0, th0
-        rec_r[0, :] = r
+        for i in range(n):  # element by element: a slice assignment compiles a broadcast check
+            rec_r[0, i] = r[i]
         rec_state[0] = state
         rec_reward[0] = 0.0
         rec_bump[0] = False
@@ -324,7 +325,8 @@ def rollout(
         rew = _wall_reward(r, bump, close, side, fp)
         if record:
             rec_pose[k + 1, 0], rec_pose[k + 1, 1], rec_pose[k + 1, 2] = st[0], st[1], th
-            rec_r[k + 1, :] = r
+            for i in range(n):
+                rec_r[k + 1, i] = r[i]
             rec_state[k + 1] = state
             rec_reward[k + 1] = rew
             rec_bump[k + 1] = bump
@@ -346,8 +348,9 @@ def rollout(
 @njit(cache=True)
 def bench_sonar(n, seg, rays, fp, ip, x, y, th, out):
     seed_noise(1)
+    noise = fp[F_MAXR] > 0.0  # True, as a runtime bool (a literal True would compile its own sonar_ring)
     for i in range(n):
-        sonar_ring(seg, rays, fp, ip, x, y, th + 1e-3 * (i % 1000), True, out)
+        sonar_ring(seg, rays, fp, ip, x, y, th + 1e-3 * (i % 1000), noise, out)
 
 
 @njit(cache=True)
@@ -355,9 +358,10 @@ def bench_simulator(n, seg, rays, fp, ip, st, nrm, pen, ang, starts, out):
     """Motion (random actions) + sonar per step, back to a start pose on contact (as ``rlga bench``'s
     pymunk simulator stage does)."""
     seed_noise(1)
+    noise = fp[F_MAXR] > 0.0
     for i in range(n):
         bump = motion_step(seg, fp, ip, st, nrm, pen, fp[F_LIN], ang[(i * 7919) % ang.shape[0]])
-        sonar_ring(seg, rays, fp, ip, st[0], st[1], st[2], True, out)
+        sonar_ring(seg, rays, fp, ip, st[0], st[1], st[2], noise, out)
         if bump:
             s = starts[i % starts.shape[0]]
             st[0], st[1], st[2], st[3], st[4], st[5] = s[0], s[1], s[2], 0.0, 0.0, 0.0

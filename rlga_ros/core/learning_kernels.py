@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .kernel_layout import F_LIN
+from .kernel_layout import F_LIN, F_MAXR
 from .kernels import _wall_reward, _wire, motion_step, som_state, sonar_ring
 from .learning_layout import (
     F_START,
@@ -185,7 +185,9 @@ def _wire_yaw(th):
 
 @njit(cache=True)
 def _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table):
-    sonar_ring(seg, rays, fp, ip, lf[0], lf[1], lf[2], True, raw)
+    # with noise; True as a runtime bool, so that the judge's compiled sonar_ring serves here too (a
+    # literal True is a specialisation of its own: one more compile of the largest kernel)
+    sonar_ring(seg, rays, fp, ip, lf[0], lf[1], lf[2], fp[F_MAXR] > 0.0, raw)
     _wire(raw, r)
     return som_state(r, sel, m1, c1, table, fp, ip)
 
