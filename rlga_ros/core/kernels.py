@@ -134,12 +134,15 @@ def sonar_ring(seg, rays, fp, ip, x, y, th, noise, out):
 
 
 @njit(cache=True)
-def _contacts(seg, fp, x, y, nrm, pen):
+def _contacts(seg, fp, x, y, nrm, pen, near):
     """Circle-vs-capsule contacts of the body at (x, y): unit normals (robot → wall) and overlaps;
-    returns their count (chipmunk's CircleToSegment for every wall)."""
+    returns their count (chipmunk's CircleToSegment for every wall, in wall order). ``near``: bit m set
+    for every wall m that can be touched (:func:`_near_walls`), or -1 for all walls."""
     reach = fp[F_RADIUS] + fp[F_WALL_R]
     cnt = 0
     for m in range(seg.shape[0]):
+        if near != -1 and not (near >> m) & 1:
+            continue
         ux, uy, L = seg[m, 2], seg[m, 3], seg[m, 4]
         qx, qy = x - seg[m, 0], y - seg[m, 1]
         # chipmunk clamps the parameter of the (unnormalised) segment delta; same point
@@ -158,6 +161,26 @@ def _contacts(seg, fp, x, y, nrm, pen):
 
 
 @njit(cache=True)
+def _near_walls(seg, x, y, radius):
+    """Bit m set for every wall m within ``radius`` of (x, y) (maps of up to 63 walls; -1: all walls).
+    A broad phase for one control period: a wall farther than the body's reach plus its displacement
+    cannot be touched, so leaving it out changes no contact and no order."""
+    S = seg.shape[0]
+    if S > 63:
+        return -1
+    bits = 0
+    r2 = radius * radius
+    for m in range(S):
+        ux, uy, L = seg[m, 2], seg[m, 3], seg[m, 4]
+        qx, qy = x - seg[m, 0], y - seg[m, 1]
+        t = min(max(qx * ux + qy * uy, 0.0), L)
+        dx, dy = seg[m, 0] + t * ux - x, seg[m, 1] + t * uy - y
+        if dx * dx + dy * dy < r2:
+            bits |= 1 << m
+    return bits
+
+
+@njit(cache=True)
 def motion_step(seg, fp, ip, st, nrm, pen, v, w):
     """One control period of :meth:`Simulator.step` (clipped command, substeps, sliding, contact bias).
 
@@ -170,6 +193,12 @@ def motion_step(seg, fp, ip, st, nrm, pen, v, w):
     x, y, th, bx, by = st[0], st[1], st[2], st[3], st[4]
     cnt = int(st[5])
     touched = False
+    # broad phase: the walls within reach of the start plus a margin; if the body moves farther than the
+    # margin within this period (it does not at the robot's speeds), every wall is tested again
+    reach = fp[F_RADIUS] + fp[F_WALL_R]
+    margin = 2.0 * (abs(v) * dt * ip[I_SUB] + reach)
+    x0, y0 = x, y
+    near = _near_walls(seg, x0, y0, reach + margin + 1e-6)
     for _ in range(ip[I_SUB]):
         vx, vy = v * math.cos(th), v * math.sin(th)
         for j in range(cnt):
@@ -181,7 +210,9 @@ def motion_step(seg, fp, ip, st, nrm, pen, v, w):
         y += (vy + by) * dt
         th += w * dt
         bx = by = 0.0
-        cnt = _contacts(seg, fp, x, y, nrm, pen)
+        if near != -1 and (x - x0) * (x - x0) + (y - y0) * (y - y0) >= margin * margin:
+            near = -1
+        cnt = _contacts(seg, fp, x, y, nrm, pen, near)
         if cnt:
             touched = True
             # bias impulses: each contact wants (bias velocity · -n) >= biasc * max(0, pen - slop) / dt
