@@ -10,7 +10,7 @@ negative reinforcements; in an episodic task (door traversal) every attempt must
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 
@@ -349,23 +349,25 @@ class ConvergenceCheck:
 
     def plan(self, call: int) -> list[tuple[Pose, int]]:
         """(start pose, noise seed) of every run of call number ``call``, in the order they are run."""
+        return list(self.iter_plan(call))
+
+    def iter_plan(self, call: int) -> Iterator[tuple[Pose, int]]:
+        """:meth:`plan` one run at a time: a check stops at its first failure (usually the first run), and
+        each seed is a ``SeedSequence`` of ~10 µs, so the seeds of runs never made are not computed."""
         if self.rule == "paper":
-            out = []
             for i, start in enumerate(self.starts):
                 seed = (
                     self.seed * 1_000_003 + call
                     if i == 0
                     else int(np.random.SeedSequence([self.seed, call, i]).generate_state(1)[0])
                 )
-                out.append((start, seed))
-            return out
+                yield start, seed
+            return
         n = len(self.world.starts)
         first = (self.start_index + call) % n
         order = [(first, 0)] + [(i, r) for r in range(self.rounds) for i in range(n) if (i, r) != (first, 0)]
-        return [
-            (self.world.starts[i], int(np.random.SeedSequence([self.seed, 7, call, j]).generate_state(1)[0]))
-            for j, (i, r) in enumerate(order)
-        ]
+        for j, (i, _r) in enumerate(order):
+            yield self.world.starts[i], int(np.random.SeedSequence([self.seed, 7, call, j]).generate_state(1)[0])
 
     def also_plan(self, call: int) -> list[tuple[int, int, int]]:
         """(map index in ``also``, start index, noise seed) of the further maps' runs of call ``call``."""
@@ -426,9 +428,8 @@ class ConvergenceCheck:
         if self.rule == "attempts":
             return self._attempts(policy, call, record)
         res = None
-        plan = self.plan(call)
         passed = 0
-        for start, seed in plan:
+        for start, seed in self.iter_plan(call):
             res = self.rollouts.run(policy, start, seed, self.steps, record=record)
             if res.failed:
                 break
