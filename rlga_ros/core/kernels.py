@@ -51,14 +51,30 @@ _TWO_PI = 2.0 * math.pi
 
 
 @njit(cache=True)
+def sonar_scratch(seg, ip):
+    """The work space of :func:`sonar_at` for this map and ring (allocated once per rollout, not per call)."""
+    return np.empty((9, max(ip[I_K], seg.shape[0])))
+
+
+@njit(cache=True)
 def sonar_ring(seg, rays, fp, ip, x, y, th, noise, out):
-    """``out[:n]`` = the ring's readings at pose (x, y, th): :meth:`SonarRing.measure_xyt` compiled.
+    """``out[:n]`` = the ring's readings at pose (x, y, th): :meth:`SonarRing.measure_xyt` compiled
+    (:func:`sonar_at` with its own work space; the rollouts call that one)."""
+    sonar_at(seg, rays, fp, ip, x, y, th, noise, out, sonar_scratch(seg, ip))
+
+
+@njit(cache=True)
+def sonar_at(seg, rays, fp, ip, x, y, th, noise, out, scr):
+    """:func:`sonar_ring` in the work space ``scr`` (:func:`sonar_scratch`: ray directions, nearest hits,
+    the walls' end points in columns, the cull mask).
 
     ``seg`` (S, 7): x1, y1, ux, uy, length, x2, y2; ``rays`` (n*k, 4): origin and direction in the robot
     frame, ray ``i*k + j`` = ray j of transducer i (all rays of a cone start at its mount), the first and
     last ray of a cone its edges. ``noise``: draw noise from numba's generator. A wall wholly outside a
     cone's wedge (both ends right of its right edge, left of its left edge, or behind the mount) is
-    skipped for all its rays; the others get the exact ray test, nearest hit first (lowest index on ties)."""
+    skipped for all its rays (no ray can hit it, so the cull decides nothing: it is computed for all walls
+    at once without branches, which the compiler vectorises); the others get the exact ray test, nearest
+    hit first (lowest index on ties)."""
     n, k = ip[I_N], ip[I_K]
     c, s = math.cos(th), math.sin(th)
     maxr, minr = fp[F_MAXR], fp[F_MINR]
@@ -66,10 +82,10 @@ def sonar_ring(seg, rays, fp, ip, x, y, th, noise, out):
     inc_lo, inc_w, cos_crit = fp[F_INC_LO], fp[F_INC_W], fp[F_COS_CRIT]
     cos_lo, cos_hi = math.cos(inc_lo), math.cos(min(inc_lo + inc_w, 0.5 * math.pi))
     S = seg.shape[0]
-    rx = np.empty(k)
-    ry = np.empty(k)
-    dbest = np.empty(k)
-    cbest = np.empty(k)
+    rx, ry, dbest, cbest = scr[0], scr[1], scr[2], scr[3]
+    x1, y1, x2, y2, keep = scr[4], scr[5], scr[6], scr[7], scr[8]
+    for m in range(S):
+        x1[m], y1[m], x2[m], y2[m] = seg[m, 0], seg[m, 1], seg[m, 5], seg[m, 6]
     for i in range(n):
         q0 = i * k
         ox = x + c * rays[q0, 0] - s * rays[q0, 1]
@@ -83,15 +99,18 @@ def sonar_ring(seg, rays, fp, ip, x, y, th, noise, out):
         cx, cy = rx[mid], ry[mid]
         if k % 2 == 0:
             cx, cy = rx[mid - 1] + rx[mid], ry[mid - 1] + ry[mid]
+        r0x, r0y, r1x, r1y = rx[0], ry[0], rx[k - 1], ry[k - 1]
         for m in range(S):
+            ax, ay = x1[m] - ox, y1[m] - oy
+            bx, by = x2[m] - ox, y2[m] - oy
+            right = (r0x * ay - r0y * ax < 0.0) & (r0x * by - r0y * bx < 0.0)
+            left = (r1x * ay - r1y * ax > 0.0) & (r1x * by - r1y * bx > 0.0)
+            behind = (cx * ax + cy * ay < 0.0) & (cx * bx + cy * by < 0.0)
+            keep[m] = 0.0 if right | left | behind else 1.0
+        for m in range(S):
+            if keep[m] == 0.0:
+                continue
             ax, ay = seg[m, 0] - ox, seg[m, 1] - oy
-            bx, by = seg[m, 5] - ox, seg[m, 6] - oy
-            if rx[0] * ay - ry[0] * ax < 0.0 and rx[0] * by - ry[0] * bx < 0.0:
-                continue  # right of the right edge
-            if rx[k - 1] * ay - ry[k - 1] * ax > 0.0 and rx[k - 1] * by - ry[k - 1] * bx > 0.0:
-                continue  # left of the left edge
-            if cx * ax + cy * ay < 0.0 and cx * bx + cy * by < 0.0:
-                continue  # behind the mount
             ux, uy, L = seg[m, 2], seg[m, 3], seg[m, 4]
             for j in range(k):
                 den = rx[j] * uy - ry[j] * ux
@@ -245,7 +264,7 @@ def som_state(r, sel, m1, c1, table, fp, ip):
     for col in range(ncol):
         xv = min(max(r[sel[col]], lo), hi)
         xs[col] = 1.0 / xv if inv else xv
-    win = np.zeros(2, np.int64)
+    w0 = arg = 0  # the two winners (no array: a per-call allocation)
     for g in range(2):
         c0, c1_ = (0, nf) if g == 0 else (nf, ncol)
         best, arg = np.inf, 0
@@ -257,8 +276,9 @@ def som_state(r, sel, m1, c1, table, fp, ip):
             sc = acc + c1[row]
             if sc < best:
                 best, arg = sc, node
-        win[g] = arg
-    return table[win[0] * p + win[1]]
+        if g == 0:
+            w0 = arg
+    return table[w0 * p + arg]
 
 
 @njit(cache=True)
@@ -329,7 +349,8 @@ def rollout(
     st[0], st[1], st[2] = x0, y0, th0
     nrm = np.zeros((8, 2))
     pen = np.zeros(8)
-    sonar_ring(seg, rays, fp, ip, x0, y0, th0, noise, raw)
+    scr = sonar_scratch(seg, ip)
+    sonar_at(seg, rays, fp, ip, x0, y0, th0, noise, raw, scr)
     _wire(raw, r)
     state = som_state(r, sel, m1, c1, table, fp, ip)
     if record:
@@ -350,7 +371,7 @@ def rollout(
         a = policy[state]
         bump = motion_step(seg, fp, ip, st, nrm, pen, lin, angular[a])
         th = st[2]
-        sonar_ring(seg, rays, fp, ip, st[0], st[1], th, noise, raw)
+        sonar_at(seg, rays, fp, ip, st[0], st[1], th, noise, raw, scr)
         _wire(raw, r)
         state = som_state(r, sel, m1, c1, table, fp, ip)
         rew = _wall_reward(r, bump, close, side, fp)
@@ -379,9 +400,10 @@ def rollout(
 @njit(cache=True)
 def bench_sonar(n, seg, rays, fp, ip, x, y, th, out):
     seed_noise(1)
-    noise = fp[F_MAXR] > 0.0  # True, as a runtime bool (a literal True would compile its own sonar_ring)
+    noise = fp[F_MAXR] > 0.0  # True, as a runtime bool (a literal True would compile its own sonar_at)
+    scr = sonar_scratch(seg, ip)
     for i in range(n):
-        sonar_ring(seg, rays, fp, ip, x, y, th + 1e-3 * (i % 1000), noise, out)
+        sonar_at(seg, rays, fp, ip, x, y, th + 1e-3 * (i % 1000), noise, out, scr)
 
 
 @njit(cache=True)
@@ -390,9 +412,10 @@ def bench_simulator(n, seg, rays, fp, ip, st, nrm, pen, ang, starts, out):
     pymunk simulator stage does)."""
     seed_noise(1)
     noise = fp[F_MAXR] > 0.0
+    scr = sonar_scratch(seg, ip)
     for i in range(n):
         bump = motion_step(seg, fp, ip, st, nrm, pen, fp[F_LIN], ang[(i * 7919) % ang.shape[0]])
-        sonar_ring(seg, rays, fp, ip, st[0], st[1], st[2], noise, out)
+        sonar_at(seg, rays, fp, ip, st[0], st[1], st[2], noise, out, scr)
         if bump:
             s = starts[i % starts.shape[0]]
             st[0], st[1], st[2], st[3], st[4], st[5] = s[0], s[1], s[2], 0.0, 0.0, 0.0

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 
 from .kernel_layout import F_LIN, I_LIMIT, I_N
-from .kernels import _wall_reward, _wire, motion_step, sonar_ring
+from .kernels import _wall_reward, _wire, motion_step, sonar_at, sonar_scratch
 
 # slots of the controller's parameter vector ``rp`` (ReactiveParams, then the action set's top speed)
 (
@@ -109,14 +109,15 @@ def rollout_reactive(
     st = np.zeros(6)
     st[0], st[1], st[2] = x0, y0, th0
     nrm, pen = np.zeros((8, 2)), np.zeros(8)
-    sonar_ring(seg, rays, fp, ip, x0, y0, th0, noise, raw)
+    scr = sonar_scratch(seg, ip)
+    sonar_at(seg, rays, fp, ip, x0, y0, th0, noise, raw, scr)
     _wire(raw, r)
     lin, limit = fp[F_LIN], ip[I_LIMIT]
     run = negatives = 0
     for k in range(steps):
         a = action(r, rp, cs, sn, angular, lin, ctl)
         bump = motion_step(seg, fp, ip, st, nrm, pen, lin, angular[a])
-        sonar_ring(seg, rays, fp, ip, st[0], st[1], st[2], noise, raw)
+        sonar_at(seg, rays, fp, ip, st[0], st[1], st[2], noise, raw, scr)
         _wire(raw, r)
         rew = _wall_reward(r, bump, close, side, fp)
         if rew < 0.0:
