@@ -357,7 +357,32 @@ def jit_times() -> dict:
                 "judge": {"wall_seconds": jw, "cpu_seconds": jc},
                 "learning": {"wall_seconds": lw, "cpu_seconds": lc},
             }
+    out["first_call"] = {}
+    for path, call in _FIRST_CALLS.items():
+        with tempfile.TemporaryDirectory(prefix="rlga_numba_") as d:
+            env = dict(os.environ, NUMBA_CACHE_DIR=d)
+            t = subprocess.run(
+                [sys.executable, "-c", _FIRST_CALL_CODE.format(call=call)],
+                env=env, capture_output=True, text=True, check=True,
+            )  # fmt: skip
+            w, c = (float(x) for x in t.stdout.split()[-2:])
+            out["first_call"][path] = {"wall_seconds": w, "cpu_seconds": c}
     return out
+
+
+# what a user's first call of each compiled path compiles (each alone, in a fresh process with an empty
+# cache, the package's imports outside the timing): a judging run; a short compiled learning run of each
+# learner, checks included (so the judge's kernels too)
+_FIRST_CALLS = {
+    "judge (convergence.rollouts=compiled)": "compiled.warm_up()",
+    "rlga learning loop (learning.backend=compiled)": "learning.warm_up_compiled(algos=('rlga',), reactive=False)",
+    "ttd learning loop (learning.backend=compiled)": "learning.warm_up_compiled(algos=('ttd',), reactive=False)",
+}
+_FIRST_CALL_CODE = (
+    "import time\nfrom rlga_ros.core import compiled, learning\nimport rlga_ros.core.evaluation\n"
+    "c = time.process_time(); w = time.perf_counter()\n{call}\n"
+    "print(time.perf_counter() - w, time.process_time() - c)"
+)
 
 
 def measure(
@@ -423,6 +448,8 @@ def main(args) -> int:
             f"{j['cold_compile']['learning']['cpu_seconds']:.1f} s CPU); load from the cache "
             f"{j['cached_load']['wall_seconds']:.2f} s wall / {j['cached_load']['cpu_seconds']:.2f} s CPU"
         )
+        for path, d in j.get("first_call", {}).items():
+            print(f"  first call, empty cache: {path}: {d['cpu_seconds']:.1f} s CPU, {d['wall_seconds']:.1f} s wall")
     print(f"stages ({args.steps} calls each):")
     for b, st in res["stages"].items():
         for name, d in st.items():

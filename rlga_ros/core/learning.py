@@ -156,15 +156,15 @@ def build_run(cfg: LearningConfig, seed: int, on_check=None) -> LearningRun:
     return LearningRun(cfg, seed, world, test_world, encoder, som_path, actions, task, learner, check, session)
 
 
-def warm_up_compiled() -> float:
-    """Compile (or load from the cache) the compiled learning loop's kernels once: a short TTD and RL-GA
-    run with ``learning.backend: compiled``, and the reactive follower's rollout (the experiments' compiled
-    path); returns the seconds it took."""
+def warm_up_compiled(algos: tuple[str, ...] = ("ttd", "rlga"), reactive: bool = True) -> float:
+    """Compile (or load from the cache) the compiled learning loop's kernels once: a short run of each of
+    ``algos`` with ``learning.backend: compiled``, and (``reactive``) the reactive follower's rollout (the
+    experiments' compiled path); returns the seconds it took."""
     import dataclasses
     import time
 
     t0 = time.perf_counter()
-    for algo in ("ttd", "rlga"):
+    for algo in algos:
         cfg = LearningConfig(algo=algo)
         cfg = dataclasses.replace(
             cfg,
@@ -173,6 +173,8 @@ def warm_up_compiled() -> float:
         )
         run = build_run(cfg, 1)
         run.run()
+    if not reactive:
+        return time.perf_counter() - t0
     from .evaluation import Rollouts
     from .reactive import reactive_policy
 
