@@ -10,13 +10,22 @@ Prints, CPU time throughout (``time.process_time``):
   runs and steps, the kernel time per check step, the Python around each run and each check, and (RL-GA)
   the χ solve (``genetic_kernels.active_states``) per call and per robot step.
 
-    .venv/bin/python scripts/kernel_profile.py
+With ``--jit``: instead, in a fresh process with an empty numba cache, the CPU seconds of the judge's
+warm-up and of the learning loops' (``learning.warm_up_compiled``), then each compiled function's compile
+time from numba's ``numba:compile`` events (inclusive of what it compiles for its callees; numba's own
+overloads too) and every kernel compiled for more than one signature.
+
+    .venv/bin/python scripts/kernel_profile.py [--jit]
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -169,7 +178,54 @@ def loop(algo: str, steps: int = 20_000) -> None:
         )
 
 
+def jit() -> None:
+    """(in the fresh process) compile everything, timing each compile."""
+    import numba
+    from numba.core import event
+
+    from rlga_ros.core import learning, learning_kernels, reactive_kernels
+
+    class Listener(event.Listener):
+        def __init__(self):
+            self.t, self.stack = {}, []
+
+        def on_start(self, e):
+            self.stack.append((e.data["dispatcher"].py_func.__qualname__, time.process_time()))
+
+        def on_end(self, e):
+            name, c = self.stack.pop()
+            self.t.setdefault(name, []).append(time.process_time() - c)
+
+    lis = Listener()
+    event.register("numba:compile", lis)
+    c0 = time.process_time()
+    C.warm_up()
+    c1 = time.process_time()
+    learning.warm_up_compiled()
+    c2 = time.process_time()
+    print(f"judge {c1 - c0:.2f} s CPU, learning loops + reactive {c2 - c1:.2f} s, all {c2 - c0:.2f} s")
+    for name, ts in sorted(lis.t.items(), key=lambda kv: -sum(kv[1]))[:25]:
+        print(f"  {sum(ts):6.2f} s  x{len(ts)}  {name}")
+    for mod in (K, learning_kernels, GK, reactive_kernels):
+        for name in dir(mod):
+            f = getattr(mod, name)
+            if (
+                isinstance(f, numba.core.registry.CPUDispatcher)
+                and len(f.signatures) > 1
+                and f.__module__ == mod.__name__
+            ):
+                print(f"  {len(f.signatures)} signatures: {mod.__name__}.{name}: {f.signatures}")
+
+
 def main() -> None:
+    if "--jit" in sys.argv:
+        with tempfile.TemporaryDirectory(prefix="rlga_numba_") as d:
+            env = dict(os.environ, NUMBA_CACHE_DIR=d)
+            subprocess.run([sys.executable, __file__, "--jit-child"], env=env, check=True)
+        return
+    if "--jit-child" in sys.argv:
+        jit()
+        return
     C.warm_up()
     maps_and_sonar()
     for algo in ("rlga", "ttd"):
