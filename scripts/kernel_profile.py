@@ -109,7 +109,7 @@ def maps_and_sonar(poses: int = 50_000) -> None:
             print(f"  sonar_at {'with' if noise else 'without'} noise: {us:.2f} µs a ring")
 
 
-def loop(algo: str, steps: int = 20_000) -> None:
+def loop(algo: str, steps: int = 20_000, report: bool = True) -> None:
     cfg = LearningConfig(algo=algo)
     cfg = dataclasses.replace(
         cfg,
@@ -164,6 +164,8 @@ def loop(algo: str, steps: int = 20_000) -> None:
     finally:
         C.CompiledJudge.run, K.rollout = judge_run, rollout
     n, nc = sess.robot_steps, len(sess.checks)
+    if not report:
+        return
     print(
         f"{algo}: {n} robot steps in {total:.3f} s CPU ({n / total:,.0f}/s); {nc} checks, {t['runs']} runs, "
         f"{t['steps']} check steps ({t['steps'] / n:.2f} a robot step); kernel {1e6 * t['kernel'] / t['steps']:.2f} "
@@ -229,6 +231,7 @@ def main() -> None:
     C.warm_up()
     maps_and_sonar()
     for algo in ("rlga", "ttd"):
+        loop(algo, report=False)  # a first whole run loads every kernel and warms the Python paths
         loop(algo)
 
 
