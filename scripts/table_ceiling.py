@@ -331,12 +331,13 @@ def setup(encoder_name: str, out_dir: Path):
 def cmd_search(a) -> int:
     out = Path(a.out)
     cfg, actions, base, enc = setup(a.encoder, out.parent)
-    bench_base = Bench.build(SEARCH_MAPS, base, cfg, actions)
-    bench = bench_base if a.encoder == "base" else Bench.build(SEARCH_MAPS, enc, cfg, actions)
+    maps = expand_maps(a.maps)
+    bench_base = Bench.build(maps, base, cfg, actions)
+    bench = bench_base if a.encoder == "base" else Bench.build(maps, enc, cfg, actions)
     c0, t0 = time.process_time(), time.perf_counter()
     info: dict = {"command": "scripts/table_ceiling.py " + " ".join(sys.argv[1:]), "encoder": a.encoder,
                   "n_states": enc.n_states, "budget_steps": int(a.budget_msteps * 1e6), "lambda": a.lam,
-                  "rounds": a.rounds, "salt": a.salt}
+                  "rounds": a.rounds, "salt": a.salt, "maps": maps}
     if a.start == "best-rlga":
         rows = screen(rlga_rows(), bench_base, a.rounds, a.salt)
         info["screen"] = [[n, k, m] for n, _, k, m in rows]
@@ -385,12 +386,19 @@ def cmd_judge(a) -> int:
         enc = base if d["encoder"] == "base" else finer_encoder(d["encoder"], Path(f).parent / f"{d['encoder']}.npz")
         tag = Path(f).stem
         cands.append((f"{tag}: start ({d['start']}, {d['encoder']})", np.asarray(d["start_table"]), enc))
-        cands.append((f"{tag}: searched ({d['encoder']}, {d['steps'] / 1e6:.0f} M steps)", np.asarray(d["best"]), enc))
+        on = "+".join(d.get("maps", SEARCH_MAPS))
+        cands.append((f"{tag}: searched on {on} ({d['encoder']}, {d['steps'] / 1e6:.0f} M steps)",
+                      np.asarray(d["best"]), enc))
     for label, table, enc in cands:
         j = assess(table, maps, encoder=enc, cfg=cfg, actions=actions, seeds=a.seeds, salt=a.salt, label=label,
                    rollouts="compiled")
         print(j.table(), flush=True)
         result["rows"].append({"label": label, **j.to_dict(), "runs": None})
+        if a.pymunk_seeds and "searched" in label:  # the reference simulator: not an artefact of the kernels
+            j = assess(table, SEARCH_MAPS, encoder=enc, cfg=cfg, actions=actions, seeds=a.pymunk_seeds,
+                       salt=a.salt, label=label + " [pymunk]", rollouts="pymunk")
+            print(j.table(), flush=True)
+            result["rows"].append({"label": label + " [pymunk]", **j.to_dict(), "runs": None})
     if a.reactive_seeds:
         from rlga_ros.core.assessment import assess_reactive
 
@@ -410,6 +418,8 @@ def main(argv=None) -> int:
     sp.add_argument("--from", dest="start", default="best-rlga",
                     help="best-rlga (the saved RL-GA table that screens best), distilled, or a search JSON (its best)")
     sp.add_argument("--encoder", default="base", choices=("base", *FINER), help="states the table is over")
+    sp.add_argument("--maps", default=",".join(SEARCH_MAPS),
+                    help="maps whose every start the objective counts (eval maps only as a labelled oracle)")
     sp.add_argument("--budget-msteps", type=float, default=120.0, help="robot steps the search may simulate [M]")
     sp.add_argument("--lam", type=int, default=8, help="children per generation")
     sp.add_argument("--rounds", type=int, default=3, help="fresh runs per start and comparison")
@@ -421,6 +431,8 @@ def main(argv=None) -> int:
     sp.add_argument("--maps", default="test,training,eval")
     sp.add_argument("--seeds", type=int, default=30, help="fresh runs per start (assessment seeds)")
     sp.add_argument("--reactive-seeds", type=int, default=10, help="the same for the reactive controller (pymunk); 0 = skip")
+    sp.add_argument("--pymunk-seeds", type=int, default=0,
+                    help="also judge each searched table on the pymunk reference, test + training, this many per start")
     sp.add_argument("--salt", type=int, default=0, help="assessment salt (0 = rlga evaluate's seeds)")
     sp.add_argument("--out", required=True)
     a = ap.parse_args(argv)
