@@ -13,9 +13,13 @@ Noise: every generation draws fresh seeds (``SeedSequence([SEARCH_TAG, salt, gen
 parent is confirmed on a second fresh set before it replaces it. Final judging (``judge``) uses
 core/assessment's seeds (bit 63 set), so no search run repeats a judged noise stream.
 
-    .venv/bin/python scripts/table_ceiling.py search --from best-rlga --budget-msteps 120 --out runs/table_ceiling/base.json
-    .venv/bin/python scripts/table_ceiling.py search --from runs/table_ceiling/base.json --encoder finer ...
-    .venv/bin/python scripts/table_ceiling.py judge runs/table_ceiling/*.json --seeds 30 --out runs/table_ceiling/judged.json
+    .venv/bin/python scripts/table_ceiling.py search --from best-rlga --budget-msteps 150 --out runs/table_ceiling/base.json
+    .venv/bin/python scripts/table_ceiling.py search --from distilled --budget-msteps 60 --out runs/table_ceiling/distilled.json
+    .venv/bin/python scripts/table_ceiling.py search --from best-rlga --encoder finer --budget-msteps 150 --out runs/table_ceiling/finer.json
+    .venv/bin/python scripts/table_ceiling.py judge runs/table_ceiling/{base,distilled,finer}.json --seeds 30 \
+        --reactive-seeds 30 --pymunk-seeds 10 --out runs/table_ceiling/judged.json
+
+Results and the oracle search (``--maps training,test,eval``): docs/LEARNING.md, "The ceiling of a state table".
 """
 
 from __future__ import annotations
