@@ -54,11 +54,9 @@ from rlga_ros.core.tasks import make_task  # noqa: E402
 #: first word of every search seed's entropy; search seeds are 32-bit, assessment seeds have bit 63 set
 SEARCH_TAG = 0x7AB1E5
 SEARCH_MAPS = ("test", "training")
-#: where the saved RL-GA tables are (rows of `rlga compare` / the experiments), newest code's runs
-RLGA_ROWS = (
-    "/work/main/runs/compare-long480/long480-seed*.json",
-    "/work/main/runs/experiments/runs/rlga-manual-seed*.json",
-)
+#: the saved RL-GA tables the search may start from (rows of `rlga compare --variant long480` and of
+#: `rlga experiment table1`), relative to the checkout; --rows overrides
+RLGA_ROWS = ("runs/compare-long480/long480-seed*.json", "runs/experiments/runs/rlga-manual-seed*.json")
 
 
 # ------------------------------------------------------------------------------------------------
@@ -244,10 +242,10 @@ def search(
 # ------------------------------------------------------------------------------------------------
 # Starting tables and encoders
 # ------------------------------------------------------------------------------------------------
-def rlga_rows() -> list[tuple[str, np.ndarray]]:
+def rlga_rows(patterns=RLGA_ROWS) -> list[tuple[str, np.ndarray]]:
     out = []
-    for pattern in RLGA_ROWS:
-        for f in sorted(glob.glob(pattern)):
+    for pattern in patterns:
+        for f in sorted(glob.glob(pattern if Path(pattern).is_absolute() else str(ROOT / pattern))):
             d = json.loads(Path(f).read_text())
             if d.get("algo") == "rlga" and "policy" in d:
                 out.append((f"{d.get('label', '?')} seed {d['seed']}{' (converged)' if d.get('converged') else ''}",
@@ -284,9 +282,15 @@ FINER = {
 }
 
 
-def finer_encoder(name: str, path: Path) -> StateEncoder:
+def encoder_path(name: str) -> Path:
+    """Where a finer encoder is kept (trained on first use; the training is deterministic)."""
+    return ROOT / "runs" / "table_ceiling" / f"{name}.npz"
+
+
+def finer_encoder(name: str, path: Path | None = None) -> StateEncoder:
     """Train (or load) a finer encoder: the shipped preset's inputs, bigger maps; core/som.py's training
     on the same wanderer readings as `rlga train-som` (30,000 steps, seed 0)."""
+    path = path or encoder_path(name)
     if path.exists():
         return StateEncoder.load(path)
     from rlga_ros.core.som import train_encoder
@@ -324,17 +328,17 @@ def lift(table, bench_old: Bench, new_encoder: StateEncoder, salt: int, rounds: 
 # ------------------------------------------------------------------------------------------------
 # Commands
 # ------------------------------------------------------------------------------------------------
-def setup(encoder_name: str, out_dir: Path):
+def setup(encoder_name: str):
     cfg = reactive_config()  # the wall-following preset, manual parameters, today's sonar model
     actions = ActionSet(linear_speed=cfg.robot.linear_speed)
     base = StateEncoder.load(resolve_som(cfg.som))
-    enc = base if encoder_name == "base" else finer_encoder(encoder_name, out_dir / f"{encoder_name}.npz")
+    enc = base if encoder_name == "base" else finer_encoder(encoder_name)
     return cfg, actions, base, enc
 
 
 def cmd_search(a) -> int:
     out = Path(a.out)
-    cfg, actions, base, enc = setup(a.encoder, out.parent)
+    cfg, actions, base, enc = setup(a.encoder)
     maps = expand_maps(a.maps)
     bench_base = Bench.build(maps, base, cfg, actions)
     bench = bench_base if a.encoder == "base" else Bench.build(maps, enc, cfg, actions)
@@ -343,7 +347,11 @@ def cmd_search(a) -> int:
                   "n_states": enc.n_states, "budget_steps": int(a.budget_msteps * 1e6), "lambda": a.lam,
                   "rounds": a.rounds, "salt": a.salt, "maps": maps}
     if a.start == "best-rlga":
-        rows = screen(rlga_rows(), bench_base, a.rounds, a.salt)
+        cands = rlga_rows(a.rows.split(",") if a.rows else RLGA_ROWS)
+        if not cands:
+            print(f"--rows: no saved RL-GA row matches {a.rows or ','.join(RLGA_ROWS)}", file=sys.stderr)
+            return 2
+        rows = screen(cands, bench_base, a.rounds, a.salt)
         info["screen"] = [[n, k, m] for n, _, k, m in rows]
         for n, _, k, m in rows[:6]:
             print(f"screen: {n:40s} {k}/{m}")
@@ -380,14 +388,14 @@ def cmd_search(a) -> int:
 def cmd_judge(a) -> int:
     """Judge the searches' start and best tables, the best RL-GA table and the reactive controller on
     assessment seeds: per start of test and training (``--seeds`` each), every eval map."""
-    cfg, actions, base, _ = setup("base", Path(a.out).parent)
+    cfg, actions, base, _ = setup("base")
     maps = expand_maps(a.maps)
     c0, t0 = time.process_time(), time.perf_counter()
     result: dict = {"command": "scripts/table_ceiling.py " + " ".join(sys.argv[1:]), "seeds": a.seeds, "rows": []}
     cands = []
     for f in a.searches:
         d = json.loads(Path(f).read_text())
-        enc = base if d["encoder"] == "base" else finer_encoder(d["encoder"], Path(f).parent / f"{d['encoder']}.npz")
+        enc = base if d["encoder"] == "base" else finer_encoder(d["encoder"])
         tag = Path(f).stem
         cands.append((f"{tag}: start ({d['start']}, {d['encoder']})", np.asarray(d["start_table"]), enc))
         on = "+".join(d.get("maps", SEARCH_MAPS))
@@ -421,6 +429,7 @@ def main(argv=None) -> int:
     sp = sub.add_parser("search", help="one (1+lambda) search, written to --out")
     sp.add_argument("--from", dest="start", default="best-rlga",
                     help="best-rlga (the saved RL-GA table that screens best), distilled, or a search JSON (its best)")
+    sp.add_argument("--rows", default="", help="comma list of globs of RL-GA row JSONs (default: " + ",".join(RLGA_ROWS) + ")")
     sp.add_argument("--encoder", default="base", choices=("base", *FINER), help="states the table is over")
     sp.add_argument("--maps", default=",".join(SEARCH_MAPS),
                     help="maps whose every start the objective counts (eval maps only as a labelled oracle)")
