@@ -13,11 +13,13 @@ Noise: every generation draws fresh seeds (``SeedSequence([SEARCH_TAG, salt, gen
 parent is confirmed on a second fresh set before it replaces it. Final judging (``judge``) uses
 core/assessment's seeds (bit 63 set), so no search run repeats a judged noise stream.
 
-    .venv/bin/python scripts/table_ceiling.py search --from best-rlga --budget-msteps 150 --out runs/table_ceiling/base.json
-    .venv/bin/python scripts/table_ceiling.py search --from distilled --budget-msteps 60 --out runs/table_ceiling/distilled.json
-    .venv/bin/python scripts/table_ceiling.py search --from best-rlga --encoder finer --budget-msteps 150 --out runs/table_ceiling/finer.json
-    .venv/bin/python scripts/table_ceiling.py judge runs/table_ceiling/{base,distilled,finer}.json --seeds 30 \
-        --reactive-seeds 30 --pymunk-seeds 10 --out runs/table_ceiling/judged.json
+    T=runs/table_ceiling
+    .venv/bin/python scripts/table_ceiling.py search --from best-rlga --budget-msteps 150 --out $T/base.json
+    .venv/bin/python scripts/table_ceiling.py search --from distilled --budget-msteps 60 --out $T/distilled.json
+    .venv/bin/python scripts/table_ceiling.py search --from best-rlga --encoder finer \
+        --budget-msteps 150 --out $T/finer.json
+    .venv/bin/python scripts/table_ceiling.py judge $T/{base,distilled,finer}.json --seeds 30 \
+        --reactive-seeds 30 --pymunk-seeds 10 --out $T/judged.json
 
 Results and the oracle search (``--maps training,test,eval``): docs/LEARNING.md, "The ceiling of a state table".
 """
@@ -40,9 +42,9 @@ from pathlib import Path  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import rlga_ros  # noqa: E402,F401  (sets OPENBLAS_NUM_THREADS before numpy)
 import numpy as np  # noqa: E402
 
+import rlga_ros  # noqa: E402,F401  (sets OPENBLAS_NUM_THREADS before numpy)
 from rlga_ros.core.actions import ActionSet  # noqa: E402
 from rlga_ros.core.assessment import assess, expand_maps, reactive_config  # noqa: E402
 from rlga_ros.core.compiled import CompiledJudge  # noqa: E402
@@ -234,8 +236,16 @@ def search(
     if log is not None:
         log("selection (parent id, proper, runs): " + ", ".join(f"{i}:{k}/{n}" for i, k, n in selection))
     return SearchResult(
-        tables[best_id], np.asarray(table0), gen, used, accepted, history, parents, selection,
-        time.process_time() - c0, time.perf_counter() - t0,
+        tables[best_id],
+        np.asarray(table0),
+        gen,
+        used,
+        accepted,
+        history,
+        parents,
+        selection,
+        time.process_time() - c0,
+        time.perf_counter() - t0,
     )
 
 
@@ -248,8 +258,12 @@ def rlga_rows(patterns=RLGA_ROWS) -> list[tuple[str, np.ndarray]]:
         for f in sorted(glob.glob(pattern if Path(pattern).is_absolute() else str(ROOT / pattern))):
             d = json.loads(Path(f).read_text())
             if d.get("algo") == "rlga" and "policy" in d:
-                out.append((f"{d.get('label', '?')} seed {d['seed']}{' (converged)' if d.get('converged') else ''}",
-                            np.asarray(d["policy"], dtype=np.int64)))
+                out.append(
+                    (
+                        f"{d.get('label', '?')} seed {d['seed']}{' (converged)' if d.get('converged') else ''}",
+                        np.asarray(d["policy"], dtype=np.int64),
+                    )
+                )
     return out
 
 
@@ -343,9 +357,16 @@ def cmd_search(a) -> int:
     bench_base = Bench.build(maps, base, cfg, actions)
     bench = bench_base if a.encoder == "base" else Bench.build(maps, enc, cfg, actions)
     c0, t0 = time.process_time(), time.perf_counter()
-    info: dict = {"command": "scripts/table_ceiling.py " + " ".join(sys.argv[1:]), "encoder": a.encoder,
-                  "n_states": enc.n_states, "budget_steps": int(a.budget_msteps * 1e6), "lambda": a.lam,
-                  "rounds": a.rounds, "salt": a.salt, "maps": maps}
+    info: dict = {
+        "command": "scripts/table_ceiling.py " + " ".join(sys.argv[1:]),
+        "encoder": a.encoder,
+        "n_states": enc.n_states,
+        "budget_steps": int(a.budget_msteps * 1e6),
+        "lambda": a.lam,
+        "rounds": a.rounds,
+        "salt": a.salt,
+        "maps": maps,
+    }
     if a.start == "best-rlga":
         cands = rlga_rows(a.rows.split(",") if a.rows else RLGA_ROWS)
         if not cands:
@@ -367,19 +388,36 @@ def cmd_search(a) -> int:
         table0, info["lift"] = lift(table0, bench_base, enc, a.salt)
         print(f"lifted onto {a.encoder} ({enc.n_states} states): {info['lift']}")
     print(f"search from {name}: budget {a.budget_msteps} M robot steps, lambda {a.lam}, {a.rounds} runs per start")
-    res = search(table0, bench, budget_steps=int(a.budget_msteps * 1e6), lam=a.lam, rounds=a.rounds,
-                 seed=a.seed, salt=a.salt, log=lambda s: print(s, flush=True))
+    res = search(
+        table0,
+        bench,
+        budget_steps=int(a.budget_msteps * 1e6),
+        lam=a.lam,
+        rounds=a.rounds,
+        seed=a.seed,
+        salt=a.salt,
+        log=lambda s: print(s, flush=True),
+    )
     info.update(
-        start_table=[int(x) for x in res.start], best=[int(x) for x in res.best], generations=res.generations,
-        steps=res.steps, accepted=res.accepted, history=res.history, parents=res.parents, selection=res.selection,
+        start_table=[int(x) for x in res.start],
+        best=[int(x) for x in res.best],
+        generations=res.generations,
+        steps=res.steps,
+        accepted=res.accepted,
+        history=res.history,
+        parents=res.parents,
+        selection=res.selection,
         genes_changed=int((res.best != res.start).sum()),
-        cpu_seconds=time.process_time() - c0, wall_seconds=time.perf_counter() - t0,
+        cpu_seconds=time.process_time() - c0,
+        wall_seconds=time.perf_counter() - t0,
     )
     sel = max(res.selection, key=lambda r: (r[1], r[0]))
-    print(f"{res.generations} generations, {res.steps / 1e6:.1f} M steps, {res.accepted} accepted, "
-          f"{info['genes_changed']} genes changed; selected parent {sel[0]}: {sel[1]}/{sel[2]} on selection seeds "
-          f"(start: {res.selection[0][1]}/{res.selection[0][2]}); "
-          f"{info['cpu_seconds']:.0f} s CPU, {info['wall_seconds']:.0f} s wall")
+    print(
+        f"{res.generations} generations, {res.steps / 1e6:.1f} M steps, {res.accepted} accepted, "
+        f"{info['genes_changed']} genes changed; selected parent {sel[0]}: {sel[1]}/{sel[2]} on selection seeds "
+        f"(start: {res.selection[0][1]}/{res.selection[0][2]}); "
+        f"{info['cpu_seconds']:.0f} s CPU, {info['wall_seconds']:.0f} s wall"
+    )
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(info) + "\n")
     return 0
@@ -399,16 +437,35 @@ def cmd_judge(a) -> int:
         tag = Path(f).stem
         cands.append((f"{tag}: start ({d['start']}, {d['encoder']})", np.asarray(d["start_table"]), enc))
         on = "+".join(d.get("maps", SEARCH_MAPS))
-        cands.append((f"{tag}: searched on {on} ({d['encoder']}, {d['steps'] / 1e6:.0f} M steps)",
-                      np.asarray(d["best"]), enc))
+        cands.append(
+            (f"{tag}: searched on {on} ({d['encoder']}, {d['steps'] / 1e6:.0f} M steps)", np.asarray(d["best"]), enc)
+        )
     for label, table, enc in cands:
-        j = assess(table, maps, encoder=enc, cfg=cfg, actions=actions, seeds=a.seeds, salt=a.salt, label=label,
-                   rollouts="compiled")
+        j = assess(
+            table,
+            maps,
+            encoder=enc,
+            cfg=cfg,
+            actions=actions,
+            seeds=a.seeds,
+            salt=a.salt,
+            label=label,
+            rollouts="compiled",
+        )
         print(j.table(), flush=True)
         result["rows"].append({"label": label, **j.to_dict(), "runs": None})
         if a.pymunk_seeds and "searched" in label:  # the reference simulator: not an artefact of the kernels
-            j = assess(table, SEARCH_MAPS, encoder=enc, cfg=cfg, actions=actions, seeds=a.pymunk_seeds,
-                       salt=a.salt, label=label + " [pymunk]", rollouts="pymunk")
+            j = assess(
+                table,
+                SEARCH_MAPS,
+                encoder=enc,
+                cfg=cfg,
+                actions=actions,
+                seeds=a.pymunk_seeds,
+                salt=a.salt,
+                label=label + " [pymunk]",
+                rollouts="pymunk",
+            )
             print(j.table(), flush=True)
             result["rows"].append({"label": label + " [pymunk]", **j.to_dict(), "runs": None})
     if a.reactive_seeds:
@@ -427,12 +484,21 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     sp = sub.add_parser("search", help="one (1+lambda) search, written to --out")
-    sp.add_argument("--from", dest="start", default="best-rlga",
-                    help="best-rlga (the saved RL-GA table that screens best), distilled, or a search JSON (its best)")
-    sp.add_argument("--rows", default="", help="comma list of globs of RL-GA row JSONs (default: " + ",".join(RLGA_ROWS) + ")")
+    sp.add_argument(
+        "--from",
+        dest="start",
+        default="best-rlga",
+        help="best-rlga (the saved RL-GA table that screens best), distilled, or a search JSON (its best)",
+    )
+    sp.add_argument(
+        "--rows", default="", help="comma list of globs of RL-GA row JSONs (default: " + ",".join(RLGA_ROWS) + ")"
+    )
     sp.add_argument("--encoder", default="base", choices=("base", *FINER), help="states the table is over")
-    sp.add_argument("--maps", default=",".join(SEARCH_MAPS),
-                    help="maps whose every start the objective counts (eval maps only as a labelled oracle)")
+    sp.add_argument(
+        "--maps",
+        default=",".join(SEARCH_MAPS),
+        help="maps whose every start the objective counts (eval maps only as a labelled oracle)",
+    )
     sp.add_argument("--budget-msteps", type=float, default=120.0, help="robot steps the search may simulate [M]")
     sp.add_argument("--lam", type=int, default=8, help="children per generation")
     sp.add_argument("--rounds", type=int, default=3, help="fresh runs per start and comparison")
@@ -443,9 +509,15 @@ def main(argv=None) -> int:
     sp.add_argument("searches", nargs="+", help="search JSON files")
     sp.add_argument("--maps", default="test,training,eval")
     sp.add_argument("--seeds", type=int, default=30, help="fresh runs per start (assessment seeds)")
-    sp.add_argument("--reactive-seeds", type=int, default=10, help="the same for the reactive controller (pymunk); 0 = skip")
-    sp.add_argument("--pymunk-seeds", type=int, default=0,
-                    help="also judge each searched table on the pymunk reference, test + training, this many per start")
+    sp.add_argument(
+        "--reactive-seeds", type=int, default=10, help="the same for the reactive controller (pymunk); 0 = skip"
+    )
+    sp.add_argument(
+        "--pymunk-seeds",
+        type=int,
+        default=0,
+        help="also judge each searched table on the pymunk reference, test + training, this many per start",
+    )
     sp.add_argument("--salt", type=int, default=0, help="assessment salt (0 = rlga evaluate's seeds)")
     sp.add_argument("--out", required=True)
     a = ap.parse_args(argv)
