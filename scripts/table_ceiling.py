@@ -44,7 +44,7 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
-import rlga_ros  # noqa: E402,F401  (sets OPENBLAS_NUM_THREADS before numpy)
+import rlga_ros  # noqa: E402,F401  (the package; OPENBLAS_NUM_THREADS is set above, before numpy)
 from rlga_ros.core.actions import ActionSet  # noqa: E402
 from rlga_ros.core.assessment import assess, expand_maps, reactive_config  # noqa: E402
 from rlga_ros.core.compiled import CompiledJudge  # noqa: E402
