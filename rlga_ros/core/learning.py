@@ -74,15 +74,23 @@ class LearningRun:
         sim = Simulator(self.world, self.cfg.robot, self.cfg.sonar, seed=seeds(self.seed)[1])
         return ControlEnv(sim, self.encoder, self.task, self.actions)
 
+    @property
+    def compiled(self) -> bool:
+        """The training loop runs in the kernels (``learning.backend: compiled``): no pymunk environment."""
+        return self.cfg.learning.backend == "compiled"
+
     def run(self, progress: Callable[[LearningSession], None] | None = None) -> SessionResult:
-        return self.session.run(self.make_env(), progress)
+        return self.session.run(None if self.compiled else self.make_env(), progress)
 
     @property
     def run_id(self) -> str:
         """Names this deterministic run (configuration, seed, encoder): saves of one run share it."""
         if not hasattr(self, "_run_id"):
+            config = to_mapping(self.cfg)
+            if self.cfg.learning.backend == "reference":
+                config.pop("learning", None)  # the default loop: run ids from before the switch still hold
             doc = json.dumps(
-                {"config": to_mapping(self.cfg), "seed": self.seed, "som_sha256": artifacts.sha256(self.som_path)},
+                {"config": config, "seed": self.seed, "som_sha256": artifacts.sha256(self.som_path)},
                 sort_keys=True,
                 default=str,
             )
@@ -132,10 +140,45 @@ def build_run(cfg: LearningConfig, seed: int, on_check=None) -> LearningRun:
     actions = ActionSet(linear_speed=cfg.robot.linear_speed)
     task = make_task(cfg.task, world, cfg)
     test_task = make_task(cfg.task, test_world, cfg)
-    s_learn, _s_sim, s_check = seeds(seed)
+    s_learn, s_sim, s_check = seeds(seed)
     learner = make_learner(cfg, encoder.n_states, actions.n, task, np.random.default_rng(s_learn))
     check = ConvergenceCheck.from_config(test_world, encoder, test_task, actions, cfg, s_check)
+    if cfg.learning.backend == "compiled":
+        from .compiled_learning import CompiledSession, refuse_unsupported
+
+        refuse_unsupported(cfg)  # before anything is built
+        run = LearningRun(cfg, seed, world, test_world, encoder, som_path, actions, task, learner, check, None)
+        run.session = CompiledSession(run, s_sim, on_check=on_check)
+        return run
     session = LearningSession(
         learner, check, cfg.convergence, control_period=cfg.robot.control_period, on_check=on_check
     )
     return LearningRun(cfg, seed, world, test_world, encoder, som_path, actions, task, learner, check, session)
+
+
+def warm_up_compiled() -> float:
+    """Compile (or load from the cache) the compiled learning loop's kernels once: a short TTD and RL-GA
+    run with ``learning.backend: compiled``, and the reactive follower's rollout (the experiments' compiled
+    path); returns the seconds it took."""
+    import dataclasses
+    import time
+
+    t0 = time.perf_counter()
+    for algo in ("ttd", "rlga"):
+        cfg = LearningConfig(algo=algo)
+        cfg = dataclasses.replace(
+            cfg,
+            learning=dataclasses.replace(cfg.learning, backend="compiled"),
+            convergence=dataclasses.replace(cfg.convergence, budget_minutes=1.5, check_every_steps=100),
+        )
+        run = build_run(cfg, 1)
+        run.run()
+    from .evaluation import Rollouts
+    from .reactive import reactive_policy
+
+    follower = reactive_policy(run.actions)
+    follower.compiled_rollouts = True  # the experiments' reactive row on the compiled path
+    Rollouts(run.test_world, run.encoder, run.check.task, run.actions, cfg.robot, cfg.sonar, "compiled").run(
+        follower, run.test_world.starts[0], 1, 5
+    )
+    return time.perf_counter() - t0

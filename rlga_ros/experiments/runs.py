@@ -45,6 +45,32 @@ def greedy_chain_chi(policy: np.ndarray, world, encoder, task, actions, cfg, ste
     return tm.steady_vector(), res
 
 
+def greedy_chain_chi_compiled(policy: np.ndarray, world, encoder, task, actions, cfg, steps: int, seed: int = CHI_SEED):
+    """:func:`greedy_chain_chi` in the judge's kernels (runs learnt with ``learning.backend: compiled``): the
+    same run not stopped at a failure (the kernel's failure limit above the run's length), its proper steps
+    and negatives counted from the recorded reinforcements as :func:`run_policy` counts them."""
+    from types import SimpleNamespace
+
+    from ..core.compiled import CompiledJudge
+    from ..core.kernel_layout import I_LIMIT
+    from ..core.markov import TransitionModel
+
+    judge = CompiledJudge(world, encoder, task, actions, cfg.robot, cfg.sonar)
+    judge.ip = judge.ip.copy()
+    judge.ip[I_LIMIT] = steps + 1
+    ro = judge.run(policy, world.starts[0], seed, steps, record=True)
+    neg = ro.rewards[1:] < 0
+    proper, run_ = steps, 0
+    for k, bad in enumerate(neg):
+        run_ = run_ + 1 if bad else 0
+        if run_ >= task.failure_negatives:
+            proper = k + 1 - task.failure_negatives
+            break
+    tm = TransitionModel(encoder.n_states)
+    tm.add_sequence(ro.states)
+    return tm.steady_vector(), SimpleNamespace(proper_steps=proper, negatives=int(neg.sum()), states=ro.states)
+
+
 def run_job(spec: dict) -> dict:
     """Learn one run of ``spec`` and return its row (JSON-serialisable)."""
     from ..core.config import task_preset
@@ -68,26 +94,31 @@ def run_job(spec: dict) -> dict:
     # steady vector of a solution"; stability reports a radius for both
     row["chi_learning"] = [float(x) for x in run.learner.transitions.steady_vector()]
     if spec["chi_steps"]:
-        chi, res = greedy_chain_chi(
-            policy, run.test_world, run.encoder, run.check.task, run.actions, run.cfg, spec["chi_steps"]
-        )
+        chain = greedy_chain_chi_compiled if run.compiled else greedy_chain_chi
+        chi, res = chain(policy, run.test_world, run.encoder, run.check.task, run.actions, run.cfg, spec["chi_steps"])
         row.update(chi=[float(x) for x in chi], chi_run_proper_steps=res.proper_steps, chi_run_negatives=res.negatives)
     return row
 
 
 def config_fingerprint(task: str, params: str, sets: dict | None = None) -> str:
-    """Digest of what a run reads besides its spec: the task preset, the parameter file and the encoder
-    the preset (or ``sets``) names, so cached runs are not reused after any of them changed."""
+    """Digest of what a run reads besides its spec: the task preset, the parameter file, the encoder the
+    preset (or ``sets``) names and the whole resolved configuration, so cached runs are not reused after
+    any of them changed — a new default too (``convergence.rollouts`` became ``compiled``: rows learnt
+    with the pymunk judge must not stand in for it)."""
+    import dataclasses
     import hashlib
 
     import yaml
 
+    from ..core import config as config_module
     from ..core.config import resolve_params, task_preset
     from ..core.learning import resolve_som
 
     preset = task_preset(task)
     h = hashlib.sha256(preset.read_bytes())
     h.update(resolve_params(params).read_bytes())
+    resolved = config_module.load_task_config(task, [params], dict(sets or {}))
+    h.update(json.dumps(dataclasses.asdict(resolved), sort_keys=True, default=str).encode())
     som = (sets or {}).get("som") or (yaml.safe_load(preset.read_text()) or {}).get("som", "wall_following")
     som_path = resolve_som(str(som))
     if som_path.is_file():

@@ -24,6 +24,7 @@ from the sim's current cycle (a sim started with ``resume:=out_dir`` continues b
 
 from __future__ import annotations
 
+import functools
 import json
 import sys
 import time
@@ -35,10 +36,11 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState, Range
 from std_srvs.srv import Trigger
 
-from ..core import artifacts, checkpoint, contract
+from ..core import artifacts, cdr, checkpoint, contract
 from ..core import exit_codes as ec
 from ..core.config import LearningConfig, learning_config_from_mapping, param
 from ..core.env import make_observation
@@ -105,6 +107,11 @@ OFFLINE_MOVED = {
 def _build_learning(nested: dict) -> LearningConfig:
     """The learning parameters plus the files they name: start-up and runtime refuse the same values."""
     cfg = learning_config_from_mapping(nested)
+    if cfg.learning.backend != "reference":
+        raise parameters.ParamError(
+            f"parameter learning.backend: {cfg.learning.backend!r} runs the simulator inside the learner; "
+            f"the node graph learns over topics with 'reference' only"
+        )
     load_encoder(cfg.som)  # the SOM file must load (ParamError "parameter som: ...")
     world = parameters.load_map_param(cfg.train_map, "train_map")
     test = parameters.load_map_param(cfg.convergence.test_map, "convergence.test_map")
@@ -181,14 +188,16 @@ class LearnerNode(spinning.ShellNode):
         qs = messages.sensor_qos(self.p.sensor_qos, self.p.mode)
         qc = messages.command_qos(self.p.mode)
         self.cmd_pub = self.create_publisher(Twist, "cmd_vel", qc)
+        self._twist = cdr.Template("twist", serialize_message(messages.twist_msg(0.0, 0.0)))
         self.pose_pub = self.create_publisher(PoseWithCovarianceStamped, "initialpose", qc)
         self.status_pub = self.create_publisher(DiagnosticArray, "learner/status", 10)
         self.cycles = contract.StampAssembler(extras=("bumper", "odom", "state"))
-        subscribe_sonars(self, self.p, qs, self.on_reading)
+        subscribe_sonars(self, self.p, qs, self.on_reading, self.on_ring, raw=True)
+        sub = functools.partial(messages.subscribe_decoded, self)  # read from the bytes: core/cdr.py
         self.inputs = [
-            self.create_subscription(Range, "bumper", self.on_bumper, qs),
-            self.create_subscription(Odometry, "odom", self.on_odom, qs),
-            self.create_subscription(JointState, "state", self.on_state, qc),
+            sub(Range, "bumper", cdr.range_msg, self.on_bumper, qs),
+            sub(Odometry, "odom", cdr.odometry, self.on_odom, qs),
+            sub(JointState, "state", cdr.joint_state, self.on_state, qc),
         ]
         self.create_service(Trigger, "~/save", self.on_save)
         self._recorder_matched = False
@@ -225,6 +234,29 @@ class LearnerNode(spinning.ShellNode):
             f"seed:={seeds(self.p.seed)[1]} mode:=lockstep; artefacts -> {self.out}"
         )
         self.announce_ready(self.cfg.algo)
+
+    def _warm_up(self) -> None:
+        """Load the compiled judge's kernels (numba, from its cache) before the first command, not inside
+        the first convergence check, where it stalled one lock-step cycle (~0.6 s of CPU; a first compile
+        without a cache ~8 s). A throw-away judge of the run's own maps and arrays (the run's read-only
+        state table is another numba type than a fresh one) runs 5 steps; the run's judge is not touched.
+        After the readiness line: the launcher's ready wait is not held up."""
+        from ..core import compiled
+
+        ro = getattr(getattr(self.session, "check", None), "rollouts", None)
+        if ro is None or ro.backend != "compiled" or not compiled.supports(ro.task, None):
+            return
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:
+            judge = compiled.CompiledJudge(ro.world, ro.encoder, ro.task, ro.actions, ro.robot, ro.sonar)
+            for record in (False, True):
+                judge.run(np.zeros(judge.n_states, dtype=np.int64), ro.world.starts[0], 1, 5, record=record)
+        except Exception as e:  # only a speed-up: the first check then loads the kernels itself
+            self.get_logger().warn(f"could not load the compiled judge ahead of the first check: {e}")
+            return
+        self.get_logger().info(
+            f"compiled judge loaded in {time.perf_counter() - t0:.2f} s wall, {time.process_time() - c0:.2f} s CPU"
+        )
 
     def _resume(self):
         """``resume:=true``: rebuild the run of out_dir's checkpoint, re-execute it headless, verify it."""
@@ -289,8 +321,9 @@ class LearnerNode(spinning.ShellNode):
         if now - self._matched_at < self.p.settle_s:
             return
         self._start_timer.cancel()
+        self._warm_up()
         self.phase = "learning"
-        self._t_first = now
+        self._t_first = now = time.monotonic()
         self.get_logger().info("graph ready: sending the first command")
         if self.resumed and self.resumed.last_obs is not None and self._first is not None:
             ns, pose = self._first
@@ -319,7 +352,9 @@ class LearnerNode(spinning.ShellNode):
         self._issued_at = time.monotonic()
         self._stall_warned = False
         if isinstance(cmd, Act):
-            self.cmd_pub.publish(messages.twist_msg(*self.run.actions.command(cmd.action)))
+            v, w = self.run.actions.command(cmd.action)
+            self._twist.floats("twist", (float(v), 0.0, 0.0, 0.0, 0.0, float(w)), "d")  # core/cdr.py template
+            self.cmd_pub.publish(self._twist.bytes())
         elif isinstance(cmd, Teleport):
             self.pose_pub.publish(messages.initialpose_msg(cmd.pose))
         else:
@@ -327,6 +362,10 @@ class LearnerNode(spinning.ShellNode):
 
     def on_reading(self, ns: int, index: int, value: float) -> None:
         self.consume(self.cycles.add_range(ns, index, value))
+
+    def on_ring(self, ns: int, values: list[float]) -> None:
+        for cyc in self.cycles.add_ring(ns, values):
+            self.consume(cyc)
 
     def on_bumper(self, msg: Range) -> None:
         self.consume(contract.add_extra(self.cycles, msg, "bumper", contract.bumper_pressed(msg)))
@@ -359,7 +398,8 @@ class LearnerNode(spinning.ShellNode):
         cmd = self.session.observe(obs)
         self.ckpt.observed(obs)
         self.core_s += time.perf_counter() - t0
-        self.bar.update(self.session.minutes, describe(self.session))
+        if self.bar.due():  # the text only when it is written (every 2 s; not every cycle)
+            self.bar.update(self.session.minutes, describe(self.session))
         if cmd is None:
             self.on_finished()
         else:
