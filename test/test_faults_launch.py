@@ -32,17 +32,18 @@ NODE_MODULE = {
 }
 
 
-def _params(tmp_path, som_file, budget=60.0) -> str:
+def _params(tmp_path, som_file, budget=60.0, extra: str = "") -> str:
+    """The graph's params file; ``extra``: more ``ros__parameters`` lines (4-space indented)."""
     p = tmp_path / "params.yaml"
     p.write_text(
         "/**:\n  ros__parameters:\n"
-        f"    som: {som_file}\n    save_every_s: 0.0\n"
+        f"    som: {som_file}\n    save_every_s: 0.0\n{extra}"
         f"    convergence:\n      budget_minutes: {budget}\n"
     )
     return str(p)
 
 
-def _launch_learn(run_node, domain, tmp_path, som_file, *extra, budget=60.0, out=None):
+def _launch_learn(run_node, domain, tmp_path, som_file, *extra, budget=60.0, out=None, params_extra=""):
     out = out or tmp_path / "out"
     proc = run_node(
         [
@@ -54,7 +55,7 @@ def _launch_learn(run_node, domain, tmp_path, som_file, *extra, budget=60.0, out
             "--seed",
             "2",
             "--params-file",
-            _params(tmp_path, som_file, budget),
+            _params(tmp_path, som_file, budget, params_extra),
             "--out",
             str(out),
             "--domain-id",

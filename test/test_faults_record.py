@@ -1,10 +1,13 @@
 """A recorder killed with SIGKILL during a recorded run: what it flushed survives, `rlga bag repair` makes
 it a complete bag that `rlga bag info` and rosbags read, and nothing older than its flush period is lost.
 
-The graph is stalled first (SIGSTOP of the lock-step sim; once the encoder has published /state for the
-last /clock, of the encoder and the learner, whose status and diagnostics timers would go on publishing)
-so that "everything published so far" is known exactly (the last /clock this test saw); the recorder is
-killed once its files have not changed for 3 s (its flush period is 0.25 s).
+The graph is stalled first so that "everything published so far" is known exactly (the last /clock this
+test saw): SIGSTOP of the learner, so the lock-step sim publishes no new cycle. Sim and encoder stay alive
+(with ``diagnostics_period: 0`` and ``republish_s: 0`` nothing is published on timers) until the bag's
+files have not changed for 3 s (the recorder's flush period is 0.25 s), so that reliable DDS can still
+repair a sample the recorder's reader missed: a stopped writer cannot, and the reader then holds back
+every later sample of that topic (seen once under load: the last 130 /odom of a run missing). Then every
+node is stopped and the recorder killed.
 """
 
 from __future__ import annotations
@@ -58,7 +61,15 @@ def test_sigkill_of_the_recorder_loses_nothing_flushed(
 
     bag = tmp_path / "bag"
     proc, _ = _launch_learn(
-        run_node, ros_domain_id, tmp_path, som_file, "--record", str(bag), "--record-storage", storage
+        run_node,
+        ros_domain_id,
+        tmp_path,
+        som_file,
+        "--record",
+        str(bag),
+        "--record-storage",
+        storage,
+        params_extra="    diagnostics_period: 0.0\n    republish_s: 0.0\n",
     )
     _learning(proc)
     seen = {"max": -1, "n": 0}
@@ -82,18 +93,19 @@ def test_sigkill_of_the_recorder_loses_nothing_flushed(
         assert ros_helpers.spin_until(node, lambda: states and seen["max"] > max(20_000_000_000, min(states)), WAIT), (
             proc.read_log()
         )
-        stalled = [_node_pid(proc, n) for n in ("sim", "encoder", "learner")]
-        os.kill(stalled[0], signal.SIGSTOP)  # the sim stalls: no new cycle is published
+        stalled = [_node_pid(proc, n) for n in ("learner", "sim", "encoder")]
+        os.kill(stalled[0], signal.SIGSTOP)  # no command: the lock-step sim publishes no new cycle
         while True:  # until no /clock arrives for 2 s
             n = seen["n"]
             ros_helpers.spin_until(node, lambda: seen["n"] != n, 2.0)
             if seen["n"] == n:
                 break
-        # handshake, not a race: the encoder has published /state for the last cycle before it stalls
+        # handshake, not a race: the encoder has published /state for the last cycle
         assert ros_helpers.spin_until(node, lambda: seen["max"] in states, WAIT), (seen["max"], proc.read_log())
-        for pid in stalled[1:]:  # then nothing new is published at all
-            os.kill(pid, signal.SIGSTOP)  # (status and diagnostics timers included)
-        _stable_size(bag)  # the recorder has flushed what it received
+        # sim and encoder alive but silent: the recorder gets (or DDS repairs) every sample, and flushes it
+        _stable_size(bag)
+        for pid in stalled[1:]:
+            os.kill(pid, signal.SIGSTOP)
         os.kill(_node_pid(proc, "recorder"), signal.SIGKILL)
         for pid in stalled:
             os.kill(pid, signal.SIGCONT)
