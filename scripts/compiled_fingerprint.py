@@ -1,0 +1,44 @@
+#!/usr/bin/env python3
+"""A fingerprint of what the compiled paths learn (docs/PERFORMANCE.md): compiled RL-GA and TTD runs
+(``learning.backend: compiled``, compiled judge, noise and checks included) of seeds 1-3 for 30,000 robot
+steps each; prints each run's robot steps, checks, convergence and a hash of its Q-table, then one hash
+over all Q-tables and check records. A change to the kernels that keeps results bit for bit keeps it.
+
+    .venv/bin/python scripts/compiled_fingerprint.py
+    PYTHONPATH=/path/to/other/checkout .venv/bin/python scripts/compiled_fingerprint.py   # another commit
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+
+import numpy as np
+
+from rlga_ros.core.config import LearningConfig
+from rlga_ros.core.learning import build_run
+
+
+def main() -> None:
+    h = hashlib.sha256()
+    for algo in ("rlga", "ttd"):
+        for seed in (1, 2, 3):
+            cfg = LearningConfig(algo=algo)
+            cfg = dataclasses.replace(
+                cfg,
+                learning=dataclasses.replace(cfg.learning, backend="compiled"),
+                convergence=dataclasses.replace(
+                    cfg.convergence, rollouts="compiled", budget_minutes=30_000 * cfg.robot.control_period / 60.0
+                ),
+            )
+            run = build_run(cfg, seed)
+            run.run()
+            s, q = run.session, np.ascontiguousarray(run.learner.q)
+            h.update(q.tobytes())
+            h.update(repr([(c.robot_steps, c.proper_steps, c.converged) for c in s.checks]).encode())
+            print(algo, seed, s.robot_steps, len(s.checks), s.converged, hashlib.sha256(q.tobytes()).hexdigest()[:12])
+    print("all", h.hexdigest()[:16])
+
+
+if __name__ == "__main__":
+    main()
