@@ -12,8 +12,11 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import os
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: single-threaded CPU figures
+
+import numpy as np  # noqa: E402
 
 from rlga_ros.core.config import LearningConfig
 from rlga_ros.core.learning import build_run

@@ -28,7 +28,9 @@ import sys
 import tempfile
 import time
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: single-threaded CPU figures
+
+import numpy as np  # noqa: E402
 from numba import njit
 
 from rlga_ros.core import compiled as C
