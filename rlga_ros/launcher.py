@@ -421,6 +421,14 @@ def _unclean(children: list[Child]) -> list[str]:
 
 
 def run(args, out=sys.stdout) -> int:
+    resume = getattr(args, "resume", None) if args.scenario == "learn" else None
+    if resume:
+        from .core import checkpoint
+
+        doc = checkpoint.read(resume)
+        if doc.get("finished"):  # as `rlga learn --resume`: the learning verdict, no graph started
+            print(f"[launch] {checkpoint.finished_note(resume, doc)}", flush=True)
+            return ec.learning(bool(doc.get("converged")))
     cmds = node_commands(args)
     env = launch_env(args.domain_id)
     main = "learner" if args.scenario == "learn" else None

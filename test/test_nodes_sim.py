@@ -54,24 +54,40 @@ def test_lockstep_cycle_per_command(rclpy_context, run_node):
             cmd = Twist()
             cmd.linear.x, cmd.angular.z = 0.1524, 0.3
             pub.publish(cmd)
+            want = k * PERIOD_NS
+
+            def this_cycle(topic, stamp=_stamp):
+                return [m for m in got[topic] if stamp(m) == want]
+
+            def clock_ns(m):
+                return m.clock.sec * 10**9 + m.clock.nanosec
+
             assert ros_helpers.spin_until(
-                node, lambda: len(got["sonar"]) >= 16 and got["odom"] and got["bumper"] and got["clock"], 10
+                node,
+                lambda: (
+                    len(this_cycle("sonar")) >= 16
+                    and this_cycle("odom")
+                    and this_cycle("bumper")
+                    and this_cycle("clock", clock_ns)
+                ),
+                10,
             ), proc.read_log()
             ros_helpers.spin_until(node, lambda: False, 0.1)
-            stamps = {_stamp(m) for m in got["sonar"][:16]} | {_stamp(got["odom"][0]), _stamp(got["bumper"][0])}
-            assert stamps == {k * PERIOD_NS}, stamps  # clock advanced exactly one period
-            c = got["clock"][0].clock
-            assert c.sec * 10**9 + c.nanosec == k * PERIOD_NS
-            sonar = got["sonar"][:16]
+            # the clock advanced exactly one period: nothing newer, and nothing older than the cycle before,
+            # whose idle republish (republish_s) may still be in flight when the command goes out
+            stamps = {_stamp(m) for t in ("sonar", "odom", "bumper") for m in got[t]}
+            stamps |= {clock_ns(m) for m in got["clock"]}
+            assert stamps <= {want - PERIOD_NS, want}, stamps
+            sonar = this_cycle("sonar")[:16]  # (a republish of this cycle, if the test was slow, repeats it)
             assert [m.header.frame_id for m in sonar] == [f"sonar_{i:02d}" for i in range(16)]
             for m in sonar:
                 assert m.radiation_type == m.ULTRASOUND
                 assert m.min_range == pytest.approx(0.15) and m.max_range == pytest.approx(6.5)
                 assert m.field_of_view == pytest.approx(math.radians(25.0))
                 assert m.min_range <= m.range < m.max_range or m.range == math.inf  # REP 117: +inf = no echo
-            b = got["bumper"][0]
+            b = this_cycle("bumper")[0]
             assert b.header.frame_id == "bumper" and b.min_range == b.max_range == 0.0 and math.isinf(b.range)
-            o = got["odom"][0]
+            o = this_cycle("odom")[0]
             assert o.header.frame_id == "odom" and o.child_frame_id == "base_link"
             assert o.twist.twist.linear.x == pytest.approx(0.1524)
         # a non-finite command is rejected and does not step

@@ -379,3 +379,22 @@ def test_a_manifest_cannot_point_outside_its_directory(tmp_path, policy_dir):
         artifacts.load(d)
     artifacts.recover(d)  # a save's recovery moves nothing in from outside
     assert outside.exists() and (d / "policy.npz").read_bytes() == b"x"
+
+
+def test_launch_resume_of_a_finished_run_gives_its_verdict_without_a_graph(tmp_path, capsys, domain_allocator):
+    """`rlga launch learn --resume DIR` of a run that already ended answers as `rlga learn --resume DIR` does
+    (its learning verdict, 'nothing to resume') instead of starting a graph whose learner then refuses
+    (exit 2): a graph fast enough to finish before a kill must not turn a resume into an error."""
+    from rlga_ros.cli import main
+
+    out = tmp_path / "done"
+    subprocess.run(LEARN + RUN + ["--out", str(out)], capture_output=True)
+    doc = json.loads((out / checkpoint.NAME).read_text())
+    assert doc["finished"]
+    want = 0 if doc.get("converged") else 3
+    assert main(["learn", "--resume", str(out)]) == want
+    headless = capsys.readouterr().out
+    assert main(["launch", "learn", "--resume", str(out), "--domain-id", str(domain_allocator.next())]) == want
+    graph = capsys.readouterr().out
+    assert "nothing to resume" in graph and "[launch] learn" not in graph, graph
+    assert headless.strip() in graph

@@ -32,10 +32,7 @@ def main(args, default_out: str | None = None) -> int:
         _refuse_compiled_resume(out)
         doc = checkpoint.read(out)
         if doc.get("finished"):
-            print(
-                f"{out}: this run already finished ({'converged' if doc.get('converged') else 'did NOT converge'} "
-                f"after {doc.get('robot_minutes', 0):.1f} robot-minutes); nothing to resume"
-            )
+            print(checkpoint.finished_note(out, doc))
             return ec.learning(bool(doc.get("converged")))
         print(
             f"resuming {out}: re-executing {doc['commands']} commands ({doc.get('robot_steps')} robot steps) "

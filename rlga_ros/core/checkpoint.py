@@ -156,6 +156,13 @@ class Checkpointer:
         return path
 
 
+def finished_note(directory: str | Path, doc: dict) -> str:
+    """What ``--resume`` of a run that already ended says (headless and graph alike): nothing to resume."""
+    verdict = "converged" if doc.get("converged") else "did NOT converge"
+    minutes = doc.get("robot_minutes", 0)
+    return f"{directory}: this run already finished ({verdict} after {minutes:.1f} robot-minutes); nothing to resume"
+
+
 def read(directory: str | Path) -> dict:
     """The checkpoint document of ``directory``; CheckpointError names the file and the problem."""
     path = Path(directory) / NAME
