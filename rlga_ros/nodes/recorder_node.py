@@ -28,8 +28,10 @@ Topics (names resolved in the node's namespace, written under their full names, 
   readers hold but the executor has not dispatched yet are taken, the queue is drained, then the bag is
   closed.
 - **Crash tolerance.** Every ``flush_every_s`` (0.25 s of wall time) the writer thread closes the pending
-  mcap chunk and flushes the file, or commits the sqlite3 transaction (:func:`rlga_ros.bags.flush`);
-  a recorder killed with SIGKILL therefore loses at most the last ``flush_every_s`` (plus the queue),
+  mcap chunk and flushes the file, or commits the sqlite3 transaction (:func:`rlga_ros.bags.flush`),
+  and a timer takes whatever the DDS readers hold that the executor has not dispatched (seen under
+  load: a topic's tail left in its reader with the publisher silent); a recorder killed with SIGKILL
+  therefore loses at most the last ``flush_every_s`` (plus the queue),
   and ``rlga bag repair BAG`` turns what was written into a complete bag (docs/BAGS.md).
 - **Counts.** Received and written messages are counted per topic; on SIGINT/SIGTERM the writer is
   closed (bag readable), the counts are printed and stored in the bag's ``custom_data``
@@ -182,6 +184,10 @@ class RecorderNode(spinning.ShellNode):
         from rclpy.clock import Clock, ClockType
 
         self._match_timer = self.create_timer(0.05, self._check_matched, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # a reader can hold samples the executor was never told to take (seen twice under load: the last
+        # ~130 cycles of one topic missing from a bag, its publisher alive and silent for seconds); sweeping
+        # the readers every flush period keeps what a SIGKILL can lose to that period, as promised above
+        self.create_timer(self.p.flush_every_s, self._take_pending, clock=Clock(clock_type=ClockType.STEADY_TIME))
         if self._wanted or self.p.all_topics:
             self._discover()
             self.create_timer(0.5, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
