@@ -141,6 +141,25 @@ def budget_curve(rows: list[dict], budgets: list[float], budget: float) -> list[
     return out
 
 
+def versus(rows: list[dict], other: list[dict], budget: float) -> dict:
+    """This sweep's default against another sweep's default (e.g. RL-GA against TTD) on the same seeds:
+    certified counts (Fisher) and learning times censored at ``budget`` (log-rank, Mann–Whitney)."""
+    from rlga_ros.compare import fisher_exact
+    from rlga_ros.experiments.stats import log_rank, mann_whitney
+
+    if sorted(r["seed"] for r in rows) != sorted(r["seed"] for r in other):
+        raise SystemExit("parameter_sweep: --versus needs the same seeds in both")
+    ev = lambda xs: [(r["minutes"] if r["converged"] else budget, bool(r["converged"])) for r in xs]  # noqa: E731
+    ka, kb = sum(r["converged"] for r in rows), sum(r["converged"] for r in other)
+    return {
+        "converged": [ka, kb],
+        "runs": len(rows),
+        "fisher_p": fisher_exact(ka, len(rows) - ka, kb, len(other) - kb),
+        "logrank_p": log_rank(ev(rows), ev(other))["p"],
+        "mwu_p": mann_whitney([t for t, _ in ev(rows)], [t for t, _ in ev(other)])["p"],
+    }
+
+
 def _num(x, fmt=".3g") -> str:
     return "–" if x is None else format(x, fmt)
 
@@ -180,6 +199,17 @@ def curve_table(curve: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _read_rows(out: Path, labels: list[str], seeds) -> list[dict]:
+    rows = []
+    for lab in labels:
+        for s in sorted(seeds):
+            f = out / f"{lab}-seed{s}.json"
+            if not f.exists():
+                raise SystemExit(f"parameter_sweep: {f} missing (run without --summary-only)")
+            rows.append(json.loads(f.read_text()))
+    return rows
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--algo", default="rlga", choices=("rlga", "ttd"))
@@ -200,6 +230,9 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="overrides of every variant, the default too (default: %(default)s)",
     )
     ap.add_argument("--curve", default="", help="budgets for the default's certified count, e.g. 60,120,240,480")
+    ap.add_argument(
+        "--versus", default="", help="another sweep's --out: test this default against its default (same seeds)"
+    )
     ap.add_argument("--params", action="append", help="parameter file or preset (default: manual)")
     ap.add_argument("--task", default="wall_following")
     ap.add_argument("--fresh-rounds", type=int, default=3)
@@ -242,13 +275,7 @@ def main(argv=None) -> int:
     if not args.summary_only:
         compare.main(cargs)
     seeds = set(parse_range(args.seeds))
-    rows = []
-    for lab, *_ in variants:
-        for s in sorted(seeds):
-            f = out / f"{lab}-seed{s}.json"
-            if not f.exists():
-                raise SystemExit(f"parameter_sweep: {f} missing (run without --summary-only)")
-            rows.append(json.loads(f.read_text()))
+    rows = _read_rows(out, [v[0] for v in variants], seeds)
     summary = compare.summarise(rows, [v[0] for v in variants], args.budget_minutes, maps)
     result = {
         "algo": args.algo,
@@ -263,6 +290,15 @@ def main(argv=None) -> int:
     if curve_b:
         result["curve"] = budget_curve([r for r in rows if r["label"] == DEFAULT_LABEL], curve_b, args.budget_minutes)
         print("\n" + curve_table(result["curve"]))
+    if args.versus:
+        mine, theirs = (_read_rows(Path(d), [DEFAULT_LABEL], seeds) for d in (out, args.versus))
+        result["versus"] = dict(versus(mine, theirs, args.budget_minutes), other=args.versus)
+        v = result["versus"]
+        print(
+            f"\ndefault against {args.versus}'s default: certified {v['converged'][0]}/{v['runs']} vs "
+            f"{v['converged'][1]}/{v['runs']}; p Fisher {v['fisher_p']:.3g}, log-rank {v['logrank_p']:.3g}, "
+            f"Mann–Whitney (censored times) {v['mwu_p']:.3g}"
+        )
     print(f"\nlearning + re-test CPU of these rows: {result['cpu_seconds']:.0f} s")
     (out / "sweep.json").write_text(json.dumps(result, indent=2) + "\n")
     return 0

@@ -92,3 +92,14 @@ def test_sweep_table_rows_and_p_values(ps):
     assert cells[:5] == ["rlga.replays", "10", "6/6", "33.5 ± 1.9", "12/12"]
     assert float(cells[5]) == pytest.approx(0.0152, abs=1e-3)  # Fisher 6/6 against 1/6
     assert float(cells[6]) < 0.01 and float(cells[7]) < 0.01
+
+
+def test_versus_same_seeds_only(ps):
+    a = [_row("default", s, True, 20.0 + s, []) for s in range(1, 9)]
+    b = [_row("default", s, s <= 2, 100.0 if s <= 2 else 120.0, []) for s in range(1, 9)]
+    v = ps.versus(a, b, 120.0)
+    assert v["converged"] == [8, 2] and v["runs"] == 8
+    assert v["fisher_p"] == pytest.approx(0.00699, abs=1e-4) and v["logrank_p"] < 0.01 and v["mwu_p"] < 0.01
+    assert ps.versus(a, a, 120.0)["fisher_p"] == 1.0
+    with pytest.raises(SystemExit):
+        ps.versus(a, b[:-1], 120.0)
