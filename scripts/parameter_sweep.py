@@ -160,6 +160,18 @@ def versus(rows: list[dict], other: list[dict], budget: float) -> dict:
     }
 
 
+def fisher_power(p0: float, p1: float, n: int, trials: int = 2000, alpha: float = 0.05, seed: int = 0) -> float:
+    """Monte Carlo power of Fisher's test, n runs a variant: how often a true rate p1 against p0 gives p < alpha
+    (what a sweep of this size can see at all)."""
+    import numpy as np
+
+    from rlga_ros.compare import fisher_exact
+
+    rng = np.random.default_rng(seed)
+    a, b = rng.binomial(n, p1, trials), rng.binomial(n, p0, trials)
+    return float(np.mean([fisher_exact(int(x), n - int(x), int(y), n - int(y)) < alpha for x, y in zip(a, b)]))
+
+
 def _num(x, fmt=".3g") -> str:
     return "–" if x is None else format(x, fmt)
 
@@ -233,6 +245,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument(
         "--versus", default="", help="another sweep's --out: test this default against its default (same seeds)"
     )
+    ap.add_argument(
+        "--power",
+        default="",
+        help="seeds per variant, e.g. 30,60: print Fisher's power against the default's certified rate",
+    )
     ap.add_argument("--params", action="append", help="parameter file or preset (default: manual)")
     ap.add_argument("--task", default="wall_following")
     ap.add_argument("--fresh-rounds", type=int, default=3)
@@ -299,6 +316,16 @@ def main(argv=None) -> int:
             f"{v['converged'][1]}/{v['runs']}; p Fisher {v['fisher_p']:.3g}, log-rank {v['logrank_p']:.3g}, "
             f"Mann–Whitney (censored times) {v['mwu_p']:.3g}"
         )
+    if args.power:
+        d = summary[DEFAULT_LABEL]
+        p0 = d["converged"] / d["runs"]
+        ns = [int(x) for x in args.power.split(",")]
+        rates = [0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.95]
+        print(f"\npower of Fisher's test (p < 0.05, 2000 draws) against the default's rate {p0:.3f}:")
+        print("| seeds a variant | " + " | ".join(f"true rate {r:g}" for r in rates) + " |")
+        print("|---|" + "---|" * len(rates))
+        for n in ns:
+            print(f"| {n} | " + " | ".join(f"{fisher_power(p0, r, n):.2f}" for r in rates) + " |")
     print(f"\nlearning + re-test CPU of these rows: {result['cpu_seconds']:.0f} s")
     (out / "sweep.json").write_text(json.dumps(result, indent=2) + "\n")
     return 0

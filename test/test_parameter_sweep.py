@@ -103,3 +103,9 @@ def test_versus_same_seeds_only(ps):
     assert ps.versus(a, a, 120.0)["fisher_p"] == 1.0
     with pytest.raises(SystemExit):
         ps.versus(a, b[:-1], 120.0)
+
+
+def test_fisher_power_grows_with_effect_and_seeds(ps):
+    assert ps.fisher_power(0.1, 0.1, 30, trials=400) < 0.1  # no effect: about alpha or less
+    small, big = ps.fisher_power(0.1, 0.5, 30, trials=400), ps.fisher_power(0.1, 0.5, 60, trials=400)
+    assert 0.5 < small < big and big > 0.95
