@@ -7,7 +7,7 @@ default, with the paper's manual β, λ, γ, m kept. Every value is an ``rlga co
 same rows cache, same tests against the first variant, ``default``): Fisher on the certified counts,
 log-rank on the learning times censored at the budget, Mann–Whitney on the per-seed fresh proper
 fractions. With ~20 variants some p < 0.05 come by chance: confirm the best on fresh seeds
-(``--sweep KEY=V --seeds 31..90``) before believing them. ``--curve`` counts the default's certified runs
+(``--sweep KEY=V --seeds 31..90``) before believing them. ``--curve`` counts each variant's certified runs
 within shorter budgets from the same rows (a run learns the same up to any budget; the budget only
 stops it).
 
@@ -241,7 +241,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         default="learning.backend=compiled",
         help="overrides of every variant, the default too (default: %(default)s)",
     )
-    ap.add_argument("--curve", default="", help="budgets for the default's certified count, e.g. 60,120,240,480")
+    ap.add_argument("--curve", default="", help="budgets for each variant's certified count, e.g. 60,120,240,480")
     ap.add_argument(
         "--versus", default="", help="another sweep's --out: test this default against its default (same seeds)"
     )
@@ -305,8 +305,12 @@ def main(argv=None) -> int:
     }
     print("\n" + sweep_table(summary, variants, maps))
     if curve_b:
-        result["curve"] = budget_curve([r for r in rows if r["label"] == DEFAULT_LABEL], curve_b, args.budget_minutes)
-        print("\n" + curve_table(result["curve"]))
+        result["curve"] = {
+            lab: budget_curve([r for r in rows if r["label"] == lab], curve_b, args.budget_minutes)
+            for lab, *_ in variants
+        }
+        for lab, c in result["curve"].items():
+            print(f"\n{lab}:\n" + curve_table(c))
     if args.versus:
         mine, theirs = (_read_rows(Path(d), [DEFAULT_LABEL], seeds) for d in (out, args.versus))
         result["versus"] = dict(versus(mine, theirs, args.budget_minutes), other=args.versus)
