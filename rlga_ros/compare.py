@@ -89,7 +89,10 @@ def _config_digest(algo: str, params, sets: dict) -> str:
     from .core.learning import resolve_som
 
     cfg = load_learning_config(params, dict(sets, algo=algo))
-    h = hashlib.sha256(json.dumps(dataclasses.asdict(cfg), sort_keys=True, default=str).encode())
+    doc = dataclasses.asdict(cfg)
+    if not cfg.replay.buffer_steps:
+        doc.pop("replay")  # experience replay off: rows cached before the option still match
+    h = hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode())
     som = resolve_som(cfg.som)
     if som.is_file():
         h.update(artifacts.sha256(som).encode())

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .config import BaselineParams, TTDParams
+from .config import BaselineParams, ReplayParams, TTDParams
 from .learner import Learner
 from .protocol import LearnerLoop
 from .tasks import ProperControl, Task
@@ -29,8 +29,9 @@ class TTDLearner(Learner):
         ttd: TTDParams,
         params: BaselineParams,
         rng: np.random.Generator,
+        replay: ReplayParams | None = None,
     ):
-        super().__init__(n_states, n_actions, task, ttd, rng)
+        super().__init__(n_states, n_actions, task, ttd, rng, replay)
         self.params = params
 
     def choose(self, s: int) -> int:

@@ -83,6 +83,8 @@ def state_digest(run, last_obs: Observation | None = None, sim=None) -> dict[str
     d: dict[str, Any] = {f"learner.{k}": array_digest(v) for k, v in sorted(learner.state_dict().items())}
     d["learner.rng"] = rng_digest(learner.rng)
     d["learner.stats"] = _json_digest(dataclasses.asdict(learner.stats))
+    if getattr(learner, "replay_buffer", None) is not None:  # experience replay on: its buffer too
+        d["learner.replay_buffer"] = learner.replay_buffer.digest()
     d["session.robot_steps"] = int(session.robot_steps)
     d["session.negative_flags"] = _h(bytes(session.negative_flags))
     d["session.checks"] = _json_digest([dataclasses.asdict(c) for c in session.checks])

@@ -105,6 +105,11 @@ def refuse_unsupported(cfg) -> None:
     compiled.require_numba(key)
     if cfg.task != "wall_following":
         raise ConfigError(f"{key}: 'compiled' covers task wall_following only, not {cfg.task!r} (set {key}=reference)")
+    if cfg.replay.buffer_steps:  # both learners: the kernel keeps no experience buffer
+        raise ConfigError(
+            f"replay.buffer_steps: {cfg.replay.buffer_steps!r} (experience replay) is not implemented by "
+            f"{key}=compiled (only 0); set {key}=reference"
+        )
     if cfg.algo == "rlga":
         for name, want in _RLGA_DEFAULT_ONLY.items():
             got = getattr(cfg.rlga, name)

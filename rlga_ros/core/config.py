@@ -149,6 +149,37 @@ class BaselineParams:
 
 
 @dataclass(frozen=True)
+class ReplayParams:
+    """Experience replay (Lin 1992) for both learners: recent trajectory segments replayed off-line through
+    TTD(λ,m) (:mod:`.replay`; docs/LEARNING.md). Off (``buffer_steps: 0``) by default."""
+
+    buffer_steps: int = param(
+        0,
+        "robot steps of recent experience kept for off-line replay, oldest segments dropped first; 0 = no replay",
+        0,
+        10**7,
+    )
+    segment_steps: int = param(
+        50, "a trajectory is kept in segments of at most this many steps (each replayed whole)", 1, 100000
+    )
+    every_steps: int = param(200, "robot steps between two replay bursts", 1, 10**7)
+    segments: int = param(10, "segments replayed (once each) per burst", 1, 100000)
+    prioritise_failures: float = param(
+        0.5,
+        "fraction of a burst's segments drawn among those holding a negative reinforcement "
+        "(the rare situations); the rest uniformly among all",
+        0.0,
+        1.0,
+    )
+    lam: float = param(
+        0.0,
+        "λ of the replayed TTD updates: 0 = one-step targets, sound for older (off-policy) experience",
+        0.0,
+        1.0,
+    )
+
+
+@dataclass(frozen=True)
 class ConvergenceParams:
     """The paper's criterion: the greedy policy controls the robot properly for 10 min in the test map."""
 
@@ -252,6 +283,7 @@ class LearningConfig:
     ttd: TTDParams = TTDParams()
     rlga: RLGAParams = RLGAParams()
     baseline: BaselineParams = BaselineParams()
+    replay: ReplayParams = ReplayParams()
     convergence: ConvergenceParams = ConvergenceParams()
     wall_following: WallFollowingParams = WallFollowingParams()
     door_traversal: DoorTraversalParams = DoorTraversalParams()
@@ -296,6 +328,11 @@ RELATIONS: list[tuple[str, Callable[[Any], bool], str]] = [
         "rlga",
         lambda p: p.population_min <= p.population_max,
         "population_min ({p.population_min}) must be <= population_max ({p.population_max})",
+    ),
+    (
+        "replay",
+        lambda p: p.buffer_steps == 0 or p.buffer_steps >= p.segment_steps,
+        "buffer_steps ({p.buffer_steps}) must be 0 (off) or >= segment_steps ({p.segment_steps})",
     ),
 ]
 

@@ -6,9 +6,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import TTDParams
+from .config import ReplayParams, TTDParams
 from .markov import TransitionModel
 from .protocol import Act, LearnerLoop, Observation, Teleport
+from .replay import ReplayBuffer
 from .tasks import Task
 from .ttd import TTD, greedy_policy, init_q
 
@@ -37,7 +38,15 @@ class Learner:
 
     algo = "base"
 
-    def __init__(self, n_states: int, n_actions: int, task: Task, ttd: TTDParams, rng: np.random.Generator):
+    def __init__(
+        self,
+        n_states: int,
+        n_actions: int,
+        task: Task,
+        ttd: TTDParams,
+        rng: np.random.Generator,
+        replay: ReplayParams | None = None,
+    ):
         self.n_states, self.n_actions = n_states, n_actions
         self.task = task
         self.ttd_params = ttd
@@ -46,6 +55,8 @@ class Learner:
         self.transitions = TransitionModel(n_states)
         self.stats = LearnerStats()
         self._last_state: int | None = None  # where the current trajectory is (for the Markov model)
+        #: experience replay (``replay.*``, :mod:`.replay`); None when off, so the default run is untouched
+        self.replay_buffer = ReplayBuffer(replay, ttd) if replay is not None and replay.buffer_steps else None
 
     def greedy(self) -> np.ndarray:
         return greedy_policy(self.q)
@@ -65,12 +76,22 @@ class Learner:
         self.stats.robot_steps += 1
         if nxt.reward < 0:
             self.stats.negatives += 1
+        buf = self.replay_buffer
+        if buf is not None:
+            buf.record(obs.state, action, nxt.reward, nxt.state, nxt.done)
+            if buf.due():
+                buf.burst(self.q, self.rng)
+                self.stats.extra.update(
+                    replay_bursts=buf.bursts, replayed_segments=buf.replayed, replayed_steps=buf.replayed_steps
+                )
         return nxt
 
     def teleport(self, pose) -> LearnerLoop:
         """Put the robot at ``pose``: the current trajectory ends, a new one starts (Markov model)."""
         if self._last_state is not None:
             self.transitions.end(self._last_state)
+        if self.replay_buffer is not None:
+            self.replay_buffer.close()
         obs = yield Teleport(pose)
         self.transitions.start(obs.state)
         self._last_state = obs.state

@@ -49,9 +49,9 @@ def seeds(seed: int) -> tuple[int, int, int]:
 
 def make_learner(cfg: LearningConfig, n_states: int, n_actions: int, task: Task, rng: np.random.Generator) -> Learner:
     if cfg.algo == "rlga":
-        return RLGALearner(n_states, n_actions, task, cfg.ttd, cfg.rlga, rng)
+        return RLGALearner(n_states, n_actions, task, cfg.ttd, cfg.rlga, rng, cfg.replay)
     if cfg.algo == "ttd":
-        return TTDLearner(n_states, n_actions, task, cfg.ttd, cfg.baseline, rng)
+        return TTDLearner(n_states, n_actions, task, cfg.ttd, cfg.baseline, rng, cfg.replay)
     raise ValueError(f"unknown algo {cfg.algo!r}")
 
 
@@ -89,6 +89,8 @@ class LearningRun:
             config = to_mapping(self.cfg)
             if self.cfg.learning.backend == "reference":
                 config.pop("learning", None)  # the default loop: run ids from before the switch still hold
+            if not self.cfg.replay.buffer_steps:
+                config.pop("replay", None)  # replay off: run ids from before the option still hold
             doc = json.dumps(
                 {"config": config, "seed": self.seed, "som_sha256": artifacts.sha256(self.som_path)},
                 sort_keys=True,

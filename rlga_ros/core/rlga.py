@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .config import RLGAParams, TTDParams
+from .config import ReplayParams, RLGAParams, TTDParams
 from .genetic import initial_population, next_generation, population_size
 from .learner import Learner
 from .maps import Pose
@@ -43,9 +43,16 @@ class RLGALearner(Learner):
     algo = "rlga"
 
     def __init__(
-        self, n_states: int, n_actions: int, task: Task, ttd: TTDParams, params: RLGAParams, rng: np.random.Generator
+        self,
+        n_states: int,
+        n_actions: int,
+        task: Task,
+        ttd: TTDParams,
+        params: RLGAParams,
+        rng: np.random.Generator,
+        replay: ReplayParams | None = None,
     ):
-        super().__init__(n_states, n_actions, task, ttd, rng)
+        super().__init__(n_states, n_actions, task, ttd, rng, replay)
         if params.population_min > params.population_max:
             raise ValueError(
                 f"rlga.population_min ({params.population_min}) > population_max ({params.population_max})"
