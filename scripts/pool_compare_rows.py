@@ -1,0 +1,50 @@
+"""Pool the cached rows of several `rlga compare --out` directories over a range of seeds and print
+`rlga compare`'s table (the same counts and tests: Fisher / log-rank / fresh Mann–Whitney against the
+first label). Why: a screen, a 30-seed run and a confirmation live in separate directories, and a claim
+such as "over every seed the screen did not see" needs their rows together, recomputed, not summed by hand.
+
+    .venv/bin/python scripts/pool_compare_rows.py --seeds 11..60 --labels base,lam08 \
+        /work/runs/replay/compare /work/runs/replay/confirm
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, as rlga_ros does (CPU figures on shared cores)
+
+from rlga_ros.compare import format_table, summarise  # noqa: E402
+from rlga_ros.seeds import parse_range  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("dirs", nargs="+", help="rlga compare --out directories")
+    ap.add_argument("--seeds", required=True, help="'A..B' or 'a,b,c'")
+    ap.add_argument("--labels", required=True, help="variant labels, comma separated; the first is the reference")
+    ap.add_argument("--budget-minutes", type=float, default=120.0)
+    ap.add_argument("--maps", default="test")
+    ap.add_argument("--algo", default=None, help="only rows of this learner (rlga, ttd)")
+    a = ap.parse_args()
+    seeds, labels, maps = set(parse_range(a.seeds)), a.labels.split(","), a.maps.split(",")
+    rows = {}
+    for d in a.dirs:
+        for f in sorted(glob.glob(os.path.join(d, "*-seed*.json"))):
+            with open(f) as fh:
+                r = json.load(fh)
+            if r["seed"] in seeds and r["label"] in labels and (a.algo is None or r["algo"] == a.algo):
+                if (r["label"], r["seed"]) in rows and rows[(r["label"], r["seed"])]["job"] != r["job"]:
+                    raise SystemExit(f"{f}: another job for {r['label']} seed {r['seed']} than a row already read")
+                rows[(r["label"], r["seed"])] = r
+    missing = sorted((lab, s) for lab in labels for s in seeds if (lab, s) not in rows)
+    if missing:
+        raise SystemExit(f"no row for {len(missing)} (label, seed) pairs, e.g. {missing[:3]}")
+    print(f"{len(rows)} rows, seeds {a.seeds}, from {', '.join(a.dirs)}")
+    print(format_table(summarise(list(rows.values()), labels, a.budget_minutes, maps), a.budget_minutes, maps))
+
+
+if __name__ == "__main__":
+    main()
