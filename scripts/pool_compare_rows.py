@@ -5,6 +5,9 @@ such as "over every seed the screen did not see" needs their rows together, reco
 
     .venv/bin/python scripts/pool_compare_rows.py --seeds 11..60 --labels base,lam08 \
         /work/runs/replay/compare /work/runs/replay/confirm
+    # across learners: LABEL@ALGO picks the rows of one learner (the RL-GA against TTD, say)
+    .venv/bin/python scripts/pool_compare_rows.py --seeds 1..30 --labels base@ttd,lam08@rlga \
+        /work/runs/replay/ttd /work/runs/replay/compare
 """
 
 from __future__ import annotations
@@ -24,21 +27,30 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dirs", nargs="+", help="rlga compare --out directories")
     ap.add_argument("--seeds", required=True, help="'A..B' or 'a,b,c'")
-    ap.add_argument("--labels", required=True, help="variant labels, comma separated; the first is the reference")
+    ap.add_argument(
+        "--labels",
+        required=True,
+        help="variant labels, comma separated, LABEL or LABEL@ALGO; the first is the reference",
+    )
     ap.add_argument("--budget-minutes", type=float, default=120.0)
     ap.add_argument("--maps", default="test")
-    ap.add_argument("--algo", default=None, help="only rows of this learner (rlga, ttd)")
+    ap.add_argument("--algo", default=None, help="only rows of this learner (rlga, ttd) where a label names none")
     a = ap.parse_args()
-    seeds, labels, maps = set(parse_range(a.seeds)), a.labels.split(","), a.maps.split(",")
+    seeds, maps = set(parse_range(a.seeds)), a.maps.split(",")
+    labels = a.labels.split(",")
+    want = {lab: (lab.partition("@")[0], lab.partition("@")[2] or a.algo) for lab in labels}
     rows = {}
     for d in a.dirs:
         for f in sorted(glob.glob(os.path.join(d, "*-seed*.json"))):
             with open(f) as fh:
                 r = json.load(fh)
-            if r["seed"] in seeds and r["label"] in labels and (a.algo is None or r["algo"] == a.algo):
-                if (r["label"], r["seed"]) in rows and rows[(r["label"], r["seed"])]["job"] != r["job"]:
-                    raise SystemExit(f"{f}: another job for {r['label']} seed {r['seed']} than a row already read")
-                rows[(r["label"], r["seed"])] = r
+            if r["seed"] not in seeds:
+                continue
+            for lab, (name, algo) in want.items():
+                if r["label"] == name and (algo is None or r["algo"] == algo):
+                    if (lab, r["seed"]) in rows and rows[(lab, r["seed"])]["job"] != r["job"]:
+                        raise SystemExit(f"{f}: another job for {lab} seed {r['seed']} than a row already read")
+                    rows[(lab, r["seed"])] = dict(r, label=lab)
     missing = sorted((lab, s) for lab in labels for s in seeds if (lab, s) not in rows)
     if missing:
         raise SystemExit(f"no row for {len(missing)} (label, seed) pairs, e.g. {missing[:3]}")

@@ -172,8 +172,9 @@ class ReplayParams:
         1.0,
     )
     lam: float = param(
-        0.0,
-        "λ of the replayed TTD updates: 0 = one-step targets, sound for older (off-policy) experience",
+        0.8,
+        "λ of the replayed TTD updates (0.8 = TTD's own, measured best); 0 = one-step targets, the "
+        "textbook choice for old (off-policy) experience",
         0.0,
         1.0,
     )

@@ -12,11 +12,13 @@ The buffer holds whole segments: a trajectory (teleport to teleport) is cut into
 did. Segments are dropped oldest first once the buffer holds more than ``buffer_steps`` steps (bounded
 memory). Every ``every_steps`` robot steps a burst replays ``segments`` segments once each, oldest first: a
 fraction ``prioritise_failures`` of them drawn uniformly among the segments holding a negative
-reinforcement (the rare, informative part), the rest uniformly among all. Old segments came from earlier policies; with
-``replay.lam = 0`` every replayed target is the one-step r + γ max Q(s'), which is sound for such
-off-policy experience (Lin replayed only policy-consistent experience; λ > 0 credits the old policy's later
-actions). Random draws use the learner's generator (checkpoints digest it), so a run stays a pure
-function of (config, seed) and the node graph learns the same Q-table as a headless run.
+reinforcement (the rare, informative part), the rest uniformly among all. Old segments came from earlier
+policies; with ``replay.lam = 0`` every replayed target is the one-step r + γ max Q(s'), the textbook choice
+for such off-policy experience (Lin replayed only policy-consistent experience; λ > 0 credits the old
+policy's later actions). Measured, λ = 0.8 (the default) did better for both learners: with λ = 0, TTD
+learnt significantly worse than with no replay at all (docs/LEARNING.md, "Experience replay"). Random draws
+use the learner's generator (checkpoints digest it), so a run stays a pure function of (config, seed) and
+the node graph learns the same Q-table as a headless run.
 """
 
 from __future__ import annotations
