@@ -152,6 +152,11 @@ def test_off_is_the_run_of_before_and_on_changes_it(algo):
     assert off.learner.replay_buffer is None and off.run_id == default.run_id
     assert np.array_equal(off.learner.q, default.learner.q)
     assert on.run_id != default.run_id and not np.array_equal(on.learner.q, default.learner.q)
+    from rlga_ros.compare import _config_digest  # rlga compare's row cache: off rows are the rows of before
+
+    assert (
+        _config_digest(algo, [], {}) == _config_digest(algo, [], {"replay.segments": 3}) != _config_digest(algo, [], ON)
+    )
 
 
 def test_resume_with_replay_rebuilds_the_buffer_bit_for_bit(tmp_path):
