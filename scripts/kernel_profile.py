@@ -124,14 +124,14 @@ def loop(algo: str, steps: int = 20_000, report: bool = True) -> None:
     run = build_run(cfg, 1)
     sess = run.session
     t = {"runs": 0, "steps": 0, "kernel": 0.0, "run": 0.0, "check": 0.0, "chi": 0.0, "chi_calls": 0}
-    judge_run, rollout, chi = C.CompiledJudge.run, K.rollout, GK.active_states
+    judge_run, rollout, chi = C.CompiledJudge.run_prepared, K.rollout, GK.active_states
 
-    def timed_run(self, *a, **kw):
+    def timed_run(self, *a, **kw):  # a check's run (ConvergenceCheck calls run_prepared)
         c = time.process_time()
         r = judge_run(self, *a, **kw)
         t["run"] += time.process_time() - c
         t["runs"] += 1
-        t["steps"] += r.steps
+        t["steps"] += r[0]
         return r
 
     def timed_rollout(*a):
@@ -154,7 +154,7 @@ def loop(algo: str, steps: int = 20_000, report: bool = True) -> None:
         check()
         t["check"] += time.process_time() - c
 
-    C.CompiledJudge.run, K.rollout, sess._do_check = timed_run, timed_rollout, timed_check
+    C.CompiledJudge.run_prepared, K.rollout, sess._do_check = timed_run, timed_rollout, timed_check
     gk = getattr(sess, "_gk", None)  # the RL-GA's genetic kernels (TTD has none)
     if gk is not None:
         sess._gk = type("_GK", (), {n: staticmethod(getattr(gk, n)) for n in dir(gk) if not n.startswith("__")})
@@ -164,7 +164,7 @@ def loop(algo: str, steps: int = 20_000, report: bool = True) -> None:
         sess.run()
         total = time.process_time() - c
     finally:
-        C.CompiledJudge.run, K.rollout = judge_run, rollout
+        C.CompiledJudge.run_prepared, K.rollout = judge_run, rollout
     n, nc = sess.robot_steps, len(sess.checks)
     if not report:
         return

@@ -221,68 +221,86 @@ class CompiledJudge:
             np.zeros(1),
             np.zeros(1, np.bool_),
         )
+        self.end = np.zeros(3)
 
-    def run(self, policy, start, seed: int | None, steps: int, record: bool = False) -> Rollout:
-        """One greedy run from ``start`` (a Pose, passed through the wire as the env does) with noise
-        seeded by ``seed`` (None: noiseless)."""
-        from .wire import wire_pose
-
-        p = wire_pose(start)
-        th0 = math.remainder(float(p.theta), _TWO_PI)
+    def prepare(self, policy) -> np.ndarray:
+        """The policy as the kernels take it, refused if it is not one valid action per state (the kernels
+        do not bounds-check: refuse what ActionSet.command / the table lookup would refuse)."""
         pol = np.ascontiguousarray(policy, dtype=np.int64)
-        # the kernels do not bounds-check: refuse what ActionSet.command / the table lookup would refuse
         if pol.ndim != 1 or pol.shape[0] < self.n_states:
             raise ValueError(f"policy: expected one action per state ({self.n_states}), got shape {pol.shape}")
         if pol.min() < 0 or pol.max() >= self.angular.shape[0]:
             bad = int(pol[(pol < 0) | (pol >= self.angular.shape[0])][0])
             raise ValueError(f"action {bad} outside 0..{self.angular.shape[0] - 1}")
-        if record:
-            bufs = (
-                np.zeros((steps + 1, 3)),
-                np.zeros((steps + 1, self.n)),
-                np.zeros(steps + 1, np.int64),
-                np.zeros(steps + 1),
-                np.zeros(steps + 1, np.bool_),
-            )
-        else:
-            bufs = self._empty
-        end = np.zeros(3)
-        noise = seed is not None
+        return pol
+
+    @staticmethod
+    def start_pose(start) -> tuple[float, float, float]:
+        """``start`` (a Pose) through the wire as the env passes it: (x, y, theta in [-pi, pi])."""
+        from .wire import wire_pose
+
+        p = wire_pose(start)
+        return float(p.x), float(p.y), math.remainder(float(p.theta), _TWO_PI)
+
+    def rollout_seed(self, seed: int) -> int:
+        """:func:`kernel_seed` of ``seed`` by the kernels' SeedSequence (~1 µs instead of ~10)."""
+        w = int_words(seed)
+        return int(self._kernels.run_kernel_seed(np.array(w, np.int64), len(w), False))
+
+    def run_prepared(self, pol: np.ndarray, pose, kseed: int, noise: bool, steps: int) -> tuple[int, int, bool, int]:
+        """:meth:`run` of a :meth:`prepare`-d policy from a :meth:`start_pose` with the rollout seed
+        ``kseed``, nothing recorded: (steps, proper steps, failed, negatives); the end pose is in
+        :attr:`end` until the next run."""
         done, proper, failed, neg = self._kernels.rollout(
-            pol,
-            self.angular,
-            self.seg,
-            self.rays,
-            self.fp,
-            self.ip,
-            self.sel,
-            self.m1,
-            self.c1,
-            self.table,
-            self.close,
-            self.side,
-            float(p.x),
-            float(p.y),
-            th0,
-            int(steps),
-            kernel_seed(seed) if noise else 0,
-            noise,
-            record,
-            *bufs,
-            end,
+            pol, self.angular, self.seg, self.rays, self.fp, self.ip, self.sel, self.m1, self.c1, self.table,
+            self.close, self.side, pose[0], pose[1], pose[2], int(steps), kseed, noise, False, *self._empty, self.end,
+        )  # fmt: skip
+        return int(done), int(proper), bool(failed), int(neg)
+
+    def end_pose(self) -> tuple[float, float, float]:
+        e = self.end
+        return float(e[0]), float(e[1]), math.remainder(float(e[2]), _TWO_PI)
+
+    def run(self, policy, start, seed: int | None, steps: int, record: bool = False) -> Rollout:
+        """One greedy run from ``start`` (a Pose, passed through the wire as the env does) with noise
+        seeded by ``seed`` (None: noiseless)."""
+        pol = self.prepare(policy)
+        pose = self.start_pose(start)
+        noise = seed is not None
+        kseed = self.rollout_seed(seed) if noise else 0
+        if not record:
+            out = Rollout(*self.run_prepared(pol, pose, kseed, noise, steps), self.end_pose())
+            return out
+        bufs = (
+            np.zeros((steps + 1, 3)),
+            np.zeros((steps + 1, self.n)),
+            np.zeros(steps + 1, np.int64),
+            np.zeros(steps + 1),
+            np.zeros(steps + 1, np.bool_),
         )
-        out = Rollout(
-            int(done),
-            int(proper),
-            bool(failed),
-            int(neg),
-            (float(end[0]), float(end[1]), math.remainder(float(end[2]), _TWO_PI)),
-        )
-        if record:
-            k = int(done) + 1
-            out.poses, out.ranges, out.states, out.rewards, out.bumpers = (b[:k] for b in bufs)
-            out.poses[:, 2] = np.remainder(out.poses[:, 2] + math.pi, _TWO_PI) - math.pi
+        done, proper, failed, neg = self._kernels.rollout(
+            pol, self.angular, self.seg, self.rays, self.fp, self.ip, self.sel, self.m1, self.c1, self.table,
+            self.close, self.side, pose[0], pose[1], pose[2], int(steps), kseed, noise, True, *bufs, self.end,
+        )  # fmt: skip
+        out = Rollout(int(done), int(proper), bool(failed), int(neg), self.end_pose())
+        k = int(done) + 1
+        out.poses, out.ranges, out.states, out.rewards, out.bumpers = (b[:k] for b in bufs)
+        out.poses[:, 2] = np.remainder(out.poses[:, 2] + math.pi, _TWO_PI) - math.pi
         return out
+
+
+def int_words(x: int) -> list[int]:
+    """The 32-bit words of a non-negative int, least significant first (``[0]`` for 0): how
+    ``SeedSequence`` reads an int of its entropy."""
+    x = int(x)
+    if x < 0:
+        raise ValueError(f"a seed must be non-negative, got {x}")
+    out = [x & 0xFFFFFFFF]
+    x >>= 32
+    while x:
+        out.append(x & 0xFFFFFFFF)
+        x >>= 32
+    return out
 
 
 def reactive_arrays(follower) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

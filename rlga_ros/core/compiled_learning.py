@@ -297,11 +297,11 @@ class CompiledSession:
             raise RuntimeError(f"unknown buffer {which}")
 
     def _do_check(self) -> None:
-        state = _get_rng()  # the check's compiled rollouts re-seed numba's generator
+        saved = _RNG.save()  # the check's compiled rollouts re-seed numba's generator
         try:
             res = self.check(np.argmax(self.learner.q, axis=1))
         finally:
-            _set_rng(state)
+            _RNG.restore(saved)
         rec = CheckRecord(
             self.robot_steps, self.minutes, res.proper_steps, res.converged,
             int(res.extra.get("passed", int(res.converged))),
@@ -414,6 +414,74 @@ def _get_rng():
     from numba import _helperlib
 
     return _helperlib.rnd_get_state(_helperlib.rnd_get_np_state_ptr())
+
+
+class _RngSnapshot:
+    """Save and restore numba's generator (this thread's) around a check as ``rnd_get_state`` /
+    ``rnd_set_state`` do (index and the 624 words; the restore drops a cached Gaussian and marks the
+    state initialised, as ``rnd_set_state`` does), by copying the words of its struct (``rnd_state_t`` of
+    numba's ``_random.c``): ~1 µs instead of ~16 µs for the tuple of 624 ints. Checked once per process
+    against those helpers (draws after each way of restoring); if they differ, the helpers are used."""
+
+    def __init__(self):
+        self._ok = None
+
+    def _setup(self) -> bool:
+        import ctypes
+
+        from numba import _helperlib
+
+        from .kernels import draw_normals, seed_noise
+
+        class State(ctypes.Structure):
+            _fields_ = [
+                ("index", ctypes.c_int),
+                ("mt", ctypes.c_uint * 624),
+                ("has_gauss", ctypes.c_int),
+                ("gauss", ctypes.c_double),
+                ("is_initialized", ctypes.c_int),
+            ]
+
+        self._ctypes = ctypes
+        self._state = State.from_address(_helperlib.rnd_get_np_state_ptr())
+        self._words = State.mt.offset + ctypes.sizeof(ctypes.c_uint * 624)  # index and mt
+        before = _get_rng()
+        try:
+            out = np.zeros((2, 4))
+            for k, (save, restore) in enumerate(((_get_rng, _set_rng), (self._save, self._restore))):
+                seed_noise(20261223)
+                draw_normals(out[k, :1])  # leaves a cached Gaussian, which a restore drops
+                saved = save()
+                seed_noise(7)
+                draw_normals(out[k, 1:2])
+                restore(saved)
+                draw_normals(out[k, 2:])
+            return bool(np.array_equal(out[0], out[1]) and out[0, 1] != out[0, 2])
+        finally:
+            _set_rng(before)
+
+    def _save(self):
+        buf = self._ctypes.create_string_buffer(self._words)
+        self._ctypes.memmove(buf, self._ctypes.addressof(self._state), self._words)
+        return buf
+
+    def _restore(self, buf) -> None:
+        self._ctypes.memmove(self._ctypes.addressof(self._state), buf, self._words)
+        self._state.has_gauss, self._state.gauss, self._state.is_initialized = 0, 0.0, 1
+
+    def save(self):
+        if self._ok is None:
+            self._ok = self._setup()
+        return self._save() if self._ok else _get_rng()
+
+    def restore(self, saved) -> None:
+        if self._ok:
+            self._restore(saved)
+        else:
+            _set_rng(saved)
+
+
+_RNG = _RngSnapshot()
 
 
 def _set_rng(state) -> None:

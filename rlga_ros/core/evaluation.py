@@ -42,6 +42,13 @@ class EvalResult:
         return not self.failed
 
 
+def compiled_result(steps: int, proper: int, failed: bool, negatives: int, end) -> EvalResult:
+    """The :class:`EvalResult` of a compiled judging run (what :meth:`Rollouts.run` returns for it)."""
+    res = EvalResult(steps, proper, failed, negatives, 0, failure_reason="local problem" if failed else "")
+    res.extra.update(end=end, backend="compiled")
+    return res
+
+
 def run_policy(
     policy: np.ndarray | Callable[[Observation], int],
     env: ControlEnv,
@@ -165,6 +172,14 @@ class Rollouts:
         self.backend = backend
         self._judge: compiled.CompiledJudge | None = None
 
+    def judge(self) -> compiled.CompiledJudge:
+        """The compiled judge of this map (built on first use)."""
+        if self._judge is None:
+            self._judge = compiled.CompiledJudge(
+                self.world, self.encoder, self.task, self.actions, self.robot, self.sonar
+            )
+        return self._judge
+
     def uses_compiled(self, policy) -> bool:
         return self.backend == "compiled" and compiled.supports(self.task, policy)
 
@@ -190,29 +205,13 @@ class Rollouts:
         failure; ``sampler`` draws episodic restarts (pymunk path; default ``default_rng(seed)``).
         ``extra['end']`` is the final (x, y, theta), ``extra['backend']`` the path taken."""
         if self.uses_compiled(policy):
-            if self._judge is None:
-                self._judge = compiled.CompiledJudge(
-                    self.world, self.encoder, self.task, self.actions, self.robot, self.sonar
-                )
-            r = self._judge.run(policy, start, seed, steps, record)
-            res = EvalResult(
-                steps=r.steps,
-                proper_steps=r.proper_steps,
-                failed=r.failed,
-                negatives=r.negatives,
-                episodes=0,
-                failure_reason="local problem" if r.failed else "",
-            )
+            r = self.judge().run(policy, start, seed, steps, record)
+            res = compiled_result(r.steps, r.proper_steps, r.failed, r.negatives, r.end)
             if record:
                 res.poses, res.ranges, res.states = r.poses, r.ranges, r.states
-            res.extra.update(end=r.end, backend="compiled")
             return res
         if self.uses_compiled_reactive(policy, record):
-            if self._judge is None:
-                self._judge = compiled.CompiledJudge(
-                    self.world, self.encoder, self.task, self.actions, self.robot, self.sonar
-                )
-            r = compiled.reactive_rollout(self._judge, policy, start, seed, steps)
+            r = compiled.reactive_rollout(self.judge(), policy, start, seed, steps)
             res = EvalResult(
                 steps=r.steps, proper_steps=r.proper_steps, failed=r.failed, negatives=r.negatives, episodes=0,
                 failure_reason="local problem" if r.failed else "",
@@ -291,6 +290,7 @@ class ConvergenceCheck:
         self.also = list(also or [])
         self.attempts, self.attempt_failures = attempts, attempt_failures
         self.calls = 0
+        self._wired = None  # the test map's starts through the wire (compiled runs)
         self.rollouts = Rollouts(
             world, encoder, task, actions, self.sim_kwargs.get("robot"), self.sim_kwargs.get("sonar"), rollouts
         )
@@ -369,6 +369,49 @@ class ConvergenceCheck:
         for j, (i, _r) in enumerate(order):
             yield self.world.starts[i], int(np.random.SeedSequence([self.seed, 7, call, j]).generate_state(1)[0])
 
+    def _compiled_runs(self, policy, call: int) -> tuple[EvalResult, int]:
+        """The test map's runs of :meth:`iter_plan` in the compiled judge, without its per-run Python: the
+        policy checked once, the starts through the wire once, each run's rollout seed (``kernel_seed``
+        of its noise seed) by the kernels' SeedSequence, one result object (the failing run's, else the
+        last one's): the same runs, seeds and verdicts as a loop of :meth:`Rollouts.run` over
+        :meth:`iter_plan`. Returns (result, runs passed)."""
+        judge = self.rollouts.judge()
+        pol = judge.prepare(policy)
+        run_seed = judge._kernels.run_kernel_seed
+        passed, last = 0, None
+        for pose, w, hashed in self._compiled_plan(judge, call):
+            last = judge.run_prepared(pol, pose, int(run_seed(w, len(w), hashed)), True, self.steps)
+            if last[2]:
+                break
+            passed += 1
+        return compiled_result(*last, judge.end_pose()), passed
+
+    def _compiled_plan(self, judge, call: int) -> Iterator[tuple[tuple, np.ndarray, bool]]:
+        """:meth:`iter_plan` as (wired start, entropy words of the run's noise seed, whether that seed is
+        their ``SeedSequence`` or the int itself), one run at a time."""
+        words = compiled.int_words(self.seed)
+        if self.rule == "paper":
+            for i, start in enumerate(self.starts):
+                if i == 0:
+                    yield (
+                        judge.start_pose(start),
+                        np.array(compiled.int_words(self.seed * 1_000_003 + call), np.int64),
+                        False,
+                    )
+                else:
+                    w = words + compiled.int_words(call) + compiled.int_words(i)
+                    yield judge.start_pose(start), np.array(w, np.int64), True
+            return
+        if self._wired is None:
+            self._wired = [judge.start_pose(s) for s in self.world.starts]
+        n = len(self.world.starts)
+        first = (self.start_index + call) % n
+        order = [(first, 0)] + [(i, r) for r in range(self.rounds) for i in range(n) if (i, r) != (first, 0)]
+        w = np.array([*words, 7, *compiled.int_words(call), 0], np.int64)  # the last word: the run's index j
+        for j, (i, _r) in enumerate(order):
+            w[-1] = j
+            yield self._wired[i], w, True
+
     def also_plan(self, call: int) -> list[tuple[int, int, int]]:
         """(map index in ``also``, start index, noise seed) of the further maps' runs of call ``call``."""
         return [
@@ -427,13 +470,15 @@ class ConvergenceCheck:
         self.calls += 1
         if self.rule == "attempts":
             return self._attempts(policy, call, record)
-        res = None
-        passed = 0
-        for start, seed in self.iter_plan(call):
-            res = self.rollouts.run(policy, start, seed, self.steps, record=record)
-            if res.failed:
-                break
-            passed += 1
+        if not record and self.rollouts.uses_compiled(policy):
+            res, passed = self._compiled_runs(policy, call)
+        else:
+            res, passed = None, 0
+            for start, seed in self.iter_plan(call):
+                res = self.rollouts.run(policy, start, seed, self.steps, record=record)
+                if res.failed:
+                    break
+                passed += 1
         if not res.failed:
             for k, i, seed in self.also_plan(call) if self.rule == "certified" else ():
                 res = self.also_rollouts[k].run(policy, self.also[k][0].starts[i], seed, self.steps, record=record)

@@ -53,7 +53,7 @@ _TWO_PI = 2.0 * math.pi
 @njit(cache=True)
 def sonar_scratch(seg, ip):
     """The work space of :func:`sonar_at` for this map and ring (allocated once per rollout, not per call)."""
-    return np.empty((9, max(ip[I_K], seg.shape[0])))
+    return np.empty((9, max(ip[I_N] * ip[I_K], seg.shape[0])))
 
 
 @njit(cache=True)
@@ -63,10 +63,15 @@ def sonar_ring(seg, rays, fp, ip, x, y, th, noise, out):
     sonar_at(seg, rays, fp, ip, x, y, th, noise, out, sonar_scratch(seg, ip))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def sonar_at(seg, rays, fp, ip, x, y, th, noise, out, scr):
     """:func:`sonar_ring` in the work space ``scr`` (:func:`sonar_scratch`: ray directions, nearest hits,
     the walls' end points in columns, the cull mask).
+
+    Two passes: the geometry of every ray (no draw), then per transducer in order its rays' incidence
+    draws and its noise, the same draws in the same order as one pass per transducer (~9 % less a noisy
+    ring: the geometry loop has no calls into the generator). ``error_model='numpy'``: no zero-division
+    checks (every divisor here is non-zero: ``den == 0`` is skipped first), the same arithmetic.
 
     ``seg`` (S, 7): x1, y1, ux, uy, length, x2, y2; ``rays`` (n*k, 4): origin and direction in the robot
     frame, ray ``i*k + j`` = ray j of transducer i (all rays of a cone start at its mount), the first and
@@ -82,7 +87,7 @@ def sonar_at(seg, rays, fp, ip, x, y, th, noise, out, scr):
     inc_lo, inc_w, cos_crit = fp[F_INC_LO], fp[F_INC_W], fp[F_COS_CRIT]
     cos_lo, cos_hi = math.cos(inc_lo), math.cos(min(inc_lo + inc_w, 0.5 * math.pi))
     S = seg.shape[0]
-    rx, ry, dbest, cbest = scr[0], scr[1], scr[2], scr[3]
+    rx, ry, dbest, cbest = scr[0], scr[1], scr[2], scr[3]  # dbest, cbest: ray i*k + j
     x1, y1, x2, y2, keep = scr[4], scr[5], scr[6], scr[7], scr[8]
     for m in range(S):
         x1[m], y1[m], x2[m], y2[m] = seg[m, 0], seg[m, 1], seg[m, 5], seg[m, 6]
@@ -93,8 +98,8 @@ def sonar_at(seg, rays, fp, ip, x, y, th, noise, out, scr):
         for j in range(k):
             rx[j] = c * rays[q0 + j, 2] - s * rays[q0 + j, 3]
             ry[j] = s * rays[q0 + j, 2] + c * rays[q0 + j, 3]
-            dbest[j] = _MISS
-            cbest[j] = 0.0
+            dbest[q0 + j] = _MISS
+            cbest[q0 + j] = 0.0
         mid = k // 2
         cx, cy = rx[mid], ry[mid]
         if k % 2 == 0:
@@ -117,16 +122,18 @@ def sonar_at(seg, rays, fp, ip, x, y, th, noise, out, scr):
                 if den == 0.0:
                     continue
                 dist = (ax * uy - ay * ux) / den
-                if dist < 0.0 or dist >= dbest[j]:
+                if dist < 0.0 or dist >= dbest[q0 + j]:
                     continue
                 t = (ax * ry[j] - ay * rx[j]) / den
                 if t < 0.0 or t > L:
                     continue
-                dbest[j] = dist
-                cbest[j] = min(abs(den), 1.0)
+                dbest[q0 + j] = dist
+                cbest[q0 + j] = min(abs(den), 1.0)
+    for i in range(n):
+        q0 = i * k
         best = _MISS
         for j in range(k):
-            d, cs = dbest[j], cbest[j]
+            d, cs = dbest[q0 + j], cbest[q0 + j]
             if soft:
                 # p_return is 1 below the band and 0 above it: a draw only inside the band
                 if cs < cos_hi:
@@ -253,14 +260,21 @@ def motion_step(seg, fp, ip, st, nrm, pen, v, w):
 
 @njit(cache=True)
 def som_state(r, sel, m1, c1, table, fp, ip):
-    """State of readings ``r`` (float64, already through the wire): :meth:`StateEncoder.encode` compiled.
+    """State of readings ``r`` (float64, already through the wire): :meth:`StateEncoder.encode` compiled
+    (:func:`som_state_in` with a work space of its own; the rollouts and the training step pass theirs)."""
+    return som_state_in(r, sel, m1, c1, table, fp, ip, np.empty(sel.shape[0]))
+
+
+@njit(cache=True)
+def som_state_in(r, sel, m1, c1, table, fp, ip, xs):
+    """:func:`som_state` in the work space ``xs`` (``sel.shape[0]`` long: one allocation per rollout,
+    not one per step).
 
     ``m1`` is block-diagonal: group 0 owns the first ``ip[I_NFRONT]`` columns, group 1 the rest; each node's
     score sums only its own columns (the zeros add nothing), then argmin per group (first minimum)."""
     p, nf = ip[I_P], ip[I_NFRONT]
     lo, hi, inv = fp[F_LO], fp[F_HI], fp[F_INV] > 0.0
     ncol = sel.shape[0]
-    xs = np.empty(ncol)
     for col in range(ncol):
         xv = min(max(r[sel[col]], lo), hi)
         xs[col] = 1.0 / xv if inv else xv
@@ -281,10 +295,78 @@ def som_state(r, sel, m1, c1, table, fp, ip):
     return table[w0 * p + arg]
 
 
+# numpy's SeedSequence hash (bit_generator.pyx), for the run seeds of a check: ~10 µs an object in
+# Python, ~0.1 µs here; uint32 arithmetic in uint64 with explicit masks (tested against numpy)
+_M32 = np.uint64(0xFFFFFFFF)
+_SS_INIT_A, _SS_MULT_A = np.uint64(0x43B0D7E5), np.uint64(0x931E8875)
+_SS_INIT_B, _SS_MULT_B = np.uint64(0x8B51F9DD), np.uint64(0x58F38DED)
+_SS_MIX_L, _SS_MIX_R = np.uint64(0xCA01F9DD), np.uint64(0x4973F715)
+_SS_SHIFT = np.uint64(16)
+
+
+@njit(cache=True)
+def _ss_hashmix(value, h):
+    """numpy's ``hashmix``: returns (value, new hash constant)."""
+    value = (value ^ h) & _M32
+    h = (h * _SS_MULT_A) & _M32
+    value = (value * h) & _M32
+    return value ^ (value >> _SS_SHIFT), h
+
+
+@njit(cache=True)
+def _ss_mix(x, y):
+    r = (_SS_MIX_L * x - _SS_MIX_R * y) & _M32
+    return r ^ (r >> _SS_SHIFT)
+
+
+@njit(cache=True)
+def seed_state(words, n):
+    """``SeedSequence(entropy).generate_state(1)[0]`` for the entropy's uint32 words ``words[:n]`` (an
+    int is its 32-bit words, least significant first, ``[0]`` for 0; a list of ints their words one
+    after another; no spawn key; pool size 4)."""
+    pool = np.zeros(4, np.uint64)
+    h = _SS_INIT_A
+    for i in range(4):
+        v = np.uint64(words[i]) & _M32 if i < n else np.uint64(0)
+        pool[i], h = _ss_hashmix(v, h)
+    for i_src in range(4):
+        for i_dst in range(4):
+            if i_src != i_dst:
+                v, h = _ss_hashmix(pool[i_src], h)
+                pool[i_dst] = _ss_mix(pool[i_dst], v)
+    for i_src in range(4, n):
+        for i_dst in range(4):
+            v, h = _ss_hashmix(np.uint64(words[i_src]) & _M32, h)
+            pool[i_dst] = _ss_mix(pool[i_dst], v)
+    v = pool[0] ^ _SS_INIT_B
+    hb = (_SS_INIT_B * _SS_MULT_B) & _M32
+    v = (v * hb) & _M32
+    return np.int64(v ^ (v >> _SS_SHIFT))
+
+
+@njit(cache=True)
+def run_kernel_seed(words, n, hashed):
+    """The rollout seed of a run whose noise seed is ``SeedSequence(words[:n]).generate_state(1)[0]``
+    (``hashed``: a check's plan) or the int of ``words[:n]`` itself; :func:`.compiled.kernel_seed` of it."""
+    s = seed_state(words, n)
+    if not hashed:
+        return s
+    one = np.empty(1, np.int64)
+    one[0] = s
+    return seed_state(one, 1)
+
+
 @njit(cache=True)
 def seed_noise(seed):
     """Seed numba's generator of this thread (what :func:`rollout` does at its start)."""
     np.random.seed(seed)
+
+
+@njit(cache=True)
+def draw_normals(out):
+    """``out[:]`` = standard normal draws from numba's generator (a check of its state handling)."""
+    for i in range(out.shape[0]):
+        out[i] = np.random.standard_normal()
 
 
 @njit(cache=True)
@@ -350,9 +432,10 @@ def rollout(
     nrm = np.zeros((8, 2))
     pen = np.zeros(8)
     scr = sonar_scratch(seg, ip)
+    xs = np.empty(sel.shape[0])
     sonar_at(seg, rays, fp, ip, x0, y0, th0, noise, raw, scr)
     _wire(raw, r)
-    state = som_state(r, sel, m1, c1, table, fp, ip)
+    state = som_state_in(r, sel, m1, c1, table, fp, ip, xs)
     if record:
         rec_pose[0, 0], rec_pose[0, 1], rec_pose[0, 2] = x0, y0, th0
         for i in range(n):  # element by element: a slice assignment compiles a broadcast check
@@ -373,7 +456,7 @@ def rollout(
         th = st[2]
         sonar_at(seg, rays, fp, ip, st[0], st[1], th, noise, raw, scr)
         _wire(raw, r)
-        state = som_state(r, sel, m1, c1, table, fp, ip)
+        state = som_state_in(r, sel, m1, c1, table, fp, ip, xs)
         rew = _wall_reward(r, bump, close, side, fp)
         if record:
             rec_pose[k + 1, 0], rec_pose[k + 1, 1], rec_pose[k + 1, 2] = st[0], st[1], th

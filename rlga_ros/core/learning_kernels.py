@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 
 from .kernel_layout import F_LIN, F_MAXR
-from .kernels import _wall_reward, _wire, motion_step, som_state, sonar_at, sonar_scratch
+from .kernels import _wall_reward, _wire, motion_step, som_state_in, sonar_at, sonar_scratch
 from .learning_layout import (
     F_START,
     G_FLAGS,
@@ -184,12 +184,12 @@ def _wire_yaw(th):
 
 
 @njit(cache=True)
-def _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr):
+def _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr, xs):
     # with noise; True as a runtime bool, so that the judge's compiled sonar_at serves here too (a
     # literal True is a specialisation of its own: one more compile of the largest kernel)
     sonar_at(seg, rays, fp, ip, lf[0], lf[1], lf[2], fp[F_MAXR] > 0.0, raw, scr)
     _wire(raw, r)
-    return som_state(r, sel, m1, c1, table, fp, ip)
+    return som_state_in(r, sel, m1, c1, table, fp, ip, xs)
 
 
 @njit(cache=True)
@@ -223,13 +223,14 @@ def train_replay(
     nrm, pen = np.zeros((8, 2)), np.zeros(8)
     lf = np.zeros(6)
     scr = sonar_scratch(seg, ip)
+    xs = np.empty(sel.shape[0])
     lf[0], lf[1], lf[2] = x0, y0, _remainder(th0)
-    out_state[0] = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr)
+    out_state[0] = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr, xs)
     out_pose[0, 0], out_pose[0, 1], out_pose[0, 2] = lf[0], lf[1], _wire_yaw(_remainder(lf[2]))
     out_reward[0], out_bump[0] = 0.0, False
     for t in range(actions.shape[0]):
         bump = motion_step(seg, fp, ip, lf, nrm, pen, fp[F_LIN], angular[actions[t]])
-        out_state[t + 1] = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr)
+        out_state[t + 1] = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr, xs)
         out_reward[t + 1] = _wall_reward(r, bump, close, side, fp)
         out_bump[t + 1] = bump
         out_pose[t + 1, 0], out_pose[t + 1, 1], out_pose[t + 1, 2] = lf[0], lf[1], _wire_yaw(_remainder(lf[2]))
@@ -274,6 +275,7 @@ def learn_loop(
     n_actions = q.shape[1]
     body = lf[0:6]
     scr = sonar_scratch(seg, ip)
+    xs = np.empty(sel.shape[0])
     lin = fp[F_LIN]
     while True:
         mode = ls[S_MODE]
@@ -286,7 +288,7 @@ def learn_loop(
             if ls[S_LAST] >= 0:
                 t_ends[ls[S_LAST]] += 1.0
             lf[0], lf[1], lf[2], lf[3], lf[4], lf[5] = x, y, _remainder(th), 0.0, 0.0, 0.0
-            s = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr)
+            s = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr, xs)
             t_starts[s] += 1.0
             visits[s] += 1.0
             ls[S_LAST], ls[S_STATE] = s, s
@@ -327,7 +329,7 @@ def learn_loop(
             a = pop[ls[S_CHROM], s] if mutable[s] else _argmax(q, s)
         # -- one robot step: simulator, wire, encoder, reinforcement, TTD, Markov counts ----------------
         bump = motion_step(seg, fp, ip, body, nrm, pen, lin, angular[a])
-        s2 = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr)
+        s2 = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr, xs)
         rew = _wall_reward(r, bump, close, side, fp)
         ttd_observe(q, lp, m, rs, ra, rr, rc, s, a, rew, s2)
         counts[s, s2] += 1.0
