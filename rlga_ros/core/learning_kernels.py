@@ -100,21 +100,44 @@ def _argmax(q, s):
 
 
 @njit(cache=True)
+def ttd_powers(lp, m):
+    """(γλ)^j for j = 0..m, each as ``ttd_observe`` computed it per step (the same ``gl**j``)."""
+    gl = lp[L_GAMMA] * lp[L_LAM]
+    pw = np.empty(m + 1)
+    for j in range(m + 1):
+        pw[j] = gl**j
+    return pw
+
+
+@njit(cache=True)
 def ttd_observe(q, lp, m, rs, ra, rr, rc, s, a, rew, s_next):
-    """:meth:`TTD.observe`: ring of the last m (s, a, r) in ``rs/ra/rr``, ``rc`` = [remembered, head]."""
+    """:meth:`TTD.observe`: ring of the last m (s, a, r) in ``rs/ra/rr``, ``rc`` = [remembered, head]
+    (:func:`ttd_observe_pw` with the powers computed here; the learning loop computes them once)."""
+    ttd_observe_pw(q, lp, m, ttd_powers(lp, m), rs, ra, rr, rc, s, a, rew, s_next)
+
+
+@njit(cache=True)
+def ttd_observe_pw(q, lp, m, pw, rs, ra, rr, rc, s, a, rew, s_next):
+    """:func:`ttd_observe` with ``pw`` = :func:`ttd_powers` (m powers a step were ~a tenth of the TTD
+    learning kernel's step) and the ring indices without a modulo: the same sums in the same order."""
     n, head = rc[0], rc[1]
-    i = (head + n) % m
+    i = head + n
+    if i >= m:
+        i -= m
     rs[i], ra[i], rr[i] = s, a, rew
     n += 1
     if n == m:
         g, lam = lp[L_GAMMA], lp[L_LAM]
-        gl, c = g * lam, g * (1.0 - lam)
+        c = g * (1.0 - lam)
         z, mx = 0.0, 0.0
+        cur = head  # (head + j) mod m
         for j in range(m):
-            nx = rs[(head + j + 1) % m] if j < m - 1 else s_next
+            nxt = cur + 1 if cur + 1 < m else 0
+            nx = rs[nxt] if j < m - 1 else s_next
             mx = _rowmax(q, nx)
-            z += gl**j * (rr[(head + j) % m] + c * mx)
-        z += gl**m * mx
+            z += pw[j] * (rr[cur] + c * mx)
+            cur = nxt
+        z += pw[m] * mx
         s0, a0 = rs[head], ra[head]
         q[s0, a0] += lp[L_BETA] * (z - q[s0, a0])
         head = (head + 1) % m
@@ -272,6 +295,7 @@ def learn_loop(
 ):  # fmt: skip
     """Run the learning loop from the state in ``ls``/``lf`` until it needs its driver; returns why (R_*)."""
     m = li[J_M]
+    pw = ttd_powers(lp, m)
     n_actions = q.shape[1]
     body = lf[0:6]
     scr = sonar_scratch(seg, ip)
@@ -331,7 +355,7 @@ def learn_loop(
         bump = motion_step(seg, fp, ip, body, nrm, pen, lin, angular[a])
         s2 = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr, xs)
         rew = _wall_reward(r, bump, close, side, fp)
-        ttd_observe(q, lp, m, rs, ra, rr, rc, s, a, rew, s2)
+        ttd_observe_pw(q, lp, m, pw, rs, ra, rr, rc, s, a, rew, s2)
         counts[s, s2] += 1.0
         visits[s2] += 1.0
         ls[S_LAST], ls[S_STATE] = s2, s2
@@ -411,7 +435,7 @@ def learn_loop(
                     nb = ls[S_BEST_N]
                     for _rep in range(li[J_REPLAYS]):  # paper II.B: the best sequence off-line
                         for j in range(nb):
-                            ttd_observe(q, lp, m, rs, ra, rr, rc, bs[j], ba[j], br[j], bs[j + 1])
+                            ttd_observe_pw(q, lp, m, pw, rs, ra, rr, rc, bs[j], ba[j], br[j], bs[j + 1])
                         ttd_end(q, lp, m, rs, ra, rr, rc, bs[nb], False)
                     ls[S_REPLAYS] += li[J_REPLAYS]
                     ls[S_GEN] += 1
