@@ -110,16 +110,22 @@ def ttd_powers(lp, m):
 
 
 @njit(cache=True)
-def ttd_observe(q, lp, m, rs, ra, rr, rc, s, a, rew, s_next):
-    """:meth:`TTD.observe`: ring of the last m (s, a, r) in ``rs/ra/rr``, ``rc`` = [remembered, head]
-    (:func:`ttd_observe_pw` with the powers computed here; the learning loop computes them once)."""
-    ttd_observe_pw(q, lp, m, ttd_powers(lp, m), rs, ra, rr, rc, s, a, rew, s_next)
+def row_maxima(q):
+    """max_a Q(s, a) of every state (``ttd_observe`` and ``ttd_end`` keep it current)."""
+    out = np.empty(q.shape[0])
+    for s in range(q.shape[0]):
+        out[s] = _rowmax(q, s)
+    return out
 
 
 @njit(cache=True)
-def ttd_observe_pw(q, lp, m, pw, rs, ra, rr, rc, s, a, rew, s_next):
-    """:func:`ttd_observe` with ``pw`` = :func:`ttd_powers` (m powers a step were ~a tenth of the TTD
-    learning kernel's step) and the ring indices without a modulo: the same sums in the same order."""
+def ttd_observe(q, lp, m, pw, rmax, rs, ra, rr, rc, s, a, rew, s_next):
+    """:meth:`TTD.observe`: ring of the last m (s, a, r) in ``rs/ra/rr``, ``rc`` = [remembered, head].
+
+    ``pw`` = :func:`ttd_powers`, ``rmax`` = :func:`row_maxima` of ``q``, kept current here (the one entry
+    updated, its row's maximum recomputed): the m powers and the m row maxima a step were a fifth of the
+    TTD learning kernel's step; the same values, the same sums in the same order. Ring indices without a
+    modulo."""
     n, head = rc[0], rc[1]
     i = head + n
     if i >= m:
@@ -134,21 +140,22 @@ def ttd_observe_pw(q, lp, m, pw, rs, ra, rr, rc, s, a, rew, s_next):
         for j in range(m):
             nxt = cur + 1 if cur + 1 < m else 0
             nx = rs[nxt] if j < m - 1 else s_next
-            mx = _rowmax(q, nx)
+            mx = rmax[nx]
             z += pw[j] * (rr[cur] + c * mx)
             cur = nxt
         z += pw[m] * mx
         s0, a0 = rs[head], ra[head]
         q[s0, a0] += lp[L_BETA] * (z - q[s0, a0])
+        rmax[s0] = _rowmax(q, s0)
         head = (head + 1) % m
         n -= 1
     rc[0], rc[1] = n, head
 
 
 @njit(cache=True)
-def ttd_end(q, lp, m, rs, ra, rr, rc, s_last, terminal):
+def ttd_end(q, lp, m, rmax, rs, ra, rr, rc, s_last, terminal):
     """:meth:`TTD.end`: every remembered pair, oldest first, towards its truncated return (each update sees
-    the ones before it)."""
+    the ones before it); ``rmax`` kept current as in :func:`ttd_observe`."""
     n, head = rc[0], rc[1]
     rc[0], rc[1] = 0, 0
     if n == 0:
@@ -165,7 +172,7 @@ def ttd_end(q, lp, m, rs, ra, rr, rc, s_last, terminal):
         nxt[i] = st[i + 1]
     nxt[n - 1] = s_last
     for i in range(n):
-        mx[i] = _rowmax(q, nxt[i])
+        mx[i] = rmax[nxt[i]]
     if terminal:
         mx[n - 1] = 0.0
     g, lam, beta = lp[L_GAMMA], lp[L_LAM], lp[L_BETA]
@@ -177,6 +184,7 @@ def ttd_end(q, lp, m, rs, ra, rr, rc, s_last, terminal):
         s, a = st[i], ac[i]
         q[s, a] += beta * (z - q[s, a])
         new_max = _rowmax(q, s)
+        rmax[s] = new_max
         for k in range(i + 1, n):
             if nxt[k] == s and not (terminal and k == n - 1):
                 mx[k] = new_max
@@ -186,11 +194,12 @@ def ttd_end(q, lp, m, rs, ra, rr, rc, s_last, terminal):
 def ttd_sequence(q, lp, m, states, actions, rewards, s_last, terminal, cut, rs, ra, rr, rc):
     """Test helper: one TTD over a sequence (``states[k+1]`` follows ``actions[k]``), ended at ``s_last``
     unless ``cut`` is False."""
+    pw, rmax = ttd_powers(lp, m), row_maxima(q)
     for k in range(actions.shape[0]):
         nx = states[k + 1] if k + 1 < states.shape[0] else s_last
-        ttd_observe(q, lp, m, rs, ra, rr, rc, states[k], actions[k], rewards[k], nx)
+        ttd_observe(q, lp, m, pw, rmax, rs, ra, rr, rc, states[k], actions[k], rewards[k], nx)
     if cut:
-        ttd_end(q, lp, m, rs, ra, rr, rc, s_last, terminal)
+        ttd_end(q, lp, m, rmax, rs, ra, rr, rc, s_last, terminal)
 
 
 @njit(cache=True)
@@ -295,7 +304,7 @@ def learn_loop(
 ):  # fmt: skip
     """Run the learning loop from the state in ``ls``/``lf`` until it needs its driver; returns why (R_*)."""
     m = li[J_M]
-    pw = ttd_powers(lp, m)
+    pw, rmax = ttd_powers(lp, m), row_maxima(q)  # q may have changed in the driver since the last call
     n_actions = q.shape[1]
     body = lf[0:6]
     scr = sonar_scratch(seg, ip)
@@ -355,7 +364,7 @@ def learn_loop(
         bump = motion_step(seg, fp, ip, body, nrm, pen, lin, angular[a])
         s2 = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr, xs)
         rew = _wall_reward(r, bump, close, side, fp)
-        ttd_observe_pw(q, lp, m, pw, rs, ra, rr, rc, s, a, rew, s2)
+        ttd_observe(q, lp, m, pw, rmax, rs, ra, rr, rc, s, a, rew, s2)
         counts[s, s2] += 1.0
         visits[s2] += 1.0
         ls[S_LAST], ls[S_STATE] = s2, s2
@@ -370,7 +379,7 @@ def learn_loop(
         # -- what the learner does with it -------------------------------------------------------------
         if mode == M_TTD:
             if ls[S_RUN] >= li[J_RESET_AFTER]:
-                ttd_end(q, lp, m, rs, ra, rr, rc, s2, False)
+                ttd_end(q, lp, m, rmax, rs, ra, rr, rc, s2, False)
                 ls[S_MODE] = M_RESTART
         elif mode == M_GREEDY:
             gn = ls[S_GN]
@@ -380,7 +389,7 @@ def learn_loop(
             ls[S_GN] = gn
             limit = li[J_PROBLEM_NEG]
             if ls[S_RUN] >= limit:
-                ttd_end(q, lp, m, rs, ra, rr, rc, s2, False)
+                ttd_end(q, lp, m, rmax, rs, ra, rr, rc, s2, False)
                 first_bad = gn - limit  # frame index of the first negative reinforcement
                 proper = first_bad - 1
                 k = li[J_LEARNT_MARGIN]
@@ -417,7 +426,7 @@ def learn_loop(
             elif k >= horizon:
                 fit = horizon
             if fit >= 0:
-                ttd_end(q, lp, m, rs, ra, rr, rc, s2, False)
+                ttd_end(q, lp, m, rmax, rs, ra, rr, rc, s2, False)
                 i = ls[S_CHROM]
                 better = True
                 for j in range(i):
@@ -435,8 +444,8 @@ def learn_loop(
                     nb = ls[S_BEST_N]
                     for _rep in range(li[J_REPLAYS]):  # paper II.B: the best sequence off-line
                         for j in range(nb):
-                            ttd_observe_pw(q, lp, m, pw, rs, ra, rr, rc, bs[j], ba[j], br[j], bs[j + 1])
-                        ttd_end(q, lp, m, rs, ra, rr, rc, bs[nb], False)
+                            ttd_observe(q, lp, m, pw, rmax, rs, ra, rr, rc, bs[j], ba[j], br[j], bs[j + 1])
+                        ttd_end(q, lp, m, rmax, rs, ra, rr, rc, bs[nb], False)
                     ls[S_REPLAYS] += li[J_REPLAYS]
                     ls[S_GEN] += 1
                     ls[S_MODE] = -1  # the driver decides: next generation, carry on greedy, or restart
