@@ -39,7 +39,7 @@ def test_seed_state_is_numpys_seedsequence():
     for ents in cases:
         w = np.array([x for e in ents for x in C.int_words(e)], np.int64)
         ref = int(np.random.SeedSequence(ents).generate_state(1)[0])
-        assert K.seed_state(w, len(w)) == ref, ents
+        assert K.seed_state(w, len(w), np.zeros(4, np.int64)) == ref, ents
         assert K.run_kernel_seed(w, len(w), True) == C.kernel_seed(ref), ents
         w0 = np.array(C.int_words(ents[0]), np.int64)
         assert K.run_kernel_seed(w0, len(w0), False) == C.kernel_seed(ents[0]), ents
@@ -118,6 +118,7 @@ def test_rng_snapshot_restores_like_rnd_set_state():
 
     snap = _RngSnapshot()
     assert snap._setup(), "numba's rnd_state_t is not the struct the snapshot copies"
+    snap._ok = True
     out = np.zeros((2, 5))
     for k, (save, restore) in enumerate(((_get_rng, _set_rng), (snap.save, snap.restore))):
         K.seed_noise(99)

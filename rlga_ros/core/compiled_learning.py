@@ -421,7 +421,8 @@ class _RngSnapshot:
     ``rnd_set_state`` do (index and the 624 words; the restore drops a cached Gaussian and marks the
     state initialised, as ``rnd_set_state`` does), by copying the words of its struct (``rnd_state_t`` of
     numba's ``_random.c``): ~1 µs instead of ~16 µs for the tuple of 624 ints. Checked once per process
-    against those helpers (draws after each way of restoring); if they differ, the helpers are used."""
+    (the struct's layout, and a save, re-seed and restore against ``rnd_get_state``); if that fails, the
+    helpers are used. (test/test_check_cost.py also compares the draws after each way of restoring.)"""
 
     def __init__(self):
         self._ok = None
@@ -431,7 +432,7 @@ class _RngSnapshot:
 
         from numba import _helperlib
 
-        from .kernels import draw_normals, seed_noise
+        from .kernels import seed_noise
 
         class State(ctypes.Structure):
             _fields_ = [
@@ -442,21 +443,18 @@ class _RngSnapshot:
                 ("is_initialized", ctypes.c_int),
             ]
 
+        if (State.mt.offset, State.has_gauss.offset, State.gauss.offset) != (4, 2500, 2504):
+            return False
         self._ctypes = ctypes
         self._state = State.from_address(_helperlib.rnd_get_np_state_ptr())
-        self._words = State.mt.offset + ctypes.sizeof(ctypes.c_uint * 624)  # index and mt
+        self._words = State.has_gauss.offset  # index and mt
         before = _get_rng()
         try:
-            out = np.zeros((2, 4))
-            for k, (save, restore) in enumerate(((_get_rng, _set_rng), (self._save, self._restore))):
-                seed_noise(20261223)
-                draw_normals(out[k, :1])  # leaves a cached Gaussian, which a restore drops
-                saved = save()
-                seed_noise(7)
-                draw_normals(out[k, 1:2])
-                restore(saved)
-                draw_normals(out[k, 2:])
-            return bool(np.array_equal(out[0], out[1]) and out[0, 1] != out[0, 2])
+            saved = self._save()
+            seed_noise(20261223)
+            moved = _get_rng() != before
+            self._restore(saved)
+            return moved and _get_rng() == before and self._state.has_gauss == 0
         finally:
             _set_rng(before)
 

@@ -296,64 +296,48 @@ def som_state_in(r, sel, m1, c1, table, fp, ip, xs):
 
 
 # numpy's SeedSequence hash (bit_generator.pyx), for the run seeds of a check: ~10 µs an object in
-# Python, ~0.1 µs here; uint32 arithmetic in uint64 with explicit masks (tested against numpy)
-_M32 = np.uint64(0xFFFFFFFF)
-_SS_INIT_A, _SS_MULT_A = np.uint64(0x43B0D7E5), np.uint64(0x931E8875)
-_SS_INIT_B, _SS_MULT_B = np.uint64(0x8B51F9DD), np.uint64(0x58F38DED)
-_SS_MIX_L, _SS_MIX_R = np.uint64(0xCA01F9DD), np.uint64(0x4973F715)
-_SS_SHIFT = np.uint64(16)
+# Python, ~0.1 µs here. uint32 arithmetic in int64 (products wrap; the low 32 bits, all that is kept, are
+# the same), tested against numpy; one small function (uint64 types and helpers compiled three times as long)
+_M32 = 0xFFFFFFFF
 
 
 @njit(cache=True)
-def _ss_hashmix(value, h):
-    """numpy's ``hashmix``: returns (value, new hash constant)."""
-    value = (value ^ h) & _M32
-    h = (h * _SS_MULT_A) & _M32
-    value = (value * h) & _M32
-    return value ^ (value >> _SS_SHIFT), h
-
-
-@njit(cache=True)
-def _ss_mix(x, y):
-    r = (_SS_MIX_L * x - _SS_MIX_R * y) & _M32
-    return r ^ (r >> _SS_SHIFT)
-
-
-@njit(cache=True)
-def seed_state(words, n):
+def seed_state(words, n, pool):
     """``SeedSequence(entropy).generate_state(1)[0]`` for the entropy's uint32 words ``words[:n]`` (an
     int is its 32-bit words, least significant first, ``[0]`` for 0; a list of ints their words one
-    after another; no spawn key; pool size 4)."""
-    pool = np.zeros(4, np.uint64)
-    h = _SS_INIT_A
-    for i in range(4):
-        v = np.uint64(words[i]) & _M32 if i < n else np.uint64(0)
-        pool[i], h = _ss_hashmix(v, h)
-    for i_src in range(4):
-        for i_dst in range(4):
-            if i_src != i_dst:
-                v, h = _ss_hashmix(pool[i_src], h)
-                pool[i_dst] = _ss_mix(pool[i_dst], v)
-    for i_src in range(4, n):
-        for i_dst in range(4):
-            v, h = _ss_hashmix(np.uint64(words[i_src]) & _M32, h)
-            pool[i_dst] = _ss_mix(pool[i_dst], v)
-    v = pool[0] ^ _SS_INIT_B
-    hb = (_SS_INIT_B * _SS_MULT_B) & _M32
-    v = (v * hb) & _M32
-    return np.int64(v ^ (v >> _SS_SHIFT))
+    after another; no spawn key; pool size 4); ``pool``: 4 int64 of work space."""
+    h = 0x43B0D7E5
+    for k in range(4 + 12 + 4 * max(n - 4, 0)):  # the pool filled, mixed, then the rest of the entropy
+        if k < 4:
+            i_dst, v = k, words[k] if k < n else 0
+        elif k < 16:
+            i_src, j = (k - 4) // 3, (k - 4) % 3
+            i_dst, v = j + (j >= i_src), pool[i_src]
+        else:
+            i_dst, v = (k - 16) % 4, words[4 + (k - 16) // 4]
+        v = (v ^ h) & _M32  # hashmix
+        h = (h * 0x931E8875) & _M32
+        v = (v * h) & _M32
+        v ^= v >> 16
+        if k < 4:
+            pool[i_dst] = v
+        else:  # mix
+            r = (0xCA01F9DD * pool[i_dst] - 0x4973F715 * v) & _M32
+            pool[i_dst] = r ^ (r >> 16)
+    v = ((pool[0] ^ 0x8B51F9DD) * ((0x8B51F9DD * 0x58F38DED) & _M32)) & _M32
+    return v ^ (v >> 16)
 
 
 @njit(cache=True)
 def run_kernel_seed(words, n, hashed):
     """The rollout seed of a run whose noise seed is ``SeedSequence(words[:n]).generate_state(1)[0]``
     (``hashed``: a check's plan) or the int of ``words[:n]`` itself; :func:`.compiled.kernel_seed` of it."""
-    s = seed_state(words, n)
+    pool = np.empty(5, np.int64)
+    s = seed_state(words, n, pool)
     if not hashed:
         return s
-    one = np.empty(1, np.int64)
-    one[0] = s
-    return seed_state(one, 1)
+    pool[4] = s
+    return seed_state(pool[4:], n - n + 1, pool)
 
 
 @njit(cache=True)
