@@ -223,10 +223,17 @@ def learn_from(
     every_minutes: float = 10.0,
     certify_budget: float = 480.0,
     sets: dict | None = None,
+    behaviour: np.ndarray | None = None,
 ):
     """Learning with Q0 = ``q0`` for ``minutes`` robot-minutes (snapshots every ``every_minutes``), or, with
     ``q0`` None, the control: learn from scratch until the certificate (at most ``certify_budget``
-    minutes), then ``minutes`` more. Returns (run, snapshots, certified minutes or None)."""
+    minutes), then ``minutes`` more. ``behaviour``: TTD acts by this table instead of its greedy policy
+    (still ε-random): the values of the table's own experience, whose greedy policy is judged (the
+    reference loop; the compiled one has no such hook). Returns (run, snapshots, certified minutes or None)."""
+    if behaviour is not None:
+        if algo != "ttd" or q0 is None:
+            raise ValueError("behaviour: only for --algo ttd started from a Q0")
+        sets = {**(sets or {}), "learning.backend": "reference"}
     base = config(algo, 1.0, 200, sets)
     period = base.robot.control_period
     every = int(round(every_minutes * 60 / period))
@@ -252,6 +259,15 @@ def learn_from(
             raise ValueError(f"q0: shape {q0.shape}, the learner's Q is {run.learner.q.shape}")
         run.learner.q[...] = q0
         snaps.take()
+    if behaviour is not None:
+        lr, act = run.learner, np.asarray(behaviour, dtype=np.int64)
+
+        def choose(s: int) -> int:
+            if lr.rng.random() < lr.params.epsilon:
+                return int(lr.rng.integers(lr.n_actions))
+            return int(act[s])
+
+        lr.choose = choose
     run.run()
     snaps.take()
     cert = None if snaps.origin is None or not control else snaps.origin * period / 60.0
@@ -280,6 +296,19 @@ def measure(snaps: Snapshots, origin: int, period: float, table, judge: Judge, w
             }
         )
     return rows
+
+
+def negatives(run, origin: int, every: int) -> dict:
+    """When the learner met its first negative reinforcement after the origin, how many per snapshot
+    interval, and (RL-GA) the local problems by then: did the table leave only after a failure?"""
+    flags = np.frombuffer(bytes(run.session.negative_flags), dtype=np.uint8)[origin:]
+    hit = np.flatnonzero(flags)
+    per = [int(flags[i : i + every].sum()) for i in range(0, len(flags), every)]
+    return {
+        "first_negative_step": int(hit[0]) if len(hit) else None,
+        "negatives_per_interval": per,
+        "timeline": [list(map(int, t)) for t in run.session.timeline],
+    }
 
 
 def parse_seeds(spec: str) -> list[int]:
@@ -313,11 +342,13 @@ def cmd_run(a) -> int:
         "init": a.init,
         "margin": a.margin,
         "sets": sets,
+        "behaviour_table": a.behaviour_table,
         "table": str(a.table),
         "table_proper": prof["proper"],
         "table_visits": prof["visits"].tolist(),
         "table_minority": prof["minority"].tolist(),
         "judge_seeds": a.judge_seeds,
+        "period": period,
         "judge_salt": JUDGE_SALT,
         "seeds": [],
     }
@@ -331,7 +362,14 @@ def cmd_run(a) -> int:
             src = {r["seed"]: r for r in q_from["seeds"]}[seed]
             q0, learn_seed = force_argmax(np.asarray(src["q_origin"]), table), seed + SEED_OFFSET
         run, snaps, cert = learn_from(
-            a.algo, learn_seed, q0, minutes=a.minutes, every_minutes=a.every, certify_budget=a.budget, sets=sets
+            a.algo,
+            learn_seed,
+            q0,
+            minutes=a.minutes,
+            every_minutes=a.every,
+            certify_budget=a.budget,
+            sets=sets,
+            behaviour=table if a.behaviour_table else None,
         )
         origin = snaps.origin or 0
         rows = measure(snaps, origin, period, table, judge, prof["visits"])
@@ -341,6 +379,7 @@ def cmd_run(a) -> int:
             "certified_minutes": cert,
             "snapshots": rows,
             "q_origin": snaps.qs[0][1].tolist() if a.init == "certified" else None,
+            **negatives(run, snaps.origin or 0, int(round(a.every * 60 / period))),
             "cpu_seconds": time.process_time() - s0,
         }
         out["seeds"].append(rec)
@@ -368,7 +407,77 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return (c - h, c + h)
 
 
+def frac(rs, m) -> str:
+    k, n = sum(r[m][0] for r in rs), sum(r[m][1] for r in rs)
+    return f"{k / n:.2f}" if n else "–"
+
+
+def compact(files, at=(0, 10, 30, 60, 120)) -> None:
+    """One row per file: runs still on the table, agreement, churn, fresh proper fractions over time."""
+    hdr = " / ".join(f"{t:g}" for t in at)
+    print(
+        f"| run (30 seeds) | runs | on the table after 10 / 120 min | agreement at 120 | changed per 10 min "
+        f"(mean, 10–120) | test proper at {hdr} min | training proper at {hdr} min |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for f in files:
+        d = json.loads(Path(f).read_text())
+        seeds = [s for s in d["seeds"] if s["snapshots"]]
+        if d["init"] == "certified":
+            seeds = [s for s in seeds if s["certified_minutes"] is not None]
+        label = f"{d['algo']} {d['init']}" + (f" {d['margin']}" if d["init"] == "margin" else "")
+        label += "".join(f", {k}={v}" for k, v in (d.get("sets") or {}).items())
+        label += ", acting by the table" if d.get("behaviour_table") else ""
+        if Path(d["table"]).name != DEFAULT_TABLE.name:
+            label += f", table {Path(d['table']).stem}"
+        by = {t: [r for s in seeds for r in s["snapshots"] if r["minutes"] == t] for t in at}
+        if not all(by.values()):
+            print(f"| {label} | {len(seeds)} | (snapshots at other times: see the full table) |||||")
+            continue
+        w = np.asarray(d["table_visits"])
+        churn = [
+            float((w * (np.asarray(b["greedy"]) != np.asarray(a["greedy"]))).sum() / w.sum())
+            for s in seeds
+            for a, b in zip(s["snapshots"], s["snapshots"][1:])
+            if "greedy" in a and "greedy" in b
+        ]
+        kept = " / ".join(str(sum(r["agree_weighted"] == 1.0 for r in by[t])) for t in (10, 120))
+        ch = f"{np.mean(churn):.2f}" if churn else "–"
+        agree = np.mean([r["agree_weighted"] for r in by[120]])
+        print(f"| {label} | {len(seeds)} | {kept} | {agree:.2f} | {ch} | ", end="")
+        print(" / ".join(frac(by[t], "test") for t in at), "|", " / ".join(frac(by[t], "training") for t in at), "|")
+
+
+def per_seed(d, t: float) -> list[float]:
+    """Each run's fresh proper fraction (test and training pooled) at ``t`` minutes after its origin."""
+    out = []
+    for s in d["seeds"]:
+        r = next((r for r in s["snapshots"] if r["minutes"] == t), None)
+        if r is not None and (d["init"] != "certified" or s["certified_minutes"] is not None):
+            out.append(sum(r[m][0] for m in JUDGE_MAPS) / sum(r[m][1] for m in JUDGE_MAPS))
+    return out
+
+
+def versus(files, t: float) -> None:
+    """Mann–Whitney on the per-run fresh proper fractions at ``t``, every file against the first."""
+    from rlga_ros.experiments.stats import mann_whitney
+
+    ds = [json.loads(Path(f).read_text()) for f in files]
+    x = per_seed(ds[0], t)
+    print(f"per-run fresh proper fraction at {t:g} min (mean), against {Path(files[0]).stem}:")
+    print(f"  {Path(files[0]).stem}: {np.mean(x):.3f} ({len(x)} runs)")
+    for f, d in zip(files[1:], ds[1:]):
+        y = per_seed(d, t)
+        print(f"  {Path(f).stem}: {np.mean(y):.3f} ({len(y)} runs), Mann–Whitney p = {mann_whitney(x, y)['p']:.2g}")
+
+
 def cmd_summary(a) -> int:
+    if a.compact:
+        compact(a.files)
+        return 0
+    if a.versus is not None:
+        versus(a.files, a.versus)
+        return 0
     for f in a.files:
         d = json.loads(Path(f).read_text())
         label = f"{d['algo']} {d['init']}" + (f" {d['margin']}" if d["init"] == "margin" else "")
@@ -462,6 +571,24 @@ def places(d, seeds, prof) -> None:
                 break
     used = (visits > 0) & (minority >= 0)
     print(f"runs whose greedy policy left the table: {drifted}/{len(seeds)}")
+    if all("first_negative_step" in sd for sd in seeds):
+        period = d.get("period", 0.3)  # the control period (s); files from before it was stored: 0.3
+        before = after = never = 0
+        for sd in seeds:
+            sn = sd["snapshots"]
+            left = next((r["minutes"] for r in sn[1:] if set(r["changed"]) - set(sn[0]["changed"])), None)
+            fn = sd["first_negative_step"]
+            if left is None:
+                never += 1
+            elif fn is not None and fn * period / 60.0 < left:
+                after += 1
+            else:
+                before += 1
+        neg = [sd["first_negative_step"] * period / 60 for sd in seeds if sd["first_negative_step"] is not None]
+        print(
+            f"  left the table after its first negative reinforcement: {after}, before it: {before}, never: {never}; "
+            f"first negative at {np.median(neg) if neg else float('nan'):.1f} min (median of {len(neg)} runs)"
+        )
     if first:
         st = np.array([x for x in first if minority[x] >= 0])
         w = np.array([first[x] for x in st], dtype=float)
@@ -501,12 +628,19 @@ def main(argv=None) -> int:
     sp.add_argument("--minutes", type=float, default=120.0, help="robot-minutes of learning from the origin")
     sp.add_argument("--every", type=float, default=10.0, help="robot-minutes between snapshots")
     sp.add_argument("--budget", type=float, default=480.0, help="--init certified: robot-minutes to certify in")
+    sp.add_argument(
+        "--behaviour-table",
+        action="store_true",
+        help="--algo ttd: act by the table (ε-random), learn its values, judge their greedy policy",
+    )
     sp.add_argument("--set", action="append", default=[], help="a config override key=value (repeatable)")
     sp.add_argument("--judge-seeds", type=int, default=2, help="fresh runs per start and snapshot")
     sp.add_argument("--out", required=True)
     sp = sub.add_parser("summary", help="tables per file: agreement and fresh proper fraction over time")
     sp.add_argument("files", nargs="+")
     sp.add_argument("--places", action="store_true", help="also the most changed states and failure cells")
+    sp.add_argument("--compact", action="store_true", help="one row per file (docs/LEARNING.md's table)")
+    sp.add_argument("--versus", type=float, default=None, help="MINUTES: Mann–Whitney of each file against the first")
     a = ap.parse_args(argv)
     if a.cmd == "run" and a.init == "learnt" and not a.q_from:
         ap.error("--init learnt needs --q-from (a --init certified JSON)")

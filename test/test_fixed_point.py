@@ -77,7 +77,8 @@ def test_short_run_starts_on_the_table_and_reports_agreement(fp, table):
     q0 = fp.margin_q(table, 5, 0.01)
     run, snaps, cert = fp.learn_from("ttd", 1001, q0, minutes=3.0, every_minutes=1.0)
     assert cert is None
-    assert [round(s * 0.3 / 60, 6) for s, _, _ in snaps.qs] == [0.0, 1.0, 2.0, 3.0]
+    period = run.cfg.robot.control_period
+    assert [round(s * period / 60, 6) for s, _, _ in snaps.qs] == [0.0, 1.0, 2.0, 3.0]
     agree = [fp.agreement(q, table, mask=v) for _, q, v in snaps.qs[1:]]
     assert all(0.0 <= a <= 1.0 for a in agree)
     assert fp.agreement(snaps.qs[0][1], table) == 1.0
