@@ -92,3 +92,20 @@ def test_control_without_certificate_keeps_one_snapshot(fp):
     run, snaps, cert = fp.learn_from("ttd", 1, None, minutes=2.0, every_minutes=1.0, certify_budget=2.0)
     assert cert is None and len(snaps.qs) == 1
     assert run.session.robot_steps == 400  # stopped at its certify budget
+
+
+def test_behaviour_table_drives_the_robot(fp, table):
+    """Acting by another table (all action 0) while Q starts on the good one: the updates land on the
+    behaviour's actions, which the greedy policy alone would never take."""
+    q0 = fp.margin_q(table, 5, 0.5)
+    bad = np.zeros_like(table)
+    run, snaps, _ = fp.learn_from(
+        "ttd", 1001, q0, minutes=2.0, every_minutes=1.0, sets={"baseline.epsilon": 0.0}, behaviour=bad
+    )
+    _, q_end, visited = snaps.qs[-1]
+    moved = visited & (table != 0)
+    assert moved.any()
+    assert not np.allclose(q_end[moved, 0], q0[moved, 0])  # action 0 was taken and learnt from there
+    assert np.allclose(q_end[~visited], q0[~visited])
+    with pytest.raises(ValueError, match="behaviour"):
+        fp.learn_from("rlga", 1, q0, minutes=1.0, behaviour=bad)
