@@ -22,7 +22,12 @@ minutes after; its Q at that point is also what ``learnt`` starts from (same alg
       $P scripts/fixed_point.py run --algo $a --init learnt --q-from $T/$a-certified.json --seeds 1..30 \\
           --out $T/$a-learnt.json
     done
-    $P scripts/fixed_point.py summary $T/*.json          # the tables of docs/LEARNING.md
+    $P scripts/fixed_point.py run --algo ttd --init margin --margin 0.5 --behaviour-table --seeds 1..30 \
+        --out $T/ttd-m0.5-acttable.json                  # TTD acting by the table: its own values
+    $P scripts/fixed_point.py summary --compact $T/*.json   # the table of docs/LEARNING.md (--places: where)
+
+Variants measured there: ``--set ttd.beta=0.05``, ``--set baseline.epsilon=0``, ``--table`` the distilled
+search's table, ``--minutes 480 --every 40``; every command with its CPU time is in the docs.
 
 The good table: ``--table`` (default docs/figures/table_ceiling/base.json, its ``best``: the table searched
 from RL-GA's best saved table). Results: docs/LEARNING.md, "Does learning keep a good table?".
@@ -422,6 +427,8 @@ def compact(files, at=(0, 10, 30, 60, 120)) -> None:
     print("|---|---|---|---|---|---|---|")
     for f in files:
         d = json.loads(Path(f).read_text())
+        if "init" not in d:  # not a run of this script (e.g. a table_ceiling judge JSON beside them)
+            continue
         seeds = [s for s in d["seeds"] if s["snapshots"]]
         if d["init"] == "certified":
             seeds = [s for s in seeds if s["certified_minutes"] is not None]
@@ -480,6 +487,8 @@ def cmd_summary(a) -> int:
         return 0
     for f in a.files:
         d = json.loads(Path(f).read_text())
+        if "init" not in d:  # not a run of this script
+            continue
         label = f"{d['algo']} {d['init']}" + (f" {d['margin']}" if d["init"] == "margin" else "")
         seeds = [s for s in d["seeds"] if s["snapshots"]]
         if d["init"] == "certified":
@@ -488,7 +497,7 @@ def cmd_summary(a) -> int:
         print(f"\n## {label} {d.get('sets') or ''}: {Path(f).name}, {len(seeds)} runs, {cost}")
         if d["init"] == "certified":
             cm = [s["certified_minutes"] for s in seeds]
-            print(f"certified {len(seeds)}/{len(d['seeds'])}, at {np.mean(cm):.1f} ± {np.std(cm):.1f} min")
+            print(f"certified {len(seeds)}/{len(d['seeds'])}, at {np.mean(cm):.1f} ± {np.std(cm, ddof=1):.1f} min")
         w = np.asarray(d["table_visits"])
         has_greedy = all("greedy" in r for s in seeds for r in s["snapshots"])
         print(
@@ -505,7 +514,8 @@ def cmd_summary(a) -> int:
                 lo, hi = wilson(k, n)
                 cells.append(f"{k}/{n} = {k / n:.2f} ({lo:.2f}–{hi:.2f})")
             aw = np.mean([r["agree_weighted"] for r in rs])
-            av = np.nanmean([r["agree_visited"] for r in rs])
+            vis = [r["agree_visited"] for r in rs if not math.isnan(r["agree_visited"])]
+            av = f"{np.mean(vis):.3f}" if vis else "–"  # nothing visited yet at the origin
             kept = sum(r["agree_weighted"] == 1.0 for r in rs)
             same = churn = "–"
             if has_greedy:
@@ -521,7 +531,7 @@ def cmd_summary(a) -> int:
                         churn_l.append(float((w * (g != np.asarray(sn[i - 1]["greedy"]))).sum() / w.sum()))
                 same = f"{np.mean(same_l):.3f}"
                 churn = f"{np.mean(churn_l):.3f}" if churn_l else "–"
-            print(f"| {t:g} | {len(rs)} | {kept} | {aw:.3f} | {av:.3f} | {same} | {churn} | {cells[0]} | {cells[1]} |")
+            print(f"| {t:g} | {len(rs)} | {kept} | {aw:.3f} | {av} | {same} | {churn} | {cells[0]} | {cells[1]} |")
         if a.places:
             places(d, seeds, profile_of(d))
     return 0
