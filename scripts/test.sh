@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Build/refresh the venv, then run the whole test suite on localhost-only DDS.
-#   bash scripts/test.sh [pytest args...]     e.g. bash scripts/test.sh -k smoke
+#   bash scripts/test.sh [pytest args...]     e.g. bash scripts/test.sh -k smoke, or test/test_replay.py
 # Env: RLGA_TEST_TIMEOUT (seconds per test, default 300).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -14,8 +14,15 @@ lint=0
 .venv/bin/ruff format --check --quiet rlga_ros test scripts launch setup.py || lint=$?
 .venv/bin/ruff check --quiet rlga_ros test scripts launch setup.py || lint=$?
 [ "$lint" -eq 0 ] || echo "[test] ruff found style problems (above): .venv/bin/ruff format . && .venv/bin/ruff check --fix ." >&2
+# the whole test/ directory unless the arguments name test files or directories of their own
+# (bash scripts/test.sh test/test_x.py::case runs just that; -k EXPR still filters the whole suite)
+where=test
+for arg in "$@"; do
+  case "$arg" in -*) continue ;; esac
+  [ -e "${arg%%::*}" ] && where=
+done
 rc=0
-.venv/bin/python -m pytest -q --timeout="${RLGA_TEST_TIMEOUT:-300}" test "$@" || rc=$?
+.venv/bin/python -m pytest -q --timeout="${RLGA_TEST_TIMEOUT:-300}" $where "$@" || rc=$?
 if [ "$rc" -eq 5 ]; then
   echo "[test] FAILED: pytest collected no tests (exit 5). A run with no tests is a failure." >&2
   exit 1
