@@ -308,18 +308,28 @@ def test_active_states_and_mutable_mask_equal_markov_py():
             length = int(rng.integers(1, 60))
             walk = np.cumsum(rng.integers(-1, 2, length)) % max(2, n // 2) + int(rng.integers(0, n // 2))
             tm.add_sequence(np.minimum(walk, n - 1))
+        ends = [None]  # closed trajectories only: the balanced chain's closed form
         if trial % 3 == 0:
-            tm.start(int(rng.integers(0, n)))  # an open trajectory: its last state never left
+            s = int(rng.integers(0, n))
+            tm.start(s)  # an open trajectory: its last state never left
+            for _ in range(int(rng.integers(0, 4))):
+                tm.add(s, s)
+            ends = [None, s]  # the linear solve, or the virtual end (balanced again)
         relative = 0.0 if trial % 2 else 0.5
         out = np.zeros(n, np.bool_)
-        assert GK.active_states(tm.counts, tm.visits, tm.starts, tm.ends, 1e-6, relative, out)
-        assert np.array_equal(out, tm.active_states(1e-6, relative))
+        for end in ends:
+            assert GK.active_states(
+                tm.counts, tm.visits, tm.starts, tm.ends, 1e-6, relative, -1 if end is None else end, out
+            )
+            assert np.array_equal(out, tm.active_states(1e-6, relative, end))
+        assert (tm.balanced_flow() is None) == (len(ends) == 2)
         locked, focus = rng.random(n) < 0.4, rng.random(n) < 0.5
         for scope in ("last_k", "unlocked"):
             for markov_filter in (True, False):
                 p = RLGAParams(mutable_scope=scope, markov_filter=markov_filter, markov_relative=relative)
                 learner = RLGALearner(n, 5, None, TTDParams(), p, rng)
                 learner.transitions, learner.locked[:], learner.focus[:] = tm, locked, focus
+                learner._last_state = ends[-1]
                 mask = np.empty(n, np.bool_)
                 GK.mutable_mask(locked, focus, out, scope == "last_k", markov_filter, mask)
                 assert np.array_equal(mask, learner.mutable_mask())

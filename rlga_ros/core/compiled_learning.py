@@ -338,14 +338,17 @@ class CompiledSession:
     def _mutable_mask(self) -> np.ndarray:
         """:meth:`RLGALearner.mutable_mask` (the reference itself with ``ga='python'``)."""
         lr = self.learner
+        lr._last_state = None if self.ls[S_LAST] < 0 else int(self.ls[S_LAST])  # χ's virtual end
         if self.ga == "python":
             return lr.mutable_mask()
         p, tr, gk = lr.params, lr.transitions, self._gk
         if p.markov_filter:
+            end = lr.markov_open_end()
             if not gk.active_states(
-                tr.counts, tr.visits, tr.starts, tr.ends, p.markov_threshold, p.markov_relative, self._active
-            ):
-                self._active[:] = tr.active_states(p.markov_threshold, p.markov_relative)  # its fallback
+                tr.counts, tr.visits, tr.starts, tr.ends, p.markov_threshold, p.markov_relative,
+                -1 if end is None else end, self._active,
+            ):  # fmt: skip
+                self._active[:] = tr.active_states(p.markov_threshold, p.markov_relative, end)  # its fallback
             lr.stats.active_states = int(self._active.sum())
         out = np.empty(lr.n_states, np.bool_)
         gk.mutable_mask(lr.locked, lr.focus, self._active, p.mutable_scope == "last_k", p.markov_filter, out)

@@ -87,6 +87,13 @@ class RLGAParams:
         "end the failing trajectory in the Markov model before χ is "
         "computed (else a state the stuck robot loops on absorbs χ)",
     )
+    markov_virtual_end: bool = param(
+        True,
+        "compute every χ (at a local problem and after each generation) with the "
+        "open trajectory ended where the robot is, a virtual end not stored; false = "
+        "the counts as they stand (before session 16: after each generation the "
+        "last evaluation's trajectory was open and could absorb χ)",
+    )
     mutable_scope: str = param(
         "unlocked",
         "genes the GA may change: 'last_k' = states of the last K greedy steps "

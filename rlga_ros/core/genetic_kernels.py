@@ -62,23 +62,50 @@ def _lu_solve(a, b):
 
 
 @njit(cache=True)
-def active_states(counts, visits, starts, ends, threshold, relative, out):
-    """:meth:`TransitionModel.active_states` by the linear solve of :meth:`TransitionModel.steady_vector`.
+def active_states(counts, visits, starts, ends, threshold, relative, open_end, out):
+    """:meth:`TransitionModel.active_states` (``open_end`` < 0: none): χ = D/ΣD when the flow is balanced
+    (:meth:`TransitionModel.balanced_flow`), else by the linear solve of
+    :meth:`TransitionModel.steady_vector_solve`.
 
     Returns True with ``out`` set, or False when the solve is not acceptable (singular, negative or not
     stationary: the reference then falls back to repeated squaring, which the driver calls in Python)."""
     n = counts.shape[0]
     # plain loops, summed in order as ndarray.sum does (array expressions and np.flatnonzero would each
     # compile their own ufunc loops: a second or so of first-call JIT for nothing)
-    vsum, ssum, k = 0.0, 0.0, 0
+    vsum, ssum, esum, k = 0.0, 0.0, 0.0, 0
     for i in range(n):
         out[i] = False
         vsum += visits[i]
         ssum += starts[i]
+        esum += ends[i] + (1.0 if i == open_end else 0.0)
         if visits[i] > 0.0 or starts[i] > 0.0:
             k += 1
     if vsum == 0.0:
         return True
+    floor = relative / max(k, 1) if relative > 0.0 else -np.inf
+    if ssum > 0.0:
+        # the closed form: D(s) = out-flow; balanced when every in-flow equals it (O(n²), no solve)
+        d = np.zeros(n)
+        inflow = np.zeros(n)
+        for i in range(n):
+            acc = 0.0
+            for j in range(n):
+                c = counts[i, j]
+                acc += c
+                inflow[j] += c
+            d[i] = acc + ends[i] + (1.0 if i == open_end else 0.0)
+        dmax, dsum = 1.0, 0.0
+        for i in range(n):
+            dmax = max(dmax, d[i])
+            dsum += d[i]
+        worst = 0.0
+        for i in range(n):
+            worst = max(worst, abs(inflow[i] + esum * (starts[i] / ssum) - d[i]))
+        if worst <= 1e-9 * dmax:
+            for i in range(n):
+                chi = d[i] / dsum
+                out[i] = chi > threshold and chi >= floor
+            return True
     restart = np.empty(n)
     rsum = 0.0
     for i in range(n):
@@ -103,9 +130,10 @@ def active_states(counts, visits, starts, ends, threshold, relative, out):
     row = np.empty(n)
     for r in range(k):
         i = idx[r]
+        e = ends[i] + (1.0 if i == open_end else 0.0)
         tot = 0.0
         for j in range(n):
-            row[j] = counts[i, j] + ends[i] * restart[j]
+            row[j] = counts[i, j] + e * restart[j]
             tot += row[j]
         for j in range(n):
             row[j] = restart[j] if tot == 0.0 else row[j] / tot
@@ -144,7 +172,6 @@ def active_states(counts, visits, starts, ends, threshold, relative, out):
     for r in range(k):
         x[r] = max(x[r], 0.0)
         tot += x[r]
-    floor = relative / max(k, 1) if relative > 0.0 else -np.inf
     for r in range(k):
         chi = x[r] / tot
         out[idx[r]] = chi > threshold and chi >= floor

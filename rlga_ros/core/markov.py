@@ -86,27 +86,68 @@ class TransitionModel:
         np.add.at(self.visits, states[1:], 1.0)
         self.end(int(states[-1]))
 
-    def transition_matrix(self) -> np.ndarray:
+    def _ends(self, open_end: int | None) -> np.ndarray:
+        """Trajectory ends, with the open trajectory ended at ``open_end`` (a virtual end, not stored)."""
+        if open_end is None:
+            return self.ends
+        ends = self.ends.copy()
+        ends[open_end] += 1.0
+        return ends
+
+    def transition_matrix(self, open_end: int | None = None) -> np.ndarray:
         """Row-stochastic P: observed transitions, trajectory ends linked to the start distribution."""
+        ends = self._ends(open_end)
         restart = self.starts if self.starts.sum() > 0 else (self.visits > 0).astype(np.float64)
         if restart.sum() == 0:
             restart = np.ones(self.n)
         restart = restart / restart.sum()
-        p = self.counts + self.ends[:, None] * restart[None, :]
+        p = self.counts + ends[:, None] * restart[None, :]
         out = p.sum(axis=1)
         dangling = out == 0
         p[dangling] = restart
         p[~dangling] /= out[~dangling, None]
         return p
 
-    def steady_vector(self) -> np.ndarray:
-        """χ of the estimated chain. With the end links every visited state communicates with the
-        starts, so χ restricted to the visited states is the unique solution of χ(P − I) = 0, Σχ = 1:
-        one linear solve (≈1 ms for 220 states) instead of repeated squaring (≈100 ms here)."""
+    def balanced_flow(self, open_end: int | None = None) -> np.ndarray | None:
+        """D(s) = Σ_s' counts(s, s') + ends(s) when every state's in-flow (transitions in, plus its share
+        Σends · starts(s)/Σstarts of the end links) equals D(s), else None.
+
+        Why: P = F/D with the flow F = counts + ends ⊗ starts/Σstarts, so a balanced flow makes D
+        stationary (χP = χ for χ = D/ΣD) without a solve. Every closed trajectory balances it (each
+        appearance of a state is entered by a transition or a start and left by a transition or an end):
+        then χ is the visit frequency. An open trajectory unbalances it by one at both of its ends."""
+        ssum = self.starts.sum()
+        if ssum <= 0:
+            return None
+        ends = self._ends(open_end)
+        d = self.counts.sum(axis=1) + ends
+        inflow = self.counts.sum(axis=0) + ends.sum() * (self.starts / ssum)
+        if np.abs(inflow - d).max() > 1e-9 * max(1.0, d.max()):
+            return None
+        return d
+
+    def steady_vector(self, open_end: int | None = None) -> np.ndarray:
+        """χ of the estimated chain; ``open_end``: the state the current trajectory is in, counted as its
+        end (a virtual end, not stored: the next teleport stores the real one).
+
+        Balanced chain (every trajectory closed): χ = D/ΣD (:meth:`balanced_flow`), exact. Otherwise,
+        with the end links every visited state communicates with the starts, so χ restricted to the
+        visited states is the unique solution of χ(P − I) = 0, Σχ = 1: one linear solve (≈1 ms for 220
+        states) instead of repeated squaring (≈100 ms here), which stays the fallback."""
         seen = (self.visits > 0) | (self.starts > 0)
         if not seen.any():
             return np.zeros(self.n)
-        p = self.transition_matrix()
+        d = self.balanced_flow(open_end)
+        if d is not None:
+            return d / d.sum()
+        return self.steady_vector_solve(open_end)
+
+    def steady_vector_solve(self, open_end: int | None = None) -> np.ndarray:
+        """χ by the linear solve (repeated squaring if the solve is not acceptable), whatever the balance."""
+        seen = (self.visits > 0) | (self.starts > 0)
+        if not seen.any():
+            return np.zeros(self.n)
+        p = self.transition_matrix(open_end)
         idx = np.flatnonzero(seen)
         sub = p[np.ix_(idx, idx)]
         if np.allclose(sub.sum(axis=1), 1.0, atol=1e-9):
@@ -124,13 +165,15 @@ class TransitionModel:
                 pass
         return steady_vector(p, start=self.visits if self.visits.sum() > 0 else None)
 
-    def active_states(self, threshold: float = 1e-6, relative: float = 0.0) -> np.ndarray:
+    def active_states(self, threshold: float = 1e-6, relative: float = 0.0, open_end: int | None = None) -> np.ndarray:
         """Boolean mask of states with χ(s) > threshold (the states 'considered in learning'); with
         ``relative`` > 0 also χ(s) ≥ relative / |visited states|, so that rare states join only once the
-        robot meets them often enough (the paper's 'frequent situations first')."""
+        robot meets them often enough (the paper's 'frequent situations first'; with every trajectory
+        closed χ is the visit frequency, so this keeps the states visited at least ``relative`` times
+        the mean visits of a visited state). ``open_end``: as in :meth:`steady_vector`."""
         if self.visits.sum() == 0:
             return np.zeros(self.n, dtype=bool)
-        chi = self.steady_vector()
+        chi = self.steady_vector(open_end)
         mask = chi > threshold
         if relative > 0.0:
             seen = int(((self.visits > 0) | (self.starts > 0)).sum())

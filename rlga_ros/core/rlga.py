@@ -74,11 +74,18 @@ class RLGALearner(Learner):
         if p.mutable_scope == "last_k" and (mask & self.focus).any():
             mask = mask & self.focus
         if p.markov_filter:
-            active = self.transitions.active_states(p.markov_threshold, p.markov_relative)
+            active = self.transitions.active_states(p.markov_threshold, p.markov_relative, self.markov_open_end())
             self.stats.active_states = int(active.sum())
             if (mask & active).any() or p.mutable_scope != "last_k":
                 mask = mask & active
         return mask
+
+    def markov_open_end(self) -> int | None:
+        """Where χ ends the open trajectory (``rlga.markov_virtual_end``): the robot's current state. Why:
+        after a generation the last chromosome's trajectory is open until the next teleport, and a state
+        the robot was last seen looping on, never seen left, would form a closed class absorbing χ
+        (measured on main: 3 of 137 χ calls of seed 3 left 1 active state of 28–40 visited)."""
+        return self._last_state if self.params.markov_virtual_end else None
 
     def _restart(self) -> LearnerLoop:
         obs = yield from self.teleport(self.task.sample_start(self.rng))
