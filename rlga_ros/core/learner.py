@@ -47,6 +47,15 @@ class Learner:
         self.stats = LearnerStats()
         self._last_state: int | None = None  # where the current trajectory is (for the Markov model)
 
+    def markov_open_end(self) -> int | None:
+        """The state where χ ends the current, still open trajectory (a virtual end, not stored), so that
+        a state never yet seen left cannot absorb χ (:meth:`.markov.TransitionModel.steady_vector`)."""
+        return self._last_state
+
+    def steady_vector(self) -> np.ndarray:
+        """χ of the chain learnt so far, the open trajectory ended where the robot is."""
+        return self.transitions.steady_vector(self.markov_open_end())
+
     def greedy(self) -> np.ndarray:
         return greedy_policy(self.q)
 

@@ -117,9 +117,7 @@ class LearningRun:
     def arrays(self) -> dict[str, np.ndarray]:
         d = self.learner.state_dict()
         d["steady_vector"] = (
-            self.learner.transitions.steady_vector()
-            if self.learner.transitions.visits.sum()
-            else np.zeros(self.encoder.n_states)
+            self.learner.steady_vector() if self.learner.transitions.visits.sum() else np.zeros(self.encoder.n_states)
         )
         d["negative_flags"] = np.frombuffer(bytes(self.session.negative_flags), dtype=np.uint8).copy()
         return d

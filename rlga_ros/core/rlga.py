@@ -81,7 +81,7 @@ class RLGALearner(Learner):
         return mask
 
     def markov_open_end(self) -> int | None:
-        """Where χ ends the open trajectory (``rlga.markov_virtual_end``): the robot's current state. Why:
+        """:meth:`Learner.markov_open_end`, unless ``rlga.markov_virtual_end`` is off. Why:
         after a generation the last chromosome's trajectory is open until the next teleport, and a state
         the robot was last seen looping on, never seen left, would form a closed class absorbing χ
         (measured on main: 3 of 137 χ calls of seed 3 left 1 active state of 28–40 visited)."""

@@ -92,7 +92,7 @@ def run_job(spec: dict) -> dict:
     )
     # χ of the chain the learner estimated while learning (training map), the other reading of "the
     # steady vector of a solution"; stability reports a radius for both
-    row["chi_learning"] = [float(x) for x in run.learner.transitions.steady_vector()]
+    row["chi_learning"] = [float(x) for x in run.learner.steady_vector()]
     if spec["chi_steps"]:
         chain = greedy_chain_chi_compiled if run.compiled else greedy_chain_chi
         chi, res = chain(policy, run.test_world, run.encoder, run.check.task, run.actions, run.cfg, spec["chi_steps"])
