@@ -3,7 +3,9 @@
 'paper' Q-biased mutation with Eq. 7, tournament selection, uniform crossover, elitism).
 
 Why: in Python these cost ~1–3 ms a generation (χ's matrix set-up and solve, vectorised numpy on
-20-chromosome populations), twice the compiled training steps between two generations. Random draws
+20-chromosome populations), twice the compiled training steps between two generations. χ is now the
+balanced chain's closed form (an O(n²) pass, no solve) whenever the trajectories are closed, as the
+learner makes them; the LU solve remains for unbalanced chains. Random draws
 come from numba's generator (the learning kernel's stream), so the operators agree with
 :mod:`.genetic` in distribution, not draw for draw (test/test_compiled_learning.py); their deterministic
 parts (N1, P_mutation, the Eq. 7 weights, elitism, the fixed genes) are the same arithmetic.

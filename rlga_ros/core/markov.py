@@ -12,10 +12,17 @@ Estimation choices (why):
   state to the empirical distribution of trajectory starts. Learning is a renewal process — trajectories
   end and the robot starts again — and without these links any group of states the robot has not
   yet been seen leaving would absorb all of χ (measured: 2 active states of 200 visited). States
-  never left and never ended in (the current trajectory's last state) restart the same way.
-- χ is the limit of the empirical visit frequencies pushed through the lazy chain (P + I)/2, which has
-  the same stationary vectors as P but is aperiodic. For a reducible chain this picks the stationary
-  vector the robot's own history converges to; transient states decay to exactly 0.
+  never left and never ended in restart the same way.
+- The trajectory the robot is on is still open (its end is counted at the next teleport). The learner
+  computes χ with it ended where the robot is (``open_end``: a virtual end, not stored); else a state the
+  robot was last seen looping on forms a closed class that absorbs χ (measured: 3 of 136 χ calls of seed 3
+  left 1 active state, docs/LEARNING.md).
+- With every trajectory closed the flow is balanced and χ = D/ΣD exactly, D(s) = transitions out of s +
+  trajectory ends in s = the visits of s: χ is the visit frequency (:meth:`TransitionModel.balanced_flow`),
+  no solve. Otherwise χ solves χ(P − I) = 0 over the visited states; failing that, it is the limit of the
+  empirical visit frequencies pushed through the lazy chain (P + I)/2, which has the same stationary
+  vectors as P but is aperiodic: for a reducible chain the stationary vector the robot's own history
+  converges to; transient states decay to exactly 0.
 """
 
 from __future__ import annotations
