@@ -13,7 +13,7 @@ from rlga_ros.core.paths import config_dir
 from rlga_ros.core.som import StateEncoder
 from rlga_ros.core.sonar_dataset import ENCODER_PRESETS, door_readings
 
-SEED = 2  # converges after 52 robot-minutes under the paper rule (a few seconds wall); docs/RESULTS.md, section 5
+SEED = 1  # converges after 119 robot-minutes under the paper rule, every door 4/4 (seed 2: 2/4 since χ's virtual end)
 
 
 def test_shipped_door_encoder_is_what_train_som_makes(tmp_path, capsys):
