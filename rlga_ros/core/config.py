@@ -85,7 +85,8 @@ class RLGAParams:
     markov_close_trajectory: bool = param(
         True,
         "end the failing trajectory in the Markov model before χ is "
-        "computed (else a state the stuck robot loops on absorbs χ)",
+        "computed (else a state the stuck robot loops on absorbs χ); no effect on "
+        "χ while markov_virtual_end is on",
     )
     markov_virtual_end: bool = param(
         True,

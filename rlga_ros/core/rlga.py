@@ -84,7 +84,7 @@ class RLGALearner(Learner):
         """:meth:`Learner.markov_open_end`, unless ``rlga.markov_virtual_end`` is off. Why:
         after a generation the last chromosome's trajectory is open until the next teleport, and a state
         the robot was last seen looping on, never seen left, would form a closed class absorbing χ
-        (measured on main: 3 of 137 χ calls of seed 3 left 1 active state of 28–40 visited)."""
+        (measured without it: 17 of 1535 χ calls of seeds 1–12 left 1–3 active states, docs/LEARNING.md)."""
         return self._last_state if self.params.markov_virtual_end else None
 
     def _restart(self) -> LearnerLoop:
