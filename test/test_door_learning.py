@@ -19,7 +19,16 @@ SEED = 1  # converges after 119 robot-minutes under the paper rule, every door 4
 def test_shipped_door_encoder_is_what_train_som_makes(tmp_path, capsys):
     out = tmp_path / "door.npz"
     assert rlga(["train-som", "--task", "door_traversal", "--out", str(out)]) == 0
-    assert out.read_bytes() == resolve_som("door_traversal").read_bytes()
+    # the same arrays, not the same bytes: numpy's SIMD paths differ between CPUs in the last bit (seen:
+    # 1.1e-16 in the second layer on an AMD EPYC host against the file trained on another), which no
+    # state assignment can feel; the metadata (configuration, seed, versions, states used) must match exactly
+    made, shipped = np.load(out, allow_pickle=False), np.load(resolve_som("door_traversal"), allow_pickle=False)
+    assert sorted(made.files) == sorted(shipped.files)
+    for key in made.files:
+        if made[key].dtype.kind == "f":
+            np.testing.assert_allclose(made[key], shipped[key], rtol=0, atol=1e-12, err_msg=key)
+        else:
+            assert np.array_equal(made[key], shipped[key]), key
     enc = StateEncoder.load(out)
     preset = ENCODER_PRESETS["door_traversal"]
     assert enc.config.front_sonars == preset.front_sonars and enc.config.clip_range == 4.0
