@@ -1,11 +1,8 @@
 """scripts/fixed_point.py: learning started on a good table (docs/LEARNING.md "Does learning keep a good table?")."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from script_modules import script_module
 
 from rlga_ros.core import compiled as C
 
@@ -14,13 +11,8 @@ pytestmark = pytest.mark.skipif(not C.HAVE_NUMBA, reason="numba not installed")
 
 @pytest.fixture(scope="module")
 def fp():
-    path = Path(__file__).resolve().parents[1] / "scripts" / "fixed_point.py"
-    spec = importlib.util.spec_from_file_location("fixed_point", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["fixed_point"] = mod
-    spec.loader.exec_module(mod)
-    yield mod
-    sys.modules.pop("fixed_point", None)
+    with script_module("fixed_point") as mod:
+        yield mod
 
 
 @pytest.fixture(scope="module")

@@ -1,21 +1,13 @@
 """scripts/parameter_sweep.py: its argument parsing and summary logic on hand-made rows (no learning)."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import pytest
+from script_modules import script_module
 
 
 @pytest.fixture(scope="module")
 def ps():
-    path = Path(__file__).resolve().parents[1] / "scripts" / "parameter_sweep.py"
-    spec = importlib.util.spec_from_file_location("parameter_sweep", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["parameter_sweep"] = mod
-    spec.loader.exec_module(mod)
-    yield mod
-    sys.modules.pop("parameter_sweep", None)
+    with script_module("parameter_sweep") as mod:
+        yield mod
 
 
 def _row(label, seed, converged, minutes, fresh):

@@ -1,11 +1,8 @@
 """scripts/table_ceiling.py: the direct table search behind docs/LEARNING.md "The ceiling of a state table"."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from script_modules import script_module
 
 from rlga_ros.core import compiled as C
 from rlga_ros.core.actions import ActionSet
@@ -18,13 +15,8 @@ pytestmark = pytest.mark.skipif(not C.HAVE_NUMBA, reason="numba not installed")
 
 @pytest.fixture(scope="module")
 def tc():
-    path = Path(__file__).resolve().parents[1] / "scripts" / "table_ceiling.py"
-    spec = importlib.util.spec_from_file_location("table_ceiling", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["table_ceiling"] = mod  # its dataclasses look their module up there
-    spec.loader.exec_module(mod)
-    yield mod
-    sys.modules.pop("table_ceiling", None)
+    with script_module("table_ceiling") as mod:
+        yield mod
 
 
 @pytest.fixture(scope="module")
