@@ -335,6 +335,35 @@ def _compiled_loop(algo: str, robot_steps: int, seed: int) -> dict:
     }
 
 
+def _spread(values: list[float]) -> dict:
+    """Median, min and max of a figure over repeated runs (``max/min - 1`` as the relative spread)."""
+    v = sorted(values)
+    return {"median": float(np.median(v)), "min": v[0], "max": v[-1], "rel_spread": v[-1] / max(v[0], 1e-12) - 1.0}
+
+
+def _compiled_loop_repeats(algo: str, robot_steps: int, seed: int, repeats: int) -> dict:
+    """:func:`_compiled_loop` ``repeats`` times (the same seed, so the same work each time: the spread is the
+    timing's noise). The top-level figures are the medians over the runs (each stage's median on its own);
+    ``spread`` has median, min and max of each rate, ``runs`` every run's own figures."""
+    runs = [_compiled_loop(algo, robot_steps, seed) for _ in range(max(int(repeats), 1))]
+    med = lambda get: float(np.median([get(r) for r in runs]))  # noqa: E731
+    out = dict(runs[0])  # robot steps, checks, generations: the same in every run
+    for key in ("cpu_seconds", "wall_seconds", "steps_per_second", "wall_steps_per_second"):
+        out[key] = med(lambda r, k=key: r[k])
+    out["learning_only"] = {k: med(lambda r, k=k: r["learning_only"][k]) for k in runs[0]["learning_only"]}
+    for part in ("stage_cpu_seconds", "stage_us_per_robot_step"):
+        out[part] = {k: med(lambda r, k=k, p=part: r[p][k]) for k in runs[0][part]}
+    out["repeats"] = len(runs)
+    out["spread"] = {
+        "steps_per_second": _spread([r["steps_per_second"] for r in runs]),
+        "wall_steps_per_second": _spread([r["wall_steps_per_second"] for r in runs]),
+        "learning_only_steps_per_second": _spread([r["learning_only"]["steps_per_second"] for r in runs]),
+        "learning_only_wall_steps_per_second": _spread([r["learning_only"]["wall_steps_per_second"] for r in runs]),
+    }
+    out["runs"] = runs
+    return out
+
+
 def jit_times() -> dict:
     """Seconds (wall, CPU) to compile the kernels with an empty numba cache, then to load them from it, each
     in a fresh process: the judge's (``compiled.warm_up``), then the learning loop's (``learning.
@@ -386,8 +415,17 @@ _FIRST_CALL_CODE = (
 
 
 def measure(
-    steps: int = 20000, loop_steps: int = 20000, backends: list[str] | None = None, jit: bool = True, seed: int = 1
+    steps: int = 20000,
+    loop_steps: int = 20000,
+    backends: list[str] | None = None,
+    jit: bool = True,
+    seed: int = 1,
+    compiled_loop_steps: int = 100_000,
+    repeats: int = 5,
 ) -> dict:
+    """Every figure of ``rlga bench``; the compiled learning loops run ``compiled_loop_steps`` robot steps,
+    ``repeats`` times each (medians and spread reported: at ~100,000 robot steps/s a 20,000-step run lasts
+    0.2 s, too short to time steadily on a shared machine)."""
     from .core import compiled
 
     backends = backends or (["pymunk", "compiled"] if compiled.HAVE_NUMBA else ["pymunk"])
@@ -396,6 +434,8 @@ def measure(
     res = {
         "steps": steps,
         "loop_steps": loop_steps,
+        "compiled_loop_steps": compiled_loop_steps,
+        "repeats": repeats,
         "seed": seed,
         "python": platform.python_version(),
         "machine": platform.machine(),
@@ -419,7 +459,9 @@ def measure(
             loops[f"{algo}/{b}"] = end_to_end
     res["loops"] = loops
     if "compiled" in backends:
-        res["compiled_loops"] = {algo: _compiled_loop(algo, loop_steps, seed) for algo in ("rlga", "ttd")}
+        res["compiled_loops"] = {
+            algo: _compiled_loop_repeats(algo, compiled_loop_steps, seed, repeats) for algo in ("rlga", "ttd")
+        }
     # the figures of the earlier bench, under their old names (pymunk)
     res["steps_per_second"] = {k: v["steps_per_second"] for k, v in stages["pymunk"].items()}
     return res
@@ -427,6 +469,10 @@ def measure(
 
 def _r(d: dict) -> str:
     return f"{d['steps_per_second']:12,.0f}/s CPU {d['wall_steps_per_second']:12,.0f}/s wall"
+
+
+def _range(d: dict) -> str:
+    return f"{d['median']:,.0f}/s [{d['min']:,.0f}-{d['max']:,.0f}, spread {100 * d['rel_spread']:.0f} %]"
 
 
 def main(args) -> int:
@@ -437,7 +483,17 @@ def main(args) -> int:
     for b in backends or ():
         if b not in BACKENDS:
             raise UsageError(f"--backends: {b!r} is not one of {', '.join(BACKENDS)}")
-    res = measure(args.steps, getattr(args, "loop_steps", 20000), backends, jit=not getattr(args, "no_jit", False))
+    for opt in ("repeats", "compiled_loop_steps"):
+        if getattr(args, opt, 1) < 1:
+            raise UsageError(f"--{opt.replace('_', '-')}: {getattr(args, opt)} is not a positive count")
+    res = measure(
+        args.steps,
+        getattr(args, "loop_steps", 20000),
+        backends,
+        jit=not getattr(args, "no_jit", False),
+        compiled_loop_steps=getattr(args, "compiled_loop_steps", 100_000),
+        repeats=getattr(args, "repeats", 5),
+    )
     print(f"rlga bench (one core, Python {res['python']}; steps/s by CPU time, then by wall time)")
     if "jit" in res:
         j = res["jit"]
@@ -471,17 +527,24 @@ def main(args) -> int:
         print("      µs CPU per robot step: " + ", ".join(f"{k} {v:.1f}" for k, v in s.items()))
     if "compiled_loops" in res:
         print(
-            "the compiled learning loop (learning.backend=compiled) with its convergence checks (compiled "
-            "judge); learning only = the same run without the checks' time:"
+            f"the compiled learning loop (learning.backend=compiled) with its convergence checks (compiled "
+            f"judge), up to {res['compiled_loop_steps']} robot steps, median of {res['repeats']} runs "
+            f"[min-max]; learning only = the same runs without the checks' time:"
         )
         for algo, d in res["compiled_loops"].items():
+            sp = d["spread"]
             print(
                 f"  {algo + '/loop':<15} {_r(d)}  {d['robot_steps']} robot steps ({d['checks']} checks"
                 f"{', converged' if d['converged'] else ''}, {d['generations']} generations) in "
-                f"{d['cpu_seconds']:.2f} s CPU, {d['wall_seconds']:.2f} s wall; learning only {_r(d['learning_only'])}"
+                f"{d['cpu_seconds']:.2f} s CPU, {d['wall_seconds']:.2f} s wall"
+            )
+            print(f"      with checks:   {_range(sp['steps_per_second'])} CPU, {_range(sp['wall_steps_per_second'])} wall")
+            print(
+                f"      learning only: {_range(sp['learning_only_steps_per_second'])} CPU, "
+                f"{_range(sp['learning_only_wall_steps_per_second'])} wall"
             )
             s = d["stage_us_per_robot_step"]
-            print("      µs CPU per robot step: " + ", ".join(f"{k} {v:.2f}" for k, v in s.items()))
+            print("      µs CPU per robot step (medians): " + ", ".join(f"{k} {v:.2f}" for k, v in s.items()))
     if args.json:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=2)

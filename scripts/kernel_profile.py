@@ -8,7 +8,7 @@ Prints, CPU time throughout (``time.process_time``):
 - the sonar's cost at 50,000 poses near the starts, without and with noise, and of the cull alone;
 - in a compiled learning run of each learner (seed 1, 20,000 robot steps, checks every 200): the checks'
   runs and steps, the kernel time per check step, the Python around each run and each check, and (RL-GA)
-  the χ solve (``genetic_kernels.active_states``) per call and per robot step.
+  χ (``genetic_kernels.active_states_balanced``, then ``active_states`` if a chain is unbalanced) per call and per robot step.
 
 With ``--jit``: instead, in a fresh process with an empty numba cache, the CPU seconds of the judge's
 warm-up and of the learning loops' (``learning.warm_up_compiled``), then each compiled function's compile
@@ -124,7 +124,7 @@ def loop(algo: str, steps: int = 20_000, report: bool = True) -> None:
     run = build_run(cfg, 1)
     sess = run.session
     t = {"runs": 0, "steps": 0, "kernel": 0.0, "run": 0.0, "check": 0.0, "chi": 0.0, "chi_calls": 0}
-    judge_run, rollout, chi = C.CompiledJudge.run_prepared, K.rollout, GK.active_states
+    judge_run, rollout = C.CompiledJudge.run_prepared, K.rollout
 
     def timed_run(self, *a, **kw):  # a check's run (ConvergenceCheck calls run_prepared)
         c = time.process_time()
@@ -140,12 +140,15 @@ def loop(algo: str, steps: int = 20_000, report: bool = True) -> None:
         t["kernel"] += time.process_time() - c
         return r
 
-    def timed_chi(*a):
-        c = time.process_time()
-        r = chi(*a)
-        t["chi"] += time.process_time() - c
-        t["chi_calls"] += 1
-        return r
+    def timed_chi(chi, count):
+        def timed(*a):
+            c = time.process_time()
+            r = chi(*a)
+            t["chi"] += time.process_time() - c
+            t["chi_calls"] += count  # a call of active_states after active_states_balanced is the same χ
+            return r
+
+        return staticmethod(timed)
 
     check = sess._do_check
 
@@ -158,7 +161,8 @@ def loop(algo: str, steps: int = 20_000, report: bool = True) -> None:
     gk = getattr(sess, "_gk", None)  # the RL-GA's genetic kernels (TTD has none)
     if gk is not None:
         sess._gk = type("_GK", (), {n: staticmethod(getattr(gk, n)) for n in dir(gk) if not n.startswith("__")})
-        sess._gk.active_states = staticmethod(timed_chi)
+        sess._gk.active_states_balanced = timed_chi(GK.active_states_balanced, 1)
+        sess._gk.active_states = timed_chi(GK.active_states, 0)
     try:
         c = time.process_time()
         sess.run()

@@ -346,6 +346,34 @@ def test_bench_reports_the_compiled_loop_with_its_checks():
         assert d["wall_steps_per_second"] > 0
 
 
+def test_bench_repeats_the_compiled_loop_and_reports_median_and_spread(capsys):
+    """``rlga bench --repeats N --compiled-loop-steps S``: each compiled loop runs N times for S robot steps;
+    the top-level rates are the medians of the runs, ``spread`` their median, min and max."""
+    from rlga_ros.bench import _compiled_loop_repeats
+    from rlga_ros.cli import build_parser
+    from rlga_ros.cli import main as rlga
+
+    args = build_parser().parse_args(["bench", "--repeats", "3", "--compiled-loop-steps", "600"])
+    assert (args.repeats, args.compiled_loop_steps) == (3, 600)
+    defaults = build_parser().parse_args(["bench"])
+    assert defaults.repeats >= 3 and defaults.compiled_loop_steps >= 100_000
+    d = _compiled_loop_repeats("ttd", 400, 1, 3)
+    assert d["repeats"] == 3 and len(d["runs"]) == 3
+    assert all(r["robot_steps"] == 400 and r["checks"] == 2 for r in d["runs"])
+    for key, runs_key in (("steps_per_second", "steps_per_second"), ("wall_steps_per_second", "wall_steps_per_second")):
+        rates = sorted(r[runs_key] for r in d["runs"])
+        sp = d["spread"][key]
+        assert (sp["min"], sp["median"], sp["max"]) == (rates[0], rates[1], rates[2])
+        assert d[key] == rates[1]
+        assert sp["rel_spread"] == pytest.approx(rates[2] / rates[0] - 1.0)
+    lo = sorted(r["learning_only"]["steps_per_second"] for r in d["runs"])
+    assert d["learning_only"]["steps_per_second"] == lo[1] == d["spread"]["learning_only_steps_per_second"]["median"]
+    assert set(d["stage_us_per_robot_step"]) == {"kernel", "per-generation Python", "checks", "driver"}
+    for bad in (["--repeats", "0"], ["--compiled-loop-steps", "-5"]):
+        assert rlga(["bench", "--no-jit", *bad]) == 2
+        assert "is not a positive count" in capsys.readouterr().err
+
+
 def test_experiments_chi_run_in_the_kernels_equals_pymunk_without_noise():
     """``rlga experiment``'s χ run of a final policy (``--chi-steps``), for runs learnt with the compiled
     loop: the same run as on pymunk (not stopped at a failure), noiseless: states, χ, proper steps, negatives."""

@@ -349,10 +349,12 @@ class CompiledSession:
         p, tr, gk = lr.params, lr.transitions, self._gk
         if p.markov_filter:
             end = lr.markov_open_end()
-            if not gk.active_states(
+            chi = (
                 tr.counts, tr.visits, tr.starts, tr.ends, p.markov_threshold, p.markov_relative,
                 -1 if end is None else end, self._active,
-            ):  # fmt: skip
+            )  # fmt: skip
+            # the closed form first: the LU solve's kernel compiles only if a chain is ever unbalanced
+            if not (gk.active_states_balanced(*chi) or gk.active_states(*chi)):
                 self._active[:] = tr.active_states(p.markov_threshold, p.markov_relative, end)  # its fallback
             lr.stats.active_states = int(self._active.sum())
         out = np.empty(lr.n_states, np.bool_)

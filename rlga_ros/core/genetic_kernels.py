@@ -21,7 +21,7 @@ from numba import njit
 Q_CEILING = -1e-9  # genetic.Q_CEILING
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _argmax_row(q, s):
     best, arg = q[s, 0], 0
     for a in range(1, q.shape[1]):
@@ -64,13 +64,11 @@ def _lu_solve(a, b):
 
 
 @njit(cache=True)
-def active_states(counts, visits, starts, ends, threshold, relative, open_end, out):
-    """:meth:`TransitionModel.active_states` (``open_end`` < 0: none): χ = D/ΣD when the flow is balanced
-    (:meth:`TransitionModel.balanced_flow`), else by the linear solve of
-    :meth:`TransitionModel.steady_vector_solve`.
-
-    Returns True with ``out`` set, or False when the solve is not acceptable (singular, negative or not
-    stationary: the reference then falls back to repeated squaring, which the driver calls in Python)."""
+def active_states_balanced(counts, visits, starts, ends, threshold, relative, open_end, out):
+    """The closed form of :func:`active_states` alone: True with ``out`` set when nothing was visited or
+    the flow is balanced (always, with the learner's trajectories closed), False otherwise (then call
+    :func:`active_states`). A kernel of its own so that the LU solve compiles only when a chain needs it
+    (~1 s of first-call JIT, docs/PERFORMANCE.md "Session 17")."""
     n = counts.shape[0]
     # plain loops, summed in order as ndarray.sum does (array expressions and np.flatnonzero would each
     # compile their own ufunc loops: a second or so of first-call JIT for nothing)
@@ -108,6 +106,26 @@ def active_states(counts, visits, starts, ends, threshold, relative, open_end, o
                 chi = d[i] / dsum
                 out[i] = chi > threshold and chi >= floor
             return True
+    return False
+
+
+@njit(cache=True)
+def active_states(counts, visits, starts, ends, threshold, relative, open_end, out):
+    """:meth:`TransitionModel.active_states` (``open_end`` < 0: none): χ = D/ΣD when the flow is balanced
+    (:meth:`TransitionModel.balanced_flow`, :func:`active_states_balanced`), else by the linear solve of
+    :meth:`TransitionModel.steady_vector_solve`.
+
+    Returns True with ``out`` set, or False when the solve is not acceptable (singular, negative or not
+    stationary: the reference then falls back to repeated squaring, which the driver calls in Python)."""
+    if active_states_balanced(counts, visits, starts, ends, threshold, relative, open_end, out):
+        return True
+    n = counts.shape[0]
+    ssum, k = 0.0, 0
+    for i in range(n):
+        ssum += starts[i]
+        if visits[i] > 0.0 or starts[i] > 0.0:
+            k += 1
+    floor = relative / max(k, 1) if relative > 0.0 else -np.inf
     restart = np.empty(n)
     rsum = 0.0
     for i in range(n):
@@ -200,7 +218,7 @@ def mutable_mask(locked, focus, active, last_k, markov_filter, out):
                 out[s] = out[s] and active[s]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mutation_probability(n1, n_actions):
     """Rule 'paper': N1/(N − N1) clamped to [0, 1], 1 when N1 = N."""
     if n1 >= n_actions:
@@ -208,7 +226,7 @@ def mutation_probability(n1, n_actions):
     return min(max(n1 / (n_actions - n1), 0.0), 1.0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def replacement_weights(q, s, cur, w):
     """Eq. 7 over the actions of state ``s`` other than ``cur`` (``w`` unnormalised, w[cur] = 0)."""
     na = q.shape[1]
@@ -239,7 +257,9 @@ def mutate(chrom, q, mutable, out):
         if np.random.random() >= mutation_probability(n1, na):
             continue
         replacement_weights(q, s, cur, w)
-        tot = w.sum()
+        tot = 0.0  # w.sum() in order (an array method compiles a kernel of its own)
+        for a in range(na):
+            tot += w[a]
         u = (1.0 - np.random.random()) * tot  # in (0, total]: never a zero-weight action
         acc, pick = 0.0, 0
         for a in range(na):
@@ -249,7 +269,7 @@ def mutate(chrom, q, mutable, out):
         out[s] = min(pick, na - 1)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def tournament(fitness, n, size):
     """:func:`genetic.tournament` without a tie-break: the fittest of ``size`` uniform draws (the earlier
     draw on ties)."""
