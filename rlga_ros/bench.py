@@ -420,12 +420,14 @@ def measure(
     backends: list[str] | None = None,
     jit: bool = True,
     seed: int = 1,
-    compiled_loop_steps: int = 100_000,
-    repeats: int = 5,
+    compiled_loop_steps: int = 20_000,
+    repeats: int = 7,
 ) -> dict:
     """Every figure of ``rlga bench``; the compiled learning loops run ``compiled_loop_steps`` robot steps,
-    ``repeats`` times each (medians and spread reported: at ~100,000 robot steps/s a 20,000-step run lasts
-    0.2 s, too short to time steadily on a shared machine)."""
+    ``repeats`` times each, medians and spread reported: at ~100,000 robot steps/s one 20,000-step run
+    lasts 0.2 s, too short to time steadily on a shared machine. Longer runs measure other work, not the
+    same work longer: the policy improves, so a check runs longer (seed 1 at 100,000 robot steps: ~20 µs of
+    checks a robot step against ~4 at 20,000), hence repeats of the same run by default."""
     from .core import compiled
 
     backends = backends or (["pymunk", "compiled"] if compiled.HAVE_NUMBA else ["pymunk"])
@@ -491,8 +493,8 @@ def main(args) -> int:
         getattr(args, "loop_steps", 20000),
         backends,
         jit=not getattr(args, "no_jit", False),
-        compiled_loop_steps=getattr(args, "compiled_loop_steps", 100_000),
-        repeats=getattr(args, "repeats", 5),
+        compiled_loop_steps=getattr(args, "compiled_loop_steps", 20_000),
+        repeats=getattr(args, "repeats", 7),
     )
     print(f"rlga bench (one core, Python {res['python']}; steps/s by CPU time, then by wall time)")
     if "jit" in res:
@@ -538,7 +540,9 @@ def main(args) -> int:
                 f"{', converged' if d['converged'] else ''}, {d['generations']} generations) in "
                 f"{d['cpu_seconds']:.2f} s CPU, {d['wall_seconds']:.2f} s wall"
             )
-            print(f"      with checks:   {_range(sp['steps_per_second'])} CPU, {_range(sp['wall_steps_per_second'])} wall")
+            print(
+                f"      with checks:   {_range(sp['steps_per_second'])} CPU, {_range(sp['wall_steps_per_second'])} wall"
+            )
             print(
                 f"      learning only: {_range(sp['learning_only_steps_per_second'])} CPU, "
                 f"{_range(sp['learning_only_wall_steps_per_second'])} wall"

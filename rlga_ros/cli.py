@@ -340,14 +340,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument(
         "--compiled-loop-steps",
         type=int,
-        default=100_000,
+        default=20_000,
         help="robot steps of each run of the compiled learning loop (learning.backend=compiled) [steps]",
     )
     sp.add_argument(
         "--repeats",
         type=int,
-        default=5,
-        help="runs of each compiled learning loop; their median, min and max are reported",
+        default=7,
+        help="runs of each compiled learning loop (the same seed: the same work); their median, min and max",
     )
     sp.add_argument("--no-jit", action="store_true", help="skip timing the numba compile (two subprocesses)")
     sp.add_argument("--json", default=None, help="also write the figures to this JSON file")

@@ -8,7 +8,8 @@ Prints, CPU time throughout (``time.process_time``):
 - the sonar's cost at 50,000 poses near the starts, without and with noise, and of the cull alone;
 - in a compiled learning run of each learner (seed 1, 20,000 robot steps, checks every 200): the checks'
   runs and steps, the kernel time per check step, the Python around each run and each check, and (RL-GA)
-  χ (``genetic_kernels.active_states_balanced``, then ``active_states`` if a chain is unbalanced) per call and per robot step.
+  χ (``genetic_kernels.active_states_balanced``, then ``active_states`` if a chain is unbalanced) per call
+  and per robot step.
 
 With ``--jit``: instead, in a fresh process with an empty numba cache, the CPU seconds of the judge's
 warm-up and of the learning loops' (``learning.warm_up_compiled``), then each compiled function's compile

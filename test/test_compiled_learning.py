@@ -356,7 +356,7 @@ def test_bench_repeats_the_compiled_loop_and_reports_median_and_spread(capsys):
     args = build_parser().parse_args(["bench", "--repeats", "3", "--compiled-loop-steps", "600"])
     assert (args.repeats, args.compiled_loop_steps) == (3, 600)
     defaults = build_parser().parse_args(["bench"])
-    assert defaults.repeats >= 3 and defaults.compiled_loop_steps >= 100_000
+    assert defaults.repeats >= 5 and defaults.compiled_loop_steps == 20_000
     d = _compiled_loop_repeats("ttd", 400, 1, 3)
     assert d["repeats"] == 3 and len(d["runs"]) == 3
     assert all(r["robot_steps"] == 400 and r["checks"] == 2 for r in d["runs"])
