@@ -21,7 +21,7 @@ from numba import njit
 Q_CEILING = -1e-9  # genetic.Q_CEILING
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _argmax_row(q, s):
     best, arg = q[s, 0], 0
     for a in range(1, q.shape[1]):
@@ -218,7 +218,7 @@ def mutable_mask(locked, focus, active, last_k, markov_filter, out):
                 out[s] = out[s] and active[s]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def mutation_probability(n1, n_actions):
     """Rule 'paper': N1/(N − N1) clamped to [0, 1], 1 when N1 = N."""
     if n1 >= n_actions:
@@ -226,7 +226,7 @@ def mutation_probability(n1, n_actions):
     return min(max(n1 / (n_actions - n1), 0.0), 1.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def replacement_weights(q, s, cur, w):
     """Eq. 7 over the actions of state ``s`` other than ``cur`` (``w`` unnormalised, w[cur] = 0)."""
     na = q.shape[1]
@@ -269,7 +269,7 @@ def mutate(chrom, q, mutable, out):
         out[s] = min(pick, na - 1)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def tournament(fitness, n, size):
     """:func:`genetic.tournament` without a tie-break: the fittest of ``size`` uniform draws (the earlier
     draw on ties)."""

@@ -50,7 +50,7 @@ _MISS = 1e30  # distance of a ray that returns no echo
 _TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def sonar_scratch(seg, ip):
     """The work space of :func:`sonar_at` for this map and ring (allocated once per rollout, not per call)."""
     return np.empty((9, max(ip[I_N] * ip[I_K], seg.shape[0])))
@@ -159,7 +159,7 @@ def sonar_at(seg, rays, fp, ip, x, y, th, noise, out, scr):
         out[i] = min(max(r, minr), maxr)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _contacts(seg, fp, x, y, nrm, pen, near):
     """Circle-vs-capsule contacts of the body at (x, y): unit normals (robot → wall) and overlaps;
     returns their count (chipmunk's CircleToSegment for every wall, in wall order). ``near``: bit m set
@@ -186,7 +186,7 @@ def _contacts(seg, fp, x, y, nrm, pen, near):
     return cnt
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _near_walls(seg, x, y, radius):
     """Bit m set for every wall m within ``radius`` of (x, y) (maps of up to 63 walls; -1: all walls).
     A broad phase for one control period: a wall farther than the body's reach plus its displacement
@@ -353,13 +353,13 @@ def draw_normals(out):
         out[i] = np.random.standard_normal()
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _wire(r, out):
     for i in range(r.shape[0]):
         out[i] = np.float64(np.float32(r[i]))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _wall_reward(r, bumper, close, side, fp):
     if bumper:
         return fp[F_NEG]

@@ -81,7 +81,7 @@ from .learning_layout import (
 _TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _rowmax(q, s):
     m = q[s, 0]
     for a in range(1, q.shape[1]):
@@ -90,7 +90,7 @@ def _rowmax(q, s):
     return m
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _argmax(q, s):
     best, arg = q[s, 0], 0
     for a in range(1, q.shape[1]):
@@ -99,7 +99,7 @@ def _argmax(q, s):
     return arg
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def ttd_powers(lp, m):
     """(γλ)^j for j = 0..m, each as ``ttd_observe`` computed it per step (the same ``gl**j``)."""
     gl = lp[L_GAMMA] * lp[L_LAM]
@@ -109,7 +109,7 @@ def ttd_powers(lp, m):
     return pw
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def row_maxima(q):
     """max_a Q(s, a) of every state (``ttd_observe`` and ``ttd_end`` keep it current)."""
     out = np.empty(q.shape[0])
@@ -202,12 +202,12 @@ def ttd_sequence(q, lp, m, states, actions, rewards, s_last, terminal, cut, rs, 
         ttd_end(q, lp, m, rmax, rs, ra, rr, rc, s_last, terminal)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _remainder(th):
     return th - _TWO_PI * np.rint(th / _TWO_PI)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _wire_yaw(th):
     """The yaw after a quaternion message (:func:`.wire.wire_pose`)."""
     h = 0.5 * th
@@ -215,7 +215,7 @@ def _wire_yaw(th):
     return math.atan2(2.0 * (w * z), 1.0 - 2.0 * (z * z))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr, xs):
     # with noise; True as a runtime bool, so that the judge's compiled sonar_at serves here too (a
     # literal True is a specialisation of its own: one more compile of the largest kernel)
@@ -268,7 +268,7 @@ def train_replay(
         out_pose[t + 1, 0], out_pose[t + 1, 1], out_pose[t + 1, 2] = lf[0], lf[1], _wire_yaw(_remainder(lf[2]))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _pre_act(ls, li, flags, tl):
     """Before each robot step, the points where the reference session looks at a finished step: the
     timeline row, the convergence check, the budget; then room for one more step."""
