@@ -9,7 +9,8 @@ Three parts, CPU time beside wall time everywhere (this machine's wall time vari
 - the whole learning loop *with* its convergence checks (RL-GA and TTD, ``--loop-steps`` robot steps),
   split into simulator, sonar, SOM, learner and checks, and end to end, for each judge backend; and the
   compiled learning loop (``learning.backend: compiled``) with its checks, split into kernel,
-  per-generation Python and checks;
+  per-generation Python and checks, ``--repeats`` runs of ``--compiled-loop-steps`` robot steps each
+  (medians, with min and max);
 - the numba JIT: compile time in a fresh process with an empty cache, and the load time from the
   cache (``cache=True``) in a second one.
 """
