@@ -318,10 +318,15 @@ def test_active_states_and_mutable_mask_equal_markov_py():
         relative = 0.0 if trial % 2 else 0.5
         out = np.zeros(n, np.bool_)
         for end in ends:
-            assert GK.active_states(
-                tm.counts, tm.visits, tm.starts, tm.ends, 1e-6, relative, -1 if end is None else end, out
-            )
+            chi = (tm.counts, tm.visits, tm.starts, tm.ends, 1e-6, relative, -1 if end is None else end, out)
+            assert GK.active_states(*chi)
             assert np.array_equal(out, tm.active_states(1e-6, relative, end))
+            # the closed form alone (what the driver calls first): done exactly when the chain is balanced
+            balanced = tm.balanced_flow(end) is not None
+            out2 = np.ones(n, np.bool_)
+            assert GK.active_states_balanced(*chi[:-1], out2) == balanced
+            if balanced:
+                assert np.array_equal(out2, out)
         assert (tm.balanced_flow() is None) == (len(ends) == 2)
         locked, focus = rng.random(n) < 0.4, rng.random(n) < 0.5
         for scope in ("last_k", "unlocked"):
