@@ -15,8 +15,9 @@ derived from the working directory). A node cannot outlive the launcher, even af
 (:mod:`rlga_ros.procs`: PDEATHSIG plus a parent watch in every node). Output is streamed prefixed
 ``[sim]``, ``[encoder]``, ...; the launcher waits for each node's readiness line. On Ctrl-C/SIGTERM or
 when a node dies, the launcher says which node ended and how, and the others get SIGINT, then SIGTERM
-and SIGKILL after a timeout. Exit codes (:mod:`rlga_ros.core.exit_codes`, README "Exit codes"):
-``learn``: the learner's verdict, 0 converged, 3 not converged within the budget, 130 interrupted
+and SIGKILL after a timeout; a node still running then gets SIGUSR1 first, so that the stack of each of
+its threads (faulthandler, nodes/spinning.py) is in the log. Exit codes (:mod:`rlga_ros.core.exit_codes`,
+README "Exit codes"): ``learn``: the learner's verdict, 0 converged, 3 not converged within the budget, 130 interrupted
 (Ctrl-C/SIGTERM of the launcher or of the learner; the learner still saves); ``execute*``: 0 after
 Ctrl-C/SIGTERM; both: 2 when a node refused its parameters or input, 1 on any other failure (a node
 died, did not stop cleanly, or a final save failed).
@@ -292,18 +293,36 @@ def stop_all(children: list[Child], timeout: float) -> None:
     _stop_all(children, timeout)
 
 
+#: after SIGTERM, how long a node has before SIGUSR1 (its stacks) and SIGKILL; a node stuck in C ends
+#: by itself STOP_GRACE_S (3 s) after SIGINT (nodes/spinning.py), so this is only reached when even that failed
+TERM_WAIT_S = 3.0
+STACKS_WAIT_S = 1.0  # after SIGUSR1: time for the node's stack dump to reach the log
+
+
 def _stop_all(children: list[Child], timeout: float) -> None:
     live = [ch for ch in children if ch.proc.poll() is None]
-    for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+    steps = (
+        (signal.SIGINT, timeout),
+        (signal.SIGTERM, TERM_WAIT_S),
+        (signal.SIGUSR1, STACKS_WAIT_S),
+        (signal.SIGKILL, 3.0),
+    )
+    for sig, wait in steps:
         for ch in live:
-            _signal(ch, sig)
+            if sig == signal.SIGUSR1:  # the node's faulthandler: every thread's Python stack on its stderr
+                print(f"[launch] {ch.name}: SIGUSR1 for the stack of each of its threads, then SIGKILL", flush=True)
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    os.kill(ch.proc.pid, sig)  # the node itself, not its group
+            else:
+                _signal(ch, sig)
         deadline = time.monotonic() + wait
         while time.monotonic() < deadline and any(ch.proc.poll() is None for ch in live):
             time.sleep(0.05)
         live = [ch for ch in live if ch.proc.poll() is None]
         if not live:
             break
-        print(f"[launch] {', '.join(ch.name for ch in live)} still running after {sig.name}", flush=True)
+        if sig != signal.SIGUSR1:
+            print(f"[launch] {', '.join(ch.name for ch in live)} still running after {sig.name}", flush=True)
     for ch in children:  # the leaders are gone; nothing of their groups may survive
         _signal(ch, signal.SIGKILL)
         if ch.reader is not None:
