@@ -174,6 +174,9 @@ class SignalThread:
     SIGINT/SIGTERM, makes this thread dump every thread's stack, close the node and exit. Before the
     loop (start-up) a second SIGINT/SIGTERM exits at once with INTERRUPTED (there is nothing to close
     yet); from :meth:`closing` on, signals only set ``stop``: ``close()`` is never interrupted.
+
+    The blocked mask survives fork and exec: a node that ever starts a program must unblock the three
+    signals in the child (``preexec_fn``), or that program ignores them. (No node starts one.)
     """
 
     SIGNALS = StopOnSignal.SIGNALS
