@@ -5,7 +5,9 @@ launcher, each with its promise (README "Exit codes", docs/ARCHITECTURE.md "Faul
 - a node killed: the launcher names it and how it ended, stops the others cleanly, exits 1;
 - the learner interrupted (SIGINT/SIGTERM to it alone): it saves, the launcher exits 130;
 - a node stopped (SIGSTOP) when the launcher is asked to stop: escalated to SIGKILL, reported, exit 1;
-- a final save that fails: exit 1 (never 0 with nothing saved).
+- a final save that fails: exit 1 (never 0 with nothing saved);
+- a node stuck in C (``RLGA_TEST_HANG``, nodes/spinning.py): the learner still saves and exits 130 on
+  its own; a node stuck holding the GIL is SIGKILLed, with the stack of each of its threads in the log.
 
 Bounds are generous polls (a hang fails the test, slowness does not).
 """
@@ -14,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import sys
 
@@ -43,7 +46,7 @@ def _params(tmp_path, som_file, budget=60.0, extra: str = "") -> str:
     return str(p)
 
 
-def _launch_learn(run_node, domain, tmp_path, som_file, *extra, budget=60.0, out=None, params_extra=""):
+def _launch_learn(run_node, domain, tmp_path, som_file, *extra, budget=60.0, out=None, params_extra="", env=None):
     out = out or tmp_path / "out"
     proc = run_node(
         [
@@ -62,6 +65,7 @@ def _launch_learn(run_node, domain, tmp_path, som_file, *extra, budget=60.0, out
             str(domain),
             *extra,
         ],
+        env=env,
         grace=30,
     )
     return proc, out
@@ -264,6 +268,52 @@ def test_sigstop_of_the_sim_only_pauses_lockstep_learning(run_node, ros_domain_i
     assert rc == 3, log
     m = json.loads((out / "metrics.json").read_text())
     assert m["converged"] is False and m["learning_steps"] == 400, m
+    _no_orphans(ros_domain_id, log)
+
+
+# -- a node stuck in C ---------------------------------------------------------------------------
+
+
+def test_a_learner_stuck_in_c_still_saves_and_the_graph_exits_130(run_node, ros_domain_id, ros_env, tmp_path, som_file):
+    """Once it has learnt, a learner callback blocks forever in C (the GIL released); Ctrl-C of the launcher:
+    the learner's signal thread waits 3 s for the loop, dumps its stacks, saves and exits 130 by itself, so
+    the graph stops cleanly (130). Before, the learner ignored SIGINT and SIGTERM and was SIGKILLed
+    unsaved (exit 1)."""
+    trigger = tmp_path / "hang-now"
+    env = dict(ros_env, RLGA_TEST_HANG=f"learner:callback:{trigger}")
+    proc, out = _launch_learn(run_node, ros_domain_id, tmp_path, som_file, env=env)
+    _learning(proc)
+    learnt = re.compile(r"\] +(0\.[1-9]|[1-9]\d*\.\d)/60 robot-min")  # a progress line past 0.0 robot-minutes
+    assert ros_helpers.wait_until(lambda: learnt.search(proc.read_log()), WAIT), proc.read_log()
+    trigger.touch()
+    assert ros_helpers.wait_for_log(proc, "blocking forever in pthread_mutex_lock", WAIT), proc.read_log()
+    os.kill(proc.pid, signal.SIGINT)
+    rc = proc.wait(timeout=WAIT)
+    log = proc.read_log()
+    assert rc == 130, log
+    assert "[learner] [learner] SIGINT: the spin loop has not ended" in log and "in block" in log, log
+    assert re.search(r"saved .* \(shutdown, [1-9]\d* robot steps\)", log) and (out / "policy.npz").is_file(), log
+    assert "still running after" not in log and "did not stop cleanly" not in log, log
+    _no_orphans(ros_domain_id, log)
+
+
+def test_a_node_stuck_holding_the_gil_is_killed_with_its_stacks_in_the_log(
+    run_node, ros_domain_id, ros_env, tmp_path, som_file
+):
+    """The one case a node cannot end by itself: its main thread stuck in C holding the GIL (no Python
+    thread runs). The launcher's escalation ends it, and SIGUSR1 before SIGKILL puts the stack of each of
+    its threads into the log (faulthandler's C handler needs no GIL). Before: SIGKILL and no clue."""
+    env = dict(ros_env, RLGA_TEST_HANG="sim:callback-gil")
+    proc, out = _launch_learn(run_node, ros_domain_id, tmp_path, som_file, "--stop-timeout", "2", env=env)
+    assert ros_helpers.wait_for_log(proc, "blocking forever in pthread_mutex_lock", WAIT), proc.read_log()
+    assert ros_helpers.wait_for_log(proc, "[launch] all nodes ready", WAIT), proc.read_log()
+    os.kill(proc.pid, signal.SIGINT)
+    rc = proc.wait(timeout=WAIT)
+    log = proc.read_log()
+    assert rc == 1, log
+    assert "[launch] sim still running after SIGTERM" in log and "[launch] sim: SIGUSR1 for the stack" in log, log
+    assert re.search(r"\[sim\] +File .*spinning\.py\S*, line \d+ in block", log), log  # the stuck main thread
+    assert "did not stop cleanly: sim (killed by SIGKILL)" in log, log
     _no_orphans(ros_domain_id, log)
 
 
