@@ -274,6 +274,14 @@ def test_sigstop_of_the_sim_only_pauses_lockstep_learning(run_node, ros_domain_i
 # -- a node stuck in C ---------------------------------------------------------------------------
 
 
+def _stuck_then_ctrl_c(proc) -> tuple[int, str]:
+    """Wait until the injected fault has a node stuck, then SIGINT the launcher: its exit code and log."""
+    assert ros_helpers.wait_for_log(proc, "blocking forever in pthread_mutex_lock", WAIT), proc.read_log()
+    os.kill(proc.pid, signal.SIGINT)
+    rc = proc.wait(timeout=WAIT)
+    return rc, proc.read_log()
+
+
 def test_a_learner_stuck_in_c_still_saves_and_the_graph_exits_130(run_node, ros_domain_id, ros_env, tmp_path, som_file):
     """Once it has learnt, a learner callback blocks forever in C (the GIL released); Ctrl-C of the launcher:
     the learner's signal thread waits 3 s for the loop, dumps its stacks, saves and exits 130 by itself, so
@@ -286,10 +294,7 @@ def test_a_learner_stuck_in_c_still_saves_and_the_graph_exits_130(run_node, ros_
     learnt = re.compile(r"\] +(0\.[1-9]|[1-9]\d*\.\d)/60 robot-min")  # a progress line past 0.0 robot-minutes
     assert ros_helpers.wait_until(lambda: learnt.search(proc.read_log()), WAIT), proc.read_log()
     trigger.touch()
-    assert ros_helpers.wait_for_log(proc, "blocking forever in pthread_mutex_lock", WAIT), proc.read_log()
-    os.kill(proc.pid, signal.SIGINT)
-    rc = proc.wait(timeout=WAIT)
-    log = proc.read_log()
+    rc, log = _stuck_then_ctrl_c(proc)
     assert rc == 130, log
     assert "[learner] [learner] SIGINT: the spin loop has not ended" in log and "in block" in log, log
     assert re.search(r"saved .* \(shutdown, [1-9]\d* robot steps\)", log) and (out / "policy.npz").is_file(), log
@@ -305,11 +310,8 @@ def test_a_node_stuck_holding_the_gil_is_killed_with_its_stacks_in_the_log(
     its threads into the log (faulthandler's C handler needs no GIL). Before: SIGKILL and no clue."""
     env = dict(ros_env, RLGA_TEST_HANG="sim:callback-gil")
     proc, out = _launch_learn(run_node, ros_domain_id, tmp_path, som_file, "--stop-timeout", "2", env=env)
-    assert ros_helpers.wait_for_log(proc, "blocking forever in pthread_mutex_lock", WAIT), proc.read_log()
     assert ros_helpers.wait_for_log(proc, "[launch] all nodes ready", WAIT), proc.read_log()
-    os.kill(proc.pid, signal.SIGINT)
-    rc = proc.wait(timeout=WAIT)
-    log = proc.read_log()
+    rc, log = _stuck_then_ctrl_c(proc)
     assert rc == 1, log
     assert "[launch] sim still running after SIGTERM" in log and "[launch] sim: SIGUSR1 for the stack" in log, log
     assert re.search(r"\[sim\] +File .*spinning\.py\S*, line \d+ in block", log), log  # the stuck main thread

@@ -14,7 +14,6 @@ from __future__ import annotations
 import os
 import re
 import signal
-import subprocess
 import sys
 import time
 
@@ -68,37 +67,32 @@ def test_sigint_of_learn_graph_is_clean(run_node, ros_domain_id, tmp_path, som_f
     assert ros_helpers.processes_on_domain(ros_domain_id) == [], log
 
 
-def test_a_hung_ros_teardown_ends_the_node_with_its_own_code():
+@pytest.mark.parametrize(
+    "hang, says",
+    [
+        ("time.sleep(120)", "[sim] ROS teardown still running 0.5 s after close(): exiting"),
+        # C code that keeps the GIL: no Python thread runs, so only the native guard can act
+        ("ctypes.PyDLL(None).sleep(120)", "Timeout (0:00:01)!\nThread 0x"),
+    ],
+    ids=["python", "c-holding-the-gil"],
+)
+def test_a_hung_ros_teardown_ends_the_node_with_its_own_code(hang, says):
     """After close() a node's data is safe; if destroy_node/rclpy shutdown then never returns, the
-    teardown guard exits the process with the node's code and says so (no SIGKILL needed)."""
+    teardown guard exits the process with the node's code and says so (no SIGKILL needed); also when the
+    teardown holds the GIL (faulthandler's watchdog writes the stacks, a POSIX timer calls _exit). Before,
+    the guard was a Python timer only, and a teardown holding the GIL ran until SIGKILL."""
     import subprocess
 
     code = (
-        "import time\n"
+        "import ctypes, time\n"
         "from rlga_ros.nodes import spinning\n"
         "spinning.TEARDOWN_S = 0.5\n"
         "spinning._guard_teardown('sim', 7)\n"
-        "time.sleep(120)  # a teardown that never returns\n"
+        f"{hang}  # a teardown that never returns\n"
     )
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=100)
     assert p.returncode == 7, p.stderr
-    assert "[sim] ROS teardown still running 0.5 s after close(): exiting" in p.stderr
-
-
-def test_a_hung_teardown_holding_the_gil_ends_the_node_with_its_own_code():
-    """The same when the teardown is stuck in C holding the GIL (no Python thread can run, so the Python
-    timer cannot fire): the native guard writes the stacks and exits with the node's code. Before, such a
-    node ran until SIGKILL."""
-    code = (
-        "import ctypes\n"
-        "from rlga_ros.nodes import spinning\n"
-        "spinning.TEARDOWN_S = 0.5\n"
-        "spinning._guard_teardown('sim', 7)\n"
-        "ctypes.PyDLL(None).sleep(120)  # C code that keeps the GIL and never returns in time\n"
-    )
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=100)
-    assert p.returncode == 7, p.stderr
-    assert "Timeout (" in p.stderr and 'File "<string>", line 5' in p.stderr, p.stderr
+    assert says in p.stderr and 'File "<string>", line 5' in p.stderr, p.stderr
 
 
 WAIT = 120.0  # hang guards
