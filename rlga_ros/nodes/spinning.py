@@ -27,6 +27,9 @@ make a node deaf to SIGINT and SIGTERM until the launcher's SIGKILL. Instead:
 - ``close()`` itself is never interrupted (data already learnt must never be lost); after it, the ROS
   teardown is guarded by :func:`_guard_teardown`.
 
+Cost: the signal thread wakes 4 times a second; an idle lock-step sim used 0.08 s CPU in 30 s against
+0.07 s before (``/proc/PID/stat``, 10 ms ticks; the run is in docs/ARCHITECTURE.md, "Faults").
+
 Why not the alternatives: a second Python handler or ``threading.Timer`` needs the main thread or the
 GIL (the teardown guard was such a timer and did not fire in the failure it was written for); rclpy's
 own handlers (``SignalHandlerOptions.NO`` here) shut the context down under running callbacks.
@@ -261,7 +264,7 @@ class SignalThread:
         faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
         _exit_later(FORCED_CLOSE_S, ec.FAILURE, stacks=True)  # a close() that hangs as well
         code = closing.close(closing.code())
-        self._exit(code, f"closed by the signal thread: exiting with code {code} ({ec.describe(code)})")
+        self._exit(code, f"closed by the signal thread: exiting with code {ec.describe(code)}")
 
     def _exit(self, code: int, why: str) -> None:
         sys.stderr.write(f"[{self.prog}] {why}\n")
