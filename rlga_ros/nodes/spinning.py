@@ -7,9 +7,9 @@ between callbacks and ROS is shut down after ``close()``. (rclpy's default handl
 once, so a callback that is publishing at that moment fails: FATAL "Exception in '...' callback".)
 
 **A node ends on a signal even when its main thread is stuck in C** (:class:`SignalThread`). A Python
-signal handler runs only when the main thread comes back to the interpreter, so a ``spin_once`` or a
-callback that never returns from rclpy/Fast DDS (a publish blocked on a lock, a DDS teardown) used to
-make a node deaf to SIGINT and SIGTERM until the launcher's SIGKILL. Instead:
+signal handler runs only when the main thread comes back to the interpreter, so a ``spin_once``, a
+callback or a teardown that never returns from C (rclpy, Fast DDS, a ctypes or I/O call) used to make a
+node deaf to SIGINT and SIGTERM until the launcher's SIGKILL. Instead:
 
 - SIGINT, SIGTERM and SIGHUP are blocked in the main thread before any other thread exists (rcl's and
   Fast DDS's threads inherit the mask) and taken by a thread of their own (``sigtimedwait``), which
@@ -20,10 +20,12 @@ make a node deaf to SIGINT and SIGTERM until the launcher's SIGKILL. Instead:
   a lock shared with the normal path, so the learner still saves what it has learnt — and ends the
   process with the node's exit code (``os._exit``: the stuck ROS teardown is skipped). A ``close()``
   that hangs there too is ended after :data:`FORCED_CLOSE_S` (stacks, exit 1).
-- Its limit: a main thread stuck in C *while holding the GIL* (pybind11 code that does not release it)
-  stops every Python thread, this one included; then only native code runs: the teardown guard below
-  (armed before the teardown, so it covers that case), ``SIGUSR1`` (``faulthandler``: every thread's
-  Python stack on stderr, at any time; ``rlga launch`` sends it before its SIGKILL) and SIGKILL.
+- Its limit: a main thread stuck in C *while holding the GIL* stops every Python thread, this one
+  included. rclpy's pybind code releases the GIL while ``spin_once`` waits, but not in ``publish`` or
+  the ``destroy_*`` calls (Jazzy's ``publisher.cpp``, ``destroyable.cpp``): a publish stuck inside Fast
+  DDS is such a case, and so is a stuck teardown. Then only native code runs: the teardown guard below
+  (native, armed before the teardown, so it covers that case), ``SIGUSR1`` (``faulthandler``: every
+  thread's Python stack on stderr, at any time; ``rlga launch`` sends it before its SIGKILL) and SIGKILL.
 - ``close()`` itself is never interrupted (data already learnt must never be lost); after it, the ROS
   teardown is guarded by :func:`_guard_teardown`.
 
