@@ -1,5 +1,5 @@
 """Experience replay (``replay.*``, core/replay.py): the buffer's bound and segments, prioritised draws,
-what a replay changes in Q on a hand-made case, the config and compiled-backend refusals, off = the run
+what a replay changes in Q on a hand-made case, the config refusals (the compiled backend takes it), off = the run
 of before, and checkpoint/resume with the buffer on."""
 
 from __future__ import annotations
@@ -124,15 +124,11 @@ def test_bad_replay_settings_are_refused_naming_the_key(sets, key):
 
 
 @pytest.mark.parametrize("algo", ["rlga", "ttd"])
-def test_the_compiled_backend_refuses_replay_in_one_line(algo):
+def test_the_compiled_backend_takes_replay(algo):
+    """The compiled loop implements replay (test/test_compiled_replay.py compares it with this module)."""
     from rlga_ros.core.compiled_learning import refuse_unsupported
 
-    cfg = load_learning_config([], {**ON, "learning.backend": "compiled", "algo": algo})
-    with pytest.raises(ConfigError) as e:
-        refuse_unsupported(cfg)
-    msg = str(e.value)
-    assert msg.startswith("replay.buffer_steps") and "\n" not in msg and "reference" in msg
-    refuse_unsupported(load_learning_config([], {"learning.backend": "compiled", "algo": algo}))  # off: fine
+    refuse_unsupported(load_learning_config([], {**ON, "learning.backend": "compiled", "algo": algo}))
 
 
 @pytest.mark.parametrize("algo", ["rlga", "ttd"])

@@ -29,7 +29,7 @@ from typing import Callable
 
 import numpy as np
 
-from . import compiled
+from . import compiled, compiled_replay
 from .config import ConfigError
 from .genetic import initial_population, next_generation, population_size
 from .learning_layout import (
@@ -105,11 +105,6 @@ def refuse_unsupported(cfg) -> None:
     compiled.require_numba(key)
     if cfg.task != "wall_following":
         raise ConfigError(f"{key}: 'compiled' covers task wall_following only, not {cfg.task!r} (set {key}=reference)")
-    if cfg.replay.buffer_steps:  # both learners: the kernel keeps no experience buffer
-        raise ConfigError(
-            f"replay.buffer_steps: {cfg.replay.buffer_steps!r} (experience replay) is not implemented by "
-            f"{key}=compiled (only 0); set {key}=reference"
-        )
     if cfg.algo == "rlga":
         for name, want in _RLGA_DEFAULT_ONLY.items():
             got = getattr(cfg.rlga, name)
@@ -135,6 +130,7 @@ class CompiledSession:
 
         cfg = run.cfg
         refuse_unsupported(cfg)
+        self._cfg = cfg
         self._k = learning_kernels
         self.learner, self.check, self.p = run.learner, run.check, cfg.convergence
         self.period = cfg.robot.control_period
@@ -198,6 +194,8 @@ class CompiledSession:
         self._record, self._stalled, self._gens = -np.inf, 0, 0  # this local problem's generation loop
         self._rng_state = None
         self._active = np.zeros(lr.n_states, np.bool_)
+        #: experience replay's buffer in the kernel (:mod:`.compiled_replay`; a dummy when off)
+        self._rep = compiled_replay.make_state(cfg.replay, self.lp, m, learning_kernels.ttd_powers)
         if algo:
             from . import genetic_kernels
 
@@ -286,8 +284,13 @@ class CompiledSession:
             self._flags, self._tl, self._gs, self._gp,
             self._pop, self._mutable, self._fitness, es, ea, er, bs, ba, br,
             *self._world,
-            raw, r, nrm, pen,
+            raw, r, nrm, pen, self._rep,
         )  # fmt: skip
+
+    def replay_buffer(self):
+        """The kernel's experience replay buffer as a :class:`~.replay.ReplayBuffer` (None when off)."""
+        cfg = self._cfg
+        return compiled_replay.to_buffer(self._rep, cfg.replay, cfg.ttd)
 
     def _grow(self, which: int) -> None:
         if which == G_FLAGS:
@@ -414,6 +417,7 @@ class CompiledSession:
             st.phase = "greedy" if ls[S_MODE] in (M_GREEDY_BEGIN, M_GREEDY) else "explore"
         else:
             st.phase = "ttd"
+        st.extra.update(compiled_replay.stats(self._rep))
         lr = self.learner
         lr._last_state = None if ls[S_LAST] < 0 else int(ls[S_LAST])
 

@@ -21,6 +21,26 @@ from numba import njit
 from .kernel_layout import F_LIN, F_MAXR
 from .kernels import _wall_reward, _wire, motion_step, som_state_in, sonar_at, sonar_scratch
 from .learning_layout import (
+    B_BUFFER_STEPS,
+    B_BURSTS,
+    B_CAP,
+    B_EVERY,
+    B_FIRST,
+    B_NSEG,
+    B_ON,
+    B_OPEN_END,
+    B_OPEN_N,
+    B_OPEN_NEG,
+    B_OPEN_START,
+    B_OPEN_TERM,
+    B_PRIORITISED,
+    B_REPLAYED,
+    B_REPLAYED_STEPS,
+    B_SEG_CAP,
+    B_SEGMENT_STEPS,
+    B_SEGMENTS,
+    B_SINCE,
+    B_STEPS,
     F_START,
     G_FLAGS,
     G_GREEDY,
@@ -76,6 +96,11 @@ from .learning_layout import (
     S_TL_LP,
     S_TL_N,
     S_TO_FAIL,
+    SG_END,
+    SG_LEN,
+    SG_NEG,
+    SG_START,
+    SG_TERM,
 )
 
 _TWO_PI = 2.0 * math.pi
@@ -268,6 +293,140 @@ def train_replay(
         out_pose[t + 1, 0], out_pose[t + 1, 1], out_pose[t + 1, 2] = lf[0], lf[1], _wire_yaw(_remainder(lf[2]))
 
 
+# -- experience replay (``replay.*``, :mod:`.replay`) -------------------------------------------------------
+# The buffer is two rings: the steps (s, a, r) in ``ss/sa/sr`` (capacity buffer_steps + segment_steps: the
+# closed segments hold at most buffer_steps, the open one at most segment_steps) and the segments in
+# ``segs`` (start in the step ring, length, end state, terminal, holds a negative; capacity buffer_steps +
+# 1), oldest first from ``rb[B_FIRST]``; ``rb`` holds the parameters and the counters (learning_layout B_*).
+# ``rep`` = (rb, segs, ss, sa, sr, pool, out, lpr, pwr, rs, ra, rr, rc): ``pool``/``out`` scratch of the
+# draws, ``lpr`` = ``lp`` with λ = replay.lam, ``pwr`` its powers, and a TTD ring of the replay's own.
+
+
+@njit(cache=True)
+def replay_close(rb, segs):
+    """:meth:`ReplayBuffer.close`: the open segment becomes the newest closed one, the oldest beyond
+    ``buffer_steps`` are dropped."""
+    n = rb[B_OPEN_N]
+    if n == 0:
+        return
+    cap, scap = rb[B_CAP], rb[B_SEG_CAP]
+    j = rb[B_FIRST] + rb[B_NSEG]
+    if j >= scap:
+        j -= scap
+    segs[j, SG_START], segs[j, SG_LEN], segs[j, SG_END] = rb[B_OPEN_START], n, rb[B_OPEN_END]
+    segs[j, SG_TERM], segs[j, SG_NEG] = rb[B_OPEN_TERM], rb[B_OPEN_NEG]
+    rb[B_NSEG] += 1
+    rb[B_STEPS] += n
+    start = rb[B_OPEN_START] + n
+    rb[B_OPEN_START] = start - cap if start >= cap else start
+    rb[B_OPEN_N], rb[B_OPEN_END], rb[B_OPEN_TERM], rb[B_OPEN_NEG] = 0, -1, 0, 0
+    while rb[B_STEPS] > rb[B_BUFFER_STEPS]:
+        f = rb[B_FIRST]
+        rb[B_STEPS] -= segs[f, SG_LEN]
+        rb[B_FIRST] = f + 1 if f + 1 < scap else 0
+        rb[B_NSEG] -= 1
+
+
+@njit(cache=True)
+def replay_record(rb, segs, ss, sa, sr, s, a, rew, s_next, terminal):
+    """:meth:`ReplayBuffer.record`: one robot step of the open segment, closed at ``segment_steps``."""
+    n = rb[B_OPEN_N]
+    i = rb[B_OPEN_START] + n
+    if i >= rb[B_CAP]:
+        i -= rb[B_CAP]
+    ss[i], sa[i], sr[i] = s, a, rew
+    rb[B_OPEN_N] = n + 1
+    if rew < 0.0:
+        rb[B_OPEN_NEG] = 1
+    rb[B_OPEN_END], rb[B_OPEN_TERM] = s_next, 1 if terminal else 0
+    rb[B_SINCE] += 1
+    if n + 1 >= rb[B_SEGMENT_STEPS] or terminal:
+        replay_close(rb, segs)
+
+
+@njit(cache=True)
+def _draw(pool, n, k, out, c):
+    """k of pool[:n] without replacement into out[c:c+k] (a partial Fisher–Yates shuffle; all of them
+    without a draw when k = n: the burst sorts them anyway)."""
+    if k < n:
+        for t in range(k):
+            j = np.random.randint(t, n)
+            pool[t], pool[j] = pool[j], pool[t]
+    for t in range(k):
+        out[c + t] = pool[t]
+    return c + k
+
+
+@njit(cache=True)
+def replay_choose(rb, segs, pool, out):
+    """:meth:`ReplayBuffer.choose`, sorted: ``rb[B_PRIORITISED]`` segments (as many as there are) among
+    those with a negative, the rest among all, each part without replacement (the two parts may share a
+    segment); positions counted from the oldest. Numba's generator (the reference draws from the
+    learner's numpy generator: the same distribution, not the same draws). Returns how many."""
+    nseg, first, scap = rb[B_NSEG], rb[B_FIRST], rb[B_SEG_CAP]
+    nf = 0
+    for p in range(nseg):
+        j = first + p
+        if j >= scap:
+            j -= scap
+        if segs[j, SG_NEG]:
+            pool[nf] = p
+            nf += 1
+    k = min(rb[B_PRIORITISED], nf)
+    c = _draw(pool, nf, k, out, 0)
+    for p in range(nseg):
+        pool[p] = p
+    c = _draw(pool, nseg, min(rb[B_SEGMENTS] - k, nseg), out, c)
+    out[:c].sort()
+    return c
+
+
+@njit(cache=True)
+def replay_segments(q, m, rmax, rep, c):
+    """:func:`.ttd.replay` (``times=1``) of the segments at positions ``out[:c]``, in that order, with
+    λ = replay.lam; ``rmax`` kept current. Returns the steps replayed."""
+    rb, segs, ss, sa, sr, out, lpr, pwr = rep[0], rep[1], rep[2], rep[3], rep[4], rep[6], rep[7], rep[8]
+    rs, ra, rr, rc = rep[9], rep[10], rep[11], rep[12]
+    cap, scap, first = rb[B_CAP], rb[B_SEG_CAP], rb[B_FIRST]
+    steps = 0
+    for t in range(c):
+        j = first + out[t]
+        if j >= scap:
+            j -= scap
+        start, n, end = segs[j, SG_START], segs[j, SG_LEN], segs[j, SG_END]
+        rc[0], rc[1] = 0, 0
+        i = start
+        for k in range(n):
+            i2 = i + 1 if i + 1 < cap else 0
+            nx = ss[i2] if k + 1 < n else end
+            ttd_observe(q, lpr, m, pwr, rmax, rs, ra, rr, rc, ss[i], sa[i], sr[i], nx)
+            i = i2
+        ttd_end(q, lpr, m, rmax, rs, ra, rr, rc, end, segs[j, SG_TERM] != 0)
+        steps += n
+    return steps
+
+
+@njit(cache=True)
+def replay_step(q, m, rmax, rep, s, a, rew, s_next):
+    """What :meth:`Learner.act` does with the buffer after a robot step: record it, and replay a burst
+    once ``every_steps`` steps have passed and a closed segment exists."""
+    rb = rep[0]
+    replay_record(rb, rep[1], rep[2], rep[3], rep[4], s, a, rew, s_next, False)
+    if rb[B_SINCE] >= rb[B_EVERY] and rb[B_NSEG] > 0:
+        rb[B_SINCE] = 0
+        c = replay_choose(rb, rep[1], rep[5], rep[6])
+        steps = replay_segments(q, m, rmax, rep, c)
+        rb[B_BURSTS] += 1
+        rb[B_REPLAYED] += c
+        rb[B_REPLAYED_STEPS] += steps
+
+
+@njit(cache=True)
+def replay_test_burst(q, m, rep, c):
+    """Test helper: :func:`replay_segments` of ``out[:c]`` on a table whose row maxima it computes."""
+    return replay_segments(q, m, row_maxima(q), rep, c)
+
+
 @njit(cache=True)
 def _pre_act(ls, li, flags, tl):
     """Before each robot step, the points where the reference session looks at a finished step: the
@@ -300,7 +459,7 @@ def learn_loop(
     flags, tl, gs, gp,
     pop, mutable, fitness, es, ea, er, bs, ba, br,
     angular, seg, rays, fp, ip, sel, m1, c1, table, close, side,
-    raw, r, nrm, pen,
+    raw, r, nrm, pen, rep,
 ):  # fmt: skip
     """Run the learning loop from the state in ``ls``/``lf`` until it needs its driver; returns why (R_*)."""
     m = li[J_M]
@@ -310,6 +469,7 @@ def learn_loop(
     scr = sonar_scratch(seg, ip)
     xs = np.empty(sel.shape[0])
     lin = fp[F_LIN]
+    replaying = rep[0][B_ON] != 0
     while True:
         mode = ls[S_MODE]
         if mode == M_RESTART or mode == M_EVAL_BEGIN:
@@ -320,6 +480,8 @@ def learn_loop(
             x, y, th = lf[F_START], lf[F_START + 1], _wire_yaw(lf[F_START + 2])
             if ls[S_LAST] >= 0:
                 t_ends[ls[S_LAST]] += 1.0
+            if replaying:
+                replay_close(rep[0], rep[1])
             lf[0], lf[1], lf[2], lf[3], lf[4], lf[5] = x, y, _remainder(th), 0.0, 0.0, 0.0
             s = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr, xs)
             t_starts[s] += 1.0
@@ -376,6 +538,8 @@ def learn_loop(
             ls[S_RUN] += 1
         else:
             ls[S_RUN] = 0
+        if replaying:
+            replay_step(q, m, rmax, rep, s, a, rew, s2)
         # -- what the learner does with it -------------------------------------------------------------
         if mode == M_TTD:
             if ls[S_RUN] >= li[J_RESET_AFTER]:

@@ -70,3 +70,31 @@ M_RESTART, M_TTD, M_GREEDY_BEGIN, M_GREEDY, M_EVAL_BEGIN, M_EVAL = range(6)
 R_CHECK, R_BUDGET, R_GROW, R_EXPLORE, R_GENERATION, R_RESTART = 1, 2, 3, 4, 5, 6
 # which buffer R_GROW asks for
 G_FLAGS, G_GREEDY, G_TIMELINE = 1, 2, 3
+
+# experience replay (``replay.*``, :mod:`.replay`; kernels ``replay_*`` in :mod:`.learning_kernels`, driver
+# side :mod:`.compiled_replay`): the int vector ``rb`` of its parameters and state
+(
+    B_ON,  # 0 = replay off: the kernels never touch the buffer
+    B_BUFFER_STEPS,
+    B_SEGMENT_STEPS,
+    B_EVERY,  # every_steps
+    B_SEGMENTS,  # segments a burst
+    B_PRIORITISED,  # round(segments · prioritise_failures), Python's rounding
+    B_CAP,  # capacity of the step ring (buffer_steps + segment_steps)
+    B_SEG_CAP,  # capacity of the segment ring (buffer_steps + 1)
+    B_FIRST,  # segment ring index of the oldest closed segment
+    B_NSEG,  # closed segments held
+    B_STEPS,  # steps in closed segments
+    B_OPEN_START,  # step ring index of the open segment's first step
+    B_OPEN_N,  # steps of the open segment
+    B_OPEN_END,  # the state after its last step (-1: none)
+    B_OPEN_TERM,
+    B_OPEN_NEG,  # it holds a negative reinforcement
+    B_SINCE,  # robot steps since the last burst
+    B_BURSTS,
+    B_REPLAYED,  # segments replayed
+    B_REPLAYED_STEPS,
+) = range(20)
+N_RB = 20
+# columns of the segment ring ``segs``
+SG_START, SG_LEN, SG_END, SG_TERM, SG_NEG = range(5)
