@@ -16,9 +16,11 @@ one return per 200 steps costs nothing measurable.
 Random numbers: the kernel's sensor noise and the learner's own draws (ε-greedy, restart poses) use
 numba's generator, seeded with ``kernel_seed(training simulator seed)`` at the start; the checks'
 compiled rollouts re-seed that generator, so the driver saves and restores its state around each check.
-The GA's draws use the learner's numpy generator as in the reference. A run is therefore a pure function
-of (config, seed), with its own streams: not the reference's frames, the same statistics (checked on 30
-seeds, docs/PERFORMANCE.md). What the kernel does not implement is refused (:func:`refuse_unsupported`).
+The GA's draws use the learner's numpy generator as in the reference. Experience replay (``replay.*``)
+keeps the reference's buffer in the kernel (:mod:`.compiled_replay`); its draws come from numba's
+generator. A run is therefore a pure function of (config, seed), with its own streams: not the
+reference's frames, the same statistics (checked on 30 seeds, docs/PERFORMANCE.md). What the kernel does
+not implement is refused (:func:`refuse_unsupported`).
 """
 
 from __future__ import annotations

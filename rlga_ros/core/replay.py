@@ -18,7 +18,8 @@ for such off-policy experience (Lin replayed only policy-consistent experience; 
 policy's later actions). Measured, λ = 0.8 (the default) did better for both learners: with λ = 0, TTD
 learnt significantly worse than with no replay at all (docs/LEARNING.md, "Experience replay"). Random draws
 use the learner's generator (checkpoints digest it), so a run stays a pure function of (config, seed) and
-the node graph learns the same Q-table as a headless run.
+the node graph learns the same Q-table as a headless run. The compiled learning loop keeps the same buffer
+in its kernels (:mod:`.compiled_replay`) and draws from its own generator: the same distribution.
 """
 
 from __future__ import annotations
