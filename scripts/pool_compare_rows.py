@@ -1,7 +1,9 @@
 """Pool the cached rows of several `rlga compare --out` directories over a range of seeds and print
 `rlga compare`'s table (the same counts and tests: Fisher / log-rank / fresh Mann–Whitney against the
-first label). Why: a screen, a 30-seed run and a confirmation live in separate directories, and a claim
-such as "over every seed the screen did not see" needs their rows together, recomputed, not summed by hand.
+first label), and per label the mean fresh proper fraction of all final policies (certified or not: what
+the fresh Mann–Whitney compares) and the learning CPU a run. Why: a screen, a 30-seed run and a
+confirmation live in separate directories, and a claim such as "over every seed the screen did not see"
+needs their rows together, recomputed, not summed by hand.
 
     .venv/bin/python scripts/pool_compare_rows.py --seeds 11..60 --labels base,lam08 \
         /work/runs/replay/compare /work/runs/replay/confirm
@@ -19,7 +21,7 @@ import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy, as rlga_ros does (CPU figures on shared cores)
 
-from rlga_ros.compare import format_table, summarise  # noqa: E402
+from rlga_ros.compare import _fresh_fraction, format_table, summarise  # noqa: E402
 from rlga_ros.seeds import parse_range  # noqa: E402
 
 
@@ -56,6 +58,14 @@ def main() -> None:
         raise SystemExit(f"no row for {len(missing)} (label, seed) pairs, e.g. {missing[:3]}")
     print(f"{len(rows)} rows, seeds {a.seeds}, from {', '.join(a.dirs)}")
     print(format_table(summarise(list(rows.values()), labels, a.budget_minutes, maps), a.budget_minutes, maps))
+    for lab in labels:  # what the table leaves out: every final policy's fresh runs, learning CPU
+        rs = [r for (k, _), r in rows.items() if k == lab]
+        fresh = ", ".join(f"{m} {sum(_fresh_fraction(r, m) for r in rs) / len(rs):.3f}" for m in maps)
+        cpu = sum(r.get("learn_cpu_seconds", float("nan")) for r in rs) / len(rs)  # rows of before lack it
+        print(
+            f"{lab}: mean fresh proper fraction of all {len(rs)} final policies: {fresh}; "
+            f"learning {cpu:.2f} s CPU a run"
+        )
 
 
 if __name__ == "__main__":

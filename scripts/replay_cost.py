@@ -4,10 +4,13 @@ the compiled loop"): robot steps per CPU second of compiled RL-GA and TTD runs w
 (``replay.buffer_steps=6000,replay.lam=0.8``), the two interleaved (off, on, on, off, ...) so that a drift
 of the host's speed hits both alike.
 
-Two figures per run: the learning loop alone (no convergence checks: ``check_every_steps`` beyond the
-budget, so every run takes exactly ``--steps`` robot steps) and the loop with its checks (the default
-interval; a run that converges stops early, its steps/s still counts). Kernels are loaded (or compiled)
-before any timing.
+Figures per run: the kernel alone (the training steps and the replays: what replay adds to; the
+per-generation Python and the checks run outside it), the learning loop alone (no convergence checks:
+``check_every_steps`` beyond the budget, so every run takes exactly ``--steps`` robot steps) and the loop
+with its checks (the default interval; a run that converges stops early). The last two also move with
+what is learnt (more local problems, more generations; a better policy's checks run longer), so replay
+changes them through learning as well as by its own cost. Kernels are loaded (or compiled) before any
+timing.
 
     .venv/bin/python scripts/replay_cost.py --steps 24000 --repeats 3 --seeds 4,5
 """
@@ -34,17 +37,31 @@ def timed(algo: str, seed: int, steps: int, replay: bool, checks: bool) -> dict:
     if replay:
         over.update(ON)
     run = build_run(load_task_config("wall_following", ["manual"], over), seed)
+    sess, kernel = run.session, [0.0]
+    call = sess._call
+
+    def timed_call():  # the kernel alone: the training steps and the replays, no per-generation Python
+        c = time.process_time()
+        try:
+            return call()
+        finally:
+            kernel[0] += time.process_time() - c
+
+    sess._call = timed_call
     c0, w0 = time.process_time(), time.perf_counter()
     run.run()
     cpu, wall = time.process_time() - c0, time.perf_counter() - w0
-    n = run.session.robot_steps
+    n = sess.robot_steps
     extra = run.learner.stats.extra
     return {
         "steps": n,
         "cpu": cpu,
+        "kernel_cpu": kernel[0],
         "wall": wall,
         "steps_per_cpu_s": n / cpu,
         "replayed_steps": extra.get("replayed_steps", 0),
+        "generations": run.learner.stats.generations,
+        "checks": len(sess.checks),
     }
 
 
@@ -77,13 +94,14 @@ def main() -> None:
             for replay in (False, True):
                 sel = [r for r in rows if r["algo"] == algo and r["checks"] == checks and r["replay"] == replay]
                 steps, cpu = sum(r["steps"] for r in sel), sum(r["cpu"] for r in sel)
-                wall = sum(r["wall"] for r in sel)
-                replayed = sum(r["replayed_steps"] for r in sel)
+                kcpu, wall = sum(r["kernel_cpu"] for r in sel), sum(r["wall"] for r in sel)
+                replayed, gens = sum(r["replayed_steps"] for r in sel), sum(r["generations"] for r in sel)
                 line.append(
-                    f"{steps / cpu:,.0f}/s ({cpu:.2f} s CPU, {wall:.2f} s wall, {replayed / steps:.2f} replayed/step)"
+                    f"{steps / cpu:,.0f}/s, kernel alone {steps / kcpu:,.0f}/s ({cpu:.2f} s CPU, {wall:.2f} s wall; "
+                    f"{replayed / steps:.2f} replayed/step, {1000 * gens / steps:.1f} generations/1000 steps)"
                 )
             what = "with checks" if checks else "learning only"
-            print(f"  {algo:4s} {what:13s}: off {line[0]}  ->  on {line[1]}")
+            print(f"  {algo:4s} {what}:\n    off {line[0]}\n    on  {line[1]}")
     if a.json:
         with open(a.json, "w") as f:
             json.dump(rows, f, indent=1)
