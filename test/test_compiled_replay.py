@@ -211,6 +211,7 @@ def test_a_noiseless_rlga_run_with_replay_equals_the_reference_step_for_step(mon
     assert np.array_equal(ra.learner.population, rb.learner.population)
     got, want = rb.session.replay_buffer(), ra.learner.replay_buffer
     assert got.digest() == want.digest() and len(want) > 20
+    assert rb.learner.replay_buffer.digest() == want.digest()  # the learner's buffer object shows the kernel's
     assert np.abs(ra.learner.q - rb.learner.q).max() <= 1e-9
     # and replay mattered: without it the same run learns another table
     plain = build_run(_cfg("compiled", steps=3000, **QUIET), 3)

@@ -35,6 +35,7 @@ from . import compiled, compiled_replay
 from .config import ConfigError
 from .genetic import initial_population, next_generation, population_size
 from .learning_layout import (
+    B_ON,
     F_START,
     G_FLAGS,
     G_GREEDY,
@@ -225,6 +226,8 @@ class CompiledSession:
 
     def result(self) -> SessionResult:
         self._sync_stats()
+        if self._rep[0][B_ON]:  # the learner's (reference) buffer object shows the kernel's
+            self.learner.replay_buffer = self.replay_buffer()
         return SessionResult(
             algo=self.learner.algo,
             converged=self.converged,
