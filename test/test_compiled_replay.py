@@ -26,18 +26,14 @@ from rlga_ros.core import compiled as C
 
 pytestmark = pytest.mark.skipif(not C.HAVE_NUMBA, reason="numba not installed")
 
+from test_compiled_learning import QUIET, _cfg, _learn  # noqa: E402  (the compiled loop's tests' own helpers)
+
 from rlga_ros.core import compiled_replay  # noqa: E402
-from rlga_ros.core.config import ConfigError, ReplayParams, TTDParams, load_task_config  # noqa: E402
+from rlga_ros.core.config import ConfigError, ReplayParams, TTDParams  # noqa: E402
 from rlga_ros.core.learning import build_run  # noqa: E402
 from rlga_ros.core.replay import ReplayBuffer  # noqa: E402
 from rlga_ros.core.ttd import replay as ttd_replay  # noqa: E402
 
-QUIET = {
-    "sonar.noise_sigma_m": 0.0,
-    "sonar.noise_sigma_rel": 0.0,
-    "sonar.p_specular_miss": 0.0,
-    "sonar.incidence_soft_deg": 0.0,
-}
 ON = {"replay.buffer_steps": 400, "replay.segment_steps": 30, "replay.every_steps": 50, "replay.segments": 6}
 #: every held segment replayed in every burst: the set replayed is fixed, whatever the generator draws
 EVERY_SEGMENT = {**ON, "replay.segments": 100000, "replay.prioritise_failures": 0.0}
@@ -52,22 +48,6 @@ def _k():
 def _state(params: ReplayParams, ttd: TTDParams = TTDParams()):
     lp = np.array([ttd.beta, ttd.gamma, ttd.lam, 0.0])
     return compiled_replay.make_state(params, lp, ttd.m, _k().ttd_powers)
-
-
-def _cfg(backend: str, algo: str = "rlga", steps: int = 600, every: int = 10**7, **extra):
-    over = {
-        "algo": algo,
-        "learning.backend": backend,
-        "convergence.budget_minutes": steps * 0.3 / 60.0,
-        "convergence.check_every_steps": every,
-        **extra,
-    }
-    return load_task_config("wall_following", ["manual"], over)
-
-
-def _learn(cfg, seed: int):
-    run = build_run(cfg, seed)
-    return run, run.run()
 
 
 def test_the_kernel_buffer_holds_what_the_reference_buffer_holds():
