@@ -3,9 +3,10 @@
 They reuse the judge's kernels (:mod:`.kernels`: ``motion_step``, ``sonar_ring`` with noise, the wire,
 ``som_state``, the wall-following reinforcement) for the training simulator, and add what a learner does
 per robot step: TTD(λ,m) (:mod:`.ttd`, the ring update and the end-of-trajectory flush), the Markov
-counts (:mod:`.markov`), ε-greedy + reset for the baseline (:mod:`.baseline`) and the RL-GA's stages
-(:mod:`.rlga`) as a resumable state machine. Per-generation work on whole tables (the mutable mask with
-the steady vector χ, the genetic operators) stays in Python with :mod:`.genetic` itself: the kernel
+counts (:mod:`.markov`), ε-greedy + reset for the baseline (:mod:`.baseline`), experience replay's buffer
+and bursts (:mod:`.replay`, ``replay_*``) and the RL-GA's stages (:mod:`.rlga`) as a resumable state
+machine. Per-generation work on whole tables (the mutable mask with the steady vector χ, the genetic
+operators) stays in Python with :mod:`.genetic` itself: the kernel
 returns to its driver once per local problem and once per generation (``R_EXPLORE``, ``R_GENERATION``),
 at every convergence check (``R_CHECK``), at the budget and when a buffer is full; all loop state lives
 in the arrays it is given, so the next call carries on exactly where it stopped.
