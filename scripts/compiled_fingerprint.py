@@ -6,6 +6,7 @@ over all Q-tables and check records. A change to the kernels that keeps results 
 
     .venv/bin/python scripts/compiled_fingerprint.py
     PYTHONPATH=/path/to/other/checkout .venv/bin/python scripts/compiled_fingerprint.py   # another commit
+    .venv/bin/python scripts/compiled_fingerprint.py replay.buffer_steps=6000   # KEY=VALUE overrides too
 """
 
 from __future__ import annotations
@@ -13,20 +14,22 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import os
+import sys
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: single-threaded CPU figures
 
 import numpy as np  # noqa: E402
 
-from rlga_ros.core.config import LearningConfig
-from rlga_ros.core.learning import build_run
+from rlga_ros.core.config import LearningConfig, load_learning_config, parse_overrides  # noqa: E402
+from rlga_ros.core.learning import build_run  # noqa: E402
 
 
 def main() -> None:
+    over = parse_overrides(sys.argv[1:])  # KEY=VALUE overrides of the default configuration, as --set takes them
     h = hashlib.sha256()
     for algo in ("rlga", "ttd"):
         for seed in (1, 2, 3):
-            cfg = LearningConfig(algo=algo)
+            cfg = load_learning_config([], dict(over, algo=algo)) if over else LearningConfig(algo=algo)
             cfg = dataclasses.replace(
                 cfg,
                 learning=dataclasses.replace(cfg.learning, backend="compiled"),

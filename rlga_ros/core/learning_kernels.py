@@ -378,7 +378,15 @@ def replay_choose(rb, segs, pool, out):
     for p in range(nseg):
         pool[p] = p
     c = _draw(pool, nseg, min(rb[B_SEGMENTS] - k, nseg), out, c)
-    out[:c].sort()
+    # sorted by counting (positions < nseg; a segment in both parts twice): no sort kernel to compile
+    pool[:nseg] = 0
+    for t in range(c):
+        pool[out[t]] += 1
+    t = 0
+    for p in range(nseg):
+        for _ in range(pool[p]):
+            out[t] = p
+            t += 1
     return c
 
 
