@@ -68,6 +68,7 @@ from .learning_layout import (
     R_EXPLORE,
     R_GENERATION,
     R_GROW,
+    R_REPLAY,
     R_RESTART,
     S_CHROM,
     S_EPISODES,
@@ -199,6 +200,7 @@ class CompiledSession:
         self._active = np.zeros(lr.n_states, np.bool_)
         #: experience replay's buffer in the kernel (:mod:`.compiled_replay`; a dummy when off)
         self._rep = compiled_replay.make_state(cfg.replay, self.lp, m, learning_kernels.ttd_powers)
+        self._m = m
         if algo:
             from . import genetic_kernels
 
@@ -269,6 +271,8 @@ class CompiledSession:
                 self._explore_begin()
             elif code == R_GENERATION:
                 self._generation_end()
+            elif code == R_REPLAY:  # experience replay's burst, a kernel of its own (then the step goes on)
+                self._k.replay_burst(self.learner.q, self._m, self._rep)
             else:  # pragma: no cover - a kernel bug
                 raise RuntimeError(f"compiled learning loop returned {code}")
         self._rng_state = _get_rng()

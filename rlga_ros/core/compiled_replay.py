@@ -52,6 +52,7 @@ def make_state(params: ReplayParams, lp: np.ndarray, m: int, powers) -> tuple:
         np.zeros(m, np.int64),
         np.zeros(m),
         np.zeros(2, np.int64),
+        np.zeros(1),  # the reinforcement of a step interrupted by a burst (R_REPLAY)
     )
 
 

@@ -34,6 +34,8 @@ from .learning_layout import (
     B_OPEN_NEG,
     B_OPEN_START,
     B_OPEN_TERM,
+    B_PEND_A,
+    B_PENDING,
     B_PRIORITISED,
     B_REPLAYED,
     B_REPLAYED_STEPS,
@@ -72,6 +74,7 @@ from .learning_layout import (
     R_EXPLORE,
     R_GENERATION,
     R_GROW,
+    R_REPLAY,
     R_RESTART,
     S_BEST_N,
     S_CHECKED,
@@ -299,8 +302,11 @@ def train_replay(
 # closed segments hold at most buffer_steps, the open one at most segment_steps) and the segments in
 # ``segs`` (start in the step ring, length, end state, terminal, holds a negative; capacity buffer_steps +
 # 1), oldest first from ``rb[B_FIRST]``; ``rb`` holds the parameters and the counters (learning_layout B_*).
-# ``rep`` = (rb, segs, ss, sa, sr, pool, out, lpr, pwr, rs, ra, rr, rc): ``pool``/``out`` scratch of the
-# draws, ``lpr`` = ``lp`` with λ = replay.lam, ``pwr`` its powers, and a TTD ring of the replay's own.
+# ``rep`` = (rb, segs, ss, sa, sr, pool, out, lpr, pwr, rs, ra, rr, rc, pend): ``pool``/``out`` scratch of
+# the draws, ``lpr`` = ``lp`` with λ = replay.lam, ``pwr`` its powers, a TTD ring of the replay's own and
+# the reinforcement of the step a burst interrupted. ``learn_loop`` records every step and returns
+# ``R_REPLAY`` when a burst is due; the driver runs :func:`replay_burst` and calls it again, and it finishes
+# that step (the learner's reaction after the burst, as in :meth:`Learner.act`).
 
 
 @njit(cache=True)
@@ -416,18 +422,16 @@ def replay_segments(q, m, rmax, rep, c):
 
 
 @njit(cache=True)
-def replay_step(q, m, rmax, rep, s, a, rew, s_next):
-    """What :meth:`Learner.act` does with the buffer after a robot step: record it, and replay a burst
-    once ``every_steps`` steps have passed and a closed segment exists."""
+def replay_burst(q, m, rep):
+    """One burst of :meth:`ReplayBuffer.burst`: choose, replay, count. Its own kernel, called by the driver
+    when ``learn_loop`` returns ``R_REPLAY`` (so that the loop's first compile does not include it)."""
     rb = rep[0]
-    replay_record(rb, rep[1], rep[2], rep[3], rep[4], s, a, rew, s_next, False)
-    if rb[B_SINCE] >= rb[B_EVERY] and rb[B_NSEG] > 0:
-        rb[B_SINCE] = 0
-        c = replay_choose(rb, rep[1], rep[5], rep[6])
-        steps = replay_segments(q, m, rmax, rep, c)
-        rb[B_BURSTS] += 1
-        rb[B_REPLAYED] += c
-        rb[B_REPLAYED_STEPS] += steps
+    rb[B_SINCE] = 0
+    c = replay_choose(rb, rep[1], rep[5], rep[6])
+    steps = replay_segments(q, m, row_maxima(q), rep, c)
+    rb[B_BURSTS] += 1
+    rb[B_REPLAYED] += c
+    rb[B_REPLAYED_STEPS] += steps
 
 
 @njit(cache=True)
@@ -514,41 +518,50 @@ def learn_loop(
             ls[S_GN] = 1
             ls[S_MODE] = M_GREEDY
             continue
-        code = _pre_act(ls, li, flags, tl)
-        if code:
-            return code
-        if mode == M_GREEDY and ls[S_GN] >= gs.shape[0]:
-            ls[S_GROW] = G_GREEDY
-            return R_GROW
-        # -- the action of this mode ------------------------------------------------------------------
-        s = ls[S_STATE]
-        if mode == M_TTD:
-            if np.random.random() < lp[L_EPS]:
-                a = np.random.randint(0, n_actions)
-            else:
-                a = _argmax(q, s)
-        elif mode == M_GREEDY:
-            a = _argmax(q, s)
-        else:  # M_EVAL
-            a = pop[ls[S_CHROM], s] if mutable[s] else _argmax(q, s)
-        # -- one robot step: simulator, wire, encoder, reinforcement, TTD, Markov counts ----------------
-        bump = motion_step(seg, fp, ip, body, nrm, pen, lin, angular[a])
-        s2 = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr, xs)
-        rew = _wall_reward(r, bump, close, side, fp)
-        ttd_observe(q, lp, m, pw, rmax, rs, ra, rr, rc, s, a, rew, s2)
-        counts[s, s2] += 1.0
-        visits[s2] += 1.0
-        ls[S_LAST], ls[S_STATE] = s2, s2
-        t = ls[S_STEPS]
-        flags[t] = 1 if rew < 0.0 else 0
-        ls[S_STEPS] = t + 1
-        if rew < 0.0:
-            ls[S_NEG] += 1
-            ls[S_RUN] += 1
+        if replaying and rep[0][B_PENDING]:
+            # called again after the replay burst that interrupted this step (R_REPLAY): its reaction below
+            rep[0][B_PENDING] = 0
+            a, rew, s2 = rep[0][B_PEND_A], rep[13][0], ls[S_STATE]
         else:
-            ls[S_RUN] = 0
-        if replaying:
-            replay_step(q, m, rmax, rep, s, a, rew, s2)
+            code = _pre_act(ls, li, flags, tl)
+            if code:
+                return code
+            if mode == M_GREEDY and ls[S_GN] >= gs.shape[0]:
+                ls[S_GROW] = G_GREEDY
+                return R_GROW
+            # -- the action of this mode --------------------------------------------------------------
+            s = ls[S_STATE]
+            if mode == M_TTD:
+                if np.random.random() < lp[L_EPS]:
+                    a = np.random.randint(0, n_actions)
+                else:
+                    a = _argmax(q, s)
+            elif mode == M_GREEDY:
+                a = _argmax(q, s)
+            else:  # M_EVAL
+                a = pop[ls[S_CHROM], s] if mutable[s] else _argmax(q, s)
+            # -- one robot step: simulator, wire, encoder, reinforcement, TTD, Markov counts ------------
+            bump = motion_step(seg, fp, ip, body, nrm, pen, lin, angular[a])
+            s2 = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr, xs)
+            rew = _wall_reward(r, bump, close, side, fp)
+            ttd_observe(q, lp, m, pw, rmax, rs, ra, rr, rc, s, a, rew, s2)
+            counts[s, s2] += 1.0
+            visits[s2] += 1.0
+            ls[S_LAST], ls[S_STATE] = s2, s2
+            t = ls[S_STEPS]
+            flags[t] = 1 if rew < 0.0 else 0
+            ls[S_STEPS] = t + 1
+            if rew < 0.0:
+                ls[S_NEG] += 1
+                ls[S_RUN] += 1
+            else:
+                ls[S_RUN] = 0
+            if replaying:  # Learner.act: record the step; a due burst runs before the learner's reaction
+                rb = rep[0]
+                replay_record(rb, rep[1], rep[2], rep[3], rep[4], s, a, rew, s2, False)
+                if rb[B_SINCE] >= rb[B_EVERY] and rb[B_NSEG] > 0:
+                    rb[B_PENDING], rb[B_PEND_A], rep[13][0] = 1, a, rew
+                    return R_REPLAY
         # -- what the learner does with it -------------------------------------------------------------
         if mode == M_TTD:
             if ls[S_RUN] >= li[J_RESET_AFTER]:

@@ -94,7 +94,10 @@ G_FLAGS, G_GREEDY, G_TIMELINE = 1, 2, 3
     B_BURSTS,
     B_REPLAYED,  # segments replayed
     B_REPLAYED_STEPS,
-) = range(20)
-N_RB = 20
+    B_PENDING,  # 1: learn_loop returned R_REPLAY mid-step; it finishes that step's reaction when called again
+    B_PEND_A,  # the interrupted step's action (its reinforcement: ``rep[13][0]``)
+) = range(22)
+N_RB = 22
+R_REPLAY = 7  # learn_loop's return: a replay burst is due (the driver runs ``replay_burst``, then calls again)
 # columns of the segment ring ``segs``
 SG_START, SG_LEN, SG_END, SG_TERM, SG_NEG = range(5)
