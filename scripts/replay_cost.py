@@ -4,8 +4,8 @@ the compiled loop"): robot steps per CPU second of compiled RL-GA and TTD runs w
 (``replay.buffer_steps=6000,replay.lam=0.8``), the two interleaved (off, on, on, off, ...) so that a drift
 of the host's speed hits both alike.
 
-Figures per run: the kernel alone (the training steps and the replays: what replay adds to; the
-per-generation Python and the checks run outside it), the learning loop alone (no convergence checks:
+Figures per run: the kernels alone (the training steps and the replay bursts: what replay adds to;
+the per-generation Python and the checks run outside them), the learning loop alone (no convergence checks:
 ``check_every_steps`` beyond the budget, so every run takes exactly ``--steps`` robot steps) and the loop
 with its checks (the default interval; a run that converges stops early). The last two also move with
 what is learnt (more local problems, more generations; a better policy's checks run longer), so replay
@@ -40,7 +40,7 @@ def timed(algo: str, seed: int, steps: int, replay: bool, checks: bool) -> dict:
     sess, kernel = run.session, [0.0]
     call = sess._call
 
-    def timed_call():  # the kernel alone: the training steps and the replays, no per-generation Python
+    def timed_call():  # the kernels alone: the training steps and the replay bursts, no per-generation Python
         c = time.process_time()
         try:
             return call()
@@ -48,6 +48,19 @@ def timed(algo: str, seed: int, steps: int, replay: bool, checks: bool) -> dict:
             kernel[0] += time.process_time() - c
 
     sess._call = timed_call
+
+    class Kernels:  # the driver's kernels, the replay burst timed like the loop (it runs between two calls)
+        def __getattr__(self, name):
+            return getattr(kernels, name)
+
+        def replay_burst(self, *args):
+            c = time.process_time()
+            try:
+                return kernels.replay_burst(*args)
+            finally:
+                kernel[0] += time.process_time() - c
+
+    kernels, sess._k = sess._k, Kernels()
     c0, w0 = time.process_time(), time.perf_counter()
     run.run()
     cpu, wall = time.process_time() - c0, time.perf_counter() - w0
@@ -97,7 +110,7 @@ def main() -> None:
                 kcpu, wall = sum(r["kernel_cpu"] for r in sel), sum(r["wall"] for r in sel)
                 replayed, gens = sum(r["replayed_steps"] for r in sel), sum(r["generations"] for r in sel)
                 line.append(
-                    f"{steps / cpu:,.0f}/s, kernel alone {steps / kcpu:,.0f}/s ({cpu:.2f} s CPU, {wall:.2f} s wall; "
+                    f"{steps / cpu:,.0f}/s, kernels alone {steps / kcpu:,.0f}/s ({cpu:.2f} s CPU, {wall:.2f} s wall; "
                     f"{replayed / steps:.2f} replayed/step, {1000 * gens / steps:.1f} generations/1000 steps)"
                 )
             what = "with checks" if checks else "learning only"
