@@ -16,9 +16,11 @@ one return per 200 steps costs nothing measurable.
 Random numbers: the kernel's sensor noise and the learner's own draws (ε-greedy, restart poses) use
 numba's generator, seeded with ``kernel_seed(training simulator seed)`` at the start; the checks'
 compiled rollouts re-seed that generator, so the driver saves and restores its state around each check.
-The GA's draws use the learner's numpy generator as in the reference. A run is therefore a pure function
-of (config, seed), with its own streams: not the reference's frames, the same statistics (checked on 30
-seeds, docs/PERFORMANCE.md). What the kernel does not implement is refused (:func:`refuse_unsupported`).
+The GA's draws use the learner's numpy generator as in the reference. Experience replay (``replay.*``)
+keeps the reference's buffer in the kernel (:mod:`.compiled_replay`); its draws come from numba's
+generator. A run is therefore a pure function of (config, seed), with its own streams: not the
+reference's frames, the same statistics (checked on 30 seeds, docs/PERFORMANCE.md). What the kernel does
+not implement is refused (:func:`refuse_unsupported`).
 """
 
 from __future__ import annotations
@@ -29,10 +31,11 @@ from typing import Callable
 
 import numpy as np
 
-from . import compiled
+from . import compiled, compiled_replay
 from .config import ConfigError
 from .genetic import initial_population, next_generation, population_size
 from .learning_layout import (
+    B_ON,
     F_START,
     G_FLAGS,
     G_GREEDY,
@@ -65,6 +68,7 @@ from .learning_layout import (
     R_EXPLORE,
     R_GENERATION,
     R_GROW,
+    R_REPLAY,
     R_RESTART,
     S_CHROM,
     S_EPISODES,
@@ -105,11 +109,6 @@ def refuse_unsupported(cfg) -> None:
     compiled.require_numba(key)
     if cfg.task != "wall_following":
         raise ConfigError(f"{key}: 'compiled' covers task wall_following only, not {cfg.task!r} (set {key}=reference)")
-    if cfg.replay.buffer_steps:  # both learners: the kernel keeps no experience buffer
-        raise ConfigError(
-            f"replay.buffer_steps: {cfg.replay.buffer_steps!r} (experience replay) is not implemented by "
-            f"{key}=compiled (only 0); set {key}=reference"
-        )
     if cfg.algo == "rlga":
         for name, want in _RLGA_DEFAULT_ONLY.items():
             got = getattr(cfg.rlga, name)
@@ -135,6 +134,7 @@ class CompiledSession:
 
         cfg = run.cfg
         refuse_unsupported(cfg)
+        self._cfg = cfg
         self._k = learning_kernels
         self.learner, self.check, self.p = run.learner, run.check, cfg.convergence
         self.period = cfg.robot.control_period
@@ -198,6 +198,9 @@ class CompiledSession:
         self._record, self._stalled, self._gens = -np.inf, 0, 0  # this local problem's generation loop
         self._rng_state = None
         self._active = np.zeros(lr.n_states, np.bool_)
+        #: experience replay's buffer in the kernel (:mod:`.compiled_replay`; a dummy when off)
+        self._rep = compiled_replay.make_state(cfg.replay, self.lp, m, learning_kernels.ttd_powers)
+        self._m = m
         if algo:
             from . import genetic_kernels
 
@@ -225,6 +228,8 @@ class CompiledSession:
 
     def result(self) -> SessionResult:
         self._sync_stats()
+        if self._rep[0][B_ON]:  # the learner's (reference) buffer object shows the kernel's
+            self.learner.replay_buffer = self.replay_buffer()
         return SessionResult(
             algo=self.learner.algo,
             converged=self.converged,
@@ -266,6 +271,8 @@ class CompiledSession:
                 self._explore_begin()
             elif code == R_GENERATION:
                 self._generation_end()
+            elif code == R_REPLAY:  # experience replay's burst, a kernel of its own (then the step goes on)
+                self._k.replay_burst(self.learner.q, self._m, self._rep)
             else:  # pragma: no cover - a kernel bug
                 raise RuntimeError(f"compiled learning loop returned {code}")
         self._rng_state = _get_rng()
@@ -286,8 +293,13 @@ class CompiledSession:
             self._flags, self._tl, self._gs, self._gp,
             self._pop, self._mutable, self._fitness, es, ea, er, bs, ba, br,
             *self._world,
-            raw, r, nrm, pen,
+            raw, r, nrm, pen, self._rep,
         )  # fmt: skip
+
+    def replay_buffer(self):
+        """The kernel's experience replay buffer as a :class:`~.replay.ReplayBuffer` (None when off)."""
+        cfg = self._cfg
+        return compiled_replay.to_buffer(self._rep, cfg.replay, cfg.ttd)
 
     def _grow(self, which: int) -> None:
         if which == G_FLAGS:
@@ -416,6 +428,7 @@ class CompiledSession:
             st.phase = "greedy" if ls[S_MODE] in (M_GREEDY_BEGIN, M_GREEDY) else "explore"
         else:
             st.phase = "ttd"
+        st.extra.update(compiled_replay.stats(self._rep))
         lr = self.learner
         lr._last_state = None if ls[S_LAST] < 0 else int(ls[S_LAST])
 
