@@ -90,7 +90,7 @@ def _config_digest(algo: str, params, sets: dict) -> str:
 
     cfg = load_learning_config(params, dict(sets, algo=algo))
     doc = dataclasses.asdict(cfg)
-    if not cfg.replay.buffer_steps:
+    if not cfg.replay.used_by(cfg.algo).buffer_steps:
         doc.pop("replay")  # experience replay off: rows cached before the option still match
     h = hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode())
     som = resolve_som(cfg.som)

@@ -55,6 +55,7 @@ def _cfg(backend: str, algo: str = "rlga", steps: int = 600, every: int = 10**7,
         "learning.backend": backend,
         "convergence.budget_minutes": steps * 0.3 / 60.0,
         "convergence.check_every_steps": every,
+        "replay.buffer_steps": 0,  # the loop's other parts; replay has tests of its own (test_compiled_replay.py)
         **extra,
     }
     return load_task_config("wall_following", ["manual"], over)

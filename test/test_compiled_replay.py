@@ -34,7 +34,13 @@ from rlga_ros.core.learning import build_run  # noqa: E402
 from rlga_ros.core.replay import ReplayBuffer  # noqa: E402
 from rlga_ros.core.ttd import replay as ttd_replay  # noqa: E402
 
-ON = {"replay.buffer_steps": 400, "replay.segment_steps": 30, "replay.every_steps": 50, "replay.segments": 6}
+ON = {
+    "replay.learners": "both",
+    "replay.buffer_steps": 400,
+    "replay.segment_steps": 30,
+    "replay.every_steps": 50,
+    "replay.segments": 6,
+}
 #: every held segment replayed in every burst: the set replayed is fixed, whatever the generator draws
 EVERY_SEGMENT = {**ON, "replay.segments": 100000, "replay.prioritise_failures": 0.0}
 
@@ -230,7 +236,7 @@ def test_replay_off_in_the_compiled_loop_is_the_run_of_before(algo):
     """buffer_steps 0, whatever the other replay keys: the default compiled run (the kernel never draws)."""
     (ra, _), (rb, _) = (
         _learn(_cfg("compiled", algo=algo, steps=1200, **extra), 6)
-        for extra in ({}, {"replay.segments": 3, "replay.lam": 0.0, "replay.every_steps": 7})
+        for extra in ({}, {"replay.buffer_steps": 0, "replay.segments": 3, "replay.lam": 0.0, "replay.every_steps": 7})
     )
     assert np.array_equal(ra.learner.q, rb.learner.q) and ra.run_id == rb.run_id
 
@@ -243,7 +249,7 @@ def test_the_compiled_loop_takes_replay_and_still_keeps_no_checkpoints(tmp_path,
 
     for algo in ("rlga", "ttd"):
         refuse_unsupported(_cfg("compiled", algo=algo, **ON))
-    sets = ["--set", "learning.backend=compiled", "--set", "replay.buffer_steps=600"]
+    sets = ["--set", "learning.backend=compiled", "--set", "replay.buffer_steps=600", "--set", "replay.learners=both"]
     out = tmp_path / "c"
     base = ["learn", "--budget-minutes", "2", "--no-plot", "--seed", "2", "--out", str(out), *sets]
     assert main([*base, "--checkpoint-every", "100"]) == 2

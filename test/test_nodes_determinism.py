@@ -42,19 +42,19 @@ def _headless_twin(out, files, overrides):
     return art, run
 
 
-REPLAY = {"buffer_steps": 2000, "segment_steps": 40, "every_steps": 100, "segments": 6}
+REPLAY_OFF = {"buffer_steps": 0, "segments": 6}  # replay is on by default for the RL-GA: this turns it off
 
 
-@pytest.mark.parametrize("layout, replay", [("single_topic", False), ("scan", False), ("single_topic", True)])
+@pytest.mark.parametrize("layout, replay", [("single_topic", True), ("scan", True), ("single_topic", False)])
 def test_lockstep_graph_matches_headless(tmp_path, run_node, som_file, layout, replay):
-    """Also with the ring as one LaserScan per cycle (sonar_layout scan), and with experience replay on
-    (``replay.*``: off-line bursts between commands): the same Q-table."""
+    """Also with the ring as one LaserScan per cycle (sonar_layout scan), with experience replay (the RL-GA's
+    default, ``replay.*``: off-line bursts between commands) and without it: the same Q-table."""
     params = tmp_path / "params.yaml"
     params.write_text(
         "/**:\n  ros__parameters:\n"
         f"    som: {som_file}\n    sonar_layout: {layout}\n"
         f"    convergence:\n      budget_minutes: {BUDGET_MIN}\n      check_every_steps: 200\n"
-        + ("    replay:\n" + "".join(f"      {k}: {v}\n" for k, v in REPLAY.items()) if replay else "")
+        + ("" if replay else "    replay:\n" + "".join(f"      {k}: {v}\n" for k, v in REPLAY_OFF.items()))
     )
     out = tmp_path / "out"
     log = _launch_learn(run_node, out, params)
@@ -63,8 +63,8 @@ def test_lockstep_graph_matches_headless(tmp_path, run_node, som_file, layout, r
     sys.stdout.write(f"\nlock-step graph ({layout}): {rate.group(1)} cycles at {rate.group(2)} cycles/s\n")
 
     sets = {"som": som_file, "convergence.budget_minutes": BUDGET_MIN, "convergence.check_every_steps": 200}
-    if replay:
-        sets.update({f"replay.{k}": v for k, v in REPLAY.items()})
+    if not replay:
+        sets.update({f"replay.{k}": v for k, v in REPLAY_OFF.items()})
     art, run = _headless_twin(out, [], sets)
     assert (run.learner.replay_buffer is not None and run.learner.replay_buffer.bursts >= 5) == replay
     assert np.array_equal(art.arrays["transition_counts"], run.learner.transitions.counts)

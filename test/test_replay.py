@@ -14,7 +14,13 @@ from rlga_ros.core import checkpoint
 from rlga_ros.core.config import ConfigError, ReplayParams, TTDParams, load_learning_config
 from rlga_ros.core.replay import ReplayBuffer
 
-ON = {"replay.buffer_steps": 2000, "replay.segment_steps": 40, "replay.every_steps": 100, "replay.segments": 6}
+ON = {
+    "replay.learners": "both",
+    "replay.buffer_steps": 2000,
+    "replay.segment_steps": 40,
+    "replay.every_steps": 100,
+    "replay.segments": 6,
+}
 
 
 def _buffer(**kw) -> ReplayBuffer:
@@ -137,7 +143,7 @@ def test_off_is_the_run_of_before_and_on_changes_it(algo):
     default; on: another Q-table."""
     from rlga_ros.core.learning import build_run
 
-    base = {"algo": algo, "convergence.budget_minutes": 2}
+    base = {"algo": algo, "convergence.budget_minutes": 2, "replay.buffer_steps": 0}
     runs = [
         build_run(load_learning_config([], {**base, **sets}), 5)
         for sets in ({}, {"replay.segments": 3, "replay.lam": 0.5}, ON)
@@ -151,7 +157,9 @@ def test_off_is_the_run_of_before_and_on_changes_it(algo):
     from rlga_ros.compare import _config_digest  # rlga compare's row cache: off rows are the rows of before
 
     assert (
-        _config_digest(algo, [], {}) == _config_digest(algo, [], {"replay.segments": 3}) != _config_digest(algo, [], ON)
+        _config_digest(algo, [], {"replay.buffer_steps": 0})
+        == _config_digest(algo, [], {"replay.buffer_steps": 0, "replay.segments": 3})
+        != _config_digest(algo, [], ON)
     )
 
 
@@ -186,3 +194,36 @@ def test_resume_with_replay_rebuilds_the_buffer_bit_for_bit(tmp_path):
     (tmp_path / checkpoint.NAME).write_text(json.dumps(doc))
     with pytest.raises(checkpoint.CheckpointError, match="learner.replay_buffer"):
         checkpoint.resume(tmp_path)
+
+
+def test_the_default_replays_for_the_rlga_and_not_for_ttd():
+    """The measured default (docs/LEARNING.md, "Experience replay"): the RL-GA replays 6000 steps with λ 0.8,
+    the TTD baseline does not (it learnt no better with it); ``replay.learners`` says who replays."""
+    from rlga_ros.compare import _config_digest
+    from rlga_ros.core.learning import build_run
+
+    def run(algo, **sets):
+        r = build_run(load_learning_config([], {"algo": algo, "convergence.budget_minutes": 2, **sets}), 5)
+        r.run()
+        return r
+
+    rlga, rlga_explicit, rlga_off = (
+        run("rlga"),
+        run("rlga", **{"replay.buffer_steps": 6000, "replay.lam": 0.8}),
+        run("rlga", **{"replay.learners": "ttd"}),
+    )
+    assert rlga.learner.replay_buffer is not None and rlga.learner.replay_buffer.bursts > 0
+    assert np.array_equal(rlga.learner.q, rlga_explicit.learner.q) and rlga.run_id == rlga_explicit.run_id
+    assert rlga_off.learner.replay_buffer is None and not np.array_equal(rlga.learner.q, rlga_off.learner.q)
+    assert rlga_off.run_id == run("rlga", **{"replay.buffer_steps": 0}).run_id
+
+    ttd, ttd_off, ttd_on = (
+        run("ttd"),
+        run("ttd", **{"replay.buffer_steps": 0}),
+        run("ttd", **{"replay.learners": "both"}),
+    )
+    assert ttd.learner.replay_buffer is None and ttd.run_id == ttd_off.run_id
+    assert np.array_equal(ttd.learner.q, ttd_off.learner.q)
+    assert ttd_on.learner.replay_buffer is not None and not np.array_equal(ttd.learner.q, ttd_on.learner.q)
+    assert _config_digest("ttd", [], {}) == _config_digest("ttd", [], {"replay.buffer_steps": 0})
+    assert _config_digest("rlga", [], {}) != _config_digest("rlga", [], {"replay.buffer_steps": 0})

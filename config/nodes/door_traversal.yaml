@@ -8,6 +8,8 @@
     task: door_traversal
     train_map: door_100
     som: door_traversal
+    replay:
+      buffer_steps: 0   # the task preset's: replay was measured for wall following only
     convergence:
       test_map: door_90
       rule: attempts

@@ -15,3 +15,7 @@ som: door_traversal
 convergence:
   test_map: door_90
   rule: attempts
+# Experience replay (on by default for the RL-GA in wall following, where it was measured to help) stays
+# off here: it was not measured for door traversal. To try it: --set replay.buffer_steps=6000.
+replay:
+  buffer_steps: 0

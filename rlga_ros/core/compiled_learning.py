@@ -199,7 +199,7 @@ class CompiledSession:
         self._rng_state = None
         self._active = np.zeros(lr.n_states, np.bool_)
         #: experience replay's buffer in the kernel (:mod:`.compiled_replay`; a dummy when off)
-        self._rep = compiled_replay.make_state(cfg.replay, self.lp, m, learning_kernels.ttd_powers)
+        self._rep = compiled_replay.make_state(cfg.replay.used_by(cfg.algo), self.lp, m, learning_kernels.ttd_powers)
         self._m = m
         if algo:
             from . import genetic_kernels
@@ -299,7 +299,7 @@ class CompiledSession:
     def replay_buffer(self):
         """The kernel's experience replay buffer as a :class:`~.replay.ReplayBuffer` (None when off)."""
         cfg = self._cfg
-        return compiled_replay.to_buffer(self._rep, cfg.replay, cfg.ttd)
+        return compiled_replay.to_buffer(self._rep, cfg.replay.used_by(cfg.algo), cfg.ttd)
 
     def _grow(self, which: int) -> None:
         if which == G_FLAGS:

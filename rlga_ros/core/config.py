@@ -158,14 +158,22 @@ class BaselineParams:
 
 @dataclass(frozen=True)
 class ReplayParams:
-    """Experience replay (Lin 1992) for both learners: recent trajectory segments replayed off-line through
-    TTD(λ,m) (:mod:`.replay`; docs/LEARNING.md). Off (``buffer_steps: 0``) by default."""
+    """Experience replay (Lin 1992): recent trajectory segments replayed off-line through TTD(λ,m)
+    (:mod:`.replay`; docs/LEARNING.md, "Experience replay"). On for the RL-GA by default, off for the TTD
+    baseline (``learners``): measured, it helps the first (25/100 certified against 11/100 on fresh seeds,
+    Fisher p = 0.016) and not the second (12/100 against 16/100). ``buffer_steps: 0`` turns it off."""
 
     buffer_steps: int = param(
-        0,
-        "robot steps of recent experience kept for off-line replay, oldest segments dropped first; 0 = no replay",
+        6000,
+        "robot steps of recent experience kept for off-line replay (the last 30 robot-minutes), oldest "
+        "segments dropped first; 0 = no replay for any learner",
         0,
         10**7,
+    )
+    learners: str = param(
+        "rlga",
+        "which learners replay: the RL-GA only (the measured default), the TTD baseline only, or both",
+        choices=("rlga", "ttd", "both"),
     )
     segment_steps: int = param(
         50, "a trajectory is kept in segments of at most this many steps (each replayed whole)", 1, 100000
@@ -186,6 +194,13 @@ class ReplayParams:
         0.0,
         1.0,
     )
+
+    def used_by(self, algo: str) -> "ReplayParams":
+        """These parameters as learner ``algo`` uses them: ``buffer_steps`` 0 (off) unless ``algo`` is one
+        of ``learners``. Every place that builds a buffer or keys a run on replay goes through this."""
+        if self.buffer_steps and self.learners in (algo, "both"):
+            return self
+        return dataclasses.replace(self, buffer_steps=0)
 
 
 @dataclass(frozen=True)

@@ -49,9 +49,9 @@ def seeds(seed: int) -> tuple[int, int, int]:
 
 def make_learner(cfg: LearningConfig, n_states: int, n_actions: int, task: Task, rng: np.random.Generator) -> Learner:
     if cfg.algo == "rlga":
-        return RLGALearner(n_states, n_actions, task, cfg.ttd, cfg.rlga, rng, cfg.replay)
+        return RLGALearner(n_states, n_actions, task, cfg.ttd, cfg.rlga, rng, cfg.replay.used_by(cfg.algo))
     if cfg.algo == "ttd":
-        return TTDLearner(n_states, n_actions, task, cfg.ttd, cfg.baseline, rng, cfg.replay)
+        return TTDLearner(n_states, n_actions, task, cfg.ttd, cfg.baseline, rng, cfg.replay.used_by(cfg.algo))
     raise ValueError(f"unknown algo {cfg.algo!r}")
 
 
@@ -89,7 +89,7 @@ class LearningRun:
             config = to_mapping(self.cfg)
             if self.cfg.learning.backend == "reference":
                 config.pop("learning", None)  # the default loop: run ids from before the switch still hold
-            if not self.cfg.replay.buffer_steps:
+            if not self.cfg.replay.used_by(self.cfg.algo).buffer_steps:
                 config.pop("replay", None)  # replay off: run ids from before the option still hold
             doc = json.dumps(
                 {"config": config, "seed": self.seed, "som_sha256": artifacts.sha256(self.som_path)},
