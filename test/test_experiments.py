@@ -73,9 +73,28 @@ def test_aggregate_has_every_pair_of_strategies():
     rows = [_row(k, s, 10.0 * s + i, s < 3) for i, k in enumerate(ex.STRATEGIES) for s in (1, 2, 3)]
     agg = ex.aggregate_table1(rows, 120.0)
     assert list(agg["strategies"]) == list(ex.STRATEGIES)
-    assert len(agg["tests"]) == 6
+    n = len(ex.STRATEGIES)
+    assert len(agg["tests"]) == n * (n - 1) // 2
     md = ex.table1_markdown(agg)
     assert "rlga-optimised" in md and "Mann–Whitney" in md
+
+
+def test_the_papers_rows_learn_without_replay_and_the_defaults_row_with_it():
+    """Table I reproduces the paper's algorithms (no experience replay) and shows rlga learn's default beside
+    them; a --set of the command still reaches every row."""
+    from rlga_ros.core.config import load_task_config
+
+    specs = {sp["label"]: sp for sp in ex.make_specs(list(ex.STRATEGIES), [1], 120.0, 0, 0, {"ttd.m": 25})}
+
+    def replay(label):
+        sp = specs[label]
+        cfg = load_task_config("wall_following", sp["params"], {**sp["sets"], "algo": sp["algo"]})
+        assert cfg.ttd.m == 25
+        return cfg.replay.used_by(cfg.algo).buffer_steps
+
+    assert [replay(k) for k in ("ttd-manual", "ttd-optimised", "rlga-manual", "rlga-optimised")] == [0, 0, 0, 0]
+    assert replay("rlga-manual-replay") == 6000
+    assert specs["rlga-manual"]["config"] != specs["rlga-manual-replay"]["config"]
 
 
 @pytest.fixture(scope="module")

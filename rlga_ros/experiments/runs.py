@@ -12,11 +12,15 @@ import numpy as np
 
 WINDOW_MIN = 4.7  # paper Fig. 7
 CHI_SEED = 7_777  # simulator seed of the greedy runs that estimate χ (the same for every policy)
-STRATEGIES = {  # label: (algo, parameter file in config/params) — the rows of Table I
-    "ttd-manual": ("ttd", "manual"),
-    "ttd-optimised": ("ttd", "optimised"),
-    "rlga-manual": ("rlga", "manual"),
-    "rlga-optimised": ("rlga", "optimised"),
+#: the paper's algorithms have no experience replay; the product's RL-GA default has (docs/LEARNING.md,
+#: "Experience replay"): its row sits beside the paper's, learnt from the same seeds
+PAPER = {"replay.buffer_steps": 0}
+STRATEGIES = {  # label: (algo, parameter file in config/params, settings under the command's --set) — Table I's rows
+    "ttd-manual": ("ttd", "manual", PAPER),
+    "ttd-optimised": ("ttd", "optimised", PAPER),
+    "rlga-manual": ("rlga", "manual", PAPER),
+    "rlga-optimised": ("rlga", "optimised", PAPER),
+    "rlga-manual-replay": ("rlga", "manual", {}),  # rlga learn's default
 }
 ROW_FORMAT = 3  # bump when run_job's row gains fields: cached rows of older formats are learnt again
 
@@ -137,8 +141,9 @@ def make_specs(
 ) -> list[dict]:
     out = []
     for label in labels:
-        algo, params = STRATEGIES[label.removeprefix("door-")]
-        fingerprint = config_fingerprint(task, params, sets)
+        algo, params, own = STRATEGIES[label.removeprefix("door-")]
+        run_sets = {**own, **(sets or {})}
+        fingerprint = config_fingerprint(task, params, run_sets)
         for s in seeds:
             out.append(
                 {
@@ -150,7 +155,7 @@ def make_specs(
                     "budget": float(budget),
                     "rejudge": rejudge,
                     "chi_steps": chi_steps,
-                    "sets": dict(sets or {}),
+                    "sets": run_sets,
                     "config": fingerprint,
                     "row_format": ROW_FORMAT,
                 }
