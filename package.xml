@@ -23,6 +23,9 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <!-- optional: the sim publishes /tf and /tf_static live when it is importable -->
   <exec_depend>tf2_msgs</exec_depend>
+  <!-- launch/*.launch.py (ros2 launch rlga_ros ...): rlga_ros/launch_files.py builds their description -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
