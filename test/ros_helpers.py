@@ -263,3 +263,33 @@ def inet_sockets(pid: int) -> list[tuple[str, str, int]]:
             raw = b"".join(raw[i : i + 4][::-1] for i in range(0, len(raw), 4))
             out.append((proto, str(ipaddress.ip_address(raw)), int(hexport, 16)))
     return out
+
+
+def recorded_learn_run(
+    tmp: Path,
+    domain_id: int,
+    som_file: str,
+    budget_minutes: float,
+    params: str = "",
+    args: Sequence[str] = (),
+    timeout: float = 280.0,
+) -> subprocess.Popen:
+    """``rlga launch learn --seed 3 --record`` of a short lock-step run (the budget ends it), in ``tmp``:
+    parameters ``tmp/params.yaml`` (the suite's ``som_file``, ``budget_minutes``, and ``params``: more
+    lines of ``ros__parameters``, indented 4), artefacts ``tmp/out``, bag ``tmp/bag``, log
+    ``tmp/launch.log``; ``args``: more ``rlga launch`` options. Returns the ended process (its
+    ``returncode``, ``read_log()``); the process group is stopped whatever happens (a ``timeout`` in s,
+    no speed bound: it raises ``subprocess.TimeoutExpired``)."""
+    tmp = Path(tmp)
+    (tmp / "params.yaml").write_text(
+        f"/**:\n  ros__parameters:\n    som: {som_file}\n{params}"
+        f"    convergence:\n      budget_minutes: {budget_minutes}\n"
+    )
+    cli = [sys.executable, "-m", "rlga_ros.cli", "launch", "learn", "--seed", "3", *args]
+    cli += ["--params-file", str(tmp / "params.yaml"), "--out", str(tmp / "out"), "--record", str(tmp / "bag")]
+    proc = start_process(cli, subprocess_env(domain_id), tmp / "launch.log")
+    try:
+        proc.wait(timeout=timeout)
+    finally:
+        stop_process(proc, grace=20)
+    return proc

@@ -128,38 +128,9 @@ def test_recorder_refuses_an_existing_bag(tmp_path, run_node):
 @pytest.fixture(scope="module")
 def recorded_run(tmp_path_factory, domain_allocator, som_file):
     """`rlga launch learn --record` of a 2 robot-minute lock-step run: (bag, artefact dir, launcher log)."""
-    import subprocess
-
     tmp = tmp_path_factory.mktemp("recorded")
-    params = tmp / "params.yaml"
-    params.write_text(f"/**:\n  ros__parameters:\n    som: {som_file}\n    convergence:\n      budget_minutes: 2.0\n")
-    env = ros_helpers.subprocess_env(domain_allocator.next())
-    log = tmp / "launch.log"
-    proc = ros_helpers.start_process(
-        [
-            sys.executable,
-            "-m",
-            "rlga_ros.cli",
-            "launch",
-            "learn",
-            "--seed",
-            "3",
-            "--params-file",
-            str(params),
-            "--out",
-            str(tmp / "out"),
-            "--record",
-            str(tmp / "bag"),
-        ],
-        env,
-        log,
-    )
-    try:
-        code = proc.wait(timeout=280)  # no speed bound: only under pytest's 300 s per test
-    except subprocess.TimeoutExpired:
-        ros_helpers.stop_process(proc, grace=20)
-        raise
-    assert code == 3, proc.read_log()  # 2 robot-minutes: the budget ends it, not converged
+    proc = ros_helpers.recorded_learn_run(tmp, domain_allocator.next(), som_file, budget_minutes=2.0)
+    assert proc.returncode == 3, proc.read_log()  # 2 robot-minutes: the budget ends it, not converged
     return tmp / "bag", tmp / "out", proc.read_log()
 
 

@@ -48,35 +48,10 @@ def test_recorded_scan_run_learns_offline_as_online(tmp_path, ros_domain_id, som
     from rlga_ros import bags
     from rlga_ros.core import artifacts
 
-    params = tmp_path / "params.yaml"
-    params.write_text(
-        f"/**:\n  ros__parameters:\n    som: {som_file}\n    sonar_layout: scan\n"
-        "    convergence:\n      budget_minutes: 2.0\n"
+    proc = ros_helpers.recorded_learn_run(
+        tmp_path, ros_domain_id, som_file, budget_minutes=2.0, params="    sonar_layout: scan\n"
     )
-    env = ros_helpers.subprocess_env(ros_domain_id)
-    proc = ros_helpers.start_process(
-        [
-            sys.executable,
-            "-m",
-            "rlga_ros.cli",
-            "launch",
-            "learn",
-            "--seed",
-            "3",
-            "--params-file",
-            str(params),
-            "--out",
-            str(tmp_path / "out"),
-            "--record",
-            str(tmp_path / "bag"),
-        ],
-        env,
-        tmp_path / "launch.log",
-    )
-    try:
-        assert proc.wait(timeout=280) == 3, proc.read_log()
-    finally:
-        ros_helpers.stop_process(proc, grace=20)
+    assert proc.returncode == 3, proc.read_log()
     info = {t["topic"]: t for t in bags.bag_info(tmp_path / "bag")["topics"]}
     assert info["/sonar_scan"]["type"] == "sensor_msgs/msg/LaserScan" and "/sonar" not in info
     assert info["/sonar_scan"]["count"] >= 400 and info["/sonar_scan"]["count"] == info["/odom"]["count"]

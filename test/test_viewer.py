@@ -158,34 +158,10 @@ def test_namespaced_graph_prefixes_every_frame_and_still_learns(tmp_path, ros_do
     /tf_static and /tf place every reading in robot1/odom."""
     from rlga_ros.bags import view as bagview
 
-    params = tmp_path / "p.yaml"
-    params.write_text(f"/**:\n  ros__parameters:\n    som: {som_file}\n    convergence:\n      budget_minutes: 1.0\n")
-    env = ros_helpers.subprocess_env(ros_domain_id)
-    proc = ros_helpers.start_process(
-        [
-            sys.executable,
-            "-m",
-            "rlga_ros.cli",
-            "launch",
-            "learn",
-            "--seed",
-            "3",
-            "--ns",
-            "robot1",
-            "--params-file",
-            str(params),
-            "--out",
-            str(tmp_path / "out"),
-            "--record",
-            str(tmp_path / "bag"),
-        ],
-        env,
-        tmp_path / "launch.log",
+    proc = ros_helpers.recorded_learn_run(
+        tmp_path, ros_domain_id, som_file, budget_minutes=1.0, args=["--ns", "robot1"], timeout=120
     )
-    try:
-        assert proc.wait(timeout=120) == 3, proc.read_log()  # 1 robot-minute: the budget ends it
-    finally:
-        ros_helpers.stop_process(proc, grace=20)
+    assert proc.returncode == 3, proc.read_log()  # 1 robot-minute: the budget ends it
     metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
     assert metrics["learning_steps"] == 200 and metrics["ros"]["dropped_cycles"] == 0
     rep = bagview.tf_report(tmp_path / "bag", root="robot1/odom")
