@@ -157,8 +157,19 @@ def clock_args(node: str, sim_time: list[str]) -> list[str]:
     return sim_time if node in SIM_CLOCK_READERS else []
 
 
-def node_commands(args) -> dict[str, list[str]]:
-    """argv per node for ``args`` (an argparse namespace from :func:`add_arguments`)."""
+def resumed_checkpoint(args) -> dict | None:
+    """The checkpoint document that ``learn --resume DIR`` continues (None for anything else)."""
+    resume = getattr(args, "resume", None) if args.scenario == "learn" else None
+    if not resume:
+        return None
+    from .core import checkpoint
+
+    return checkpoint.read(resume)
+
+
+def node_commands(args, resumed: dict | None = None) -> dict[str, list[str]]:
+    """argv per node for ``args`` (an argparse namespace from :func:`add_arguments`); ``resumed``: the
+    checkpoint of ``--resume`` when the caller has read it already (else it is read here)."""
     from .core.learning import seeds
 
     scenario = args.scenario
@@ -181,9 +192,7 @@ def node_commands(args) -> dict[str, list[str]]:
     train_map = args.map or _param_from_files(args.params_file, "train_map")
     resume = getattr(args, "resume", None) if scenario == "learn" else None
     if resume:
-        from .core import checkpoint
-
-        doc = checkpoint.read(resume)
+        doc = resumed if resumed is not None else resumed_checkpoint(args)
         if args.seed not in (1, doc["seed"]) or (args.out and Path(args.out).resolve() != Path(resume).resolve()):
             raise UsageError(
                 f"--resume {resume}: the seed ({doc['seed']}) and directory come from the checkpoint; drop --seed/--out"
@@ -421,15 +430,13 @@ def _unclean(children: list[Child]) -> list[str]:
 
 
 def run(args, out=sys.stdout) -> int:
-    resume = getattr(args, "resume", None) if args.scenario == "learn" else None
-    if resume:
+    doc = resumed_checkpoint(args)
+    if doc is not None and doc.get("finished"):  # as `rlga learn --resume`: the learning verdict, no graph started
         from .core import checkpoint
 
-        doc = checkpoint.read(resume)
-        if doc.get("finished"):  # as `rlga learn --resume`: the learning verdict, no graph started
-            print(f"[launch] {checkpoint.finished_note(resume, doc)}", flush=True)
-            return ec.learning(bool(doc.get("converged")))
-    cmds = node_commands(args)
+        print(f"[launch] {checkpoint.finished_note(args.resume, doc)}", flush=True)
+        return ec.learning(bool(doc.get("converged")))
+    cmds = node_commands(args, doc)
     env = launch_env(args.domain_id)
     main = "learner" if args.scenario == "learn" else None
     print(

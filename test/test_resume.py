@@ -398,3 +398,39 @@ def test_launch_resume_of_a_finished_run_gives_its_verdict_without_a_graph(tmp_p
     graph = capsys.readouterr().out
     assert "nothing to resume" in graph and "[launch] learn" not in graph, graph
     assert headless.strip() in graph
+
+
+def test_launch_resume_reads_the_checkpoint_once(tmp_path, monkeypatch, domain_allocator):
+    """`rlga launch learn --resume DIR` reads DIR's checkpoint once: the finished check and the nodes'
+    arguments (seed 7 and DIR from it, the sim re-executing it) come from the same document."""
+    import argparse
+
+    from rlga_ros import launcher
+
+    doc = {"format": checkpoint.FORMAT, "version": checkpoint.VERSION, "config": {}, "seed": 7, "commands": 5}
+    doc.update(digest={}, som_sha256="0" * 64, finished=False)
+    (tmp_path / checkpoint.NAME).write_text(json.dumps(doc))
+    reads, started = [], []
+    real_read = checkpoint.read
+
+    def counted(directory):
+        reads.append(directory)
+        return real_read(directory)
+
+    class Started(Exception):
+        pass
+
+    def spawn(cmds, *_args, **_kw):
+        started.append(cmds)
+        raise Started
+
+    monkeypatch.setattr(checkpoint, "read", counted)
+    monkeypatch.setattr(launcher, "spawn", spawn)
+    p = argparse.ArgumentParser()
+    launcher.add_arguments(p)
+    with pytest.raises(Started):
+        launcher.run(p.parse_args(["learn", "--resume", str(tmp_path), "--domain-id", str(domain_allocator.next())]))
+    assert len(reads) == 1, reads
+    (cmds,) = started
+    assert "seed:=7" in cmds["learner"] and f"out_dir:={tmp_path.resolve()}" in cmds["learner"]
+    assert f"resume:={tmp_path.resolve()}" in cmds["sim"]
