@@ -68,27 +68,38 @@ def fresh_retest(
     return out
 
 
-def _job_key(job: tuple) -> list:
+def _job_key(job: tuple, cfg=None) -> list:
     """What a cached row must have been learnt from: the job and a digest of its whole resolved
     configuration and encoder, so a changed default or parameter file relearns the row instead of
-    reusing one learnt under the old values (a code change is not detected: use a new --out)."""
+    reusing one learnt under the old values (a code change is not detected: use a new --out).
+    ``cfg``: the job's configuration when the caller has resolved it already (:func:`job_config`)."""
     label, algo, seed, params, sets, rounds, maps, *unit = job
     key = [label, algo, seed, [str(p) for p in params], sorted(sets.items()), rounds, list(maps)]
     if unit and unit[0] != "run":
         key.append(unit[0])
-    key.append(_config_digest(algo, params, sets))
+    key.append(_digest(cfg if cfg is not None else job_config(job)))
     return json.loads(json.dumps(key))
 
 
+def job_config(job: tuple):
+    """The resolved LearningConfig of a job (its parameter files, then its overrides and algorithm)."""
+    from .core.config import load_learning_config
+
+    _label, algo, _seed, params, sets, *_ = job
+    return load_learning_config(params, dict(sets, algo=algo))
+
+
 def _config_digest(algo: str, params, sets: dict) -> str:
+    return _digest(job_config(("", algo, 0, params, sets)))
+
+
+def _digest(cfg) -> str:
     import dataclasses
     import hashlib
 
     from .core import artifacts
-    from .core.config import load_learning_config
     from .core.learning import resolve_som
 
-    cfg = load_learning_config(params, dict(sets, algo=algo))
     doc = dataclasses.asdict(cfg)
     if not cfg.replay.buffer_steps:
         doc.pop("replay")  # experience replay off: rows cached before the option still match
@@ -103,12 +114,11 @@ def one_job(job: tuple) -> dict:
     """(label, algo, seed, params, sets, rounds, maps[, unit]) → one row."""
     label, algo, seed, params, sets, rounds, maps, *unit = job
     unit = unit[0] if unit else "run"
-    from .core.config import load_learning_config
     from .core.learning import build_run
     from .core.maps import load_map
     from .core.tasks import make_task
 
-    cfg = load_learning_config(params, dict(sets, algo=algo))
+    cfg = job_config(job)
     run = build_run(cfg, seed)
     t0, c0 = time.perf_counter(), time.process_time()
     res = run.run()
@@ -122,7 +132,7 @@ def one_job(job: tuple) -> dict:
         )
     st = run.learner.stats
     return {
-        "job": _job_key(job),
+        "job": _job_key(job, cfg),
         "label": label,
         "algo": algo,
         "seed": seed,
@@ -246,11 +256,14 @@ def main(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0, rows, todo = time.perf_counter(), [], []
+    configs: dict[str, object] = {}  # a variant's configuration is the same for all its seeds: resolved once
     for job in jobs:  # a row learnt before with the very same job is reused
         f = out / f"{job[0]}-seed{job[2]}.json"
         if f.exists():
             r = json.loads(f.read_text())
-            if r.get("job") == _job_key(job):
+            if job[0] not in configs:
+                configs[job[0]] = job_config(job)
+            if r.get("job") == _job_key(job, configs[job[0]]):
                 rows.append(r)
                 continue
         todo.append(job)

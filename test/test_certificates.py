@@ -188,6 +188,51 @@ def test_compare_cache_key_follows_the_resolved_configuration(tmp_path):
     assert _job_key(job) != key
 
 
+def test_compare_resolves_each_configuration_once(tmp_path, monkeypatch, capsys):
+    """`rlga compare` resolves a variant's configuration once for all its seeds (here every row is cached),
+    and a run once for both learning and its row's cache key."""
+    import argparse
+    import json
+    import types
+
+    from rlga_ros import compare
+    from rlga_ros.core import config, learning
+
+    calls = []
+
+    def counted(params, sets):
+        calls.append(sets)
+        return load_learning_config(params, sets)
+
+    monkeypatch.setattr(config, "load_learning_config", counted)
+    stats = types.SimpleNamespace(local_problems=0, unsolved=0, generations=0)
+    fake = types.SimpleNamespace(
+        run=lambda: types.SimpleNamespace(converged=True, learning_minutes=3.0, checks=[1]),
+        learner=types.SimpleNamespace(greedy=lambda: [0, 1], stats=stats),
+    )
+    monkeypatch.setattr(learning, "build_run", lambda cfg, seed: fake)
+    job = ("a", "rlga", 1, ["manual"], {"convergence.rounds": 2}, 1, [], "run")
+    row = compare.one_job(job)
+    assert len(calls) == 1 and row["converged"] and row["policy"] == [0, 1]
+    assert row["job"] == compare._job_key(job)
+
+    params = [str(config.task_preset("wall_following")), "manual"]
+    variants = {"a": {}, "b": {"convergence.rounds": 3}}
+    for lab, sets in variants.items():
+        for s in (1, 2, 3):
+            j = (lab, "rlga", s, params, dict(sets, **{"convergence.budget_minutes": 120.0}), 1, ["test"], "run")
+            cached = {"job": compare._job_key(j), "label": lab, "algo": "rlga", "seed": s, "converged": False}
+            cached.update(minutes=120.0, checks=0, cpu_seconds=0.0, fresh={"test": [[False]]})
+            (tmp_path / f"{lab}-seed{s}.json").write_text(json.dumps(cached))
+    calls.clear()
+    p = argparse.ArgumentParser()
+    compare.add_arguments(p)
+    argv = ["--variant", "a", "--variant", "b:convergence.rounds=3", "--seeds", "1..3", "--fresh-rounds", "1"]
+    assert compare.main(p.parse_args([*argv, "--jobs", "1", "--out", str(tmp_path)])) == 0
+    assert "6 runs (6 cached" in capsys.readouterr().out
+    assert [c.get("convergence.rounds") for c in calls] == [None, 3]
+
+
 def test_door_preset_and_the_graphs_door_params_judge_in_attempts():
     """Door traversal converges by the attempts rule by default — in the task preset (``rlga learn
     --task door_traversal``, ``rlga experiment door``) and in the node graph's params file, which the
