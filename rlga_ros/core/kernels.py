@@ -253,7 +253,7 @@ def motion_step(seg, fp, ip, st, nrm, pen, v, w):
                     bx -= nrm[j, 0] * dj
                     by -= nrm[j, 1] * dj
     if abs(th) > 2.0 * _TWO_PI:
-        th = th - _TWO_PI * np.round(th / _TWO_PI)
+        th = th - _TWO_PI * np.rint(th / _TWO_PI)  # np.round(x) is np.rint(x): numba compiles round_ndigits for it
     st[0], st[1], st[2], st[3], st[4], st[5] = x, y, th, bx, by, cnt
     return touched
 

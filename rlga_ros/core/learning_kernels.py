@@ -401,7 +401,10 @@ def learn_loop(
                 for i in range(lo, gn):
                     locked[gs[i]] = False
                     focus[gs[i]] = True
-                ls[S_LOCKED] = int(locked.sum())
+                n_locked = 0  # locked.sum() (an array method compiles a kernel of its own)
+                for i in range(locked.shape[0]):
+                    n_locked += 1 if locked[i] else 0
+                ls[S_LOCKED] = n_locked
                 start = max(0, first_bad - li[J_BACKTRACK])
                 lf[F_START], lf[F_START + 1], lf[F_START + 2] = gp[start, 0], gp[start, 1], gp[start, 2]
                 ls[S_TO_FAIL] = first_bad - start
