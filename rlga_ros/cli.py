@@ -171,8 +171,8 @@ def build_parser() -> argparse.ArgumentParser:
     learn_args(sp)
     sp.add_argument("--headless", action="store_true", help="skip the node graph, run the core in-process")
     sp.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID of the graph (default: env or derived)")
-    # the demo's seed is one that earns the certificate within its budget (37 robot-minutes); most seeds
-    # need longer than 180 minutes under the certified judge (docs/LEARNING.md)
+    # the demo's seed is one that earns the certificate well within its budget (61 robot-minutes with the
+    # RL-GA's default experience replay); about a third of the seeds earn it within 120 (docs/LEARNING.md)
     sp.set_defaults(seed=DEMO_SEED)
 
     sp = sub.add_parser("evaluate", help="run a saved greedy policy in a map")

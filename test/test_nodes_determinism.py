@@ -66,7 +66,8 @@ def test_lockstep_graph_matches_headless(tmp_path, run_node, som_file, layout, r
     if not replay:
         sets.update({f"replay.{k}": v for k, v in REPLAY_OFF.items()})
     art, run = _headless_twin(out, [], sets)
-    assert (run.learner.replay_buffer is not None and run.learner.replay_buffer.bursts >= 5) == replay
+    # the default replays every 200 steps: 3 bursts in these 600
+    assert (run.learner.replay_buffer is not None and run.learner.replay_buffer.bursts >= 2) == replay
     assert np.array_equal(art.arrays["transition_counts"], run.learner.transitions.counts)
     assert art.arrays["negative_flags"].tolist() == list(run.session.negative_flags)
 
