@@ -7,6 +7,7 @@ the assessment's own noise seeds), and the places where the failed runs stopped 
 policies, per 1 m cell, with the reason of the failure (too close ahead / too close right / too far).
 
     .venv/bin/python scripts/failure_places.py runs/compare-long480 --maps test,training --seeds 2
+    .venv/bin/python scripts/failure_places.py runs/compare --label replay --only-converged --maps test,eval_corners,eval_corridors,eval_curved,eval_office --seeds 10
 """
 
 from __future__ import annotations
@@ -34,14 +35,17 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--only-converged", action="store_true")
     ap.add_argument("--top", type=int, default=8)
+    ap.add_argument("--label", default="", help="only the rows of this variant (rlga compare's label)")
     args = ap.parse_args()
     t0, c0 = time.perf_counter(), time.process_time()
     rows = [json.loads(open(f).read()) for f in sorted(glob.glob(f"{args.dir}/*-seed*.json"))]
     rows = [r for r in rows if "policy" in r and (r["converged"] or not args.only_converged)]
+    rows = [r for r in rows if not args.label or r.get("label") == args.label]
     maps = args.maps.split(",")
     places = {m: collections.Counter() for m in maps}
     reasons = {m: collections.Counter() for m in maps}
     totals = {m: [0, 0] for m in maps}
+    starts = {m: collections.defaultdict(lambda: [0, 0]) for m in maps}  # per start, summed over policies
     for r in rows:
         sets = r.get("sets", r.get("config", {}))
         params = (r.get("spec") or {}).get("params", ["manual"])
@@ -52,6 +56,9 @@ def main() -> None:
             p = a.per_map()[m]
             totals[m][0] += p.k
             totals[m][1] += p.n
+            for i, sp in a.per_start(m).items():
+                starts[m][i][0] += sp.k
+                starts[m][i][1] += sp.n
             for cell, c in a.failure_places(m):
                 places[m][cell] += c
             for run in a.runs:
@@ -61,6 +68,7 @@ def main() -> None:
     for m in maps:
         k, n = totals[m]
         print(f"\n{m}: proper {k}/{n}; failures {n - k}, by reason {dict(reasons[m])}")
+        print("  per start: " + ", ".join(f"{i}: {a}/{b}" for i, (a, b) in sorted(starts[m].items())))
         for (x, y), c in places[m].most_common(args.top):
             print(f"  ({x:g}, {y:g}): {c} ({100 * c / max(n - k, 1):.0f} %)")
     print(f"\n{time.perf_counter() - t0:.0f} s wall, {time.process_time() - c0:.0f} s CPU")
