@@ -7,7 +7,8 @@ the assessment's own noise seeds), and the places where the failed runs stopped 
 policies, per 1 m cell, with the reason of the failure (too close ahead / too close right / too far).
 
     .venv/bin/python scripts/failure_places.py runs/compare-long480 --maps test,training --seeds 2
-    .venv/bin/python scripts/failure_places.py runs/compare --label replay --only-converged --maps test,eval_corners,eval_corridors,eval_curved,eval_office --seeds 10
+    .venv/bin/python scripts/failure_places.py runs/compare --label replay --only-converged --seeds 10 \
+        --maps test,eval_corners,eval_corridors,eval_curved,eval_office
 """
 
 from __future__ import annotations
