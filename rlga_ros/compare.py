@@ -236,6 +236,30 @@ def parse_variant(text: str) -> tuple[str, dict]:
     return name, parse_overrides([x for x in rest.split(",") if x]) if rest else {}
 
 
+def check_retest(params: list[str], maps_arg: str | None, unit: str) -> list[str]:
+    """The fresh re-test's maps (default: the task's own test map), refused before any learning if one
+    does not exist or does not suit the task (a door task needs a door map; attempts need an episodic task):
+    found after learning, the error would throw the learnt run away."""
+    from .core.config import load_learning_config
+    from .core.maps import MapError, load_map
+    from .core.tasks import make_task
+
+    cfg = load_learning_config(params, {})
+    maps = maps_arg.split(",") if maps_arg else [cfg.convergence.test_map]
+    for m in maps:
+        try:
+            world = load_map(m)
+            task = make_task(cfg.task, world, cfg)
+        except (MapError, ValueError) as e:
+            raise SystemExit(f"rlga compare: --maps {m}: {e}") from None
+        if unit == "attempt" and task.episode_steps is None:
+            raise SystemExit(
+                f"rlga compare: --fresh-unit attempt needs an episodic task (e.g. --task door_traversal), "
+                f"not {cfg.task}"
+            )
+    return maps
+
+
 def main(args) -> int:
     from .core.config import task_preset
     from .seeds import parse_range
@@ -245,8 +269,8 @@ def main(args) -> int:
     labels = [v[0] for v in variants]
     if len(set(labels)) != len(labels):
         raise SystemExit("rlga compare: variant names must differ")
-    maps = args.maps.split(",")
     params = [str(task_preset(args.task)), *(args.params or ["manual"])]
+    maps = check_retest(params, args.maps, args.fresh_unit)
     jobs = []
     for s in seeds:  # seed-major: every variant advances together (partial results compare)
         for lab, sets in variants:
@@ -327,7 +351,9 @@ def add_arguments(sp) -> None:
         help="what the re-test counts: 10-minute runs, or single attempts of an episodic task "
         "(door traversal), --fresh-rounds per start (default: %(default)s)",
     )
-    sp.add_argument("--maps", default="test", help="maps of the fresh re-test, comma separated (default: %(default)s)")
+    sp.add_argument(
+        "--maps", default=None, help="maps of the fresh re-test, comma separated (default: the task's test map)"
+    )
     sp.add_argument("--jobs", type=int, default=2, help="parallel processes (default: %(default)s)")
     from .backends import add_arguments as add_backend_arguments
 

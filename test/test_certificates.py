@@ -230,7 +230,8 @@ def test_compare_resolves_each_configuration_once(tmp_path, monkeypatch, capsys)
     argv = ["--variant", "a", "--variant", "b:convergence.rounds=3", "--seeds", "1..3", "--fresh-rounds", "1"]
     assert compare.main(p.parse_args([*argv, "--jobs", "1", "--out", str(tmp_path)])) == 0
     assert "6 runs (6 cached" in capsys.readouterr().out
-    assert [c.get("convergence.rounds") for c in calls] == [None, 3]
+    # one for the re-test's maps (the task's own settings, before any variant), then one per variant
+    assert calls[0] == {} and [c.get("convergence.rounds") for c in calls[1:]] == [None, 3]
 
 
 def test_door_preset_and_the_graphs_door_params_judge_in_attempts():
@@ -251,3 +252,31 @@ def test_door_preset_and_the_graphs_door_params_judge_in_attempts():
         assert getattr(graph.convergence, key) == getattr(preset.convergence, key), key
     # experience replay: measured (and on by default) for wall following only, off for doors in both
     assert graph.replay.buffer_steps == preset.replay.buffer_steps == 0
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--task", "door_traversal", "--maps", "test"], "--maps test: .*has no door"),
+        (["--maps", "test,nowhere"], "--maps nowhere: .*map file not found"),
+        (["--fresh-unit", "attempt"], "needs an episodic task"),
+    ],
+)
+def test_compare_refuses_a_retest_that_cannot_run_before_learning(tmp_path, monkeypatch, argv, message):
+    """A fresh re-test on a map that does not exist or does not suit the task used to fail after each run
+    had learnt (the run lost); now it is refused before any learning, naming the map."""
+    from rlga_ros import compare
+    from rlga_ros.cli import main as rlga
+
+    monkeypatch.setattr(compare, "one_job", lambda job: pytest.fail("learnt before checking the re-test"))
+    with pytest.raises(SystemExit, match=message):
+        rlga(["compare", "--variant", "a:", "--seeds", "1", "--jobs", "1", "--out", str(tmp_path), *argv])
+    assert not list(tmp_path.glob("*.json"))
+
+
+def test_compare_retests_in_the_tasks_own_test_map_by_default():
+    from rlga_ros.compare import check_retest
+    from rlga_ros.core.config import task_preset
+
+    assert check_retest([str(task_preset("door_traversal")), "manual"], None, "attempt") == ["door_90"]
+    assert check_retest([str(task_preset("wall_following")), "manual"], None, "run") == ["test"]
