@@ -9,6 +9,7 @@ import pytest
 from rlga_ros.backends import LocalBackend, make_backend
 from rlga_ros.cli import main as rlga
 from rlga_ros.core.errors import UsageError
+from rlga_ros.experiments import STRATEGIES
 
 TINY = ["--seeds", "1..2", "--budget-minutes", "1", "--rejudge", "1", "--jobs", "2"]
 
@@ -67,7 +68,7 @@ def test_experiment_on_ray_reuses_and_matches_the_pool_cache(tmp_path):
     assert rlga(["experiment", "table1", *tiny, "--backend", "ray", "--out", str(b)]) == 0
     assert json.loads((b / "table1_timing.json").read_text())["backend"] == "ray"
     ra, rb = _rows(a / "runs"), _rows(b / "runs")
-    assert len(ra) == 4 and ra == rb
+    assert len(ra) == len(STRATEGIES) and ra == rb  # one row per Table I strategy
     assert (a / "table1.json").read_text() == (b / "table1.json").read_text()
     assert rlga(["experiment", "table1", *tiny, "--out", str(b)]) == 0
     assert json.loads((b / "table1_timing.json").read_text())["learnt"] == 0
