@@ -1,6 +1,7 @@
 """Experience replay (Lin 1992, "Self-improving reactive agents based on reinforcement learning, planning
 and teaching", Machine Learning 8): a bounded buffer of recent trajectory segments replayed off-line
-through TTD(λ,m) (:func:`.ttd.replay`), for the RL-GA and the TTD baseline alike (``replay.*``).
+through TTD(λ,m) (:func:`.ttd.replay`), for either learner (``replay.*``; by default the RL-GA only,
+``replay.learners``).
 
 Why: the failures that keep policies from a certificate sit in rare places (concave corners, wall ends,
 met a few times per lap, docs/LEARNING.md "Why learning stops short"); learning time counts robot steps
