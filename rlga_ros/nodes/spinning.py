@@ -270,12 +270,17 @@ class SignalThread:
 
     def _exit(self, code: int, why: str) -> None:
         sys.stderr.write(f"[{self.prog}] {why}\n")
-        for f in (sys.stdout, sys.stderr):  # os._exit does not flush
-            try:
-                f.flush()
-            except (OSError, ValueError):
-                pass
-        os._exit(code)
+        _flush_and_exit(code)
+
+
+def _flush_and_exit(code: int) -> None:
+    """``os._exit(code)`` after flushing stdout and stderr (``os._exit`` does not; the last lines say why)."""
+    for f in (sys.stdout, sys.stderr):
+        try:
+            f.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
 
 
 def spin_main(factory: Callable[[], ShellNode], args: list[str] | None = None, prog: str = "node") -> int:
@@ -408,9 +413,7 @@ def _guard_teardown(prog: str, code: int) -> None:
     def hung() -> None:
         sys.stderr.write(f"[{prog}] ROS teardown still running {TEARDOWN_S:g} s after close(): exiting\n")
         faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
-        for f in (sys.stdout, sys.stderr):  # os._exit does not flush
-            f.flush()
-        os._exit(code)
+        _flush_and_exit(code)
 
     t = threading.Timer(TEARDOWN_S, hung)
     t.daemon = True
