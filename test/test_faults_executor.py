@@ -75,6 +75,9 @@ class Probe:
         return ros_helpers.spin_until(self.node, predicate, timeout)
 
     def fault(self, text):
+        """Publish once the driver's fault subscription is matched: a volatile message sent before discovery
+        completes is lost (this flaked in CI on a loaded machine)."""
+        assert self.spin(lambda: self.fault_pub.get_subscription_count() > 0, 30), "fake_nomad's fault topic unmatched"
         self.fault_pub.publish(self.String(data=text))
 
     def moving_since(self, t0, n=3):
