@@ -1,7 +1,8 @@
 """Pool the cached rows of several `rlga compare --out` directories over a range of seeds and print
 `rlga compare`'s table (the same counts and tests: Fisher / log-rank / fresh Mann–Whitney against the
-first label), and per label the mean fresh proper fraction of all final policies (certified or not: what
-the fresh Mann–Whitney compares) and the learning CPU a run. Why: a screen, a 30-seed run and a
+first label), the certified policies' fresh runs per start and how many of them pass >= 90 %, and per
+label the mean fresh proper fraction of all final policies (certified or not: what the fresh Mann–Whitney
+compares) and the learning CPU a run. Why: a screen, a 30-seed run and a
 confirmation live in separate directories, and a claim such as "over every seed the screen did not see"
 needs their rows together, recomputed, not summed by hand.
 
@@ -57,7 +58,17 @@ def main() -> None:
     if missing:
         raise SystemExit(f"no row for {len(missing)} (label, seed) pairs, e.g. {missing[:3]}")
     print(f"{len(rows)} rows, seeds {a.seeds}, from {', '.join(a.dirs)}")
-    print(format_table(summarise(list(rows.values()), labels, a.budget_minutes, maps), a.budget_minutes, maps))
+    summary = summarise(list(rows.values()), labels, a.budget_minutes, maps)
+    print(format_table(summary, a.budget_minutes, maps))
+    for lab in labels:  # the certified policies' fresh runs per start, and how many pass >= 90 % of theirs
+        conv = [r for (k, _), r in rows.items() if k == lab and r["converged"]]
+        for m in maps:
+            f = summary[lab]["fresh"][m]
+            high = sum(_fresh_fraction(r, m) >= 0.9 for r in conv)
+            print(
+                f"{lab} {m}: per start {', '.join(map(str, f['per_start']))} of {f['per_start_runs']}; "
+                f"certified policies >= 90 %: {high}/{len(conv)}"
+            )
     for lab in labels:  # what the table leaves out: every final policy's fresh runs, learning CPU
         rs = [r for (k, _), r in rows.items() if k == lab]
         fresh = ", ".join(f"{m} {sum(_fresh_fraction(r, m) for r in rs) / len(rs):.3f}" for m in maps)
