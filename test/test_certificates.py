@@ -250,7 +250,8 @@ def test_door_preset_and_the_graphs_door_params_judge_in_attempts():
         assert getattr(graph, key) == getattr(preset, key), key
     for key in ("rule", "test_map"):
         assert getattr(graph.convergence, key) == getattr(preset.convergence, key), key
-    # experience replay: measured (and on by default) for wall following only, off for doors in both
+    # experience replay: on by default for wall following (where it helped), off for doors in both (no
+    # significant gain there: docs/LEARNING.md, "Experience replay")
     assert graph.replay.buffer_steps == preset.replay.buffer_steps == 0
 
 

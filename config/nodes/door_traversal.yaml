@@ -9,7 +9,7 @@
     train_map: door_100
     som: door_traversal
     replay:
-      buffer_steps: 0   # the task preset's: replay was measured for wall following only
+      buffer_steps: 0   # the task preset's: replay helped wall following, not doors (docs/LEARNING.md)
     convergence:
       test_map: door_90
       rule: attempts

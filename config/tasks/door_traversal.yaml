@@ -16,6 +16,7 @@ convergence:
   test_map: door_90
   rule: attempts
 # Experience replay (on by default for the RL-GA in wall following, where it was measured to help) stays
-# off here: it was not measured for door traversal. To try it: --set replay.buffer_steps=6000.
+# off here: measured for doors, no significant gain (30 fresh seeds: 29/30 certified against 28/30, Fisher
+# p = 1; docs/LEARNING.md, "Experience replay"). To use it: --set replay.buffer_steps=6000.
 replay:
   buffer_steps: 0
