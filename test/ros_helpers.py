@@ -27,6 +27,10 @@ DOMAIN_MIN, DOMAIN_MAX = 1, 101
 _SPAN = DOMAIN_MAX - DOMAIN_MIN + 1
 TEST_DOMAINS_ENV = "RLGA_TEST_DOMAINS"
 DEFAULT_SPAN = 4
+HANG_S = 120.0
+"""The bound on a wait for something that must happen (a message, a log line, a process exit): only ends a
+test that would otherwise hang, never a speed check; the suite must pass on a loaded machine (CI, two
+competing busy loops), where a reply can take seconds. Windows for what must NOT happen may be short."""
 
 
 def force_localhost_env(env: "os._Environ[str] | dict[str, str]") -> None:
@@ -265,6 +269,20 @@ def inet_sockets(pid: int) -> list[tuple[str, str, int]]:
     return out
 
 
+def start_recorded_learn(
+    tmp: Path, domain_id: int, params_yaml: str, seed: int = 3, args: Sequence[str] = ()
+) -> subprocess.Popen:
+    """Start ``rlga launch learn --seed SEED --record`` in ``tmp`` (it keeps running): parameters
+    ``tmp/params.yaml`` (``params_yaml``, a whole ``/**: ros__parameters:`` file), artefacts ``tmp/out``,
+    bag ``tmp/bag``, log ``tmp/launch.log``; ``args``: more ``rlga launch`` options. The one recorded
+    launch of the tests and of scripts/measure_recorder_kill.py."""
+    tmp = Path(tmp)
+    (tmp / "params.yaml").write_text(params_yaml)
+    cli = [sys.executable, "-m", "rlga_ros.cli", "launch", "learn", "--seed", str(seed), *args]
+    cli += ["--params-file", str(tmp / "params.yaml"), "--out", str(tmp / "out"), "--record", str(tmp / "bag")]
+    return start_process(cli, subprocess_env(domain_id), tmp / "launch.log")
+
+
 def recorded_learn_run(
     tmp: Path,
     domain_id: int,
@@ -274,20 +292,16 @@ def recorded_learn_run(
     args: Sequence[str] = (),
     timeout: float = 280.0,
 ) -> subprocess.Popen:
-    """``rlga launch learn --seed 3 --record`` of a short lock-step run (the budget ends it), in ``tmp``:
-    parameters ``tmp/params.yaml`` (the suite's ``som_file``, ``budget_minutes``, and ``params``: more
-    lines of ``ros__parameters``, indented 4), artefacts ``tmp/out``, bag ``tmp/bag``, log
-    ``tmp/launch.log``; ``args``: more ``rlga launch`` options. Returns the ended process (its
-    ``returncode``, ``read_log()``); the process group is stopped whatever happens (a ``timeout`` in s,
-    no speed bound: it raises ``subprocess.TimeoutExpired``)."""
-    tmp = Path(tmp)
-    (tmp / "params.yaml").write_text(
+    """:func:`start_recorded_learn` of a short lock-step run (seed 3; the budget ends it), waited for:
+    parameters the suite's ``som_file``, ``budget_minutes``, and ``params`` (more lines of
+    ``ros__parameters``, indented 4). Returns the ended process (its ``returncode``, ``read_log()``);
+    the process group is stopped whatever happens (a ``timeout`` in s, no speed bound: it raises
+    ``subprocess.TimeoutExpired``)."""
+    params_yaml = (
         f"/**:\n  ros__parameters:\n    som: {som_file}\n{params}"
         f"    convergence:\n      budget_minutes: {budget_minutes}\n"
     )
-    cli = [sys.executable, "-m", "rlga_ros.cli", "launch", "learn", "--seed", "3", *args]
-    cli += ["--params-file", str(tmp / "params.yaml"), "--out", str(tmp / "out"), "--record", str(tmp / "bag")]
-    proc = start_process(cli, subprocess_env(domain_id), tmp / "launch.log")
+    proc = start_recorded_learn(tmp, domain_id, params_yaml, args=args)
     try:
         proc.wait(timeout=timeout)
     finally:

@@ -19,6 +19,7 @@ import ros_helpers
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE_LEARN = ROOT / "bags" / "learn_lockstep"
 SAMPLE_EXEC = ROOT / "bags" / "execute_realtime"
+WAIT = ros_helpers.HANG_S  # for what must happen: a hang guard, not a speed check
 
 
 def _cli(*args) -> int:
@@ -84,12 +85,14 @@ def test_recorder_closes_a_readable_bag_on_signal(tmp_path, run_node, rclpy_cont
             f"storage:={storage}",
         ]
     )
-    assert ros_helpers.wait_for_log(proc, "RLGA_READY recorder", 30), proc.read_log()
+    assert ros_helpers.wait_for_log(proc, "RLGA_READY recorder", WAIT), proc.read_log()
     node = Node("probe", context=rclpy_context)
     try:
         sonar = node.create_publisher(Range, "sonar", messages.sensor_qos("auto", "lockstep"))
         cmd = node.create_publisher(Twist, "cmd_vel", messages.command_qos("lockstep"))
-        assert ros_helpers.spin_until(node, lambda: sonar.get_subscription_count() and cmd.get_subscription_count(), 20)
+        assert ros_helpers.spin_until(
+            node, lambda: sonar.get_subscription_count() and cmd.get_subscription_count(), WAIT
+        )
         for k in range(1, 11):
             for m in messages.range_msgs(k * 300_000_000, contract.sonar_frame_ids(), 0.4, 0.15, 6.5):
                 m.range = 1.0 + 0.01 * k
@@ -104,7 +107,7 @@ def test_recorder_closes_a_readable_bag_on_signal(tmp_path, run_node, rclpy_cont
     finally:
         node.destroy_node()
     os.killpg(proc.pid, sig)
-    assert proc.wait(timeout=20) == 0, proc.read_log()
+    assert proc.wait(timeout=WAIT) == 0, proc.read_log()
     with AnyReader([bag]) as r:
         counts = Counter(c.topic for c, _t, _raw in r.messages())
         ranges = [r.deserialize(raw, c.msgtype).range for c, _t, raw in r.messages() if c.topic == "/sonar"]
@@ -204,7 +207,7 @@ def test_recorded_realtime_execute_run_starts_at_the_start_up_cycle(
 
     assert _clock_ticks(rclpy_context, 10), proc.read_log()  # ~10 real-time cycles (no speed bound)
     os.killpg(proc.pid, signal.SIGINT)
-    assert proc.wait(timeout=40) == 0, proc.read_log()
+    assert proc.wait(timeout=WAIT) == 0, proc.read_log()
     stamps: dict[str, list[int]] = {}
     with AnyReader([bag]) as r:
         for c, _t, raw in r.messages():
@@ -396,7 +399,7 @@ def test_bag_play_into_an_encoder_gives_the_recorded_states(run_node, rclpy_cont
     enc = run_node(
         ros_helpers.node_args("encoder", "-p", "use_sim_time:=true", "-p", "mode:=lockstep", "-p", f"som:={som_file}")
     )
-    assert ros_helpers.wait_for_log(enc, "RLGA_READY encoder", 30), enc.read_log()
+    assert ros_helpers.wait_for_log(enc, "RLGA_READY encoder", WAIT), enc.read_log()
     node = Node("probe", context=rclpy_context)
     got, clocks = {}, []
     try:
@@ -405,7 +408,7 @@ def test_bag_play_into_an_encoder_gives_the_recorded_states(run_node, rclpy_cont
             JointState, "state", lambda m: got.__setitem__(contract.stamp_ns(m.header.stamp), contract.state_of(m)), qos
         )
         node.create_subscription(Clock, "/clock", lambda m: clocks.append(contract.stamp_ns(m.clock)), qos)
-        assert ros_helpers.spin_until(node, lambda: sub.get_publisher_count() >= 1, 20)
+        assert ros_helpers.spin_until(node, lambda: sub.get_publisher_count() >= 1, WAIT)
         pace = ["--pace-timeout", "120"] if "--pace-on" in pacing else []  # no speed bound on the encoder
         player = run_node(
             [
@@ -571,7 +574,7 @@ def test_recorder_records_a_drivers_topics_with_their_types_qos_and_wall_time(tm
             "tf:=false",
         ]
     )
-    assert ros_helpers.wait_for_log(proc, "RLGA_READY recorder", 30), proc.read_log()
+    assert ros_helpers.wait_for_log(proc, "RLGA_READY recorder", WAIT), proc.read_log()
     node = Node("driver", context=rclpy_context)
     t_before = time.time_ns()
     try:
@@ -580,8 +583,11 @@ def test_recorder_records_a_drivers_topics_with_their_types_qos_and_wall_time(tm
             Bool, "/nomad/bumper", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         )
         other = node.create_publisher(String, "/driver/log", 10)
-        assert ros_helpers.wait_for_log(proc, "matched the publishers of 2 topics", 20), proc.read_log()
-        assert ros_helpers.spin_until(node, lambda: other.get_subscription_count() >= 1, 10), proc.read_log()
+        assert ros_helpers.wait_for_log(proc, "matched the publishers of 2 topics", WAIT), proc.read_log()
+        # the recorder's readers matched our writers, and our writers them (each side discovers the other on
+        # its own; a best-effort writer sends only to the readers it has matched)
+        matched = lambda: all(p.get_subscription_count() >= 1 for p in (sonar, bumper, other))  # noqa: E731
+        assert ros_helpers.spin_until(node, matched, WAIT), proc.read_log()
         for k in range(5):
             m = Range()
             m.header.stamp = node.get_clock().now().to_msg()
@@ -597,7 +603,7 @@ def test_recorder_records_a_drivers_topics_with_their_types_qos_and_wall_time(tm
     finally:
         node.destroy_node()
     os.killpg(proc.pid, signal.SIGINT)
-    assert proc.wait(timeout=20) == 0, proc.read_log()
+    assert proc.wait(timeout=WAIT) == 0, proc.read_log()
     info = bags.bag_info(bag)
     topics = {t["topic"]: t for t in info["topics"]}
     assert topics["/nomad/sonar_00"]["type"] == "sensor_msgs/msg/Range" and topics["/nomad/sonar_00"]["count"] == 5

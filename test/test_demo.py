@@ -114,8 +114,10 @@ def test_execute_demo_policy_in_test_map(demo, run_node, rclpy_context, ros_doma
         qos_profile_sensor_data,
     )
     try:
-        assert ros_helpers.wait_for_log(proc, "[launch] all nodes ready", timeout=40), proc.read_log()
-        assert ros_helpers.spin_until(node, lambda: cmds and poses, 20), proc.read_log()  # probe discovered
+        assert ros_helpers.wait_for_log(proc, "[launch] all nodes ready", timeout=ros_helpers.HANG_S), proc.read_log()
+        assert ros_helpers.spin_until(node, lambda: cmds and poses, ros_helpers.HANG_S), (
+            proc.read_log()
+        )  # probe discovered
         cmds.clear(), poses.clear()
 
         def driving():  # the robot drives: commands, most of them forward, and it moved (no speed bound)
@@ -132,7 +134,7 @@ def test_execute_demo_policy_in_test_map(demo, run_node, rclpy_context, ros_doma
     moving = [c for c in cmds if c.linear.x > 0.0]
     assert ok, (len(cmds), len(moving), len(poses), poses[:1], poses[-1:], proc.read_log())
     os.killpg(proc.pid, signal.SIGINT)
-    assert proc.wait(timeout=30) == 0, proc.read_log()
+    assert proc.wait(timeout=ros_helpers.HANG_S) == 0, proc.read_log()
     log = proc.read_log()
     assert "map 'test'" in log and "mode realtime" in log, log
     assert re.search(r"\[executor\] \[executor\] [1-9]\d* commands", log), log

@@ -54,12 +54,12 @@ def test_encoder_diagnostics_warn_on_incomplete_cycles_and_recover(run_node, rcl
             "diagnostics_period:=0.2",
         ]
     )
-    assert ros_helpers.wait_for_log(proc, "RLGA_READY encoder", 30), proc.read_log()
+    assert ros_helpers.wait_for_log(proc, "RLGA_READY encoder", ros_helpers.HANG_S), proc.read_log()
     node = Node("diag_probe", context=rclpy_context)
     got = []
     node.create_subscription(DiagnosticArray, "/diagnostics", lambda a: got.extend(a.status), 10)
     pub = node.create_publisher(Range, "sonar", sensor_qos("reliable", "lockstep"))
-    assert ros_helpers.spin_until(node, lambda: pub.get_subscription_count() >= 1 and got, 20)
+    assert ros_helpers.spin_until(node, lambda: pub.get_subscription_count() >= 1 and got, ros_helpers.HANG_S)
     k = [1]
 
     def cycles(n, incomplete=False):
@@ -71,7 +71,7 @@ def test_encoder_diagnostics_warn_on_incomplete_cycles_and_recover(run_node, rcl
             k[0] += 1
             ros_helpers.spin_until(node, lambda: False, 0.05)
 
-    def next_status(pred, start, timeout=60):
+    def next_status(pred, start, timeout=ros_helpers.HANG_S):
         ok = ros_helpers.spin_until(node, lambda: any(pred(s) for s in got[start:]), timeout)
         return ok, got[start:]
 
@@ -79,7 +79,10 @@ def test_encoder_diagnostics_warn_on_incomplete_cycles_and_recover(run_node, rcl
     cycles(10)
     ok, seen = next_status(lambda s: s.level == DiagnosticStatus.OK and int(_kv(s)["cycles_in_window"]) > 0, start)
     assert ok, [(s.level, s.message) for s in seen]
-    assert not any(s.level != DiagnosticStatus.OK for s in seen), [(s.level, s.message) for s in seen]
+    # from the first report that counted a cycle on, all OK (before it, a slow start may rightly warn of
+    # "no complete sonar cycle yet": the encoder has idled for 3 s)
+    counted = [s for s in seen if int(_kv(s)["cycles_encoded"]) > 0]
+    assert not any(s.level != DiagnosticStatus.OK for s in counted), [(s.level, s.message) for s in counted]
     start = len(got)
     cycles(3, incomplete=True)
     # the 3 drops may straddle windows (period 0.2 s): wait for the report that counts all 3; every report
@@ -129,11 +132,13 @@ def test_executor_diagnostics_warn_while_holding_without_sonar(run_node, rclpy_c
             "diagnostics_period:=0.2",
         ]
     )
-    assert ros_helpers.wait_for_log(proc, "RLGA_READY executor", 30), proc.read_log()
+    assert ros_helpers.wait_for_log(proc, "RLGA_READY executor", ros_helpers.HANG_S), proc.read_log()
     node = Node("diag_probe", context=rclpy_context)
     got = []
     node.create_subscription(DiagnosticArray, "/diagnostics", lambda a: got.extend(a.status), 10)
-    assert ros_helpers.spin_until(node, lambda: any(s.level == DiagnosticStatus.WARN for s in got), 20), got
+    assert ros_helpers.spin_until(
+        node, lambda: any(s.level == DiagnosticStatus.WARN for s in got), ros_helpers.HANG_S
+    ), got
     s = next(s for s in got if s.level == DiagnosticStatus.WARN)
     kv = _kv(s)
     assert s.name == "/executor" and "holding: no complete sonar cycle yet" in s.message

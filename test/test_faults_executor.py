@@ -26,6 +26,7 @@ pytest.importorskip("rclpy")
 
 ROOT = Path(__file__).resolve().parent.parent
 NOMAD_YAML = str(ROOT / "config" / "nodes" / "executor_nomad.yaml")
+WAIT = ros_helpers.HANG_S  # for what must happen: a hang guard, not a speed check
 
 
 def executor_args(policy_dir, *extra):
@@ -77,7 +78,9 @@ class Probe:
     def fault(self, text):
         """Publish once the driver's fault subscription is matched: a volatile message sent before discovery
         completes is lost (this flaked in CI on a loaded machine)."""
-        assert self.spin(lambda: self.fault_pub.get_subscription_count() > 0, 30), "fake_nomad's fault topic unmatched"
+        assert self.spin(lambda: self.fault_pub.get_subscription_count() > 0, WAIT), (
+            "fake_nomad's fault topic unmatched"
+        )
         self.fault_pub.publish(self.String(data=text))
 
     def moving_since(self, t0, n=3):
@@ -94,11 +97,11 @@ class Probe:
 def nomad(rclpy_context, run_node, policy_dir):
     """(driver process, executor process, probe) with the shipped executor_nomad.yaml, robot driving."""
     driver = run_node([sys.executable, "-m", "rlga_ros.nodes.fake_nomad", "--seed", "3"])
-    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_READY", timeout=30), driver.read_log()
+    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_READY", timeout=WAIT), driver.read_log()
     execu = run_node(executor_args(policy_dir))
-    assert ros_helpers.wait_for_log(execu, "RLGA_READY executor", timeout=30), execu.read_log()
+    assert ros_helpers.wait_for_log(execu, "RLGA_READY executor", timeout=WAIT), execu.read_log()
     probe = Probe(rclpy_context)
-    assert probe.spin(lambda: probe.moving_since(0.0) and len(probe.sonar) > 32, 30), (
+    assert probe.spin(lambda: probe.moving_since(0.0) and len(probe.sonar) > 32, WAIT), (
         execu.read_log(),
         driver.read_log(),
     )
@@ -112,11 +115,13 @@ def test_executor_drives_realistic_driver_on_95_percent_of_rings(nomad):
     """Per-transducer stamps 4 ms apart, ± jitter, swapped neighbours, 0.5 % dropped readings: with
     executor_nomad.yaml the executor commands non-zero on ≥ 95 % of the rings, and the robot moves."""
     driver, execu, probe = nomad
-    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_STATS", timeout=10)
-    probe.spin(lambda: False, 2.5)  # a fresh stats line, after the start-up
+    stats_lines = lambda: driver.read_log().count("FAKE_NOMAD_STATS ")  # noqa: E731
+    n_stats = stats_lines()
+    assert probe.spin(lambda: stats_lines() > n_stats, WAIT), driver.read_log()  # a fresh one, after the start-up
     s0 = driver_stats(driver)
     n0 = len(probe.cmds)
-    probe.spin(lambda: False, 20.0)  # ~65 rings
+    # ~65 rings (20 s of the driver's steady clock), counted by the driver, not timed by the test
+    assert probe.spin(lambda: driver_stats(driver)["rings"] - s0["rings"] >= 65, WAIT), driver.read_log()[-2000:]
     s1 = driver_stats(driver)
     rings = s1["rings"] - s0["rings"]
     driven = s1["rings_driven"] - s0["rings_driven"]
@@ -125,7 +130,7 @@ def test_executor_drives_realistic_driver_on_95_percent_of_rings(nomad):
         f"\nfake Nomad: {rings} rings, {driven} driven ({driven / max(rings, 1):.1%}), "
         f"{sum(1 for c in cmds if c[1] == 0.0)} zero Twists seen; driver {s1}\n"
     )
-    assert rings >= 20, (s0, s1)
+    assert rings >= 65, (s0, s1)
     assert driven >= 0.95 * rings, (rings, driven, execu.read_log()[-3000:])
     assert s1["distance_m"] > s0["distance_m"] + 0.5  # the robot moves under the commands
     assert s1["readings_dropped"] > s0["readings_dropped"] or s1["rings_complete"] < s1["rings"]
@@ -133,9 +138,9 @@ def test_executor_drives_realistic_driver_on_95_percent_of_rings(nomad):
 
 def _zero_then_resume(probe, execu, t0, what, record):
     """A zero Twist after t0, then moving again; returns (zero time, first drive time after it)."""
-    assert probe.spin(lambda: probe.zero_since(t0) is not None, 15), (what, execu.read_log()[-3000:])
+    assert probe.spin(lambda: probe.zero_since(t0) is not None, WAIT), (what, execu.read_log()[-3000:])
     tz = probe.zero_since(t0)[0]
-    assert probe.spin(lambda: probe.moving_since(tz), 20), (what, execu.read_log()[-3000:])
+    assert probe.spin(lambda: probe.moving_since(tz), WAIT), (what, execu.read_log()[-3000:])
     record.append((what, tz))
     return tz
 
@@ -146,7 +151,7 @@ def test_faults_dropout_future_restart_bumper(nomad):
     # sensor dropout for 2 s (odometry and bumper go on): zero Twist, no drive command while blind, resume
     t0 = time.monotonic()
     probe.fault("dropout 2.0")
-    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_FAULT dropout", timeout=10)
+    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_FAULT dropout", timeout=WAIT)
     tz = _zero_then_resume(probe, execu, t0, "dropout", record)
     last_ring = max(t for t in probe.sonar if t < tz)
     drives_blind = [c for c in probe.cmds if tz < c[0] and c[1] > 0 and not any(tz < t < c[0] for t in probe.sonar)]
@@ -158,18 +163,18 @@ def test_faults_dropout_future_restart_bumper(nomad):
     # one ring stamped 1000 s ahead: warned, and the executor keeps driving (no silent stop)
     t0 = time.monotonic()
     probe.fault("future 1000")
-    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_FAULT future", timeout=10)
-    assert probe.spin(lambda: ros_helpers.wait_for_log(execu, "ahead of the node clock", 0.1), 15), execu.read_log()
+    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_FAULT future", timeout=WAIT)
+    assert probe.spin(lambda: ros_helpers.wait_for_log(execu, "ahead of the node clock", 0.1), WAIT), execu.read_log()
     t1 = time.monotonic()
-    assert probe.spin(lambda: probe.moving_since(t1, 5), 20), execu.read_log()[-3000:]
+    assert probe.spin(lambda: probe.moving_since(t1, 5), WAIT), execu.read_log()[-3000:]
     assert "jumped back" in execu.read_log()  # the assembler resynchronised after it
 
     # driver restart: stamps start again from 0 (far behind the executor's clock): warned, still driving
     probe.fault("restart")
-    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_FAULT restart", timeout=10)
-    assert probe.spin(lambda: ros_helpers.wait_for_log(execu, "behind the node clock", 0.1), 15), execu.read_log()
+    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_FAULT restart", timeout=WAIT)
+    assert probe.spin(lambda: ros_helpers.wait_for_log(execu, "behind the node clock", 0.1), WAIT), execu.read_log()
     t1 = time.monotonic()
-    assert probe.spin(lambda: probe.moving_since(t1, 5), 20), execu.read_log()[-3000:]
+    assert probe.spin(lambda: probe.moving_since(t1, 5), WAIT), execu.read_log()[-3000:]
 
     # bumper for 1 s: zero Twist at once, then driving again
     t0 = time.monotonic()
@@ -186,11 +191,11 @@ def test_driver_stopped_sigstop_zero_twist_on_wall_time(nomad):
     a zero Twist (sim time and stamps are irrelevant), and it drives again after SIGCONT."""
     driver, execu, probe = nomad
     t = time.monotonic()
-    assert probe.spin(lambda: probe.moving_since(t, 2), 20)
+    assert probe.spin(lambda: probe.moving_since(t, 2), WAIT)
     t_stop = time.monotonic()
     os.kill(driver.pid, signal.SIGSTOP)
     try:
-        assert probe.spin(lambda: probe.zero_since(t_stop) is not None, 10), execu.read_log()[-3000:]
+        assert probe.spin(lambda: probe.zero_since(t_stop) is not None, WAIT), execu.read_log()[-3000:]
         probe.spin(lambda: False, max(0.0, t_stop + 2.0 - time.monotonic()))
     finally:
         os.kill(driver.pid, signal.SIGCONT)
@@ -198,7 +203,7 @@ def test_driver_stopped_sigstop_zero_twist_on_wall_time(nomad):
     last = max(t for t in probe.sonar if t < tz)
     while_stopped = [c for c in probe.cmds if tz <= c[0] <= t_stop + 2.0]
     assert all(c[1] == 0.0 and c[2] == 0.0 for c in while_stopped), while_stopped
-    assert probe.spin(lambda: probe.moving_since(t_stop + 2.0), 20), execu.read_log()[-3000:]
+    assert probe.spin(lambda: probe.moving_since(t_stop + 2.0), WAIT), execu.read_log()[-3000:]
     trip = re.findall(r"watchdog: zero Twist (\d+) ms \(wall\)", execu.read_log())
     sys.stdout.write(
         f"\nSIGSTOP: zero Twist {1e3 * (tz - last):.0f} ms (wall) after the last sonar reading at the "
@@ -209,28 +214,36 @@ def test_driver_stopped_sigstop_zero_twist_on_wall_time(nomad):
 
 
 def test_exception_in_callback_zero_twist_and_exit_1(rclpy_context, run_node, policy_dir):
-    """An exception inside a callback (here: the 20th command) publishes a zero Twist and ends the
-    executor with exit code 1 (not a robot left driving by a dead node)."""
+    """An exception inside a callback (here: in the 21st command after the first complete cycle, counted
+    while the probe's cmd_vel reader is matched) publishes a zero Twist and ends the executor with exit
+    code 1 (not a robot left driving by a dead node)."""
     driver = run_node([sys.executable, "-m", "rlga_ros.nodes.fake_nomad", "--drop", "0"])
-    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_READY", timeout=30), driver.read_log()
+    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_READY", timeout=WAIT), driver.read_log()
+    # 20 drive commands sent to a matched reader (the probe) before the fault: not 20 commands of which slow
+    # discovery (of the probe, of the driver's rings) may have left the probe none, or only zero Twists
     code = (
         "import sys; from rlga_ros.nodes import executor_node as e\n"
-        "orig = e.ExecutorNode.command\n"
+        "orig, heard = e.ExecutorNode.command, [0]\n"
         "def boom(self, *a):\n"
-        '    if self.sent >= 20: raise RuntimeError("injected fault")\n'
+        "    heard[0] += self.latest is not None and self.cmd_pub.get_subscription_count() > 0\n"
+        '    if heard[0] > 20: raise RuntimeError("injected fault")\n'
         "    return orig(self, *a)\n"
         "e.ExecutorNode.command = boom\n"
         "sys.exit(e.main(sys.argv))\n"
     )
-    execu = run_node(ros_helpers.python_args(code, *executor_args(policy_dir)[3:]))
     probe = Probe(rclpy_context)
+    execu = run_node(ros_helpers.python_args(code, *executor_args(policy_dir)[3:]))
     try:
-        assert probe.spin(lambda: execu.poll() is not None, 60), execu.read_log()
-        probe.spin(lambda: False, 0.5)
+        assert probe.spin(lambda: execu.poll() is not None, WAIT), execu.read_log()
         assert execu.returncode == 1, execu.read_log()
         log = execu.read_log()
         assert re.search(r"RuntimeError in on_\w+: injected fault; zero Twist, exiting", log), log
-        assert any(c[1] > 0 for c in probe.cmds) and probe.cmds[-1][1:] == (0.0, 0.0), probe.cmds[-3:]
+        # the last messages may still be in flight when the process has gone: wait for the zero after a drive
+        # command (reliable, in order), then a "nothing more" window (too short only lets a late drive slip by)
+        zero_after_drive = lambda: any(c[1] > 0 for c in probe.cmds) and probe.cmds[-1][1:] == (0.0, 0.0)  # noqa: E731
+        assert probe.spin(zero_after_drive, WAIT), probe.cmds[-3:]
+        probe.spin(lambda: False, 0.5)
+        assert zero_after_drive(), probe.cmds[-3:]
     finally:
         probe.close()
 
@@ -294,10 +307,11 @@ def test_learn_offline_from_a_bag_of_the_realistic_driver(nomad, tmp_path, capsy
         ("/nomad/odom", bags.ODOM),
         ("/nomad/cmd_vel", bags.TWIST),
     ]
-    last = [0]
+    last, counts = [0], {}
 
     def rec(conn):
         def cb(data):
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
             last[0] = max(last[0] + 1, time.time_ns())
             writer.write(conn, last[0], bytes(data))
 
@@ -314,7 +328,14 @@ def test_learn_offline_from_a_bag_of_the_realistic_driver(nomad, tmp_path, capsy
         probe.node.create_subscription(
             types[msgtype], topic, rec(conn), 10 if topic.endswith("cmd_vel") else qos_profile_sensor_data, raw=True
         )
-    probe.spin(lambda: False, 20.0)
+    # ~65 rings on every sonar topic and the rest seen (counted, not timed: the readers match when they match)
+    assert probe.spin(
+        lambda: (
+            min(counts.get(t, 0) for t, _m in topics) >= 1
+            and min(counts.get(f"/nomad/sonar_{i:02d}", 0) for i in range(16)) >= 65
+        ),
+        WAIT,
+    ), counts
     writer.close()
     out = tmp_path / "offline"
     assert cli(["learn-offline", "--bag", str(path), "--out", str(out)]) == 2  # other topic names
@@ -374,8 +395,8 @@ def test_encoder_keeps_producing_states_through_future_stamps_and_restart(rclpy_
             "report_every_s:=1.0",
         )
     )
-    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_READY", timeout=30), driver.read_log()
-    assert ros_helpers.wait_for_log(enc, "RLGA_READY encoder", timeout=30), enc.read_log()
+    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_READY", timeout=WAIT), driver.read_log()
+    assert ros_helpers.wait_for_log(enc, "RLGA_READY encoder", timeout=WAIT), enc.read_log()
     probe = Probe(rclpy_context)
     states = []
     probe.node.create_subscription(
@@ -384,12 +405,12 @@ def test_encoder_keeps_producing_states_through_future_stamps_and_restart(rclpy_
         lambda m: states.append((time.monotonic(), contract.state_of(m))),
         messages.command_qos("realtime"),
     )
-    since = lambda t0, n: probe.spin(lambda: sum(1 for t, _s in states if t > t0) >= n, 20)  # noqa: E731
+    since = lambda t0, n: probe.spin(lambda: sum(1 for t, _s in states if t > t0) >= n, WAIT)  # noqa: E731
     try:
         assert since(0.0, 5), enc.read_log()
         for fault, text in (("future 1000", "FAKE_NOMAD_FAULT future"), ("restart", "FAKE_NOMAD_FAULT restart")):
             probe.fault(fault)
-            assert ros_helpers.wait_for_log(driver, text, timeout=10)
+            assert ros_helpers.wait_for_log(driver, text, timeout=WAIT)
             t0 = time.monotonic()
             assert since(t0, 5), (fault, enc.read_log()[-2000:])
         assert all(s is not None for _t, s in states)
@@ -413,17 +434,17 @@ def test_sim_stopped_sigstop_zero_twist(rclpy_context, run_node, policy_dir):
         )
     )
     for p, name in ((sim, "sim"), (execu, "executor")):
-        assert ros_helpers.wait_for_log(p, f"RLGA_READY {name}", timeout=30), p.read_log()
+        assert ros_helpers.wait_for_log(p, f"RLGA_READY {name}", timeout=WAIT), p.read_log()
     node = Node("probe_" + uuid.uuid4().hex[:6], context=rclpy_context)
     cmds = []
     node.create_subscription(Twist, "cmd_vel", lambda m: cmds.append((time.monotonic(), m.linear.x, m.angular.z)), 50)
     moving = lambda t0: sum(1 for t, v, _w in cmds if t > t0 and v > 0) >= 3  # noqa: E731
     try:
-        assert ros_helpers.spin_until(node, lambda: moving(0.0), 30), execu.read_log()
+        assert ros_helpers.spin_until(node, lambda: moving(0.0), WAIT), execu.read_log()
         t_stop = time.monotonic()
         os.kill(sim.pid, signal.SIGSTOP)
         try:
-            assert ros_helpers.spin_until(node, lambda: any(t > t_stop and v == w == 0.0 for t, v, w in cmds), 10), (
+            assert ros_helpers.spin_until(node, lambda: any(t > t_stop and v == w == 0.0 for t, v, w in cmds), WAIT), (
                 execu.read_log()[-3000:]
             )
             ros_helpers.spin_until(node, lambda: False, max(0.0, t_stop + 2.0 - time.monotonic()))
@@ -432,7 +453,7 @@ def test_sim_stopped_sigstop_zero_twist(rclpy_context, run_node, policy_dir):
         stopped = [c for c in cmds if t_stop < c[0] <= t_stop + 2.0]
         first_zero = next(i for i, c in enumerate(stopped) if c[1] == c[2] == 0.0)
         assert all(c[1] == c[2] == 0.0 for c in stopped[first_zero:]), stopped
-        assert ros_helpers.spin_until(node, lambda: moving(t_stop + 2.0), 20), execu.read_log()[-3000:]
+        assert ros_helpers.spin_until(node, lambda: moving(t_stop + 2.0), WAIT), execu.read_log()[-3000:]
     finally:
         node.destroy_node()
     trip = re.findall(r"watchdog: zero Twist (\d+) ms \(wall\)", execu.read_log())
@@ -448,6 +469,9 @@ def test_sim_restart_stamps_back_executor_drives_on(rclpy_context, run_node, pol
     executor warns, resynchronises and drives on; a zero Twist covers the gap."""
     from geometry_msgs.msg import Twist
     from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+
+    from rlga_ros.nodes.messages import command_qos
 
     sim_args = ros_helpers.node_args("sim", "-p", "mode:=realtime", "-p", "map:=test", "-p", "use_sim_time:=true")
     sim = run_node(sim_args)
@@ -457,25 +481,26 @@ def test_sim_restart_stamps_back_executor_drives_on(rclpy_context, run_node, pol
         )
     )
     for p, name in ((sim, "sim"), (execu, "executor")):
-        assert ros_helpers.wait_for_log(p, f"RLGA_READY {name}", timeout=30), p.read_log()
+        assert ros_helpers.wait_for_log(p, f"RLGA_READY {name}", timeout=WAIT), p.read_log()
     node = Node("probe_" + uuid.uuid4().hex[:6], context=rclpy_context)
-    cmds = []
+    cmds, clock = [], [0]
     node.create_subscription(Twist, "cmd_vel", lambda m: cmds.append((time.monotonic(), m.linear.x, m.angular.z)), 50)
+    node.create_subscription(Clock, "/clock", lambda m: clock.__setitem__(0, m.clock.sec), command_qos("realtime"))
     moving = lambda t0: sum(1 for t, v, _w in cmds if t > t0 and v > 0) >= 3  # noqa: E731
     try:
-        assert ros_helpers.spin_until(node, lambda: moving(0.0), 30), execu.read_log()
+        assert ros_helpers.spin_until(node, lambda: moving(0.0), WAIT), execu.read_log()
         # stamps well past what the new sim reaches before the executor discovers it (a jump back of
-        # less than two cycles looks like late messages and needs no resync)
-        ros_helpers.spin_until(node, lambda: False, 6.0)
+        # less than two cycles looks like late messages and needs no resync): 6 s of sim time, not of wall
+        assert ros_helpers.spin_until(node, lambda: clock[0] >= 6, WAIT), clock
         t0 = time.monotonic()
         assert ros_helpers.stop_process(sim) is not None
         sim2 = run_node(sim_args)
-        assert ros_helpers.wait_for_log(sim2, "RLGA_READY sim", timeout=30), sim2.read_log()
-        assert ros_helpers.spin_until(node, lambda: moving(time.monotonic() - 0.01) or moving(t0 + 0.5), 30), (
+        assert ros_helpers.wait_for_log(sim2, "RLGA_READY sim", timeout=WAIT), sim2.read_log()
+        assert ros_helpers.spin_until(node, lambda: moving(time.monotonic() - 0.01) or moving(t0 + 0.5), WAIT), (
             execu.read_log()[-3000:]
         )
         t1 = time.monotonic()
-        assert ros_helpers.spin_until(node, lambda: moving(t1), 20), execu.read_log()[-3000:]
+        assert ros_helpers.spin_until(node, lambda: moving(t1), WAIT), execu.read_log()[-3000:]
         assert any(t > t0 and v == w == 0.0 for t, v, w in cmds)  # the gap was covered by a zero Twist
     finally:
         node.destroy_node()

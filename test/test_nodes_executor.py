@@ -61,16 +61,17 @@ def test_executor_with_driver_like_fake(rclpy_context, run_node, policy_dir):
     node.create_timer(0.05, tick)
     moving = lambda: cmds and cmds[-1].linear.x > 0.0  # noqa: E731
     stopped = lambda: len(cmds) >= 2 and cmds[-1].linear.x == cmds[-2].linear.x == 0.0 and cmds[-1].angular.z == 0.0  # noqa: E731
+    wait = ros_helpers.HANG_S  # each step must happen; how soon is not checked (a loaded machine)
     try:
-        assert ros_helpers.spin_until(node, moving, 15), (cmds[-3:], proc.read_log())
+        assert ros_helpers.spin_until(node, moving, wait), (cmds[-3:], proc.read_log())
         state["pressed"] = True
-        assert ros_helpers.spin_until(node, stopped, 5), proc.read_log()
+        assert ros_helpers.spin_until(node, stopped, wait), proc.read_log()
         state["pressed"] = False
         cmds.clear()
-        assert ros_helpers.spin_until(node, moving, 5), proc.read_log()
+        assert ros_helpers.spin_until(node, moving, wait), proc.read_log()
         state["sonar"] = False  # the driver stops publishing: data goes stale
         cmds.clear()
-        assert ros_helpers.spin_until(node, stopped, 5), proc.read_log()
+        assert ros_helpers.spin_until(node, stopped, wait), proc.read_log()
     finally:
         node.destroy_node()
     log = proc.read_log()
@@ -78,8 +79,9 @@ def test_executor_with_driver_like_fake(rclpy_context, run_node, policy_dir):
 
 
 def test_executor_commands_on_each_complete_cycle(rclpy_context, run_node, policy_dir):
-    """Event-driven: a command as soon as the 16 ranges and the bumper of one stamp are in, long before
-    the (5 s) watchdog period; a pressed bumper in the cycle gives a zero Twist; a status line is logged."""
+    """Event-driven: a command as soon as the 16 ranges and the bumper of one stamp are in (not on the 5 s
+    control period; the watchdog is kept out of the way); a pressed bumper in the cycle gives a zero Twist;
+    status lines are logged."""
     import re
 
     from geometry_msgs.msg import Twist
@@ -97,6 +99,8 @@ def test_executor_commands_on_each_complete_cycle(rclpy_context, run_node, polic
             "-p",
             "robot.control_period:=5.0",
             "-p",
+            "watchdog_s:=3600.0",  # no stale-data zero Twist however slowly the test runs
+            "-p",
             "report_every_s:=0.5",
         )
     )
@@ -106,7 +110,7 @@ def test_executor_commands_on_each_complete_cycle(rclpy_context, run_node, polic
     sonar = node.create_publisher(Range, "sonar", qos)
     bumper = node.create_publisher(Range, "bumper", qos)
     cmds = []
-    node.create_subscription(Twist, "cmd_vel", cmds.append, 10)
+    sub = node.create_subscription(Twist, "cmd_vel", cmds.append, 10)
 
     def ranges(ns):
         for m in messages.range_msgs(ns, contract.sonar_frame_ids(), 0.4, 0.15, 6.5):
@@ -114,31 +118,44 @@ def test_executor_commands_on_each_complete_cycle(rclpy_context, run_node, polic
             sonar.publish(m)
 
     now = lambda: node.get_clock().now().nanoseconds  # noqa: E731
+    wait = ros_helpers.HANG_S  # what must happen may take long on a loaded machine: only a hang fails
+    status = lambda pattern: (
+        lambda: re.search(r"\[executor\]: \d+ commands \(\d+ watchdog \+ " + pattern, proc.read_log())
+    )  # noqa: E731
     try:
-
-        def cycle_answered():
-            ns = now()
-            ranges(ns)
-            bumper.publish(messages.bumper_msg(ns, False))
-            # a drive command: the watchdog's "no cycle yet" zero Twists come before any sonar arrived
-            return ros_helpers.spin_until(node, lambda: any(m.linear.x > 0 for m in cmds), 0.2)
-
-        assert ros_helpers.spin_until(node, cycle_answered, 15), proc.read_log()  # discovery
+        # discovery first, both ways, then exactly one cycle: no answer to an earlier cycle can still be in
+        # flight when the test counts commands (a retry loop left such answers behind on a slow machine)
+        matched = lambda: (
+            sonar.get_subscription_count() and bumper.get_subscription_count() and sub.get_publisher_count()
+        )  # noqa: E731
+        assert ros_helpers.spin_until(node, matched, wait), proc.read_log()
+        ns = now()
+        ranges(ns)
+        bumper.publish(messages.bumper_msg(ns, False))
+        # a drive command: the watchdog's "no cycle yet" zero Twists come before any sonar arrived
+        assert ros_helpers.spin_until(node, lambda: any(m.linear.x > 0 for m in cmds), wait), proc.read_log()
+        # a status line of the driving state, before the bumper changes it (status_every_s: 0.5 s)
+        assert ros_helpers.spin_until(
+            node, status(r"0 bumper zero\), \d+ cycles, 0 incomplete; state \d+ -> action \d+"), wait
+        )
         cmds.clear()
         ns = now()
         ranges(ns)
+        # a "did not happen" window: too short on a slow machine only lets a wrong command slip by
         assert not ros_helpers.spin_until(node, lambda: bool(cmds), 0.5), cmds  # bumper of the cycle missing
         bumper.publish(messages.bumper_msg(ns, False))
-        assert ros_helpers.spin_until(node, lambda: bool(cmds), 1.0), proc.read_log()
+        assert ros_helpers.spin_until(node, lambda: bool(cmds), wait), proc.read_log()
         assert cmds[-1].linear.x > 0.0, cmds[-1]
         cmds.clear()
         ns = now()
         ranges(ns)
         bumper.publish(messages.bumper_msg(ns, True))
-        assert ros_helpers.spin_until(node, lambda: bool(cmds), 1.0), proc.read_log()
+        assert ros_helpers.spin_until(node, lambda: bool(cmds), wait), proc.read_log()
         assert cmds[-1].linear.x == cmds[-1].angular.z == 0.0, cmds[-1]
-        assert ros_helpers.wait_for_log(proc, "bumper zero), ", timeout=3), proc.read_log()
-        ros_helpers.spin_until(node, lambda: False, 0.7)  # one more status line
+        # the status line that counts the bumper's zero (condition, not a fixed wait for "one more line")
+        assert ros_helpers.spin_until(
+            node, status(r"[1-9]\d* bumper zero\), \d+ cycles, 0 incomplete; holding: bumper pressed"), wait
+        )
     finally:
         node.destroy_node()
     log = proc.read_log()

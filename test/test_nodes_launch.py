@@ -83,10 +83,10 @@ def _launch(*args):
 
 def test_launch_execute_stops_cleanly_on_sigint(run_node, ros_domain_id, policy_dir, rclpy_context):
     proc = run_node(_launch("execute", "--policy", policy_dir, "--domain-id", str(ros_domain_id)), grace=20)
-    assert ros_helpers.wait_for_log(proc, "[launch] all nodes ready", timeout=40), proc.read_log()
+    assert ros_helpers.wait_for_log(proc, "[launch] all nodes ready", timeout=ros_helpers.HANG_S), proc.read_log()
     assert _clock_ticks(rclpy_context, 20), proc.read_log()  # > 10 cycles before Ctrl-C (no speed bound)
     os.killpg(proc.pid, signal.SIGINT)
-    assert proc.wait(timeout=30) == 0, proc.read_log()
+    assert proc.wait(timeout=ros_helpers.HANG_S) == 0, proc.read_log()
     log = proc.read_log()
     cycles = re.search(r"\[sim\] \[sim\] published (\d+) cycles", log)
     assert cycles and int(cycles.group(1)) > 10, log  # lock-step: the executor answered every cycle
@@ -97,5 +97,5 @@ def test_launch_fails_when_a_node_dies(run_node, ros_domain_id, tmp_path):
     proc = run_node(
         _launch("execute-external", "--policy", str(tmp_path / "missing"), "--domain-id", str(ros_domain_id))
     )
-    assert proc.wait(timeout=40) == 2, proc.read_log()  # bad input: the node refused its parameters
+    assert proc.wait(timeout=ros_helpers.HANG_S) == 2, proc.read_log()  # bad input: the node refused its parameters
     assert "executor exited with 2 before it was ready" in proc.read_log()

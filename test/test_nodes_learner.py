@@ -43,16 +43,16 @@ def test_learner_saves_on_sigint(tmp_path, run_node, rclpy_context, som_file):
         grace=20,
     )
     for p in (sim, enc, learner):
-        assert ros_helpers.wait_for_log(p, "RLGA_READY", timeout=30), p.read_log()
+        assert ros_helpers.wait_for_log(p, "RLGA_READY", timeout=ros_helpers.HANG_S), p.read_log()
     probe = Node("status_probe", context=rclpy_context)
     status = []
     probe.create_subscription(DiagnosticArray, "learner/status", status.append, 10)
     try:
-        assert ros_helpers.wait_for_log(learner, "graph ready", timeout=20), learner.read_log()
+        assert ros_helpers.wait_for_log(learner, "graph ready", timeout=ros_helpers.HANG_S), learner.read_log()
         assert ros_helpers.spin_until(
             probe,
             lambda: any(int(dict((kv.key, kv.value) for kv in s.status[0].values)["robot_steps"]) > 50 for s in status),
-            20,
+            ros_helpers.HANG_S,
         )
     finally:
         probe.destroy_node()

@@ -24,7 +24,7 @@ pytest.importorskip("rclpy")
 )
 def test_bad_parameter_refuses_to_start(run_node, node, args, needle):
     proc = run_node(ros_helpers.node_args(node, *args))
-    assert proc.wait(timeout=30) == 2, proc.read_log()
+    assert proc.wait(timeout=ros_helpers.HANG_S) == 2, proc.read_log()
     log = proc.read_log()
     assert f"{node}: error:" in log and needle in log, log
     assert "Traceback" not in log, log
@@ -32,7 +32,7 @@ def test_bad_parameter_refuses_to_start(run_node, node, args, needle):
 
 def test_sim_starts_with_defaults(run_node):
     proc = run_node(ros_helpers.node_args("sim"))
-    assert ros_helpers.wait_for_log(proc, "RLGA_READY sim", timeout=30), proc.read_log()
+    assert ros_helpers.wait_for_log(proc, "RLGA_READY sim", timeout=ros_helpers.HANG_S), proc.read_log()
     assert ros_helpers.stop_process(proc) == 0, proc.read_log()
 
 

@@ -11,6 +11,7 @@ import ros_helpers
 pytest.importorskip("rclpy")
 
 PERIOD_NS = 300_000_000
+WAIT = ros_helpers.HANG_S  # for what must happen: a hang guard, not a speed check
 
 
 def _graph(rclpy_context):
@@ -41,13 +42,13 @@ def test_lockstep_cycle_per_command(rclpy_context, run_node):
     from geometry_msgs.msg import Twist
 
     proc = run_node(ros_helpers.node_args("sim", "-p", "mode:=lockstep", "-p", "republish_s:=0.5"))
-    assert ros_helpers.wait_for_log(proc, "RLGA_READY sim", timeout=30), proc.read_log()
+    assert ros_helpers.wait_for_log(proc, "RLGA_READY sim", timeout=WAIT), proc.read_log()
     node, got, pub = _graph(rclpy_context)
     try:
         # the start-up cycle (stamp 0) comes again while the sim is idle
-        assert ros_helpers.spin_until(node, lambda: len(got["sonar"]) >= 16 and got["odom"], 10), proc.read_log()
+        assert ros_helpers.spin_until(node, lambda: len(got["sonar"]) >= 16 and got["odom"], WAIT), proc.read_log()
         assert _stamp(got["odom"][0]) == 0
-        assert ros_helpers.spin_until(node, lambda: pub.get_subscription_count() > 0, 10)
+        assert ros_helpers.spin_until(node, lambda: pub.get_subscription_count() > 0, WAIT)
         for k in range(1, 4):
             for v in got.values():
                 v.clear()
@@ -70,9 +71,9 @@ def test_lockstep_cycle_per_command(rclpy_context, run_node):
                     and this_cycle("bumper")
                     and this_cycle("clock", clock_ns)
                 ),
-                10,
+                WAIT,
             ), proc.read_log()
-            ros_helpers.spin_until(node, lambda: False, 0.1)
+            ros_helpers.spin_until(node, lambda: False, 0.1)  # a "nothing newer" window: short only lets one slip by
             # the clock advanced exactly one period: nothing newer, and nothing older than the cycle before,
             # whose idle republish (republish_s) may still be in flight when the command goes out
             stamps = {_stamp(m) for t in ("sonar", "odom", "bumper") for m in got[t]}
@@ -96,9 +97,9 @@ def test_lockstep_cycle_per_command(rclpy_context, run_node):
         bad = Twist()
         bad.linear.x = float("nan")
         pub.publish(bad)
-        ros_helpers.spin_until(node, lambda: False, 1.2)
+        assert ros_helpers.wait_for_log(proc, "rejected non-finite cmd_vel", timeout=WAIT), proc.read_log()
+        ros_helpers.spin_until(node, lambda: False, 1.2)  # two idle republishes, none of them a new cycle
         assert all(_stamp(m) == 3 * PERIOD_NS for m in got["odom"]), [_stamp(m) for m in got["odom"]]
-        assert ros_helpers.wait_for_log(proc, "rejected non-finite cmd_vel", timeout=5)
     finally:
         node.destroy_node()
 
@@ -123,10 +124,10 @@ def test_no_echo_is_inf_by_rep117_or_max_range_on_request(rclpy_context, run_nod
             f"no_echo:={no_echo}",
         )
     )
-    assert ros_helpers.wait_for_log(proc, "RLGA_READY sim", timeout=30), proc.read_log()
+    assert ros_helpers.wait_for_log(proc, "RLGA_READY sim", timeout=WAIT), proc.read_log()
     node, got, _pub = _graph(rclpy_context)
     try:
-        assert ros_helpers.spin_until(node, lambda: len(got["sonar"]) >= 16, 10), proc.read_log()
+        assert ros_helpers.spin_until(node, lambda: len(got["sonar"]) >= 16, WAIT), proc.read_log()
         ranges = [m.range for m in got["sonar"][:16]]
         far = [r for r in ranges if not r < 1.0]
         assert len(far) >= 4, ranges

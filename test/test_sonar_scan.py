@@ -88,11 +88,13 @@ def test_encoder_refuses_a_scan_that_is_not_a_16_transducer_ring(run_node, rclpy
     from rlga_ros.nodes import messages
 
     states = []
-    node.create_subscription(JointState, "state", states.append, messages.command_qos("lockstep"))
+    sub = node.create_subscription(JointState, "state", states.append, messages.command_qos("lockstep"))
     from sensor_msgs.msg import LaserScan
 
     pub = node.create_publisher(LaserScan, "sonar_scan", messages.sensor_qos("auto", "lockstep"))
-    assert ros_helpers.spin_until(node, lambda: pub.get_subscription_count() > 0, 60)
+    # matched both ways (volatile topics: a scan sent, or a state answered, before that is lost)
+    matched = lambda: pub.get_subscription_count() > 0 and sub.get_publisher_count() > 0  # noqa: E731
+    assert ros_helpers.spin_until(node, matched, ros_helpers.HANG_S), proc.read_log()
     bad = scan_msg(300_000_000, "base_link", 0.15, 6.5, 0.3)
     bad.ranges = [1.0] * 15
     good = scan_msg(600_000_000, "base_link", 0.15, 6.5, 0.3)
@@ -100,7 +102,7 @@ def test_encoder_refuses_a_scan_that_is_not_a_16_transducer_ring(run_node, rclpy
     for m in (bad, bad, good):
         pub.publish(m)
         time.sleep(0.05)
-    assert ros_helpers.spin_until(node, lambda: states, 30), proc.read_log()
+    assert ros_helpers.spin_until(node, lambda: states, ros_helpers.HANG_S), proc.read_log()
     assert [contract.stamp_ns(s.header.stamp) for s in states] == [600_000_000]
     node.destroy_node()
     log = proc.read_log()

@@ -117,21 +117,23 @@ def test_sim_publishes_latched_map_markers_and_cycle_markers(run_node, rclpy_con
     proc = run_node(
         [sys.executable, "-m", "rlga_ros.nodes.sim_node", "--ros-args", "-p", "mode:=realtime", "-p", "map:=test"]
     )
-    assert ros_helpers.wait_for_log(proc, "RLGA_READY sim", 30), proc.read_log()
+    assert ros_helpers.wait_for_log(proc, "RLGA_READY sim", ros_helpers.HANG_S), proc.read_log()
     node = Node("viewer_probe", context=rclpy_context)
     walls, cycles, sonar = [], [], []
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     node.create_subscription(MarkerArray, "map_markers", walls.append, latched)
     node.create_subscription(MarkerArray, "markers", cycles.append, sensor_qos("sensor_data", "realtime"))
     node.create_subscription(Range, "sonar", sonar.append, sensor_qos("sensor_data", "realtime"))
-    ros_helpers.spin_until(node, lambda: walls and len(cycles) >= 3, 20)
+    assert ros_helpers.spin_until(node, lambda: walls and len(cycles) >= 3, ros_helpers.HANG_S), proc.read_log()
     assert walls and walls[0].markers[0].ns == "walls" and walls[0].markers[0].header.frame_id == "odom"
     m = cycles[-1].markers
     assert [x.ns for x in m] == ["footprint"] + ["sonar"] * 16 + ["action"]
     assert [x.header.frame_id for x in m[1:17]] == [f"sonar_{i:02d}" for i in range(16)]
     # the callbacks of two topics run in any order: wait until the sonar of some marked cycle came in
     key = lambda x: (x.header.stamp.sec, x.header.stamp.nanosec)  # noqa: E731
-    assert ros_helpers.spin_until(node, lambda: {key(c.markers[0]) for c in cycles} & {key(s) for s in sonar}, 10)
+    assert ros_helpers.spin_until(
+        node, lambda: {key(c.markers[0]) for c in cycles} & {key(s) for s in sonar}, ros_helpers.HANG_S
+    )
     assert all(len({key(x) for x in c.markers}) == 1 for c in cycles)  # one stamp per array
     assert all(len(x.points) % 3 == 0 and x.points for x in m[1:17])
 
