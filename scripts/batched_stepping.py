@@ -39,7 +39,7 @@ from numba import njit, prange  # noqa: E402
 
 from rlga_ros.core import compiled as C  # noqa: E402
 from rlga_ros.core import kernels as K  # noqa: E402
-from rlga_ros.core.kernel_layout import F_LIN, F_MAXR, F_MINR, I_K, I_N  # noqa: E402
+from rlga_ros.core.kernel_layout import F_LIN, I_K, I_N  # noqa: E402
 
 _MISS = 1e30
 
@@ -117,42 +117,6 @@ def sonar_geometry_batch(seg, rays, ip, X, Y, TH, D, CS):
 
 
 @njit(cache=True)
-def _readings(fp, ip, D, CS, b, noise, out):
-    """``sonar_at``'s second pass (incidence draws, noise, clipping) for robot b of a batch geometry."""
-    n, k = ip[I_N], ip[I_K]
-    maxr, minr = fp[F_MAXR], fp[F_MINR]
-    inc_lo, inc_w = fp[K.F_INC_LO], fp[K.F_INC_W]
-    cos_lo, cos_hi = math.cos(inc_lo), math.cos(min(inc_lo + inc_w, 0.5 * math.pi))
-    cos_crit = fp[K.F_COS_CRIT]
-    soft = noise and fp[K.F_SOFT] > 0.0
-    for i in range(n):
-        best = _MISS
-        for j in range(k):
-            d, cs = D[i * k + j, b], CS[i * k + j, b]
-            if soft:
-                if cs < cos_hi:
-                    d = _MISS
-                elif cs < cos_lo:
-                    inc = math.acos(min(max(cs, 0.0), 1.0))
-                    if np.random.random() >= min(max(1.0 - (inc - inc_lo) / inc_w, 0.0), 1.0):
-                        d = _MISS
-            elif cs < cos_crit:
-                d = _MISS
-            if d < best:
-                best = d
-        r = best
-        echo = r <= maxr
-        if noise:
-            rc = min(r, maxr)
-            r += math.sqrt(fp[K.F_SIG_M] ** 2 + (fp[K.F_SIG_REL] * rc) ** 2) * np.random.standard_normal()
-            if fp[K.F_PSPEC] > 0.0 and np.random.random() < fp[K.F_PSPEC]:
-                echo = False
-        if not echo:
-            r = maxr
-        out[i] = min(max(r, minr), maxr)
-
-
-@njit(cache=True)
 def run_simd(T, pol, angular, seg, rays, fp, ip, sel, m1, c1, table, close, side, st, nrm, pen, states,
              starts, noise):  # fmt: skip
     n, k = ip[I_N], ip[I_K]
@@ -169,7 +133,7 @@ def run_simd(T, pol, angular, seg, rays, fp, ip, sel, m1, c1, table, close, side
             X[b], Y[b], TH[b] = s[0], s[1], s[2]
         sonar_geometry_batch(seg, rays, ip, X, Y, TH, D, CS)
         for b in range(B):
-            _readings(fp, ip, D, CS, b, noise, raw)
+            K.sonar_readings(fp, ip, D[:, b], CS[:, b], noise, raw)  # sonar_at's second pass
             K._wire(raw, r)
             states[b] = K.som_state_in(r, sel, m1, c1, table, fp, ip, xs)
             acc += K._wall_reward(r, bumps[b], close, side, fp)
@@ -239,7 +203,7 @@ def check_geometry(j, starts):
     a, b = np.empty(n), np.empty(n)
     for i in range(B):
         K.sonar_ring(j.seg, j.rays, j.fp, j.ip, X[i], Y[i], TH[i], False, a)
-        _readings(j.fp, j.ip, D, CS, i, False, b)
+        K.sonar_readings(j.fp, j.ip, D[:, i], CS[:, i], False, b)
         if not np.array_equal(a, b):
             raise SystemExit(f"batch geometry differs from sonar_at at pose {i}: {a} vs {b}")
 

@@ -51,6 +51,17 @@ _TWO_PI = 2.0 * math.pi
 
 
 @njit(cache=True)
+def argmax_row(q, s):
+    """The greedy action of state ``s``: the first maximum of ``q[s]`` (``np.argmax``'s tie rule); the
+    learning loop's and the genetic operators' one copy."""
+    best, arg = q[s, 0], 0
+    for a in range(1, q.shape[1]):
+        if q[s, a] > best:
+            best, arg = q[s, a], a
+    return arg
+
+
+@njit(cache=True)
 def sonar_scratch(seg, ip):
     """The work space of :func:`sonar_at` for this map and ring (allocated once per rollout, not per call)."""
     return np.empty((9, max(ip[I_N] * ip[I_K], seg.shape[0])))
@@ -82,10 +93,6 @@ def sonar_at(seg, rays, fp, ip, x, y, th, noise, out, scr):
     hit first (lowest index on ties)."""
     n, k = ip[I_N], ip[I_K]
     c, s = math.cos(th), math.sin(th)
-    maxr, minr = fp[F_MAXR], fp[F_MINR]
-    soft = noise and fp[F_SOFT] > 0.0
-    inc_lo, inc_w, cos_crit = fp[F_INC_LO], fp[F_INC_W], fp[F_COS_CRIT]
-    cos_lo, cos_hi = math.cos(inc_lo), math.cos(min(inc_lo + inc_w, 0.5 * math.pi))
     S = seg.shape[0]
     rx, ry, dbest, cbest = scr[0], scr[1], scr[2], scr[3]  # dbest, cbest: ray i*k + j
     x1, y1, x2, y2, keep = scr[4], scr[5], scr[6], scr[7], scr[8]
@@ -129,6 +136,21 @@ def sonar_at(seg, rays, fp, ip, x, y, th, noise, out, scr):
                     continue
                 dbest[q0 + j] = dist
                 cbest[q0 + j] = min(abs(den), 1.0)
+    sonar_readings(fp, ip, dbest, cbest, noise, out)
+
+
+@njit(cache=True, error_model="numpy")
+def sonar_readings(fp, ip, dbest, cbest, noise, out):
+    """:func:`sonar_at`'s second pass: ``out[i]`` = transducer i's reading from the nearest hit
+    ``dbest[i*k + j]`` and the incidence cosine ``cbest[i*k + j]`` of each of its rays (``_MISS``: none),
+    per transducer in order its rays' incidence draws (soft band) or the hard cut, then its noise and a
+    specular miss, clipped to [min_range, max_range]. Also the batched stepping prototype's
+    (scripts/batched_stepping.py: one column of its geometry)."""
+    n, k = ip[I_N], ip[I_K]
+    maxr, minr = fp[F_MAXR], fp[F_MINR]
+    soft = noise and fp[F_SOFT] > 0.0
+    inc_lo, inc_w, cos_crit = fp[F_INC_LO], fp[F_INC_W], fp[F_COS_CRIT]
+    cos_lo, cos_hi = math.cos(inc_lo), math.cos(min(inc_lo + inc_w, 0.5 * math.pi))
     for i in range(n):
         q0 = i * k
         best = _MISS
