@@ -18,16 +18,8 @@ import math
 import numpy as np
 from numba import njit
 
-Q_CEILING = -1e-9  # genetic.Q_CEILING
-
-
-@njit(cache=True)
-def _argmax_row(q, s):
-    best, arg = q[s, 0], 0
-    for a in range(1, q.shape[1]):
-        if q[s, a] > best:
-            best, arg = q[s, a], a
-    return arg
+from .genetic import Q_CEILING
+from .kernels import argmax_row
 
 
 @njit(cache=True)
@@ -290,7 +282,7 @@ def next_generation(pop, n_eval, fitness, q, mutable, size, tournament_size, cro
     out = np.empty((size, ns), np.int64)
     greedy = np.empty(ns, np.int64)
     for s in range(ns):
-        greedy[s] = _argmax_row(q, s)
+        greedy[s] = argmax_row(q, s)
     for s in range(ns):
         out[0, s] = greedy[s]
     n = 1
@@ -331,7 +323,7 @@ def initial_population(q, mutable, size):
     ns = q.shape[0]
     out = np.empty((size, ns), np.int64)
     for s in range(ns):
-        out[0, s] = _argmax_row(q, s)
+        out[0, s] = argmax_row(q, s)
     for n in range(1, size):
         mutate(out[0], q, mutable, out[n])
     return out

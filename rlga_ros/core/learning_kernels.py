@@ -20,7 +20,7 @@ import numpy as np
 from numba import njit
 
 from .kernel_layout import F_LIN, F_MAXR
-from .kernels import _wall_reward, _wire, motion_step, som_state_in, sonar_at, sonar_scratch
+from .kernels import _wall_reward, _wire, argmax_row, motion_step, som_state_in, sonar_at, sonar_scratch
 from .learning_layout import (
     B_BUFFER_STEPS,
     B_BURSTS,
@@ -117,15 +117,6 @@ def _rowmax(q, s):
         if q[s, a] > m:
             m = q[s, a]
     return m
-
-
-@njit(cache=True)
-def _argmax(q, s):
-    best, arg = q[s, 0], 0
-    for a in range(1, q.shape[1]):
-        if q[s, a] > best:
-            best, arg = q[s, a], a
-    return arg
 
 
 @njit(cache=True)
@@ -535,11 +526,11 @@ def learn_loop(
                 if np.random.random() < lp[L_EPS]:
                     a = np.random.randint(0, n_actions)
                 else:
-                    a = _argmax(q, s)
+                    a = argmax_row(q, s)
             elif mode == M_GREEDY:
-                a = _argmax(q, s)
+                a = argmax_row(q, s)
             else:  # M_EVAL
-                a = pop[ls[S_CHROM], s] if mutable[s] else _argmax(q, s)
+                a = pop[ls[S_CHROM], s] if mutable[s] else argmax_row(q, s)
             # -- one robot step: simulator, wire, encoder, reinforcement, TTD, Markov counts ------------
             bump = motion_step(seg, fp, ip, body, nrm, pen, lin, angular[a])
             s2 = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr, xs)
