@@ -28,34 +28,13 @@ def main(storage: str, wait_s: float) -> dict:
     work = Path(f"/tmp/rlga-recorder-kill/{storage}")
     shutil.rmtree(work, ignore_errors=True)
     work.mkdir(parents=True)
-    (work / "p.yaml").write_text(
+    params = (
         "/**:\n  ros__parameters:\n    save_every_s: 0.0\n    convergence:\n"
         "      budget_minutes: 600.0\n      check_every_steps: 100000\n"
     )
-    env = ros_helpers.subprocess_env(int(os.environ.get("ROS_DOMAIN_ID", "22")))
-    proc = ros_helpers.start_process(
-        [
-            sys.executable,
-            "-m",
-            "rlga_ros.cli",
-            "launch",
-            "learn",
-            "--seed",
-            "5",
-            "--params-file",
-            str(work / "p.yaml"),
-            "--out",
-            str(work / "out"),
-            "--record",
-            str(work / "bag"),
-            "--record-storage",
-            storage,
-            "--domain-id",
-            env["ROS_DOMAIN_ID"],
-        ],
-        env,
-        work / "launch.log",
-    )
+    domain = int(os.environ.get("ROS_DOMAIN_ID", "22"))
+    extra = ["--record-storage", storage, "--domain-id", str(domain)]
+    proc = ros_helpers.start_recorded_learn(work, domain, params, seed=5, args=extra)
     if not ros_helpers.wait_for_log(proc, "graph ready: sending the first command", 120):
         raise SystemExit(f"the graph did not start; see {work / 'launch.log'}")
     time.sleep(wait_s)
