@@ -83,6 +83,24 @@ class Probe:
         )
         self.fault_pub.publish(self.String(data=text))
 
+    def fault_until(self, driver, text, done, tries=5):
+        """Send fault ``text`` until ``done()``, at most ``tries`` times; each time the driver has logged it
+        and the probe has seen 5 rings since (counted, not timed). For a fault one ring carries ("future"):
+        a driver stalled mid-ring on a loaded machine (> half a window between two readings) has that ring
+        dropped as incomplete, rightly, and then nothing of it can be seen; the next one is. Returns done()."""
+        name = text.split()[0]
+        for k in range(tries):
+            logged = lambda: driver.read_log().count(f"FAKE_NOMAD_FAULT {name} ")  # noqa: E731
+            n_logged = logged()
+            self.fault(text)
+            assert self.spin(lambda: logged() > n_logged, WAIT), driver.read_log()[-2000:]
+            n_readings = len(self.sonar)
+            self.spin(lambda: done() or len(self.sonar) >= n_readings + 5 * 16, WAIT)
+            if done():
+                sys.stdout.write(f"\nfault {text!r}: seen after {k + 1} of at most {tries} sends\n")
+                return True
+        return done()
+
     def moving_since(self, t0, n=3):
         return sum(1 for t, v, _w in self.cmds if t > t0 and v > 0.0) >= n
 
@@ -161,10 +179,8 @@ def test_faults_dropout_future_restart_bumper(nomad):
     )
 
     # one ring stamped 1000 s ahead: warned, and the executor keeps driving (no silent stop)
-    t0 = time.monotonic()
-    probe.fault("future 1000")
-    assert ros_helpers.wait_for_log(driver, "FAKE_NOMAD_FAULT future", timeout=WAIT)
-    assert probe.spin(lambda: ros_helpers.wait_for_log(execu, "ahead of the node clock", 0.1), WAIT), execu.read_log()
+    ahead = lambda: "ahead of the node clock" in execu.read_log()  # noqa: E731
+    assert probe.fault_until(driver, "future 1000", ahead), (execu.read_log()[-3000:], driver.read_log()[-2000:])
     t1 = time.monotonic()
     assert probe.spin(lambda: probe.moving_since(t1, 5), WAIT), execu.read_log()[-3000:]
     assert "jumped back" in execu.read_log()  # the assembler resynchronised after it
@@ -408,9 +424,14 @@ def test_encoder_keeps_producing_states_through_future_stamps_and_restart(rclpy_
     since = lambda t0, n: probe.spin(lambda: sum(1 for t, _s in states if t > t0) >= n, WAIT)  # noqa: E731
     try:
         assert since(0.0, 5), enc.read_log()
-        for fault, text in (("future 1000", "FAKE_NOMAD_FAULT future"), ("restart", "FAKE_NOMAD_FAULT restart")):
-            probe.fault(fault)
-            assert ros_helpers.wait_for_log(driver, text, timeout=WAIT)
+        for fault in ("future 1000", "restart"):
+            # the encoder resynchronised after the fault's ring (fault_until: a ring that a stalled driver
+            # let fall apart is dropped as incomplete, and has no resync to see)
+            n_jumps = enc.read_log().count("jumped back")
+            assert probe.fault_until(driver, fault, lambda: enc.read_log().count("jumped back") > n_jumps), (
+                fault,
+                enc.read_log()[-2000:],
+            )
             t0 = time.monotonic()
             assert since(t0, 5), (fault, enc.read_log()[-2000:])
         assert all(s is not None for _t, s in states)
