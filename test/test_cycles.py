@@ -272,3 +272,29 @@ def test_add_ring_is_add_range_for_transducers_0_to_15(kind):
                     )
             assert _state(ring_a) == _state(single_a)
         assert ring_a.complete > 0
+
+
+def test_window_rule_incomplete_future_ring_resyncs_and_does_not_freeze_last_values():
+    """A future-stamped ring that loses a reading is closed by ``poll`` and dropped, yet its stamps are the
+    newest seen: the next normal ring is a clock jump (warned, resynced), and ``missing: last`` fills from
+    the normal stream afterwards, not from the frozen future readings (before the fix: no resync, and every
+    later fill used the future ring's values, since no normal reading was newer than them)."""
+    warned = []
+    a = WindowAssembler(P, "last", warn=warned.append, settle_s=0.15)
+    got = []
+
+    def drive(t0, k, drop=()):  # ring k of the real stream at wall time k * 0.3 s, stamped t0
+        for ns, i, v in ring(t0, drop=drop):
+            got.append(a.add_range(ns, i, v, now=k * 0.3 + (ns - t0) * 1e-9))
+        got.append(a.poll(k * 0.3 + 0.2))
+
+    drive(10 * P, 10)
+    drive(1000 * P, 11, drop=(4, 5))  # the future ring, incomplete: poll drops it (no fill that old)
+    assert a.dropped == 1 and a.resyncs == 0
+    for k in (12, 13):
+        drive(k * P, k)
+    drive(14 * P, 14, drop=(5,))
+    done = [c for c in got if c is not None]
+    assert a.resyncs == 1 and "jumped back" in warned[0], warned
+    assert [c.ns for c in done] == [10 * P + 60 * MS, 12 * P + 60 * MS, 13 * P + 60 * MS, 14 * P + 60 * MS]
+    assert done[-1].filled == 1 and done[-1].ranges[5] == pytest.approx(6.0 + 13 * P * 1e-9)

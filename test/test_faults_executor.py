@@ -58,6 +58,8 @@ class Probe:
         from sensor_msgs.msg import Range
         from std_msgs.msg import String
 
+        from rlga_ros.nodes import fake_nomad
+
         self.node = Node("probe_" + uuid.uuid4().hex[:6], context=context)
         self.cmds: list[tuple[float, float, float]] = []  # (monotonic, v, w)
         self.sonar: list[float] = []  # monotonic arrival of each reading
@@ -68,15 +70,16 @@ class Probe:
             self.node.create_subscription(
                 Range, f"/nomad/sonar_{i:02d}", lambda _m: self.sonar.append(time.monotonic()), qos_profile_sensor_data
             )
-        self.fault_pub = self.node.create_publisher(String, "/fake_nomad/fault", 10)
+        self.fault_pub = self.node.create_publisher(String, fake_nomad.FAULT_TOPIC, fake_nomad.FAULT_QOS)
         self.String = String
 
     def spin(self, predicate, timeout):
         return ros_helpers.spin_until(self.node, predicate, timeout)
 
     def fault(self, text):
-        """Publish once the driver's fault subscription is matched: a volatile message sent before discovery
-        completes is lost (this flaked in CI on a loaded machine)."""
+        """Publish once the driver's fault subscription is matched; the topic is transient local, so the
+        driver gets the fault even if its side of the match completes later (a fault sent on a volatile topic
+        was lost in CI on a loaded machine)."""
         assert self.spin(lambda: self.fault_pub.get_subscription_count() > 0, 30), "fake_nomad's fault topic unmatched"
         self.fault_pub.publish(self.String(data=text))
 

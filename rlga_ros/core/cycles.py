@@ -27,9 +27,10 @@ costs one cycle (``hold``) or nothing (``last``).
 
 Clock jumps (both rules). A stamp more than ``resync`` behind the newest completed cycle is not a late
 message but a clock that went back (driver or sim restart): the assembler warns, forgets its state and
-starts over from that reading (``resyncs``). A future-stamped cycle is therefore followed by a resync at
-the next normal reading, never by a silent stop. A smaller jump back is recognised by two cycles' worth
-of readings in a row that are all older than the newest cycle (a republished cycle, with the newest
+starts over from that reading (``resyncs``); for the window rule "newest" is the newest reading seen,
+also of a cycle that was dropped. A future-stamped cycle is therefore followed by a resync at the next
+normal reading, never by a silent stop, even when it was incomplete. A smaller jump back is recognised
+by two cycles' worth of readings in a row that are all older than the newest cycle (a republished cycle, with the newest
 stamp itself, does not count). Both are large against the usual lateness (1 s vs. a few ms, and two
 whole cycles vs. a stray reading), so runs without jumps behave exactly as without the rule.
 """
@@ -302,7 +303,9 @@ class WindowAssembler(_Counts):
 
     def add_range(self, ns: int, index: int, value: float, now: float | None = None) -> Cycle | None:
         ns = int(ns)
-        newest = max(self.last_ns, int(self.open_ns[self.open].max()) if self.open.any() else -1)
+        # the newest reading seen, used or not: a dropped future-stamped ring must still count as the
+        # clock's present, or its readings would shadow every later one in the last values
+        newest = max(self.last_ns, int(self.last_ns_of.max()))
         if newest - ns > self.resync_ns or (ns <= self.last_ns and self._late_jump(ns, self.last_ns)):
             self._resync(ns, max(newest, self.last_ns))
         if ns <= self.last_ns:

@@ -18,7 +18,7 @@ from sensor_msgs.msg import Range
 from std_msgs.msg import String
 
 from ..core import contract
-from . import messages, spinning
+from . import fake_nomad, messages, spinning
 
 
 def init(domain_id: int) -> None:
@@ -104,7 +104,7 @@ class NomadProbe:
             self.node.create_subscription(
                 Range, f"/nomad/sonar_{i:02d}", lambda _m: self.sonar.append(time.monotonic()), qos_profile_sensor_data
             )
-        self.faults = self.node.create_publisher(String, "/fake_nomad/fault", 10)
+        self.faults = self.node.create_publisher(String, fake_nomad.FAULT_TOPIC, fake_nomad.FAULT_QOS)
         self.executor = spinning.make_executor()
         self.executor.add_node(self.node)
 

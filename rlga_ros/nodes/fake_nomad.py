@@ -15,9 +15,10 @@ driver does, driven by the core simulator so that the robot really moves under t
   transducer i-1, each stamped with its own firing time ± ``--jitter-ms``, an occasional neighbour pair
   published out of order (``--swap``), each message dropped with probability ``--drop``. Stamps are the
   system clock (as a driver on the robot's PC).
-- faults on ``/fake_nomad/fault`` (``std_msgs/String``): ``dropout S`` (no sonar for S s, odometry and
-  bumper go on), ``future S`` (the next ring stamped S s ahead), ``restart`` (stamps start again from
-  0, as a restarted driver with its own clock), ``bumper S`` (bumper pressed for S s).
+- faults on ``/fake_nomad/fault`` (``std_msgs/String``, reliable, transient local): ``dropout S`` (no
+  sonar for S s, odometry and bumper go on), ``future S`` (the next ring stamped S s ahead), ``restart``
+  (stamps start again from 0, as a restarted driver with its own clock), ``bumper S`` (bumper pressed for
+  S s).
 - stdout: ``FAKE_NOMAD_READY`` once publishing; ``FAKE_NOMAD_FAULT <name> <monotonic s>`` when a fault
   begins; ``FAKE_NOMAD_STATS {json}`` every 2 s and at exit (rings, rings driven = rings followed by a
   non-zero command before the next ring, readings dropped, commands received, distance driven).
@@ -37,13 +38,19 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import Range
 from std_msgs.msg import Bool, String
 
 from ..core.maps import load_map
 from ..core.simulator import RobotConfig, Simulator
 from ..core.wire import yaw_to_quaternion
+
+FAULT_TOPIC = "/fake_nomad/fault"
+# Reliable and transient-local on both ends: a volatile reader drops what a writer sent before the reader
+# matched it, even when the writer already counts the reader as matched (discovery is not symmetric), and a
+# lost fault fails the test that sent it. Transient-local makes the driver receive it on matching.
+FAULT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def _stamp(msg, ns: int) -> None:
@@ -64,7 +71,7 @@ class FakeNomad(Node):
         self.bumper = self.create_publisher(Bool, f"{a.prefix}/bumper", qos_profile_sensor_data)
         self.odom = self.create_publisher(Odometry, f"{a.prefix}/odom", qos_profile_sensor_data)
         self.create_subscription(Twist, f"{a.prefix}/cmd_vel", self.on_cmd, 10)
-        self.create_subscription(String, "/fake_nomad/fault", self.on_fault, 10)
+        self.create_subscription(String, FAULT_TOPIC, self.on_fault, FAULT_QOS)
         self.cmd = (0.0, 0.0)
         self.cmd_t = -math.inf
         self.offset_ns = 0  # added to the system clock: 'restart' makes stamps start again
