@@ -59,6 +59,8 @@ class Probe:
         from sensor_msgs.msg import Range
         from std_msgs.msg import String
 
+        from rlga_ros.nodes import fake_nomad
+
         self.node = Node("probe_" + uuid.uuid4().hex[:6], context=context)
         self.cmds: list[tuple[float, float, float]] = []  # (monotonic, v, w)
         self.sonar: list[float] = []  # monotonic arrival of each reading
@@ -69,15 +71,16 @@ class Probe:
             self.node.create_subscription(
                 Range, f"/nomad/sonar_{i:02d}", lambda _m: self.sonar.append(time.monotonic()), qos_profile_sensor_data
             )
-        self.fault_pub = self.node.create_publisher(String, "/fake_nomad/fault", 10)
+        self.fault_pub = self.node.create_publisher(String, fake_nomad.FAULT_TOPIC, fake_nomad.FAULT_QOS)
         self.String = String
 
     def spin(self, predicate, timeout):
         return ros_helpers.spin_until(self.node, predicate, timeout)
 
     def fault(self, text):
-        """Publish once the driver's fault subscription is matched: a volatile message sent before discovery
-        completes is lost (this flaked in CI on a loaded machine)."""
+        """Publish once the driver's fault subscription is matched; the topic is transient local, so the
+        driver gets the fault even if its side of the match completes later (a fault sent on a volatile topic
+        was lost in CI on a loaded machine)."""
         assert self.spin(lambda: self.fault_pub.get_subscription_count() > 0, WAIT), (
             "fake_nomad's fault topic unmatched"
         )
@@ -87,7 +90,8 @@ class Probe:
         """Send fault ``text`` until ``done()``, at most ``tries`` times; each time the driver has logged it
         and the probe has seen 5 rings since (counted, not timed). For a fault one ring carries ("future"):
         a driver stalled mid-ring on a loaded machine (> half a window between two readings) has that ring
-        dropped as incomplete, rightly, and then nothing of it can be seen; the next one is. Returns done()."""
+        dropped as incomplete, rightly; the executor then has no future-stamped cycle to warn about (the
+        window rule still resyncs on it since cf430f2); the next one is. Returns done()."""
         name = text.split()[0]
         for k in range(tries):
             logged = lambda: driver.read_log().count(f"FAKE_NOMAD_FAULT {name} ")  # noqa: E731
