@@ -78,6 +78,11 @@ def test_executor_with_driver_like_fake(rclpy_context, run_node, policy_dir):
     assert "bumper pressed" in log and "sonar data stale: no complete cycle for" in log, log
 
 
+# what the discovery's resent cycle may add to the executor's status line (duplicates of a completed stamp;
+# a resend more than cycle.resync_s after the stamp is also warned as behind the node clock)
+RESENT = r"(?:, \d+ late readings)?(?:, \d+ clock warnings)?"
+
+
 def test_executor_commands_on_each_complete_cycle(rclpy_context, run_node, policy_dir):
     """Event-driven: a command as soon as the 16 ranges and the bumper of one stamp are in (not on the 5 s
     control period; the watchdog is kept out of the way); a pressed bumper in the cycle gives a zero Twist;
@@ -123,20 +128,26 @@ def test_executor_commands_on_each_complete_cycle(rclpy_context, run_node, polic
         lambda: re.search(r"\[executor\]: \d+ commands \(\d+ watchdog \+ " + pattern, proc.read_log())
     )  # noqa: E731
     try:
-        # discovery first, both ways, then exactly one cycle: no answer to an earlier cycle can still be in
-        # flight when the test counts commands (a retry loop left such answers behind on a slow machine)
+        # discovery: one cycle, sent again (the same stamp) until answered. Our writers count the executor's
+        # readers as matched before those readers may know our writers (discovery is not symmetric) and drop
+        # what came before; a resent stamp that already completed is a late duplicate, never a second
+        # cycle, so exactly one answer comes and none is left in flight when the test counts commands
         matched = lambda: (
             sonar.get_subscription_count() and bumper.get_subscription_count() and sub.get_publisher_count()
         )  # noqa: E731
         assert ros_helpers.spin_until(node, matched, wait), proc.read_log()
         ns = now()
-        ranges(ns)
-        bumper.publish(messages.bumper_msg(ns, False))
-        # a drive command: the watchdog's "no cycle yet" zero Twists come before any sonar arrived
-        assert ros_helpers.spin_until(node, lambda: any(m.linear.x > 0 for m in cmds), wait), proc.read_log()
+
+        def cycle_answered():
+            ranges(ns)
+            bumper.publish(messages.bumper_msg(ns, False))
+            # a drive command: the watchdog's "no cycle yet" zero Twists come before any sonar arrived
+            return ros_helpers.spin_until(node, lambda: any(m.linear.x > 0 for m in cmds), 0.5)
+
+        assert ros_helpers.spin_until(node, cycle_answered, wait), proc.read_log()
         # a status line of the driving state, before the bumper changes it (status_every_s: 0.5 s)
         assert ros_helpers.spin_until(
-            node, status(r"0 bumper zero\), \d+ cycles, 0 incomplete; state \d+ -> action \d+"), wait
+            node, status(r"0 bumper zero\), \d+ cycles" + RESENT + r", 0 incomplete; state \d+ -> action \d+"), wait
         )
         cmds.clear()
         ns = now()
@@ -154,18 +165,22 @@ def test_executor_commands_on_each_complete_cycle(rclpy_context, run_node, polic
         assert cmds[-1].linear.x == cmds[-1].angular.z == 0.0, cmds[-1]
         # the status line that counts the bumper's zero (condition, not a fixed wait for "one more line")
         assert ros_helpers.spin_until(
-            node, status(r"[1-9]\d* bumper zero\), \d+ cycles, 0 incomplete; holding: bumper pressed"), wait
+            node,
+            status(r"[1-9]\d* bumper zero\), \d+ cycles" + RESENT + r", 0 incomplete; holding: bumper pressed"),
+            wait,
         )
     finally:
         node.destroy_node()
     log = proc.read_log()
     assert re.search(
-        r"\[executor\]: \d+ commands \(\d+ watchdog \+ [1-9]\d* bumper zero\), \d+ cycles, 0 incomplete; "
+        r"\[executor\]: \d+ commands \(\d+ watchdog \+ [1-9]\d* bumper zero\), \d+ cycles"
+        + RESENT
+        + r", 0 incomplete; "
         r"holding: bumper pressed",
         log,
     ), log
     assert re.search(
-        r"\[executor\]: \d+ commands \(\d+ watchdog \+ 0 bumper zero\), \d+ cycles, 0 incomplete; "
+        r"\[executor\]: \d+ commands \(\d+ watchdog \+ 0 bumper zero\), \d+ cycles" + RESENT + r", 0 incomplete; "
         r"state \d+ -> action \d+",
         log,
     ), log
