@@ -99,10 +99,17 @@ def test_encoder_refuses_a_scan_that_is_not_a_16_transducer_ring(run_node, rclpy
     bad.ranges = [1.0] * 15
     good = scan_msg(600_000_000, "base_link", 0.15, 6.5, 0.3)
     good.ranges = [1.0 + 0.1 * i for i in range(16)]
-    for m in (bad, bad, good):
-        pub.publish(m)
-        time.sleep(0.05)
-    assert ros_helpers.spin_until(node, lambda: states, ros_helpers.HANG_S), proc.read_log()
+
+    def sent_and_encoded():
+        # sent again until encoded: the encoder's reader may not know our writer yet when our writer counts
+        # it matched (and drops what came before); a resent good scan is a late duplicate of a completed
+        # stamp (no second state), a resent bad one is warned about only once per number of ranges
+        for m in (bad, bad, good):
+            pub.publish(m)
+            time.sleep(0.05)
+        return ros_helpers.spin_until(node, lambda: states, 1.0)
+
+    assert ros_helpers.spin_until(node, sent_and_encoded, ros_helpers.HANG_S), proc.read_log()
     assert [contract.stamp_ns(s.header.stamp) for s in states] == [600_000_000]
     node.destroy_node()
     log = proc.read_log()
