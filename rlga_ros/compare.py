@@ -229,11 +229,20 @@ def format_table(summary: dict, budget: float, maps: list[str]) -> str:
 
 
 def parse_variant(text: str) -> tuple[str, dict]:
-    """'name:key=v,key=v' (or 'name' alone = no overrides) → (name, overrides)."""
+    """'name:key=v,key=v' (or 'name' alone = no overrides) → (name, overrides). A piece without '=' continues
+    the value before it, so a list value keeps its commas: 'multi:train_map=training,learn_tloop,ttd.m=30'."""
     from .core.config import parse_overrides
 
     name, _, rest = text.partition(":")
-    return name, parse_overrides([x for x in rest.split(",") if x]) if rest else {}
+    items: list[str] = []
+    for x in rest.split(","):
+        if not x:
+            continue
+        if "=" not in x and items:
+            items[-1] += "," + x
+        else:
+            items.append(x)
+    return name, parse_overrides(items) if rest else {}
 
 
 def check_retest(params: list[str], maps_arg: str | None, unit: str) -> list[str]:

@@ -41,7 +41,7 @@ class TTDLearner(Learner):
 
     def run(self) -> LearnerLoop:
         self.stats.phase = "ttd"
-        obs = yield from self.teleport(self.task.sample_start(self.rng))
+        obs = yield from self.restart()
         lost = ProperControl(self.params.reset_after_negatives)
         limit = self.task.episode_steps
         ttd, steps = self.new_ttd(), 0
@@ -52,6 +52,6 @@ class TTDLearner(Learner):
                 ttd.end(nxt.state, terminal=nxt.done)
                 self.stats.episodes_done += int(nxt.done)
                 lost.reset()
-                nxt = yield from self.teleport(self.task.sample_start(self.rng))
+                nxt = yield from self.restart()
                 ttd, steps = self.new_ttd(), 0
             obs = nxt

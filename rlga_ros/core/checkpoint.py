@@ -99,6 +99,8 @@ def state_digest(run, last_obs: Observation | None = None, sim=None) -> dict[str
         p = sim.pose
         d["sim.pose"] = repr((float(p.x), float(p.y), float(p.theta)))
         d["sim.steps"] = int(sim.step_count)
+        if len(run.worlds) > 1:  # several learning maps: the map the robot is in
+            d["sim.map"] = sim.world.name
     return d
 
 

@@ -88,6 +88,7 @@ from .learning_layout import (
     S_TL_N,
     S_UNSOLVED,
 )
+from .learning_maps import MapRotation, restart_pose
 from .session import CheckRecord, SessionResult, negatives_per_window
 
 BACKENDS = ("reference", "compiled")
@@ -148,11 +149,31 @@ class CompiledSession:
 
         # the world, encoder, task and actions: the judge's packing (one kernel layout for both)
         task, enc = run.task, run.encoder
-        judge = compiled.CompiledJudge(run.world, enc, task, run.actions, cfg.robot, cfg.sonar)
-        self._world = (
-            judge.angular, judge.seg, judge.rays, judge.fp, judge.ip, judge.sel, judge.m1, judge.c1,
-            judge.table, judge.close, judge.side,
-        )  # fmt: skip
+        if isinstance(task, MapRotation):  # several learning maps: one packing each, swapped at restarts
+            judges = [
+                compiled.CompiledJudge(w, enc, t, run.actions, cfg.robot, cfg.sonar)
+                for w, t in zip(task.worlds, task.tasks)
+            ]
+        else:
+            judges = [compiled.CompiledJudge(run.world, enc, task, run.actions, cfg.robot, cfg.sonar)]
+        self._worlds = [
+            (
+                j.angular,
+                j.seg,
+                j.rays,
+                j.fp,
+                j.ip,
+                j.sel,
+                j.m1,
+                j.c1,
+                j.table,
+                j.close,
+                j.side,
+            )  # fmt: skip
+            for j in judges
+        ]
+        self._world = self._worlds[0]
+        judge = judges[0]
         if judge.n_states != run.learner.n_states:  # the kernels do not bounds-check a state
             raise ConfigError(
                 f"som: the encoder's table names {judge.n_states} states but it has {run.learner.n_states}"
@@ -331,8 +352,10 @@ class CompiledSession:
 
     def _restart(self) -> None:
         """A restart pose from the task's own sampler with the learner's generator (as the reference does:
-        the GA and the restarts share that stream)."""
-        w = self.learner.task.sample_start(self.learner.rng)  # the kernel passes it through the wire
+        the GA and the restarts share that stream); with several learning maps, in the next map."""
+        w, world = restart_pose(self.learner.task, self.learner.rng)  # the kernel passes it through the wire
+        if world is not None:  # several learning maps: the next one's walls from this teleport on
+            self._world = self._worlds[world]
         self.lf[F_START], self.lf[F_START + 1], self.lf[F_START + 2] = float(w.x), float(w.y), float(w.theta)
         self.ls[S_RESTART_READY] = 1
 

@@ -302,7 +302,11 @@ class LearningConfig:
 
     task: str = param("wall_following", "task to learn", choices=("wall_following", "door_traversal"))
     algo: str = param("rlga", "learning algorithm", choices=("rlga", "ttd"))
-    train_map: str = param("training", "map the robot learns in")
+    train_map: str = param(
+        "training",
+        "map the robot learns in; several comma-separated (e.g. training,learn_tloop): the robot moves to "
+        "the next map, round robin, at every restart (docs/LEARNING.md, 'Learning in several maps')",
+    )
     som: str = param("wall_following", "trained state encoder (name in config/som or a path)")
     ttd: TTDParams = TTDParams()
     rlga: RLGAParams = RLGAParams()

@@ -43,6 +43,8 @@ class ControlEnv:
             v, w = self.actions.command(cmd.action)
             return self.observe(self.sim.step(v, w))
         if isinstance(cmd, Teleport):
+            if cmd.world is not None and self.task.worlds[cmd.world] is not self.sim.world:
+                self.sim.set_world(self.task.worlds[cmd.world])  # several learning maps: the restart's map
             return self.observe(self.sim.teleport(wire_pose(cmd.pose)))
         raise TypeError(f"unknown command {cmd!r}")
 

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .config import ReplayParams, TTDParams
+from .learning_maps import restart_pose
 from .markov import TransitionModel
 from .protocol import Act, LearnerLoop, Observation, Teleport
 from .replay import ReplayBuffer
@@ -95,16 +96,23 @@ class Learner:
                 )
         return nxt
 
-    def teleport(self, pose) -> LearnerLoop:
-        """Put the robot at ``pose``: the current trajectory ends, a new one starts (Markov model)."""
+    def teleport(self, pose, world: int | None = None) -> LearnerLoop:
+        """Put the robot at ``pose`` (in learning map ``world`` when there are several): the current
+        trajectory ends, a new one starts (Markov model)."""
         if self._last_state is not None:
             self.transitions.end(self._last_state)
         if self.replay_buffer is not None:
             self.replay_buffer.close()
-        obs = yield Teleport(pose)
+        obs = yield (Teleport(pose) if world is None else Teleport(pose, world))
         self.transitions.start(obs.state)
         self._last_state = obs.state
         self.stats.teleports += 1
+        return obs
+
+    def restart(self) -> LearnerLoop:
+        """A new start pose from the task's sampler (with several learning maps: in the next map)."""
+        pose, world = restart_pose(self.task, self.rng)
+        obs = yield from self.teleport(pose, world)
         return obs
 
     def run(self) -> LearnerLoop:  # pragma: no cover - abstract

@@ -24,6 +24,7 @@ from .env import ControlEnv
 from .eval_maps import refuse_for_learning
 from .evaluation import ConvergenceCheck
 from .learner import Learner
+from .learning_maps import MapRotation, is_list, load_learning_maps
 from .maps import WorldMap, load_map
 from .paths import config_dir
 from .rlga import RLGALearner
@@ -68,6 +69,13 @@ class LearningRun:
     learner: Learner
     check: ConvergenceCheck
     session: LearningSession
+    worlds: tuple[WorldMap, ...] = ()
+    """Every learning map (``train_map: a,b,...``); ``world`` is the first. Empty: just ``world``."""
+
+    @property
+    def train_map_name(self) -> str:
+        """The learning map's name, or the names joined by ',' with several."""
+        return ",".join(w.name for w in self.worlds) if len(self.worlds) > 1 else self.world.name
 
     def make_env(self) -> ControlEnv:
         """The headless training environment (the node graph replaces this with ROS topics)."""
@@ -111,7 +119,7 @@ class LearningRun:
             "actions": {"angular_speeds": list(self.actions.angular_speeds), "linear_speed": self.actions.linear_speed},
             "config": to_mapping(self.cfg),
             "som": str(self.som_path),
-            "train_map": self.world.name,
+            "train_map": self.train_map_name,
             "test_map": self.test_world.name,
             "result": res.to_dict(),
         }
@@ -135,10 +143,14 @@ class LearningRun:
 def build_run(cfg: LearningConfig, seed: int, on_check=None) -> LearningRun:
     som_path = resolve_som(cfg.som)
     encoder = StateEncoder.load(som_path)
-    world = refuse_for_learning(load_map(cfg.train_map), "train_map")
+    worlds = load_learning_maps(cfg.train_map)
+    world = worlds[0]
     test_world = refuse_for_learning(load_map(cfg.convergence.test_map), "convergence.test_map")
     actions = ActionSet(linear_speed=cfg.robot.linear_speed)
-    task = make_task(cfg.task, world, cfg)
+    if is_list(cfg.train_map):  # several learning maps: the robot moves on at every restart
+        task = MapRotation([make_task(cfg.task, w, cfg) for w in worlds], worlds)
+    else:
+        task = make_task(cfg.task, world, cfg)
     test_task = make_task(cfg.task, test_world, cfg)
     s_learn, s_sim, s_check = seeds(seed)
     learner = make_learner(cfg, encoder.n_states, actions.n, task, np.random.default_rng(s_learn))
@@ -147,13 +159,13 @@ def build_run(cfg: LearningConfig, seed: int, on_check=None) -> LearningRun:
         from .compiled_learning import CompiledSession, refuse_unsupported
 
         refuse_unsupported(cfg)  # before anything is built
-        run = LearningRun(cfg, seed, world, test_world, encoder, som_path, actions, task, learner, check, None)
+        run = LearningRun(cfg, seed, world, test_world, encoder, som_path, actions, task, learner, check, None, worlds)
         run.session = CompiledSession(run, s_sim, on_check=on_check)
         return run
     session = LearningSession(
         learner, check, cfg.convergence, control_period=cfg.robot.control_period, on_check=on_check
     )
-    return LearningRun(cfg, seed, world, test_world, encoder, som_path, actions, task, learner, check, session)
+    return LearningRun(cfg, seed, world, test_world, encoder, som_path, actions, task, learner, check, session, worlds)
 
 
 def warm_up_compiled(algos: tuple[str, ...] = ("ttd", "rlga"), reactive: bool = True) -> float:

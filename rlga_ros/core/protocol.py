@@ -24,9 +24,11 @@ class Act:
 
 @dataclass(frozen=True)
 class Teleport:
-    """Put the robot at ``pose`` (simulation only; not robot time)."""
+    """Put the robot at ``pose`` (simulation only; not robot time); ``world``: the index of the learning map
+    to put it in, when there are several (``train_map: a,b``; :mod:`.learning_maps`), None: the map it is in."""
 
     pose: Pose
+    world: int | None = None
 
 
 Command = Union[Act, Teleport]

@@ -95,7 +95,7 @@ class RLGALearner(Learner):
         return self._last_state if self.params.markov_virtual_end else None
 
     def _restart(self) -> LearnerLoop:
-        obs = yield from self.teleport(self.task.sample_start(self.rng))
+        obs = yield from self.restart()
         return obs
 
     # -- stage (a) ---------------------------------------------------------------------------------

@@ -219,6 +219,14 @@ class Simulator:
         self._steps = 0
         return self.sense()
 
+    def set_world(self, world: WorldMap) -> None:
+        """Swap the walls (several learning maps, :mod:`.learning_maps`): a fresh space in ``world``; the noise
+        generator, time and step count go on. The robot must be placed next (:meth:`teleport`)."""
+        self.world = world
+        self.segments = SegmentSet(world.segments)
+        self.sonar = SonarRing(world.segments, self.sonar_config)
+        self._build_space()
+
     def teleport(self, pose: Pose) -> SensorFrame:
         """Move the robot to ``pose`` at rest with the bumper cleared; time and step keep counting."""
         self._place(pose)

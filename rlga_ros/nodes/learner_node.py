@@ -45,6 +45,7 @@ from ..core import exit_codes as ec
 from ..core.config import LearningConfig, learning_config_from_mapping, param
 from ..core.env import make_observation
 from ..core.learning import build_run, seeds
+from ..core.learning_maps import is_list
 from ..core.protocol import Act, Teleport
 from ..core.simulator import SensorFrame
 from ..progress import ProgressLine, describe
@@ -113,6 +114,11 @@ def _build_learning(nested: dict) -> LearningConfig:
             f"the node graph learns over topics with 'reference' only"
         )
     load_encoder(cfg.som)  # the SOM file must load (ParamError "parameter som: ...")
+    if is_list(cfg.train_map):
+        raise parameters.ParamError(
+            f"parameter train_map: {cfg.train_map!r} names several maps; the simulator node holds one map, "
+            f"so the node graph learns in one (several learning maps: `rlga learn`, headless)"
+        )
     world = parameters.load_map_param(cfg.train_map, "train_map")
     test = parameters.load_map_param(cfg.convergence.test_map, "convergence.test_map")
     if cfg.convergence.test_start >= len(test.starts):
