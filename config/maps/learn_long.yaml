@@ -1,14 +1,15 @@
 format: rlga_map/1
 name: learn_long
 description: >
-  LEARNING ONLY. A long room, 16 x 5 m, with two alcoves in the south wall (1.6 m wide x 1 m deep and
+  LEARNING ONLY. A long room, 16 x 5 m, with two alcoves in the south wall (2.2 m wide x 1 m deep and
   2 m wide x 0.8 m deep: four convex and four concave corners each) and two 0.2 m thick wall ends jutting
   2.2 m into the room, one from the north wall (x = 8) and one from the south wall (x = 13): U-turns round
   their ends, from either side. Followed with the wall on the right the robot goes counter-clockwise
-  round everything.
+  round everything. (A 1.6 m wide first alcove was tried first: the reactive controller fails in it in 27
+  of 30 runs, like a dead end, so it was widened.)
 walls:
   # outer wall, counter-clockwise (interior on the left, i.e. the wall on the robot's right)
-  - points: [[0, 1], [3, 1], [3, 0], [4.6, 0], [4.6, 1], [9, 1], [9, 0.2], [11, 0.2], [11, 1], [16, 1], [16, 6],
+  - points: [[0, 1], [3, 1], [3, 0], [5.2, 0], [5.2, 1], [9, 1], [9, 0.2], [11, 0.2], [11, 1], [16, 1], [16, 6],
              [0, 6]]
     closed: true
   # a wall end out of the north wall (0.2 m thick, like the training map's room wall)
