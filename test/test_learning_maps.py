@@ -127,7 +127,7 @@ def test_malformed_lists_are_refused_naming_the_key(bad):
 
 def test_compiled_loop_swaps_the_walls_at_restarts():
     pytest.importorskip("numba")
-    cfg = _cfg(MAPS, **{"learning.backend": "compiled", "convergence.budget_minutes": 30})
+    cfg = _cfg(MAPS, **{"learning.backend": "compiled", "convergence.budget_minutes": 240})
     run = build_run(cfg, 2)
     sess = run.session
     segs = [w[1] for w in sess._worlds]
