@@ -74,7 +74,8 @@ def main(args, default_out: str | None = None) -> int:
                 return ec.FAILURE
     bar = ProgressLine(cfg.convergence.budget_minutes, "robot-min", every_s=0.0 if args.verbose else 2.0)
     print(
-        f"learning {cfg.task} with {cfg.algo} (seed {args.seed}) in map {run.world.name!r}; "
+        f"learning {cfg.task} with {cfg.algo} (seed {args.seed}) in map"
+        f"{'s' if len(run.worlds) > 1 else ''} {run.train_map_name!r}; "
         f"convergence: {cfg.convergence.steps} proper steps in {run.test_world.name!r}",
         flush=True,
     )
