@@ -148,6 +148,7 @@ def one_job(job: tuple) -> dict:
         "generations": st.generations,
         "sets": sets,
         "policy": [int(a) for a in policy],
+        **({"map_steps": run.map_steps()} if len(run.worlds) > 1 else {}),
     }
 
 

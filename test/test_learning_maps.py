@@ -68,6 +68,8 @@ def test_the_map_changes_round_robin_at_every_restart(algo):
             pose in [type(pose)(float(q.x), float(q.y), float(q.theta)) for q in run.worlds[w].starts]
             or min(abs(pose.x - q.x) + abs(pose.y - q.y) for q in run.worlds[w].starts) < 1e-3
         )
+    steps = run.map_steps()
+    assert sum(steps.values()) == run.session.robot_steps and all(steps[names[w]] > 0 for w, _, _ in restarts[:-1])
     if algo == "rlga":
         # the GA's teleports (to the failure's approach) stay in the map of the failure
         current = None
@@ -144,6 +146,8 @@ def test_compiled_loop_swaps_the_walls_at_restarts():
     sess._restart = spy
     run.run()
     assert len(used) >= 5 and used == [k % 4 for k in range(len(used))], used
+    steps = run.map_steps()  # where the robot time went: every map had some, they add up
+    assert list(steps) == map_names(MAPS) and sum(steps.values()) == sess.robot_steps and min(steps.values()) > 0
     # one map: a single packing, never swapped
     one = build_run(dataclasses.replace(cfg, train_map="training"), 2)
     assert len(one.session._worlds) == 1

@@ -353,7 +353,7 @@ class CompiledSession:
     def _restart(self) -> None:
         """A restart pose from the task's own sampler with the learner's generator (as the reference does:
         the GA and the restarts share that stream); with several learning maps, in the next map."""
-        w, world = restart_pose(self.learner.task, self.learner.rng)  # the kernel passes it through the wire
+        w, world = restart_pose(self.learner.task, self.learner.rng, self.robot_steps)  # through the wire in the kernel
         if world is not None:  # several learning maps: the next one's walls from this teleport on
             self._world = self._worlds[world]
         self.lf[F_START], self.lf[F_START + 1], self.lf[F_START + 2] = float(w.x), float(w.y), float(w.theta)

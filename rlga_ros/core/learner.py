@@ -111,7 +111,7 @@ class Learner:
 
     def restart(self) -> LearnerLoop:
         """A new start pose from the task's sampler (with several learning maps: in the next map)."""
-        pose, world = restart_pose(self.task, self.rng)
+        pose, world = restart_pose(self.task, self.rng, self.stats.robot_steps)
         obs = yield from self.teleport(pose, world)
         return obs
 

@@ -77,6 +77,11 @@ class LearningRun:
         """The learning map's name, or the names joined by ',' with several."""
         return ",".join(w.name for w in self.worlds) if len(self.worlds) > 1 else self.world.name
 
+    def map_steps(self) -> dict[str, int]:
+        """Several learning maps: robot steps spent in each (where the learning time went)."""
+        steps = self.task.account(self.session.robot_steps)
+        return {w.name: n for w, n in zip(self.worlds, steps)}
+
     def make_env(self) -> ControlEnv:
         """The headless training environment (the node graph replaces this with ROS topics)."""
         sim = Simulator(self.world, self.cfg.robot, self.cfg.sonar, seed=seeds(self.seed)[1])
@@ -120,6 +125,7 @@ class LearningRun:
             "config": to_mapping(self.cfg),
             "som": str(self.som_path),
             "train_map": self.train_map_name,
+            **({"map_steps": self.map_steps()} if len(self.worlds) > 1 else {}),
             "test_map": self.test_world.name,
             "result": res.to_dict(),
         }

@@ -67,6 +67,8 @@ class MapRotation:
         self.tasks, self.worlds = list(tasks), tuple(worlds)
         self.index = 0  # the map the robot is in (the first restart goes to map 0)
         self._restarts = 0
+        self.steps = [0] * len(worlds)  # robot steps spent in each map up to the last restart
+        self._since = 0
         self.name = tasks[0].name
         self.failure_negatives = tasks[0].failure_negatives
 
@@ -92,8 +94,18 @@ class MapRotation:
         """A start pose in the map the robot is in (no move)."""
         return self.current.sample_start(rng)
 
-    def next_start(self, rng: np.random.Generator) -> tuple[Pose, int]:
-        """The restart: the next map (restart k goes to map k mod n) and a start pose there."""
+    def account(self, robot_steps: int) -> list[int]:
+        """Robot steps per map with the ``robot_steps`` so far (the last stretch counted in the current map)."""
+        out = list(self.steps)
+        out[self.index] += robot_steps - self._since
+        return out
+
+    def next_start(self, rng: np.random.Generator, robot_steps: int | None = None) -> tuple[Pose, int]:
+        """The restart: the next map (restart k goes to map k mod n) and a start pose there; ``robot_steps``
+        (the learner's count so far) books the stretch that ends here to the map it was spent in."""
+        if robot_steps is not None:
+            self.steps = self.account(robot_steps)
+            self._since = robot_steps
         self.index = self._restarts % len(self.worlds)
         self._restarts += 1
         return self.current.sample_start(rng), self.index
@@ -103,8 +115,8 @@ class MapRotation:
         return self._restarts
 
 
-def restart_pose(task, rng: np.random.Generator) -> tuple[Pose, int | None]:
+def restart_pose(task, rng: np.random.Generator, robot_steps: int | None = None) -> tuple[Pose, int | None]:
     """Where a learner restarts the robot: (pose, map index) — index None with one map (no move)."""
     if isinstance(task, MapRotation):
-        return task.next_start(rng)
+        return task.next_start(rng, robot_steps)
     return task.sample_start(rng), None
