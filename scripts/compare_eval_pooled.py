@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The four evaluation maps pooled, from an `rlga compare --maps ...,eval_corners,eval_corridors,eval_curved,eval_office`
+"""The four evaluation maps pooled, from `rlga compare --maps ...,eval_corners,eval_corridors,eval_curved,eval_office`
 rows directory (docs/LEARNING.md, "Learning in several maps"): per variant, the certified policies' fresh
 proper runs on the four maps together (Wilson 95 %), all final policies' pooled fraction, and Mann–Whitney
 against REF on the per-seed pooled fractions (all final policies; certified only).
@@ -7,9 +7,13 @@ against REF on the per-seed pooled fractions (all final policies; certified only
     .venv/bin/python scripts/compare_eval_pooled.py DIR REF
 """
 
-import json, glob, sys, collections
-from rlga_ros.experiments.stats import mann_whitney
+import collections
+import glob
+import json
+import sys
+
 from rlga_ros.core.assessment import wilson
+from rlga_ros.experiments.stats import mann_whitney
 
 d, ref = sys.argv[1], sys.argv[2]  # rows directory, reference variant
 EV = ["eval_corners", "eval_corridors", "eval_curved", "eval_office"]
