@@ -209,6 +209,7 @@ def test_compare_resolves_each_configuration_once(tmp_path, monkeypatch, capsys)
     fake = types.SimpleNamespace(
         run=lambda: types.SimpleNamespace(converged=True, learning_minutes=3.0, checks=[1]),
         learner=types.SimpleNamespace(greedy=lambda: [0, 1], stats=stats),
+        worlds=(),  # one learning map (LearningRun.worlds)
     )
     monkeypatch.setattr(learning, "build_run", lambda cfg, seed: fake)
     job = ("a", "rlga", 1, ["manual"], {"convergence.rounds": 2}, 1, [], "run")
