@@ -5,8 +5,8 @@ description: >
   2 m wide x 0.8 m deep: four convex and four concave corners each) and two 0.2 m thick wall ends jutting
   2.2 m into the room, one from the north wall (x = 8) and one from the south wall (x = 13): U-turns round
   their ends, from either side. Followed with the wall on the right the robot goes counter-clockwise
-  round everything. (A 1.6 m wide first alcove was tried first: the reactive controller fails in it in 27
-  of 30 runs, like a dead end, so it was widened.)
+  round everything. (A 1.6 m wide first alcove was tried first: the reactive controller was proper in 2 of
+  30 runs, 27 failures in the alcove, like a dead end, so it was widened.)
 walls:
   # outer wall, counter-clockwise (interior on the left, i.e. the wall on the robot's right)
   - points: [[0, 1], [3, 1], [3, 0], [5.2, 0], [5.2, 1], [9, 1], [9, 0.2], [11, 0.2], [11, 1], [16, 1], [16, 6],
