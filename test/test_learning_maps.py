@@ -187,3 +187,24 @@ def test_compare_variants_keep_the_commas_of_a_map_list():
     assert name == "multi" and sets["train_map"] == "training,learn_tloop" and sets["ttd.m"] == 20
     assert sets["learning.backend"] == "compiled"
     assert parse_variant("base:")[1] == {} and parse_variant("base")[1] == {}
+
+
+def test_least_time_order_goes_to_the_map_driven_least():
+    """The experiment hook (MapRotation.order = 'least_time'): the first restart in map 0, then always the
+    map with the fewest robot steps so far; an unknown order is refused."""
+    worlds = tuple(load_map(n) for n in ("training", "learn_tloop", "learn_long"))
+    cfg = _cfg("training")
+    from rlga_ros.core.tasks import make_task
+
+    rot = MapRotation([make_task("wall_following", w, cfg) for w in worlds], worlds)
+    rot.order = "least_time"
+    rng = np.random.default_rng(0)
+    got = []
+    for steps in (0, 500, 600, 2000, 2100, 2200):
+        got.append(rot.next_start(rng, steps)[1])
+    # 0 → map 0; map 0 has 500 → map 1 (0 steps, first of the ties); map 1 has 100 → map 2; map 2 has
+    # 1400 → map 1 (100); map 1 has 200 → map 1 again (200 < 500 < 1400); then 300 → still map 1
+    assert got == [0, 1, 2, 1, 1, 1] and rot.account(2200) == [500, 300, 1400]
+    rot.order = "random"
+    with pytest.raises(ValueError, match="MapRotation.order"):
+        rot.next_start(rng, 2300)

@@ -59,7 +59,13 @@ def load_learning_maps(value: str) -> tuple[WorldMap, ...]:
 
 class MapRotation:
     """The task in several maps: one task per map (reinforcement, done and episode length from the map the
-    robot is in), and :meth:`next_start`, which moves on to the next map round robin."""
+    robot is in), and :meth:`next_start`, which moves on to the next map round robin.
+
+    ``order`` (an attribute, not a parameter: an experiment's hook, ``scripts/learning_maps_order.py``):
+    ``'round_robin'`` (what ``train_map`` lists do) or ``'least_time'``: each restart goes to the map with
+    the fewest robot steps so far (ties: the first), to spread the time when restarts are rare."""
+
+    ORDERS = ("round_robin", "least_time")
 
     def __init__(self, tasks: list, worlds: tuple[WorldMap, ...]):
         if len(tasks) != len(worlds) or len(worlds) < 2:
@@ -69,6 +75,7 @@ class MapRotation:
         self._restarts = 0
         self.steps = [0] * len(worlds)  # robot steps spent in each map up to the last restart
         self._since = 0
+        self.order = "round_robin"
         self.name = tasks[0].name
         self.failure_negatives = tasks[0].failure_negatives
 
@@ -106,7 +113,12 @@ class MapRotation:
         if robot_steps is not None:
             self.steps = self.account(robot_steps)
             self._since = robot_steps
-        self.index = self._restarts % len(self.worlds)
+        if self.order == "least_time":
+            self.index = int(np.argmin(self.steps)) if self._restarts else 0
+        elif self.order == "round_robin":
+            self.index = self._restarts % len(self.worlds)
+        else:
+            raise ValueError(f"MapRotation.order: {self.order!r} is not one of {self.ORDERS}")
         self._restarts += 1
         return self.current.sample_start(rng), self.index
 
