@@ -30,6 +30,7 @@ from gymnasium import spaces
 from .core.actions import ActionSet
 from .core.config import LearningConfig, load_learning_config, task_preset
 from .core.env import ControlEnv
+from .core.learning_maps import one_learning_map
 from .core.maps import Pose, load_map
 from .core.protocol import Act
 from .core.simulator import Simulator
@@ -73,7 +74,7 @@ class RlgaWallFollowingEnv(gym.Env):
 
         self.cfg = cfg = config or default_config()
         self.obs_type, self.max_steps, self.start = obs, int(max_steps), start
-        self.world = load_map(map_name or cfg.train_map)
+        self.world = load_map(one_learning_map(map_name or cfg.train_map, "the Gymnasium environment"))
         self.encoder = encoder or StateEncoder.load(resolve_som(cfg.som))
         self.actions = ActionSet(linear_speed=cfg.robot.linear_speed)
         self.task = make_task(cfg.task, self.world, cfg)

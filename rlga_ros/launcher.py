@@ -191,6 +191,11 @@ def node_commands(args, resumed: dict | None = None) -> dict[str, list[str]]:
     mode = ["-p", f"mode:={args.mode}"]
     per: dict[str, list[str]] = {}
     train_map = args.map or _param_from_files(args.params_file, "train_map")
+    if train_map and "," in str(train_map):
+        raise UsageError(
+            f"map {train_map!r} names several maps; the simulator node holds one map "
+            f"(several learning maps: `rlga learn`, headless)"
+        )
     resume = getattr(args, "resume", None) if scenario == "learn" else None
     if resume:
         doc = resumed if resumed is not None else resumed_checkpoint(args)

@@ -38,6 +38,7 @@ from .core import contract
 from .core.contract import N_SONARS, SONAR_FRAME_FORMAT
 from .core.errors import UsageError
 from .core.fields import ConfigError
+from .core.learning_maps import one_learning_map
 from .core.simulator import RobotConfig
 
 BOOL = "std_msgs/msg/Bool"
@@ -442,6 +443,7 @@ def learn_offline(
         )
     if passes < 1:
         raise UsageError("--passes must be >= 1")
+    one_learning_map(cfg.train_map, "learning from bags")  # before reading any bag
     remap = _remaps(list(remap))
     all_cycles, per_bag = [], []
     for bag in bags:  # every bag is read and checked before anything is written

@@ -208,3 +208,27 @@ def test_least_time_order_goes_to_the_map_driven_least():
     rot.order = "random"
     with pytest.raises(ValueError, match="MapRotation.order"):
         rot.next_start(rng, 2300)
+
+
+def test_one_map_tools_refuse_a_list_by_name(tmp_path):
+    """The Gymnasium environment and learning from bags take one map (so does the node-graph launcher: its
+    UsageError): a list is refused naming the key, not reported as a missing map file 'training,learn_tloop'."""
+    from rlga_ros.core.learning_maps import one_learning_map
+
+    assert one_learning_map("training", "x") == "training"
+    with pytest.raises(ConfigError, match=r"train_map: 'training,learn_tloop' names several maps; x uses one"):
+        one_learning_map("training,learn_tloop", "x")
+    pytest.importorskip("gymnasium")
+    from rlga_ros.core.config import load_learning_config
+    from rlga_ros.gym_env import RlgaWallFollowingEnv
+
+    cfg = load_learning_config((), {"train_map": "training,learn_tloop"})
+    with pytest.raises(ConfigError, match="names several maps; the Gymnasium environment uses one"):
+        RlgaWallFollowingEnv(config=cfg)
+
+
+def test_the_launcher_refuses_a_map_list_before_starting_a_node(capsys):
+    from rlga_ros.cli import main as cli
+
+    assert cli(["launch", "learn", "--map", "training,learn_tloop"]) == 2
+    assert "names several maps; the simulator node holds one map" in capsys.readouterr().err

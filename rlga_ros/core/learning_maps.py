@@ -43,6 +43,17 @@ def is_list(value: str) -> bool:
     return "," in str(value)
 
 
+def one_learning_map(value: str, where: str) -> str:
+    """``value`` when it names one map; a clear ``ConfigError`` when ``where`` (a tool that learns or drives
+    in one map only) was given a list, instead of a "map file not found" for the whole string."""
+    if is_list(value):
+        raise ConfigError(
+            f"{KEY}: {value!r} names several maps; {where} uses one map "
+            f"(several learning maps: `rlga learn`, `rlga compare`, headless)"
+        )
+    return value
+
+
 def load_learning_maps(value: str) -> tuple[WorldMap, ...]:
     """The maps of ``train_map``, loaded and checked: none may be evaluation-only (:mod:`.eval_maps`)."""
     if not is_list(value):
