@@ -170,6 +170,42 @@ def test_a_run_is_a_function_of_config_and_seed_and_checks_do_not_change_it(algo
     assert not np.array_equal(r1.learner.q, r4.learner.q)
 
 
+@pytest.mark.parametrize("algo,replay", [("ttd", 0), ("rlga", 0), ("ttd", 6000)])
+def test_the_specialised_loop_learns_what_the_loop_given_everything_learns(algo, replay):
+    """The kernel compiled without the code a run never uses (``CompiledSession.specialise``: None for the
+    RL-GA's arrays in a TTD run and for the replay buffer when replay is off) runs that run bit for bit as
+    the kernel given every array (the one specialisation that compiles all of it); with noise and checks."""
+    from rlga_ros.core.learning_kernels import learn_loop
+
+    out = []
+    for specialise in (True, False):
+        cfg = _cfg(
+            "compiled", algo=algo, steps=2500, every=500, **{"replay.buffer_steps": replay, "replay.learners": "both"}
+        )
+        run = build_run(cfg, 7)
+        run.session.specialise = specialise
+        out.append((run, run.run()))
+    (r1, a), (r2, b) = out
+    assert np.array_equal(r1.learner.q, r2.learner.q) and a.checks == b.checks and a.timeline == b.timeline
+    assert bytes(r1.session.negative_flags) == bytes(r2.session.negative_flags) and a.stats == b.stats
+    for key in ("transition_counts", "visits", "trajectory_starts", "trajectory_ends"):
+        assert np.array_equal(r1.learner.state_dict()[key], r2.learner.state_dict()[key]), key
+    if replay:
+        assert a.stats["extra"]["replay_bursts"] > 5
+    else:
+        assert a.stats["negatives"] > 50
+    # both specialisations were compiled: None where the specialised run has nothing, arrays in the other
+    from numba import types
+
+    ga, rep = learn_loop.py_func.__code__.co_varnames.index("ga"), -1
+    want = (types.none if algo == "ttd" else None, types.none if not replay else None)
+    kinds = {
+        (sig[ga] if sig[ga] == types.none else None, sig[rep] if sig[rep] == types.none else None)
+        for sig in learn_loop.signatures
+    }
+    assert want in kinds and (None, None) in kinds, learn_loop.signatures
+
+
 def test_result_and_artefacts_have_the_reference_shape(tmp_path):
     from rlga_ros.core import artifacts
 

@@ -127,6 +127,11 @@ class CompiledSession:
     #: noiseless sonar a run is then the reference run step for step; the tests use it)
     ga = "compiled"
 
+    #: pass None for what a run never uses (the RL-GA's arrays in a TTD run, the replay buffer when replay
+    #: is off), so that its kernel specialisation compiles without that code; False: pass everything, one
+    #: specialisation for all runs (the tests compare the two runs bit for bit)
+    specialise = True
+
     def __init__(self, run, noise_seed: int, on_check: Callable[[CheckRecord], None] | None = None):
         """``run``: the :class:`~.learning.LearningRun` whose learner, check, world and encoder it drives;
         ``noise_seed``: the training simulator's seed (numba's generator gets ``kernel_seed`` of it)."""
@@ -201,6 +206,7 @@ class CompiledSession:
         #: experience replay's buffer in the kernel (:mod:`.compiled_replay`; a dummy when off)
         self._rep = compiled_replay.make_state(cfg.replay.used_by(cfg.algo), self.lp, m, learning_kernels.ttd_powers)
         self._m = m
+        self._algo, self._replaying = algo, bool(self._rep[0][B_ON])
         if algo:
             from . import genetic_kernels
 
@@ -228,7 +234,7 @@ class CompiledSession:
 
     def result(self) -> SessionResult:
         self._sync_stats()
-        if self._rep[0][B_ON]:  # the learner's (reference) buffer object shows the kernel's
+        if self._replaying:  # the learner's (reference) buffer object shows the kernel's
             self.learner.replay_buffer = self.replay_buffer()
         return SessionResult(
             algo=self.learner.algo,
@@ -283,17 +289,18 @@ class CompiledSession:
         lr = self.learner
         tr = lr.transitions
         rs, ra, rr, rc = self._ring
-        es, ea, er = self._eval
-        bs, ba, br = self._best
         raw, r, nrm, pen = self._scratch
+        ga = (self._gs, self._gp, self._pop, self._mutable, self._fitness, *self._eval, *self._best)
+        rep = self._rep
+        if self.specialise:  # None for what this run never uses: the kernel compiles without that code
+            ga, rep = ga if self._algo else None, rep if self._replaying else None
         return self._k.learn_loop(
             self.ls, self.li, self.lp, self.lf,
             lr.q, tr.counts, tr.visits, tr.starts, tr.ends, self.locked, self.focus,
             rs, ra, rr, rc,
-            self._flags, self._tl, self._gs, self._gp,
-            self._pop, self._mutable, self._fitness, es, ea, er, bs, ba, br,
+            self._flags, self._tl, ga,
             *self._world,
-            raw, r, nrm, pen, self._rep,
+            raw, r, nrm, pen, rep,
         )  # fmt: skip
 
     def replay_buffer(self):

@@ -21,7 +21,7 @@ from numba import njit
 Q_CEILING = -1e-9  # genetic.Q_CEILING
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def _argmax_row(q, s):
     best, arg = q[s, 0], 0
     for a in range(1, q.shape[1]):
@@ -30,7 +30,7 @@ def _argmax_row(q, s):
     return arg
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def _lu_solve(a, b):
     """x with a x = b by Gaussian elimination with partial pivoting (``a``, ``b`` overwritten); None-like
     failure as (False, x) when a pivot is exactly 0 (numpy raises LinAlgError there)."""
@@ -63,7 +63,7 @@ def _lu_solve(a, b):
     return True, b
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def active_states_balanced(counts, visits, starts, ends, threshold, relative, open_end, out):
     """The closed form of :func:`active_states` alone: True with ``out`` set when nothing was visited or
     the flow is balanced (always, with the learner's trajectories closed), False otherwise (then call
@@ -109,7 +109,7 @@ def active_states_balanced(counts, visits, starts, ends, threshold, relative, op
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def active_states(counts, visits, starts, ends, threshold, relative, open_end, out):
     """:meth:`TransitionModel.active_states` (``open_end`` < 0: none): χ = D/ΣD when the flow is balanced
     (:meth:`TransitionModel.balanced_flow`, :func:`active_states_balanced`), else by the linear solve of
@@ -198,7 +198,7 @@ def active_states(counts, visits, starts, ends, threshold, relative, open_end, o
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def mutable_mask(locked, focus, active, last_k, markov_filter, out):
     """:meth:`RLGALearner.mutable_mask` from the masks (``active``: χ's, when ``markov_filter``)."""
     n = locked.shape[0]
@@ -218,7 +218,7 @@ def mutable_mask(locked, focus, active, last_k, markov_filter, out):
                 out[s] = out[s] and active[s]
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def mutation_probability(n1, n_actions):
     """Rule 'paper': N1/(N − N1) clamped to [0, 1], 1 when N1 = N."""
     if n1 >= n_actions:
@@ -226,7 +226,7 @@ def mutation_probability(n1, n_actions):
     return min(max(n1 / (n_actions - n1), 0.0), 1.0)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def replacement_weights(q, s, cur, w):
     """Eq. 7 over the actions of state ``s`` other than ``cur`` (``w`` unnormalised, w[cur] = 0)."""
     na = q.shape[1]
@@ -239,7 +239,7 @@ def replacement_weights(q, s, cur, w):
         w[a] = 0.0 if a == cur else math.exp(qc / min(q[s, a], Q_CEILING) - top)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def mutate(chrom, q, mutable, out):
     """:func:`genetic.mutate` (rule 'paper') of ``chrom`` into ``out``."""
     ns, na = q.shape
@@ -250,7 +250,7 @@ def mutate(chrom, q, mutable, out):
         if not mutable[s]:
             continue
         qc = q[s, cur]
-        n1 = 0
+        n1 = np.int64(0)  # not a literal 0: typing would compile mutation_probability for Literal[int](0) too
         for a in range(na):
             if q[s, a] >= qc:
                 n1 += 1
@@ -269,7 +269,7 @@ def mutate(chrom, q, mutable, out):
         out[s] = min(pick, na - 1)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def tournament(fitness, n, size):
     """:func:`genetic.tournament` without a tie-break: the fittest of ``size`` uniform draws (the earlier
     draw on ties)."""
@@ -281,7 +281,7 @@ def tournament(fitness, n, size):
     return best_i
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def next_generation(pop, n_eval, fitness, q, mutable, size, tournament_size, crossover_rate):
     """:func:`genetic.next_generation` (selection 'tournament', crossover 'uniform', rule 'paper') of the
     first ``n_eval`` chromosomes: the greedy policy, the best (elitism, unless it is the greedy policy),
@@ -325,7 +325,7 @@ def next_generation(pop, n_eval, fitness, q, mutable, size, tournament_size, cro
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def initial_population(q, mutable, size):
     """:func:`genetic.initial_population` (rule 'paper'): the greedy policy plus Q-biased mutants of it."""
     ns = q.shape[0]
@@ -337,7 +337,7 @@ def initial_population(q, mutable, size):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def seed(s):
     """Seed numba's generator (tests of the operators' distributions)."""
     np.random.seed(s)

@@ -50,20 +50,20 @@ _MISS = 1e30  # distance of a ray that returns no echo
 _TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def sonar_scratch(seg, ip):
     """The work space of :func:`sonar_at` for this map and ring (allocated once per rollout, not per call)."""
     return np.empty((9, max(ip[I_N] * ip[I_K], seg.shape[0])))
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def sonar_ring(seg, rays, fp, ip, x, y, th, noise, out):
     """``out[:n]`` = the ring's readings at pose (x, y, th): :meth:`SonarRing.measure_xyt` compiled
     (:func:`sonar_at` with its own work space; the rollouts call that one)."""
     sonar_at(seg, rays, fp, ip, x, y, th, noise, out, sonar_scratch(seg, ip))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", no_cfunc_wrapper=True)
 def sonar_at(seg, rays, fp, ip, x, y, th, noise, out, scr):
     """:func:`sonar_ring` in the work space ``scr`` (:func:`sonar_scratch`: ray directions, nearest hits,
     the walls' end points in columns, the cull mask).
@@ -159,7 +159,7 @@ def sonar_at(seg, rays, fp, ip, x, y, th, noise, out, scr):
         out[i] = min(max(r, minr), maxr)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def _contacts(seg, fp, x, y, nrm, pen, near):
     """Circle-vs-capsule contacts of the body at (x, y): unit normals (robot → wall) and overlaps;
     returns their count (chipmunk's CircleToSegment for every wall, in wall order). ``near``: bit m set
@@ -186,7 +186,7 @@ def _contacts(seg, fp, x, y, nrm, pen, near):
     return cnt
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def _near_walls(seg, x, y, radius):
     """Bit m set for every wall m within ``radius`` of (x, y) (maps of up to 63 walls; -1: all walls).
     A broad phase for one control period: a wall farther than the body's reach plus its displacement
@@ -206,7 +206,7 @@ def _near_walls(seg, x, y, radius):
     return bits
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def motion_step(seg, fp, ip, st, nrm, pen, v, w):
     """One control period of :meth:`Simulator.step` (clipped command, substeps, sliding, contact bias).
 
@@ -258,14 +258,14 @@ def motion_step(seg, fp, ip, st, nrm, pen, v, w):
     return touched
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def som_state(r, sel, m1, c1, table, fp, ip):
     """State of readings ``r`` (float64, already through the wire): :meth:`StateEncoder.encode` compiled
     (:func:`som_state_in` with a work space of its own; the rollouts and the training step pass theirs)."""
     return som_state_in(r, sel, m1, c1, table, fp, ip, np.empty(sel.shape[0]))
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def som_state_in(r, sel, m1, c1, table, fp, ip, xs):
     """:func:`som_state` in the work space ``xs`` (``sel.shape[0]`` long: one allocation per rollout,
     not one per step).
@@ -301,7 +301,7 @@ def som_state_in(r, sel, m1, c1, table, fp, ip, xs):
 _M32 = 0xFFFFFFFF
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def seed_state(words, n, pool):
     """``SeedSequence(entropy).generate_state(1)[0]`` for the entropy's uint32 words ``words[:n]`` (an
     int is its 32-bit words, least significant first, ``[0]`` for 0; a list of ints their words one
@@ -328,7 +328,7 @@ def seed_state(words, n, pool):
     return v ^ (v >> 16)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def run_kernel_seed(words, n, hashed):
     """The rollout seed of a run whose noise seed is ``SeedSequence(words[:n]).generate_state(1)[0]``
     (``hashed``: a check's plan) or the int of ``words[:n]`` itself; :func:`.compiled.kernel_seed` of it."""
@@ -340,26 +340,26 @@ def run_kernel_seed(words, n, hashed):
     return seed_state(pool[4:], n - n + 1, pool)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def seed_noise(seed):
     """Seed numba's generator of this thread (what :func:`rollout` does at its start)."""
     np.random.seed(seed)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def draw_normals(out):
     """``out[:]`` = standard normal draws from numba's generator (a check of its state handling)."""
     for i in range(out.shape[0]):
         out[i] = np.random.standard_normal()
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def _wire(r, out):
     for i in range(r.shape[0]):
         out[i] = np.float64(np.float32(r[i]))
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def _wall_reward(r, bumper, close, side, fp):
     if bumper:
         return fp[F_NEG]
@@ -374,7 +374,7 @@ def _wall_reward(r, bumper, close, side, fp):
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def rollout(
     policy,
     angular,
@@ -464,7 +464,7 @@ def rollout(
 
 
 # -- timing loops of ``rlga bench`` (each kernel's cost as the rollout pays it, no Python call in between) --
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def bench_sonar(n, seg, rays, fp, ip, x, y, th, out):
     seed_noise(1)
     noise = fp[F_MAXR] > 0.0  # True, as a runtime bool (a literal True would compile its own sonar_at)
@@ -473,7 +473,7 @@ def bench_sonar(n, seg, rays, fp, ip, x, y, th, out):
         sonar_at(seg, rays, fp, ip, x, y, th + 1e-3 * (i % 1000), noise, out, scr)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def bench_simulator(n, seg, rays, fp, ip, st, nrm, pen, ang, starts, out):
     """Motion (random actions) + sonar per step, back to a start pose on contact (as ``rlga bench``'s
     pymunk simulator stage does)."""
@@ -488,7 +488,7 @@ def bench_simulator(n, seg, rays, fp, ip, st, nrm, pen, ang, starts, out):
             st[0], st[1], st[2], st[3], st[4], st[5] = s[0], s[1], s[2], 0.0, 0.0, 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def bench_som(n, r, sel, m1, c1, table, fp, ip):
     acc = 0
     for i in range(n):

@@ -28,7 +28,6 @@ from .learning_layout import (
     B_EVERY,
     B_FIRST,
     B_NSEG,
-    B_ON,
     B_OPEN_END,
     B_OPEN_N,
     B_OPEN_NEG,
@@ -108,9 +107,12 @@ from .learning_layout import (
 )
 
 _TWO_PI = 2.0 * math.pi
+#: ``terminal=False`` typed as a plain bool: a literal ``False`` would compile a second specialisation of
+#: :func:`ttd_end` and :func:`replay_record` (``replay_segments`` passes a runtime bool)
+_NOT_TERMINAL = np.bool_(False)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def _rowmax(q, s):
     m = q[s, 0]
     for a in range(1, q.shape[1]):
@@ -119,7 +121,7 @@ def _rowmax(q, s):
     return m
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def _argmax(q, s):
     best, arg = q[s, 0], 0
     for a in range(1, q.shape[1]):
@@ -128,7 +130,7 @@ def _argmax(q, s):
     return arg
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def ttd_powers(lp, m):
     """(γλ)^j for j = 0..m, each as ``ttd_observe`` computed it per step (the same ``gl**j``)."""
     gl = lp[L_GAMMA] * lp[L_LAM]
@@ -138,7 +140,7 @@ def ttd_powers(lp, m):
     return pw
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def row_maxima(q):
     """max_a Q(s, a) of every state (``ttd_observe`` and ``ttd_end`` keep it current)."""
     out = np.empty(q.shape[0])
@@ -147,7 +149,7 @@ def row_maxima(q):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def ttd_observe(q, lp, m, pw, rmax, rs, ra, rr, rc, s, a, rew, s_next):
     """:meth:`TTD.observe`: ring of the last m (s, a, r) in ``rs/ra/rr``, ``rc`` = [remembered, head].
 
@@ -181,7 +183,7 @@ def ttd_observe(q, lp, m, pw, rmax, rs, ra, rr, rc, s, a, rew, s_next):
     rc[0], rc[1] = n, head
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def ttd_end(q, lp, m, rmax, rs, ra, rr, rc, s_last, terminal):
     """:meth:`TTD.end`: every remembered pair, oldest first, towards its truncated return (each update sees
     the ones before it); ``rmax`` kept current as in :func:`ttd_observe`."""
@@ -219,7 +221,7 @@ def ttd_end(q, lp, m, rmax, rs, ra, rr, rc, s_last, terminal):
                 mx[k] = new_max
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def ttd_sequence(q, lp, m, states, actions, rewards, s_last, terminal, cut, rs, ra, rr, rc):
     """Test helper: one TTD over a sequence (``states[k+1]`` follows ``actions[k]``), ended at ``s_last``
     unless ``cut`` is False."""
@@ -231,12 +233,12 @@ def ttd_sequence(q, lp, m, states, actions, rewards, s_last, terminal, cut, rs, 
         ttd_end(q, lp, m, rmax, rs, ra, rr, rc, s_last, terminal)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def _remainder(th):
     return th - _TWO_PI * np.rint(th / _TWO_PI)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def _wire_yaw(th):
     """The yaw after a quaternion message (:func:`.wire.wire_pose`)."""
     h = 0.5 * th
@@ -244,7 +246,7 @@ def _wire_yaw(th):
     return math.atan2(2.0 * (w * z), 1.0 - 2.0 * (z * z))
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr, xs):
     # with noise; True as a runtime bool, so that the judge's compiled sonar_at serves here too (a
     # literal True is a specialisation of its own: one more compile of the largest kernel)
@@ -253,7 +255,7 @@ def _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr, xs):
     return som_state_in(r, sel, m1, c1, table, fp, ip, xs)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def train_replay(
     actions,
     x0,
@@ -309,7 +311,7 @@ def train_replay(
 # that step (the learner's reaction after the burst, as in :meth:`Learner.act`).
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def replay_close(rb, segs):
     """:meth:`ReplayBuffer.close`: the open segment becomes the newest closed one, the oldest beyond
     ``buffer_steps`` are dropped."""
@@ -334,7 +336,7 @@ def replay_close(rb, segs):
         rb[B_NSEG] -= 1
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def replay_record(rb, segs, ss, sa, sr, s, a, rew, s_next, terminal):
     """:meth:`ReplayBuffer.record`: one robot step of the open segment, closed at ``segment_steps``."""
     n = rb[B_OPEN_N]
@@ -351,7 +353,7 @@ def replay_record(rb, segs, ss, sa, sr, s, a, rew, s_next, terminal):
         replay_close(rb, segs)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def _draw(pool, n, k, out, c):
     """k of pool[:n] without replacement into out[c:c+k] (a partial Fisher–Yates shuffle; all of them
     without a draw when k = n: the burst sorts them anyway)."""
@@ -364,14 +366,14 @@ def _draw(pool, n, k, out, c):
     return c + k
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def replay_choose(rb, segs, pool, out):
     """:meth:`ReplayBuffer.choose`, sorted: ``rb[B_PRIORITISED]`` segments (as many as there are) among
     those with a negative, the rest among all, each part without replacement (the two parts may share a
     segment); positions counted from the oldest. Numba's generator (the reference draws from the
     learner's numpy generator: the same distribution, not the same draws). Returns how many."""
     nseg, first, scap = rb[B_NSEG], rb[B_FIRST], rb[B_SEG_CAP]
-    nf = 0
+    nf = np.int64(0)  # np.int64, not literal 0s: typing would compile _draw for Literal[int](0) too
     for p in range(nseg):
         j = first + p
         if j >= scap:
@@ -380,7 +382,7 @@ def replay_choose(rb, segs, pool, out):
             pool[nf] = p
             nf += 1
     k = min(rb[B_PRIORITISED], nf)
-    c = _draw(pool, nf, k, out, 0)
+    c = _draw(pool, nf, k, out, np.int64(0))
     for p in range(nseg):
         pool[p] = p
     c = _draw(pool, nseg, min(rb[B_SEGMENTS] - k, nseg), out, c)
@@ -396,7 +398,7 @@ def replay_choose(rb, segs, pool, out):
     return c
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def replay_segments(q, m, rmax, rep, c):
     """:func:`.ttd.replay` (``times=1``) of the segments at positions ``out[:c]``, in that order, with
     λ = replay.lam; ``rmax`` kept current. Returns the steps replayed."""
@@ -421,7 +423,7 @@ def replay_segments(q, m, rmax, rep, c):
     return steps
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def replay_burst(q, m, rep):
     """One burst of :meth:`ReplayBuffer.burst`: choose, replay, count. Its own kernel, called by the driver
     when ``learn_loop`` returns ``R_REPLAY`` (so that the loop's first compile does not include it)."""
@@ -434,13 +436,13 @@ def replay_burst(q, m, rep):
     rb[B_REPLAYED_STEPS] += steps
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def replay_test_burst(q, m, rep, c):
     """Test helper: :func:`replay_segments` of ``out[:c]`` on a table whose row maxima it computes."""
     return replay_segments(q, m, row_maxima(q), rep, c)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def _pre_act(ls, li, flags, tl):
     """Before each robot step, the points where the reference session looks at a finished step: the
     timeline row, the convergence check, the budget; then room for one more step."""
@@ -464,17 +466,24 @@ def _pre_act(ls, li, flags, tl):
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def learn_loop(
     ls, li, lp, lf,
     q, counts, visits, t_starts, t_ends, locked, focus,
     rs, ra, rr, rc,
-    flags, tl, gs, gp,
-    pop, mutable, fitness, es, ea, er, bs, ba, br,
+    flags, tl, ga,
     angular, seg, rays, fp, ip, sel, m1, c1, table, close, side,
     raw, r, nrm, pen, rep,
 ):  # fmt: skip
-    """Run the learning loop from the state in ``ls``/``lf`` until it needs its driver; returns why (R_*)."""
+    """Run the learning loop from the state in ``ls``/``lf`` until it needs its driver; returns why (R_*).
+
+    ``ga``: the RL-GA's arrays (greedy states and poses, population, mutable mask, fitness, the evaluated
+    and the best sequence), None for the TTD baseline; ``rep``: experience replay's state
+    (:mod:`.compiled_replay`), None when replay is off. A None argument prunes the code that uses it
+    before typing (numba's dead-branch pruning of ``x is None`` on an argument), so each path compiles
+    only what it runs: the TTD baseline neither the RL-GA's stages nor the replay buffer, a run without
+    replay not the buffer (one specialisation per combination, each cached); the statements that run are
+    the same in every specialisation."""
     m = li[J_M]
     pw, rmax = ttd_powers(lp, m), row_maxima(q)  # q may have changed in the driver since the last call
     n_actions = q.shape[1]
@@ -482,7 +491,6 @@ def learn_loop(
     scr = sonar_scratch(seg, ip)
     xs = np.empty(sel.shape[0])
     lin = fp[F_LIN]
-    replaying = rep[0][B_ON] != 0
     while True:
         mode = ls[S_MODE]
         if mode == M_RESTART or mode == M_EVAL_BEGIN:
@@ -493,7 +501,7 @@ def learn_loop(
             x, y, th = lf[F_START], lf[F_START + 1], _wire_yaw(lf[F_START + 2])
             if ls[S_LAST] >= 0:
                 t_ends[ls[S_LAST]] += 1.0
-            if replaying:
+            if rep is not None:
                 replay_close(rep[0], rep[1])
             lf[0], lf[1], lf[2], lf[3], lf[4], lf[5] = x, y, _remainder(th), 0.0, 0.0, 0.0
             s = _sense(lf, seg, rays, fp, ip, raw, r, sel, m1, c1, table, scr, xs)
@@ -503,14 +511,15 @@ def learn_loop(
             ls[S_TELEPORTS] += 1
             rc[0], rc[1] = 0, 0
             ls[S_RUN] = 0
-            if mode == M_EVAL_BEGIN:
-                es[0] = s
+            if ga is not None and mode == M_EVAL_BEGIN:
+                ga[5][0] = s  # es
                 ls[S_EK] = 0
                 ls[S_MODE] = M_EVAL
             else:
                 ls[S_MODE] = M_TTD if li[J_ALGO] == 0 else M_GREEDY_BEGIN
             continue
-        if mode == M_GREEDY_BEGIN:
+        if ga is not None and mode == M_GREEDY_BEGIN:
+            gs, gp = ga[0], ga[1]
             rc[0], rc[1] = 0, 0
             ls[S_RUN] = 0
             gp[0, 0], gp[0, 1], gp[0, 2] = lf[0], lf[1], _wire_yaw(_remainder(lf[2]))
@@ -518,20 +527,22 @@ def learn_loop(
             ls[S_GN] = 1
             ls[S_MODE] = M_GREEDY
             continue
-        if replaying and rep[0][B_PENDING]:
+        resumed = False
+        if rep is not None and rep[0][B_PENDING]:
             # called again after the replay burst that interrupted this step (R_REPLAY): its reaction below
             rep[0][B_PENDING] = 0
             a, rew, s2 = rep[0][B_PEND_A], rep[13][0], ls[S_STATE]
-        else:
+            resumed = True
+        if not resumed:
             code = _pre_act(ls, li, flags, tl)
             if code:
                 return code
-            if mode == M_GREEDY and ls[S_GN] >= gs.shape[0]:
+            if ga is not None and mode == M_GREEDY and ls[S_GN] >= ga[0].shape[0]:
                 ls[S_GROW] = G_GREEDY
                 return R_GROW
             # -- the action of this mode --------------------------------------------------------------
             s = ls[S_STATE]
-            if mode == M_TTD:
+            if mode == M_TTD or ga is None:
                 if np.random.random() < lp[L_EPS]:
                     a = np.random.randint(0, n_actions)
                 else:
@@ -539,6 +550,7 @@ def learn_loop(
             elif mode == M_GREEDY:
                 a = _argmax(q, s)
             else:  # M_EVAL
+                pop, mutable = ga[2], ga[3]
                 a = pop[ls[S_CHROM], s] if mutable[s] else _argmax(q, s)
             # -- one robot step: simulator, wire, encoder, reinforcement, TTD, Markov counts ------------
             bump = motion_step(seg, fp, ip, body, nrm, pen, lin, angular[a])
@@ -556,18 +568,19 @@ def learn_loop(
                 ls[S_RUN] += 1
             else:
                 ls[S_RUN] = 0
-            if replaying:  # Learner.act: record the step; a due burst runs before the learner's reaction
+            if rep is not None:  # Learner.act: record the step; a due burst runs before the learner's reaction
                 rb = rep[0]
-                replay_record(rb, rep[1], rep[2], rep[3], rep[4], s, a, rew, s2, False)
+                replay_record(rb, rep[1], rep[2], rep[3], rep[4], s, a, rew, s2, _NOT_TERMINAL)
                 if rb[B_SINCE] >= rb[B_EVERY] and rb[B_NSEG] > 0:
                     rb[B_PENDING], rb[B_PEND_A], rep[13][0] = 1, a, rew
                     return R_REPLAY
         # -- what the learner does with it -------------------------------------------------------------
-        if mode == M_TTD:
+        if mode == M_TTD or ga is None:
             if ls[S_RUN] >= li[J_RESET_AFTER]:
-                ttd_end(q, lp, m, rmax, rs, ra, rr, rc, s2, False)
+                ttd_end(q, lp, m, rmax, rs, ra, rr, rc, s2, _NOT_TERMINAL)
                 ls[S_MODE] = M_RESTART
         elif mode == M_GREEDY:
+            gs, gp = ga[0], ga[1]
             gn = ls[S_GN]
             gp[gn, 0], gp[gn, 1], gp[gn, 2] = lf[0], lf[1], _wire_yaw(_remainder(lf[2]))
             gs[gn] = s2
@@ -575,7 +588,7 @@ def learn_loop(
             ls[S_GN] = gn
             limit = li[J_PROBLEM_NEG]
             if ls[S_RUN] >= limit:
-                ttd_end(q, lp, m, rmax, rs, ra, rr, rc, s2, False)
+                ttd_end(q, lp, m, rmax, rs, ra, rr, rc, s2, _NOT_TERMINAL)
                 first_bad = gn - limit  # frame index of the first negative reinforcement
                 proper = first_bad - 1
                 k = li[J_LEARNT_MARGIN]
@@ -603,6 +616,7 @@ def learn_loop(
                 ls[S_MODE] = M_EVAL_BEGIN
                 return R_EXPLORE
         else:  # M_EVAL
+            fitness, es, ea, er, bs, ba, br = ga[4], ga[5], ga[6], ga[7], ga[8], ga[9], ga[10]
             k = ls[S_EK]
             ea[k], er[k], es[k + 1] = a, rew, s2
             k += 1
@@ -615,7 +629,7 @@ def learn_loop(
             elif k >= horizon:
                 fit = horizon
             if fit >= 0:
-                ttd_end(q, lp, m, rmax, rs, ra, rr, rc, s2, False)
+                ttd_end(q, lp, m, rmax, rs, ra, rr, rc, s2, _NOT_TERMINAL)
                 i = ls[S_CHROM]
                 better = True
                 for j in range(i):
@@ -634,7 +648,7 @@ def learn_loop(
                     for _rep in range(li[J_REPLAYS]):  # paper II.B: the best sequence off-line
                         for j in range(nb):
                             ttd_observe(q, lp, m, pw, rmax, rs, ra, rr, rc, bs[j], ba[j], br[j], bs[j + 1])
-                        ttd_end(q, lp, m, rmax, rs, ra, rr, rc, bs[nb], False)
+                        ttd_end(q, lp, m, rmax, rs, ra, rr, rc, bs[nb], _NOT_TERMINAL)
                     ls[S_REPLAYS] += li[J_REPLAYS]
                     ls[S_GEN] += 1
                     ls[S_MODE] = -1  # the driver decides: next generation, carry on greedy, or restart

@@ -41,7 +41,7 @@ from .kernels import _wall_reward, _wire, motion_step, sonar_at, sonar_scratch
 N_RP = 14
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def angular_speed(ranges, rp, cs, sn, lin, ctl):
     """:meth:`ReactiveWallFollower.angular_speed` (``ctl[1]``: the corner latch, updated)."""
     clip, mount = rp[P_CLIP], rp[P_MOUNT]
@@ -82,7 +82,7 @@ def angular_speed(ranges, rp, cs, sn, lin, ctl):
     return lin * math.sin(beta) / rho + rp[P_K_HEADING] * (beta - want)
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def action(ranges, rp, cs, sn, speeds, lin, ctl):
     """``ReactiveWallFollower.__call__``: the wanted speed plus the carry, the nearest action, the new carry."""
     w = rp[P_SIDE] * angular_speed(ranges, rp, cs, sn, lin, ctl) + ctl[0]
@@ -96,7 +96,7 @@ def action(ranges, rp, cs, sn, speeds, lin, ctl):
     return a
 
 
-@njit(cache=True)
+@njit(cache=True, no_cfunc_wrapper=True)
 def rollout_reactive(
     rp, cs, sn, ctl, angular, seg, rays, fp, ip, close, side, x0, y0, th0, steps, seed, noise, end
 ):  # fmt: skip
