@@ -13,8 +13,10 @@ Prints, CPU time throughout (``time.process_time``):
 
 With ``--jit``: instead, in a fresh process with an empty numba cache, the CPU seconds of the judge's
 warm-up and of the learning loops' (``learning.warm_up_compiled``), then each compiled function's compile
-time from numba's ``numba:compile`` events (inclusive of what it compiles for its callees; numba's own
-overloads too) and every kernel compiled for more than one signature.
+time from numba's ``numba:compile`` events (exclusive: without the compiles nested in it, its callees and
+numba's own overloads, which have rows of their own), the part of it in LLVM (``numba:llvm_lock`` held:
+optimisation and code generation; the rest is numba's typing and lowering in Python), and every kernel
+compiled for more than one signature.
 
     .venv/bin/python scripts/kernel_profile.py [--jit]
 """
@@ -195,26 +197,43 @@ def jit() -> None:
     from rlga_ros.core import learning, learning_kernels, reactive_kernels
 
     class Listener(event.Listener):
+        """Each compile's CPU time without the compiles nested in it (its callees, numba's overloads),
+        and of that the part spent holding numba's LLVM lock (optimisation passes and code generation)."""
+
         def __init__(self):
-            self.t, self.stack = {}, []
+            self.t, self.stack, self.llvm0 = {}, [], 0.0
 
         def on_start(self, e):
-            self.stack.append((e.data["dispatcher"].py_func.__qualname__, time.process_time()))
+            if e.kind == "numba:llvm_lock":
+                self.llvm0 = time.process_time()
+                return
+            self.stack.append([e.data["dispatcher"].py_func.__qualname__, time.process_time(), 0.0, 0.0])
 
         def on_end(self, e):
-            name, c = self.stack.pop()
-            self.t.setdefault(name, []).append(time.process_time() - c)
+            dt = time.process_time() - (self.llvm0 if e.kind == "numba:llvm_lock" else self.stack[-1][1])
+            if e.kind == "numba:llvm_lock":
+                if self.stack:
+                    self.stack[-1][3] += dt
+                return
+            name, _, nested, llvm = self.stack.pop()
+            if self.stack:
+                self.stack[-1][2] += dt
+            self.t.setdefault(name, []).append((dt - nested, llvm))
 
     lis = Listener()
     event.register("numba:compile", lis)
+    event.register("numba:llvm_lock", lis)
     c0 = time.process_time()
     C.warm_up()
     c1 = time.process_time()
     learning.warm_up_compiled()
     c2 = time.process_time()
     print(f"judge {c1 - c0:.2f} s CPU, learning loops + reactive {c2 - c1:.2f} s, all {c2 - c0:.2f} s")
-    for name, ts in sorted(lis.t.items(), key=lambda kv: -sum(kv[1]))[:25]:
-        print(f"  {sum(ts):6.2f} s  x{len(ts)}  {name}")
+    rows = [r for ts in lis.t.values() for r in ts]
+    print(f"  compiles {len(rows)}: {sum(r[0] for r in rows):.2f} s CPU, of it LLVM {sum(r[1] for r in rows):.2f} s")
+    for name, ts in sorted(lis.t.items(), key=lambda kv: -sum(r[0] for r in kv[1]))[:25]:
+        exc, llvm = sum(r[0] for r in ts), sum(r[1] for r in ts)
+        print(f"  {exc:6.2f} s (LLVM {llvm:5.2f})  x{len(ts)}  {name}")
     for mod in (K, learning_kernels, GK, reactive_kernels):
         for name in dir(mod):
             f = getattr(mod, name)
