@@ -13,6 +13,9 @@ What must agree, and how (docs/PERFORMANCE.md, "The compiled learning loop"):
 - determinism: a run is a function of (config, seed), and the convergence checks do not change what
   is learnt (the driver keeps the training noise stream out of the checks' seeding);
 - what the kernel does not implement is refused in one line naming the key.
+- the loop's specialisations: a run with None for what it never uses (the RL-GA's arrays in a TTD run, the
+  replay buffer when replay is off; that code is pruned before typing) is bit for bit the run of the kernel
+  given every array.
 
 - the per-generation kernels (core/genetic_kernels.py) against core/genetic.py and core/markov.py on
   hand-made Q tables and count matrices: N1, P_mutation and the Eq. 7 weights to 1e-12, the mutable
