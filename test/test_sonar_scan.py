@@ -88,19 +88,28 @@ def test_encoder_refuses_a_scan_that_is_not_a_16_transducer_ring(run_node, rclpy
     from rlga_ros.nodes import messages
 
     states = []
-    node.create_subscription(JointState, "state", states.append, messages.command_qos("lockstep"))
+    sub = node.create_subscription(JointState, "state", states.append, messages.command_qos("lockstep"))
     from sensor_msgs.msg import LaserScan
 
     pub = node.create_publisher(LaserScan, "sonar_scan", messages.sensor_qos("auto", "lockstep"))
-    assert ros_helpers.spin_until(node, lambda: pub.get_subscription_count() > 0, 60)
+    # matched both ways (volatile topics: a scan sent, or a state answered, before that is lost)
+    matched = lambda: pub.get_subscription_count() > 0 and sub.get_publisher_count() > 0  # noqa: E731
+    assert ros_helpers.spin_until(node, matched, ros_helpers.HANG_S), proc.read_log()
     bad = scan_msg(300_000_000, "base_link", 0.15, 6.5, 0.3)
     bad.ranges = [1.0] * 15
     good = scan_msg(600_000_000, "base_link", 0.15, 6.5, 0.3)
     good.ranges = [1.0 + 0.1 * i for i in range(16)]
-    for m in (bad, bad, good):
-        pub.publish(m)
-        time.sleep(0.05)
-    assert ros_helpers.spin_until(node, lambda: states, 30), proc.read_log()
+
+    def sent_and_encoded():
+        # sent again until encoded: the encoder's reader may not know our writer yet when our writer counts
+        # it matched (and drops what came before); a resent good scan is a late duplicate of a completed
+        # stamp (no second state), a resent bad one is warned about only once per number of ranges
+        for m in (bad, bad, good):
+            pub.publish(m)
+            time.sleep(0.05)
+        return ros_helpers.spin_until(node, lambda: states, 1.0)
+
+    assert ros_helpers.spin_until(node, sent_and_encoded, ros_helpers.HANG_S), proc.read_log()
     assert [contract.stamp_ns(s.header.stamp) for s in states] == [600_000_000]
     node.destroy_node()
     log = proc.read_log()
