@@ -161,22 +161,8 @@ class CompiledSession:
             ]
         else:
             judges = [compiled.CompiledJudge(run.world, enc, task, run.actions, cfg.robot, cfg.sonar)]
-        self._worlds = [
-            (
-                j.angular,
-                j.seg,
-                j.rays,
-                j.fp,
-                j.ip,
-                j.sel,
-                j.m1,
-                j.c1,
-                j.table,
-                j.close,
-                j.side,
-            )  # fmt: skip
-            for j in judges
-        ]
+        packed = ("angular", "seg", "rays", "fp", "ip", "sel", "m1", "c1", "table", "close", "side")
+        self._worlds = [tuple(getattr(j, k) for k in packed) for j in judges]  # learn_loop's world arguments
         self._world = self._worlds[0]
         judge = judges[0]
         if judge.n_states != run.learner.n_states:  # the kernels do not bounds-check a state
