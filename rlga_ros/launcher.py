@@ -46,6 +46,7 @@ from . import dds_env, procs
 from .core import exit_codes as ec
 from .core.contract import READY_PREFIX, RECORDER_NODE
 from .core.errors import UsageError
+from .core.learning_maps import is_list
 from .core.safe_load import load_yaml_file
 
 RECORDER = RECORDER_NODE
@@ -191,7 +192,7 @@ def node_commands(args, resumed: dict | None = None) -> dict[str, list[str]]:
     mode = ["-p", f"mode:={args.mode}"]
     per: dict[str, list[str]] = {}
     train_map = args.map or _param_from_files(args.params_file, "train_map")
-    if train_map and "," in str(train_map):
+    if train_map and is_list(train_map):
         raise UsageError(
             f"map {train_map!r} names several maps; the simulator node holds one map "
             f"(several learning maps: `rlga learn`, headless)"

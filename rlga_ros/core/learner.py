@@ -103,7 +103,7 @@ class Learner:
             self.transitions.end(self._last_state)
         if self.replay_buffer is not None:
             self.replay_buffer.close()
-        obs = yield (Teleport(pose) if world is None else Teleport(pose, world))
+        obs = yield Teleport(pose, world)
         self.transitions.start(obs.state)
         self._last_state = obs.state
         self.stats.teleports += 1

@@ -94,10 +94,6 @@ class RLGALearner(Learner):
         (measured without it: 17 of 1535 χ calls of seeds 1–12 left 1–3 active states, docs/LEARNING.md)."""
         return self._last_state if self.params.markov_virtual_end else None
 
-    def _restart(self) -> LearnerLoop:
-        obs = yield from self.restart()
-        return obs
-
     # -- stage (a) ---------------------------------------------------------------------------------
     def greedy_until_problem(self, obs: Observation) -> LearnerLoop:
         """Run the greedy policy until a local problem; return (start pose for stage b, steps to failure)."""
@@ -119,7 +115,7 @@ class RLGALearner(Learner):
             if nxt.done or (limit is not None and steps >= limit):
                 ttd.end(nxt.state, terminal=nxt.done)
                 self.stats.episodes_done += int(nxt.done)
-                obs = yield from self._restart()
+                obs = yield from self.restart()
                 ttd, poses, states, steps = self.new_ttd(), [obs.frame.pose], [obs.state], 0
                 pc.reset()
         # observation k carries the reinforcement of action k-1; the failing run is the last L of them
@@ -254,12 +250,12 @@ class RLGALearner(Learner):
 
     # -- the cycle ---------------------------------------------------------------------------------
     def run(self) -> LearnerLoop:
-        obs = yield from self._restart()
+        obs = yield from self.restart()
         while True:
             start, to_failure = yield from self.greedy_until_problem(obs)
             obs = yield from self.explore(start, to_failure)
             if obs is None:
-                obs = yield from self._restart()
+                obs = yield from self.restart()
             elif self._approach:
                 # revisit: drive up to the solved place again, from a varied pose of the approach; a fix that
                 # did not stick in the greedy policy fails here at once and becomes the next local problem
